@@ -25,12 +25,26 @@ class JointLimits:
 
 
 @dataclass(frozen=True)
+class Reach:
+    """A sphere the wrist centre can never leave: IK's quick reachability test.
+
+    ``wrist_frame`` is fixed relative to the tool frames (so its target position follows from a tool
+    target), and stays within ``radius_m`` [m] of ``center_m`` [m] (base frame) in every configuration.
+    """
+
+    wrist_frame: str
+    center_m: np.ndarray
+    radius_m: float
+
+
+@dataclass(frozen=True)
 class Robot:
     """A loaded arm: kinematic, collision and visual models, named frames and limits.
 
     Frames are named, not numbered: ``tool_frame`` (the flange's ``tool0``), ``lidar_frame`` (the scan's
     own frame: +x right, +y up, +z out of the sensor's plane) and ``tcp_frame`` (the rope gripper's TCP,
-    the centre of the rope's eye). ``q_observe`` is the documented observation pose [rad].
+    the centre of the rope's eye). ``q_observe`` is the documented observation pose [rad]. ``reach`` (optional)
+bounds where the wrist can go, for a quick out-of-reach test before IK iterates.
     """
 
     name: str
@@ -44,6 +58,7 @@ class Robot:
     q_observe: np.ndarray
     urdf_path: Path
     package_dirs: tuple[str, ...] = ()
+    reach: Reach | None = None
 
     @property
     def joint_names(self) -> tuple[str, ...]:
