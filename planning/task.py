@@ -1,0 +1,104 @@
+"""The placement task (where the bollard is, how big) and the Cartesian poses that lay the eye over it.
+
+Frames: everything is in the robot's base frame. The TCP is the centre of the rope's eye; the eye lies in
+the TCP's x-y plane, so "eye plane perpendicular to the bollard axis" means TCP z along -up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from planning.config import PlanningConfig
+from planning.errors import InsufficientMargin
+
+_DEGENERATE = 1e-9  # below this a direction has no usable horizontal part
+
+
+@dataclass(frozen=True)
+class BollardGeometry:
+    """The bollard's size.
+
+    ``head_radius_m``: horizontal radius enclosing the head [m]; ``head_depth_m``: from the head top down
+    to the head's underside, which the rope must get below [m]; ``height_m``: head top above the quay [m].
+    """
+
+    head_radius_m: float
+    head_depth_m: float
+    height_m: float
+
+
+@dataclass(frozen=True)
+class PlacementTask:
+    """Lay the eye over one bollard.
+
+    ``p_base_top``: (3,) top-surface centroid in the base frame [m]; ``up_base``: (3,) the bollard's axis
+    (normalised on construction); ``sigma_m``: perception's 1-sigma position uncertainty [m].
+    """
+
+    p_base_top: np.ndarray
+    up_base: np.ndarray
+    bollard: BollardGeometry
+    sigma_m: float
+
+    def __post_init__(self) -> None:
+        p = np.asarray(self.p_base_top, dtype=float).reshape(3)
+        up = np.asarray(self.up_base, dtype=float).reshape(3)
+        norm = float(np.linalg.norm(up))
+        if not np.isfinite(norm) or norm < _DEGENERATE:
+            raise ValueError(f"bollard axis up_base {up.tolist()} has no direction.")
+        object.__setattr__(self, "p_base_top", p)
+        object.__setattr__(self, "up_base", up / norm)
+
+
+@dataclass(frozen=True)
+class PlacementPoses:
+    """TCP targets in the base frame: above the head, at release depth, and at the top of the retreat."""
+
+    T_base_above: pin.SE3
+    T_base_release: pin.SE3
+    T_base_retreat: pin.SE3
+    eye_margin_m: float  # eye radius - head radius [m]
+    required_margin_m: float  # k * sigma + padding [m]
+
+
+def eye_margin(task: PlacementTask, config: PlanningConfig) -> tuple[float, float]:
+    """(margin, required) [m]: raises ``InsufficientMargin`` with both if the eye is too small."""
+    margin = config.eye_radius_m - task.bollard.head_radius_m
+    required = config.sigma_factor * task.sigma_m + config.collision_padding_m
+    if margin < required:
+        raise InsufficientMargin(margin, required, where=f"eye radius {config.eye_radius_m:.3f} m vs head")
+    return margin, required
+
+
+def eye_rotation(up_base: np.ndarray, R_base_tcp_start: np.ndarray) -> np.ndarray:
+    """TCP orientation with z = -up and the yaw about the axis closest to the start's orientation.
+
+    With z fixed, trace(R_start^T R) is largest for x along the projection of x_s + y_s x z onto the plane
+    perpendicular to z, which is the smallest rotation away from the start (no needless wrist spin).
+    """
+    z = -np.asarray(up_base, dtype=float)
+    x_s, y_s = R_base_tcp_start[:, 0], R_base_tcp_start[:, 1]
+    x = x_s + np.cross(y_s, z)
+    x -= (x @ z) * z
+    if np.linalg.norm(x) < _DEGENERATE:  # start z exactly along +up: every yaw is equally far
+        x = x_s - (x_s @ z) * z
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def placement_poses(task: PlacementTask, R_base_tcp_start: np.ndarray, config: PlanningConfig) -> PlacementPoses:
+    """The three TCP poses of the placement (above, release, retreat top), after the eye-margin check."""
+    margin, required = eye_margin(task, config)
+    R = eye_rotation(task.up_base, R_base_tcp_start)
+    up, top = task.up_base, task.p_base_top
+    depth_m = task.bollard.head_depth_m + config.release_depth_m
+    return PlacementPoses(
+        T_base_above=pin.SE3(R, top + config.clearance_m * up),
+        T_base_release=pin.SE3(R, top - depth_m * up),
+        T_base_retreat=pin.SE3(R, top + config.retreat_height_m * up),
+        eye_margin_m=margin,
+        required_margin_m=required,
+    )
