@@ -1,0 +1,201 @@
+"""Inverse kinematics: damped least squares on the SE(3) log error, several seeds, joint limits kept.
+
+For a target ``T_base_target`` of frame F the error is ``log6(T_base_F(q)^-1 T_base_target)`` (a twist in
+F's LOCAL frame). Each iteration solves ``J dq = -err`` by damped least squares with
+``J = -Jlog6(err_pose^-1) J_local`` (Pinocchio's formulation), limits the step, and clamps ``q`` to the
+joint limits. Seeds: ``q_near`` first (if it converges its solution is returned at once: the warm-started
+fast path), then deterministic random seeds. Among converged, non-singular solutions the nearest to
+``q_near`` wins; joints with more than one turn of range are shifted by whole turns towards ``q_near``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from planning.errors import IkNoSolution, NearSingularity, TargetOutOfReach
+from robots.kinematics import check_q
+from robots.robot import Robot
+from robots.toml_io import build, read_toml, table
+
+TWO_PI = 2.0 * np.pi
+
+
+@dataclass(frozen=True)
+class IkConfig:
+    """IK settings (the only place their defaults live; load others with ``IkConfig.from_toml``).
+
+    ``tol_pos_m`` [m] / ``tol_rot_rad`` [rad]: convergence thresholds. ``max_iterations`` per seed.
+    ``damping``: the damped-least-squares lambda^2 [-], added to ``err``-scaled damping
+    ``damping_per_error`` * |err|^2 far from the target. ``max_step_rad`` [rad]: largest joint step norm.
+    ``n_random_seeds`` tried after ``q_near``, drawn from ``np.random.default_rng(seed)``.
+    ``sigma_min`` [-]: smallest singular value of the LOCAL Jacobian accepted at a solution.
+    ``check_reach``: run the robot's wrist-reach test before iterating.
+    """
+
+    tol_pos_m: float = 1e-6
+    tol_rot_rad: float = 1e-6
+    max_iterations: int = 40
+    damping: float = 1e-10
+    damping_per_error: float = 1e-2
+    max_step_rad: float = 1.0
+    n_random_seeds: int = 16
+    seed: int = 0
+    sigma_min: float = 1e-3
+    check_reach: bool = True
+
+    @classmethod
+    def from_toml(cls, path: Path, key: str = "ik") -> "IkConfig":
+        """Settings from table ``[key]`` of the TOML file ``path`` (absent keys keep their defaults)."""
+        return build(cls, table(read_toml(Path(path)), key, Path(path)), Path(path), key)
+
+
+@dataclass(frozen=True)
+class IkResult:
+    """A solution: ``q`` [rad], the ``iterations`` it took, its residual ``error_pos_m`` [m] and
+    ``error_rot_rad`` [rad], ``seed_index`` (0 = ``q_near``) and the Jacobian's ``sigma_min`` [-] there."""
+
+    q: np.ndarray
+    iterations: int
+    error_pos_m: float
+    error_rot_rad: float
+    seed_index: int
+    sigma_min: float
+
+
+class IkSolver:
+    """IK for one robot and frame with a reusable ``pin.Data`` (not thread-safe: one per thread)."""
+
+    def __init__(self, robot: Robot, frame: str, config: IkConfig | None = None) -> None:
+        self.robot = robot
+        self.frame = frame
+        self.config = config or IkConfig()
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.frame_id = robot.frame_id(frame)
+        self.q_min = np.asarray(robot.limits.q_min, dtype=float)
+        self.q_max = np.asarray(robot.limits.q_max, dtype=float)
+        self._wrist_in_frame = self._wrist_offset()
+
+    def _wrist_offset(self) -> np.ndarray | None:
+        """The wrist centre in the target frame (constant: the reach's wrist frame is fixed to the tool)."""
+        reach = self.robot.reach
+        if reach is None:
+            return None
+        q = np.clip(np.zeros(self.model.nq), self.q_min, self.q_max)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        oMf = self.data.oMf[self.frame_id]
+        oMw = self.data.oMf[self.robot.frame_id(reach.wrist_frame)]
+        # Only valid if the wrist frame moves with the target frame (same last joint).
+        if self.model.frames[self.robot.frame_id(reach.wrist_frame)].parentJoint not in (
+            self.model.frames[self.frame_id].parentJoint,
+            self.model.parents[self.model.frames[self.frame_id].parentJoint],
+        ):
+            return None
+        return oMf.actInv(oMw.translation)
+
+    def check_reach(self, T_target: pin.SE3) -> None:
+        """``TargetOutOfReach`` if the target's wrist centre is outside the robot's reach sphere."""
+        reach = self.robot.reach
+        if reach is None or self._wrist_in_frame is None:
+            return
+        p_base_wrist = T_target.act(self._wrist_in_frame)
+        distance = float(np.linalg.norm(p_base_wrist - reach.center_m))
+        if distance > reach.radius_m:
+            raise TargetOutOfReach(self.frame, _p(T_target), distance, reach.radius_m)
+
+    def _descend(self, T_target: pin.SE3, q0: np.ndarray) -> tuple[np.ndarray, int, float, float, bool]:
+        """Iterate from ``q0``: (q, iterations, position error [m], rotation error [rad], converged)."""
+        cfg = self.config
+        model, data, fid = self.model, self.data, self.frame_id
+        q = np.clip(q0, self.q_min, self.q_max)
+        eye6 = np.eye(6)
+        e_pos = e_rot = np.inf
+        for it in range(cfg.max_iterations + 1):
+            pin.computeJointJacobians(model, data, q)
+            oMf = pin.updateFramePlacement(model, data, fid)
+            iMd = oMf.actInv(T_target)
+            e_pos = float(np.linalg.norm(iMd.translation))
+            e_rot = float(np.linalg.norm(pin.log3(iMd.rotation)))
+            if e_pos < cfg.tol_pos_m and e_rot < cfg.tol_rot_rad:
+                return q, it, e_pos, e_rot, True
+            if it == cfg.max_iterations:
+                break
+            err = pin.log6(iMd).vector
+            J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            lam = cfg.damping + cfg.damping_per_error * float(err @ err)
+            dq = -J.T @ np.linalg.solve(J @ J.T + lam * eye6, err)
+            norm = float(np.linalg.norm(dq))
+            if norm > cfg.max_step_rad:
+                dq *= cfg.max_step_rad / norm
+            q = np.clip(q + dq, self.q_min, self.q_max)
+        return q, cfg.max_iterations, e_pos, e_rot, False
+
+    def _sigma_min(self, q: np.ndarray) -> float:
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, pin.LOCAL)
+        return float(np.linalg.svd(J, compute_uv=False)[-1])
+
+    def _nearest_turns(self, q: np.ndarray, q_near: np.ndarray) -> np.ndarray:
+        """``q`` with each joint shifted by whole turns towards ``q_near`` where the limits allow it."""
+        turns = np.round((q_near - q) / TWO_PI)
+        shifted = q + turns * TWO_PI
+        ok = (shifted >= self.q_min) & (shifted <= self.q_max)
+        return np.where(ok, shifted, q)
+
+    def solve(self, T_base_target: np.ndarray | pin.SE3, q_near: np.ndarray) -> IkResult:
+        """Joint angles [rad] putting the frame at ``T_base_target`` (4x4 or ``pin.SE3``), near ``q_near``.
+
+        Raises ``TargetOutOfReach``, ``IkNoSolution`` or ``NearSingularity`` (see ``planning.errors``).
+        """
+        cfg = self.config
+        T_target = T_base_target if isinstance(T_base_target, pin.SE3) else pin.SE3(np.asarray(T_base_target))
+        q_near = check_q(self.robot, q_near)
+        if cfg.check_reach:
+            self.check_reach(T_target)
+        rng = np.random.default_rng(cfg.seed)
+        seeds = [q_near] + [rng.uniform(self.q_min, self.q_max) for _ in range(cfg.n_random_seeds)]
+        found: list[IkResult] = []
+        singular: list[float] = []
+        best = (np.inf, np.inf)
+        for index, seed in enumerate(seeds):
+            q, it, e_pos, e_rot, converged = self._descend(T_target, seed)
+            if not converged:
+                if e_pos + e_rot < sum(best):
+                    best = (e_pos, e_rot)
+                continue
+            sigma = self._sigma_min(q)
+            if sigma < cfg.sigma_min:
+                singular.append(sigma)
+                continue
+            result = IkResult(self._nearest_turns(q, q_near), it, e_pos, e_rot, index, sigma)
+            if index == 0:
+                return result
+            found.append(result)
+        if found:
+            return min(found, key=lambda r: float(np.linalg.norm(r.q - q_near)))
+        if singular:
+            raise NearSingularity(self.frame, _p(T_target), max(singular), cfg.sigma_min)
+        raise IkNoSolution(self.frame, _p(T_target), len(seeds), best[0], best[1])
+
+
+def _p(T: pin.SE3) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in T.translation)
+    return (x, y, z)
+
+
+def solve_ik(
+    robot: Robot,
+    T_base_target: np.ndarray | pin.SE3,
+    frame: str,
+    q_near: np.ndarray,
+    config: IkConfig | None = None,
+) -> IkResult:
+    """Joint angles [rad] putting ``frame`` at ``T_base_target`` (4x4, base frame), nearest ``q_near``.
+
+    One-shot form of ``IkSolver(robot, frame, config).solve(T_base_target, q_near)``; a caller solving
+    many targets (e.g. along a line) keeps an ``IkSolver``.
+    """
+    return IkSolver(robot, frame, config).solve(T_base_target, q_near)
