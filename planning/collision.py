@@ -1,0 +1,178 @@
+"""Collision checks of a sampled joint path against the cell's obstacles and the arm itself.
+
+Distances come from coal through Pinocchio's ``GeometryModel``: the robot's collision geometries plus
+obstacle ``GeometryObject``s on the universe joint. Pairs of geometries on the same or adjacent joints are
+not checked (they touch by construction), nor pairs of fixed geometries.
+
+Every sample is covered, but distances are only computed where needed (conservative advancement): a point
+of a geometry moves at most ``sum_j c_j |dq_j|`` between two samples, where ``c_j`` bounds its distance
+from revolute joint j's axis (link offsets along the chain plus the geometry's bounding sphere, a
+configuration-independent bound). Joints that are common ancestors of both geometries of a pair move them
+rigidly together and do not count. After measuring distance d at sample k, the samples whose accumulated
+motion bound stays below d - padding cannot be closer than the padding and are skipped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from planning.errors import CollisionDetected
+from robots.robot import Robot
+
+_UNBOUNDED = 1e9  # motion coefficient of joints we cannot bound (checked at every sample instead)
+_UNIVERSE = 0
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A fixed obstacle: a coal shape at ``T_base_obstacle`` (its centre and axes in the base frame)."""
+
+    name: str
+    shape: coal.CollisionGeometry
+    T_base_obstacle: pin.SE3
+
+
+@dataclass(frozen=True)
+class CollisionScene:
+    """The robot's geometries plus obstacles, the checked pairs and their motion-bound coefficients.
+
+    ``motion_coeff`` (n_pairs, nq) [m/rad]: the pair's distance changes by at most ``motion_coeff @ |dq|``.
+    """
+
+    robot: Robot
+    geometry_model: pin.GeometryModel
+    pair_names: tuple[tuple[str, str], ...]
+    motion_coeff: np.ndarray
+
+
+@dataclass(frozen=True)
+class CollisionSummary:
+    """Result of a clean check: the smallest distance measured and where, and the work it took."""
+
+    min_distance_m: float
+    closest_pair: tuple[str, str]
+    t_s: float
+    n_samples: int
+    n_distance_queries: int  # pair distances actually computed (vs n_samples * n_pairs)
+    n_pairs: int
+
+
+def _chain(model: pin.Model, joint: int) -> list[int]:
+    """Joint ids from ``joint`` up to (not including) the universe."""
+    chain = []
+    while joint != _UNIVERSE:
+        chain.append(joint)
+        joint = int(model.parents[joint])
+    return chain
+
+
+def _geometry_coeff(model: pin.Model, obj: pin.GeometryObject) -> np.ndarray:
+    """(nq,) [m/rad]: how fast any point of ``obj`` can move per unit motion of each joint."""
+    coeff = np.zeros(model.nq)
+    shape = obj.geometry
+    shape.computeLocalAABB()
+    reach = float(np.linalg.norm(obj.placement.act(np.asarray(shape.aabb_center)))) + float(shape.aabb_radius)
+    for joint in _chain(model, int(obj.parentJoint)):  # from the geometry's joint towards the base
+        kind = model.joints[joint].shortname()
+        idx = model.joints[joint].idx_q
+        if kind.startswith("JointModelR") and model.joints[joint].nq == 1:
+            coeff[idx] = reach
+        elif kind.startswith("JointModelP") and model.joints[joint].nq == 1:
+            coeff[idx] = 1.0
+        else:
+            coeff[idx : idx + model.joints[joint].nq] = _UNBOUNDED
+        reach += float(np.linalg.norm(model.jointPlacements[joint].translation))
+    return coeff
+
+
+def _adjacent(model: pin.Model, a: int, b: int) -> bool:
+    return a == b or int(model.parents[a]) == b or int(model.parents[b]) == a
+
+
+def build_scene(robot: Robot, obstacles: list[Obstacle]) -> CollisionScene:
+    """Robot geometries plus ``obstacles``; pairs: every moving geometry with every obstacle, and
+    every two geometries on non-adjacent joints (at least one moving)."""
+    model = robot.model
+    geometry_model = robot.collision_model.clone()
+    robot_ids = list(range(geometry_model.ngeoms))
+    obstacle_ids = [
+        geometry_model.addGeometryObject(
+            pin.GeometryObject(o.name, _UNIVERSE, _UNIVERSE, o.T_base_obstacle, o.shape)
+        )
+        for o in obstacles
+    ]
+    objects = geometry_model.geometryObjects
+    joint_of = [int(o.parentJoint) for o in objects]
+    coeff = [_geometry_coeff(model, o) for o in objects]
+    pairs: list[tuple[int, int]] = []
+    for i in robot_ids:
+        if joint_of[i] == _UNIVERSE:
+            continue
+        pairs.extend((i, k) for k in obstacle_ids)
+    for n, i in enumerate(robot_ids):
+        for k in robot_ids[n + 1 :]:
+            if joint_of[i] == _UNIVERSE and joint_of[k] == _UNIVERSE:
+                continue
+            if not _adjacent(model, joint_of[i], joint_of[k]):
+                pairs.append((i, k))
+    geometry_model.removeAllCollisionPairs()
+    rows = []
+    for i, k in pairs:
+        geometry_model.addCollisionPair(pin.CollisionPair(i, k))
+        common = set(_chain(model, joint_of[i])) & set(_chain(model, joint_of[k]))
+        row = coeff[i] + coeff[k]
+        for joint in common:
+            idx = model.joints[joint].idx_q
+            row[idx : idx + model.joints[joint].nq] = 0.0
+        rows.append(row)
+    return CollisionScene(
+        robot=robot,
+        geometry_model=geometry_model,
+        pair_names=tuple((objects[i].name, objects[k].name) for i, k in pairs),
+        motion_coeff=np.array(rows).reshape(len(pairs), model.nq),
+    )
+
+
+def check_path(scene: CollisionScene, q: np.ndarray, padding_m: float, dt_s: float) -> CollisionSummary:
+    """Every sample of ``q`` (n, nq) [rad] keeps every pair at least ``padding_m`` apart.
+
+    Raises ``CollisionDetected`` (the geometry, the obstacle or other link, the time, the distance) at
+    the first sample found closer. ``dt_s`` only serves to report times.
+    """
+    model = scene.robot.model
+    data = model.createData()
+    geometry_data = scene.geometry_model.createData()
+    n, n_pairs = len(q), len(scene.pair_names)
+    steps = np.abs(np.diff(q, axis=0))
+    bound = np.vstack([np.zeros((1, n_pairs)), np.cumsum(steps @ scene.motion_coeff.T, axis=0)])
+    next_due = np.zeros(n_pairs, dtype=int)
+    best = (np.inf, 0, 0)
+    queries = 0
+    while n_pairs:
+        k = int(next_due.min())
+        if k >= n:
+            break
+        pin.updateGeometryPlacements(model, data, scene.geometry_model, geometry_data, q[k])
+        for p in np.flatnonzero(next_due == k):
+            distance = float(pin.computeDistance(scene.geometry_model, geometry_data, int(p)).min_distance)
+            queries += 1
+            if distance < best[0]:
+                best = (distance, int(p), k)
+            if distance < padding_m:
+                link, other = scene.pair_names[p]
+                raise CollisionDetected(link, other, k * dt_s, distance, padding_m)
+            budget = bound[k, p] + (distance - padding_m)
+            next_due[p] = max(k + 1, int(np.searchsorted(bound[:, p], budget, side="right")))
+    distance, p, k = best
+    return CollisionSummary(
+        min_distance_m=distance,
+        closest_pair=scene.pair_names[p] if n_pairs else ("", ""),
+        t_s=k * dt_s,
+        n_samples=n,
+        n_distance_queries=queries,
+        n_pairs=n_pairs,
+    )
