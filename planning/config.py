@@ -47,6 +47,22 @@ class ChecksConfig:
 
 
 @dataclass(frozen=True)
+class KeepOutConfig:
+    """Where a bollard may stand, beyond the cell's quay footprint."""
+
+    min_base_distance_m: float  # horizontal distance of the bollard axis from the base's z axis [m]
+    quay_height_tolerance_m: float  # |foot height - quay top| allowed [m]
+    max_axis_tilt_rad: float  # largest angle of the bollard axis from the base's +z [rad]
+
+
+@dataclass(frozen=True)
+class BollardDefaults:
+    """Bollard facts the cell does not carry."""
+
+    head_depth_m: float  # head top to the head's underside [m]
+
+
+@dataclass(frozen=True)
 class PlanningConfig:
     """Everything the placement planner needs besides the task, the robot and the cell."""
 
@@ -61,6 +77,8 @@ class PlanningConfig:
     synchronization: str  # "phase" or "time" for joint moves
     line: LineConfig
     checks: ChecksConfig
+    keepout: KeepOutConfig
+    bollard: BollardDefaults
 
     @property
     def eye_radius_m(self) -> float:

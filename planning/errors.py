@@ -184,3 +184,13 @@ class NearSingularity(IkError):
             f"IK for frame {frame!r} at {_xyz(p_target)} converged only near a singularity: smallest "
             f"Jacobian singular value {sigma_min:.3g} is below {threshold:.3g}.",
         )
+
+
+class PiecesDoNotJoin(PlanningError):
+    """Two consecutive pieces do not meet in the same joint state (a planner bug, never silently bridged)."""
+
+    def __init__(self, before: str, after: str, gap_rad: float) -> None:
+        self.before = before
+        self.after = after
+        self.gap_rad = gap_rad
+        super().__init__(f"piece {after!r} starts {gap_rad:.3g} rad away from where {before!r} ends.")

@@ -13,6 +13,7 @@ import pinocchio as pin
 
 from planning.config import PlanningConfig
 from planning.errors import InsufficientMargin
+from robots.cell import Cell
 
 _DEGENERATE = 1e-9  # below this a direction has no usable horizontal part
 
@@ -101,4 +102,25 @@ def placement_poses(task: PlacementTask, R_base_tcp_start: np.ndarray, config: P
         T_base_retreat=pin.SE3(R, top + config.retreat_height_m * up),
         eye_margin_m=margin,
         required_margin_m=required,
+    )
+
+
+def nominal_bollard(cell: Cell, config: PlanningConfig) -> BollardGeometry:
+    """The cell's bollard: head radius = half the diagonal of its head footprint, head depth from config."""
+    half = 0.5 * np.asarray(cell.bollard.head_size_m, dtype=float)
+    return BollardGeometry(
+        head_radius_m=float(np.linalg.norm(half)),
+        head_depth_m=config.bollard.head_depth_m,
+        height_m=cell.bollard.height_m,
+    )
+
+
+def nominal_task(cell: Cell, config: PlanningConfig, sigma_m: float, offset_base_m: np.ndarray | None = None) -> PlacementTask:
+    """A task at the cell's nominal bollard (shifted by ``offset_base_m`` (3,) [m]), axis straight up."""
+    offset = np.zeros(3) if offset_base_m is None else np.asarray(offset_base_m, dtype=float)
+    return PlacementTask(
+        p_base_top=cell.p_base_head_top + offset,
+        up_base=np.array([0.0, 0.0, 1.0]),
+        bollard=nominal_bollard(cell, config),
+        sigma_m=sigma_m,
     )

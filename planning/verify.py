@@ -1,0 +1,122 @@
+"""Independent verification of a SAMPLED trajectory, at the controller period.
+
+Nothing here trusts how the trajectory was made: limits come from finite differences of the joint samples,
+line following and eye clearance from forward kinematics of every sample, collisions from coal distances
+(see ``planning.collision``). Each failed check raises the matching ``PlanningError``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from planning.collision import CollisionScene, CollisionSummary, check_path
+from planning.config import PlanningConfig
+from planning.differences import WorstRatio, worst_ratios
+from planning.errors import InsufficientMargin, LimitViolation, LineDeviation
+from planning.task import PlacementTask
+from planning.types import Trajectory
+from robots.robot import Robot
+
+UNITS = {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3"}
+
+
+@dataclass(frozen=True)
+class LineSpec:
+    """A stretch of samples ``[start, stop)`` on which the TCP must follow ``p_base_from -> p_base_to``
+    [m]; ``around_head`` marks stretches where the eye surrounds the bollard's head."""
+
+    name: str
+    start: int
+    stop: int
+    p_base_from: np.ndarray
+    p_base_to: np.ndarray
+    around_head: bool
+
+
+@dataclass(frozen=True)
+class VerificationReport:
+    """The figures of a trajectory that passed every check."""
+
+    limit_usage: tuple[WorstRatio, WorstRatio, WorstRatio]  # worst |derivative| / limit (<= 1)
+    max_line_deviation_m: dict[str, float]  # per line
+    min_eye_clearance_m: float  # eye radius - head radius - eye centre's offset from the axis [m]
+    collision: CollisionSummary
+
+
+def check_limits(trajectory: Trajectory, robot: Robot, rtol: float) -> tuple[WorstRatio, WorstRatio, WorstRatio]:
+    """Position limits of every sample, then finite-difference velocity, acceleration and jerk limits.
+
+    Raises ``LimitViolation`` naming the joint, the quantity, the sample time and the numbers.
+    """
+    q, lim, dt = trajectory.q, robot.limits, trajectory.dt_s
+    names = trajectory.joint_names
+    span = lim.q_max - lim.q_min
+    below = lim.q_min - q - rtol * span
+    above = q - lim.q_max - rtol * span
+    for excess, bound in ((below, lim.q_min), (above, lim.q_max)):
+        if np.any(excess > 0.0):
+            k, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
+            raise LimitViolation(names[j], "position", k * dt, float(q[k, j]), float(bound[j]), UNITS["position"])
+    worst = worst_ratios(q, lim.v_max, lim.a_max, lim.j_max, dt)
+    for w in worst:
+        if w.ratio > 1.0 + rtol:
+            raise LimitViolation(names[w.joint], w.quantity, w.t_s, w.value, w.limit, UNITS[w.quantity])
+    return worst
+
+
+def tcp_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """TCP positions (n, 3) [m] in the base frame, by forward kinematics of each sample."""
+    model, data, fid = robot.model, robot.model.createData(), robot.frame_id(robot.tcp_frame)
+    out = np.empty((len(q), 3))
+    for k, qk in enumerate(q):
+        pin.forwardKinematics(model, data, qk)
+        out[k] = pin.updateFramePlacement(model, data, fid).translation
+    return out
+
+
+def line_deviation(p_base: np.ndarray, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
+    """Distance (n,) [m] of each point from the segment ``p_from -> p_to`` (not just the infinite line)."""
+    d = p_to - p_from
+    length2 = float(d @ d)
+    t = np.zeros(len(p_base)) if length2 == 0.0 else np.clip((p_base - p_from) @ d / length2, 0.0, 1.0)
+    return np.linalg.norm(p_base - (p_from + t[:, None] * d), axis=1)
+
+
+def axis_offset(p_base: np.ndarray, p_axis: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Horizontal (perpendicular to ``up``) distance (n,) [m] of each point from the axis through ``p_axis``."""
+    rel = p_base - p_axis
+    return np.linalg.norm(rel - np.outer(rel @ up, up), axis=1)
+
+
+def verify(
+    trajectory: Trajectory,
+    robot: Robot,
+    scene: CollisionScene,
+    lines: list[LineSpec],
+    task: PlacementTask,
+    config: PlanningConfig,
+) -> VerificationReport:
+    """Every check on the sampled ``trajectory``; raises the first failure's ``PlanningError``."""
+    usage = check_limits(trajectory, robot, config.checks.limit_rtol)
+    dt = trajectory.dt_s
+    deviations: dict[str, float] = {}
+    min_clearance = np.inf
+    required = config.sigma_factor * task.sigma_m
+    for line in lines:
+        p = tcp_positions(robot, trajectory.q[line.start : line.stop])
+        dev = line_deviation(p, line.p_base_from, line.p_base_to)
+        k = int(np.argmax(dev))
+        deviations[line.name] = float(dev[k])
+        if dev[k] > config.line.max_deviation_m:
+            raise LineDeviation(line.name, robot.tcp_frame, (line.start + k) * dt, float(dev[k]), config.line.max_deviation_m)
+        if line.around_head:
+            clearance = config.eye_radius_m - task.bollard.head_radius_m - axis_offset(p, task.p_base_top, task.up_base)
+            k = int(np.argmin(clearance))
+            min_clearance = min(min_clearance, float(clearance[k]))
+            if clearance[k] < required:
+                raise InsufficientMargin(float(clearance[k]), required, where=f"eye clearance on the {line.name} line at t = {(line.start + k) * dt:.3f} s")
+    collision = check_path(scene, trajectory.q, config.collision_padding_m, dt)
+    return VerificationReport(usage, deviations, float(min_clearance), collision)
