@@ -81,21 +81,17 @@ class IkSolver:
         self._wrist_in_frame = self._wrist_offset()
 
     def _wrist_offset(self) -> np.ndarray | None:
-        """The wrist centre in the target frame (constant: the reach's wrist frame is fixed to the tool)."""
+        """The wrist centre in the target frame, if it is fixed there (checked at two configurations);
+        ``None`` (no reach test) otherwise."""
         reach = self.robot.reach
         if reach is None:
             return None
-        q = np.clip(np.zeros(self.model.nq), self.q_min, self.q_max)
-        pin.framesForwardKinematics(self.model, self.data, q)
-        oMf = self.data.oMf[self.frame_id]
-        oMw = self.data.oMf[self.robot.frame_id(reach.wrist_frame)]
-        # Only valid if the wrist frame moves with the target frame (same last joint).
-        if self.model.frames[self.robot.frame_id(reach.wrist_frame)].parentJoint not in (
-            self.model.frames[self.frame_id].parentJoint,
-            self.model.parents[self.model.frames[self.frame_id].parentJoint],
-        ):
-            return None
-        return oMf.actInv(oMw.translation)
+        wrist_id = self.robot.frame_id(reach.wrist_frame)
+        offsets = []
+        for q in (self.q_min + 0.3 * (self.q_max - self.q_min), self.q_min + 0.6 * (self.q_max - self.q_min)):
+            pin.framesForwardKinematics(self.model, self.data, q)
+            offsets.append(self.data.oMf[self.frame_id].actInv(self.data.oMf[wrist_id].translation))
+        return offsets[0] if np.allclose(offsets[0], offsets[1], atol=1e-9) else None
 
     def check_reach(self, T_target: pin.SE3) -> None:
         """``TargetOutOfReach`` if the target's wrist centre is outside the robot's reach sphere."""

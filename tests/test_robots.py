@@ -1,0 +1,342 @@
+"""The arm descriptions, loader, cell and kinematics against independent computations."""
+
+from __future__ import annotations
+
+import tomllib
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from robots.cell import load_cell
+from robots.config import load_arm_config
+from robots.errors import InvalidJointVector, LimitLooserThanUrdf, RobotConfigError, UnknownRobot
+from robots.kinematics import Kinematics, T_base_lidar, fk, frame_jacobian
+
+# The facts table (docs/abb-arm-facts.md): origin from parent [m], axis, limits [rad], speed [rad/s].
+ABB_ORIGINS = np.array(
+    [[0, 0, 0.495], [0.175, 0, 0], [0, 0, 0.900], [0, 0, 0.175], [0.960, 0, 0], [0.135, 0, 0]], dtype=float
+)
+ABB_AXES = "zyyxyx"
+ABB_Q_MIN = np.array([-3.141, -1.570, -3.141, -6.981, -2.181, -6.981])
+ABB_Q_MAX = np.array([3.141, 2.617, 1.308, 6.981, 2.094, 6.981])
+ABB_V_MAX = np.array([3.054, 3.054, 3.054, 4.363, 4.363, 6.283])
+ABB_CONFIG = Path(robots.__file__).parent / "abb_irb4600" / "config.toml"
+
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+def _homogeneous(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, p
+    return T
+
+
+def abb_joint_frames(q: np.ndarray) -> list[np.ndarray]:
+    """T_base_joint_k for k = 1..6 from the facts table alone (no Pinocchio)."""
+    T = np.eye(4)
+    frames = []
+    for origin, axis, qk in zip(ABB_ORIGINS, ABB_AXES, q):
+        T = T @ _homogeneous(np.eye(3), origin) @ _homogeneous(_rot(axis, qk), np.zeros(3))
+        frames.append(T)
+    return frames
+
+
+def abb_tool0(q: np.ndarray) -> np.ndarray:
+    """T_base_tool0: the flange (J6 frame) rotated by rpy (0, pi/2, 0)."""
+    return abb_joint_frames(q)[-1] @ _homogeneous(_rot("y", np.pi / 2), np.zeros(3))
+
+
+def mount_transform(xyz: list[float], rpy: list[float]) -> np.ndarray:
+    """URDF convention: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    return _homogeneous(_rot("z", y) @ _rot("y", p) @ _rot("x", r), np.array(xyz))
+
+
+@pytest.fixture(scope="module")
+def abb() -> robots.Robot:
+    return robots.load("abb_irb4600")
+
+
+@pytest.fixture(scope="module")
+def ur10() -> robots.Robot:
+    return robots.load("ur10")
+
+
+@pytest.fixture(scope="module")
+def abb_config_text() -> dict:
+    with open(ABB_CONFIG, "rb") as f:
+        return tomllib.load(f)
+
+
+def _configurations(robot: robots.Robot, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(robot.limits.q_min, robot.limits.q_max, size=(n, robot.nq))
+
+
+def test_abb_model_matches_facts_table(abb: robots.Robot) -> None:
+    assert abb.joint_names == tuple(f"joint_{k}" for k in range(1, 7))
+    urdf_model = pin.buildModelFromUrdf(str(abb.urdf_path))
+    np.testing.assert_array_equal(urdf_model.lowerPositionLimit, ABB_Q_MIN)
+    np.testing.assert_array_equal(urdf_model.upperPositionLimit, ABB_Q_MAX)
+    np.testing.assert_array_equal(urdf_model.velocityLimit, ABB_V_MAX)
+
+
+def test_abb_fk_matches_independent_product_of_transforms(abb: robots.Robot) -> None:
+    qs = np.vstack([np.zeros(6), ABB_Q_MIN, ABB_Q_MAX, _configurations(abb, 12, seed=1)])
+    kin = Kinematics(abb)
+    for q in qs:
+        expected = abb_joint_frames(q)
+        for k, T_expected in enumerate(expected, start=1):
+            np.testing.assert_allclose(kin.fk(q, f"joint_{k}"), T_expected, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(kin.fk(q, "flange"), expected[-1], atol=1e-9, rtol=0)
+        np.testing.assert_allclose(kin.fk(q, "tool0"), abb_tool0(q), atol=1e-9, rtol=0)
+
+
+def test_abb_wrist_centre_reach(abb: robots.Robot) -> None:
+    shoulder_height = ABB_ORIGINS[0]
+    # Stretched: upper arm horizontal (q2 = pi/2), forearm line J3 -> wrist centre along it.
+    q3 = -np.arctan2(0.960, 0.175)
+    q = np.array([0.3, np.pi / 2, q3, 0.0, 0.0, 0.0])
+    assert np.all((q >= abb.limits.q_min) & (q <= abb.limits.q_max))
+    p_wrist = abb_joint_frames(q)[4][:3, 3]
+    reach = 0.175 + 0.900 + np.hypot(0.175, 0.960)
+    assert reach == pytest.approx(2.051, abs=5e-4)
+    assert np.linalg.norm(p_wrist - shoulder_height) == pytest.approx(reach, abs=1e-9)
+    # From the J2 axis origin the wrist centre is at most a2 + sqrt(a3^2 + d4^2) away.
+    p_j2 = abb_joint_frames(q)[1][:3, 3]
+    assert np.linalg.norm(p_wrist - p_j2) == pytest.approx(reach - 0.175, abs=1e-9)
+    # No configuration gets the wrist centre farther; the loaded reach sphere is that bound.
+    p_all = np.array([abb_joint_frames(qk)[4][:3, 3] for qk in _configurations(abb, 2000, seed=2)])
+    assert np.max(np.linalg.norm(p_all - shoulder_height, axis=1)) <= reach + 1e-12
+    np.testing.assert_allclose(abb.reach.center_m, shoulder_height)
+    assert abb.reach.radius_m >= reach - 1e-3
+    assert abb.reach.radius_m == pytest.approx(reach, abs=1e-3)
+
+
+def test_lidar_and_tcp_frames_come_from_the_config(abb: robots.Robot, abb_config_text: dict) -> None:
+    lidar, gripper = abb_config_text["mount"]["lidar"], abb_config_text["gripper"]
+    M_lidar = mount_transform(lidar["xyz_m"], lidar["rpy_rad"])
+    M_tcp = mount_transform(gripper["xyz_m"], gripper["rpy_rad"])
+    for q in _configurations(abb, 5, seed=3):
+        np.testing.assert_allclose(T_base_lidar(abb, q), abb_tool0(q) @ M_lidar, atol=1e-9, rtol=0)
+        np.testing.assert_allclose(fk(abb, q, "rope_tcp"), abb_tool0(q) @ M_tcp, atol=1e-9, rtol=0)
+
+
+def test_lidar_axes_follow_the_scan_convention(abb: robots.Robot) -> None:
+    R = np.linalg.inv(fk(abb, abb.q_observe, "tool0")) @ T_base_lidar(abb, abb.q_observe)
+    x_t, y_t, z_t = np.eye(3)
+    np.testing.assert_allclose(R[:3, :3], np.column_stack([-y_t, -z_t, x_t]), atol=1e-12)
+    assert 0.1 <= np.linalg.norm(R[:3, 3]) <= 0.25  # beside the gripper on the tool plate
+
+
+def test_edited_mount_moves_frame_and_its_geometry(abb_config_text: dict, tmp_path: Path) -> None:
+    text = ABB_CONFIG.read_text()
+    edited = text.replace("xyz_m = [0.0, 0.15, 0.06]", "xyz_m = [0.05, -0.20, 0.10]")
+    assert edited != text
+    path = tmp_path / "config.toml"
+    path.write_text(edited)
+    moved = robots.load("abb_irb4600", config=path)
+    lidar = abb_config_text["mount"]["lidar"]
+    M_lidar = mount_transform([0.05, -0.20, 0.10], lidar["rpy_rad"])
+    q = _configurations(moved, 1, seed=4)[0]
+    np.testing.assert_allclose(T_base_lidar(moved, q), abb_tool0(q) @ M_lidar, atol=1e-9, rtol=0)
+    # The sensor's collision cylinder is centred on the lidar frame, in the URDF and after the move.
+    data, geom_data = moved.model.createData(), moved.collision_model.createData()
+    pin.updateGeometryPlacements(moved.model, data, moved.collision_model, geom_data, q)
+    gid = moved.collision_model.getGeometryId("lidar_0")
+    np.testing.assert_allclose(geom_data.oMg[gid].homogeneous, abb_tool0(q) @ M_lidar, atol=1e-9, rtol=0)
+
+
+def _write_limits(tmp_path: Path, old: str, new: str) -> Path:
+    text = ABB_CONFIG.read_text()
+    assert old in text
+    path = tmp_path / "config.toml"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def test_config_velocity_looser_than_urdf_is_rejected(tmp_path: Path) -> None:
+    path = _write_limits(tmp_path, "v_max = [1.5, 1.5, 1.5, 2.0, 2.0, 3.0]", "v_max = [1.5, 1.5, 3.2, 2.0, 2.0, 3.0]")
+    with pytest.raises(LimitLooserThanUrdf) as info:
+        robots.load("abb_irb4600", config=path)
+    assert (info.value.joint, info.value.limit) == ("joint_3", "v_max")
+    assert info.value.value == 3.2 and info.value.urdf_value == pytest.approx(3.054)
+    assert "joint_3" in str(info.value) and "v_max" in str(info.value)
+
+
+def test_config_position_limit_looser_than_urdf_is_rejected(tmp_path: Path) -> None:
+    path = _write_limits(
+        tmp_path, "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]",
+        "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]\nq_max = [3.0, 2.0, 1.0, 6.0, 2.2, 6.0]",
+    )
+    with pytest.raises(LimitLooserThanUrdf) as info:
+        robots.load("abb_irb4600", config=path)
+    assert (info.value.joint, info.value.limit) == ("joint_5", "q_max")
+
+
+def test_stricter_config_limits_are_applied(tmp_path: Path) -> None:
+    path = _write_limits(
+        tmp_path, "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]",
+        "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]\nq_min = [-1.0, -1.0, -1.0, -3.0, -2.0, -3.0]",
+    )
+    strict = robots.load("abb_irb4600", config=path)
+    np.testing.assert_array_equal(strict.limits.q_min, [-1.0, -1.0, -1.0, -3.0, -2.0, -3.0])
+    np.testing.assert_array_equal(strict.model.lowerPositionLimit, strict.limits.q_min)
+    np.testing.assert_array_equal(strict.limits.q_max, ABB_Q_MAX)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key"),
+    [
+        ("a_max = [2.0, 2.0, 2.0, 3.0, 3.0, 4.0]", "a_max = [2.0, 2.0, 3.0, 3.0, 4.0]", "limits.a_max"),
+        ("a_max = [2.0, 2.0, 2.0, 3.0, 3.0, 4.0]", "a_max = [2.0, 0.0, 2.0, 3.0, 3.0, 4.0]", "limits.a_max"),
+        ('tool_frame = "tool0"', 'tool_frame = "tool0"\ncolour = "red"', "model"),
+        ('parent = "tool0"', 'parent = "tool9"', "mount.lidar.parent"),
+    ],
+)
+def test_malformed_config_is_rejected(tmp_path: Path, old: str, new: str, key: str) -> None:
+    with pytest.raises(RobotConfigError) as info:
+        robots.load("abb_irb4600", config=_write_limits(tmp_path, old, new))
+    assert info.value.key == key
+
+
+def test_config_limits_are_stricter_than_urdf(abb: robots.Robot) -> None:
+    assert np.all(abb.limits.v_max <= ABB_V_MAX)
+    assert np.all((abb.limits.a_max >= 2.0) & (abb.limits.a_max <= 4.0))
+    assert np.all((abb.limits.j_max >= 20.0) & (abb.limits.j_max <= 40.0))
+
+
+def test_unknown_robot_lists_known_ones() -> None:
+    with pytest.raises(UnknownRobot) as info:
+        robots.load("kuka_kr16")
+    assert {"abb_irb4600", "ur10"} <= set(info.value.known)
+    assert "abb_irb4600" in str(info.value) and "kuka_kr16" in str(info.value)
+
+
+@pytest.mark.parametrize("bad", [np.zeros(5), np.zeros((6, 1)), np.array([0, 0, np.nan, 0, 0, 0])])
+def test_kinematics_rejects_bad_joint_vectors(abb: robots.Robot, bad: np.ndarray) -> None:
+    for call in (lambda: fk(abb, bad, "tool0"), lambda: frame_jacobian(abb, bad, "tool0")):
+        with pytest.raises(InvalidJointVector):
+            call()
+
+
+def test_unknown_frame_is_named(abb: robots.Robot) -> None:
+    with pytest.raises(KeyError, match="camera"):
+        fk(abb, abb.q_observe, "camera")
+
+
+def _finite_difference_jacobian(robot: robots.Robot, q: np.ndarray, frame: str, h: float = 1e-6) -> np.ndarray:
+    """Central differences of FK: linear velocity of the origin, angular velocity, both in base axes."""
+    J = np.zeros((6, robot.nq))
+    for k in range(robot.nq):
+        dq = np.zeros(robot.nq)
+        dq[k] = h
+        T_plus, T_minus = fk(robot, q + dq, frame), fk(robot, q - dq, frame)
+        J[:3, k] = (T_plus[:3, 3] - T_minus[:3, 3]) / (2 * h)
+        J[3:, k] = pin.log3(T_plus[:3, :3] @ T_minus[:3, :3].T) / (2 * h)
+    return J
+
+
+@pytest.mark.parametrize("name", ["abb_irb4600", "ur10"])
+def test_jacobian_matches_finite_differences(name: str, abb: robots.Robot, ur10: robots.Robot) -> None:
+    robot = abb if name == "abb_irb4600" else ur10
+    for q in _configurations(robot, 5, seed=5):
+        for frame in (robot.tool_frame, robot.lidar_frame, robot.tcp_frame):
+            np.testing.assert_allclose(
+                frame_jacobian(robot, q, frame), _finite_difference_jacobian(robot, q, frame), atol=1e-6, rtol=0
+            )
+
+
+def test_ur10_has_the_same_frames_as_the_abb(ur10: robots.Robot, abb_config_text: dict) -> None:
+    with open(Path(robots.__file__).parent / "ur10" / "config.toml", "rb") as f:
+        text = tomllib.load(f)
+    M_lidar = mount_transform(text["mount"]["lidar"]["xyz_m"], text["mount"]["lidar"]["rpy_rad"])
+    M_tcp = mount_transform(text["gripper"]["xyz_m"], text["gripper"]["rpy_rad"])
+    for q in _configurations(ur10, 3, seed=6):
+        T_tool = fk(ur10, q, "tool0")
+        np.testing.assert_allclose(T_base_lidar(ur10, q), T_tool @ M_lidar, atol=1e-12)
+        np.testing.assert_allclose(fk(ur10, q, "rope_tcp"), T_tool @ M_tcp, atol=1e-12)
+    assert ur10.nq == 6 and ur10.limits.v_max.shape == (6,)
+    assert len(ur10.collision_model.geometryObjects) > 0
+
+
+def _urdf_chain(urdf: Path, tip: str) -> list[tuple[np.ndarray, np.ndarray | None]]:
+    """(origin transform, revolute axis or None for fixed) of each joint from the root to link ``tip``,
+    read straight from the URDF's XML."""
+    joints = {j.find("child").get("link"): j for j in ET.parse(urdf).getroot().findall("joint")}
+    chain = []
+    link = tip
+    while link in joints:
+        joint = joints[link]
+        origin = joint.find("origin")
+        xyz = [float(v) for v in origin.get("xyz", "0 0 0").split()]
+        rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
+        axis = joint.find("axis")
+        revolute = joint.get("type") in ("revolute", "continuous")
+        chain.append((mount_transform(xyz, rpy), np.array([float(v) for v in axis.get("xyz").split()]) if revolute else None))
+        link = joint.find("parent").get("link")
+    return chain[::-1]
+
+
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = axis / np.linalg.norm(axis)
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def test_ur10_fk_matches_its_urdf_chain(ur10: robots.Robot) -> None:
+    chain = _urdf_chain(ur10.urdf_path, "tool0")
+    assert sum(axis is not None for _, axis in chain) == 6
+    for q in _configurations(ur10, 10, seed=7):
+        T, k = np.eye(4), 0
+        for origin, axis in chain:
+            T = T @ origin
+            if axis is not None:
+                T = T @ _homogeneous(_axis_angle(axis, q[k]), np.zeros(3))
+                k += 1
+        np.testing.assert_allclose(fk(ur10, q, "tool0"), T, atol=1e-9, rtol=0)
+
+
+def test_default_cell_numbers() -> None:
+    cell = load_cell()
+    assert cell.observe_height_m == 1.15
+    assert cell.p_base_head_top[2] == pytest.approx(cell.quay.top_z_m + cell.bollard.height_m)
+    assert cell.quay.contains_xy(cell.p_base_bollard[:2])
+    # The quay box's top face is at the quay height and its edge towards the robot on the edge line.
+    T, size = cell.quay.T_base_quay, cell.quay.size_m
+    assert T[2, 3] + size[2] / 2 == pytest.approx(cell.quay.top_z_m)
+    near_edge = T[:3, 3] - T[:3, 0] * size[0] / 2
+    rel = near_edge[:2] - np.array(cell.quay.edge_point_xy_m)
+    assert abs(float(rel @ np.array([-cell.quay.edge_direction[1], cell.quay.edge_direction[0]]))) < 1e-12
+
+
+def test_cell_with_bollard_off_the_quay_is_rejected(tmp_path: Path) -> None:
+    text = (Path(robots.__file__).parent / "cells" / "default.toml").read_text()
+    path = tmp_path / "off.toml"
+    path.write_text(text.replace("base_xy_m = [1.40, 0.0]", "base_xy_m = [0.40, 0.0]"))
+    with pytest.raises(RobotConfigError) as info:
+        load_cell(path=path)
+    assert info.value.key == "bollard.base_xy_m"
+
+
+@pytest.mark.parametrize("name", robots.known_robots())
+def test_stored_q_observe_puts_lidar_above_the_head_looking_down(name: str) -> None:
+    robot = robots.load(name)
+    cell = load_cell(load_arm_config(Path(robots.__file__).parent / name / "config.toml").observe_cell)
+    T = T_base_lidar(robot, robot.q_observe)
+    y_lidar, z_base = T[:3, 1], np.array([0.0, 0.0, 1.0])
+    assert float(-y_lidar @ z_base) < -np.cos(np.radians(0.1))  # -y_lidar straight down, within 0.1 deg
+    np.testing.assert_allclose(T[:3, 3], cell.p_base_head_top + [0.0, 0.0, cell.observe_height_m], atol=1e-3)
+    angle = np.linalg.norm(pin.log3(T[:3, :3].T @ cell.T_base_lidar_observe[:3, :3]))
+    assert angle < np.radians(0.1)
