@@ -1,0 +1,286 @@
+"""PCD reading and writing: exact round trips, the dataset's layout, and every refusal."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import lzf
+import numpy as np
+import pytest
+from pypcd4 import PointCloud
+
+from perception.io import (
+    PcdDataError,
+    PcdError,
+    PcdFieldError,
+    PcdFormatError,
+    PcdHeaderError,
+    PcdNonFiniteError,
+    PcdOrderError,
+    PcdTruncatedError,
+    read_pcd,
+    write_pcd,
+)
+from perception.scan import Scan
+
+REPO = Path(__file__).resolve().parents[1]
+BUNDLED = REPO / "data" / "scans"
+SHARED_SCANS = REPO.parent / "shared" / "data" / "scans"
+BUNDLED_IDS = (99, 54, 4, 0, 35, 65, 80)
+KINDS = ("ascii", "binary", "binary_compressed")
+
+
+def same_points(a: np.ndarray, b: np.ndarray) -> bool:
+    """Same field names, types and order, and the same bits in every field."""
+    return a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def synthetic_scan(order: str = "row-major") -> Scan:
+    """A 3x4 scan with every PCD type, a COUNT-3 field, signed zeros, extremes and no-returns (0 0 0)."""
+    height, width = 3, 4
+    dtype = np.dtype([
+        ("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("d", "<f8"), ("normal", "<f4", (3,)),
+        ("u1", "u1"), ("u2", "<u2"), ("u4", "<u4"), ("u8", "<u8"),
+        ("i1", "i1"), ("i2", "<i2"), ("i4", "<i4"), ("i8", "<i8"),
+    ])  # fmt: skip
+    rng = np.random.default_rng(7)
+    n = height * width
+    pts = np.zeros(n, dtype)
+    for name in ("x", "y", "z"):
+        pts[name] = rng.normal(scale=3.0, size=n).astype(np.float32)
+    pts["x"][[0, 5]] = [-0.0, np.float32(1e-38)]  # negative zero, a subnormal
+    pts["y"][1] = np.finfo(np.float32).max
+    for name in ("x", "y", "z"):
+        pts[name][7] = 0.0  # a no-return
+    pts["d"] = rng.normal(size=n) * 1e-300
+    pts["d"][2] = 5e-324
+    pts["normal"] = rng.normal(size=(n, 3)).astype(np.float32)
+    for name in ("u1", "u2", "u4", "u8", "i1", "i2", "i4", "i8"):
+        info = np.iinfo(pts.dtype[name])
+        pts[name] = rng.integers(info.min, info.max, size=n, dtype=pts.dtype[name], endpoint=True)
+        pts[name][:2] = (info.min, info.max)
+    return Scan(points=pts, width=width, height=height, order=order, viewpoint=(1.5, -2.0, 0.25, 0.0, 0.0, 1.0, 0.0))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_round_trip_bundled_scan(tmp_path: Path, kind: str) -> None:
+    scan = read_pcd(BUNDLED / "point_cloud_99.pcd")
+    back = read_pcd(write_pcd(tmp_path / f"s.{kind}.pcd", scan, data=kind))
+    assert same_points(back.points, scan.points)
+    assert (back.width, back.height, back.order, back.viewpoint) == (1024, 64, "column-major", scan.viewpoint)
+    assert np.array_equal(back.valid, scan.valid)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("order", ("row-major", "column-major"))
+def test_round_trip_synthetic_scan(tmp_path: Path, kind: str, order: str) -> None:
+    scan = synthetic_scan(order)
+    back = read_pcd(write_pcd(tmp_path / "s.pcd", scan, data=kind))
+    assert same_points(back.points, scan.points)
+    assert (back.width, back.height, back.order, back.viewpoint) == (4, 3, order, scan.viewpoint)
+    assert np.array_equal(back.image("u8"), scan.image("u8"))
+
+
+def test_written_file_reads_in_pypcd4(tmp_path: Path) -> None:
+    """Interoperability: an independent reader sees the same values and header."""
+    scan = read_pcd(BUNDLED / "point_cloud_54.pcd")
+    cloud = PointCloud.from_path(write_pcd(tmp_path / "s.pcd", scan))
+    assert (cloud.metadata.width, cloud.metadata.height) == (scan.width, scan.height)
+    assert cloud.fields == scan.field_names
+    assert same_points(cloud.pc_data, scan.points)
+
+
+def test_big_endian_fields_are_written_little_endian(tmp_path: Path) -> None:
+    scan = synthetic_scan()
+    swapped = scan.points.astype(scan.points.dtype.newbyteorder(">"))
+    back = read_pcd(write_pcd(tmp_path / "s.pcd", Scan(points=swapped, width=4, height=3, order="row-major")))
+    assert all(np.array_equal(back.points[n], scan.points[n]) for n in scan.field_names)
+
+
+@pytest.mark.parametrize("scan_id", BUNDLED_IDS)
+def test_bundled_scan_equals_original_ascii(scan_id: int) -> None:
+    """The re-encoded file holds exactly the values of the dataset's ASCII file (read by pypcd4)."""
+    original = SHARED_SCANS / f"point_cloud_{scan_id}.pcd"
+    if not original.exists():
+        pytest.skip(f"the dataset's ASCII scans are not beside the clone ({SHARED_SCANS})")
+    reference = PointCloud.from_path(original)
+    scan = read_pcd(BUNDLED / original.name)
+    assert scan.field_names == reference.fields
+    assert same_points(scan.points, reference.pc_data)
+    assert same_points(read_pcd(original).points, reference.pc_data)
+
+
+def test_column_major_mapping_matches_ring_field() -> None:
+    scan = read_pcd(BUNDLED / "point_cloud_4.pcd")
+    k = np.arange(scan.width * scan.height)
+    assert scan.order == "column-major"
+    assert np.array_equal(scan.points["ring"], k % 64)
+    rings, columns = np.meshgrid(np.arange(64), np.arange(1024), indexing="ij")
+    assert np.array_equal(scan.image("ring"), rings)
+    assert np.array_equal(scan.image("range"), scan.points["range"][columns * 64 + rings])
+    assert np.array_equal(scan.xyz[k % 64, k // 64, 0], scan.points["x"].astype(np.float64))
+
+
+def test_bundled_scans_have_zero_no_returns_and_finite_points() -> None:
+    for scan_id in BUNDLED_IDS:
+        scan = read_pcd(BUNDLED / f"point_cloud_{scan_id}.pcd")
+        xyz = np.stack([scan.points[n] for n in "xyz"], axis=1)
+        no_return = (xyz == 0).all(axis=1)
+        assert 0.1 < no_return.mean() < 0.3
+        assert scan.valid.sum() == (~no_return).sum()
+
+
+# --- small hand-written files -------------------------------------------------------------------------
+
+HEADER = {
+    "VERSION": "0.7", "FIELDS": "x y z ring", "SIZE": "4 4 4 1", "TYPE": "F F F U", "COUNT": "1 1 1 1",
+    "WIDTH": "3", "HEIGHT": "2", "VIEWPOINT": "0 0 0 1 0 0 0", "POINTS": "6", "DATA": "ascii",
+}  # fmt: skip
+RINGS_COLUMN_MAJOR = [0, 1, 0, 1, 0, 1]
+RINGS_ROW_MAJOR = [0, 0, 0, 1, 1, 1]
+XYZ = np.arange(18, dtype=np.float32).reshape(6, 3) + 1.0
+
+
+def ascii_rows(xyz: np.ndarray = XYZ, rings: list[int] = RINGS_COLUMN_MAJOR) -> bytes:
+    return b"".join(b"%r %r %r %d\n" % (*map(float, p), r) for p, r in zip(xyz, rings))
+
+
+def binary_rows(xyz: np.ndarray = XYZ, rings: list[int] = RINGS_COLUMN_MAJOR) -> bytes:
+    pts = np.zeros(len(xyz), [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("ring", "u1")])
+    pts["x"], pts["y"], pts["z"], pts["ring"] = xyz[:, 0], xyz[:, 1], xyz[:, 2], rings
+    return pts.tobytes()
+
+
+def compressed_rows(xyz: np.ndarray = XYZ, rings: list[int] = RINGS_COLUMN_MAJOR) -> bytes:
+    soa = b"".join([xyz[:, i].astype("<f4").tobytes() for i in range(3)] + [bytes(rings)])
+    packed = lzf.compress(soa, len(soa) + 64)  # small inputs may not shrink
+    return struct.pack("<II", len(packed), len(soa)) + packed
+
+
+def pcd_bytes(body: bytes, drop: tuple[str, ...] = (), rename: dict | None = None, **values: str) -> bytes:
+    """A small PCD file: HEADER with ``values`` replaced, keywords in ``drop`` left out, keys ``rename``d."""
+    merged = {**HEADER, **values}
+    lines = [f"{(rename or {}).get(k, k)} {v}" for k, v in merged.items() if k not in drop]
+    return ("\n".join(lines) + "\n").encode() + body
+
+
+def pcd(tmp_path: Path, content: bytes) -> Path:
+    path = tmp_path / "t.pcd"
+    path.write_bytes(content)
+    return path
+
+
+@pytest.mark.parametrize(
+    "rows, data", [(ascii_rows(), "ascii"), (binary_rows(), "binary"), (compressed_rows(), "binary_compressed")]
+)
+def test_small_files_in_each_encoding(tmp_path: Path, rows: bytes, data: str) -> None:
+    scan = read_pcd(pcd(tmp_path, pcd_bytes(rows, DATA=data)))
+    assert scan.order == "column-major"
+    assert np.array_equal(np.stack([scan.points[n] for n in "xyz"], axis=1), XYZ)
+    assert np.array_equal(scan.xyz[:, 1], XYZ[2:4])  # column 1 = points 2, 3
+
+
+def test_version_06_crlf_without_viewpoint_or_count(tmp_path: Path) -> None:
+    content = pcd_bytes(ascii_rows(), drop=("VIEWPOINT", "COUNT"), VERSION=".6").replace(b"\n", b"\r\n")
+    scan = read_pcd(pcd(tmp_path, content))
+    assert scan.viewpoint == (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    assert np.array_equal(scan.points["z"], XYZ[:, 2])
+
+
+def test_order_inferred_from_ring_field(tmp_path: Path) -> None:
+    row_major = read_pcd(pcd(tmp_path, pcd_bytes(ascii_rows(rings=RINGS_ROW_MAJOR))))
+    assert row_major.order == "row-major"
+    assert np.array_equal(row_major.image("ring"), [[0, 0, 0], [1, 1, 1]])
+    assert np.array_equal(row_major.xyz[1, 0], XYZ[3])  # ring 1, column 0 = point 3
+    assert read_pcd(pcd(tmp_path, pcd_bytes(ascii_rows()))).order == "column-major"
+
+
+def test_ring_field_outranks_order_comment(tmp_path: Path) -> None:
+    content = b"# ORDER column-major\n" + pcd_bytes(ascii_rows(rings=RINGS_ROW_MAJOR))
+    assert read_pcd(pcd(tmp_path, content)).order == "row-major"
+
+
+def test_explicit_order_overrides_inference(tmp_path: Path) -> None:
+    path = pcd(tmp_path, pcd_bytes(ascii_rows(rings=[5, 5, 5, 5, 5, 5])))  # fits neither order
+    with pytest.raises(PcdOrderError, match="neither"):
+        read_pcd(path)
+    assert read_pcd(path, order="row-major").order == "row-major"
+    with pytest.raises(ValueError, match="order"):
+        read_pcd(path, order="diagonal")
+
+
+def test_default_order_without_ring_field(tmp_path: Path) -> None:
+    rows = b"".join(b"%r %r %r\n" % tuple(map(float, p)) for p in XYZ)
+    content = pcd_bytes(rows, FIELDS="x y z", SIZE="4 4 4", TYPE="F F F", COUNT="1 1 1")
+    assert read_pcd(pcd(tmp_path, content)).order == "column-major"
+
+
+NAN_ROWS = ascii_rows(np.where(np.arange(18).reshape(6, 3) == 13, np.nan, XYZ))  # point 4, y
+INF_ROWS = binary_rows(np.where(np.arange(18).reshape(6, 3) == 17, -np.inf, XYZ))  # point 5, z
+LZF = "binary_compressed"
+
+REFUSALS = [  # (id, file content, error class, context attribute, its value, message fragment)
+    ("empty", b"", PcdFormatError, None, None, "is empty"),
+    ("whitespace", b"  \n\n \r\n", PcdFormatError, None, None, "is empty"),
+    ("binary-junk", b"\x89PNG\r\n\x1a\n" + bytes(range(256)), PcdFormatError, None, None, "not a PCD file"),
+    ("text", b"# notes\nhello world\n", PcdFormatError, None, None, "not a PCD file"),
+    ("only-comments", b"# a\n# b\n", PcdFormatError, None, None, "no PCD header"),
+    ("feilds", pcd_bytes(ascii_rows(), rename={"FIELDS": "FEILDS"}), PcdHeaderError, "keyword", "FEILDS",
+     "did you mean FIELDS"),
+    ("repeated", pcd_bytes(ascii_rows(), rename={"COUNT": "SIZE"}), PcdHeaderError, "keyword", "SIZE", "repeats"),
+    ("no-width", pcd_bytes(ascii_rows(), drop=("WIDTH",)), PcdHeaderError, "keyword", "WIDTH", "lacks the WIDTH"),
+    ("no-data-line", pcd_bytes(b"", drop=("DATA",)), PcdHeaderError, "keyword", "DATA", "lacks the DATA"),
+    ("short-size", pcd_bytes(ascii_rows(), SIZE="4 4 4"), PcdHeaderError, "keyword", "SIZE", "3 SIZE values"),
+    ("long-type", pcd_bytes(ascii_rows(), TYPE="F F F U U"), PcdHeaderError, "keyword", "TYPE", "5 TYPE values"),
+    ("short-count", pcd_bytes(ascii_rows(), COUNT="1 1"), PcdHeaderError, "keyword", "COUNT", "2 COUNT values"),
+    ("bad-type", pcd_bytes(ascii_rows(), TYPE="F F F X"), PcdHeaderError, "keyword", "TYPE", "'ring' as TYPE X"),
+    ("points", pcd_bytes(ascii_rows(), POINTS="5"), PcdHeaderError, "keyword", "POINTS", "POINTS 5 but"),
+    ("width-text", pcd_bytes(ascii_rows(), WIDTH="three"), PcdHeaderError, "keyword", "WIDTH", "'three'"),
+    ("version", pcd_bytes(ascii_rows(), VERSION="0.5"), PcdHeaderError, "keyword", "VERSION", "VERSION 0.5"),
+    ("data-kind", pcd_bytes(ascii_rows(), DATA="binary_lz4"), PcdHeaderError, "keyword", "DATA", "binary_lz4"),
+    ("viewpoint", pcd_bytes(ascii_rows(), VIEWPOINT="0 0 0 1"), PcdHeaderError, "keyword", "VIEWPOINT", "4 VIEW"),
+    ("no-z", pcd_bytes(b"", FIELDS="x y w ring"), PcdFieldError, "field", "z", "no 'z' field"),
+    ("ascii-mid-point", pcd_bytes(ascii_rows()[:-30]), PcdTruncatedError, "expected", 24, "truncated mid-point"),
+    ("ascii-lines", pcd_bytes(b"".join(ascii_rows().splitlines(True)[:4])), PcdTruncatedError, "found", 16,
+     "4 of 6 points"),
+    ("ascii-none", pcd_bytes(b"\n"), PcdTruncatedError, "found", 0, "no data"),
+    ("ascii-extra", pcd_bytes(ascii_rows() * 2), PcdDataError, None, None, "more than the 6 points"),
+    ("ascii-junk", pcd_bytes(ascii_rows().replace(b"7.0", b"abc")), PcdDataError, None, None, "malformed"),
+    ("binary", pcd_bytes(binary_rows()[:-1], DATA="binary"), PcdTruncatedError, "found", 77, "77 of 78"),
+    ("lzf-sizes", pcd_bytes(compressed_rows()[:5], DATA=LZF), PcdTruncatedError, "found", 5, "compressed-size"),
+    ("lzf-payload", pcd_bytes(compressed_rows()[:-3], DATA=LZF), PcdTruncatedError, None, None, "compressed bytes"),
+    ("lzf-corrupt", pcd_bytes(compressed_rows()[:8] + b"\xff" * 60, DATA=LZF), PcdDataError, None, None,
+     "corrupt"),
+    ("lzf-size", pcd_bytes(struct.pack("<II", 4, 99) + b"abcd", DATA=LZF), PcdDataError, None, None, "99 uncomp"),
+    ("nan", pcd_bytes(NAN_ROWS), PcdNonFiniteError, "index", 4, "y = nan at point 4 (ring 0, column 2)"),
+    ("inf", pcd_bytes(INF_ROWS, DATA="binary"), PcdNonFiniteError, "field", "z", "z = -inf at point 5"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("name, content, error, attribute, value, fragment", REFUSALS, ids=[c[0] for c in REFUSALS])
+def test_refusals(tmp_path: Path, name: str, content: bytes, error: type, attribute: str | None, value: object,
+                  fragment: str) -> None:  # fmt: skip
+    path = pcd(tmp_path, content)
+    with pytest.raises(error) as caught:
+        read_pcd(path)
+    message = str(caught.value)
+    assert isinstance(caught.value, PcdError) and isinstance(caught.value, ValueError)
+    assert message.startswith(f"PCD file {path} ") and message.endswith(".") and ". " not in message
+    assert fragment in message
+    if attribute:
+        assert getattr(caught.value, attribute) == value
+
+
+def test_writer_refusals(tmp_path: Path) -> None:
+    scan = synthetic_scan()
+    with pytest.raises(PcdError, match="DATA 'lzf'"):
+        write_pcd(tmp_path / "a.pcd", scan, data="lzf")
+    half = np.zeros(12, [("x", "<f4"), ("y", "<f4"), ("z", "<f2")])
+    with pytest.raises(PcdError, match="'z'"):
+        write_pcd(tmp_path / "b.pcd", Scan(points=half, width=4, height=3))
+    holes = Scan.from_xyz_image(np.ones((2, 3, 3)))
+    holes.points["y"][4] = np.nan  # from_xyz_image maps NaN to 0 0 0; put one back
+    with pytest.raises(PcdNonFiniteError, match="point 4"):
+        write_pcd(tmp_path / "c.pcd", holes)
+    assert not any(tmp_path.iterdir())
