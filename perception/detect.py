@@ -1,0 +1,336 @@
+"""Per-frame bollard detection: the paper's Algorithm 1 steps 5-12 (3DFM) and Algorithm 3 (MFCM).
+
+One function of (scan, template, config). The steps, each a small function below:
+
+1. ``region_of_interest``: drop returns above the lidar (+y) and keep those near the expected head top
+   (the paper's "about 1.4 m below", here a configurable prior with a tolerance), on the organised grid.
+2. ``denoise``: organised outlier removal (grid neighbours within reach).
+3. ``support_plane``: RANSAC for the surface the bollard stands on (quay, table), on a few thousand points.
+4. ``head_candidates``: points at the head's height band above that plane, split into grid-connected
+   clusters.
+5. ``register``: trimmed point-to-plane ICP of each candidate onto the template, from a few yaw starts
+   (the head's long axis from PCA), keeping the best.
+6. ``accept``: the candidate is the bollard only if it fits the template's shape and size (inlier
+   fraction, RMSE, how much of the top surface it covers); otherwise not found, with the reason.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from perception.config import PerceptionConfig
+from perception.icp import IcpResult, TemplateMatcher
+from perception.scan import Scan
+from perception.types import Detection, Template
+
+
+@dataclass(frozen=True)
+class Roi:
+    """ROI points [m] (lidar frame) with their grid positions in the cropped image."""
+
+    points: np.ndarray  # (N, 3)
+    rows: np.ndarray  # (N,)
+    cols: np.ndarray  # (N,) column index in the crop
+    shape: tuple[int, int]  # crop shape (rings, columns)
+
+
+@dataclass(frozen=True)
+class Plane:
+    normal: np.ndarray  # unit, pointing towards the lidar side (up)
+    offset: float  # plane: normal . p = offset
+    inlier_fraction: float
+
+    def height(self, p: np.ndarray) -> np.ndarray:
+        return p @ self.normal - self.offset
+
+
+class PreparedTemplate:
+    """A template with its KD-tree and the numbers the per-frame path needs, built once."""
+
+    def __init__(self, template: Template, voxel_m: float = 0.012) -> None:
+        self.template = template
+        self.matcher = TemplateMatcher(template.points, template.normals)
+        keep = _voxel_first(template.points, voxel_m)
+        self.coarse = TemplateMatcher(template.points[keep], template.normals[keep])
+        top = template.points[template.top_mask]
+        self.top_points = top
+        self.top_centroid_points = top.mean(axis=0)  # c of Algorithm 1 step 3 (centroid of the top points)
+        band = template.meta["head_band_m"]
+        self.band_low, self.band_high = float(band[0]), float(band[1])
+        # The top's extent in the horizontal plane, for the PCA yaw start and the size check.
+        xz = top[:, [0, 2]] - top[:, [0, 2]].mean(0)
+        evals, evecs = np.linalg.eigh(np.cov(xz.T))
+        self.top_long_axis = evecs[:, 1]
+        self.top_elongation = float(np.sqrt(evals[1] / max(evals[0], 1e-12)))
+        self.top_extent_m = float(np.ptp(xz @ evecs, axis=0).max())
+        self.top_tree_spacing = float(template.meta.get("spacing_m", 0.005))
+
+
+def _voxel_first(points: np.ndarray, voxel_m: float) -> np.ndarray:
+    """Indices of one point per occupied voxel of size ``voxel_m`` [m]."""
+    keys = np.floor(points / voxel_m).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def destagger_index(height: int, width: int, pixel_shift: tuple[int, ...]) -> np.ndarray:
+    """``(height, width)`` raw column index of each destaggered pixel: ``raw[r, (c - shift[r]) % width]``."""
+    shift = np.resize(np.asarray(pixel_shift, int), height)
+    return (np.arange(width)[None, :] - shift[:, None]) % width
+
+
+def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
+    """Valid returns below the lidar (y < 0) near the expected head top, on the destaggered grid.
+
+    The ROI is a ball of radius ``depth_tolerance_m + lateral_radius_m`` about the point
+    ``expected_depth_m`` below the lidar; the grid is cropped to the shortest column span holding it.
+    """
+    roi_cfg = config.roi
+    xyz = scan.xyz
+    p0 = np.array([0.0, -roi_cfg.expected_depth_m, 0.0])
+    r_max = roi_cfg.depth_tolerance_m + roi_cfg.lateral_radius_m
+    d2 = ((xyz - p0) ** 2).sum(axis=-1)
+    rng2 = (xyz**2).sum(axis=-1)
+    mask = scan.valid & (xyz[..., 1] < 0.0) & (d2 <= r_max**2) & (rng2 >= roi_cfg.min_range_m**2)
+    raw_col = destagger_index(scan.height, scan.width, config.sensor.pixel_shift)
+    rows_all = np.arange(scan.height)[:, None]
+    mask_d = mask[rows_all, raw_col]
+    cols = np.flatnonzero(mask_d.any(axis=0))
+    if len(cols) == 0:
+        return Roi(np.zeros((0, 3)), np.zeros(0, int), np.zeros(0, int), (scan.height, 0))
+    # The ROI may wrap around column 0: take the shortest circular span holding all kept columns.
+    gaps = np.diff(np.concatenate([cols, [cols[0] + scan.width]]))
+    start = cols[(np.argmax(gaps) + 1) % len(cols)]
+    span = scan.width - int(gaps.max()) + 1
+    col_idx = (start + np.arange(span)) % scan.width
+    sub = mask_d[:, col_idx]
+    r, c = np.nonzero(sub)
+    return Roi(points=xyz[r, raw_col[r, col_idx[c]]], rows=r, cols=c, shape=sub.shape)
+
+
+def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
+    """Keep points with at least ``min_neighbours`` of their 8 grid neighbours within reach [m]."""
+    h, w = roi.shape
+    if len(roi.points) == 0:
+        return roi
+    img = np.full((h + 2, w + 2, 3), np.nan)
+    img[roi.rows + 1, roi.cols + 1] = roi.points
+    centre = img[1:-1, 1:-1]
+    count = np.zeros((h, w), int)
+    lim2 = config.denoise.neighbour_distance_m**2
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr == 0 and dc == 0:
+                continue
+            nb = img[1 + dr:h + 1 + dr, 1 + dc:w + 1 + dc]
+            with np.errstate(invalid="ignore"):
+                count += (((nb - centre) ** 2).sum(axis=-1) <= lim2)
+    keep = count[roi.rows, roi.cols] >= config.denoise.min_neighbours
+    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape)
+
+
+def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
+    """RANSAC plane of the surface below the head, its normal within ``max_tilt_deg`` of the lidar's +y."""
+    cfg = config.support
+    if len(points) < 3:
+        return None
+    pts = points if len(points) <= cfg.max_points else points[rng.choice(len(points), cfg.max_points, replace=False)]
+    tri = pts[rng.integers(0, len(pts), size=(cfg.ransac_iterations, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-9
+    n = n[ok] / norm[ok, None]
+    n *= np.sign(n[:, 1])[:, None] + (n[:, 1] == 0)[:, None]  # orient towards +y (up, the lidar's side)
+    tilt_ok = n[:, 1] >= np.cos(np.radians(cfg.max_tilt_deg))
+    n, p0 = n[tilt_ok], tri[ok][tilt_ok, 0]
+    if len(n) == 0:
+        return None
+    dist = np.abs(np.einsum("kj,ij->ki", n, pts) - np.einsum("kj,kj->k", n, p0)[:, None])
+    counts = (dist <= cfg.ransac_threshold_m).sum(axis=1)
+    # Prefer the lowest of near-equally supported planes: the head top is small, the support is large.
+    best = int(np.argmax(counts))
+    inl = dist[best] <= cfg.ransac_threshold_m
+    # Least-squares refinement on the inliers.
+    q = pts[inl]
+    c = q.mean(axis=0)
+    _, _, vt = np.linalg.svd(q - c, full_matrices=False)
+    normal = vt[2] * np.sign(vt[2][1] or 1.0)
+    frac = float(inl.mean())
+    return Plane(normal=normal, offset=float(normal @ c), inlier_fraction=frac)
+
+
+def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig
+                    ) -> list[np.ndarray]:
+    """Grid-connected clusters of points in the head's height band above the support, largest first."""
+    tol = config.segment.height_tolerance_m
+    h = plane.height(roi.points)
+    band = (h >= prepared.band_low - tol) & (h <= prepared.band_high + tol)
+    if not band.any():
+        return []
+    img = np.zeros(roi.shape, bool)
+    img[roi.rows[band], roi.cols[band]] = True
+    labels, n = ndimage.label(img, structure=np.ones((3, 3), bool))
+    lab = labels[roi.rows[band], roi.cols[band]]
+    pts, hb = roi.points[band], h[band]
+    sizes = np.bincount(lab, minlength=n + 1)
+    order = np.argsort(sizes[1:])[::-1] + 1
+    depth = prepared.band_high - prepared.band_low
+    out = []
+    for k in order:
+        if sizes[k] < config.segment.min_points:
+            break
+        # Trim to the template's height span below the cluster's own top: the support found by RANSAC
+        # may lie below what the bollard really stands on (a block, a raised kerb).
+        hk = hb[lab == k]
+        top = np.percentile(hk, 95.0)
+        keep = hk >= top - depth
+        if keep.sum() >= config.segment.min_points:
+            out.append(pts[lab == k][keep])
+    return out
+
+
+def _frame_from_up(up: np.ndarray, yaw_axis: np.ndarray) -> np.ndarray:
+    """Rotation R_lidar_bollard whose y column is ``up`` and x column the projection of ``yaw_axis``."""
+    y = up / np.linalg.norm(up)
+    x = yaw_axis - (yaw_axis @ y) * y
+    x /= np.linalg.norm(x)
+    z = np.cross(x, y)
+    return np.column_stack([x, y, z])
+
+
+def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig,
+             rng: np.random.Generator) -> IcpResult:
+    """Best ICP of candidate ``points`` (lidar frame) onto the template; ``T`` is ``T_bollard_lidar``.
+
+    Coarse: a thinned template and source, from ``yaw_hypotheses`` yaws about the support's normal, the
+    template's top centroid on the candidate's upper points. Fine: the best start, full template.
+    """
+    cfg = config.icp
+    src = _subsample(points, cfg.max_source_points, rng)
+    src_coarse = _subsample(points, cfg.coarse_source_points, rng)
+    up = plane.normal
+    top = points[plane.height(points) >= float(prepared.template.meta["top_plane_m"]) - 0.02]
+    c_scan = (top if len(top) >= 3 else points).mean(axis=0)
+    ref_axis = np.cross(up, [0.0, 0.0, 1.0])
+    if np.linalg.norm(ref_axis) < 1e-6:
+        ref_axis = np.cross(up, [1.0, 0.0, 0.0])
+    ref_axis /= np.linalg.norm(ref_axis)
+    side = np.cross(up, ref_axis)
+    c_tpl = prepared.top_points.mean(axis=0)
+    best: IcpResult | None = None
+    for yaw in np.linspace(0.0, 2 * np.pi, cfg.yaw_hypotheses, endpoint=False):
+        R_lidar_bollard = _frame_from_up(up, np.cos(yaw) * ref_axis + np.sin(yaw) * side)
+        T0 = np.eye(4)
+        T0[:3, :3] = R_lidar_bollard.T
+        T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
+        res = prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations,
+                                    cfg.convergence_m)
+        if best is None or _score(res) > _score(best):
+            best = res
+    assert best is not None
+    fine = prepared.matcher.align(src, best.T, cfg.max_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+    return prepared.matcher.align(src, fine.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+
+
+def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    return points if len(points) <= n else points[rng.choice(len(points), n, replace=False)]
+
+
+def _score(res: IcpResult) -> float:
+    return res.fitness - 10.0 * res.rmse_m
+
+
+def detect(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm") -> Detection:
+    """Find the bollard's head top in one organised scan; never a centroid on something else."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(config.bollard.seed)
+    roi = denoise(region_of_interest(scan, config), config)
+    t1 = time.perf_counter()
+    timing = {"preprocess": 1e3 * (t1 - t0)}
+    if len(roi.points) < config.segment.min_points:
+        return Detection(found=False, method=method, timing_ms=timing,
+                         reason=f"only {len(roi.points)} returns near the expected head top "
+                                f"({config.roi.expected_depth_m:.2f} m below the lidar): nothing to match")
+    plane = support_plane(roi.points, config, rng)
+    if plane is None or plane.inlier_fraction < config.support.min_inlier_fraction:
+        return Detection(found=False, method=method, timing_ms=timing,
+                         reason="no surface for a bollard to stand on was found below the lidar")
+    cands = head_candidates(roi, plane, prepared, config)
+    if not cands:
+        return Detection(found=False, method=method, timing_ms=timing,
+                         reason="nothing stands at the bollard head's height above the supporting surface")
+    best_det: Detection | None = None
+    for pts in cands[:3]:
+        res = register(pts, plane, prepared, config, rng)
+        det = _evaluate(pts, roi.points, res, prepared, config, method)
+        if best_det is None or (det.found and not best_det.found) or (
+                det.found == best_det.found and det.fitness - 10 * det.rmse_m > best_det.fitness - 10 * best_det.rmse_m):
+            best_det = det
+        if det.found:
+            break
+    t2 = time.perf_counter()
+    timing["detect"] = 1e3 * (t2 - t1)
+    assert best_det is not None
+    return Detection(**{**best_det.__dict__, "timing_ms": timing})
+
+
+def _free_space_violations(others_b: np.ndarray, prepared: PreparedTemplate, config: PerceptionConfig
+                           ) -> tuple[int, int]:
+    """Returns in the space a bollard leaves free: above its top, and in a ring around its head."""
+    acc = config.accept
+    meta = prepared.template.meta
+    r = np.linalg.norm(others_b[:, [0, 2]] - prepared.template.centroid[[0, 2]], axis=1)
+    head_r = float(meta["head_radius_m"])
+    above = (others_b[:, 1] > prepared.band_high + acc.clear_above_m) & (r < head_r)
+    ring = ((others_b[:, 1] > float(meta["head_underside_m"])) & (others_b[:, 1] <= prepared.band_high)
+            & (r > head_r + acc.clear_ring_m[0]) & (r < head_r + acc.clear_ring_m[1]))
+    return int(above.sum()), int(ring.sum())
+
+
+def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepared: PreparedTemplate,
+              config: PerceptionConfig, method: str) -> Detection:
+    acc = config.accept
+    T_b_l = res.T
+    T_l_b = np.linalg.inv(T_b_l)
+    p_b = points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
+    d, r, idx = prepared.matcher.residuals(points, T_b_l, acc.inlier_distance_m)
+    inl = np.isfinite(d)
+    fitness = float(inl.mean())
+    rmse = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float("inf")
+    on_top = inl & prepared.template.top_mask[idx]
+    # Coverage: fraction of the template's top points with a scan point nearby.
+    if on_top.any():
+        from scipy.spatial import cKDTree
+        dd, _ = cKDTree(p_b[on_top]).query(prepared.top_points, k=1, distance_upper_bound=2.5 * acc.inlier_distance_m)
+        coverage = float(np.isfinite(dd).mean())
+    else:
+        coverage = 0.0
+    centroid_l = T_l_b[:3, :3] @ prepared.template.centroid + T_l_b[:3, 3]
+    normal_l = T_l_b[:3, :3] @ prepared.template.normal
+    top_pts_l = points[on_top]
+    paper_err = float(np.linalg.norm(prepared.top_centroid_points - p_b[on_top].mean(0))) if on_top.any() else float("nan")
+    n_top = int(on_top.sum())
+    sigma = float(np.hypot(rmse / np.sqrt(max(n_top, 1)) * 3.0, 0.5 * acc.inlier_distance_m)) if n_top else float("nan")
+    others_b = roi_points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
+    n_above, n_ring = _free_space_violations(others_b, prepared, config)
+    reasons = []
+    if max(n_above, n_ring) > acc.max_clear_violations * len(points):
+        reasons.append(f"{n_above} returns above and {n_ring} around the head where a bollard leaves free space")
+    if fitness < acc.min_fitness:
+        reasons.append(f"only {fitness:.0%} of the candidate's points fit the template (need {acc.min_fitness:.0%})")
+    if rmse > acc.max_rmse_m:
+        reasons.append(f"fit RMSE {1e3 * rmse:.1f} mm exceeds {1e3 * acc.max_rmse_m:.1f} mm")
+    if coverage < acc.min_top_coverage:
+        reasons.append(f"the candidate covers {coverage:.0%} of the head's top surface (need {acc.min_top_coverage:.0%})")
+    if n_top < acc.min_top_points:
+        reasons.append(f"only {n_top} points on the head's top (need {acc.min_top_points})")
+    found = not reasons
+    return Detection(
+        found=found, method=method, reason=None if found else "no bollard: " + "; ".join(reasons),
+        p_lidar=centroid_l, normal_lidar=normal_l, T_lidar_template=T_l_b, points_lidar=top_pts_l,
+        n_points=n_top, fitness=fitness, rmse_m=rmse, paper_error_m=paper_err, sigma_m=sigma,
+    )

@@ -1,0 +1,112 @@
+"""Trimmed point-to-plane ICP of a small scan cloud onto a fixed template (KD-tree built once)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class IcpResult:
+    """``T`` maps source points into the target's frame (4x4); residuals are point-to-plane [m]."""
+
+    T: np.ndarray
+    rmse_m: float  # RMS point-to-plane residual of the inliers [m]
+    fitness: float  # fraction of source points with a target point within the final distance
+    n_inliers: int
+    iterations: int
+    inliers: np.ndarray  # (N,) bool mask of the source points
+
+
+def _small_motion(x: np.ndarray) -> np.ndarray:
+    """4x4 transform of the small motion ``x = (rx, ry, rz, tx, ty, tz)`` (exact rotation, Rodrigues)."""
+    w, t = x[:3], x[3:]
+    th = float(np.linalg.norm(w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th < 1e-12:
+        R = np.eye(3) + K
+    else:
+        R = np.eye(3) + np.sin(th) / th * K + (1.0 - np.cos(th)) / th**2 * (K @ K)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return T
+
+
+class TemplateMatcher:
+    """A target cloud with normals, ready for repeated point-to-plane ICP from many starts.
+
+    Nearest neighbours come from a voxel lookup table built once: every cell of a ``cell_m`` grid
+    around the template holds the index of the template point nearest its centre (exact KD-tree
+    query at build time), so a per-frame query is a floor and a gather. The looked-up point is within
+    half a cell diagonal of the true nearest; point-to-plane residuals use its normal, which is what
+    matters on a smooth surface. Distances are exact to the looked-up point.
+    """
+
+    def __init__(self, points: np.ndarray, normals: np.ndarray, cell_m: float = 0.004,
+                 reach_m: float = 0.06) -> None:
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        self.normals = np.ascontiguousarray(normals, dtype=np.float64)
+        self.tree = cKDTree(self.points)
+        self.cell_m = float(cell_m)
+        self.origin = self.points.min(axis=0) - reach_m
+        self.dims = np.ceil((self.points.max(axis=0) + reach_m - self.origin) / cell_m).astype(int) + 1
+        axes = [self.origin[k] + (np.arange(self.dims[k]) + 0.5) * cell_m for k in range(3)]
+        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        d, idx = self.tree.query(centres, k=1, distance_upper_bound=reach_m + cell_m)
+        self.lut = np.where(np.isfinite(d), idx, -1).astype(np.int32).reshape(tuple(self.dims))
+
+    def nearest(self, p: np.ndarray, max_dist: float) -> tuple[np.ndarray, np.ndarray]:
+        """Distance [m] (inf beyond ``max_dist`` or off the grid) and index of the nearest template point."""
+        ijk = np.floor((p - self.origin) / self.cell_m).astype(np.int64)
+        inside = ((ijk >= 0) & (ijk < self.dims)).all(axis=1)
+        ijk[~inside] = 0
+        idx = self.lut[ijk[:, 0], ijk[:, 1], ijk[:, 2]].astype(np.int64)
+        ok = inside & (idx >= 0)
+        idx[~ok] = 0
+        d = np.linalg.norm(p - self.points[idx], axis=1)
+        d[~ok | (d > max_dist)] = np.inf
+        return d, idx
+
+    def residuals(self, src: np.ndarray, T: np.ndarray, max_dist: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest-neighbour distance, point-to-plane residual and target index of ``T @ src``."""
+        p = src @ T[:3, :3].T + T[:3, 3]
+        d, idx = self.nearest(p, max_dist)
+        r = np.einsum("ij,ij->i", p - self.points[idx], self.normals[idx])
+        return d, r, idx
+
+    def align(self, src: np.ndarray, T0: np.ndarray, max_dist: float, iterations: int,
+              convergence_m: float = 1e-4, huber_m: float = 0.01) -> IcpResult:
+        """Point-to-plane ICP with a Huber kernel [m], pairs farther than ``max_dist`` [m] left out.
+
+        Stops after ``iterations`` or when a step moves less than ``convergence_m`` (and 1e-4 rad).
+        """
+        T = T0.copy()
+        it = 0
+        for it in range(1, iterations + 1):
+            p = src @ T[:3, :3].T + T[:3, 3]
+            d, idx = self.nearest(p, max_dist)
+            ok = np.isfinite(d)
+            if np.count_nonzero(ok) < 6:
+                break
+            p, q, n = p[ok], self.points[idx[ok]], self.normals[idx[ok]]
+            r = ((p - q) * n).sum(axis=1)
+            a = np.abs(r)
+            w = np.where(a <= huber_m, 1.0, huber_m / np.maximum(a, 1e-12))
+            J = np.empty((len(p), 6))
+            J[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
+            J[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
+            J[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+            J[:, 3:] = n
+            Jw = J * w[:, None]
+            x = -np.linalg.solve(Jw.T @ J + 1e-9 * np.eye(6), Jw.T @ r)
+            T = _small_motion(x) @ T
+            if np.abs(x[3:]).max() < convergence_m and np.abs(x[:3]).max() < 1e-4:
+                break
+        d, r, _ = self.residuals(src, T, max_dist)
+        inl = np.isfinite(d)
+        n_in = int(inl.sum())
+        rmse = float(np.sqrt(np.mean(r[inl] ** 2))) if n_in else float("inf")
+        return IcpResult(T=T, rmse_m=rmse, fitness=n_in / max(len(src), 1), n_inliers=n_in,
+                         iterations=it, inliers=inl)

@@ -1,0 +1,163 @@
+"""The bollard model: the CAD mesh at the real bollard's scale, and the geometry read off it.
+
+Frame ``bollard``: metres, +y up (the lidar's convention for "up"), origin on the base's bottom face,
+at the centre of the head top's footprint. Nothing about the bollard's shape is a literal: the head's
+top plane, its underside, its radius and the overall height are all measured on the mesh.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from perception.config import BollardConfig, REPO_ROOT
+from perception.errors import ModelError
+
+
+@dataclass(frozen=True)
+class BollardModel:
+    """A scaled bollard mesh with its measured geometry (all lengths [m], frame ``bollard``)."""
+
+    vertices: np.ndarray  # (V, 3)
+    faces: np.ndarray  # (F, 3) int
+    face_normals: np.ndarray  # (F, 3) unit
+    face_areas: np.ndarray  # (F,) [m^2]
+    scale: float
+    height_m: float  # head top's highest point above the base's bottom
+    top_plane_height_m: float  # the head's top plane (RANSAC on the up-facing surface)
+    head_underside_m: float  # height of the head's underside (where the rope must get below)
+    head_radius_m: float  # horizontal radius enclosing the head, about the axis
+    post_radius_m: float  # horizontal radius enclosing the post below the head
+    top_centroid: np.ndarray  # (3,) area-weighted centroid of the head's top faces
+    top_area_m2: float
+    source: str
+
+    @property
+    def head_depth_m(self) -> float:
+        """From the head's highest point down to its underside [m]."""
+        return self.height_m - self.head_underside_m
+
+    def top_face_mask(self, min_cos: float) -> np.ndarray:
+        """Faces of the head's top surface: facing up and on or above the top plane's band."""
+        centres = self.vertices[self.faces].mean(axis=1)
+        up = self.face_normals[:, 1] >= min_cos
+        return up & (centres[:, 1] >= self.head_underside_m + 0.5 * (self.top_plane_height_m - self.head_underside_m))
+
+    def sample(self, spacing_m: float, rng: np.random.Generator, face_mask: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Area-uniform surface samples ``(points, normals)`` about ``spacing_m`` apart [m]."""
+        mask = np.ones(len(self.faces), bool) if face_mask is None else face_mask
+        idx = np.flatnonzero(mask)
+        areas = self.face_areas[idx]
+        n = max(int(np.ceil(areas.sum() / spacing_m**2)), 1)
+        pick = idx[rng.choice(len(idx), size=n, p=areas / areas.sum())]
+        tri = self.vertices[self.faces[pick]]
+        u, v = rng.random(n), rng.random(n)
+        flip = u + v > 1.0
+        u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
+        pts = tri[:, 0] + u[:, None] * (tri[:, 1] - tri[:, 0]) + v[:, None] * (tri[:, 2] - tri[:, 0])
+        return pts, self.face_normals[pick]
+
+
+def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and triangles of a Wavefront OBJ (polygons fanned into triangles)."""
+    verts: list[list[float]] = []
+    faces: list[list[int]] = []
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ModelError(f"cannot read the bollard mesh {path}: {exc.strerror}") from exc
+    for line in text.splitlines():
+        if line.startswith("v "):
+            verts.append([float(t) for t in line.split()[1:4]])
+        elif line.startswith("f "):
+            ids = [int(t.split("/")[0]) for t in line.split()[1:]]
+            ids = [i - 1 if i > 0 else len(verts) + i for i in ids]
+            faces.extend([ids[0], ids[k], ids[k + 1]] for k in range(1, len(ids) - 1))
+    if not verts or not faces:
+        raise ModelError(f"the bollard mesh {path} has no triangles")
+    return np.asarray(verts, float), np.asarray(faces, np.int64)
+
+
+def _ransac_top_plane(points: np.ndarray, threshold: float, rng: np.random.Generator) -> float:
+    """Height of the best horizontal plane among up-facing points of the upper half (1-D RANSAC)."""
+    heights = points[:, 1]
+    candidates = rng.choice(heights, size=min(256, len(heights)), replace=False)
+    support = np.abs(heights[None, :] - candidates[:, None]) <= threshold
+    counts = support.sum(axis=1)
+    best = int(np.argmax(counts))
+    return float(np.mean(heights[support[best]]))
+
+
+def load_bollard_model(config: BollardConfig) -> BollardModel:
+    """Load the CAD mesh, scale it to the real bollard and measure its geometry."""
+    path = Path(config.mesh)
+    path = path if path.is_absolute() else REPO_ROOT / path
+    if not path.exists():
+        raise ModelError(f"the bollard mesh {path} does not exist")
+    if not 0.05 <= config.scale <= 20.0:
+        raise ModelError(f"bollard scale {config.scale} is not plausible (expected about 0.6-1.0)")
+    v, f = read_obj(path)
+    axis = "xyz".index(config.mesh_up_axis)
+    if axis != 1:  # rotate so the mesh's up axis becomes +y
+        perm = {0: [1, 0, 2], 2: [0, 2, 1]}[axis]
+        v = v[:, perm]
+        v[:, 0 if axis == 0 else 2] *= -1.0
+    v = v * (config.mesh_unit_m * config.scale)
+    v[:, 1] -= v[:, 1].min()
+
+    tri = v[f]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(cross, axis=1)
+    keep = norm > 1e-15
+    f, tri, cross, norm = f[keep], tri[keep], cross[keep], norm[keep]
+    normals = cross / norm[:, None]
+    areas = 0.5 * norm
+    centres = tri.mean(axis=1)
+    height = float(v[:, 1].max())
+
+    rng = np.random.default_rng(config.seed)
+    # The head's top plane: RANSAC over up-facing surface samples in the upper half of the model.
+    up_faces = (normals[:, 1] >= config.top_normal_min_cos) & (centres[:, 1] > 0.5 * height)
+    if not up_faces.any():
+        raise ModelError(f"the bollard mesh {path} has no up-facing surface in its upper half")
+    model = BollardModel(v, f, normals, areas, config.scale, height, 0.0, 0.0, 0.0, 0.0,
+                         np.zeros(3), 0.0, str(path))
+    up_pts, _ = model.sample(config.sample_spacing_m, rng, up_faces)
+    top_plane = _ransac_top_plane(up_pts, config.plane_ransac_threshold_m, rng)
+
+    # The head's underside: going down from the top plane, where the footprint shrinks to the post's.
+    all_pts, _ = model.sample(config.sample_spacing_m, rng)
+    slab = max(2 * config.sample_spacing_m, 0.01)
+    levels = np.arange(top_plane, 0.0, -slab)
+    width, radius = np.zeros(len(levels)), np.zeros(len(levels))
+    centre_xz = np.median(up_pts[:, [0, 2]], axis=0)
+    for i, y0 in enumerate(levels):
+        s = all_pts[(all_pts[:, 1] <= y0) & (all_pts[:, 1] > y0 - slab), :][:, [0, 2]]
+        if len(s):
+            width[i] = np.ptp(s, axis=0).max()
+            radius[i] = np.linalg.norm(s - centre_xz, axis=1).max()
+    mid = (levels > 0.3 * height) & (levels < 0.6 * height)
+    if not mid.any():
+        raise ModelError(f"the bollard mesh {path} is too coarse to measure its post")
+    post_w, head_w = float(np.median(width[mid])), float(width[: max(1, len(levels) // 4)].max())
+    below = np.flatnonzero(width < post_w + 0.5 * (head_w - post_w))
+    if head_w < 1.1 * post_w or len(below) == 0:
+        raise ModelError(f"the bollard mesh {path} shows no head wider than its post")
+    underside = float(levels[below[0]])
+    head_r = float(radius[: below[0]].max())
+    post_r = float(radius[below[0]:][levels[below[0]:] > 0.3 * height].max())
+
+    top = up_faces & (centres[:, 1] >= underside + 0.5 * (top_plane - underside))
+    top_c = (centres[top] * areas[top, None]).sum(0) / areas[top].sum()
+    # Put the origin under the head top's centroid so the bollard axis is the frame's y axis.
+    shift = np.array([top_c[0], 0.0, top_c[2]])
+    v = v - shift
+    return BollardModel(
+        vertices=v, faces=f, face_normals=normals, face_areas=areas, scale=config.scale,
+        height_m=height, top_plane_height_m=top_plane, head_underside_m=underside,
+        head_radius_m=head_r, post_radius_m=post_r, top_centroid=top_c - shift,
+        top_area_m2=float(areas[top].sum()), source=str(path),
+    )

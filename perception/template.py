@@ -1,0 +1,72 @@
+"""Templates: the CAD head (3DFM, Algorithm 1 steps 1-3) and the calibration scan's head (MFCM, Algorithm 2).
+
+Both live in the ``bollard`` frame of :mod:`perception.model` (metres, +y up, y = height above the
+surface the bollard stands on), so a detection's pose ``T_lidar_bollard`` means the same for both.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from perception.config import PerceptionConfig
+from perception.errors import TemplateError
+from perception.model import BollardModel
+from perception.types import Template
+
+TEMPLATE_FORMAT = 1
+
+
+def cad_template(model: BollardModel, config: PerceptionConfig) -> Template:
+    """Sample the CAD head (top surface and sides down to the underside) as the 3DFM template.
+
+    The top surface is cut out by the head's RANSAC top plane (:func:`perception.model.load_bollard_model`);
+    its area-weighted centroid is the reported reference point.
+    """
+    rng = np.random.default_rng(config.bollard.seed)
+    centres = model.vertices[model.faces].mean(axis=1)
+    bottom = config.bollard.template_bottom_fraction * model.height_m
+    head = (centres[:, 1] >= bottom) & (model.face_normals[:, 1] > -0.3)
+    pts, nrm = model.sample(config.bollard.sample_spacing_m, rng, head)
+    # A sample is on the top surface when its face is: up-facing, in the upper half of the head.
+    top = (nrm[:, 1] >= config.bollard.top_normal_min_cos) & (
+        pts[:, 1] >= model.head_underside_m + 0.5 * (model.top_plane_height_m - model.head_underside_m))
+    return Template(
+        points=pts, centroid=model.top_centroid.copy(), normal=np.array([0.0, 1.0, 0.0]), kind="cad",
+        normals=nrm, top_mask=top, scale=model.scale, source=model.source,
+        meta={"head_band_m": [bottom, model.height_m], "top_area_m2": model.top_area_m2,
+              "spacing_m": config.bollard.sample_spacing_m, "head_radius_m": model.head_radius_m,
+              "top_plane_m": model.top_plane_height_m, "head_underside_m": model.head_underside_m},
+    )
+
+
+def save_template(path: str | Path, template: Template) -> Path:
+    """Write a template to a small ``.npz`` file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(
+        path, format=TEMPLATE_FORMAT, points=template.points.astype(np.float32),
+        normals=template.normals.astype(np.float32), top_mask=template.top_mask,
+        centroid=template.centroid, normal=template.normal, kind=template.kind, scale=template.scale,
+        source=template.source, meta=json.dumps(template.meta),
+    )
+    return path
+
+
+def load_template(path: str | Path) -> Template:
+    """Read a template written by :func:`save_template`; ``TemplateError`` if it is not one."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            if int(z["format"]) != TEMPLATE_FORMAT:
+                raise TemplateError(f"template {path} has format {int(z['format'])}, expected {TEMPLATE_FORMAT}")
+            return Template(
+                points=z["points"].astype(np.float64), normals=z["normals"].astype(np.float64),
+                top_mask=z["top_mask"].astype(bool), centroid=z["centroid"], normal=z["normal"],
+                kind=str(z["kind"]), scale=float(z["scale"]), source=str(z["source"]),
+                meta=json.loads(str(z["meta"])),
+            )
+    except (OSError, KeyError, ValueError) as exc:
+        raise TemplateError(f"cannot read template {path}: {exc}") from exc
