@@ -149,3 +149,12 @@ def plan_line(
 
 
 _UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3"}
+
+
+def refine_pose(robot: Robot, q_near: np.ndarray, T_base_tcp: pin.SE3, config: LineConfig) -> np.ndarray:
+    """``q_near`` polished by the line tracker's Newton iteration until the TCP is at ``T_base_tcp`` to
+    ``config.ik_tolerance`` (so that a joint move ending there joins a line starting there without a jump)."""
+    p = np.array(T_base_tcp.translation, dtype=float)[None, :]
+    R = np.array(T_base_tcp.rotation, dtype=float)
+    q, _ = track_line(robot, q_near, p, R, np.zeros(3), np.zeros(1), config, "refine")
+    return q[0]

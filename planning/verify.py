@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
+from planning.batch_fk import frame_placements
 from planning.collision import CollisionScene, CollisionSummary, check_path
 from planning.config import PlanningConfig
 from planning.differences import WorstRatio, worst_ratios
@@ -68,13 +68,8 @@ def check_limits(trajectory: Trajectory, robot: Robot, rtol: float) -> tuple[Wor
 
 
 def tcp_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """TCP positions (n, 3) [m] in the base frame, by forward kinematics of each sample."""
-    model, data, fid = robot.model, robot.model.createData(), robot.frame_id(robot.tcp_frame)
-    out = np.empty((len(q), 3))
-    for k, qk in enumerate(q):
-        pin.forwardKinematics(model, data, qk)
-        out[k] = pin.updateFramePlacement(model, data, fid).translation
-    return out
+    """TCP positions (n, 3) [m] in the base frame, by (batch, numpy) forward kinematics of each sample."""
+    return frame_placements(robot, q, robot.tcp_frame)[1]
 
 
 def line_deviation(p_base: np.ndarray, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:

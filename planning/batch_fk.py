@@ -1,0 +1,62 @@
+"""Forward kinematics of many joint samples at once, in numpy (for checking sampled trajectories).
+
+Written from the model's joint placements and axes, not through Pinocchio's FK, so the checks that use it
+are independent of the solver that produced the samples. Supports serial chains of 1-DoF revolute joints
+(``JointModelRX/RY/RZ`` and ``JointModelRevoluteUnaligned``), which is every arm of this stack.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from robots.robot import Robot
+
+_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+
+
+class UnsupportedJoint(ValueError):
+    """The model has a joint that batch FK does not handle."""
+
+    def __init__(self, joint: str, kind: str) -> None:
+        self.joint = joint
+        self.kind = kind
+        super().__init__(f"batch FK handles 1-DoF revolute joints only, but joint {joint!r} is a {kind}.")
+
+
+def _axis(model: pin.Model, joint: int) -> np.ndarray:
+    jm = model.joints[joint]
+    kind = jm.shortname()
+    if kind in _AXES:
+        return np.array(_AXES[kind])
+    if kind == "JointModelRevoluteUnaligned":
+        return np.asarray(jm.extract().axis, dtype=float)
+    raise UnsupportedJoint(model.names[joint], kind)
+
+
+def _rotations(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues: rotations (n, 3, 3) by ``angle`` (n,) [rad] about the unit ``axis`` (3,)."""
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def frame_placements(robot: Robot, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (n, 3, 3) and positions (n, 3) [m] of ``frame`` in the base frame for samples ``q`` (n, nq)."""
+    model = robot.model
+    fid = robot.frame_id(frame)
+    chain = []
+    joint = int(model.frames[fid].parentJoint)
+    while joint != 0:
+        chain.append(joint)
+        joint = int(model.parents[joint])
+    n = len(q)
+    R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    p = np.zeros((n, 3))
+    for joint in reversed(chain):
+        M = model.jointPlacements[joint]
+        p = p + R @ np.ascontiguousarray(M.translation)
+        R_joint = np.ascontiguousarray(M.rotation) @ _rotations(_axis(model, joint), q[:, model.joints[joint].idx_q])
+        R = R @ R_joint
+    F = model.frames[fid].placement
+    return R @ np.ascontiguousarray(F.rotation), p + R @ np.ascontiguousarray(F.translation)
