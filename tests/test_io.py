@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import struct
+import subprocess
+import sys
 from pathlib import Path
 
 import lzf
@@ -284,3 +286,13 @@ def test_writer_refusals(tmp_path: Path) -> None:
     with pytest.raises(PcdNonFiniteError, match="point 4"):
         write_pcd(tmp_path / "c.pcd", holes)
     assert not any(tmp_path.iterdir())
+
+
+def test_example_prints_the_scan_summary() -> None:
+    result = subprocess.run(
+        [sys.executable, str(REPO / "examples" / "read_scan.py")], capture_output=True, text=True, check=True
+    )
+    scan = read_pcd(BUNDLED / "point_cloud_99.pcd")
+    assert "64 rings x 1024 columns = 65536 points (column-major)" in result.stdout
+    assert f"valid points: {scan.valid.sum()} " in result.stdout
+    assert "range image: (64, 1024)" in result.stdout
