@@ -139,10 +139,7 @@ def read_pcd(path: str | Path, order: str | None = None) -> Scan:
     points = decode[header.data](memoryview(raw)[offset:], header, path)
     order = order or _ring_order(points, header, path) or header.order or DEFAULT_ORDER
     _check_finite(points, header, order, path)
-    return Scan(
-        points=points, width=header.width, height=header.height, order=order,
-        source=str(path), viewpoint=header.viewpoint,
-    )  # fmt: skip
+    return Scan(points, header.width, header.height, order, source=str(path), viewpoint=header.viewpoint)
 
 
 def parse_header(raw: bytes, path: str | Path) -> tuple[PcdHeader, int]:
@@ -220,9 +217,10 @@ def _validate_header(items: dict[str, list[str]], comments: list[str], path: str
     if points != width * height:
         problem = f"declares POINTS {points} but WIDTH {width} x HEIGHT {height} = {width * height}"
         raise PcdHeaderError(path, problem, keyword="POINTS")
-    viewpoint = tuple(_number(v, path) for v in items.get("VIEWPOINT", DEFAULT_VIEWPOINT))
+    viewpoint = tuple(_number(v, path) for v in items.get("VIEWPOINT", map(str, DEFAULT_VIEWPOINT)))
     if len(viewpoint) != len(DEFAULT_VIEWPOINT):
-        raise PcdHeaderError(path, f"has {len(viewpoint)} VIEWPOINT values, not 7", keyword="VIEWPOINT")
+        problem = f"has {len(viewpoint)} VIEWPOINT values, not {len(DEFAULT_VIEWPOINT)}"
+        raise PcdHeaderError(path, problem, keyword="VIEWPOINT")
     hints = [m.group(1) for m in map(ORDER_COMMENT.fullmatch, comments) if m and m.group(1) in ORDERS]
     order = hints[0] if hints else None
     return PcdHeader(fields, types, sizes, counts, width, height, viewpoint, data, order)
@@ -241,9 +239,9 @@ def _integer(text: str, key: str, path: str | Path) -> int:
     return int(text)
 
 
-def _number(text: object, path: str | Path) -> float:
+def _number(text: str, path: str | Path) -> float:
     try:
-        return float(text)  # type: ignore[arg-type]
+        return float(text)
     except ValueError:
         problem = f"has VIEWPOINT value {text!r}, not a number"
         raise PcdHeaderError(path, problem, keyword="VIEWPOINT") from None
@@ -379,6 +377,9 @@ def _header_of(scan: Scan, data: str, path: str | Path) -> PcdHeader:
             raise PcdError(path, f"cannot store field {name!r} of type {field}, which PCD lacks")
         columns.append((name, *to_pcd[base], field.shape[0] if field.shape else 1))
     fields, types, sizes, counts = (tuple(c) for c in zip(*columns)) if columns else ((),) * 4
+    for name in REQUIRED_FIELDS:
+        if name not in fields or counts[fields.index(name)] != 1:
+            raise PcdFieldError(path, f"cannot be written without a single-valued {name!r} field", field=name)
     viewpoint = tuple(float(v) for v in scan.viewpoint)
     return PcdHeader(fields, types, sizes, counts, scan.width, scan.height, viewpoint, data, scan.order)
 

@@ -281,6 +281,8 @@ def test_writer_refusals(tmp_path: Path) -> None:
     half = np.zeros(12, [("x", "<f4"), ("y", "<f4"), ("z", "<f2")])
     with pytest.raises(PcdError, match="'z'"):
         write_pcd(tmp_path / "b.pcd", Scan(points=half, width=4, height=3))
+    with pytest.raises(PcdFieldError, match="'y'"):
+        write_pcd(tmp_path / "d.pcd", Scan(points=np.zeros(2, [("x", "<f4"), ("z", "<f4")]), width=2, height=1))
     holes = Scan.from_xyz_image(np.ones((2, 3, 3)))
     holes.points["y"][4] = np.nan  # from_xyz_image maps NaN to 0 0 0; put one back
     with pytest.raises(PcdNonFiniteError, match="point 4"):
