@@ -21,6 +21,7 @@ from pathlib import Path
 import lzf
 import numpy as np
 
+from perception.errors import PerceptionError
 from perception.scan import Scan
 
 KEYWORDS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
@@ -43,7 +44,7 @@ ASCII_FORMATS = {"f4": "%.9g", "f8": "%.17g"}  # enough digits to round-trip; in
 LZF_HEADER = struct.Struct("<II")  # compressed size, uncompressed size [bytes]
 
 
-class PcdError(ValueError):
+class PcdError(PerceptionError, ValueError):
     """A PCD file cannot be read or written; ``path`` names it and ``problem`` says what is wrong."""
 
     def __init__(self, path: str | Path, problem: str) -> None:

@@ -24,6 +24,7 @@ from perception.io import (
     read_pcd,
     write_pcd,
 )
+from perception.errors import PerceptionError
 from perception.scan import Scan
 
 REPO = Path(__file__).resolve().parents[1]
@@ -268,6 +269,7 @@ def test_refusals(tmp_path: Path, name: str, content: bytes, error: type, attrib
         read_pcd(path)
     message = str(caught.value)
     assert isinstance(caught.value, PcdError) and isinstance(caught.value, ValueError)
+    assert isinstance(caught.value, PerceptionError)
     assert message.startswith(f"PCD file {path} ") and message.endswith(".") and ". " not in message
     assert fragment in message
     if attribute:
