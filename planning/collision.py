@@ -41,21 +41,28 @@ class CollisionScene:
     """The robot's geometries plus obstacles, the checked pairs and their motion-bound coefficients.
 
     ``motion_coeff`` (n_pairs, nq) [m/rad]: the pair's distance changes by at most ``motion_coeff @ |dq|``.
+    ``padding_m`` (n_pairs,) [m]: the smallest distance allowed for each pair.
     """
 
     robot: Robot
     geometry_model: pin.GeometryModel
     pair_names: tuple[tuple[str, str], ...]
     motion_coeff: np.ndarray
+    padding_m: np.ndarray
+    obstacle_names: frozenset[str]
 
 
 @dataclass(frozen=True)
 class CollisionSummary:
-    """Result of a clean check: the smallest distance measured and where, and the work it took."""
+    """Result of a clean check: the smallest distances measured (to obstacles, between links) and where,
+    and the work it took."""
 
-    min_distance_m: float
+    min_distance_m: float  # arm to obstacles, smallest measured [m]
     closest_pair: tuple[str, str]
     t_s: float
+    min_self_distance_m: float  # between non-adjacent links, smallest measured [m]
+    closest_self_pair: tuple[str, str]
+    min_distance_bound_m: float  # guaranteed lower bound of the arm-obstacle distance at every sample [m]
     n_samples: int
     n_distance_queries: int  # pair distances actually computed (vs n_samples * n_pairs)
     n_pairs: int
@@ -93,9 +100,12 @@ def _adjacent(model: pin.Model, a: int, b: int) -> bool:
     return a == b or int(model.parents[a]) == b or int(model.parents[b]) == a
 
 
-def build_scene(robot: Robot, obstacles: list[Obstacle]) -> CollisionScene:
-    """Robot geometries plus ``obstacles``; pairs: every moving geometry with every obstacle, and
-    every two geometries on non-adjacent joints (at least one moving)."""
+def build_scene(
+    robot: Robot, obstacles: list[Obstacle], obstacle_padding_m: float, self_padding_m: float
+) -> CollisionScene:
+    """Robot geometries plus ``obstacles``; pairs: every moving geometry with every obstacle (kept
+    ``obstacle_padding_m`` apart), and every two geometries on non-adjacent joints, at least one moving
+    (kept ``self_padding_m`` apart) [m]."""
     model = robot.model
     geometry_model = robot.collision_model.clone()
     robot_ids = list(range(geometry_model.ngeoms))
@@ -113,6 +123,7 @@ def build_scene(robot: Robot, obstacles: list[Obstacle]) -> CollisionScene:
         if joint_of[i] == _UNIVERSE:
             continue
         pairs.extend((i, k) for k in obstacle_ids)
+    n_obstacle_pairs = len(pairs)
     for n, i in enumerate(robot_ids):
         for k in robot_ids[n + 1 :]:
             if joint_of[i] == _UNIVERSE and joint_of[k] == _UNIVERSE:
@@ -134,11 +145,13 @@ def build_scene(robot: Robot, obstacles: list[Obstacle]) -> CollisionScene:
         geometry_model=geometry_model,
         pair_names=tuple((objects[i].name, objects[k].name) for i, k in pairs),
         motion_coeff=np.array(rows).reshape(len(pairs), model.nq),
+        obstacle_names=frozenset(o.name for o in obstacles),
+        padding_m=np.where(np.arange(len(pairs)) < n_obstacle_pairs, obstacle_padding_m, self_padding_m),
     )
 
 
-def check_path(scene: CollisionScene, q: np.ndarray, padding_m: float, dt_s: float) -> CollisionSummary:
-    """Every sample of ``q`` (n, nq) [rad] keeps every pair at least ``padding_m`` apart.
+def check_path(scene: CollisionScene, q: np.ndarray, dt_s: float) -> CollisionSummary:
+    """Every sample of ``q`` (n, nq) [rad] keeps every pair at least its ``scene.padding_m`` apart.
 
     Raises ``CollisionDetected`` (the geometry, the obstacle or other link, the time, the distance) at
     the first sample found closer. ``dt_s`` only serves to report times.
@@ -150,7 +163,9 @@ def check_path(scene: CollisionScene, q: np.ndarray, padding_m: float, dt_s: flo
     steps = np.abs(np.diff(q, axis=0))
     bound = np.vstack([np.zeros((1, n_pairs)), np.cumsum(steps @ scene.motion_coeff.T, axis=0)])
     next_due = np.zeros(n_pairs, dtype=int)
-    best = (np.inf, 0, 0)
+    is_obstacle_pair = np.array([other in scene.obstacle_names for _, other in scene.pair_names], dtype=bool)
+    best = {True: (np.inf, -1, 0), False: (np.inf, -1, 0)}
+    lower = {True: np.inf, False: np.inf}
     queries = 0
     while n_pairs:
         k = int(next_due.min())
@@ -160,18 +175,26 @@ def check_path(scene: CollisionScene, q: np.ndarray, padding_m: float, dt_s: flo
         for p in np.flatnonzero(next_due == k):
             distance = float(pin.computeDistance(scene.geometry_model, geometry_data, int(p)).min_distance)
             queries += 1
-            if distance < best[0]:
-                best = (distance, int(p), k)
-            if distance < padding_m:
+            kind = bool(is_obstacle_pair[p])
+            if distance < best[kind][0]:
+                best[kind] = (distance, int(p), k)
+            padding = float(scene.padding_m[p])
+            if distance < padding:
                 link, other = scene.pair_names[p]
-                raise CollisionDetected(link, other, k * dt_s, distance, padding_m)
-            budget = bound[k, p] + (distance - padding_m)
+                raise CollisionDetected(link, other, k * dt_s, distance, padding)
+            budget = bound[k, p] + (distance - padding)
             next_due[p] = max(k + 1, int(np.searchsorted(bound[:, p], budget, side="right")))
-    distance, p, k = best
+            skipped_bound = distance - (bound[min(next_due[p], n) - 1, p] - bound[k, p])
+            lower[kind] = min(lower[kind], skipped_bound)
+    distance, p, k = best[True]
+    self_distance, p_self, _ = best[False]
     return CollisionSummary(
         min_distance_m=distance,
-        closest_pair=scene.pair_names[p] if n_pairs else ("", ""),
+        closest_pair=scene.pair_names[p] if p >= 0 else ("", ""),
         t_s=k * dt_s,
+        min_self_distance_m=self_distance,
+        closest_self_pair=scene.pair_names[p_self] if p_self >= 0 else ("", ""),
+        min_distance_bound_m=float(lower[True]),
         n_samples=n,
         n_distance_queries=queries,
         n_pairs=n_pairs,

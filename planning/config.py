@@ -73,7 +73,8 @@ class PlanningConfig:
     retreat_height_m: float  # eye above the head top after the straight retreat [m]
     release_dwell_s: float  # standstill at the bottom while the gripper lets go [s]
     sigma_factor: float  # k on perception's 1-sigma for the eye margin
-    collision_padding_m: float  # minimum allowed distance arm-obstacle and link-link [m]
+    collision_padding_m: float  # minimum allowed distance arm-obstacle [m]
+    self_collision_padding_m: float  # minimum allowed distance between non-adjacent links [m]
     synchronization: str  # "phase" or "time" for joint moves
     line: LineConfig
     checks: ChecksConfig

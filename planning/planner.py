@@ -81,10 +81,13 @@ def _report(
         "ruckig_min_duration_sum_s": float(sum(m.min_duration_s for m in moving)),
         "dwell_s": float(sum(m.duration_s for m in dwells)),
         "total_duration_s": duration_s,
-        "synchronization": sorted({m.synchronization for m in segments if m.pos.shape[1] > 1} - {"none"}),
+        "synchronization": sorted({m.synchronization for m in segments} - {"none"}),
         "max_line_deviation_m": checks.max_line_deviation_m,
         "min_collision_distance_m": checks.collision.min_distance_m,
         "closest_pair": checks.collision.closest_pair,
+        "min_self_distance_m": checks.collision.min_self_distance_m,
+        "min_distance_lower_bound_m": checks.collision.min_distance_bound_m,
+        "closest_self_pair": checks.collision.closest_self_pair,
         "collision_distance_queries": checks.collision.n_distance_queries,
         "collision_pairs": checks.collision.n_pairs,
         "eye_margin_m": eye_margin_m,
@@ -142,7 +145,7 @@ def plan_placement(
         LineSpec(line.name, *ranges[line.name], line.p_base_from, line.p_base_to, around_head=True)
         for line in (descend, lift)
     ]
-    scene = build_scene(robot, cell_obstacles(task, cell))
+    scene = build_scene(robot, cell_obstacles(task, cell), config.collision_padding_m, config.self_collision_padding_m)
     checks = verify(trajectory, robot, scene, specs, task, config)
     t3 = time.perf_counter()
 

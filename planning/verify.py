@@ -113,5 +113,5 @@ def verify(
             min_clearance = min(min_clearance, float(clearance[k]))
             if clearance[k] < required:
                 raise InsufficientMargin(float(clearance[k]), required, where=f"eye clearance on the {line.name} line at t = {(line.start + k) * dt:.3f} s")
-    collision = check_path(scene, trajectory.q, config.collision_padding_m, dt)
+    collision = check_path(scene, trajectory.q, dt)
     return VerificationReport(usage, deviations, float(min_clearance), collision)
