@@ -45,6 +45,7 @@ class EmConfig:
     min_std_rel: float = 0.01  # floor on a component's std as a fraction of the sample std
     seed: int = 0  # seed used when no generator is given
     ks: tuple[int, ...] = (1, 2, 3, 4)  # candidate numbers of components for choose_k
+    min_samples_per_component: int = 2  # choose_k skips a K with fewer than this many samples per component
     negligible_score: float = 0.1  # a k-means++ cluster score below this is "negligible"
     almost_all: float = 0.9  # ... and a component negligible for this fraction of samples is degenerate
 
@@ -279,18 +280,18 @@ def choose_k(
 ) -> tuple[int, dict[int, float]]:
     """The number of components with the lowest BIC among ``ks``, and the BIC of each.
 
-    A K needs at least 2K samples (two per component) to be considered; smaller samples are skipped.
+    A K needs at least ``config.min_samples_per_component`` samples per component to be considered.
     """
     x = _as_samples(e, 2, "choosing the number of components")
     generator = _as_rng(rng, config)
     bic_by_k: dict[int, float] = {}
     for k in ks:
-        if x.shape[0] < 2 * k:
+        if x.shape[0] < config.min_samples_per_component * k:
             continue
         fit = fit_gmm_em(x, k, max_iter=config.max_iter, tol=config.tol, n_init=config.n_init, rng=generator, config=config)
         bic_by_k[int(k)] = bic(x, fit)
     if not bic_by_k:
-        raise StatsError(f"no K in {tuple(ks)} can be fitted to {x.shape[0]} samples.", n=x.shape[0], needed=2 * min(ks))
+        raise StatsError(f"no K in {tuple(ks)} can be fitted to {x.shape[0]} samples.", n=x.shape[0], needed=config.min_samples_per_component * min(ks))
     return min(bic_by_k, key=bic_by_k.__getitem__), bic_by_k
 
 

@@ -1,0 +1,222 @@
+"""The evaluation study: run 3DFM and MFCM over a set of scans and reproduce the paper's Section V,
+with a true-error view beside it.
+
+    python -m perception.evaluate SCANS_DIR [--calibration CALIB.pcd] [--reference reference.csv]
+        [--poses scan_to_calibration.csv] [--config perception.toml] [--eval-config evaluation.toml]
+        [--workers N] --out DIR
+
+writes ``DIR/results.csv`` (one row per scan and method), ``DIR/summary.json`` (keyed by method, plus
+``meta`` and, with a reference, ``reference_labels``), the PNG figures and ``DIR/report.md``.
+Without ``--calibration`` the scan ``point_cloud_<calibration_scan>.pcd`` of SCANS_DIR is used when
+present.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from perception import stats
+from perception.evaluation import figures as fig
+from perception.evaluation.analysis import (
+    MethodAnalysis,
+    analyse_method,
+    jsonable,
+    method_summary,
+    reference_baseline,
+    with_true_errors,
+)
+from perception.evaluation.config import EvaluationConfig
+from perception.evaluation.labels import list_scans, read_poses, read_reference, scan_id
+from perception.evaluation.report import write_report
+from perception.evaluation.results import write_results_csv
+from perception.evaluation.runner import DetectorFactory, LoadFn, PipelineFactory, default_loader, run_detections
+
+_FIG_NUMBERS = {"3dfm": "Figs. 6, 10", "mfcm": "Fig. 12"}
+
+
+def high_error_scans(a: MethodAnalysis, threshold: float) -> list[int]:
+    """Scans whose posterior (eq. 4) for the upper component of the trace fit exceeds ``threshold``."""
+    if a.fit_trace is None:
+        return []
+    post = stats.posterior(a.paper.errors, a.fit_trace)
+    return [int(s) for s in a.paper.scans[post[:, -1] > threshold]]
+
+
+def _paper_errors_on(a: MethodAnalysis | None, scans: list[int]) -> np.ndarray:
+    by_scan = {r.scan: r.paper_error_m for r in a.results if r.found} if a is not None else {}
+    return np.array([by_scan.get(s, np.nan) for s in scans], dtype=np.float64)
+
+
+def draw_figures(
+    out_dir: Path, analyses: dict[str, MethodAnalysis], config: EvaluationConfig, high: list[int]
+) -> dict[str, Path]:
+    """Every figure of the study, by caption."""
+    fc = config.figures
+    made: dict[str, Path] = {}
+    for m, a in analyses.items():
+        name = m.upper()
+        for kind, sample in (("paper", a.paper), ("true", a.true)):
+            if sample is None:
+                continue
+            label = f"{name} {kind} error density ({_FIG_NUMBERS.get(m, '')})" if kind == "paper" else f"{name} true error density"
+            made[label] = fig.error_density(
+                out_dir / f"density_{m}_{kind}.png",
+                sample.errors,
+                sample.summary["gmm"],
+                config.paper.mixture(m),
+                title=label,
+                n_bins=fc.hist_bins,
+                dpi=fc.dpi,
+            )
+        if a.scores:
+            label = f"{name} k-means++ cluster scores per scan (Fig. 7)"
+            made[label] = fig.cluster_scores(out_dir / f"cluster_scores_{m}.png", a.paper.scans, a.scores, title=label, dpi=fc.dpi)
+        if a.fit_trace is not None:
+            label = f"{name} Algorithm 4 parameter traces, K={a.fit_trace.k} (Figs. 8, 9)"
+            made[label] = fig.em_traces(out_dir / f"em_trace_{m}.png", a.fit_trace, title=label, dpi=fc.dpi)
+            label = f"{name} posterior cluster per scan (Fig. 11)"
+            post = stats.posterior(a.paper.errors, a.fit_trace)
+            made[label] = fig.posterior_clusters(out_dir / f"posterior_{m}.png", a.paper.scans, a.paper.errors, post, title=label, dpi=fc.dpi)
+    if high and "3dfm" in analyses:
+        label = "3DFM vs MFCM on 3DFM's high-error scans (Fig. 13)"
+        made[label] = fig.method_comparison(
+            out_dir / "fig13_3dfm_vs_mfcm.png",
+            np.array(high),
+            _paper_errors_on(analyses["3dfm"], high),
+            _paper_errors_on(analyses.get("mfcm"), high),
+            title=label,
+            dpi=fc.dpi,
+        )
+    pairs = {
+        m: (
+            np.array([r.paper_error_m for r in a.results if r.found and not (config.exclude_calibration_from_errors and r.calibration)]),
+            np.array([r.true_error_m for r in a.results if r.found and not (config.exclude_calibration_from_errors and r.calibration)]),
+        )
+        for m, a in analyses.items()
+        if a.true is not None
+    }
+    if pairs:
+        made["Paper error against true error"] = fig.paper_vs_true(out_dir / "paper_vs_true.png", pairs, dpi=fc.dpi)
+    return made
+
+
+def evaluate(
+    scans: Sequence[Path],
+    out_dir: Path,
+    *,
+    reference: Path | None = None,
+    poses: Path | None = None,
+    calibration: Path | None = None,
+    perception_config: Path | None = None,
+    config: EvaluationConfig | None = None,
+    detector_factory: DetectorFactory | None = None,
+    load: LoadFn = default_loader,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the study on ``scans`` and write its outputs into ``out_dir``; returns the summary dict.
+
+    ``detector_factory`` (a picklable zero-argument callable returning ``detect(scan, method)``) and
+    ``load`` replace the real detector and PCD reader, e.g. in tests; by default they are
+    :class:`PipelineFactory` ``(perception_config, calibration)`` and ``perception.io.read_pcd``.
+    """
+    cfg = config or EvaluationConfig()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = sorted((Path(p) for p in scans), key=scan_id)
+    factory = detector_factory or PipelineFactory(config=perception_config, calibration=calibration)
+    results = run_detections(
+        paths, cfg.methods, factory=factory, load=load, workers=cfg.workers, calibration_scan=cfg.calibration_scan, progress=progress
+    )
+    labels = read_reference(reference) if reference is not None else None
+    T_calib = read_poses(poses) if poses is not None else None
+    if labels is not None:
+        results = with_true_errors(results, labels)
+    write_results_csv(out_dir / "results.csv", results)
+
+    analyses = {m: analyse_method(m, results, cfg, reference=labels, poses=T_calib) for m in cfg.methods}
+    ids = [scan_id(p) for p in paths]
+    baseline = reference_baseline(labels, ids, cfg, T_calib) if labels is not None else None
+    high = high_error_scans(analyses["3dfm"], cfg.figures.posterior_threshold) if "3dfm" in analyses else []
+    meta = {
+        "scans_dir": str(paths[0].parent) if paths else "",
+        "n_scans": len(paths),
+        "scans": ids,
+        "calibration": None if calibration is None else str(calibration),
+        "reference": None if reference is None else str(reference),
+        "poses": None if poses is None else str(poses),
+        "perception_config": None if perception_config is None else str(perception_config),
+        "excluded_from_errors": [cfg.calibration_scan] if cfg.exclude_calibration_from_errors and cfg.calibration_scan in ids else [],
+        "t_test_mu0_m": cfg.paper.t_test_mu0_m,
+        "high_error_scans_3dfm": high,
+    }
+    summary: dict[str, Any] = {m: method_summary(a) for m, a in analyses.items()}
+    summary["meta"] = meta
+    if baseline is not None:
+        summary["reference_labels"] = baseline
+    summary = jsonable(summary)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
+
+    made = draw_figures(out_dir, analyses, cfg, high) if cfg.figures.enabled else {}
+    write_report(
+        out_dir / "report.md", list(analyses.values()), cfg, figures=made, baseline=baseline, meta=meta, high_error_scans=high
+    )
+    return summary
+
+
+def default_calibration(scans_dir: Path, config: EvaluationConfig) -> Path | None:
+    """``point_cloud_<calibration_scan>.pcd`` in ``scans_dir`` when it exists."""
+    p = Path(scans_dir) / f"point_cloud_{config.calibration_scan}.pcd"
+    return p if p.is_file() else None
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m perception.evaluate", description=__doc__.split("\n\n")[0])
+    ap.add_argument("scans_dir", type=Path, help="directory of point_cloud_N.pcd scans")
+    ap.add_argument("--calibration", type=Path, help="MFCM's calibration scan (default: scan 99 of SCANS_DIR if present)")
+    ap.add_argument("--reference", type=Path, help="reference.csv: labels for the true error and agreement")
+    ap.add_argument("--poses", type=Path, help="scan_to_calibration.csv: 4x4 poses for the viewpoint measure")
+    ap.add_argument("--config", type=Path, help="perception TOML for the detector")
+    ap.add_argument("--eval-config", type=Path, help="evaluation TOML ([evaluation] table)")
+    ap.add_argument("--workers", type=int, help="detector processes (default from the evaluation config)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--out", type=Path, required=True, help="output directory")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    cfg = EvaluationConfig.from_toml(args.eval_config) if args.eval_config else EvaluationConfig()
+    if args.workers is not None:
+        cfg = replace(cfg, workers=args.workers)
+    calibration = args.calibration or default_calibration(args.scans_dir, cfg)
+    summary = evaluate(
+        list_scans(args.scans_dir),
+        args.out,
+        reference=args.reference,
+        poses=args.poses,
+        calibration=calibration,
+        perception_config=args.config,
+        config=cfg,
+        progress=not args.no_progress,
+    )
+    for m in cfg.methods:
+        s = summary[m]
+        e = s["errors"]["paper"]
+        line = f"{m}: found {s['n_found']}/{s['n_scans']}, paper error mean {e['mean']} m"
+        if "true" in s["errors"]:
+            line += f", true error median {s['errors']['true']['median']} m"
+        print(line)
+    print(f"wrote {args.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

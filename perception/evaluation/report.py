@@ -1,0 +1,219 @@
+"""``report.md``: the study's tables beside the paper's numbers, its figures, and what they mean."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from perception.evaluation.analysis import MethodAnalysis, headline_repeatability
+from perception.evaluation.config import EvaluationConfig
+
+M_TO_CM = 100.0
+
+WHAT_THE_ERROR_IS = (
+    "**What the paper's \"error\" measures.** The paper's error (Algorithm 1, step 11) is a *registration "
+    "residual*: the distance between the template's top-surface centroid and the centroid of the scan's "
+    "top-surface points after they have been aligned to the template. It says how well the extracted "
+    "points fit the template, not how far the reported position is from the bollard: a detector that "
+    "locks onto the wrong object, or onto the right one with a biased pose, can score a small residual. "
+    "The *true* error here is the distance between the detection and the reference label of the same "
+    "scan (the centroid of the CAD head top under a robust ICP registration of the 0.62-scaled model; "
+    "±1 cm in height, ±2 cm horizontally plus up to ≈3 cm common bias from the scale question). Both are "
+    "shown; only the true error, the repeatability and the viewpoint consistency say whether the arm "
+    "would find the bollard."
+)
+
+
+def _cm(v: float | None, digits: int = 1) -> str:
+    return "–" if v is None else f"{v * M_TO_CM:.{digits}f}"
+
+
+def _num(v: float | None, fmt: str = ".3g") -> str:
+    return "–" if v is None else format(v, fmt)
+
+
+def _list_cm(vs: list[float] | None) -> str:
+    return "–" if not vs else " / ".join(f"{v * M_TO_CM:.1f}" for v in vs)
+
+
+def _list(vs: list[float] | None, fmt: str = ".2f") -> str:
+    return "–" if not vs else " / ".join(format(v, fmt) for v in vs)
+
+
+def _passed(flag: bool | None) -> str:
+    return {True: "yes", False: "**no**", None: "n/a"}[flag]
+
+
+def _error_row(label: str, s: dict[str, Any]) -> str:
+    gmm = s.get("gmm") or {}
+    t = s.get("t_test") or {}
+    stds = _list_cm(gmm.get("stds")) + (" (floored)" if any(gmm.get("floored", [])) else "")
+    return (
+        f"| {label} | {s['n']} | {_cm(s['mean'])} | {_cm(s['std'])} | {_cm(s['median'])} | {_cm(s['p95'])} | "
+        f"{_cm(s['max'])} | {_num(s['k_best'], 'd')} | {_list(gmm.get('weights'))} | {_list_cm(gmm.get('means'))} | "
+        f"{stds} | {_num(t.get('t'), '.2f')} | {_num(t.get('p'), '.3g')} |"
+    )
+
+
+def _paper_row(method: str, config: EvaluationConfig) -> str:
+    w, mu, sd = config.paper.mixture(method)
+    p = "≈1" if method == "mfcm" else "–"  # the paper tests only MFCM's errors
+    return (
+        f"| paper ({method.upper()}) | {config.paper.n_scenes} | – | – | – | – | – | {len(w)} | {_list(list(w))} | "
+        f"{_list_cm(list(mu))} | {_list_cm(list(sd))} | – | {p} |"
+    )
+
+
+def _errors_table(analyses: list[MethodAnalysis], config: EvaluationConfig) -> list[str]:
+    mu0 = config.paper.t_test_mu0_m
+    lines = [
+        f"Errors in cm. `std` is the sample std (ddof=1); \"floored\" marks a component held at the variance floor (std ≥ {_cm(config.em.min_std)} cm) instead of collapsing; K is the number of mixture components with the "
+        f"lowest BIC among {list(config.em.ks)}; weights/means/stds are that mixture's (Algorithm 4, "
+        f"components by increasing mean). The t-test is two-sided, H0: mean = {mu0 * M_TO_CM:.0f} cm (the "
+        f"paper's H0, tested for both methods); p < 0.05 rejects it.",
+        "",
+        "| sample | n | mean | std | median | p95 | max | K | weights | means | stds | t | p |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for a in analyses:
+        lines.append(_paper_row(a.method, config))
+        lines.append(_error_row(f"{a.method.upper()} paper error", a.paper.summary))
+        if a.true is not None:
+            lines.append(_error_row(f"{a.method.upper()} true error", a.true.summary))
+    return lines
+
+
+def _bic_table(analyses: list[MethodAnalysis], config: EvaluationConfig) -> list[str]:
+    ks = list(config.em.ks)
+    lines = ["| sample | " + " | ".join(f"BIC K={k}" for k in ks) + " |", "|---" * (len(ks) + 1) + "|"]
+    for a in analyses:
+        for kind, sample in (("paper", a.paper), ("true", a.true)):
+            if sample is None:
+                continue
+            b = sample.summary["bic_by_k"]
+            lines.append(f"| {a.method.upper()} {kind} | " + " | ".join(_num(b.get(str(k)), ".1f") for k in ks) + " |")
+    return lines
+
+
+def _scores_lines(analyses: list[MethodAnalysis], config: EvaluationConfig) -> list[str]:
+    lines = []
+    for a in analyses:
+        if 3 not in a.scores:
+            continue
+        cs = a.scores[3]
+        frac = ", ".join(f"C{j + 1} {f:.0%}" for j, f in enumerate(cs.negligible_fraction))
+        verdict = "degenerates to K=2" if cs.degenerate else "does not degenerate"
+        lines.append(
+            f"- {a.method.upper()}: with K=3 the share of scans whose score is below {config.em.negligible_score} "
+            f"is {frac}; by the rule (≥ {config.em.almost_all:.0%}) K=3 {verdict}."
+        )
+    return lines
+
+
+def _consistency_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | None) -> list[str]:
+    lines = [
+        "| detector | agreement median / worst [cm] | passed | repeatability std x/y/z [mm] (scans) | passed | "
+        "viewpoint RMS / worst [cm] (scans) | passed |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for a in analyses:
+        ag = a.agreement
+        agree = "–" if ag is None else f"{_cm(ag.median_m)} / {_cm(ag.worst_m)}" + (
+            f" ({len(ag.missing)} missing)" if ag.missing else ""
+        )
+        rep = headline_repeatability(a.repeatability)
+        rep_s = "–" if rep is None else f"{_list(rep.std_mm, '.1f')} ({', '.join(map(str, rep.scans))})"
+        vp = a.viewpoint
+        vp_s = "–" if vp is None or vp.rms_m is None else f"{_cm(vp.rms_m)} / {_cm(vp.worst_m)} ({', '.join(map(str, vp.scans))})"
+        lines.append(
+            f"| {a.method.upper()} | {agree} | {_passed(None if ag is None else ag.passed)} | {rep_s} | "
+            f"{_passed(None if rep is None else rep.passed)} | {vp_s} | {_passed(None if vp is None else vp.passed)} |"
+        )
+    if baseline is not None:
+        r, v = baseline["repeatability"], baseline["viewpoint"]
+        rep_s = "–" if r["std_mm"] is None else f"{_list(r['std_mm'], '.1f')} ({', '.join(map(str, r['scans']))})"
+        vp_s = "–" if not v or v["rms_m"] is None else f"{_cm(v['rms_m'])} / {_cm(v['worst_m'])} ({', '.join(map(str, v['scans']))})"
+        lines.append(f"| reference labels | 0 (by definition) | – | {rep_s} | – | {vp_s} | – |")
+    return lines
+
+
+def _failures(analyses: list[MethodAnalysis]) -> list[str]:
+    lines = []
+    for a in analyses:
+        for r in a.results:
+            if not r.found:
+                lines.append(f"- {a.method.upper()} scan {r.scan}: {r.reason or 'no reason given'}")
+    return lines or ["- none"]
+
+
+def write_report(
+    path: Path,
+    analyses: list[MethodAnalysis],
+    config: EvaluationConfig,
+    *,
+    figures: dict[str, Path],
+    baseline: dict[str, Any] | None,
+    meta: dict[str, Any],
+    high_error_scans: list[int],
+) -> Path:
+    """Write ``report.md`` into ``path`` (figures are linked relative to its directory)."""
+    t = config.targets
+    n_scans = meta["n_scans"]
+    out: list[str] = [f"# Bollard detection: the paper's Section V on {n_scans} scans", ""]
+    out.append(
+        f"Scans: `{meta['scans_dir']}`; calibration scan (MFCM template, paper's s_1): "
+        f"`{meta['calibration'] or 'none'}`; reference labels: `{meta['reference'] or 'none'}`; poses: "
+        f"`{meta['poses'] or 'none'}`. The calibration scan is "
+        f"{'left out of' if config.exclude_calibration_from_errors else 'kept in'} the error statistics "
+        "(the paper's i starts at 2)."
+    )
+    out.append("")
+    if n_scans < config.thin_sample_n:
+        out += [
+            f"> **Thin statistics.** {n_scans} scans (the paper used {config.paper.n_scenes}). A mixture of K components has "
+            "3K − 1 free parameters, so BIC can hardly prefer K = 2 over K = 1 on this few samples, the "
+            "t-test has little power, and each session/pose subset below holds only a handful of scans. "
+            "Read the numbers as a smoke test of the pipeline; the code runs unchanged on all 100 scans.",
+            "",
+        ]
+    out += [WHAT_THE_ERROR_IS, ""]
+    out += ["## Detections", ""]
+    out += [f"- {a.method.upper()}: found in {sum(r.found for r in a.results)} of {len(a.results)} scans" for a in analyses]
+    out += ["", "Not found:", ""] + _failures(analyses) + [""]
+    out += ["## Error models beside the paper's", ""] + _errors_table(analyses, config) + [""]
+    out += ["### Number of components (BIC, lower is better)", ""] + _bic_table(analyses, config) + [""]
+    scores = _scores_lines(analyses, config)
+    if scores:
+        out += ["### The paper's cluster-score argument (Fig. 7)", ""] + scores + [""]
+    out += [
+        "## Consistency (targets: agreement median ≤ "
+        f"{t.agreement_median_m * M_TO_CM:.1f} cm, worst ≤ {t.agreement_worst_m * M_TO_CM:.1f} cm; repeatability "
+        f"≤ {t.repeatability_std_mm:.0f} mm per axis; viewpoint RMS ≤ {t.viewpoint_rms_m * M_TO_CM:.1f} cm, worst ≤ "
+        f"{t.viewpoint_worst_m * M_TO_CM:.1f} cm)",
+        "",
+        f"Repeatability uses the scans with i % {config.repeat_period} == {config.repeat_phase} (one pose) of "
+        "the session holding most of them; viewpoint maps the detections of scans "
+        f"{config.viewpoint_session[0]}–{config.viewpoint_session[1]} into scan {config.calibration_scan}'s frame. "
+        "The reference labels' own row is the floor a detector is judged against (n/a: fewer than two scans).",
+        "",
+    ]
+    out += _consistency_table(analyses, baseline) + [""]
+    if baseline is not None and baseline.get("doubtful"):
+        out += [f"Reference labels marked doubtful: {', '.join(map(str, baseline['doubtful']))}.", ""]
+    out += [
+        "## 3DFM's high-error component (Fig. 13)",
+        "",
+        (
+            f"Scans whose posterior for 3DFM's upper component (K={config.figures.trace_k}) exceeds "
+            f"{config.figures.posterior_threshold}: {', '.join(map(str, high_error_scans))}."
+            if high_error_scans
+            else "No scan falls in a separate high-error component of 3DFM (or 3DFM has too few errors to fit one)."
+        ),
+        "",
+        "## Figures",
+        "",
+    ]
+    for name, fig in figures.items():
+        out += [f"### {name}", "", f"![{name}]({Path(fig).name})", ""]
+    Path(path).write_text("\n".join(out))
+    return Path(path)

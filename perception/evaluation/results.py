@@ -1,0 +1,75 @@
+"""One row of the evaluation: a method's detection on one scan, and ``results.csv``."""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from perception.types import Detection
+
+
+@dataclass(frozen=True)
+class ScanResult:
+    """A method's result on one scan: the detected head-top point in the scan's lidar frame and its errors."""
+
+    scan: int
+    method: str
+    found: bool
+    reason: str = ""
+    x: float = math.nan  # p_lidar [m]
+    y: float = math.nan
+    z: float = math.nan
+    paper_error_m: float = math.nan  # Algorithm 1 step 11: registration residual |c - o_i| [m]
+    true_error_m: float = math.nan  # distance to the reference label [m] (NaN without a reference)
+    n_points: int = 0
+    fitness: float = math.nan
+    rmse_m: float = math.nan
+    sigma_m: float = math.nan
+    calibration: bool = False  # this is the calibration scan (MFCM's template source)
+    detect_ms: float = math.nan  # wall time of the detect call [ms]
+
+    @staticmethod
+    def from_detection(scan: int, method: str, det: Detection, *, calibration: bool, detect_ms: float) -> "ScanResult":
+        p = det.p_lidar if det.found and det.p_lidar is not None else np.full(3, math.nan)
+        return ScanResult(
+            scan=scan,
+            method=method,
+            found=bool(det.found),
+            reason=det.reason or "",
+            x=float(p[0]),
+            y=float(p[1]),
+            z=float(p[2]),
+            paper_error_m=float(det.paper_error_m) if det.found else math.nan,
+            n_points=int(det.n_points),
+            fitness=float(det.fitness),
+            rmse_m=float(det.rmse_m),
+            sigma_m=float(det.sigma_m),
+            calibration=calibration,
+            detect_ms=detect_ms,
+        )
+
+    @staticmethod
+    def failed(scan: int, method: str, reason: str, *, calibration: bool) -> "ScanResult":
+        """A row for a scan the method could not run on (unreadable scan, detector refusal)."""
+        return ScanResult(scan=scan, method=method, found=False, reason=reason, calibration=calibration)
+
+    @property
+    def p_lidar(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.z])
+
+
+CSV_COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(ScanResult))
+
+
+def write_results_csv(path: Path, results: list[ScanResult]) -> None:
+    """Rows sorted by scan then method; NaN is written as an empty cell."""
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
+        writer.writeheader()
+        for r in sorted(results, key=lambda r: (r.scan, r.method)):
+            row = asdict(r)
+            writer.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()})
