@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from pypcd4 import PointCloud
 
+from perception.errors import PerceptionError
 from perception.io import (
     PcdDataError,
     PcdError,
@@ -24,7 +25,6 @@ from perception.io import (
     read_pcd,
     write_pcd,
 )
-from perception.errors import PerceptionError
 from perception.scan import Scan
 
 REPO = Path(__file__).resolve().parents[1]
