@@ -1,0 +1,280 @@
+"""What the preview shows, and drawing it into a Meshcat visualizer.
+
+Everything is drawn in the robot's base frame (Meshcat's world, z up). The scan and everything perception
+reports live under the ``lidar`` node, whose transform is ``T_base_lidar``, so they are drawn in their own
+lidar-frame coordinates. With no robot the base frame is the lidar frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import meshcat
+import meshcat.geometry as mg
+import numpy as np
+from meshcat.animation import Animation
+
+from mooring.preview import paths
+from mooring.preview.arm import ArmView, check_trajectory, frame_placements, joint_origins, resample
+from mooring.preview.camera import CameraPose, apply_camera, frame_points
+from mooring.preview.cellview import quay_box
+from mooring.preview.config import PreviewConfig
+from mooring.preview.errors import SceneError
+from mooring.preview.points import scan_cloud
+from mooring.preview.shapes import PlaneGeometry, message_png, torus_mesh
+from perception.scan import Scan
+from perception.types import Detection
+from planning.types import Trajectory
+from robots.cell import Cell
+from robots.robot import Robot
+
+
+@dataclass(frozen=True)
+class PreviewScene:
+    """The inputs of one preview; all but the scan are optional (draw what is known).
+
+    ``T_base_lidar`` (4, 4): the scan's pose in the base frame; when None, the robot's lidar frame at its
+    observation pose, or identity with no robot. ``bollard_mesh_lidar``: ``(vertices (N, 3) [m],
+    faces (M, 3))`` of the bollard model at its estimated pose, in the lidar frame. ``eye_diameter_m``:
+    the rope's eye [m] (the configured default when None). ``message``: shown to the operator; when
+    None and the detection failed, its reason is shown.
+    """
+
+    scan: Scan
+    detection: Detection | None = None
+    robot: Robot | None = None
+    trajectory: Trajectory | None = None
+    T_base_lidar: np.ndarray | None = None
+    bollard_mesh_lidar: tuple[np.ndarray, np.ndarray] | None = None
+    eye_diameter_m: float | None = None
+    cell: Cell | None = None
+    message: str | None = None
+
+    def resolved_T_base_lidar(self) -> np.ndarray:
+        """``T_base_lidar`` as given, else from the robot's observation pose, else identity."""
+        if self.T_base_lidar is not None:
+            T = np.asarray(self.T_base_lidar, dtype=np.float64)
+            if T.shape != (4, 4):
+                raise SceneError("T_base_lidar", f"it has shape {T.shape}, not (4, 4)")
+            return T
+        if self.robot is not None:
+            return frame_placements(self.robot, self.robot.q_observe[None, :], self.robot.lidar_frame)[0]
+        return np.eye(4)
+
+    def operator_message(self) -> str | None:
+        """The message to show: the given one, else a failed detection's reason, else None."""
+        if self.message:
+            return self.message
+        if self.detection is not None and not self.detection.found:
+            return f"Bollard not found: {self.detection.reason or 'no reason given'}"
+        return None
+
+
+@dataclass(frozen=True)
+class SceneSummary:
+    """What :func:`build_scene` drew: the camera, the lidar pose, the node paths, counts and the message."""
+
+    camera: CameraPose
+    T_base_lidar: np.ndarray
+    nodes: tuple[str, ...]
+    n_scan_points: int
+    n_animation_frames: int
+    message: str | None
+    title: str
+    arm_pose_q: np.ndarray | None = None  # the configuration the arm is shown in [rad]
+    tcp_path_base: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # [m], one per frame
+
+
+def _hex(rgb: tuple[float, float, float]) -> int:
+    r, g, b = (int(round(255 * min(max(c, 0.0), 1.0))) for c in rgb)
+    return (r << 16) | (g << 8) | b
+
+
+def _triad(vis: meshcat.Visualizer, path: str, scale_m: float) -> None:
+    vis[path].set_object(mg.triad(scale_m))
+
+
+def _draw_scan(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig) -> int:
+    p_lidar, rgb = scan_cloud(scene.scan, cfg.scan)
+    vis[paths.SCAN].set_object(
+        mg.PointCloud(p_lidar.T.astype(np.float32), rgb.T.astype(np.float32), size=cfg.scan.point_size_m)
+    )
+    return len(p_lidar)
+
+
+def _draw_detection(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig) -> list[str]:
+    det, style, drawn = scene.detection, cfg.detection, []
+    if det is not None and len(det.points_lidar):
+        pts = np.asarray(det.points_lidar, dtype=np.float32).T
+        colour = np.repeat(np.asarray(style.points_colour, dtype=np.float32)[:, None], pts.shape[1], axis=1)
+        vis[paths.DETECTION_POINTS].set_object(mg.PointCloud(pts, colour, size=style.point_size_m))
+        drawn.append(paths.DETECTION_POINTS)
+    if det is not None and det.p_lidar is not None:
+        opacity = 1.0 if det.found else style.rejected_opacity
+        material = mg.MeshLambertMaterial(color=_hex(style.centroid_colour), opacity=opacity)
+        vis[paths.CENTROID].set_object(mg.Sphere(style.centroid_radius_m), material)
+        T = np.eye(4)
+        T[:3, 3] = np.asarray(det.p_lidar, dtype=np.float64)
+        vis[paths.CENTROID].set_transform(T)
+        drawn.append(paths.CENTROID)
+    if scene.bollard_mesh_lidar is not None:
+        vertices, faces = scene.bollard_mesh_lidar
+        found = det is None or det.found
+        opacity = style.bollard_opacity if found else style.rejected_opacity
+        material = mg.MeshLambertMaterial(color=_hex(style.bollard_colour), opacity=opacity)
+        vis[paths.BOLLARD].set_object(mg.TriangularMeshGeometry(vertices, faces), material)
+        drawn.append(paths.BOLLARD)
+    return drawn
+
+
+def _draw_quay(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig) -> list[str]:
+    if scene.cell is None:
+        return []
+    T_base_quay, size_m = quay_box(scene.cell)
+    material = mg.MeshLambertMaterial(color=_hex(cfg.cell.quay_colour), opacity=cfg.cell.quay_opacity)
+    vis[paths.QUAY].set_object(mg.Box([float(s) for s in size_m]), material)
+    vis[paths.QUAY].set_transform(T_base_quay)
+    return [paths.QUAY]
+
+
+def _draw_eye(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig, T_base_tcp: np.ndarray) -> None:
+    style = cfg.eye
+    diameter = style.default_diameter_m if scene.eye_diameter_m is None else scene.eye_diameter_m
+    if diameter <= 0:
+        raise SceneError("eye_diameter_m", f"{diameter} m is not a positive diameter")
+    vertices, faces = torus_mesh(
+        diameter / 2.0, style.tube_radius_m, style.ring_segments, style.tube_segments, style.axis
+    )
+    vis[paths.EYE].set_object(
+        mg.TriangularMeshGeometry(vertices, faces), mg.MeshLambertMaterial(color=_hex(style.colour))
+    )
+    vis[paths.EYE].set_transform(T_base_tcp)
+
+
+def _draw_tcp_path(vis: meshcat.Visualizer, p_base: np.ndarray, cfg: PreviewConfig) -> None:
+    line = mg.Line(
+        mg.PointsGeometry(p_base.T.astype(np.float32)), mg.LineBasicMaterial(color=_hex(cfg.eye.path_colour))
+    )
+    vis[paths.TCP_PATH].set_object(line)
+
+
+def _draw_message(vis: meshcat.Visualizer, text: str, cfg: PreviewConfig) -> None:
+    style = cfg.message
+    png, aspect = message_png(text, style)
+    texture = mg.ImageTexture(image=mg.PngImage(png))
+    material = mg.MeshBasicMaterial(
+        map=texture, transparent=True, opacity=0.95, depthTest=False, depthWrite=False
+    )
+    width = style.panel_width
+    node = vis[paths.MESSAGE]
+    node.set_object(PlaneGeometry(width, width * aspect), material)
+    T = np.eye(4)  # in the camera's own frame: x right, y up, looking along -z
+    T[:3, 3] = [0.0, style.panel_height_offset, -style.panel_distance]
+    node.set_transform(T)
+    vis[paths.MESSAGE + "/<object>"].set_property("renderOrder", 1000)
+
+
+def _animate(
+    vis: meshcat.Visualizer, arm: ArmView, q_frames: np.ndarray, T_base_tcp: np.ndarray, cfg: PreviewConfig,
+    autoplay: bool,
+) -> None:  # fmt: skip
+    anim = Animation(default_framerate=cfg.animation.fps)
+    for k, q in enumerate(q_frames):
+        frame = anim.at_frame(vis, k)
+        for path, pose in arm.poses(q).items():
+            node = frame[path]
+            node.set_transform(pose.T_base_node)
+            node.set_property("scale", "vector3", [float(s) for s in pose.scale])
+        frame[paths.EYE].set_transform(T_base_tcp[k])
+    vis.set_animation(anim, play=autoplay, repetitions=cfg.animation.repetitions)
+
+
+def _key_points(
+    scene: PreviewScene, T_base_lidar: np.ndarray, tcp_path: np.ndarray, q_shown: np.ndarray | None
+) -> np.ndarray:
+    """Points [m] in the base frame the camera must see: lidar, base, arm joints, detection, TCP path."""
+    pts = [T_base_lidar[:3, 3]]
+    if scene.robot is not None and q_shown is not None:
+        pts.append(np.zeros(3))
+        pts.extend(joint_origins(scene.robot, q_shown))
+    det = scene.detection
+    if det is not None and det.p_lidar is not None:
+        pts.append(T_base_lidar[:3, :3] @ np.asarray(det.p_lidar, dtype=np.float64) + T_base_lidar[:3, 3])
+    pts.extend(tcp_path)
+    if len(pts) < 3:  # nothing but the lidar: frame the bulk of the scan
+        p_base = scene.scan.points_xyz() @ T_base_lidar[:3, :3].T + T_base_lidar[:3, 3]
+        if len(p_base):
+            pts.extend(np.percentile(p_base, [10.0, 90.0], axis=0))
+    return np.asarray(pts)
+
+
+def build_scene(
+    vis: meshcat.Visualizer,
+    scene: PreviewScene,
+    config: PreviewConfig | None = None,
+    *,
+    autoplay: bool | None = None,
+) -> SceneSummary:
+    """Draw ``scene`` into ``vis`` (clearing what was there) and return what was drawn.
+
+    Draws the scan (thinned, colour-mapped), the detector's points and centroid, the bollard model, the
+    quay box, the arm at the trajectory's first configuration (or its observation pose), the rope's eye
+    at the TCP, the base and lidar frames, the trajectory as a Meshcat animation at ``fps`` (played at
+    once if ``autoplay``, default from the configuration) and the operator's message, and fixes the
+    camera. ``SceneError`` if the trajectory does not fit the robot, or a trajectory comes without one.
+    """
+    cfg = config or PreviewConfig()
+    if scene.trajectory is not None:
+        if scene.robot is None:
+            raise SceneError("trajectory", "a trajectory needs the robot it was planned for")
+        check_trajectory(scene.robot, scene.trajectory)
+    vis.delete()
+    vis[paths.MESSAGE].delete()
+    nodes: list[str] = []
+
+    T_base_lidar = scene.resolved_T_base_lidar()
+    vis[paths.LIDAR].set_transform(T_base_lidar)
+    _triad(vis, paths.LIDAR_TRIAD, cfg.cell.triad_scale_m)
+    _triad(vis, paths.BASE_TRIAD, cfg.cell.triad_scale_m)
+    n_scan = _draw_scan(vis, scene, cfg)
+    nodes += [paths.LIDAR, paths.LIDAR_TRIAD, paths.BASE_TRIAD, paths.SCAN]
+    nodes += _draw_detection(vis, scene, cfg)
+    nodes += _draw_quay(vis, scene, cfg)
+
+    q_shown, tcp_path, n_frames = None, np.zeros((0, 3)), 0
+    if scene.robot is not None:
+        robot = scene.robot
+        arm = ArmView(vis, robot, cfg.arm)
+        if scene.trajectory is not None:
+            _, q_frames = resample(scene.trajectory, cfg.animation.fps)
+        else:
+            q_frames = np.asarray(robot.q_observe, dtype=np.float64)[None, :]
+        q_shown = q_frames[0]
+        arm.display(vis, q_shown)
+        T_base_tcp = frame_placements(robot, q_frames, robot.tcp_frame)
+        _draw_eye(vis, scene, cfg, T_base_tcp[0])
+        nodes += list(arm.node_paths) + [paths.EYE]
+        if scene.trajectory is not None:
+            tcp_path = T_base_tcp[:, :3, 3]
+            _draw_tcp_path(vis, tcp_path, cfg)
+            nodes.append(paths.TCP_PATH)
+            play = cfg.animation.autoplay_live if autoplay is None else autoplay
+            _animate(vis, arm, q_frames, T_base_tcp, cfg, play)
+            n_frames = len(q_frames)
+
+    camera = frame_points(_key_points(scene, T_base_lidar, tcp_path, q_shown), cfg.camera)
+    apply_camera(vis, camera)
+    view = cfg.view
+    vis["/Background"].set_property("top_color", list(view.background_top))
+    vis["/Background"].set_property("bottom_color", list(view.background_bottom))
+    vis["/Grid"].set_property("visible", view.show_grid)
+    vis["/Axes"].set_property("visible", False)  # the base triad replaces it
+
+    message = scene.operator_message()
+    title = view.title if message is None else f"{view.title}: {message}"
+    if message is not None:
+        _draw_message(vis, message, cfg)
+        nodes.append(paths.MESSAGE)
+    return SceneSummary(
+        camera=camera, T_base_lidar=T_base_lidar, nodes=tuple(nodes), n_scan_points=n_scan,
+        n_animation_frames=n_frames, message=message, title=title, arm_pose_q=q_shown, tcp_path_base=tcp_path,
+    )  # fmt: skip
