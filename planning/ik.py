@@ -28,7 +28,9 @@ TWO_PI = 2.0 * np.pi
 class IkConfig:
     """IK settings (the only place their defaults live; load others with ``IkConfig.from_toml``).
 
-    ``tol_pos_m`` [m] / ``tol_rot_rad`` [rad]: convergence thresholds. ``max_iterations`` per seed.
+    ``tol_pos_m`` [m] / ``tol_rot_rad`` [rad]: convergence thresholds. ``max_iterations`` per seed; a
+    seed is abandoned after ``stall_iterations`` if its error (|position| [m] + |rotation| [rad]) is still
+    above ``stall_error``.
     ``damping``: the damped-least-squares lambda^2 [-], added to ``err``-scaled damping
     ``damping_per_error`` * |err|^2 far from the target. ``max_step_rad`` [rad]: largest joint step norm.
     ``n_random_seeds`` tried after ``q_near``, drawn from ``np.random.default_rng(seed)``.
@@ -39,10 +41,12 @@ class IkConfig:
     tol_pos_m: float = 1e-6
     tol_rot_rad: float = 1e-6
     max_iterations: int = 40
+    stall_iterations: int = 15
+    stall_error: float = 1e-2
     damping: float = 1e-10
     damping_per_error: float = 1e-2
     max_step_rad: float = 1.0
-    n_random_seeds: int = 16
+    n_random_seeds: int = 32
     seed: int = 0
     sigma_min: float = 1e-3
     check_reach: bool = True
@@ -118,7 +122,7 @@ class IkSolver:
             e_rot = float(np.linalg.norm(pin.log3(iMd.rotation)))
             if e_pos < cfg.tol_pos_m and e_rot < cfg.tol_rot_rad:
                 return q, it, e_pos, e_rot, True
-            if it == cfg.max_iterations:
+            if it == cfg.max_iterations or (it >= cfg.stall_iterations and e_pos + e_rot > cfg.stall_error):
                 break
             err = pin.log6(iMd).vector
             J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
@@ -128,7 +132,7 @@ class IkSolver:
             if norm > cfg.max_step_rad:
                 dq *= cfg.max_step_rad / norm
             q = np.clip(q + dq, self.q_min, self.q_max)
-        return q, cfg.max_iterations, e_pos, e_rot, False
+        return q, it, e_pos, e_rot, False
 
     def _sigma_min(self, q: np.ndarray) -> float:
         J = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, pin.LOCAL)
