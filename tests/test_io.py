@@ -125,6 +125,17 @@ def test_column_major_mapping_matches_ring_field() -> None:
     assert np.array_equal(scan.xyz[k % 64, k // 64, 0], scan.points["x"].astype(np.float64))
 
 
+def test_row_major_copy_of_a_real_scan_is_recognised(tmp_path: Path) -> None:
+    """Re-order a real scan ring after ring (PCL's layout); the ring field must reveal the new order."""
+    scan = read_pcd(BUNDLED / "point_cloud_99.pcd")
+    ring_major = scan.points.reshape(scan.width, scan.height).T.reshape(-1)
+    written = write_pcd(tmp_path / "rm.pcd", Scan(points=ring_major, width=scan.width, height=scan.height))
+    back = read_pcd(written)  # the writer's "# ORDER column-major" comment is wrong here; the ring field wins
+    assert back.order == "row-major"
+    assert np.array_equal(back.xyz, scan.xyz)
+    assert np.array_equal(back.image("range"), scan.image("range"))
+
+
 def test_bundled_scans_have_zero_no_returns_and_finite_points() -> None:
     for scan_id in BUNDLED_IDS:
         scan = read_pcd(BUNDLED / f"point_cloud_{scan_id}.pcd")
