@@ -10,6 +10,7 @@ fast path), then deterministic random seeds. Among converged, non-singular solut
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,15 +112,15 @@ class IkSolver:
         """Iterate from ``q0``: (q, iterations, position error [m], rotation error [rad], converged)."""
         cfg = self.config
         model, data, fid = self.model, self.data, self.frame_id
-        q = np.clip(q0, self.q_min, self.q_max)
+        q = np.minimum(np.maximum(q0, self.q_min), self.q_max)
         eye6 = np.eye(6)
         e_pos = e_rot = np.inf
         for it in range(cfg.max_iterations + 1):
             pin.computeJointJacobians(model, data, q)
             oMf = pin.updateFramePlacement(model, data, fid)
             iMd = oMf.actInv(T_target)
-            e_pos = float(np.linalg.norm(iMd.translation))
-            e_rot = float(np.linalg.norm(pin.log3(iMd.rotation)))
+            p_err, r_err = iMd.translation, pin.log3(iMd.rotation)
+            e_pos, e_rot = math.sqrt(p_err @ p_err), math.sqrt(r_err @ r_err)
             if e_pos < cfg.tol_pos_m and e_rot < cfg.tol_rot_rad:
                 return q, it, e_pos, e_rot, True
             if it == cfg.max_iterations or (it >= cfg.stall_iterations and e_pos + e_rot > cfg.stall_error):
@@ -128,15 +129,18 @@ class IkSolver:
             J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
             lam = cfg.damping + cfg.damping_per_error * float(err @ err)
             dq = -J.T @ np.linalg.solve(J @ J.T + lam * eye6, err)
-            norm = float(np.linalg.norm(dq))
+            norm = math.sqrt(dq @ dq)
             if norm > cfg.max_step_rad:
                 dq *= cfg.max_step_rad / norm
-            q = np.clip(q + dq, self.q_min, self.q_max)
+            q = np.minimum(np.maximum(q + dq, self.q_min), self.q_max)
         return q, it, e_pos, e_rot, False
 
-    def _sigma_min(self, q: np.ndarray) -> float:
-        J = pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, pin.LOCAL)
-        return float(np.linalg.svd(J, compute_uv=False)[-1])
+    def _sigma_min(self) -> float:
+        """Smallest singular value of the LOCAL Jacobian at the configuration of the last
+        ``computeJointJacobians`` (from the eigenvalues of J J^T: cheaper than an SVD)."""
+        J = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL)
+        eigenvalues = np.linalg.eigvalsh(J @ J.T) if J.shape[1] >= 6 else np.linalg.eigvalsh(J.T @ J)
+        return float(np.sqrt(max(eigenvalues[0], 0.0)))
 
     def _nearest_turns(self, q: np.ndarray, q_near: np.ndarray) -> np.ndarray:
         """``q`` with each joint shifted by whole turns towards ``q_near`` where the limits allow it."""
@@ -155,18 +159,19 @@ class IkSolver:
         q_near = check_q(self.robot, q_near)
         if cfg.check_reach:
             self.check_reach(T_target)
-        rng = np.random.default_rng(cfg.seed)
-        seeds = [q_near] + [rng.uniform(self.q_min, self.q_max) for _ in range(cfg.n_random_seeds)]
         found: list[IkResult] = []
         singular: list[float] = []
         best = (np.inf, np.inf)
-        for index, seed in enumerate(seeds):
-            q, it, e_pos, e_rot, converged = self._descend(T_target, seed)
+        n_seeds = 1 + cfg.n_random_seeds
+        for index in range(n_seeds):
+            if index == 1:  # q_near did not do: draw the random seeds (only now, they cost time)
+                seeds = np.random.default_rng(cfg.seed).uniform(self.q_min, self.q_max, (n_seeds, self.model.nq))
+            q, it, e_pos, e_rot, converged = self._descend(T_target, q_near if index == 0 else seeds[index])
             if not converged:
                 if e_pos + e_rot < sum(best):
                     best = (e_pos, e_rot)
                 continue
-            sigma = self._sigma_min(q)
+            sigma = self._sigma_min()  # the Jacobians of data are those of the converged q
             if sigma < cfg.sigma_min:
                 singular.append(sigma)
                 continue
@@ -178,7 +183,7 @@ class IkSolver:
             return min(found, key=lambda r: float(np.linalg.norm(r.q - q_near)))
         if singular:
             raise NearSingularity(self.frame, _p(T_target), max(singular), cfg.sigma_min)
-        raise IkNoSolution(self.frame, _p(T_target), len(seeds), best[0], best[1])
+        raise IkNoSolution(self.frame, _p(T_target), n_seeds, best[0], best[1])
 
 
 def _p(T: pin.SE3) -> tuple[float, float, float]:
