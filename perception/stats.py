@@ -300,7 +300,8 @@ def cluster_scores_kmeanspp(
 ) -> ClusterScores:
     """Membership probabilities of each sample in a k-means++-initialised K-component mixture (Fig. 7).
 
-    ``degenerate`` applies the paper's argument: if some component's score is below
+    The mixture is sklearn's ``GaussianMixture(init_params="k-means++")``, with the variance floor of
+    ``config`` added to every variance (sklearn's ``reg_covar``). ``degenerate`` applies the paper's argument: if some component's score is below
     ``config.negligible_score`` for at least ``config.almost_all`` of the samples, K is one too many.
     """
     from sklearn.mixture import GaussianMixture

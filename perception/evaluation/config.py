@@ -68,9 +68,9 @@ class EvaluationConfig:
     repeat_period: int = 5  # scans i with i % period == phase share one pose within a session
     repeat_phase: int = 4
     thin_sample_n: int = 30  # below this many scans the report warns that the statistics are thin
-    # A mixture component narrower than 1 mm is below what the detector resolves (its repeatability
+    # A mixture component narrower than 2 mm is below what the detector resolves (its repeatability
     # target is 5 mm): the floor stops BIC from rewarding components fitted to a few near-equal errors.
-    em: EmConfig = field(default_factory=lambda: EmConfig(min_std=0.001))
+    em: EmConfig = field(default_factory=lambda: EmConfig(min_std=0.002))
     targets: Targets = field(default_factory=Targets)
     paper: PaperNumbers = field(default_factory=PaperNumbers)
     figures: FigureConfig = field(default_factory=FigureConfig)
