@@ -86,16 +86,15 @@ def axis_offset(p_base: np.ndarray, p_axis: np.ndarray, up: np.ndarray) -> np.nd
     return np.linalg.norm(rel - np.outer(rel @ up, up), axis=1)
 
 
-def verify(
-    trajectory: Trajectory,
-    robot: Robot,
-    scene: CollisionScene,
-    lines: list[LineSpec],
-    task: PlacementTask,
-    config: PlanningConfig,
-) -> VerificationReport:
-    """Every check on the sampled ``trajectory``; raises the first failure's ``PlanningError``."""
-    usage = check_limits(trajectory, robot, config.checks.limit_rtol)
+def check_lines(
+    trajectory: Trajectory, robot: Robot, lines: list[LineSpec], task: PlacementTask, config: PlanningConfig
+) -> tuple[dict[str, float], float]:
+    """Largest TCP deviation [m] from each line, and the smallest eye clearance [m] around the head.
+
+    Raises ``LineDeviation`` beyond ``config.line.max_deviation_m``, and ``InsufficientMargin`` where the
+    eye's clearance to the head (eye radius - head radius - the eye centre's offset from the bollard's
+    axis) drops below k * sigma, perception's uncertainty still to be absorbed.
+    """
     dt = trajectory.dt_s
     deviations: dict[str, float] = {}
     min_clearance = np.inf
@@ -108,10 +107,26 @@ def verify(
         if dev[k] > config.line.max_deviation_m:
             raise LineDeviation(line.name, robot.tcp_frame, (line.start + k) * dt, float(dev[k]), config.line.max_deviation_m)
         if line.around_head:
-            clearance = config.eye_radius_m - task.bollard.head_radius_m - axis_offset(p, task.p_base_top, task.up_base)
+            offset = axis_offset(p, task.p_base_top, task.up_base)
+            clearance = config.eye_radius_m - task.bollard.head_radius_m - offset
             k = int(np.argmin(clearance))
             min_clearance = min(min_clearance, float(clearance[k]))
             if clearance[k] < required:
-                raise InsufficientMargin(float(clearance[k]), required, where=f"eye clearance on the {line.name} line at t = {(line.start + k) * dt:.3f} s")
-    collision = check_path(scene, trajectory.q, dt)
-    return VerificationReport(usage, deviations, float(min_clearance), collision)
+                where = f"eye clearance on the {line.name} line at t = {(line.start + k) * dt:.3f} s:"
+                raise InsufficientMargin(float(clearance[k]), required, where=where)
+    return deviations, float(min_clearance)
+
+
+def verify(
+    trajectory: Trajectory,
+    robot: Robot,
+    scene: CollisionScene,
+    lines: list[LineSpec],
+    task: PlacementTask,
+    config: PlanningConfig,
+) -> VerificationReport:
+    """Every check on the sampled ``trajectory``; raises the first failure's ``PlanningError``."""
+    usage = check_limits(trajectory, robot, config.checks.limit_rtol)
+    deviations, min_clearance = check_lines(trajectory, robot, lines, task, config)
+    collision = check_path(scene, trajectory.q, trajectory.dt_s)
+    return VerificationReport(usage, deviations, min_clearance, collision)
