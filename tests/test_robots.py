@@ -6,6 +6,7 @@ import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import coal
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -340,3 +341,55 @@ def test_stored_q_observe_puts_lidar_above_the_head_looking_down(name: str) -> N
     np.testing.assert_allclose(T[:3, 3], cell.p_base_head_top + [0.0, 0.0, cell.observe_height_m], atol=1e-3)
     angle = np.linalg.norm(pin.log3(T[:3, :3].T @ cell.T_base_lidar_observe[:3, :3]))
     assert angle < np.radians(0.1)
+
+
+def _cell_obstacles(cell) -> list[tuple[str, coal.CollisionGeometry, pin.SE3]]:
+    """The quay box and the bollard as a box (head footprint x full height) on the quay."""
+    bollard_size = np.array([*cell.bollard.head_size_m, cell.bollard.height_m])
+    T_bollard = np.eye(4)
+    T_bollard[:3, 3] = cell.p_base_bollard + [0.0, 0.0, cell.bollard.height_m / 2]
+    return [
+        ("quay", coal.Box(*cell.quay.size_m), pin.SE3(cell.quay.T_base_quay)),
+        ("bollard", coal.Box(*bollard_size), pin.SE3(T_bollard)),
+    ]
+
+
+def _distances(robot: robots.Robot, q: np.ndarray, cell) -> dict[tuple[str, str], float]:
+    """Distances [m] between every arm geometry and the cell's obstacles, and between arm geometries
+    on joints that are neither the same nor adjacent."""
+    geom = robot.collision_model.clone()
+    n_robot = geom.ngeoms
+    for name, shape, placement in _cell_obstacles(cell):
+        geom.addGeometryObject(pin.GeometryObject(name, 0, 0, placement, shape))
+    joint = [int(o.parentJoint) for o in geom.geometryObjects]
+    model = robot.model
+    for i in range(n_robot):
+        for k in range(i + 1, geom.ngeoms):
+            a, b = joint[i], joint[k]
+            if k >= n_robot or (a != b and model.parents[a] != b and model.parents[b] != a):
+                if not (a == 0 and b == 0):
+                    geom.addCollisionPair(pin.CollisionPair(i, k))
+    data, geom_data = model.createData(), geom.createData()
+    pin.computeDistances(model, data, geom, geom_data, q)
+    names = [o.name for o in geom.geometryObjects]
+    return {
+        (names[p.first], names[p.second]): float(r.min_distance)
+        for p, r in zip(geom.collisionPairs, geom_data.distanceResults)
+    }
+
+
+def test_observation_pose_is_clear_of_the_cell_and_itself(abb: robots.Robot) -> None:
+    distances = _distances(abb, abb.q_observe, load_cell())
+    assert any(n == ("gripper_0", "bollard") for n in distances)
+    assert min(distances.values()) > 0.05, min(distances.items(), key=lambda kv: kv[1])
+
+
+def test_collision_geometry_hits_the_quay_when_the_arm_reaches_down(abb: robots.Robot) -> None:
+    """Upper arm tipped forward and down, forearm pointing down: the wrist dips under the quay top."""
+    q = np.array([0.0, 2.0, -0.3, 0.0, 0.0, 0.0])
+    p_wrist = abb_joint_frames(q)[4][:3, 3]
+    cell = load_cell()
+    assert p_wrist[2] < cell.quay.top_z_m - 0.3 and cell.quay.contains_xy(p_wrist[:2])
+    distances = _distances(abb, q, cell)
+    assert distances[("link_5_0", "quay")] <= 0.0
+    assert distances[("link_2_0", "quay")] > 0.0  # the upper arm stays above the quay
