@@ -82,6 +82,7 @@ class SegmentConfig:
     height_tolerance_m: float = 0.03  # slack on the template's height band above the support [m]
     cluster_distance_m: float = 0.03  # points closer than this join one cluster [m]
     min_points: int = 60
+    max_candidates: int = 3  # clusters registered per frame, largest first
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ One function of (scan, template, config). The steps, each a small function below
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -23,6 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from perception.config import PerceptionConfig
+from perception._kernels import grid_neighbour_count, roi_mask
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
 from perception.types import Detection, Template
@@ -92,13 +94,8 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     roi_cfg = config.roi
     xyz = scan.xyz
     p0 = np.array([0.0, -roi_cfg.expected_depth_m, 0.0])
-    r_max = roi_cfg.depth_tolerance_m + roi_cfg.lateral_radius_m
-    d2 = ((xyz - p0) ** 2).sum(axis=-1)
-    rng2 = (xyz**2).sum(axis=-1)
-    mask = scan.valid & (xyz[..., 1] < 0.0) & (d2 <= r_max**2) & (rng2 >= roi_cfg.min_range_m**2)
-    raw_col = destagger_index(scan.height, scan.width, config.sensor.pixel_shift)
-    rows_all = np.arange(scan.height)[:, None]
-    mask_d = mask[rows_all, raw_col]
+    shift = np.resize(np.asarray(config.sensor.pixel_shift, np.int64), scan.height)
+    mask_d = roi_mask(xyz, shift, p0, roi_cfg.depth_tolerance_m + roi_cfg.lateral_radius_m, roi_cfg.min_range_m)
     cols = np.flatnonzero(mask_d.any(axis=0))
     if len(cols) == 0:
         return Roi(np.zeros((0, 3)), np.zeros(0, int), np.zeros(0, int), (scan.height, 0))
@@ -109,26 +106,19 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     col_idx = (start + np.arange(span)) % scan.width
     sub = mask_d[:, col_idx]
     r, c = np.nonzero(sub)
-    return Roi(points=xyz[r, raw_col[r, col_idx[c]]], rows=r, cols=c, shape=sub.shape)
+    raw_c = (col_idx[c] - shift[r]) % scan.width
+    return Roi(points=xyz[r, raw_c], rows=r, cols=c, shape=sub.shape)
 
 
 def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
     """Keep points with at least ``min_neighbours`` of their 8 grid neighbours within reach [m]."""
-    h, w = roi.shape
     if len(roi.points) == 0:
         return roi
-    img = np.full((h + 2, w + 2, 3), np.nan)
-    img[roi.rows + 1, roi.cols + 1] = roi.points
-    centre = img[1:-1, 1:-1]
-    count = np.zeros((h, w), int)
-    lim2 = config.denoise.neighbour_distance_m**2
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            if dr == 0 and dc == 0:
-                continue
-            nb = img[1 + dr:h + 1 + dr, 1 + dc:w + 1 + dc]
-            with np.errstate(invalid="ignore"):
-                count += (((nb - centre) ** 2).sum(axis=-1) <= lim2)
+    img = np.zeros(roi.shape + (3,))
+    filled = np.zeros(roi.shape, bool)
+    img[roi.rows, roi.cols] = roi.points
+    filled[roi.rows, roi.cols] = True
+    count = grid_neighbour_count(img, filled, config.denoise.neighbour_distance_m)
     keep = count[roi.rows, roi.cols] >= config.denoise.min_neighbours
     return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape)
 
@@ -246,36 +236,48 @@ def _score(res: IcpResult) -> float:
 
 def detect(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm") -> Detection:
     """Find the bollard's head top in one organised scan; never a centroid on something else."""
+    return locate(scan, prepared, config, method)[0]
+
+
+def locate(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm"
+           ) -> tuple[Detection, np.ndarray]:
+    """:func:`detect`, plus the matched head's inlier points (lidar frame [m]) for building templates."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(config.bollard.seed)
     roi = denoise(region_of_interest(scan, config), config)
     t1 = time.perf_counter()
     timing = {"preprocess": 1e3 * (t1 - t0)}
+    none = np.zeros((0, 3))
+
+    def fail(reason: str) -> tuple[Detection, np.ndarray]:
+        timing["detect"] = 1e3 * (time.perf_counter() - t1)
+        return Detection(found=False, method=method, reason=reason, timing_ms=timing), none
+
     if len(roi.points) < config.segment.min_points:
-        return Detection(found=False, method=method, timing_ms=timing,
-                         reason=f"only {len(roi.points)} returns near the expected head top "
-                                f"({config.roi.expected_depth_m:.2f} m below the lidar): nothing to match")
+        return fail(f"only {len(roi.points)} returns lie near the expected head top "
+                    f"({config.roi.expected_depth_m:.2f} m below the lidar), too few to look for a bollard")
     plane = support_plane(roi.points, config, rng)
     if plane is None or plane.inlier_fraction < config.support.min_inlier_fraction:
-        return Detection(found=False, method=method, timing_ms=timing,
-                         reason="no surface for a bollard to stand on was found below the lidar")
+        return fail("no surface for a bollard to stand on was found below the lidar")
     cands = head_candidates(roi, plane, prepared, config)
     if not cands:
-        return Detection(found=False, method=method, timing_ms=timing,
-                         reason="nothing stands at the bollard head's height above the supporting surface")
-    best_det: Detection | None = None
-    for pts in cands[:3]:
+        return fail("nothing stands at the bollard head's height above the supporting surface")
+    best: tuple[Detection, np.ndarray] | None = None
+    for pts in cands[: config.segment.max_candidates]:
         res = register(pts, plane, prepared, config, rng)
-        det = _evaluate(pts, roi.points, res, prepared, config, method)
-        if best_det is None or (det.found and not best_det.found) or (
-                det.found == best_det.found and det.fitness - 10 * det.rmse_m > best_det.fitness - 10 * best_det.rmse_m):
-            best_det = det
+        det, inliers = _evaluate(pts, roi.points, res, prepared, config, method)
+        if best is None or (det.found and not best[0].found) or (
+                det.found == best[0].found and _quality(det) > _quality(best[0])):
+            best = (det, inliers)
         if det.found:
             break
-    t2 = time.perf_counter()
-    timing["detect"] = 1e3 * (t2 - t1)
-    assert best_det is not None
-    return Detection(**{**best_det.__dict__, "timing_ms": timing})
+    assert best is not None
+    timing["detect"] = 1e3 * (time.perf_counter() - t1)
+    return dataclasses.replace(best[0], timing_ms=timing), best[1]
+
+
+def _quality(det: Detection) -> float:
+    return det.fitness - 10.0 * det.rmse_m
 
 
 def _free_space_violations(others_b: np.ndarray, prepared: PreparedTemplate, config: PerceptionConfig
@@ -292,7 +294,7 @@ def _free_space_violations(others_b: np.ndarray, prepared: PreparedTemplate, con
 
 
 def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepared: PreparedTemplate,
-              config: PerceptionConfig, method: str) -> Detection:
+              config: PerceptionConfig, method: str) -> tuple[Detection, np.ndarray]:
     acc = config.accept
     T_b_l = res.T
     T_l_b = np.linalg.inv(T_b_l)
@@ -329,8 +331,9 @@ def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepar
     if n_top < acc.min_top_points:
         reasons.append(f"only {n_top} points on the head's top (need {acc.min_top_points})")
     found = not reasons
-    return Detection(
+    det = Detection(
         found=found, method=method, reason=None if found else "no bollard: " + "; ".join(reasons),
         p_lidar=centroid_l, normal_lidar=normal_l, T_lidar_template=T_l_b, points_lidar=top_pts_l,
         n_points=n_top, fitness=fitness, rmse_m=rmse, paper_error_m=paper_err, sigma_m=sigma,
     )
+    return det, points[inl]

@@ -157,7 +157,7 @@ def evaluate(
         "t_test_mu0_m": cfg.paper.t_test_mu0_m,
         "high_error_scans_3dfm": high,
     }
-    summary: dict[str, Any] = {m: method_summary(a) for m, a in analyses.items()}
+    summary: dict[str, Any] = {m: method_summary(a, cfg) for m, a in analyses.items()}
     summary["meta"] = meta
     if baseline is not None:
         summary["reference_labels"] = baseline

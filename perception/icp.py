@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from perception._kernels import icp_point_to_plane
+
 
 @dataclass(frozen=True)
 class IcpResult:
@@ -55,19 +57,26 @@ class TemplateMatcher:
         axes = [self.origin[k] + (np.arange(self.dims[k]) + 0.5) * cell_m for k in range(3)]
         centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
         d, idx = self.tree.query(centres, k=1, distance_upper_bound=reach_m + cell_m)
-        self.lut = np.where(np.isfinite(d), idx, -1).astype(np.int32).reshape(tuple(self.dims))
+        lut = np.where(np.isfinite(d), idx, len(self.points)).reshape(tuple(self.dims))
+        lut[[0, -1], :, :] = lut[:, [0, -1], :] = lut[:, :, [0, -1]] = len(self.points)  # off-grid sentinel
+        self.lut = lut.astype(np.int32).ravel()
+        self.strides = np.array([self.dims[1] * self.dims[2], self.dims[2], 1], dtype=np.int64)
+        # A far-away sentinel point makes "no neighbour" fall out of the distance test for free.
+        self.points_s = np.vstack([self.points, np.full((1, 3), 1e6)])
+        self.normals_s = np.vstack([self.normals, np.zeros((1, 3))])
+
+    def lookup(self, p: np.ndarray) -> np.ndarray:
+        """Index of the (approximately) nearest template point of each row of ``p``; ``len(points)`` if none."""
+        ijk = ((p - self.origin) * (1.0 / self.cell_m)).astype(np.int64)
+        np.clip(ijk, 0, self.dims - 1, out=ijk)
+        return self.lut[ijk @ self.strides]
 
     def nearest(self, p: np.ndarray, max_dist: float) -> tuple[np.ndarray, np.ndarray]:
         """Distance [m] (inf beyond ``max_dist`` or off the grid) and index of the nearest template point."""
-        ijk = np.floor((p - self.origin) / self.cell_m).astype(np.int64)
-        inside = ((ijk >= 0) & (ijk < self.dims)).all(axis=1)
-        ijk[~inside] = 0
-        idx = self.lut[ijk[:, 0], ijk[:, 1], ijk[:, 2]].astype(np.int64)
-        ok = inside & (idx >= 0)
-        idx[~ok] = 0
-        d = np.linalg.norm(p - self.points[idx], axis=1)
-        d[~ok | (d > max_dist)] = np.inf
-        return d, idx
+        idx = self.lookup(p)
+        d = np.linalg.norm(p - self.points_s[idx], axis=1)
+        d[d > max_dist] = np.inf
+        return d, np.minimum(idx, len(self.points) - 1)
 
     def residuals(self, src: np.ndarray, T: np.ndarray, max_dist: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest-neighbour distance, point-to-plane residual and target index of ``T @ src``."""
@@ -82,28 +91,10 @@ class TemplateMatcher:
 
         Stops after ``iterations`` or when a step moves less than ``convergence_m`` (and 1e-4 rad).
         """
-        T = T0.copy()
-        it = 0
-        for it in range(1, iterations + 1):
-            p = src @ T[:3, :3].T + T[:3, 3]
-            d, idx = self.nearest(p, max_dist)
-            ok = np.isfinite(d)
-            if np.count_nonzero(ok) < 6:
-                break
-            p, q, n = p[ok], self.points[idx[ok]], self.normals[idx[ok]]
-            r = ((p - q) * n).sum(axis=1)
-            a = np.abs(r)
-            w = np.where(a <= huber_m, 1.0, huber_m / np.maximum(a, 1e-12))
-            J = np.empty((len(p), 6))
-            J[:, 0] = p[:, 1] * n[:, 2] - p[:, 2] * n[:, 1]
-            J[:, 1] = p[:, 2] * n[:, 0] - p[:, 0] * n[:, 2]
-            J[:, 2] = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
-            J[:, 3:] = n
-            Jw = J * w[:, None]
-            x = -np.linalg.solve(Jw.T @ J + 1e-9 * np.eye(6), Jw.T @ r)
-            T = _small_motion(x) @ T
-            if np.abs(x[3:]).max() < convergence_m and np.abs(x[:3]).max() < 1e-4:
-                break
+        T, it = icp_point_to_plane(
+            np.ascontiguousarray(src, dtype=np.float64), np.ascontiguousarray(T0, dtype=np.float64),
+            self.points_s, self.normals_s, self.lut, self.origin, 1.0 / self.cell_m, self.dims, self.strides,
+            float(max_dist), int(iterations), float(huber_m), float(convergence_m))
         d, r, _ = self.residuals(src, T, max_dist)
         inl = np.isfinite(d)
         n_in = int(inl.sum())

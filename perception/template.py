@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,10 @@ from perception.config import PerceptionConfig
 from perception.errors import TemplateError
 from perception.model import BollardModel
 from perception.types import Template
+
+if TYPE_CHECKING:
+    from perception.detect import PreparedTemplate
+    from perception.scan import Scan
 
 TEMPLATE_FORMAT = 1
 
@@ -70,3 +75,45 @@ def load_template(path: str | Path) -> Template:
             )
     except (OSError, KeyError, ValueError) as exc:
         raise TemplateError(f"cannot read template {path}: {exc}") from exc
+
+
+def calibration_template(scan: "Scan", cad: "PreparedTemplate", config: PerceptionConfig,
+                         neighbours: int = 16) -> Template:
+    """MFCM's template (Algorithm 2): the head as seen in the calibration scan, in the ``bollard`` frame.
+
+    3DFM finds the head in the calibration scan (the lidar straight above the bollard); its inlier
+    points, mapped into the bollard frame by that alignment, become the template. The sensor's range
+    noise (about 1.5 cm here) is taken out of the template by projecting every point onto the plane of
+    its ``neighbours`` nearest points, whose normal it keeps. The reported point is the centroid of the
+    template's own top surface (the paper's choice), so MFCM is independent of the CAD from here on.
+    """
+    from scipy.spatial import cKDTree
+
+    from perception.detect import locate
+
+    det, head_l = locate(scan, cad, config, method="3dfm")
+    if not det.found:
+        raise TemplateError(f"no bollard found in the calibration scan {scan.source}: {det.reason}")
+    T_b_l = np.linalg.inv(det.T_lidar_template)
+    p = head_l @ T_b_l[:3, :3].T + T_b_l[:3, 3]
+    viewpoint_b = T_b_l[:3, 3]  # the lidar's origin in the bollard frame
+    _, nn = cKDTree(p).query(p, k=min(neighbours, len(p)))
+    q = p[nn]
+    c = q.mean(axis=1)
+    cov = np.einsum("nki,nkj->nij", q - c[:, None], q - c[:, None])
+    _, evecs = np.linalg.eigh(cov)
+    normals = evecs[:, :, 0]
+    normals *= np.sign(np.einsum("ij,ij->i", viewpoint_b - p, normals))[:, None]
+    smooth = p - np.einsum("ij,ij->i", p - c, normals)[:, None] * normals
+    cad_t = cad.template
+    # Top surface: where the CAD template's nearest point is on the top.
+    _, idx = cKDTree(cad_t.points).query(smooth)
+    top = cad_t.top_mask[idx] & (normals[:, 1] >= config.bollard.top_normal_min_cos - 0.1)
+    if top.sum() < config.accept.min_top_points:
+        raise TemplateError(f"the calibration scan {scan.source} shows only {int(top.sum())} points of the head's top")
+    meta = dict(cad_t.meta)
+    meta.update({"calibration_scan": scan.source, "calibration_fitness": det.fitness,
+                 "calibration_rmse_m": det.rmse_m, "cad_centroid_m": cad_t.centroid.tolist()})
+    return Template(points=smooth, centroid=smooth[top].mean(axis=0), normal=np.array([0.0, 1.0, 0.0]),
+                    kind="calibration", normals=normals, top_mask=top, scale=cad_t.scale,
+                    source=scan.source, meta=meta)

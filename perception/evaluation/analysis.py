@@ -145,15 +145,17 @@ def analyse_method(
     )
 
 
-def headline_repeatability(rep: list[consistency.Repeatability]) -> consistency.Repeatability | None:
-    """The session with the most usable scans of the repeated pose (the later session on a tie)."""
-    usable = [r for r in rep if r.std_mm is not None]
-    return max(usable, key=lambda r: (len(r.scans), r.session[0])) if usable else None
+def headline_repeatability(
+    rep: list[consistency.Repeatability], session: tuple[int, int]
+) -> consistency.Repeatability | None:
+    """The repeatability of ``session`` among ``rep`` (None when it was not computed)."""
+    return next((r for r in rep if r.session == tuple(session)), None)
 
 
-def repeatability_dict(rep: list[consistency.Repeatability]) -> dict[str, Any]:
-    head = headline_repeatability(rep)
-    out: dict[str, Any] = {"session": None, "scans": [], "std_mm": None, "passed": None}
+def repeatability_dict(rep: list[consistency.Repeatability], session: tuple[int, int]) -> dict[str, Any]:
+    """The headline session's numbers at the top level, every session under ``by_session``."""
+    head = headline_repeatability(rep, session)
+    out: dict[str, Any] = {"session": list(session), "scans": [], "std_mm": None, "passed": None}
     if head is not None:
         out.update({k: v for k, v in head.as_dict().items() if k in ("session", "scans", "std_mm", "passed")})
     out["target_std_mm"] = rep[0].target_std_mm if rep else None
@@ -161,7 +163,7 @@ def repeatability_dict(rep: list[consistency.Repeatability]) -> dict[str, Any]:
     return out
 
 
-def method_summary(a: MethodAnalysis) -> dict[str, Any]:
+def method_summary(a: MethodAnalysis, config: EvaluationConfig) -> dict[str, Any]:
     """The JSON block of one method in ``summary.json``."""
     errors: dict[str, Any] = {"paper": a.paper.summary}
     if a.true is not None:
@@ -172,7 +174,7 @@ def method_summary(a: MethodAnalysis) -> dict[str, Any]:
         "not_found": {str(r.scan): r.reason for r in a.results if not r.found},
         "errors": errors,
         "agreement": None if a.agreement is None else a.agreement.as_dict(),
-        "repeatability": repeatability_dict(a.repeatability),
+        "repeatability": repeatability_dict(a.repeatability, config.repeatability_session),
         "viewpoint": None if a.viewpoint is None else a.viewpoint.as_dict(),
     }
 
@@ -185,7 +187,7 @@ def reference_baseline(
     p_ref = {i: ref.p_lidar for i, ref in reference.items() if i in scans}
     rep, view = analyse_points(p_ref, scans, config, poses=poses)
     return {
-        "repeatability": repeatability_dict(rep),
+        "repeatability": repeatability_dict(rep, config.repeatability_session),
         "viewpoint": None if view is None else view.as_dict(),
         "doubtful": sorted(i for i, ref in reference.items() if i in scans and ref.status != "ok"),
     }

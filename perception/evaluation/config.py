@@ -64,6 +64,9 @@ class EvaluationConfig:
     calibration_scan: int = 99  # the paper's s_1: MFCM's template scan, and the viewpoint frame
     exclude_calibration_from_errors: bool = True  # the paper's statistics start at i = 2
     sessions: tuple[tuple[int, int], ...] = ((0, 54), (55, 99))  # inclusive scan-id ranges of one setup
+    # The session whose repeated-pose scans are known to be identical in the lidar frame (the README's
+    # 59, 64, ..., 99): the headline repeatability. The other sessions are reported beside it.
+    repeatability_session: tuple[int, int] = (55, 99)
     viewpoint_session: tuple[int, int] = (55, 99)  # scans whose poses to scan 99 are trustworthy
     repeat_period: int = 5  # scans i with i % period == phase share one pose within a session
     repeat_phase: int = 4

@@ -110,10 +110,24 @@ def _scores_lines(analyses: list[MethodAnalysis], config: EvaluationConfig) -> l
     return lines
 
 
-def _consistency_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | None) -> list[str]:
+def _rep_cell(r: dict[str, Any] | None) -> str:
+    if r is None or not r["scans"]:
+        return "–"
+    std = "n/a (one scan)" if r["std_mm"] is None else _list(r["std_mm"], ".1f")
+    return f"{std} ({', '.join(map(str, r['scans']))})"
+
+
+def _view_cell(v: dict[str, Any] | None) -> str:
+    if v is None or v["rms_m"] is None:
+        return "–" if v is None or not v["scans"] else f"n/a ({', '.join(map(str, v['scans']))})"
+    return f"{_cm(v['rms_m'])} / {_cm(v['worst_m'])} ({', '.join(map(str, v['scans']))})"
+
+
+def _consistency_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | None, config: EvaluationConfig) -> list[str]:
+    s0, s1 = config.repeatability_session
     lines = [
-        "| detector | agreement median / worst [cm] | passed | repeatability std x/y/z [mm] (scans) | passed | "
-        "viewpoint RMS / worst [cm] (scans) | passed |",
+        f"| detector | agreement median / worst [cm] | passed | repeatability std x/y/z [mm], session {s0}–{s1} "
+        "(scans) | passed | viewpoint RMS / worst [cm] (scans) | passed |",
         "|---|---|---|---|---|---|---|",
     ]
     for a in analyses:
@@ -121,19 +135,31 @@ def _consistency_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] 
         agree = "–" if ag is None else f"{_cm(ag.median_m)} / {_cm(ag.worst_m)}" + (
             f" ({len(ag.missing)} missing)" if ag.missing else ""
         )
-        rep = headline_repeatability(a.repeatability)
-        rep_s = "–" if rep is None else f"{_list(rep.std_mm, '.1f')} ({', '.join(map(str, rep.scans))})"
+        rep = headline_repeatability(a.repeatability, config.repeatability_session)
         vp = a.viewpoint
-        vp_s = "–" if vp is None or vp.rms_m is None else f"{_cm(vp.rms_m)} / {_cm(vp.worst_m)} ({', '.join(map(str, vp.scans))})"
         lines.append(
-            f"| {a.method.upper()} | {agree} | {_passed(None if ag is None else ag.passed)} | {rep_s} | "
-            f"{_passed(None if rep is None else rep.passed)} | {vp_s} | {_passed(None if vp is None else vp.passed)} |"
+            f"| {a.method.upper()} | {agree} | {_passed(None if ag is None else ag.passed)} | "
+            f"{_rep_cell(None if rep is None else rep.as_dict())} | {_passed(None if rep is None else rep.passed)} | "
+            f"{_view_cell(None if vp is None else vp.as_dict())} | {_passed(None if vp is None else vp.passed)} |"
         )
     if baseline is not None:
-        r, v = baseline["repeatability"], baseline["viewpoint"]
-        rep_s = "–" if r["std_mm"] is None else f"{_list(r['std_mm'], '.1f')} ({', '.join(map(str, r['scans']))})"
-        vp_s = "–" if not v or v["rms_m"] is None else f"{_cm(v['rms_m'])} / {_cm(v['worst_m'])} ({', '.join(map(str, v['scans']))})"
-        lines.append(f"| reference labels | 0 (by definition) | – | {rep_s} | – | {vp_s} | – |")
+        lines.append(
+            f"| reference labels | 0 (by definition) | – | {_rep_cell(baseline['repeatability'])} | – | "
+            f"{_view_cell(baseline['viewpoint'])} | – |"
+        )
+    return lines
+
+
+def _sessions_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | None) -> list[str]:
+    """Repeatability of every session, the labels' own spread beside the detectors'."""
+    rows = [(a.method.upper(), [r.as_dict() for r in a.repeatability]) for a in analyses]
+    if baseline is not None:
+        rows.append(("reference labels", baseline["repeatability"]["by_session"]))
+    sessions = [tuple(r["session"]) for r in rows[0][1]] if rows else []
+    lines = ["| detector | " + " | ".join(f"session {a}–{b}: std x/y/z [mm] (scans)" for a, b in sessions) + " |",
+             "|---" * (len(sessions) + 1) + "|"]
+    for name, reps in rows:
+        lines.append(f"| {name} | " + " | ".join(_rep_cell(r) for r in reps) + " |")
     return lines
 
 
@@ -192,12 +218,19 @@ def write_report(
         f"{t.viewpoint_worst_m * M_TO_CM:.1f} cm)",
         "",
         f"Repeatability uses the scans with i % {config.repeat_period} == {config.repeat_phase} (one pose) of "
-        "the session holding most of them; viewpoint maps the detections of scans "
+        f"session {config.repeatability_session[0]}–{config.repeatability_session[1]}; viewpoint maps the detections of scans "
         f"{config.viewpoint_session[0]}–{config.viewpoint_session[1]} into scan {config.calibration_scan}'s frame. "
         "The reference labels' own row is the floor a detector is judged against (n/a: fewer than two scans).",
         "",
     ]
-    out += _consistency_table(analyses, baseline) + [""]
+    out += _consistency_table(analyses, baseline, config) + [""]
+    out += [
+        f"Every session's scans of the repeated pose. Where the labels themselves spread by centimetres the "
+        "scans are not one pose in the lidar frame (the lidar's heading differs between them), so a spread "
+        "there is no failure of the detector; compare each detector's row with the labels' row.",
+        "",
+    ]
+    out += _sessions_table(analyses, baseline) + [""]
     if baseline is not None and baseline.get("doubtful"):
         out += [f"Reference labels marked doubtful: {', '.join(map(str, baseline['doubtful']))}.", ""]
     out += [

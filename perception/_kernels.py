@@ -1,0 +1,138 @@
+"""Compiled inner loops of the per-frame path (numba): point-to-plane ICP against a voxel lookup table.
+
+Kept tiny and free of policy: :mod:`perception.icp` owns the data structures and the meaning.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, fastmath=False)
+def _lookup(px: float, py: float, pz: float, origin: np.ndarray, inv_cell: float, dims: np.ndarray,
+            strides: np.ndarray, lut: np.ndarray) -> int:
+    i = int((px - origin[0]) * inv_cell)
+    j = int((py - origin[1]) * inv_cell)
+    k = int((pz - origin[2]) * inv_cell)
+    i = min(max(i, 0), dims[0] - 1)
+    j = min(max(j, 0), dims[1] - 1)
+    k = min(max(k, 0), dims[2] - 1)
+    return lut[i * strides[0] + j * strides[1] + k * strides[2]]
+
+
+@njit(cache=True)
+def _rodrigues(x: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    th = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
+    K = np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+    if th < 1e-12:
+        R = np.eye(3) + K
+    else:
+        R = np.eye(3) + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / th**2) * (K @ K)
+    T[:3, :3] = R
+    T[:3, 3] = x[3:]
+    return T
+
+
+@njit(cache=True)
+def icp_point_to_plane(src: np.ndarray, T0: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                       lut: np.ndarray, origin: np.ndarray, inv_cell: float, dims: np.ndarray,
+                       strides: np.ndarray, max_dist: float, iterations: int, huber: float,
+                       convergence: float) -> tuple[np.ndarray, int]:
+    """Gauss-Newton point-to-plane ICP with a Huber kernel; returns (T, iterations done)."""
+    T = T0.copy()
+    n_src = src.shape[0]
+    max2 = max_dist * max_dist
+    it = 0
+    for it in range(1, iterations + 1):
+        H = np.zeros((6, 6))
+        g = np.zeros(6)
+        count = 0
+        R = T[:3, :3]
+        t = T[:3, 3]
+        J = np.empty(6)
+        for a in range(n_src):
+            px = R[0, 0] * src[a, 0] + R[0, 1] * src[a, 1] + R[0, 2] * src[a, 2] + t[0]
+            py = R[1, 0] * src[a, 0] + R[1, 1] * src[a, 1] + R[1, 2] * src[a, 2] + t[1]
+            pz = R[2, 0] * src[a, 0] + R[2, 1] * src[a, 1] + R[2, 2] * src[a, 2] + t[2]
+            b = _lookup(px, py, pz, origin, inv_cell, dims, strides, lut)
+            dx, dy, dz = px - points[b, 0], py - points[b, 1], pz - points[b, 2]
+            if dx * dx + dy * dy + dz * dz > max2:
+                continue
+            nx, ny, nz = normals[b, 0], normals[b, 1], normals[b, 2]
+            r = dx * nx + dy * ny + dz * nz
+            w = 1.0 if abs(r) <= huber else huber / abs(r)
+            J[0] = py * nz - pz * ny
+            J[1] = pz * nx - px * nz
+            J[2] = px * ny - py * nx
+            J[3], J[4], J[5] = nx, ny, nz
+            for u in range(6):
+                g[u] += w * J[u] * r
+                for v in range(u, 6):
+                    H[u, v] += w * J[u] * J[v]
+            count += 1
+        if count < 6:
+            break
+        for u in range(6):
+            H[u, u] += 1e-9
+            for v in range(u):
+                H[u, v] = H[v, u]
+        x = -np.linalg.solve(H, g)
+        T = _rodrigues(x) @ T
+        if max(abs(x[3]), abs(x[4]), abs(x[5])) < convergence and max(abs(x[0]), abs(x[1]), abs(x[2])) < 1e-4:
+            break
+    return T, it
+
+
+@njit(cache=True)
+def roi_mask(xyz: np.ndarray, shift: np.ndarray, p0: np.ndarray, r_max: float, min_range: float) -> np.ndarray:
+    """Destaggered ``(H, W)`` mask of returns below the lidar (y < 0) within ``r_max`` of ``p0``.
+
+    ``xyz`` is the raw (staggered) image; pixel ``[r, c]`` of the result is raw ``[r, (c - shift[r]) % W]``.
+    No-returns (``0 0 0``) and non-finite points are left out.
+    """
+    h, w = xyz.shape[0], xyz.shape[1]
+    out = np.zeros((h, w), dtype=np.bool_)
+    r2max, m2 = r_max * r_max, min_range * min_range
+    for r in range(h):
+        s = shift[r]
+        for c in range(w):
+            cr = (c - s) % w
+            x, y, z = xyz[r, cr, 0], xyz[r, cr, 1], xyz[r, cr, 2]
+            if not (y < 0.0):  # also false for NaN
+                continue
+            rr = x * x + y * y + z * z
+            if rr < m2 or not np.isfinite(rr):
+                continue
+            dx, dy, dz = x - p0[0], y - p0[1], z - p0[2]
+            if dx * dx + dy * dy + dz * dz <= r2max:
+                out[r, c] = True
+    return out
+
+
+@njit(cache=True)
+def grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
+    """For each filled pixel of an ``(H, W, 3)`` image, how many of its 8 neighbours lie within ``reach``."""
+    h, w = filled.shape
+    out = np.zeros((h, w), dtype=np.int64)
+    r2 = reach * reach
+    for i in range(h):
+        for j in range(w):
+            if not filled[i, j]:
+                continue
+            n = 0
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    if di == 0 and dj == 0:
+                        continue
+                    a, b = i + di, j + dj
+                    if a < 0 or a >= h or b < 0 or b >= w or not filled[a, b]:
+                        continue
+                    dx = img[a, b, 0] - img[i, j, 0]
+                    dy = img[a, b, 1] - img[i, j, 1]
+                    dz = img[a, b, 2] - img[i, j, 2]
+                    if dx * dx + dy * dy + dz * dz <= r2:
+                        n += 1
+            out[i, j] = n
+    return out
