@@ -226,7 +226,7 @@ def write_report(
     out += _consistency_table(analyses, baseline, config) + [""]
     out += [
         f"Every session's scans of the repeated pose. Where the labels themselves spread by centimetres the "
-        "scans are not one pose in the lidar frame (the lidar's heading differs between them), so a spread "
+        "scans are not one pose in the lidar frame (the lidar's heading may differ between them), so a spread "
         "there is no failure of the detector; compare each detector's row with the labels' row.",
         "",
     ]
