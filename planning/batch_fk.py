@@ -45,18 +45,52 @@ def frame_placements(robot: Robot, q: np.ndarray, frame: str) -> tuple[np.ndarra
     """Rotations (n, 3, 3) and positions (n, 3) [m] of ``frame`` in the base frame for samples ``q`` (n, nq)."""
     model = robot.model
     fid = robot.frame_id(frame)
-    chain = []
-    joint = int(model.frames[fid].parentJoint)
-    while joint != 0:
-        chain.append(joint)
-        joint = int(model.parents[joint])
     n = len(q)
     R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
     p = np.zeros((n, 3))
-    for joint in reversed(chain):
+    for joint in _chain(model, int(model.frames[fid].parentJoint)):
         M = model.jointPlacements[joint]
         p = p + R @ np.ascontiguousarray(M.translation)
         R_joint = np.ascontiguousarray(M.rotation) @ _rotations(_axis(model, joint), q[:, model.joints[joint].idx_q])
         R = R @ R_joint
     F = model.frames[fid].placement
     return R @ np.ascontiguousarray(F.rotation), p + R @ np.ascontiguousarray(F.translation)
+
+
+def frame_jacobians(robot: Robot, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rotations (n, 3, 3), positions (n, 3) [m] and LOCAL_WORLD_ALIGNED Jacobians (n, 6, nq) of ``frame``.
+
+    Jacobian rows: the frame origin's linear velocity [m/rad], then the angular velocity [rad/rad], both in
+    base axes; column j of a revolute joint is (a_j x (p - o_j), a_j) with a_j its axis and o_j its origin.
+    """
+    model = robot.model
+    fid = robot.frame_id(frame)
+    n = len(q)
+    R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+    p = np.zeros((n, 3))
+    axes, origins, columns = [], [], []
+    for joint in _chain(model, int(model.frames[fid].parentJoint)):
+        M = model.jointPlacements[joint]
+        axis = _axis(model, joint)
+        p = p + R @ np.ascontiguousarray(M.translation)
+        R = R @ (np.ascontiguousarray(M.rotation) @ _rotations(axis, q[:, model.joints[joint].idx_q]))
+        axes.append(R @ axis)  # the joint's rotation does not move its own axis
+        origins.append(p)
+        columns.append(model.joints[joint].idx_q)
+    F = model.frames[fid].placement
+    R_frame = R @ np.ascontiguousarray(F.rotation)
+    p_frame = p + R @ np.ascontiguousarray(F.translation)
+    J = np.zeros((n, 6, model.nq))
+    for axis_w, origin, column in zip(axes, origins, columns):
+        J[:, :3, column] = np.cross(axis_w, p_frame - origin)
+        J[:, 3:, column] = axis_w
+    return R_frame, p_frame, J
+
+
+def _chain(model: pin.Model, joint: int) -> list[int]:
+    """Joint ids from the base down to ``joint``."""
+    chain = []
+    while joint != 0:
+        chain.append(joint)
+        joint = int(model.parents[joint])
+    return chain[::-1]

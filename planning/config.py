@@ -35,6 +35,7 @@ class LineConfig:
     max_deviation_m: float  # largest TCP distance from the line [m]
     ik_tolerance: float  # Newton residual per sample (norm of the pose error's log, [m] and [rad] mixed)
     ik_max_iterations: int
+    ik_stride: int  # sequential warm-started IK every ik_stride samples, batch-refined in between
     max_slowdowns: int  # how often the path limits may be scaled down to meet the joint limits
     slowdown_margin: float  # extra factor (>= 1) on the computed time stretch
 

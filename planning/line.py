@@ -1,9 +1,7 @@
 """Straight Cartesian lines: a jerk-limited path parameter, tracked by warm-started IK at every sample.
 
 The path parameter s in [0, L] [m] gets a 1-DoF Ruckig profile under the Cartesian v/a/j limits, sampled
-at dt. At each sample a Gauss-Newton IK, warm-started from the previous sample plus the first-order
-predictor dq/ds * ds, puts the TCP at p(s) with the line's fixed orientation. The IK is run to a tight
-residual because the jerk check takes third differences, which amplify residual noise by 8 / dt^3.
+at dt, and IK puts the TCP at p(s) with the line's fixed orientation at every sample (``planning.line_ik``).
 If the joint velocities, accelerations or jerks of the sampled line exceed the joint limits, the path
 limits are scaled down by the worst ratio (a time stretch c: v/c, a/c^2, j/c^3) and the line is redone.
 """
@@ -14,11 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
-from eigenpy import PartialPivLU
 
 from planning.config import LineConfig
 from planning.differences import WorstRatio, worst_ratios
-from planning.errors import LimitViolation, LineTrackingFailed
+from planning.errors import LimitViolation
+from planning.line_ik import track_line
 from planning.segments import TimedSegment, rest_to_rest
 from robots.robot import Robot
 
@@ -42,59 +40,6 @@ class LineMotion:
     R_base_tcp: np.ndarray
     time_stretch: float
     slowdowns: int
-
-
-def track_line(
-    robot: Robot,
-    q_start: np.ndarray,
-    p_base: np.ndarray,
-    R_base_tcp: np.ndarray,
-    direction: np.ndarray,
-    s_m: np.ndarray,
-    config: LineConfig,
-    name: str,
-) -> tuple[np.ndarray, np.ndarray]:
-    """IK of the TCP at every point ``p_base`` (n, 3) with orientation ``R_base_tcp``.
-
-    ``direction`` (3,) is the unit line direction, ``s_m`` (n,) the path parameter of each point. Returns
-    ``q`` (n, nq) [rad] and ``dq/ds`` (n, nq) [rad/m]. Raises ``LineTrackingFailed`` at the first sample
-    whose Newton iteration does not reach ``config.ik_tolerance``.
-    """
-    model = robot.model
-    data = model.createData()
-    fid = robot.frame_id(robot.tcp_frame)
-    n, nq = len(p_base), model.nq
-    q_out = np.empty((n, nq))
-    u_out = np.empty((n, nq))
-    rhs = np.zeros((6, 2))  # columns: pose error, d(pose)/ds in LOCAL_WORLD_ALIGNED
-    rhs[:3, 1] = direction
-    tol2 = config.ik_tolerance**2
-    q = np.asarray(q_start, dtype=float).copy()
-    u = np.zeros(nq)
-    du = np.zeros(nq)  # d^2q/ds^2 estimate, for the second-order predictor
-    s_prev = s_m[0]
-    for k in range(n):
-        ds = s_m[k] - s_prev
-        q = q + ds * u + 0.5 * ds * ds * du
-        s_prev = s_m[k]
-        for iteration in range(config.ik_max_iterations + 1):
-            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-            oMf = data.oMf[fid]
-            rhs[:3, 0] = p_base[k] - oMf.translation
-            rhs[3:, 0] = pin.log3(R_base_tcp @ oMf.rotation.T)
-            residual2 = float(rhs[:, 0] @ rhs[:, 0])
-            sol = PartialPivLU(J).solve(rhs)
-            if residual2 <= tol2:
-                break
-            if iteration == config.ik_max_iterations:
-                raise LineTrackingFailed(name, robot.tcp_frame, float(s_m[k]), residual2**0.5, iteration)
-            q = q + sol[:, 0]
-        if k and ds > 0.0:
-            du = (sol[:, 1] - u) / ds
-        u = sol[:, 1]
-        q_out[k] = q
-        u_out[k] = u
-    return q_out, u_out
 
 
 def _worst(q: np.ndarray, robot: Robot, dt_s: float) -> tuple[WorstRatio, WorstRatio, WorstRatio]:
@@ -150,11 +95,3 @@ def plan_line(
 
 _UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3"}
 
-
-def refine_pose(robot: Robot, q_near: np.ndarray, T_base_tcp: pin.SE3, config: LineConfig) -> np.ndarray:
-    """``q_near`` polished by the line tracker's Newton iteration until the TCP is at ``T_base_tcp`` to
-    ``config.ik_tolerance`` (so that a joint move ending there joins a line starting there without a jump)."""
-    p = np.array(T_base_tcp.translation, dtype=float)[None, :]
-    R = np.array(T_base_tcp.rotation, dtype=float)
-    q, _ = track_line(robot, q_near, p, R, np.zeros(3), np.zeros(1), config, "refine")
-    return q[0]

@@ -22,7 +22,8 @@ from planning.config import PlanningConfig
 from planning.errors import StartOutOfLimits
 from planning.ik import IkSolver
 from planning.keepout import check_bollard_region
-from planning.line import LineMotion, plan_line, refine_pose
+from planning.line import LineMotion, plan_line
+from planning.line_ik import refine_pose
 from planning.obstacles import cell_obstacles
 from planning.segments import TimedSegment, dwell, rest_to_rest
 from planning.task import PlacementTask, placement_poses
