@@ -133,6 +133,14 @@ def _xyz(p: tuple[float, float, float]) -> str:
     return f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"
 
 
+class InvalidTarget(IkError):
+    """The IK target is not a finite 4x4 rigid transform."""
+
+    def __init__(self, frame: str, problem: str) -> None:
+        self.problem = problem
+        super().__init__(frame, (float("nan"),) * 3, f"IK target for frame {frame!r} is not a rigid transform: {problem}.")
+
+
 class TargetOutOfReach(IkError):
     """The target puts the wrist centre beyond the arm's reach (checked before iterating)."""
 

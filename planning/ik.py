@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from planning.errors import IkNoSolution, NearSingularity, TargetOutOfReach
+from planning.errors import IkNoSolution, InvalidTarget, NearSingularity, TargetOutOfReach
 from robots.kinematics import check_q
 from robots.robot import Robot
 from robots.toml_io import build, read_toml, table
@@ -83,6 +83,11 @@ class IkSolver:
         self.frame_id = robot.frame_id(frame)
         self.q_min = np.asarray(robot.limits.q_min, dtype=float)
         self.q_max = np.asarray(robot.limits.q_max, dtype=float)
+        if self.model.nq != self.model.nv:
+            raise ValueError(f"robot {robot.name!r}: IK needs one coordinate per joint (nq == nv)")
+        self._revolute = np.zeros(self.model.nq, dtype=bool)
+        for joint in self.model.joints[1:]:
+            self._revolute[joint.idx_q] = joint.shortname().startswith("JointModelR")
         self._wrist_in_frame = self._wrist_offset()
 
     def _wrist_offset(self) -> np.ndarray | None:
@@ -143,8 +148,8 @@ class IkSolver:
         return float(np.sqrt(max(eigenvalues[0], 0.0)))
 
     def _nearest_turns(self, q: np.ndarray, q_near: np.ndarray) -> np.ndarray:
-        """``q`` with each joint shifted by whole turns towards ``q_near`` where the limits allow it."""
-        turns = np.round((q_near - q) / TWO_PI)
+        """``q`` with each revolute joint shifted by whole turns towards ``q_near`` where the limits allow."""
+        turns = np.round((q_near - q) / TWO_PI) * self._revolute
         shifted = q + turns * TWO_PI
         ok = (shifted >= self.q_min) & (shifted <= self.q_max)
         return np.where(ok, shifted, q)
@@ -155,18 +160,23 @@ class IkSolver:
         Raises ``TargetOutOfReach``, ``IkNoSolution`` or ``NearSingularity`` (see ``planning.errors``).
         """
         cfg = self.config
-        T_target = T_base_target if isinstance(T_base_target, pin.SE3) else pin.SE3(np.asarray(T_base_target))
+        T_target = _as_se3(T_base_target, self.frame)
         q_near = check_q(self.robot, q_near)
         if cfg.check_reach:
             self.check_reach(T_target)
         found: list[IkResult] = []
         singular: list[float] = []
         best = (np.inf, np.inf)
-        n_seeds = 1 + cfg.n_random_seeds
-        for index in range(n_seeds):
-            if index == 1:  # q_near did not do: draw the random seeds (only now, they cost time)
-                seeds = np.random.default_rng(cfg.seed).uniform(self.q_min, self.q_max, (n_seeds, self.model.nq))
-            q, it, e_pos, e_rot, converged = self._descend(T_target, q_near if index == 0 else seeds[index])
+        seeds: np.ndarray | None = None
+        for index in range(1 + cfg.n_random_seeds):
+            if index == 0:
+                q0 = q_near
+            else:
+                if seeds is None:  # q_near did not do: only now draw the random seeds (they cost time)
+                    rng = np.random.default_rng(cfg.seed)
+                    seeds = rng.uniform(self.q_min, self.q_max, (cfg.n_random_seeds, self.model.nq))
+                q0 = seeds[index - 1]
+            q, it, e_pos, e_rot, converged = self._descend(T_target, q0)
             if not converged:
                 if e_pos + e_rot < sum(best):
                     best = (e_pos, e_rot)
@@ -183,7 +193,20 @@ class IkSolver:
             return min(found, key=lambda r: float(np.linalg.norm(r.q - q_near)))
         if singular:
             raise NearSingularity(self.frame, _p(T_target), max(singular), cfg.sigma_min)
-        raise IkNoSolution(self.frame, _p(T_target), n_seeds, best[0], best[1])
+        raise IkNoSolution(self.frame, _p(T_target), 1 + cfg.n_random_seeds, best[0], best[1])
+
+
+def _as_se3(T_base_target: np.ndarray | pin.SE3, frame: str) -> pin.SE3:
+    """The target as ``pin.SE3``; ``InvalidTarget`` unless it is a finite 4x4 rigid transform."""
+    if isinstance(T_base_target, pin.SE3):
+        return T_base_target
+    T = np.asarray(T_base_target, dtype=float)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise InvalidTarget(frame, f"shape {T.shape}" if T.shape != (4, 4) else "non-finite entries")
+    R = T[:3, :3]
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-9 or np.linalg.det(R) < 0.0 or np.any(T[3] != (0, 0, 0, 1)):
+        raise InvalidTarget(frame, "a rotation part that is not a proper rotation, or a bottom row not (0, 0, 0, 1)")
+    return pin.SE3(T)
 
 
 def _p(T: pin.SE3) -> tuple[float, float, float]:

@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 import robots
-from planning.errors import IkNoSolution, NearSingularity, TargetOutOfReach
+from planning.errors import IkNoSolution, InvalidTarget, NearSingularity, TargetOutOfReach
 from planning.ik import IkConfig, IkSolver, solve_ik
 from robots.errors import InvalidJointVector, RobotConfigError
 from robots.kinematics import fk, frame_jacobian
@@ -146,3 +146,12 @@ def test_ik_config_from_toml(tmp_path: Path) -> None:
     path.write_text("[ik]\nseeds = 4\n")
     with pytest.raises(RobotConfigError, match="seeds"):
         IkConfig.from_toml(path)
+
+
+@pytest.mark.parametrize(
+    "bad", [np.eye(3), np.full((4, 4), np.nan), np.diag([1.0, 1.0, 2.0, 1.0]), np.diag([1.0, 1.0, -1.0, 1.0])]
+)
+def test_target_that_is_not_a_rigid_transform_is_rejected(abb: robots.Robot, bad: np.ndarray) -> None:
+    with pytest.raises(InvalidTarget) as info:
+        solve_ik(abb, bad, "tool0", abb.q_observe)
+    assert info.value.frame == "tool0"
