@@ -155,3 +155,10 @@ def test_target_that_is_not_a_rigid_transform_is_rejected(abb: robots.Robot, bad
     with pytest.raises(InvalidTarget) as info:
         solve_ik(abb, bad, "tool0", abb.q_observe)
     assert info.value.frame == "tool0"
+
+
+def test_ik_config_types_are_checked(tmp_path: Path) -> None:
+    path = tmp_path / "ik.toml"
+    path.write_text("[ik]\nn_random_seeds = 4.5\n")
+    with pytest.raises(RobotConfigError, match="n_random_seeds"):
+        IkConfig.from_toml(path)

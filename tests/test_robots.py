@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import runpy
 import tomllib
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -393,3 +394,11 @@ def test_collision_geometry_hits_the_quay_when_the_arm_reaches_down(abb: robots.
     distances = _distances(abb, q, cell)
     assert distances[("link_5_0", "quay")] <= 0.0
     assert distances[("link_2_0", "quay")] > 0.0  # the upper arm stays above the quay
+
+
+def test_example_runs_and_round_trips(capsys: pytest.CaptureFixture[str]) -> None:
+    example = runpy.run_path(str(Path(robots.__file__).parents[1] / "examples" / "fk_ik.py"), run_name="example")
+    example["main"]("abb_irb4600")
+    out = capsys.readouterr().out
+    error = float(out.split("position error ")[1].split(" m")[0])
+    assert error < 1e-6
