@@ -24,10 +24,14 @@ def known_robots() -> tuple[str, ...]:
 
 
 def load(name: str = "abb_irb4600", config: Path | None = None) -> Robot:
-    """Load arm ``name`` with its own ``config.toml``, or with the configuration file ``config`` (same
-    format, e.g. another lidar mount); ``UnknownRobot`` lists the known names."""
-    if name not in known_robots():
-        raise UnknownRobot(name, known_robots())
+    """Load arm ``name`` with its own ``robots/<name>/config.toml``, or with the configuration file
+    ``config`` (same format: e.g. another lidar mount; a local URDF is looked up in ``robots/<name>/`` if
+    that exists, else beside ``config``). ``UnknownRobot`` lists the known names."""
     folder = ROBOTS_DIR / name
-    arm = load_arm_config(Path(config) if config is not None else folder / "config.toml", name, folder)
+    if config is None:
+        if name not in known_robots():
+            raise UnknownRobot(name, known_robots())
+        config = folder / "config.toml"
+    config = Path(config)
+    arm = load_arm_config(config, name, folder if folder.is_dir() else config.parent)
     return build_robot(arm)
