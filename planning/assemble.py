@@ -24,7 +24,9 @@ class Piece:
     qdd: np.ndarray
 
 
-def assemble(pieces: list[Piece], dt_s: float, joint_names: tuple[str, ...]) -> tuple[Trajectory, dict[str, tuple[int, int]]]:
+def assemble(
+    pieces: list[Piece], dt_s: float, joint_names: tuple[str, ...]
+) -> tuple[Trajectory, dict[str, tuple[int, int]]]:
     """The trajectory of ``pieces`` in order, and each piece's sample range ``[start, stop)``.
 
     Each piece after the first drops its first sample (the previous piece's last, the shared rest state);

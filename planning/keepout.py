@@ -29,7 +29,9 @@ def check_bollard_region(task: PlacementTask, cell: Cell, config: PlanningConfig
     tilt = float(np.arccos(np.clip(task.up_base @ _Z, -1.0, 1.0)))
     if tilt > keep.max_axis_tilt_rad:
         raise BollardInKeepOut(
-            "upright region", _xyz(top), f"its axis is {tilt:.3f} rad from vertical, more than {keep.max_axis_tilt_rad:.3f} rad"
+            "upright region",
+            _xyz(top),
+            f"its axis is {tilt:.3f} rad from vertical, more than {keep.max_axis_tilt_rad:.3f} rad",
         )
     foot = top - task.bollard.height_m * task.up_base
     dz = float(foot[2] - cell.quay.top_z_m)

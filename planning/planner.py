@@ -12,6 +12,7 @@ verified plans and raises a ``PlanningError`` subclass otherwise.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -26,8 +27,8 @@ from planning.line import LineMotion, plan_line
 from planning.line_ik import refine_pose
 from planning.obstacles import cell_obstacles
 from planning.segments import TimedSegment, dwell, rest_to_rest
-from planning.task import PlacementTask, placement_poses
-from planning.types import Plan
+from planning.task import PlacementPoses, PlacementTask, placement_poses
+from planning.types import Plan, Trajectory
 from planning.verify import LineSpec, VerificationReport, verify
 from robots.cell import Cell
 from robots.kinematics import check_q
@@ -50,49 +51,86 @@ def _joint_move(name: str, robot: Robot, q0: np.ndarray, q1: np.ndarray, config:
     return rest_to_rest(name, q0, q1, lim.v_max, lim.a_max, lim.j_max, config.dt_s, config.synchronization)
 
 
-def _segment_piece(segment: TimedSegment, phase: str) -> Piece:
-    return Piece(segment.name, phase, segment.pos, segment.vel, segment.acc)
+@dataclass(frozen=True)
+class _Motion:
+    """The five pieces of a placement, in order."""
+
+    approach: TimedSegment
+    descend: LineMotion
+    release: TimedSegment
+    lift: LineMotion
+    back: TimedSegment
+
+    def pieces(self) -> list[Piece]:
+        def seg(s: TimedSegment, phase: str) -> Piece:
+            return Piece(s.name, phase, s.pos, s.vel, s.acc)
+
+        def line(m: LineMotion, phase: str) -> Piece:
+            return Piece(m.name, phase, m.q, m.qd, m.qdd)
+
+        return [
+            seg(self.approach, "approach"),
+            line(self.descend, "descend"),
+            seg(self.release, "release"),
+            line(self.lift, "retreat"),
+            seg(self.back, "retreat"),
+        ]
 
 
-def _line_piece(line: LineMotion, phase: str) -> Piece:
-    return Piece(line.name, phase, line.q, line.qd, line.qdd)
+def _motion(
+    robot: Robot, q_start: np.ndarray, q_above: np.ndarray, poses: PlacementPoses, config: PlanningConfig
+) -> _Motion:
+    dt = config.dt_s
+    approach = _joint_move("approach", robot, q_start, q_above, config)
+    p_release = poses.T_base_release.translation
+    descend = plan_line("descend", robot, q_above, poses.T_base_above, p_release, config.line, dt)
+    q_bottom = descend.q[-1]
+    release = dwell("release", q_bottom, config.release_dwell_s, dt)
+    lift = plan_line("lift", robot, q_bottom, poses.T_base_release, poses.T_base_retreat.translation, config.line, dt)
+    back = _joint_move("return", robot, lift.q[-1], robot.q_observe, config)
+    return _Motion(approach, descend, release, lift, back)
 
 
 def _report(
-    segments: list[TimedSegment],
-    lines: list[LineMotion],
-    trajectory_phases: dict[str, tuple[int, int]],
-    dt_s: float,
-    duration_s: float,
+    motion: _Motion,
+    trajectory: Trajectory,
     checks: VerificationReport,
-    eye_margin_m: float,
-    required_margin_m: float,
+    poses: PlacementPoses,
     timing_ms: dict[str, float],
 ) -> dict:
-    moves = [*segments, *(line.path for line in lines)]
-    dwells = [m for m in segments if m.synchronization == "none"]
-    moving = [m for m in moves if m not in dwells]
+    joint_moves = [motion.approach, motion.back]
+    moves = [*joint_moves, motion.descend.path, motion.lift.path]
+    dt = trajectory.dt_s
+    collision = checks.collision
     return {
-        "phase_durations_s": {p: (stop - start - (0 if start else 1)) * dt_s for p, (start, stop) in trajectory_phases.items()},
+        # A phase's samples after the first each stand for one period; the first phase also holds t = 0.
+        "phase_durations_s": {
+            phase: (stop - start - (0 if start else 1)) * dt for phase, (start, stop) in trajectory.phases.items()
+        },
         "segments": [
-            {"name": m.name, "duration_s": m.duration_s, "ruckig_min_duration_s": m.min_duration_s, "synchronization": m.synchronization}
-            for m in moves
+            {
+                "name": m.name,
+                "duration_s": m.duration_s,
+                "ruckig_min_duration_s": m.min_duration_s,
+                "synchronization": m.synchronization,
+            }
+            for m in [*moves, motion.release]
         ],
-        "line_time_stretch": {line.name: line.time_stretch for line in lines},
-        "ruckig_min_duration_sum_s": float(sum(m.min_duration_s for m in moving)),
-        "dwell_s": float(sum(m.duration_s for m in dwells)),
-        "total_duration_s": duration_s,
-        "synchronization": sorted({m.synchronization for m in segments} - {"none"}),
+        "line_time_stretch": {m.name: m.time_stretch for m in (motion.descend, motion.lift)},
+        "ruckig_min_duration_sum_s": float(sum(m.min_duration_s for m in moves)),
+        "dwell_s": motion.release.duration_s,
+        "total_duration_s": trajectory.duration_s,
+        "synchronization": sorted({m.synchronization for m in joint_moves} - {"none"}),
         "max_line_deviation_m": checks.max_line_deviation_m,
-        "min_collision_distance_m": checks.collision.min_distance_m,
-        "closest_pair": checks.collision.closest_pair,
-        "min_self_distance_m": checks.collision.min_self_distance_m,
-        "min_distance_lower_bound_m": checks.collision.min_distance_bound_m,
-        "closest_self_pair": checks.collision.closest_self_pair,
-        "collision_distance_queries": checks.collision.n_distance_queries,
-        "collision_pairs": checks.collision.n_pairs,
-        "eye_margin_m": eye_margin_m,
-        "required_margin_m": required_margin_m,
+        "min_collision_distance_m": collision.min_distance_m,
+        "closest_pair": collision.closest_pair,
+        "min_distance_lower_bound_m": collision.min_distance_bound_m,
+        "min_self_distance_m": collision.min_self_distance_m,
+        "closest_self_pair": collision.closest_self_pair,
+        "collision_distance_queries": collision.n_distance_queries,
+        "collision_pairs": collision.n_pairs,
+        "eye_margin_m": poses.eye_margin_m,
+        "required_margin_m": poses.required_margin_m,
         "min_eye_clearance_m": checks.min_eye_clearance_m,
         "limit_usage": {w.quantity: w.ratio for w in checks.limit_usage},
         "timing_ms": timing_ms,
@@ -107,7 +145,7 @@ def plan_placement(
     Raises ``StartOutOfLimits``, ``BollardInKeepOut``, ``InsufficientMargin``, ``TargetOutOfReach`` /
     ``IkNoSolution`` / ``NearSingularity`` (IK of the poses), ``LineTrackingFailed``, ``LimitViolation``,
     ``LineDeviation`` or ``CollisionDetected``. ``Plan.report`` holds durations, Ruckig minima, the checks'
-    figures and the time each stage took.
+    figures and the time each stage took [ms].
     """
     t0 = time.perf_counter()
     q_start = check_start(robot, q_start)
@@ -123,36 +161,19 @@ def plan_placement(
     q_above = refine_pose(robot, solver.solve(poses.T_base_above, q_start).q, poses.T_base_above, config.line)
     t1 = time.perf_counter()
 
-    approach = _joint_move("approach", robot, q_start, q_above, config)
-    descend = plan_line("descend", robot, q_above, poses.T_base_above, poses.T_base_release.translation, config.line, config.dt_s)
-    q_bottom = descend.q[-1]
-    release = dwell("release", q_bottom, config.release_dwell_s, config.dt_s)
-    lift = plan_line("lift", robot, q_bottom, poses.T_base_release, poses.T_base_retreat.translation, config.line, config.dt_s)
-    back = _joint_move("return", robot, lift.q[-1], robot.q_observe, config)
-    trajectory, ranges = assemble(
-        [
-            _segment_piece(approach, "approach"),
-            _line_piece(descend, "descend"),
-            _segment_piece(release, "release"),
-            _line_piece(lift, "retreat"),
-            _segment_piece(back, "retreat"),
-        ],
-        config.dt_s,
-        robot.joint_names,
-    )
+    motion = _motion(robot, q_start, q_above, poses, config)
+    trajectory, ranges = assemble(motion.pieces(), config.dt_s, robot.joint_names)
     t2 = time.perf_counter()
 
-    specs = [
-        LineSpec(line.name, *ranges[line.name], line.p_base_from, line.p_base_to, around_head=True)
-        for line in (descend, lift)
+    lines = [
+        LineSpec(m.name, *ranges[m.name], m.p_base_from, m.p_base_to, around_head=True)
+        for m in (motion.descend, motion.lift)
     ]
-    scene = build_scene(robot, cell_obstacles(task, cell), config.collision_padding_m, config.self_collision_padding_m)
-    checks = verify(trajectory, robot, scene, specs, task, config)
+    obstacles = cell_obstacles(task, cell)
+    scene = build_scene(robot, obstacles, config.collision_padding_m, config.self_collision_padding_m)
+    checks = verify(trajectory, robot, scene, lines, task, config)
     t3 = time.perf_counter()
 
-    timing_ms = {"ik": (t1 - t0) * 1e3, "trajectory": (t2 - t1) * 1e3, "checks": (t3 - t2) * 1e3, "total": (t3 - t0) * 1e3}
-    report = _report(
-        [approach, release, back], [descend, lift], trajectory.phases, config.dt_s, trajectory.duration_s,
-        checks, poses.eye_margin_m, poses.required_margin_m, timing_ms,
-    )
-    return Plan(ok=True, trajectory=trajectory, report=report)
+    timing_ms = {"ik": t1 - t0, "trajectory": t2 - t1, "checks": t3 - t2, "total": t3 - t0}
+    timing_ms = {stage: seconds * 1e3 for stage, seconds in timing_ms.items()}
+    return Plan(ok=True, trajectory=trajectory, report=_report(motion, trajectory, checks, poses, timing_ms))

@@ -109,15 +109,22 @@ def rest_to_rest(
 ) -> TimedSegment:
     """Time-optimal jerk-limited motion from rest at ``p0`` to rest at ``p1``, sampled every ``dt_s``.
 
-    Limits are per DoF, in the units of ``p0``. Raises ``TrajectoryGenerationFailed`` naming ``name`` if
-    Ruckig refuses the input.
+    Limits are per DoF, in the units of ``p0``. With ``synchronization="phase"`` a refusal is retried with
+    time synchronisation; the returned segment reports which one its samples actually show. Raises
+    ``TrajectoryGenerationFailed`` naming ``name`` if Ruckig refuses the input.
     """
     p0 = np.asarray(p0, dtype=float).ravel()
     p1 = np.asarray(p1, dtype=float).ravel()
     v_max, a_max, j_max = (np.broadcast_to(np.asarray(x, dtype=float), p0.shape) for x in (v_max, a_max, j_max))
     otg = Ruckig(len(p0), dt_s)
     inp = _input(p0, p1, v_max, a_max, j_max, synchronization)
-    min_duration = _calculate(name, otg, inp).duration
+    try:
+        min_duration = _calculate(name, otg, inp).duration
+    except TrajectoryGenerationFailed:
+        if synchronization != "phase":
+            raise
+        inp = _input(p0, p1, v_max, a_max, j_max, "time")  # phase not possible: fall back to time
+        min_duration = _calculate(name, otg, inp).duration
     inp.duration_discretization = DurationDiscretization.Discrete
     trajectory = _calculate(name, otg, inp)
     n = int(round(trajectory.duration / dt_s)) + 1

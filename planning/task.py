@@ -115,7 +115,9 @@ def nominal_bollard(cell: Cell, config: PlanningConfig) -> BollardGeometry:
     )
 
 
-def nominal_task(cell: Cell, config: PlanningConfig, sigma_m: float, offset_base_m: np.ndarray | None = None) -> PlacementTask:
+def nominal_task(
+    cell: Cell, config: PlanningConfig, sigma_m: float, offset_base_m: np.ndarray | None = None
+) -> PlacementTask:
     """A task at the cell's nominal bollard (shifted by ``offset_base_m`` (3,) [m]), axis straight up."""
     offset = np.zeros(3) if offset_base_m is None else np.asarray(offset_base_m, dtype=float)
     return PlacementTask(

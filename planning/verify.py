@@ -105,7 +105,8 @@ def check_lines(
         k = int(np.argmax(dev))
         deviations[line.name] = float(dev[k])
         if dev[k] > config.line.max_deviation_m:
-            raise LineDeviation(line.name, robot.tcp_frame, (line.start + k) * dt, float(dev[k]), config.line.max_deviation_m)
+            tolerance = config.line.max_deviation_m
+            raise LineDeviation(line.name, robot.tcp_frame, (line.start + k) * dt, float(dev[k]), tolerance)
         if line.around_head:
             offset = axis_offset(p, task.p_base_top, task.up_base)
             clearance = config.eye_radius_m - task.bollard.head_radius_m - offset

@@ -117,7 +117,9 @@ def test_descent_is_straight_down_the_axis_with_the_eye_level(
     assert plan.report["min_eye_clearance_m"] >= config.sigma_factor * task.sigma_m
 
 
-def test_retreat_rises_straight_up_before_the_joint_move(plan: Plan, robot: Robot, task: PlacementTask, config: PlanningConfig) -> None:
+def test_retreat_rises_straight_up_before_the_joint_move(
+    plan: Plan, robot: Robot, task: PlacementTask, config: PlanningConfig
+) -> None:
     start, _ = plan.trajectory.phases["retreat"]
     q = plan.trajectory.q[start - 1 :]
     p = np.array([T.translation for T in tcp_poses(robot, q)])
@@ -132,7 +134,8 @@ def test_retreat_rises_straight_up_before_the_joint_move(plan: Plan, robot: Robo
 def test_no_pair_comes_closer_than_its_padding_at_any_sample(
     plan: Plan, robot: Robot, task: PlacementTask, cell: Cell, config: PlanningConfig
 ) -> None:
-    scene = build_scene(robot, cell_obstacles(task, cell), config.collision_padding_m, config.self_collision_padding_m)
+    pads = (config.collision_padding_m, config.self_collision_padding_m)
+    scene = build_scene(robot, cell_obstacles(task, cell), *pads)
     data, gdata = robot.model.createData(), scene.geometry_model.createData()
     worst = np.inf
     for qk in plan.trajectory.q[::2]:
@@ -164,7 +167,8 @@ def test_joint_moves_take_ruckigs_own_minimum_and_the_total_is_not_longer_than_n
     assert minimum - 1e-9 <= (a1 - 1 - a0) * dt <= minimum + dt
     segments = {s["name"]: s for s in plan.report["segments"]}
     assert segments["approach"]["ruckig_min_duration_s"] == pytest.approx(minimum, abs=1e-9)
-    assert segments["return"]["ruckig_min_duration_s"] == pytest.approx(ruckig_minimum(traj.q[-1 - round(segments["return"]["duration_s"] / dt)], traj.q[-1], robot), abs=1e-9)
+    r0 = len(traj.q) - 1 - round(segments["return"]["duration_s"] / dt)
+    assert segments["return"]["ruckig_min_duration_s"] == pytest.approx(ruckig_minimum(traj.q[r0], traj.q[-1], robot), abs=1e-9)
     n_moves = len(segments) - 1  # all but the dwell
     excess = plan.report["total_duration_s"] - plan.report["ruckig_min_duration_sum_s"] - plan.report["dwell_s"]
     assert -1e-9 <= excess <= n_moves * dt

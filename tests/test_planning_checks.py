@@ -110,7 +110,8 @@ def test_assemble_drops_shared_samples_and_refuses_gaps() -> None:
     a = np.linspace(0.0, 1.0, 5)[:, None]
     b = np.linspace(1.0, 3.0, 4)[:, None]
     z = np.zeros_like
-    traj, ranges = assemble([Piece("a", "approach", a, z(a), z(a)), Piece("b", "descend", b, z(b), z(b))], DT, ("j",))
+    pieces = [Piece("a", "approach", a, z(a), z(a)), Piece("b", "descend", b, z(b), z(b))]
+    traj, ranges = assemble(pieces, DT, ("j",))
     np.testing.assert_allclose(traj.q[:, 0], [0.0, 0.25, 0.5, 0.75, 1.0, 1.0 + 2 / 3, 1.0 + 4 / 3, 3.0])
     assert traj.phases == {"approach": (0, 5), "descend": (5, 8)}
     assert ranges == {"a": (0, 5), "b": (4, 8)}

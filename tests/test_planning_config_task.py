@@ -28,7 +28,11 @@ def test_defaults_load_and_a_user_file_overrides_a_subset(tmp_path: Path) -> Non
 
 @pytest.mark.parametrize(
     ("text", "key"),
-    [("clearence_m = 0.2\n", "clearence_m"), ("[line]\nv_mps = 'fast'\n", "line.v_mps"), ('synchronization = "x"\n', "synchronization")],
+    [
+        ("clearence_m = 0.2\n", "clearence_m"),
+        ("[line]\nv_mps = 'fast'\n", "line.v_mps"),
+        ('synchronization = "x"\n', "synchronization"),
+    ],
 )
 def test_bad_user_files_are_refused_naming_the_key(tmp_path: Path, text: str, key: str) -> None:
     user = tmp_path / "bad.toml"
@@ -84,7 +88,8 @@ def test_an_eye_smaller_than_the_head_plus_margin_is_refused_with_both_numbers()
         placement_poses(task, np.eye(3), replace(config, eye_diameter_m=eye_diameter))
     assert info.value.margin_m == pytest.approx(required - 0.001)
     assert info.value.required_m == pytest.approx(required)
-    assert f"{(required - 0.001) * 1e3:.1f} mm" in str(info.value) and f"{required * 1e3:.1f} mm" in str(info.value)
+    message = str(info.value)
+    assert f"{(required - 0.001) * 1e3:.1f} mm" in message and f"{required * 1e3:.1f} mm" in message
     # 1 mm larger than needed passes.
     placement_poses(task, np.eye(3), replace(config, eye_diameter_m=eye_diameter + 0.004))
 

@@ -68,7 +68,8 @@ def test_batch_refinement_lands_on_the_sequential_solution(robot: Robot) -> None
 def test_path_limits_hold_on_the_path_parameter(robot: Robot) -> None:
     config = load_config()
     T0 = start_pose(robot)
-    line = plan_line("l", robot, robot.q_observe, T0, T0.translation - np.array([0.0, 0.0, 0.3]), config.line, config.dt_s)
+    p_to = T0.translation - np.array([0.0, 0.0, 0.3])
+    line = plan_line("l", robot, robot.q_observe, T0, p_to, config.line, config.dt_s)
     s, dt = line.path.pos[:, 0], config.dt_s
     held = np.concatenate([np.zeros(3), s, np.full(3, s[-1])])
     for order, limit in ((1, config.line.v_mps), (2, config.line.a_mps2), (3, config.line.j_mps3)):
@@ -79,5 +80,6 @@ def test_a_line_out_of_reach_fails_naming_the_path_position(robot: Robot) -> Non
     config = load_config()
     T0 = start_pose(robot)
     with pytest.raises(LineTrackingFailed) as info:
-        plan_line("descend", robot, robot.q_observe, T0, T0.translation + np.array([3.0, 0.0, 0.0]), config.line, config.dt_s)
+        p_far = T0.translation + np.array([3.0, 0.0, 0.0])
+        plan_line("descend", robot, robot.q_observe, T0, p_far, config.line, config.dt_s)
     assert info.value.phase == "descend" and 0.0 < info.value.s_m < 3.0
