@@ -23,6 +23,7 @@ from robots.robot import Robot
 from robots.toml_io import build, read_toml, table
 
 TWO_PI = 2.0 * np.pi
+_EYE3 = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -201,10 +202,12 @@ def _as_se3(T_base_target: np.ndarray | pin.SE3, frame: str) -> pin.SE3:
     if isinstance(T_base_target, pin.SE3):
         return T_base_target
     T = np.asarray(T_base_target, dtype=float)
-    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+    if T.shape != (4, 4) or not np.isfinite(T).all():
         raise InvalidTarget(frame, f"shape {T.shape}" if T.shape != (4, 4) else "non-finite entries")
     R = T[:3, :3]
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-9 or np.linalg.det(R) < 0.0 or np.any(T[3] != (0, 0, 0, 1)):
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if np.abs(R.T @ R - _EYE3).max() > 1e-9 or det < 0.0 or T[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
         raise InvalidTarget(frame, "a rotation part that is not a proper rotation, or a bottom row not (0, 0, 0, 1)")
     return pin.SE3(T)
 
