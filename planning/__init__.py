@@ -1,0 +1,11 @@
+"""Rope placement planning: a verified, jerk-limited trajectory that lays the rope's eye over the bollard.
+
+Entry point: ``planning.planner.plan_placement(task, robot, q_start, cell, config) -> Plan``.
+
+Modules: ``config`` (typed settings from ``default.toml``), ``task`` (bollard, task, placement poses),
+``keepout`` (where a bollard may be), ``segments`` (Ruckig rest-to-rest segments), ``line`` / ``line_ik``
+(straight Cartesian lines), ``assemble`` (one trajectory from pieces), ``verify`` / ``differences`` /
+``batch_fk`` / ``collision`` / ``obstacles`` (independent checks of the sampled trajectory), ``ik``
+(inverse kinematics), ``errors`` (the refusals), ``bench`` (``python -m planning.bench``).
+Nothing is imported here, so that ``robots`` can import ``planning.ik`` without a cycle.
+"""

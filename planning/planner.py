@@ -122,6 +122,7 @@ def _report(
         "total_duration_s": trajectory.duration_s,
         "synchronization": sorted({m.synchronization for m in joint_moves} - {"none"}),
         "max_line_deviation_m": checks.max_line_deviation_m,
+        "max_eye_tilt_rad": checks.max_eye_tilt_rad,
         "min_collision_distance_m": collision.min_distance_m,
         "closest_pair": collision.closest_pair,
         "min_distance_lower_bound_m": collision.min_distance_bound_m,

@@ -54,6 +54,20 @@ class PlacementTask:
         object.__setattr__(self, "up_base", up / norm)
 
 
+def task_from_detection(
+    p_lidar: np.ndarray, normal_lidar: np.ndarray, sigma_m: float, T_base_lidar: np.ndarray, bollard: BollardGeometry
+) -> PlacementTask:
+    """The task for a detection in the lidar frame (``perception.types.Detection``'s ``p_lidar`` [m],
+    ``normal_lidar`` and ``sigma_m`` [m]), with ``T_base_lidar`` (4x4) the lidar's pose when it scanned."""
+    R, t = np.asarray(T_base_lidar)[:3, :3], np.asarray(T_base_lidar)[:3, 3]
+    return PlacementTask(
+        p_base_top=R @ np.asarray(p_lidar, dtype=float) + t,
+        up_base=R @ np.asarray(normal_lidar, dtype=float),
+        bollard=bollard,
+        sigma_m=float(sigma_m),
+    )
+
+
 @dataclass(frozen=True)
 class PlacementPoses:
     """TCP targets in the base frame: above the head, at release depth, and at the top of the retreat."""

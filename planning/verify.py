@@ -42,6 +42,7 @@ class VerificationReport:
 
     limit_usage: tuple[WorstRatio, WorstRatio, WorstRatio]  # worst |derivative| / limit (<= 1)
     max_line_deviation_m: dict[str, float]  # per line
+    max_eye_tilt_rad: float  # largest angle between the eye's normal (TCP -z) and the bollard axis on lines
     min_eye_clearance_m: float  # eye radius - head radius - eye centre's offset from the axis [m]
     collision: CollisionSummary
 
@@ -67,9 +68,9 @@ def check_limits(trajectory: Trajectory, robot: Robot, rtol: float) -> tuple[Wor
     return worst
 
 
-def tcp_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """TCP positions (n, 3) [m] in the base frame, by (batch, numpy) forward kinematics of each sample."""
-    return frame_placements(robot, q, robot.tcp_frame)[1]
+def tcp_poses(robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """TCP rotations (n, 3, 3) and positions (n, 3) [m] in the base frame, by batch (numpy) FK."""
+    return frame_placements(robot, q, robot.tcp_frame)
 
 
 def line_deviation(p_base: np.ndarray, p_from: np.ndarray, p_to: np.ndarray) -> np.ndarray:
@@ -88,8 +89,9 @@ def axis_offset(p_base: np.ndarray, p_axis: np.ndarray, up: np.ndarray) -> np.nd
 
 def check_lines(
     trajectory: Trajectory, robot: Robot, lines: list[LineSpec], task: PlacementTask, config: PlanningConfig
-) -> tuple[dict[str, float], float]:
-    """Largest TCP deviation [m] from each line, and the smallest eye clearance [m] around the head.
+) -> tuple[dict[str, float], float, float]:
+    """Largest TCP deviation [m] from each line, the smallest eye clearance [m] around the head, and the
+    eye's largest tilt [rad] from perpendicular to the axis.
 
     Raises ``LineDeviation`` beyond ``config.line.max_deviation_m``, and ``InsufficientMargin`` where the
     eye's clearance to the head (eye radius - head radius - the eye centre's offset from the bollard's
@@ -98,9 +100,12 @@ def check_lines(
     dt = trajectory.dt_s
     deviations: dict[str, float] = {}
     min_clearance = np.inf
+    max_tilt = 0.0
     required = config.sigma_factor * task.sigma_m
     for line in lines:
-        p = tcp_positions(robot, trajectory.q[line.start : line.stop])
+        R, p = tcp_poses(robot, trajectory.q[line.start : line.stop])
+        cos_tilt = np.clip(-(R[:, :, 2] @ task.up_base), -1.0, 1.0)
+        max_tilt = max(max_tilt, float(np.arccos(cos_tilt.min())))
         dev = line_deviation(p, line.p_base_from, line.p_base_to)
         k = int(np.argmax(dev))
         deviations[line.name] = float(dev[k])
@@ -115,7 +120,7 @@ def check_lines(
             if clearance[k] < required:
                 where = f"eye clearance on the {line.name} line at t = {(line.start + k) * dt:.3f} s:"
                 raise InsufficientMargin(float(clearance[k]), required, where=where)
-    return deviations, float(min_clearance)
+    return deviations, float(min_clearance), max_tilt
 
 
 def verify(
@@ -128,6 +133,6 @@ def verify(
 ) -> VerificationReport:
     """Every check on the sampled ``trajectory``; raises the first failure's ``PlanningError``."""
     usage = check_limits(trajectory, robot, config.checks.limit_rtol)
-    deviations, min_clearance = check_lines(trajectory, robot, lines, task, config)
+    deviations, min_clearance, max_tilt = check_lines(trajectory, robot, lines, task, config)
     collision = check_path(scene, trajectory.q, trajectory.dt_s)
-    return VerificationReport(usage, deviations, min_clearance, collision)
+    return VerificationReport(usage, deviations, max_tilt, min_clearance, collision)

@@ -98,7 +98,8 @@ def test_a_tcp_off_the_line_is_a_line_deviation(robot: Robot) -> None:
     assert info.value.deviation_m == pytest.approx(0.003, abs=1e-5)
     # Within tolerance, the eye clearance is checked: a head nearly as wide as the eye fails there.
     traj_ok, _, _ = straight_down(robot, 30, sideways_m=0.0015)
-    deviations, clearance = check_lines(traj_ok, robot, [line], task, config)
+    deviations, clearance, tilt = check_lines(traj_ok, robot, [line], task, config)
+    assert tilt < 1e-5  # IK keeps the start orientation, and that is tool z straight down
     assert deviations["descend"] == pytest.approx(0.0015, abs=1e-5)
     assert clearance == pytest.approx(config.eye_radius_m - 0.2 - 0.0015, abs=1e-5)
     wide = replace(task, bollard=BollardGeometry(config.eye_radius_m - 0.031, 0.08, 0.25))

@@ -97,3 +97,16 @@ def test_an_eye_smaller_than_the_head_plus_margin_is_refused_with_both_numbers()
 def test_a_task_needs_an_axis() -> None:
     with pytest.raises(ValueError):
         PlacementTask(np.zeros(3), np.zeros(3), BOLLARD, sigma_m=0.01)
+
+
+def test_a_detection_in_the_lidar_frame_becomes_a_task_in_the_base_frame() -> None:
+    from planning.task import task_from_detection
+
+    # Lidar looking down: its -y is world -z, its +z along base +x; placed 1.15 m above a point.
+    T_base_lidar = np.eye(4)
+    T_base_lidar[:3, :3] = np.column_stack([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    T_base_lidar[:3, 3] = [1.4, 0.0, 1.1]
+    task = task_from_detection(np.array([0.0, -1.15, 0.0]), np.array([0.0, 1.0, 0.0]), 0.012, T_base_lidar, BOLLARD)
+    np.testing.assert_allclose(task.p_base_top, [1.4, 0.0, -0.05], atol=1e-12)
+    np.testing.assert_allclose(task.up_base, [0.0, 0.0, 1.0], atol=1e-12)
+    assert task.sigma_m == 0.012 and task.bollard == BOLLARD
