@@ -19,7 +19,7 @@ class UnknownRobot(RobotError):
     def __init__(self, name: str, known: tuple[str, ...]) -> None:
         self.name = name
         self.known = known
-        super().__init__(f"unknown robot {name!r}; known robots are: {', '.join(known)}")
+        super().__init__(f"unknown robot {name!r}; known robots are: {', '.join(known)}.")
 
 
 class RobotConfigError(RobotError):
@@ -29,7 +29,8 @@ class RobotConfigError(RobotError):
         self.path = Path(path)
         self.key = key
         self.problem = problem
-        super().__init__(f"{self.path}: [{key}] {problem}")
+        where = f"[{key}] of {self.path}" if key else str(self.path)
+        super().__init__(f"{where}: {problem}.")
 
 
 class LimitLooserThanUrdf(RobotConfigError):
@@ -53,7 +54,7 @@ class ModelSourceNotFound(RobotError):
     def __init__(self, robot: str, where: str) -> None:
         self.robot = robot
         self.where = where
-        super().__init__(f"robot {robot!r}: model file not found: {where}")
+        super().__init__(f"robot {robot!r}: model file not found: {where}.")
 
 
 class InvalidJointVector(RobotError):
@@ -65,4 +66,4 @@ class InvalidJointVector(RobotError):
         self.nq = nq
         self.finite = finite
         what = f"shape {shape}, expected ({nq},)" if shape != (nq,) else "non-finite entries"
-        super().__init__(f"robot {robot!r}: joint vector q has {what}")
+        super().__init__(f"robot {robot!r}: joint vector q has {what}.")
