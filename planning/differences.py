@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 _PAD = 3  # samples of standstill held before the start and after the end
+UNITS = {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3"}
 
 
 def finite_differences(q: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from planning.config import LineConfig
-from planning.differences import WorstRatio, worst_ratios
+from planning.differences import UNITS, WorstRatio, worst_ratios
 from planning.errors import LimitViolation
 from planning.line_ik import track_line
 from planning.segments import TimedSegment, rest_to_rest
@@ -89,9 +89,5 @@ def plan_line(
         stretch *= needed * config.slowdown_margin
     bad = max(worst, key=lambda w: w.ratio)
     raise LimitViolation(
-        robot.joint_names[bad.joint], bad.quantity, bad.t_s, bad.value, bad.limit, _UNITS[bad.quantity]
+        robot.joint_names[bad.joint], bad.quantity, bad.t_s, bad.value, bad.limit, UNITS[bad.quantity]
     )
-
-
-_UNITS = {"velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3"}
-

@@ -117,7 +117,11 @@ def refine_batch(
         error = np.concatenate([p_base - p, _rotation_error(R_base_tcp[None], R)], axis=1)
         residual = np.linalg.norm(error, axis=1)
         rhs = np.stack([error, np.broadcast_to(twist, error.shape)], axis=2)
-        sol = np.linalg.solve(J, rhs)
+        try:
+            sol = np.linalg.solve(J, rhs)
+        except np.linalg.LinAlgError:  # a sample exactly at a singularity
+            k = int(np.argmin(np.abs(np.linalg.det(J))))
+            raise LineTrackingFailed(name, robot.tcp_frame, float(s_m[k]), float(residual[k]), iteration) from None
         open_ = residual > config.ik_tolerance
         if not open_.any():
             return q, sol[:, :, 1]

@@ -14,14 +14,11 @@ import numpy as np
 from planning.batch_fk import frame_placements
 from planning.collision import CollisionScene, CollisionSummary, check_path
 from planning.config import PlanningConfig
-from planning.differences import WorstRatio, worst_ratios
+from planning.differences import UNITS, WorstRatio, worst_ratios
 from planning.errors import InsufficientMargin, LimitViolation, LineDeviation
 from planning.task import PlacementTask
 from planning.types import Trajectory
 from robots.robot import Robot
-
-UNITS = {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2", "jerk": "rad/s^3"}
-
 
 @dataclass(frozen=True)
 class LineSpec:
