@@ -213,4 +213,5 @@ def build_robot(config: ArmConfig) -> Robot:
         urdf_path=urdf,
         package_dirs=package_dirs,
         reach=_reach(config, model, config.model.tool_frame),
+        observe_cell=config.observe_cell,
     )

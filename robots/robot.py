@@ -44,7 +44,8 @@ class Robot:
     Frames are named, not numbered: ``tool_frame`` (the flange's ``tool0``), ``lidar_frame`` (the scan's
     own frame: +x right, +y up, +z out of the sensor's plane) and ``tcp_frame`` (the rope gripper's TCP,
     the centre of the rope's eye). ``q_observe`` is the documented observation pose [rad]. ``reach`` (optional)
-bounds where the wrist can go, for a quick out-of-reach test before IK iterates.
+bounds where the wrist can go, for a quick out-of-reach test before IK iterates. ``observe_cell`` names the
+cell (``robots/cells/<name>.toml``) that ``q_observe`` was computed for.
     """
 
     name: str
@@ -59,6 +60,7 @@ bounds where the wrist can go, for a quick out-of-reach test before IK iterates.
     urdf_path: Path
     package_dirs: tuple[str, ...] = ()
     reach: Reach | None = None
+    observe_cell: str = "default"
 
     @property
     def joint_names(self) -> tuple[str, ...]:

@@ -335,7 +335,8 @@ def test_cell_with_bollard_off_the_quay_is_rejected(tmp_path: Path) -> None:
 @pytest.mark.parametrize("name", robots.known_robots())
 def test_stored_q_observe_puts_lidar_above_the_head_looking_down(name: str) -> None:
     robot = robots.load(name)
-    cell = load_cell(load_arm_config(Path(robots.__file__).parent / name / "config.toml").observe_cell)
+    cell = load_cell(robot.observe_cell)
+    assert cell.name == load_arm_config(Path(robots.__file__).parent / name / "config.toml").observe_cell
     T = T_base_lidar(robot, robot.q_observe)
     y_lidar, z_base = T[:3, 1], np.array([0.0, 0.0, 1.0])
     assert float(-y_lidar @ z_base) < -np.cos(np.radians(0.1))  # -y_lidar straight down, within 0.1 deg
