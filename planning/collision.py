@@ -131,20 +131,21 @@ def build_scene(
             if not _adjacent(model, joint_of[i], joint_of[k]):
                 pairs.append((i, k))
     geometry_model.removeAllCollisionPairs()
-    rows = []
     for i, k in pairs:
         geometry_model.addCollisionPair(pin.CollisionPair(i, k))
-        common = set(_chain(model, joint_of[i])) & set(_chain(model, joint_of[k]))
-        row = coeff[i] + coeff[k]
-        for joint in common:
-            idx = model.joints[joint].idx_q
-            row[idx : idx + model.joints[joint].nq] = 0.0
-        rows.append(row)
+    # Joints moving both geometries of a pair (common ancestors) do not change their distance.
+    moves = np.zeros((len(objects), model.nq), dtype=bool)
+    for g, joint in enumerate(joint_of):
+        for j in _chain(model, joint):
+            moves[g, model.joints[j].idx_q : model.joints[j].idx_q + model.joints[j].nq] = True
+    first, second = np.array(pairs, dtype=int).reshape(-1, 2).T
+    C = np.array(coeff).reshape(len(objects), model.nq)
+    rows = (C[first] + C[second]) * ~(moves[first] & moves[second])
     return CollisionScene(
         robot=robot,
         geometry_model=geometry_model,
         pair_names=tuple((objects[i].name, objects[k].name) for i, k in pairs),
-        motion_coeff=np.array(rows).reshape(len(pairs), model.nq),
+        motion_coeff=rows,
         obstacle_names=frozenset(o.name for o in obstacles),
         padding_m=np.where(np.arange(len(pairs)) < n_obstacle_pairs, obstacle_padding_m, self_padding_m),
     )
