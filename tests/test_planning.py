@@ -91,10 +91,13 @@ def test_finite_differences_stay_within_every_joint_limit(plan: Plan, robot: Rob
         assert worst <= 1.0 + 1e-6, f"derivative {order} uses {worst:.4f} of its limit"
 
 
-def test_velocities_in_the_trajectory_match_its_positions(plan: Plan) -> None:
+def test_velocities_and_accelerations_in_the_trajectory_match_its_positions(plan: Plan) -> None:
     traj = plan.trajectory
-    central = (traj.q[2:] - traj.q[:-2]) / (2 * traj.dt_s)
+    dt = traj.dt_s
+    central = (traj.q[2:] - traj.q[:-2]) / (2 * dt)
     np.testing.assert_allclose(traj.qd[1:-1], central, atol=2e-3)
+    second = (traj.q[2:] - 2 * traj.q[1:-1] + traj.q[:-2]) / dt**2
+    np.testing.assert_allclose(traj.qdd[1:-1], second, atol=0.05)
 
 
 def test_descent_is_straight_down_the_axis_with_the_eye_level(
@@ -198,6 +201,25 @@ def test_a_bollard_off_the_quay_is_refused(task, robot, cell, config, offset, re
     with pytest.raises(BollardInKeepOut) as info:
         plan_placement(moved, robot, robot.q_observe, cell, config)
     assert info.value.region == region
+
+
+def test_a_leaning_bollard_is_refused(task, robot, cell, config) -> None:
+    tilt = config.keepout.max_axis_tilt_rad + 0.05
+    leaning = replace(task, up_base=np.array([np.sin(tilt), 0.0, np.cos(tilt)]))
+    with pytest.raises(BollardInKeepOut) as info:
+        plan_placement(leaning, robot, robot.q_observe, cell, config)
+    assert info.value.region == "upright region"
+
+
+def test_a_slightly_tilted_bollard_is_descended_along_its_own_axis(task, robot, cell, config) -> None:
+    up = np.array([np.sin(0.1), 0.0, np.cos(0.1)])
+    plan = plan_placement(replace(task, up_base=up), robot, robot.q_observe, cell, config)
+    start, stop = plan.trajectory.phases["descend"]
+    poses = tcp_poses(robot, plan.trajectory.q[start:stop])
+    rel = np.array([T.translation for T in poses]) - task.p_base_top
+    off_axis = np.linalg.norm(rel - np.outer(rel @ up, up), axis=1)
+    assert off_axis.max() <= 0.002
+    np.testing.assert_allclose([T.rotation[:, 2] for T in poses], np.tile(-up, (len(poses), 1)), atol=1e-6)
 
 
 def test_a_bollard_inside_the_robot_base_keep_out_is_refused(task, robot, cell, config) -> None:
