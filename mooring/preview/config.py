@@ -48,10 +48,10 @@ class EyeStyle:
     default_diameter_m: float = 0.6  # used when the scene gives no eye diameter
     tube_radius_m: float = 0.015
     axis: str = "z"  # the TCP frame axis normal to the eye's plane
-    colour: Rgb = (0.1, 0.9, 1.0)
+    colour: Rgb = (0.0, 0.45, 1.0)
     ring_segments: int = 48
     tube_segments: int = 12
-    path_colour: Rgb = (0.1, 0.9, 1.0)  # the TCP's path over the trajectory
+    path_colour: Rgb = (0.0, 0.45, 1.0)  # the TCP's path over the trajectory
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,6 @@ URLs as one JSON line on stdout. It stops on SIGTERM/SIGINT, or when its parent 
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import json
 import os
 import signal
@@ -23,13 +22,7 @@ import zmq
 from meshcat.servers.tree import SceneTree
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
-
-def is_loopback(host: str) -> bool:
-    """True if ``host`` is a literal loopback address (127.0.0.0/8 or ::1); host names are not accepted."""
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+from mooring.preview.addresses import is_loopback
 
 
 class LoopbackBridge(ZMQWebSocketBridge):

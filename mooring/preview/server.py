@@ -30,7 +30,7 @@ import zmq
 
 from mooring.preview.config import ServerConfig
 from mooring.preview.errors import NotLoopbackError, ServerStartError
-from mooring.preview.launcher import is_loopback
+from mooring.preview.addresses import is_loopback
 
 
 class LoopbackViewer:
