@@ -89,7 +89,8 @@ class SegmentConfig:
 class IcpConfig:
     """Scan-to-template ICP (point-to-plane, trimmed), with a yaw search about the up axis."""
 
-    yaw_hypotheses: int = 6  # coarse starts, evenly spaced about the support's normal
+    yaw_hypotheses: int = 8  # coarse starts, evenly spaced about the support's normal
+    refine_hypotheses: int = 2  # the best distinct coarse results refined on the full template
     coarse_iterations: int = 10
     coarse_source_points: int = 150
     coarse_template_voxel_m: float = 0.012  # the coarse stage matches against a thinned template [m]
@@ -112,6 +113,8 @@ class AcceptConfig:
     clear_above_m: float = 0.04  # free space above the head: no returns this far above its top [m]
     clear_ring_m: tuple[float, float] = (0.04, 0.12)  # free ring around the head, beyond its radius [m]
     max_clear_violations: float = 0.05  # allowed fraction (of the candidate's size) of returns in free space
+    systematic_sigma_m: float = 0.01  # 1-sigma bias of the reported point beyond its statistical spread [m]:
+    #   the registration's agreement with the dataset's reference labels (median ~1.2 cm, README)
 
 
 @dataclass(frozen=True)

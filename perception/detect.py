@@ -51,13 +51,22 @@ class Plane:
 
 
 class PreparedTemplate:
-    """A template with its KD-tree and the numbers the per-frame path needs, built once."""
+    """A template with its lookup tables and the numbers the per-frame path needs, built once.
 
-    def __init__(self, template: Template, voxel_m: float = 0.012) -> None:
+    ``coarse_from``: take the coarse (yaw-search) stage from another template of the same bollard frame.
+    MFCM does this with the CAD template: the complete CAD head settles the yaw robustly, and the
+    calibration scan's surface, which only shows the head as seen from above, refines the pose.
+    """
+
+    def __init__(self, template: Template, voxel_m: float = 0.012,
+                 coarse_from: "PreparedTemplate | None" = None) -> None:
         self.template = template
         self.matcher = TemplateMatcher(template.points, template.normals)
-        keep = _voxel_first(template.points, voxel_m)
-        self.coarse = TemplateMatcher(template.points[keep], template.normals[keep])
+        if coarse_from is not None:
+            self.coarse = coarse_from.coarse
+        else:
+            keep = _voxel_first(template.points, voxel_m)
+            self.coarse = TemplateMatcher(template.points[keep], template.normals[keep], cell_m=2 * voxel_m / 3)
         top = template.points[template.top_mask]
         self.top_points = top
         self.top_centroid_points = top.mean(axis=0)  # c of Algorithm 1 step 3 (centroid of the top points)
@@ -211,19 +220,31 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     ref_axis /= np.linalg.norm(ref_axis)
     side = np.cross(up, ref_axis)
     c_tpl = prepared.top_points.mean(axis=0)
-    best: IcpResult | None = None
+    coarse: list[IcpResult] = []
     for yaw in np.linspace(0.0, 2 * np.pi, cfg.yaw_hypotheses, endpoint=False):
         R_lidar_bollard = _frame_from_up(up, np.cos(yaw) * ref_axis + np.sin(yaw) * side)
         T0 = np.eye(4)
         T0[:3, :3] = R_lidar_bollard.T
         T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
-        res = prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations,
-                                    cfg.convergence_m)
-        if best is None or _score(res) > _score(best):
-            best = res
+        coarse.append(prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations,
+                                            cfg.convergence_m))
+    # Refine the few best coarse results; distinct basins only (starts that converged apart).
+    coarse.sort(key=_score, reverse=True)
+    starts: list[IcpResult] = []
+    for res in coarse:
+        if all(np.linalg.norm(res.T[:3, 3] - s.T[:3, 3]) > 0.01 or
+               np.abs(res.T[:3, :3] - s.T[:3, :3]).max() > 0.05 for s in starts):
+            starts.append(res)
+        if len(starts) == cfg.refine_hypotheses:
+            break
+    best: IcpResult | None = None
+    for start in starts:
+        fine = prepared.matcher.align(src, start.T, cfg.max_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        fine = prepared.matcher.align(src, fine.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        if best is None or _score(fine) > _score(best):
+            best = fine
     assert best is not None
-    fine = prepared.matcher.align(src, best.T, cfg.max_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
-    return prepared.matcher.align(src, fine.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+    return best
 
 
 def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -316,7 +337,8 @@ def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepar
     top_pts_l = points[on_top]
     paper_err = float(np.linalg.norm(prepared.top_centroid_points - p_b[on_top].mean(0))) if on_top.any() else float("nan")
     n_top = int(on_top.sum())
-    sigma = float(np.hypot(rmse / np.sqrt(max(n_top, 1)) * 3.0, 0.5 * acc.inlier_distance_m)) if n_top else float("nan")
+    # 1-sigma of the reported point: the statistical spread of the fit and the registration's bias.
+    sigma = float(np.hypot(rmse / np.sqrt(n_top), acc.systematic_sigma_m)) if n_top else float("nan")
     others_b = roi_points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
     n_above, n_ring = _free_space_violations(others_b, prepared, config)
     reasons = []

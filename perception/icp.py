@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from perception._kernels import icp_point_to_plane
@@ -40,10 +41,10 @@ class TemplateMatcher:
     """A target cloud with normals, ready for repeated point-to-plane ICP from many starts.
 
     Nearest neighbours come from a voxel lookup table built once: every cell of a ``cell_m`` grid
-    around the template holds the index of the template point nearest its centre (exact KD-tree
-    query at build time), so a per-frame query is a floor and a gather. The looked-up point is within
-    half a cell diagonal of the true nearest; point-to-plane residuals use its normal, which is what
-    matters on a smooth surface. Distances are exact to the looked-up point.
+    around the template holds a template point of the nearest occupied cell (a Euclidean distance
+    transform at build time), so a per-frame query is a floor and a gather. The looked-up point is within
+    about one cell of the true nearest; point-to-plane residuals use its normal, which is what matters
+    on a smooth surface. Distances are exact to the looked-up point.
     """
 
     def __init__(self, points: np.ndarray, normals: np.ndarray, cell_m: float = 0.004,
@@ -54,10 +55,15 @@ class TemplateMatcher:
         self.cell_m = float(cell_m)
         self.origin = self.points.min(axis=0) - reach_m
         self.dims = np.ceil((self.points.max(axis=0) + reach_m - self.origin) / cell_m).astype(int) + 1
-        axes = [self.origin[k] + (np.arange(self.dims[k]) + 0.5) * cell_m for k in range(3)]
-        centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        d, idx = self.tree.query(centres, k=1, distance_upper_bound=reach_m + cell_m)
-        lut = np.where(np.isfinite(d), idx, len(self.points)).reshape(tuple(self.dims))
+        # Nearest occupied voxel of every cell (Euclidean distance transform), then that voxel's point.
+        ijk = np.floor((self.points - self.origin) / cell_m).astype(np.int64)
+        occupied = np.zeros(tuple(self.dims), bool)
+        occupied[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+        owner = np.full(tuple(self.dims), -1, np.int64)
+        owner[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = np.arange(len(self.points))
+        dist, (ni, nj, nk) = ndimage.distance_transform_edt(~occupied, return_indices=True)
+        lut = owner[ni, nj, nk]
+        lut[dist * cell_m > reach_m + cell_m] = len(self.points)
         lut[[0, -1], :, :] = lut[:, [0, -1], :] = lut[:, :, [0, -1]] = len(self.points)  # off-grid sentinel
         self.lut = lut.astype(np.int32).ravel()
         self.strides = np.array([self.dims[1] * self.dims[2], self.dims[2], 1], dtype=np.int64)

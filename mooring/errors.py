@@ -1,0 +1,13 @@
+"""The application's exit codes, one per kind of outcome (documented in the README)."""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+
+class ExitCode(IntEnum):
+    OK = 0  # a verified plan was made
+    INTERNAL = 1  # a bug: the message says where
+    BAD_INPUT = 2  # unreadable or invalid input (PCD, joints, configuration)
+    NOT_FOUND = 3  # no bollard in the scan
+    NO_PLAN = 4  # the bollard was found but no safe plan exists (reach, limits, collision, margin)

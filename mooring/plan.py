@@ -1,0 +1,260 @@
+"""``python -m mooring.plan SCENE.pcd``: find the bollard in a scan and plan the rope placement.
+
+A thin shell over :class:`mooring.pipeline.MooringPipeline`: parse the arguments, read the scan, run the
+pipeline, print a summary, write the JSON contract (``--json``) and the trajectory table (``--csv``),
+and exit with a code that says what happened (see :class:`mooring.errors.ExitCode`):
+
+    0 a verified plan was made        2 unreadable or invalid input (scan, joints, configuration)
+    3 no bollard in the scan          4 the bollard was found but no safe plan exists
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from mooring.errors import ExitCode
+
+
+class InputError(ValueError):
+    """Invalid command-line input (names the argument)."""
+
+
+def parse_joints(text: str, n: int) -> np.ndarray:
+    """``"q1,q2,..."`` in radians (or ``"deg:a1,a2,..."`` in degrees) -> (n,) array [rad]."""
+    unit = 1.0
+    if text.startswith("deg:"):
+        text, unit = text[4:], np.pi / 180.0
+    try:
+        q = np.array([float(v) for v in text.replace(" ", "").split(",") if v != ""])
+    except ValueError as exc:
+        raise InputError(f"--joints must be {n} comma-separated numbers, not {text!r}") from exc
+    if q.shape != (n,) or not np.isfinite(q).all():
+        raise InputError(f"--joints must be {n} finite comma-separated numbers, got {text!r}")
+    return q * unit
+
+
+def joints_for_scan(scene: Path, joints_file: Path, n: int) -> np.ndarray:
+    """The arm's joint angles [rad] recorded for ``scene`` in a CSV with columns ``scene, q1..qn``."""
+    with joints_file.open() as fh:
+        for row in csv.DictReader(fh):
+            if row.get("scene") in (scene.name, scene.stem, str(scene)):
+                try:
+                    return np.array([float(row[f"q{i + 1}"]) for i in range(n)])
+                except (KeyError, ValueError) as exc:
+                    raise InputError(f"{joints_file}: the row for {scene.name} lacks q1..q{n}") from exc
+    raise InputError(f"{joints_file} has no joint angles for {scene.name}")
+
+
+def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict[str, Any]:
+    """The output contract (see the README): scene, method, bollard, plan, timing_ms."""
+    det = result.detection
+    vec = lambda a: None if a is None else [float(v) for v in np.asarray(a).reshape(-1)]  # noqa: E731
+    bollard = {
+        "found": bool(det.found),
+        "p_lidar": vec(det.p_lidar) if det.found else None,
+        "p_base": vec(result.target.p_base) if result.target else None,
+        "n_points": int(det.n_points),
+        "fitness": float(det.fitness),
+        "reason": det.reason,
+        "normal_lidar": vec(det.normal_lidar) if det.found else None,
+        "up_base": vec(result.target.up_base) if result.target else None,
+        "rmse_m": float(det.rmse_m) if det.found else None,
+        "sigma_m": float(det.sigma_m) if det.found else None,
+        "paper_error_m": float(det.paper_error_m) if det.found else None,
+    }
+    plan = result.plan
+    traj = plan.trajectory if plan else None
+    cfg = pipeline.config.planning
+    plan_json = {
+        "ok": bool(plan is not None and plan.ok),
+        "reason": (str(result.plan_error) if result.plan_error else
+                   None if plan else "no plan: the bollard was not found"),
+        "error": type(result.plan_error).__name__ if result.plan_error else None,
+        "duration_s": float(traj.duration_s) if traj else 0.0,
+        "dt_s": float(traj.dt_s) if traj else float(cfg.dt_s),
+        "joint_names": list(pipeline.robot.joint_names),
+        "t": [float(v) for v in traj.t] if traj else [],
+        "q": np.round(traj.q, 9).tolist() if traj else [],
+        "phases": {k: list(v) for k, v in traj.phases.items()} if traj else {},
+        "report": _jsonable(plan.report) if plan else {},
+    }
+    return {
+        "scene": result.scene,
+        "method": result.method,
+        "robot": pipeline.robot.name,
+        "q_scan": vec(result.q_scan),
+        "bollard": bollard,
+        "plan": plan_json,
+        "timing_ms": {k: round(float(v), 3) for k, v in timing_ms.items()},
+    }
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    return x if isinstance(x, (str, int, float, bool)) or x is None else str(x)
+
+
+def write_csv(path: Path, trajectory: Any) -> None:
+    """One row per sample: t [s], q_i [rad], qd_i [rad/s], qdd_i [rad/s^2]."""
+    names = trajectory.joint_names
+    header = ["t_s"] + [f"q_{n}" for n in names] + [f"qd_{n}" for n in names] + [f"qdd_{n}" for n in names]
+    table = np.column_stack([trajectory.t, trajectory.q, trajectory.qd, trajectory.qdd])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
+
+
+def summary(result: Any) -> str:
+    det = result.detection
+    lines = [f"scene    {result.scene}  (method {result.method})"]
+    if not det.found:
+        lines.append(f"bollard  NOT FOUND: {det.reason}")
+        return "\n".join(lines)
+    p_l, p_b = det.p_lidar, result.target.p_base
+    lines.append(f"bollard  p_lidar = ({p_l[0]:+.3f}, {p_l[1]:+.3f}, {p_l[2]:+.3f}) m   fit {det.fitness:.0%}, "
+                 f"RMSE {1e3 * det.rmse_m:.1f} mm, {det.n_points} top points")
+    lines.append(f"         p_base  = ({p_b[0]:+.3f}, {p_b[1]:+.3f}, {p_b[2]:+.3f}) m")
+    if result.plan:
+        rep = result.plan.report
+        lines.append(f"plan     OK: {result.plan.trajectory.duration_s:.2f} s, {len(result.plan.trajectory.t)} samples "
+                     f"at {1e3 * result.plan.trajectory.dt_s:.0f} ms; descent deviation "
+                     f"{1e3 * float(rep.get('max_line_deviation_m', float('nan'))):.2f} mm, eye margin "
+                     f"{1e3 * float(rep.get('eye_margin_m', float('nan'))):.0f} mm")
+    else:
+        lines.append(f"plan     REFUSED: {result.plan_error}")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m mooring.plan", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter,
+                                 epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan")
+    ap.add_argument("scene", type=Path, help="the lidar scan (PCD: ascii, binary or binary_compressed)")
+    ap.add_argument("--method", choices=("mfcm", "3dfm"), help="detector (default from the config: mfcm)")
+    ap.add_argument("--joints", help="the arm's joint angles when the scan was taken: 'q1,...,q6' [rad] or "
+                                     "'deg:a1,...,a6'; default: the scan folder's joints.csv row for this scan "
+                                     "if there is one, else the documented observation pose")
+    ap.add_argument("--config", type=Path, help="site configuration (default config/mooring.toml)")
+    ap.add_argument("--json", type=Path, help="write the result (the output contract) here")
+    ap.add_argument("--csv", type=Path, help="write the trajectory as a table here")
+    ap.add_argument("--preview", action="store_true", help="serve a live Meshcat preview on 127.0.0.1 until Ctrl-C")
+    ap.add_argument("--html", type=Path, help="write the preview as one self-contained HTML page")
+    ap.add_argument("-q", "--quiet", action="store_true", help="no summary on stdout")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return _run(args)
+    except KeyboardInterrupt:
+        return ExitCode.OK
+
+
+def _fail(code: ExitCode, message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return int(code)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from mooring.config import ConfigFileError
+    from perception.errors import PerceptionError
+    from perception.io import read_pcd
+
+    t0 = time.perf_counter()
+    if not args.scene.exists():
+        return _fail(ExitCode.BAD_INPUT, f"the scan {args.scene} does not exist")
+    try:
+        scan = read_pcd(args.scene)
+    except PerceptionError as exc:
+        return _fail(ExitCode.BAD_INPUT, str(exc))
+    except OSError as exc:
+        return _fail(ExitCode.BAD_INPUT, f"cannot read the scan {args.scene}: {exc.strerror or exc}")
+    t_read = time.perf_counter()
+
+    from mooring.pipeline import MooringPipeline
+    try:
+        pipeline = MooringPipeline.from_config(args.config)
+    except (ConfigFileError, PerceptionError) as exc:
+        return _fail(ExitCode.BAD_INPUT, str(exc))
+    t_setup = time.perf_counter()
+
+    robot = pipeline.robot
+    try:
+        if args.joints:
+            q = parse_joints(args.joints, robot.nq)
+        elif (args.scene.parent / "joints.csv").exists():
+            q = joints_for_scan(args.scene, args.scene.parent / "joints.csv", robot.nq)
+        else:
+            q = robot.q_observe.copy()
+        outside = (q < robot.limits.q_min) | (q > robot.limits.q_max)
+        if outside.any():
+            j = int(np.flatnonzero(outside)[0])
+            raise InputError(f"joint {robot.joint_names[j]} = {q[j]:.4f} rad is outside its limits "
+                             f"[{robot.limits.q_min[j]:.4f}, {robot.limits.q_max[j]:.4f}] rad: the arm cannot have "
+                             f"taken the scan there")
+    except InputError as exc:
+        return _fail(ExitCode.BAD_INPUT, str(exc))
+
+    result = pipeline.run(scan, q, args.method)
+    timing = {"read": 1e3 * (t_read - t0), "setup": 1e3 * (t_setup - t_read), **result.timing_ms}
+    timing.setdefault("plan", 0.0)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result_json(result, pipeline, timing), indent=1))
+    if args.csv and result.plan:
+        write_csv(args.csv, result.plan.trajectory)
+    if not args.quiet:
+        print(summary(result))
+    if args.html or args.preview:
+        _preview(args, scan, result, pipeline)
+    if not result.detection.found:
+        return _fail(ExitCode.NOT_FOUND, f"no bollard found in {args.scene}: {result.detection.reason}")
+    if result.plan is None:
+        return _fail(ExitCode.NO_PLAN, f"no feasible plan: {result.plan_error}")
+    return int(ExitCode.OK)
+
+
+def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any) -> None:
+    from mooring.preview import LoopbackViewer, PreviewScene, build_scene, write_html
+
+    model = pipeline.perception.model
+    det = result.detection
+    mesh = None
+    if det.T_lidar_template is not None:
+        T = det.T_lidar_template
+        mesh = (model.vertices @ T[:3, :3].T + T[:3, 3], model.faces)
+    message = None if result.plan else (str(result.plan_error) if result.plan_error else None)
+    scene = PreviewScene(
+        scan=scan, detection=det, robot=pipeline.robot,
+        trajectory=result.plan.trajectory if result.plan else None,
+        T_base_lidar=result.target.T_base_lidar if result.target else None,
+        bollard_mesh_lidar=mesh, eye_diameter_m=pipeline.config.planning.eye_diameter_m,
+        cell=pipeline.cell, message=message,
+    )
+    if args.html:
+        path = write_html(args.html, scene)
+        print(f"preview  written to {path}")
+    if args.preview:
+        with LoopbackViewer() as viewer:
+            build_scene(viewer.vis, scene)
+            print(f"preview  {viewer.url}  (Ctrl-C to stop)", flush=True)
+            viewer.wait()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,75 @@
+"""One object that holds what the per-frame path needs: the configuration, the bollard model, the templates.
+
+    bp = BollardPerception.from_config("config/lab.toml", calibration="data/templates/calibration_99.npz")
+    det = bp.detect(scan, method="mfcm")   # or "3dfm"
+
+Building it loads the CAD mesh and prepares the templates' lookup tables (a fraction of a second);
+``detect`` is then a pure function of the scan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from perception.config import PerceptionConfig
+from perception.detect import PreparedTemplate, detect
+from perception.errors import TemplateError
+from perception.model import BollardModel, load_bollard_model
+from perception.scan import Scan
+from perception.template import cad_template, calibration_template, load_template
+from perception.types import Detection, Template
+
+METHODS = ("mfcm", "3dfm")
+
+
+@dataclass
+class BollardPerception:
+    config: PerceptionConfig
+    model: BollardModel
+    cad: PreparedTemplate
+    calibration: PreparedTemplate | None = None
+
+    @staticmethod
+    def from_config(config: PerceptionConfig | str | Path | None = None,
+                    calibration: Template | Scan | str | Path | None = None) -> "BollardPerception":
+        """Build from a config (object, TOML path or None for the defaults) and an MFCM calibration.
+
+        ``calibration`` is a template file (``.npz``), a calibration scan (``.pcd`` path or a ``Scan``,
+        from which the template is extracted with 3DFM), a ``Template``, or None (3DFM only).
+        """
+        if not isinstance(config, PerceptionConfig):
+            config = PerceptionConfig() if config is None else PerceptionConfig.from_toml(config)
+        model = load_bollard_model(config.bollard)
+        cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m)
+        bp = BollardPerception(config=config, model=model, cad=cad)
+        if calibration is not None:
+            bp.calibration = PreparedTemplate(bp._calibration_template(calibration), config.icp.coarse_template_voxel_m,
+                                              coarse_from=cad)
+        return bp
+
+    def _calibration_template(self, calibration: Template | Scan | str | Path) -> Template:
+        if isinstance(calibration, Template):
+            return calibration
+        if isinstance(calibration, Scan):
+            return calibration_template(calibration, self.cad, self.config)
+        path = Path(calibration)
+        if path.suffix == ".npz":
+            tpl = load_template(path)
+            if abs(tpl.scale - self.model.scale) > 1e-6:
+                raise TemplateError(f"template {path} was made at bollard scale {tpl.scale}, "
+                                    f"but the configuration says {self.model.scale}")
+            return tpl
+        from perception.io import read_pcd
+
+        return calibration_template(read_pcd(path), self.cad, self.config)
+
+    def detect(self, scan: Scan, method: str = "mfcm") -> Detection:
+        """Detect the bollard in ``scan`` with MFCM (the calibration template) or 3DFM (the CAD template)."""
+        if method == "3dfm":
+            return detect(scan, self.cad, self.config, method="3dfm")
+        if method == "mfcm":
+            if self.calibration is None:
+                raise TemplateError("MFCM needs a calibration template; none was given")
+            return detect(scan, self.calibration, self.config, method="mfcm")
+        raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
