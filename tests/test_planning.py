@@ -9,7 +9,6 @@ import pinocchio as pin
 import pytest
 from ruckig import InputParameter, Ruckig, Synchronization, Trajectory as RuckigTrajectory
 
-import robots
 from planning.bench import load_robot
 from planning.collision import build_scene
 from planning.config import PlanningConfig, load_config
@@ -236,10 +235,10 @@ def test_an_eye_too_small_for_the_head_is_refused(task, robot, cell, config) -> 
     assert info.value.margin_m == pytest.approx(0.01)
 
 
-def test_the_arms_own_gripper_reaching_into_the_head_is_refused_as_a_collision(task, cell, config) -> None:
-    own = robots.load("abb_irb4600")  # rope TCP 0.45 m out, gripper bar to 0.38 m
+def test_a_gripper_reaching_into_the_head_is_refused_as_a_collision(task, cell, config) -> None:
+    short = load_robot("abb_irb4600", 0.40)  # the eye 2 cm past the gripper bar (0.38 m): the bar enters the head
     with pytest.raises(CollisionDetected) as info:
-        plan_placement(task, own, own.q_observe, cell, config)
+        plan_placement(task, short, short.q_observe, cell, config)
     assert (info.value.link, info.value.obstacle) == ("gripper_0", "bollard")
 
 
