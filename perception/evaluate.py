@@ -14,7 +14,9 @@ present.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
+import shlex
 import sys
 from collections.abc import Sequence
 from dataclasses import replace
@@ -120,12 +122,14 @@ def evaluate(
     detector_factory: DetectorFactory | None = None,
     load: LoadFn = default_loader,
     progress: bool = True,
+    command: str | None = None,
 ) -> dict[str, Any]:
     """Run the study on ``scans`` and write its outputs into ``out_dir``; returns the summary dict.
 
     ``detector_factory`` (a picklable zero-argument callable returning ``detect(scan, method)``) and
     ``load`` replace the real detector and PCD reader, e.g. in tests; by default they are
     :class:`PipelineFactory` ``(perception_config, calibration)`` and ``perception.io.read_pcd``.
+    ``command`` (the command line that ran the study) is recorded in the summary and the report.
     """
     cfg = config or EvaluationConfig()
     out_dir = Path(out_dir)
@@ -156,6 +160,7 @@ def evaluate(
         "excluded_from_errors": [cfg.calibration_scan] if cfg.exclude_calibration_from_errors and cfg.calibration_scan in ids else [],
         "t_test_mu0_m": cfg.paper.t_test_mu0_m,
         "high_error_scans_3dfm": high,
+        "command": command,
     }
     summary: dict[str, Any] = {m: method_summary(a, cfg) for m, a in analyses.items()}
     summary["meta"] = meta
@@ -175,6 +180,11 @@ def default_calibration(scans_dir: Path, config: EvaluationConfig) -> Path | Non
     """``point_cloud_<calibration_scan>.pcd`` in ``scans_dir`` when it exists."""
     p = Path(scans_dir) / f"point_cloud_{config.calibration_scan}.pcd"
     return p if p.is_file() else None
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -206,6 +216,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         perception_config=args.config,
         config=cfg,
         progress=not args.no_progress,
+        command="python -m perception.evaluate " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
     )
     for m in cfg.methods:
         s = summary[m]
@@ -213,6 +224,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         line = f"{m}: found {s['n_found']}/{s['n_scans']}, paper error mean {e['mean']} m"
         if "true" in s["errors"]:
             line += f", true error median {s['errors']['true']['median']} m"
+        ms = [r["detect_ms"] for r in _rows(args.out / "results.csv") if r["method"] == m and r["detect_ms"]]
+        if ms:
+            line += f", detect median {float(np.median([float(v) for v in ms])):.0f} ms"
         print(line)
     print(f"wrote {args.out / 'report.md'}")
     return 0

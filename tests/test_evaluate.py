@@ -173,7 +173,11 @@ def test_evaluate_numbers_follow_the_stand_in(dataset: dict[str, Path], study: d
     assert ag["worst_m"] == pytest.approx(0.06)
     # 3DFM's high-error scans are exactly the stand-in's, and the report names them.
     assert s["meta"]["high_error_scans_3dfm"] == list(HIGH_3DFM)
-    assert "10, 60, 65, 80" in (dataset["out"] / "report.md").read_text()
+    report = (dataset["out"] / "report.md").read_text()
+    assert "10, 60, 65, 80" in report
+    # The per-scan table: MFCM's paper and true errors [cm], then 3DFM's, which missed scan 25.
+    mfcm_true_cm = np.linalg.norm(_offset(25, "mfcm")) * 100
+    assert f"| 25 | {_paper_error(25, 'mfcm') * 100:.1f} | {mfcm_true_cm:.1f} | – | – |  |" in report
     # Identity poses: the viewpoint spread is that of the raw detections of scans 55..99.
     used = [i for i in SCANS if 55 <= i <= 99]
     P = np.array([_p_ref(i) + _offset(i, "mfcm") for i in used])

@@ -163,6 +163,34 @@ def _sessions_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | N
     return lines
 
 
+def _per_scan_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | None) -> list[str]:
+    """Each scan's paper and true error [cm] per method ("–": not found or no label)."""
+    by = {a.method: {r.scan: r for r in a.results} for a in analyses}
+    scans = sorted({s for rows in by.values() for s in rows})
+    doubtful = set(baseline["doubtful"]) if baseline is not None else set()
+    head = "| scan | " + " | ".join(f"{m.upper()} paper | {m.upper()} true" for m in by) + " | note |"
+    lines = [head, "|---" * (2 * len(by) + 2) + "|"]
+    for s in scans:
+        cells = []
+        for rows in by.values():
+            r = rows.get(s)
+            found = r is not None and r.found
+            cells += [_cm(r.paper_error_m) if found else "–", _cm(r.true_error_m) if found and r.true_error_m == r.true_error_m else "–"]
+        calib = any(rows[s].calibration for rows in by.values() if s in rows)
+        note = ", ".join(n for n, on in (("calibration scan", calib), ("label doubtful", s in doubtful)) if on)
+        lines.append(f"| {s} | " + " | ".join(cells) + f" | {note} |")
+    return lines
+
+
+def _timing_line(analyses: list[MethodAnalysis]) -> str:
+    parts = []
+    for a in analyses:
+        ms = sorted(r.detect_ms for r in a.results if r.detect_ms == r.detect_ms)
+        if ms:
+            parts.append(f"{a.method.upper()} median {ms[len(ms) // 2]:.0f} ms, worst {ms[-1]:.0f} ms")
+    return "Detection time per scan (wall, in the worker): " + "; ".join(parts) + "." if parts else ""
+
+
 def _failures(analyses: list[MethodAnalysis]) -> list[str]:
     lines = []
     for a in analyses:
@@ -193,6 +221,8 @@ def write_report(
         f"{'left out of' if config.exclude_calibration_from_errors else 'kept in'} the error statistics "
         "(the paper's i starts at 2)."
     )
+    if meta.get("command"):
+        out.append(f"Reproduce with `{meta['command']}`.")
     out.append("")
     if n_scans < config.thin_sample_n:
         out += [
@@ -205,7 +235,7 @@ def write_report(
     out += [WHAT_THE_ERROR_IS, ""]
     out += ["## Detections", ""]
     out += [f"- {a.method.upper()}: found in {sum(r.found for r in a.results)} of {len(a.results)} scans" for a in analyses]
-    out += ["", "Not found:", ""] + _failures(analyses) + [""]
+    out += ["", _timing_line(analyses), "", "Not found:", ""] + _failures(analyses) + [""]
     out += ["## Error models beside the paper's", ""] + _errors_table(analyses, config) + [""]
     out += ["### Number of components (BIC, lower is better)", ""] + _bic_table(analyses, config) + [""]
     scores = _scores_lines(analyses, config)
@@ -242,6 +272,10 @@ def write_report(
             if high_error_scans
             else "No scan falls in a separate high-error component of 3DFM (or 3DFM has too few errors to fit one)."
         ),
+        "",
+        "## Per scan (errors in cm)",
+        "",
+        *_per_scan_table(analyses, baseline),
         "",
         "## Figures",
         "",
