@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import pickle
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -297,3 +298,36 @@ def test_evaluation_config_from_toml(tmp_path: Path) -> None:
     p.write_text("[evaluation]\nworker = 1\n")
     with pytest.raises(ValueError, match="worker"):
         EvaluationConfig.from_toml(p)
+
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.mark.skipif(not (SHARED / "scans" / "point_cloud_99.pcd").is_file(), reason="the shared dataset is not beside the repo")
+def test_default_wiring_on_two_real_scans(tmp_path: Path) -> None:
+    """The real reader and detector behind the default factory; true errors recomputed from the CSVs."""
+    from perception.evaluation.runner import PipelineFactory
+
+    scans = [SHARED / "scans" / "point_cloud_54.pcd", SHARED / "scans" / "point_cloud_99.pcd"]
+    base = EvaluationConfig()
+    s = evaluate(
+        scans,
+        tmp_path,
+        reference=SHARED / "reference.csv",
+        calibration=scans[1],
+        config=replace(base, workers=1, figures=replace(base.figures, enabled=False)),
+        progress=False,
+    )
+    assert s["meta"]["excluded_from_errors"] == [99]
+    with open(tmp_path / "results.csv", newline="") as fh:
+        rows = {(int(r["scan"]), r["method"]): r for r in csv.DictReader(fh)}
+    assert set(rows) == {(54, "mfcm"), (54, "3dfm"), (99, "mfcm"), (99, "3dfm")}
+    assert rows[(99, "mfcm")]["calibration"] == "True" and rows[(54, "mfcm")]["calibration"] == "False"
+    with open(SHARED / "reference.csv", newline="") as fh:
+        ref = {int(r["scene"]): np.array([float(r[k]) for k in "xyz"]) for r in csv.DictReader(fh)}
+    for (i, _), r in rows.items():
+        if r["found"] == "True":
+            p = np.array([float(r[k]) for k in "xyz"])
+            assert float(r["true_error_m"]) == pytest.approx(np.linalg.norm(p - ref[i]))
+    factory = PipelineFactory(calibration=scans[1])
+    assert pickle.loads(pickle.dumps(factory)) == factory  # what the worker processes receive
