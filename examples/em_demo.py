@@ -3,8 +3,9 @@
     python examples/em_demo.py [--n 105] [--seed 0]
 
 The sample is drawn from the paper's reported model, 0.67 N(0.03, 0.01) + 0.33 N(0.09, 0.01) [m], so the
-printed estimates can be read against the truth (with the evaluation's EM settings); BIC picks the number of components, the k-means++
-cluster scores give the paper's Fig. 7 argument, and the t-test is against the paper's H0 of 0.03 m.
+printed estimates can be read against the truth (with the evaluation's EM settings); BIC picks the
+number of components, the k-means++ cluster scores give the paper's Fig. 7 argument, and the t-test
+is against the paper's H0 of 0.03 m.
 """
 
 from __future__ import annotations

@@ -25,10 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from perception import stats
-from perception.evaluation import figures as fig
 from perception.evaluation.analysis import (
-    MethodAnalysis,
     analyse_method,
     jsonable,
     method_summary,
@@ -36,78 +33,11 @@ from perception.evaluation.analysis import (
     with_true_errors,
 )
 from perception.evaluation.config import EvaluationConfig
+from perception.evaluation.figure_set import draw_figures, high_error_scans
 from perception.evaluation.labels import list_scans, read_poses, read_reference, scan_id
 from perception.evaluation.report import write_report
 from perception.evaluation.results import write_results_csv
 from perception.evaluation.runner import DetectorFactory, LoadFn, PipelineFactory, default_loader, run_detections
-
-_FIG_NUMBERS = {"3dfm": "Figs. 6, 10", "mfcm": "Fig. 12"}
-
-
-def high_error_scans(a: MethodAnalysis, threshold: float) -> list[int]:
-    """Scans whose posterior (eq. 4) for the upper component of the trace fit exceeds ``threshold``."""
-    if a.fit_trace is None:
-        return []
-    post = stats.posterior(a.paper.errors, a.fit_trace)
-    return [int(s) for s in a.paper.scans[post[:, -1] > threshold]]
-
-
-def _paper_errors_on(a: MethodAnalysis | None, scans: list[int]) -> np.ndarray:
-    by_scan = {r.scan: r.paper_error_m for r in a.results if r.found} if a is not None else {}
-    return np.array([by_scan.get(s, np.nan) for s in scans], dtype=np.float64)
-
-
-def draw_figures(
-    out_dir: Path, analyses: dict[str, MethodAnalysis], config: EvaluationConfig, high: list[int]
-) -> dict[str, Path]:
-    """Every figure of the study, by caption."""
-    fc = config.figures
-    made: dict[str, Path] = {}
-    for m, a in analyses.items():
-        name = m.upper()
-        for kind, sample in (("paper", a.paper), ("true", a.true)):
-            if sample is None:
-                continue
-            label = f"{name} {kind} error density ({_FIG_NUMBERS.get(m, '')})" if kind == "paper" else f"{name} true error density"
-            made[label] = fig.error_density(
-                out_dir / f"density_{m}_{kind}.png",
-                sample.errors,
-                sample.summary["gmm"],
-                config.paper.mixture(m),
-                title=label,
-                n_bins=fc.hist_bins,
-                dpi=fc.dpi,
-            )
-        if a.scores:
-            label = f"{name} k-means++ cluster scores per scan (Fig. 7)"
-            made[label] = fig.cluster_scores(out_dir / f"cluster_scores_{m}.png", a.paper.scans, a.scores, title=label, dpi=fc.dpi)
-        if a.fit_trace is not None:
-            label = f"{name} Algorithm 4 parameter traces, K={a.fit_trace.k} (Figs. 8, 9)"
-            made[label] = fig.em_traces(out_dir / f"em_trace_{m}.png", a.fit_trace, title=label, dpi=fc.dpi)
-            label = f"{name} posterior cluster per scan (Fig. 11)"
-            post = stats.posterior(a.paper.errors, a.fit_trace)
-            made[label] = fig.posterior_clusters(out_dir / f"posterior_{m}.png", a.paper.scans, a.paper.errors, post, title=label, dpi=fc.dpi)
-    if high and "3dfm" in analyses:
-        label = "3DFM vs MFCM on 3DFM's high-error scans (Fig. 13)"
-        made[label] = fig.method_comparison(
-            out_dir / "fig13_3dfm_vs_mfcm.png",
-            np.array(high),
-            _paper_errors_on(analyses["3dfm"], high),
-            _paper_errors_on(analyses.get("mfcm"), high),
-            title=label,
-            dpi=fc.dpi,
-        )
-    pairs = {
-        m: (
-            np.array([r.paper_error_m for r in a.results if r.found and not (config.exclude_calibration_from_errors and r.calibration)]),
-            np.array([r.true_error_m for r in a.results if r.found and not (config.exclude_calibration_from_errors and r.calibration)]),
-        )
-        for m, a in analyses.items()
-        if a.true is not None
-    }
-    if pairs:
-        made["Paper error against true error"] = fig.paper_vs_true(out_dir / "paper_vs_true.png", pairs, dpi=fc.dpi)
-    return made
 
 
 def evaluate(
@@ -137,7 +67,13 @@ def evaluate(
     paths = sorted((Path(p) for p in scans), key=scan_id)
     factory = detector_factory or PipelineFactory(config=perception_config, calibration=calibration)
     results = run_detections(
-        paths, cfg.methods, factory=factory, load=load, workers=cfg.workers, calibration_scan=cfg.calibration_scan, progress=progress
+        paths,
+        cfg.methods,
+        factory=factory,
+        load=load,
+        workers=cfg.workers,
+        calibration_scan=cfg.calibration_scan,
+        progress=progress,
     )
     labels = read_reference(reference) if reference is not None else None
     T_calib = read_poses(poses) if poses is not None else None
@@ -157,7 +93,9 @@ def evaluate(
         "reference": None if reference is None else str(reference),
         "poses": None if poses is None else str(poses),
         "perception_config": None if perception_config is None else str(perception_config),
-        "excluded_from_errors": [cfg.calibration_scan] if cfg.exclude_calibration_from_errors and cfg.calibration_scan in ids else [],
+        "excluded_from_errors": [cfg.calibration_scan]
+        if cfg.exclude_calibration_from_errors and cfg.calibration_scan in ids
+        else [],
         "t_test_mu0_m": cfg.paper.t_test_mu0_m,
         "high_error_scans_3dfm": high,
         "command": command,
@@ -171,7 +109,13 @@ def evaluate(
 
     made = draw_figures(out_dir, analyses, cfg, high) if cfg.figures.enabled else {}
     write_report(
-        out_dir / "report.md", list(analyses.values()), cfg, figures=made, baseline=baseline, meta=meta, high_error_scans=high
+        out_dir / "report.md",
+        list(analyses.values()),
+        cfg,
+        figures=made,
+        baseline=baseline,
+        meta=meta,
+        high_error_scans=high,
     )
     return summary
 
@@ -190,7 +134,9 @@ def _rows(path: Path) -> list[dict[str, str]]:
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m perception.evaluate", description=__doc__.split("\n\n")[0])
     ap.add_argument("scans_dir", type=Path, help="directory of point_cloud_N.pcd scans")
-    ap.add_argument("--calibration", type=Path, help="MFCM's calibration scan (default: scan 99 of SCANS_DIR if present)")
+    ap.add_argument(
+        "--calibration", type=Path, help="MFCM's calibration scan (default: scan 99 of SCANS_DIR if present)"
+    )
     ap.add_argument("--reference", type=Path, help="reference.csv: labels for the true error and agreement")
     ap.add_argument("--poses", type=Path, help="scan_to_calibration.csv: 4x4 poses for the viewpoint measure")
     ap.add_argument("--config", type=Path, help="perception TOML for the detector")
@@ -216,7 +162,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         perception_config=args.config,
         config=cfg,
         progress=not args.no_progress,
-        command="python -m perception.evaluate " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
+        command="python -m perception.evaluate "
+        + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
     )
     for m in cfg.methods:
         s = summary[m]

@@ -142,9 +142,8 @@ def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
     return m + np.log(np.exp(a - m[:, None]).sum(axis=1))
 
 
-def _em_once(
-    x: np.ndarray, k: int, rng: np.random.Generator, config: EmConfig, var_floor: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, int, bool, np.ndarray, GmmTrace]:
+def _em_once(x: np.ndarray, k: int, rng: np.random.Generator, config: EmConfig, var_floor: float) -> GmmFit:
+    """One run of Algorithm 4 from one random initialisation (components in initialisation order)."""
     n = x.shape[0]
     # Algorithm 4, steps 1-4: means at K distinct random samples, every variance the sample variance
     # (1/N), uniform weights.
@@ -158,9 +157,8 @@ def _em_once(
     ll = float(log_norm.sum())
     trace_w, trace_m, trace_s, trace_ll = [weights.copy()], [means.copy()], [np.sqrt(variances)], [ll]
     converged = False
-    n_iter = 0
     tiny = np.finfo(np.float64).tiny
-    for n_iter in range(1, config.max_iter + 1):
+    for _ in range(config.max_iter):
         # E-step (step 6, eq. 4): responsibilities gamma_ik.
         gamma = np.exp(log_joint - log_norm[:, None])
         # M-step (steps 7-9).
@@ -183,10 +181,37 @@ def _em_once(
         if done:
             converged = True
             break
-    trace = GmmTrace(
-        weights=np.array(trace_w), means=np.array(trace_m), stds=np.array(trace_s), log_likelihood=np.array(trace_ll)
+    return GmmFit(
+        weights=weights,
+        means=means,
+        stds=np.sqrt(variances),
+        log_likelihood=ll,
+        n_iter=len(trace_ll) - 1,
+        converged=converged,
+        floored=floored,
+        variance_floor=var_floor,
+        n_samples=n,
+        trace=GmmTrace(
+            weights=np.array(trace_w),
+            means=np.array(trace_m),
+            stds=np.array(trace_s),
+            log_likelihood=np.array(trace_ll),
+        ),
     )
-    return weights, means, np.sqrt(variances), ll, n_iter, converged, floored, trace
+
+
+def _sorted_by_mean(fit: GmmFit) -> GmmFit:
+    """The same fit with its components (and their traces) in increasing mean."""
+    order = np.argsort(fit.means, kind="stable")
+    tr = fit.trace
+    return replace(
+        fit,
+        weights=fit.weights[order],
+        means=fit.means[order],
+        stds=fit.stds[order],
+        floored=fit.floored[order],
+        trace=replace(tr, weights=tr.weights[:, order], means=tr.means[:, order], stds=tr.stds[:, order]),
+    )
 
 
 def fit_gmm_em(
@@ -216,31 +241,8 @@ def fit_gmm_em(
     var_floor = max(cfg.min_std, cfg.min_std_rel * float(np.std(x))) ** 2
     var_floor = max(var_floor, np.finfo(np.float64).tiny)
 
-    best = None
-    for _ in range(max(1, cfg.n_init)):
-        run = _em_once(x, k, generator, cfg, var_floor)
-        if best is None or run[3] > best[3]:
-            best = run
-    weights, means, stds, ll, n_iter, converged, floored, trace = best
-    order = np.argsort(means, kind="stable")
-    trace = GmmTrace(
-        weights=trace.weights[:, order],
-        means=trace.means[:, order],
-        stds=trace.stds[:, order],
-        log_likelihood=trace.log_likelihood,
-    )
-    return GmmFit(
-        weights=weights[order],
-        means=means[order],
-        stds=stds[order],
-        log_likelihood=ll,
-        n_iter=n_iter,
-        converged=converged,
-        floored=floored[order],
-        variance_floor=var_floor,
-        n_samples=int(x.shape[0]),
-        trace=trace,
-    )
+    runs = [_em_once(x, k, generator, cfg, var_floor) for _ in range(max(1, cfg.n_init))]
+    return _sorted_by_mean(max(runs, key=lambda run: run.log_likelihood))
 
 
 def posterior(e: np.ndarray, fit: GmmFit) -> np.ndarray:
@@ -288,10 +290,16 @@ def choose_k(
     for k in ks:
         if x.shape[0] < config.min_samples_per_component * k:
             continue
-        fit = fit_gmm_em(x, k, max_iter=config.max_iter, tol=config.tol, n_init=config.n_init, rng=generator, config=config)
+        fit = fit_gmm_em(
+            x, k, max_iter=config.max_iter, tol=config.tol, n_init=config.n_init, rng=generator, config=config
+        )
         bic_by_k[int(k)] = bic(x, fit)
     if not bic_by_k:
-        raise StatsError(f"no K in {tuple(ks)} can be fitted to {x.shape[0]} samples.", n=x.shape[0], needed=config.min_samples_per_component * min(ks))
+        raise StatsError(
+            f"no K in {tuple(ks)} can be fitted to {x.shape[0]} samples.",
+            n=x.shape[0],
+            needed=config.min_samples_per_component * min(ks),
+        )
     return min(bic_by_k, key=bic_by_k.__getitem__), bic_by_k
 
 
@@ -301,8 +309,9 @@ def cluster_scores_kmeanspp(
     """Membership probabilities of each sample in a k-means++-initialised K-component mixture (Fig. 7).
 
     The mixture is sklearn's ``GaussianMixture(init_params="k-means++")``, with the variance floor of
-    ``config`` added to every variance (sklearn's ``reg_covar``). ``degenerate`` applies the paper's argument: if some component's score is below
-    ``config.negligible_score`` for at least ``config.almost_all`` of the samples, K is one too many.
+    ``config`` added to every variance (sklearn's ``reg_covar``). ``degenerate`` applies the paper's
+    argument: if some component's score is below ``config.negligible_score`` for at least
+    ``config.almost_all`` of the samples, K is one too many.
     """
     from sklearn.mixture import GaussianMixture
 
@@ -403,7 +412,9 @@ def summarize(
     if n >= 2:
         generator = _as_rng(rng, config)
         k_best, bic_by_k = choose_k(x, config.ks, rng=generator, config=config)
-        fit = fit_gmm_em(x, k_best, max_iter=config.max_iter, tol=config.tol, n_init=config.n_init, rng=generator, config=config)
+        fit = fit_gmm_em(
+            x, k_best, max_iter=config.max_iter, tol=config.tol, n_init=config.n_init, rng=generator, config=config
+        )
         out.update(bic_by_k={str(k): v for k, v in bic_by_k.items()}, k_best=k_best, gmm=fit.as_dict())
         if mu0 is not None:
             t, p = t_test(x, mu0)

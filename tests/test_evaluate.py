@@ -124,16 +124,37 @@ def study(dataset: dict[str, Path]) -> dict:
 def test_evaluate_writes_results_summary_figures_report(dataset: dict[str, Path], study: dict) -> None:
     summary = study
     out = dataset["out"]
-    for name in ("results.csv", "summary.json", "report.md", "density_3dfm_paper.png", "density_mfcm_true.png",
-                 "cluster_scores_3dfm.png", "em_trace_3dfm.png", "posterior_3dfm.png", "fig13_3dfm_vs_mfcm.png",
-                 "paper_vs_true.png"):
+    for name in (
+        "results.csv",
+        "summary.json",
+        "report.md",
+        "density_3dfm_paper.png",
+        "density_mfcm_true.png",
+        "cluster_scores_3dfm.png",
+        "em_trace_3dfm.png",
+        "posterior_3dfm.png",
+        "fig13_3dfm_vs_mfcm.png",
+        "paper_vs_true.png",
+    ):
         assert (out / name).stat().st_size > 0, name
 
     with open(out / "results.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert tuple(rows[0]) == CSV_COLUMNS
-    assert {"scan", "method", "found", "reason", "x", "y", "z", "paper_error_m", "true_error_m", "n_points",
-            "fitness", "rmse_m"} <= set(CSV_COLUMNS)
+    assert {
+        "scan",
+        "method",
+        "found",
+        "reason",
+        "x",
+        "y",
+        "z",
+        "paper_error_m",
+        "true_error_m",
+        "n_points",
+        "fitness",
+        "rmse_m",
+    } <= set(CSV_COLUMNS)
     assert len(rows) == 2 * len(SCANS)
     missed = [r for r in rows if r["found"] == "False"]
     assert [(int(r["scan"]), r["method"]) for r in missed] == [(MISSED_3DFM, "3dfm")]
@@ -241,8 +262,13 @@ def test_agreement_known_distances() -> None:
 
 
 def test_repeatability_known_std() -> None:
-    det = {59: np.array([0.0, -1.0, 0.0]), 64: np.array([0.002, -1.0, 0.0]), 69: np.array([0.004, -1.0, 0.0]),
-           60: np.array([5.0, 5.0, 5.0]), 4: np.array([9.0, 9.0, 9.0])}
+    det = {
+        59: np.array([0.0, -1.0, 0.0]),
+        64: np.array([0.002, -1.0, 0.0]),
+        69: np.array([0.004, -1.0, 0.0]),
+        60: np.array([5.0, 5.0, 5.0]),
+        4: np.array([9.0, 9.0, 9.0]),
+    }
     r = consistency.repeatability(det, [4, 59, 60, 64, 69, 74], session=(55, 99), period=5, phase=4, target_std_mm=5.0)
     assert r.scans == [59, 64, 69] and r.missing == [74]
     np.testing.assert_allclose(r.std_mm, [2.0, 0.0, 0.0], atol=1e-9)  # x: 0, 2, 4 mm has sample std 2 mm
@@ -272,13 +298,17 @@ def test_viewpoint_known_spread() -> None:
         det[i] = T[:3, :3].T @ (q + np.array(d) - T[:3, 3])  # the detection in scan i's own frame
     poses[10] = np.eye(4)
     det[10] = np.array([1.0, 1.0, 1.0])  # outside the session: ignored
-    v = consistency.viewpoint(det, poses, [10, 55, 60, 70, 99], session=(55, 99), target_rms_m=0.012, target_worst_m=0.03)
+    v = consistency.viewpoint(
+        det, poses, [10, 55, 60, 70, 99], session=(55, 99), target_rms_m=0.012, target_worst_m=0.03
+    )
     assert v.scans == [55, 60, 70, 99]
     np.testing.assert_allclose(v.p_calib_mean, q, atol=1e-12)
     assert v.rms_m == pytest.approx(math.sqrt((2 * 0.01**2 + 2 * 0.02**2) / 4))
     assert v.worst_m == pytest.approx(0.02)
     assert v.passed is False  # RMS 15.8 mm > 12 mm
-    assert consistency.viewpoint(det, poses, [55], session=(55, 99), target_rms_m=0.012, target_worst_m=0.03).rms_m is None
+    assert (
+        consistency.viewpoint(det, poses, [55], session=(55, 99), target_rms_m=0.012, target_worst_m=0.03).rms_m is None
+    )
 
 
 def test_label_files_roundtrip(dataset: dict[str, Path]) -> None:
@@ -291,7 +321,9 @@ def test_label_files_roundtrip(dataset: dict[str, Path]) -> None:
 
 def test_evaluation_config_from_toml(tmp_path: Path) -> None:
     p = tmp_path / "evaluation.toml"
-    p.write_text("[evaluation]\nworkers = 1\nsessions = [[0, 49], [50, 99]]\n[evaluation.targets]\nagreement_median_m = 0.01\n")
+    p.write_text(
+        "[evaluation]\nworkers = 1\nsessions = [[0, 49], [50, 99]]\n[evaluation.targets]\nagreement_median_m = 0.01\n"
+    )
     cfg = EvaluationConfig.from_toml(p)
     assert cfg.workers == 1 and cfg.sessions == ((0, 49), (50, 99))
     assert cfg.targets.agreement_median_m == 0.01 and cfg.targets.agreement_worst_m == 0.04
@@ -303,7 +335,9 @@ def test_evaluation_config_from_toml(tmp_path: Path) -> None:
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
-@pytest.mark.skipif(not (SHARED / "scans" / "point_cloud_99.pcd").is_file(), reason="the shared dataset is not beside the repo")
+@pytest.mark.skipif(
+    not (SHARED / "scans" / "point_cloud_99.pcd").is_file(), reason="the shared dataset is not beside the repo"
+)
 def test_default_wiring_on_two_real_scans(tmp_path: Path) -> None:
     """The real reader and detector behind the default factory; true errors recomputed from the CSVs."""
     from perception.evaluation.runner import PipelineFactory

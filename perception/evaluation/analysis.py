@@ -115,8 +115,13 @@ def analyse_method(
     k_trace = config.figures.trace_k
     if paper.errors.size >= 2 * k_trace:
         fit_trace = stats.fit_gmm_em(
-            paper.errors, k_trace, max_iter=config.em.max_iter, tol=config.em.tol, n_init=config.em.n_init,
-            rng=config.em.seed, config=config.em,
+            paper.errors,
+            k_trace,
+            max_iter=config.em.max_iter,
+            tol=config.em.tol,
+            n_init=config.em.n_init,
+            rng=config.em.seed,
+            config=config.em,
         )
     for k in (2, 3):
         if paper.errors.size >= 2 * k:
@@ -180,7 +185,10 @@ def method_summary(a: MethodAnalysis, config: EvaluationConfig) -> dict[str, Any
 
 
 def reference_baseline(
-    reference: dict[int, ReferenceLabel], scans: list[int], config: EvaluationConfig, poses: dict[int, np.ndarray] | None
+    reference: dict[int, ReferenceLabel],
+    scans: list[int],
+    config: EvaluationConfig,
+    poses: dict[int, np.ndarray] | None,
 ) -> dict[str, Any]:
     """The same consistency measures on the reference labels themselves: how far the labels are from a
     perfectly repeatable, viewpoint-invariant detector (a floor for any detector judged against them)."""

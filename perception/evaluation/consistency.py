@@ -162,7 +162,7 @@ def viewpoint(
         P = np.array([map_points(T_calib_by_scan[i], p_by_scan[i]) for i in used])
         centre = P.mean(axis=0)
         d = np.linalg.norm(P - centre, axis=1)
-        per_scan = {i: float(v) for i, v in zip(used, d)}
+        per_scan = {i: float(v) for i, v in zip(used, d, strict=True)}
         rms, worst, mean = float(np.sqrt(np.mean(d**2))), float(d.max()), centre.tolist()
     return Viewpoint(
         scans=used,

@@ -21,7 +21,7 @@ M_TO_CM = 100.0
 _COLOURS = ("tab:green", "tab:purple", "tab:orange", "tab:blue")
 
 
-def _bins(e: np.ndarray, n_bins: int) -> int | str:
+def _bins(n_bins: int) -> int | str:
     return "auto" if n_bins <= 0 else n_bins
 
 
@@ -54,7 +54,7 @@ def error_density(
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     e_cm = np.asarray(e_m) * M_TO_CM
     if e_cm.size:
-        ax.hist(e_cm, bins=_bins(e_cm, n_bins), density=True, color="tab:blue", alpha=0.45, label=f"errors (n={e_cm.size})")
+        ax.hist(e_cm, bins=_bins(n_bins), density=True, color="tab:blue", alpha=0.45, label=f"errors (n={e_cm.size})")
     hi = max([float(e_cm.max()) if e_cm.size else 0.0, 12.0])
     x_m = np.linspace(0.0, hi / M_TO_CM * 1.1, 400)
     if gmm is not None:
@@ -73,15 +73,24 @@ def error_density(
     return _save(fig, path, dpi)
 
 
-def cluster_scores(path: Path, scans: np.ndarray, by_k: dict[int, ClusterScores], *, title: str, dpi: int = 120) -> Path:
+def cluster_scores(
+    path: Path, scans: np.ndarray, by_k: dict[int, ClusterScores], *, title: str, dpi: int = 120
+) -> Path:
     """Fig. 7: k-means++ cluster score of each scan for each K (one panel per K)."""
     ks = sorted(by_k)
     fig, axes = plt.subplots(len(ks), 1, figsize=(6.4, 2.4 * max(1, len(ks))), squeeze=False)
-    for ax, k in zip(axes[:, 0], ks):
+    for ax, k in zip(axes[:, 0], ks, strict=True):
         cs = by_k[k]
         for j in range(k):
-            ax.plot(scans, cs.scores[:, j], "o", ms=4, alpha=0.8, color=_COLOURS[j % len(_COLOURS)],
-                    label=f"C{j + 1} (mu={cs.means[j] * M_TO_CM:.1f} cm)")
+            ax.plot(
+                scans,
+                cs.scores[:, j],
+                "o",
+                ms=4,
+                alpha=0.8,
+                color=_COLOURS[j % len(_COLOURS)],
+                label=f"C{j + 1} (mu={cs.means[j] * M_TO_CM:.1f} cm)",
+            )
         flag = " - degenerate" if cs.degenerate else ""
         ax.set_title(f"K={k}{flag}", fontsize=9)
         ax.set_ylim(-0.05, 1.05)
@@ -98,7 +107,7 @@ def em_traces(path: Path, fit: GmmFit, *, title: str, dpi: int = 120) -> Path:
     it = np.arange(tr.means.shape[0])
     fig, axes = plt.subplots(4, 1, figsize=(6.4, 8.0), sharex=True)
     panels = ((tr.means * M_TO_CM, "mean [cm]"), (tr.stds * M_TO_CM, "std [cm]"), (tr.weights, "weight"))
-    for ax, (values, label) in zip(axes, panels):
+    for ax, (values, label) in zip(axes[:3], panels, strict=True):
         for j in range(fit.k):
             ax.plot(it, values[:, j], color=_COLOURS[j % len(_COLOURS)], label=f"C{j + 1}")
         ax.set_ylabel(label)
@@ -112,7 +121,9 @@ def em_traces(path: Path, fit: GmmFit, *, title: str, dpi: int = 120) -> Path:
     return _save(fig, path, dpi)
 
 
-def posterior_clusters(path: Path, scans: np.ndarray, e_m: np.ndarray, post: np.ndarray, *, title: str, dpi: int = 120) -> Path:
+def posterior_clusters(
+    path: Path, scans: np.ndarray, e_m: np.ndarray, post: np.ndarray, *, title: str, dpi: int = 120
+) -> Path:
     """Fig. 11 (and Fig. 9 down): each scan's error coloured by its most probable component, and the
     posterior p(C_k | e_i) of eq. 4 per scan."""
     fig, (ax0, ax1) = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True)
@@ -153,8 +164,13 @@ def paper_vs_true(path: Path, samples: dict[str, tuple[np.ndarray, np.ndarray]],
     fig, ax = plt.subplots(figsize=(5.2, 5.0))
     hi = 1.0
     for j, (method, (paper_m, true_m)) in enumerate(samples.items()):
-        ax.scatter(np.asarray(paper_m) * M_TO_CM, np.asarray(true_m) * M_TO_CM, s=18,
-                   color=_COLOURS[j % len(_COLOURS)], label=method.upper())
+        ax.scatter(
+            np.asarray(paper_m) * M_TO_CM,
+            np.asarray(true_m) * M_TO_CM,
+            s=18,
+            color=_COLOURS[j % len(_COLOURS)],
+            label=method.upper(),
+        )
         finite = np.r_[paper_m, true_m][np.isfinite(np.r_[paper_m, true_m])]
         hi = max(hi, float(finite.max()) * M_TO_CM if finite.size else 0.0)
     ax.plot([0, hi * 1.05], [0, hi * 1.05], "k:", lw=0.8, label="equal")

@@ -67,8 +67,9 @@ def _paper_row(method: str, config: EvaluationConfig) -> str:
 def _errors_table(analyses: list[MethodAnalysis], config: EvaluationConfig) -> list[str]:
     mu0 = config.paper.t_test_mu0_m
     lines = [
-        f"Errors in cm. `std` is the sample std (ddof=1); \"floored\" marks a component held at the variance floor (std ≥ {_cm(config.em.min_std)} cm) instead of collapsing; K is the number of mixture components with the "
-        f"lowest BIC among {list(config.em.ks)}; weights/means/stds are that mixture's (Algorithm 4, "
+        'Errors in cm. `std` is the sample std (ddof=1); "floored" marks a component held at the variance '
+        f"floor (std ≥ {_cm(config.em.min_std)} cm) instead of collapsing; K is the number of mixture "
+        f"components with the lowest BIC among {list(config.em.ks)}; weights/means/stds are that mixture's (Algorithm 4, "
         f"components by increasing mean). The t-test is two-sided, H0: mean = {mu0 * M_TO_CM:.0f} cm (the "
         f"paper's H0, tested for both methods); p < 0.05 rejects it.",
         "",
@@ -123,7 +124,9 @@ def _view_cell(v: dict[str, Any] | None) -> str:
     return f"{_cm(v['rms_m'])} / {_cm(v['worst_m'])} ({', '.join(map(str, v['scans']))})"
 
 
-def _consistency_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | None, config: EvaluationConfig) -> list[str]:
+def _consistency_table(
+    analyses: list[MethodAnalysis], baseline: dict[str, Any] | None, config: EvaluationConfig
+) -> list[str]:
     s0, s1 = config.repeatability_session
     lines = [
         f"| detector | agreement median / worst [cm] | passed | repeatability std x/y/z [mm], session {s0}–{s1} "
@@ -132,8 +135,10 @@ def _consistency_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] 
     ]
     for a in analyses:
         ag = a.agreement
-        agree = "–" if ag is None else f"{_cm(ag.median_m)} / {_cm(ag.worst_m)}" + (
-            f" ({len(ag.missing)} missing)" if ag.missing else ""
+        agree = (
+            "–"
+            if ag is None
+            else f"{_cm(ag.median_m)} / {_cm(ag.worst_m)}" + (f" ({len(ag.missing)} missing)" if ag.missing else "")
         )
         rep = headline_repeatability(a.repeatability, config.repeatability_session)
         vp = a.viewpoint
@@ -156,8 +161,10 @@ def _sessions_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | N
     if baseline is not None:
         rows.append(("reference labels", baseline["repeatability"]["by_session"]))
     sessions = [tuple(r["session"]) for r in rows[0][1]] if rows else []
-    lines = ["| detector | " + " | ".join(f"session {a}–{b}: std x/y/z [mm] (scans)" for a, b in sessions) + " |",
-             "|---" * (len(sessions) + 1) + "|"]
+    lines = [
+        "| detector | " + " | ".join(f"session {a}–{b}: std x/y/z [mm] (scans)" for a, b in sessions) + " |",
+        "|---" * (len(sessions) + 1) + "|",
+    ]
     for name, reps in rows:
         lines.append(f"| {name} | " + " | ".join(_rep_cell(r) for r in reps) + " |")
     return lines
@@ -175,7 +182,10 @@ def _per_scan_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | N
         for rows in by.values():
             r = rows.get(s)
             found = r is not None and r.found
-            cells += [_cm(r.paper_error_m) if found else "–", _cm(r.true_error_m) if found and r.true_error_m == r.true_error_m else "–"]
+            cells += [
+                _cm(r.paper_error_m) if found else "–",
+                _cm(r.true_error_m) if found and r.true_error_m == r.true_error_m else "–",
+            ]
         calib = any(rows[s].calibration for rows in by.values() if s in rows)
         note = ", ".join(n for n, on in (("calibration scan", calib), ("label doubtful", s in doubtful)) if on)
         lines.append(f"| {s} | " + " | ".join(cells) + f" | {note} |")
@@ -226,15 +236,17 @@ def write_report(
     out.append("")
     if n_scans < config.thin_sample_n:
         out += [
-            f"> **Thin statistics.** {n_scans} scans (the paper used {config.paper.n_scenes}). A mixture of K components has "
-            "3K − 1 free parameters, so BIC can hardly prefer K = 2 over K = 1 on this few samples, the "
+            f"> **Thin statistics.** {n_scans} scans (the paper used {config.paper.n_scenes}). A mixture of K "
+            "components has 3K − 1 free parameters, so BIC can hardly prefer K = 2 over K = 1 on this few samples, the "
             "t-test has little power, and each session/pose subset below holds only a handful of scans. "
             "Read the numbers as a smoke test of the pipeline; the code runs unchanged on all 100 scans.",
             "",
         ]
     out += [WHAT_THE_ERROR_IS, ""]
     out += ["## Detections", ""]
-    out += [f"- {a.method.upper()}: found in {sum(r.found for r in a.results)} of {len(a.results)} scans" for a in analyses]
+    out += [
+        f"- {a.method.upper()}: found in {sum(r.found for r in a.results)} of {len(a.results)} scans" for a in analyses
+    ]
     out += ["", _timing_line(analyses), "", "Not found:", ""] + _failures(analyses) + [""]
     out += ["## Error models beside the paper's", ""] + _errors_table(analyses, config) + [""]
     out += ["### Number of components (BIC, lower is better)", ""] + _bic_table(analyses, config) + [""]
@@ -248,14 +260,15 @@ def write_report(
         f"{t.viewpoint_worst_m * M_TO_CM:.1f} cm)",
         "",
         f"Repeatability uses the scans with i % {config.repeat_period} == {config.repeat_phase} (one pose) of "
-        f"session {config.repeatability_session[0]}–{config.repeatability_session[1]}; viewpoint maps the detections of scans "
-        f"{config.viewpoint_session[0]}–{config.viewpoint_session[1]} into scan {config.calibration_scan}'s frame. "
+        f"session {config.repeatability_session[0]}–{config.repeatability_session[1]}; viewpoint maps the "
+        f"detections of scans {config.viewpoint_session[0]}–{config.viewpoint_session[1]} into scan "
+        f"{config.calibration_scan}'s frame. "
         "The reference labels' own row is the floor a detector is judged against (n/a: fewer than two scans).",
         "",
     ]
     out += _consistency_table(analyses, baseline, config) + [""]
     out += [
-        f"Every session's scans of the repeated pose. Where the labels themselves spread by centimetres the "
+        "Every session's scans of the repeated pose. Where the labels themselves spread by centimetres the "
         "scans are not one pose in the lidar frame (the lidar's heading may differ between them), so a spread "
         "there is no failure of the detector; compare each detector's row with the labels' row.",
         "",

@@ -84,7 +84,9 @@ class _Job:
 _worker_job: _Job | None = None
 
 
-def _init_worker(factory: DetectorFactory, load: LoadFn, methods: tuple[str, ...], calibration_scan: int | None) -> None:
+def _init_worker(
+    factory: DetectorFactory, load: LoadFn, methods: tuple[str, ...], calibration_scan: int | None
+) -> None:
     global _worker_job
     _worker_job = _Job(factory(), load, methods, calibration_scan)
 
