@@ -35,19 +35,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     paper = PaperNumbers()
-    em = EvaluationConfig().em  # the evaluation's settings (its 2 mm variance floor included)
+    st = EvaluationConfig().stats  # the evaluation's settings (its 2 mm variance floor included)
     rng = np.random.default_rng(args.seed)
     e = sample_paper_model(args.n, rng, paper)
 
-    fit = stats.fit_gmm_em(e, 2, rng=rng, config=em)
+    fit = stats.fit_gmm_em(e, 2, rng=rng, config=st)
     print(f"n = {e.size} errors from {paper.tdfm_weights} x N({paper.tdfm_means_m}, {paper.tdfm_stds_m}) [m]")
     print(f"Algorithm 4, K=2: {'converged' if fit.converged else 'hit the cap'} after {fit.n_iter} iterations")
     for k in range(fit.k):
         print(f"  C{k + 1}: phi = {fit.weights[k]:.3f}  mu = {fit.means[k]:.4f} m  sigma = {fit.stds[k]:.4f} m")
-    k_best, bic_by_k = stats.choose_k(e, em.ks, rng=rng, config=em)
+    k_best, bic_by_k = stats.choose_k(e, st.ks, rng=rng, config=st)
     print("BIC: " + ", ".join(f"K={k}: {v:.1f}" for k, v in bic_by_k.items()) + f"  -> K = {k_best}")
     for k in (2, 3):
-        cs = stats.cluster_scores_kmeanspp(e, k, rng, config=em)
+        cs = stats.cluster_scores_kmeanspp(e, k, rng, config=st)
         share = ", ".join(f"{f:.0%}" for f in cs.negligible_fraction)
         print(f"k-means++ K={k}: negligible-score share per component {share}; degenerate: {cs.degenerate}")
     post = stats.posterior(e, fit)

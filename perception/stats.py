@@ -30,7 +30,7 @@ class StatsError(ValueError):
 
 
 @dataclass(frozen=True)
-class EmConfig:
+class StatsConfig:
     """Settings of Algorithm 4 and of the model choice (the one place their defaults live).
 
     The variance floor is ``max(min_std, min_std_rel * sample_std) ** 2``: a component whose variance
@@ -48,9 +48,11 @@ class EmConfig:
     min_samples_per_component: int = 2  # choose_k skips a K with fewer than this many samples per component
     negligible_score: float = 0.1  # a k-means++ cluster score below this is "negligible"
     almost_all: float = 0.9  # ... and a component negligible for this fraction of samples is degenerate
+    n_bootstrap: int = 2000  # resamples behind the confidence intervals of summarize
+    ci_level: float = 0.95
 
 
-DEFAULT_EM = EmConfig()
+DEFAULT_STATS = StatsConfig()
 
 
 @dataclass(frozen=True)
@@ -122,7 +124,7 @@ def _as_samples(e: np.ndarray, needed: int, what: str) -> np.ndarray:
     return x
 
 
-def _as_rng(rng: np.random.Generator | int | None, config: EmConfig) -> np.random.Generator:
+def _as_rng(rng: np.random.Generator | int | None, config: StatsConfig) -> np.random.Generator:
     if isinstance(rng, np.random.Generator):
         return rng
     return np.random.default_rng(config.seed if rng is None else rng)
@@ -142,7 +144,7 @@ def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
     return m + np.log(np.exp(a - m[:, None]).sum(axis=1))
 
 
-def _em_once(x: np.ndarray, k: int, rng: np.random.Generator, config: EmConfig, var_floor: float) -> GmmFit:
+def _em_once(x: np.ndarray, k: int, rng: np.random.Generator, config: StatsConfig, var_floor: float) -> GmmFit:
     """One run of Algorithm 4 from one random initialisation (components in initialisation order)."""
     n = x.shape[0]
     # Algorithm 4, steps 1-4: means at K distinct random samples, every variance the sample variance
@@ -218,11 +220,11 @@ def fit_gmm_em(
     e: np.ndarray,
     k: int,
     *,
-    max_iter: int = DEFAULT_EM.max_iter,
-    tol: float = DEFAULT_EM.tol,
-    n_init: int = DEFAULT_EM.n_init,
+    max_iter: int | None = None,
+    tol: float | None = None,
+    n_init: int | None = None,
     rng: np.random.Generator | int | None = None,
-    config: EmConfig = DEFAULT_EM,
+    config: StatsConfig = DEFAULT_STATS,
 ) -> GmmFit:
     """Fit a K-component univariate Gaussian mixture to ``e`` by EM, as the paper's Algorithm 4.
 
@@ -230,13 +232,19 @@ def fit_gmm_em(
     the sample variance and the weights uniform, then alternates E-step (eq. 4) and M-step until the
     mean per-sample log-likelihood changes by less than ``tol`` or ``max_iter`` iterations have run.
     The restart with the highest final log-likelihood is returned with its parameter trace. Variances
-    are held at ``config``'s floor rather than collapsing (see :class:`EmConfig`); ``floored`` says
-    which components ended there. ``max_iter``, ``tol`` and ``n_init`` override ``config``'s values.
+    are held at ``config``'s floor rather than collapsing (see :class:`StatsConfig`); ``floored`` says
+    which components ended there. ``max_iter``, ``tol`` and ``n_init``, when given, override ``config``'s
+    (defaults 500, 1e-8 and 10). ``rng``: a generator, a seed, or None for ``config.seed``.
     """
     if k < 1:
         raise StatsError(f"a mixture needs at least one component, not {k}.", n=0, needed=1)
     x = _as_samples(e, max(k, 2), f"a {k}-component mixture")
-    cfg = replace(config, max_iter=max_iter, tol=tol, n_init=n_init)
+    cfg = replace(
+        config,
+        max_iter=config.max_iter if max_iter is None else max_iter,
+        tol=config.tol if tol is None else tol,
+        n_init=config.n_init if n_init is None else n_init,
+    )
     generator = _as_rng(rng, cfg)
     var_floor = max(cfg.min_std, cfg.min_std_rel * float(np.std(x))) ** 2
     var_floor = max(var_floor, np.finfo(np.float64).tiny)
@@ -275,10 +283,10 @@ def bic(e: np.ndarray, fit: GmmFit) -> float:
 
 def choose_k(
     e: np.ndarray,
-    ks: tuple[int, ...] = DEFAULT_EM.ks,
+    ks: tuple[int, ...] = DEFAULT_STATS.ks,
     *,
     rng: np.random.Generator | int | None = None,
-    config: EmConfig = DEFAULT_EM,
+    config: StatsConfig = DEFAULT_STATS,
 ) -> tuple[int, dict[int, float]]:
     """The number of components with the lowest BIC among ``ks``, and the BIC of each.
 
@@ -290,9 +298,7 @@ def choose_k(
     for k in ks:
         if x.shape[0] < config.min_samples_per_component * k:
             continue
-        fit = fit_gmm_em(
-            x, k, max_iter=config.max_iter, tol=config.tol, n_init=config.n_init, rng=generator, config=config
-        )
+        fit = fit_gmm_em(x, k, rng=generator, config=config)
         bic_by_k[int(k)] = bic(x, fit)
     if not bic_by_k:
         raise StatsError(
@@ -304,7 +310,7 @@ def choose_k(
 
 
 def cluster_scores_kmeanspp(
-    e: np.ndarray, k: int, rng: np.random.Generator | int | None = None, *, config: EmConfig = DEFAULT_EM
+    e: np.ndarray, k: int, rng: np.random.Generator | int | None = None, *, config: StatsConfig = DEFAULT_STATS
 ) -> ClusterScores:
     """Membership probabilities of each sample in a k-means++-initialised K-component mixture (Fig. 7).
 
@@ -344,7 +350,7 @@ def negligible_fraction(scores: np.ndarray, negligible_score: float) -> np.ndarr
     return (np.asarray(scores) < negligible_score).mean(axis=0)
 
 
-def is_degenerate(scores: np.ndarray, *, config: EmConfig = DEFAULT_EM) -> bool:
+def is_degenerate(scores: np.ndarray, *, config: StatsConfig = DEFAULT_STATS) -> bool:
     """The paper's rule: K components are one too many when one of them has a negligible score
     (below ``config.negligible_score``) for almost all samples (at least ``config.almost_all``)."""
     scores = np.asarray(scores)
@@ -367,17 +373,38 @@ def t_test(e: np.ndarray, mu0: float) -> tuple[float, float]:
     return float(res.statistic), float(res.pvalue)
 
 
+def bootstrap_ci(
+    e: np.ndarray,
+    statistic: str,
+    *,
+    n_boot: int = DEFAULT_STATS.n_bootstrap,
+    level: float = DEFAULT_STATS.ci_level,
+    rng: np.random.Generator | int | None = None,
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of ``statistic`` ("mean" or "median") of ``e`` at ``level``."""
+    x = _as_samples(e, 2, "a bootstrap interval")
+    reducers = {"mean": np.mean, "median": np.median}
+    if statistic not in reducers:
+        raise ValueError(f"statistic must be one of {sorted(reducers)}, not {statistic!r}")
+    generator = _as_rng(rng, DEFAULT_STATS)
+    resampled = x[generator.integers(0, x.shape[0], size=(n_boot, x.shape[0]))]
+    values = reducers[statistic](resampled, axis=1)
+    lo, hi = np.percentile(values, [50.0 * (1.0 - level), 50.0 * (1.0 + level)])
+    return float(lo), float(hi)
+
+
 def summarize(
     e: np.ndarray,
     *,
     mu0: float | None = None,
     rng: np.random.Generator | int | None = None,
-    config: EmConfig = DEFAULT_EM,
+    config: StatsConfig = DEFAULT_STATS,
 ) -> dict[str, Any]:
     """Descriptive statistics, model choice and the chosen mixture of ``e`` as a JSON-ready dict.
 
     Keys: ``n``, ``mean``, ``std`` (sample std, ddof=1), ``sigma_mle`` (eq. 6, 1/N), ``median``,
-    ``p95``, ``max``, ``bic_by_k``, ``k_best``, ``gmm`` ({weights, means, stds, ...} of the K with the
+    ``p95``, ``max``, ``mean_ci`` and ``median_ci`` (percentile bootstrap intervals at
+    ``config.ci_level``), ``bic_by_k``, ``k_best``, ``gmm`` ({weights, means, stds, ...} of the K with the
     lowest BIC) and ``t_test`` ({mu0, t, p}: H0 mean(e) == ``mu0``, the paper's reported mean; testing
     against the sample mean itself would always give t = 0, p = 1). Statistics the sample is too small
     for are ``None``.
@@ -393,6 +420,8 @@ def summarize(
         "median": None,
         "p95": None,
         "max": None,
+        "mean_ci": None,
+        "median_ci": None,
         "bic_by_k": {},
         "k_best": None,
         "gmm": None,
@@ -411,10 +440,12 @@ def summarize(
     )
     if n >= 2:
         generator = _as_rng(rng, config)
+        for name in ("mean", "median"):
+            out[f"{name}_ci"] = list(
+                bootstrap_ci(x, name, n_boot=config.n_bootstrap, level=config.ci_level, rng=generator)
+            )
         k_best, bic_by_k = choose_k(x, config.ks, rng=generator, config=config)
-        fit = fit_gmm_em(
-            x, k_best, max_iter=config.max_iter, tol=config.tol, n_init=config.n_init, rng=generator, config=config
-        )
+        fit = fit_gmm_em(x, k_best, rng=generator, config=config)
         out.update(bic_by_k={str(k): v for k, v in bic_by_k.items()}, k_best=k_best, gmm=fit.as_dict())
         if mu0 is not None:
             t, p = t_test(x, mu0)

@@ -139,8 +139,21 @@ def test_summarize_keys_and_values() -> None:
     assert s["median"] == pytest.approx(np.median(e))
     assert s["p95"] == pytest.approx(np.percentile(e, 95))
     assert s["max"] == pytest.approx(e.max())
+    assert s["mean_ci"][0] < e.mean() < s["mean_ci"][1]
+    assert s["median_ci"][0] < np.median(e) < s["median_ci"][1]
     assert s["k_best"] == 2 and len(s["gmm"]["means"]) == 2
     assert s["t_test"]["p"] == pytest.approx(sps.ttest_1samp(e, 0.03).pvalue)
+
+
+def test_bootstrap_ci_covers_the_mean_at_its_rate() -> None:
+    # Over many samples of n=30 from N(0.03, 0.01), the 95 % interval of the mean misses the true mean
+    # in about 5 % of them (percentile bootstrap runs a little narrow at small n: allow 2-12 %).
+    rng = np.random.default_rng(4)
+    misses = 0
+    for _ in range(200):
+        lo, hi = stats.bootstrap_ci(rng.normal(0.03, 0.01, 30), "mean", n_boot=400, rng=rng)
+        misses += not (lo <= 0.03 <= hi)
+    assert 4 <= misses <= 24
 
 
 def test_summarize_small_samples() -> None:

@@ -46,7 +46,7 @@ class MethodAnalysis:
 def _sample(rows: list[ScanResult], attr: str, mu0: float, config: EvaluationConfig) -> ErrorSample:
     keep = [r for r in rows if r.found and math.isfinite(getattr(r, attr))]
     e = np.array([getattr(r, attr) for r in keep], dtype=np.float64)
-    summary = stats.summarize(e, mu0=mu0, rng=config.em.seed, config=config.em)
+    summary = stats.summarize(e, mu0=mu0, rng=config.stats.seed, config=config.stats)
     return ErrorSample(scans=np.array([r.scan for r in keep], dtype=int), errors=e, summary=summary)
 
 
@@ -113,19 +113,12 @@ def analyse_method(
     fit_trace = None
     scores: dict[int, stats.ClusterScores] = {}
     k_trace = config.figures.trace_k
-    if paper.errors.size >= 2 * k_trace:
-        fit_trace = stats.fit_gmm_em(
-            paper.errors,
-            k_trace,
-            max_iter=config.em.max_iter,
-            tol=config.em.tol,
-            n_init=config.em.n_init,
-            rng=config.em.seed,
-            config=config.em,
-        )
+    per_component = config.stats.min_samples_per_component
+    if paper.errors.size >= per_component * k_trace:
+        fit_trace = stats.fit_gmm_em(paper.errors, k_trace, rng=config.stats.seed, config=config.stats)
     for k in (2, 3):
-        if paper.errors.size >= 2 * k:
-            scores[k] = stats.cluster_scores_kmeanspp(paper.errors, k, config.em.seed, config=config.em)
+        if paper.errors.size >= per_component * k:
+            scores[k] = stats.cluster_scores_kmeanspp(paper.errors, k, config.stats.seed, config=config.stats)
 
     p_by_scan = {r.scan: r.p_lidar for r in rows if r.found}
     agree = None

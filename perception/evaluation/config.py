@@ -1,7 +1,7 @@
 """Typed configuration of the evaluation study: every number it uses, with its default, in one place.
 
 Load with :meth:`EvaluationConfig.from_toml` from a file whose ``[evaluation]`` table (or top level)
-holds keys of :class:`EvaluationConfig` and sub-tables ``[evaluation.em]``, ``[evaluation.targets]``,
+holds keys of :class:`EvaluationConfig` and sub-tables ``[evaluation.stats]``, ``[evaluation.targets]``,
 ``[evaluation.paper]``, ``[evaluation.figures]``; anything left out keeps its default.
 """
 
@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from perception.stats import EmConfig
+from perception.stats import StatsConfig
 
 METHODS: tuple[str, ...] = ("mfcm", "3dfm")
 
@@ -73,7 +73,7 @@ class EvaluationConfig:
     thin_sample_n: int = 30  # below this many scans the report warns that the statistics are thin
     # A mixture component narrower than 2 mm is below what the detector resolves (its repeatability
     # target is 5 mm): the floor stops BIC from rewarding components fitted to a few near-equal errors.
-    em: EmConfig = field(default_factory=lambda: EmConfig(min_std=0.002))
+    stats: StatsConfig = field(default_factory=lambda: StatsConfig(min_std=0.002))
     targets: Targets = field(default_factory=Targets)
     paper: PaperNumbers = field(default_factory=PaperNumbers)
     figures: FigureConfig = field(default_factory=FigureConfig)

@@ -44,12 +44,17 @@ def _passed(flag: bool | None) -> str:
     return {True: "yes", False: "**no**", None: "n/a"}[flag]
 
 
+def _with_ci(v: float | None, ci: list[float] | None) -> str:
+    return _cm(v) if ci is None else f"{_cm(v)} ({_cm(ci[0])}–{_cm(ci[1])})"
+
+
 def _error_row(label: str, s: dict[str, Any]) -> str:
     gmm = s.get("gmm") or {}
     t = s.get("t_test") or {}
     stds = _list_cm(gmm.get("stds")) + (" (floored)" if any(gmm.get("floored", [])) else "")
     return (
-        f"| {label} | {s['n']} | {_cm(s['mean'])} | {_cm(s['std'])} | {_cm(s['median'])} | {_cm(s['p95'])} | "
+        f"| {label} | {s['n']} | {_with_ci(s['mean'], s.get('mean_ci'))} | {_cm(s['std'])} | "
+        f"{_with_ci(s['median'], s.get('median_ci'))} | {_cm(s['p95'])} | "
         f"{_cm(s['max'])} | {_num(s['k_best'], 'd')} | {_list(gmm.get('weights'))} | {_list_cm(gmm.get('means'))} | "
         f"{stds} | {_num(t.get('t'), '.2f')} | {_num(t.get('p'), '.3g')} |"
     )
@@ -67,10 +72,11 @@ def _paper_row(method: str, config: EvaluationConfig) -> str:
 def _errors_table(analyses: list[MethodAnalysis], config: EvaluationConfig) -> list[str]:
     mu0 = config.paper.t_test_mu0_m
     lines = [
-        'Errors in cm. `std` is the sample std (ddof=1); "floored" marks a component held at the variance '
-        f"floor (std ≥ {_cm(config.em.min_std)} cm) instead of collapsing; K is the number of mixture "
-        f"components with the lowest BIC among {list(config.em.ks)}; weights/means/stds are that mixture's (Algorithm 4, "
-        f"components by increasing mean). The t-test is two-sided, H0: mean = {mu0 * M_TO_CM:.0f} cm (the "
+        f"Errors in cm; mean and median with their {config.stats.ci_level:.0%} bootstrap interval. `std` is the "
+        'sample std (ddof=1); "floored" marks a component held at the variance floor '
+        f"(std ≥ {_cm(config.stats.min_std)} cm) instead of collapsing; K is the number of mixture components "
+        f"with the lowest BIC among {list(config.stats.ks)}; weights/means/stds are that mixture's (Algorithm 4, "
+        "components by increasing mean). The t-test is two-sided, H0: mean = {mu0 * M_TO_CM:.0f} cm (the "
         f"paper's H0, tested for both methods); p < 0.05 rejects it.",
         "",
         "| sample | n | mean | std | median | p95 | max | K | weights | means | stds | t | p |",
@@ -85,7 +91,7 @@ def _errors_table(analyses: list[MethodAnalysis], config: EvaluationConfig) -> l
 
 
 def _bic_table(analyses: list[MethodAnalysis], config: EvaluationConfig) -> list[str]:
-    ks = list(config.em.ks)
+    ks = list(config.stats.ks)
     lines = ["| sample | " + " | ".join(f"BIC K={k}" for k in ks) + " |", "|---" * (len(ks) + 1) + "|"]
     for a in analyses:
         for kind, sample in (("paper", a.paper), ("true", a.true)):
@@ -105,8 +111,8 @@ def _scores_lines(analyses: list[MethodAnalysis], config: EvaluationConfig) -> l
         frac = ", ".join(f"C{j + 1} {f:.0%}" for j, f in enumerate(cs.negligible_fraction))
         verdict = "degenerates to K=2" if cs.degenerate else "does not degenerate"
         lines.append(
-            f"- {a.method.upper()}: with K=3 the share of scans whose score is below {config.em.negligible_score} "
-            f"is {frac}; by the rule (≥ {config.em.almost_all:.0%}) K=3 {verdict}."
+            f"- {a.method.upper()}: with K=3 the share of scans whose score is below {config.stats.negligible_score} "
+            f"is {frac}; by the rule (≥ {config.stats.almost_all:.0%}) K=3 {verdict}."
         )
     return lines
 
@@ -236,10 +242,11 @@ def write_report(
     out.append("")
     if n_scans < config.thin_sample_n:
         out += [
-            f"> **Thin statistics.** {n_scans} scans (the paper used {config.paper.n_scenes}). A mixture of K "
-            "components has 3K − 1 free parameters, so BIC can hardly prefer K = 2 over K = 1 on this few samples, the "
-            "t-test has little power, and each session/pose subset below holds only a handful of scans. "
-            "Read the numbers as a smoke test of the pipeline; the code runs unchanged on all 100 scans.",
+            f"> **Thin statistics.** {n_scans} scans (the paper used {config.paper.n_scenes}). A two-component "
+            "mixture has five free parameters for a dozen or so errors, so its weights and widths are uncertain "
+            "by tens of percent and BIC's choice of K can turn on one or two scans; the t-test has little power; "
+            "each session/pose subset below holds only a handful of scans. Read the numbers as a check of the "
+            "pipeline, with the bootstrap intervals as a guide; the code runs unchanged on all 100 scans.",
             "",
         ]
     out += [WHAT_THE_ERROR_IS, ""]
