@@ -105,7 +105,7 @@ def build_scene(
 ) -> CollisionScene:
     """Robot geometries plus ``obstacles``; pairs: every moving geometry with every obstacle (kept
     ``obstacle_padding_m`` apart), and every two geometries on non-adjacent joints, at least one moving
-    (kept ``self_padding_m`` apart) [m]."""
+    (kept ``self_padding_m`` apart) [m], except the link pairs the robot's configuration disables."""
     model = robot.model
     geometry_model = robot.collision_model.clone()
     robot_ids = list(range(geometry_model.ngeoms))
@@ -124,9 +124,13 @@ def build_scene(
             continue
         pairs.extend((i, k) for k in obstacle_ids)
     n_obstacle_pairs = len(pairs)
+    link_of = [model.frames[int(o.parentFrame)].name for o in objects]
+    disabled = {frozenset(p) for p in robot.disabled_collision_pairs}
     for n, i in enumerate(robot_ids):
         for k in robot_ids[n + 1 :]:
             if joint_of[i] == _UNIVERSE and joint_of[k] == _UNIVERSE:
+                continue
+            if frozenset((link_of[i], link_of[k])) in disabled:
                 continue
             if not _adjacent(model, joint_of[i], joint_of[k]):
                 pairs.append((i, k))

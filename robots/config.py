@@ -92,6 +92,7 @@ class ArmConfig:
     reach: ReachConfig
     q_observe: tuple[float, ...]
     observe_cell: str
+    disabled_collision_pairs: tuple[tuple[str, str], ...] = ()  # link pairs never checked (SRDF-style)
 
 
 def load_arm_config(path: Path, name: str | None = None, folder: Path | None = None) -> ArmConfig:
@@ -99,7 +100,7 @@ def load_arm_config(path: Path, name: str | None = None, folder: Path | None = N
     ``limits``, ``reach``, ``observe``); ``name`` and ``folder`` default to the file's folder."""
     path = Path(path)
     data = read_toml(path)
-    known = {"model", "mount", "gripper", "limits", "reach", "observe"}
+    known = {"model", "mount", "gripper", "limits", "reach", "observe", "collision"}
     unknown = sorted(set(data) - known)
     if unknown:
         raise RobotConfigError(path, "", f"unknown tables {unknown}; expected {sorted(known)}")
@@ -117,6 +118,12 @@ def load_arm_config(path: Path, name: str | None = None, folder: Path | None = N
     if unknown_observe or "q" not in observe:
         raise RobotConfigError(path, "observe", "must give q = [...] [rad] and optionally cell = \"<name>\"")
     q_observe = tuple(float(v) for v in observe["q"])
+    collision = data.get("collision", {})
+    if set(collision) - {"disabled_pairs"}:
+        raise RobotConfigError(path, "collision", "only disabled_pairs = [[\"link_a\", \"link_b\"], ...] is known")
+    pairs = collision.get("disabled_pairs", [])
+    if not all(isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) for n in p) for p in pairs):
+        raise RobotConfigError(path, "collision.disabled_pairs", "must be a list of [link, link] name pairs")
     return ArmConfig(
         name=name or path.parent.name,
         path=path,
@@ -128,4 +135,5 @@ def load_arm_config(path: Path, name: str | None = None, folder: Path | None = N
         reach=reach,
         q_observe=q_observe,
         observe_cell=str(observe.get("cell", "default")),
+        disabled_collision_pairs=tuple((a, b) for a, b in pairs),
     )

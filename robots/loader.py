@@ -181,6 +181,15 @@ def _reach(config: ArmConfig, model: pin.Model, tool_frame: str) -> Reach:
     return Reach(wrist_frame=cfg.wrist_frame, center_m=center, radius_m=radius)
 
 
+def _checked_pairs(config: ArmConfig, model: pin.Model) -> tuple[tuple[str, str], ...]:
+    """The configured never-checked link pairs, each link checked to exist."""
+    for pair in config.disabled_collision_pairs:
+        for link in pair:
+            if not model.existFrame(link):
+                raise RobotConfigError(config.path, "collision.disabled_pairs", f"the model has no link {link!r}")
+    return config.disabled_collision_pairs
+
+
 def build_robot(config: ArmConfig) -> Robot:
     """The ``Robot`` described by ``config`` (see ``robots.config``)."""
     urdf, package_dirs = _urdf_and_package_dirs(config)
@@ -214,4 +223,5 @@ def build_robot(config: ArmConfig) -> Robot:
         package_dirs=package_dirs,
         reach=_reach(config, model, config.model.tool_frame),
         observe_cell=config.observe_cell,
+        disabled_collision_pairs=_checked_pairs(config, model),
     )

@@ -61,6 +61,7 @@ cell (``robots/cells/<name>.toml``) that ``q_observe`` was computed for.
     package_dirs: tuple[str, ...] = ()
     reach: Reach | None = None
     observe_cell: str = "default"
+    disabled_collision_pairs: tuple[tuple[str, str], ...] = ()  # link pairs not checked for self-collision
 
     @property
     def joint_names(self) -> tuple[str, ...]:

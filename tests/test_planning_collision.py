@@ -22,6 +22,11 @@ def robot() -> Robot:
     return robots.load("abb_irb4600")
 
 
+# A pose with the tool pointing down above x ~ 1.4 m (the observation pose of an earlier default cell): the
+# paths below start from it, so they do not depend on where the current cell puts the observation pose.
+Q_ABOVE_QUAY = np.array([-0.10674, 0.29209, -0.04832, 0.0, 1.32703, -0.10674])
+
+
 def obstacles() -> list[Obstacle]:
     quay = Obstacle("quay", coal.Box(3.0, 8.0, 1.0), pin.SE3(np.eye(3), np.array([2.3, 0.0, -0.8])))
     post = Obstacle("post", coal.Cylinder(0.2, 0.25), pin.SE3(np.eye(3), np.array([1.4, 0.0, -0.175])))
@@ -68,7 +73,7 @@ def path(q0: np.ndarray, q1: np.ndarray, n: int) -> np.ndarray:
 
 def test_a_free_path_passes_with_few_queries_and_honest_distances(robot: Robot) -> None:
     scene = build_scene(robot, obstacles(), PAD, SELF_PAD)
-    q = path(robot.q_observe, robot.q_observe + np.array([0.6, -0.2, 0.2, 1.0, -0.3, 2.0]), 400)
+    q = path(Q_ABOVE_QUAY, Q_ABOVE_QUAY + np.array([0.6, -0.2, 0.2, 1.0, -0.3, 2.0]), 400)
     d = brute_force(robot, scene, q)
     obstacle_pairs = np.array([other in ("quay", "post") for _, other in scene.pair_names])
     assert np.all(d[:, obstacle_pairs] >= PAD) and np.all(d[:, ~obstacle_pairs] >= SELF_PAD)
@@ -81,8 +86,8 @@ def test_a_free_path_passes_with_few_queries_and_honest_distances(robot: Robot) 
 
 def test_a_path_into_the_quay_is_refused_where_brute_force_agrees(robot: Robot) -> None:
     scene = build_scene(robot, obstacles(), PAD, SELF_PAD)
-    q_down = robot.q_observe + np.array([0.0, 0.9, 0.5, 0.0, 0.0, 0.0])  # reach down into the quay
-    q = path(robot.q_observe, q_down, 300)
+    q_down = Q_ABOVE_QUAY + np.array([0.0, 0.9, 0.5, 0.0, 0.0, 0.0])  # reach down into the quay
+    q = path(Q_ABOVE_QUAY, q_down, 300)
     d = brute_force(robot, scene, q)
     with pytest.raises(CollisionDetected) as info:
         check_path(scene, q, DT)

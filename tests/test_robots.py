@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import runpy
 import tomllib
 import xml.etree.ElementTree as ET
@@ -326,7 +327,7 @@ def test_default_cell_numbers() -> None:
 def test_cell_with_bollard_off_the_quay_is_rejected(tmp_path: Path) -> None:
     text = (Path(robots.__file__).parent / "cells" / "default.toml").read_text()
     path = tmp_path / "off.toml"
-    path.write_text(text.replace("base_xy_m = [1.40, 0.0]", "base_xy_m = [0.40, 0.0]"))
+    path.write_text(re.sub(r"(?m)^base_xy_m = .*$", "base_xy_m = [0.40, 0.0]", text))
     with pytest.raises(RobotConfigError) as info:
         load_cell(path=path)
     assert info.value.key == "bollard.base_xy_m"
@@ -358,16 +359,20 @@ def _cell_obstacles(cell) -> list[tuple[str, coal.CollisionGeometry, pin.SE3]]:
 
 def _distances(robot: robots.Robot, q: np.ndarray, cell) -> dict[tuple[str, str], float]:
     """Distances [m] between every arm geometry and the cell's obstacles, and between arm geometries
-    on joints that are neither the same nor adjacent."""
+    on joints that are neither the same nor adjacent (nor a pair the arm's configuration disables)."""
     geom = robot.collision_model.clone()
     n_robot = geom.ngeoms
     for name, shape, placement in _cell_obstacles(cell):
         geom.addGeometryObject(pin.GeometryObject(name, 0, 0, placement, shape))
     joint = [int(o.parentJoint) for o in geom.geometryObjects]
     model = robot.model
+    link = [model.frames[int(o.parentFrame)].name for o in geom.geometryObjects]
+    disabled = {frozenset(p) for p in robot.disabled_collision_pairs}
     for i in range(n_robot):
         for k in range(i + 1, geom.ngeoms):
             a, b = joint[i], joint[k]
+            if k < n_robot and frozenset((link[i], link[k])) in disabled:
+                continue
             if k >= n_robot or (a != b and model.parents[a] != b and model.parents[b] != a):
                 if not (a == 0 and b == 0):
                     geom.addCollisionPair(pin.CollisionPair(i, k))
