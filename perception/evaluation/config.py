@@ -40,6 +40,7 @@ class PaperNumbers:
     mfcm_mean_m: float = 0.03  # MFCM unimodal normal, Fig. 12, eqs. 5-6
     mfcm_std_m: float = 0.01
     t_test_mu0_m: float = 0.03  # the paper's H0: the error's mean is 0.03 m (tested for both methods)
+    t_test_alpha: float = 0.05  # the paper's significance level
 
     def mixture(self, method: str) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
         """(weights, means [m], stds [m]) of the paper's error model for ``method``."""

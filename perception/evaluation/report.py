@@ -76,8 +76,8 @@ def _errors_table(analyses: list[MethodAnalysis], config: EvaluationConfig) -> l
         'sample std (ddof=1); "floored" marks a component held at the variance floor '
         f"(std ≥ {_cm(config.stats.min_std)} cm) instead of collapsing; K is the number of mixture components "
         f"with the lowest BIC among {list(config.stats.ks)}; weights/means/stds are that mixture's (Algorithm 4, "
-        "components by increasing mean). The t-test is two-sided, H0: mean = {mu0 * M_TO_CM:.0f} cm (the "
-        f"paper's H0, tested for both methods); p < 0.05 rejects it.",
+        f"components by increasing mean). The t-test is two-sided, H0: mean = {mu0 * M_TO_CM:.0f} cm (the "
+        f"paper's H0, tested for both methods); p < {config.paper.t_test_alpha} rejects it.",
         "",
         "| sample | n | mean | std | median | p95 | max | K | weights | means | stds | t | p |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
