@@ -16,6 +16,9 @@ from scipy.spatial import cKDTree
 
 import robots
 from mooring.preview import LoopbackViewer, PreviewConfig, PreviewScene, build_scene, render_html, write_html
+from mooring.preview import snapshot
+from mooring.preview.config import SnapshotConfig
+from mooring.preview.errors import SnapshotError
 from robots.cell import load_cell
 from tests.test_preview_fixtures import (
     CHROMIUM,
@@ -173,6 +176,17 @@ def test_a_failed_detection_shows_its_reason(inputs, tmp_path):
     text_px = strip.min(axis=1) > 200
     assert np.mean(panel | text_px) > 0.9, "the message panel must sit in front of the camera, above the centre"
     assert panel.mean() > 0.5
+
+
+def test_snapshot_command_renders_the_page_at_the_asked_size(static_page, tmp_path):
+    _, _, html = static_page
+    png = snapshot.screenshot(html, tmp_path / "shot.png", SnapshotConfig(width_px=640, height_px=400))
+    img = np.asarray(Image.open(png).convert("RGB"))
+    assert img.shape == (400, 640, 3) and len(np.unique(img.reshape(-1, 3), axis=0)) > 100
+    with pytest.raises(SnapshotError, match="no browser"):
+        snapshot.screenshot(html, tmp_path / "x.png", SnapshotConfig(browser="no-such-browser"))
+    with pytest.raises(SnapshotError, match="does not exist"):
+        snapshot.screenshot(tmp_path / "missing.html", tmp_path / "x.png")
 
 
 def _launch(playwright):

@@ -94,9 +94,11 @@ def test_server_listens_on_loopback_only_and_serves_the_viewer():
         assert viewer.static_html().count("handle_command_bytearray") == before + 1
     assert not alive(pid), "the server process must be gone when the context exits"
     assert not {p for _, p in listening()} & {web, zmq}, "its ports must be free"
-    for host in ("127.0.0.1", "0.0.0.0"):
+    for host in ("127.0.0.1", "0.0.0.0"):  # a new server (SO_REUSEADDR, as tornado's) can listen there
         with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             s.bind((host, web))
+            s.listen()
 
 
 def test_two_viewers_get_their_own_ports():
@@ -127,7 +129,8 @@ def _child(code: str) -> subprocess.Popen[str]:
     )  # fmt: skip
 
 
-def test_ctrl_c_in_wait_shuts_the_server_down():
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_a_stop_signal_in_wait_shuts_the_server_down(signum):
     child = _child(
         """
         from mooring.preview import LoopbackViewer
@@ -141,7 +144,7 @@ def test_ctrl_c_in_wait_shuts_the_server_down():
     server = int(pid_text)
     assert alive(server) and listening(server)
     time.sleep(0.5)  # let the child get from its print into wait(): the interrupt is meant to land there
-    child.send_signal(signal.SIGINT)
+    child.send_signal(signum)
     assert child.stdout.readline().strip() == "closed"
     assert child.wait(timeout=EXIT_WAIT_S) == 0
     assert not alive(server)

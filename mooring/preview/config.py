@@ -137,6 +137,17 @@ class ServerConfig:
 
 
 @dataclass(frozen=True)
+class SnapshotConfig:
+    """A PNG of the static page from headless chromium (SwiftShader WebGL, no GPU, no network)."""
+
+    browser: str = "chromium"  # an executable name on PATH, or a path
+    width_px: int = 1280
+    height_px: int = 800
+    virtual_time_budget_ms: int = 5000  # page time the browser lets pass before the shot
+    timeout_s: float = 120.0
+
+
+@dataclass(frozen=True)
 class PreviewConfig:
     scan: ScanStyle = field(default_factory=ScanStyle)
     detection: DetectionStyle = field(default_factory=DetectionStyle)
@@ -148,6 +159,7 @@ class PreviewConfig:
     message: MessageStyle = field(default_factory=MessageStyle)
     view: ViewStyle = field(default_factory=ViewStyle)
     server: ServerConfig = field(default_factory=ServerConfig)
+    snapshot: SnapshotConfig = field(default_factory=SnapshotConfig)
 
     @staticmethod
     def from_dict(data: dict[str, Any]) -> "PreviewConfig":

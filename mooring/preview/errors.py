@@ -33,3 +33,12 @@ class SceneError(PreviewError):
     def __init__(self, what: str, message: str) -> None:
         self.what = what
         super().__init__(f"{what}: {message}")
+
+
+class SnapshotError(PreviewError):
+    """The browser could not render the page into an image."""
+
+    def __init__(self, page: str, reason: str, stderr_tail: str = "") -> None:
+        self.page = page
+        self.stderr_tail = stderr_tail
+        super().__init__(f"cannot render {page} to an image: {reason}")

@@ -22,6 +22,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from types import TracebackType
 
@@ -147,10 +148,24 @@ class LoopbackViewer:
         return self.vis.static_html()
 
     def wait(self) -> None:
-        """Block until Ctrl-C (KeyboardInterrupt, which is swallowed) or until the server exits."""
+        """Block until Ctrl-C or SIGTERM (both end the wait quietly) or until the server exits.
+
+        SIGTERM is turned into the same orderly return while waiting (main thread only), so that a
+        service manager's stop also leaves no server behind once the context exits.
+        """
         assert self._proc is not None
+        previous = None
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.signal(signal.SIGTERM, _raise_interrupt)
         try:
             while self._proc.poll() is None:
                 time.sleep(0.2)
         except KeyboardInterrupt:
             pass
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
