@@ -222,3 +222,19 @@ def test_a_trajectory_without_its_robot_is_refused(scan, robot):
     vis, _ = recording_visualizer()
     with pytest.raises(SceneError, match="robot"):
         build_scene(vis, PreviewScene(scan=scan, trajectory=smooth_trajectory(robot, DELTA_Q)))
+
+
+def test_the_bollard_model_is_drawn_as_given_in_the_lidar_frame(scan):
+    from mooring.preview.shapes import torus_mesh as some_mesh
+
+    vertices, faces = some_mesh(0.15, 0.05, 16, 8, "y")
+    vertices = vertices + np.array([0.0, -1.2, 0.05])
+    vis, rec = recording_visualizer()
+    build_scene(vis, PreviewScene(scan=scan, detection=reference_detection(scan), bollard_mesh_lidar=(vertices, faces)))
+    obj = rec.last("set_object", "/meshcat/" + paths.BOLLARD)["object"]
+    attrs = obj["geometries"][0]["data"]
+    shown = np.frombuffer(attrs["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
+    np.testing.assert_allclose(shown, vertices, atol=1e-6)
+    assert paths.BOLLARD.startswith(paths.LIDAR + "/"), "the model is drawn under the lidar node"
+    with pytest.raises(SceneError, match="bollard_mesh_lidar"):
+        build_scene(vis, PreviewScene(scan=scan, bollard_mesh_lidar=(vertices[:, :2], faces)))

@@ -8,19 +8,25 @@ lidar-frame coordinates. With no robot the base frame is the lidar frame.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
 import meshcat
-import meshcat.geometry as mg
 import numpy as np
-from meshcat.animation import Animation
 
 from mooring.preview import paths
 from mooring.preview.arm import ArmView, check_trajectory, frame_placements, joint_origins, resample
 from mooring.preview.camera import CameraPose, apply_camera, frame_points
-from mooring.preview.cellview import quay_box
 from mooring.preview.config import PreviewConfig
+from mooring.preview.draw import (
+    animate_arm,
+    draw_detection,
+    draw_eye,
+    draw_message,
+    draw_quay,
+    draw_scan,
+    draw_tcp_path,
+    draw_triad,
+)
 from mooring.preview.errors import SceneError
-from mooring.preview.points import scan_cloud
-from mooring.preview.shapes import PlaneGeometry, message_png, torus_mesh
 from perception.scan import Scan
 from perception.types import Detection
 from planning.types import Trajectory
@@ -84,110 +90,6 @@ class SceneSummary:
     tcp_path_base: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # [m], one per frame
 
 
-def _hex(rgb: tuple[float, float, float]) -> int:
-    r, g, b = (int(round(255 * min(max(c, 0.0), 1.0))) for c in rgb)
-    return (r << 16) | (g << 8) | b
-
-
-def _triad(vis: meshcat.Visualizer, path: str, scale_m: float) -> None:
-    vis[path].set_object(mg.triad(scale_m))
-
-
-def _draw_scan(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig) -> int:
-    p_lidar, rgb = scan_cloud(scene.scan, cfg.scan)
-    vis[paths.SCAN].set_object(
-        mg.PointCloud(p_lidar.T.astype(np.float32), rgb.T.astype(np.float32), size=cfg.scan.point_size_m)
-    )
-    return len(p_lidar)
-
-
-def _draw_detection(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig) -> list[str]:
-    det, style, drawn = scene.detection, cfg.detection, []
-    if det is not None and len(det.points_lidar):
-        pts = np.asarray(det.points_lidar, dtype=np.float32).T
-        colour = np.repeat(np.asarray(style.points_colour, dtype=np.float32)[:, None], pts.shape[1], axis=1)
-        vis[paths.DETECTION_POINTS].set_object(mg.PointCloud(pts, colour, size=style.point_size_m))
-        drawn.append(paths.DETECTION_POINTS)
-    if det is not None and det.p_lidar is not None:
-        opacity = 1.0 if det.found else style.rejected_opacity
-        material = mg.MeshLambertMaterial(color=_hex(style.centroid_colour), opacity=opacity)
-        vis[paths.CENTROID].set_object(mg.Sphere(style.centroid_radius_m), material)
-        T = np.eye(4)
-        T[:3, 3] = np.asarray(det.p_lidar, dtype=np.float64)
-        vis[paths.CENTROID].set_transform(T)
-        drawn.append(paths.CENTROID)
-    if scene.bollard_mesh_lidar is not None:
-        vertices, faces = scene.bollard_mesh_lidar
-        found = det is None or det.found
-        opacity = style.bollard_opacity if found else style.rejected_opacity
-        material = mg.MeshLambertMaterial(color=_hex(style.bollard_colour), opacity=opacity)
-        vis[paths.BOLLARD].set_object(mg.TriangularMeshGeometry(vertices, faces), material)
-        drawn.append(paths.BOLLARD)
-    return drawn
-
-
-def _draw_quay(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig) -> list[str]:
-    if scene.cell is None:
-        return []
-    T_base_quay, size_m = quay_box(scene.cell)
-    material = mg.MeshLambertMaterial(color=_hex(cfg.cell.quay_colour), opacity=cfg.cell.quay_opacity)
-    vis[paths.QUAY].set_object(mg.Box([float(s) for s in size_m]), material)
-    vis[paths.QUAY].set_transform(T_base_quay)
-    return [paths.QUAY]
-
-
-def _draw_eye(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig, T_base_tcp: np.ndarray) -> None:
-    style = cfg.eye
-    diameter = style.default_diameter_m if scene.eye_diameter_m is None else scene.eye_diameter_m
-    if diameter <= 0:
-        raise SceneError("eye_diameter_m", f"{diameter} m is not a positive diameter")
-    vertices, faces = torus_mesh(
-        diameter / 2.0, style.tube_radius_m, style.ring_segments, style.tube_segments, style.axis
-    )
-    vis[paths.EYE].set_object(
-        mg.TriangularMeshGeometry(vertices, faces), mg.MeshLambertMaterial(color=_hex(style.colour))
-    )
-    vis[paths.EYE].set_transform(T_base_tcp)
-
-
-def _draw_tcp_path(vis: meshcat.Visualizer, p_base: np.ndarray, cfg: PreviewConfig) -> None:
-    line = mg.Line(
-        mg.PointsGeometry(p_base.T.astype(np.float32)), mg.LineBasicMaterial(color=_hex(cfg.eye.path_colour))
-    )
-    vis[paths.TCP_PATH].set_object(line)
-
-
-def _draw_message(vis: meshcat.Visualizer, text: str, cfg: PreviewConfig) -> None:
-    style = cfg.message
-    png, aspect = message_png(text, style)
-    texture = mg.ImageTexture(image=mg.PngImage(png))
-    material = mg.MeshBasicMaterial(
-        map=texture, transparent=True, opacity=0.95, depthTest=False, depthWrite=False
-    )
-    width = style.panel_width
-    node = vis[paths.MESSAGE]
-    node.set_object(PlaneGeometry(width, width * aspect), material)
-    T = np.eye(4)  # in the camera's own frame: x right, y up, looking along -z
-    T[:3, 3] = [0.0, style.panel_height_offset, -style.panel_distance]
-    node.set_transform(T)
-    vis[paths.MESSAGE + "/<object>"].set_property("renderOrder", 1000)
-
-
-def _animate(
-    vis: meshcat.Visualizer, arm: ArmView, q_frames: np.ndarray, T_base_tcp: np.ndarray, cfg: PreviewConfig,
-    autoplay: bool,
-) -> None:  # fmt: skip
-    anim = Animation(default_framerate=cfg.animation.fps)
-    for k, q in enumerate(q_frames):
-        frame = anim.at_frame(vis, k)
-        for path, pose in arm.poses(q).items():
-            node = frame[path]
-            node.set_transform(pose.T_base_node)
-            node.set_property("scale", "vector3", [float(s) for s in pose.scale])
-        frame[paths.EYE].set_transform(T_base_tcp[k])
-    vis.set_animation(anim, play=autoplay, repetitions=cfg.animation.repetitions)
-
-
 def _key_points(
     scene: PreviewScene, T_base_lidar: np.ndarray, tcp_path: np.ndarray, q_shown: np.ndarray | None
 ) -> np.ndarray:
@@ -233,12 +135,12 @@ def build_scene(
 
     T_base_lidar = scene.resolved_T_base_lidar()
     vis[paths.LIDAR].set_transform(T_base_lidar)
-    _triad(vis, paths.LIDAR_TRIAD, cfg.cell.triad_scale_m)
-    _triad(vis, paths.BASE_TRIAD, cfg.cell.triad_scale_m)
-    n_scan = _draw_scan(vis, scene, cfg)
+    draw_triad(vis, paths.LIDAR_TRIAD, cfg.cell.triad_scale_m)
+    draw_triad(vis, paths.BASE_TRIAD, cfg.cell.triad_scale_m)
+    n_scan = draw_scan(vis, scene, cfg)
     nodes += [paths.LIDAR, paths.LIDAR_TRIAD, paths.BASE_TRIAD, paths.SCAN]
-    nodes += _draw_detection(vis, scene, cfg)
-    nodes += _draw_quay(vis, scene, cfg)
+    nodes += draw_detection(vis, scene, cfg)
+    nodes += draw_quay(vis, scene, cfg)
 
     q_shown, tcp_path, n_frames = None, np.zeros((0, 3)), 0
     if scene.robot is not None:
@@ -251,14 +153,14 @@ def build_scene(
         q_shown = q_frames[0]
         arm.display(vis, q_shown)
         T_base_tcp = frame_placements(robot, q_frames, robot.tcp_frame)
-        _draw_eye(vis, scene, cfg, T_base_tcp[0])
+        draw_eye(vis, scene, cfg, T_base_tcp[0])
         nodes += list(arm.node_paths) + [paths.EYE]
         if scene.trajectory is not None:
             tcp_path = T_base_tcp[:, :3, 3]
-            _draw_tcp_path(vis, tcp_path, cfg)
+            draw_tcp_path(vis, tcp_path, cfg)
             nodes.append(paths.TCP_PATH)
             play = cfg.animation.autoplay_live if autoplay is None else autoplay
-            _animate(vis, arm, q_frames, T_base_tcp, cfg, play)
+            animate_arm(vis, arm, q_frames, T_base_tcp, cfg, play)
             n_frames = len(q_frames)
 
     camera = frame_points(_key_points(scene, T_base_lidar, tcp_path, q_shown), cfg.camera)
@@ -272,7 +174,7 @@ def build_scene(
     message = scene.operator_message()
     title = view.title if message is None else f"{view.title}: {message}"
     if message is not None:
-        _draw_message(vis, message, cfg)
+        draw_message(vis, message, cfg)
         nodes.append(paths.MESSAGE)
     return SceneSummary(
         camera=camera, T_base_lidar=T_base_lidar, nodes=tuple(nodes), n_scan_points=n_scan,
