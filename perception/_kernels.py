@@ -80,7 +80,7 @@ def icp_point_to_plane(src: np.ndarray, T0: np.ndarray, points: np.ndarray, norm
                 H[u, v] = H[v, u]
         x = -np.linalg.solve(H, g)
         T = _rodrigues(x) @ T
-        if max(abs(x[3]), abs(x[4]), abs(x[5])) < convergence and max(abs(x[0]), abs(x[1]), abs(x[2])) < 1e-4:
+        if max(abs(x[3]), abs(x[4]), abs(x[5])) < convergence and max(abs(x[0]), abs(x[1]), abs(x[2])) < convergence:
             break
     return T, it
 
@@ -136,3 +136,27 @@ def grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> n
                         n += 1
             out[i, j] = n
     return out
+
+
+@njit(cache=True)
+def point_to_plane_score(src: np.ndarray, T: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                         lut: np.ndarray, origin: np.ndarray, inv_cell: float, dims: np.ndarray,
+                         strides: np.ndarray, max_dist: float) -> tuple[int, float]:
+    """(number of source points within ``max_dist`` of the template, sum of their squared residuals)."""
+    n_in = 0
+    ss = 0.0
+    max2 = max_dist * max_dist
+    R = T[:3, :3]
+    t = T[:3, 3]
+    for a in range(src.shape[0]):
+        px = R[0, 0] * src[a, 0] + R[0, 1] * src[a, 1] + R[0, 2] * src[a, 2] + t[0]
+        py = R[1, 0] * src[a, 0] + R[1, 1] * src[a, 1] + R[1, 2] * src[a, 2] + t[1]
+        pz = R[2, 0] * src[a, 0] + R[2, 1] * src[a, 1] + R[2, 2] * src[a, 2] + t[2]
+        b = _lookup(px, py, pz, origin, inv_cell, dims, strides, lut)
+        dx, dy, dz = px - points[b, 0], py - points[b, 1], pz - points[b, 2]
+        if dx * dx + dy * dy + dz * dz > max2:
+            continue
+        r = dx * normals[b, 0] + dy * normals[b, 1] + dz * normals[b, 2]
+        ss += r * r
+        n_in += 1
+    return n_in, ss

@@ -91,14 +91,14 @@ class IcpConfig:
 
     yaw_hypotheses: int = 8  # coarse starts, evenly spaced about the support's normal
     refine_hypotheses: int = 2  # the best distinct coarse results refined on the full template
-    coarse_iterations: int = 10
+    coarse_iterations: int = 8
     coarse_source_points: int = 150
     coarse_template_voxel_m: float = 0.012  # the coarse stage matches against a thinned template [m]
-    fine_iterations: int = 30
+    fine_iterations: int = 15
     max_correspondence_m: float = 0.05
     fine_correspondence_m: float = 0.03
     max_source_points: int = 400
-    convergence_m: float = 1e-4
+    convergence_m: float = 2e-4
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from perception._kernels import icp_point_to_plane
+from perception._kernels import icp_point_to_plane, point_to_plane_score
 
 
 @dataclass(frozen=True)
@@ -20,7 +20,6 @@ class IcpResult:
     fitness: float  # fraction of source points with a target point within the final distance
     n_inliers: int
     iterations: int
-    inliers: np.ndarray  # (N,) bool mask of the source points
 
 
 def _small_motion(x: np.ndarray) -> np.ndarray:
@@ -97,13 +96,12 @@ class TemplateMatcher:
 
         Stops after ``iterations`` or when a step moves less than ``convergence_m`` (and 1e-4 rad).
         """
+        src = np.ascontiguousarray(src, dtype=np.float64)
         T, it = icp_point_to_plane(
-            np.ascontiguousarray(src, dtype=np.float64), np.ascontiguousarray(T0, dtype=np.float64),
+            src, np.ascontiguousarray(T0, dtype=np.float64),
             self.points_s, self.normals_s, self.lut, self.origin, 1.0 / self.cell_m, self.dims, self.strides,
             float(max_dist), int(iterations), float(huber_m), float(convergence_m))
-        d, r, _ = self.residuals(src, T, max_dist)
-        inl = np.isfinite(d)
-        n_in = int(inl.sum())
-        rmse = float(np.sqrt(np.mean(r[inl] ** 2))) if n_in else float("inf")
-        return IcpResult(T=T, rmse_m=rmse, fitness=n_in / max(len(src), 1), n_inliers=n_in,
-                         iterations=it, inliers=inl)
+        n_in, ss = point_to_plane_score(src, T, self.points_s, self.normals_s, self.lut, self.origin,
+                                        1.0 / self.cell_m, self.dims, self.strides, float(max_dist))
+        rmse = float(np.sqrt(ss / n_in)) if n_in else float("inf")
+        return IcpResult(T=T, rmse_m=rmse, fitness=n_in / max(len(src), 1), n_inliers=int(n_in), iterations=it)

@@ -47,7 +47,7 @@ class StatsConfig:
     ks: tuple[int, ...] = (1, 2, 3, 4)  # candidate numbers of components for choose_k
     min_samples_per_component: int = 2  # choose_k skips a K with fewer than this many samples per component
     negligible_score: float = 0.1  # a k-means++ cluster score below this is "negligible"
-    almost_all: float = 0.9  # ... and a component negligible for this fraction of samples is degenerate
+    almost_all: float = 0.98  # ... and a component negligible for this fraction of samples is degenerate
     n_bootstrap: int = 2000  # resamples behind the confidence intervals of summarize
     ci_level: float = 0.95
 
@@ -111,6 +111,7 @@ class ClusterScores:
     means: np.ndarray  # (K,)
     stds: np.ndarray  # (K,)
     negligible_fraction: np.ndarray  # (K,) fraction of samples whose score for the component is negligible
+    dominant_fraction: np.ndarray  # (K,) fraction of samples for which the component is the most probable
     degenerate: bool  # some component is negligible for almost all samples: K collapses to K - 1
 
 
@@ -316,8 +317,7 @@ def cluster_scores_kmeanspp(
 
     The mixture is sklearn's ``GaussianMixture(init_params="k-means++")``, with the variance floor of
     ``config`` added to every variance (sklearn's ``reg_covar``). ``degenerate`` applies the paper's
-    argument: if some component's score is below ``config.negligible_score`` for at least
-    ``config.almost_all`` of the samples, K is one too many.
+    argument (see :func:`is_degenerate`): some component carries no sample, so K is one too many.
     """
     from sklearn.mixture import GaussianMixture
 
@@ -336,6 +336,7 @@ def cluster_scores_kmeanspp(
     scores = gm.predict_proba(x[:, None])[:, order]
     negligible = negligible_fraction(scores, config.negligible_score)
     return ClusterScores(
+        dominant_fraction=dominant_fraction(scores),
         scores=scores,
         weights=gm.weights_[order],
         means=gm.means_.ravel()[order],
@@ -350,13 +351,26 @@ def negligible_fraction(scores: np.ndarray, negligible_score: float) -> np.ndarr
     return (np.asarray(scores) < negligible_score).mean(axis=0)
 
 
+def dominant_fraction(scores: np.ndarray) -> np.ndarray:
+    """(K,) fraction of samples for which each component has the highest score."""
+    scores = np.asarray(scores)
+    return np.bincount(np.argmax(scores, axis=1), minlength=scores.shape[1]) / scores.shape[0]
+
+
 def is_degenerate(scores: np.ndarray, *, config: StatsConfig = DEFAULT_STATS) -> bool:
-    """The paper's rule: K components are one too many when one of them has a negligible score
-    (below ``config.negligible_score``) for almost all samples (at least ``config.almost_all``)."""
+    """The paper's rule: K components are one too many when one of them carries no sample.
+
+    A component carries no sample when its score is below ``config.negligible_score`` for almost all
+    samples (at least ``config.almost_all``), or when it is the most probable component for none of
+    them (a duplicate splitting another component's samples). A small but real cluster, most probable
+    for a few samples, is kept.
+    """
     scores = np.asarray(scores)
     if scores.shape[1] < 2:
         return False
-    return bool(np.any(negligible_fraction(scores, config.negligible_score) >= config.almost_all))
+    negligible = negligible_fraction(scores, config.negligible_score) >= config.almost_all
+    never_dominant = dominant_fraction(scores) == 0.0
+    return bool(np.any(negligible | never_dominant))
 
 
 def normal_mle(e: np.ndarray) -> tuple[float, float]:

@@ -108,11 +108,16 @@ def _scores_lines(analyses: list[MethodAnalysis], config: EvaluationConfig) -> l
         if 3 not in a.scores:
             continue
         cs = a.scores[3]
-        frac = ", ".join(f"C{j + 1} {f:.0%}" for j, f in enumerate(cs.negligible_fraction))
+        frac = ", ".join(
+            f"C{j + 1} {f:.0%} / {d:.0%}"
+            for j, (f, d) in enumerate(zip(cs.negligible_fraction, cs.dominant_fraction, strict=True))
+        )
         verdict = "degenerates to K=2" if cs.degenerate else "does not degenerate"
         lines.append(
-            f"- {a.method.upper()}: with K=3 the share of scans whose score is below {config.stats.negligible_score} "
-            f"is {frac}; by the rule (≥ {config.stats.almost_all:.0%}) K=3 {verdict}."
+            f"- {a.method.upper()}: with K=3, the share of scans whose score is below "
+            f"{config.stats.negligible_score} / for which the component is the most probable: {frac}. A component "
+            f"negligible for ≥ {config.stats.almost_all:.0%} of scans or most probable for none carries no scan: "
+            f"K=3 {verdict}."
         )
     return lines
 

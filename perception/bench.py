@@ -1,0 +1,75 @@
+"""Per-stage timing of the per-frame path on a real scan.
+
+    python -m perception.bench data/scans/point_cloud_54.pcd [--repeat 50]
+
+Stages: ``read`` (PCD file to Scan), ``preprocess`` (coordinates image, ROI, denoise), ``detect``
+(support plane, candidates, ICP, acceptance), for MFCM and 3DFM. Each repetition works on a fresh Scan
+(so the coordinate image is rebuilt: the scan is "in memory" as the reader returns it). Prints the
+median and the 10th-90th percentile spread [ms]; wall-clock time on one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from perception.config import REPO_ROOT
+from perception.io import read_pcd
+from perception.pipeline import BollardPerception
+from perception.scan import Scan
+
+DEFAULT_TEMPLATE = REPO_ROOT / "data" / "templates" / "calibration_99.npz"
+
+
+def _fresh(scan: Scan) -> Scan:
+    return Scan(points=scan.points, width=scan.width, height=scan.height, order=scan.order, source=scan.source)
+
+
+def _row(name: str, values_ms: list[float]) -> str:
+    v = np.asarray(values_ms)
+    p10, p50, p90 = np.percentile(v, [10, 50, 90])
+    return f"{name:<22s} {p50:8.2f} {p10:8.2f} {p90:8.2f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m perception.bench", description=__doc__.splitlines()[0])
+    ap.add_argument("scan", type=Path)
+    ap.add_argument("--repeat", type=int, default=50)
+    ap.add_argument("--calibration", type=Path, default=DEFAULT_TEMPLATE, help="MFCM template (.npz) or scan")
+    ap.add_argument("--config", type=Path, help="perception TOML")
+    args = ap.parse_args(argv)
+
+    reads = []
+    for _ in range(max(5, args.repeat // 5)):
+        t = time.perf_counter()
+        scan = read_pcd(args.scan)
+        reads.append(1e3 * (time.perf_counter() - t))
+    bp = BollardPerception.from_config(args.config, calibration=args.calibration)
+    print(f"scan {args.scan} ({scan.height}x{scan.width}, {int(scan.valid.sum())} returns), "
+          f"{args.repeat} repetitions, times in ms")
+    print(f"{'stage':<22s} {'median':>8s} {'p10':>8s} {'p90':>8s}")
+    print(_row("read", reads))
+    for method in ("mfcm", "3dfm"):
+        bp.detect(_fresh(scan), method)  # warm-up: numba's compiled kernels load on first use
+        pre, det, total = [], [], []
+        found = True
+        for _ in range(args.repeat):
+            s = _fresh(scan)
+            t = time.perf_counter()
+            d = bp.detect(s, method)
+            total.append(1e3 * (time.perf_counter() - t))
+            pre.append(d.timing_ms["preprocess"])
+            det.append(d.timing_ms["detect"])
+            found &= d.found
+        print(_row(f"{method} preprocess", pre))
+        print(_row(f"{method} detect", det))
+        print(_row(f"{method} total", total) + ("" if found else "   (bollard NOT found)"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
