@@ -48,8 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     print("BIC: " + ", ".join(f"K={k}: {v:.1f}" for k, v in bic_by_k.items()) + f"  -> K = {k_best}")
     for k in (2, 3):
         cs = stats.cluster_scores_kmeanspp(e, k, rng, config=st)
-        share = ", ".join(f"{f:.0%}" for f in cs.negligible_fraction)
-        print(f"k-means++ K={k}: negligible-score share per component {share}; degenerate: {cs.degenerate}")
+        share = ", ".join(f"{f:.0%}/{d:.0%}" for f, d in zip(cs.negligible_fraction, cs.dominant_fraction, strict=True))
+        print(f"k-means++ K={k}: negligible/most-probable share per component {share}; degenerate: {cs.degenerate}")
     post = stats.posterior(e, fit)
     print(f"scans in the high-error component (posterior > 0.5): {int((post[:, -1] > 0.5).sum())} of {e.size}")
     t, p = stats.t_test(e, paper.t_test_mu0_m)

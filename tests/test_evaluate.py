@@ -197,6 +197,7 @@ def test_evaluate_numbers_follow_the_stand_in(dataset: dict[str, Path], study: d
     assert s["meta"]["high_error_scans_3dfm"] == list(HIGH_3DFM)
     report = (dataset["out"] / "report.md").read_text()
     assert "10, 60, 65, 80" in report
+    assert "Thin statistics" in report and "registration residual" in report
     # The per-scan table: MFCM's paper and true errors [cm], then 3DFM's, which missed scan 25.
     mfcm_true_cm = np.linalg.norm(_offset(25, "mfcm")) * 100
     assert f"| 25 | {_paper_error(25, 'mfcm') * 100:.1f} | {mfcm_true_cm:.1f} | – | – |  |" in report

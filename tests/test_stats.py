@@ -107,13 +107,24 @@ def test_cluster_scores_kmeanspp_memberships() -> None:
 
 
 def test_degenerate_rule_on_hand_made_scores() -> None:
-    # Component 1 scores 0.05 for 19 of 20 samples: negligible for 95 % >= 90 % -> degenerate.
+    # Component 1 scores 0.05 for all 20 samples: negligible for 100 % -> degenerate.
     scores = np.tile([0.5, 0.05, 0.45], (20, 1))
-    scores[0] = [0.1, 0.8, 0.1]
-    np.testing.assert_allclose(stats.negligible_fraction(scores, 0.1), [0.0, 0.95, 0.0])
+    np.testing.assert_allclose(stats.negligible_fraction(scores, 0.1), [0.0, 1.0, 0.0])
     assert stats.is_degenerate(scores)
-    scores[:3] = [0.1, 0.8, 0.1]  # now negligible for 85 % only
-    assert not stats.is_degenerate(scores)
+    # A duplicate: components 0 and 1 split one cluster 0.3 / 0.7, so component 0 never wins a sample.
+    dup = np.tile([0.3, 0.7, 0.0], (20, 1))
+    dup[:5] = [0.0, 0.0, 1.0]
+    np.testing.assert_allclose(stats.dominant_fraction(dup), [0.0, 0.75, 0.25])
+    assert stats.is_degenerate(dup)
+    # A small real cluster: component 2 wins 2 of 20 samples (negligible for 90 % < 98 %) -> kept.
+    small = np.tile([0.9, 0.0, 0.1], (20, 1))
+    small[:, 1] = 0.0
+    small[:10] = [0.0, 0.95, 0.05]
+    small[:2] = [0.0, 0.0, 1.0]
+    small[2:, 2] = 0.05
+    small[10:, 0] = 0.95
+    np.testing.assert_allclose(stats.negligible_fraction(small, 0.1), [0.5, 0.6, 0.9])
+    assert not stats.is_degenerate(small)
 
 
 def test_normal_mle_closed_form() -> None:
