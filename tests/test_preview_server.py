@@ -107,7 +107,7 @@ def test_two_viewers_get_their_own_ports():
 
 
 def test_non_loopback_addresses_are_refused():
-    for host in ("0.0.0.0", "192.168.1.10", "localhost", "::"):
+    for host in ("0.0.0.0", "192.168.1.10", "localhost", "::", "::1"):
         with pytest.raises(NotLoopbackError, match=repr(host)):
             LoopbackViewer(ServerConfig(host=host))
 
@@ -166,3 +166,9 @@ def test_the_server_exits_when_its_parent_is_killed():
     child.kill()  # no context exit, no atexit: only the server's own watch can end it
     child.wait(timeout=EXIT_WAIT_S)
     assert wait_gone(server), "an orphaned server must notice and exit"
+
+
+def test_another_loopback_address_is_honoured():
+    with LoopbackViewer(ServerConfig(host="127.0.0.2")) as viewer:
+        assert {host for host, _ in listening(viewer.pid)} == {"127.0.0.2"}
+        assert viewer.url.startswith("http://127.0.0.2:")

@@ -12,7 +12,7 @@ class NotLoopbackError(PreviewError):
 
     def __init__(self, host: str) -> None:
         self.host = host
-        super().__init__(f"the preview server binds to loopback only, and {host!r} is not a loopback address")
+        super().__init__(f"the preview server binds to IPv4 loopback only, and {host!r} is not such an address")
 
 
 class ServerStartError(PreviewError):
