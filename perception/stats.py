@@ -112,7 +112,7 @@ class ClusterScores:
     stds: np.ndarray  # (K,)
     negligible_fraction: np.ndarray  # (K,) fraction of samples whose score for the component is negligible
     dominant_fraction: np.ndarray  # (K,) fraction of samples for which the component is the most probable
-    degenerate: bool  # some component is negligible for almost all samples: K collapses to K - 1
+    degenerate: bool  # some component carries no sample (see is_degenerate): K collapses to K - 1
 
 
 def _as_samples(e: np.ndarray, needed: int, what: str) -> np.ndarray:
@@ -238,7 +238,7 @@ def fit_gmm_em(
     (defaults 500, 1e-8 and 10). ``rng``: a generator, a seed, or None for ``config.seed``.
     """
     if k < 1:
-        raise StatsError(f"a mixture needs at least one component, not {k}.", n=0, needed=1)
+        raise ValueError(f"a mixture needs at least one component, not k={k}.")
     x = _as_samples(e, max(k, 2), f"a {k}-component mixture")
     cfg = replace(
         config,
