@@ -130,10 +130,15 @@ def summary(result: Any) -> str:
     lines.append(f"         p_base  = ({p_b[0]:+.3f}, {p_b[1]:+.3f}, {p_b[2]:+.3f}) m")
     if result.plan:
         rep = result.plan.report
-        lines.append(f"plan     OK: {result.plan.trajectory.duration_s:.2f} s, {len(result.plan.trajectory.t)} samples "
-                     f"at {1e3 * result.plan.trajectory.dt_s:.0f} ms; descent deviation "
-                     f"{1e3 * float(rep.get('max_line_deviation_m', float('nan'))):.2f} mm, eye margin "
-                     f"{1e3 * float(rep.get('eye_margin_m', float('nan'))):.0f} mm")
+        traj = result.plan.trajectory
+        deviation = max(rep.get("max_line_deviation_m", {}).values(), default=float("nan"))
+        lines.append(f"plan     OK: {traj.duration_s:.2f} s ({len(traj.t)} samples at {1e3 * traj.dt_s:.0f} ms; "
+                     f"Ruckig minimum {rep.get('ruckig_min_duration_sum_s', float('nan')):.2f} s + "
+                     f"{rep.get('dwell_s', 0.0):.1f} s release)")
+        lines.append(f"         descent off its line by {1e3 * deviation:.4f} mm; eye margin "
+                     f"{1e3 * rep.get('eye_margin_m', float('nan')):.0f} mm (needs "
+                     f"{1e3 * rep.get('required_margin_m', float('nan')):.0f}); closest obstacle "
+                     f"{1e3 * rep.get('min_collision_distance_m', float('nan')):.0f} mm")
     else:
         lines.append(f"plan     REFUSED: {result.plan_error}")
     return "\n".join(lines)
