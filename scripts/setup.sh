@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Idempotent set-up on a fresh Debian machine (run as root, or with the libraries already present):
-# the Debian libraries Open3D needs, a venv in .venv, the project and its test tools.
+# Idempotent set-up on a fresh Debian machine (run as root, or with the packages already present):
+# the Debian libraries Open3D needs, Chromium for the preview's browser tests, a venv in .venv with the
+# project (editable) and its test tools (pytest, playwright driving /usr/bin/chromium).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV="${VENV:-.venv}"
 
-DEBS=(libgl1 libegl1 libx11-6 libusb-1.0-0 libudev1)
+DEBS=(libgl1 libegl1 libx11-6 libusb-1.0-0 libudev1 chromium)
 missing=()
 for pkg in "${DEBS[@]}"; do
   dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
