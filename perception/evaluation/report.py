@@ -212,6 +212,19 @@ def _timing_line(analyses: list[MethodAnalysis]) -> str:
     return "Detection time per scan (wall, in the worker): " + "; ".join(parts) + "." if parts else ""
 
 
+def _support_note(analyses: list[MethodAnalysis], config: EvaluationConfig) -> list[str]:
+    """Warn when BIC does not support the forced K of the trace fit behind Figs. 8, 9, 11 and 13."""
+    tdfm = next((a for a in analyses if a.method == "3dfm"), None)
+    k_best = None if tdfm is None else tdfm.paper.summary["k_best"]
+    if k_best is None or k_best >= config.figures.trace_k:
+        return []
+    return [
+        f"BIC prefers K={k_best} for 3DFM's errors, so this K={config.figures.trace_k} split (Algorithm 4 run "
+        "with the paper's K) is not supported by the data: its upper component is the tail of one mode.",
+        "",
+    ]
+
+
 def _failures(analyses: list[MethodAnalysis]) -> list[str]:
     lines = []
     for a in analyses:
@@ -298,6 +311,7 @@ def write_report(
             else "No scan falls in a separate high-error component of 3DFM (or 3DFM has too few errors to fit one)."
         ),
         "",
+        *_support_note(analyses, config),
         "## Per scan (errors in cm)",
         "",
         *_per_scan_table(analyses, baseline),
