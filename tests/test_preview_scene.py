@@ -64,7 +64,9 @@ def test_scan_cloud_is_the_scans_points_coloured_by_height(scan):
     k = _viridis_index(rgb)
     order = np.argsort(p_lidar[:, 1], kind="stable")
     assert np.all(np.diff(k[order]) >= 0), "colour must not decrease with height along lidar +y"
-    lo, hi = np.percentile(p_lidar[:, 1], [2.0, 98.0])
+    near = np.linalg.norm(p_lidar, axis=1) < ScanStyle().range_radius_m
+    lo, hi = np.percentile(p_lidar[near, 1], [2.0, 98.0])
+    assert hi - lo < 0.5 * np.ptp(p_lidar[:, 1]), "the colour range is the lidar's surroundings, not the far walls"
     assert np.all(k[p_lidar[:, 1] <= lo] == 0) and np.all(k[p_lidar[:, 1] >= hi] == 255)
 
 

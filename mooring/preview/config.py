@@ -24,7 +24,8 @@ class ScanStyle:
     colour_by: str = "height"  # "height" (along ``height_axis_lidar``) or "reflectivity"
     height_axis_lidar: Vec3 = (0.0, 1.0, 0.0)  # world up is close to the lidar's +y in this dataset
     colormap: str = "viridis"  # a matplotlib colormap name
-    clip_percentiles: tuple[float, float] = (2.0, 98.0)  # colour range, robust to outliers [%]
+    clip_percentiles: tuple[float, float] = (2.0, 98.0)  # colour range, robust to outliers [%] ...
+    range_radius_m: float = 2.5  # ... of the points this close to the lidar (far walls would flatten it)
     point_size_m: float = 0.015
 
 

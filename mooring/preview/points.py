@@ -17,11 +17,21 @@ def thin_evenly(n: int, max_points: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, max_points).round().astype(np.int64))
 
 
-def colour_map(values: np.ndarray, colormap: str, clip_percentiles: tuple[float, float]) -> np.ndarray:
-    """``(N, 3)`` RGB in [0, 1] of ``values`` through ``colormap``, its range the given percentiles."""
+MIN_RANGE_POINTS = 10  # fewer points than this near the lidar: the colour range is taken over all
+
+
+def colour_map(
+    values: np.ndarray, colormap: str, clip_percentiles: tuple[float, float], range_mask: np.ndarray | None = None
+) -> np.ndarray:
+    """``(N, 3)`` RGB in [0, 1] of ``values`` through ``colormap``.
+
+    The colour range is the given percentiles of the values selected by ``range_mask`` (all when None or
+    when it selects too few); values outside it get the colormap's ends.
+    """
     if len(values) == 0:
         return np.zeros((0, 3))
-    lo, hi = np.percentile(values, clip_percentiles)
+    basis = values if range_mask is None or range_mask.sum() < MIN_RANGE_POINTS else values[range_mask]
+    lo, hi = np.percentile(basis, clip_percentiles)
     t = np.clip((values - lo) / (hi - lo), 0.0, 1.0) if hi > lo else np.full(len(values), 0.5)
     return np.asarray(matplotlib.colormaps[colormap](t))[:, :3]
 
@@ -47,9 +57,10 @@ def scan_values(scan: Scan, style: ScanStyle) -> tuple[np.ndarray, np.ndarray]:
 def scan_cloud(scan: Scan, style: ScanStyle) -> tuple[np.ndarray, np.ndarray]:
     """The displayed cloud: ``p_lidar`` (M, 3) [m] and RGB (M, 3) in [0, 1], M <= ``style.max_points``.
 
-    Colours are mapped over all valid points before thinning, so the thinned cloud keeps the full range.
+    The colour range comes from the valid points within ``range_radius_m`` of the lidar, before thinning.
     """
     p_lidar, values = scan_values(scan, style)
-    rgb = colour_map(values, style.colormap, style.clip_percentiles)
+    near = np.linalg.norm(p_lidar, axis=1) < style.range_radius_m
+    rgb = colour_map(values, style.colormap, style.clip_percentiles, near)
     keep = thin_evenly(len(p_lidar), style.max_points)
     return p_lidar[keep], rgb[keep]
