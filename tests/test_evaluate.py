@@ -189,6 +189,13 @@ def test_evaluate_numbers_follow_the_stand_in(dataset: dict[str, Path], study: d
     assert s["3dfm"]["errors"]["paper"]["n"] == len(evaluated) - 1
     true_3dfm = np.array([np.linalg.norm(_offset(i, "3dfm")) for i in evaluated if i != MISSED_3DFM])
     assert s["3dfm"]["errors"]["true"]["median"] == pytest.approx(np.median(true_3dfm))
+    # The rank correlation of paper and true errors, recomputed from the stand-in's known errors.
+    from scipy.stats import spearmanr
+
+    both = [i for i in evaluated if i != MISSED_3DFM]
+    true = [np.linalg.norm(_p_ref(i) + _offset(i, "3dfm") - _p_ref(i)) for i in both]  # as rounded in the pipeline
+    rho = spearmanr([_paper_error(i, "3dfm") for i in both], true)
+    assert s["3dfm"]["paper_vs_true"]["spearman_rho"] == pytest.approx(rho.statistic)
     # Agreement covers every labelled scan, the calibration scan included; the missed one is reported.
     ag = s["3dfm"]["agreement"]
     assert ag["missing"] == [MISSED_3DFM] and ag["passed"] is False

@@ -9,6 +9,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from scipy.stats import spearmanr
 
 from perception import stats
 from perception.evaluation import consistency
@@ -161,6 +162,23 @@ def repeatability_dict(rep: list[consistency.Repeatability], session: tuple[int,
     return out
 
 
+def paper_true_correlation(a: MethodAnalysis) -> dict[str, Any] | None:
+    """Spearman rank correlation of the paper error with the true error over scans that have both: does
+    a small registration residual mean a small distance to the truth?"""
+    if a.true is None:
+        return None
+    true_by_scan = dict(zip(a.true.scans.tolist(), a.true.errors.tolist(), strict=True))
+    pairs = [
+        (p, true_by_scan[s])
+        for s, p in zip(a.paper.scans.tolist(), a.paper.errors.tolist(), strict=True)
+        if s in true_by_scan
+    ]
+    if len(pairs) < 3:
+        return {"n": len(pairs), "spearman_rho": None, "p": None}
+    res = spearmanr(*np.array(pairs).T)
+    return {"n": len(pairs), "spearman_rho": float(res.statistic), "p": float(res.pvalue)}
+
+
 def method_summary(a: MethodAnalysis, config: EvaluationConfig) -> dict[str, Any]:
     """The JSON block of one method in ``summary.json``."""
     errors: dict[str, Any] = {"paper": a.paper.summary}
@@ -171,6 +189,7 @@ def method_summary(a: MethodAnalysis, config: EvaluationConfig) -> dict[str, Any
         "n_found": sum(r.found for r in a.results),
         "not_found": {str(r.scan): r.reason for r in a.results if not r.found},
         "errors": errors,
+        "paper_vs_true": paper_true_correlation(a),
         "agreement": None if a.agreement is None else a.agreement.as_dict(),
         "repeatability": repeatability_dict(a.repeatability, config.repeatability_session),
         "viewpoint": None if a.viewpoint is None else a.viewpoint.as_dict(),

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from perception.evaluation.analysis import MethodAnalysis, headline_repeatability
+from perception.evaluation.analysis import MethodAnalysis, headline_repeatability, paper_true_correlation
 from perception.evaluation.config import EvaluationConfig
 
 M_TO_CM = 100.0
@@ -87,6 +87,19 @@ def _errors_table(analyses: list[MethodAnalysis], config: EvaluationConfig) -> l
         lines.append(_error_row(f"{a.method.upper()} paper error", a.paper.summary))
         if a.true is not None:
             lines.append(_error_row(f"{a.method.upper()} true error", a.true.summary))
+    return lines
+
+
+def _correlation_lines(analyses: list[MethodAnalysis]) -> list[str]:
+    lines = []
+    for a in analyses:
+        c = paper_true_correlation(a)
+        if c is None or c["spearman_rho"] is None:
+            continue
+        lines.append(
+            f"- {a.method.upper()}: Spearman rank correlation of paper error with true error over {c['n']} scans: "
+            f"rho = {c['spearman_rho']:.2f} (p = {c['p']:.2g})."
+        )
     return lines
 
 
@@ -274,6 +287,9 @@ def write_report(
     ]
     out += ["", _timing_line(analyses), "", "Not found:", ""] + _failures(analyses) + [""]
     out += ["## Error models beside the paper's", ""] + _errors_table(analyses, config) + [""]
+    corr = _correlation_lines(analyses)
+    if corr:
+        out += ["Does a small paper error mean a small true error?", ""] + corr + [""]
     out += ["### Number of components (BIC, lower is better)", ""] + _bic_table(analyses, config) + [""]
     scores = _scores_lines(analyses, config)
     if scores:
