@@ -159,7 +159,8 @@ def test_detection_points_are_drawn_in_their_colour(static_page, inputs):
 
 def test_a_failed_detection_shows_its_reason(inputs, tmp_path):
     scan, robot, _, _, cell = inputs
-    html = write_html(tmp_path / "failed.html", PreviewScene(scan=scan, detection=failed_detection(), robot=robot, cell=cell))
+    scene = PreviewScene(scan=scan, detection=failed_detection(), robot=robot, cell=cell)
+    html = write_html(tmp_path / "failed.html", scene)
     text = html.read_text()
     reason = "nothing stands at the bollard head&#x27;s height"
     assert f"<title>Mooring preview: Bollard not found: {reason}</title>" in text
@@ -236,7 +237,8 @@ def test_live_page_shows_the_scene_and_plays_the_placement(inputs):
             duration = page.evaluate("() => viewer.animator.duration")
             assert duration == pytest.approx((summary.n_animation_frames - 1) / fps, rel=1e-6)
             # Actions take effect once played (as with the page's play button); then scrub to the end.
-            page.evaluate("d => { viewer.animator.play(); viewer.animator.pause(); viewer.animator.seek(d); }", duration)
+            scrub = "d => { viewer.animator.play(); viewer.animator.pause(); viewer.animator.seek(d); }"
+            page.evaluate(scrub, duration)
             T_end = frame_pose(robot, traj.q[-1], robot.tcp_frame)
             eye = page.evaluate("() => viewer.scene_tree.find(['meshcat', 'eye']).object.position.toArray()")
             np.testing.assert_allclose(eye, T_end[:3, 3], atol=1e-5)

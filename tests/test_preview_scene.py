@@ -130,7 +130,9 @@ def test_a_trajectory_for_other_joints_is_refused_by_name(robot):
 
 def test_config_loads_from_toml_and_rejects_unknown_keys(tmp_path):
     good = tmp_path / "preview.toml"
-    good.write_text('[preview.scan]\nmax_points = 5000\ncolour_by = "reflectivity"\n[preview.camera]\neye_base = [3.0, -2.0, 2.0]\n')
+    good.write_text(
+        '[preview.scan]\nmax_points = 5000\ncolour_by = "reflectivity"\n[preview.camera]\neye_base = [3.0, -2.0, 2.0]\n'
+    )
     cfg = PreviewConfig.from_toml(good)
     assert cfg.scan.max_points == 5000 and cfg.scan.colour_by == "reflectivity"
     assert cfg.camera.eye_base == (3.0, -2.0, 2.0)
@@ -184,7 +186,8 @@ def test_animation_has_frames_at_fps_and_ends_at_the_final_pose(scan, robot):
     assert eye["fps"] == fps
     pos = next(tr for tr in eye["tracks"] if tr["name"] == ".position")
     assert [k["time"] for k in pos["keys"]] == list(range(summary.n_animation_frames))
-    np.testing.assert_allclose(pos["keys"][-1]["value"], frame_pose(robot, traj.q[-1], robot.tcp_frame)[:3, 3], atol=1e-9)
+    p_end = frame_pose(robot, traj.q[-1], robot.tcp_frame)[:3, 3]
+    np.testing.assert_allclose(pos["keys"][-1]["value"], p_end, atol=1e-9)
     link = clips["/meshcat/arm/visuals/link_3_0"]
     pos = next(tr for tr in link["tracks"] if tr["name"] == ".position")
     t_mid = (summary.n_animation_frames // 2) / fps
@@ -240,3 +243,15 @@ def test_the_bollard_model_is_drawn_as_given_in_the_lidar_frame(scan):
     assert paths.BOLLARD.startswith(paths.LIDAR + "/"), "the model is drawn under the lidar node"
     with pytest.raises(SceneError, match="bollard_mesh_lidar"):
         build_scene(vis, PreviewScene(scan=scan, bollard_mesh_lidar=(vertices[:, :2], faces)))
+
+
+def test_without_a_trajectory_the_arm_and_lidar_are_at_the_scans_joint_angles(scan, robot):
+    q_scan = robot.q_observe + np.array([0.2, -0.1, 0.1, 0.0, 0.15, -0.3])
+    vis, rec = recording_visualizer()
+    summary = build_scene(vis, PreviewScene(scan=scan, robot=robot, q_scan=q_scan))
+    np.testing.assert_allclose(summary.T_base_lidar, frame_pose(robot, q_scan, robot.lidar_frame), atol=1e-9)
+    for name, T in geometry_placements(robot, q_scan).items():
+        np.testing.assert_allclose(matrix_of(rec.last("set_transform", f"/meshcat/arm/visuals/{name}")), T, atol=1e-6)
+    assert summary.n_animation_frames == 0 and rec.last("set_animation", "") is None
+    with pytest.raises(SceneError, match="6 joints"):
+        build_scene(vis, PreviewScene(scan=scan, robot=robot, q_scan=q_scan[:4]))

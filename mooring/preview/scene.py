@@ -38,11 +38,12 @@ from robots.robot import Robot
 class PreviewScene:
     """The inputs of one preview; all but the scan are optional (draw what is known).
 
-    ``T_base_lidar`` (4, 4): the scan's pose in the base frame; when None, the robot's lidar frame at its
-    observation pose, or identity with no robot. ``bollard_mesh_lidar``: ``(vertices (N, 3) [m],
-    faces (M, 3))`` of the bollard model at its estimated pose, in the lidar frame. ``eye_diameter_m``:
-    the rope's eye [m] (the configured default when None). ``message``: shown to the operator; when
-    None and the detection failed, its reason is shown.
+    ``q_scan`` [rad]: the arm's joint angles when the scan was taken (default: its observation pose); the
+    arm is drawn there when there is no trajectory. ``T_base_lidar`` (4, 4): the scan's pose in the base
+    frame; when None, the robot's lidar frame at ``q_scan``, or identity with no robot.
+    ``bollard_mesh_lidar``: ``(vertices (N, 3) [m], faces (M, 3))`` of the bollard model at its estimated
+    pose, in the lidar frame. ``eye_diameter_m``: the rope's eye [m] (the configured default when None).
+    ``message``: shown to the operator; when None and the detection failed, its reason is shown.
     """
 
     scan: Scan
@@ -54,16 +55,28 @@ class PreviewScene:
     eye_diameter_m: float | None = None
     cell: Cell | None = None
     message: str | None = None
+    q_scan: np.ndarray | None = None
+
+    def resolved_q_scan(self) -> np.ndarray:
+        """``q_scan`` as given, else the robot's observation pose [rad] (``SceneError`` without a robot)."""
+        if self.robot is None:
+            raise SceneError("q_scan", "joint angles need the robot they belong to")
+        q = self.robot.q_observe if self.q_scan is None else self.q_scan
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+        if q.shape != (self.robot.nq,):
+            robot = f"robot {self.robot.name!r} has {self.robot.nq} joints"
+            raise SceneError("q_scan", f"it has {q.size} values but {robot}")
+        return q
 
     def resolved_T_base_lidar(self) -> np.ndarray:
-        """``T_base_lidar`` as given, else from the robot's observation pose, else identity."""
+        """``T_base_lidar`` as given, else the robot's lidar frame at ``q_scan``, else identity."""
         if self.T_base_lidar is not None:
             T = np.asarray(self.T_base_lidar, dtype=np.float64)
             if T.shape != (4, 4):
                 raise SceneError("T_base_lidar", f"it has shape {T.shape}, not (4, 4)")
             return T
         if self.robot is not None:
-            return frame_placements(self.robot, self.robot.q_observe[None, :], self.robot.lidar_frame)[0]
+            return frame_placements(self.robot, self.resolved_q_scan()[None, :], self.robot.lidar_frame)[0]
         return np.eye(4)
 
     def operator_message(self) -> str | None:
@@ -119,7 +132,7 @@ def build_scene(
     """Draw ``scene`` into ``vis`` (clearing what was there) and return what was drawn.
 
     Draws the scan (thinned, colour-mapped), the detector's points and centroid, the bollard model, the
-    quay box, the arm at the trajectory's first configuration (or its observation pose), the rope's eye
+    quay box, the arm at the trajectory's first configuration (or at ``q_scan``), the rope's eye
     at the TCP, the base and lidar frames, the trajectory as a Meshcat animation at ``fps`` (played at
     once if ``autoplay``, default from the configuration) and the operator's message, and fixes the
     camera. ``SceneError`` if the trajectory does not fit the robot, or a trajectory comes without one.
@@ -149,7 +162,7 @@ def build_scene(
         if scene.trajectory is not None:
             _, q_frames = resample(scene.trajectory, cfg.animation.fps)
         else:
-            q_frames = np.asarray(robot.q_observe, dtype=np.float64)[None, :]
+            q_frames = scene.resolved_q_scan()[None, :]
         q_shown = q_frames[0]
         arm.display(vis, q_shown)
         T_base_tcp = frame_placements(robot, q_frames, robot.tcp_frame)
