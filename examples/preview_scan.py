@@ -43,6 +43,7 @@ def preview_scene(scan: Scan, result: MooringResult, pipeline: MooringPipeline) 
         eye_diameter_m=pipeline.config.planning.eye_diameter_m,
         cell=pipeline.cell,
         message=message,
+        q_scan=result.q_scan,
     )
 
 
