@@ -22,5 +22,14 @@ bench: $(STAMP)
 	$(PY) -m perception.bench $(SCENE)
 	$(PY) -m planning.bench
 
+# The paper's Section V study on the dataset's scans (../shared/data beside the repo, or DATA=...).
+DATA ?= ../shared/data
+evaluate: $(STAMP)
+	$(PY) -m perception.evaluate $(DATA)/scans --reference $(DATA)/reference.csv \
+	    --poses $(DATA)/scan_to_calibration.csv --config config/mooring.toml --out out/eval
+
+preview: $(STAMP)
+	$(PY) -m mooring.plan $(SCENE) --html out/preview.html
+
 clean:
 	rm -rf out .pytest_cache

@@ -26,4 +26,5 @@ if [ ! -x "$VENV/bin/python" ]; then
   python3 -m venv "$VENV"
 fi
 echo "setup: installing the project into $VENV"
-"$VENV/bin/pip" install -q -e ".[dev]"
+# (pip warns about every missing local index folder of this machine's pip.conf: keep only real messages)
+"$VENV/bin/pip" install -q -e ".[dev]" 2> >(grep -v "^WARNING: Location '.*' is ignored" >&2)
