@@ -28,8 +28,10 @@ evaluate: $(STAMP)
 	$(PY) -m perception.evaluate $(DATA)/scans --reference $(DATA)/reference.csv \
 	    --poses $(DATA)/scan_to_calibration.csv --config config/mooring.toml --out out/eval
 
+# The README's screenshot: the preview page of a bundled scan, rendered by headless Chromium.
 preview: $(STAMP)
 	$(PY) -m mooring.plan $(SCENE) --html out/preview.html
+	$(PY) -m mooring.preview.snapshot out/preview.html docs/preview.png
 
 clean:
 	rm -rf out .pytest_cache

@@ -249,7 +249,7 @@ def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any) ->
         trajectory=result.plan.trajectory if result.plan else None,
         T_base_lidar=result.target.T_base_lidar if result.target else None,
         bollard_mesh_lidar=mesh, eye_diameter_m=pipeline.config.planning.eye_diameter_m,
-        cell=pipeline.cell, message=message,
+        cell=pipeline.cell, message=message, q_scan=result.q_scan,
     )
     if args.html:
         path = write_html(args.html, scene)
