@@ -23,7 +23,7 @@ from robots.cell import load_cell  # noqa: E402
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tcp-z-m", type=float, default=0.65, help="rope TCP along tool z [m]; <0: as configured")
+    parser.add_argument("--tcp-z-m", type=float, default=-1.0, help="rope TCP along tool z [m]; <0: as configured")
     parser.add_argument("--sigma-m", type=float, default=0.01, help="perception's 1-sigma [m]")
     args = parser.parse_args()
     robot = load_robot("abb_irb4600", None if args.tcp_z_m < 0 else args.tcp_z_m)

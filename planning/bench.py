@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("-n", type=int, default=20, help="plans per target")
     parser.add_argument("--robot", default="abb_irb4600")
     parser.add_argument(
-        "--tcp-z-m", type=float, default=0.65, help="rope TCP along tool z [m]; negative: the arm's own"
+        "--tcp-z-m", type=float, default=-1.0, help="rope TCP along tool z [m]; negative: the arm's own"
     )
     args = parser.parse_args(argv)
     tcp_z = None if args.tcp_z_m < 0 else args.tcp_z_m

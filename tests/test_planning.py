@@ -28,9 +28,8 @@ from robots.cell import Cell, load_cell
 from robots.robot import Robot
 
 SIGMA_M = 0.01
-# The arm's own config puts the rope TCP 0.45 m along tool z, 0.07 m past its 0.38 m gripper bar: at release
-# depth the bar would be inside the head. These tests plan with the eye held 0.65 m out.
-TCP_Z_M = 0.65
+# The arm as configured (the rope TCP 0.65 m along tool z, 0.27 m past the gripper's 0.38 m bar).
+TCP_Z_M = None
 
 
 @pytest.fixture(scope="module")
