@@ -22,6 +22,18 @@ def _lookup(px: float, py: float, pz: float, origin: np.ndarray, inv_cell: float
 
 
 @njit(cache=True)
+def _match(src: np.ndarray, a: int, R: np.ndarray, t: np.ndarray, points: np.ndarray, lut: np.ndarray,
+           origin: np.ndarray, inv_cell: float, dims: np.ndarray, strides: np.ndarray
+           ) -> tuple[float, float, float, int, float, float, float]:
+    """Source point ``a`` moved by (R, t), its template match ``b`` and the offset from it."""
+    px = R[0, 0] * src[a, 0] + R[0, 1] * src[a, 1] + R[0, 2] * src[a, 2] + t[0]
+    py = R[1, 0] * src[a, 0] + R[1, 1] * src[a, 1] + R[1, 2] * src[a, 2] + t[1]
+    pz = R[2, 0] * src[a, 0] + R[2, 1] * src[a, 1] + R[2, 2] * src[a, 2] + t[2]
+    b = _lookup(px, py, pz, origin, inv_cell, dims, strides, lut)
+    return px, py, pz, b, px - points[b, 0], py - points[b, 1], pz - points[b, 2]
+
+
+@njit(cache=True)
 def _rodrigues(x: np.ndarray) -> np.ndarray:
     T = np.eye(4)
     th = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
@@ -53,11 +65,7 @@ def icp_point_to_plane(src: np.ndarray, T0: np.ndarray, points: np.ndarray, norm
         t = T[:3, 3]
         J = np.empty(6)
         for a in range(n_src):
-            px = R[0, 0] * src[a, 0] + R[0, 1] * src[a, 1] + R[0, 2] * src[a, 2] + t[0]
-            py = R[1, 0] * src[a, 0] + R[1, 1] * src[a, 1] + R[1, 2] * src[a, 2] + t[1]
-            pz = R[2, 0] * src[a, 0] + R[2, 1] * src[a, 1] + R[2, 2] * src[a, 2] + t[2]
-            b = _lookup(px, py, pz, origin, inv_cell, dims, strides, lut)
-            dx, dy, dz = px - points[b, 0], py - points[b, 1], pz - points[b, 2]
+            px, py, pz, b, dx, dy, dz = _match(src, a, R, t, points, lut, origin, inv_cell, dims, strides)
             if dx * dx + dy * dy + dz * dz > max2:
                 continue
             nx, ny, nz = normals[b, 0], normals[b, 1], normals[b, 2]
@@ -149,11 +157,7 @@ def point_to_plane_score(src: np.ndarray, T: np.ndarray, points: np.ndarray, nor
     R = T[:3, :3]
     t = T[:3, 3]
     for a in range(src.shape[0]):
-        px = R[0, 0] * src[a, 0] + R[0, 1] * src[a, 1] + R[0, 2] * src[a, 2] + t[0]
-        py = R[1, 0] * src[a, 0] + R[1, 1] * src[a, 1] + R[1, 2] * src[a, 2] + t[1]
-        pz = R[2, 0] * src[a, 0] + R[2, 1] * src[a, 1] + R[2, 2] * src[a, 2] + t[2]
-        b = _lookup(px, py, pz, origin, inv_cell, dims, strides, lut)
-        dx, dy, dz = px - points[b, 0], py - points[b, 1], pz - points[b, 2]
+        _, _, _, b, dx, dy, dz = _match(src, a, R, t, points, lut, origin, inv_cell, dims, strides)
         if dx * dx + dy * dy + dz * dz > max2:
             continue
         r = dx * normals[b, 0] + dy * normals[b, 1] + dz * normals[b, 2]
