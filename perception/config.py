@@ -107,8 +107,9 @@ class AcceptConfig:
 
     inlier_distance_m: float = 0.03  # about 3 sigma of the OS-1's range noise at 1.2 m
     min_fitness: float = 0.8  # fraction of the candidate's points within inlier distance of the template
-    max_rmse_m: float = 0.015
+    max_rmse_m: float = 0.02  # 1.5x the fit's floor set by the OS-1's range noise here (RMSE 8-13.5 mm)
     min_top_coverage: float = 0.5  # fraction of the template's top surface seen in the scan
+    coverage_radius_m: float = 0.02  # a top point counts as seen with a scan point this close [m] (~2x spacing)
     min_top_points: int = 40
     clear_above_m: float = 0.04  # free space above the head: no returns this far above its top [m]
     clear_ring_m: tuple[float, float] = (0.04, 0.12)  # free ring around the head, beyond its radius [m]

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from perception.config import PerceptionConfig
 from perception._kernels import grid_neighbour_count, roi_mask
@@ -327,8 +328,7 @@ def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepar
     on_top = inl & prepared.template.top_mask[idx]
     # Coverage: fraction of the template's top points with a scan point nearby.
     if on_top.any():
-        from scipy.spatial import cKDTree
-        dd, _ = cKDTree(p_b[on_top]).query(prepared.top_points, k=1, distance_upper_bound=2.5 * acc.inlier_distance_m)
+        dd, _ = cKDTree(p_b[on_top]).query(prepared.top_points, k=1, distance_upper_bound=acc.coverage_radius_m)
         coverage = float(np.isfinite(dd).mean())
     else:
         coverage = 0.0
@@ -356,6 +356,7 @@ def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepar
     det = Detection(
         found=found, method=method, reason=None if found else "no bollard: " + "; ".join(reasons),
         p_lidar=centroid_l, normal_lidar=normal_l, T_lidar_template=T_l_b, points_lidar=top_pts_l,
-        n_points=n_top, fitness=fitness, rmse_m=rmse, paper_error_m=paper_err, sigma_m=sigma,
+        n_points=n_top, fitness=fitness, rmse_m=rmse, top_coverage=coverage, paper_error_m=paper_err,
+        sigma_m=sigma,
     )
     return det, points[inl]

@@ -45,6 +45,7 @@ class Detection:
     n_points: int = 0
     fitness: float = 0.0  # fraction of template points with a scan point within the inlier distance
     rmse_m: float = float("nan")  # RMS of inlier residuals [m]
+    top_coverage: float = 0.0  # fraction of the template's top surface with scan points on it
     paper_error_m: float = float("nan")  # Algorithm 1 step 11: |c - o_i| after alignment [m]
     sigma_m: float = float("nan")  # 1-sigma position uncertainty of p_lidar [m]
     timing_ms: dict = field(default_factory=dict)
