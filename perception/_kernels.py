@@ -164,3 +164,15 @@ def point_to_plane_score(src: np.ndarray, T: np.ndarray, points: np.ndarray, nor
         ss += r * r
         n_in += 1
     return n_in, ss
+
+
+def warm_up() -> None:
+    """Load (or compile) every kernel now, so the first frame does not pay for it (~0.3 s from cache)."""
+    xyz = np.zeros((2, 2, 3))
+    roi_mask(xyz, np.zeros(2, np.int64), np.zeros(3), 1.0, 0.1)
+    grid_neighbour_count(xyz, np.zeros((2, 2), np.bool_), 0.1)
+    pts = np.zeros((2, 3))
+    lut = np.zeros(1, np.int32)
+    dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)
+    T = icp_point_to_plane(pts, np.eye(4), pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)[0]
+    point_to_plane_score(pts, T, pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1)

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from perception._kernels import warm_up
 from perception.config import PerceptionConfig
 from perception.detect import PreparedTemplate, detect
 from perception.errors import TemplateError
@@ -40,6 +41,7 @@ class BollardPerception:
         """
         if not isinstance(config, PerceptionConfig):
             config = PerceptionConfig() if config is None else PerceptionConfig.from_toml(config)
+        warm_up()
         model = load_bollard_model(config.bollard)
         cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m)
         bp = BollardPerception(config=config, model=model, cad=cad)

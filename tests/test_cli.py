@@ -162,3 +162,11 @@ def test_entry_point_prints_positions_and_duration() -> None:
                           cwd=ROOT, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert "p_lidar" in proc.stdout and "p_base" in proc.stdout and "plan     OK" in proc.stdout
+
+
+def test_html_preview_is_one_self_contained_page(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run(capsys, SCAN, "--html", tmp_path / "p.html")
+    assert code == 0 and "preview  written to" in out
+    page = (tmp_path / "p.html").read_text()
+    assert "<html" in page.lower() and len(page) > 100_000  # the viewer's JavaScript is inlined
+    assert 'src="http' not in page and "src='http" not in page  # nothing to fetch: it opens offline
