@@ -8,10 +8,11 @@ One function of (scan, template, config). The steps, each a small function below
 3. ``support_plane``: RANSAC for the surface the bollard stands on (quay, table), on a few thousand points.
 4. ``head_candidates``: points at the head's height band above that plane, split into grid-connected
    clusters.
-5. ``register``: trimmed point-to-plane ICP of each candidate onto the template, from a few yaw starts
-   (the head's long axis from PCA), keeping the best.
-6. ``accept``: the candidate is the bollard only if it fits the template's shape and size (inlier
-   fraction, RMSE, how much of the top surface it covers); otherwise not found, with the reason.
+5. ``register``: trimmed point-to-plane ICP of each candidate onto the template, from evenly spaced yaw
+   starts about the support's normal (coarse, thinned template), the best few refined (full template).
+6. ``_evaluate``: the candidate is the bollard only if it fits the template's shape and size (inlier
+   fraction, RMSE, how much of the top surface it covers, free space above and around the head);
+   otherwise not found, with the reason.
 """
 
 from __future__ import annotations
@@ -71,15 +72,11 @@ class PreparedTemplate:
         top = template.points[template.top_mask]
         self.top_points = top
         self.top_centroid_points = top.mean(axis=0)  # c of Algorithm 1 step 3 (centroid of the top points)
-        band = template.meta["head_band_m"]
+        band = template.meta["head_band_m"]  # heights [m] above the support the template spans
         self.band_low, self.band_high = float(band[0]), float(band[1])
-        # The top's extent in the horizontal plane, for the PCA yaw start and the size check.
+        # The top's largest horizontal extent [m] (along its principal axes in the x-z plane).
         xz = top[:, [0, 2]] - top[:, [0, 2]].mean(0)
-        evals, evecs = np.linalg.eigh(np.cov(xz.T))
-        self.top_long_axis = evecs[:, 1]
-        self.top_elongation = float(np.sqrt(evals[1] / max(evals[0], 1e-12)))
-        self.top_extent_m = float(np.ptp(xz @ evecs, axis=0).max())
-        self.top_tree_spacing = float(template.meta.get("spacing_m", 0.005))
+        self.top_extent_m = float(np.ptp(xz @ np.linalg.eigh(np.cov(xz.T))[1], axis=0).max())
 
 
 def _voxel_first(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -252,8 +249,13 @@ def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarr
     return points if len(points) <= n else points[rng.choice(len(points), n, replace=False)]
 
 
+def _fit_score(fitness: float, rmse_m: float) -> float:
+    """One number to rank fits: the inlier fraction, less 10 per metre of RMSE (1 % per mm)."""
+    return fitness - 10.0 * rmse_m
+
+
 def _score(res: IcpResult) -> float:
-    return res.fitness - 10.0 * res.rmse_m
+    return _fit_score(res.fitness, res.rmse_m)
 
 
 def detect(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm") -> Detection:
@@ -299,7 +301,7 @@ def locate(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, met
 
 
 def _quality(det: Detection) -> float:
-    return det.fitness - 10.0 * det.rmse_m
+    return _fit_score(det.fitness, det.rmse_m)
 
 
 def _free_space_violations(others_b: np.ndarray, prepared: PreparedTemplate, config: PerceptionConfig
