@@ -66,6 +66,9 @@ class SimPoseError(SimError, ValueError):
         super().__init__(f"pose {frame} {problem}.")
 
 
+DEFAULT_REFLECTIVITY = 2000  # the ``reflectivity`` value of a mesh that gives none (typical of the lab's scans)
+
+
 def _default_pixel_shift() -> tuple[int, ...]:
     return SensorConfig().pixel_shift  # the detector's default layout, so the two always agree
 
@@ -89,28 +92,28 @@ class SimConfig:
     ambient_noise_counts: float = 60.0  # mean of the ``noise`` field (Poisson)
 
     def __post_init__(self) -> None:
-        if self.width < 1 or self.height < 2:
-            raise SimConfigError("width x height", (self.width, self.height), "needs at least 1 column and 2 rings")
+        for key, least in (("width", 1), ("height", 2)):
+            if getattr(self, key) < least:
+                raise SimConfigError(key, getattr(self, key), f"must be at least {least}")
         if not self.pixel_shift:
             raise SimConfigError("pixel_shift", self.pixel_shift, "must hold at least one shift (use [0] for none)")
-        if self.range_sigma_m < 0.0:
-            raise SimConfigError("range_sigma_m", self.range_sigma_m, "must not be negative")
+        for key in ("range_sigma_m", "min_range_m", "ambient_noise_counts"):
+            if getattr(self, key) < 0.0:
+                raise SimConfigError(key, getattr(self, key), "must not be negative")
+        for key in ("max_range_m", "frame_rate_hz", "intensity_reference_range_m"):
+            if not getattr(self, key) > 0.0:
+                raise SimConfigError(key, getattr(self, key), "must be positive")
         if not 0.0 <= self.dropout_probability <= 1.0:
             raise SimConfigError("dropout_probability", self.dropout_probability, "must lie in [0, 1]")
-        if not 0.0 <= self.min_range_m < self.max_range_m:
-            raise SimConfigError("min_range_m", self.min_range_m, f"must lie in [0, max_range_m = {self.max_range_m})")
-        if self.frame_rate_hz <= 0.0 or self.intensity_reference_range_m <= 0.0 or self.ambient_noise_counts < 0.0:
-            raise SimConfigError("frame_rate_hz / intensity_reference_range_m / ambient_noise_counts",
-                                 (self.frame_rate_hz, self.intensity_reference_range_m, self.ambient_noise_counts),
-                                 "must be positive (the noise may be zero)")
+        if self.min_range_m >= self.max_range_m:
+            raise SimConfigError("min_range_m", self.min_range_m, f"must be below max_range_m = {self.max_range_m}")
 
     @staticmethod
     def from_dict(data: dict[str, Any]) -> "SimConfig":
         """Build from a table; unknown keys raise ``SimConfigError`` naming them."""
         known = {f.name for f in dataclasses.fields(SimConfig)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise SimConfigError(", ".join(unknown), None, f"is unknown (known: {sorted(known)})")
+        for key in sorted(set(data) - known):
+            raise SimConfigError(key, data[key], f"is unknown; the settings are {', '.join(sorted(known))}")
         return SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
     @staticmethod
@@ -139,7 +142,7 @@ class Mesh:
     vertices: np.ndarray
     faces: np.ndarray
     name: str
-    reflectivity: int = 2000
+    reflectivity: int = DEFAULT_REFLECTIVITY
 
     def transformed(self, T_world_mesh: np.ndarray) -> "Mesh":
         """This mesh's vertices (given in a frame ``mesh``) mapped into the world by ``T_world_mesh``."""
@@ -179,13 +182,13 @@ def check_pose(T: np.ndarray, frame: str) -> np.ndarray:
 
 
 def bollard_mesh(model: BollardModel, T_world_bollard: np.ndarray, name: str = "bollard",
-                 reflectivity: int = 2000) -> Mesh:
+                 reflectivity: int = DEFAULT_REFLECTIVITY) -> Mesh:
     """The scaled CAD bollard placed in the world by ``T_world_bollard`` (bollard frame: +y up)."""
     return Mesh(model.vertices, model.faces, name, reflectivity).transformed(T_world_bollard)
 
 
 def ground_plane(height: float, size: float, center_xy: tuple[float, float] = (0.0, 0.0),
-                 name: str = "ground", reflectivity: int = 2000) -> Mesh:
+                 name: str = "ground", reflectivity: int = DEFAULT_REFLECTIVITY) -> Mesh:
     """A horizontal square ``size`` [m] on a side at world ``z = height`` [m], centred on ``center_xy`` [m]."""
     h = 0.5 * size
     cx, cy = center_xy
@@ -195,7 +198,7 @@ def ground_plane(height: float, size: float, center_xy: tuple[float, float] = (0
 
 
 def box(center: np.ndarray, size: np.ndarray, R: np.ndarray | None = None, name: str = "box",
-        reflectivity: int = 2000) -> Mesh:
+        reflectivity: int = DEFAULT_REFLECTIVITY) -> Mesh:
     """A closed box of edge lengths ``size`` [m] along the columns of ``R`` (world axes if None), centred
     on ``center`` [m] (world frame)."""
     corners = (np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], float) - 0.5) * np.asarray(size, float)
@@ -274,9 +277,10 @@ def cast(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig) -> Hits:
     if not scene.meshes:
         raise SimError("the scene has no meshes to cast rays at.")
     rc = o3d.t.geometry.RaycastingScene()
-    for mesh in scene.meshes:
-        rc.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
-                         o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    ids = [rc.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+                            o3d.core.Tensor(np.asarray(mesh.faces, np.uint32))) for mesh in scene.meshes]
+    mesh_of_id = np.full(max(ids) + 1, -1, np.int64)
+    mesh_of_id[ids] = np.arange(len(ids))  # open3d's geometry id -> index into scene.meshes
     d_lidar = beam_directions(config)
     d_world = d_lidar.reshape(-1, 3) @ T[:3, :3].T
     rays = np.hstack([np.broadcast_to(T[:3, 3], d_world.shape), d_world]).astype(np.float32)
@@ -284,10 +288,12 @@ def cast(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig) -> Hits:
     t_hit = ans["t_hit"].numpy().astype(np.float64)
     gid = ans["geometry_ids"].numpy()
     hit = np.isfinite(t_hit) & (gid != o3d.t.geometry.RaycastingScene.INVALID_ID)
+    index = np.full(gid.shape, -1, np.int64)
+    index[hit] = mesh_of_id[gid[hit]]
     cos_inc = np.abs(np.einsum("ij,ij->i", ans["primitive_normals"].numpy().astype(np.float64), d_world))
     shape = (config.height, config.width)
     return Hits(range_m=np.where(hit, t_hit, np.inf).reshape(shape),
-                mesh_index=np.where(hit, gid.astype(np.int64), -1).reshape(shape),
+                mesh_index=index.reshape(shape),
                 cos_incidence=np.where(hit, cos_inc, 0.0).reshape(shape), directions_lidar=d_lidar)
 
 
