@@ -65,7 +65,8 @@ def single(args: argparse.Namespace) -> None:
     out = args.out or Path(tempfile.mkdtemp()) / "sim_scan.pcd"
     write_pcd(out, scan)
     back = read_pcd(out)
-    print(f"wrote {out} ({out.stat().st_size // 1024} KiB), read back: {back.order}, fields {' '.join(back.field_names)}")
+    print(f"wrote {out} ({out.stat().st_size // 1024} KiB), read back: {back.order}, "
+          f"fields {' '.join(back.field_names)}")
     print(f"true head-top centroid (lidar frame): {np.round(p_true, 4).tolist()} m")
     for method in ("3dfm", "mfcm"):
         det = bp.detect(back, method)
@@ -96,14 +97,15 @@ def sweep(args: argparse.Namespace) -> None:
                         row += [1e3 * np.linalg.norm(det.p_lidar - p), angle_deg(det.normal_lidar, up)] \
                             if det.found else [np.nan, np.nan]
                     rows.append(row)
-                    print(f"{d:10.2f} {t:8.0f} {y:7.0f} {seed:4d} | {row[4]:7.1f} {row[5]:8.2f} | {row[6]:7.1f} {row[7]:8.2f}")
+                    print(f"{d:10.2f} {t:8.0f} {y:7.0f} {seed:4d} | {row[4]:7.1f} {row[5]:8.2f} | "
+                          f"{row[6]:7.1f} {row[7]:8.2f}")
                 case += 1
     a = np.array(rows)
     for name, col in (("3dfm", 4), ("mfcm", 6)):
         e, g = a[:, col], a[:, col + 1]
         print(f"{name}: {np.isnan(e).sum()} of {len(e)} not found; centroid error max {np.nanmax(e):.1f} mm, "
-              f"p95 {np.nanpercentile(e, 95):.1f}, median {np.nanmedian(e):.1f}; axis error max {np.nanmax(g):.2f} deg, "
-              f"median {np.nanmedian(g):.2f}")
+              f"p95 {np.nanpercentile(e, 95):.1f}, median {np.nanmedian(e):.1f}; "
+              f"axis error max {np.nanmax(g):.2f} deg, median {np.nanmedian(g):.2f}")
         for t in TILTS_DEG:
             sel = a[:, 1] == t
             print(f"  tilt {t:4.0f} deg: max {np.nanmax(e[sel]):5.1f} mm, median {np.nanmedian(e[sel]):5.1f} mm, "
@@ -112,7 +114,8 @@ def sweep(args: argparse.Namespace) -> None:
     print(f"head-sized box {HEAD_BOX_M} m on the ground, no bollard (1.15 m):")
     bpr = BollardPerception.from_config(calibration=CALIBRATION)
     for t in TILTS_DEG:
-        for b, m, label in ((bpr, "3dfm", "3dfm"), (bpr, "mfcm", "mfcm(real template)"), (bpm, "mfcm", "mfcm(sim template)")):
+        for b, m, label in ((bpr, "3dfm", "3dfm"), (bpr, "mfcm", "mfcm(real template)"),
+                            (bpm, "mfcm", "mfcm(sim template)")):
             stats = []
             for s in range(args.seeds):
                 for yaw in (0.0, 0.3, 0.9):

@@ -334,7 +334,8 @@ HEAD_BOX_M = (0.31, 0.24, 0.25)  # the head's footprint (robots/cells/default.to
 @pytest.fixture(scope="module")
 def head_box(perception: BollardPerception, model: BollardModel) -> dict[str, list[Detection]]:
     """Detections of the box alone on the ground, seen from 1.15 m at tilts 0/18/36 deg, turned 0/0.3/0.9 rad."""
-    scans = [simulated_view(model, 1.15, tilt, 0.0, seed=5, with_bollard=False, extra=(_box_on_ground(HEAD_BOX_M, yaw),))[0]
+    scans = [simulated_view(model, 1.15, tilt, 0.0, seed=5, with_bollard=False,
+                            extra=(_box_on_ground(HEAD_BOX_M, yaw),))[0]
              for tilt in (0.0, 18.0, 36.0) for yaw in (0.0, 0.3, 0.9)]
     return {m: [perception.detect(scan, m) for scan in scans] for m in ("3dfm", "mfcm")}
 
