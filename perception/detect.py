@@ -64,6 +64,8 @@ class PreparedTemplate:
                  coarse_from: "PreparedTemplate | None" = None) -> None:
         self.template = template
         self.matcher = TemplateMatcher(template.points, template.normals)
+        # The CAD template judges every candidate's shape (see ``shape_check``), whatever refines its pose.
+        self.reference: PreparedTemplate = coarse_from.reference if coarse_from is not None else self
         if coarse_from is not None:
             self.coarse = coarse_from.coarse
         else:
@@ -317,6 +319,33 @@ def _free_space_violations(others_b: np.ndarray, prepared: PreparedTemplate, con
     return int(above.sum()), int(ring.sum())
 
 
+def shape_check(points: np.ndarray, T_bollard_lidar: np.ndarray, reference: PreparedTemplate,
+                config: PerceptionConfig) -> tuple[float, float]:
+    """Is the candidate shaped like the bollard model? ``(fitness, relief)`` against the CAD template.
+
+    The pose is first refined on the CAD template (a few ICP steps: MFCM's pose comes from another
+    template). ``fitness``: the fraction of the candidate's points within the inlier distance of the
+    model's surface. ``relief``: the RMS distance of its top points to their best plane over their RMS
+    residual to the model: about 1 or more when the model explains the top's shape (its dome, its
+    flange) at least as well as a plane, well below 1 for a flat top where the model has relief (a box
+    the head's size). A model with a flat top makes ``relief`` about 1 for any flat top: no harm done.
+    """
+    acc, icp = config.accept, config.icp
+    src = points[:: max(1, len(points) // icp.max_source_points)]
+    T = reference.matcher.align(src, T_bollard_lidar, icp.fine_correspondence_m, icp.shape_iterations,
+                                icp.convergence_m).T
+    d, r, idx = reference.matcher.residuals(points, T, acc.inlier_distance_m)
+    inl = np.isfinite(d)
+    top = inl & reference.template.top_mask[idx]
+    if top.sum() < 4:
+        return float(inl.mean()), 0.0
+    q = points[top]
+    centred = q - q.mean(axis=0)
+    plane_rms = float(np.sqrt(np.linalg.svd(centred, compute_uv=False)[-1] ** 2 / len(q)))
+    model_rms = float(np.sqrt(np.mean(r[top] ** 2)))
+    return float(inl.mean()), plane_rms / max(model_rms, 1e-9)
+
+
 def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepared: PreparedTemplate,
               config: PerceptionConfig, method: str) -> tuple[Detection, np.ndarray]:
     acc = config.accept
@@ -343,7 +372,14 @@ def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepar
     sigma = float(np.hypot(rmse / np.sqrt(n_top), acc.systematic_sigma_m)) if n_top else float("nan")
     others_b = roi_points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
     n_above, n_ring = _free_space_violations(others_b, prepared, config)
+    shape_fitness, relief = shape_check(points, T_b_l, prepared.reference, config)
     reasons = []
+    if shape_fitness < acc.min_shape_fitness:
+        reasons.append(f"only {shape_fitness:.0%} of the candidate's points fit the bollard model's shape "
+                       f"(need {acc.min_shape_fitness:.0%})")
+    if relief < acc.min_relief_ratio:
+        reasons.append(f"its top is flatter than the bollard's (a plane fits it {1 / max(relief, 1e-9):.2f}x "
+                       f"as well as the model; need at most {1 / acc.min_relief_ratio:.2f}x)")
     if max(n_above, n_ring) > acc.max_clear_violations * len(points):
         reasons.append(f"{n_above} returns above and {n_ring} around the head where a bollard leaves free space")
     if fitness < acc.min_fitness:

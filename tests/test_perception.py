@@ -340,15 +340,11 @@ def head_box(perception: BollardPerception, model: BollardModel) -> dict[str, li
     return {m: [perception.detect(scan, m) for scan in scans] for m in ("3dfm", "mfcm")}
 
 
-@pytest.mark.xfail(strict=True, reason="3DFM accepts a 0.31 x 0.24 x 0.25 m box: 80-84 % of its points fit the "
-                   "CAD head within 3 cm, RMSE 13-14 mm, under the 80 % / 15 mm bounds (sweep: 39 of 54 views)")
 def test_head_sized_box_is_rejected_by_3dfm(head_box: dict[str, list[Detection]]) -> None:
     dets = head_box["3dfm"]
     assert not any(d.found for d in dets), [f"{d.fitness:.2f}/{1e3 * d.rmse_m:.1f}mm" for d in dets if d.found]
 
 
-@pytest.mark.xfail(strict=True, reason="MFCM with the bundled calibration template accepts a 0.31 x 0.24 x 0.25 m "
-                   "box in some views: fitness 0.80-0.82 at the 0.80 bound, RMSE 10-11 mm (sweep: 21 of 54 views)")
 def test_head_sized_box_is_rejected_by_mfcm(head_box: dict[str, list[Detection]]) -> None:
     dets = head_box["mfcm"]
     assert not any(d.found for d in dets), [f"{d.fitness:.2f}/{1e3 * d.rmse_m:.1f}mm" for d in dets if d.found]
