@@ -94,20 +94,22 @@ def icp_point_to_plane(src: np.ndarray, T0: np.ndarray, points: np.ndarray, norm
 
 
 @njit(cache=True)
-def roi_mask(xyz: np.ndarray, shift: np.ndarray, p0: np.ndarray, r_max: float, min_range: float) -> np.ndarray:
+def roi_mask(x_flat: np.ndarray, y_flat: np.ndarray, z_flat: np.ndarray, h: int, w: int, column_major: bool,
+             shift: np.ndarray, p0: np.ndarray, r_max: float, min_range: float) -> np.ndarray:
     """Destaggered ``(H, W)`` mask of returns below the lidar (y < 0) within ``r_max`` of ``p0``.
 
-    ``xyz`` is the raw (staggered) image; pixel ``[r, c]`` of the result is raw ``[r, (c - shift[r]) % W]``.
+    Reads the scan's flat coordinate fields in file order (``column_major``: point ``c * h + r`` is ring
+    ``r`` of column ``c``; else ``r * w + c``); pixel ``[r, c]`` of the result is raw ``[r, (c - shift[r]) % w]``.
     No-returns (``0 0 0``) and non-finite points are left out.
     """
-    h, w = xyz.shape[0], xyz.shape[1]
     out = np.zeros((h, w), dtype=np.bool_)
     r2max, m2 = r_max * r_max, min_range * min_range
     for r in range(h):
         s = shift[r]
         for c in range(w):
             cr = (c - s) % w
-            x, y, z = xyz[r, cr, 0], xyz[r, cr, 1], xyz[r, cr, 2]
+            k = cr * h + r if column_major else r * w + cr
+            x, y, z = float(x_flat[k]), float(y_flat[k]), float(z_flat[k])
             if not (y < 0.0):  # also false for NaN
                 continue
             rr = x * x + y * y + z * z
@@ -169,10 +171,27 @@ def point_to_plane_score(src: np.ndarray, T: np.ndarray, points: np.ndarray, nor
 def warm_up() -> None:
     """Load (or compile) every kernel now, so the first frame does not pay for it (~0.3 s from cache)."""
     xyz = np.zeros((2, 2, 3))
-    roi_mask(xyz, np.zeros(2, np.int64), np.zeros(3), 1.0, 0.1)
+    flat = np.zeros(4, np.float32)
+    roi_mask(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), np.zeros(3), 1.0, 0.1)
     grid_neighbour_count(xyz, np.zeros((2, 2), np.bool_), 0.1)
     pts = np.zeros((2, 3))
     lut = np.zeros(1, np.int32)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)
     T = icp_point_to_plane(pts, np.eye(4), pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)[0]
     point_to_plane_score(pts, T, pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1)
+    ransac_plane_counts(pts, pts, pts, 0.1)
+
+
+@njit(cache=True)
+def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
+    """For each hypothesis (unit ``normals[k]`` through ``anchors[k]``), how many ``pts`` lie within ``threshold``."""
+    out = np.zeros(normals.shape[0], dtype=np.int64)
+    for k in range(normals.shape[0]):
+        nx, ny, nz = normals[k, 0], normals[k, 1], normals[k, 2]
+        d0 = nx * anchors[k, 0] + ny * anchors[k, 1] + nz * anchors[k, 2]
+        n = 0
+        for i in range(pts.shape[0]):
+            if abs(nx * pts[i, 0] + ny * pts[i, 1] + nz * pts[i, 2] - d0) <= threshold:
+                n += 1
+        out[k] = n
+    return out

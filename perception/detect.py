@@ -26,7 +26,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from perception.config import PerceptionConfig
-from perception._kernels import grid_neighbour_count, roi_mask
+from perception._kernels import grid_neighbour_count, ransac_plane_counts, roi_mask
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
 from perception.types import Detection, Template
@@ -101,10 +101,13 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     ``expected_depth_m`` below the lidar; the grid is cropped to the shortest column span holding it.
     """
     roi_cfg = config.roi
-    xyz = scan.xyz
+    h, w = scan.height, scan.width
+    x, y, z = scan.points["x"], scan.points["y"], scan.points["z"]
+    column_major = scan.order == "column-major"
     p0 = np.array([0.0, -roi_cfg.expected_depth_m, 0.0])
-    shift = np.resize(np.asarray(config.sensor.pixel_shift, np.int64), scan.height)
-    mask_d = roi_mask(xyz, shift, p0, roi_cfg.depth_tolerance_m + roi_cfg.lateral_radius_m, roi_cfg.min_range_m)
+    shift = np.resize(np.asarray(config.sensor.pixel_shift, np.int64), h)
+    mask_d = roi_mask(x, y, z, h, w, column_major, shift, p0,
+                      roi_cfg.depth_tolerance_m + roi_cfg.lateral_radius_m, roi_cfg.min_range_m)
     cols = np.flatnonzero(mask_d.any(axis=0))
     if len(cols) == 0:
         return Roi(np.zeros((0, 3)), np.zeros(0, int), np.zeros(0, int), (scan.height, 0))
@@ -115,8 +118,10 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     col_idx = (start + np.arange(span)) % scan.width
     sub = mask_d[:, col_idx]
     r, c = np.nonzero(sub)
-    raw_c = (col_idx[c] - shift[r]) % scan.width
-    return Roi(points=xyz[r, raw_c], rows=r, cols=c, shape=sub.shape)
+    raw_c = (col_idx[c] - shift[r]) % w
+    k = raw_c * h + r if column_major else r * w + raw_c
+    points = np.column_stack([x[k], y[k], z[k]]).astype(np.float64)
+    return Roi(points=points, rows=r, cols=c, shape=sub.shape)
 
 
 def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
@@ -148,11 +153,9 @@ def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.G
     n, p0 = n[tilt_ok], tri[ok][tilt_ok, 0]
     if len(n) == 0:
         return None
-    dist = np.abs(np.einsum("kj,ij->ki", n, pts) - np.einsum("kj,kj->k", n, p0)[:, None])
-    counts = (dist <= cfg.ransac_threshold_m).sum(axis=1)
-    # Prefer the lowest of near-equally supported planes: the head top is small, the support is large.
+    counts = ransac_plane_counts(pts, np.ascontiguousarray(n), np.ascontiguousarray(p0), cfg.ransac_threshold_m)
     best = int(np.argmax(counts))
-    inl = dist[best] <= cfg.ransac_threshold_m
+    inl = np.abs(pts @ n[best] - n[best] @ p0[best]) <= cfg.ransac_threshold_m
     # Least-squares refinement on the inliers.
     q = pts[inl]
     c = q.mean(axis=0)
@@ -192,13 +195,17 @@ def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: 
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two 3-vectors (np.cross costs tens of microseconds in its generality)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _frame_from_up(up: np.ndarray, yaw_axis: np.ndarray) -> np.ndarray:
     """Rotation R_lidar_bollard whose y column is ``up`` and x column the projection of ``yaw_axis``."""
     y = up / np.linalg.norm(up)
     x = yaw_axis - (yaw_axis @ y) * y
     x /= np.linalg.norm(x)
-    z = np.cross(x, y)
-    return np.column_stack([x, y, z])
+    return np.column_stack([x, y, _cross(x, y)])
 
 
 def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig,
@@ -214,11 +221,11 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     up = plane.normal
     top = points[plane.height(points) >= float(prepared.template.meta["top_plane_m"]) - 0.02]
     c_scan = (top if len(top) >= 3 else points).mean(axis=0)
-    ref_axis = np.cross(up, [0.0, 0.0, 1.0])
+    ref_axis = _cross(up, np.array([0.0, 0.0, 1.0]))
     if np.linalg.norm(ref_axis) < 1e-6:
-        ref_axis = np.cross(up, [1.0, 0.0, 0.0])
+        ref_axis = _cross(up, np.array([1.0, 0.0, 0.0]))
     ref_axis /= np.linalg.norm(ref_axis)
-    side = np.cross(up, ref_axis)
+    side = _cross(up, ref_axis)
     c_tpl = prepared.top_points.mean(axis=0)
     coarse: list[IcpResult] = []
     for yaw in np.linspace(0.0, 2 * np.pi, cfg.yaw_hypotheses, endpoint=False):
