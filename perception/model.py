@@ -132,13 +132,11 @@ def load_bollard_model(config: BollardConfig) -> BollardModel:
     all_pts, _ = model.sample(config.sample_spacing_m, rng)
     slab = max(2 * config.sample_spacing_m, 0.01)
     levels = np.arange(top_plane, 0.0, -slab)
-    width, radius = np.zeros(len(levels)), np.zeros(len(levels))
-    centre_xz = np.median(up_pts[:, [0, 2]], axis=0)
+    width = np.zeros(len(levels))
     for i, y0 in enumerate(levels):
         s = all_pts[(all_pts[:, 1] <= y0) & (all_pts[:, 1] > y0 - slab), :][:, [0, 2]]
         if len(s):
             width[i] = np.ptp(s, axis=0).max()
-            radius[i] = np.linalg.norm(s - centre_xz, axis=1).max()
     mid = (levels > 0.3 * height) & (levels < 0.6 * height)
     if not mid.any():
         raise ModelError(f"the bollard mesh {path} is too coarse to measure its post")
@@ -147,11 +145,14 @@ def load_bollard_model(config: BollardConfig) -> BollardModel:
     if head_w < 1.1 * post_w or len(below) == 0:
         raise ModelError(f"the bollard mesh {path} shows no head wider than its post")
     underside = float(levels[below[0]])
-    head_r = float(radius[: below[0]].max())
-    post_r = float(radius[below[0]:][levels[below[0]:] > 0.3 * height].max())
 
     top = up_faces & (centres[:, 1] >= underside + 0.5 * (top_plane - underside))
     top_c = (centres[top] * areas[top, None]).sum(0) / areas[top].sum()
+    # Radii about the bollard's axis: the vertical through the top's centroid (where the eye is centred).
+    r_axis = np.linalg.norm(v[:, [0, 2]] - top_c[[0, 2]], axis=1)
+    head_r = float(r_axis[v[:, 1] >= underside].max())
+    post_band = (v[:, 1] > 0.3 * height) & (v[:, 1] < underside)
+    post_r = float(r_axis[post_band].max()) if post_band.any() else head_r
     # Put the origin under the head top's centroid so the bollard axis is the frame's y axis.
     shift = np.array([top_c[0], 0.0, top_c[2]])
     v = v - shift
