@@ -193,10 +193,9 @@ def test_model_height_and_head_size_match_the_meshs_head(model: BollardModel, me
     head = mesh.head - np.array([mesh.top_centroid[0], 0.0, mesh.top_centroid[2]])
     np.testing.assert_allclose(model.head_underside_m, mesh.underside, atol=0.012)  # both are slab searches
     # "The horizontal radius enclosing the head, about the axis": on the mesh's vertices 0.158 m. The model
-    # measures it on 5 mm surface samples about the median of its up-facing samples (not the axis), and
-    # reports 0.168 m: it encloses the head, conservatively, by at most 1.5 cm more than needed.
+    # measures it the same way but on its own underside, so the two agree to the slab search's step.
     radius = np.linalg.norm(head[:, [0, 2]], axis=1).max()
-    assert radius - 0.005 <= model.head_radius_m <= radius + 0.015
+    assert radius - 0.002 <= model.head_radius_m <= radius + 0.002
     # The cell's nominal head footprint (robots/cells/default.toml) is this head's bounding box.
     from robots.cell import load_cell
 
