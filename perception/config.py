@@ -91,13 +91,14 @@ class IcpConfig:
 
     yaw_hypotheses: int = 8  # coarse starts, evenly spaced about the support's normal
     refine_hypotheses: int = 2  # the best distinct coarse results refined on the full template
+    refine_margin: float = 0.05  # ... if their coarse score is within this of the best's
     coarse_iterations: int = 8
     coarse_source_points: int = 150
     coarse_template_voxel_m: float = 0.012  # the coarse stage matches against a thinned template [m]
     fine_iterations: int = 15
     max_correspondence_m: float = 0.05
     fine_correspondence_m: float = 0.03
-    max_source_points: int = 400
+    max_source_points: int = 600  # fine stage: most of a candidate's points (less noise in the pose)
     shape_iterations: int = 8  # CAD refinement of a pose before its shape check
     convergence_m: float = 2e-4
 

@@ -235,10 +235,13 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
         T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
         coarse.append(prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations,
                                             cfg.convergence_m))
-    # Refine the few best coarse results; distinct basins only (starts that converged apart).
+    # Refine the few best coarse results: distinct basins only (starts that converged apart), and only
+    # those that scored close to the best (a clear winner is refined alone).
     coarse.sort(key=_score, reverse=True)
     starts: list[IcpResult] = []
     for res in coarse:
+        if starts and _score(res) < _score(starts[0]) - cfg.refine_margin:
+            break
         if all(np.linalg.norm(res.T[:3, 3] - s.T[:3, 3]) > 0.01 or
                np.abs(res.T[:3, :3] - s.T[:3, :3]).max() > 0.05 for s in starts):
             starts.append(res)
