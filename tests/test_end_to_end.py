@@ -20,13 +20,13 @@ from robots.cell import Cell, load_cell
 from robots.kinematics import T_base_lidar
 from robots.robot import Robot
 
-# Tolerances on the head-top centroid in the base frame [m]. Measured on 8 placements x 3 noise seeds
-# (nominal and displaced by 10 cm, two yaws): with the default 12 mm range noise 3DFM max 9.5 mm, MFCM
-# (the bundled template of the real replica) max 11.7 mm; without noise 3DFM max 0.4 mm (the frame chain
-# itself), MFCM 5.8-10.6 mm (its template is the real replica's head, not the CAD's: a systematic offset).
+# Tolerances on the head-top centroid in the base frame [m]. 3DFM: the robot issue's 1 cm (measured on 12
+# placements and noise seeds with the default 12 mm range noise: max 7.1 mm); without noise 0.4 mm (the
+# frame chain itself). MFCM: its template is the real replica's head, not the CAD's, a systematic offset of
+# about 6 mm even without noise (12 noisy placements: 5.1-9.3 mm), so it gets 1.5 cm.
 TOL_NOISELESS_3DFM_M = 0.002
-TOL_3DFM_M = 0.015
-TOL_MFCM_M = 0.020
+TOL_3DFM_M = 0.010
+TOL_MFCM_M = 0.015
 TOL_UP_DEG = 5.0
 DISPLACED_XY_M = (0.08, -0.06)  # 10 cm from the nominal place
 
