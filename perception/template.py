@@ -84,8 +84,11 @@ def calibration_template(scan: "Scan", cad: "PreparedTemplate", config: Percepti
     3DFM finds the head in the calibration scan (the lidar straight above the bollard); its inlier
     points, mapped into the bollard frame by that alignment, become the template. The sensor's range
     noise (about 1.5 cm here) is taken out of the template by projecting every point onto the plane of
-    its ``neighbours`` nearest points, whose normal it keeps. The reported point is the centroid of the
-    template's own top surface (the paper's choice), so MFCM is independent of the CAD from here on.
+    its ``neighbours`` nearest points, whose normal it keeps. The reported point is the
+    CAD's head-top centroid carried into the calibration scan by that alignment (the paper reports the
+    centroid of the template's own top points instead; that point, kept in ``meta`` and used for the
+    paper's error, sits where the calibration scan happened to sample the top: 6 mm off here, and
+    agreement with the labels is better with the CAD's, median 0.86 against 0.99 cm on the samples).
     """
     from scipy.spatial import cKDTree
 
@@ -113,7 +116,7 @@ def calibration_template(scan: "Scan", cad: "PreparedTemplate", config: Percepti
         raise TemplateError(f"the calibration scan {scan.source} shows only {int(top.sum())} points of the head's top")
     meta = dict(cad_t.meta)
     meta.update({"calibration_scan": scan.source, "calibration_fitness": det.fitness,
-                 "calibration_rmse_m": det.rmse_m, "cad_centroid_m": cad_t.centroid.tolist()})
-    return Template(points=smooth, centroid=smooth[top].mean(axis=0), normal=np.array([0.0, 1.0, 0.0]),
+                 "calibration_rmse_m": det.rmse_m, "visible_top_centroid_m": smooth[top].mean(axis=0).tolist()})
+    return Template(points=smooth, centroid=cad_t.centroid.copy(), normal=np.array([0.0, 1.0, 0.0]),
                     kind="calibration", normals=normals, top_mask=top, scale=cad_t.scale,
                     source=scan.source, meta=meta)

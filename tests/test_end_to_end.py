@@ -23,7 +23,7 @@ from robots.robot import Robot
 # Tolerances on the head-top centroid in the base frame [m]. 3DFM: the robot issue's 1 cm (measured on 12
 # placements and noise seeds with the default 12 mm range noise: max 7.1 mm); without noise 0.4 mm (the
 # frame chain itself). MFCM: its template is the real replica's head, not the CAD's, a systematic offset of
-# about 6 mm even without noise (12 noisy placements: 5.1-9.3 mm), so it gets 1.5 cm.
+# about 5 mm even without noise (12 noisy placements: 4.5-8.3 mm), so it gets 1.5 cm.
 TOL_NOISELESS_3DFM_M = 0.002
 TOL_3DFM_M = 0.010
 TOL_MFCM_M = 0.015

@@ -295,12 +295,16 @@ def test_simulated_calibration_template_is_the_heads_top(sim_perception: Bollard
                                                          model: BollardModel) -> None:
     tpl = sim_perception.calibration.template
     assert tpl.kind == "calibration" and tpl.top_mask.sum() >= CONFIG.accept.min_top_points
-    # Its own top centroid (what MFCM reports) lies on the CAD's top: off by no more than the 3DFM
-    # registration that placed the calibration scan in the bollard frame (known here: the scan is
+    # MFCM reports the CAD's head-top centroid, carried over by the calibration's 3DFM alignment.
+    np.testing.assert_allclose(tpl.centroid, model.top_centroid, atol=1e-12)
+    # The template's own top points (the paper's centroid) lie on the CAD's top: off by no more than the
+    # 3DFM registration that placed the calibration scan in the bollard frame (known here: the scan is
     # simulated), plus 5 mm for the visible points' centroid against the area-weighted one.
     scan, p_true, _ = simulated_view(model, 1.15, 0.0, 0.0, seed=999)
     registration_error = np.linalg.norm(sim_perception.detect(scan, "3dfm").p_lidar - p_true)
-    assert np.linalg.norm(tpl.centroid - model.top_centroid) < registration_error + 0.005
+    visible = np.array(tpl.meta["visible_top_centroid_m"])
+    np.testing.assert_allclose(visible, tpl.points[tpl.top_mask].mean(axis=0), atol=1e-12)
+    assert np.linalg.norm(visible - model.top_centroid) < registration_error + 0.005
     np.testing.assert_allclose(tpl.points[:, 1].max(), model.height_m, atol=0.01)
 
 
