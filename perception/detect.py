@@ -247,14 +247,10 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
             starts.append(res)
         if len(starts) == cfg.refine_hypotheses:
             break
-    best: IcpResult | None = None
-    for start in starts:
-        fine = prepared.matcher.align(src, start.T, cfg.max_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
-        fine = prepared.matcher.align(src, fine.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
-        if best is None or _score(fine) > _score(best):
-            best = fine
-    assert best is not None
-    return best
+    refined = [prepared.matcher.align(src, start.T, cfg.max_correspondence_m, cfg.fine_iterations,
+                                      cfg.convergence_m) for start in starts]
+    best = max(refined, key=_score)
+    return prepared.matcher.align(src, best.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
 
 
 def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:

@@ -87,8 +87,8 @@ def calibration_template(scan: "Scan", cad: "PreparedTemplate", config: Percepti
     its ``neighbours`` nearest points, whose normal it keeps. The reported point is the
     CAD's head-top centroid carried into the calibration scan by that alignment (the paper reports the
     centroid of the template's own top points instead; that point, kept in ``meta`` and used for the
-    paper's error, sits where the calibration scan happened to sample the top: 6 mm off here, and
-    agreement with the labels is better with the CAD's, median 0.86 against 0.99 cm on the samples).
+    paper's error, sits where the calibration scan happened to sample the top: 6 mm off the CAD's for
+    scan 99, and it agreed worse with the dataset's labels when the two were compared).
     """
     from scipy.spatial import cKDTree
 
