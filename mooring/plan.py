@@ -21,6 +21,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from mooring.errors import ExitCode
+from perception.evaluation.analysis import jsonable
 
 
 class InputError(ValueError):
@@ -84,7 +85,7 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
         "t": [float(v) for v in traj.t] if traj else [],
         "q": np.round(traj.q, 9).tolist() if traj else [],
         "phases": {k: list(v) for k, v in traj.phases.items()} if traj else {},
-        "report": _jsonable(plan.report) if plan else {},
+        "report": plan.report if plan else {},
     }
     return {
         "scene": result.scene,
@@ -95,18 +96,6 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
         "plan": plan_json,
         "timing_ms": {k: round(float(v), 3) for k, v in timing_ms.items()},
     }
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    return x if isinstance(x, (str, int, float, bool)) or x is None else str(x)
 
 
 def write_csv(path: Path, trajectory: Any) -> None:
@@ -220,7 +209,9 @@ def _run(args: argparse.Namespace) -> int:
     timing.setdefault("plan", 0.0)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result_json(result, pipeline, timing), indent=1))
+        # Strict JSON for the tools that read it: numpy types made plain, NaN/inf written as null.
+        doc = jsonable(result_json(result, pipeline, timing))
+        args.json.write_text(json.dumps(doc, indent=1, allow_nan=False))
     if args.csv and result.plan:
         write_csv(args.csv, result.plan.trajectory)
     if not args.quiet:
