@@ -21,7 +21,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from mooring.errors import ExitCode
-from perception.evaluation.analysis import jsonable
+from perception.evaluation.jsonable import jsonable
 
 
 class InputError(ValueError):

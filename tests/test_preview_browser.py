@@ -5,7 +5,6 @@ the scan and a pinhole model of the summary's camera, not read back from the pre
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import matplotlib
 import numpy as np

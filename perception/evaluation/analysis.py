@@ -13,6 +13,7 @@ from scipy.stats import spearmanr
 
 from perception import stats
 from perception.evaluation import consistency
+from perception.evaluation.jsonable import jsonable  # noqa: F401  (re-exported)
 from perception.evaluation.config import EvaluationConfig
 from perception.evaluation.labels import ReferenceLabel
 from perception.evaluation.results import ScanResult
@@ -213,18 +214,3 @@ def reference_baseline(
     }
 
 
-def jsonable(value: Any) -> Any:
-    """``value`` with numpy scalars/arrays made plain and NaN/inf replaced by None (strict JSON)."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, (np.bool_, bool)):
-        return bool(value)
-    if isinstance(value, (np.integer, int)):
-        return int(value)
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
-    return value
