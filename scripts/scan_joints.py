@@ -26,7 +26,6 @@ from planning.collision import build_scene, check_path
 from planning.config import load_config
 from planning.errors import CollisionDetected, IkError
 from planning.ik import solve_ik
-from robots.cell import load_cell
 from robots.kinematics import T_base_lidar
 
 ROOT = Path(__file__).resolve().parents[1]
