@@ -114,8 +114,8 @@ class AcceptConfig:
     coverage_radius_m: float = 0.02  # a top point counts as seen with a scan point this close [m] (~2x spacing)
     min_top_points: int = 40
     min_shape_fitness: float = 0.85  # fraction of the candidate's points within inlier distance of the CAD model
-    min_relief_ratio: float = 0.9  # (plane RMS / model RMS) of the top points: the model must explain the top
-    #   about as well as a plane or better (real scans 0.95-1.18, a head-sized box 0.74-0.82)
+    min_relief_ratio: float = 0.88  # (plane RMS / model RMS) of the top points: the model must explain the top
+    #   about as well as a plane or better (real scans 0.96-1.18, a head-sized box 0.74-0.82: between them)
     clear_above_m: float = 0.04  # free space above the head: no returns this far above its top [m]
     clear_ring_m: tuple[float, float] = (0.04, 0.12)  # free ring around the head, beyond its radius [m]
     max_clear_violations: float = 0.05  # allowed fraction (of the candidate's size) of returns in free space
