@@ -69,8 +69,10 @@ def main(argv: list[str] | None = None) -> int:
         cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m)
         tpl = calibration_template(scan, cad, config)
         save_template(args.out, tpl)
-        print(f"wrote {args.out}: {len(tpl.points)} points, {int(tpl.top_mask.sum())} on the top, "
-              f"centroid {np.round(tpl.centroid, 4).tolist()} m (bollard frame)")
+        visible = np.array(tpl.meta["visible_top_centroid_m"])
+        print(f"wrote {args.out}: {len(tpl.points)} points, {int(tpl.top_mask.sum())} on the top; reported point "
+              f"{np.round(tpl.centroid, 4).tolist()} m (bollard frame), the top points' own centroid "
+              f"{1e3 * np.linalg.norm(visible - tpl.centroid):.1f} mm from it")
     return 0
 
 
