@@ -8,7 +8,7 @@ with a true-error view beside it.
 writes ``DIR/results.csv`` (one row per scan and method), ``DIR/summary.json`` (keyed by method, plus
 ``meta`` and, with a reference, ``reference_labels``), the PNG figures and ``DIR/report.md``.
 Without ``--calibration`` the scan ``point_cloud_<calibration_scan>.pcd`` of SCANS_DIR is used when
-present.
+present, else the bundled MFCM template ``data/templates/calibration_99.npz``.
 """
 
 from __future__ import annotations
@@ -120,10 +120,16 @@ def evaluate(
     return summary
 
 
+BUNDLED_TEMPLATE = Path(__file__).resolve().parents[1] / "data" / "templates" / "calibration_99.npz"
+
+
 def default_calibration(scans_dir: Path, config: EvaluationConfig) -> Path | None:
-    """``point_cloud_<calibration_scan>.pcd`` in ``scans_dir`` when it exists."""
+    """``point_cloud_<calibration_scan>.pcd`` in ``scans_dir`` when it exists, else the bundled MFCM
+    template (made from the dataset's calibration scan 99), else None (no MFCM)."""
     p = Path(scans_dir) / f"point_cloud_{config.calibration_scan}.pcd"
-    return p if p.is_file() else None
+    if p.is_file():
+        return p
+    return BUNDLED_TEMPLATE if BUNDLED_TEMPLATE.is_file() else None
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -135,7 +141,9 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m perception.evaluate", description=__doc__.split("\n\n")[0])
     ap.add_argument("scans_dir", type=Path, help="directory of point_cloud_N.pcd scans")
     ap.add_argument(
-        "--calibration", type=Path, help="MFCM's calibration scan (default: scan 99 of SCANS_DIR if present)"
+        "--calibration", type=Path,
+        help="MFCM's calibration scan or template (default: scan 99 of SCANS_DIR if present, else the bundled "
+             "data/templates/calibration_99.npz)"
     )
     ap.add_argument("--reference", type=Path, help="reference.csv: labels for the true error and agreement")
     ap.add_argument("--poses", type=Path, help="scan_to_calibration.csv: 4x4 poses for the viewpoint measure")
