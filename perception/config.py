@@ -29,6 +29,26 @@ class BollardConfig:
     seed: int = 0  # sampling and RANSAC seed (templates are deterministic)
 
 
+def tables_from_dict(cls: type, data: dict[str, Any], what: str) -> Any:
+    """A config dataclass whose fields are dataclass tables, from nested dicts (TOML tables).
+
+    Tables and keys left out keep their defaults; TOML arrays become tuples; unknown tables or keys raise
+    ``ValueError`` naming them (``what`` names the configuration in the message).
+    """
+    tables = {f.name: f for f in dataclasses.fields(cls)}
+    unknown_tables = set(data) - set(tables)
+    if unknown_tables:
+        raise ValueError(f"{what} config has unknown tables: {sorted(unknown_tables)}")
+    kwargs = {}
+    for name, table in data.items():
+        table_cls = tables[name].default_factory  # type: ignore[misc]
+        unknown = set(table) - {g.name for g in dataclasses.fields(table_cls)}
+        if unknown:
+            raise ValueError(f"{what} config [{name}] has unknown keys: {sorted(unknown)}")
+        kwargs[name] = table_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
+    return cls(**kwargs)
+
+
 @dataclass(frozen=True)
 class SensorConfig:
     """The lidar's image layout.
@@ -137,19 +157,7 @@ class PerceptionConfig:
     @staticmethod
     def from_dict(data: dict[str, Any]) -> "PerceptionConfig":
         """Build from nested tables; unknown tables or keys raise ``ValueError`` naming them."""
-        kwargs = {}
-        for f in dataclasses.fields(PerceptionConfig):
-            table = data.get(f.name, {})
-            cls = type(getattr(PerceptionConfig(), f.name))
-            known = {g.name for g in dataclasses.fields(cls)}
-            unknown = set(table) - known
-            if unknown:
-                raise ValueError(f"perception config [{f.name}] has unknown keys: {sorted(unknown)}")
-            kwargs[f.name] = cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in table.items()})
-        unknown_tables = set(data) - {f.name for f in dataclasses.fields(PerceptionConfig)}
-        if unknown_tables:
-            raise ValueError(f"perception config has unknown tables: {sorted(unknown_tables)}")
-        return PerceptionConfig(**kwargs)
+        return tables_from_dict(PerceptionConfig, data, "perception")
 
     @staticmethod
     def from_toml(path: str | Path) -> "PerceptionConfig":

@@ -18,16 +18,6 @@ TOL = 1e-6  # [m], [rad]: the convergence the planner relies on
 ABB_CONFIG = Path(robots.__file__).parent / "abb_irb4600" / "config.toml"
 
 
-@pytest.fixture(scope="module")
-def abb() -> robots.Robot:
-    return robots.load("abb_irb4600")
-
-
-@pytest.fixture(scope="module")
-def ur10() -> robots.Robot:
-    return robots.load("ur10")
-
-
 def _pose_error(T_a: np.ndarray, T_b: np.ndarray) -> tuple[float, float]:
     """Distance [m] and rotation angle [rad] between two poses."""
     return float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3])), float(np.linalg.norm(pin.log3(T_a[:3, :3].T @ T_b[:3, :3])))

@@ -67,16 +67,6 @@ def mount_transform(xyz: list[float], rpy: list[float]) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def abb() -> robots.Robot:
-    return robots.load("abb_irb4600")
-
-
-@pytest.fixture(scope="module")
-def ur10() -> robots.Robot:
-    return robots.load("ur10")
-
-
-@pytest.fixture(scope="module")
 def abb_config_text() -> dict:
     with open(ABB_CONFIG, "rb") as f:
         return tomllib.load(f)

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from perception.config import tables_from_dict
+
 Rgb = tuple[float, float, float]
 Vec3 = tuple[float, float, float]
 
@@ -165,20 +167,7 @@ class PreviewConfig:
     @staticmethod
     def from_dict(data: dict[str, Any]) -> "PreviewConfig":
         """Build from nested tables; unknown tables or keys raise ``ValueError`` naming them."""
-        kwargs: dict[str, Any] = {}
-        tables = {f.name: f for f in dataclasses.fields(PreviewConfig)}
-        unknown_tables = set(data) - set(tables)
-        if unknown_tables:
-            raise ValueError(f"preview config has unknown tables: {sorted(unknown_tables)}")
-        for name, table in data.items():
-            cls = tables[name].default_factory  # type: ignore[misc]
-            known = {f.name for f in dataclasses.fields(cls)}
-            unknown = set(table) - known
-            if unknown:
-                raise ValueError(f"preview config table [{name}] has unknown keys: {sorted(unknown)}")
-            values = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
-            kwargs[name] = cls(**values)
-        return PreviewConfig(**kwargs)
+        return tables_from_dict(PreviewConfig, data, "preview")
 
     @staticmethod
     def from_toml(path: str | Path) -> "PreviewConfig":
