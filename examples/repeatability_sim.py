@@ -13,16 +13,24 @@ from pathlib import Path
 import numpy as np
 
 from perception.pipeline import BollardPerception
-from perception.sim import (SimConfig, SimScene, T_world_bollard_upright, T_world_lidar_looking_at, bollard_mesh,
-                            ground_plane, simulate)
+from perception.sim import (
+    SimConfig,
+    SimScene,
+    T_world_bollard_upright,
+    T_world_lidar_looking_at,
+    bollard_mesh,
+    ground_plane,
+    simulate,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--n", type=int, default=10, help="scans per pose")
 args = ap.parse_args()
-bp = BollardPerception.from_config(ROOT / "config" / "mooring.toml",
-                                   calibration=ROOT / "data" / "templates" / "calibration_99.npz")
+bp = BollardPerception.from_config(
+    ROOT / "config" / "mooring.toml", calibration=ROOT / "data" / "templates" / "calibration_99.npz"
+)
 T_world_bollard = T_world_bollard_upright(np.zeros(3), np.radians(20.0))
 scene = SimScene((ground_plane(0.0, 8.0), bollard_mesh(bp.model, T_world_bollard)))
 axis_top = T_world_bollard[:3, :3] @ np.array([0.0, bp.model.height_m, 0.0]) + T_world_bollard[:3, 3]
@@ -33,5 +41,7 @@ for tilt_deg in (0.0, 36.0):
         dets = [bp.detect(s, method) for s in scans]
         p = np.array([d.p_lidar for d in dets if d.found])
         std = 1e3 * p.std(axis=0, ddof=1)
-        print(f"tilt {tilt_deg:4.0f} deg  {method}: found {len(p)}/{len(scans)}, std x/y/z = "
-              f"{std[0]:.1f} / {std[1]:.1f} / {std[2]:.1f} mm")
+        print(
+            f"tilt {tilt_deg:4.0f} deg  {method}: found {len(p)}/{len(scans)}, std x/y/z = "
+            f"{std[0]:.1f} / {std[1]:.1f} / {std[2]:.1f} mm"
+        )

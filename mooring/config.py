@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from perception.config import REPO_ROOT, PerceptionConfig
-from planning.config import PlanningConfig, load_config as load_planning_config
+from planning.config import PlanningConfig
+from planning.config import load_config as load_planning_config
 
 DEFAULT_CONFIG = REPO_ROOT / "config" / "mooring.toml"
 

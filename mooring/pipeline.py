@@ -57,8 +57,7 @@ def bollard_geometry(model: BollardModel) -> BollardGeometry:
     """Planning's view of the bollard, measured on the scaled CAD model: the head top's highest point
     above the base, the head's radius about the axis, and its depth from that highest point down to its
     underside."""
-    return BollardGeometry(head_radius_m=model.head_radius_m, head_depth_m=model.head_depth_m,
-                           height_m=model.height_m)
+    return BollardGeometry(head_radius_m=model.head_radius_m, head_depth_m=model.head_depth_m, height_m=model.height_m)
 
 
 def axis_top_bollard(model: BollardModel) -> np.ndarray:
@@ -78,11 +77,10 @@ class MooringPipeline:
         self.geometry = bollard_geometry(perception.model)
 
     @staticmethod
-    def from_config(path: str | Path | None = None) -> "MooringPipeline":
+    def from_config(path: str | Path | None = None) -> MooringPipeline:
         config = load_config(path)
         app = config.app
-        perception = BollardPerception.from_config(config.perception,
-                                                   calibration=app.path(app.calibration_template))
+        perception = BollardPerception.from_config(config.perception, calibration=app.path(app.calibration_template))
         robot = robots.load(app.robot, app.path(app.robot_config) if app.robot_config else None)
         return MooringPipeline(config, perception, robot, load_cell(app.cell))
 
@@ -99,8 +97,12 @@ class MooringPipeline:
         return BaseTarget(p_base=p, p_base_axis_top=p_top, up_base=up / np.linalg.norm(up), T_base_lidar=T)
 
     def plan(self, detection: Detection, target: BaseTarget, q_start: np.ndarray) -> Plan:
-        task = PlacementTask(p_base_top=target.p_base_axis_top, up_base=target.up_base, bollard=self.geometry,
-                             sigma_m=float(detection.sigma_m))
+        task = PlacementTask(
+            p_base_top=target.p_base_axis_top,
+            up_base=target.up_base,
+            bollard=self.geometry,
+            sigma_m=float(detection.sigma_m),
+        )
         return plan_placement(task, self.robot, q_start, self.cell, self.config.planning)
 
     def run(self, scan: Scan, q_scan: np.ndarray | None = None, method: str | None = None) -> MooringResult:
@@ -110,8 +112,9 @@ class MooringPipeline:
         t0 = time.perf_counter()
         det = self.perceive(scan, method)
         t1 = time.perf_counter()
-        result = MooringResult(scene=scan.source, method=method, q_scan=q, detection=det,
-                               timing_ms={"perceive": 1e3 * (t1 - t0)})
+        result = MooringResult(
+            scene=scan.source, method=method, q_scan=q, detection=det, timing_ms={"perceive": 1e3 * (t1 - t0)}
+        )
         if not det.found:
             return result
         result.target = self.to_base(det, q)

@@ -15,8 +15,9 @@ import csv
 import json
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -76,8 +77,9 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
     cfg = pipeline.config.planning
     plan_json = {
         "ok": bool(plan is not None and plan.ok),
-        "reason": (str(result.plan_error) if result.plan_error else
-                   None if plan else "no plan: the bollard was not found"),
+        "reason": (
+            str(result.plan_error) if result.plan_error else None if plan else "no plan: the bollard was not found"
+        ),
         "error": type(result.plan_error).__name__ if result.plan_error else None,
         "duration_s": float(traj.duration_s) if traj else 0.0,
         "dt_s": float(traj.dt_s) if traj else float(cfg.dt_s),
@@ -114,34 +116,46 @@ def summary(result: Any) -> str:
         lines.append(f"bollard  NOT FOUND: {det.reason}")
         return "\n".join(lines)
     p_l, p_b = det.p_lidar, result.target.p_base
-    lines.append(f"bollard  p_lidar = ({p_l[0]:+.3f}, {p_l[1]:+.3f}, {p_l[2]:+.3f}) m   fit {det.fitness:.0%}, "
-                 f"RMSE {1e3 * det.rmse_m:.1f} mm, {det.n_points} top points")
+    lines.append(
+        f"bollard  p_lidar = ({p_l[0]:+.3f}, {p_l[1]:+.3f}, {p_l[2]:+.3f}) m   fit {det.fitness:.0%}, "
+        f"RMSE {1e3 * det.rmse_m:.1f} mm, {det.n_points} top points"
+    )
     lines.append(f"         p_base  = ({p_b[0]:+.3f}, {p_b[1]:+.3f}, {p_b[2]:+.3f}) m")
     if result.plan:
         rep = result.plan.report
         traj = result.plan.trajectory
         deviation = max(rep.get("max_line_deviation_m", {}).values(), default=float("nan"))
-        lines.append(f"plan     OK: {traj.duration_s:.2f} s ({len(traj.t)} samples at {1e3 * traj.dt_s:.0f} ms; "
-                     f"Ruckig minimum {rep.get('ruckig_min_duration_sum_s', float('nan')):.2f} s + "
-                     f"{rep.get('dwell_s', 0.0):.1f} s release)")
-        lines.append(f"         descent off its line by {1e3 * deviation:.4f} mm; eye margin "
-                     f"{1e3 * rep.get('eye_margin_m', float('nan')):.0f} mm (needs "
-                     f"{1e3 * rep.get('required_margin_m', float('nan')):.0f}); closest obstacle "
-                     f"{1e3 * rep.get('min_collision_distance_m', float('nan')):.0f} mm")
+        lines.append(
+            f"plan     OK: {traj.duration_s:.2f} s ({len(traj.t)} samples at {1e3 * traj.dt_s:.0f} ms; "
+            f"Ruckig minimum {rep.get('ruckig_min_duration_sum_s', float('nan')):.2f} s + "
+            f"{rep.get('dwell_s', 0.0):.1f} s release)"
+        )
+        lines.append(
+            f"         descent off its line by {1e3 * deviation:.4f} mm; eye margin "
+            f"{1e3 * rep.get('eye_margin_m', float('nan')):.0f} mm (needs "
+            f"{1e3 * rep.get('required_margin_m', float('nan')):.0f}); closest obstacle "
+            f"{1e3 * rep.get('min_collision_distance_m', float('nan')):.0f} mm"
+        )
     else:
         lines.append(f"plan     REFUSED: {result.plan_error}")
     return "\n".join(lines)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m mooring.plan", description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan")
+    ap = argparse.ArgumentParser(
+        prog="python -m mooring.plan",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan",
+    )
     ap.add_argument("scene", type=Path, help="the lidar scan (PCD: ascii, binary or binary_compressed)")
     ap.add_argument("--method", choices=("mfcm", "3dfm"), help="detector (default from the config: mfcm)")
-    ap.add_argument("--joints", help="the arm's joint angles when the scan was taken: 'q1,...,q6' [rad] or "
-                                     "'deg:a1,...,a6'; default: the scan folder's joints.csv row for this scan "
-                                     "if there is one, else the documented observation pose")
+    ap.add_argument(
+        "--joints",
+        help="the arm's joint angles when the scan was taken: 'q1,...,q6' [rad] or "
+        "'deg:a1,...,a6'; default: the scan folder's joints.csv row for this scan "
+        "if there is one, else the documented observation pose",
+    )
     ap.add_argument("--config", type=Path, help="site configuration (default config/mooring.toml)")
     ap.add_argument("--json", type=Path, help="write the result (the output contract) here")
     ap.add_argument("--csv", type=Path, help="write the trajectory as a table here")
@@ -181,6 +195,7 @@ def _run(args: argparse.Namespace) -> int:
     t_read = time.perf_counter()
 
     from mooring.pipeline import MooringPipeline
+
     try:
         pipeline = MooringPipeline.from_config(args.config)
     except (ConfigFileError, PerceptionError) as exc:
@@ -198,9 +213,11 @@ def _run(args: argparse.Namespace) -> int:
         outside = (q < robot.limits.q_min) | (q > robot.limits.q_max)
         if outside.any():
             j = int(np.flatnonzero(outside)[0])
-            raise InputError(f"joint {robot.joint_names[j]} = {q[j]:.4f} rad is outside its limits "
-                             f"[{robot.limits.q_min[j]:.4f}, {robot.limits.q_max[j]:.4f}] rad: the arm cannot have "
-                             f"taken the scan there")
+            raise InputError(
+                f"joint {robot.joint_names[j]} = {q[j]:.4f} rad is outside its limits "
+                f"[{robot.limits.q_min[j]:.4f}, {robot.limits.q_max[j]:.4f}] rad: the arm cannot have "
+                f"taken the scan there"
+            )
     except InputError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
 
@@ -236,11 +253,16 @@ def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any) ->
         mesh = (model.vertices @ T[:3, :3].T + T[:3, 3], model.faces)
     message = None if result.plan else (str(result.plan_error) if result.plan_error else None)
     scene = PreviewScene(
-        scan=scan, detection=det, robot=pipeline.robot,
+        scan=scan,
+        detection=det,
+        robot=pipeline.robot,
         trajectory=result.plan.trajectory if result.plan else None,
         T_base_lidar=result.target.T_base_lidar if result.target else None,
-        bollard_mesh_lidar=mesh, eye_diameter_m=pipeline.config.planning.eye_diameter_m,
-        cell=pipeline.cell, message=message, q_scan=result.q_scan,
+        bollard_mesh_lidar=mesh,
+        eye_diameter_m=pipeline.config.planning.eye_diameter_m,
+        cell=pipeline.cell,
+        message=message,
+        q_scan=result.q_scan,
     )
     if args.html:
         path = write_html(args.html, scene)

@@ -10,8 +10,16 @@ from numba import njit
 
 
 @njit(cache=True, fastmath=False)
-def _lookup(px: float, py: float, pz: float, origin: np.ndarray, inv_cell: float, dims: np.ndarray,
-            strides: np.ndarray, lut: np.ndarray) -> int:
+def _lookup(
+    px: float,
+    py: float,
+    pz: float,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    lut: np.ndarray,
+) -> int:
     i = int((px - origin[0]) * inv_cell)
     j = int((py - origin[1]) * inv_cell)
     k = int((pz - origin[2]) * inv_cell)
@@ -22,9 +30,18 @@ def _lookup(px: float, py: float, pz: float, origin: np.ndarray, inv_cell: float
 
 
 @njit(cache=True)
-def _match(src: np.ndarray, a: int, R: np.ndarray, t: np.ndarray, points: np.ndarray, lut: np.ndarray,
-           origin: np.ndarray, inv_cell: float, dims: np.ndarray, strides: np.ndarray
-           ) -> tuple[float, float, float, int, float, float, float]:
+def _match(
+    src: np.ndarray,
+    a: int,
+    R: np.ndarray,
+    t: np.ndarray,
+    points: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+) -> tuple[float, float, float, int, float, float, float]:
     """Source point ``a`` moved by (R, t), its template match ``b`` and the offset from it."""
     px = R[0, 0] * src[a, 0] + R[0, 1] * src[a, 1] + R[0, 2] * src[a, 2] + t[0]
     py = R[1, 0] * src[a, 0] + R[1, 1] * src[a, 1] + R[1, 2] * src[a, 2] + t[1]
@@ -48,16 +65,27 @@ def _rodrigues(x: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def icp_point_to_plane(src: np.ndarray, T0: np.ndarray, points: np.ndarray, normals: np.ndarray,
-                       lut: np.ndarray, origin: np.ndarray, inv_cell: float, dims: np.ndarray,
-                       strides: np.ndarray, max_dist: float, iterations: int, huber: float,
-                       convergence: float) -> tuple[np.ndarray, int]:
+def icp_point_to_plane(
+    src: np.ndarray,
+    T0: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+    iterations: int,
+    huber: float,
+    convergence: float,
+) -> tuple[np.ndarray, int]:
     """Gauss-Newton point-to-plane ICP with a Huber kernel; returns (T, iterations done)."""
     T = T0.copy()
     n_src = src.shape[0]
     max2 = max_dist * max_dist
     it = 0
-    for it in range(1, iterations + 1):
+    for it in range(1, iterations + 1):  # noqa: B007 (returned: the iterations done)
         H = np.zeros((6, 6))
         g = np.zeros(6)
         count = 0
@@ -94,8 +122,18 @@ def icp_point_to_plane(src: np.ndarray, T0: np.ndarray, points: np.ndarray, norm
 
 
 @njit(cache=True)
-def roi_mask(x_flat: np.ndarray, y_flat: np.ndarray, z_flat: np.ndarray, h: int, w: int, column_major: bool,
-             shift: np.ndarray, p0: np.ndarray, r_max: float, min_range: float) -> np.ndarray:
+def roi_mask(
+    x_flat: np.ndarray,
+    y_flat: np.ndarray,
+    z_flat: np.ndarray,
+    h: int,
+    w: int,
+    column_major: bool,
+    shift: np.ndarray,
+    p0: np.ndarray,
+    r_max: float,
+    min_range: float,
+) -> np.ndarray:
     """Destaggered ``(H, W)`` mask of returns below the lidar (y < 0) within ``r_max`` of ``p0``.
 
     Reads the scan's flat coordinate fields in file order (``column_major``: point ``c * h + r`` is ring
@@ -149,9 +187,18 @@ def grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> n
 
 
 @njit(cache=True)
-def point_to_plane_score(src: np.ndarray, T: np.ndarray, points: np.ndarray, normals: np.ndarray,
-                         lut: np.ndarray, origin: np.ndarray, inv_cell: float, dims: np.ndarray,
-                         strides: np.ndarray, max_dist: float) -> tuple[int, float]:
+def point_to_plane_score(
+    src: np.ndarray,
+    T: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+) -> tuple[int, float]:
     """(number of source points within ``max_dist`` of the template, sum of their squared residuals)."""
     n_in = 0
     ss = 0.0

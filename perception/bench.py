@@ -49,8 +49,10 @@ def main(argv: list[str] | None = None) -> int:
         scan = read_pcd(args.scan)
         reads.append(1e3 * (time.perf_counter() - t))
     bp = BollardPerception.from_config(args.config, calibration=args.calibration)
-    print(f"scan {args.scan} ({scan.height}x{scan.width}, {int(scan.valid.sum())} returns), "
-          f"{args.repeat} repetitions, times in ms")
+    print(
+        f"scan {args.scan} ({scan.height}x{scan.width}, {int(scan.valid.sum())} returns), "
+        f"{args.repeat} repetitions, times in ms"
+    )
     print(f"{'stage':<22s} {'median':>8s} {'p10':>8s} {'p90':>8s}")
     print(_row("read", reads))
     for method in ("mfcm", "3dfm"):

@@ -41,7 +41,9 @@ def estimate_scale(scan: Scan, config: PerceptionConfig, scales: np.ndarray | No
     scales = np.linspace(0.54, 0.76, 12) if scales is None else np.asarray(scales, float)
     rmse = scale_profile(scan, config, scales)
     if not np.isfinite(rmse).any():
-        raise ValueError(f"the bollard is not found in {scan.source} at any scale in {scales.min():.2f}-{scales.max():.2f}")
+        raise ValueError(
+            f"the bollard is not found in {scan.source} at any scale in {scales.min():.2f}-{scales.max():.2f}"
+        )
     k = int(np.argmin(rmse))
     if 0 < k < len(scales) - 1 and np.isfinite(rmse[k - 1 : k + 2]).all():
         a, b, _ = np.polyfit(scales[k - 1 : k + 2], rmse[k - 1 : k + 2], 2)
@@ -70,9 +72,11 @@ def main(argv: list[str] | None = None) -> int:
         tpl = calibration_template(scan, cad, config)
         save_template(args.out, tpl)
         visible = np.array(tpl.meta["visible_top_centroid_m"])
-        print(f"wrote {args.out}: {len(tpl.points)} points, {int(tpl.top_mask.sum())} on the top; reported point "
-              f"{np.round(tpl.centroid, 4).tolist()} m (bollard frame), the top points' own centroid "
-              f"{1e3 * np.linalg.norm(visible - tpl.centroid):.1f} mm from it")
+        print(
+            f"wrote {args.out}: {len(tpl.points)} points, {int(tpl.top_mask.sum())} on the top; reported point "
+            f"{np.round(tpl.centroid, 4).tolist()} m (bollard frame), the top points' own centroid "
+            f"{1e3 * np.linalg.norm(visible - tpl.centroid):.1f} mm from it"
+        )
     return 0
 
 

@@ -155,17 +155,17 @@ class PerceptionConfig:
     accept: AcceptConfig = field(default_factory=AcceptConfig)
 
     @staticmethod
-    def from_dict(data: dict[str, Any]) -> "PerceptionConfig":
+    def from_dict(data: dict[str, Any]) -> PerceptionConfig:
         """Build from nested tables; unknown tables or keys raise ``ValueError`` naming them."""
         return tables_from_dict(PerceptionConfig, data, "perception")
 
     @staticmethod
-    def from_toml(path: str | Path) -> "PerceptionConfig":
+    def from_toml(path: str | Path) -> PerceptionConfig:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
         return PerceptionConfig.from_dict(data.get("perception", data))
 
-    def replace(self, **tables: Any) -> "PerceptionConfig":
+    def replace(self, **tables: Any) -> PerceptionConfig:
         """A copy with some tables replaced, e.g. ``cfg.replace(bollard=dataclasses.replace(cfg.bollard, scale=0.65))``."""
         return dataclasses.replace(self, **tables)
 

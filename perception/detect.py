@@ -25,8 +25,8 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from perception.config import PerceptionConfig
 from perception._kernels import grid_neighbour_count, ransac_plane_counts, roi_mask
+from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
 from perception.types import Detection, Template
@@ -60,8 +60,7 @@ class PreparedTemplate:
     calibration scan's surface, which only shows the head as seen from above, refines the pose.
     """
 
-    def __init__(self, template: Template, voxel_m: float = 0.012,
-                 coarse_from: "PreparedTemplate | None" = None) -> None:
+    def __init__(self, template: Template, voxel_m: float = 0.012, coarse_from: PreparedTemplate | None = None) -> None:
         self.template = template
         self.matcher = TemplateMatcher(template.points, template.normals)
         # The CAD template judges every candidate's shape (see ``shape_check``), whatever refines its pose.
@@ -106,8 +105,18 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     column_major = scan.order == "column-major"
     p0 = np.array([0.0, -roi_cfg.expected_depth_m, 0.0])
     shift = np.resize(np.asarray(config.sensor.pixel_shift, np.int64), h)
-    mask_d = roi_mask(x, y, z, h, w, column_major, shift, p0,
-                      roi_cfg.depth_tolerance_m + roi_cfg.lateral_radius_m, roi_cfg.min_range_m)
+    mask_d = roi_mask(
+        x,
+        y,
+        z,
+        h,
+        w,
+        column_major,
+        shift,
+        p0,
+        roi_cfg.depth_tolerance_m + roi_cfg.lateral_radius_m,
+        roi_cfg.min_range_m,
+    )
     cols = np.flatnonzero(mask_d.any(axis=0))
     if len(cols) == 0:
         return Roi(np.zeros((0, 3)), np.zeros(0, int), np.zeros(0, int), (scan.height, 0))
@@ -165,8 +174,7 @@ def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.G
     return Plane(normal=normal, offset=float(normal @ c), inlier_fraction=frac)
 
 
-def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig
-                    ) -> list[np.ndarray]:
+def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig) -> list[np.ndarray]:
     """Grid-connected clusters of points in the head's height band above the support, largest first."""
     tol = config.segment.height_tolerance_m
     h = plane.height(roi.points)
@@ -208,8 +216,9 @@ def _frame_from_up(up: np.ndarray, yaw_axis: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y, _cross(x, y)])
 
 
-def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig,
-             rng: np.random.Generator) -> IcpResult:
+def register(
+    points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig, rng: np.random.Generator
+) -> IcpResult:
     """Best ICP of candidate ``points`` (lidar frame) onto the template; ``T`` is ``T_bollard_lidar``.
 
     Coarse: a thinned template and source, from ``yaw_hypotheses`` yaws about the support's normal, the
@@ -233,8 +242,9 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
         T0 = np.eye(4)
         T0[:3, :3] = R_lidar_bollard.T
         T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
-        coarse.append(prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations,
-                                            cfg.convergence_m))
+        coarse.append(
+            prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m)
+        )
     # Refine the few best coarse results: distinct basins only (starts that converged apart), and only
     # those that scored close to the best (a clear winner is refined alone).
     coarse.sort(key=_score, reverse=True)
@@ -242,13 +252,17 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     for res in coarse:
         if starts and _score(res) < _score(starts[0]) - cfg.refine_margin:
             break
-        if all(np.linalg.norm(res.T[:3, 3] - s.T[:3, 3]) > 0.01 or
-               np.abs(res.T[:3, :3] - s.T[:3, :3]).max() > 0.05 for s in starts):
+        if all(
+            np.linalg.norm(res.T[:3, 3] - s.T[:3, 3]) > 0.01 or np.abs(res.T[:3, :3] - s.T[:3, :3]).max() > 0.05
+            for s in starts
+        ):
             starts.append(res)
         if len(starts) == cfg.refine_hypotheses:
             break
-    refined = [prepared.matcher.align(src, start.T, cfg.max_correspondence_m, cfg.fine_iterations,
-                                      cfg.convergence_m) for start in starts]
+    refined = [
+        prepared.matcher.align(src, start.T, cfg.max_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        for start in starts
+    ]
     best = max(refined, key=_score)
     return prepared.matcher.align(src, best.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
 
@@ -271,8 +285,9 @@ def detect(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, met
     return locate(scan, prepared, config, method)[0]
 
 
-def locate(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm"
-           ) -> tuple[Detection, np.ndarray]:
+def locate(
+    scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm"
+) -> tuple[Detection, np.ndarray]:
     """:func:`detect`, plus the matched head's inlier points (lidar frame [m]) for building templates."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(config.bollard.seed)
@@ -286,8 +301,10 @@ def locate(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, met
         return Detection(found=False, method=method, reason=reason, timing_ms=timing), none
 
     if len(roi.points) < config.segment.min_points:
-        return fail(f"only {len(roi.points)} returns lie near the expected head top "
-                    f"({config.roi.expected_depth_m:.2f} m below the lidar), too few to look for a bollard")
+        return fail(
+            f"only {len(roi.points)} returns lie near the expected head top "
+            f"({config.roi.expected_depth_m:.2f} m below the lidar), too few to look for a bollard"
+        )
     plane = support_plane(roi.points, config, rng)
     if plane is None or plane.inlier_fraction < config.support.min_inlier_fraction:
         return fail("no surface for a bollard to stand on was found below the lidar")
@@ -298,8 +315,11 @@ def locate(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, met
     for pts in cands[: config.segment.max_candidates]:
         res = register(pts, plane, prepared, config, rng)
         det, inliers = _evaluate(pts, roi.points, res, prepared, config, method)
-        if best is None or (det.found and not best[0].found) or (
-                det.found == best[0].found and _quality(det) > _quality(best[0])):
+        if (
+            best is None
+            or (det.found and not best[0].found)
+            or (det.found == best[0].found and _quality(det) > _quality(best[0]))
+        ):
             best = (det, inliers)
         if det.found:
             break
@@ -312,21 +332,27 @@ def _quality(det: Detection) -> float:
     return _fit_score(det.fitness, det.rmse_m)
 
 
-def _free_space_violations(others_b: np.ndarray, prepared: PreparedTemplate, config: PerceptionConfig
-                           ) -> tuple[int, int]:
+def _free_space_violations(
+    others_b: np.ndarray, prepared: PreparedTemplate, config: PerceptionConfig
+) -> tuple[int, int]:
     """Returns in the space a bollard leaves free: above its top, and in a ring around its head."""
     acc = config.accept
     meta = prepared.template.meta
     r = np.linalg.norm(others_b[:, [0, 2]] - prepared.template.centroid[[0, 2]], axis=1)
     head_r = float(meta["head_radius_m"])
     above = (others_b[:, 1] > prepared.band_high + acc.clear_above_m) & (r < head_r)
-    ring = ((others_b[:, 1] > float(meta["head_underside_m"])) & (others_b[:, 1] <= prepared.band_high)
-            & (r > head_r + acc.clear_ring_m[0]) & (r < head_r + acc.clear_ring_m[1]))
+    ring = (
+        (others_b[:, 1] > float(meta["head_underside_m"]))
+        & (others_b[:, 1] <= prepared.band_high)
+        & (r > head_r + acc.clear_ring_m[0])
+        & (r < head_r + acc.clear_ring_m[1])
+    )
     return int(above.sum()), int(ring.sum())
 
 
-def shape_check(points: np.ndarray, T_bollard_lidar: np.ndarray, reference: PreparedTemplate,
-                config: PerceptionConfig) -> tuple[float, float]:
+def shape_check(
+    points: np.ndarray, T_bollard_lidar: np.ndarray, reference: PreparedTemplate, config: PerceptionConfig
+) -> tuple[float, float]:
     """Is the candidate shaped like the bollard model? ``(fitness, relief)`` against the CAD template.
 
     The pose is first refined on the CAD template (a few ICP steps: MFCM's pose comes from another
@@ -338,8 +364,9 @@ def shape_check(points: np.ndarray, T_bollard_lidar: np.ndarray, reference: Prep
     """
     acc, icp = config.accept, config.icp
     src = points[:: max(1, len(points) // icp.max_source_points)]
-    T = reference.matcher.align(src, T_bollard_lidar, icp.fine_correspondence_m, icp.shape_iterations,
-                                icp.convergence_m).T
+    T = reference.matcher.align(
+        src, T_bollard_lidar, icp.fine_correspondence_m, icp.shape_iterations, icp.convergence_m
+    ).T
     d, r, idx = reference.matcher.residuals(points, T, acc.inlier_distance_m)
     inl = np.isfinite(d)
     top = inl & reference.template.top_mask[idx]
@@ -352,8 +379,14 @@ def shape_check(points: np.ndarray, T_bollard_lidar: np.ndarray, reference: Prep
     return float(inl.mean()), plane_rms / max(model_rms, 1e-9)
 
 
-def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepared: PreparedTemplate,
-              config: PerceptionConfig, method: str) -> tuple[Detection, np.ndarray]:
+def _evaluate(
+    points: np.ndarray,
+    roi_points: np.ndarray,
+    res: IcpResult,
+    prepared: PreparedTemplate,
+    config: PerceptionConfig,
+    method: str,
+) -> tuple[Detection, np.ndarray]:
     acc = config.accept
     T_b_l = res.T
     T_l_b = np.linalg.inv(T_b_l)
@@ -372,7 +405,9 @@ def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepar
     centroid_l = T_l_b[:3, :3] @ prepared.template.centroid + T_l_b[:3, 3]
     normal_l = T_l_b[:3, :3] @ prepared.template.normal
     top_pts_l = points[on_top]
-    paper_err = float(np.linalg.norm(prepared.top_centroid_points - p_b[on_top].mean(0))) if on_top.any() else float("nan")
+    paper_err = (
+        float(np.linalg.norm(prepared.top_centroid_points - p_b[on_top].mean(0))) if on_top.any() else float("nan")
+    )
     n_top = int(on_top.sum())
     # 1-sigma of the reported point: the statistical spread of the fit and the registration's bias.
     sigma = float(np.hypot(rmse / np.sqrt(n_top), acc.systematic_sigma_m)) if n_top else float("nan")
@@ -381,11 +416,15 @@ def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepar
     shape_fitness, relief = shape_check(points, T_b_l, prepared.reference, config)
     reasons = []
     if shape_fitness < acc.min_shape_fitness:
-        reasons.append(f"only {shape_fitness:.0%} of the candidate's points fit the bollard model's shape "
-                       f"(need {acc.min_shape_fitness:.0%})")
+        reasons.append(
+            f"only {shape_fitness:.0%} of the candidate's points fit the bollard model's shape "
+            f"(need {acc.min_shape_fitness:.0%})"
+        )
     if relief < acc.min_relief_ratio:
-        reasons.append(f"its top is flatter than the bollard's (a plane fits it {1 / max(relief, 1e-9):.2f}x "
-                       f"as well as the model; need at most {1 / acc.min_relief_ratio:.2f}x)")
+        reasons.append(
+            f"its top is flatter than the bollard's (a plane fits it {1 / max(relief, 1e-9):.2f}x "
+            f"as well as the model; need at most {1 / acc.min_relief_ratio:.2f}x)"
+        )
     if max(n_above, n_ring) > acc.max_clear_violations * len(points):
         reasons.append(f"{n_above} returns above and {n_ring} around the head where a bollard leaves free space")
     if fitness < acc.min_fitness:
@@ -393,14 +432,25 @@ def _evaluate(points: np.ndarray, roi_points: np.ndarray, res: IcpResult, prepar
     if rmse > acc.max_rmse_m:
         reasons.append(f"fit RMSE {1e3 * rmse:.1f} mm exceeds {1e3 * acc.max_rmse_m:.1f} mm")
     if coverage < acc.min_top_coverage:
-        reasons.append(f"the candidate covers {coverage:.0%} of the head's top surface (need {acc.min_top_coverage:.0%})")
+        reasons.append(
+            f"the candidate covers {coverage:.0%} of the head's top surface (need {acc.min_top_coverage:.0%})"
+        )
     if n_top < acc.min_top_points:
         reasons.append(f"only {n_top} points on the head's top (need {acc.min_top_points})")
     found = not reasons
     det = Detection(
-        found=found, method=method, reason=None if found else "no bollard: " + "; ".join(reasons),
-        p_lidar=centroid_l, normal_lidar=normal_l, T_lidar_template=T_l_b, points_lidar=top_pts_l,
-        n_points=n_top, fitness=fitness, rmse_m=rmse, top_coverage=coverage, paper_error_m=paper_err,
+        found=found,
+        method=method,
+        reason=None if found else "no bollard: " + "; ".join(reasons),
+        p_lidar=centroid_l,
+        normal_lidar=normal_l,
+        T_lidar_template=T_l_b,
+        points_lidar=top_pts_l,
+        n_points=n_top,
+        fitness=fitness,
+        rmse_m=rmse,
+        top_coverage=coverage,
+        paper_error_m=paper_err,
         sigma_m=sigma,
     )
     return det, points[inl]

@@ -141,9 +141,10 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m perception.evaluate", description=__doc__.split("\n\n")[0])
     ap.add_argument("scans_dir", type=Path, help="directory of point_cloud_N.pcd scans")
     ap.add_argument(
-        "--calibration", type=Path,
+        "--calibration",
+        type=Path,
         help="MFCM's calibration scan or template (default: scan 99 of SCANS_DIR if present, else the bundled "
-             "data/templates/calibration_99.npz)"
+        "data/templates/calibration_99.npz)",
     )
     ap.add_argument("--reference", type=Path, help="reference.csv: labels for the true error and agreement")
     ap.add_argument("--poses", type=Path, help="scan_to_calibration.csv: 4x4 poses for the viewpoint measure")

@@ -46,8 +46,7 @@ class TemplateMatcher:
     on a smooth surface. Distances are exact to the looked-up point.
     """
 
-    def __init__(self, points: np.ndarray, normals: np.ndarray, cell_m: float = 0.004,
-                 reach_m: float = 0.06) -> None:
+    def __init__(self, points: np.ndarray, normals: np.ndarray, cell_m: float = 0.004, reach_m: float = 0.06) -> None:
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self.normals = np.ascontiguousarray(normals, dtype=np.float64)
         self.tree = cKDTree(self.points)
@@ -90,18 +89,46 @@ class TemplateMatcher:
         r = np.einsum("ij,ij->i", p - self.points[idx], self.normals[idx])
         return d, r, idx
 
-    def align(self, src: np.ndarray, T0: np.ndarray, max_dist: float, iterations: int,
-              convergence_m: float = 1e-4, huber_m: float = 0.01) -> IcpResult:
+    def align(
+        self,
+        src: np.ndarray,
+        T0: np.ndarray,
+        max_dist: float,
+        iterations: int,
+        convergence_m: float = 1e-4,
+        huber_m: float = 0.01,
+    ) -> IcpResult:
         """Point-to-plane ICP with a Huber kernel [m], pairs farther than ``max_dist`` [m] left out.
 
         Stops after ``iterations`` or when a step moves less than ``convergence_m`` (and 1e-4 rad).
         """
         src = np.ascontiguousarray(src, dtype=np.float64)
         T, it = icp_point_to_plane(
-            src, np.ascontiguousarray(T0, dtype=np.float64),
-            self.points_s, self.normals_s, self.lut, self.origin, 1.0 / self.cell_m, self.dims, self.strides,
-            float(max_dist), int(iterations), float(huber_m), float(convergence_m))
-        n_in, ss = point_to_plane_score(src, T, self.points_s, self.normals_s, self.lut, self.origin,
-                                        1.0 / self.cell_m, self.dims, self.strides, float(max_dist))
+            src,
+            np.ascontiguousarray(T0, dtype=np.float64),
+            self.points_s,
+            self.normals_s,
+            self.lut,
+            self.origin,
+            1.0 / self.cell_m,
+            self.dims,
+            self.strides,
+            float(max_dist),
+            int(iterations),
+            float(huber_m),
+            float(convergence_m),
+        )
+        n_in, ss = point_to_plane_score(
+            src,
+            T,
+            self.points_s,
+            self.normals_s,
+            self.lut,
+            self.origin,
+            1.0 / self.cell_m,
+            self.dims,
+            self.strides,
+            float(max_dist),
+        )
         rmse = float(np.sqrt(ss / n_in)) if n_in else float("inf")
         return IcpResult(T=T, rmse_m=rmse, fitness=n_in / max(len(src), 1), n_inliers=int(n_in), iterations=it)

@@ -258,9 +258,7 @@ def _decode_ascii(block: memoryview, header: PcdHeader, path: str | Path) -> np.
     if not text or text.isspace():
         raise PcdTruncatedError(path, "has no data", expected=expected, found=0)
     try:
-        points = np.loadtxt(
-            io.BytesIO(text), dtype=header.dtype, comments=None, ndmin=1, max_rows=header.points + 1
-        )
+        points = np.loadtxt(io.BytesIO(text), dtype=header.dtype, comments=None, ndmin=1, max_rows=header.points + 1)
     except ValueError as err:
         lines = text.rstrip().split(b"\n")
         if len(lines) <= header.points and len(lines[-1].split()) < n_columns:

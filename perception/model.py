@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.config import BollardConfig, REPO_ROOT
+from perception.config import REPO_ROOT, BollardConfig
 from perception.errors import ModelError
 
 
@@ -45,8 +45,9 @@ class BollardModel:
         up = self.face_normals[:, 1] >= min_cos
         return up & (centres[:, 1] >= self.head_underside_m + 0.5 * (self.top_plane_height_m - self.head_underside_m))
 
-    def sample(self, spacing_m: float, rng: np.random.Generator, face_mask: np.ndarray | None = None
-               ) -> tuple[np.ndarray, np.ndarray]:
+    def sample(
+        self, spacing_m: float, rng: np.random.Generator, face_mask: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Area-uniform surface samples ``(points, normals)`` about ``spacing_m`` apart [m]."""
         mask = np.ones(len(self.faces), bool) if face_mask is None else face_mask
         idx = np.flatnonzero(mask)
@@ -123,8 +124,7 @@ def load_bollard_model(config: BollardConfig) -> BollardModel:
     up_faces = (normals[:, 1] >= config.top_normal_min_cos) & (centres[:, 1] > 0.5 * height)
     if not up_faces.any():
         raise ModelError(f"the bollard mesh {path} has no up-facing surface in its upper half")
-    model = BollardModel(v, f, normals, areas, config.scale, height, 0.0, 0.0, 0.0, 0.0,
-                         np.zeros(3), 0.0, str(path))
+    model = BollardModel(v, f, normals, areas, config.scale, height, 0.0, 0.0, 0.0, 0.0, np.zeros(3), 0.0, str(path))
     up_pts, _ = model.sample(config.sample_spacing_m, rng, up_faces)
     top_plane = _ransac_top_plane(up_pts, config.plane_ransac_threshold_m, rng)
 
@@ -157,8 +157,17 @@ def load_bollard_model(config: BollardConfig) -> BollardModel:
     shift = np.array([top_c[0], 0.0, top_c[2]])
     v = v - shift
     return BollardModel(
-        vertices=v, faces=f, face_normals=normals, face_areas=areas, scale=config.scale,
-        height_m=height, top_plane_height_m=top_plane, head_underside_m=underside,
-        head_radius_m=head_r, post_radius_m=post_r, top_centroid=top_c - shift,
-        top_area_m2=float(areas[top].sum()), source=str(path),
+        vertices=v,
+        faces=f,
+        face_normals=normals,
+        face_areas=areas,
+        scale=config.scale,
+        height_m=height,
+        top_plane_height_m=top_plane,
+        head_underside_m=underside,
+        head_radius_m=head_r,
+        post_radius_m=post_r,
+        top_centroid=top_c - shift,
+        top_area_m2=float(areas[top].sum()),
+        source=str(path),
     )

@@ -32,8 +32,9 @@ class BollardPerception:
     calibration: PreparedTemplate | None = None
 
     @staticmethod
-    def from_config(config: PerceptionConfig | str | Path | None = None,
-                    calibration: Template | Scan | str | Path | None = None) -> "BollardPerception":
+    def from_config(
+        config: PerceptionConfig | str | Path | None = None, calibration: Template | Scan | str | Path | None = None
+    ) -> BollardPerception:
         """Build from a config (object, TOML path or None for the defaults) and an MFCM calibration.
 
         ``calibration`` is a template file (``.npz``), a calibration scan (``.pcd`` path or a ``Scan``,
@@ -46,8 +47,9 @@ class BollardPerception:
         cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m)
         bp = BollardPerception(config=config, model=model, cad=cad)
         if calibration is not None:
-            bp.calibration = PreparedTemplate(bp._calibration_template(calibration), config.icp.coarse_template_voxel_m,
-                                              coarse_from=cad)
+            bp.calibration = PreparedTemplate(
+                bp._calibration_template(calibration), config.icp.coarse_template_voxel_m, coarse_from=cad
+            )
         return bp
 
     def _calibration_template(self, calibration: Template | Scan | str | Path) -> Template:
@@ -59,8 +61,10 @@ class BollardPerception:
         if path.suffix == ".npz":
             tpl = load_template(path)
             if abs(tpl.scale - self.model.scale) > 1e-6:
-                raise TemplateError(f"template {path} was made at bollard scale {tpl.scale}, "
-                                    f"but the configuration says {self.model.scale}")
+                raise TemplateError(
+                    f"template {path} was made at bollard scale {tpl.scale}, "
+                    f"but the configuration says {self.model.scale}"
+                )
             return tpl
         from perception.io import read_pcd
 

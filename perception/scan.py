@@ -51,9 +51,9 @@ class Scan:
     def xyz(self) -> np.ndarray:
         """``(height, width, 3)`` float64 image of point coordinates in the lidar frame [m]."""
         if "xyz" not in self._cache:
-            self._cache["xyz"] = np.stack(
-                [self.image("x"), self.image("y"), self.image("z")], axis=-1
-            ).astype(np.float64)
+            self._cache["xyz"] = np.stack([self.image("x"), self.image("y"), self.image("z")], axis=-1).astype(
+                np.float64
+            )
         return self._cache["xyz"]
 
     @property
@@ -69,9 +69,7 @@ class Scan:
         return self.xyz[self.valid]
 
     @staticmethod
-    def from_xyz_image(
-        xyz: np.ndarray, extra: dict[str, np.ndarray] | None = None, source: str = "<memory>"
-    ) -> "Scan":
+    def from_xyz_image(xyz: np.ndarray, extra: dict[str, np.ndarray] | None = None, source: str = "<memory>") -> Scan:
         """Build a column-major scan from a ``(height, width, 3)`` image (and optional ``(h, w)`` fields).
 
         No-returns are marked by NaN or ``0 0 0`` in ``xyz``; they are stored as ``0 0 0``.
@@ -79,9 +77,7 @@ class Scan:
         h, w, _ = xyz.shape
         xyz = np.where(np.isfinite(xyz), xyz, 0.0)
         extra = extra or {}
-        dtype = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")] + [
-            (k, np.asarray(v).dtype.str) for k, v in extra.items()
-        ]
+        dtype = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")] + [(k, np.asarray(v).dtype.str) for k, v in extra.items()]
         pts = np.zeros(h * w, dtype=dtype)
         for i, k in enumerate("xyz"):
             pts[k] = xyz[..., i].T.reshape(-1)

@@ -109,7 +109,7 @@ class SimConfig:
             raise SimConfigError("min_range_m", self.min_range_m, f"must be below max_range_m = {self.max_range_m}")
 
     @staticmethod
-    def from_dict(data: dict[str, Any]) -> "SimConfig":
+    def from_dict(data: dict[str, Any]) -> SimConfig:
         """Build from a table; unknown keys raise ``SimConfigError`` naming them."""
         known = {f.name for f in dataclasses.fields(SimConfig)}
         for key in sorted(set(data) - known):
@@ -117,7 +117,7 @@ class SimConfig:
         return SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
     @staticmethod
-    def from_toml(path: str | Path) -> "SimConfig":
+    def from_toml(path: str | Path) -> SimConfig:
         """Read a ``[sim]`` table (or a file holding only its keys)."""
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
@@ -144,7 +144,7 @@ class Mesh:
     name: str
     reflectivity: int = DEFAULT_REFLECTIVITY
 
-    def transformed(self, T_world_mesh: np.ndarray) -> "Mesh":
+    def transformed(self, T_world_mesh: np.ndarray) -> Mesh:
         """This mesh's vertices (given in a frame ``mesh``) mapped into the world by ``T_world_mesh``."""
         T = check_pose(T_world_mesh, f"T_world_{self.name}")
         return dataclasses.replace(self, vertices=self.vertices @ T[:3, :3].T + T[:3, 3])
@@ -156,10 +156,10 @@ class SimScene:
 
     meshes: tuple[Mesh, ...] = ()
 
-    def with_mesh(self, mesh: Mesh) -> "SimScene":
+    def with_mesh(self, mesh: Mesh) -> SimScene:
         return SimScene(self.meshes + (mesh,))
 
-    def without(self, name: str) -> "SimScene":
+    def without(self, name: str) -> SimScene:
         """The scene without the meshes called ``name`` (e.g. the bollard, for a rejection case)."""
         if name not in self.names:
             raise SimError(f"the scene has no mesh called {name!r} (it has {list(self.names)}).")
@@ -181,24 +181,36 @@ def check_pose(T: np.ndarray, frame: str) -> np.ndarray:
     return T
 
 
-def bollard_mesh(model: BollardModel, T_world_bollard: np.ndarray, name: str = "bollard",
-                 reflectivity: int = DEFAULT_REFLECTIVITY) -> Mesh:
+def bollard_mesh(
+    model: BollardModel, T_world_bollard: np.ndarray, name: str = "bollard", reflectivity: int = DEFAULT_REFLECTIVITY
+) -> Mesh:
     """The scaled CAD bollard placed in the world by ``T_world_bollard`` (bollard frame: +y up)."""
     return Mesh(model.vertices, model.faces, name, reflectivity).transformed(T_world_bollard)
 
 
-def ground_plane(height: float, size: float, center_xy: tuple[float, float] = (0.0, 0.0),
-                 name: str = "ground", reflectivity: int = DEFAULT_REFLECTIVITY) -> Mesh:
+def ground_plane(
+    height: float,
+    size: float,
+    center_xy: tuple[float, float] = (0.0, 0.0),
+    name: str = "ground",
+    reflectivity: int = DEFAULT_REFLECTIVITY,
+) -> Mesh:
     """A horizontal square ``size`` [m] on a side at world ``z = height`` [m], centred on ``center_xy`` [m]."""
     h = 0.5 * size
     cx, cy = center_xy
-    v = np.array([[cx - h, cy - h, height], [cx + h, cy - h, height], [cx + h, cy + h, height],
-                  [cx - h, cy + h, height]])
+    v = np.array(
+        [[cx - h, cy - h, height], [cx + h, cy - h, height], [cx + h, cy + h, height], [cx - h, cy + h, height]]
+    )
     return Mesh(v, np.array([[0, 1, 2], [0, 2, 3]]), name, reflectivity)
 
 
-def box(center: np.ndarray, size: np.ndarray, R: np.ndarray | None = None, name: str = "box",
-        reflectivity: int = DEFAULT_REFLECTIVITY) -> Mesh:
+def box(
+    center: np.ndarray,
+    size: np.ndarray,
+    R: np.ndarray | None = None,
+    name: str = "box",
+    reflectivity: int = DEFAULT_REFLECTIVITY,
+) -> Mesh:
     """A closed box of edge lengths ``size`` [m] along the columns of ``R`` (world axes if None), centred
     on ``center`` [m] (world frame)."""
     corners = (np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], float) - 0.5) * np.asarray(size, float)
@@ -222,8 +234,9 @@ def T_world_bollard_upright(p_world: np.ndarray, yaw_rad: float = 0.0) -> np.nda
     return T
 
 
-def T_world_lidar_looking_at(target_world: np.ndarray, distance_m: float, tilt_rad: float = 0.0,
-                             azimuth_rad: float = 0.0, spin_rad: float = 0.0) -> np.ndarray:
+def T_world_lidar_looking_at(
+    target_world: np.ndarray, distance_m: float, tilt_rad: float = 0.0, azimuth_rad: float = 0.0, spin_rad: float = 0.0
+) -> np.ndarray:
     """The lidar ``distance_m`` [m] from ``target_world`` [m], its -y pointing at it (the dataset's sphere).
 
     Level (``tilt_rad = 0``): straight above the target, lidar +y = world up, its spin axis +z horizontal
@@ -277,8 +290,12 @@ def cast(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig) -> Hits:
     if not scene.meshes:
         raise SimError("the scene has no meshes to cast rays at.")
     rc = o3d.t.geometry.RaycastingScene()
-    ids = [rc.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
-                            o3d.core.Tensor(np.asarray(mesh.faces, np.uint32))) for mesh in scene.meshes]
+    ids = [
+        rc.add_triangles(
+            o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32))
+        )
+        for mesh in scene.meshes
+    ]
     mesh_of_id = np.full(max(ids) + 1, -1, np.int64)
     mesh_of_id[ids] = np.arange(len(ids))  # open3d's geometry id -> index into scene.meshes
     d_lidar = beam_directions(config)
@@ -292,13 +309,17 @@ def cast(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig) -> Hits:
     index[hit] = mesh_of_id[gid[hit]]
     cos_inc = np.abs(np.einsum("ij,ij->i", ans["primitive_normals"].numpy().astype(np.float64), d_world))
     shape = (config.height, config.width)
-    return Hits(range_m=np.where(hit, t_hit, np.inf).reshape(shape),
-                mesh_index=index.reshape(shape),
-                cos_incidence=np.where(hit, cos_inc, 0.0).reshape(shape), directions_lidar=d_lidar)
+    return Hits(
+        range_m=np.where(hit, t_hit, np.inf).reshape(shape),
+        mesh_index=index.reshape(shape),
+        cos_incidence=np.where(hit, cos_inc, 0.0).reshape(shape),
+        directions_lidar=d_lidar,
+    )
 
 
-def simulate(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig, rng: np.random.Generator,
-             source: str = "<simulated>") -> Scan:
+def simulate(
+    scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig, rng: np.random.Generator, source: str = "<simulated>"
+) -> Scan:
     """One simulated sweep from the lidar pose ``T_world_lidar`` as a column-major, staggered ``Scan``.
 
     Each hit's range gets Gaussian noise (``range_sigma_m``) along its beam; hits outside
@@ -315,7 +336,9 @@ def simulate(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig, rng:
     refl = np.array([m.reflectivity for m in scene.meshes], float)[np.maximum(hits.mesh_index, 0)]
     falloff = np.minimum(1.0, (config.intensity_reference_range_m / np.maximum(r, 1e-9)) ** 2)
     fields = {
-        "x": xyz[..., 0], "y": xyz[..., 1], "z": xyz[..., 2],
+        "x": xyz[..., 0],
+        "y": xyz[..., 1],
+        "z": xyz[..., 2],
         "intensity": np.where(ok, refl * hits.cos_incidence * falloff, 0.0),
         "reflectivity": np.where(ok, np.clip(refl, 0, np.iinfo(np.uint16).max), 0),
         "ring": np.broadcast_to(np.arange(config.height)[:, None], shape),
@@ -324,8 +347,7 @@ def simulate(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig, rng:
     }
     raw = {k: stagger(np.asarray(v), config.pixel_shift) for k, v in fields.items()}
     # Firing time of each raw column [ns] from the sweep's start (the ring field is the same in both layouts).
-    raw["t"] = np.broadcast_to(np.rint(np.arange(config.width) * 1e9 / (config.frame_rate_hz * config.width)),
-                               shape)
+    raw["t"] = np.broadcast_to(np.rint(np.arange(config.width) * 1e9 / (config.frame_rate_hz * config.width)), shape)
     points = np.zeros(config.height * config.width, SCAN_DTYPE)
     for name in SCAN_DTYPE.names:
         points[name] = raw[name].T.reshape(-1)  # column-major: point k = ring k % H of raw column k // H

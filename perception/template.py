@@ -37,13 +37,25 @@ def cad_template(model: BollardModel, config: PerceptionConfig) -> Template:
     pts, nrm = model.sample(config.bollard.sample_spacing_m, rng, head)
     # A sample is on the top surface when its face is: up-facing, in the upper half of the head.
     top = (nrm[:, 1] >= config.bollard.top_normal_min_cos) & (
-        pts[:, 1] >= model.head_underside_m + 0.5 * (model.top_plane_height_m - model.head_underside_m))
+        pts[:, 1] >= model.head_underside_m + 0.5 * (model.top_plane_height_m - model.head_underside_m)
+    )
     return Template(
-        points=pts, centroid=model.top_centroid.copy(), normal=np.array([0.0, 1.0, 0.0]), kind="cad",
-        normals=nrm, top_mask=top, scale=model.scale, source=model.source,
-        meta={"head_band_m": [bottom, model.height_m], "top_area_m2": model.top_area_m2,
-              "spacing_m": config.bollard.sample_spacing_m, "head_radius_m": model.head_radius_m,
-              "top_plane_m": model.top_plane_height_m, "head_underside_m": model.head_underside_m},
+        points=pts,
+        centroid=model.top_centroid.copy(),
+        normal=np.array([0.0, 1.0, 0.0]),
+        kind="cad",
+        normals=nrm,
+        top_mask=top,
+        scale=model.scale,
+        source=model.source,
+        meta={
+            "head_band_m": [bottom, model.height_m],
+            "top_area_m2": model.top_area_m2,
+            "spacing_m": config.bollard.sample_spacing_m,
+            "head_radius_m": model.head_radius_m,
+            "top_plane_m": model.top_plane_height_m,
+            "head_underside_m": model.head_underside_m,
+        },
     )
 
 
@@ -52,10 +64,17 @@ def save_template(path: str | Path, template: Template) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(
-        path, format=TEMPLATE_FORMAT, points=template.points.astype(np.float32),
-        normals=template.normals.astype(np.float32), top_mask=template.top_mask,
-        centroid=template.centroid, normal=template.normal, kind=template.kind, scale=template.scale,
-        source=template.source, meta=json.dumps(template.meta),
+        path,
+        format=TEMPLATE_FORMAT,
+        points=template.points.astype(np.float32),
+        normals=template.normals.astype(np.float32),
+        top_mask=template.top_mask,
+        centroid=template.centroid,
+        normal=template.normal,
+        kind=template.kind,
+        scale=template.scale,
+        source=template.source,
+        meta=json.dumps(template.meta),
     )
     return path
 
@@ -68,17 +87,21 @@ def load_template(path: str | Path) -> Template:
             if int(z["format"]) != TEMPLATE_FORMAT:
                 raise TemplateError(f"template {path} has format {int(z['format'])}, expected {TEMPLATE_FORMAT}")
             return Template(
-                points=z["points"].astype(np.float64), normals=z["normals"].astype(np.float64),
-                top_mask=z["top_mask"].astype(bool), centroid=z["centroid"], normal=z["normal"],
-                kind=str(z["kind"]), scale=float(z["scale"]), source=str(z["source"]),
+                points=z["points"].astype(np.float64),
+                normals=z["normals"].astype(np.float64),
+                top_mask=z["top_mask"].astype(bool),
+                centroid=z["centroid"],
+                normal=z["normal"],
+                kind=str(z["kind"]),
+                scale=float(z["scale"]),
+                source=str(z["source"]),
                 meta=json.loads(str(z["meta"])),
             )
     except (OSError, KeyError, ValueError) as exc:
         raise TemplateError(f"cannot read template {path}: {exc}") from exc
 
 
-def calibration_template(scan: "Scan", cad: "PreparedTemplate", config: PerceptionConfig,
-                         neighbours: int = 16) -> Template:
+def calibration_template(scan: Scan, cad: PreparedTemplate, config: PerceptionConfig, neighbours: int = 16) -> Template:
     """MFCM's template (Algorithm 2): the head as seen in the calibration scan, in the ``bollard`` frame.
 
     3DFM finds the head in the calibration scan (the lidar straight above the bollard); its inlier
@@ -115,8 +138,22 @@ def calibration_template(scan: "Scan", cad: "PreparedTemplate", config: Percepti
     if top.sum() < config.accept.min_top_points:
         raise TemplateError(f"the calibration scan {scan.source} shows only {int(top.sum())} points of the head's top")
     meta = dict(cad_t.meta)
-    meta.update({"calibration_scan": scan.source, "calibration_fitness": det.fitness,
-                 "calibration_rmse_m": det.rmse_m, "visible_top_centroid_m": smooth[top].mean(axis=0).tolist()})
-    return Template(points=smooth, centroid=cad_t.centroid.copy(), normal=np.array([0.0, 1.0, 0.0]),
-                    kind="calibration", normals=normals, top_mask=top, scale=cad_t.scale,
-                    source=scan.source, meta=meta)
+    meta.update(
+        {
+            "calibration_scan": scan.source,
+            "calibration_fitness": det.fitness,
+            "calibration_rmse_m": det.rmse_m,
+            "visible_top_centroid_m": smooth[top].mean(axis=0).tolist(),
+        }
+    )
+    return Template(
+        points=smooth,
+        centroid=cad_t.centroid.copy(),
+        normal=np.array([0.0, 1.0, 0.0]),
+        kind="calibration",
+        normals=normals,
+        top_mask=top,
+        scale=cad_t.scale,
+        source=scan.source,
+        meta=meta,
+    )

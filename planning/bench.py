@@ -66,8 +66,10 @@ def main(argv: list[str] | None = None) -> None:
     robot = load_robot(args.robot, tcp_z)
     cell = load_cell()
     config = load_config()
-    print(f"robot {robot.name}, rope TCP {'as configured' if tcp_z is None else f'at {tcp_z:.3f} m along tool z'}; "
-          f"cell {cell.name}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(
+        f"robot {robot.name}, rope TCP {'as configured' if tcp_z is None else f'at {tcp_z:.3f} m along tool z'}; "
+        f"cell {cell.name}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
+    )
     timings = {stage: [] for stage in STAGES}
     plan = None
     for dx, dy in BENCH_OFFSETS_M:
@@ -77,11 +79,13 @@ def main(argv: list[str] | None = None) -> None:
             for stage in STAGES:
                 timings[stage].append(plan.report["timing_ms"][stage])
         r = plan.report
-        print(f"target {task.p_base_top.round(3).tolist()}: duration {r['total_duration_s']:.3f} s "
-              f"(Ruckig minima {r['ruckig_min_duration_sum_s']:.3f} s + dwell {r['dwell_s']:.3f} s), "
-              f"{len(plan.trajectory.t)} samples, line deviation "
-              f"{max(r['max_line_deviation_m'].values()) * 1e3:.2e} mm, min distance "
-              f"{r['min_collision_distance_m'] * 1e3:.1f} mm, {r['collision_distance_queries']} distance queries")
+        print(
+            f"target {task.p_base_top.round(3).tolist()}: duration {r['total_duration_s']:.3f} s "
+            f"(Ruckig minima {r['ruckig_min_duration_sum_s']:.3f} s + dwell {r['dwell_s']:.3f} s), "
+            f"{len(plan.trajectory.t)} samples, line deviation "
+            f"{max(r['max_line_deviation_m'].values()) * 1e3:.2e} mm, min distance "
+            f"{r['min_collision_distance_m'] * 1e3:.1f} mm, {r['collision_distance_queries']} distance queries"
+        )
     print(f"{'stage':<11}{'median ms':>10}{'p10':>8}{'p90':>8}   ({len(timings['total'])} plans)")
     for stage in STAGES:
         values = np.array(timings[stage])
@@ -90,9 +94,11 @@ def main(argv: list[str] | None = None) -> None:
     scene = build_scene(robot, cell_obstacles(task, cell), config.collision_padding_m, config.self_collision_padding_m)
     q = plan.trajectory.q
     brute = brute_force_distance_ms(robot, q, scene.geometry_model)
-    print(f"brute-force distances of the last trajectory: {len(q)} samples x {len(scene.pair_names)} pairs = "
-          f"{len(q) * len(scene.pair_names)} queries in {brute:.1f} ms (pruned: "
-          f"{plan.report['collision_distance_queries']} queries)")
+    print(
+        f"brute-force distances of the last trajectory: {len(q)} samples x {len(scene.pair_names)} pairs = "
+        f"{len(q) * len(scene.pair_names)} queries in {brute:.1f} ms (pruned: "
+        f"{plan.report['collision_distance_queries']} queries)"
+    )
 
 
 if __name__ == "__main__":

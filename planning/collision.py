@@ -110,9 +110,7 @@ def build_scene(
     geometry_model = robot.collision_model.clone()
     robot_ids = list(range(geometry_model.ngeoms))
     obstacle_ids = [
-        geometry_model.addGeometryObject(
-            pin.GeometryObject(o.name, _UNIVERSE, _UNIVERSE, o.T_base_obstacle, o.shape)
-        )
+        geometry_model.addGeometryObject(pin.GeometryObject(o.name, _UNIVERSE, _UNIVERSE, o.T_base_obstacle, o.shape))
         for o in obstacles
     ]
     objects = geometry_model.geometryObjects

@@ -45,9 +45,7 @@ class InsufficientMargin(PlanningError):
         self.margin_m = margin_m
         self.required_m = required_m
         self.where = where
-        super().__init__(
-            f"{where} margin is {margin_m * 1e3:.1f} mm but {required_m * 1e3:.1f} mm is required."
-        )
+        super().__init__(f"{where} margin is {margin_m * 1e3:.1f} mm but {required_m * 1e3:.1f} mm is required.")
 
 
 class LimitViolation(PlanningError):
@@ -61,8 +59,7 @@ class LimitViolation(PlanningError):
         self.limit = limit
         self.unit = unit
         super().__init__(
-            f"joint {joint!r} {quantity} is {value:.4g} {unit} at t = {t_s:.3f} s, beyond its limit "
-            f"{limit:.4g} {unit}."
+            f"joint {joint!r} {quantity} is {value:.4g} {unit} at t = {t_s:.3f} s, beyond its limit {limit:.4g} {unit}."
         )
 
 
@@ -138,7 +135,9 @@ class InvalidTarget(IkError):
 
     def __init__(self, frame: str, problem: str) -> None:
         self.problem = problem
-        super().__init__(frame, (float("nan"),) * 3, f"IK target for frame {frame!r} is not a rigid transform: {problem}.")
+        super().__init__(
+            frame, (float("nan"),) * 3, f"IK target for frame {frame!r} is not a rigid transform: {problem}."
+        )
 
 
 class TargetOutOfReach(IkError):
@@ -181,9 +180,7 @@ class IkNoSolution(IkError):
 class NearSingularity(IkError):
     """IK converged only to configurations whose Jacobian is nearly singular."""
 
-    def __init__(
-        self, frame: str, p_target: tuple[float, float, float], sigma_min: float, threshold: float
-    ) -> None:
+    def __init__(self, frame: str, p_target: tuple[float, float, float], sigma_min: float, threshold: float) -> None:
         self.sigma_min = sigma_min
         self.threshold = threshold
         super().__init__(

@@ -54,7 +54,7 @@ class IkConfig:
     check_reach: bool = True
 
     @classmethod
-    def from_toml(cls, path: Path, key: str = "ik") -> "IkConfig":
+    def from_toml(cls, path: Path, key: str = "ik") -> IkConfig:
         """Settings from table ``[key]`` of the TOML file ``path`` (absent keys keep their defaults)."""
         return build(cls, table(read_toml(Path(path)), key, Path(path)), Path(path), key)
 

@@ -88,6 +88,4 @@ def plan_line(
             return LineMotion(name, q, qd, qdd, path, p_from, p_from + delta, R, stretch, slowdowns)
         stretch *= needed * config.slowdown_margin
     bad = max(worst, key=lambda w: w.ratio)
-    raise LimitViolation(
-        robot.joint_names[bad.joint], bad.quantity, bad.t_s, bad.value, bad.limit, UNITS[bad.quantity]
-    )
+    raise LimitViolation(robot.joint_names[bad.joint], bad.quantity, bad.t_s, bad.value, bad.limit, UNITS[bad.quantity])

@@ -138,9 +138,7 @@ def _report(
     }
 
 
-def plan_placement(
-    task: PlacementTask, robot: Robot, q_start: np.ndarray, cell: Cell, config: PlanningConfig
-) -> Plan:
+def plan_placement(task: PlacementTask, robot: Robot, q_start: np.ndarray, cell: Cell, config: PlanningConfig) -> Plan:
     """A verified placement trajectory from rest at ``q_start`` [rad], returning to ``robot.q_observe``.
 
     Raises ``StartOutOfLimits``, ``BollardInKeepOut``, ``InsufficientMargin``, ``TargetOutOfReach`` /

@@ -86,7 +86,7 @@ def _sample(trajectory: Trajectory, n: int, dt_s: float) -> tuple[np.ndarray, np
 
 
 def _obtained_synchronization(pos: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> str:
-    """"phase" if every sample lies on the straight line p0 -> p1, else "time"."""
+    """ "phase" if every sample lies on the straight line p0 -> p1, else "time"."""
     direction = p1 - p0
     length = float(np.linalg.norm(direction))
     if pos.shape[1] == 1 or length == 0.0:

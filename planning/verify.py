@@ -20,6 +20,7 @@ from planning.task import PlacementTask
 from planning.types import Trajectory
 from robots.robot import Robot
 
+
 @dataclass(frozen=True)
 class LineSpec:
     """A stretch of samples ``[start, stop)`` on which the TCP must follow ``p_base_from -> p_base_to``

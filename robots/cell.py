@@ -6,10 +6,9 @@ All positions are in the robot's base frame (z up) [m]. The numbers live in ``ro
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 from pathlib import Path
-
-import argparse
 
 import numpy as np
 

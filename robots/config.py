@@ -116,11 +116,11 @@ def load_arm_config(path: Path, name: str | None = None, folder: Path | None = N
     vector(reach.center_xyz_m, 3, path, "reach.center_xyz_m")
     unknown_observe = sorted(set(observe) - {"q", "cell"})
     if unknown_observe or "q" not in observe:
-        raise RobotConfigError(path, "observe", "must give q = [...] [rad] and optionally cell = \"<name>\"")
+        raise RobotConfigError(path, "observe", 'must give q = [...] [rad] and optionally cell = "<name>"')
     q_observe = tuple(float(v) for v in observe["q"])
     collision = data.get("collision", {})
     if set(collision) - {"disabled_pairs"}:
-        raise RobotConfigError(path, "collision", "only disabled_pairs = [[\"link_a\", \"link_b\"], ...] is known")
+        raise RobotConfigError(path, "collision", 'only disabled_pairs = [["link_a", "link_b"], ...] is known')
     pairs = collision.get("disabled_pairs", [])
     if not all(isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) for n in p) for p in pairs):
         raise RobotConfigError(path, "collision.disabled_pairs", "must be a list of [link, link] name pairs")

@@ -58,8 +58,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for kind in ("ascii", "binary", "binary_compressed"):
             path = Path(tmp) / f"{kind}.pcd"
-            (write_ms,) = median_ms(args.runs, lambda: write_pcd(path, scan, data=kind))
-            (read_ms,) = median_ms(args.runs, lambda: read_pcd(path))
+            (write_ms,) = median_ms(args.runs, lambda path=path, kind=kind: write_pcd(path, scan, data=kind))
+            (read_ms,) = median_ms(args.runs, lambda path=path: read_pcd(path))
             size = path.stat().st_size
             print(f"  {kind:18s} write {write_ms:7.1f}  read {read_ms:7.1f}  size {size:9d} bytes")
 

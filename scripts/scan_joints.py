@@ -41,7 +41,9 @@ def main() -> None:
     poses = {}
     with (ROOT / "data" / "scan_to_calibration.csv").open() as fh:
         for row in csv.DictReader(fh):
-            poses[int(row["scene"])] = np.array([float(row[f"T{i}{j}"]) for i in range(4) for j in range(4)]).reshape(4, 4)
+            poses[int(row["scene"])] = np.array([float(row[f"T{i}{j}"]) for i in range(4) for j in range(4)]).reshape(
+                4, 4
+            )
     out = ROOT / "data" / "scans" / "joints.csv"
     rows = []
     for pcd in sorted((ROOT / "data" / "scans").glob("point_cloud_*.pcd"), key=lambda p: int(p.stem.split("_")[-1])):

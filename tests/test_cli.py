@@ -80,18 +80,35 @@ def _write(path: Path, text: str | bytes) -> Path:
     [
         ("empty.pcd", b"", "empty"),
         ("passwd.pcd", "root:x:0:0:root:/root:/bin/bash\n", "not a PCD"),
-        ("typo.pcd", "VERSION 0.7\nFEILDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
-                     "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA ascii\n1 2 3\n", "FEILDS"),
-        ("count.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
-                      "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n1 2 3\n4 5 6\n", "POINTS"),
-        ("short.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
-                      "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n1 2 3\n", "2"),
-        ("nan.pcd", "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
-                    "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n1 2 3\nnan 5 6\n", "NaN"),
+        (
+            "typo.pcd",
+            "VERSION 0.7\nFEILDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 1\nHEIGHT 1\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 1\nDATA ascii\n1 2 3\n",
+            "FEILDS",
+        ),
+        (
+            "count.pcd",
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n1 2 3\n4 5 6\n",
+            "POINTS",
+        ),
+        (
+            "short.pcd",
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n1 2 3\n",
+            "2",
+        ),
+        (
+            "nan.pcd",
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+            "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n1 2 3\nnan 5 6\n",
+            "NaN",
+        ),
     ],
 )
-def test_bad_scans_exit_2_with_one_sentence(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                           name: str, content: str | bytes, words: str) -> None:
+def test_bad_scans_exit_2_with_one_sentence(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], name: str, content: str | bytes, words: str
+) -> None:
     code, out, err = run(capsys, _write(tmp_path / name, content))
     assert code == 2
     lines = err.strip().splitlines()
@@ -110,8 +127,9 @@ def test_missing_scan_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert code == 2 and "does not exist" in err
 
 
-@pytest.mark.parametrize("joints, words", [("1,2,3", "6"), ("0,0,0,0,0,x", "numbers"),
-                                            ("0,0,0,0,9,0", "outside its limits")])
+@pytest.mark.parametrize(
+    "joints, words", [("1,2,3", "6"), ("0,0,0,0,0,x", "numbers"), ("0,0,0,0,9,0", "outside its limits")]
+)
 def test_bad_joints_exit_2(capsys: pytest.CaptureFixture[str], joints: str, words: str) -> None:
     code, _, err = run(capsys, SCAN, "--joints", joints)
     assert code == 2 and words in err
@@ -128,8 +146,9 @@ def _without_bollard(scan: Scan, p_lidar: np.ndarray, radius_m: float) -> Scan:
     return Scan(points=pts, width=scan.width, height=scan.height, order=scan.order, source="cut")
 
 
-def test_scan_without_bollard_exits_3_with_reason(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                                  planned: tuple[int, dict, Path]) -> None:
+def test_scan_without_bollard_exits_3_with_reason(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], planned: tuple[int, dict, Path]
+) -> None:
     _, doc, _ = planned
     cut = _without_bollard(read_pcd(SCAN), np.array(doc["bollard"]["p_lidar"]), 0.35)
     path = write_pcd(tmp_path / "no_bollard.pcd", cut)
@@ -142,7 +161,7 @@ def test_scan_without_bollard_exits_3_with_reason(tmp_path: Path, capsys: pytest
 
 def test_too_small_an_eye_exits_4(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "planning.toml").write_text("eye_diameter_m = 0.30\n")
-    text = CONFIG.read_text().replace("[app]\n", f"[app]\nplanning_config = \"{tmp_path / 'planning.toml'}\"\n", 1)
+    text = CONFIG.read_text().replace("[app]\n", f'[app]\nplanning_config = "{tmp_path / "planning.toml"}"\n', 1)
     config = _write(tmp_path / "mooring.toml", text)
     code, _, err = run(capsys, SCAN, "--config", config, "--json", tmp_path / "o.json", "-q")
     assert code == 4 and "margin" in err
@@ -158,8 +177,9 @@ def test_bad_config_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
 
 
 def test_entry_point_prints_positions_and_duration() -> None:
-    proc = subprocess.run([sys.executable, "-m", "mooring.plan", str(SCAN)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "mooring.plan", str(SCAN)], capture_output=True, text=True, cwd=ROOT, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr
     assert "p_lidar" in proc.stdout and "p_base" in proc.stdout and "plan     OK" in proc.stdout
 

@@ -51,8 +51,15 @@ def T_base_lidar_observe(robot: Robot) -> np.ndarray:
     return T_base_lidar(robot, robot.q_observe)
 
 
-def scan_of_bollard(cell: Cell, model: BollardModel, T_base_lidar_scan: np.ndarray, offset_xy: tuple[float, float],
-                    yaw_rad: float, sigma_m: float, seed: int) -> tuple[Scan, np.ndarray, np.ndarray]:
+def scan_of_bollard(
+    cell: Cell,
+    model: BollardModel,
+    T_base_lidar_scan: np.ndarray,
+    offset_xy: tuple[float, float],
+    yaw_rad: float,
+    sigma_m: float,
+    seed: int,
+) -> tuple[Scan, np.ndarray, np.ndarray]:
     """A scan of the bollard standing on the quay ``offset_xy`` [m] from its nominal place; returns the
     scan and the true head-top centroid and axis top in the base frame [m]."""
     quay = cell.quay
@@ -76,8 +83,9 @@ def test_observation_pose_looks_down_at_the_nominal_bollard(cell: Cell, T_base_l
 
 
 @pytest.mark.parametrize("offset_xy", [(0.0, 0.0), DISPLACED_XY_M], ids=["nominal", "displaced"])
-def test_noiseless_3dfm_recovers_the_base_frame_centroid(app: MooringPipeline, robot: Robot, cell: Cell,
-                                                         T_base_lidar_observe: np.ndarray, offset_xy) -> None:
+def test_noiseless_3dfm_recovers_the_base_frame_centroid(
+    app: MooringPipeline, robot: Robot, cell: Cell, T_base_lidar_observe: np.ndarray, offset_xy
+) -> None:
     scan, p_true, axis_top = scan_of_bollard(cell, app.perception.model, T_base_lidar_observe, offset_xy, 0.6, 0.0, 0)
     det = app.perceive(scan, "3dfm")
     assert det.found, det.reason
@@ -89,13 +97,23 @@ def test_noiseless_3dfm_recovers_the_base_frame_centroid(app: MooringPipeline, r
 
 
 @pytest.mark.parametrize("method, tol", [("3dfm", TOL_3DFM_M), ("mfcm", TOL_MFCM_M)])
-@pytest.mark.parametrize("offset_xy, yaw_rad, seed", [((0.0, 0.0), 0.0, 1), (DISPLACED_XY_M, 0.6, 2)],
-                         ids=["nominal", "displaced"])
-def test_noisy_scan_recovers_the_base_frame_centroid(app: MooringPipeline, robot: Robot, cell: Cell,
-                                                     T_base_lidar_observe: np.ndarray, method: str, tol: float,
-                                                     offset_xy, yaw_rad: float, seed: int) -> None:
-    scan, p_true, _ = scan_of_bollard(cell, app.perception.model, T_base_lidar_observe, offset_xy, yaw_rad,
-                                      SimConfig().range_sigma_m, seed)
+@pytest.mark.parametrize(
+    "offset_xy, yaw_rad, seed", [((0.0, 0.0), 0.0, 1), (DISPLACED_XY_M, 0.6, 2)], ids=["nominal", "displaced"]
+)
+def test_noisy_scan_recovers_the_base_frame_centroid(
+    app: MooringPipeline,
+    robot: Robot,
+    cell: Cell,
+    T_base_lidar_observe: np.ndarray,
+    method: str,
+    tol: float,
+    offset_xy,
+    yaw_rad: float,
+    seed: int,
+) -> None:
+    scan, p_true, _ = scan_of_bollard(
+        cell, app.perception.model, T_base_lidar_observe, offset_xy, yaw_rad, SimConfig().range_sigma_m, seed
+    )
     det = app.perceive(scan, method)
     assert det.found, det.reason
     target = app.to_base(det, robot.q_observe)
@@ -104,8 +122,9 @@ def test_noisy_scan_recovers_the_base_frame_centroid(app: MooringPipeline, robot
 
 
 def test_full_run_yields_a_verified_plan(app: MooringPipeline, cell: Cell, T_base_lidar_observe: np.ndarray) -> None:
-    scan, p_true, _ = scan_of_bollard(cell, app.perception.model, T_base_lidar_observe, DISPLACED_XY_M, 0.3,
-                                      SimConfig().range_sigma_m, 3)
+    scan, p_true, _ = scan_of_bollard(
+        cell, app.perception.model, T_base_lidar_observe, DISPLACED_XY_M, 0.3, SimConfig().range_sigma_m, 3
+    )
     result = app.run(scan)
     assert result.detection.found, result.detection.reason
     assert result.method == app.config.app.method

@@ -60,6 +60,7 @@ SIM_CASES = [(d, t, y) for d in DISTANCES_M for t in TILTS_DEG for y in YAWS_DEG
 
 # ---------------------------------------------------------------- independent geometry of the CAD mesh
 
+
 def obj_triangles(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and fanned triangles of an OBJ file, parsed here (not by perception.model)."""
     verts, tris = [], []
@@ -124,8 +125,16 @@ def model(perception: BollardPerception) -> BollardModel:
 
 # ---------------------------------------------------------------- simulated scenes
 
-def simulated_view(model: BollardModel, distance_m: float, tilt_deg: float, yaw_deg: float, seed: int,
-                   extra: tuple[Mesh, ...] = (), with_bollard: bool = True) -> tuple[Scan, np.ndarray, np.ndarray]:
+
+def simulated_view(
+    model: BollardModel,
+    distance_m: float,
+    tilt_deg: float,
+    yaw_deg: float,
+    seed: int,
+    extra: tuple[Mesh, ...] = (),
+    with_bollard: bool = True,
+) -> tuple[Scan, np.ndarray, np.ndarray]:
     """A scan of the bollard (yawed ``yaw_deg``) on the ground, from ``distance_m`` above its axis top,
     tilted ``tilt_deg`` towards an azimuth tied to the case; returns the scan and the true head-top
     centroid and up axis in the lidar frame."""
@@ -150,8 +159,9 @@ def sim_perception(model: BollardModel) -> BollardPerception:
 
 
 @pytest.fixture(scope="module")
-def sim_results(perception: BollardPerception, sim_perception: BollardPerception, model: BollardModel
-                ) -> dict[tuple[float, float, float], tuple[Detection, Detection, np.ndarray, np.ndarray]]:
+def sim_results(
+    perception: BollardPerception, sim_perception: BollardPerception, model: BollardModel
+) -> dict[tuple[float, float, float], tuple[Detection, Detection, np.ndarray, np.ndarray]]:
     out = {}
     for i, (d, t, y) in enumerate(SIM_CASES):
         scan, p_true, up_true = simulated_view(model, d, t, y, seed=i)
@@ -165,8 +175,10 @@ def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 # ---------------------------------------------------------------- template extraction
 
-def test_model_frame_is_the_scaled_mesh_with_the_axis_through_the_top_centroid(model: BollardModel,
-                                                                               mesh: MeshGeometry) -> None:
+
+def test_model_frame_is_the_scaled_mesh_with_the_axis_through_the_top_centroid(
+    model: BollardModel, mesh: MeshGeometry
+) -> None:
     shift = np.array([mesh.top_centroid[0], 0.0, mesh.top_centroid[2]])
     np.testing.assert_allclose(model.vertices, mesh.vertices - shift, atol=1e-12)
     np.testing.assert_allclose(model.height_m, mesh.vertices[:, 1].max(), atol=1e-12)
@@ -188,8 +200,9 @@ def test_cad_template_top_area_centroid_and_normal(perception: BollardPerception
     assert (np.abs(top.mean(axis=0) - expect) < 4.0 * sem + 1e-9).all()
 
 
-def test_model_height_and_head_size_match_the_meshs_head(model: BollardModel, mesh: MeshGeometry,
-                                                         perception: BollardPerception) -> None:
+def test_model_height_and_head_size_match_the_meshs_head(
+    model: BollardModel, mesh: MeshGeometry, perception: BollardPerception
+) -> None:
     head = mesh.head - np.array([mesh.top_centroid[0], 0.0, mesh.top_centroid[2]])
     np.testing.assert_allclose(model.head_underside_m, mesh.underside, atol=0.012)  # both are slab searches
     # "The horizontal radius enclosing the head, about the axis": on the mesh's vertices 0.158 m. The model
@@ -208,6 +221,7 @@ def test_model_height_and_head_size_match_the_meshs_head(model: BollardModel, me
 
 
 # ---------------------------------------------------------------- plane and ICP steps
+
 
 def test_support_plane_recovers_a_noisy_plane_among_outliers() -> None:
     rng = np.random.default_rng(5)
@@ -257,8 +271,9 @@ def _rigid(rx: float, ry: float, rz: float, t: np.ndarray) -> np.ndarray:
     (0.02, -0.03, 0.04, [0.01, -0.015, 0.02]),   # about 3 deg and 2.7 cm
     (0.0, 0.05, 0.0, [0.0, 0.0, 0.0]),          # a pure yaw about the axis of 2.9 deg
 ])  # fmt: skip
-def test_icp_recovers_a_small_rigid_motion_of_the_templates_own_points(perception: BollardPerception,
-                                                                       motion: tuple) -> None:
+def test_icp_recovers_a_small_rigid_motion_of_the_templates_own_points(
+    perception: BollardPerception, motion: tuple
+) -> None:
     tpl = perception.cad.template
     matcher = TemplateMatcher(tpl.points, tpl.normals)
     rng = np.random.default_rng(2)
@@ -273,6 +288,7 @@ def test_icp_recovers_a_small_rigid_motion_of_the_templates_own_points(perceptio
 
 
 # ---------------------------------------------------------------- simulated known truth
+
 
 @pytest.mark.parametrize("case", SIM_CASES, ids=[f"{d}m-tilt{t:.0f}-yaw{y:.0f}" for d, t, y in SIM_CASES])
 def test_3dfm_finds_the_head_top_centroid_in_simulated_scans(sim_results, case) -> None:
@@ -291,8 +307,9 @@ def test_mfcm_from_a_simulated_calibration_finds_the_head_top_centroid(sim_resul
     assert angle_deg(det.normal_lidar, up_true) < TOL_NORMAL_DEG
 
 
-def test_simulated_calibration_template_is_the_heads_top(sim_perception: BollardPerception,
-                                                         model: BollardModel) -> None:
+def test_simulated_calibration_template_is_the_heads_top(
+    sim_perception: BollardPerception, model: BollardModel
+) -> None:
     tpl = sim_perception.calibration.template
     assert tpl.kind == "calibration" and tpl.top_mask.sum() >= CONFIG.accept.min_top_points
     # MFCM reports the CAD's head-top centroid, carried over by the calibration's 3DFM alignment.
@@ -310,9 +327,11 @@ def test_simulated_calibration_template_is_the_heads_top(sim_perception: Bollard
 
 # ---------------------------------------------------------------- rejections
 
+
 @pytest.mark.parametrize("tilt_deg", [0.0, 36.0])
-def test_ground_without_bollard_is_not_found(perception: BollardPerception, model: BollardModel,
-                                             tilt_deg: float) -> None:
+def test_ground_without_bollard_is_not_found(
+    perception: BollardPerception, model: BollardModel, tilt_deg: float
+) -> None:
     scan, _, _ = simulated_view(model, 1.15, tilt_deg, 30.0, seed=3, with_bollard=False)
     for method in ("3dfm", "mfcm"):
         det = perception.detect(scan, method)
@@ -326,10 +345,12 @@ def _box_on_ground(size: tuple[float, float, float], yaw: float = 0.3) -> Mesh:
 
 
 @pytest.mark.parametrize("tilt_deg", [0.0, 18.0, 36.0])
-def test_flat_box_of_the_bollards_footprint_is_not_found(perception: BollardPerception, model: BollardModel,
-                                                         tilt_deg: float) -> None:
-    scan, _, _ = simulated_view(model, 1.15, tilt_deg, 0.0, seed=4, extra=(_box_on_ground((0.35, 0.3, 0.08)),),
-                                with_bollard=False)
+def test_flat_box_of_the_bollards_footprint_is_not_found(
+    perception: BollardPerception, model: BollardModel, tilt_deg: float
+) -> None:
+    scan, _, _ = simulated_view(
+        model, 1.15, tilt_deg, 0.0, seed=4, extra=(_box_on_ground((0.35, 0.3, 0.08)),), with_bollard=False
+    )
     for method in ("3dfm", "mfcm"):
         det = perception.detect(scan, method)
         assert not det.found and det.reason
@@ -341,9 +362,11 @@ HEAD_BOX_M = (0.31, 0.24, 0.25)  # the head's footprint (robots/cells/default.to
 @pytest.fixture(scope="module")
 def head_box(perception: BollardPerception, model: BollardModel) -> dict[str, list[Detection]]:
     """Detections of the box alone on the ground, seen from 1.15 m at tilts 0/18/36 deg, turned 0/0.3/0.9 rad."""
-    scans = [simulated_view(model, 1.15, tilt, 0.0, seed=5, with_bollard=False,
-                            extra=(_box_on_ground(HEAD_BOX_M, yaw),))[0]
-             for tilt in (0.0, 18.0, 36.0) for yaw in (0.0, 0.3, 0.9)]
+    scans = [
+        simulated_view(model, 1.15, tilt, 0.0, seed=5, with_bollard=False, extra=(_box_on_ground(HEAD_BOX_M, yaw),))[0]
+        for tilt in (0.0, 18.0, 36.0)
+        for yaw in (0.0, 0.3, 0.9)
+    ]
     return {m: [perception.detect(scan, m) for scan in scans] for m in ("3dfm", "mfcm")}
 
 
@@ -367,13 +390,15 @@ def test_head_sized_box_rejections_say_why(head_box: dict[str, list[Detection]])
 
 # ---------------------------------------------------------------- real data
 
+
 def reference_labels() -> dict[str, np.ndarray]:
     with open(REPO / "data" / "reference.csv", newline="") as fh:
         return {row["scene"]: np.array([float(row[k]) for k in "xyz"]) for row in csv.DictReader(fh)}
 
 
-def without_bollard(scan: Scan, det: Detection, model: BollardModel, radius_m: float = 0.35,
-                    above_m: float = 0.02) -> Scan:
+def without_bollard(
+    scan: Scan, det: Detection, model: BollardModel, radius_m: float = 0.35, above_m: float = 0.02
+) -> Scan:
     """``scan`` with every return within ``radius_m`` of the detected head axis and more than ``above_m``
     above the bollard's base set to the no-return ``0 0 0``."""
     xyz = scan.xyz
@@ -407,8 +432,9 @@ def test_every_bundled_scan_is_found_by_both_methods(perception: BollardPercepti
 
 
 @pytest.mark.parametrize("name", [p.stem for p in SCANS])
-def test_bundled_scans_with_the_bollard_cut_out_are_not_found(perception: BollardPerception, model: BollardModel,
-                                                              real_scans, name: str) -> None:
+def test_bundled_scans_with_the_bollard_cut_out_are_not_found(
+    perception: BollardPerception, model: BollardModel, real_scans, name: str
+) -> None:
     scan = real_scans[name]
     det = perception.detect(scan, "3dfm")
     assert det.found

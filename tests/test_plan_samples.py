@@ -42,7 +42,8 @@ def _differences(q: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.n
 @pytest.mark.parametrize("method", ["mfcm", "3dfm"])
 @pytest.mark.parametrize("scan_path", SCANS, ids=[p.stem for p in SCANS])
 def test_every_bundled_scan_gets_a_plan_that_passes_independent_checks(
-        pipeline: MooringPipeline, scan_path: Path, method: str) -> None:
+    pipeline: MooringPipeline, scan_path: Path, method: str
+) -> None:
     robot = pipeline.robot
     q_scan = joints_for_scan(scan_path, scan_path.parent / "joints.csv", robot.nq)
     result = pipeline.run(read_pcd(scan_path), q_scan, method)
@@ -75,8 +76,12 @@ def test_every_bundled_scan_gets_a_plan_that_passes_independent_checks(
     assert (p_tcp[-1] - p_tcp[0]) @ up < -0.1  # it went down along the axis
 
     # No collision with the bollard or the quay.
-    task = PlacementTask(p_base_top=result.target.p_base_axis_top, up_base=up, bollard=pipeline.geometry,
-                         sigma_m=float(result.detection.sigma_m))
+    task = PlacementTask(
+        p_base_top=result.target.p_base_axis_top,
+        up_base=up,
+        bollard=pipeline.geometry,
+        sigma_m=float(result.detection.sigma_m),
+    )
     geom = robot.collision_model.clone()
     n_robot = geom.ngeoms
     for ob in cell_obstacles(task, pipeline.cell):

@@ -7,7 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
-from ruckig import InputParameter, Ruckig, Synchronization, Trajectory as RuckigTrajectory
+from ruckig import InputParameter, Ruckig, Synchronization
+from ruckig import Trajectory as RuckigTrajectory
 
 from planning.bench import load_robot
 from planning.collision import build_scene
@@ -169,7 +170,9 @@ def test_joint_moves_take_ruckigs_own_minimum_and_the_total_is_not_longer_than_n
     segments = {s["name"]: s for s in plan.report["segments"]}
     assert segments["approach"]["ruckig_min_duration_s"] == pytest.approx(minimum, abs=1e-9)
     r0 = len(traj.q) - 1 - round(segments["return"]["duration_s"] / dt)
-    assert segments["return"]["ruckig_min_duration_s"] == pytest.approx(ruckig_minimum(traj.q[r0], traj.q[-1], robot), abs=1e-9)
+    assert segments["return"]["ruckig_min_duration_s"] == pytest.approx(
+        ruckig_minimum(traj.q[r0], traj.q[-1], robot), abs=1e-9
+    )
     n_moves = len(segments) - 1  # all but the dwell
     excess = plan.report["total_duration_s"] - plan.report["ruckig_min_duration_sum_s"] - plan.report["dwell_s"]
     assert -1e-9 <= excess <= n_moves * dt

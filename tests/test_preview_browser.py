@@ -5,7 +5,6 @@ the scan and a pinhole model of the summary's camera, not read back from the pre
 
 from __future__ import annotations
 
-
 import matplotlib
 import numpy as np
 import pytest
@@ -14,8 +13,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 import robots
-from mooring.preview import LoopbackViewer, PreviewConfig, PreviewScene, build_scene, render_html, write_html
-from mooring.preview import snapshot
+from mooring.preview import LoopbackViewer, PreviewConfig, PreviewScene, build_scene, render_html, snapshot, write_html
 from mooring.preview.config import SnapshotConfig
 from mooring.preview.errors import SnapshotError
 from robots.cell import load_cell
@@ -262,9 +260,7 @@ def test_live_page_shows_the_operator_message_on_the_camera(inputs):
                 "() => { const m = viewer.scene.getObjectByName('message'); return !!m && m.parent === viewer.camera; }"
             )
             assert on_camera, "the message panel must ride on the camera"
-            has_texture = page.evaluate(
-                "() => !!viewer.scene.getObjectByName('message').children[0].material.map"
-            )
+            has_texture = page.evaluate("() => !!viewer.scene.getObjectByName('message').children[0].material.map")
             assert has_texture
             browser.close()
     assert summary.message.startswith("Bollard not found")

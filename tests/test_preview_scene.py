@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 import robots
-from mooring.preview import PreviewConfig, PreviewScene, SceneError, build_scene
-from mooring.preview import paths
+from mooring.preview import PreviewConfig, PreviewScene, SceneError, build_scene, paths
 from mooring.preview.arm import check_trajectory, resample
 from mooring.preview.config import ScanStyle
 from mooring.preview.points import scan_cloud, thin_evenly

@@ -170,7 +170,8 @@ def test_config_velocity_looser_than_urdf_is_rejected(tmp_path: Path) -> None:
 
 def test_config_position_limit_looser_than_urdf_is_rejected(tmp_path: Path) -> None:
     path = _write_limits(
-        tmp_path, "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]",
+        tmp_path,
+        "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]",
         "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]\nq_max = [3.0, 2.0, 1.0, 6.0, 2.2, 6.0]",
     )
     with pytest.raises(LimitLooserThanUrdf) as info:
@@ -180,7 +181,8 @@ def test_config_position_limit_looser_than_urdf_is_rejected(tmp_path: Path) -> N
 
 def test_stricter_config_limits_are_applied(tmp_path: Path) -> None:
     path = _write_limits(
-        tmp_path, "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]",
+        tmp_path,
+        "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]",
         "j_max = [20.0, 20.0, 20.0, 30.0, 30.0, 40.0]\nq_min = [-1.0, -1.0, -1.0, -3.0, -2.0, -3.0]",
     )
     strict = robots.load("abb_irb4600", config=path)
@@ -277,7 +279,9 @@ def _urdf_chain(urdf: Path, tip: str) -> list[tuple[np.ndarray, np.ndarray | Non
         rpy = [float(v) for v in origin.get("rpy", "0 0 0").split()]
         axis = joint.find("axis")
         revolute = joint.get("type") in ("revolute", "continuous")
-        chain.append((mount_transform(xyz, rpy), np.array([float(v) for v in axis.get("xyz").split()]) if revolute else None))
+        chain.append(
+            (mount_transform(xyz, rpy), np.array([float(v) for v in axis.get("xyz").split()]) if revolute else None)
+        )
         link = joint.find("parent").get("link")
     return chain[::-1]
 

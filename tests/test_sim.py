@@ -137,8 +137,12 @@ def test_layout_is_column_major_with_the_real_fields(exact_plane_scan, tmp_path:
 
 def test_reflectivity_and_intensity_follow_the_hit_mesh(plane_scene: SimScene) -> None:
     cfg = SimConfig(range_sigma_m=0.0)
-    scene = SimScene((plane_scene.meshes[0],
-                      box(np.array([0.0, 0.0, 0.2]), np.array([0.6, 0.6, 0.4]), name="crate", reflectivity=500)))
+    scene = SimScene(
+        (
+            plane_scene.meshes[0],
+            box(np.array([0.0, 0.0, 0.2]), np.array([0.6, 0.6, 0.4]), name="crate", reflectivity=500),
+        )
+    )
     scan = simulate(scene, level_pose(), cfg, np.random.default_rng(0))
     hits = cast(scene, level_pose(), cfg)
     refl = destaggered(scan.image("reflectivity"), cfg.pixel_shift)

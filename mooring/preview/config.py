@@ -165,16 +165,16 @@ class PreviewConfig:
     snapshot: SnapshotConfig = field(default_factory=SnapshotConfig)
 
     @staticmethod
-    def from_dict(data: dict[str, Any]) -> "PreviewConfig":
+    def from_dict(data: dict[str, Any]) -> PreviewConfig:
         """Build from nested tables; unknown tables or keys raise ``ValueError`` naming them."""
         return tables_from_dict(PreviewConfig, data, "preview")
 
     @staticmethod
-    def from_toml(path: str | Path) -> "PreviewConfig":
+    def from_toml(path: str | Path) -> PreviewConfig:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
         return PreviewConfig.from_dict(data.get("preview", data))
 
-    def replace(self, **tables: Any) -> "PreviewConfig":
+    def replace(self, **tables: Any) -> PreviewConfig:
         """A copy with some tables replaced, e.g. ``cfg.replace(scan=ScanStyle(max_points=5000))``."""
         return dataclasses.replace(self, **tables)

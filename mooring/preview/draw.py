@@ -116,9 +116,7 @@ def draw_message(vis: meshcat.Visualizer, text: str, cfg: PreviewConfig) -> None
     style = cfg.message
     png, aspect = message_png(text, style)
     texture = mg.ImageTexture(image=mg.PngImage(png))
-    material = mg.MeshBasicMaterial(
-        map=texture, transparent=True, opacity=0.95, depthTest=False, depthWrite=False
-    )
+    material = mg.MeshBasicMaterial(map=texture, transparent=True, opacity=0.95, depthTest=False, depthWrite=False)
     width = style.panel_width
     node = vis[paths.MESSAGE]
     node.set_object(PlaneGeometry(width, width * aspect), material)

@@ -29,9 +29,9 @@ from types import TracebackType
 import meshcat
 import zmq
 
+from mooring.preview.addresses import is_loopback
 from mooring.preview.config import ServerConfig
 from mooring.preview.errors import NotLoopbackError, ServerStartError
-from mooring.preview.addresses import is_loopback
 
 
 class LoopbackViewer:
@@ -48,7 +48,7 @@ class LoopbackViewer:
         self.url: str = ""
 
     # -- lifecycle ---------------------------------------------------------------------------------------
-    def start(self) -> "LoopbackViewer":
+    def start(self) -> LoopbackViewer:
         """Start the server and connect; ``ServerStartError`` if it exits or stays silent too long."""
         if self._proc is not None:
             return self
@@ -122,7 +122,7 @@ class LoopbackViewer:
             self._log.close()
             self._log = None
 
-    def __enter__(self) -> "LoopbackViewer":
+    def __enter__(self) -> LoopbackViewer:
         return self.start()
 
     def __exit__(

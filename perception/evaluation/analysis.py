@@ -13,8 +13,8 @@ from scipy.stats import spearmanr
 
 from perception import stats
 from perception.evaluation import consistency
-from perception.evaluation.jsonable import jsonable  # noqa: F401  (re-exported)
 from perception.evaluation.config import EvaluationConfig
+from perception.evaluation.jsonable import jsonable  # noqa: F401  (re-exported)
 from perception.evaluation.labels import ReferenceLabel
 from perception.evaluation.results import ScanResult
 
@@ -212,5 +212,3 @@ def reference_baseline(
         "viewpoint": None if view is None else view.as_dict(),
         "doubtful": sorted(i for i, ref in reference.items() if i in scans and ref.status != "ok"),
     }
-
-

@@ -80,12 +80,12 @@ class EvaluationConfig:
     figures: FigureConfig = field(default_factory=FigureConfig)
 
     @staticmethod
-    def from_dict(data: dict[str, Any]) -> "EvaluationConfig":
+    def from_dict(data: dict[str, Any]) -> EvaluationConfig:
         """Build from nested tables; unknown keys raise ``ValueError`` naming them."""
         return _build(EvaluationConfig, data, "evaluation")
 
     @staticmethod
-    def from_toml(path: str | Path) -> "EvaluationConfig":
+    def from_toml(path: str | Path) -> EvaluationConfig:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
         return EvaluationConfig.from_dict(data.get("evaluation", data))

@@ -33,7 +33,7 @@ class ScanResult:
     detect_ms: float = math.nan  # wall time of the detect call [ms]
 
     @staticmethod
-    def from_detection(scan: int, method: str, det: Detection, *, calibration: bool, detect_ms: float) -> "ScanResult":
+    def from_detection(scan: int, method: str, det: Detection, *, calibration: bool, detect_ms: float) -> ScanResult:
         p = det.p_lidar if det.found and det.p_lidar is not None else np.full(3, math.nan)
         return ScanResult(
             scan=scan,
@@ -53,7 +53,7 @@ class ScanResult:
         )
 
     @staticmethod
-    def failed(scan: int, method: str, reason: str, *, calibration: bool) -> "ScanResult":
+    def failed(scan: int, method: str, reason: str, *, calibration: bool) -> ScanResult:
         """A row for a scan the method could not run on (unreadable scan, detector refusal)."""
         return ScanResult(scan=scan, method=method, found=False, reason=reason, calibration=calibration)
 
