@@ -29,7 +29,7 @@ def main() -> int:
     robot = load_robot("abb_irb4600", None if args.tcp_z_m < 0 else args.tcp_z_m)
     cell = load_cell()
     config = load_config()
-    task = nominal_task(cell, config, args.sigma_m)
+    task = nominal_task(cell, args.sigma_m)
     print(
         f"bollard head top at {task.p_base_top.round(3).tolist()} m (base frame), head radius "
         f"{task.bollard.head_radius_m:.3f} m, eye radius {config.eye_radius_m:.3f} m"

@@ -80,7 +80,8 @@ class MooringPipeline:
     def from_config(path: str | Path | None = None) -> MooringPipeline:
         config = load_config(path)
         app = config.app
-        perception = BollardPerception.from_config(config.perception, calibration=app.path(app.calibration_template))
+        template = app.path(app.calibration_template) if app.calibration_template else None
+        perception = BollardPerception.from_config(config.perception, calibration=template)
         robot = robots.load(app.robot, app.path(app.robot_config) if app.robot_config else None)
         return MooringPipeline(config, perception, robot, load_cell(app.cell))
 
@@ -103,7 +104,7 @@ class MooringPipeline:
             bollard=self.geometry,
             sigma_m=float(detection.sigma_m),
         )
-        return plan_placement(task, self.robot, q_start, self.cell, self.config.planning)
+        return plan_placement(task, self.robot, q_start, self.cell, self.config.planning, self.config.ik)
 
     def run(self, scan: Scan, q_scan: np.ndarray | None = None, method: str | None = None) -> MooringResult:
         """The whole flow for one scan; a refusal at any stage is recorded in the result, not raised."""

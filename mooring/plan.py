@@ -148,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan",
     )
-    ap.add_argument("scene", type=Path, help="the lidar scan (PCD: ascii, binary or binary_compressed)")
+    ap.add_argument("scene", type=Path, nargs="?", help="the lidar scan (PCD: ascii, binary or binary_compressed)")
     ap.add_argument("--method", choices=("mfcm", "3dfm"), help="detector (default from the config: mfcm)")
     ap.add_argument(
         "--joints",
@@ -162,15 +162,37 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--preview", action="store_true", help="serve a live Meshcat preview on 127.0.0.1 until Ctrl-C")
     ap.add_argument("--html", type=Path, help="write the preview as one self-contained HTML page")
     ap.add_argument("-q", "--quiet", action="store_true", help="no summary on stdout")
+    ap.add_argument(
+        "--dump-config",
+        action="store_true",
+        help="print the effective site configuration (every key of every section) as TOML and exit",
+    )
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.dump_config:
+        return _dump_config(args.config)
+    if args.scene is None:
+        parser.error("the following arguments are required: scene")
     try:
         return _run(args)
     except KeyboardInterrupt:
         return ExitCode.OK
+
+
+def _dump_config(path: Path | None) -> int:
+    """``--dump-config``: the effective configuration as TOML on stdout (exit 0), or the refusal (exit 2)."""
+    from mooring.config import ConfigError, dump_config, load_config
+
+    try:
+        text = dump_config(load_config(path))
+    except ConfigError as exc:
+        return _fail(ExitCode.BAD_INPUT, str(exc))
+    sys.stdout.write(text)
+    return int(ExitCode.OK)
 
 
 def _fail(code: ExitCode, message: str) -> int:
@@ -265,11 +287,11 @@ def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any) ->
         q_scan=result.q_scan,
     )
     if args.html:
-        path = write_html(args.html, scene)
+        path = write_html(args.html, scene, pipeline.config.preview)
         print(f"preview  written to {path}")
     if args.preview:
-        with LoopbackViewer() as viewer:
-            build_scene(viewer.vis, scene)
+        with LoopbackViewer(pipeline.config.preview.server) as viewer:
+            build_scene(viewer.vis, scene, pipeline.config.preview)
             print(f"preview  {viewer.url}  (Ctrl-C to stop)", flush=True)
             viewer.wait()
 

@@ -17,12 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.config import REPO_ROOT
+from configkit import ConfigError
+from configkit.resources import resolve
+from perception.config import PerceptionConfig
 from perception.io import read_pcd
 from perception.pipeline import BollardPerception
 from perception.scan import Scan
 
-DEFAULT_TEMPLATE = REPO_ROOT / "data" / "templates" / "calibration_99.npz"
+DEFAULT_TEMPLATE = resolve("data/templates/calibration_99.npz")
 
 
 def _fresh(scan: Scan) -> Scan:
@@ -42,13 +44,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calibration", type=Path, default=DEFAULT_TEMPLATE, help="MFCM template (.npz) or scan")
     ap.add_argument("--config", type=Path, help="perception TOML")
     args = ap.parse_args(argv)
+    try:  # the site file's [perception] section through the project's one loader, checked before any work
+        config = PerceptionConfig.from_toml(args.config) if args.config else PerceptionConfig()
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
     reads = []
     for _ in range(max(5, args.repeat // 5)):
         t = time.perf_counter()
         scan = read_pcd(args.scan)
         reads.append(1e3 * (time.perf_counter() - t))
-    bp = BollardPerception.from_config(args.config, calibration=args.calibration)
+    bp = BollardPerception.from_config(config, calibration=args.calibration)
     print(
         f"scan {args.scan} ({scan.height}x{scan.width}, {int(scan.valid.sum())} returns), "
         f"{args.repeat} repetitions, times in ms"

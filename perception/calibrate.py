@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from configkit import ConfigError
 from perception.config import PerceptionConfig
 from perception.detect import PreparedTemplate, detect
 from perception.model import load_bollard_model
@@ -61,7 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, help="write the MFCM template here (.npz)")
     ap.add_argument("--estimate-scale", action="store_true", help="estimate the bollard's scale and print it")
     args = ap.parse_args(argv)
-    config = PerceptionConfig.from_toml(args.config) if args.config else PerceptionConfig()
+    try:
+        config = PerceptionConfig.from_toml(args.config) if args.config else PerceptionConfig()
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     scan = read_pcd(args.scan)
     if args.estimate_scale:
         s = estimate_scale(scan, config)

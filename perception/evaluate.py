@@ -25,6 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from configkit import ConfigError
+from configkit.resources import resolve
+from perception.config import PerceptionConfig
 from perception.evaluation.analysis import (
     analyse_method,
     jsonable,
@@ -120,7 +123,7 @@ def evaluate(
     return summary
 
 
-BUNDLED_TEMPLATE = Path(__file__).resolve().parents[1] / "data" / "templates" / "calibration_99.npz"
+BUNDLED_TEMPLATE = resolve("data/templates/calibration_99.npz")
 
 
 def default_calibration(scans_dir: Path, config: EvaluationConfig) -> Path | None:
@@ -158,7 +161,13 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    cfg = EvaluationConfig.from_toml(args.eval_config) if args.eval_config else EvaluationConfig()
+    try:  # both files through the project's one loader: a bad value is refused before any work
+        cfg = EvaluationConfig.from_toml(args.eval_config) if args.eval_config else EvaluationConfig()
+        if args.config:
+            PerceptionConfig.from_toml(args.config)
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.workers is not None:
         cfg = replace(cfg, workers=args.workers)
     calibration = args.calibration or default_calibration(args.scans_dir, cfg)

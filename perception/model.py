@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.config import REPO_ROOT, BollardConfig
+from configkit.resources import resolve
+from perception.config import BollardConfig
 from perception.errors import ModelError
 
 
@@ -94,8 +95,7 @@ def _ransac_top_plane(points: np.ndarray, threshold: float, rng: np.random.Gener
 
 def load_bollard_model(config: BollardConfig) -> BollardModel:
     """Load the CAD mesh, scale it to the real bollard and measure its geometry."""
-    path = Path(config.mesh)
-    path = path if path.is_absolute() else REPO_ROOT / path
+    path = resolve(config.mesh)
     if not path.exists():
         raise ModelError(f"the bollard mesh {path} does not exist")
     if not 0.05 <= config.scale <= 20.0:

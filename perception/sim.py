@@ -25,14 +25,14 @@ calibrated (a Lambertian cosine with a range fall-off, and Poisson ambient count
 from __future__ import annotations
 
 import dataclasses
-import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import open3d as o3d
 
+from configkit import Checked, ConfigError, from_mapping, read_toml, setting
 from perception.config import SensorConfig
 from perception.errors import PerceptionError
 from perception.model import BollardModel
@@ -49,13 +49,17 @@ class SimError(PerceptionError):
     """The simulator cannot run as asked."""
 
 
-class SimConfigError(SimError, ValueError):
-    """A simulator setting is out of range; ``key`` names it and ``value`` is what was given."""
+class SimConfigError(SimError, ConfigError):
+    """A simulator setting is not allowed: the project's :class:`configkit.ConfigError` (``key`` names it,
+    ``value`` is what was given, ``allowed`` what would be accepted)."""
 
-    def __init__(self, key: str, value: Any, problem: str) -> None:
-        self.key = key
-        self.value = value
-        super().__init__(f"simulator setting {key} = {value!r} {problem}.")
+    def __init__(self, key: str, value: Any, problem: str, source: str = "", *, has_value: bool = True) -> None:
+        ConfigError.__init__(self, key, value, problem, source, has_value=has_value)
+
+    @staticmethod
+    def of(exc: ConfigError) -> SimConfigError:
+        """``exc`` as a ``SimConfigError`` (same file, key, value and message)."""
+        return SimConfigError(exc.key, exc.value, exc.allowed, exc.source, has_value=exc.has_value)
 
 
 class SimPoseError(SimError, ValueError):
@@ -74,54 +78,52 @@ def _default_pixel_shift() -> tuple[int, ...]:
 
 
 @dataclass(frozen=True)
-class SimConfig:
+class SimConfig(Checked):
     """The simulated sensor. Angles [deg], lengths [m], times [s]; defaults measured on the real scans."""
 
-    width: int = 1024  # columns per sweep
-    height: int = 64  # rings
-    elevation_top_deg: float = 17.3  # ring 0
-    elevation_bottom_deg: float = -16.1  # ring 63 (linear in between)
-    azimuth_offset_deg: float = 3.19  # azimuth of destaggered column 0 about +z from +x (median of data/scans)
-    pixel_shift: tuple[int, ...] = field(default_factory=_default_pixel_shift)  # stagger per ring; (0,) = none
-    range_sigma_m: float = 0.012  # Gaussian range noise, 1 sigma [m]
-    dropout_probability: float = 0.0  # chance that a return is lost
-    min_range_m: float = 0.0  # hits closer than this are no-returns [m]
-    max_range_m: float = 120.0  # hits farther than this are no-returns [m]
-    frame_rate_hz: float = 10.0  # sweeps per second (the ``t`` field: raw column x 1 / (rate x width) [ns])
-    intensity_reference_range_m: float = 3.0  # intensity falls off as (this / range)^2 beyond it [m]
-    ambient_noise_counts: float = 60.0  # mean of the ``noise`` field (Poisson)
+    width: int = setting(1024, ge=1, le=8192)  # columns per sweep
+    height: int = setting(64, ge=2, le=512)  # rings
+    elevation_top_deg: float = setting(17.3, ge=-90.0, le=90.0, unit="deg")  # ring 0
+    elevation_bottom_deg: float = setting(-16.1, ge=-90.0, le=90.0, unit="deg")  # ring 63 (linear in between)
+    azimuth_offset_deg: float = setting(3.19, ge=-360.0, le=360.0, unit="deg")  # destaggered column 0 from +x
+    # stagger per ring; (0,) = none
+    pixel_shift: tuple[int, ...] = setting(_default_pixel_shift(), ge=0, le=8192, min_length=1)
+    range_sigma_m: float = setting(0.012, ge=0.0, le=1.0, unit="m")  # Gaussian range noise, 1 sigma
+    dropout_probability: float = setting(0.0, ge=0.0, le=1.0)  # chance that a return is lost
+    min_range_m: float = setting(0.0, ge=0.0, le=1000.0, unit="m")  # hits closer than this are no-returns
+    max_range_m: float = setting(120.0, gt=0.0, le=1000.0, unit="m")  # hits farther than this are no-returns
+    # sweeps per second (the ``t`` field: raw column x 1 / (rate x width) [ns])
+    frame_rate_hz: float = setting(10.0, gt=0.0, le=1000.0, unit="Hz")
+    # intensity falls off as (this / range)^2 beyond it
+    intensity_reference_range_m: float = setting(3.0, gt=0.0, le=1000.0, unit="m")
+    ambient_noise_counts: float = setting(60.0, ge=0.0, le=1e6)  # mean of the ``noise`` field (Poisson)
 
     def __post_init__(self) -> None:
-        for key, least in (("width", 1), ("height", 2)):
-            if getattr(self, key) < least:
-                raise SimConfigError(key, getattr(self, key), f"must be at least {least}")
-        if not self.pixel_shift:
-            raise SimConfigError("pixel_shift", self.pixel_shift, "must hold at least one shift (use [0] for none)")
-        for key in ("range_sigma_m", "min_range_m", "ambient_noise_counts"):
-            if getattr(self, key) < 0.0:
-                raise SimConfigError(key, getattr(self, key), "must not be negative")
-        for key in ("max_range_m", "frame_rate_hz", "intensity_reference_range_m"):
-            if not getattr(self, key) > 0.0:
-                raise SimConfigError(key, getattr(self, key), "must be positive")
-        if not 0.0 <= self.dropout_probability <= 1.0:
-            raise SimConfigError("dropout_probability", self.dropout_probability, "must lie in [0, 1]")
+        try:
+            super().__post_init__()
+        except ConfigError as exc:
+            raise SimConfigError.of(exc) from None
         if self.min_range_m >= self.max_range_m:
             raise SimConfigError("min_range_m", self.min_range_m, f"must be below max_range_m = {self.max_range_m}")
 
     @staticmethod
-    def from_dict(data: dict[str, Any]) -> SimConfig:
-        """Build from a table; unknown keys raise ``SimConfigError`` naming them."""
-        known = {f.name for f in dataclasses.fields(SimConfig)}
-        for key in sorted(set(data) - known):
-            raise SimConfigError(key, data[key], f"is unknown; the settings are {', '.join(sorted(known))}")
-        return SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+    def from_dict(data: dict[str, Any], source: str = "", prefix: str = "") -> SimConfig:
+        """Build from a table; unknown keys and bad values raise ``SimConfigError`` naming them."""
+        try:
+            return from_mapping(SimConfig, data, source, prefix)
+        except ConfigError as exc:
+            raise SimConfigError.of(exc) from None
 
     @staticmethod
     def from_toml(path: str | Path) -> SimConfig:
         """Read a ``[sim]`` table (or a file holding only its keys)."""
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-        return SimConfig.from_dict(data.get("sim", data))
+        try:
+            data = read_toml(path)
+        except ConfigError as exc:
+            raise SimConfigError.of(exc) from None
+        if "sim" in data:
+            return SimConfig.from_dict(data["sim"], str(path), "sim")
+        return SimConfig.from_dict(data, str(path))
 
     def elevations_rad(self) -> np.ndarray:
         """``(height,)`` ring elevations [rad], ring 0 first."""

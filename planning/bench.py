@@ -22,7 +22,7 @@ from planning.collision import build_scene
 from planning.config import load_config
 from planning.obstacles import cell_obstacles
 from planning.planner import plan_placement
-from planning.task import nominal_task
+from planning.task import nominal_bollard, nominal_task
 from robots.cell import load_cell
 from robots.config import load_arm_config
 from robots.loader import build_robot
@@ -72,8 +72,9 @@ def main(argv: list[str] | None = None) -> None:
     )
     timings = {stage: [] for stage in STAGES}
     plan = None
+    bollard = nominal_bollard(cell)  # measured once on the scaled CAD model
     for dx, dy in BENCH_OFFSETS_M:
-        task = nominal_task(cell, config, BENCH_SIGMA_M, np.array([dx, dy, 0.0]))
+        task = nominal_task(cell, BENCH_SIGMA_M, np.array([dx, dy, 0.0]), bollard)
         for _ in range(args.n):
             plan = plan_placement(task, robot, robot.q_observe, cell, config)
             for stage in STAGES:

@@ -1,137 +1,90 @@
-"""Planning configuration: typed dataclasses whose values come from ``planning/default.toml``.
+"""Planning configuration: typed dataclasses holding planning's defaults and their allowed ranges.
 
-The defaults live in that TOML file only; :func:`load_config` reads it and overlays an optional user file
-(any subset of the keys). Unknown keys and wrongly typed values are refused, naming the key.
+The defaults live here only (the ``[planning]`` section of a site file overrides any subset). Values are
+checked by the project's one loader (:mod:`configkit`): unknown keys, wrong types, non-finite numbers
+and out-of-range values are refused with :class:`configkit.ConfigError` naming the file, the key and the
+value. Work-setting values (the controller period, iteration counts) are capped so that no
+configuration makes a plan take minutes or fill the memory with samples.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import tomllib
-import typing
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-DEFAULT_TOML = Path(__file__).with_name("default.toml")
+from configkit import Checked, ConfigError, from_mapping, load, setting
 
-
-class ConfigError(ValueError):
-    """A configuration file has an unknown key or a value of the wrong type."""
-
-    def __init__(self, key: str, detail: str) -> None:
-        self.key = key
-        self.detail = detail
-        super().__init__(f"planning configuration key {key!r} {detail}.")
+__all__ = ["ChecksConfig", "ConfigError", "KeepOutConfig", "LineConfig", "PlanningConfig", "load_config"]
 
 
 @dataclass(frozen=True)
-class LineConfig:
-    """Straight Cartesian moves: path limits, line tolerance and the warm-started IK along the line."""
+class LineConfig(Checked):
+    """Straight Cartesian moves (descent and straight retreat): path limits, line tolerance and the
+    warm-started IK along the line."""
 
-    v_mps: float  # path speed limit [m/s]
-    a_mps2: float  # path acceleration limit [m/s^2]
-    j_mps3: float  # path jerk limit [m/s^3]
-    max_deviation_m: float  # largest TCP distance from the line [m]
-    ik_tolerance: float  # Newton residual per sample (norm of the pose error's log, [m] and [rad] mixed)
-    ik_max_iterations: int
-    ik_stride: int  # sequential warm-started IK every ik_stride samples, batch-refined in between
-    max_slowdowns: int  # how often the path limits may be scaled down to meet the joint limits
-    slowdown_margin: float  # extra factor (>= 1) on the computed time stretch
+    v_mps: float = setting(0.25, gt=0.0, le=5.0, unit="m/s")  # path speed limit
+    a_mps2: float = setting(1.0, gt=0.0, le=50.0, unit="m/s^2")  # path acceleration limit
+    j_mps3: float = setting(5.0, gt=0.0, le=1000.0, unit="m/s^3")  # path jerk limit
+    max_deviation_m: float = setting(0.002, gt=0.0, le=0.05, unit="m")  # largest TCP distance from the line
+    # Newton residual per sample (pose error norm [m] + [rad]); jerk checks amplify it by 8/dt^3 (0.13 rad/s^3)
+    ik_tolerance: float = setting(1e-9, gt=0.0, le=1e-3)
+    ik_max_iterations: int = setting(10, ge=1, le=100)  # Newton iterations per sample before giving up
+    # sequential warm-started IK every ik_stride samples, batch-refined in between (1 = all sequential)
+    ik_stride: int = setting(8, ge=1, le=64)
+    max_slowdowns: int = setting(5, ge=0, le=20)  # how often the path limits may be scaled down for the joints
+    slowdown_margin: float = setting(1.01, ge=1.0, le=2.0)  # extra factor on the computed time stretch
 
 
 @dataclass(frozen=True)
-class ChecksConfig:
+class ChecksConfig(Checked):
     """Verification of a sampled trajectory."""
 
-    limit_rtol: float  # relative slack on joint limits in finite-difference checks (rounding only)
+    limit_rtol: float = setting(1e-6, ge=0.0, le=1e-2)  # relative slack on joint limits (float rounding only)
 
 
 @dataclass(frozen=True)
-class KeepOutConfig:
+class KeepOutConfig(Checked):
     """Where a bollard may stand, beyond the cell's quay footprint."""
 
-    min_base_distance_m: float  # horizontal distance of the bollard axis from the base's z axis [m]
-    quay_height_tolerance_m: float  # |foot height - quay top| allowed [m]
-    max_axis_tilt_rad: float  # largest angle of the bollard axis from the base's +z [rad]
+    min_base_distance_m: float = setting(0.8, ge=0.0, le=10.0, unit="m")  # bollard axis from the base's z axis
+    quay_height_tolerance_m: float = setting(0.10, ge=0.0, le=1.0, unit="m")  # |foot height - quay top| allowed
+    max_axis_tilt_rad: float = setting(0.26, ge=0.0, le=1.5707963267948966, unit="rad")  # axis from the base's +z
 
 
 @dataclass(frozen=True)
-class BollardDefaults:
-    """Bollard facts the cell does not carry."""
+class PlanningConfig(Checked):
+    """Everything the placement planner needs besides the task, the robot, the cell and the bollard's
+    geometry (which comes from the scaled bollard model, :mod:`perception.model`)."""
 
-    head_depth_m: float  # head top to the head's underside [m]
-
-
-@dataclass(frozen=True)
-class PlanningConfig:
-    """Everything the placement planner needs besides the task, the robot and the cell."""
-
-    dt_s: float  # controller period [s]
-    eye_diameter_m: float  # rope eye's inner diameter [m]
-    clearance_m: float  # eye centre above the head top before the descent [m]
-    release_depth_m: float  # eye below the head's underside at release [m]
-    retreat_height_m: float  # eye above the head top after the straight retreat [m]
-    release_dwell_s: float  # standstill at the bottom while the gripper lets go [s]
-    sigma_factor: float  # k on perception's 1-sigma for the eye margin
-    collision_padding_m: float  # minimum allowed distance arm-obstacle [m]
-    self_collision_padding_m: float  # minimum allowed distance between non-adjacent links [m]
-    synchronization: str  # "phase" or "time" for joint moves
-    line: LineConfig
-    checks: ChecksConfig
-    keepout: KeepOutConfig
-    bollard: BollardDefaults
+    dt_s: float = setting(0.004, ge=0.001, le=0.1, unit="s")  # controller period (EGM runs at 250 Hz)
+    eye_diameter_m: float = setting(0.62, gt=0.0, le=5.0, unit="m")  # rope eye's inner diameter
+    clearance_m: float = setting(0.10, ge=0.0, le=2.0, unit="m")  # eye centre above the head top before the descent
+    release_depth_m: float = setting(0.05, ge=0.0, le=2.0, unit="m")  # eye below the head's underside at release
+    retreat_height_m: float = setting(0.15, ge=0.0, le=2.0, unit="m")  # eye above the head top after the retreat
+    release_dwell_s: float = setting(0.3, ge=0.0, le=10.0, unit="s")  # standstill while the gripper lets go
+    sigma_factor: float = setting(3.0, ge=0.0, le=10.0)  # k: the eye margin must exceed k x perception's 1-sigma
+    collision_padding_m: float = setting(0.02, ge=0.0, le=1.0, unit="m")  # least distance arm-obstacle
+    self_collision_padding_m: float = setting(0.005, ge=0.0, le=1.0, unit="m")  # least distance between links
+    synchronization: Literal["phase", "time"] = "phase"  # joint moves: straight in joint space, or time-synced
+    line: LineConfig = field(default_factory=LineConfig)
+    checks: ChecksConfig = field(default_factory=ChecksConfig)
+    keepout: KeepOutConfig = field(default_factory=KeepOutConfig)
 
     @property
     def eye_radius_m(self) -> float:
         """Inner radius of the rope's eye [m]."""
         return 0.5 * self.eye_diameter_m
 
-
-def _merge(base: dict[str, Any], override: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """``base`` with ``override`` laid over it, table by table; unknown keys raise ``ConfigError``."""
-    merged = dict(base)
-    for key, value in override.items():
-        name = f"{prefix}{key}"
-        if key not in base:
-            raise ConfigError(name, "is not a known key")
-        if isinstance(base[key], dict):
-            if not isinstance(value, dict):
-                raise ConfigError(name, "must be a table")
-            merged[key] = _merge(base[key], value, prefix=f"{name}.")
-        else:
-            merged[key] = value
-    return merged
+    @staticmethod
+    def from_dict(data: dict[str, Any], source: str = "", prefix: str = "planning") -> PlanningConfig:
+        """Build from the ``[planning]`` section's table; refuses bad keys and values with ``ConfigError``."""
+        return from_mapping(PlanningConfig, data, source, prefix)
 
 
-def _build(cls: type, values: dict[str, Any], prefix: str = "") -> Any:
-    """Instantiate dataclass ``cls`` from a (nested) dict, checking every field's type."""
-    hints = typing.get_type_hints(cls)
-    kwargs: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        name = f"{prefix}{f.name}"
-        if f.name not in values:
-            raise ConfigError(name, "is missing")
-        value, hint = values[f.name], hints[f.name]
-        if dataclasses.is_dataclass(hint):
-            kwargs[f.name] = _build(hint, value, prefix=f"{name}.")
-        elif hint is float and isinstance(value, (int, float)) and not isinstance(value, bool):
-            kwargs[f.name] = float(value)
-        elif isinstance(value, hint) and not (hint is int and isinstance(value, bool)):
-            kwargs[f.name] = value
-        else:
-            raise ConfigError(name, f"must be of type {hint.__name__}, got {value!r}")
-    return cls(**kwargs)
-
-
-def load_config(path: Path | str | None = None) -> PlanningConfig:
-    """The default configuration, overlaid with the TOML file at ``path`` if one is given."""
-    with DEFAULT_TOML.open("rb") as fh:
-        values = tomllib.load(fh)
-    if path is not None:
-        with Path(path).open("rb") as fh:
-            values = _merge(values, tomllib.load(fh))
-    config = _build(PlanningConfig, values)
-    if config.synchronization not in ("phase", "time"):
-        raise ConfigError("synchronization", f"must be 'phase' or 'time', got {config.synchronization!r}")
-    return config
+def load_config(path: Path | str | None = None, table: str | None = None) -> PlanningConfig:
+    """The defaults, or planning's settings from the TOML file at ``path``: its top level, or its table
+    ``table`` (``"planning"`` in a site file)."""
+    if path is None:
+        return PlanningConfig()
+    return load(PlanningConfig, path, table)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from configkit import Checked, setting
 from planning.errors import IkNoSolution, InvalidTarget, NearSingularity, TargetOutOfReach
 from robots.kinematics import check_q
 from robots.robot import Robot
@@ -27,7 +28,7 @@ _EYE3 = np.eye(3)
 
 
 @dataclass(frozen=True)
-class IkConfig:
+class IkConfig(Checked):
     """IK settings (the only place their defaults live; load others with ``IkConfig.from_toml``).
 
     ``tol_pos_m`` [m] / ``tol_rot_rad`` [rad]: convergence thresholds. ``max_iterations`` per seed; a
@@ -40,17 +41,17 @@ class IkConfig:
     ``check_reach``: run the robot's wrist-reach test before iterating.
     """
 
-    tol_pos_m: float = 1e-6
-    tol_rot_rad: float = 1e-6
-    max_iterations: int = 40
-    stall_iterations: int = 15
-    stall_error: float = 1e-2
-    damping: float = 1e-10
-    damping_per_error: float = 1e-2
-    max_step_rad: float = 1.0
-    n_random_seeds: int = 32
-    seed: int = 0
-    sigma_min: float = 1e-3
+    tol_pos_m: float = setting(1e-6, gt=0.0, le=1e-2, unit="m")
+    tol_rot_rad: float = setting(1e-6, gt=0.0, le=1e-2, unit="rad")
+    max_iterations: int = setting(40, ge=1, le=1000)
+    stall_iterations: int = setting(15, ge=1, le=1000)
+    stall_error: float = setting(1e-2, ge=0.0, le=100.0)
+    damping: float = setting(1e-10, ge=0.0, le=1.0)
+    damping_per_error: float = setting(1e-2, ge=0.0, le=100.0)
+    max_step_rad: float = setting(1.0, gt=0.0, le=10.0, unit="rad")
+    n_random_seeds: int = setting(32, ge=0, le=1000)
+    seed: int = setting(0, ge=0, lt=2**32)
+    sigma_min: float = setting(1e-3, ge=0.0, le=1.0)
     check_reach: bool = True
 
     @classmethod

@@ -21,7 +21,7 @@ from planning.assemble import Piece, assemble
 from planning.collision import build_scene
 from planning.config import PlanningConfig
 from planning.errors import StartOutOfLimits
-from planning.ik import IkSolver
+from planning.ik import IkConfig, IkSolver
 from planning.keepout import check_bollard_region
 from planning.line import LineMotion, plan_line
 from planning.line_ik import refine_pose
@@ -138,8 +138,16 @@ def _report(
     }
 
 
-def plan_placement(task: PlacementTask, robot: Robot, q_start: np.ndarray, cell: Cell, config: PlanningConfig) -> Plan:
-    """A verified placement trajectory from rest at ``q_start`` [rad], returning to ``robot.q_observe``.
+def plan_placement(
+    task: PlacementTask,
+    robot: Robot,
+    q_start: np.ndarray,
+    cell: Cell,
+    config: PlanningConfig,
+    ik: IkConfig | None = None,
+) -> Plan:
+    """A verified placement trajectory from rest at ``q_start`` [rad], returning to ``robot.q_observe``
+    (IK of the placement's poses with the settings ``ik``, default ``IkConfig()``).
 
     Raises ``StartOutOfLimits``, ``BollardInKeepOut``, ``InsufficientMargin``, ``TargetOutOfReach`` /
     ``IkNoSolution`` / ``NearSingularity`` (IK of the poses), ``LineTrackingFailed``, ``LimitViolation``,
@@ -154,7 +162,7 @@ def plan_placement(task: PlacementTask, robot: Robot, q_start: np.ndarray, cell:
     R_base_tcp_start = data.oMf[robot.frame_id(robot.tcp_frame)].rotation.copy()
     poses = placement_poses(task, R_base_tcp_start, config)
 
-    solver = IkSolver(robot, robot.tcp_frame)
+    solver = IkSolver(robot, robot.tcp_frame, ik)
     for T in (poses.T_base_above, poses.T_base_release, poses.T_base_retreat):
         solver.check_reach(T)
     q_above = refine_pose(robot, solver.solve(poses.T_base_above, q_start).q, poses.T_base_above, config.line)

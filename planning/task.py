@@ -119,24 +119,36 @@ def placement_poses(task: PlacementTask, R_base_tcp_start: np.ndarray, config: P
     )
 
 
-def nominal_bollard(cell: Cell, config: PlanningConfig) -> BollardGeometry:
-    """The cell's bollard: head radius = half the diagonal of its head footprint, head depth from config."""
+def model_bollard() -> BollardGeometry:
+    """The default bollard's geometry measured on its scaled CAD model (:mod:`perception.model`, the one
+    place the bollard's scale and shape are defined): head radius, head depth, height [m]."""
+    from perception.config import BollardConfig
+    from perception.model import load_bollard_model
+
+    model = load_bollard_model(BollardConfig())
+    return BollardGeometry(head_radius_m=model.head_radius_m, head_depth_m=model.head_depth_m, height_m=model.height_m)
+
+
+def nominal_bollard(cell: Cell, head_depth_m: float | None = None) -> BollardGeometry:
+    """The cell's bollard: head radius = half the diagonal of its head footprint, its height; the head's
+    depth ``head_depth_m`` [m], by default measured on the scaled CAD model (:func:`model_bollard`)."""
     half = 0.5 * np.asarray(cell.bollard.head_size_m, dtype=float)
     return BollardGeometry(
         head_radius_m=float(np.linalg.norm(half)),
-        head_depth_m=config.bollard.head_depth_m,
+        head_depth_m=model_bollard().head_depth_m if head_depth_m is None else head_depth_m,
         height_m=cell.bollard.height_m,
     )
 
 
 def nominal_task(
-    cell: Cell, config: PlanningConfig, sigma_m: float, offset_base_m: np.ndarray | None = None
+    cell: Cell, sigma_m: float, offset_base_m: np.ndarray | None = None, bollard: BollardGeometry | None = None
 ) -> PlacementTask:
-    """A task at the cell's nominal bollard (shifted by ``offset_base_m`` (3,) [m]), axis straight up."""
+    """A task at the cell's nominal bollard (shifted by ``offset_base_m`` (3,) [m]), axis straight up;
+    ``bollard`` defaults to :func:`nominal_bollard` (pass it when making many tasks: it loads the model)."""
     offset = np.zeros(3) if offset_base_m is None else np.asarray(offset_base_m, dtype=float)
     return PlacementTask(
         p_base_top=cell.p_base_head_top + offset,
         up_base=np.array([0.0, 0.0, 1.0]),
-        bollard=nominal_bollard(cell, config),
+        bollard=nominal_bollard(cell) if bollard is None else bollard,
         sigma_m=sigma_m,
     )

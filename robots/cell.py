@@ -12,33 +12,39 @@ from pathlib import Path
 
 import numpy as np
 
+from configkit import Checked, ConfigError, setting
 from planning.ik import solve_ik
 from robots.errors import RobotConfigError
 from robots.robot import Robot
-from robots.toml_io import build, read_toml, table, vector
+from robots.toml_io import load
 
 CELLS_DIR = Path(__file__).resolve().parent / "cells"
 
 
 @dataclass(frozen=True)
-class Deck:
+class Deck(Checked):
     """The vessel's deck under the robot: its top surface height ``top_z_m`` [m]."""
 
-    top_z_m: float
+    top_z_m: float = setting(ge=-100.0, le=100.0, unit="m")
 
 
 @dataclass(frozen=True)
-class Quay:
+class Quay(Checked):
     """The quay as a box: top at ``top_z_m`` [m]; towards the vessel an edge line through
     ``edge_point_xy_m`` [m] along ``edge_direction_xy``; ``depth_m`` inland, ``length_m`` along the edge,
     ``thickness_m`` below the top [m]."""
 
-    top_z_m: float
-    edge_point_xy_m: tuple[float, ...]
-    edge_direction_xy: tuple[float, ...]
-    depth_m: float
-    length_m: float
-    thickness_m: float
+    top_z_m: float = setting(ge=-100.0, le=100.0, unit="m")
+    edge_point_xy_m: tuple[float, ...] = setting(length=2, ge=-100.0, le=100.0, unit="m")
+    edge_direction_xy: tuple[float, ...] = setting(length=2, ge=-1e3, le=1e3)
+    depth_m: float = setting(gt=0.0, le=1000.0, unit="m")
+    length_m: float = setting(gt=0.0, le=1000.0, unit="m")
+    thickness_m: float = setting(gt=0.0, le=100.0, unit="m")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not float(np.linalg.norm(self.edge_direction_xy)) > 1e-9:
+            raise ConfigError("edge_direction_xy", self.edge_direction_xy, "must be a non-zero vector")
 
     @property
     def edge_direction(self) -> np.ndarray:
@@ -78,23 +84,23 @@ class Quay:
 
 
 @dataclass(frozen=True)
-class Bollard:
+class Bollard(Checked):
     """The bollard's nominal place: ``base_xy_m`` [m] on the quay top; its head top ``height_m`` [m] above
-    the quay; the head's footprint ``head_size_m`` [m]; ``cad_scale`` the replica's scale to its CAD model."""
+    the quay; the head's footprint ``head_size_m`` [m]. The bollard's scale and shape are the perception
+    model's (``[perception.bollard]``, measured on the scaled CAD); a test holds these nominal sizes to it."""
 
-    base_xy_m: tuple[float, ...]
-    height_m: float
-    head_size_m: tuple[float, ...]
-    cad_scale: float
+    base_xy_m: tuple[float, ...] = setting(length=2, ge=-100.0, le=100.0, unit="m")
+    height_m: float = setting(gt=0.0, le=10.0, unit="m")
+    head_size_m: tuple[float, ...] = setting(length=2, gt=0.0, le=10.0, unit="m")
 
 
 @dataclass(frozen=True)
-class Observe:
+class Observe(Checked):
     """The observation: the lidar ``height_m`` [m] above the head top, its +z turned ``lidar_yaw_rad``
     [rad] about the vertical from the direction pointing from the bollard to the base."""
 
-    height_m: float
-    lidar_yaw_rad: float
+    height_m: float = setting(gt=0.0, le=20.0, unit="m")
+    lidar_yaw_rad: float = setting(ge=-7.0, le=7.0, unit="rad")
 
 
 @dataclass(frozen=True)
@@ -138,33 +144,34 @@ class Cell:
         return T
 
 
+@dataclass(frozen=True)
+class CellFile(Checked):
+    """The tables of one ``robots/cells/<name>.toml``, as the loader reads them (all required)."""
+
+    deck: Deck = setting()
+    quay: Quay = setting()
+    bollard: Bollard = setting()
+    observe: Observe = setting()
+
+
 def load_cell(name: str = "default", path: Path | None = None) -> Cell:
-    """Cell ``name`` from ``robots/cells/<name>.toml`` (or from the file ``path``), checked for shape and
-    for the bollard standing on the quay."""
-    path = Path(path) if path is not None else CELLS_DIR / f"{name}.toml"
-    data = read_toml(path)
-    unknown = sorted(set(data) - {"deck", "quay", "bollard", "observe"})
-    if unknown:
-        raise RobotConfigError(path, "", f"unknown tables {unknown}")
-    quay = build(Quay, table(data, "quay", path), path, "quay")
-    vector(quay.edge_point_xy_m, 2, path, "quay.edge_point_xy_m")
-    vector(quay.edge_direction_xy, 2, path, "quay.edge_direction_xy")
-    bollard = build(Bollard, table(data, "bollard", path), path, "bollard")
-    vector(bollard.base_xy_m, 2, path, "bollard.base_xy_m")
-    vector(bollard.head_size_m, 2, path, "bollard.head_size_m")
-    if min(quay.depth_m, quay.length_m, quay.thickness_m, bollard.height_m) <= 0.0:
-        raise RobotConfigError(path, "quay", "extents and the bollard's height must be positive")
-    if not np.linalg.norm(quay.edge_direction_xy) > 0.0:
-        raise RobotConfigError(path, "quay.edge_direction_xy", "must be a non-zero vector")
-    if not quay.contains_xy(np.array(bollard.base_xy_m)):
-        raise RobotConfigError(path, "bollard.base_xy_m", f"{bollard.base_xy_m} is not on the quay")
-    return Cell(
-        name=path.stem,
-        deck=build(Deck, table(data, "deck", path), path, "deck"),
-        quay=quay,
-        bollard=bollard,
-        observe=build(Observe, table(data, "observe", path), path, "observe"),
-    )
+    """Cell ``name`` from ``robots/cells/<name>.toml`` (or from the file ``path``), read by the project's
+    one loader and checked for the bollard standing on the quay."""
+    if path is None:
+        known = known_cells()
+        if name not in known:
+            raise RobotConfigError(CELLS_DIR, "", f"has no cell {name!r}; the known cells are {', '.join(known)}")
+        path = CELLS_DIR / f"{name}.toml"
+    path = Path(path)
+    data = load(CellFile, path)
+    if not data.quay.contains_xy(np.array(data.bollard.base_xy_m)):
+        raise RobotConfigError(path, "bollard.base_xy_m", "must lie on the quay's top surface", data.bollard.base_xy_m)
+    return Cell(name=path.stem, deck=data.deck, quay=data.quay, bollard=data.bollard, observe=data.observe)
+
+
+def known_cells() -> tuple[str, ...]:
+    """The names of the bundled cells (``robots/cells/*.toml``)."""
+    return tuple(sorted(p.stem for p in CELLS_DIR.glob("*.toml")))
 
 
 def observation_pose(robot: Robot, cell: Cell, q_near: np.ndarray | None = None) -> np.ndarray:

@@ -6,17 +6,18 @@ joints may move) live in the TOML file, never in code: a user with another mount
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
-from robots.errors import RobotConfigError
-from robots.toml_io import build, read_toml, table, vector
+from configkit import Checked, ConfigError, setting
+from robots.toml_io import load
 
-SOURCES = ("local", "example-robot-data")
+SOURCES = ("local", "example-robot-data")  # where a URDF may come from (ModelSource.source)
 
 
 @dataclass(frozen=True)
-class ModelSource:
+class ModelSource(Checked):
     """Where the URDF comes from.
 
     ``source`` is ``"local"`` (``urdf`` relative to the config's folder) or ``"example-robot-data"``
@@ -24,46 +25,45 @@ class ModelSource:
     ``lock_q`` [rad or m] (e.g. a gripper's fingers) so the model holds the arm's joints only.
     """
 
-    urdf: str
-    source: str = "local"
-    tool_frame: str = "tool0"
+    urdf: str = setting(min_length=1)
+    source: Literal["local", "example-robot-data"] = "local"
+    tool_frame: str = setting("tool0", min_length=1)
     lock_joints: tuple[str, ...] = ()
     lock_q: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
-        if self.source not in SOURCES:
-            raise ValueError(f"source {self.source!r} is not one of {SOURCES}")
+        super().__post_init__()
         if len(self.lock_q) not in (0, len(self.lock_joints)):
-            raise ValueError("lock_q must be empty or give one value per entry of lock_joints")
+            raise ConfigError("lock_q", self.lock_q, "must be empty or give one value per entry of lock_joints")
 
 
 @dataclass(frozen=True)
-class FrameMount:
+class FrameMount(Checked):
     """A frame fixed to ``parent``: offset ``xyz_m`` [m] and orientation ``rpy_rad`` [rad] in ``parent``."""
 
-    frame: str
-    xyz_m: tuple[float, ...]
-    rpy_rad: tuple[float, ...]
-    parent: str = "tool0"
+    frame: str = setting(min_length=1)
+    xyz_m: tuple[float, ...] = setting(length=3, ge=-10.0, le=10.0, unit="m")
+    rpy_rad: tuple[float, ...] = setting(length=3, ge=-7.0, le=7.0, unit="rad")
+    parent: str = setting("tool0", min_length=1)
 
 
 @dataclass(frozen=True)
-class LimitsConfig:
+class LimitsConfig(Checked):
     """Per-joint limits in joint order: ``v_max`` [rad/s], ``a_max`` [rad/s^2], ``j_max`` [rad/s^3].
 
     ``q_min``/``q_max`` [rad] are optional: absent means the URDF's. All may only be stricter than the
     URDF's (checked by the loader).
     """
 
-    v_max: tuple[float, ...]
-    a_max: tuple[float, ...]
-    j_max: tuple[float, ...]
-    q_min: tuple[float, ...] | None = None
-    q_max: tuple[float, ...] | None = None
+    v_max: tuple[float, ...] = setting(gt=0.0, le=100.0, min_length=1)
+    a_max: tuple[float, ...] = setting(gt=0.0, le=1000.0, min_length=1)
+    j_max: tuple[float, ...] = setting(gt=0.0, le=100_000.0, min_length=1)
+    q_min: tuple[float, ...] | None = setting(None, ge=-100.0, le=100.0)
+    q_max: tuple[float, ...] | None = setting(None, ge=-100.0, le=100.0)
 
 
 @dataclass(frozen=True)
-class ReachConfig:
+class ReachConfig(Checked):
     """The quick reachability bound used by IK before iterating.
 
     ``wrist_frame`` is a frame at the wrist centre, fixed with respect to the tool frames (its position
@@ -73,9 +73,9 @@ class ReachConfig:
     1's origin.
     """
 
-    wrist_frame: str
-    center_xyz_m: tuple[float, ...] | None = None
-    radius_m: float | None = None
+    wrist_frame: str = setting(min_length=1)
+    center_xyz_m: tuple[float, ...] | None = setting(None, length=3, ge=-10.0, le=10.0, unit="m")
+    radius_m: float | None = setting(None, gt=0.0, le=20.0, unit="m")
 
 
 @dataclass(frozen=True)
@@ -95,45 +95,57 @@ class ArmConfig:
     disabled_collision_pairs: tuple[tuple[str, str], ...] = ()  # link pairs never checked (SRDF-style)
 
 
+@dataclass(frozen=True)
+class MountTables(Checked):
+    """``[mount.*]``: frames mounted on the arm (the lidar)."""
+
+    lidar: FrameMount = setting()
+
+
+@dataclass(frozen=True)
+class ObserveTable(Checked):
+    """``[observe]``: the observation pose ``q`` [rad] and the cell it was computed for."""
+
+    q: tuple[float, ...] = setting(ge=-100.0, le=100.0, min_length=1, unit="rad")
+    cell: str = setting("default", min_length=1)
+
+
+@dataclass(frozen=True)
+class CollisionTable(Checked):
+    """``[collision]``: link pairs never checked for self-collision (SRDF-style)."""
+
+    disabled_pairs: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass(frozen=True)
+class ArmFile(Checked):
+    """The tables of one ``config.toml``, as the loader reads them."""
+
+    model: ModelSource = setting()
+    mount: MountTables = setting()
+    gripper: FrameMount = setting()
+    limits: LimitsConfig = setting()
+    reach: ReachConfig = setting()
+    observe: ObserveTable = setting()
+    collision: CollisionTable = field(default_factory=CollisionTable)
+
+
 def load_arm_config(path: Path, name: str | None = None, folder: Path | None = None) -> ArmConfig:
     """Read and check one arm configuration file (tables ``model``, ``mount.lidar``, ``gripper``,
-    ``limits``, ``reach``, ``observe``); ``name`` and ``folder`` default to the file's folder."""
+    ``limits``, ``reach``, ``observe``, optionally ``collision``) with the project's one loader;
+    ``name`` and ``folder`` default to the file's folder."""
     path = Path(path)
-    data = read_toml(path)
-    known = {"model", "mount", "gripper", "limits", "reach", "observe", "collision"}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise RobotConfigError(path, "", f"unknown tables {unknown}; expected {sorted(known)}")
-    mount = table(data, "mount", path)
-    observe = table(data, "observe", path)
-    limits = build(LimitsConfig, table(data, "limits", path), path, "limits")
-    lidar = build(FrameMount, table(mount, "lidar", path), path, "mount.lidar")
-    tcp = build(FrameMount, table(data, "gripper", path), path, "gripper")
-    for mounted, key in ((lidar, "mount.lidar"), (tcp, "gripper")):
-        vector(mounted.xyz_m, 3, path, f"{key}.xyz_m")
-        vector(mounted.rpy_rad, 3, path, f"{key}.rpy_rad")
-    reach = build(ReachConfig, table(data, "reach", path), path, "reach")
-    vector(reach.center_xyz_m, 3, path, "reach.center_xyz_m")
-    unknown_observe = sorted(set(observe) - {"q", "cell"})
-    if unknown_observe or "q" not in observe:
-        raise RobotConfigError(path, "observe", 'must give q = [...] [rad] and optionally cell = "<name>"')
-    q_observe = tuple(float(v) for v in observe["q"])
-    collision = data.get("collision", {})
-    if set(collision) - {"disabled_pairs"}:
-        raise RobotConfigError(path, "collision", 'only disabled_pairs = [["link_a", "link_b"], ...] is known')
-    pairs = collision.get("disabled_pairs", [])
-    if not all(isinstance(p, list) and len(p) == 2 and all(isinstance(n, str) for n in p) for p in pairs):
-        raise RobotConfigError(path, "collision.disabled_pairs", "must be a list of [link, link] name pairs")
+    arm = load(ArmFile, path)
     return ArmConfig(
         name=name or path.parent.name,
         path=path,
         folder=folder or path.parent,
-        model=build(ModelSource, table(data, "model", path), path, "model"),
-        lidar=lidar,
-        tcp=tcp,
-        limits=limits,
-        reach=reach,
-        q_observe=q_observe,
-        observe_cell=str(observe.get("cell", "default")),
-        disabled_collision_pairs=tuple((a, b) for a, b in pairs),
+        model=arm.model,
+        lidar=arm.mount.lidar,
+        tcp=arm.gripper,
+        limits=arm.limits,
+        reach=arm.reach,
+        q_observe=arm.observe.q,
+        observe_cell=arm.observe.cell,
+        disabled_collision_pairs=arm.collision.disabled_pairs,
     )

@@ -7,6 +7,11 @@ its message is one sentence naming them.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
+
+from configkit import ConfigError
+
+NO_VALUE = object()  # RobotConfigError without a value to show
 
 
 class RobotError(Exception):
@@ -22,30 +27,34 @@ class UnknownRobot(RobotError):
         super().__init__(f"unknown robot {name!r}; known robots are: {', '.join(known)}.")
 
 
-class RobotConfigError(RobotError):
-    """A robot or cell configuration file is malformed (missing or unknown key, wrong shape or type)."""
+class RobotConfigError(RobotError, ConfigError):
+    """A robot or cell configuration file is malformed (missing or unknown key, wrong shape, type or value).
 
-    def __init__(self, path: Path | str, key: str, problem: str) -> None:
+    A :class:`configkit.ConfigError` (the project's one configuration error): ``path`` the file, ``key``
+    the dotted key, ``problem`` what is wrong or what is allowed, ``value`` the value when one was given.
+    """
+
+    def __init__(self, path: Path | str, key: str, problem: str, value: Any = NO_VALUE) -> None:
         self.path = Path(path)
-        self.key = key
         self.problem = problem
-        where = f"[{key}] of {self.path}" if key else str(self.path)
-        super().__init__(f"{where}: {problem}.")
+        ConfigError.__init__(
+            self, key, None if value is NO_VALUE else value, problem, str(path), has_value=value is not NO_VALUE
+        )
 
 
 class LimitLooserThanUrdf(RobotConfigError):
     """A configured joint limit is looser than the URDF's (config limits may only be stricter)."""
 
     def __init__(self, path: Path | str, joint: str, limit: str, value: float, urdf_value: float) -> None:
-        self.joint = joint
-        self.limit = limit
-        self.value = value
-        self.urdf_value = urdf_value
         super().__init__(
             path,
             "limits",
             f"joint {joint!r}: {limit} = {value:g} is looser than the URDF's {urdf_value:g}",
         )
+        self.joint = joint
+        self.limit = limit
+        self.value = value
+        self.urdf_value = urdf_value
 
 
 class ModelSourceNotFound(RobotError):

@@ -160,8 +160,7 @@ def test_scan_without_bollard_exits_3_with_reason(
 
 
 def test_too_small_an_eye_exits_4(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    (tmp_path / "planning.toml").write_text("eye_diameter_m = 0.30\n")
-    text = CONFIG.read_text().replace("[app]\n", f'[app]\nplanning_config = "{tmp_path / "planning.toml"}"\n', 1)
+    text = CONFIG.read_text().replace("eye_diameter_m = 0.62", "eye_diameter_m = 0.30", 1)
     config = _write(tmp_path / "mooring.toml", text)
     code, _, err = run(capsys, SCAN, "--config", config, "--json", tmp_path / "o.json", "-q")
     assert code == 4 and "margin" in err

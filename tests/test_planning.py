@@ -49,8 +49,8 @@ def config() -> PlanningConfig:
 
 
 @pytest.fixture(scope="module")
-def task(cell: Cell, config: PlanningConfig) -> PlacementTask:
-    return nominal_task(cell, config, SIGMA_M)
+def task(cell: Cell) -> PlacementTask:
+    return nominal_task(cell, SIGMA_M)
 
 
 @pytest.fixture(scope="module")

@@ -195,8 +195,8 @@ def test_stricter_config_limits_are_applied(tmp_path: Path) -> None:
     ("old", "new", "key"),
     [
         ("a_max = [2.0, 2.0, 2.0, 3.0, 3.0, 4.0]", "a_max = [2.0, 2.0, 3.0, 3.0, 4.0]", "limits.a_max"),
-        ("a_max = [2.0, 2.0, 2.0, 3.0, 3.0, 4.0]", "a_max = [2.0, 0.0, 2.0, 3.0, 3.0, 4.0]", "limits.a_max"),
-        ('tool_frame = "tool0"', 'tool_frame = "tool0"\ncolour = "red"', "model"),
+        ("a_max = [2.0, 2.0, 2.0, 3.0, 3.0, 4.0]", "a_max = [2.0, 0.0, 2.0, 3.0, 3.0, 4.0]", "limits.a_max[1]"),
+        ('tool_frame = "tool0"', 'tool_frame = "tool0"\ncolour = "red"', "model.colour"),
         ('parent = "tool0"', 'parent = "tool9"', "mount.lidar.parent"),
     ],
 )

@@ -2,45 +2,54 @@
 
 Load with :meth:`EvaluationConfig.from_toml` from a file whose ``[evaluation]`` table (or top level)
 holds keys of :class:`EvaluationConfig` and sub-tables ``[evaluation.stats]``, ``[evaluation.targets]``,
-``[evaluation.paper]``, ``[evaluation.figures]``; anything left out keeps its default.
+``[evaluation.paper]``, ``[evaluation.figures]``; anything left out keeps its default. Read by the
+project's one loader (:mod:`configkit`): unknown keys, wrong types and out-of-range values are refused
+with :class:`configkit.ConfigError`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
+from configkit import Checked, ConfigError, from_mapping, read_toml, setting
 from perception.stats import StatsConfig
 
 METHODS: tuple[str, ...] = ("mfcm", "3dfm")
 
 
 @dataclass(frozen=True)
-class Targets:
+class Targets(Checked):
     """Acceptance targets of the consistency measures (from the dataset's README)."""
 
-    agreement_median_m: float = 0.02  # median distance to the reference labels [m]
-    agreement_worst_m: float = 0.04  # worst distance to the reference labels [m]
-    repeatability_std_mm: float = 5.0  # std per axis on repeated identical poses [mm]
-    viewpoint_rms_m: float = 0.012  # RMS spread of detections mapped into one frame [m]
-    viewpoint_worst_m: float = 0.03  # worst distance from their mean [m]
+    agreement_median_m: float = setting(0.02, gt=0.0, le=1.0, unit="m")  # median distance to the reference labels [m]
+    agreement_worst_m: float = setting(0.04, gt=0.0, le=1.0, unit="m")  # worst distance to the reference labels [m]
+    repeatability_std_mm: float = setting(
+        5.0, gt=0.0, le=1000.0, unit="mm"
+    )  # std per axis on repeated identical poses [mm]
+    viewpoint_rms_m: float = setting(
+        0.012, gt=0.0, le=1.0, unit="m"
+    )  # RMS spread of detections mapped into one frame [m]
+    viewpoint_worst_m: float = setting(0.03, gt=0.0, le=1.0, unit="m")  # worst distance from their mean [m]
 
 
 @dataclass(frozen=True)
-class PaperNumbers:
+class PaperNumbers(Checked):
     """What the paper reports in Section V (errors in metres)."""
 
-    n_scenes: int = 105  # scenes the paper's statistics are drawn from
-    tdfm_weights: tuple[float, ...] = (0.67, 0.33)  # 3DFM bimodal mixture, Figs. 8-10
-    tdfm_means_m: tuple[float, ...] = (0.03, 0.09)
-    tdfm_stds_m: tuple[float, ...] = (0.01, 0.01)
-    mfcm_mean_m: float = 0.03  # MFCM unimodal normal, Fig. 12, eqs. 5-6
-    mfcm_std_m: float = 0.01
-    t_test_mu0_m: float = 0.03  # the paper's H0: the error's mean is 0.03 m (tested for both methods)
-    t_test_alpha: float = 0.05  # the paper's significance level
+    n_scenes: int = setting(105, ge=1, le=1_000_000)  # scenes the paper's statistics are drawn from
+    tdfm_weights: tuple[float, ...] = setting(
+        (0.67, 0.33), ge=0.0, le=1.0, min_length=1
+    )  # 3DFM bimodal mixture, Figs. 8-10
+    tdfm_means_m: tuple[float, ...] = setting((0.03, 0.09), ge=0.0, le=10.0, min_length=1)
+    tdfm_stds_m: tuple[float, ...] = setting((0.01, 0.01), gt=0.0, le=10.0, min_length=1)
+    mfcm_mean_m: float = setting(0.03, ge=0.0, le=10.0, unit="m")  # MFCM unimodal normal, Fig. 12, eqs. 5-6
+    mfcm_std_m: float = setting(0.01, gt=0.0, le=10.0, unit="m")
+    t_test_mu0_m: float = setting(
+        0.03, ge=0.0, le=10.0, unit="m"
+    )  # the paper's H0: the error's mean is 0.03 m (tested for both methods)
+    t_test_alpha: float = setting(0.05, gt=0.0, lt=1.0)  # the paper's significance level
 
     def mixture(self, method: str) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
         """(weights, means [m], stds [m]) of the paper's error model for ``method``."""
@@ -50,28 +59,34 @@ class PaperNumbers:
 
 
 @dataclass(frozen=True)
-class FigureConfig:
+class FigureConfig(Checked):
     enabled: bool = True  # False: no PNGs (report.md then has no figure section entries)
-    dpi: int = 120
-    hist_bins: int = 0  # 0: numpy's "auto" rule
-    posterior_threshold: float = 0.5  # a scan is in the high-error component when its posterior exceeds this
-    trace_k: int = 2  # components of the Algorithm 4 run drawn in the trace figures (the paper's K)
+    dpi: int = setting(120, ge=10, le=600)
+    hist_bins: int = setting(0, ge=0, le=10_000)  # 0: numpy's "auto" rule
+    posterior_threshold: float = setting(
+        0.5, ge=0.0, le=1.0
+    )  # a scan is in the high-error component when its posterior exceeds this
+    trace_k: int = setting(
+        2, ge=1, le=10
+    )  # components of the Algorithm 4 run drawn in the trace figures (the paper's K)
 
 
 @dataclass(frozen=True)
-class EvaluationConfig:
-    methods: tuple[str, ...] = METHODS
-    workers: int = 2  # detector processes; 1 runs in this process
-    calibration_scan: int = 99  # the paper's s_1: MFCM's template scan, and the viewpoint frame
+class EvaluationConfig(Checked):
+    methods: tuple[Literal["mfcm", "3dfm"], ...] = setting(METHODS, min_length=1)
+    workers: int = setting(2, ge=1, le=64)  # detector processes; 1 runs in this process
+    calibration_scan: int = setting(99, ge=0)  # the paper's s_1: MFCM's template scan, and the viewpoint frame
     exclude_calibration_from_errors: bool = True  # the paper's statistics start at i = 2
-    sessions: tuple[tuple[int, int], ...] = ((0, 54), (55, 99))  # inclusive scan-id ranges of one setup
+    sessions: tuple[tuple[int, int], ...] = setting(((0, 54), (55, 99)), ge=0)  # inclusive scan-id ranges of one setup
     # The session whose repeated-pose scans are known to be identical in the lidar frame (the README's
     # 59, 64, ..., 99): the headline repeatability. The other sessions are reported beside it.
-    repeatability_session: tuple[int, int] = (55, 99)
-    viewpoint_session: tuple[int, int] = (55, 99)  # scans whose poses to scan 99 are trustworthy
-    repeat_period: int = 5  # scans i with i % period == phase share one pose within a session
-    repeat_phase: int = 4
-    thin_sample_n: int = 30  # below this many scans the report warns that the statistics are thin
+    repeatability_session: tuple[int, int] = setting((55, 99), ge=0)
+    viewpoint_session: tuple[int, int] = setting((55, 99), ge=0)  # scans whose poses to scan 99 are trustworthy
+    repeat_period: int = setting(5, ge=1, le=1000)  # scans i with i % period == phase share one pose within a session
+    repeat_phase: int = setting(4, ge=0, le=1000)
+    thin_sample_n: int = setting(
+        30, ge=0, le=1_000_000
+    )  # below this many scans the report warns that the statistics are thin
     # A mixture component narrower than 2 mm is below what the detector resolves (its repeatability
     # target is 5 mm): the floor stops BIC from rewarding components fitted to a few near-equal errors.
     stats: StatsConfig = field(default_factory=lambda: StatsConfig(min_std=0.002))
@@ -79,32 +94,45 @@ class EvaluationConfig:
     paper: PaperNumbers = field(default_factory=PaperNumbers)
     figures: FigureConfig = field(default_factory=FigureConfig)
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check_stats(self.stats)
+
     @staticmethod
-    def from_dict(data: dict[str, Any]) -> EvaluationConfig:
-        """Build from nested tables; unknown keys raise ``ValueError`` naming them."""
-        return _build(EvaluationConfig, data, "evaluation")
+    def from_dict(data: dict[str, Any], source: str = "", prefix: str = "evaluation") -> EvaluationConfig:
+        """Build from nested tables; refuses bad keys and values with ``ConfigError``."""
+        return from_mapping(EvaluationConfig, data, source, prefix)
 
     @staticmethod
     def from_toml(path: str | Path) -> EvaluationConfig:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-        return EvaluationConfig.from_dict(data.get("evaluation", data))
+        """The ``[evaluation]`` table of the file (or its top level when it has none)."""
+        data = read_toml(path)
+        if "evaluation" in data:
+            return EvaluationConfig.from_dict(data["evaluation"], str(path), "evaluation")
+        return EvaluationConfig.from_dict(data, str(path), "")
 
 
-def _tupled(value: Any) -> Any:
-    return tuple(_tupled(v) for v in value) if isinstance(value, list) else value
+# Caps on the statistics' work settings (perception.stats.StatsConfig holds their defaults): no
+# configuration may make the study run for hours.
+_STATS_RANGES: dict[str, tuple[float, float]] = {
+    "max_iter": (1, 100_000),
+    "tol": (0.0, 1.0),
+    "n_init": (1, 1000),
+    "min_std": (0.0, 10.0),
+    "min_std_rel": (0.0, 1.0),
+    "seed": (0, 2**32 - 1),
+    "min_samples_per_component": (1, 1000),
+    "negligible_score": (0.0, 1.0),
+    "almost_all": (0.0, 1.0),
+    "n_bootstrap": (1, 1_000_000),
+    "ci_level": (0.0, 1.0),
+}
 
 
-def _build(cls: type, data: dict[str, Any], where: str) -> Any:
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = set(data) - set(fields)
-    if unknown:
-        raise ValueError(f"config [{where}] has unknown keys: {sorted(unknown)}")
-    kwargs: dict[str, Any] = {}
-    for name, value in data.items():
-        default = getattr(cls(), name)
-        if dataclasses.is_dataclass(default):
-            kwargs[name] = _build(type(default), value, f"{where}.{name}")
-        else:
-            kwargs[name] = _tupled(value)
-    return cls(**kwargs)
+def _check_stats(stats: StatsConfig) -> None:
+    for key, (lo, hi) in _STATS_RANGES.items():
+        value = getattr(stats, key)
+        if not lo <= value <= hi:
+            raise ConfigError(f"stats.{key}", value, f"must lie in [{lo:g}, {hi:g}]")
+    if not stats.ks or not all(1 <= k <= 10 for k in stats.ks):
+        raise ConfigError("stats.ks", stats.ks, "must be a non-empty array of integers in [1, 10]")
