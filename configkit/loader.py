@@ -202,7 +202,7 @@ def _existing(value: str, kind: str, key: str) -> None:
     path = resolve(value)
     ok = path.is_file() if kind == "file" else path.is_dir()
     if not ok:
-        raise ConfigError(key, value, f"must name an existing {'file' if kind == 'file' else 'folder'} ({path} is not)")
+        raise ConfigError(key, value, f"must be an existing {'file' if kind == 'file' else 'folder'} ({path} is not)")
 
 
 def _kind(hint: Any) -> str:

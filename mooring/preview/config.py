@@ -25,7 +25,9 @@ class ScanStyle(Checked):
 
     max_points: int = setting(20_000, ge=1, le=1_000_000)  # the valid points are thinned evenly to at most this many
     colour_by: Literal["height", "reflectivity"] = "height"  # "height" (along ``height_axis_lidar``) or "reflectivity"
-    height_axis_lidar: Vec3 = (0.0, 1.0, 0.0)  # world up is close to the lidar's +y in this dataset
+    height_axis_lidar: Vec3 = setting(
+        (0.0, 1.0, 0.0), ge=-1.0, le=1.0
+    )  # world up is close to the lidar's +y in this dataset
     colormap: str = "viridis"  # a matplotlib colormap name
     clip_percentiles: tuple[float, float] = setting(
         (2.0, 98.0), ge=0.0, le=100.0
@@ -101,9 +103,9 @@ class CameraStyle(Checked):
     Meshcat's default camera has a 75 degree vertical field of view.
     """
 
-    eye_base: Vec3 | None = None
-    target_base: Vec3 | None = None
-    direction_base: Vec3 = (1.0, -1.3, 0.9)
+    eye_base: Vec3 | None = setting(None, ge=-1000.0, le=1000.0, unit="m")
+    target_base: Vec3 | None = setting(None, ge=-1000.0, le=1000.0, unit="m")
+    direction_base: Vec3 = setting((1.0, -1.3, 0.9), ge=-1000.0, le=1000.0)
     margin: float = setting(1.15, gt=0.0, le=100.0)
     fov_deg: float = setting(
         75.0, gt=1.0, lt=179.0, unit="deg"
@@ -120,9 +122,13 @@ class MessageStyle(Checked):
     image_width_px: int = setting(1024, ge=16, le=8192)
     text_colour: tuple[int, int, int] = setting((255, 255, 255), ge=0, le=255)
     panel_colour: tuple[int, int, int] = setting((170, 25, 25), ge=0, le=255)
-    panel_width: float = 1.1  # in the camera's frame, at ``panel_distance`` in front of it [m]
-    panel_distance: float = 1.0
-    panel_height_offset: float = 0.52  # the panel's centre above the view's centre, at that distance
+    panel_width: float = setting(
+        1.1, gt=0.0, le=100.0
+    )  # in the camera's frame, at ``panel_distance`` in front of it [m]
+    panel_distance: float = setting(1.0, gt=0.0, le=100.0)
+    panel_height_offset: float = setting(
+        0.52, ge=-100.0, le=100.0
+    )  # the panel's centre above the view's centre, at that distance
 
 
 @dataclass(frozen=True)
