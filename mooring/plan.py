@@ -183,6 +183,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return ExitCode.OK
 
 
+def bundled_scene(scene: Path) -> Path:
+    """``scene`` as given; a relative ``data/...`` path that does not exist here names the bundled data
+    (so the README's commands work from any folder with an installed package, as config paths do)."""
+    if scene.is_absolute() or scene.exists() or not scene.parts or scene.parts[0] != "data":
+        return scene
+    from configkit.resources import resolve
+
+    bundled = resolve(scene)
+    return bundled if bundled.exists() else scene
+
+
 def _dump_config(path: Path | None) -> int:
     """``--dump-config``: the effective configuration as TOML on stdout (exit 0), or the refusal (exit 2)."""
     from mooring.config import ConfigError, dump_config, load_config
@@ -206,6 +217,7 @@ def _run(args: argparse.Namespace) -> int:
     from perception.io import read_pcd
 
     t0 = time.perf_counter()
+    args.scene = bundled_scene(args.scene)
     if not args.scene.exists():
         return _fail(ExitCode.BAD_INPUT, f"the scan {args.scene} does not exist")
     try:

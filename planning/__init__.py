@@ -2,7 +2,7 @@
 
 Entry point: ``planning.planner.plan_placement(task, robot, q_start, cell, config) -> Plan``.
 
-Modules: ``config`` (typed settings from ``default.toml``), ``task`` (bollard, task, placement poses),
+Modules: ``config`` (typed settings, their defaults and ranges), ``task`` (bollard, task, placement poses),
 ``keepout`` (where a bollard may be), ``segments`` (Ruckig rest-to-rest segments), ``line`` / ``line_ik``
 (straight Cartesian lines), ``assemble`` (one trajectory from pieces), ``verify`` / ``differences`` /
 ``batch_fk`` / ``collision`` / ``obstacles`` (independent checks of the sampled trajectory), ``ik``
