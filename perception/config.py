@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from configkit import Checked, ConfigError, from_mapping, load, setting
+from configkit import Checked, ConfigError, from_mapping, load, read_toml, setting
 from configkit.resources import resolve
 
 
@@ -82,9 +82,9 @@ class DenoiseConfig(Checked):
 class SupportConfig(Checked):
     """The surface the bollard stands on (quay, table): a RANSAC plane below the head top."""
 
-    ransac_iterations: int = setting(64, ge=1, le=10_000)
+    ransac_iterations: int = setting(64, ge=1, le=2000)
     ransac_threshold_m: float = setting(0.015, gt=0.0, le=0.5, unit="m")
-    max_points: int = setting(2000, ge=3, le=200_000)  # RANSAC works on at most this many ROI points
+    max_points: int = setting(2000, ge=3, le=20_000)  # RANSAC works on at most this many ROI points
     max_tilt_deg: float = setting(
         50.0, ge=0.0, le=90.0, unit="deg"
     )  # the support's normal is within this angle of the lidar's +y
@@ -100,28 +100,28 @@ class SegmentConfig(Checked):
     )  # slack on the template's height band above the support [m]
     cluster_distance_m: float = setting(0.03, gt=0.0, le=1.0, unit="m")  # points closer than this join one cluster [m]
     min_points: int = setting(60, ge=1, le=100_000)
-    max_candidates: int = setting(3, ge=1, le=20)  # clusters registered per frame, largest first
+    max_candidates: int = setting(3, ge=1, le=10)  # clusters registered per frame, largest first
 
 
 @dataclass(frozen=True)
 class IcpConfig(Checked):
     """Scan-to-template ICP (point-to-plane, trimmed), with a yaw search about the up axis."""
 
-    yaw_hypotheses: int = setting(8, ge=1, le=72)  # coarse starts, evenly spaced about the support's normal
-    refine_hypotheses: int = setting(2, ge=1, le=16)  # the best distinct coarse results refined on the full template
+    yaw_hypotheses: int = setting(8, ge=1, le=36)  # coarse starts, evenly spaced about the support's normal
+    refine_hypotheses: int = setting(2, ge=1, le=8)  # the best distinct coarse results refined on the full template
     refine_margin: float = setting(0.05, ge=0.0, le=1.0)  # ... if their coarse score is within this of the best's
-    coarse_iterations: int = setting(8, ge=1, le=100)
-    coarse_source_points: int = setting(150, ge=3, le=10_000)
+    coarse_iterations: int = setting(8, ge=1, le=50)
+    coarse_source_points: int = setting(150, ge=3, le=2000)
     coarse_template_voxel_m: float = setting(
         0.012, ge=0.001, le=0.2, unit="m"
     )  # the coarse stage matches against a thinned template [m]
-    fine_iterations: int = setting(15, ge=1, le=100)
+    fine_iterations: int = setting(15, ge=1, le=50)
     max_correspondence_m: float = setting(0.05, gt=0.0, le=1.0, unit="m")
     fine_correspondence_m: float = setting(0.03, gt=0.0, le=1.0, unit="m")
     max_source_points: int = setting(
-        600, ge=3, le=20_000
+        600, ge=3, le=5000
     )  # fine stage: most of a candidate's points (less noise in the pose)
-    shape_iterations: int = setting(8, ge=0, le=100)  # CAD refinement of a pose before its shape check
+    shape_iterations: int = setting(8, ge=0, le=50)  # CAD refinement of a pose before its shape check
     convergence_m: float = setting(2e-4, gt=0.0, le=0.1, unit="m")
 
 
@@ -188,7 +188,14 @@ class PerceptionConfig(Checked):
 
     @staticmethod
     def from_toml(path: str | Path) -> PerceptionConfig:
-        """The ``[perception]`` section of a site file (the same loader and rules as the application's)."""
+        """The ``[perception]`` section of a site file (the same loader and rules as the application's).
+
+        A file without that section whose top level holds perception's tables (``[roi]``, ...) is read
+        as the section itself; the site file's other sections belong to the application, which checks them.
+        """
+        data = read_toml(path)
+        if "perception" not in data and set(data) & {f.name for f in dataclasses.fields(PerceptionConfig)}:
+            return from_mapping(PerceptionConfig, data, str(path), "")
         return load(PerceptionConfig, path, "perception")
 
     def replace(self, **tables: Any) -> PerceptionConfig:

@@ -23,9 +23,9 @@ class LineConfig(Checked):
     """Straight Cartesian moves (descent and straight retreat): path limits, line tolerance and the
     warm-started IK along the line."""
 
-    v_mps: float = setting(0.25, gt=0.0, le=10.0, unit="m/s")  # path speed limit
-    a_mps2: float = setting(1.0, gt=0.0, le=100.0, unit="m/s^2")  # path acceleration limit
-    j_mps3: float = setting(5.0, gt=0.0, le=10_000.0, unit="m/s^3")  # path jerk limit
+    v_mps: float = setting(0.25, ge=0.01, le=10.0, unit="m/s")  # path speed limit
+    a_mps2: float = setting(1.0, ge=0.01, le=100.0, unit="m/s^2")  # path acceleration limit
+    j_mps3: float = setting(5.0, ge=0.01, le=10_000.0, unit="m/s^3")  # path jerk limit
     max_deviation_m: float = setting(0.002, gt=0.0, le=0.05, unit="m")  # largest TCP distance from the line
     # Newton residual per sample (pose error norm [m] + [rad]); jerk checks amplify it by 8/dt^3 (0.13 rad/s^3)
     ik_tolerance: float = setting(1e-9, gt=0.0, le=1e-3)

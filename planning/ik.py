@@ -43,13 +43,13 @@ class IkConfig(Checked):
 
     tol_pos_m: float = setting(1e-6, gt=0.0, le=1e-2, unit="m")
     tol_rot_rad: float = setting(1e-6, gt=0.0, le=1e-2, unit="rad")
-    max_iterations: int = setting(40, ge=1, le=1000)
-    stall_iterations: int = setting(15, ge=1, le=1000)
+    max_iterations: int = setting(40, ge=1, le=200)
+    stall_iterations: int = setting(15, ge=1, le=200)
     stall_error: float = setting(1e-2, ge=0.0, le=100.0)
     damping: float = setting(1e-10, ge=0.0, le=1.0)
     damping_per_error: float = setting(1e-2, ge=0.0, le=100.0)
     max_step_rad: float = setting(1.0, gt=0.0, le=10.0, unit="rad")
-    n_random_seeds: int = setting(32, ge=0, le=1000)
+    n_random_seeds: int = setting(32, ge=0, le=256)
     seed: int = setting(0, ge=0, lt=2**32)
     sigma_min: float = setting(1e-3, ge=0.0, le=1.0)
     check_reach: bool = True

@@ -55,9 +55,9 @@ class LimitsConfig(Checked):
     URDF's (checked by the loader).
     """
 
-    v_max: tuple[float, ...] = setting(gt=0.0, le=100.0, min_length=1)
-    a_max: tuple[float, ...] = setting(gt=0.0, le=1000.0, min_length=1)
-    j_max: tuple[float, ...] = setting(gt=0.0, le=100_000.0, min_length=1)
+    v_max: tuple[float, ...] = setting(ge=0.05, le=100.0, min_length=1, unit="rad/s")
+    a_max: tuple[float, ...] = setting(ge=0.05, le=1000.0, min_length=1, unit="rad/s^2")
+    j_max: tuple[float, ...] = setting(ge=0.5, le=100_000.0, min_length=1, unit="rad/s^3")
     q_min: tuple[float, ...] | None = setting(None, ge=-100.0, le=100.0)
     q_max: tuple[float, ...] | None = setting(None, ge=-100.0, le=100.0)
 

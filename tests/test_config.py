@@ -191,3 +191,15 @@ def test_the_bollard_geometry_is_the_scaled_models() -> None:
     assert nominal_bollard(cell).head_depth_m == model.head_depth_m
     assert cell.bollard.height_m == pytest.approx(model.height_m, abs=0.005)
     assert "head_depth_m" not in {f.name for f in dataclasses.fields(SiteConfig().planning)}
+
+
+def test_perception_reads_its_section_or_a_file_of_its_own_tables(tmp_path: Path) -> None:
+    from perception.config import PerceptionConfig
+
+    assert PerceptionConfig.from_toml(SITE) == load_config(SITE).perception
+    own = tmp_path / "perception.toml"
+    own.write_text("[roi]\nexpected_depth_m = 1.3\n")
+    assert PerceptionConfig.from_toml(own).roi.expected_depth_m == 1.3
+    own.write_text("[roi]\nexpected_depth_m = 1.3\n[app]\nrobot = 'x'\n")  # not a site file: app is unknown here
+    with pytest.raises(ConfigError, match=r"app is not a known key"):
+        PerceptionConfig.from_toml(own)

@@ -171,6 +171,6 @@ def test_perception_clis_read_the_site_files_perception_section_the_same_way(tmp
     assert proc.returncode == 2, proc.stderr
     assert (
         proc.stderr
-        == f"error: {site}: perception.support.ransac_iterations = 0 is not allowed: must be an integer >= 1 and <= 10000.\n"
+        == f"error: {site}: perception.support.ransac_iterations = 0 is not allowed: must be an integer >= 1 and <= 2000.\n"
     )
     assert not (tmp_path / "o").exists()

@@ -80,8 +80,10 @@ def test_scan_cloud_by_reflectivity_and_its_absence(scan):
     bare = Scan.from_xyz_image(scan.xyz)
     with pytest.raises(SceneError, match="reflectivity"):
         scan_cloud(bare, ScanStyle(colour_by="reflectivity"))
-    with pytest.raises(SceneError, match="colour_by"):
-        scan_cloud(scan, ScanStyle(colour_by="range"))
+    from configkit import ConfigError
+
+    with pytest.raises(ConfigError, match="colour_by = 'range' is not allowed"):  # refused by the config itself
+        ScanStyle(colour_by="range")  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("axis", ["x", "y", "z"])

@@ -115,16 +115,16 @@ class EvaluationConfig(Checked):
 # Caps on the statistics' work settings (perception.stats.StatsConfig holds their defaults): no
 # configuration may make the study run for hours.
 _STATS_RANGES: dict[str, tuple[float, float]] = {
-    "max_iter": (1, 100_000),
+    "max_iter": (1, 10_000),
     "tol": (0.0, 1.0),
-    "n_init": (1, 1000),
+    "n_init": (1, 100),
     "min_std": (0.0, 10.0),
     "min_std_rel": (0.0, 1.0),
     "seed": (0, 2**32 - 1),
     "min_samples_per_component": (1, 1000),
     "negligible_score": (0.0, 1.0),
     "almost_all": (0.0, 1.0),
-    "n_bootstrap": (1, 1_000_000),
+    "n_bootstrap": (1, 100_000),
     "ci_level": (0.0, 1.0),
 }
 
