@@ -56,7 +56,7 @@ BAD = [  # (section, line, dotted key, value as the message shows it)
     ("ik", "n_random_seeds = -3", "ik.n_random_seeds", "-3"),
     ("ik", "tol_pos_m = inf", "ik.tol_pos_m", "inf"),
     ("preview.animation", "fps = 0", "preview.animation.fps", "0"),
-    ("preview.server", 'host = "0.0.0.0"', "preview.server.host", "'0.0.0.0'"),
+    ("preview.server", "web_port = 70000", "preview.server.web_port", "70000"),
     ("controller", "gain = 1", "controller", None),  # not a section (yet): unknown
     (None, "app = 5", "app", "5"),
 ]

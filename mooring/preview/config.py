@@ -145,7 +145,7 @@ class ViewStyle(Checked):
 class ServerConfig(Checked):
     """The live server: loopback only; port 0 lets the OS choose a free port."""
 
-    host: Literal["127.0.0.1", "localhost", "::1"] = "127.0.0.1"  # loopback only
+    host: str = setting("127.0.0.1", min_length=1)  # a loopback address (the server refuses others)
     web_port: int = setting(0, ge=0, le=65535)
     zmq_port: int = setting(0, ge=0, le=65535)
     start_timeout_s: float = setting(20.0, gt=0.0, le=600.0, unit="s")
