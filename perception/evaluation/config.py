@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from configkit import Checked, ConfigError, from_mapping, read_toml, setting
 from perception.stats import StatsConfig
@@ -73,7 +73,7 @@ class FigureConfig(Checked):
 
 @dataclass(frozen=True)
 class EvaluationConfig(Checked):
-    methods: tuple[Literal["mfcm", "3dfm"], ...] = setting(METHODS, min_length=1)
+    methods: tuple[str, ...] = setting(METHODS, choices=METHODS, min_length=1)
     workers: int = setting(2, ge=1, le=64)  # detector processes; 1 runs in this process
     calibration_scan: int = setting(99, ge=0)  # the paper's s_1: MFCM's template scan, and the viewpoint frame
     exclude_calibration_from_errors: bool = True  # the paper's statistics start at i = 2
