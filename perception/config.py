@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
+
 from configkit import Checked, ConfigError, from_mapping, load, read_toml, setting
 from configkit.resources import resolve
 
@@ -38,7 +40,8 @@ class BollardConfig(Checked):
     template_bottom_fraction: float = setting(
         0.5, ge=0.0, lt=1.0
     )  # the 3DFM template spans the model from this fraction of its height up
-    seed: int = setting(0, ge=0, lt=2**32)  # sampling and RANSAC seed (templates are deterministic)
+    seed: int = setting(0, ge=0, lt=2**32)  # the one random seed: template sampling and the per-frame RANSAC
+    #   (``--seed`` on the CLIs); a given seed is deterministic, and the answer does not depend on it (measured)
 
 
 @dataclass(frozen=True)
@@ -82,13 +85,25 @@ class DenoiseConfig(Checked):
 class SupportConfig(Checked):
     """The surface the bollard stands on (quay, table): a RANSAC plane below the head top."""
 
-    ransac_iterations: int = setting(64, ge=1, le=2000)
+    ransac_iterations: int = setting(
+        256, ge=1, le=2000
+    )  # plane hypotheses (the registration no longer hangs on the plane's exact tilt)
     ransac_threshold_m: float = setting(0.015, gt=0.0, le=0.5, unit="m")
     max_points: int = setting(2000, ge=3, le=20_000)  # RANSAC works on at most this many ROI points
     max_tilt_deg: float = setting(
         50.0, ge=0.0, le=90.0, unit="deg"
     )  # the support's normal is within this angle of the lidar's +y
-    min_inlier_fraction: float = setting(0.15, ge=0.0, le=1.0)
+    min_inlier_fraction: float = setting(
+        0.0, ge=0.0, le=1.0
+    )  # optional gate on the plane's share of the ROI (0: off; clutter makes it a lottery: 0.09-0.17 over seeds)
+    min_inlier_points: int = setting(
+        100, ge=3, le=100_000
+    )  # the support needs this many ROI returns on it (an absolute count)
+    max_planes: int = setting(3, ge=1, le=8)  # distinct planes tried, most supported first, until one holds the bollard
+    distinct_deg: float = setting(
+        10.0, gt=0.0, le=90.0, unit="deg"
+    )  # a plane is another surface if tilted more than this from an earlier one ...
+    distinct_offset_m: float = setting(0.05, gt=0.0, le=1.0, unit="m")  # ... or more than this above or below it [m]
 
 
 @dataclass(frozen=True)
@@ -108,8 +123,25 @@ class IcpConfig(Checked):
     """Scan-to-template ICP (point-to-plane, trimmed), with a yaw search about the up axis."""
 
     yaw_hypotheses: int = setting(8, ge=1, le=36)  # coarse starts, evenly spaced about the support's normal
-    refine_hypotheses: int = setting(2, ge=1, le=8)  # the best distinct coarse results refined on the full template
-    refine_margin: float = setting(0.05, ge=0.0, le=1.0)  # ... if their coarse score is within this of the best's
+    refine_hypotheses: int = setting(
+        8, ge=1, le=36
+    )  # distinct coarse results refined on the full template (every one, up to this)
+    refine_margin: float = setting(
+        0.15, ge=0.0, le=1.0
+    )  # ... if their coarse score is within this of the best's (the 120 deg basins of the rounded-triangle
+    #   head score within 0.01 of each other on the coarse template)
+    refine_source_points: int = setting(
+        200, ge=3, le=2000
+    )  # every distinct start is refined with this many source points ...
+    refine_iterations: int = setting(6, ge=1, le=50)  # ... for this many iterations
+    final_hypotheses: int = setting(
+        0, ge=0, le=8
+    )  # the best refined this many get a fine stage (0: the best goes straight to the re-cut, whose registration
+    #   is the fine stage)
+    recut_margin_m: float = setting(
+        0.03, ge=0.0, le=0.5, unit="m"
+    )  # re-cut: ROI points within the head's radius plus this of the registered axis
+    recut_rounds: int = setting(2, ge=0, le=5)  # re-cut and re-register this many times once the pose is known
     coarse_iterations: int = setting(8, ge=1, le=50)
     coarse_source_points: int = setting(150, ge=3, le=2000)
     coarse_template_voxel_m: float = setting(
@@ -146,10 +178,19 @@ class AcceptConfig(Checked):
     min_shape_fitness: float = setting(
         0.85, ge=0.0, le=1.0
     )  # fraction of the candidate's points within inlier distance of the CAD model
+    #   (real scans 0.91-0.96; the head-sized box median 0.83)
+    min_rim_coverage: float = setting(
+        0.8, ge=0.0, le=1.0
+    )  # fraction of the top's outer rim (outer quarter of its radius) seen: the top's outline and size:
+    #   real scans 0.94-1.00; balls of 0.24-0.33 m 0.30-0.63 (they fill the middle, not the rim)
+    rim_radius_fraction: float = setting(
+        0.75, gt=0.0, lt=1.0
+    )  # the rim is the template's top points beyond this fraction of its radius
     min_relief_ratio: float = setting(
-        0.88, ge=0.0, le=10.0
-    )  # (plane RMS / model RMS) of the top points: the model must explain the top
-    #   about as well as a plane or better (real scans 0.96-1.18, a head-sized box 0.74-0.82: between them)
+        0.97, ge=0.0, le=10.0
+    )  # (plane RMS / model RMS) of the top points: the model must explain the top about as well as a plane
+    #   or better (15 real scans x 5 seeds x 2 methods 1.09-1.23; a head-sized box ray-cast into the bundled
+    #   scans median 0.80, p95 0.89: between them)
     clear_above_m: float = setting(
         0.04, ge=0.0, le=1.0, unit="m"
     )  # free space above the head: no returns this far above its top [m]
@@ -201,6 +242,13 @@ class PerceptionConfig(Checked):
     def replace(self, **tables: Any) -> PerceptionConfig:
         """A copy with some tables replaced, e.g. ``cfg.replace(bollard=dataclasses.replace(cfg.bollard, scale=0.65))``."""
         return dataclasses.replace(self, **tables)
+
+    def with_seed(self, seed: int) -> PerceptionConfig:
+        """A copy whose random seed (``bollard.seed``: templates and the per-frame RANSAC) is ``seed``;
+        ``ConfigError`` naming the value unless it is an integer in the seed's range."""
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+            raise ConfigError("bollard.seed", seed, "must be an integer")
+        return dataclasses.replace(self, bollard=dataclasses.replace(self.bollard, seed=int(seed)))
 
     def mesh_path(self) -> Path:
         """The bollard mesh file (a relative ``bollard.mesh`` resolves against the project root)."""

@@ -46,7 +46,8 @@ class Roi:
 class Plane:
     normal: np.ndarray  # unit, pointing towards the lidar side (up)
     offset: float  # plane: normal . p = offset
-    inlier_fraction: float
+    inlier_fraction: float  # share of the ROI's points on the plane
+    n_inliers: int = 0  # ROI points on the plane (estimated from the RANSAC sample when it is one)
 
     def height(self, p: np.ndarray) -> np.ndarray:
         return p @ self.normal - self.offset
@@ -60,7 +61,13 @@ class PreparedTemplate:
     calibration scan's surface, which only shows the head as seen from above, refines the pose.
     """
 
-    def __init__(self, template: Template, voxel_m: float = 0.012, coarse_from: PreparedTemplate | None = None) -> None:
+    def __init__(
+        self,
+        template: Template,
+        voxel_m: float = 0.012,
+        coarse_from: PreparedTemplate | None = None,
+        rim_radius_fraction: float = 0.75,
+    ) -> None:
         self.template = template
         self.matcher = TemplateMatcher(template.points, template.normals)
         # The CAD template judges every candidate's shape (see ``shape_check``), whatever refines its pose.
@@ -75,9 +82,16 @@ class PreparedTemplate:
         self.top_centroid_points = top.mean(axis=0)  # c of Algorithm 1 step 3 (centroid of the top points)
         band = template.meta["head_band_m"]  # heights [m] above the support the template spans
         self.band_low, self.band_high = float(band[0]), float(band[1])
+        # The re-cut keeps heights the template has points at (a calibration scan sees the head from above).
+        self.recut_low = max(self.band_low, float(template.points[:, 1].min()))
         # The top's largest horizontal extent [m] (along its principal axes in the x-z plane).
         xz = top[:, [0, 2]] - top[:, [0, 2]].mean(0)
         self.top_extent_m = float(np.ptp(xz @ np.linalg.eigh(np.cov(xz.T))[1], axis=0).max())
+        # The top's outer rim: its points in the outer part of its radius about the bollard's axis (y).
+        r_top = np.linalg.norm(top[:, [0, 2]], axis=1)
+        self.head_radius_m = float(template.meta["head_radius_m"])
+        self.top_radius_m = float(r_top.max())
+        self.rim_points = top[r_top >= rim_radius_fraction * self.top_radius_m]
 
 
 def _voxel_first(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -171,7 +185,9 @@ def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.G
     _, _, vt = np.linalg.svd(q - c, full_matrices=False)
     normal = vt[2] * np.sign(vt[2][1] or 1.0)
     frac = float(inl.mean())
-    return Plane(normal=normal, offset=float(normal @ c), inlier_fraction=frac)
+    return Plane(
+        normal=normal, offset=float(normal @ c), inlier_fraction=frac, n_inliers=int(round(frac * len(points)))
+    )
 
 
 def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig) -> list[np.ndarray]:
@@ -216,17 +232,18 @@ def _frame_from_up(up: np.ndarray, yaw_axis: np.ndarray) -> np.ndarray:
     return np.column_stack([x, y, _cross(x, y)])
 
 
-def register(
-    points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig, rng: np.random.Generator
-) -> IcpResult:
+def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig) -> IcpResult:
     """Best ICP of candidate ``points`` (lidar frame) onto the template; ``T`` is ``T_bollard_lidar``.
 
     Coarse: a thinned template and source, from ``yaw_hypotheses`` yaws about the support's normal, the
-    template's top centroid on the candidate's upper points. Fine: the best start, full template.
+    template's top centroid on the candidate's upper points. Fine: every distinct coarse result (the
+    rounded-triangle head has basins 120 deg apart that the coarse stage scores almost alike) on the full
+    template, the best of them then at the tighter correspondence distance. Deterministic: the sources are
+    evenly strided subsets of the candidate, not random ones.
     """
     cfg = config.icp
-    src = _subsample(points, cfg.max_source_points, rng)
-    src_coarse = _subsample(points, cfg.coarse_source_points, rng)
+    src = _subsample(points, cfg.max_source_points)
+    src_coarse = _subsample(points, cfg.coarse_source_points)
     up = plane.normal
     top = points[plane.height(points) >= float(prepared.template.meta["top_plane_m"]) - 0.02]
     c_scan = (top if len(top) >= 3 else points).mean(axis=0)
@@ -245,30 +262,90 @@ def register(
         coarse.append(
             prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m)
         )
-    # Refine the few best coarse results: distinct basins only (starts that converged apart), and only
-    # those that scored close to the best (a clear winner is refined alone).
+    # Refine every distinct coarse result (starts that converged apart) that scored within the margin.
     coarse.sort(key=_score, reverse=True)
     starts: list[IcpResult] = []
     for res in coarse:
         if starts and _score(res) < _score(starts[0]) - cfg.refine_margin:
             break
-        if all(
-            np.linalg.norm(res.T[:3, 3] - s.T[:3, 3]) > 0.01 or np.abs(res.T[:3, :3] - s.T[:3, :3]).max() > 0.05
-            for s in starts
-        ):
+        if all(not _same_pose(res.T, s.T) for s in starts):
             starts.append(res)
         if len(starts) == cfg.refine_hypotheses:
             break
+    src_mid = _subsample(points, cfg.refine_source_points)
     refined = [
-        prepared.matcher.align(src, start.T, cfg.max_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        prepared.matcher.align(src_mid, start.T, cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m)
         for start in starts
     ]
-    best = max(refined, key=_score)
-    return prepared.matcher.align(src, best.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+    final = [
+        prepared.matcher.align(src, r.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        for r in _distinct(refined)[: cfg.final_hypotheses]
+    ]
+    return max(final, key=_score)
 
 
-def _subsample(points: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    return points if len(points) <= n else points[rng.choice(len(points), n, replace=False)]
+def _same_pose(A: np.ndarray, B: np.ndarray) -> bool:
+    """Two poses within 1 cm and about 3 deg of each other (one basin of the ICP)."""
+    return bool(np.linalg.norm(A[:3, 3] - B[:3, 3]) <= 0.01 and np.abs(A[:3, :3] - B[:3, :3]).max() <= 0.05)
+
+
+def _distinct(results: list[IcpResult]) -> list[IcpResult]:
+    """The results whose poses differ (the better-scoring one of each basin)."""
+    out: list[IcpResult] = []
+    for res in sorted(results, key=_score, reverse=True):
+        if all(not _same_pose(res.T, o.T) for o in out):
+            out.append(res)
+    return out
+
+
+def recut(
+    roi_points: np.ndarray, T_bollard_lidar: np.ndarray, prepared: PreparedTemplate, config: PerceptionConfig
+) -> np.ndarray:
+    """The candidate cut again once its pose is known: ROI points inside the head's cylinder about the
+    registered axis (radius plus ``recut_margin_m``) and within the template's height band [m] (the heights
+    the template has points at).
+
+    A support plane tilted by clutter or uneven ground lets surface points join the first cut, or cuts
+    off part of the head; the registered pose does neither.
+    """
+    p_b = roi_points @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
+    r = np.linalg.norm(p_b[:, [0, 2]], axis=1)
+    tol = config.segment.height_tolerance_m
+    keep = (
+        (r <= prepared.head_radius_m + config.icp.recut_margin_m)
+        & (p_b[:, 1] >= prepared.recut_low)
+        & (p_b[:, 1] <= prepared.band_high + tol)
+    )
+    return roi_points[keep]
+
+
+def register_recut(
+    points: np.ndarray, roi_points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig
+) -> tuple[IcpResult, np.ndarray]:
+    """:func:`register`, then ``recut_rounds`` of re-cut (:func:`recut`) and re-registration from the pose.
+
+    Returns the final fit and the points it was made on (the re-cut candidate).
+    """
+    cfg = config.icp
+    res = register(points, plane, prepared, config)
+    for _ in range(cfg.recut_rounds):
+        cut = recut(roi_points, res.T, prepared, config)
+        if len(cut) < config.segment.min_points:
+            break
+        src = _subsample(cut, cfg.max_source_points)
+        again = prepared.matcher.align(src, res.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        points, moved = cut, not _same_pose(again.T, res.T)
+        res = again
+        if not moved:
+            break
+    return res, points
+
+
+def _subsample(points: np.ndarray, n: int) -> np.ndarray:
+    """At most ``n`` of ``points``, evenly strided through their (grid) order: deterministic."""
+    if len(points) <= n:
+        return points
+    return points[np.linspace(0, len(points) - 1, n).astype(np.int64)]
 
 
 def _fit_score(fitness: float, rmse_m: float) -> float:
@@ -306,14 +383,18 @@ def locate(
             f"({config.roi.expected_depth_m:.2f} m below the lidar), too few to look for a bollard"
         )
     plane = support_plane(roi.points, config, rng)
-    if plane is None or plane.inlier_fraction < config.support.min_inlier_fraction:
+    if (
+        plane is None
+        or plane.n_inliers < config.support.min_inlier_points
+        or plane.inlier_fraction < config.support.min_inlier_fraction
+    ):
         return fail("no surface for a bollard to stand on was found below the lidar")
     cands = head_candidates(roi, plane, prepared, config)
     if not cands:
         return fail("nothing stands at the bollard head's height above the supporting surface")
     best: tuple[Detection, np.ndarray] | None = None
     for pts in cands[: config.segment.max_candidates]:
-        res = register(pts, plane, prepared, config, rng)
+        res, pts = register_recut(pts, roi.points, plane, prepared, config)
         det, inliers = _evaluate(pts, roi.points, res, prepared, config, method)
         if (
             best is None
@@ -350,10 +431,19 @@ def _free_space_violations(
     return int(above.sum()), int(ring.sum())
 
 
+@dataclass(frozen=True)
+class ShapeCheck:
+    """How well a candidate matches the CAD model's shape (see :func:`shape_check`)."""
+
+    fitness: float  # fraction of the candidate's points within the inlier distance of the model's surface
+    relief: float  # RMS distance of its top points to their plane / their RMS residual to the model
+    rim_coverage: float  # fraction of the model top's outer rim with a candidate top point nearby
+
+
 def shape_check(
     points: np.ndarray, T_bollard_lidar: np.ndarray, reference: PreparedTemplate, config: PerceptionConfig
-) -> tuple[float, float]:
-    """Is the candidate shaped like the bollard model? ``(fitness, relief)`` against the CAD template.
+) -> ShapeCheck:
+    """Is the candidate shaped like the bollard model? Judged against the CAD template.
 
     The pose is first refined on the CAD template (a few ICP steps: MFCM's pose comes from another
     template). ``fitness``: the fraction of the candidate's points within the inlier distance of the
@@ -361,6 +451,10 @@ def shape_check(
     residual to the model: about 1 or more when the model explains the top's shape (its dome, its
     flange) at least as well as a plane, well below 1 for a flat top where the model has relief (a box
     the head's size). A model with a flat top makes ``relief`` about 1 for any flat top: no harm done.
+    ``rim_coverage``: the top's outline and size: the share of the model top's outer rim (beyond
+    ``rim_radius_fraction`` of its radius) with a candidate point on the model's top within
+    ``coverage_radius_m``. A ball or a dome smaller than the head fits the middle of the top and the
+    head's sides, but nothing of it lies on the rim.
     """
     acc, icp = config.accept, config.icp
     src = points[:: max(1, len(points) // icp.max_source_points)]
@@ -371,12 +465,14 @@ def shape_check(
     inl = np.isfinite(d)
     top = inl & reference.template.top_mask[idx]
     if top.sum() < 4:
-        return float(inl.mean()), 0.0
+        return ShapeCheck(float(inl.mean()), 0.0, 0.0)
     q = points[top]
     centred = q - q.mean(axis=0)
     plane_rms = float(np.sqrt(np.linalg.svd(centred, compute_uv=False)[-1] ** 2 / len(q)))
     model_rms = float(np.sqrt(np.mean(r[top] ** 2)))
-    return float(inl.mean()), plane_rms / max(model_rms, 1e-9)
+    q_b = q @ T[:3, :3].T + T[:3, 3]
+    dd, _ = cKDTree(q_b).query(reference.rim_points, k=1, distance_upper_bound=acc.coverage_radius_m)
+    return ShapeCheck(float(inl.mean()), plane_rms / max(model_rms, 1e-9), float(np.isfinite(dd).mean()))
 
 
 def _evaluate(
@@ -413,8 +509,14 @@ def _evaluate(
     sigma = float(np.hypot(rmse / np.sqrt(n_top), acc.systematic_sigma_m)) if n_top else float("nan")
     others_b = roi_points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
     n_above, n_ring = _free_space_violations(others_b, prepared, config)
-    shape_fitness, relief = shape_check(points, T_b_l, prepared.reference, config)
+    shape = shape_check(points, T_b_l, prepared.reference, config)
+    shape_fitness, relief = shape.fitness, shape.relief
     reasons = []
+    if shape.rim_coverage < acc.min_rim_coverage:
+        reasons.append(
+            f"its top is smaller than the bollard's: {shape.rim_coverage:.0%} of the head top's rim is seen "
+            f"(need {acc.min_rim_coverage:.0%})"
+        )
     if shape_fitness < acc.min_shape_fitness:
         reasons.append(
             f"only {shape_fitness:.0%} of the candidate's points fit the bollard model's shape "

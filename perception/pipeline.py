@@ -44,11 +44,15 @@ class BollardPerception:
             config = PerceptionConfig() if config is None else PerceptionConfig.from_toml(config)
         warm_up()
         model = load_bollard_model(config.bollard)
-        cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m)
+        rim = config.accept.rim_radius_fraction
+        cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m, rim_radius_fraction=rim)
         bp = BollardPerception(config=config, model=model, cad=cad)
         if calibration is not None:
             bp.calibration = PreparedTemplate(
-                bp._calibration_template(calibration), config.icp.coarse_template_voxel_m, coarse_from=cad
+                bp._calibration_template(calibration),
+                config.icp.coarse_template_voxel_m,
+                coarse_from=cad,
+                rim_radius_fraction=rim,
             )
         return bp
 
