@@ -3,10 +3,12 @@ with a true-error view beside it.
 
     python -m perception.evaluate SCANS_DIR [--calibration CALIB.pcd] [--reference reference.csv]
         [--poses scan_to_calibration.csv] [--config perception.toml] [--eval-config evaluation.toml]
-        [--workers N] --out DIR
+        [--workers N] [--seeds 0-4] --out DIR
 
-writes ``DIR/results.csv`` (one row per scan and method), ``DIR/summary.json`` (keyed by method, plus
-``meta`` and, with a reference, ``reference_labels``), the PNG figures and ``DIR/report.md``.
+writes ``DIR/results.csv`` (one row per scan, method and seed), ``DIR/summary.json`` (keyed by method,
+plus ``meta`` and, with a reference, ``reference_labels``; each method's ``seeds`` block holds the
+figures per seed and over all runs), the PNG figures and ``DIR/report.md``. The paper-style tables and
+figures are those of the first seed.
 Without ``--calibration`` the scan ``point_cloud_<calibration_scan>.pcd`` of SCANS_DIR is used when
 present, else the bundled MFCM template ``data/templates/calibration_99.npz``.
 """
@@ -25,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from configkit import ConfigError
 from configkit.resources import resolve
 from perception.config import PerceptionConfig
 from perception.evaluation.analysis import (
@@ -36,11 +37,13 @@ from perception.evaluation.analysis import (
     with_true_errors,
 )
 from perception.evaluation.config import EvaluationConfig
+from perception.evaluation.errors import EvaluationError
 from perception.evaluation.figure_set import draw_figures, high_error_scans
 from perception.evaluation.labels import list_scans, read_poses, read_reference, scan_id
 from perception.evaluation.report import write_report
 from perception.evaluation.results import write_results_csv
 from perception.evaluation.runner import DetectorFactory, LoadFn, PipelineFactory, default_loader, run_detections
+from perception.evaluation.seeds import parse_seeds, seeds_summary
 
 
 def evaluate(
@@ -59,7 +62,7 @@ def evaluate(
 ) -> dict[str, Any]:
     """Run the study on ``scans`` and write its outputs into ``out_dir``; returns the summary dict.
 
-    ``detector_factory`` (a picklable zero-argument callable returning ``detect(scan, method)``) and
+    ``detector_factory`` (a picklable callable of the seed returning ``detect(scan, method)``) and
     ``load`` replace the real detector and PCD reader, e.g. in tests; by default they are
     :class:`PipelineFactory` ``(perception_config, calibration)`` and ``perception.io.read_pcd``.
     ``command`` (the command line that ran the study) is recorded in the summary and the report.
@@ -77,6 +80,7 @@ def evaluate(
         workers=cfg.workers,
         calibration_scan=cfg.calibration_scan,
         progress=progress,
+        seeds=cfg.seeds,
     )
     labels = read_reference(reference) if reference is not None else None
     T_calib = read_poses(poses) if poses is not None else None
@@ -84,7 +88,14 @@ def evaluate(
         results = with_true_errors(results, labels)
     write_results_csv(out_dir / "results.csv", results)
 
-    analyses = {m: analyse_method(m, results, cfg, reference=labels, poses=T_calib) for m in cfg.methods}
+    by_seed = {
+        seed: {
+            m: analyse_method(m, [r for r in results if r.seed == seed], cfg, reference=labels, poses=T_calib)
+            for m in cfg.methods
+        }
+        for seed in cfg.seeds
+    }
+    analyses = by_seed[cfg.seeds[0]]
     ids = [scan_id(p) for p in paths]
     baseline = reference_baseline(labels, ids, cfg, T_calib) if labels is not None else None
     high = high_error_scans(analyses["3dfm"], cfg.figures.posterior_threshold) if "3dfm" in analyses else []
@@ -100,10 +111,13 @@ def evaluate(
         if cfg.exclude_calibration_from_errors and cfg.calibration_scan in ids
         else [],
         "t_test_mu0_m": cfg.paper.t_test_mu0_m,
+        "seeds": list(cfg.seeds),
         "high_error_scans_3dfm": high,
         "command": command,
     }
     summary: dict[str, Any] = {m: method_summary(a, cfg) for m, a in analyses.items()}
+    for m in cfg.methods:
+        summary[m]["seeds"] = seeds_summary(m, results, {seed: by_seed[seed][m] for seed in cfg.seeds})
     summary["meta"] = meta
     if baseline is not None:
         summary["reference_labels"] = baseline
@@ -119,6 +133,7 @@ def evaluate(
         baseline=baseline,
         meta=meta,
         high_error_scans=high,
+        seeds={m: summary[m]["seeds"] for m in cfg.methods},
     )
     return summary
 
@@ -154,41 +169,75 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--config", type=Path, help="perception TOML for the detector")
     ap.add_argument("--eval-config", type=Path, help="evaluation TOML ([evaluation] table)")
     ap.add_argument("--workers", type=int, help="detector processes (default from the evaluation config)")
+    ap.add_argument(
+        "--seeds",
+        help="the detector's random seeds: a range or a list, e.g. 0-4 or 0,3,7 (default from the evaluation config: 0)",
+    )
+    ap.add_argument("--seed", type=int, help="one seed (the same as --seeds N)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--out", type=Path, required=True, help="output directory")
     return ap
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    try:  # both files through the project's one loader: a bad value is refused before any work
-        cfg = EvaluationConfig.from_toml(args.eval_config) if args.eval_config else EvaluationConfig()
-        if args.config:
-            PerceptionConfig.from_toml(args.config)
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+def _refuse(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _cli_config(args: argparse.Namespace) -> EvaluationConfig:
+    """The evaluation config with the command line's overrides; ``ValueError`` (``ConfigError`` is one)
+    naming a bad value. Both files go through the project's one loader: refused before any work."""
+    cfg = EvaluationConfig.from_toml(args.eval_config) if args.eval_config else EvaluationConfig()
+    if args.config:
+        PerceptionConfig.from_toml(args.config)
     if args.workers is not None:
+        if args.workers < 1:
+            raise ValueError(f"--workers {args.workers} must be at least 1")
         cfg = replace(cfg, workers=args.workers)
+    if args.seeds is not None and args.seed is not None:
+        raise ValueError("give --seeds or --seed, not both")
+    if args.seeds is not None:
+        cfg = replace(cfg, seeds=parse_seeds(args.seeds))
+    elif args.seed is not None:
+        cfg = replace(cfg, seeds=parse_seeds(str(args.seed)))
+    return cfg
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The command line; bad input is exit 2 with one sentence on stderr."""
+    args = _parser().parse_args(argv)
+    try:
+        cfg = _cli_config(args)
+        scans = list_scans(args.scans_dir)
+    except (OSError, ValueError, EvaluationError) as exc:
+        return _refuse(str(exc))
     calibration = args.calibration or default_calibration(args.scans_dir, cfg)
-    summary = evaluate(
-        list_scans(args.scans_dir),
-        args.out,
-        reference=args.reference,
-        poses=args.poses,
-        calibration=calibration,
-        perception_config=args.config,
-        config=cfg,
-        progress=not args.no_progress,
-        command="python -m perception.evaluate "
-        + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
-    )
+    try:
+        summary = evaluate(
+            scans,
+            args.out,
+            reference=args.reference,
+            poses=args.poses,
+            calibration=calibration,
+            perception_config=args.config,
+            config=cfg,
+            progress=not args.no_progress,
+            command="python -m perception.evaluate "
+            + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
+        )
+    except (OSError, EvaluationError) as exc:
+        return _refuse(str(exc))
     for m in cfg.methods:
-        s = summary[m]
-        e = s["errors"]["paper"]
-        line = f"{m}: found {s['n_found']}/{s['n_scans']}, paper error mean {e['mean']} m"
-        if "true" in s["errors"]:
-            line += f", true error median {s['errors']['true']['median']} m"
+        runs = summary[m]["seeds"]["all_runs"]
+        line = f"{m}: {len(cfg.seeds)} seed(s), found {runs['n_found']}/{runs['n_runs']} runs"
+        if runs["true_median_m"] is not None:
+            line += (
+                f", true error median {100 * runs['true_median_m']:.2f} cm, worst {100 * runs['true_worst_m']:.2f} cm"
+                f", {runs['share_over_far']:.1%} > {100 * summary[m]['seeds']['far_m']:.0f} cm"
+            )
+        spread = runs["seed_spread"]["worst_m"]
+        if spread is not None:
+            line += f", seed spread worst {1000 * spread:.1f} mm"
         ms = [r["detect_ms"] for r in _rows(args.out / "results.csv") if r["method"] == m and r["detect_ms"]]
         if ms:
             line += f", detect median {float(np.median([float(v) for v in ms])):.0f} ms"

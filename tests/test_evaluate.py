@@ -53,9 +53,9 @@ def load_stub(path: Path) -> Scan:
 
 @dataclass(frozen=True)
 class StandInDetector:
-    """Picklable factory of a detector whose answers are known: reference + _offset."""
+    """Picklable factory of a detector whose answers are known: reference + _offset (+ 1 mm x seed in y)."""
 
-    def __call__(self):
+    def __call__(self, seed: int = 0):
         def detect(scan: Scan, method: str) -> Detection:
             i = scan_id(Path(scan.source))
             if method == "3dfm" and i == MISSED_3DFM:
@@ -63,7 +63,7 @@ class StandInDetector:
             return Detection(
                 found=True,
                 method=method,
-                p_lidar=_p_ref(i) + _offset(i, method),
+                p_lidar=_p_ref(i) + _offset(i, method) + np.array([0.0, 0.001 * seed, 0.0]),
                 paper_error_m=_paper_error(i, method),
                 n_points=400 + i,
                 fitness=0.9,
@@ -251,11 +251,14 @@ def test_evaluate_without_reference_has_no_true_view(dataset: dict[str, Path]) -
         assert all(r["true_error_m"] == "" for r in csv.DictReader(fh))
 
 
-def test_cli_reads_real_scan_names_and_rejects_empty_directory(tmp_path: Path) -> None:
-    from perception.evaluation.errors import ScanSetError
-
-    with pytest.raises(ScanSetError):
-        main([str(tmp_path), "--out", str(tmp_path / "out")])
+def test_cli_refuses_an_empty_directory_and_bad_seeds(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "point_cloud_N.pcd" in err and "Traceback" not in err and err.count("\n") == 1
+    (tmp_path / "point_cloud_1.pcd").write_text("x\n")
+    for bad in ("4-1", "a", "-2", "1,,2"):
+        assert main([str(tmp_path), "--seeds", bad, "--out", str(tmp_path / "out")]) == 2
+        assert "seed" in capsys.readouterr().err
 
 
 def test_agreement_known_distances() -> None:
@@ -330,11 +333,15 @@ def test_label_files_roundtrip(dataset: dict[str, Path]) -> None:
 def test_evaluation_config_from_toml(tmp_path: Path) -> None:
     p = tmp_path / "evaluation.toml"
     p.write_text(
-        "[evaluation]\nworkers = 1\nsessions = [[0, 49], [50, 99]]\n[evaluation.targets]\nagreement_median_m = 0.01\n"
+        "[evaluation]\nworkers = 1\nseeds = [0, 3]\nsessions = [[0, 49], [50, 99]]\n[evaluation.targets]\n"
+        "agreement_median_m = 0.02\n"
     )
     cfg = EvaluationConfig.from_toml(p)
-    assert cfg.workers == 1 and cfg.sessions == ((0, 49), (50, 99))
-    assert cfg.targets.agreement_median_m == 0.01 and cfg.targets.agreement_worst_m == 0.04
+    assert cfg.workers == 1 and cfg.sessions == ((0, 49), (50, 99)) and cfg.seeds == (0, 3)
+    assert cfg.targets.agreement_median_m == 0.02 and cfg.targets.agreement_worst_m == 0.03
+    p.write_text("[evaluation]\nseeds = [-1]\n")
+    with pytest.raises(ValueError, match="seeds"):
+        EvaluationConfig.from_toml(p)
     p.write_text("[evaluation]\nworker = 1\n")
     with pytest.raises(ValueError, match="worker"):
         EvaluationConfig.from_toml(p)
@@ -373,3 +380,45 @@ def test_default_wiring_on_two_real_scans(tmp_path: Path) -> None:
             assert float(r["true_error_m"]) == pytest.approx(np.linalg.norm(p - ref[i]))
     factory = PipelineFactory(calibration=scans[1])
     assert pickle.loads(pickle.dumps(factory)) == factory  # what the worker processes receive
+
+
+def test_seeds_give_one_row_per_scan_method_seed_and_figures_per_seed(dataset: dict[str, Path]) -> None:
+    base = EvaluationConfig()
+    cfg = replace(base, workers=1, seeds=(0, 2), figures=replace(base.figures, enabled=False))
+    out = dataset["scans"].parent / "seeds"
+    s = evaluate(
+        sorted(dataset["scans"].glob("point_cloud_*.pcd")),
+        out,
+        reference=dataset["reference"],
+        poses=dataset["poses"],
+        config=cfg,
+        detector_factory=StandInDetector(),
+        load=load_stub,
+        progress=False,
+    )
+    with open(out / "results.csv", newline="") as fh:
+        reader = csv.DictReader(fh)
+        assert tuple(reader.fieldnames or ())[:7] == ("scan", "method", "seed", "found", "x", "y", "z")
+        rows = list(reader)
+    assert sorted((int(r["scan"]), r["method"], int(r["seed"])) for r in rows) == sorted(
+        (i, m, seed) for i in SCANS for m in ("mfcm", "3dfm") for seed in (0, 2)
+    )
+    r = next(r for r in rows if r["scan"] == "4" and r["method"] == "mfcm" and r["seed"] == "2")
+    np.testing.assert_allclose([float(r[k]) for k in "xyz"], _p_ref(4) + _offset(4, "mfcm") + [0.0, 0.002, 0.0])
+    blk = s["3dfm"]["seeds"]
+    assert blk["seeds"] == [0, 2] and set(blk["by_seed"]) == {"0", "2"}
+    runs = blk["all_runs"]
+    assert runs["n_runs"] == 2 * len(SCANS) and runs["n_found"] == 2 * (len(SCANS) - 1)
+    assert runs["miss_rate"] == pytest.approx(2 / (2 * len(SCANS)))
+    # 3DFM is 6 cm off on the four HIGH_3DFM scans, under 3 cm elsewhere (with both seeds).
+    assert runs["share_over_far"] == pytest.approx(len(HIGH_3DFM) / (len(SCANS) - 1))
+    # The seeds move every point by 2 mm in y: each scan's two points lie 1 mm from their mean.
+    assert runs["seed_spread"]["worst_m"] == pytest.approx(0.001)
+    assert s["mfcm"]["seeds"]["by_seed"]["2"]["n_found"] == len(SCANS)
+    report = (out / "report.md").read_text()
+    assert "## Over seeds 0, 2" in report and "**all runs**" in report
+    # "passed" says yes exactly when the numbers are inside the targets, and why not otherwise.
+    mfcm = next(line for line in report.splitlines() if line.startswith("| MFCM |") and "(59, 64, 69, 99)" in line)
+    assert mfcm.split("|")[2:4] == [" 0.85 / 1.10 ", " yes "]  # inside 1.0 / 3.0 cm
+    tdfm = next(line for line in report.splitlines() if line.startswith("| 3DFM |") and "(59, 64, 69, 99)" in line)
+    assert tdfm.split("|")[3].strip() == "**no** (median 1.85 > 1.00; worst 6.00 > 3.00; not found in 25)"

@@ -23,15 +23,17 @@ METHODS: tuple[str, ...] = ("mfcm", "3dfm")
 class Targets(Checked):
     """Acceptance targets of the consistency measures (from the dataset's README)."""
 
-    agreement_median_m: float = setting(0.02, gt=0.0, le=1.0, unit="m")  # median distance to the reference labels [m]
-    agreement_worst_m: float = setting(0.04, gt=0.0, le=1.0, unit="m")  # worst distance to the reference labels [m]
+    agreement_median_m: float = setting(0.01, gt=0.0, le=1.0, unit="m")  # median distance to the reference labels [m]
+    agreement_worst_m: float = setting(
+        0.03, gt=0.0, le=1.0, unit="m"
+    )  # worst distance to the reference labels [m] (no run more than 3 cm off)
     repeatability_std_mm: float = setting(
-        5.0, gt=0.0, le=1000.0, unit="mm"
+        2.0, gt=0.0, le=1000.0, unit="mm"
     )  # std per axis on repeated identical poses [mm]
     viewpoint_rms_m: float = setting(
-        0.012, gt=0.0, le=1.0, unit="m"
+        0.01, gt=0.0, le=1.0, unit="m"
     )  # RMS spread of detections mapped into one frame [m]
-    viewpoint_worst_m: float = setting(0.03, gt=0.0, le=1.0, unit="m")  # worst distance from their mean [m]
+    viewpoint_worst_m: float = setting(0.02, gt=0.0, le=1.0, unit="m")  # worst distance from their mean [m]
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,10 @@ class FigureConfig(Checked):
 class EvaluationConfig(Checked):
     methods: tuple[str, ...] = setting(METHODS, choices=METHODS, min_length=1)
     workers: int = setting(2, ge=1, le=64)  # detector processes; 1 runs in this process
+    seeds: tuple[int, ...] = setting(
+        (0,), ge=0, lt=2**32, min_length=1
+    )  # the detector's random seeds: every scan runs with each (the first is the seed of the paper-style
+    #   tables and figures; all of them in the per-seed and all-runs figures)
     calibration_scan: int = setting(99, ge=0)  # the paper's s_1: MFCM's template scan, and the viewpoint frame
     exclude_calibration_from_errors: bool = True  # the paper's statistics start at i = 2
     sessions: tuple[tuple[int, int], ...] = setting(((0, 54), (55, 99)), ge=0)  # inclusive scan-id ranges of one setup

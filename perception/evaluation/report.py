@@ -40,8 +40,25 @@ def _list(vs: list[float] | None, fmt: str = ".2f") -> str:
     return "–" if not vs else " / ".join(format(v, fmt) for v in vs)
 
 
-def _passed(flag: bool | None) -> str:
-    return {True: "yes", False: "**no**", None: "n/a"}[flag]
+def _passed(flag: bool | None, why: str = "") -> str:
+    """``yes`` / ``**no**`` (with the failed bound or the missing scans) / ``n/a``."""
+    if flag is None:
+        return "n/a"
+    return "yes" if flag else "**no**" + (f" ({why})" if why else "")
+
+
+def _bound(name: str, value: float | None, target: float, unit: float = M_TO_CM, digits: int = 2) -> str:
+    """``name 1.04 > 1.00`` when ``value`` exceeds ``target``, else ''."""
+    if value is None or value <= target:
+        return ""
+    return f"{name} {value * unit:.{digits}f} > {target * unit:.{digits}f}"
+
+
+def _why(missing: list[int], *bounds: str) -> str:
+    parts = [b for b in bounds if b]
+    if missing:
+        parts.append(f"not found in {', '.join(map(str, missing))}")
+    return "; ".join(parts)
 
 
 def _with_ci(v: float | None, ci: list[float] | None) -> str:
@@ -145,7 +162,7 @@ def _rep_cell(r: dict[str, Any] | None) -> str:
 def _view_cell(v: dict[str, Any] | None) -> str:
     if v is None or v["rms_m"] is None:
         return "–" if v is None or not v["scans"] else f"n/a ({', '.join(map(str, v['scans']))})"
-    return f"{_cm(v['rms_m'])} / {_cm(v['worst_m'])} ({', '.join(map(str, v['scans']))})"
+    return f"{_cm(v['rms_m'], 2)} / {_cm(v['worst_m'], 2)} ({', '.join(map(str, v['scans']))})"
 
 
 def _consistency_table(
@@ -162,14 +179,38 @@ def _consistency_table(
         agree = (
             "–"
             if ag is None
-            else f"{_cm(ag.median_m)} / {_cm(ag.worst_m)}" + (f" ({len(ag.missing)} missing)" if ag.missing else "")
+            else f"{_cm(ag.median_m, 2)} / {_cm(ag.worst_m, 2)}"
+            + (f" ({len(ag.missing)} missing)" if ag.missing else "")
         )
         rep = headline_repeatability(a.repeatability, config.repeatability_session)
         vp = a.viewpoint
+        t = config.targets
+        ag_ok = None if ag is None else ag.passed
+        ag_why = (
+            ""
+            if ag is None
+            else _why(
+                ag.missing,
+                _bound("median", ag.median_m, t.agreement_median_m),
+                _bound("worst", ag.worst_m, t.agreement_worst_m),
+            )
+        )
+        rep_ok = None if rep is None else rep.passed
+        rep_why = ""
+        if rep is not None and rep.std_mm is not None:
+            rep_why = _why(rep.missing, _bound("std", max(rep.std_mm), rep.target_std_mm, unit=1.0, digits=1))
+        vp_ok = None if vp is None else vp.passed
+        vp_why = (
+            ""
+            if vp is None
+            else _why(
+                vp.missing, _bound("RMS", vp.rms_m, vp.target_rms_m), _bound("worst", vp.worst_m, vp.target_worst_m)
+            )
+        )
         lines.append(
-            f"| {a.method.upper()} | {agree} | {_passed(None if ag is None else ag.passed)} | "
-            f"{_rep_cell(None if rep is None else rep.as_dict())} | {_passed(None if rep is None else rep.passed)} | "
-            f"{_view_cell(None if vp is None else vp.as_dict())} | {_passed(None if vp is None else vp.passed)} |"
+            f"| {a.method.upper()} | {agree} | {_passed(ag_ok, ag_why)} | "
+            f"{_rep_cell(None if rep is None else rep.as_dict())} | {_passed(rep_ok, rep_why)} | "
+            f"{_view_cell(None if vp is None else vp.as_dict())} | {_passed(vp_ok, vp_why)} |"
         )
     if baseline is not None:
         lines.append(
@@ -238,6 +279,40 @@ def _support_note(analyses: list[MethodAnalysis], config: EvaluationConfig) -> l
     ]
 
 
+def _seeds_table(seeds: dict[str, dict[str, Any]]) -> list[str]:
+    """Each seed's figures and those over all runs, per method (``seeds``: each method's ``seeds`` block)."""
+    far = next(iter(seeds.values()))["far_m"] if seeds else 0.03
+    lines = [
+        f"| method | seed | found | miss rate | > {far * M_TO_CM:.0f} cm | true error median / worst [cm] | "
+        "viewpoint RMS / worst [cm] | repeatability std x/y/z [mm] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def row(method: str, label: str, b: dict[str, Any], vp: str, rep: str) -> str:
+        share = "–" if b["share_over_far"] is None else f"{b['share_over_far']:.1%}"
+        miss = "–" if b["miss_rate"] is None else f"{b['miss_rate']:.1%}"
+        return (
+            f"| {method.upper()} | {label} | {b['n_found']}/{b['n_runs']} | {miss} | {share} | "
+            f"{_cm(b['true_median_m'], 2)} / {_cm(b['true_worst_m'], 2)} | {vp} | {rep} |"
+        )
+
+    for method, block in seeds.items():
+        for seed, b in block["by_seed"].items():
+            vp = f"{_cm(b['viewpoint_rms_m'], 2)} / {_cm(b['viewpoint_worst_m'], 2)}"
+            rep = _list(b["repeatability_std_mm"], ".1f")
+            lines.append(row(method, seed, b, vp, rep))
+        runs = block["all_runs"]
+        vp = f"{_cm(runs['viewpoint_rms_worst_seed_m'], 2)} / {_cm(runs['viewpoint_worst_m'], 2)} (worst seed)"
+        lines.append(row(method, "**all runs**", runs, vp, "–"))
+    lines += ["", "Seed spread (per scan, the largest distance of a seed's point from the scan's mean over seeds):", ""]
+    for method, block in seeds.items():
+        sp = block["all_runs"]["seed_spread"]
+        worst = "–" if sp["worst_m"] is None else f"{sp['worst_m'] * 1000:.1f} mm"
+        median = "–" if sp["median_m"] is None else f"{sp['median_m'] * 1000:.1f} mm"
+        lines.append(f"- {method.upper()}: median {median}, worst {worst}.")
+    return lines
+
+
 def _failures(analyses: list[MethodAnalysis]) -> list[str]:
     lines = []
     for a in analyses:
@@ -256,6 +331,7 @@ def write_report(
     baseline: dict[str, Any] | None,
     meta: dict[str, Any],
     high_error_scans: list[int],
+    seeds: dict[str, dict[str, Any]] | None = None,
 ) -> Path:
     """Write ``report.md`` into ``path`` (figures are linked relative to its directory)."""
     t = config.targets
@@ -286,6 +362,14 @@ def write_report(
         f"- {a.method.upper()}: found in {sum(r.found for r in a.results)} of {len(a.results)} scans" for a in analyses
     ]
     out += ["", _timing_line(analyses), "", "Not found:", ""] + _failures(analyses) + [""]
+    if seeds:
+        out += [
+            f"## Over seeds {', '.join(map(str, meta.get('seeds', [])))}",
+            "",
+            "One run is one scan with one method and one seed. The sections below this one are the first seed's.",
+            "",
+        ]
+        out += _seeds_table(seeds) + [""]
     out += ["## Error models beside the paper's", ""] + _errors_table(analyses, config) + [""]
     corr = _correlation_lines(analyses)
     if corr:

@@ -31,9 +31,12 @@ class ScanResult:
     sigma_m: float = math.nan
     calibration: bool = False  # this is the calibration scan (MFCM's template source)
     detect_ms: float = math.nan  # wall time of the detect call [ms]
+    seed: int = 0  # the detector's random seed
 
     @staticmethod
-    def from_detection(scan: int, method: str, det: Detection, *, calibration: bool, detect_ms: float) -> ScanResult:
+    def from_detection(
+        scan: int, method: str, det: Detection, *, calibration: bool, detect_ms: float, seed: int = 0
+    ) -> ScanResult:
         p = det.p_lidar if det.found and det.p_lidar is not None else np.full(3, math.nan)
         return ScanResult(
             scan=scan,
@@ -50,26 +53,28 @@ class ScanResult:
             sigma_m=float(det.sigma_m),
             calibration=calibration,
             detect_ms=detect_ms,
+            seed=seed,
         )
 
     @staticmethod
-    def failed(scan: int, method: str, reason: str, *, calibration: bool) -> ScanResult:
+    def failed(scan: int, method: str, reason: str, *, calibration: bool, seed: int = 0) -> ScanResult:
         """A row for a scan the method could not run on (unreadable scan, detector refusal)."""
-        return ScanResult(scan=scan, method=method, found=False, reason=reason, calibration=calibration)
+        return ScanResult(scan=scan, method=method, found=False, reason=reason, calibration=calibration, seed=seed)
 
     @property
     def p_lidar(self) -> np.ndarray:
         return np.array([self.x, self.y, self.z])
 
 
-CSV_COLUMNS: tuple[str, ...] = tuple(f.name for f in fields(ScanResult))
+_LEADING = ("scan", "method", "seed", "found", "x", "y", "z")
+CSV_COLUMNS: tuple[str, ...] = _LEADING + tuple(f.name for f in fields(ScanResult) if f.name not in _LEADING)
 
 
 def write_results_csv(path: Path, results: list[ScanResult]) -> None:
-    """Rows sorted by scan then method; NaN is written as an empty cell."""
+    """One row per scan x method x seed, sorted so; NaN is written as an empty cell."""
     with open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
         writer.writeheader()
-        for r in sorted(results, key=lambda r: (r.scan, r.method)):
+        for r in sorted(results, key=lambda r: (r.scan, r.method, r.seed)):
             row = asdict(r)
             writer.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()})

@@ -1,14 +1,16 @@
 """Run the detector over a set of scans, every method per scan, optionally in worker processes.
 
-A detector is built by a *factory* (a picklable zero-argument callable returning ``detect(scan,
-method) -> Detection``), once per process: building it loads the templates, which is the expensive
-part to repeat. The default factory wires the real :class:`perception.pipeline.BollardPerception`.
+A detector is built by a *factory* (a picklable callable of the random seed returning ``detect(scan,
+method) -> Detection``), once per process and seed: building it loads the templates, which is the
+expensive part to repeat. The default factory wires the real :class:`perception.pipeline.BollardPerception`.
+Every scan is read once and run with every seed and method. The parallel map over scans is one function,
+:func:`map_scans`, so another executor (a cluster) plugs in there.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,22 +24,24 @@ from perception.scan import Scan
 from perception.types import Detection
 
 DetectFn = Callable[[Scan, str], Detection]
-DetectorFactory = Callable[[], DetectFn]
+DetectorFactory = Callable[[int], DetectFn]  # seed -> detector
 LoadFn = Callable[[Path], Scan]
 
 
 @dataclass(frozen=True)
 class PipelineFactory:
-    """Builds the real detector: ``BollardPerception.from_config(config, calibration=...)``."""
+    """Builds the real detector: ``BollardPerception.from_config(config with seed, calibration=...)``."""
 
     config: Path | None = None  # perception TOML (None: defaults)
     calibration: Path | None = None  # MFCM's calibration scan (None: no MFCM template)
 
-    def __call__(self) -> DetectFn:
+    def __call__(self, seed: int = 0) -> DetectFn:
+        from perception.config import PerceptionConfig
         from perception.pipeline import BollardPerception
 
+        base = PerceptionConfig() if self.config is None else PerceptionConfig.from_toml(self.config)
         bp = BollardPerception.from_config(
-            None if self.config is None else str(self.config),
+            base.with_seed(seed),
             calibration=None if self.calibration is None else str(self.calibration),
         )
         return lambda scan, method: bp.detect(scan, method=method)
@@ -50,50 +54,85 @@ def default_loader(path: Path) -> Scan:
     return read_pcd(path)
 
 
-@dataclass(frozen=True)
 class _Job:
-    detect: DetectFn
-    load: LoadFn
-    methods: tuple[str, ...]
-    calibration_scan: int | None
+    """Every seed and method on one scan, with one detector per seed (built when the job is made)."""
+
+    def __init__(
+        self,
+        factory: DetectorFactory,
+        load: LoadFn,
+        methods: tuple[str, ...],
+        calibration_scan: int | None,
+        seeds: tuple[int, ...] = (0,),
+    ) -> None:
+        self.detectors = {seed: factory(seed) for seed in seeds}
+        self.load = load
+        self.methods = methods
+        self.calibration_scan = calibration_scan
 
     def run(self, path: Path) -> list[ScanResult]:
-        """Every method on one scan; a perception refusal becomes a not-found row with its message."""
+        """Every seed and method on one scan; a perception refusal becomes a not-found row with its message."""
         i = scan_id(path)
         is_calib = i == self.calibration_scan
         try:
             scan = self.load(path)
         except PerceptionError as exc:
             reason = f"scan unreadable: {type(exc).__name__}: {exc}"
-            return [ScanResult.failed(i, m, reason, calibration=is_calib) for m in self.methods]
+            return [
+                ScanResult.failed(i, m, reason, calibration=is_calib, seed=seed)
+                for seed in self.detectors
+                for m in self.methods
+            ]
         out = []
-        for method in self.methods:
-            t0 = time.perf_counter()
-            try:
-                det = self.detect(scan, method)
-            except PerceptionError as exc:
-                out.append(ScanResult.failed(i, method, f"{type(exc).__name__}: {exc}", calibration=is_calib))
-                continue
-            ms = (time.perf_counter() - t0) * 1000.0
-            out.append(ScanResult.from_detection(i, method, det, calibration=is_calib, detect_ms=ms))
+        for seed, detect in self.detectors.items():
+            for method in self.methods:
+                t0 = time.perf_counter()
+                try:
+                    det = detect(scan, method)
+                except PerceptionError as exc:
+                    reason = f"{type(exc).__name__}: {exc}"
+                    out.append(ScanResult.failed(i, method, reason, calibration=is_calib, seed=seed))
+                    continue
+                ms = (time.perf_counter() - t0) * 1000.0
+                out.append(ScanResult.from_detection(i, method, det, calibration=is_calib, detect_ms=ms, seed=seed))
         return out
 
 
 # The one job of a worker process, set by its initializer (never in the parent process): it holds the
-# detector built once per worker, so the templates are not rebuilt for every scan.
+# detectors built once per worker, so the templates are not rebuilt for every scan.
 _worker_job: _Job | None = None
 
 
 def _init_worker(
-    factory: DetectorFactory, load: LoadFn, methods: tuple[str, ...], calibration_scan: int | None
+    factory: DetectorFactory,
+    load: LoadFn,
+    methods: tuple[str, ...],
+    calibration_scan: int | None,
+    seeds: tuple[int, ...],
 ) -> None:
     global _worker_job
-    _worker_job = _Job(factory(), load, methods, calibration_scan)
+    _worker_job = _Job(factory, load, methods, calibration_scan, seeds)
 
 
 def _run_in_worker(path: Path) -> list[ScanResult]:
     assert _worker_job is not None, "worker used before its initializer ran"
     return _worker_job.run(path)
+
+
+def map_scans(
+    paths: Sequence[Path],
+    job_args: tuple[DetectorFactory, LoadFn, tuple[str, ...], int | None, tuple[int, ...]],
+    n_workers: int,
+) -> Iterator[list[ScanResult]]:
+    """Each scan's rows, in the order of ``paths``: in this process (``n_workers <= 1``) or in a pool of
+    ``n_workers`` processes, each holding one :class:`_Job` made from ``job_args`` (the executor hook)."""
+    if n_workers <= 1:
+        job = _Job(*job_args)
+        for p in paths:
+            yield job.run(p)
+        return
+    with ProcessPoolExecutor(max_workers=n_workers, initializer=_init_worker, initargs=job_args) as pool:
+        yield from pool.map(_run_in_worker, paths)
 
 
 def run_detections(
@@ -105,32 +144,21 @@ def run_detections(
     workers: int = 1,
     calibration_scan: int | None = None,
     progress: bool = True,
+    seeds: Sequence[int] = (0,),
 ) -> list[ScanResult]:
-    """Results of every method on every scan, in scan order, with a tqdm bar on stderr.
+    """Results of every seed and method on every scan, in scan order, with a tqdm bar on stderr.
 
     With ``workers > 1`` and more than one scan, scans go to a pool of that many processes (``factory``
     and ``load`` must then be picklable: module-level functions or dataclass instances).
     """
     paths = [Path(p) for p in paths]
-    methods = tuple(methods)
-    n_workers = min(workers, len(paths))
+    job_args = (factory, load, tuple(methods), calibration_scan, tuple(int(s) for s in seeds))
     bar = tqdm(total=len(paths), desc="scans", unit="scan", disable=not progress)
     results: list[ScanResult] = []
     try:
-        if n_workers <= 1:
-            job = _Job(factory(), load, methods, calibration_scan)
-            for p in paths:
-                results.extend(job.run(p))
-                bar.update()
-        else:
-            with ProcessPoolExecutor(
-                max_workers=n_workers,
-                initializer=_init_worker,
-                initargs=(factory, load, methods, calibration_scan),
-            ) as pool:
-                for rows in pool.map(_run_in_worker, paths):
-                    results.extend(rows)
-                    bar.update()
+        for rows in map_scans(paths, job_args, min(workers, len(paths))):
+            results.extend(rows)
+            bar.update()
     finally:
         bar.close()
     return results
