@@ -1,0 +1,157 @@
+"""Objects put into a real scan: remove the bollard, ray-cast meshes along the scan's own beams.
+
+For rejection tests on real data: a ball, a drum, a box or a post standing where the bollard stood, seen
+by the same sensor from the same pose. Every pixel keeps its beam: a return's beam is its own direction
+(``p / |p|``); a no-return's is the ring's elevation and the column's azimuth fitted on that ring's
+returns. A mesh hit nearer than the pixel's return (or on a no-return) replaces it, with Gaussian range
+noise along the beam; pixels removed with the bollard and not hit by a mesh stay no-returns (the shadow
+the bollard cast has no returns behind it, and the room behind the bollard was never seen). The
+sensor's other fields (``t``, ``ring``, ``noise``, ...) are kept; a removed pixel's range is 0.
+
+Frames: ``lidar`` (the scan's), metres; meshes are given in the lidar frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import open3d as o3d
+
+from perception.errors import PerceptionError
+from perception.scan import Scan
+
+
+class ImplantError(PerceptionError):
+    """A scan cannot be edited as asked (no returns to fit the beams on, a bad mesh)."""
+
+
+@dataclass(frozen=True)
+class TriMesh:
+    """A triangle mesh in the lidar frame: ``vertices`` [m] (V, 3), ``faces`` (F, 3)."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str
+
+
+def _storage_index(scan: Scan) -> np.ndarray:
+    """``(height, width)`` flat index into ``scan.points`` of each pixel of ``Scan.image``'s layout."""
+    r, c = np.mgrid[0 : scan.height, 0 : scan.width]
+    return c * scan.height + r if scan.order == "column-major" else r * scan.width + c
+
+
+def beam_directions(scan: Scan) -> np.ndarray:
+    """``(height, width, 3)`` unit beam direction of every pixel (``Scan.image`` layout), lidar frame.
+
+    Returns: their own direction. No-returns: the ring's median elevation and an azimuth linear in the
+    column (``offset_ring - 2 pi c / width``, the offset the circular mean over the ring's returns).
+    """
+    xyz, valid = scan.xyz, scan.valid
+    out = np.zeros_like(xyz)
+    rng_ = np.linalg.norm(xyz, axis=-1)
+    out[valid] = xyz[valid] / rng_[valid, None]
+    cols = np.arange(scan.width)
+    for ring in range(scan.height):
+        ok = valid[ring]
+        if ok.all():
+            continue
+        if ok.sum() < 3:
+            raise ImplantError(f"{scan.source}: ring {ring} has {int(ok.sum())} returns, too few to fit its beams")
+        p = xyz[ring, ok]
+        el = float(np.median(np.arcsin(np.clip(p[:, 2] / rng_[ring, ok], -1.0, 1.0))))
+        az = np.arctan2(p[:, 1], p[:, 0]) + 2.0 * np.pi * cols[ok] / scan.width
+        offset = float(np.angle(np.mean(np.exp(1j * az))))
+        a = offset - 2.0 * np.pi * cols[~ok] / scan.width
+        out[ring, ~ok] = np.column_stack([np.cos(el) * np.cos(a), np.cos(el) * np.sin(a), np.full(len(a), np.sin(el))])
+    return out
+
+
+def remove_cylinder(
+    scan: Scan, p_base_lidar: np.ndarray, up_lidar: np.ndarray, radius_m: float, above_m: float = 0.02
+) -> tuple[Scan, np.ndarray]:
+    """``scan`` with every return within ``radius_m`` [m] of the axis through ``p_base_lidar`` along
+    ``up_lidar`` and more than ``above_m`` [m] above that base made a no-return (``x y z`` and ``range`` 0,
+    the other fields kept); also the ``(height, width)`` mask of the removed pixels."""
+    up = np.asarray(up_lidar, float) / np.linalg.norm(up_lidar)
+    rel = scan.xyz - np.asarray(p_base_lidar, float)
+    along = rel @ up
+    radial = np.linalg.norm(rel - along[..., None] * up, axis=-1)
+    cut = scan.valid & (radial < radius_m) & (along > above_m)
+    points = scan.points.copy()
+    flat = _storage_index(scan)[cut]
+    for name in ("x", "y", "z", "range"):
+        if name in scan.field_names:
+            points[name][flat] = 0
+    edited = Scan(points=points, width=scan.width, height=scan.height, order=scan.order, source=scan.source + "#cut")
+    return edited, cut
+
+
+def implant(scan: Scan, meshes: list[TriMesh], rng: np.random.Generator, range_sigma_m: float = 0.012) -> Scan:
+    """``scan`` with ``meshes`` (lidar frame) ray-cast along each pixel's beam, range noise ``range_sigma_m``
+    [m] (1 sigma) along the beam: a hit nearer than the pixel's return, or on a no-return, replaces it."""
+    if not meshes:
+        return scan
+    rc = o3d.t.geometry.RaycastingScene()
+    for m in meshes:
+        if len(m.faces) == 0:
+            raise ImplantError(f"mesh {m.name} has no triangles")
+        rc.add_triangles(
+            o3d.core.Tensor(np.asarray(m.vertices, np.float32)), o3d.core.Tensor(np.asarray(m.faces, np.uint32))
+        )
+    d = beam_directions(scan)
+    rays = np.hstack([np.zeros((d.size // 3, 3)), d.reshape(-1, 3)]).astype(np.float32)
+    t_hit = rc.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64).reshape(d.shape[:2])
+    r_now = np.where(scan.valid, np.linalg.norm(scan.xyz, axis=-1), np.inf)
+    hit = np.isfinite(t_hit) & (t_hit < r_now)
+    r_new = t_hit[hit] + rng.normal(0.0, range_sigma_m, int(hit.sum()))
+    p_new = d[hit] * r_new[:, None]
+    points = scan.points.copy()
+    flat = _storage_index(scan)[hit]
+    for i, name in enumerate("xyz"):
+        points[name][flat] = p_new[:, i]
+    if "range" in scan.field_names:
+        points["range"][flat] = np.rint(1e3 * r_new).astype(points["range"].dtype)
+    names = "+".join(m.name for m in meshes)
+    return Scan(points=points, width=scan.width, height=scan.height, order=scan.order, source=f"{scan.source}#{names}")
+
+
+def _transformed(v: np.ndarray, f: np.ndarray, R: np.ndarray, t: np.ndarray, name: str) -> TriMesh:
+    return TriMesh(np.asarray(v) @ R.T + t, np.asarray(f, np.int64), name)
+
+
+def _frame(up: np.ndarray) -> np.ndarray:
+    """A rotation whose z column is ``up`` (open3d's primitives stand along +z)."""
+    z = np.asarray(up, float) / np.linalg.norm(up)
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def ball(p_base_lidar: np.ndarray, up_lidar: np.ndarray, diameter_m: float) -> TriMesh:
+    """A ball of ``diameter_m`` [m] resting on the base point (its lowest point there)."""
+    m = o3d.geometry.TriangleMesh.create_sphere(radius=0.5 * diameter_m, resolution=40)
+    R = _frame(up_lidar)
+    return _transformed(
+        np.asarray(m.vertices), np.asarray(m.triangles), R, p_base_lidar + R[:, 2] * 0.5 * diameter_m, "ball"
+    )
+
+
+def cylinder(p_base_lidar: np.ndarray, up_lidar: np.ndarray, diameter_m: float, height_m: float, name: str) -> TriMesh:
+    """An upright closed cylinder (a drum, a post) of ``diameter_m`` x ``height_m`` [m] on the base point."""
+    m = o3d.geometry.TriangleMesh.create_cylinder(radius=0.5 * diameter_m, height=height_m, resolution=60, split=4)
+    R = _frame(up_lidar)
+    return _transformed(
+        np.asarray(m.vertices), np.asarray(m.triangles), R, p_base_lidar + R[:, 2] * 0.5 * height_m, name
+    )
+
+
+def cuboid(
+    p_base_lidar: np.ndarray, up_lidar: np.ndarray, size_m: tuple[float, float, float], yaw_rad: float
+) -> TriMesh:
+    """An upright box ``size_m`` (x, y, height) [m] on the base point, turned ``yaw_rad`` about the up axis."""
+    m = o3d.geometry.TriangleMesh.create_box(*size_m)
+    v = np.asarray(m.vertices) - np.array([0.5 * size_m[0], 0.5 * size_m[1], 0.0])
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    R = _frame(up_lidar) @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return _transformed(v, np.asarray(m.triangles), R, np.asarray(p_base_lidar, float), "box")
