@@ -9,7 +9,7 @@ what they need (config, templates, robot, cell) and converts between their types
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -77,8 +77,11 @@ class MooringPipeline:
         self.geometry = bollard_geometry(perception.model)
 
     @staticmethod
-    def from_config(path: str | Path | None = None) -> MooringPipeline:
+    def from_config(path: str | Path | None = None, seed: int | None = None) -> MooringPipeline:
+        """The pipeline of a site configuration; ``seed`` overrides perception's random seed."""
         config = load_config(path)
+        if seed is not None:
+            config = replace(config, perception=config.perception.with_seed(seed))
         app = config.app
         template = app.path(app.calibration_template) if app.calibration_template else None
         perception = BollardPerception.from_config(config.perception, calibration=template)

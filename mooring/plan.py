@@ -157,6 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
         "if there is one, else the documented observation pose",
     )
     ap.add_argument("--config", type=Path, help="site configuration (default config/mooring.toml)")
+    ap.add_argument("--seed", type=int, help="perception's random seed (default from the configuration)")
     ap.add_argument("--json", type=Path, help="write the result (the output contract) here")
     ap.add_argument("--csv", type=Path, help="write the trajectory as a table here")
     ap.add_argument("--preview", action="store_true", help="serve a live Meshcat preview on 127.0.0.1 until Ctrl-C")
@@ -231,7 +232,7 @@ def _run(args: argparse.Namespace) -> int:
     from mooring.pipeline import MooringPipeline
 
     try:
-        pipeline = MooringPipeline.from_config(args.config)
+        pipeline = MooringPipeline.from_config(args.config, seed=args.seed)
     except (ConfigFileError, PerceptionError) as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
     t_setup = time.perf_counter()

@@ -1,6 +1,6 @@
 """Per-stage timing of the per-frame path on a real scan.
 
-    python -m perception.bench data/scans/point_cloud_54.pcd [--repeat 50]
+    python -m perception.bench data/scans/point_cloud_54.pcd [--repeat 50] [--seed 0]
 
 Stages: ``read`` (PCD file to Scan), ``preprocess`` (coordinates image, ROI, denoise), ``detect``
 (support plane, candidates, ICP, acceptance), for MFCM and 3DFM. Each repetition works on a fresh Scan
@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from configkit import ConfigError
 from configkit.resources import resolve
 from perception.config import PerceptionConfig
 from perception.io import read_pcd
@@ -43,10 +42,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=50)
     ap.add_argument("--calibration", type=Path, default=DEFAULT_TEMPLATE, help="MFCM template (.npz) or scan")
     ap.add_argument("--config", type=Path, help="perception TOML")
+    ap.add_argument("--seed", type=int, default=None, help="the detector's random seed (default from the config)")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        print(f"error: --repeat {args.repeat} must be at least 1", file=sys.stderr)
+        return 2
     try:  # the site file's [perception] section through the project's one loader, checked before any work
         config = PerceptionConfig.from_toml(args.config) if args.config else PerceptionConfig()
-    except ConfigError as exc:
+        if args.seed is not None:
+            config = config.with_seed(args.seed)
+    except (OSError, ValueError) as exc:  # ConfigError is a ValueError
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
@@ -58,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     bp = BollardPerception.from_config(config, calibration=args.calibration)
     print(
         f"scan {args.scan} ({scan.height}x{scan.width}, {int(scan.valid.sum())} returns), "
-        f"{args.repeat} repetitions, times in ms"
+        f"{args.repeat} repetitions, seed {config.bollard.seed}, times in ms"
     )
     print(f"{'stage':<22s} {'median':>8s} {'p10':>8s} {'p90':>8s}")
     print(_row("read", reads))
