@@ -264,38 +264,36 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
         )
     # Refine every distinct coarse result (starts that converged apart) that scored within the margin.
     coarse.sort(key=_score, reverse=True)
-    starts: list[IcpResult] = []
-    for res in coarse:
-        if starts and _score(res) < _score(starts[0]) - cfg.refine_margin:
-            break
-        if all(not _same_pose(res.T, s.T) for s in starts):
-            starts.append(res)
-        if len(starts) == cfg.refine_hypotheses:
-            break
+    best = _score(coarse[0])
+    close = [r for r in coarse if _score(r) >= best - cfg.refine_margin]
+    starts = [close[k] for k in _distinct(close)[: cfg.refine_hypotheses]]
     src_mid = _subsample(points, cfg.refine_source_points)
+    shape = prepared.reference.matcher
     refined = [
-        prepared.matcher.align(src_mid, start.T, cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m)
+        shape.align(src_mid, start.T, cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m)
         for start in starts
     ]
+    refined.sort(key=_score, reverse=True)
     final = [
-        prepared.matcher.align(src, r.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
-        for r in _distinct(refined)[: cfg.final_hypotheses]
+        shape.align(src, refined[k].T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        for k in _distinct(refined)[: cfg.final_hypotheses]
     ]
     return max(final, key=_score)
 
 
-def _same_pose(A: np.ndarray, B: np.ndarray) -> bool:
-    """Two poses within 1 cm and about 3 deg of each other (one basin of the ICP)."""
-    return bool(np.linalg.norm(A[:3, 3] - B[:3, 3]) <= 0.01 and np.abs(A[:3, :3] - B[:3, :3]).max() <= 0.05)
-
-
-def _distinct(results: list[IcpResult]) -> list[IcpResult]:
-    """The results whose poses differ (the better-scoring one of each basin)."""
-    out: list[IcpResult] = []
-    for res in sorted(results, key=_score, reverse=True):
-        if all(not _same_pose(res.T, o.T) for o in out):
-            out.append(res)
-    return out
+def _distinct(results: list[IcpResult], move_m: float = 0.01, turn: float = 0.05) -> list[int]:
+    """Indices of the results (best first) whose poses differ from every earlier kept one: more than
+    ``move_m`` [m] apart or a rotation entry more than ``turn`` (about 3 deg) apart (one ICP basin each)."""
+    t = np.array([r.T[:3, 3] for r in results])
+    R = np.array([r.T[:3, :3].ravel() for r in results])
+    same = (np.linalg.norm(t[:, None] - t[None], axis=-1) <= move_m) & (
+        np.abs(R[:, None] - R[None]).max(axis=-1) <= turn
+    )
+    kept: list[int] = []
+    for i in range(len(results)):
+        if not any(same[i, k] for k in kept):
+            kept.append(i)
+    return kept
 
 
 def recut(
@@ -327,17 +325,21 @@ def register_recut(
     Returns the final fit and the points it was made on (the re-cut candidate).
     """
     cfg = config.icp
+    shape = prepared.reference.matcher
     res = register(points, plane, prepared, config)
     for _ in range(cfg.recut_rounds):
         cut = recut(roi_points, res.T, prepared, config)
         if len(cut) < config.segment.min_points:
             break
         src = _subsample(cut, cfg.max_source_points)
-        again = prepared.matcher.align(src, res.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
-        points, moved = cut, not _same_pose(again.T, res.T)
+        again = shape.align(src, res.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        points, moved = cut, len(_distinct([again, res])) == 2
         res = again
         if not moved:
             break
+    if prepared.reference is not prepared:  # MFCM: the calibration surface refines the CAD's pose
+        src = _subsample(points, cfg.max_source_points)
+        res = prepared.matcher.align(src, res.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
     return res, points
 
 
