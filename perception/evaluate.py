@@ -117,7 +117,15 @@ def evaluate(
     }
     summary: dict[str, Any] = {m: method_summary(a, cfg) for m, a in analyses.items()}
     for m in cfg.methods:
-        summary[m]["seeds"] = seeds_summary(m, results, {seed: by_seed[seed][m] for seed in cfg.seeds})
+        summary[m]["seeds"] = seeds_summary(
+            m,
+            results,
+            {seed: by_seed[seed][m] for seed in cfg.seeds},
+            reference=labels,
+            poses=T_calib,
+            session=cfg.viewpoint_session,
+            rep_session=cfg.repeatability_session,
+        )
     summary["meta"] = meta
     if baseline is not None:
         summary["reference_labels"] = baseline
@@ -238,6 +246,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         spread = runs["seed_spread"]["worst_m"]
         if spread is not None:
             line += f", seed spread worst {1000 * spread:.1f} mm"
+        axis = runs["axis"]
+        if axis["viewpoint_rms_deg"] is not None:
+            line += f", axis across views RMS {axis['viewpoint_rms_deg']:.1f} deg"
         ms = [r["detect_ms"] for r in _rows(args.out / "results.csv") if r["method"] == m and r["detect_ms"]]
         if ms:
             line += f", detect median {float(np.median([float(v) for v in ms])):.0f} ms"

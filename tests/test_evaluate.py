@@ -418,7 +418,9 @@ def test_seeds_give_one_row_per_scan_method_seed_and_figures_per_seed(dataset: d
     report = (out / "report.md").read_text()
     assert "## Over seeds 0, 2" in report and "**all runs**" in report
     # "passed" says yes exactly when the numbers are inside the targets, and why not otherwise.
-    mfcm = next(line for line in report.splitlines() if line.startswith("| MFCM |") and "(59, 64, 69, 99)" in line)
+    lines = report.splitlines()
+    table = lines[next(k for k, line in enumerate(lines) if line.startswith("| detector | agreement")) :]
+    mfcm = next(line for line in table if line.startswith("| MFCM |"))
     assert mfcm.split("|")[2:4] == [" 0.85 / 1.10 ", " yes "]  # inside 1.0 / 3.0 cm
-    tdfm = next(line for line in report.splitlines() if line.startswith("| 3DFM |") and "(59, 64, 69, 99)" in line)
+    tdfm = next(line for line in table if line.startswith("| 3DFM |"))
     assert tdfm.split("|")[3].strip() == "**no** (median 1.85 > 1.00; worst 6.00 > 3.00; not found in 25)"

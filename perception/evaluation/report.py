@@ -284,7 +284,7 @@ def _seeds_table(seeds: dict[str, dict[str, Any]]) -> list[str]:
     far = next(iter(seeds.values()))["far_m"] if seeds else 0.03
     lines = [
         f"| method | seed | found | miss rate | > {far * M_TO_CM:.0f} cm | true error median / worst [cm] | "
-        "viewpoint RMS / worst [cm] | repeatability std x/y/z [mm] |",
+        "viewpoint RMS / worst [cm] | repeatability std x/y/z [mm] (scans; n/a below two) |",
         "|---|---|---|---|---|---|---|---|",
     ]
 
@@ -300,6 +300,8 @@ def _seeds_table(seeds: dict[str, dict[str, Any]]) -> list[str]:
         for seed, b in block["by_seed"].items():
             vp = f"{_cm(b['viewpoint_rms_m'], 2)} / {_cm(b['viewpoint_worst_m'], 2)}"
             rep = _list(b["repeatability_std_mm"], ".1f")
+            if b["repeatability_scans"]:
+                rep += f" ({', '.join(map(str, b['repeatability_scans']))})"
             lines.append(row(method, seed, b, vp, rep))
         runs = block["all_runs"]
         vp = f"{_cm(runs['viewpoint_rms_worst_seed_m'], 2)} / {_cm(runs['viewpoint_worst_m'], 2)} (worst seed)"
@@ -310,6 +312,25 @@ def _seeds_table(seeds: dict[str, dict[str, Any]]) -> list[str]:
         worst = "–" if sp["worst_m"] is None else f"{sp['worst_m'] * 1000:.1f} mm"
         median = "–" if sp["median_m"] is None else f"{sp['median_m'] * 1000:.1f} mm"
         lines.append(f"- {method.upper()}: median {median}, worst {worst}.")
+    lines += [
+        "",
+        "The reported bollard axis over all runs [deg]: angle to the label's axis, and its spread across viewpoints "
+        "(the session's axes rotated into the calibration scan's frame, angle to their mean), the labels' own "
+        "spread beside it:",
+        "",
+    ]
+    for method, block in seeds.items():
+        ax = block["all_runs"]["axis"]
+
+        def deg(v: float | None) -> str:
+            return "–" if v is None else f"{v:.1f}"
+
+        lines.append(
+            f"- {method.upper()}: to the labels median {deg(ax['to_labels_median_deg'])}, worst "
+            f"{deg(ax['to_labels_worst_deg'])}; across views RMS {deg(ax['viewpoint_rms_deg'])}, worst "
+            f"{deg(ax['viewpoint_worst_deg'])} (labels: RMS {deg(ax.get('labels_viewpoint_rms_deg'))}, worst "
+            f"{deg(ax.get('labels_viewpoint_worst_deg'))})."
+        )
     return lines
 
 

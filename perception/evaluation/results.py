@@ -32,12 +32,16 @@ class ScanResult:
     calibration: bool = False  # this is the calibration scan (MFCM's template source)
     detect_ms: float = math.nan  # wall time of the detect call [ms]
     seed: int = 0  # the detector's random seed
+    up_x: float = math.nan  # the reported bollard axis (unit, lidar frame)
+    up_y: float = math.nan
+    up_z: float = math.nan
 
     @staticmethod
     def from_detection(
         scan: int, method: str, det: Detection, *, calibration: bool, detect_ms: float, seed: int = 0
     ) -> ScanResult:
         p = det.p_lidar if det.found and det.p_lidar is not None else np.full(3, math.nan)
+        up = det.normal_lidar if det.found and det.normal_lidar is not None else np.full(3, math.nan)
         return ScanResult(
             scan=scan,
             method=method,
@@ -54,6 +58,9 @@ class ScanResult:
             calibration=calibration,
             detect_ms=detect_ms,
             seed=seed,
+            up_x=float(up[0]),
+            up_y=float(up[1]),
+            up_z=float(up[2]),
         )
 
     @staticmethod
@@ -64,6 +71,10 @@ class ScanResult:
     @property
     def p_lidar(self) -> np.ndarray:
         return np.array([self.x, self.y, self.z])
+
+    @property
+    def up_lidar(self) -> np.ndarray:
+        return np.array([self.up_x, self.up_y, self.up_z])
 
 
 _LEADING = ("scan", "method", "seed", "found", "x", "y", "z")

@@ -13,7 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from perception.evaluation.analysis import MethodAnalysis
+from perception.evaluation.analysis import MethodAnalysis, headline_repeatability
+from perception.evaluation.labels import ReferenceLabel
 from perception.evaluation.results import ScanResult
 
 FAR_M = 0.03  # a run this far [m] from its label is a failure of the target "no run more than 3 cm off"
@@ -72,34 +73,85 @@ def seed_spread(rows: Sequence[ScanResult]) -> dict[str, Any]:
     }
 
 
-def _seed_block(a: MethodAnalysis, far_m: float) -> dict[str, Any]:
-    rep = next((r for r in a.repeatability if r.std_mm is not None), None)
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    c = float(a @ b / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def axis_consistency(
+    rows: Sequence[ScanResult],
+    reference: dict[int, ReferenceLabel] | None,
+    poses: dict[int, np.ndarray] | None,
+    session: tuple[int, int],
+) -> dict[str, Any]:
+    """The reported bollard axis [deg]: its angle to the reference label's axis (median, worst), and its
+    spread across viewpoints: each found run's axis of the ``session``'s scans rotated into the calibration
+    frame, the angle to their mean (RMS, worst; one seed's runs or all seeds' together), beside the same
+    spread of the labels' own axes (the floor the labels can resolve)."""
+    found = [r for r in rows if r.found and np.isfinite(r.up_lidar).all()]
+    out: dict[str, Any] = {"to_labels_median_deg": None, "to_labels_worst_deg": None}
+    if reference is not None:
+        a = [_angle_deg(r.up_lidar, reference[r.scan].up_lidar) for r in found if r.scan in reference]
+        if a:
+            out.update({"to_labels_median_deg": float(np.median(a)), "to_labels_worst_deg": float(max(a))})
+
+    def spread(ups: list[np.ndarray]) -> tuple[float | None, float | None]:
+        if len(ups) < 2:
+            return None, None
+        U = np.array([u / np.linalg.norm(u) for u in ups])
+        mean = U.mean(axis=0)
+        d = np.array([_angle_deg(u, mean) for u in U])
+        return float(np.sqrt(np.mean(d**2))), float(d.max())
+
+    in_session = [r for r in found if poses is not None and session[0] <= r.scan <= session[1] and r.scan in poses]
+    rms, worst = spread([poses[r.scan][:3, :3] @ r.up_lidar for r in in_session]) if poses else (None, None)
+    out.update({"viewpoint_rms_deg": rms, "viewpoint_worst_deg": worst})
+    if reference is not None and poses is not None:
+        scans = sorted({r.scan for r in in_session if r.scan in reference})
+        rms, worst = spread([poses[i][:3, :3] @ reference[i].up_lidar for i in scans])
+        out.update({"labels_viewpoint_rms_deg": rms, "labels_viewpoint_worst_deg": worst})
+    return out
+
+
+def _seed_block(a: MethodAnalysis, far_m: float, rep_session: tuple[int, int]) -> dict[str, Any]:
+    rep = headline_repeatability(a.repeatability, rep_session)
     vp = a.viewpoint
     return {
         **_run_figures(a.results, far_m),
         "agreement_median_m": None if a.agreement is None else a.agreement.median_m,
         "agreement_worst_m": None if a.agreement is None else a.agreement.worst_m,
         "repeatability_std_mm": None if rep is None else rep.std_mm,
+        "repeatability_scans": [] if rep is None else rep.scans,
         "viewpoint_rms_m": None if vp is None else vp.rms_m,
         "viewpoint_worst_m": None if vp is None else vp.worst_m,
     }
 
 
 def seeds_summary(
-    method: str, results: Sequence[ScanResult], by_seed: dict[int, MethodAnalysis], far_m: float = FAR_M
+    method: str,
+    results: Sequence[ScanResult],
+    by_seed: dict[int, MethodAnalysis],
+    far_m: float = FAR_M,
+    *,
+    reference: dict[int, ReferenceLabel] | None = None,
+    poses: dict[int, np.ndarray] | None = None,
+    session: tuple[int, int] = (55, 99),
+    rep_session: tuple[int, int] = (55, 99),
 ) -> dict[str, Any]:
-    """The ``seeds`` block of one method in ``summary.json``: per seed and over all runs."""
+    """The ``seeds`` block of one method in ``summary.json``: per seed and over all runs (with the axis's
+    consistency over all runs, :func:`axis_consistency`)."""
     rows = [r for r in results if r.method == method]
     worst_vp = [b.viewpoint.worst_m for b in by_seed.values() if b.viewpoint is not None and b.viewpoint.worst_m]
     rms_vp = [b.viewpoint.rms_m for b in by_seed.values() if b.viewpoint is not None and b.viewpoint.rms_m]
     return {
         "seeds": sorted(by_seed),
         "far_m": far_m,
-        "by_seed": {str(s): _seed_block(a, far_m) for s, a in sorted(by_seed.items())},
+        "by_seed": {str(s): _seed_block(a, far_m, rep_session) for s, a in sorted(by_seed.items())},
         "all_runs": {
             **_run_figures(rows, far_m),
             "viewpoint_rms_worst_seed_m": max(rms_vp) if rms_vp else None,
             "viewpoint_worst_m": max(worst_vp) if worst_vp else None,
             "seed_spread": seed_spread(rows),
+            "axis": axis_consistency(rows, reference, poses, session),
         },
     }
