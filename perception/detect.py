@@ -274,6 +274,8 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
         for start in starts
     ]
     refined.sort(key=_score, reverse=True)
+    if cfg.final_hypotheses == 0:  # the re-cut's registration is the fine stage
+        return refined[0]
     final = [
         shape.align(src, refined[k].T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
         for k in _distinct(refined)[: cfg.final_hypotheses]
