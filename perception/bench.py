@@ -5,7 +5,9 @@
 Stages: ``read`` (PCD file to Scan), ``preprocess`` (coordinates image, ROI, denoise), ``detect``
 (support plane, candidates, ICP, acceptance), for MFCM and 3DFM. Each repetition works on a fresh Scan
 (so the coordinate image is rebuilt: the scan is "in memory" as the reader returns it). Prints the
-median and the 10th-90th percentile spread [ms]; wall-clock time on one thread.
+median and the 10th-90th percentile spread [ms]; wall-clock time on one thread, and the process's CPU time
+per frame (``cpu``: what the frame cost this process, less inflated than wall time when other jobs share
+the machine).
 """
 
 from __future__ import annotations
@@ -69,19 +71,21 @@ def main(argv: list[str] | None = None) -> int:
     print(_row("read", reads))
     for method in ("mfcm", "3dfm"):
         bp.detect(_fresh(scan), method)  # warm-up: numba's compiled kernels load on first use
-        pre, det, total = [], [], []
+        pre, det, total, cpu = [], [], [], []
         found = True
         for _ in range(args.repeat):
             s = _fresh(scan)
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             d = bp.detect(s, method)
             total.append(1e3 * (time.perf_counter() - t))
+            cpu.append(1e3 * (time.process_time() - c))
             pre.append(d.timing_ms["preprocess"])
             det.append(d.timing_ms["detect"])
             found &= d.found
         print(_row(f"{method} preprocess", pre))
         print(_row(f"{method} detect", det))
         print(_row(f"{method} total", total) + ("" if found else "   (bollard NOT found)"))
+        print(_row(f"{method} total cpu", cpu))
     return 0
 
 
