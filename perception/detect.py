@@ -162,9 +162,19 @@ def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
     """RANSAC plane of the surface below the head, its normal within ``max_tilt_deg`` of the lidar's +y."""
+    planes = support_planes(points, config, rng, 1)
+    return planes[0] if planes else None
+
+
+def support_planes(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator, k: int) -> list[Plane]:
+    """Up to ``k`` distinct RANSAC planes, most supported first, each normal within ``max_tilt_deg`` of the
+    lidar's +y: the best, then the best hypothesis off its inliers' band or tilted from it by more than
+    ``distinct_deg``, and so on. Where clutter or a layered, uneven surface (a foam block on a table on a
+    floor) makes the largest plane not the one the bollard stands on, a later one is.
+    """
     cfg = config.support
     if len(points) < 3:
-        return None
+        return []
     pts = points if len(points) <= cfg.max_points else points[rng.choice(len(points), cfg.max_points, replace=False)]
     tri = pts[rng.integers(0, len(pts), size=(cfg.ransac_iterations, 3))]
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
@@ -175,19 +185,30 @@ def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.G
     tilt_ok = n[:, 1] >= np.cos(np.radians(cfg.max_tilt_deg))
     n, p0 = n[tilt_ok], tri[ok][tilt_ok, 0]
     if len(n) == 0:
-        return None
+        return []
     counts = ransac_plane_counts(pts, np.ascontiguousarray(n), np.ascontiguousarray(p0), cfg.ransac_threshold_m)
-    best = int(np.argmax(counts))
-    inl = np.abs(pts @ n[best] - n[best] @ p0[best]) <= cfg.ransac_threshold_m
-    # Least-squares refinement on the inliers.
-    q = pts[inl]
-    c = q.mean(axis=0)
-    _, _, vt = np.linalg.svd(q - c, full_matrices=False)
-    normal = vt[2] * np.sign(vt[2][1] or 1.0)
-    frac = float(inl.mean())
-    return Plane(
-        normal=normal, offset=float(normal @ c), inlier_fraction=frac, n_inliers=int(round(frac * len(points)))
-    )
+    offsets = np.einsum("ij,ij->i", n, p0)
+    alive = np.ones(len(n), bool)
+    planes: list[Plane] = []
+    while len(planes) < k and alive.any():
+        best = int(np.flatnonzero(alive)[np.argmax(counts[alive])])
+        inl = np.abs(pts @ n[best] - offsets[best]) <= cfg.ransac_threshold_m
+        # Least-squares refinement on the inliers.
+        q = pts[inl]
+        c = q.mean(axis=0)
+        _, _, vt = np.linalg.svd(q - c, full_matrices=False)
+        normal = vt[2] * np.sign(vt[2][1] or 1.0)
+        frac = float(inl.mean())
+        planes.append(
+            Plane(
+                normal=normal, offset=float(normal @ c), inlier_fraction=frac, n_inliers=int(round(frac * len(points)))
+            )
+        )
+        # Hypotheses of the same surface: nearly parallel and through this plane's band at its centroid.
+        same = (n @ normal >= np.cos(np.radians(cfg.distinct_deg))) & (np.abs(offsets - n @ c) <= cfg.distinct_offset_m)
+        alive &= ~same
+        alive[best] = False
+    return planes
 
 
 def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig) -> list[np.ndarray]:
@@ -386,29 +407,36 @@ def locate(
             f"only {len(roi.points)} returns lie near the expected head top "
             f"({config.roi.expected_depth_m:.2f} m below the lidar), too few to look for a bollard"
         )
-    plane = support_plane(roi.points, config, rng)
-    if (
-        plane is None
-        or plane.n_inliers < config.support.min_inlier_points
-        or plane.inlier_fraction < config.support.min_inlier_fraction
-    ):
+    sup = config.support
+    planes = [
+        p
+        for p in support_planes(roi.points, config, rng, sup.max_planes)
+        if p.n_inliers >= sup.min_inlier_points and p.inlier_fraction >= sup.min_inlier_fraction
+    ]
+    if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
-    cands = head_candidates(roi, plane, prepared, config)
-    if not cands:
-        return fail("nothing stands at the bollard head's height above the supporting surface")
     best: tuple[Detection, np.ndarray] | None = None
-    for pts in cands[: config.segment.max_candidates]:
-        res, pts = register_recut(pts, roi.points, plane, prepared, config)
-        det, inliers = _evaluate(pts, roi.points, res, prepared, config, method)
-        if (
-            best is None
-            or (det.found and not best[0].found)
-            or (det.found == best[0].found and _quality(det) > _quality(best[0]))
-        ):
-            best = (det, inliers)
-        if det.found:
+    tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
+    for plane in planes:
+        for pts in head_candidates(roi, plane, prepared, config)[: config.segment.max_candidates]:
+            res, pts = register_recut(pts, roi.points, plane, prepared, config)
+            p_top = np.linalg.inv(res.T)[:3, :3] @ prepared.template.centroid + np.linalg.inv(res.T)[:3, 3]
+            if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
+                continue  # the same candidate, reached from another plane
+            tried.append(p_top)
+            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method)
+            if (
+                best is None
+                or (det.found and not best[0].found)
+                or (det.found == best[0].found and _quality(det) > _quality(best[0]))
+            ):
+                best = (det, inliers)
+            if det.found:
+                break
+        if best is not None and best[0].found:
             break
-    assert best is not None
+    if best is None:
+        return fail("nothing stands at the bollard head's height above the supporting surface")
     timing["detect"] = 1e3 * (time.perf_counter() - t1)
     return dataclasses.replace(best[0], timing_ms=timing), best[1]
 

@@ -443,3 +443,28 @@ def test_bundled_scans_with_the_bollard_cut_out_are_not_found(
     for method in ("3dfm", "mfcm"):
         gone = perception.detect(cut, method)
         assert not gone.found and gone.reason
+
+
+# ---------------------------------------------------------------- layered support
+
+
+@pytest.mark.parametrize("block_m", [0.08, 0.15, 0.25])
+@pytest.mark.parametrize("tilt_deg", [0.0, 36.0])
+def test_bollard_on_a_block_above_a_larger_surface_is_found(
+    perception: BollardPerception, model: BollardModel, block_m: float, tilt_deg: float
+) -> None:
+    """The bollard stands on a 0.6 m block ``block_m`` high on a wide floor: the floor is the largest plane
+    in the search ball, the block's top the support (the lab's foam block on its table, a raised kerb)."""
+    T_world_bollard = T_world_bollard_upright(np.array([0.0, 0.0, block_m]), 0.4)
+    R, t = T_world_bollard[:3, :3], T_world_bollard[:3, 3]
+    block = box(np.array([0.0, 0.0, 0.5 * block_m]), np.array([0.6, 0.6, block_m]), name="block")
+    scene = SimScene((ground_plane(0.0, 8.0), bollard_mesh(model, T_world_bollard), block))
+    top = R @ np.array([0.0, model.height_m, 0.0]) + t
+    T_world_lidar = T_world_lidar_looking_at(top, 1.15, np.radians(tilt_deg), np.radians(30.0), spin_rad=0.4)
+    scan = simulate(scene, T_world_lidar, SimConfig(), np.random.default_rng(3))
+    T_lidar_world = np.linalg.inv(T_world_lidar)
+    p_true = T_lidar_world[:3, :3] @ (R @ model.top_centroid + t) + T_lidar_world[:3, 3]
+    for method, tol in (("3dfm", TOL_3DFM_M), ("mfcm", TOL_MFCM_M)):
+        det = perception.detect(scan, method)
+        assert det.found, f"{method}: {det.reason}"
+        assert np.linalg.norm(det.p_lidar - p_true) < tol, method
