@@ -468,3 +468,31 @@ def test_bollard_on_a_block_above_a_larger_surface_is_found(
         det = perception.detect(scan, method)
         assert det.found, f"{method}: {det.reason}"
         assert np.linalg.norm(det.p_lidar - p_true) < tol, method
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 36.0])
+def test_bollard_on_a_block_on_sloping_cluttered_ground_is_found(
+    perception: BollardPerception, model: BollardModel, tilt_deg: float
+) -> None:
+    """Ground sloping 15 deg (the largest plane, tilted from the bollard's axis), boxes beside the block."""
+    a = np.radians(15.0)
+    R_slope = np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+    ground = ground_plane(0.0, 8.0)
+    T_world_bollard = T_world_bollard_upright(np.array([0.0, 0.0, 0.06]), 0.4)
+    R, t = T_world_bollard[:3, :3], T_world_bollard[:3, 3]
+    scene = SimScene((
+        Mesh(ground.vertices @ R_slope.T, ground.faces, "ground"),
+        bollard_mesh(model, T_world_bollard),
+        box(np.array([0.0, 0.0, 0.0]), np.array([0.6, 0.6, 0.12]), name="block"),
+        box(np.array([0.55, 0.3, 0.1]), np.array([0.3, 0.2, 0.2]), name="clutter"),
+        box(np.array([-0.5, -0.45, 0.05]), np.array([0.25, 0.4, 0.3]), name="clutter2"),
+    ))  # fmt: skip
+    top = R @ np.array([0.0, model.height_m, 0.0]) + t
+    T_world_lidar = T_world_lidar_looking_at(top, 1.15, np.radians(tilt_deg), np.radians(130.0), spin_rad=0.4)
+    scan = simulate(scene, T_world_lidar, SimConfig(), np.random.default_rng(1))
+    T_lidar_world = np.linalg.inv(T_world_lidar)
+    p_true = T_lidar_world[:3, :3] @ (R @ model.top_centroid + t) + T_lidar_world[:3, 3]
+    for method, tol in (("3dfm", TOL_3DFM_M), ("mfcm", TOL_MFCM_M)):
+        det = perception.detect(scan, method)
+        assert det.found, f"{method}: {det.reason}"
+        assert np.linalg.norm(det.p_lidar - p_true) < tol, method
