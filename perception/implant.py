@@ -97,11 +97,12 @@ def implant(scan: Scan, meshes: list[TriMesh], rng: np.random.Generator, range_s
         if len(m.faces) == 0:
             raise ImplantError(f"mesh {m.name} has no triangles")
         rc.add_triangles(
-            o3d.core.Tensor(np.asarray(m.vertices, np.float32)), o3d.core.Tensor(np.asarray(m.faces, np.uint32))
+            o3d.core.Tensor.from_numpy(np.asarray(m.vertices, np.float32)),
+            o3d.core.Tensor.from_numpy(np.ascontiguousarray(m.faces, np.uint32)),
         )
     d = beam_directions(scan)
     rays = np.hstack([np.zeros((d.size // 3, 3)), d.reshape(-1, 3)]).astype(np.float32)
-    t_hit = rc.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64).reshape(d.shape[:2])
+    t_hit = rc.cast_rays(o3d.core.Tensor.from_numpy(rays))["t_hit"].numpy().astype(np.float64).reshape(d.shape[:2])
     r_now = np.where(scan.valid, np.linalg.norm(scan.xyz, axis=-1), np.inf)
     hit = np.isfinite(t_hit) & (t_hit < r_now)
     r_new = t_hit[hit] + rng.normal(0.0, range_sigma_m, int(hit.sum()))
