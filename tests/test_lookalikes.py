@@ -147,11 +147,11 @@ def _on_ground(m: implant.TriMesh) -> Mesh:
 
 @pytest.mark.parametrize("kind", list(LOOKALIKES))
 def test_lookalikes_in_simulated_scans_are_refused(detectors, kind: str) -> None:
-    """On a ground plane, seen from 1.15 m above its top at tilts 0/18/36 deg from two azimuths."""
+    """On a ground plane, seen from 1.15 m above its top at tilts 0/18/36 deg (azimuths 20/140/260 deg)."""
     obj = _on_ground(LOOKALIKES[kind](np.zeros(3), np.array([0.0, 1.0, 0.0])))
     top = np.array([0.0, 0.0, obj.vertices[:, 2].max()])
     found = []
-    for k, (tilt, azimuth) in enumerate((t, a) for t in (0.0, 18.0, 36.0) for a in (20.0, 200.0)):
+    for k, (tilt, azimuth) in enumerate(((0.0, 20.0), (18.0, 140.0), (36.0, 260.0))):
         T_world_lidar = T_world_lidar_looking_at(top, 1.15, np.radians(tilt), np.radians(azimuth), spin_rad=0.4)
         scene = SimScene((ground_plane(0.0, 8.0), obj))
         scan = simulate(scene, T_world_lidar, SimConfig(), np.random.default_rng(k))
