@@ -496,3 +496,35 @@ def test_bollard_on_a_block_on_sloping_cluttered_ground_is_found(
         det = perception.detect(scan, method)
         assert det.found, f"{method}: {det.reason}"
         assert np.linalg.norm(det.p_lidar - p_true) < tol, method
+
+
+# ---------------------------------------------------------------- seeds
+
+
+@pytest.fixture(scope="module")
+def seeded() -> dict[int, BollardPerception]:
+    return {s: BollardPerception.from_config(CONFIG.with_seed(s), calibration=CALIBRATION) for s in range(5)}
+
+
+def test_a_seed_is_deterministic_and_the_answer_does_not_depend_on_it(
+    seeded: dict[int, BollardPerception], real_scans
+) -> None:
+    """The same seed twice gives the same pose to the bit; seeds 0-4 agree within 1 cm on every bundled
+    scan (measured worst 6 mm with the bundled template; the previous detector: up to 26 mm) and all find
+    the bollard within the labels' tolerance."""
+    labels = reference_labels()
+    again = BollardPerception.from_config(CONFIG.with_seed(3), calibration=CALIBRATION)
+    for name, scan in real_scans.items():
+        for method in ("mfcm", "3dfm"):
+            dets = {s: bp.detect(scan, method) for s, bp in seeded.items()}
+            assert all(d.found for d in dets.values()), [d.reason for d in dets.values()]
+            np.testing.assert_array_equal(again.detect(scan, method).T_lidar_template, dets[3].T_lidar_template)
+            P = np.array([d.p_lidar for d in dets.values()])
+            assert np.linalg.norm(P - P.mean(axis=0), axis=1).max() < 0.01, (name, method)
+            assert np.linalg.norm(P - labels[name.split("_")[-1]], axis=1).max() < TOL_LABELS_M, (name, method)
+
+
+def test_a_bad_seed_is_refused() -> None:
+    for bad in (-1, 2**32, 1.5, True):
+        with pytest.raises(ValueError, match="seed"):
+            CONFIG.with_seed(bad)  # type: ignore[arg-type]
