@@ -5,14 +5,21 @@ One function of (scan, template, config). The steps, each a small function below
 1. ``region_of_interest``: drop returns above the lidar (+y) and keep those near the expected head top
    (the paper's "about 1.4 m below", here a configurable prior with a tolerance), on the organised grid.
 2. ``denoise``: organised outlier removal (grid neighbours within reach).
-3. ``support_plane``: RANSAC for the surface the bollard stands on (quay, table), on a few thousand points.
+3. ``support_planes``: RANSAC for the surface the bollard stands on (quay, table, a block on it), on a few
+   thousand points, gated on an absolute count of returns on it; up to ``max_planes`` distinct planes,
+   most supported first, tried in turn until one holds the bollard.
 4. ``head_candidates``: points at the head's height band above that plane, split into grid-connected
    clusters.
-5. ``register``: trimmed point-to-plane ICP of each candidate onto the template, from evenly spaced yaw
-   starts about the support's normal (coarse, thinned template), the best few refined (full template).
+5. ``register_recut``: point-to-plane ICP of each candidate onto the template from evenly spaced yaw
+   starts about the support's normal (coarse, thinned template), every distinct result refined on the
+   CAD head, the best re-cut from the whole search ball about its registered axis (``recut``) and
+   registered again; MFCM's calibration surface refines last. The sources are strided, not random.
 6. ``_evaluate``: the candidate is the bollard only if it fits the template's shape and size (inlier
-   fraction, RMSE, how much of the top surface it covers, free space above and around the head);
-   otherwise not found, with the reason.
+   fraction, RMSE, how much of the top surface it covers, the CAD model's shape, the top's relief and rim,
+   free space above and around the head); otherwise not found, with the reason.
+
+The only random choices (RANSAC's samples) are drawn from ``bollard.seed``: one seed gives one answer, and
+the answer does not depend on the seed (``perception.evaluate --seeds`` measures how little).
 """
 
 from __future__ import annotations
