@@ -24,6 +24,8 @@ from configkit.resources import resolve
 class BollardConfig(Checked):
     """The bollard model: a CAD mesh and how it maps to the real bollard."""
 
+    type: Literal["tb50", "tee", "kidney", "double_bitt"] = "tb50"  # bollard type: "tb50" (the dataset's, the
+    #   mesh below) or a generated one (data/bollards/<type>.obj, full size: scale = 1.0; see perception/bollards)
     mesh: str = setting("data/bollard/TMS-SGI-TB50_Bollard.obj", path="file")  # relative: against the project root
     mesh_unit_m: float = setting(
         0.001, gt=0.0, le=1.0, unit="m"

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from configkit.resources import resolve
 from perception.config import BollardConfig
 from perception.errors import ModelError
 
@@ -95,7 +94,9 @@ def _ransac_top_plane(points: np.ndarray, threshold: float, rng: np.random.Gener
 
 def load_bollard_model(config: BollardConfig) -> BollardModel:
     """Load the CAD mesh, scale it to the real bollard and measure its geometry."""
-    path = resolve(config.mesh)
+    from perception.bollards import mesh_path
+
+    path = mesh_path(config)  # the configured bollard type's mesh
     if not path.exists():
         raise ModelError(f"the bollard mesh {path} does not exist")
     if not 0.05 <= config.scale <= 20.0:

@@ -1,5 +1,7 @@
 """A ray-casting Ouster OS-1-64 simulator: triangle meshes in a world frame in, an organised ``Scan`` out.
 
+Other OS-1 modes (16/32/128 beams, 512/2048 columns) come from :meth:`SimConfig.ouster_os1`.
+
 Frames. ``world``: any right-handed frame with **+z up** (the robot's base frame is one; a lab frame is
 another). ``lidar``: the Ouster sensor frame, z the spin axis; mounted looking down, the lidar's +y is
 world up (the paper's convention). ``bollard``: :mod:`perception.model`'s frame (+y up, origin on the
@@ -70,6 +72,8 @@ class SimPoseError(SimError, ValueError):
         super().__init__(f"pose {frame} {problem}.")
 
 
+OS1_BEAMS = (16, 32, 64, 128)  # the OS-1's beam counts (datasheet)
+OS1_COLUMNS = (512, 1024, 2048)  # its columns per sweep (datasheet)
 DEFAULT_REFLECTIVITY = 2000  # the ``reflectivity`` value of a mesh that gives none (typical of the lab's scans)
 
 
@@ -124,6 +128,24 @@ class SimConfig(Checked):
         if "sim" in data:
             return SimConfig.from_dict(data["sim"], str(path), "sim")
         return SimConfig.from_dict(data, str(path))
+
+    @staticmethod
+    def ouster_os1(beams: int = 64, columns: int = 1024, **settings: Any) -> SimConfig:
+        """An Ouster OS-1 with ``beams`` rings (16, 32, 64 or 128) and ``columns`` per sweep (512, 1024 or 2048).
+
+        The OS-1-64 in 1024 columns is the measured default (:class:`SimConfig`, checked against the real
+        scans). Other modes keep the same vertical field of view (the datasheet's ±16.6°; measured +17.3° to
+        -16.1° on the dataset's OS-1-64) with the rings evenly spread over it, and the same stagger in
+        degrees: the per-ring shift of 18/12/6/0 columns at 1024 scales with the column count (9/6/3/0 at
+        512, 36/24/12/0 at 2048). Further ``settings`` (e.g. ``range_sigma_m``) override the defaults.
+        """
+        if beams not in OS1_BEAMS:
+            raise SimConfigError("height", beams, f"is not an OS-1 beam count {OS1_BEAMS}")
+        if columns not in OS1_COLUMNS:
+            raise SimConfigError("width", columns, f"is not an OS-1 column count {OS1_COLUMNS}")
+        base = SimConfig()
+        shift = tuple(int(round(s * columns / base.width)) for s in base.pixel_shift)
+        return SimConfig(**{"width": columns, "height": beams, "pixel_shift": shift, **settings})
 
     def elevations_rad(self) -> np.ndarray:
         """``(height,)`` ring elevations [rad], ring 0 first."""
@@ -328,7 +350,15 @@ def simulate(
     ``[min_range_m, max_range_m]`` (after noise) and a random ``dropout_probability`` of the rest are
     no-returns (``x y z = 0 0 0``, range 0). Coordinates are in the lidar frame [m].
     """
-    hits = cast(scene, T_world_lidar, config)
+    return scan_from_hits(cast(scene, T_world_lidar, config), scene, config, rng, source)
+
+
+def scan_from_hits(hits: Hits, scene: SimScene, config: SimConfig, rng: np.random.Generator, source: str) -> Scan:
+    """The sweep of :func:`simulate` from exact ``hits`` already cast into ``scene`` (noise, dropouts, layout).
+
+    ``simulate(scene, T, config, rng)`` equals ``scan_from_hits(cast(scene, T, config), scene, config, rng, ...)``;
+    keeping the hits tells a caller which pixels saw which mesh (e.g. how many returns the bollard gave).
+    """
     shape = hits.range_m.shape
     noisy = hits.range_m + rng.normal(0.0, config.range_sigma_m, shape) if config.range_sigma_m > 0 else hits.range_m
     ok = hits.hit & (noisy >= config.min_range_m) & (noisy <= config.max_range_m)
