@@ -96,7 +96,7 @@ def map_tasks(
 
 def _map_dask(fn: Callable[[T], R], tasks: list[T], address: str, progress: bool, desc: str) -> list[R]:
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError as exc:  # pragma: no cover - a dependency of the project
         raise ClusterError(address, "needs dask[distributed] (pip install 'dask[distributed]')") from exc
     try:
@@ -106,12 +106,14 @@ def _map_dask(fn: Callable[[T], R], tasks: list[T], address: str, progress: bool
     try:
         futures = client.map(fn, tasks, pure=False)
         bar = tqdm(total=len(tasks), desc=desc, unit="task", disable=not progress)
+        out: list[R] = []
         try:
-            for _ in as_completed(futures):
+            for future in futures:  # in the tasks' order; the cluster runs them in any order
+                out.append(future.result())
                 bar.update()
         finally:
             bar.close()
-        return list(client.gather(futures))
+        return out
     finally:
         client.close()
 
