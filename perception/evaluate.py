@@ -3,7 +3,7 @@ with a true-error view beside it.
 
     python -m perception.evaluate SCANS_DIR [--calibration CALIB.pcd] [--reference reference.csv]
         [--poses scan_to_calibration.csv] [--config perception.toml] [--eval-config evaluation.toml]
-        [--workers N] [--seeds 0-4] --out DIR
+        [--workers N | --scheduler tcp://HOST:PORT] [--seeds 0-4] --out DIR
 
 writes ``DIR/results.csv`` (one row per scan, method and seed), ``DIR/summary.json`` (keyed by method,
 plus ``meta`` and, with a reference, ``reference_labels``; each method's ``seeds`` block holds the
@@ -44,6 +44,7 @@ from perception.evaluation.report import write_report
 from perception.evaluation.results import write_results_csv
 from perception.evaluation.runner import DetectorFactory, LoadFn, PipelineFactory, default_loader, run_detections
 from perception.evaluation.seeds import parse_seeds, seeds_summary
+from perception.parallel import ClusterError, check_scheduler
 
 
 def evaluate(
@@ -59,6 +60,7 @@ def evaluate(
     load: LoadFn = default_loader,
     progress: bool = True,
     command: str | None = None,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
     """Run the study on ``scans`` and write its outputs into ``out_dir``; returns the summary dict.
 
@@ -66,6 +68,7 @@ def evaluate(
     ``load`` replace the real detector and PCD reader, e.g. in tests; by default they are
     :class:`PipelineFactory` ``(perception_config, calibration)`` and ``perception.io.read_pcd``.
     ``command`` (the command line that ran the study) is recorded in the summary and the report.
+    ``scheduler`` (``tcp://HOST:PORT``) runs the detections on a Dask cluster instead of local processes.
     """
     cfg = config or EvaluationConfig()
     out_dir = Path(out_dir)
@@ -81,6 +84,7 @@ def evaluate(
         calibration_scan=cfg.calibration_scan,
         progress=progress,
         seeds=cfg.seeds,
+        scheduler=scheduler,
     )
     labels = read_reference(reference) if reference is not None else None
     T_calib = read_poses(poses) if poses is not None else None
@@ -182,6 +186,7 @@ def _parser() -> argparse.ArgumentParser:
         help="the detector's random seeds: a range or a list, e.g. 0-4 or 0,3,7 (default from the evaluation config: 0)",
     )
     ap.add_argument("--seed", type=int, help="one seed (the same as --seeds N)")
+    ap.add_argument("--scheduler", help="Dask scheduler tcp://HOST:PORT: run on its workers, not local processes")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--out", type=Path, required=True, help="output directory")
     return ap
@@ -202,6 +207,8 @@ def _cli_config(args: argparse.Namespace) -> EvaluationConfig:
         if args.workers < 1:
             raise ValueError(f"--workers {args.workers} must be at least 1")
         cfg = replace(cfg, workers=args.workers)
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler)
     if args.seeds is not None and args.seed is not None:
         raise ValueError("give --seeds or --seed, not both")
     if args.seeds is not None:
@@ -217,7 +224,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cfg = _cli_config(args)
         scans = list_scans(args.scans_dir)
-    except (OSError, ValueError, EvaluationError) as exc:
+    except (OSError, ValueError, EvaluationError, ClusterError) as exc:
         return _refuse(str(exc))
     calibration = args.calibration or default_calibration(args.scans_dir, cfg)
     try:
@@ -230,10 +237,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             perception_config=args.config,
             config=cfg,
             progress=not args.no_progress,
+            scheduler=args.scheduler,
             command="python -m perception.evaluate "
             + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
         )
-    except (OSError, EvaluationError) as exc:
+    except (OSError, EvaluationError, ClusterError) as exc:  # ClusterError: an unreachable --scheduler
         return _refuse(str(exc))
     for m in cfg.methods:
         runs = summary[m]["seeds"]["all_runs"]

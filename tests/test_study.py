@@ -4,6 +4,7 @@ across executors (this process, a process pool, a Dask LocalCluster on 127.0.0.1
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +12,9 @@ import pytest
 
 from perception import parallel
 from perception.detect import destagger_index
+from perception.evaluation.runner import run_detections
 from perception.parallel import ClusterError, check_scheduler, map_tasks, per_process
+from perception.scan import Scan
 from perception.sim import SimConfig, SimConfigError, SimScene, T_world_lidar_looking_at, cast, ground_plane, simulate
 from perception.study import (
     Grid,
@@ -23,6 +26,9 @@ from perception.study import (
     stable_seed,
     write_study_csv,
 )
+from perception.types import Detection
+
+REPO = Path(__file__).resolve().parents[1]
 
 TINY = Grid(
     distances_m=(1.15,),
@@ -117,14 +123,52 @@ def test_a_process_pool_gives_the_same_csv(local_csv: tuple[Path, list], tmp_pat
     assert write_study_csv(tmp_path / "study.csv", cells(runs)).read_bytes() == local_csv[0].read_bytes()
 
 
-def test_a_dask_cluster_gives_the_same_csv(local_csv: tuple[Path, list], tmp_path: Path) -> None:
+@pytest.fixture(scope="module")
+def scheduler() -> Iterator[str]:
+    """A Dask cluster on 127.0.0.1 (ephemeral port): one worker process with one thread."""
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
     ) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        runs = run_study(TINY, scheduler=cluster.scheduler_address, progress=False)
+        yield cluster.scheduler_address
+
+
+def test_a_dask_cluster_gives_the_same_csv(local_csv: tuple[Path, list], scheduler: str, tmp_path: Path) -> None:
+    runs = run_study(TINY, scheduler=scheduler, progress=False)
     assert write_study_csv(tmp_path / "study.csv", cells(runs)).read_bytes() == local_csv[0].read_bytes()
+
+
+@dataclasses.dataclass(frozen=True)
+class CentroidDetector:
+    """A picklable stand-in factory: "finds" the centroid of the returns below the lidar."""
+
+    def __call__(self) -> Callable[[Scan, str], Detection]:
+        def detect(scan: Scan, method: str) -> Detection:
+            p = scan.xyz[scan.valid]
+            p = p[p[:, 1] < 0.0]
+            return Detection(found=True, method=method, p_lidar=p.mean(axis=0), n_points=len(p), fitness=1.0)
+
+        return detect
+
+
+def test_evaluation_runs_on_the_cluster_with_the_same_results(scheduler: str) -> None:
+    scans = sorted((REPO / "data" / "scans").glob("point_cloud_*.pcd"))[:3]
+    kwargs = {"factory": CentroidDetector(), "progress": False}
+    here = run_detections(scans, ("3dfm", "mfcm"), workers=1, **kwargs)
+    there = run_detections(scans, ("3dfm", "mfcm"), scheduler=scheduler, **kwargs)
+    assert len(here) == 6 and [(r.scan, r.method) for r in here] == [(r.scan, r.method) for r in there]
+    for a, b in zip(here, there):
+        assert a.found and b.found and (a.x, a.y, a.z) == (b.x, b.y, b.z)
+
+
+def test_evaluate_refuses_a_bad_scheduler(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from perception.evaluate import main as evaluate_main
+
+    argv = [str(REPO / "data" / "scans"), "--scheduler", "tcp://127.0.0.1", "--no-progress", "--out", str(tmp_path)]
+    assert evaluate_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "scheduler" in err and "Traceback" not in err and "\n" not in err
 
 
 def _square(x: int) -> int:

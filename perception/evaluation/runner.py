@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from tqdm import tqdm
 from perception.errors import PerceptionError
 from perception.evaluation.labels import scan_id
 from perception.evaluation.results import ScanResult
+from perception.parallel import map_tasks, per_process
 from perception.scan import Scan
 from perception.types import Detection
 
@@ -98,41 +98,41 @@ class _Job:
         return out
 
 
-# The one job of a worker process, set by its initializer (never in the parent process): it holds the
-# detectors built once per worker, so the templates are not rebuilt for every scan.
-_worker_job: _Job | None = None
+JobArgs = tuple[DetectorFactory, LoadFn, tuple[str, ...], int | None, tuple[int, ...]]
 
 
-def _init_worker(
-    factory: DetectorFactory,
-    load: LoadFn,
-    methods: tuple[str, ...],
-    calibration_scan: int | None,
-    seeds: tuple[int, ...],
-) -> None:
-    global _worker_job
-    _worker_job = _Job(factory, load, methods, calibration_scan, seeds)
+@dataclass(frozen=True)
+class _JobBuilder:
+    """Builds a worker's :class:`_Job` (its detectors), once per worker process (:func:`per_process`)."""
+
+    job_args: JobArgs
+
+    def __call__(self) -> _Job:
+        return _Job(*self.job_args)
 
 
-def _run_in_worker(path: Path) -> list[ScanResult]:
-    assert _worker_job is not None, "worker used before its initializer ran"
-    return _worker_job.run(path)
+@dataclass(frozen=True)
+class _RunScan:
+    """One scan in a worker (a local process or a Dask worker), with that worker's job."""
+
+    build: _JobBuilder
+
+    def __call__(self, path: Path) -> list[ScanResult]:
+        return per_process(self.build).run(path)
 
 
 def map_scans(
-    paths: Sequence[Path],
-    job_args: tuple[DetectorFactory, LoadFn, tuple[str, ...], int | None, tuple[int, ...]],
-    n_workers: int,
+    paths: Sequence[Path], job_args: JobArgs, n_workers: int, scheduler: str | None = None
 ) -> Iterator[list[ScanResult]]:
-    """Each scan's rows, in the order of ``paths``: in this process (``n_workers <= 1``) or in a pool of
-    ``n_workers`` processes, each holding one :class:`_Job` made from ``job_args`` (the executor hook)."""
-    if n_workers <= 1:
+    """Each scan's rows, in the order of ``paths``: in this process (``n_workers <= 1``, no scheduler), in a
+    pool of ``n_workers`` processes or on the Dask cluster of ``scheduler`` (``tcp://HOST:PORT``), each
+    worker holding one :class:`_Job` made from ``job_args`` (:func:`perception.parallel.map_tasks`)."""
+    if n_workers <= 1 and scheduler is None:
         job = _Job(*job_args)
         for p in paths:
             yield job.run(p)
         return
-    with ProcessPoolExecutor(max_workers=n_workers, initializer=_init_worker, initargs=job_args) as pool:
-        yield from pool.map(_run_in_worker, paths)
+    yield from map_tasks(_RunScan(_JobBuilder(job_args)), paths, scheduler=scheduler, workers=max(1, n_workers))
 
 
 def run_detections(
@@ -145,18 +145,20 @@ def run_detections(
     calibration_scan: int | None = None,
     progress: bool = True,
     seeds: Sequence[int] = (0,),
+    scheduler: str | None = None,
 ) -> list[ScanResult]:
     """Results of every seed and method on every scan, in scan order, with a tqdm bar on stderr.
 
-    With ``workers > 1`` and more than one scan, scans go to a pool of that many processes (``factory``
-    and ``load`` must then be picklable: module-level functions or dataclass instances).
+    With ``workers > 1`` and more than one scan, scans go to a pool of that many processes, with
+    ``scheduler`` (``tcp://HOST:PORT``) to a Dask cluster's workers (``factory`` and ``load`` must then be
+    picklable: module-level functions or dataclass instances).
     """
     paths = [Path(p) for p in paths]
     job_args = (factory, load, tuple(methods), calibration_scan, tuple(int(s) for s in seeds))
     bar = tqdm(total=len(paths), desc="scans", unit="scan", disable=not progress)
     results: list[ScanResult] = []
     try:
-        for rows in map_scans(paths, job_args, min(workers, len(paths))):
+        for rows in map_scans(paths, job_args, min(workers, len(paths)), scheduler):
             results.extend(rows)
             bar.update()
     finally:
