@@ -109,7 +109,17 @@ def _map_dask(fn: Callable[[T], R], tasks: list[T], address: str, progress: bool
         out: list[R] = []
         try:
             for future in futures:  # in the tasks' order; the cluster runs them in any order
-                out.append(future.result())
+                try:
+                    out.append(future.result())
+                except PerceptionError:
+                    raise  # the task's own refusal, as it would be raised locally
+                except Exception as exc:  # the cluster's: e.g. workers that cannot import this project
+                    first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+                    raise ClusterError(
+                        address,
+                        f"a task failed on the cluster ({first}); the scheduler and "
+                        "workers must run this repository's code in its environment",
+                    ) from exc
                 bar.update()
         finally:
             bar.close()

@@ -576,4 +576,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run the imported module's main, so the tasks' classes pickle as perception.study.*, not __main__.*
+    # (a Dask worker imports them by that name).
+    from perception.study import main as _main
+
+    sys.exit(_main())
