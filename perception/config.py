@@ -17,7 +17,6 @@ from typing import Any, Literal
 import numpy as np
 
 from configkit import Checked, ConfigError, from_mapping, load, read_toml, setting
-from configkit.resources import resolve
 
 
 @dataclass(frozen=True)
@@ -253,5 +252,7 @@ class PerceptionConfig(Checked):
         return dataclasses.replace(self, bollard=dataclasses.replace(self.bollard, seed=int(seed)))
 
     def mesh_path(self) -> Path:
-        """The bollard mesh file (a relative ``bollard.mesh`` resolves against the project root)."""
-        return resolve(self.bollard.mesh)
+        """The configured bollard type's mesh file (:func:`perception.bollards.mesh_path`)."""
+        from perception.bollards import mesh_path
+
+        return mesh_path(self.bollard)

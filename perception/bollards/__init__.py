@@ -13,7 +13,6 @@ import dataclasses
 from pathlib import Path
 
 from configkit.resources import resolve
-
 from perception.config import BollardConfig
 from perception.errors import ModelError
 
