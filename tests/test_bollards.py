@@ -106,3 +106,14 @@ def test_unknown_or_ambiguous_types_are_refused() -> None:
         mesh_path(dataclasses.replace(BollardConfig(), type="tee", mesh="my/own.obj"))
     with pytest.raises(ModelError, match="unknown"):
         type_config("horn")
+
+
+@pytest.mark.parametrize("kind", ["tee", "kidney"])
+def test_each_generated_type_is_found_by_its_own_detector(kind: str) -> None:
+    """One simulated level view at 1.15 m of each type, detected with that type's CAD template (3DFM)."""
+    from perception.study import View, ViewTask, stable_seed
+
+    view = View(kind, 1.15, 64, 1024, 0.0, 0, stable_seed("test_bollards", kind))
+    (run,) = ViewTask(view, (kind,), ("3dfm",), 0)()
+    assert run.found, run.reason
+    assert run.error_m < 0.02  # [m] from the simulator's truth
