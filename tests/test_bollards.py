@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from configkit import ConfigError
 from perception.bollards import BOLLARD_TYPES, GENERATED_TYPES, mesh_path, type_config
 from perception.bollards.shapes import MAKERS, circle, loft, obj_text, rectangle, stadium, straight
 from perception.config import BollardConfig, PerceptionConfig
@@ -100,10 +101,10 @@ def test_a_site_picks_its_type_in_the_configuration() -> None:
 
 
 def test_unknown_or_ambiguous_types_are_refused() -> None:
-    with pytest.raises(ModelError, match="'bitt'.*unknown"):
-        load_bollard_model(dataclasses.replace(BollardConfig(), type="bitt"))
+    with pytest.raises(ConfigError, match="type = 'bitt' is not allowed"):  # refused by the config itself
+        PerceptionConfig.from_dict({"bollard": {"type": "bitt"}})
     with pytest.raises(ModelError, match="also set"):
-        mesh_path(dataclasses.replace(BollardConfig(), type="tee", mesh="my/own.obj"))
+        mesh_path(dataclasses.replace(BollardConfig(), type="tee", mesh="data/bollards/kidney.obj"))
     with pytest.raises(ModelError, match="unknown"):
         type_config("horn")
 
