@@ -56,6 +56,7 @@ DEFAULT_BEAMS = (16, 32, 64, 128)
 DEFAULT_COLUMNS = (512, 1024, 2048)
 DEFAULT_TILTS_DEG = (0.0, 18.0, 36.0)
 GROUND_SIZE_M = 8.0  # the flat ground the bollard stands on, square [m]
+WRONG_M = 0.05  # a detection farther than this [m] from the truth is reported as wrong in the report
 DENOISE_SPACINGS = 2.5  # denoising reach: this many beam spacings at the distance (at least the default)
 
 STUDY_COLUMNS = (
@@ -466,6 +467,21 @@ def write_report(
                     cells_txt.append(f"{_pct(fr)} / {_cm(em)}" if n else "")
                 lines.append(f"| {d:g} | " + " | ".join(cells_txt) + " |")
             lines.append("")
+    for method in grid.methods:
+        lines += [
+            f"## {method.upper()} by bollard type: found rate / median error [cm] (own type; beams, columns, "
+            "tilts pooled)",
+            "",
+            "| bollard | " + " | ".join(f"{d:g} m" for d in grid.distances_m) + " | found > 5 cm off |",
+            "|---|" + "---|" * (len(grid.distances_m) + 1),
+        ]
+        for b in grid.bollards:
+            if b not in grid.templates:
+                continue
+            stats = [pooled(own, method=method, bollard=b, distance_m=d) for d in grid.distances_m]
+            off = sum(r.found and r.error_m > WRONG_M for r in own if r.method == method and r.bollard == b)
+            lines.append(f"| {b} | " + " | ".join(f"{_pct(fr)} / {_cm(em)}" for _, fr, em in stats) + f" | {off} |")
+        lines.append("")
     lines += [
         "## Cross matrix: share of scans of a bollard type (rows) accepted by a type's detector (columns)",
         "",
