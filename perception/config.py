@@ -18,12 +18,14 @@ import numpy as np
 
 from configkit import Checked, ConfigError, from_mapping, load, read_toml, setting
 
+BollardType = Literal["tb50", "tee", "kidney", "double_bitt"]  # the dataset's and perception/bollards' types
+
 
 @dataclass(frozen=True)
 class BollardConfig(Checked):
     """The bollard model: a CAD mesh and how it maps to the real bollard."""
 
-    type: Literal["tb50", "tee", "kidney", "double_bitt"] = "tb50"  # bollard type: "tb50" (the dataset's, the
+    type: BollardType = "tb50"  # bollard type: "tb50" (the dataset's, the
     #   mesh below) or a generated one (data/bollards/<type>.obj, full size: scale = 1.0; see perception/bollards)
     mesh: str = setting("data/bollard/TMS-SGI-TB50_Bollard.obj", path="file")  # relative: against the project root
     mesh_unit_m: float = setting(

@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import cast, get_args
 
 from configkit.resources import resolve
-from perception.config import BollardConfig
+from perception.config import BollardConfig, BollardType
 from perception.errors import ModelError
 
 DATASET_TYPE = "tb50"  # the dataset's bollard: the mesh named by ``BollardConfig.mesh``
 GENERATED_DIR = "data/bollards"  # the bundled folder (configkit.resources resolves it, checkout or installed)
-GENERATED_TYPES = ("tee", "kidney", "double_bitt")  # data/bollards/<type>.obj
-BOLLARD_TYPES = (DATASET_TYPE,) + GENERATED_TYPES
+BOLLARD_TYPES: tuple[str, ...] = get_args(BollardType)  # the config's choices
+GENERATED_TYPES = tuple(k for k in BOLLARD_TYPES if k != DATASET_TYPE)  # data/bollards/<type>.obj
 NATURAL_SCALE = {DATASET_TYPE: 0.62}  # real size / mesh size when a type is used as is (lab replica); else 1.0
 
 
@@ -45,4 +46,6 @@ def type_config(kind: str, base: BollardConfig | None = None) -> BollardConfig:
     if kind not in BOLLARD_TYPES:
         raise ModelError(f"bollard type {kind!r} is unknown; the types are {', '.join(BOLLARD_TYPES)}")
     base = base or BollardConfig()
-    return dataclasses.replace(base, type=kind, scale=NATURAL_SCALE.get(kind, 1.0), mesh_unit_m=0.001, mesh_up_axis="y")
+    return dataclasses.replace(
+        base, type=cast(BollardType, kind), scale=NATURAL_SCALE.get(kind, 1.0), mesh_unit_m=0.001, mesh_up_axis="y"
+    )
