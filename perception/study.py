@@ -3,7 +3,7 @@ bollard type, with the simulator's known truth.
 
     python -m perception.study [--distances 1,2,4] [--beams 32,64] [--columns 1024] [--tilts 0,18]
         [--methods 3dfm,mfcm] [--bollards tb50,tee] [--templates ...] [--repeats 3] [--seed 0]
-        [--workers N | --scheduler tcp://HOST:PORT] [--no-progress] --out DIR
+        [--config SITE.toml] [--workers N | --scheduler tcp://HOST:PORT] [--no-progress] --out DIR
 
 Every *view* (bollard type, distance, beams, columns, tilt, repeat) is one simulated OS-1 sweep of that
 bollard standing on flat ground, the lidar ``distance`` [m] from the head's highest point looking at it,
@@ -147,14 +147,17 @@ class View:
     seed: int
 
 
-def perception_config(template: str, distance_m: float, beams: int, columns: int) -> PerceptionConfig:
+def perception_config(
+    template: str, distance_m: float, beams: int, columns: int, base: PerceptionConfig | None = None
+) -> PerceptionConfig:
     """The detector a site would configure for bollard type ``template`` seen from ``distance_m`` [m] by
     an OS-1 with ``beams`` x ``columns``: expected head-top depth = the distance, the mode's stagger, and
-    a denoising reach of :data:`DENOISE_SPACINGS` beam spacings at that distance (at least the default)."""
+    a denoising reach of :data:`DENOISE_SPACINGS` beam spacings at that distance (at least ``base``'s).
+    Everything else comes from ``base`` (default: the defaults), the bollard's scale from its type."""
     from perception.sim import SimConfig
 
     sim = SimConfig.ouster_os1(beams, columns)
-    base = PerceptionConfig()
+    base = base or PerceptionConfig()
     spacing_rad = max(
         np.radians(abs(sim.elevation_top_deg - sim.elevation_bottom_deg) / (beams - 1)), 2.0 * np.pi / columns
     )
@@ -227,11 +230,12 @@ class _Detectors:
     beams: int
     columns: int
     seed: int
+    base: PerceptionConfig | None = None
 
     def __call__(self) -> tuple[BollardPerception, BollardPerception | None, str | None]:
         from perception.pipeline import BollardPerception
 
-        config = perception_config(self.template, self.distance_m, self.beams, self.columns)
+        config = perception_config(self.template, self.distance_m, self.beams, self.columns, self.base)
         bp = BollardPerception.from_config(config)
         calib_view = View(self.template, self.distance_m, self.beams, self.columns, 0.0, -1, self.seed)
         try:
@@ -268,6 +272,7 @@ class ViewTask:
     templates: tuple[str, ...]
     methods: tuple[str, ...]
     base_seed: int
+    base: PerceptionConfig | None = None  # the detector's settings other than the per-cell ones
 
     def __call__(self) -> list[Run]:
         v = self.view
@@ -275,7 +280,7 @@ class ViewTask:
         runs = []
         for tpl in self.templates:
             seed = stable_seed(self.base_seed, "calibration", tpl, v.distance_m, v.beams, v.columns)
-            bp, bpm, why_not = per_process(_Detectors(tpl, v.distance_m, v.beams, v.columns, seed))
+            bp, bpm, why_not = per_process(_Detectors(tpl, v.distance_m, v.beams, v.columns, seed, self.base))
             for method in self.methods:
                 found, err, reason = False, float("nan"), ""
                 detector = bp if method == "3dfm" else bpm
@@ -366,9 +371,16 @@ def write_runs_csv(path: Path, runs: Sequence[Run]) -> Path:
     return path
 
 
-def run_study(grid: Grid, scheduler: str | None = None, workers: int | None = None, progress: bool = True) -> list[Run]:
-    """Every view of ``grid`` with every template and method, in the grid's order."""
-    tasks = [ViewTask(v, grid.templates, grid.methods, grid.seed) for v in grid.views()]
+def run_study(
+    grid: Grid,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    base: PerceptionConfig | None = None,
+) -> list[Run]:
+    """Every view of ``grid`` with every template and method, in the grid's order (``base``: the
+    detector's settings other than the per-cell ones, default the defaults)."""
+    tasks = [ViewTask(v, grid.templates, grid.methods, grid.seed, base) for v in grid.views()]
     per_view = map_tasks(run_task, tasks, scheduler=scheduler, workers=workers, progress=progress, desc="views")
     return [r for rs in per_view for r in rs]
 
@@ -537,6 +549,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--templates", default=",".join(g.templates), help="bollard types detected")
     ap.add_argument("--repeats", type=int, default=g.repeats, help="scans per cell")
     ap.add_argument("--seed", type=int, default=g.seed, help="the study's base seed")
+    ap.add_argument("--config", type=Path, help="perception settings (a site file's [perception]) for the detector")
     ap.add_argument("--workers", type=int, help="local processes (default: the machine's cores)")
     ap.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (instead of local processes)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -560,9 +573,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         if args.workers is not None and args.workers < 1:
             raise StudyError("workers", args.workers, "must be at least 1")
+        base = PerceptionConfig.from_toml(args.config) if args.config is not None else None
         t0 = time.perf_counter()
-        runs = run_study(grid, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
-    except ValueError as exc:  # StudyError, ClusterError's address check, unparsable numbers
+        runs = run_study(grid, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress, base=base)
+    except ValueError as exc:  # StudyError, unparsable numbers, a bad --config (ConfigError)
         print(f"perception.study: {exc}", file=sys.stderr)
         return 2
     except ClusterError as exc:

@@ -210,6 +210,10 @@ def test_cli_refusals_exit_2_with_one_sentence(tmp_path: Path, capsys: pytest.Ca
     assert main(["--distances", "1.15", "--scheduler", "localhost:8786", "--out", str(tmp_path)]) == 2
     assert "scheduler" in capsys.readouterr().err
     assert main(["--distances", "x", "--out", str(tmp_path)]) == 2
+    bad = tmp_path / "site.toml"
+    bad.write_text("[perception.accept]\nmin_fitness = 2.0\n")
+    assert main(["--distances", "1.15", "--config", str(bad), "--out", str(tmp_path)]) == 2
+    assert "min_fitness" in capsys.readouterr().err
     assert not (tmp_path / "study.csv").exists()
 
 
