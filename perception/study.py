@@ -405,7 +405,7 @@ def draw_figures(out_dir: Path, runs: Sequence[Run], grid: Grid) -> list[Path]:
     own = [r for r in runs if r.bollard == r.template]
     paths = []
     for method in grid.methods:
-        fig, axes = plt.subplots(2, len(grid.columns), figsize=(4.2 * len(grid.columns), 6.4), squeeze=False)
+        fig, axes = plt.subplots(2, len(grid.columns), figsize=(4.4 * len(grid.columns), 6.8), squeeze=False)
         for j, nc in enumerate(grid.columns):
             for nb in grid.beams:
                 stats = [pooled(own, method=method, columns=nc, beams=nb, distance_m=d) for d in grid.distances_m]
@@ -419,7 +419,7 @@ def draw_figures(out_dir: Path, runs: Sequence[Run], grid: Grid) -> list[Path]:
             for ax in axes[:, j]:
                 ax.grid(alpha=0.3)
             axes[0, j].legend(fontsize=8)
-        fig.suptitle(f"{method.upper()} on simulated OS-1 scans (own bollard type; tilts and types pooled)")
+        fig.suptitle(f"{method.upper()}, simulated OS-1 scans\n(own bollard type; tilts and types pooled)", fontsize=9)
         fig.tight_layout()
         p = out_dir / f"study_{method}.png"
         fig.savefig(p, dpi=90)
