@@ -143,7 +143,7 @@ def test_a_dask_cluster_gives_the_same_csv(local_csv: tuple[Path, list], schedul
 class CentroidDetector:
     """A picklable stand-in factory: "finds" the centroid of the returns below the lidar."""
 
-    def __call__(self) -> Callable[[Scan, str], Detection]:
+    def __call__(self, seed: int = 0) -> Callable[[Scan, str], Detection]:
         def detect(scan: Scan, method: str) -> Detection:
             p = scan.xyz[scan.valid]
             p = p[p[:, 1] < 0.0]
@@ -155,9 +155,11 @@ class CentroidDetector:
 def test_evaluation_runs_on_the_cluster_with_the_same_results(scheduler: str) -> None:
     scans = sorted((REPO / "data" / "scans").glob("point_cloud_*.pcd"))[:3]
     kwargs = {"factory": CentroidDetector(), "progress": False}
+    kwargs["seeds"] = (0, 1)
     here = run_detections(scans, ("3dfm", "mfcm"), workers=1, **kwargs)
     there = run_detections(scans, ("3dfm", "mfcm"), scheduler=scheduler, **kwargs)
-    assert len(here) == 6 and [(r.scan, r.method) for r in here] == [(r.scan, r.method) for r in there]
+    key = [(r.scan, r.method, r.seed) for r in here]
+    assert len(here) == 12 and key == [(r.scan, r.method, r.seed) for r in there]
     for a, b in zip(here, there):
         assert a.found and b.found and (a.x, a.y, a.z) == (b.x, b.y, b.z)
 
