@@ -1,0 +1,53 @@
+"""The plan in the controller's units: joint setpoints [deg] and speed references [deg/s] every 4 ms."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mooring.controller.errors import ControllerError
+
+
+class SetpointOutOfLimits(ControllerError):
+    """A setpoint lies outside the arm's joint limits (names the joint, the sample and the numbers)."""
+
+    def __init__(self, joint: int, sample: int, value_deg: float, lo_deg: float, hi_deg: float) -> None:
+        self.joint, self.sample, self.value_deg = joint, sample, value_deg
+        super().__init__(
+            f"setpoint {sample} of joint {joint + 1} is {value_deg:.3f} deg, outside its limits "
+            f"[{lo_deg:.3f}, {hi_deg:.3f}] deg: nothing is streamed"
+        )
+
+
+@dataclass(frozen=True)
+class Setpoints:
+    """``q_deg`` (N, nq) [deg] and ``qd_deg_s`` (N, nq) [deg/s] at the period ``dt_s`` [s]."""
+
+    q_deg: np.ndarray
+    qd_deg_s: np.ndarray
+    dt_s: float
+
+    @staticmethod
+    def from_trajectory(q_rad: np.ndarray, qd_rad_s: np.ndarray, dt_s: float) -> Setpoints:
+        q = np.degrees(np.asarray(q_rad, float))
+        qd = np.degrees(np.asarray(qd_rad_s, float))
+        if q.ndim != 2 or q.shape != qd.shape or len(q) < 1 or not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            raise ValueError("setpoints need finite q and qd arrays of the same shape (N, nq)")
+        return Setpoints(q, qd, float(dt_s))
+
+    def __len__(self) -> int:
+        return len(self.q_deg)
+
+    @property
+    def nq(self) -> int:
+        return int(self.q_deg.shape[1])
+
+    def check_limits(self, q_min_deg: np.ndarray, q_max_deg: np.ndarray) -> None:
+        """``SetpointOutOfLimits`` for the first sample outside [q_min, q_max] [deg]."""
+        bad = (self.q_deg < q_min_deg) | (self.q_deg > q_max_deg)
+        if bad.any():
+            sample, joint = (int(v) for v in np.argwhere(bad)[0])
+            raise SetpointOutOfLimits(
+                joint, sample, float(self.q_deg[sample, joint]), float(q_min_deg[joint]), float(q_max_deg[joint])
+            )

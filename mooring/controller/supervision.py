@@ -1,0 +1,123 @@
+"""What the EGM sensor checks on every ``EgmRobot``, and the stream's report.
+
+Each check returns ``None`` when the message is acceptable or a :class:`LinkError` naming what failed; the
+streamer ends the stream on the first one (exit 5). Timing statistics are summarised as p50/p99/max.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mooring.controller import egm_schema as egm
+from mooring.controller.errors import LinkError
+
+_MOTORS = {0: "undefined", 1: "on", 2: "off"}
+_MCI = {0: "undefined", 1: "error", 2: "stopped", 3: "running"}
+_RAPID = {0: "undefined", 1: "stopped", 2: "running"}
+
+
+def feedback_deg(msg: Any, nq: int) -> tuple[np.ndarray | None, LinkError | None]:
+    """The feedback joints [deg] of an ``EgmRobot``, or the refusal (missing, wrong count, not finite)."""
+    if not msg.HasField("feedBack") or not msg.feedBack.HasField("joints"):
+        return None, LinkError("no_feedback", "the controller's EgmRobot carries no joint feedback")
+    q = np.array(msg.feedBack.joints.joints, float)
+    if q.shape != (nq,):
+        return None, LinkError(
+            "joint_count", f"the controller reports {len(q)} joints but the plan has {nq}: wrong robot or EGM setup"
+        )
+    if not np.isfinite(q).all():
+        return None, LinkError("feedback_not_finite", "the controller's joint feedback is not finite")
+    return q, None
+
+
+def state_error(msg: Any, first: bool) -> LinkError | None:
+    """Motors on, MCI running, RAPID running (or undefined, a controller quirk after restart)."""
+    motors = msg.motorState.state if msg.HasField("motorState") else 0
+    mci = msg.mciState.state if msg.HasField("mciState") else 0
+    rapid = msg.rapidExecState.state if msg.HasField("rapidExecState") else 0
+    when = "at the start" if first else "mid-stream"
+    if motors != egm.MOTORS_ON:
+        return LinkError("motors_off", f"the controller reports motors {_MOTORS.get(motors, motors)} {when}")
+    if rapid not in (egm.RAPID_RUNNING, egm.RAPID_UNDEFINED):
+        return LinkError("rapid_stopped", f"the controller reports RAPID {_RAPID.get(rapid, rapid)} {when}")
+    if mci != egm.MCI_RUNNING:
+        return LinkError("mci_not_running", f"the controller reports the EGM motion {_MCI.get(mci, mci)} {when}")
+    return None
+
+
+class TrackingMonitor:
+    """Per-joint distance [deg] of the feedback from the nearest setpoint sent in the last ``window_s``.
+
+    The servo lags its reference by its delay and time constant, so the feedback is compared with the
+    recent setpoints (the path just commanded), not only with the newest one.
+    """
+
+    def __init__(self, window_s: float, start_deg: np.ndarray) -> None:
+        self.window_s = window_s
+        self.recent: deque[tuple[float, np.ndarray]] = deque()
+        self.start_deg = start_deg
+        self.max_error_deg = 0.0
+
+    def sent(self, t_s: float, setpoint_deg: np.ndarray) -> None:
+        self.recent.append((t_s, setpoint_deg))
+        while len(self.recent) > 1 and self.recent[0][0] < t_s - self.window_s:
+            self.recent.popleft()
+
+    def error(self, feedback: np.ndarray) -> float:
+        refs = [sp for _, sp in self.recent] or [self.start_deg]
+        err = float(min(np.abs(feedback - sp).max() for sp in refs))
+        self.max_error_deg = max(self.max_error_deg, err)
+        return err
+
+
+def stats_ms(intervals_s: list[float] | np.ndarray) -> dict[str, float | None]:
+    """p50 / p99 / max of intervals, in ms (None when there are none)."""
+    a = 1e3 * np.asarray(intervals_s, float)
+    if a.size == 0:
+        return {"p50": None, "p99": None, "max": None}
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
+@dataclass
+class StreamReport:
+    """The stream's outcome; ``to_json`` is the ``stream`` section of the plan's JSON.
+
+    ``cycles`` EgmSensor messages sent (one per answered EgmRobot), ``lost_cycles`` controller cycles whose
+    EgmRobot never arrived (gaps in its seqno), ``late_cycles`` EgmRobot messages already superseded by a
+    newer one when read (answered only the newest), ``duplicates`` repeated seqnos (ignored).
+    """
+
+    ok: bool = False
+    reason: str | None = None
+    fault: str | None = None
+    cycles: int = 0
+    late_cycles: int = 0
+    lost_cycles: int = 0
+    duplicates: int = 0
+    max_tracking_error_deg: float = 0.0
+    duration_s: float = 0.0
+    samples_sent: int = 0
+    samples_total: int = 0
+    period_s: list[float] = field(default_factory=list)
+    answer_s: list[float] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "ok": self.ok,
+            "reason": self.reason,
+            "fault": self.fault,
+            "cycles": self.cycles,
+            "late_cycles": self.late_cycles,
+            "lost_cycles": self.lost_cycles,
+            "duplicates": self.duplicates,
+            "max_tracking_error_deg": round(self.max_tracking_error_deg, 6),
+            "duration_s": round(self.duration_s, 6),
+            "samples_sent": self.samples_sent,
+            "samples_total": self.samples_total,
+            "period_ms": stats_ms(self.period_s),
+            "answer_ms": stats_ms(self.answer_s),
+        }
