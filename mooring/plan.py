@@ -6,6 +6,7 @@ and exit with a code that says what happened (see :class:`mooring.errors.ExitCod
 
     0 a verified plan was made        2 unreadable or invalid input (scan, joints, configuration)
     3 no bollard in the scan          4 the bollard was found but no safe plan exists
+    5 the controller link failed or refused (``--egm``; see :mod:`mooring.controller`)
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from mooring.controller import cli as controller_cli
 from mooring.errors import ExitCode
 from perception.evaluation.jsonable import jsonable
 
@@ -146,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m mooring.plan",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan",
+        epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan, 5 controller link failed",
     )
     ap.add_argument("scene", type=Path, nargs="?", help="the lidar scan (PCD: ascii, binary or binary_compressed)")
     ap.add_argument("--method", choices=("mfcm", "3dfm"), help="detector (default from the config: mfcm)")
@@ -168,6 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print the effective site configuration (every key of every section) as TOML and exit",
     )
+    controller_cli.add_arguments(ap)  # --rapid, --egm
     return ap
 
 
@@ -219,6 +222,10 @@ def _run(args: argparse.Namespace) -> int:
 
     t0 = time.perf_counter()
     args.scene = bundled_scene(args.scene)
+    try:
+        link_cfg = controller_cli.config_from_args(args)
+    except controller_cli.ControllerConfigError as exc:
+        return _fail(ExitCode.BAD_INPUT, str(exc))
     if not args.scene.exists():
         return _fail(ExitCode.BAD_INPUT, f"the scan {args.scene} does not exist")
     try:
@@ -259,10 +266,11 @@ def _run(args: argparse.Namespace) -> int:
     result = pipeline.run(scan, q, args.method)
     timing = {"read": 1e3 * (t_read - t0), "setup": 1e3 * (t_setup - t_read), **result.timing_ms}
     timing.setdefault("plan", 0.0)
+    link = controller_cli.deliver(args, result, pipeline, link_cfg) if args.rapid or args.egm else None
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         # Strict JSON for the tools that read it: numpy types made plain, NaN/inf written as null.
-        doc = jsonable(result_json(result, pipeline, timing))
+        doc = jsonable({**result_json(result, pipeline, timing), **(link.json if link else {})})
         args.json.write_text(json.dumps(doc, indent=1, allow_nan=False))
     if args.csv and result.plan:
         write_csv(args.csv, result.plan.trajectory)
@@ -274,6 +282,8 @@ def _run(args: argparse.Namespace) -> int:
         return _fail(ExitCode.NOT_FOUND, f"no bollard found in {args.scene}: {result.detection.reason}")
     if result.plan is None:
         return _fail(ExitCode.NO_PLAN, f"no feasible plan: {result.plan_error}")
+    if link and link.code:
+        return _fail(ExitCode(link.code), link.message)
     return int(ExitCode.OK)
 
 

@@ -41,7 +41,8 @@ class ControllerConfig:
       the longest hold after the last sample [s].
     RAPID export:
       ``rapid_max_deviation_deg``: largest joint-space (Euclidean, degrees) distance of any 4 ms sample from
-      the piecewise-linear path through the knots; ``rapid_min_segment_s`` the shortest move [s];
+      the piecewise-linear path through the knots, and from that path's constant-speed point at the
+      sample's time (see :mod:`mooring.controller.knots`); ``rapid_min_segment_s`` the shortest move [s];
       ``rapid_zone`` fly-by zone between knots; ``rapid_speed`` the speeddata the ``\\T`` moves carry;
       ``rapid_start_speed`` the first move to the plan's start; ``module_name``, ``tool_name`` identifiers.
     The tool (the rope gripper; the TCP comes from the robot's configuration):

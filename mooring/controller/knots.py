@@ -1,10 +1,13 @@
-"""Decimate a 4 ms joint trajectory to MoveAbsJ knots under a joint-space error bound.
+r"""Decimate a 4 ms joint trajectory to MoveAbsJ knots under a joint-space error bound.
 
 A ``MoveAbsJ`` moves every axis along a straight line in joint space between two jointtargets, so the path
-the controller runs through the knots is the polyline through them. :func:`decimate` keeps the first and
+the controller runs through the knots is the polyline through them; with ``\T`` each move takes the plan's
+time between its knots, at about constant speed when the moves fly by. :func:`decimate` keeps the first and
 last sample, every phase boundary and both ends of every standstill (so the plan's stops and dwell keep
-their times), and in between picks knots greedily: each segment is the longest one whose polyline stays
-within ``max_deviation_deg`` of every sample it spans, and no shorter than ``min_segment_samples``.
+their times), and in between picks knots greedily: each segment is the longest one, no shorter than
+``min_segment_samples``, whose samples all lie within ``max_deviation_deg`` of the point moving at constant
+speed along the segment at the same time (:func:`timed_deviation`). That point lies on the polyline, so the
+path bound (:func:`segment_deviation`, every sample's distance from the polyline) holds too.
 """
 
 from __future__ import annotations
@@ -27,11 +30,20 @@ def segment_deviation(q_deg: np.ndarray, a: int, b: int) -> np.ndarray:
     return np.linalg.norm(p - s[:, None] * d, axis=1)
 
 
-def polyline_deviation(q_deg: np.ndarray, knots: np.ndarray) -> np.ndarray:
-    """Per sample, its distance [deg] from the knot polyline's segment that spans it."""
+def timed_deviation(q_deg: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Euclidean distance [deg] of samples ``a..b`` from the constant-speed point of the segment at their
+    times (the samples are evenly spaced in time)."""
+    s = np.arange(b - a + 1) / (b - a)
+    return np.linalg.norm(q_deg[a : b + 1] - (q_deg[a] + s[:, None] * (q_deg[b] - q_deg[a])), axis=1)
+
+
+def polyline_deviation(q_deg: np.ndarray, knots: np.ndarray, timed: bool = False) -> np.ndarray:
+    """Per sample, its distance [deg] from the knot polyline's segment that spans it (``timed``: from the
+    constant-speed point at its time)."""
     out = np.zeros(len(q_deg))
+    dev = timed_deviation if timed else segment_deviation
     for a, b in zip(knots[:-1], knots[1:]):
-        out[a : b + 1] = np.maximum(out[a : b + 1], segment_deviation(q_deg, int(a), int(b)))
+        out[a : b + 1] = np.maximum(out[a : b + 1], dev(q_deg, int(a), int(b)))
     return out
 
 
@@ -86,7 +98,7 @@ def _balance_tail(q_deg: np.ndarray, knots: list[int], m: int, tol: float) -> No
                 continue
             inner = [a + round(i * (end - a) / count) for i in range(1, count)]
             points = [a, *inner, end]
-            if all(segment_deviation(q_deg, p, r).max() <= tol for p, r in zip(points[:-1], points[1:])):
+            if all(timed_deviation(q_deg, p, r).max() <= tol for p, r in zip(points[:-1], points[1:])):
                 knots[-j:] = [*inner, end]
                 return
 
@@ -103,10 +115,10 @@ def _anchors(forced: list[int], m: int, n: int) -> list[int]:
 
 def _longest(q_deg: np.ndarray, a: int, end: int, m: int, tol: float) -> int:
     """The farthest b in (a, end] with a valid segment a-b, leaving no tail shorter than ``m`` before end."""
-    if end - a <= m or segment_deviation(q_deg, a, end).max() <= tol:
-        if segment_deviation(q_deg, a, end).max() > tol:
+    if end - a <= m or timed_deviation(q_deg, a, end).max() <= tol:
+        if timed_deviation(q_deg, a, end).max() > tol:
             raise RapidExportError(
-                f"the samples {a}..{end} deviate {segment_deviation(q_deg, a, end).max():.3f} deg from one "
+                f"the samples {a}..{end} deviate {timed_deviation(q_deg, a, end).max():.3f} deg from one "
                 f"segment, more than {tol} deg, and are shorter than the minimum segment",
                 sample=a,
             )
@@ -114,7 +126,7 @@ def _longest(q_deg: np.ndarray, a: int, end: int, m: int, tol: float) -> int:
     b_ok = None
     b = a + m
     while b < end:
-        if segment_deviation(q_deg, a, b).max() > tol:
+        if timed_deviation(q_deg, a, b).max() > tol:
             break
         b_ok = b
         b += 1
@@ -126,7 +138,7 @@ def _longest(q_deg: np.ndarray, a: int, end: int, m: int, tol: float) -> int:
         )
     if end - b_ok < m:  # a short tail would remain: end this segment earlier so that the rest is m long
         for b in range(min(b_ok, end - m), a + m - 1, -1):
-            if segment_deviation(q_deg, a, b).max() <= tol:
+            if timed_deviation(q_deg, a, b).max() <= tol:
                 return b
         # no such b: the tail segment stays short (it ends on an anchor)
     return b_ok

@@ -18,6 +18,9 @@ from mooring.controller.config import ControllerConfig
 from mooring.controller.knots import decimate, polyline_deviation, standstill_bounds
 
 EXTERNAL_UNUSED = "[9E9,9E9,9E9,9E9,9E9,9E9]"
+# Jointtargets are written to 1e-4 deg: the knots are chosen within the bound less this margin, so the
+# module as written (each knot moved by at most sqrt(6) * 0.5e-4 deg) still holds the bound.
+ROUNDING_MARGIN_DEG = 3e-4
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ class RapidProgram:
     text: str
     knots: np.ndarray
     max_deviation_deg: float  # largest sample distance from the knot polyline [deg]
+    max_timed_deviation_deg: float  # largest sample distance from the constant-speed point at its time [deg]
     min_segment_s: float  # shortest knot-to-knot move [s]
 
 
@@ -82,15 +86,17 @@ def write_program(
     q_deg = np.degrees(q_rad)
     m = int(np.ceil(cfg.rapid_min_segment_s / dt_s - 1e-9))
     forced = [*phase_bounds, *standstill_bounds(np.degrees(qd_rad_s))]
-    knots = decimate(q_deg, cfg.rapid_max_deviation_deg, m, forced)
+    knots = decimate(q_deg, cfg.rapid_max_deviation_deg - ROUNDING_MARGIN_DEG, m, forced)
     deviation = float(polyline_deviation(q_deg, knots).max())
+    timed = float(polyline_deviation(q_deg, knots, timed=True).max())
     durations = np.diff(t[knots])
     lines = [f"MODULE {cfg.module_name}"]
     lines += [f"    ! {line}" for line in made_by]
     lines += [
-        f"    ! {len(t)} samples at {1e3 * dt_s:g} ms, {float(t[-1] - t[0]):.3f} s -> {len(knots)} knots; "
-        f"path within {deviation:.3f} deg of every sample (bound {cfg.rapid_max_deviation_deg:g} deg, "
-        f"joint space), shortest move {durations.min():.3f} s (minimum {cfg.rapid_min_segment_s:g} s)",
+        f"    ! {len(t)} samples at {1e3 * dt_s:g} ms, {float(t[-1] - t[0]):.3f} s -> {len(knots)} knots, "
+        f"shortest move {durations.min():.3f} s (minimum {cfg.rapid_min_segment_s:g} s)",
+        f"    ! every sample within {deviation:.3f} deg of the knot path and {timed:.3f} deg of its point at the "
+        f"sample's time (bound {cfg.rapid_max_deviation_deg:g} deg, joint space)",
         "    ! Joint angles [deg]; \\T is each move's time [s]; the first move goes to the plan's start.",
         f"    PERS tooldata {cfg.tool_name} := {tooldata(tool, cfg)};",
         "",
@@ -105,5 +111,9 @@ def write_program(
         )
     lines += ["    ENDPROC", "ENDMODULE", ""]
     return RapidProgram(
-        text="\n".join(lines), knots=knots, max_deviation_deg=deviation, min_segment_s=float(durations.min())
+        text="\n".join(lines),
+        knots=knots,
+        max_deviation_deg=deviation,
+        max_timed_deviation_deg=timed,
+        min_segment_s=float(durations.min()),
     )

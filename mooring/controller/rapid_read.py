@@ -110,6 +110,7 @@ class ParseBack:
     plan_duration_s: float
     max_knot_time_error_s: float  # knot's cumulative \T vs the time of the plan's sample at that knot
     max_path_deviation_deg: float  # every sample's distance from the knot polyline (Euclidean)
+    max_timed_deviation_deg: float  # every sample's distance from the knot path's point at its time
     max_speed_ratio: float  # largest |dq|/T over v_max of a move (<= 1 within the speed limits)
     max_limit_excess_deg: float  # largest excursion of a jointtarget beyond the position limits (<= 0 inside)
 
@@ -137,6 +138,8 @@ def compare(
         length2 = float(seg @ seg)
         s = np.clip(p @ seg / length2, 0.0, 1.0) if length2 > 1e-18 else np.zeros(len(p))
         dev = np.minimum(dev, np.linalg.norm(p - s[:, None] * seg, axis=1))
+    on_path = np.stack([np.interp(t, times, knots_deg[:, j]) for j in range(knots_deg.shape[1])], axis=1)
+    timed = np.linalg.norm(on_path - q_deg, axis=1)
     speed = np.abs(np.diff(knots_deg[1:], axis=0)) / np.array([mv.time_s for mv in moves[2:]])[:, None]
     return ParseBack(
         n_moves=len(moves),
@@ -146,6 +149,7 @@ def compare(
         plan_duration_s=float(t[-1] - t[0]),
         max_knot_time_error_s=float(knot_err_s.max()),
         max_path_deviation_deg=float(dev.max()),
+        max_timed_deviation_deg=float(timed.max()),
         max_speed_ratio=float((speed / v_max_deg_s).max()) if len(speed) else 0.0,
         max_limit_excess_deg=float(np.maximum(knots_deg - q_max_deg, q_min_deg - knots_deg).max()),
     )
@@ -175,7 +179,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"({100 * abs(fig.duration_s / fig.plan_duration_s - 1):.2f} %); knots off their samples' times by "
         f"<= {1e3 * fig.max_knot_time_error_s:.2f} ms"
     )
-    print(f"path     every sample within {fig.max_path_deviation_deg:.3f} deg of the knot polyline")
+    print(
+        f"path     every sample within {fig.max_path_deviation_deg:.3f} deg of the knot polyline and "
+        f"{fig.max_timed_deviation_deg:.3f} deg of its point at the sample's time (constant speed between knots)"
+    )
     print(
         f"limits   moves at <= {100 * fig.max_speed_ratio:.0f} % of {robot_name}'s joint speeds; jointtargets "
         f"{-fig.max_limit_excess_deg:.2f} deg or more inside the position limits"

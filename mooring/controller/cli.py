@@ -1,0 +1,155 @@
+"""The controller's part of ``python -m mooring.plan``: the ``--rapid`` and ``--egm`` options.
+
+``add_arguments`` declares them, ``config_from_args`` validates them before any work is done (a bad
+endpoint is the CLI's exit 2), and ``deliver`` runs after a verified plan: it writes the RAPID module and/or
+streams the plan over EGM, and returns what the JSON gains (``stream``) and the exit code when the link failed
+(5) or the plan cannot be written as a program (4).
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mooring.controller.config import ControllerConfig
+from mooring.controller.errors import ControllerConfigError, RapidExportError
+from mooring.controller.rapid import ToolFrame, plan_digest, write_program
+from mooring.controller.setpoints import SetpointOutOfLimits, Setpoints
+from mooring.controller.streamer import EgmStreamer
+from mooring.errors import ExitCode
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """``--rapid OUT.mod`` and ``--egm [HOST:]PORT``."""
+    ap.add_argument("--rapid", type=Path, metavar="OUT.mod", help="write the plan as a RAPID module (MoveAbsJ \\T)")
+    ap.add_argument(
+        "--egm",
+        metavar="[HOST:]PORT",
+        help="stream the plan to an ABB controller over EGM, listening on HOST (default 127.0.0.1) and PORT",
+    )
+
+
+def config_from_args(args: argparse.Namespace, base: ControllerConfig | None = None) -> ControllerConfig:
+    """The controller settings with ``--egm``'s endpoint applied; ``ControllerConfigError`` when invalid."""
+    cfg = base or ControllerConfig()
+    return cfg.with_endpoint(args.egm) if getattr(args, "egm", None) else cfg
+
+
+@dataclass
+class Delivery:
+    """What ``deliver`` did: ``json`` entries for the output document, and a failure's exit code."""
+
+    json: dict[str, Any] = field(default_factory=dict)
+    code: int = 0
+    message: str = ""
+
+
+def tool_frame(robot: Any) -> ToolFrame:
+    """The gripper's TCP (``robot.tcp_frame``) in the flange frame ``robot.tool_frame`` (ABB's tool0)."""
+    import pinocchio as pin
+
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, np.asarray(robot.q_observe, float))
+    T = data.oMf[robot.frame_id(robot.tool_frame)].inverse() * data.oMf[robot.frame_id(robot.tcp_frame)]
+    x, y, z, w = (float(v) for v in pin.Quaternion(T.rotation).coeffs())
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    xyz = tuple(float(v) for v in np.round(T.translation, 9))
+    return ToolFrame(xyz_m=(xyz[0], xyz[1], xyz[2]), quat_wxyz=(w, x, y, z))
+
+
+def _version() -> str:
+    try:
+        return metadata.version("mooring-stack")
+    except metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def deliver(args: argparse.Namespace, result: Any, pipeline: Any, cfg: ControllerConfig) -> Delivery:
+    """Write ``--rapid`` and/or stream ``--egm`` for a verified plan (nothing when there is none)."""
+    out = Delivery()
+    if result.plan is None or result.plan.trajectory is None:
+        return out
+    robot, traj = pipeline.robot, result.plan.trajectory
+    if robot.nq != 6 or not robot.name.startswith("abb"):
+        out.code, out.message = (
+            int(ExitCode.BAD_INPUT),
+            (
+                f"--rapid and --egm drive a six-axis ABB arm; the configured robot is {robot.name} with {robot.nq} joints"
+            ),
+        )
+        return out
+    if args.rapid:
+        try:
+            _write_rapid(args.rapid, traj, robot, result, cfg)
+        except RapidExportError as exc:
+            out.code, out.message = int(ExitCode.NO_PLAN), f"no RAPID program within the bounds: {exc}"
+            return out
+        except OSError as exc:
+            out.code, out.message = int(ExitCode.BAD_INPUT), f"cannot write {args.rapid}: {exc.strerror or exc}"
+            return out
+    if args.egm:
+        return _stream(traj, robot, cfg, out, quiet=bool(getattr(args, "quiet", False)))
+    return out
+
+
+def _write_rapid(path: Path, traj: Any, robot: Any, result: Any, cfg: ControllerConfig) -> None:
+    made_by = [
+        f"Made by mooring-stack {_version()} (python -m mooring.plan --rapid, mooring.controller.rapid)",
+        f"scene {result.scene}, method {result.method}, robot {robot.name}, plan sha256 "
+        f"{plan_digest(traj.t, traj.q)}; tool {cfg.tool_name}: TCP {robot.tcp_frame} in {robot.tool_frame}",
+    ]
+    bounds = tuple(sorted({int(i) for span in traj.phases.values() for i in (span[0], span[1] - 1)}))
+    program = write_program(traj.t, traj.q, traj.qd, traj.dt_s, tool_frame(robot), cfg, made_by, bounds)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(program.text)
+    print(
+        f"rapid    {path}: the start + {len(program.knots) - 1} timed moves, path within {program.max_deviation_deg:.3f} deg of the plan "
+        f"({program.max_timed_deviation_deg:.3f} deg in time), "
+        f"shortest move {program.min_segment_s:.3f} s"
+    )
+
+
+def _stream(traj: Any, robot: Any, cfg: ControllerConfig, out: Delivery, quiet: bool) -> Delivery:
+    try:
+        setpoints = Setpoints.from_trajectory(traj.q, traj.qd, traj.dt_s)
+        setpoints.check_limits(np.degrees(robot.limits.q_min), np.degrees(robot.limits.q_max))
+        streamer = EgmStreamer(setpoints, cfg)
+    except (SetpointOutOfLimits, ValueError) as exc:
+        out.code, out.message = int(ExitCode.NO_PLAN), str(exc)
+        return out
+    try:
+        with streamer:
+            host, port = streamer.address
+            print(
+                f"egm      listening on {host}:{port} for the controller (up to {cfg.first_message_timeout_s:g} s); "
+                f"plan {traj.duration_s:.2f} s, {len(setpoints)} setpoints",
+                flush=True,
+            )
+            report = streamer.run()
+    except OSError as exc:
+        out.code = int(ExitCode.LINK_FAILED)
+        out.message = f"cannot listen on {cfg.host}:{cfg.port}: {exc.strerror or exc}"
+        out.json["stream"] = {"ok": False, "reason": out.message, "cycles": 0}
+        return out
+    out.json["stream"] = report.to_json()
+    if not quiet:
+        period = report.to_json()["period_ms"]
+        timing = "" if period["p50"] is None else f", period p50/p99 {period['p50']:.2f}/{period['p99']:.2f} ms"
+        state = "OK" if report.ok else "FAILED"
+        print(
+            f"egm      {state}: {report.cycles} cycles, {report.samples_sent}/{report.samples_total} samples, "
+            f"{report.lost_cycles} lost, {report.late_cycles} late, tracking <= "
+            f"{report.max_tracking_error_deg:.3f} deg{timing}"
+        )
+    if not report.ok:
+        out.code, out.message = int(ExitCode.LINK_FAILED), f"the controller link failed: {report.reason}"
+    return out
+
+
+__all__ = ["ControllerConfigError", "Delivery", "add_arguments", "config_from_args", "deliver"]
