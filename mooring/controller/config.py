@@ -60,7 +60,7 @@ class ControllerConfig:
     tracking_error_deg: float = 2.0
     tracking_window_s: float = 0.12
     converge_deg: float = 0.1
-    settle_s: float = 1.0
+    settle_s: float = 0.2
     final_hold_timeout_s: float = 3.0
     rapid_max_deviation_deg: float = 0.5
     rapid_min_segment_s: float = 0.04

@@ -83,8 +83,8 @@ class SimConfig:
     q_max_deg: tuple[float, ...] = IRB4600_Q_MAX_DEG
     v_max_deg_s: tuple[float, ...] = IRB4600_V_MAX_DEG_S
     cond_band_deg: float = 0.1
-    cond_time_s: float = 0.5
-    comm_timeout_s: float = 1.0
+    cond_time_s: float = 60.0  # MooringEGM.mod: long, so the sensor ends the motion (see its comments)
+    comm_timeout_s: float = 0.5  # MooringEGM.mod comm_timeout
     first_answer_timeout_s: float = 30.0
     max_s: float = 120.0
 
