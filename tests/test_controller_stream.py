@@ -1,0 +1,204 @@
+"""The EGM sensor against the loopback controller simulator, in-process on 127.0.0.1 with ephemeral ports.
+
+Short plans (0.6-1 s of 4 ms samples) keep each run about a second; the full-length run through the CLI is
+in ``test_controller_cli.py``. Timing is judged by rates over a run, never by a single cycle.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mooring.controller.bench import START_DEG
+from mooring.controller.config import ControllerConfig
+from mooring.controller.setpoints import Setpoints
+from mooring.controller.sim import (
+    IRB4600_Q_MAX_DEG,
+    IRB4600_Q_MIN_DEG,
+    IRB4600_V_MAX_DEG_S,
+    ControllerSim,
+    Faults,
+    SimConfig,
+    SimResult,
+)
+from mooring.controller.streamer import EgmStreamer
+from mooring.controller.supervision import StreamReport
+
+AMPLITUDE_DEG = np.array([10.0, 8.0, -8.0, 15.0, -10.0, 20.0])
+
+
+def min_jerk(duration_s: float, dt_s: float = 0.004) -> Setpoints:
+    """Rest to rest from START_DEG by AMPLITUDE_DEG in ``duration_s`` [s]."""
+    t = np.arange(0.0, duration_s + 1e-9, dt_s)
+    s = t / duration_s
+    p = 10 * s**3 - 15 * s**4 + 6 * s**5
+    pd = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration_s
+    return Setpoints(START_DEG + p[:, None] * AMPLITUDE_DEG, pd[:, None] * AMPLITUDE_DEG, dt_s)
+
+
+def stream(
+    plan: Setpoints,
+    faults: Faults | None = None,
+    cfg: ControllerConfig | None = None,
+    start_offset_deg: np.ndarray | None = None,
+    with_sim: bool = True,
+    **sim_changes: object,
+) -> tuple[StreamReport, SimResult | None]:
+    cfg = cfg or ControllerConfig(port=0, first_message_timeout_s=3.0)
+    start = plan.q_deg[0] + (0.0 if start_offset_deg is None else start_offset_deg)
+    with EgmStreamer(plan, cfg) as streamer:
+        if not with_sim:
+            return streamer.run(), None
+        sim_cfg = SimConfig(
+            sensor=streamer.address, start_deg=tuple(start), comm_timeout_s=0.2, first_answer_timeout_s=0.5, max_s=20
+        )
+        sim = ControllerSim(replace(sim_cfg, **sim_changes), faults)
+        box: dict[str, SimResult] = {}
+        thread = threading.Thread(target=lambda: box.setdefault("r", sim.run()))
+        thread.start()
+        try:
+            report = streamer.run()
+        finally:
+            thread.join(timeout=30)
+    return report, box["r"]
+
+
+def received(sim: SimResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = np.array([r[2] for r in sim.received]).reshape(-1, 6)
+    v = np.array([r[3] for r in sim.received]).reshape(-1, 6)
+    return q, v, np.array([r[1] for r in sim.received], int)
+
+
+def assert_plan_in_order(plan: Setpoints, q: np.ndarray, upto: int | None = None) -> None:
+    """The received setpoints are the plan's samples in order (never skipped, never repeated) [deg]."""
+    n = min(len(plan), len(q)) if upto is None else upto
+    assert np.abs(q[:n] - plan.q_deg[:n]).max() <= 0.05
+
+
+def max_step(q: np.ndarray) -> float:
+    return float(np.abs(np.diff(q, axis=0)).max())
+
+
+@pytest.fixture(scope="module")
+def nominal() -> tuple[Setpoints, StreamReport, SimResult]:
+    plan = min_jerk(1.0)
+    report, sim = stream(plan)
+    assert sim is not None
+    return plan, report, sim
+
+
+def test_nominal_stream_is_the_plan_one_setpoint_per_cycle(nominal: tuple[Setpoints, StreamReport, SimResult]) -> None:
+    plan, report, sim = nominal
+    assert report.ok and report.reason is None and report.samples_sent == len(plan)
+    q, v, seq = received(sim)
+    assert len(q) == report.cycles  # one EgmSensor per answered EgmRobot
+    assert np.array_equal(seq, np.arange(1, len(seq) + 1))  # increasing seqno
+    assert_plan_in_order(plan, q)
+    assert np.abs(v[: len(plan)] - plan.qd_deg_s).max() <= 0.05  # speedRef = the plan's velocities [deg/s]
+    tail = q[len(plan) :]
+    assert len(tail) > 0 and np.abs(tail - plan.q_deg[-1]).max() == 0 and np.abs(v[len(plan) :]).max() == 0
+    assert np.abs(q[-1] - plan.q_deg[-1]).max() <= 1e-9  # ends on the last point
+    assert (q >= IRB4600_Q_MIN_DEG).all() and (q <= IRB4600_Q_MAX_DEG).all()
+    assert (np.abs(v) <= IRB4600_V_MAX_DEG_S).all()
+    assert np.abs(np.array(sim.feedback_deg[-1]) - plan.q_deg[-1]).max() <= ControllerConfig().converge_deg
+    assert report.max_tracking_error_deg < ControllerConfig().tracking_error_deg
+
+
+def test_cycle_timing_rates(nominal: tuple[Setpoints, StreamReport, SimResult]) -> None:
+    """Rates over the run (robust to a loaded machine): most periods near 4 ms, most answers within a cycle."""
+    _, report, sim = nominal
+    period = np.diff(sim.send_times_s)
+    assert 0.0036 <= float(np.median(period)) <= 0.0044
+    assert float(np.mean(np.abs(period - 0.004) <= 0.001)) >= 0.8
+    assert float(np.mean(np.asarray(sim.rtt_s) < 0.004)) >= 0.8
+    assert (report.late_cycles + report.lost_cycles) / report.cycles <= 0.1
+
+
+@pytest.mark.parametrize(
+    "faults, check",
+    [
+        (Faults(loss=0.05, seed=3), lambda r: 0.015 <= r.lost_cycles / r.cycles <= 0.1),
+        (Faults(burst_at=40, burst_cycles=10), lambda r: r.lost_cycles >= 10),
+        (Faults(silence_at=40, silence_ms=60.0), lambda r: r.lost_cycles >= 14),
+        (Faults(duplicate=0.2, seed=1), lambda r: r.duplicates > 10),
+        (Faults(jitter_ms=6.0, seed=2), lambda r: r.late_cycles > 0),
+        (Faults(delay_ms=20.0), lambda r: r.max_tracking_error_deg < ControllerConfig().tracking_error_deg),
+    ],
+    ids=["loss", "burst", "short-silence", "duplicates", "jitter", "delay"],
+)
+def test_faults_the_stream_rides_through(faults: Faults, check) -> None:
+    plan = min_jerk(0.6)
+    report, sim = stream(plan, faults)
+    assert sim is not None
+    assert report.ok, report.reason
+    assert check(report)
+    q, _, _ = received(sim)
+    assert_plan_in_order(plan, q)  # lost or late cycles delay the plan, never skip it ahead
+    assert max_step(q) <= max_step(plan.q_deg) + 1e-9  # no jump after a gap
+    assert np.abs(q[-1] - plan.q_deg[-1]).max() <= 1e-9
+
+
+@pytest.mark.parametrize(
+    "faults, fault, words",
+    [
+        (Faults(silence_at=40, silence_ms=200.0), "comm_timeout", "silent for more than 100 ms"),
+        (Faults(seqno_reset_at=40), "seqno_reset", "restarted its EGM session"),
+        (Faults(motors_off_at=40), "motors_off", "motors off mid-stream"),
+        (Faults(rapid_stopped_at=40), "rapid_stopped", "RAPID stopped mid-stream"),
+        (Faults(stall_at=40), "tracking_error", "from the commanded path"),
+    ],
+    ids=["long-silence", "seqno-reset", "motors-off", "rapid-stopped", "stall"],
+)
+def test_faults_that_end_the_stream_mid_way(faults: Faults, fault: str, words: str) -> None:
+    plan = min_jerk(0.6)
+    report, sim = stream(plan, faults)
+    assert sim is not None
+    assert not report.ok and report.fault == fault and words in (report.reason or "")
+    assert report.reason is not None and report.reason.count(". ") == 0  # one sentence
+    assert 0 < report.samples_sent < len(plan)
+    q, v, _ = received(sim)
+    assert_plan_in_order(plan, q[:-1])
+    # the last message holds the last commanded point with zero speed: no jump, no speed left behind
+    assert np.abs(q[-1] - q[-2]).max() == 0 and np.abs(v[-1]).max() == 0
+    assert max_step(q) <= max_step(plan.q_deg) + 1e-9
+
+
+def test_wrong_joint_count_is_refused_before_any_motion() -> None:
+    report, sim = stream(min_jerk(0.6), Faults(wrong_joint_count=True))
+    assert sim is not None
+    assert report.fault == "joint_count" and "7 joints" in (report.reason or "") and sim.received == []
+
+
+def test_arm_away_from_the_start_gets_no_motion_only_a_hold() -> None:
+    plan = min_jerk(0.6)
+    offset = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    report, sim = stream(plan, start_offset_deg=offset)
+    assert sim is not None
+    assert report.fault == "away_from_start" and "joint 2" in (report.reason or "") and report.samples_sent == 0
+    q, v, _ = received(sim)
+    assert len(q) <= 1 and np.allclose(q, plan.q_deg[0] + offset, atol=1e-9) and not np.abs(v).any()
+    assert np.abs(np.array(sim.feedback_deg) - (plan.q_deg[0] + offset)).max() <= 1e-9  # it never moved
+
+
+def test_a_reference_outside_the_joint_limits_is_an_mci_error() -> None:
+    plan = min_jerk(0.6)
+    q_max = list(IRB4600_Q_MAX_DEG)
+    q_max[0] = float(plan.q_deg[0, 0] + 5.0)  # the controller's J1 limit 5 deg ahead of the start
+    report, sim = stream(plan, q_max_deg=tuple(q_max))
+    assert sim is not None and sim.mci_error is not None and "joint 1" in sim.mci_error
+    assert report.fault == "mci_not_running" and "error" in (report.reason or "")
+
+
+def test_no_controller_ends_after_the_configured_wait() -> None:
+    report, _ = stream(min_jerk(0.2), cfg=ControllerConfig(port=0, first_message_timeout_s=0.3), with_sim=False)
+    assert report.fault == "no_controller" and "within 0.3 s" in (report.reason or "") and report.cycles == 0
+
+
+def test_the_stream_report_is_the_json_section(nominal: tuple[Setpoints, StreamReport, SimResult]) -> None:
+    doc = nominal[1].to_json()
+    for key in ("ok", "reason", "cycles", "late_cycles", "lost_cycles", "max_tracking_error_deg", "duration_s"):
+        assert key in doc
+    assert doc["ok"] is True and doc["cycles"] == nominal[1].cycles and doc["duration_s"] > 1.0
