@@ -152,10 +152,13 @@ class ControllerSim:
         answered_at: float | None = None  # time of the sensor's last message
         converged_for = 0.0
         have_setpoint = False
-        t0 = time.perf_counter()
+        t0 = t_start = time.perf_counter()
         n = 0
         while not self.stop_requested:
             deadline = t0 + n * dt
+            if time.perf_counter() - deadline > 25 * dt:  # far behind (a stalled process): re-anchor the clock
+                t0 = time.perf_counter() - n * dt
+                deadline = t0 + n * dt
             # wait for the cycle's deadline, receiving the sensor's answers and sending delayed datagrams
             while True:
                 now = time.perf_counter()
@@ -184,13 +187,13 @@ class ControllerSim:
                         ref, vref, have_setpoint, answered_at = q_new, v_new, True, t_rx
             now = time.perf_counter()
             # the end conditions of EGMRunJoint
-            if answered_at is None and now - t0 > cfg.first_answer_timeout_s:
+            if answered_at is None and now - t_start > cfg.first_answer_timeout_s:
                 res.end = "no_sensor"
                 break
             if answered_at is not None and now - answered_at > cfg.comm_timeout_s:
                 res.end = "comm_timeout"
                 break
-            if now - t0 > cfg.max_s:
+            if now - t_start > cfg.max_s:
                 res.end = "max_time"
                 break
             # the servo
@@ -241,7 +244,7 @@ class ControllerSim:
                     else:
                         self._sendto(data)
                 t_send = time.perf_counter()
-                res.send_times_s.append(t_send - t0)
+                res.send_times_s.append(t_send - t_start)
             res.feedback_deg.append(pos.tolist())
             res.cycles = n + 1
             n += 1

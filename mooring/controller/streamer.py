@@ -49,6 +49,12 @@ class EgmStreamer:
         self._seqno = 0
         self._t0 = 0.0
         self._last_sent: np.ndarray | None = None  # the last commanded position [deg]
+        self._peer: Any = None  # the controller's address (where its EgmRobot came from)
+        self._clock_last: tuple[int, int] | None = None  # (seqno, tm [ms]) of the last accepted EgmRobot
+        self._clock_steps: list[float] = []
+        self._first_seq = (
+            0  # the controller's first seqno of this session  # the controller's ms per seqno step, first cycles
+        )
 
     def __enter__(self) -> EgmStreamer:
         family = socket.AF_INET6 if ipaddress.ip_address(self.cfg.host).version == 6 else socket.AF_INET
@@ -127,6 +133,8 @@ class EgmStreamer:
             if newest is None:
                 continue
             msg, peer, t_rx = newest
+            self._peer = peer
+            self._check_clock(msg, report)
             if report.cycles and last_rx:
                 report.period_s.append(t_rx - last_rx)
             last_rx = t_rx
@@ -190,6 +198,27 @@ class EgmStreamer:
                         cycle=report.cycles,
                     )
 
+    def _check_clock(self, msg: Any, report: StreamReport) -> None:
+        """The controller's own clock (``header.tm`` [ms] per seqno step) must tick at the plan's period:
+        one sample per cycle is then the plan's timing. Judged on the median of the first 25 cycles."""
+        seq, tm = int(msg.header.seqno), int(msg.header.tm)
+        if self._clock_last is not None and len(self._clock_steps) < 25:
+            last_seq, last_tm = self._clock_last
+            steps = (seq - last_seq) % _MOD
+            if 0 < steps < _HALF:
+                self._clock_steps.append(((tm - last_tm) % _MOD) / steps)
+            if len(self._clock_steps) == 25:
+                cycle_ms = float(np.median(self._clock_steps))
+                if abs(cycle_ms - 1e3 * self.cfg.cycle_s) > 1.0:
+                    self._hold(self._peer, self._last_sent)
+                    raise LinkError(
+                        "sample_rate",
+                        f"the controller's EGM cycle is {cycle_ms:.1f} ms but the plan's samples are "
+                        f"{1e3 * self.cfg.cycle_s:g} ms apart: set \\SampleRate:={1e3 * self.cfg.cycle_s:g} in EGMActJoint",
+                        cycle=report.cycles,
+                    )
+        self._clock_last = (seq, tm)
+
     def _drain(self, report: StreamReport, last_seq: int | None) -> tuple[Any, int | None]:
         """Read every queued datagram; return the newest acceptable ``(msg, peer, t_rx)`` and the seqno."""
         assert self.sock is not None
@@ -222,9 +251,12 @@ class EgmStreamer:
                     report.lost_cycles = max(0, report.lost_cycles - 1)
                     continue
                 report.lost_cycles += step - 1
+            else:
+                self._first_seq = seq
             if newest is not None:
                 report.late_cycles += 1
             newest, last_seq = (msg, peer, t_rx), seq
+            report.controller_cycles = (seq - self._first_seq) % _MOD + 1
         return newest, last_seq
 
     def _send(self, peer: Any, q_deg: np.ndarray, v_deg_s: np.ndarray) -> None:

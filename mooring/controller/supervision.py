@@ -86,7 +86,8 @@ def stats_ms(intervals_s: list[float] | np.ndarray) -> dict[str, float | None]:
 class StreamReport:
     """The stream's outcome; ``to_json`` is the ``stream`` section of the plan's JSON.
 
-    ``cycles`` EgmSensor messages sent (one per answered EgmRobot), ``lost_cycles`` controller cycles whose
+    ``cycles`` EgmSensor messages sent (one per answered EgmRobot), ``controller_cycles`` the span of the
+    controller's seqno seen (every one of them answered, late or lost), ``lost_cycles`` controller cycles whose
     EgmRobot never arrived (gaps in its seqno), ``late_cycles`` EgmRobot messages already superseded by a
     newer one when read (answered only the newest), ``duplicates`` repeated seqnos (ignored).
     """
@@ -98,6 +99,7 @@ class StreamReport:
     late_cycles: int = 0
     lost_cycles: int = 0
     duplicates: int = 0
+    controller_cycles: int = 0  # the controller's cycles seen: its seqno span (= cycles + late + lost)
     max_tracking_error_deg: float = 0.0
     duration_s: float = 0.0
     samples_sent: int = 0
@@ -114,6 +116,7 @@ class StreamReport:
             "late_cycles": self.late_cycles,
             "lost_cycles": self.lost_cycles,
             "duplicates": self.duplicates,
+            "controller_cycles": self.controller_cycles,
             "max_tracking_error_deg": round(self.max_tracking_error_deg, 6),
             "duration_s": round(self.duration_s, 6),
             "samples_sent": self.samples_sent,
