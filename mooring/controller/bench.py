@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -71,6 +72,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     received = np.array([r[2] for r in doc["received"]])
     n = min(len(received), len(plan))
     deviation = float(np.abs(received[:n] - plan.q_deg[:n]).max()) if n else float("nan")
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"machine  {os.cpu_count()} cores, load average {load} (1, 5, 15 min)")
     print(f"plan     {len(plan)} setpoints ({args.seconds:g} s at 4 ms); stream {'OK' if report.ok else report.reason}")
     print(_fmt("cycle period (sensor rx)", stats_ms(report.period_s)))
     print(_fmt("cycle period (sim tx)", doc["period_ms"]))
