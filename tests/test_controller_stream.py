@@ -6,12 +6,16 @@ in ``test_controller_cli.py``. Timing is judged by rates over a run, never by a 
 
 from __future__ import annotations
 
+import socket
 import threading
+import time
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from mooring.controller import egm_schema as egm
 from mooring.controller.bench import START_DEG
 from mooring.controller.config import ControllerConfig
 from mooring.controller.setpoints import Setpoints
@@ -28,10 +32,10 @@ from mooring.controller.streamer import EgmStreamer
 from mooring.controller.supervision import StreamReport
 
 AMPLITUDE_DEG = np.array([10.0, 8.0, -8.0, 15.0, -10.0, 20.0])
-# Runs that must ride through use a 200 ms communication timeout: the simulator shares this process (and a
+# Runs that must ride through use a 400 ms communication timeout: the simulator shares this process (and a
 # loaded 2-core machine), and a scheduler stall of its thread is not a link failure. The default 100 ms is
 # what the long-silence case checks.
-RIDE = ControllerConfig(port=0, first_message_timeout_s=3.0, comm_timeout_cycles=50)
+RIDE = ControllerConfig(port=0, first_message_timeout_s=3.0, comm_timeout_cycles=100)
 
 
 def min_jerk(duration_s: float, dt_s: float = 0.004) -> Setpoints:
@@ -49,6 +53,7 @@ def stream(
     cfg: ControllerConfig | None = None,
     start_offset_deg: np.ndarray | None = None,
     with_sim: bool = True,
+    before: Callable[[tuple[str, int]], None] | None = None,
     **sim_changes: object,
 ) -> tuple[StreamReport, SimResult | None]:
     cfg = cfg or ControllerConfig(port=0, first_message_timeout_s=3.0)
@@ -57,16 +62,21 @@ def stream(
         if not with_sim:
             return streamer.run(), None
         sim_cfg = SimConfig(
-            sensor=streamer.address, start_deg=tuple(start), comm_timeout_s=0.3, first_answer_timeout_s=0.5, max_s=20
+            sensor=streamer.address, start_deg=tuple(start), comm_timeout_s=0.5, first_answer_timeout_s=0.5, max_s=20
         )
         sim = ControllerSim(replace(sim_cfg, **sim_changes), faults)
         box: dict[str, SimResult] = {}
         thread = threading.Thread(target=lambda: box.setdefault("r", sim.run()))
         thread.start()
+        intruder = threading.Thread(target=before, args=(streamer.address,)) if before else None
+        if intruder:
+            intruder.start()
         try:
             report = streamer.run()
         finally:
             thread.join(timeout=30)
+            if intruder:
+                intruder.join(timeout=30)
     return report, box["r"]
 
 
@@ -180,6 +190,25 @@ def test_a_controller_clock_at_another_sample_rate_is_refused() -> None:
     report, sim = stream(min_jerk(0.6), cycle_s=0.008)
     assert sim is not None
     assert report.fault == "sample_rate" and "8.0 ms" in (report.reason or "") and report.samples_sent <= 30
+
+
+def test_datagrams_from_another_address_are_ignored() -> None:
+    """Once the session's controller is known, a stranger's EgmRobot (here a seqno 0 far from the plan, which
+    from the controller would end the stream) changes nothing."""
+    plan = min_jerk(0.6)
+    stranger = egm.EgmRobot()
+    stranger.header.seqno = 0
+    stranger.feedBack.joints.joints.extend([50.0] * 6)
+
+    def intrude(address: tuple[str, int]) -> None:
+        time.sleep(0.25)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(stranger.SerializeToString(), address)
+            s.sendto(b"not protobuf", address)
+
+    report, sim = stream(plan, cfg=RIDE, before=intrude)
+    assert sim is not None and report.ok, report.reason
+    assert_plan_in_order(plan, received(sim)[0])
 
 
 def test_wrong_joint_count_is_refused_before_any_motion() -> None:

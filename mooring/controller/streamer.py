@@ -96,7 +96,7 @@ class EgmStreamer:
     def _loop(self, report: StreamReport) -> None:
         cfg, sp, sock = self.cfg, self.setpoints, self.sock
         assert sock is not None, "bind first (use the streamer as a context manager)"
-        tracker = TrackingMonitor(cfg.tracking_window_s, sp.q_deg[0])
+        tracker = TrackingMonitor(int(round(cfg.tracking_window_s / cfg.cycle_s)) + 1, sp.q_deg[0])
         last_seq: int | None = None
         last_rx = 0.0
         peer: Any = None
@@ -179,7 +179,7 @@ class EgmStreamer:
             report.cycles += 1
             report.samples_sent = k
             report.duration_s = t_tx - self._t0
-            tracker.sent(t_tx, q_cmd)
+            tracker.sent(q_cmd)
             last_sent = self._last_sent = q_cmd
             if k == len(sp):
                 hold_since = hold_since or t_tx
@@ -229,6 +229,8 @@ class EgmStreamer:
             except (BlockingIOError, InterruptedError):
                 break
             t_rx = time.perf_counter()
+            if self._peer is not None and peer != self._peer:
+                continue  # not the controller of this session: ignored
             try:
                 msg = egm.EgmRobot.FromString(data)
             except Exception:  # a datagram that is not an EgmRobot: counted as lost when its seqno is missed
@@ -253,6 +255,7 @@ class EgmStreamer:
                 report.lost_cycles += step - 1
             else:
                 self._first_seq = seq
+                self._peer = peer  # the session's controller: datagrams from elsewhere are ignored from now
             if newest is not None:
                 report.late_cycles += 1
             newest, last_seq = (msg, peer, t_rx), seq

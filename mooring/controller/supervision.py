@@ -6,7 +6,6 @@ streamer ends the stream on the first one (exit 5). Timing statistics are summar
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,26 +49,24 @@ def state_error(msg: Any, first: bool) -> LinkError | None:
 
 
 class TrackingMonitor:
-    """Per-joint distance [deg] of the feedback from the nearest setpoint sent in the last ``window_s``.
+    """Per-joint distance [deg] of the feedback from the nearest setpoint of the last ``window_cycles``.
 
     The servo lags its reference by its delay and time constant, so the feedback is compared with the
-    recent setpoints (the path just commanded), not only with the newest one.
+    recent setpoints (the path just commanded), not only with the newest one. A ring buffer holds them.
     """
 
-    def __init__(self, window_s: float, start_deg: np.ndarray) -> None:
-        self.window_s = window_s
-        self.recent: deque[tuple[float, np.ndarray]] = deque()
-        self.start_deg = start_deg
+    def __init__(self, window_cycles: int, start_deg: np.ndarray) -> None:
+        self.buffer = np.repeat(np.asarray(start_deg, float)[None], max(1, window_cycles), axis=0)
+        self.count = 0
         self.max_error_deg = 0.0
 
-    def sent(self, t_s: float, setpoint_deg: np.ndarray) -> None:
-        self.recent.append((t_s, setpoint_deg))
-        while len(self.recent) > 1 and self.recent[0][0] < t_s - self.window_s:
-            self.recent.popleft()
+    def sent(self, setpoint_deg: np.ndarray) -> None:
+        self.buffer[self.count % len(self.buffer)] = setpoint_deg
+        self.count += 1
 
     def error(self, feedback: np.ndarray) -> float:
-        refs = [sp for _, sp in self.recent] or [self.start_deg]
-        err = float(min(np.abs(feedback - sp).max() for sp in refs))
+        refs = self.buffer[: max(1, min(self.count, len(self.buffer)))]
+        err = float(np.abs(refs - feedback).max(axis=1).min())
         self.max_error_deg = max(self.max_error_deg, err)
         return err
 
