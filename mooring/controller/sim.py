@@ -323,8 +323,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 0
     s = res.summary()
+    why = {
+        "comm_timeout": "the sensor stopped answering (how a MooringEGM.mod session ends)",
+        "converged": "convergence met for CondTime",
+        "no_sensor": "no answer from the sensor",
+        "max_time": "--max-s reached",
+    }.get(s["end"], s["end"])
     print(
-        f"sim      ended: {s['end']} after {s['cycles']} cycles, {s['setpoints_received']} setpoints received"
+        f"sim      ended: {why}, after {s['cycles']} cycles, {s['setpoints_received']} setpoints received"
         + (f"; MCI error: {s['mci_error']}" if s["mci_error"] else "")
     )
     p, r = s["period_ms"], s["rtt_ms"]
