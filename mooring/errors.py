@@ -11,6 +11,4 @@ class ExitCode(IntEnum):
     BAD_INPUT = 2  # unreadable or invalid input (PCD, joints, configuration)
     NOT_FOUND = 3  # no bollard in the scan
     NO_PLAN = 4  # the bollard was found but no safe plan exists (reach, limits, collision, margin)
-    LINK_FAILED = (
-        5  # the controller link failed or refused (--egm: no controller, arm away from the start, state, timeout)
-    )
+    LINK_FAILED = 5  # the controller link failed or refused (--egm: no controller, state, start, timeout)
