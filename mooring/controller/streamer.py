@@ -91,6 +91,12 @@ class EgmStreamer:
             report.ok = True
         except LinkError as exc:
             report.ok, report.reason, report.fault = False, str(exc), exc.reason
+        except KeyboardInterrupt:  # the operator stopped it: hold where commanded, report, exit 5
+            self._hold(self._peer, self._last_sent)
+            report.ok, report.fault = False, "interrupted"
+            report.reason = (
+                f"the stream was interrupted by the operator at sample {report.samples_sent} of {len(self.setpoints)}"
+            )
         return report
 
     def _loop(self, report: StreamReport) -> None:
