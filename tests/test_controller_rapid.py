@@ -104,6 +104,21 @@ def test_the_module_has_the_controller_s_form(exported: tuple[int, str, dict]) -
     assert text.startswith("MODULE ") and text.rstrip().endswith("ENDMODULE") and "PROC main()" in text
 
 
+def test_rapid_read_prints_the_parse_back_figures(
+    exported: tuple[int, str, dict], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from mooring.controller import rapid_read
+
+    _, text, doc = exported
+    (tmp_path / "m.mod").write_text(text)
+    (tmp_path / "p.json").write_text(json.dumps(doc))
+    assert rapid_read.main([str(tmp_path / "m.mod"), "--plan", str(tmp_path / "p.json")]) == 0
+    out = capsys.readouterr().out
+    assert "ends" in out and "(0.00 %)" in out and "within 0.4" in out and "inside the position limits" in out
+    (tmp_path / "m.mod").write_text(text.replace("ENDMODULE", ""))
+    assert rapid_read.main([str(tmp_path / "m.mod"), "--plan", str(tmp_path / "p.json")]) == 2
+
+
 def test_the_output_is_reproducible() -> None:
     t, q = wavy(500)
     tool = ToolFrame((0.0, 0.0, 0.65), (1.0, 0.0, 0.0, 0.0))
