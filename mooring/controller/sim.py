@@ -68,6 +68,19 @@ class Faults:
     stall_at: int | None = None
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        for name in ("loss", "duplicate"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"fault {name} = {getattr(self, name)!r} must be a probability in [0, 1]")
+        for name in ("delay_ms", "jitter_ms", "silence_ms", "burst_cycles"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and 0 <= value <= 60_000):
+                raise ValueError(f"fault {name} = {value!r} must lie in [0, 60000]")
+        for name in ("burst_at", "silence_at", "seqno_reset_at", "motors_off_at", "rapid_stopped_at", "stall_at"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
+                raise ValueError(f"fault {name} = {value!r} must be a cycle number >= 0")
+
 
 @dataclass(frozen=True)
 class SimConfig:
@@ -87,6 +100,24 @@ class SimConfig:
     comm_timeout_s: float = 0.5  # MooringEGM.mod comm_timeout
     first_answer_timeout_s: float = 30.0
     max_s: float = 120.0
+
+    def __post_init__(self) -> None:
+        n = len(self.start_deg)
+        if n == 0 or not np.isfinite(self.start_deg).all():
+            raise ValueError(f"start_deg {self.start_deg!r} must be finite joint angles [deg]")
+        for name in ("q_min_deg", "q_max_deg", "v_max_deg_s"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"{name} must have {n} entries like start_deg")
+        if (
+            not (np.array(self.q_min_deg) <= self.start_deg).all()
+            or not (self.start_deg <= np.array(self.q_max_deg)).all()
+        ):
+            raise ValueError(f"start_deg {self.start_deg!r} is outside the joint limits")
+        if not 0.004 <= self.cycle_s <= 0.1 or not 0 <= self.delay_cycles <= 250 or not 0.001 <= self.tau_s <= 1.0:
+            raise ValueError("cycle_s in [0.004, 0.1] s, delay_cycles in [0, 250], tau_s in [0.001, 1] s")
+        for name in ("cond_band_deg", "cond_time_s", "comm_timeout_s", "first_answer_timeout_s", "max_s"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ValueError(f"{name} must be a positive number")
 
 
 @dataclass
@@ -118,10 +149,6 @@ class ControllerSim:
     def __init__(self, cfg: SimConfig, faults: Faults | None = None) -> None:
         self.cfg = cfg
         self.faults = faults or Faults()
-        n = len(cfg.start_deg)
-        for name in ("q_min_deg", "q_max_deg", "v_max_deg_s"):
-            if len(getattr(cfg, name)) != n:
-                raise ValueError(f"{name} must have {n} entries like start_deg")
         self.sock = socket.socket(socket.AF_INET6 if ":" in cfg.bind[0] else socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(cfg.bind)
         self.sock.setblocking(False)
