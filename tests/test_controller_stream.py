@@ -130,7 +130,7 @@ def test_cycle_timing_rates(nominal: tuple[Setpoints, StreamReport, SimResult]) 
     period = np.diff(sim.send_times_s)
     assert 0.0036 <= float(np.median(period)) <= 0.0044
     assert abs(float(np.mean(period)) - 0.004) <= 0.0002
-    assert report.cycles + report.late_cycles + report.lost_cycles == report.controller_cycles
+    assert report.cycles + report.late_cycles + report.lost_cycles + report.wait_cycles == report.controller_cycles
     assert report.controller_cycles <= len(sim.send_times_s)
     assert report.cycles / report.controller_cycles >= 0.5
     assert float(np.median(sim.rtt_s)) < 0.004
@@ -209,6 +209,29 @@ def test_datagrams_from_another_address_are_ignored() -> None:
     report, sim = stream(plan, cfg=RIDE, before=intrude)
     assert sim is not None and report.ok, report.reason
     assert_plan_in_order(plan, received(sim)[0])
+
+
+def test_the_stream_waits_while_the_mci_is_not_yet_running() -> None:
+    """EGM connected before EGMRunJoint runs: the sensor holds the reported position, then streams."""
+    plan = min_jerk(0.6)
+    report, sim = stream(plan, Faults(mci_stopped_until=50), cfg=RIDE)
+    assert sim is not None and report.ok, report.reason
+    assert report.wait_cycles >= 40
+    q, v, _ = received(sim)
+    wait = q[: report.wait_cycles]
+    assert np.abs(wait - plan.q_deg[0]).max() <= 1e-9 and not np.abs(v[: report.wait_cycles]).any()
+    assert_plan_in_order(plan, q[report.wait_cycles :])
+
+
+def test_motors_off_at_the_start_is_refused_after_the_wait() -> None:
+    plan = min_jerk(0.6)
+    cfg = ControllerConfig(port=0, first_message_timeout_s=3.0, start_state_wait_s=0.2)
+    report, sim = stream(plan, Faults(motors_off_at=0), cfg=cfg)
+    assert sim is not None
+    assert report.fault == "motors_off" and "at the start for 0.2 s" in (report.reason or "")
+    assert report.samples_sent == 0 and report.wait_cycles > 0
+    q, v, _ = received(sim)
+    assert np.abs(q - plan.q_deg[0]).max() <= 1e-9 and not np.abs(v).any()  # holds of the reported position only
 
 
 def test_wrong_joint_count_is_refused_before_any_motion() -> None:

@@ -31,7 +31,9 @@ class ControllerConfig:
       ``host``, ``port``: where this program listens for the controller's ``EgmRobot`` messages.
       ``allowed_hosts``: non-loopback addresses that may be bound (the NIC facing the controller).
       ``cycle_s``: the controller's EGM sample time [s] (RAPID ``\\SampleRate`` 4 ms); must equal the plan's.
-      ``first_message_timeout_s``: how long to wait for the first ``EgmRobot`` [s].
+      ``first_message_timeout_s``: how long to wait for the first ``EgmRobot`` [s]; ``start_state_wait_s``
+      how long after it the controller may still report motors off / RAPID stopped / MCI not running (the
+      sensor answers with a hold of the reported position meanwhile) before the stream is refused [s].
       ``comm_timeout_cycles``: a silence longer than this many cycles ends the stream (default 25 = 100 ms).
       ``start_tolerance_deg``: largest |feedback - plan start| per joint before streaming starts [deg].
       ``tracking_error_deg``: largest per-joint distance of the feedback from the recent setpoints [deg].
@@ -55,6 +57,7 @@ class ControllerConfig:
     allowed_hosts: tuple[str, ...] = ()
     cycle_s: float = 0.004
     first_message_timeout_s: float = 30.0
+    start_state_wait_s: float = 2.0
     comm_timeout_cycles: int = 25
     start_tolerance_deg: float = 0.5
     tracking_error_deg: float = 2.0
@@ -80,6 +83,7 @@ class ControllerConfig:
         if abs(self.cycle_s / 0.004 - round(self.cycle_s / 0.004)) > 1e-9:
             raise ControllerConfigError("cycle_s", self.cycle_s, "must be a multiple of 4 ms (EGM's SampleRate)")
         _range("first_message_timeout_s", self.first_message_timeout_s, 0.01, 600.0)
+        _range("start_state_wait_s", self.start_state_wait_s, 0.0, 60.0)
         _int_range("comm_timeout_cycles", self.comm_timeout_cycles, 2, 2500)
         _range("start_tolerance_deg", self.start_tolerance_deg, 1e-3, 5.0)
         _range("tracking_error_deg", self.tracking_error_deg, 0.01, 20.0)

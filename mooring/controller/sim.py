@@ -49,7 +49,8 @@ class Faults:
     ``delay_ms`` extra latency of every EgmRobot, ``jitter_ms`` a uniform random extra latency (reorders);
     ``duplicate`` probability that one is sent twice; ``silence_at``/``silence_ms`` the controller stops
     sending for a while; ``seqno_reset_at`` it restarts its seqno at 0; ``motors_off_at``, ``rapid_stopped_at``
-    state changes (the arm stops); ``wrong_joint_count`` reports 7 joints; ``stall_at`` the arm stops
+    state changes (the arm stops); ``mci_stopped_until`` the MCI reports STOPPED until that cycle (EGM connected,
+    EGMRunJoint not yet started: the arm does not follow); ``wrong_joint_count`` reports 7 joints; ``stall_at`` the arm stops
     following while reporting all well (a brake or collision). ``seed`` drives the random faults.
     """
 
@@ -66,6 +67,7 @@ class Faults:
     rapid_stopped_at: int | None = None
     wrong_joint_count: bool = False
     stall_at: int | None = None
+    mci_stopped_until: int | None = None
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -76,7 +78,9 @@ class Faults:
             value = getattr(self, name)
             if not (np.isfinite(value) and 0 <= value <= 60_000):
                 raise ValueError(f"fault {name} = {value!r} must lie in [0, 60000]")
-        for name in ("burst_at", "silence_at", "seqno_reset_at", "motors_off_at", "rapid_stopped_at", "stall_at"):
+        for name in (
+            "burst_at", "silence_at", "seqno_reset_at", "motors_off_at", "rapid_stopped_at", "stall_at", "mci_stopped_until"
+        ):  # fmt: skip
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 0):
                 raise ValueError(f"fault {name} = {value!r} must be a cycle number >= 0")
@@ -232,7 +236,13 @@ class ControllerSim:
                 j = int(np.argmax(np.maximum(r - q_max, q_min - r)))
                 mci = egm.MCI_ERROR
                 res.mci_error = f"joint {j + 1} reference {r[j]:.3f} deg outside [{q_min[j]:g}, {q_max[j]:g}]"
-            moving = motors_on and rapid_running and mci == egm.MCI_RUNNING and (f.stall_at is None or n < f.stall_at)
+            mci_reported = egm.MCI_STOPPED if f.mci_stopped_until is not None and n < f.mci_stopped_until else mci
+            moving = (
+                motors_on
+                and rapid_running
+                and mci_reported == egm.MCI_RUNNING
+                and (f.stall_at is None or n < f.stall_at)
+            )
             if moving and have_setpoint:
                 speed = np.clip(v + (r - pos) / cfg.tau_s, -v_max, v_max)
                 pos = pos + speed * dt
@@ -255,7 +265,7 @@ class ControllerSim:
             out.feedBack.time.usec = int(tm_ms % 1000) * 1000
             out.planned.joints.joints.extend(ref.tolist())
             out.motorState.state = egm.MOTORS_ON if motors_on else egm.MOTORS_OFF
-            out.mciState.state = mci
+            out.mciState.state = mci_reported
             out.rapidExecState.state = egm.RAPID_RUNNING if rapid_running else egm.RAPID_STOPPED
             out.mciConvergenceMet = converged
             data = out.SerializeToString()

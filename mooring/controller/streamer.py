@@ -109,6 +109,7 @@ class EgmStreamer:
         k = 0  # the next sample to send
         last_sent = sp.q_deg[0]
         hold_since: float | None = None
+        first_rx: float | None = None  # when the first EgmRobot arrived
         converged_since: float | None = None
         first_deadline = self._t0 + cfg.first_message_timeout_s
         while True:
@@ -150,9 +151,17 @@ class EgmStreamer:
                 raise err
             assert feedback is not None
             state = state_error(msg, first)
+            if state is not None and first:
+                # before the motion: the controller may still be getting ready (EGM connected, MCI not yet
+                # running); hold the reported position for up to start_state_wait_s, then refuse
+                first_rx = first_rx if first_rx is not None else t_rx
+                if t_rx - first_rx < cfg.start_state_wait_s:
+                    self._send(peer, feedback, np.zeros(sp.nq))
+                    report.wait_cycles += 1
+                    continue
+                raise LinkError(state.reason, f"{state} for {cfg.start_state_wait_s:g} s: nothing was streamed")
             if state is not None:
-                if not first:
-                    self._hold(peer, last_sent)
+                self._hold(peer, last_sent)
                 raise state
             if first:
                 offset = np.abs(feedback - sp.q_deg[0])

@@ -96,7 +96,8 @@ class StreamReport:
     late_cycles: int = 0
     lost_cycles: int = 0
     duplicates: int = 0
-    controller_cycles: int = 0  # the controller's cycles seen: its seqno span (= cycles + late + lost)
+    controller_cycles: int = 0  # the controller's cycles seen: its seqno span (= cycles + late + lost + wait)
+    wait_cycles: int = 0  # cycles answered with a hold of the reported position before the motion started
     max_tracking_error_deg: float = 0.0
     duration_s: float = 0.0
     samples_sent: int = 0
@@ -114,6 +115,7 @@ class StreamReport:
             "lost_cycles": self.lost_cycles,
             "duplicates": self.duplicates,
             "controller_cycles": self.controller_cycles,
+            "wait_cycles": self.wait_cycles,
             "max_tracking_error_deg": round(self.max_tracking_error_deg, 6),
             "duration_s": round(self.duration_s, 6),
             "samples_sent": self.samples_sent,
