@@ -34,7 +34,8 @@ MODULE MooringEGM
     CONST num max_pos_dev := 1000;
     CONST num max_speed_dev := 180;  ! above the plan's fastest joint (J6 v_max 3.0 rad/s = 172 deg/s)
     ! EGMRunJoint: convergence time [s] (longer than any plan), ramp-in time [s], position gain (1: the
-    ! planned joints are followed, the speed reference is fed forward).
+    ! planned joints are followed, the speed reference is fed forward; on a silence the arm holds the last
+    ! position until comm_timeout, where velocity control, gain 0, would keep the last speed).
     CONST num cond_time := 120;
     CONST num ramp_in := 0.05;
     CONST num pos_gain := 1;
