@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -142,3 +143,22 @@ def test_the_output_is_reproducible() -> None:
 def test_the_reader_refuses_what_the_writer_does_not_make(text: str) -> None:
     with pytest.raises(RapidParseError):
         parse_module(text)
+
+
+def test_the_controller_side_module_matches_the_sensor_s_settings(exported: tuple[int, str, dict]) -> None:
+    """MooringEGM.mod (the controller's side) agrees with ControllerConfig, the simulator and the export."""
+    from mooring.controller.sim import SimConfig
+
+    text = (ROOT / "mooring" / "controller" / "rapid" / "MooringEGM.mod").read_text()
+    const = dict(re.findall(r"CONST num (\w+) := ([-\d.]+);", text))
+    cfg = ControllerConfig()
+    assert float(const["sample_rate"]) == 1e3 * cfg.cycle_s
+    assert float(const["comm_timeout"]) == SimConfig(sensor=("127.0.0.1", 1), start_deg=(0.0,) * 6).comm_timeout_s
+    assert float(const["cond_time"]) > 60.0  # longer than any plan
+    assert float(const["max_speed_dev"]) > np.degrees(3.0)  # above the fastest joint of the arm's config
+    for instruction in ("EGMSetupUC ROB_1", "\\Joint \\CommTimeout", "EGMActJoint", "EGMRunJoint", "EGMStop"):
+        assert instruction in text
+    assert '"EGMsensor"' in text and "UDPUC" in text and "ERR_UDPUC_COMM" in text
+    tool = re.search(r"PERS tooldata tRopeGripper := (\[.*\]);", text)
+    assert tool is not None and f"PERS tooldata {cfg.tool_name} := {tool[1]};" in exported[1]
+    assert text.startswith("MODULE MooringEGM") and text.rstrip().endswith("ENDMODULE")
