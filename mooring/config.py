@@ -7,6 +7,7 @@
     [ik]           inverse kinematics                                              (robots' IkConfig)
     [planning]     the rope placement                                              (planning.config)
     [preview]      the Meshcat preview                                             (mooring.preview.config)
+    [controller]   the ABB controller link: EGM streaming, RAPID export            (mooring.controller.config)
 
 Each stage is handed its own section only. Defaults live in the sections' dataclasses (one place); the
 file says what the site sets. The project's one loader (:mod:`configkit`) refuses unknown keys, wrong
@@ -31,6 +32,7 @@ from typing import Literal
 import configkit
 from configkit import Checked, ConfigError, setting
 from configkit.resources import default_site_config, resolve
+from mooring.controller.config import ControllerConfig
 from mooring.preview.config import PreviewConfig
 from perception.config import PerceptionConfig
 from planning.config import PlanningConfig
@@ -75,6 +77,7 @@ class SiteConfig(Checked):
     ik: IkConfig = field(default_factory=IkConfig)
     planning: PlanningConfig = field(default_factory=PlanningConfig)
     preview: PreviewConfig = field(default_factory=PreviewConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
     source: str = field(default="<defaults>", init=False, compare=False)  # the file it was read from
 
 

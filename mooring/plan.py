@@ -223,8 +223,8 @@ def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     args.scene = bundled_scene(args.scene)
     try:
-        link_cfg = controller_cli.config_from_args(args)
-    except controller_cli.ControllerConfigError as exc:
+        controller_cli.check_arguments(args)  # --egm's syntax, before any work
+    except controller_cli.ConfigError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
     if not args.scene.exists():
         return _fail(ExitCode.BAD_INPUT, f"the scan {args.scene} does not exist")
@@ -241,6 +241,10 @@ def _run(args: argparse.Namespace) -> int:
     try:
         pipeline = MooringPipeline.from_config(args.config, seed=args.seed)
     except (ConfigFileError, PerceptionError) as exc:
+        return _fail(ExitCode.BAD_INPUT, str(exc))
+    try:
+        link_cfg = controller_cli.config_from_args(args, pipeline.config.controller, pipeline.config.planning.dt_s)
+    except controller_cli.ConfigError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
     t_setup = time.perf_counter()
 

@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mooring.controller import cli as controller_cli
 from mooring.controller.config import ControllerConfig
 from mooring.controller.sim import IRB4600_Q_MAX_DEG, IRB4600_Q_MIN_DEG
 from mooring.plan import main
@@ -78,19 +77,44 @@ def test_plan_streams_to_the_simulator_in_two_processes(tmp_path: Path) -> None:
     "endpoint, words",
     [("0.0.0.0:6510", "every interface"), ("127.0.0.1:http", "integer port"), ("10.1.2.3:6510", "loopback")],
 )
-def test_a_bad_endpoint_exits_2_before_any_work(endpoint: str, words: str, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_bad_endpoint_exits_2_before_planning(endpoint: str, words: str, capsys: pytest.CaptureFixture[str]) -> None:
     code = main([str(SCAN), "--egm", endpoint])
     out, err = capsys.readouterr()
     assert code == 2 and words in err and err.count("\n") == 1 and out == ""
 
 
-def test_no_controller_exits_5_with_the_stream_section(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setattr(controller_cli, "ControllerConfig", lambda: ControllerConfig(first_message_timeout_s=0.3))
-    code = main([str(SCAN), "--egm", "127.0.0.1:0", "--json", str(tmp_path / "o.json"), "-q"])
+def site_config(tmp_path: Path, controller: str) -> Path:
+    """The bundled site configuration with a ``[controller]`` section added."""
+    path = tmp_path / "site.toml"
+    path.write_text((ROOT / "config" / "mooring.toml").read_text() + "\n[controller]\n" + controller + "\n")
+    return path
+
+
+def test_no_controller_exits_5_with_the_stream_section(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = site_config(tmp_path, "first_message_timeout_s = 0.3")
+    code = main([str(SCAN), "--config", str(config), "--egm", "127.0.0.1:0", "--json", str(tmp_path / "o.json"), "-q"])
     _, err = capsys.readouterr()
     assert code == 5 and err.startswith("error: the controller link failed: no EgmRobot") and err.count("\n") == 1
     stream = json.loads((tmp_path / "o.json").read_text())["stream"]
     assert stream["ok"] is False and stream["fault"] == "no_controller" and stream["cycles"] == 0
     assert json.loads((tmp_path / "o.json").read_text())["plan"]["ok"] is True
+
+
+def test_a_listed_non_loopback_host_is_accepted_only_from_the_site_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """10.1.2.3 is refused by default (above); listed in [controller] allowed_hosts it passes the check and
+    fails only at the bind (no such interface here): exit 5, the link could not be opened."""
+    config = site_config(tmp_path, 'allowed_hosts = ["10.1.2.3"]\nfirst_message_timeout_s = 0.3')
+    code = main([str(SCAN), "--config", str(config), "--egm", "10.1.2.3:0", "-q"])
+    _, err = capsys.readouterr()
+    assert code == 5 and "cannot listen on 10.1.2.3:0" in err
+
+
+def test_egm_refuses_a_plan_period_other_than_the_controller_cycle(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    config = site_config(tmp_path, "cycle_s = 0.008")
+    code = main([str(SCAN), "--config", str(config), "--egm", "127.0.0.1:0", "-q"])
+    _, err = capsys.readouterr()
+    assert code == 2 and "controller.cycle_s" in err and "planning.dt_s" in err and err.count("\n") == 1

@@ -7,9 +7,9 @@ import struct
 
 import pytest
 
+from configkit import ConfigError
 from mooring.controller import egm_schema as egm
 from mooring.controller.config import ControllerConfig, parse_endpoint
-from mooring.controller.errors import ControllerConfigError
 
 
 def varint(n: int) -> bytes:
@@ -101,37 +101,51 @@ def test_default_controller_config_is_loopback_and_valid() -> None:
         ({"host": "0.0.0.0"}, "binds every interface"),
         ({"host": "192.168.125.10"}, "not a loopback"),
         ({"host": "robot.local"}, "not an IP address"),
-        ({"port": 70000}, "[0, 65535]"),
-        ({"comm_timeout_cycles": 1}, "[2, 2500]"),
+        ({"port": 70000}, "<= 65535"),
+        ({"comm_timeout_cycles": 1}, ">= 2"),
         ({"cycle_s": 0.005}, "multiple of 4 ms"),
         ({"start_tolerance_deg": math.nan}, "finite"),
         ({"tracking_error_deg": math.inf}, "finite"),
-        ({"rapid_max_deviation_deg": 0.6}, "[0.001, 0.5]"),
-        ({"rapid_min_segment_s": 0.0}, "[0.004, 2]"),
-        ({"rapid_zone": "z7"}, "one of"),
-        ({"rapid_speed": "v123"}, "speeddata"),
+        ({"rapid_max_deviation_deg": 0.6}, "<= 0.5 [deg]"),
+        ({"rapid_min_segment_s": 0.0}, ">= 0.004"),
+        ({"rapid_zone": "z7"}, "one of 'fine'"),
+        ({"rapid_speed": "v123"}, "one of 'v5'"),
         ({"tool_name": "1tool"}, "RAPID identifier"),
-        ({"tool_mass_kg": 0.0}, "[0.001, 60]"),
-        ({"tool_cog_m": (0.0, 0.0)}, "3 numbers"),
-        ({"tool_inertia_kgm2": (-1.0, 0.0, 0.0)}, "[0, 100]"),
-        ({"port": True}, "integer"),
+        ({"tool_mass_kg": 0.0}, ">= 0.001 and <= 60 [kg]"),
+        ({"tool_cog_m": (0.0, 0.0)}, "exactly 3 values"),
+        ({"tool_inertia_kgm2": (-1.0, 0.0, 0.0)}, ">= 0"),
+        ({"port": True}, "an integer"),
     ],
 )
 def test_bad_settings_are_refused_naming_the_key(changes: dict, words: str) -> None:
-    with pytest.raises(ControllerConfigError) as info:
+    with pytest.raises(ConfigError) as info:
         ControllerConfig(**changes)
     assert next(iter(changes)) in str(info.value) and words in str(info.value)
+
+
+def test_a_bad_controller_section_of_the_site_file_is_refused_naming_file_and_key(tmp_path) -> None:
+    from mooring.config import load_config
+
+    site = tmp_path / "site.toml"
+    site.write_text('[app]\nmethod = "3dfm"\n\n[controller]\nhost = "0.0.0.0"\n')
+    with pytest.raises(ConfigError) as info:
+        load_config(site)
+    assert str(site) in str(info.value) and "controller.host" in str(info.value)
+    site.write_text(
+        '[app]\nmethod = "3dfm"\n\n[controller]\nhost = "192.168.125.10"\nallowed_hosts = ["192.168.125.10"]\n'
+    )
+    assert load_config(site).controller.host == "192.168.125.10"
 
 
 def test_a_non_loopback_host_binds_only_when_listed() -> None:
     cfg = ControllerConfig(host="192.168.125.10", allowed_hosts=("192.168.125.10",))
     assert cfg.host == "192.168.125.10"
-    with pytest.raises(ControllerConfigError):
+    with pytest.raises(ConfigError):
         cfg.with_endpoint("10.0.0.1:6510")
 
 
 def test_endpoint_parsing() -> None:
     assert parse_endpoint("6510", "127.0.0.1") == ("127.0.0.1", 6510)
     assert parse_endpoint("127.0.0.2:1", "x") == ("127.0.0.2", 1)
-    with pytest.raises(ControllerConfigError):
+    with pytest.raises(ConfigError):
         parse_endpoint("127.0.0.1:port", "127.0.0.1")

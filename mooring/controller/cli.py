@@ -16,7 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from mooring.controller.config import ControllerConfig
+from configkit import ConfigError
+from mooring.controller.config import ControllerConfig, parse_endpoint
 from mooring.controller.errors import ControllerConfigError, RapidExportError
 from mooring.controller.rapid import ToolFrame, plan_digest, write_program
 from mooring.controller.setpoints import SetpointOutOfLimits, Setpoints
@@ -34,10 +35,32 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     )
 
 
-def config_from_args(args: argparse.Namespace, base: ControllerConfig | None = None) -> ControllerConfig:
-    """The controller settings with ``--egm``'s endpoint applied; ``ControllerConfigError`` when invalid."""
-    cfg = base or ControllerConfig()
-    return cfg.with_endpoint(args.egm) if getattr(args, "egm", None) else cfg
+def check_arguments(args: argparse.Namespace) -> None:
+    """``--egm``'s syntax (``[HOST:]PORT``, an integer port in range), before any work; ``ConfigError``.
+    Whether HOST may be bound is judged with the site's ``[controller]`` section (:func:`config_from_args`)."""
+    if getattr(args, "egm", None):
+        _, port = parse_endpoint(args.egm, "127.0.0.1")
+        if not 0 <= port <= 65535:
+            raise ControllerConfigError("--egm", args.egm, "needs a port in [0, 65535]")
+
+
+def config_from_args(
+    args: argparse.Namespace, base: ControllerConfig | None = None, plan_dt_s: float | None = None
+) -> ControllerConfig:
+    """The site's controller settings (``base``; defaults when None) with ``--egm``'s endpoint applied;
+    ``ConfigError`` when the result is not allowed (a host that is not loopback nor in allowed_hosts, or,
+    for ``--egm``, a plan period ``plan_dt_s`` [s] other than the controller's cycle)."""
+    cfg = base if base is not None else ControllerConfig()
+    if not getattr(args, "egm", None):
+        return cfg
+    cfg = cfg.with_endpoint(args.egm)
+    if plan_dt_s is not None and abs(plan_dt_s - cfg.cycle_s) > 1e-9:
+        raise ControllerConfigError(
+            "controller.cycle_s",
+            cfg.cycle_s,
+            f"must equal planning.dt_s ({plan_dt_s:g} s) for --egm: one plan sample is streamed per controller cycle",
+        )
+    return cfg
 
 
 @dataclass
@@ -152,4 +175,12 @@ def _stream(traj: Any, robot: Any, cfg: ControllerConfig, out: Delivery, quiet: 
     return out
 
 
-__all__ = ["ControllerConfigError", "Delivery", "add_arguments", "config_from_args", "deliver"]
+__all__ = [
+    "ConfigError",
+    "ControllerConfigError",
+    "Delivery",
+    "check_arguments",
+    "add_arguments",
+    "config_from_args",
+    "deliver",
+]

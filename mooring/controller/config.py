@@ -1,8 +1,9 @@
 """``ControllerConfig``: every setting of the controller link (EGM streaming and RAPID export), validated.
 
 Units are in the names: ``_s`` seconds, ``_deg`` degrees, ``_m`` metres, ``_kg`` kilograms. A bad value is
-refused at construction (``ControllerConfigError`` names the key), so no stream or module is ever made
-from it. ``host`` must be a loopback address, or one listed in ``allowed_hosts`` (the controller-facing
+refused at construction (a :class:`configkit.ConfigError` naming the key, value and what is allowed), so
+no stream or module is ever made from it. It is the ``[controller]`` section of the site configuration
+(:mod:`mooring.config`). ``host`` must be a loopback address, or one listed in ``allowed_hosts`` (the controller-facing
 network interface of this computer); every interface (``0.0.0.0`` / ``::``) only when listed there too.
 """
 
@@ -10,21 +11,23 @@ from __future__ import annotations
 
 import dataclasses
 import ipaddress
-import math
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
+from configkit import Checked, setting
 from mooring.controller.errors import ControllerConfigError
 
-ZONES = ("fine", "z0", "z1", "z5", "z10", "z15", "z20", "z30", "z40", "z50")
-SPEEDS = ("v5", "v10", "v20", "v30", "v40", "v50", "v60", "v80", "v100", "v150", "v200", "v300", "v400", "v500")
-SPEEDS_FAST = ("v600", "v800", "v1000", "v1500", "v2000", "v2500", "v3000", "v4000", "v5000", "v6000", "v7000")
+SPEEDS = (
+    "v5", "v10", "v20", "v30", "v40", "v50", "v60", "v80", "v100", "v150", "v200", "v300", "v400", "v500",
+    "v600", "v800", "v1000", "v1500", "v2000", "v2500", "v3000", "v4000", "v5000", "v6000", "v7000",
+)  # fmt: skip
+Zone = Literal["fine", "z0", "z1", "z5", "z10", "z15", "z20", "z30", "z40", "z50"]
 RAPID_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,31}$")  # a RAPID identifier: letter first, at most 32 chars
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
+class ControllerConfig(Checked):
     """The link to an ABB IRC5/OmniCore controller.
 
     EGM (the sensor side of the UDP link):
@@ -53,58 +56,37 @@ class ControllerConfig:
     """
 
     host: str = "127.0.0.1"
-    port: int = 6510
+    port: int = setting(6510, ge=0, le=65535)
     allowed_hosts: tuple[str, ...] = ()
-    cycle_s: float = 0.004
-    first_message_timeout_s: float = 30.0
-    start_state_wait_s: float = 2.0
-    comm_timeout_cycles: int = 25
-    start_tolerance_deg: float = 0.5
-    tracking_error_deg: float = 2.0
-    tracking_window_s: float = 0.12
-    converge_deg: float = 0.1
-    settle_s: float = 0.2
-    final_hold_timeout_s: float = 3.0
-    rapid_max_deviation_deg: float = 0.5
-    rapid_min_segment_s: float = 0.04
-    rapid_zone: str = "z1"
-    rapid_speed: str = "v1000"
-    rapid_start_speed: str = "v100"
+    cycle_s: float = setting(0.004, ge=0.004, le=0.1, unit="s")
+    first_message_timeout_s: float = setting(30.0, ge=0.01, le=600.0, unit="s")
+    start_state_wait_s: float = setting(2.0, ge=0.0, le=60.0, unit="s")
+    comm_timeout_cycles: int = setting(25, ge=2, le=2500)
+    start_tolerance_deg: float = setting(0.5, ge=1e-3, le=5.0, unit="deg")
+    tracking_error_deg: float = setting(2.0, ge=0.01, le=20.0, unit="deg")
+    tracking_window_s: float = setting(0.12, ge=0.0, le=1.0, unit="s")
+    converge_deg: float = setting(0.1, ge=1e-3, le=5.0, unit="deg")
+    settle_s: float = setting(0.2, ge=0.0, le=10.0, unit="s")
+    final_hold_timeout_s: float = setting(3.0, ge=0.01, le=60.0, unit="s")
+    rapid_max_deviation_deg: float = setting(0.5, ge=1e-3, le=0.5, unit="deg")
+    rapid_min_segment_s: float = setting(0.04, ge=0.004, le=2.0, unit="s")
+    rapid_zone: Zone = "z1"
+    rapid_speed: str = setting("v1000", choices=SPEEDS)
+    rapid_start_speed: str = setting("v100", choices=SPEEDS)
     module_name: str = "MooringPlan"
     tool_name: str = "tRopeGripper"
-    tool_mass_kg: float = 12.0
-    tool_cog_m: tuple[float, float, float] = (0.0, 0.0, 0.25)
-    tool_inertia_kgm2: tuple[float, float, float] = (0.35, 0.35, 0.05)
+    tool_mass_kg: float = setting(12.0, ge=1e-3, le=60.0, unit="kg")  # <= the IRB 4600-60's rated payload
+    tool_cog_m: tuple[float, float, float] = setting((0.0, 0.0, 0.25), ge=-2.0, le=2.0, unit="m")
+    tool_inertia_kgm2: tuple[float, float, float] = setting((0.35, 0.35, 0.05), ge=0.0, le=100.0, unit="kg m^2")
 
     def __post_init__(self) -> None:
+        super().__post_init__()  # types and ranges (configkit)
         self._check_host()
-        _int_range("port", self.port, 0, 65535)
-        _range("cycle_s", self.cycle_s, 0.004, 0.1)
         if abs(self.cycle_s / 0.004 - round(self.cycle_s / 0.004)) > 1e-9:
             raise ControllerConfigError("cycle_s", self.cycle_s, "must be a multiple of 4 ms (EGM's SampleRate)")
-        _range("first_message_timeout_s", self.first_message_timeout_s, 0.01, 600.0)
-        _range("start_state_wait_s", self.start_state_wait_s, 0.0, 60.0)
-        _int_range("comm_timeout_cycles", self.comm_timeout_cycles, 2, 2500)
-        _range("start_tolerance_deg", self.start_tolerance_deg, 1e-3, 5.0)
-        _range("tracking_error_deg", self.tracking_error_deg, 0.01, 20.0)
-        _range("tracking_window_s", self.tracking_window_s, 0.0, 1.0)
-        _range("converge_deg", self.converge_deg, 1e-3, 5.0)
-        _range("settle_s", self.settle_s, 0.0, 10.0)
-        _range("final_hold_timeout_s", self.final_hold_timeout_s, 0.01, 60.0)
-        _range("rapid_max_deviation_deg", self.rapid_max_deviation_deg, 1e-3, 0.5)
-        _range("rapid_min_segment_s", self.rapid_min_segment_s, 0.004, 2.0)
-        if self.rapid_zone not in ZONES:
-            raise ControllerConfigError("rapid_zone", self.rapid_zone, f"must be one of {', '.join(ZONES)}")
-        for key in ("rapid_speed", "rapid_start_speed"):
-            value = getattr(self, key)
-            if value not in SPEEDS + SPEEDS_FAST:
-                raise ControllerConfigError(key, value, "must be a predefined speeddata (v5 ... v7000)")
         for key in ("module_name", "tool_name"):
-            if not isinstance(getattr(self, key), str) or not RAPID_NAME.match(getattr(self, key)):
+            if not RAPID_NAME.match(getattr(self, key)):
                 raise ControllerConfigError(key, getattr(self, key), "must be a RAPID identifier (letter first)")
-        _range("tool_mass_kg", self.tool_mass_kg, 1e-3, 60.0)  # the IRB 4600-60's rated payload
-        _vector("tool_cog_m", self.tool_cog_m, -2.0, 2.0)
-        _vector("tool_inertia_kgm2", self.tool_inertia_kgm2, 0.0, 100.0)
 
     def _check_host(self) -> None:
         if not isinstance(self.allowed_hosts, tuple) or not all(isinstance(h, str) for h in self.allowed_hosts):
@@ -141,26 +123,5 @@ def parse_endpoint(text: str, default_host: str) -> tuple[str, int]:
     try:
         port = int(port_text)
     except ValueError:
-        raise ControllerConfigError("egm endpoint", text, "must be [HOST:]PORT with an integer port") from None
+        raise ControllerConfigError("--egm", text, "must be [HOST:]PORT with an integer port") from None
     return host, port
-
-
-def _range(key: str, value: object, lo: float, hi: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ControllerConfigError(key, value, "must be a finite number")
-    if not lo <= value <= hi:
-        raise ControllerConfigError(key, value, f"must lie in [{lo:g}, {hi:g}]")
-
-
-def _int_range(key: str, value: object, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ControllerConfigError(key, value, "must be an integer")
-    if not lo <= value <= hi:
-        raise ControllerConfigError(key, value, f"must lie in [{lo}, {hi}]")
-
-
-def _vector(key: str, value: object, lo: float, hi: float) -> None:
-    if not isinstance(value, tuple) or len(value) != 3:
-        raise ControllerConfigError(key, value, "must be a tuple of 3 numbers")
-    for v in value:
-        _range(key, v, lo, hi)

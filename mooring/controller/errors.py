@@ -7,19 +7,16 @@ written as a RAPID module within the configured bounds (exit 4: no safe program 
 
 from __future__ import annotations
 
+from configkit import ConfigError
+
 
 class ControllerError(Exception):
     """Base class of the controller package's errors."""
 
 
-class ControllerConfigError(ControllerError, ValueError):
-    """A controller setting is out of range, not finite, or of the wrong kind (names the key)."""
-
-    def __init__(self, key: str, value: object, detail: str) -> None:
-        self.key = key
-        self.value = value
-        self.detail = detail
-        super().__init__(f"controller setting {key} = {value!r} {detail}")
+class ControllerConfigError(ConfigError, ControllerError):
+    """A controller setting is not allowed (the project's :class:`configkit.ConfigError`: key, value, what
+    is allowed; the loader adds the file and the ``controller.`` prefix)."""
 
 
 class RapidExportError(ControllerError):
