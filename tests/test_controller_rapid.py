@@ -149,7 +149,7 @@ def test_the_controller_side_module_matches_the_sensor_s_settings(exported: tupl
     """MooringEGM.mod (the controller's side) agrees with ControllerConfig, the simulator and the export."""
     from mooring.controller.sim import SimConfig
 
-    text = (ROOT / "mooring" / "controller" / "rapid" / "MooringEGM.mod").read_text()
+    text = (ROOT / "mooring" / "controller" / "robotware" / "MooringEGM.mod").read_text()
     const = dict(re.findall(r"CONST num (\w+) := ([-\d.]+);", text))
     cfg = ControllerConfig()
     assert float(const["sample_rate"]) == 1e3 * cfg.cycle_s

@@ -6,5 +6,5 @@ writer), ``rapid_read`` (a parser that reads a module back), ``setpoints`` (the 
 units), ``supervision`` (state, tracking and timing checks; the stream report), ``streamer`` (the EGM
 sensor), ``sim`` (``python -m mooring.controller.sim``: a loopback controller simulator), ``bench``
 (``python -m mooring.controller.bench``: cycle-timing statistics), ``cli`` (the hook of ``mooring.plan``).
-The controller-side RAPID program for EGM is ``rapid/MooringEGM.mod``.
+The controller-side RAPID program for EGM is ``robotware/MooringEGM.mod`` (a RobotWare program, not Python).
 """
