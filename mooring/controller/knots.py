@@ -115,14 +115,15 @@ def _anchors(forced: list[int], m: int, n: int) -> list[int]:
 
 def _longest(q_deg: np.ndarray, a: int, end: int, m: int, tol: float) -> int:
     """The farthest b in (a, end] with a valid segment a-b, leaving no tail shorter than ``m`` before end."""
-    if end - a <= m or timed_deviation(q_deg, a, end).max() <= tol:
-        if timed_deviation(q_deg, a, end).max() > tol:
-            raise RapidExportError(
-                f"the samples {a}..{end} deviate {timed_deviation(q_deg, a, end).max():.3f} deg from one "
-                f"segment, more than {tol} deg, and are shorter than the minimum segment",
-                sample=a,
-            )
+    whole = float(timed_deviation(q_deg, a, end).max())
+    if whole <= tol:
         return end
+    if end - a <= m:
+        raise RapidExportError(
+            f"the samples {a}..{end} deviate {whole:.3f} deg from one segment, more than {tol:g} deg, and span "
+            f"no more than the minimum segment",
+            sample=a,
+        )
     b_ok = None
     b = a + m
     while b < end:
