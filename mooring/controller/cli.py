@@ -31,7 +31,8 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument(
         "--egm",
         metavar="[HOST:]PORT",
-        help="stream the plan to an ABB controller over EGM, listening on HOST (default 127.0.0.1) and PORT",
+        help="stream the plan to an ABB controller over EGM, listening on HOST (default: [controller] host, "
+        "127.0.0.1) and PORT",
     )
 
 
