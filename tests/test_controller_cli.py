@@ -118,3 +118,17 @@ def test_egm_refuses_a_plan_period_other_than_the_controller_cycle(
     code = main([str(SCAN), "--config", str(config), "--egm", "127.0.0.1:0", "-q"])
     _, err = capsys.readouterr()
     assert code == 2 and "controller.cycle_s" in err and "planning.dt_s" in err and err.count("\n") == 1
+
+
+def test_no_plan_means_no_module_and_no_stream(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from perception.io import read_pcd, write_pcd
+    from tests.test_cli import _without_bollard
+
+    cut = _without_bollard(read_pcd(SCAN), np.array([0.022, -1.164, 0.002]), 0.35)
+    scene = write_pcd(tmp_path / "no_bollard.pcd", cut)
+    args = [str(scene), "--rapid", str(tmp_path / "p.mod"), "--egm", "127.0.0.1:0", "--json", str(tmp_path / "o.json")]
+    code = main(args)
+    out, err = capsys.readouterr()
+    assert code == 3 and "no bollard" in err and "egm" not in out and not (tmp_path / "p.mod").exists()
+    stream = json.loads((tmp_path / "o.json").read_text())["stream"]
+    assert stream["ok"] is False and stream["fault"] == "no_plan" and stream["cycles"] == 0

@@ -22,6 +22,7 @@ from mooring.controller.errors import ControllerConfigError, RapidExportError
 from mooring.controller.rapid import ToolFrame, plan_digest, write_program
 from mooring.controller.setpoints import SetpointOutOfLimits, Setpoints
 from mooring.controller.streamer import EgmStreamer
+from mooring.controller.supervision import StreamReport
 from mooring.errors import ExitCode
 
 
@@ -98,6 +99,8 @@ def deliver(args: argparse.Namespace, result: Any, pipeline: Any, cfg: Controlle
     """Write ``--rapid`` and/or stream ``--egm`` for a verified plan (nothing when there is none)."""
     out = Delivery()
     if result.plan is None or result.plan.trajectory is None:
+        if args.egm:  # the JSON still says that nothing was streamed, and why
+            out.json["stream"] = StreamReport(reason="no verified plan to stream", fault="no_plan").to_json()
         return out
     robot, traj = pipeline.robot, result.plan.trajectory
     if robot.nq != 6 or not robot.name.startswith("abb"):
