@@ -13,7 +13,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import robots  # noqa: E402
-from planning.ik import solve_ik  # noqa: E402
+from robots.ik import solve_ik  # noqa: E402
 from robots.kinematics import T_base_lidar, fk  # noqa: E402
 
 

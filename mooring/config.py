@@ -36,7 +36,7 @@ from mooring.controller.config import ControllerConfig
 from mooring.preview.config import PreviewConfig
 from perception.config import PerceptionConfig
 from planning.config import PlanningConfig
-from planning.ik import IkConfig
+from robots.ik import IkConfig
 from robots import known_robots
 from robots.cell import known_cells
 

@@ -25,6 +25,7 @@ from planning.planner import plan_placement
 from planning.task import BollardGeometry, PlacementTask
 from planning.types import Plan
 from robots.cell import Cell, load_cell
+from robots.errors import IkError
 from robots.kinematics import T_base_lidar
 from robots.robot import Robot
 
@@ -49,7 +50,7 @@ class MooringResult:
     detection: Detection
     target: BaseTarget | None = None
     plan: Plan | None = None
-    plan_error: PlanningError | None = None
+    plan_error: PlanningError | IkError | None = None  # IK's refusals come from robots
     timing_ms: dict[str, float] = field(default_factory=dict)
 
 
@@ -124,7 +125,7 @@ class MooringPipeline:
         result.target = self.to_base(det, q)
         try:
             result.plan = self.plan(det, result.target, q)
-        except PlanningError as exc:
+        except (PlanningError, IkError) as exc:
             result.plan_error = exc
         result.timing_ms["plan"] = 1e3 * (time.perf_counter() - t1)
         return result

@@ -21,7 +21,6 @@ from planning.assemble import Piece, assemble
 from planning.collision import build_scene
 from planning.config import PlanningConfig
 from planning.errors import StartOutOfLimits
-from planning.ik import IkConfig, IkSolver
 from planning.keepout import check_bollard_region
 from planning.line import LineMotion, plan_line
 from planning.line_ik import refine_pose
@@ -31,6 +30,7 @@ from planning.task import PlacementPoses, PlacementTask, placement_poses
 from planning.types import Plan, Trajectory
 from planning.verify import LineSpec, VerificationReport, verify
 from robots.cell import Cell
+from robots.ik import IkConfig, IkSolver
 from robots.kinematics import check_q
 from robots.robot import Robot
 

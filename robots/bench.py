@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 import robots
-from planning.ik import IkSolver
+from robots.ik import IkSolver
 from robots.kinematics import Kinematics
 
 

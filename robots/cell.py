@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from configkit import Checked, ConfigError, setting
-from planning.ik import solve_ik
 from robots.errors import RobotConfigError
+from robots.ik import solve_ik
 from robots.robot import Robot
 from robots.toml_io import load
 

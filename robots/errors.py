@@ -76,3 +76,77 @@ class InvalidJointVector(RobotError):
         self.finite = finite
         what = f"shape {shape}, expected ({nq},)" if shape != (nq,) else "non-finite entries"
         super().__init__(f"robot {robot!r}: joint vector q has {what}.")
+
+
+class IkError(RobotError):
+    """Inverse kinematics found no acceptable joint solution for a target pose of a frame."""
+
+    def __init__(self, frame: str, p_target: tuple[float, float, float], message: str) -> None:
+        self.frame = frame
+        self.p_target = p_target
+        super().__init__(message)
+
+
+def _xyz(p: tuple[float, float, float]) -> str:
+    return f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"
+
+
+class InvalidTarget(IkError):
+    """The IK target is not a finite 4x4 rigid transform."""
+
+    def __init__(self, frame: str, problem: str) -> None:
+        self.problem = problem
+        super().__init__(
+            frame, (float("nan"),) * 3, f"IK target for frame {frame!r} is not a rigid transform: {problem}."
+        )
+
+
+class TargetOutOfReach(IkError):
+    """The target puts the wrist centre beyond the arm's reach (checked before iterating)."""
+
+    def __init__(self, frame: str, p_target: tuple[float, float, float], distance_m: float, reach_m: float) -> None:
+        self.distance_m = distance_m
+        self.reach_m = reach_m
+        self.excess_m = distance_m - reach_m
+        super().__init__(
+            frame,
+            p_target,
+            f"target of frame {frame!r} at {_xyz(p_target)} puts the wrist centre {distance_m:.3f} m from the "
+            f"shoulder, {self.excess_m:.3f} m beyond the {reach_m:.3f} m reach.",
+        )
+
+
+class IkNoSolution(IkError):
+    """No seed converged to the target within the joint limits."""
+
+    def __init__(
+        self,
+        frame: str,
+        p_target: tuple[float, float, float],
+        n_seeds: int,
+        best_error_pos_m: float,
+        best_error_rot_rad: float,
+    ) -> None:
+        self.n_seeds = n_seeds
+        self.best_error_pos_m = best_error_pos_m
+        self.best_error_rot_rad = best_error_rot_rad
+        super().__init__(
+            frame,
+            p_target,
+            f"no IK solution within the joint limits for frame {frame!r} at {_xyz(p_target)}: the best of "
+            f"{n_seeds} seeds stopped {best_error_pos_m:.3g} m / {best_error_rot_rad:.3g} rad away.",
+        )
+
+
+class NearSingularity(IkError):
+    """IK converged only to configurations whose Jacobian is nearly singular."""
+
+    def __init__(self, frame: str, p_target: tuple[float, float, float], sigma_min: float, threshold: float) -> None:
+        self.sigma_min = sigma_min
+        self.threshold = threshold
+        super().__init__(
+            frame,
+            p_target,
+            f"IK for frame {frame!r} at {_xyz(p_target)} converged only near a singularity: smallest "
+            f"Jacobian singular value {sigma_min:.3g} is below {threshold:.3g}.",
+        )

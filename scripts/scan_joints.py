@@ -24,8 +24,9 @@ import numpy as np
 import robots
 from planning.collision import build_scene, check_path
 from planning.config import load_config
-from planning.errors import CollisionDetected, IkError
-from planning.ik import solve_ik
+from planning.errors import CollisionDetected
+from robots.errors import IkError
+from robots.ik import solve_ik
 from robots.kinematics import T_base_lidar
 
 ROOT = Path(__file__).resolve().parents[1]

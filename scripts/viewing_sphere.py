@@ -15,9 +15,10 @@ import numpy as np
 import robots
 from planning.collision import build_scene, check_path
 from planning.config import load_config
-from planning.errors import CollisionDetected, IkError
-from planning.ik import solve_ik
+from planning.errors import CollisionDetected
 from robots.cell import load_cell, observation_pose
+from robots.errors import IkError
+from robots.ik import solve_ik
 from robots.kinematics import T_base_lidar
 
 

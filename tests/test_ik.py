@@ -9,9 +9,15 @@ import pinocchio as pin
 import pytest
 
 import robots
-from planning.errors import IkNoSolution, InvalidTarget, NearSingularity, TargetOutOfReach
-from planning.ik import IkConfig, IkSolver, solve_ik
-from robots.errors import InvalidJointVector, RobotConfigError
+from robots.errors import (
+    IkNoSolution,
+    InvalidJointVector,
+    InvalidTarget,
+    NearSingularity,
+    RobotConfigError,
+    TargetOutOfReach,
+)
+from robots.ik import IkConfig, IkSolver, solve_ik
 from robots.kinematics import fk, frame_jacobian
 
 TOL = 1e-6  # [m], [rad]: the convergence the planner relies on

@@ -19,13 +19,13 @@ from planning.errors import (
     InsufficientMargin,
     LimitViolation,
     StartOutOfLimits,
-    TargetOutOfReach,
 )
 from planning.obstacles import cell_obstacles
 from planning.planner import plan_placement
 from planning.task import PlacementTask, nominal_task
 from planning.types import Plan
 from robots.cell import Cell, load_cell
+from robots.errors import TargetOutOfReach
 from robots.robot import Robot
 
 SIGMA_M = 0.01

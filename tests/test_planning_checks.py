@@ -75,7 +75,7 @@ def straight_down(robot: Robot, n: int, sideways_m: float) -> tuple[Trajectory, 
     pin.framesForwardKinematics(robot.model, data, robot.q_observe)
     T0 = data.oMf[fid].copy()
     p_to = T0.translation - np.array([0.0, 0.0, 0.2])
-    from planning.ik import solve_ik
+    from robots.ik import solve_ik
 
     q = [robot.q_observe]
     for k in range(1, n):

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from configkit import Checked, setting
-from planning.errors import IkNoSolution, InvalidTarget, NearSingularity, TargetOutOfReach
+from robots.errors import IkNoSolution, InvalidTarget, NearSingularity, TargetOutOfReach
 from robots.kinematics import check_q
 from robots.robot import Robot
 from robots.toml_io import build, read_toml, table
@@ -159,7 +159,7 @@ class IkSolver:
     def solve(self, T_base_target: np.ndarray | pin.SE3, q_near: np.ndarray) -> IkResult:
         """Joint angles [rad] putting the frame at ``T_base_target`` (4x4 or ``pin.SE3``), near ``q_near``.
 
-        Raises ``TargetOutOfReach``, ``IkNoSolution`` or ``NearSingularity`` (see ``planning.errors``).
+        Raises ``TargetOutOfReach``, ``IkNoSolution`` or ``NearSingularity`` (see ``robots.errors``).
         """
         cfg = self.config
         T_target = _as_se3(T_base_target, self.frame)

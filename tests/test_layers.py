@@ -1,0 +1,89 @@
+"""The stack's layering is one-way: perception < robots < planning < mooring.
+
+perception imports none of robots/planning/mooring; robots none of planning/mooring; planning not mooring;
+mooring (the application) may import everything. Every import of every module is read with ``ast``
+(module level, inside functions, under ``TYPE_CHECKING``, relative ones resolved), so a lazy import
+inside a function cannot hide an upward arrow.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+RANK = {"perception": 0, "robots": 1, "planning": 2, "mooring": 3}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(REPO).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imported_modules(path: Path) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every import in the file ``path``."""
+    name = _module_name(path)
+    package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
+    out: list[tuple[int, str]] = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+        if isinstance(node, ast.Import):
+            out.extend((node.lineno, alias.name) for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[: len(package) - (node.level - 1)]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            out.append((node.lineno, module))  # "from pkg import sub": the top-level package decides
+    return out
+
+
+def upward_imports(path: Path) -> list[str]:
+    """Imports in ``path`` of a package of a higher layer than the file's own, as ``file:line: module``."""
+    own = _module_name(path).split(".")[0]
+    found = []
+    for line, module in imported_modules(path):
+        top = module.split(".")[0]
+        if top in RANK and RANK[top] > RANK[own]:
+            found.append(f"{path.relative_to(REPO)}:{line}: imports {module}")
+    return found
+
+
+def _package_files() -> list[Path]:
+    return sorted(p for package in RANK for p in (REPO / package).rglob("*.py"))
+
+
+def test_every_layer_package_is_scanned() -> None:
+    files = _package_files()
+    for package in RANK:
+        assert any(_module_name(p).split(".")[0] == package for p in files), package
+    assert len(files) > 50  # the whole tree, not an empty glob
+
+
+@pytest.mark.parametrize("package", list(RANK))
+def test_no_package_imports_a_higher_layer(package: str) -> None:
+    violations = [v for p in sorted((REPO / package).rglob("*.py")) for v in upward_imports(p)]
+    assert violations == [], "upward imports:\n" + "\n".join(violations)
+
+
+def test_the_checker_sees_upward_imports(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The scan itself: an upward import at module level, inside a function and relative is caught; a
+    downward or same-layer one is not."""
+    monkeypatch.setattr(f"{__name__}.REPO", tmp_path)
+    robots_dir = tmp_path / "robots"
+    robots_dir.mkdir()
+    (robots_dir / "__init__.py").write_text("")
+    bad = robots_dir / "bad.py"
+    bad.write_text(
+        "import numpy\nfrom perception.io import read_pcd\nfrom robots import kinematics\nfrom . import robot\n"
+        "import planning.ik\n\ndef f():\n    from mooring.plan import main\n    return main\n"
+    )
+    assert upward_imports(bad) == ["robots/bad.py:5: imports planning.ik", "robots/bad.py:8: imports mooring.plan"]
+    relative = tmp_path / "mooring" / "preview"
+    relative.mkdir(parents=True)
+    (relative / "x.py").write_text("from ..pipeline import MooringPipeline\nfrom ...planning import types\n")
+    assert [m for _, m in imported_modules(relative / "x.py")] == ["mooring.pipeline", "planning"]
