@@ -237,6 +237,7 @@ def _run(args: argparse.Namespace) -> int:
     t_read = time.perf_counter()
 
     from mooring.pipeline import MooringPipeline
+    from robots.kinematics import outside_limits
 
     try:
         pipeline = MooringPipeline.from_config(args.config, seed=args.seed)
@@ -256,13 +257,11 @@ def _run(args: argparse.Namespace) -> int:
             q = joints_for_scan(args.scene, args.scene.parent / "joints.csv", robot.nq)
         else:
             q = robot.q_observe.copy()
-        outside = (q < robot.limits.q_min) | (q > robot.limits.q_max)
-        if outside.any():
-            j = int(np.flatnonzero(outside)[0])
+        outside = outside_limits(robot.limits, q)
+        if outside is not None:
             raise InputError(
-                f"joint {robot.joint_names[j]} = {q[j]:.4f} rad is outside its limits "
-                f"[{robot.limits.q_min[j]:.4f}, {robot.limits.q_max[j]:.4f}] rad: the arm cannot have "
-                f"taken the scan there"
+                f"joint {robot.joint_names[outside.joint]} = {outside.q_rad:.4f} rad is outside its limits "
+                f"[{outside.q_min_rad:.4f}, {outside.q_max_rad:.4f}] rad: the arm cannot have taken the scan there"
             )
     except InputError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))

@@ -8,7 +8,7 @@ joint samples, which amplify residual noise by 8 / dt^3. Two stages:
    what keeps the solution on one IK branch.
 2. ``refine_batch``: the samples in between start from the cubic Hermite interpolant (in s) of their two
    neighbouring chain solutions and their dq/ds, already within ~1e-10 rad for knots a few mm apart, and
-   are Newton-refined all at once with numpy batch kinematics (``planning.batch_fk``).
+   are Newton-refined all at once with numpy batch kinematics (``robots.batch_fk``).
 
 ``ik_stride = 1`` makes it purely sequential. Both stages check every sample's residual and raise
 ``LineTrackingFailed`` at the first sample that does not converge.
@@ -20,9 +20,10 @@ import numpy as np
 import pinocchio as pin
 from eigenpy import PartialPivLU
 
-from planning.batch_fk import frame_jacobians
 from planning.config import LineConfig
 from planning.errors import LineTrackingFailed
+from robots.batch_fk import frame_jacobians
+from robots.kinematics import Kinematics
 from robots.robot import Robot
 
 
@@ -43,10 +44,9 @@ def track_sequential(
     ``q`` (n, nq) [rad] and ``dq/ds`` (n, nq) [rad/m]. Raises ``LineTrackingFailed`` at the first sample
     whose Newton iteration does not reach ``config.ik_tolerance``.
     """
-    model = robot.model
-    data = model.createData()
+    kin = Kinematics(robot)
     fid = robot.frame_id(robot.tcp_frame)
-    n, nq = len(p_base), model.nq
+    n, nq = len(p_base), robot.nq
     q_out = np.empty((n, nq))
     u_out = np.empty((n, nq))
     rhs = np.zeros((6, 2))  # columns: pose error, d(pose)/ds in LOCAL_WORLD_ALIGNED
@@ -61,8 +61,9 @@ def track_sequential(
         q = q + ds * u + 0.5 * ds * ds * du
         s_prev = s_m[k]
         for iteration in range(config.ik_max_iterations + 1):
-            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
-            oMf = data.oMf[fid]
+            kin.update(q)
+            oMf = kin.frame_placement(fid)
+            J = kin.frame_jacobian(fid, pin.LOCAL_WORLD_ALIGNED)
             rhs[:3, 0] = p_base[k] - oMf.translation
             rhs[3:, 0] = pin.log3(R_base_tcp @ oMf.rotation.T)
             residual2 = float(rhs[:, 0] @ rhs[:, 0])

@@ -15,7 +15,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from planning.assemble import Piece, assemble
 from planning.collision import build_scene
@@ -31,18 +30,17 @@ from planning.types import Plan, Trajectory
 from planning.verify import LineSpec, VerificationReport, verify
 from robots.cell import Cell
 from robots.ik import IkConfig, IkSolver
-from robots.kinematics import check_q
+from robots.kinematics import Kinematics, check_q, outside_limits
 from robots.robot import Robot
 
 
 def check_start(robot: Robot, q_start: np.ndarray) -> np.ndarray:
     """``q_start`` as an (nq,) array; ``StartOutOfLimits`` naming the first joint outside its limits."""
     q = check_q(robot, q_start)
-    lim = robot.limits
-    outside = np.flatnonzero((q < lim.q_min) | (q > lim.q_max))
-    if outside.size:
-        j = int(outside[0])
-        raise StartOutOfLimits(robot.joint_names[j], float(q[j]), float(lim.q_min[j]), float(lim.q_max[j]))
+    outside = outside_limits(robot.limits, q)
+    if outside is not None:
+        j = outside.joint
+        raise StartOutOfLimits(robot.joint_names[j], outside.q_rad, outside.q_min_rad, outside.q_max_rad)
     return q
 
 
@@ -157,9 +155,7 @@ def plan_placement(
     t0 = time.perf_counter()
     q_start = check_start(robot, q_start)
     check_bollard_region(task, cell, config)
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, q_start)
-    R_base_tcp_start = data.oMf[robot.frame_id(robot.tcp_frame)].rotation.copy()
+    R_base_tcp_start = Kinematics(robot).placement(q_start, robot.tcp_frame).rotation
     poses = placement_poses(task, R_base_tcp_start, config)
 
     solver = IkSolver(robot, robot.tcp_frame, ik)

@@ -11,13 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planning.batch_fk import frame_placements
 from planning.collision import CollisionScene, CollisionSummary, check_path
 from planning.config import PlanningConfig
 from planning.differences import UNITS, WorstRatio, worst_ratios
 from planning.errors import InsufficientMargin, LimitViolation, LineDeviation
 from planning.task import PlacementTask
 from planning.types import Trajectory
+from robots.batch_fk import frame_placements
+from robots.kinematics import outside_limits
 from robots.robot import Robot
 
 
@@ -52,13 +53,10 @@ def check_limits(trajectory: Trajectory, robot: Robot, rtol: float) -> tuple[Wor
     """
     q, lim, dt = trajectory.q, robot.limits, trajectory.dt_s
     names = trajectory.joint_names
-    span = lim.q_max - lim.q_min
-    below = lim.q_min - q - rtol * span
-    above = q - lim.q_max - rtol * span
-    for excess, bound in ((below, lim.q_min), (above, lim.q_max)):
-        if np.any(excess > 0.0):
-            k, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
-            raise LimitViolation(names[j], "position", k * dt, float(q[k, j]), float(bound[j]), UNITS["position"])
+    outside = outside_limits(lim, q, rtol * (lim.q_max - lim.q_min))
+    if outside is not None:
+        k, j = outside.sample, outside.joint
+        raise LimitViolation(names[j], "position", k * dt, outside.q_rad, outside.bound_rad, UNITS["position"])
     worst = worst_ratios(q, lim.v_max, lim.a_max, lim.j_max, dt)
     for w in worst:
         if w.ratio > 1.0 + rtol:

@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from configkit import Checked, setting
 from robots.errors import IkNoSolution, InvalidTarget, NearSingularity, TargetOutOfReach
-from robots.kinematics import check_q
+from robots.kinematics import Kinematics, check_q
 from robots.robot import Robot
 from robots.toml_io import build, read_toml, table
 
@@ -74,14 +74,14 @@ class IkResult:
 
 
 class IkSolver:
-    """IK for one robot and frame with a reusable ``pin.Data`` (not thread-safe: one per thread)."""
+    """IK for one robot and frame with a reusable ``Kinematics`` (not thread-safe: one per thread)."""
 
     def __init__(self, robot: Robot, frame: str, config: IkConfig | None = None) -> None:
         self.robot = robot
         self.frame = frame
         self.config = config or IkConfig()
         self.model = robot.model
-        self.data = robot.model.createData()
+        self.kin = Kinematics(robot)
         self.frame_id = robot.frame_id(frame)
         self.q_min = np.asarray(robot.limits.q_min, dtype=float)
         self.q_max = np.asarray(robot.limits.q_max, dtype=float)
@@ -101,8 +101,9 @@ class IkSolver:
         wrist_id = self.robot.frame_id(reach.wrist_frame)
         offsets = []
         for q in (self.q_min + 0.3 * (self.q_max - self.q_min), self.q_min + 0.6 * (self.q_max - self.q_min)):
-            pin.framesForwardKinematics(self.model, self.data, q)
-            offsets.append(self.data.oMf[self.frame_id].actInv(self.data.oMf[wrist_id].translation))
+            self.kin.update(q)
+            p_base_wrist = self.kin.frame_placement(wrist_id).translation.copy()
+            offsets.append(self.kin.frame_placement(self.frame_id).actInv(p_base_wrist))
         return offsets[0] if np.allclose(offsets[0], offsets[1], atol=1e-9) else None
 
     def check_reach(self, T_target: pin.SE3) -> None:
@@ -118,13 +119,13 @@ class IkSolver:
     def _descend(self, T_target: pin.SE3, q0: np.ndarray) -> tuple[np.ndarray, int, float, float, bool]:
         """Iterate from ``q0``: (q, iterations, position error [m], rotation error [rad], converged)."""
         cfg = self.config
-        model, data, fid = self.model, self.data, self.frame_id
+        kin, fid = self.kin, self.frame_id
         q = np.minimum(np.maximum(q0, self.q_min), self.q_max)
         eye6 = np.eye(6)
         e_pos = e_rot = np.inf
         for it in range(cfg.max_iterations + 1):
-            pin.computeJointJacobians(model, data, q)
-            oMf = pin.updateFramePlacement(model, data, fid)
+            kin.update(q)
+            oMf = kin.frame_placement(fid)
             iMd = oMf.actInv(T_target)
             p_err, r_err = iMd.translation, pin.log3(iMd.rotation)
             e_pos, e_rot = math.sqrt(p_err @ p_err), math.sqrt(r_err @ r_err)
@@ -133,7 +134,7 @@ class IkSolver:
             if it == cfg.max_iterations or (it >= cfg.stall_iterations and e_pos + e_rot > cfg.stall_error):
                 break
             err = pin.log6(iMd).vector
-            J = -pin.Jlog6(iMd.inverse()) @ pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+            J = -pin.Jlog6(iMd.inverse()) @ kin.frame_jacobian(fid, pin.LOCAL)
             lam = cfg.damping + cfg.damping_per_error * float(err @ err)
             dq = -J.T @ np.linalg.solve(J @ J.T + lam * eye6, err)
             norm = math.sqrt(dq @ dq)
@@ -144,8 +145,8 @@ class IkSolver:
 
     def _sigma_min(self) -> float:
         """Smallest singular value of the LOCAL Jacobian at the configuration of the last
-        ``computeJointJacobians`` (from the eigenvalues of J J^T: cheaper than an SVD)."""
-        J = pin.getFrameJacobian(self.model, self.data, self.frame_id, pin.LOCAL)
+        ``Kinematics.update`` (from the eigenvalues of J J^T: cheaper than an SVD)."""
+        J = self.kin.frame_jacobian(self.frame_id, pin.LOCAL)
         eigenvalues = np.linalg.eigvalsh(J @ J.T) if J.shape[1] >= 6 else np.linalg.eigvalsh(J.T @ J)
         return float(np.sqrt(max(eigenvalues[0], 0.0)))
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.metadata
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +11,7 @@ import pinocchio as pin
 
 from robots.config import ArmConfig, FrameMount, ReachConfig
 from robots.errors import LimitLooserThanUrdf, ModelSourceNotFound, RobotConfigError
+from robots.kinematics import Kinematics, outside_limits
 from robots.robot import JointLimits, Reach, Robot
 
 ERD_DISTRIBUTION = "example-robot-data"
@@ -144,21 +146,20 @@ def _limits(config: ArmConfig, model: pin.Model) -> JointLimits:
     return JointLimits(q_min=q_min, q_max=q_max, v_max=arrays["v_max"], a_max=arrays["a_max"], j_max=arrays["j_max"])
 
 
-def _reach(config: ArmConfig, model: pin.Model, tool_frame: str) -> Reach:
+def _reach(config: ArmConfig, robot: Robot) -> Reach:
     """The wrist-centre reach sphere, checking that the wrist frame is fixed relative to the tool frame."""
     cfg: ReachConfig = config.reach
+    model, tool_frame = robot.model, robot.tool_frame
     if not model.existFrame(cfg.wrist_frame):
         raise RobotConfigError(config.path, "reach.wrist_frame", f"the model has no frame {cfg.wrist_frame!r}")
     wrist = model.frames[model.getFrameId(cfg.wrist_frame)]
-    data = model.createData()
-    tool_id = model.getFrameId(tool_frame)
-    wrist_id = model.getFrameId(cfg.wrist_frame)
+    kin = Kinematics(robot)
     p_tool_wrist = []
     rng = np.random.default_rng(0)
     for _ in range(2):
-        q = rng.uniform(model.lowerPositionLimit, model.upperPositionLimit)
-        pin.framesForwardKinematics(model, data, q)
-        p_tool_wrist.append(data.oMf[tool_id].actInv(data.oMf[wrist_id].translation))
+        q = rng.uniform(robot.limits.q_min, robot.limits.q_max)
+        T_tool_base = kin.placement(q, tool_frame).inverse()
+        p_tool_wrist.append(T_tool_base.act(kin.placement(q, cfg.wrist_frame).translation))
     if not np.allclose(p_tool_wrist[0], p_tool_wrist[1], atol=1e-9):
         raise RobotConfigError(
             config.path, "reach.wrist_frame", f"frame {cfg.wrist_frame!r} moves relative to {tool_frame!r}"
@@ -203,13 +204,13 @@ def build_robot(config: ArmConfig) -> Robot:
     q_observe = np.array(config.q_observe, dtype=float)
     if q_observe.shape != (model.nq,) or not np.all(np.isfinite(q_observe)):
         raise RobotConfigError(config.path, "observe.q", f"must give {model.nq} finite joint angles [rad]")
-    outside = np.flatnonzero((q_observe < limits.q_min) | (q_observe > limits.q_max))
-    if outside.size:
-        j = int(outside[0])
+    outside = outside_limits(limits, q_observe)
+    if outside is not None:
+        joint = model.names[outside.joint + 1]
         raise RobotConfigError(
-            config.path, "observe.q", f"joint {model.names[j + 1]!r} = {q_observe[j]:g} rad is outside its limits"
+            config.path, "observe.q", f"joint {joint!r} = {outside.q_rad:g} rad is outside its limits"
         )
-    return Robot(
+    robot = Robot(
         name=config.name,
         model=model,
         collision_model=collision,
@@ -221,7 +222,7 @@ def build_robot(config: ArmConfig) -> Robot:
         q_observe=q_observe,
         urdf_path=urdf,
         package_dirs=package_dirs,
-        reach=_reach(config, model, config.model.tool_frame),
         observe_cell=config.observe_cell,
         disabled_collision_pairs=_checked_pairs(config, model),
     )
+    return replace(robot, reach=_reach(config, robot))

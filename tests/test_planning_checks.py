@@ -10,7 +10,6 @@ import pytest
 
 import robots
 from planning.assemble import Piece, assemble
-from planning.batch_fk import frame_placements
 from planning.config import load_config
 from planning.errors import InsufficientMargin, LimitViolation, LineDeviation, PiecesDoNotJoin
 from planning.task import BollardGeometry, PlacementTask
@@ -24,16 +23,6 @@ DT = 0.004
 @pytest.fixture(scope="module")
 def robot() -> Robot:
     return robots.load("abb_irb4600")
-
-
-def test_batch_fk_equals_pinocchio(robot: Robot) -> None:
-    q = np.random.default_rng(1).uniform(robot.limits.q_min, robot.limits.q_max, (50, robot.nq))
-    R, p = frame_placements(robot, q, robot.tcp_frame)
-    data, fid = robot.model.createData(), robot.model.getFrameId(robot.tcp_frame)
-    for k in range(len(q)):
-        pin.framesForwardKinematics(robot.model, data, q[k])
-        np.testing.assert_allclose(p[k], data.oMf[fid].translation, atol=1e-12)
-        np.testing.assert_allclose(R[k], data.oMf[fid].rotation, atol=1e-12)
 
 
 def trajectory(q: np.ndarray, robot: Robot) -> Trajectory:

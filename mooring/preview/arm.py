@@ -16,6 +16,7 @@ from pinocchio.visualize import MeshcatVisualizer
 from mooring.preview.config import ArmStyle
 from mooring.preview.errors import SceneError
 from planning.types import Trajectory
+from robots.kinematics import Kinematics
 from robots.robot import Robot
 
 
@@ -38,6 +39,7 @@ class ArmView:
 
     def __init__(self, vis: meshcat.Visualizer, robot: Robot, style: ArmStyle) -> None:
         self.robot = robot
+        self._kin = Kinematics(robot)
         self._viz = MeshcatVisualizer(robot.model, robot.collision_model, robot.visual_model)
         self._viz.initViewer(viewer=vis)
         color = None if style.colour is None else list(style.colour)
@@ -60,13 +62,11 @@ class ArmView:
 
     def poses(self, q: np.ndarray) -> dict[str, NodePose]:
         """Each geometry node's pose at ``q`` [rad], keyed by viewer path."""
-        model, data = self.robot.model, self._viz.data
-        pin.forwardKinematics(model, data, np.asarray(q, dtype=np.float64))
         out: dict[str, NodePose] = {}
         for geom_model, geom_data, kind in self._groups:
             if geom_model is None:
                 continue
-            pin.updateGeometryPlacements(model, data, geom_model, geom_data)
+            self._kin.update_geometry(q, geom_model, geom_data)
             for i, obj in enumerate(geom_model.geometryObjects):
                 path = self._viz.getViewerNodeName(obj, kind)
                 out[path] = NodePose(geom_data.oMg[i].homogeneous.copy(), np.asarray(obj.meshScale, dtype=float))
@@ -76,24 +76,6 @@ class ArmView:
         """Pose every geometry node at ``q`` [rad]."""
         for path, pose in self.poses(q).items():
             vis[path].set_transform(pose.matrix())
-
-
-def frame_placements(robot: Robot, q_frames: np.ndarray, frame: str) -> np.ndarray:
-    """``T_base_frame`` (K, 4, 4) of frame ``frame`` at each configuration of ``q_frames`` (K, nq) [rad]."""
-    fid = robot.frame_id(frame)
-    data = robot.model.createData()
-    out = np.empty((len(q_frames), 4, 4))
-    for k, q in enumerate(np.atleast_2d(q_frames)):
-        pin.framesForwardKinematics(robot.model, data, np.asarray(q, dtype=np.float64))
-        out[k] = data.oMf[fid].homogeneous
-    return out
-
-
-def joint_origins(robot: Robot, q: np.ndarray) -> np.ndarray:
-    """Positions [m] (njoints, 3) in the base frame of every joint's origin at ``q`` [rad]."""
-    data = robot.model.createData()
-    pin.forwardKinematics(robot.model, data, np.asarray(q, dtype=np.float64))
-    return np.array([M.translation for M in data.oMi[1:]])
 
 
 def check_trajectory(robot: Robot, trajectory: Trajectory) -> None:

@@ -13,7 +13,7 @@ import meshcat
 import numpy as np
 
 from mooring.preview import paths
-from mooring.preview.arm import ArmView, check_trajectory, frame_placements, joint_origins, resample
+from mooring.preview.arm import ArmView, check_trajectory, resample
 from mooring.preview.camera import CameraPose, apply_camera, frame_points
 from mooring.preview.config import PreviewConfig
 from mooring.preview.draw import (
@@ -30,7 +30,9 @@ from mooring.preview.errors import SceneError
 from perception.scan import Scan
 from perception.types import Detection
 from planning.types import Trajectory
+from robots.batch_fk import frame_transforms
 from robots.cell import Cell
+from robots.kinematics import Kinematics
 from robots.robot import Robot
 
 
@@ -76,7 +78,7 @@ class PreviewScene:
                 raise SceneError("T_base_lidar", f"it has shape {T.shape}, not (4, 4)")
             return T
         if self.robot is not None:
-            return frame_placements(self.robot, self.resolved_q_scan()[None, :], self.robot.lidar_frame)[0]
+            return Kinematics(self.robot).fk(self.resolved_q_scan(), self.robot.lidar_frame)
         return np.eye(4)
 
     def operator_message(self) -> str | None:
@@ -110,7 +112,7 @@ def _key_points(
     pts = [T_base_lidar[:3, 3]]
     if scene.robot is not None and q_shown is not None:
         pts.append(np.zeros(3))
-        pts.extend(joint_origins(scene.robot, q_shown))
+        pts.extend(Kinematics(scene.robot).joint_origins(q_shown))
     det = scene.detection
     if det is not None and det.p_lidar is not None:
         pts.append(T_base_lidar[:3, :3] @ np.asarray(det.p_lidar, dtype=np.float64) + T_base_lidar[:3, 3])
@@ -165,7 +167,7 @@ def build_scene(
             q_frames = scene.resolved_q_scan()[None, :]
         q_shown = q_frames[0]
         arm.display(vis, q_shown)
-        T_base_tcp = frame_placements(robot, q_frames, robot.tcp_frame)
+        T_base_tcp = frame_transforms(robot, q_frames, robot.tcp_frame)
         draw_eye(vis, scene, cfg, T_base_tcp[0])
         nodes += list(arm.node_paths) + [paths.EYE]
         if scene.trajectory is not None:

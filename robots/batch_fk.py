@@ -1,8 +1,11 @@
-"""Forward kinematics of many joint samples at once, in numpy (for checking sampled trajectories).
+"""``robots.kinematics``' FK and Jacobians for many joint samples at once, vectorised in numpy.
 
-Written from the model's joint placements and axes, not through Pinocchio's FK, so the checks that use it
-are independent of the solver that produced the samples. Supports serial chains of 1-DoF revolute joints
-(``JointModelRX/RY/RZ`` and ``JointModelRevoluteUnaligned``), which is every arm of this stack.
+An optimisation, not a second definition: the tests hold it to ``robots.kinematics.Kinematics``
+(Pinocchio) to 1e-12. Written from the model's joint placements and axes rather than by looping over
+Pinocchio, so that a whole sampled trajectory (thousands of samples) costs a few numpy operations per
+joint; the checks that use it are also independent of the solver that produced the samples. Supports
+serial chains of 1-DoF revolute joints (``JointModelRX/RY/RZ`` and ``JointModelRevoluteUnaligned``),
+which is every arm of this stack.
 """
 
 from __future__ import annotations
@@ -55,6 +58,14 @@ def frame_placements(robot: Robot, q: np.ndarray, frame: str) -> tuple[np.ndarra
         R = R @ R_joint
     F = model.frames[fid].placement
     return R @ np.ascontiguousarray(F.rotation), p + R @ np.ascontiguousarray(F.translation)
+
+
+def frame_transforms(robot: Robot, q: np.ndarray, frame: str) -> np.ndarray:
+    """``T_base_frame`` (n, 4, 4) [m] of ``frame`` for samples ``q`` (n, nq) [rad]."""
+    R, p = frame_placements(robot, np.atleast_2d(np.asarray(q, dtype=float)), frame)
+    T = np.broadcast_to(np.eye(4), (len(p), 4, 4)).copy()
+    T[:, :3, :3], T[:, :3, 3] = R, p
+    return T
 
 
 def frame_jacobians(robot: Robot, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
