@@ -40,30 +40,30 @@ def main() -> int:
         print(f"refused ({type(exc).__name__}): {exc}")
         return 1
     r = plan.report
-    for phase, duration in r["phase_durations_s"].items():
+    for phase, duration in r.phase_durations_s.items():
         print(f"  phase {phase:<9} {duration:6.3f} s")
-    for seg in r["segments"]:
+    for seg in r.segments:
         print(
-            f"  segment {seg['name']:<9} {seg['duration_s']:6.3f} s "
-            f"(Ruckig minimum {seg['ruckig_min_duration_s']:.4f} s, {seg['synchronization']})"
+            f"  segment {seg.name:<9} {seg.duration_s:6.3f} s "
+            f"(Ruckig minimum {seg.ruckig_min_duration_s:.4f} s, {seg.synchronization})"
         )
-    rounding = r["total_duration_s"] - r["ruckig_min_duration_sum_s"] - r["dwell_s"]
+    rounding = r.total_duration_s - r.ruckig_min_duration_sum_s - r.dwell_s
     print(
-        f"total {r['total_duration_s']:.3f} s = Ruckig minima {r['ruckig_min_duration_sum_s']:.3f} s "
-        f"+ dwell {r['dwell_s']:.3f} s + rounding to dt {rounding:.3f} s"
+        f"total {r.total_duration_s:.3f} s = Ruckig minima {r.ruckig_min_duration_sum_s:.3f} s "
+        f"+ dwell {r.dwell_s:.3f} s + rounding to dt {rounding:.3f} s"
     )
     print(
-        f"line deviation {max(r['max_line_deviation_m'].values()) * 1e3:.2e} mm; "
-        f"eye margin {r['eye_margin_m'] * 1e3:.1f} mm (required {r['required_margin_m'] * 1e3:.1f} mm), "
-        f"min eye clearance {r['min_eye_clearance_m'] * 1e3:.1f} mm"
+        f"line deviation {max(r.max_line_deviation_m.values()) * 1e3:.2e} mm; "
+        f"eye margin {r.eye_margin_m * 1e3:.1f} mm (required {r.required_margin_m * 1e3:.1f} mm), "
+        f"min eye clearance {r.min_eye_clearance_m * 1e3:.1f} mm"
     )
     print(
-        f"min distance to obstacles {r['min_collision_distance_m'] * 1e3:.1f} mm "
-        f"({' vs '.join(r['closest_pair'])}), between links {r['min_self_distance_m'] * 1e3:.1f} mm "
-        f"({' vs '.join(r['closest_self_pair'])})"
+        f"min distance to obstacles {r.min_collision_distance_m * 1e3:.1f} mm "
+        f"({' vs '.join(r.closest_pair)}), between links {r.min_self_distance_m * 1e3:.1f} mm "
+        f"({' vs '.join(r.closest_self_pair)})"
     )
-    print("limit usage " + ", ".join(f"{k} {v:.3f}" for k, v in r["limit_usage"].items()))
-    print("planning time " + ", ".join(f"{k} {v:.1f} ms" for k, v in r["timing_ms"].items()))
+    print("limit usage " + ", ".join(f"{k} {v:.3f}" for k, v in r.as_dict()["limit_usage"].items()))
+    print("planning time " + ", ".join(f"{k} {v:.1f} ms" for k, v in r.as_dict()["timing_ms"].items()))
     return 0
 
 

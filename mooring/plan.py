@@ -78,7 +78,7 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
     traj = plan.trajectory if plan else None
     cfg = pipeline.config.planning
     plan_json = {
-        "ok": bool(plan is not None and plan.ok),
+        "ok": plan is not None,
         "reason": (
             str(result.plan_error) if result.plan_error else None if plan else "no plan: the bollard was not found"
         ),
@@ -89,7 +89,7 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
         "t": [float(v) for v in traj.t] if traj else [],
         "q": np.round(traj.q, 9).tolist() if traj else [],
         "phases": {k: list(v) for k, v in traj.phases.items()} if traj else {},
-        "report": plan.report if plan else {},
+        "report": plan.report.as_dict() if plan else {},
     }
     return {
         "scene": result.scene,
@@ -126,17 +126,14 @@ def summary(result: Any) -> str:
     if result.plan:
         rep = result.plan.report
         traj = result.plan.trajectory
-        deviation = max(rep.get("max_line_deviation_m", {}).values(), default=float("nan"))
+        deviation = max(rep.max_line_deviation_m.values(), default=float("nan"))
         lines.append(
             f"plan     OK: {traj.duration_s:.2f} s ({len(traj.t)} samples at {1e3 * traj.dt_s:.0f} ms; "
-            f"Ruckig minimum {rep.get('ruckig_min_duration_sum_s', float('nan')):.2f} s + "
-            f"{rep.get('dwell_s', 0.0):.1f} s release)"
+            f"Ruckig minimum {rep.ruckig_min_duration_sum_s:.2f} s + {rep.dwell_s:.1f} s release)"
         )
         lines.append(
-            f"         descent off its line by {1e3 * deviation:.4f} mm; eye margin "
-            f"{1e3 * rep.get('eye_margin_m', float('nan')):.0f} mm (needs "
-            f"{1e3 * rep.get('required_margin_m', float('nan')):.0f}); closest obstacle "
-            f"{1e3 * rep.get('min_collision_distance_m', float('nan')):.0f} mm"
+            f"         descent off its line by {1e3 * deviation:.4f} mm; eye margin {1e3 * rep.eye_margin_m:.0f} mm "
+            f"(needs {1e3 * rep.required_margin_m:.0f}); closest obstacle {1e3 * rep.min_collision_distance_m:.0f} mm"
         )
     else:
         lines.append(f"plan     REFUSED: {result.plan_error}")

@@ -78,14 +78,14 @@ def main(argv: list[str] | None = None) -> None:
         for _ in range(args.n):
             plan = plan_placement(task, robot, robot.q_observe, cell, config)
             for stage in STAGES:
-                timings[stage].append(plan.report["timing_ms"][stage])
+                timings[stage].append(getattr(plan.report.timing_ms, stage))
         r = plan.report
         print(
-            f"target {task.p_base_top.round(3).tolist()}: duration {r['total_duration_s']:.3f} s "
-            f"(Ruckig minima {r['ruckig_min_duration_sum_s']:.3f} s + dwell {r['dwell_s']:.3f} s), "
+            f"target {task.p_base_top.round(3).tolist()}: duration {r.total_duration_s:.3f} s "
+            f"(Ruckig minima {r.ruckig_min_duration_sum_s:.3f} s + dwell {r.dwell_s:.3f} s), "
             f"{len(plan.trajectory.t)} samples, line deviation "
-            f"{max(r['max_line_deviation_m'].values()) * 1e3:.2e} mm, min distance "
-            f"{r['min_collision_distance_m'] * 1e3:.1f} mm, {r['collision_distance_queries']} distance queries"
+            f"{max(r.max_line_deviation_m.values()) * 1e3:.2e} mm, min distance "
+            f"{r.min_collision_distance_m * 1e3:.1f} mm, {r.collision_distance_queries} distance queries"
         )
     print(f"{'stage':<11}{'median ms':>10}{'p10':>8}{'p90':>8}   ({len(timings['total'])} plans)")
     for stage in STAGES:
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
     print(
         f"brute-force distances of the last trajectory: {len(q)} samples x {len(scene.pair_names)} pairs = "
         f"{len(q) * len(scene.pair_names)} queries in {brute:.1f} ms (pruned: "
-        f"{plan.report['collision_distance_queries']} queries)"
+        f"{plan.report.collision_distance_queries} queries)"
     )
 
 

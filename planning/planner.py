@@ -26,7 +26,7 @@ from planning.line_ik import refine_pose
 from planning.obstacles import cell_obstacles
 from planning.segments import TimedSegment, dwell, rest_to_rest
 from planning.task import PlacementPoses, PlacementTask, placement_poses
-from planning.types import Plan, Trajectory
+from planning.types import LimitUsage, Plan, PlanReport, SegmentFigures, StageTimes, Trajectory
 from planning.verify import LineSpec, VerificationReport, verify
 from robots.cell import Cell
 from robots.ik import IkConfig, IkSolver
@@ -94,46 +94,41 @@ def _report(
     trajectory: Trajectory,
     checks: VerificationReport,
     poses: PlacementPoses,
-    timing_ms: dict[str, float],
-) -> dict:
+    timing_ms: StageTimes,
+) -> PlanReport:
     joint_moves = [motion.approach, motion.back]
     moves = [*joint_moves, motion.descend.path, motion.lift.path]
     dt = trajectory.dt_s
     collision = checks.collision
-    return {
+    usage = {w.quantity: w.ratio for w in checks.limit_usage}
+    return PlanReport(
         # A phase's samples after the first each stand for one period; the first phase also holds t = 0.
-        "phase_durations_s": {
+        phase_durations_s={
             phase: (stop - start - (0 if start else 1)) * dt for phase, (start, stop) in trajectory.phases.items()
         },
-        "segments": [
-            {
-                "name": m.name,
-                "duration_s": m.duration_s,
-                "ruckig_min_duration_s": m.min_duration_s,
-                "synchronization": m.synchronization,
-            }
-            for m in [*moves, motion.release]
-        ],
-        "line_time_stretch": {m.name: m.time_stretch for m in (motion.descend, motion.lift)},
-        "ruckig_min_duration_sum_s": float(sum(m.min_duration_s for m in moves)),
-        "dwell_s": motion.release.duration_s,
-        "total_duration_s": trajectory.duration_s,
-        "synchronization": sorted({m.synchronization for m in joint_moves} - {"none"}),
-        "max_line_deviation_m": checks.max_line_deviation_m,
-        "max_eye_tilt_rad": checks.max_eye_tilt_rad,
-        "min_collision_distance_m": collision.min_distance_m,
-        "closest_pair": collision.closest_pair,
-        "min_distance_lower_bound_m": collision.min_distance_bound_m,
-        "min_self_distance_m": collision.min_self_distance_m,
-        "closest_self_pair": collision.closest_self_pair,
-        "collision_distance_queries": collision.n_distance_queries,
-        "collision_pairs": collision.n_pairs,
-        "eye_margin_m": poses.eye_margin_m,
-        "required_margin_m": poses.required_margin_m,
-        "min_eye_clearance_m": checks.min_eye_clearance_m,
-        "limit_usage": {w.quantity: w.ratio for w in checks.limit_usage},
-        "timing_ms": timing_ms,
-    }
+        segments=tuple(
+            SegmentFigures(m.name, m.duration_s, m.min_duration_s, m.synchronization) for m in [*moves, motion.release]
+        ),
+        line_time_stretch={m.name: m.time_stretch for m in (motion.descend, motion.lift)},
+        ruckig_min_duration_sum_s=float(sum(m.min_duration_s for m in moves)),
+        dwell_s=motion.release.duration_s,
+        total_duration_s=trajectory.duration_s,
+        synchronization=tuple(sorted({m.synchronization for m in joint_moves} - {"none"})),
+        max_line_deviation_m=checks.max_line_deviation_m,
+        max_eye_tilt_rad=checks.max_eye_tilt_rad,
+        min_collision_distance_m=collision.min_distance_m,
+        closest_pair=collision.closest_pair,
+        min_distance_lower_bound_m=collision.min_distance_bound_m,
+        min_self_distance_m=collision.min_self_distance_m,
+        closest_self_pair=collision.closest_self_pair,
+        collision_distance_queries=collision.n_distance_queries,
+        collision_pairs=collision.n_pairs,
+        eye_margin_m=poses.eye_margin_m,
+        required_margin_m=poses.required_margin_m,
+        min_eye_clearance_m=checks.min_eye_clearance_m,
+        limit_usage=LimitUsage(usage["velocity"], usage["acceleration"], usage["jerk"]),
+        timing_ms=timing_ms,
+    )
 
 
 def plan_placement(
@@ -149,8 +144,8 @@ def plan_placement(
 
     Raises ``StartOutOfLimits``, ``BollardInKeepOut``, ``InsufficientMargin``, ``TargetOutOfReach`` /
     ``IkNoSolution`` / ``NearSingularity`` (IK of the poses), ``LineTrackingFailed``, ``LimitViolation``,
-    ``LineDeviation`` or ``CollisionDetected``. ``Plan.report`` holds durations, Ruckig minima, the checks'
-    figures and the time each stage took [ms].
+    ``LineDeviation`` or ``CollisionDetected``. ``Plan.report`` (a ``PlanReport``) holds durations, Ruckig
+    minima, the checks' figures and the time each stage took [ms].
     """
     t0 = time.perf_counter()
     q_start = check_start(robot, q_start)
@@ -177,6 +172,7 @@ def plan_placement(
     checks = verify(trajectory, robot, scene, lines, task, config)
     t3 = time.perf_counter()
 
-    timing_ms = {"ik": t1 - t0, "trajectory": t2 - t1, "checks": t3 - t2, "total": t3 - t0}
-    timing_ms = {stage: seconds * 1e3 for stage, seconds in timing_ms.items()}
-    return Plan(ok=True, trajectory=trajectory, report=_report(motion, trajectory, checks, poses, timing_ms))
+    timing_ms = StageTimes(
+        ik=1e3 * (t1 - t0), trajectory=1e3 * (t2 - t1), checks=1e3 * (t3 - t2), total=1e3 * (t3 - t0)
+    )
+    return Plan(trajectory=trajectory, report=_report(motion, trajectory, checks, poses, timing_ms))

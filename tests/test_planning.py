@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -69,7 +70,6 @@ def tcp_poses(robot: Robot, q: np.ndarray) -> list[pin.SE3]:
 
 def test_nominal_plan_is_ok_and_starts_and_ends_at_rest(plan: Plan, robot: Robot, config: PlanningConfig) -> None:
     traj = plan.trajectory
-    assert plan.ok and traj is not None
     assert traj.dt_s == config.dt_s
     np.testing.assert_allclose(np.diff(traj.t), config.dt_s, atol=1e-12)
     np.testing.assert_allclose(traj.q[0], robot.q_observe, atol=1e-12)
@@ -116,7 +116,7 @@ def test_descent_is_straight_down_the_axis_with_the_eye_level(
     assert np.all(np.diff(rel @ up) <= 1e-9)  # only ever going down
     for T in poses:
         np.testing.assert_allclose(T.rotation[:, 2], -up, atol=1e-6)  # eye plane perpendicular to the axis
-    assert plan.report["min_eye_clearance_m"] >= config.sigma_factor * task.sigma_m
+    assert plan.report.min_eye_clearance_m >= config.sigma_factor * task.sigma_m
 
 
 def test_retreat_rises_straight_up_before_the_joint_move(
@@ -145,7 +145,7 @@ def test_no_pair_comes_closer_than_its_padding_at_any_sample(
         d = np.array([r.min_distance for r in gdata.distanceResults])
         worst = min(worst, float((d - scene.padding_m).min()))
     assert worst >= 0.0
-    assert plan.report["min_distance_lower_bound_m"] >= config.collision_padding_m
+    assert plan.report.min_distance_lower_bound_m >= config.collision_padding_m
 
 
 def ruckig_minimum(q0: np.ndarray, q1: np.ndarray, robot: Robot) -> float:
@@ -167,16 +167,59 @@ def test_joint_moves_take_ruckigs_own_minimum_and_the_total_is_not_longer_than_n
     a0, a1 = traj.phases["approach"]
     minimum = ruckig_minimum(traj.q[a0], traj.q[a1 - 1], robot)
     assert minimum - 1e-9 <= (a1 - 1 - a0) * dt <= minimum + dt
-    segments = {s["name"]: s for s in plan.report["segments"]}
-    assert segments["approach"]["ruckig_min_duration_s"] == pytest.approx(minimum, abs=1e-9)
-    r0 = len(traj.q) - 1 - round(segments["return"]["duration_s"] / dt)
-    assert segments["return"]["ruckig_min_duration_s"] == pytest.approx(
+    segments = {s.name: s for s in plan.report.segments}
+    assert segments["approach"].ruckig_min_duration_s == pytest.approx(minimum, abs=1e-9)
+    r0 = len(traj.q) - 1 - round(segments["return"].duration_s / dt)
+    assert segments["return"].ruckig_min_duration_s == pytest.approx(
         ruckig_minimum(traj.q[r0], traj.q[-1], robot), abs=1e-9
     )
     n_moves = len(segments) - 1  # all but the dwell
-    excess = plan.report["total_duration_s"] - plan.report["ruckig_min_duration_sum_s"] - plan.report["dwell_s"]
+    excess = plan.report.total_duration_s - plan.report.ruckig_min_duration_sum_s - plan.report.dwell_s
     assert -1e-9 <= excess <= n_moves * dt
-    assert plan.report["synchronization"] == ["phase"]
+    assert plan.report.synchronization == ("phase",)
+
+
+# The ``plan.report`` object of the JSON output contract (README), in order.
+REPORT_KEYS = [
+    "phase_durations_s",
+    "segments",
+    "line_time_stretch",
+    "ruckig_min_duration_sum_s",
+    "dwell_s",
+    "total_duration_s",
+    "synchronization",
+    "max_line_deviation_m",
+    "max_eye_tilt_rad",
+    "min_collision_distance_m",
+    "closest_pair",
+    "min_distance_lower_bound_m",
+    "min_self_distance_m",
+    "closest_self_pair",
+    "collision_distance_queries",
+    "collision_pairs",
+    "eye_margin_m",
+    "required_margin_m",
+    "min_eye_clearance_m",
+    "limit_usage",
+    "timing_ms",
+]
+
+
+def test_the_typed_report_as_dict_is_the_json_contract(plan: Plan) -> None:
+    report = plan.report
+    d = report.as_dict()
+    assert list(d) == REPORT_KEYS
+    assert json.loads(json.dumps(d, allow_nan=False)) == d  # plain JSON values, nothing lost
+    assert [list(s) for s in d["segments"]] == [["name", "duration_s", "ruckig_min_duration_s", "synchronization"]] * 5
+    assert [s["name"] for s in d["segments"]] == ["approach", "return", "descend", "lift", "release"]
+    assert list(d["phase_durations_s"]) == ["approach", "descend", "release", "retreat"]
+    assert list(d["limit_usage"]) == ["velocity", "acceleration", "jerk"]
+    assert list(d["timing_ms"]) == ["ik", "trajectory", "checks", "total"]
+    assert list(d["max_line_deviation_m"]) == list(d["line_time_stretch"]) == ["descend", "lift"]
+    assert d["total_duration_s"] == plan.trajectory.duration_s
+    assert d["closest_pair"] == list(report.closest_pair) and d["synchronization"] == ["phase"]
+    assert d["timing_ms"]["total"] == report.timing_ms.total >= report.timing_ms.ik
+    assert sum(d["phase_durations_s"].values()) == pytest.approx(report.total_duration_s, abs=1e-9)
 
 
 def test_start_outside_the_limits_is_refused_naming_the_joint(task, robot, cell, config) -> None:
@@ -247,7 +290,7 @@ def test_a_gripper_reaching_into_the_head_is_refused_as_a_collision(task, cell, 
 def test_too_fast_a_line_is_slowed_down_to_the_joint_limits_not_clipped(task, robot, cell, config) -> None:
     fast = replace(config, line=replace(config.line, v_mps=2.0, a_mps2=40.0, j_mps3=2000.0))
     plan = plan_placement(task, robot, robot.q_observe, cell, fast)
-    assert plan.report["line_time_stretch"]["descend"] > 1.0
+    assert plan.report.line_time_stretch["descend"] > 1.0
     with pytest.raises(LimitViolation) as info:
         plan_placement(task, robot, robot.q_observe, cell, replace(fast, line=replace(fast.line, max_slowdowns=0)))
     assert info.value.joint in robot.joint_names and abs(info.value.value) > info.value.limit
