@@ -4,7 +4,7 @@ PY    := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SCENE ?= data/scans/point_cloud_54.pcd
 
-.PHONY: setup plan test bench evaluate preview clean
+.PHONY: setup plan lint test bench evaluate preview clean
 
 setup: $(STAMP)
 
@@ -15,7 +15,13 @@ $(STAMP): pyproject.toml scripts/setup.sh
 plan: $(STAMP)
 	$(PY) -m mooring.plan $(SCENE) --json out/plan.json
 
-test: $(STAMP)
+# Lint, format and types first (configured in pyproject.toml), then the tests.
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
+
+test: lint
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
