@@ -41,11 +41,12 @@ class Reach:
 class Robot:
     """A loaded arm: kinematic, collision and visual models, named frames and limits.
 
-        Frames are named, not numbered: ``tool_frame`` (the flange's ``tool0``), ``lidar_frame`` (the scan's
-        own frame: +x right, +y up, +z out of the sensor's plane) and ``tcp_frame`` (the rope gripper's TCP,
-        the centre of the rope's eye). ``q_observe`` is the documented observation pose [rad]. ``reach`` (optional)
-    bounds where the wrist can go, for a quick out-of-reach test before IK iterates. ``observe_cell`` names the
-    cell (``robots/cells/<name>.toml``) that ``q_observe`` was computed for.
+    Frames are named, not numbered: ``tool_frame`` (the flange's ``tool0``), ``lidar_frame`` (the scan's
+    own frame: +x right, +y up, +z out of the sensor's plane) and ``tcp_frame`` (the rope gripper's TCP,
+    the centre of the rope's eye). ``q_observe`` is the documented observation pose [rad]. ``reach``
+    (optional) bounds where the wrist can go, for a quick out-of-reach test before IK iterates.
+    ``observe_cell`` names the cell (``robots/cells/<name>.toml``) that ``q_observe`` was computed for.
+    Its kinematics are ``robots.kinematics``' (FK, Jacobians, the joint-limits check) and IK ``robots.ik``'.
     """
 
     name: str
@@ -70,6 +71,7 @@ class Robot:
 
     @property
     def nq(self) -> int:
+        """Number of joint coordinates (one per actuated joint for every arm here)."""
         return int(self.model.nq)
 
     def frame_id(self, name: str) -> int:
