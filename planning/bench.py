@@ -70,13 +70,13 @@ def main(argv: list[str] | None = None) -> None:
         f"robot {robot.name}, rope TCP {'as configured' if tcp_z is None else f'at {tcp_z:.3f} m along tool z'}; "
         f"cell {cell.name}; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
     )
-    timings = {stage: [] for stage in STAGES}
-    plan = None
+    timings: dict[str, list[float]] = {stage: [] for stage in STAGES}
+    n = max(1, args.n)
     bollard = nominal_bollard(cell)  # measured once on the scaled CAD model
     for dx, dy in BENCH_OFFSETS_M:
         task = nominal_task(cell, BENCH_SIGMA_M, np.array([dx, dy, 0.0]), bollard)
-        for _ in range(args.n):
-            plan = plan_placement(task, robot, robot.q_observe, cell, config)
+        plans = [plan_placement(task, robot, robot.q_observe, cell, config) for _ in range(n)]
+        for plan in plans:
             for stage in STAGES:
                 timings[stage].append(getattr(plan.report.timing_ms, stage))
         r = plan.report
