@@ -1,7 +1,8 @@
 """The stack's layering is one-way: perception < robots < planning < mooring.
 
 perception imports none of robots/planning/mooring; robots none of planning/mooring; planning not mooring;
-mooring (the application) may import everything. Every import of every module is read with ``ast``
+mooring (the application) may import everything. Any other top-level package of the repo (a shared
+utility or resource package) sits below all four and imports none of them. Every import of every module is read with ``ast``
 (module level, inside functions, under ``TYPE_CHECKING``, relative ones resolved), so a lazy import
 inside a function cannot hide an upward arrow.
 """
@@ -42,13 +43,23 @@ def imported_modules(path: Path) -> list[tuple[int, str]]:
     return out
 
 
+def base_packages() -> list[str]:
+    """The repo's other top-level packages (shared utilities, bundled resources): below every layer."""
+    return sorted(p.parent.name for p in REPO.glob("*/__init__.py") if p.parent.name not in {*RANK, "tests"})
+
+
+def _rank(package: str) -> int | None:
+    return RANK.get(package, -1 if package in base_packages() else None)
+
+
 def upward_imports(path: Path) -> list[str]:
     """Imports in ``path`` of a package of a higher layer than the file's own, as ``file:line: module``."""
-    own = _module_name(path).split(".")[0]
+    own = _rank(_module_name(path).split(".")[0])
+    assert own is not None, path
     found = []
     for line, module in imported_modules(path):
-        top = module.split(".")[0]
-        if top in RANK and RANK[top] > RANK[own]:
+        theirs = _rank(module.split(".")[0])
+        if theirs is not None and theirs > own:
             found.append(f"{path.relative_to(REPO)}:{line}: imports {module}")
     return found
 
@@ -64,7 +75,7 @@ def test_every_layer_package_is_scanned() -> None:
     assert len(files) > 50  # the whole tree, not an empty glob
 
 
-@pytest.mark.parametrize("package", list(RANK))
+@pytest.mark.parametrize("package", [*RANK, *base_packages()])
 def test_no_package_imports_a_higher_layer(package: str) -> None:
     violations = [v for p in sorted((REPO / package).rglob("*.py")) for v in upward_imports(p)]
     assert violations == [], "upward imports:\n" + "\n".join(violations)
@@ -83,6 +94,13 @@ def test_the_checker_sees_upward_imports(tmp_path: Path, monkeypatch: pytest.Mon
         "import planning.ik\n\ndef f():\n    from mooring.plan import main\n    return main\n"
     )
     assert upward_imports(bad) == ["robots/bad.py:5: imports planning.ik", "robots/bad.py:8: imports mooring.plan"]
+    util = tmp_path / "kit"  # a shared package outside the layers sits below all of them
+    util.mkdir()
+    (util / "__init__.py").write_text("from robots.robot import Robot\n")
+    assert base_packages() == ["kit"]
+    assert upward_imports(util / "__init__.py") == ["kit/__init__.py:1: imports robots.robot"]
+    (robots_dir / "uses_kit.py").write_text("import kit\n")
+    assert upward_imports(robots_dir / "uses_kit.py") == []
     relative = tmp_path / "mooring" / "preview"
     relative.mkdir(parents=True)
     (relative / "x.py").write_text("from ..pipeline import MooringPipeline\nfrom ...planning import types\n")
