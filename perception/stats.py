@@ -10,6 +10,7 @@ C_1) and the last the high-error one.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -397,7 +398,7 @@ def bootstrap_ci(
 ) -> tuple[float, float]:
     """Percentile bootstrap interval of ``statistic`` ("mean" or "median") of ``e`` at ``level``."""
     x = _as_samples(e, 2, "a bootstrap interval")
-    reducers = {"mean": np.mean, "median": np.median}
+    reducers: dict[str, Callable[..., Any]] = {"mean": np.mean, "median": np.median}
     if statistic not in reducers:
         raise ValueError(f"statistic must be one of {sorted(reducers)}, not {statistic!r}")
     generator = _as_rng(rng, DEFAULT_STATS)

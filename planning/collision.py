@@ -167,7 +167,7 @@ def check_path(scene: CollisionScene, q: np.ndarray, dt_s: float) -> CollisionSu
     bound = np.vstack([np.zeros((1, n_pairs)), np.cumsum(steps @ scene.motion_coeff.T, axis=0)])
     next_due = np.zeros(n_pairs, dtype=int)
     is_obstacle_pair = np.array([other in scene.obstacle_names for _, other in scene.pair_names], dtype=bool)
-    best = {True: (np.inf, -1, 0), False: (np.inf, -1, 0)}
+    best: dict[bool, tuple[float, int, int]] = {True: (np.inf, -1, 0), False: (np.inf, -1, 0)}  # distance, pair, sample
     lower = {True: np.inf, False: np.inf}
     queries = 0
     while n_pairs:
@@ -189,12 +189,12 @@ def check_path(scene: CollisionScene, q: np.ndarray, dt_s: float) -> CollisionSu
             next_due[p] = max(k + 1, int(np.searchsorted(bound[:, p], budget, side="right")))
             skipped_bound = distance - (bound[min(next_due[p], n) - 1, p] - bound[k, p])
             lower[kind] = min(lower[kind], skipped_bound)
-    distance, p, k = best[True]
+    distance, p_closest, k_closest = best[True]
     self_distance, p_self, _ = best[False]
     return CollisionSummary(
         min_distance_m=distance,
-        closest_pair=scene.pair_names[p] if p >= 0 else ("", ""),
-        t_s=k * dt_s,
+        closest_pair=scene.pair_names[p_closest] if p_closest >= 0 else ("", ""),
+        t_s=k_closest * dt_s,
         min_self_distance_m=self_distance,
         closest_self_pair=scene.pair_names[p_self] if p_self >= 0 else ("", ""),
         min_distance_bound_m=float(lower[True]),

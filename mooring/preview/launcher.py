@@ -18,9 +18,11 @@ from collections.abc import Callable
 import tornado.httpserver
 import tornado.ioloop
 import tornado.netutil
+import tornado.websocket
 import zmq
 from meshcat.servers.tree import SceneTree
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
+from tornado.platform.asyncio import BaseAsyncIOLoop
 
 from mooring.preview.addresses import is_loopback
 
@@ -36,7 +38,7 @@ class LoopbackBridge(ZMQWebSocketBridge):
         if not is_loopback(host):
             raise ValueError(f"{host!r} is not a loopback address")
         self.host = host
-        self.websocket_pool = set()
+        self.websocket_pool: set[tornado.websocket.WebSocketHandler] = set()  # meshcat's handlers add themselves
         self.app = self.make_app()
         self.ioloop = tornado.ioloop.IOLoop.current()
         zmq_endpoint = f"tcp://{host}:{zmq_port if zmq_port else '*'}"
@@ -81,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
 
     bridge = LoopbackBridge(args.host, args.web_port, args.zmq_port)
     loop = tornado.ioloop.IOLoop.current()
-
+    if not isinstance(loop, BaseAsyncIOLoop):  # tornado >= 5 always runs on asyncio
+        raise RuntimeError(f"tornado's IOLoop is a {type(loop).__name__}, not an asyncio loop")
     for signum in (signal.SIGTERM, signal.SIGINT):
         loop.asyncio_loop.add_signal_handler(signum, loop.stop)
     if args.parent_pid is not None:

@@ -25,6 +25,7 @@ import tempfile
 import threading
 import time
 from types import TracebackType
+from typing import IO
 
 import meshcat
 import zmq
@@ -42,7 +43,7 @@ class LoopbackViewer:
         if not is_loopback(self.config.host):
             raise NotLoopbackError(self.config.host)
         self._proc: subprocess.Popen[bytes] | None = None
-        self._log: tempfile._TemporaryFileWrapper[bytes] | None = None
+        self._log: IO[bytes] | None = None  # the server's stderr
         self._vis: meshcat.Visualizer | None = None
         self.zmq_url: str = ""
         self.url: str = ""

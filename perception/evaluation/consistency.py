@@ -28,6 +28,7 @@ class Agreement:
     def passed(self) -> bool:
         return (
             self.median_m is not None
+            and self.worst_m is not None
             and not self.missing
             and self.median_m <= self.target_median_m
             and self.worst_m <= self.target_worst_m
@@ -76,7 +77,7 @@ class Viewpoint:
 
     @property
     def passed(self) -> bool | None:
-        if self.rms_m is None:
+        if self.rms_m is None or self.worst_m is None:  # both are None below 2 scans
             return None
         return not self.missing and self.rms_m <= self.target_rms_m and self.worst_m <= self.target_worst_m
 
