@@ -36,9 +36,9 @@ from mooring.controller.config import ControllerConfig
 from mooring.preview.config import PreviewConfig
 from perception.config import PerceptionConfig
 from planning.config import PlanningConfig
-from robots.ik import IkConfig
 from robots import known_robots
 from robots.cell import known_cells
+from robots.ik import IkConfig
 
 ConfigFileError = ConfigError  # the name this module used before the one loader; the same class
 
