@@ -1,6 +1,6 @@
 """Every bundled real scan, end to end: a verified plan, re-checked here without the planner's own checks.
 
-For each scan of data/scans (MFCM and 3DFM), the app's pipeline must yield plan.ok; the returned samples
+For each scan of data/scans (MFCM and 3DFM), the app's pipeline must yield a plan; the returned samples
 are then checked independently: joint limits from finite differences of q at dt (not the planner's qd/qdd),
 the TCP by Pinocchio's FK of every sample on a straight line along the bollard's axis during the descent
 (<= 2 mm), and no collision of the arm's links with the bollard and the quay (Pinocchio/coal on every 4th
