@@ -20,8 +20,8 @@ class Template:
     centroid: np.ndarray
     normal: np.ndarray
     kind: str
-    normals: np.ndarray | None = None  # (N, 3) unit surface normals of ``points``
-    top_mask: np.ndarray | None = None  # (N,) bool: the point lies on the top surface
+    normals: np.ndarray  # (N, 3) unit surface normals of ``points``
+    top_mask: np.ndarray  # (N,) bool: the point lies on the top surface
     scale: float = 1.0
     source: str = ""
     meta: dict = field(default_factory=dict)
