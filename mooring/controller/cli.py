@@ -78,9 +78,10 @@ def tool_frame(robot: Any) -> ToolFrame:
     """The gripper's TCP (``robot.tcp_frame``) in the flange frame ``robot.tool_frame`` (ABB's tool0)."""
     import pinocchio as pin
 
-    data = robot.model.createData()
-    pin.framesForwardKinematics(robot.model, data, np.asarray(robot.q_observe, float))
-    T = data.oMf[robot.frame_id(robot.tool_frame)].inverse() * data.oMf[robot.frame_id(robot.tcp_frame)]
+    from robots.kinematics import Kinematics
+
+    kin = Kinematics(robot)
+    T = kin.placement(robot.q_observe, robot.tool_frame).inverse() * kin.placement(robot.q_observe, robot.tcp_frame)
     x, y, z, w = (float(v) for v in pin.Quaternion(T.rotation).coeffs())
     if w < 0:
         x, y, z, w = -x, -y, -z, -w
