@@ -80,7 +80,7 @@ class PreparedTemplate:
         # The CAD template judges every candidate's shape (see ``shape_check``), whatever refines its pose.
         self.reference: PreparedTemplate = coarse_from.reference if coarse_from is not None else self
         if coarse_from is not None:
-            self.coarse = coarse_from.coarse
+            self.coarse: TemplateMatcher = coarse_from.coarse
         else:
             keep = _voxel_first(template.points, voxel_m)
             self.coarse = TemplateMatcher(template.points[keep], template.normals[keep], cell_m=2 * voxel_m / 3)

@@ -22,7 +22,7 @@ import lzf
 import numpy as np
 
 from perception.errors import PerceptionError
-from perception.scan import Scan
+from perception.scan import Scan, field_names
 
 KEYWORDS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
 REQUIRED_KEYWORDS = ("FIELDS", "SIZE", "TYPE", "WIDTH", "HEIGHT", "POINTS", "DATA")
@@ -307,7 +307,7 @@ def _decode_compressed(block: memoryview, header: PcdHeader, path: str | Path) -
     if raw is None or len(raw) != size:
         raise PcdDataError(path, f"has a corrupt compressed block that does not expand to {size} bytes")
     offset = 0
-    for name in dtype.names:
+    for name in field_names(dtype):
         field = dtype[name]
         count = header.points * field.itemsize // field.base.itemsize
         points[name] = np.frombuffer(raw, field.base, count, offset).reshape(points[name].shape)
@@ -402,7 +402,7 @@ def _header_text(header: PcdHeader) -> str:
 
 
 def _encode_ascii(points: np.ndarray, path: str | Path) -> bytes:
-    columns = [points[name].reshape(len(points), -1) for name in points.dtype.names]
+    columns = [points[name].reshape(len(points), -1) for name in field_names(points.dtype)]
     formats = [ASCII_FORMATS.get(c.dtype.str[1:], "%d") for c in columns for _ in range(c.shape[1])]
     flat = [c[:, j].tolist() for c in columns for j in range(c.shape[1])]
     line = " ".join(formats)
@@ -414,7 +414,7 @@ def _encode_binary(points: np.ndarray, path: str | Path) -> bytes:
 
 
 def _encode_compressed(points: np.ndarray, path: str | Path) -> bytes:
-    raw = b"".join(np.ascontiguousarray(points[name]).tobytes() for name in points.dtype.names)
+    raw = b"".join(np.ascontiguousarray(points[name]).tobytes() for name in field_names(points.dtype))
     if not raw:
         return LZF_HEADER.pack(0, 0)
     compressed = lzf.compress(raw, len(raw) + len(raw) // 16 + 64)  # LZF's worst-case expansion bound

@@ -7,6 +7,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+def field_names(dtype: np.dtype) -> tuple[str, ...]:
+    """The field names of a structured point type (``TypeError`` for a plain dtype, which has none)."""
+    if dtype.names is None:
+        raise TypeError(f"a point type has named fields, not {dtype}")
+    return dtype.names
+
+
 @dataclass(frozen=True)
 class Scan:
     """An organised lidar scan, as read from a PCD file.

@@ -38,7 +38,7 @@ from configkit import Checked, ConfigError, from_mapping, read_toml, setting
 from perception.config import SensorConfig
 from perception.errors import PerceptionError
 from perception.model import BollardModel
-from perception.scan import Scan
+from perception.scan import Scan, field_names
 
 # The real files' fields and types (as perception.io reads data/scans/*.pcd).
 SCAN_DTYPE = np.dtype([
@@ -316,7 +316,8 @@ def cast(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig) -> Hits:
     rc = o3d.t.geometry.RaycastingScene()
     ids = [
         rc.add_triangles(
-            o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32))
+            o3d.core.Tensor.from_numpy(np.ascontiguousarray(mesh.vertices, np.float32)),
+            o3d.core.Tensor.from_numpy(np.ascontiguousarray(mesh.faces, np.uint32)),
         )
         for mesh in scene.meshes
     ]
@@ -325,7 +326,7 @@ def cast(scene: SimScene, T_world_lidar: np.ndarray, config: SimConfig) -> Hits:
     d_lidar = beam_directions(config)
     d_world = d_lidar.reshape(-1, 3) @ T[:3, :3].T
     rays = np.hstack([np.broadcast_to(T[:3, 3], d_world.shape), d_world]).astype(np.float32)
-    ans = rc.cast_rays(o3d.core.Tensor(rays))
+    ans = rc.cast_rays(o3d.core.Tensor.from_numpy(rays))
     t_hit = ans["t_hit"].numpy().astype(np.float64)
     gid = ans["geometry_ids"].numpy()
     hit = np.isfinite(t_hit) & (gid != o3d.t.geometry.RaycastingScene.INVALID_ID)
@@ -381,6 +382,6 @@ def scan_from_hits(hits: Hits, scene: SimScene, config: SimConfig, rng: np.rando
     # Firing time of each raw column [ns] from the sweep's start (the ring field is the same in both layouts).
     raw["t"] = np.broadcast_to(np.rint(np.arange(config.width) * 1e9 / (config.frame_rate_hz * config.width)), shape)
     points = np.zeros(config.height * config.width, SCAN_DTYPE)
-    for name in SCAN_DTYPE.names:
+    for name in field_names(SCAN_DTYPE):
         points[name] = raw[name].T.reshape(-1)  # column-major: point k = ring k % H of raw column k // H
     return Scan(points=points, width=config.width, height=config.height, order="column-major", source=source)

@@ -118,7 +118,7 @@ def calibration_template(scan: Scan, cad: PreparedTemplate, config: PerceptionCo
     from perception.detect import locate
 
     det, head_l = locate(scan, cad, config, method="3dfm")
-    if not det.found:
+    if not det.found or det.T_lidar_template is None:
         raise TemplateError(f"no bollard found in the calibration scan {scan.source}: {det.reason}")
     T_b_l = np.linalg.inv(det.T_lidar_template)
     p = head_l @ T_b_l[:3, :3].T + T_b_l[:3, 3]

@@ -246,11 +246,10 @@ def _per_scan_table(analyses: list[MethodAnalysis], baseline: dict[str, Any] | N
         cells = []
         for rows in by.values():
             r = rows.get(s)
-            found = r is not None and r.found
-            cells += [
-                _cm(r.paper_error_m) if found else "–",
-                _cm(r.true_error_m) if found and r.true_error_m == r.true_error_m else "–",
-            ]
+            if r is not None and r.found:
+                cells += [_cm(r.paper_error_m), _cm(r.true_error_m) if r.true_error_m == r.true_error_m else "–"]
+            else:
+                cells += ["–", "–"]
         calib = any(rows[s].calibration for rows in by.values() if s in rows)
         note = ", ".join(n for n, on in (("calibration scan", calib), ("label doubtful", s in doubtful)) if on)
         lines.append(f"| {s} | " + " | ".join(cells) + f" | {note} |")
