@@ -199,23 +199,40 @@ def support_planes(points: np.ndarray, config: PerceptionConfig, rng: np.random.
     planes: list[Plane] = []
     while len(planes) < k and alive.any():
         best = int(np.flatnonzero(alive)[np.argmax(counts[alive])])
-        inl = np.abs(pts @ n[best] - offsets[best]) <= cfg.ransac_threshold_m
-        # Least-squares refinement on the inliers.
-        q = pts[inl]
-        c = q.mean(axis=0)
-        _, _, vt = np.linalg.svd(q - c, full_matrices=False)
-        normal = vt[2] * np.sign(vt[2][1] or 1.0)
+        normal, c, inl = _refit_plane(points, n[best], float(offsets[best]), cfg.ransac_threshold_m)
         frac = float(inl.mean())
-        planes.append(
-            Plane(
-                normal=normal, offset=float(normal @ c), inlier_fraction=frac, n_inliers=int(round(frac * len(points)))
-            )
-        )
+        planes.append(Plane(normal=normal, offset=float(normal @ c), inlier_fraction=frac, n_inliers=int(inl.sum())))
         # Hypotheses of the same surface: nearly parallel and through this plane's band at its centroid.
         same = (n @ normal >= np.cos(np.radians(cfg.distinct_deg))) & (np.abs(offsets - n @ c) <= cfg.distinct_offset_m)
         alive &= ~same
         alive[best] = False
     return planes
+
+
+def _refit_plane(
+    points: np.ndarray, normal: np.ndarray, offset: float, threshold_m: float, rounds: int = 4
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares refit of a RANSAC hypothesis on *all* ``points`` [m] within ``threshold_m`` of it,
+    repeated until its inliers stop changing (at most ``rounds`` times).
+
+    Hypotheses drawn by different seeds that land on the same surface converge to the same plane: the
+    plane, and what is cut above it, no longer depends on which three points were drawn.
+    Returns ``(normal, centroid, inlier mask)``, the normal towards +y.
+    """
+    inl = np.abs(points @ normal - offset) <= threshold_m
+    c = points[inl].mean(axis=0) if inl.any() else normal * offset
+    for _ in range(rounds):
+        if inl.sum() < 3:
+            break
+        q = points[inl]
+        c = q.mean(axis=0)
+        _, _, vt = np.linalg.svd(q - c, full_matrices=False)
+        normal = vt[2] * np.sign(vt[2][1] or 1.0)
+        again = np.abs((points - c) @ normal) <= threshold_m
+        if np.array_equal(again, inl):
+            break
+        inl = again
+    return normal, c, inl
 
 
 def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig) -> list[np.ndarray]:

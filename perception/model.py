@@ -120,7 +120,7 @@ def load_bollard_model(config: BollardConfig) -> BollardModel:
     centres = tri.mean(axis=1)
     height = float(v[:, 1].max())
 
-    rng = np.random.default_rng(config.seed)
+    rng = np.random.default_rng(0)  # the model is measured the same whatever the detection seed
     # The head's top plane: RANSAC over up-facing surface samples in the upper half of the model.
     up_faces = (normals[:, 1] >= config.top_normal_min_cos) & (centres[:, 1] > 0.5 * height)
     if not up_faces.any():

@@ -22,15 +22,18 @@ if TYPE_CHECKING:
     from perception.scan import Scan
 
 TEMPLATE_FORMAT = 1
+SAMPLING_SEED = 0  # the CAD's surface sampling: a property of the model, not of a frame (``bollard.seed``
+#   drives only the per-frame randomness, so two detection seeds match against the same template)
 
 
 def cad_template(model: BollardModel, config: PerceptionConfig) -> Template:
     """Sample the CAD head (top surface and sides down to the underside) as the 3DFM template.
 
     The top surface is cut out by the head's RANSAC top plane (:func:`perception.model.load_bollard_model`);
-    its area-weighted centroid is the reported reference point.
+    its area-weighted centroid is the reported reference point. The sampling is the same whatever
+    ``bollard.seed`` (:data:`SAMPLING_SEED`): the template is part of the model.
     """
-    rng = np.random.default_rng(config.bollard.seed)
+    rng = np.random.default_rng(SAMPLING_SEED)
     centres = model.vertices[model.faces].mean(axis=1)
     bottom = config.bollard.template_bottom_fraction * model.height_m
     head = (centres[:, 1] >= bottom) & (model.face_normals[:, 1] > -0.3)
@@ -111,13 +114,15 @@ def calibration_template(scan: Scan, cad: PreparedTemplate, config: PerceptionCo
     CAD's head-top centroid carried into the calibration scan by that alignment (the paper reports the
     centroid of the template's own top points instead; that point, kept in ``meta`` and used for the
     paper's error, sits where the calibration scan happened to sample the top: 6 mm off the CAD's for
-    scan 99, and it agreed worse with the dataset's labels when the two were compared).
+    scan 99, and it agreed worse with the dataset's labels when the two were compared). The extraction
+    runs with :data:`SAMPLING_SEED`, not ``bollard.seed``: one calibration scan gives one template.
     """
     from scipy.spatial import cKDTree
 
     from perception.detect import locate
 
-    det, head_l = locate(scan, cad, config, method="3dfm")
+    # The template is part of the model: extracted the same way whatever the detection seed.
+    det, head_l = locate(scan, cad, config.with_seed(SAMPLING_SEED), method="3dfm")
     if not det.found or det.T_lidar_template is None:
         raise TemplateError(f"no bollard found in the calibration scan {scan.source}: {det.reason}")
     T_b_l = np.linalg.inv(det.T_lidar_template)
