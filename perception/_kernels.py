@@ -227,6 +227,7 @@ def warm_up() -> None:
     T = icp_point_to_plane(pts, np.eye(4), pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)[0]
     point_to_plane_score(pts, T, pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1)
     ransac_plane_counts(pts, pts, pts, 0.1)
+    plane_band_moments(pts, np.array([0.0, 1.0, 0.0]), 0.0, 0.1)
 
 
 @njit(cache=True)
@@ -242,3 +243,29 @@ def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarra
                 n += 1
         out[k] = n
     return out
+
+
+@njit(cache=True)
+def plane_band_moments(pts: np.ndarray, normal: np.ndarray, offset: float, threshold: float) -> tuple[int, np.ndarray]:
+    """Count, sum and sum of outer products of the ``pts`` within ``threshold`` of the plane
+    ``normal . p = offset``: ``(n, m)`` with ``m[0]`` the sum (3,) and ``m[1:]`` the 3x3 second moments."""
+    m = np.zeros((4, 3))
+    n = 0
+    nx, ny, nz = normal[0], normal[1], normal[2]
+    for i in range(pts.shape[0]):
+        x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
+        if abs(nx * x + ny * y + nz * z - offset) <= threshold:
+            n += 1
+            m[0, 0] += x
+            m[0, 1] += y
+            m[0, 2] += z
+            m[1, 0] += x * x
+            m[1, 1] += x * y
+            m[1, 2] += x * z
+            m[2, 1] += y * y
+            m[2, 2] += y * z
+            m[3, 2] += z * z
+    m[2, 0] = m[1, 1]
+    m[3, 0] = m[1, 2]
+    m[3, 1] = m[2, 2]
+    return n, m

@@ -144,6 +144,10 @@ class IcpConfig(Checked):
     recut_margin_m: float = setting(
         0.03, ge=0.0, le=0.5, unit="m"
     )  # re-cut: ROI points within the head's radius plus this of the registered axis
+    reseat: bool = False  # register (yaw search, refinement, re-cut) a second time about the support the first
+    #   registration stands the bollard on (its base plane, normal to its axis) instead of the RANSAC plane:
+    #   MFCM's median to the labels 1.03 -> 0.83 cm (15 scans x 5 seeds; 3DFM unchanged) but one scan's seed
+    #   spread 2.8 -> 6.5 mm and +4-5 ms CPU per frame (README, Perception); off by default for the speed
     recut_rounds: int = setting(2, ge=0, le=5)  # re-cut and re-register this many times once the pose is known
     coarse_iterations: int = setting(8, ge=1, le=50)
     coarse_source_points: int = setting(150, ge=3, le=2000)

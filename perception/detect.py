@@ -32,7 +32,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from perception._kernels import grid_neighbour_count, ransac_plane_counts, roi_mask
+from perception._kernels import grid_neighbour_count, plane_band_moments, ransac_plane_counts, roi_mask
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
@@ -199,9 +199,10 @@ def support_planes(points: np.ndarray, config: PerceptionConfig, rng: np.random.
     planes: list[Plane] = []
     while len(planes) < k and alive.any():
         best = int(np.flatnonzero(alive)[np.argmax(counts[alive])])
-        normal, c, inl = _refit_plane(points, n[best], float(offsets[best]), cfg.ransac_threshold_m)
-        frac = float(inl.mean())
-        planes.append(Plane(normal=normal, offset=float(normal @ c), inlier_fraction=frac, n_inliers=int(inl.sum())))
+        normal, c, count = _refit_plane(points, n[best], float(offsets[best]), cfg.ransac_threshold_m)
+        planes.append(
+            Plane(normal=normal, offset=float(normal @ c), inlier_fraction=count / len(points), n_inliers=count)
+        )
         # Hypotheses of the same surface: nearly parallel and through this plane's band at its centroid.
         same = (n @ normal >= np.cos(np.radians(cfg.distinct_deg))) & (np.abs(offsets - n @ c) <= cfg.distinct_offset_m)
         alive &= ~same
@@ -211,28 +212,27 @@ def support_planes(points: np.ndarray, config: PerceptionConfig, rng: np.random.
 
 def _refit_plane(
     points: np.ndarray, normal: np.ndarray, offset: float, threshold_m: float, rounds: int = 4
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, int]:
     """Least-squares refit of a RANSAC hypothesis on *all* ``points`` [m] within ``threshold_m`` of it,
-    repeated until its inliers stop changing (at most ``rounds`` times).
+    repeated until its inlier count stops changing (at most ``rounds`` times).
 
     Hypotheses drawn by different seeds that land on the same surface converge to the same plane: the
     plane, and what is cut above it, no longer depends on which three points were drawn.
-    Returns ``(normal, centroid, inlier mask)``, the normal towards +y.
+    Returns ``(normal, centroid, inlier count)``, the normal towards +y.
     """
-    inl = np.abs(points @ normal - offset) <= threshold_m
-    c = points[inl].mean(axis=0) if inl.any() else normal * offset
+    n, m = plane_band_moments(points, normal, offset, threshold_m)
+    c = normal * offset
     for _ in range(rounds):
-        if inl.sum() < 3:
+        if n < 3:
             break
-        q = points[inl]
-        c = q.mean(axis=0)
-        _, _, vt = np.linalg.svd(q - c, full_matrices=False)
-        normal = vt[2] * np.sign(vt[2][1] or 1.0)
-        again = np.abs((points - c) @ normal) <= threshold_m
-        if np.array_equal(again, inl):
+        c = m[0] / n
+        _, evecs = np.linalg.eigh(m[1:] / n - np.outer(c, c))  # the least-variance direction is the normal
+        normal = evecs[:, 0] * np.sign(evecs[1, 0] or 1.0)
+        again, m = plane_band_moments(points, normal, float(normal @ c), threshold_m)
+        if again == n:
             break
-        inl = again
-    return normal, c, inl
+        n = again
+    return normal, c, n
 
 
 def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig) -> list[np.ndarray]:
@@ -364,6 +364,14 @@ def recut(
     return roi_points[keep]
 
 
+def registered_support(T_bollard_lidar: np.ndarray) -> Plane:
+    """The support a registered bollard stands on: the plane through its base (bollard-frame y = 0),
+    normal to its registered axis, in the lidar frame."""
+    T_l_b = np.linalg.inv(T_bollard_lidar)
+    normal = T_l_b[:3, 1].copy()
+    return Plane(normal=normal, offset=float(normal @ T_l_b[:3, 3]), inlier_fraction=0.0)
+
+
 def register_recut(
     points: np.ndarray, roi_points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig
 ) -> tuple[IcpResult, np.ndarray]:
@@ -444,6 +452,8 @@ def locate(
     for plane in planes:
         for pts in head_candidates(roi, plane, prepared, config)[: config.segment.max_candidates]:
             res, pts = register_recut(pts, roi.points, plane, prepared, config)
+            if config.icp.reseat:  # again, about the support the registered bollard stands on
+                res, pts = register_recut(pts, roi.points, registered_support(res.T), prepared, config)
             p_top = np.linalg.inv(res.T)[:3, :3] @ prepared.template.centroid + np.linalg.inv(res.T)[:3, 3]
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
