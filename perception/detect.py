@@ -216,8 +216,10 @@ def _refit_plane(
     """Least-squares refit of a RANSAC hypothesis on *all* ``points`` [m] within ``threshold_m`` of it,
     repeated until its inlier count stops changing (at most ``rounds`` times).
 
-    Hypotheses drawn by different seeds that land on the same surface converge to the same plane: the
-    plane, and what is cut above it, no longer depends on which three points were drawn.
+    Hypotheses drawn by different seeds that land on the same surface (within about 2 deg of it) converge
+    to the same plane: the plane, and what is cut above it, no longer depends on which three points were
+    drawn. Few rounds on purpose: on a layered, uneven surface more of them let the band creep from layer
+    to layer (10 rounds doubled the seed spread on the 15 real scans: 4.3 / 3.7 mm against 2.9 / 1.9).
     Returns ``(normal, centroid, inlier count)``, the normal towards +y.
     """
     n, m = plane_band_moments(points, normal, offset, threshold_m)
