@@ -228,6 +228,7 @@ def warm_up() -> None:
     point_to_plane_score(pts, T, pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1)
     ransac_plane_counts(pts, pts, pts, 0.1)
     plane_band_moments(pts, np.array([0.0, 1.0, 0.0]), 0.0, 0.1)
+    plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)
 
 
 @njit(cache=True)
@@ -269,3 +270,28 @@ def plane_band_moments(pts: np.ndarray, normal: np.ndarray, offset: float, thres
     m[3, 0] = m[1, 2]
     m[3, 1] = m[2, 2]
     return n, m
+
+
+@njit(cache=True)
+def plane_refit(
+    pts: np.ndarray, normal: np.ndarray, offset: float, threshold: float, rounds: int
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Least-squares refit of the plane ``normal . p = offset`` on the ``pts`` within ``threshold`` of it,
+    repeated until the inlier count stops changing (at most ``rounds`` times): ``(normal, centroid, count)``,
+    the normal with a non-negative y."""
+    n, m = plane_band_moments(pts, normal, offset, threshold)
+    c = normal * offset
+    for _ in range(rounds):
+        if n < 3:
+            break
+        c = m[0] / n
+        cov = m[1:] / n - np.outer(c, c)
+        _, evecs = np.linalg.eigh(cov)
+        normal = evecs[:, 0].copy()
+        if normal[1] < 0.0:
+            normal = -normal
+        again, m = plane_band_moments(pts, normal, normal[0] * c[0] + normal[1] * c[1] + normal[2] * c[2], threshold)
+        if again == n:
+            break
+        n = again
+    return normal, c, n

@@ -32,7 +32,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from perception._kernels import grid_neighbour_count, plane_band_moments, ransac_plane_counts, roi_mask
+from perception._kernels import grid_neighbour_count, plane_refit, ransac_plane_counts, roi_mask
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
@@ -222,19 +222,10 @@ def _refit_plane(
     to layer (10 rounds doubled the seed spread on the 15 real scans: 4.3 / 3.7 mm against 2.9 / 1.9).
     Returns ``(normal, centroid, inlier count)``, the normal towards +y.
     """
-    n, m = plane_band_moments(points, normal, offset, threshold_m)
-    c = normal * offset
-    for _ in range(rounds):
-        if n < 3:
-            break
-        c = m[0] / n
-        _, evecs = np.linalg.eigh(m[1:] / n - np.outer(c, c))  # the least-variance direction is the normal
-        normal = evecs[:, 0] * np.sign(evecs[1, 0] or 1.0)
-        again, m = plane_band_moments(points, normal, float(normal @ c), threshold_m)
-        if again == n:
-            break
-        n = again
-    return normal, c, n
+    normal, c, n = plane_refit(
+        np.ascontiguousarray(points, np.float64), np.asarray(normal, np.float64), offset, threshold_m, rounds
+    )
+    return normal, c, int(n)
 
 
 def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig) -> list[np.ndarray]:
