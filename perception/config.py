@@ -43,8 +43,9 @@ class BollardConfig(Checked):
     template_bottom_fraction: float = setting(
         0.5, ge=0.0, lt=1.0
     )  # the 3DFM template spans the model from this fraction of its height up
-    seed: int = setting(0, ge=0, lt=2**32)  # the one random seed: template sampling and the per-frame RANSAC
-    #   (``--seed`` on the CLIs); a given seed is deterministic, and the answer does not depend on it (measured)
+    seed: int = setting(0, ge=0, lt=2**32)  # the per-frame random seed: the support's RANSAC (``--seed`` on the
+    #   CLIs; the templates use a fixed sampling seed); a given seed is deterministic, and the answer does not
+    #   depend on it (measured)
 
 
 @dataclass(frozen=True)
@@ -251,7 +252,7 @@ class PerceptionConfig(Checked):
         return dataclasses.replace(self, **tables)
 
     def with_seed(self, seed: int) -> PerceptionConfig:
-        """A copy whose random seed (``bollard.seed``: templates and the per-frame RANSAC) is ``seed``;
+        """A copy whose random seed (``bollard.seed``: the per-frame RANSAC) is ``seed``;
         ``ConfigError`` naming the value unless it is an integer in the seed's range."""
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise ConfigError("bollard.seed", seed, "must be an integer")

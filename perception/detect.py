@@ -6,7 +6,8 @@ One function of (scan, template, config). The steps, each a small function below
    (the paper's "about 1.4 m below", here a configurable prior with a tolerance), on the organised grid.
 2. ``denoise``: organised outlier removal (grid neighbours within reach).
 3. ``support_planes``: RANSAC for the surface the bollard stands on (quay, table, a block on it), on a few
-   thousand points, gated on an absolute count of returns on it; up to ``max_planes`` distinct planes,
+   thousand points, each plane refit on all the ROI's returns in its band, gated on an absolute count of
+   returns on it; up to ``max_planes`` distinct planes,
    most supported first, tried in turn until one holds the bollard.
 4. ``head_candidates``: points at the head's height band above that plane, split into grid-connected
    clusters.
