@@ -27,6 +27,14 @@ from robots.kinematics import Kinematics
 from robots.robot import Robot
 
 
+def _solve(J: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``J^+ rhs`` for a 6 x nv Jacobian: LU for a square one, the minimum-norm solution ``J^T (J J^T)^-1 rhs``
+    for a redundant arm (nv > 6, e.g. the 7-joint Panda)."""
+    if J.shape[0] == J.shape[1]:
+        return PartialPivLU(J).solve(rhs)
+    return J.T @ np.linalg.solve(J @ J.T, rhs)
+
+
 def track_sequential(
     robot: Robot,
     q_start: np.ndarray,
@@ -67,7 +75,7 @@ def track_sequential(
             rhs[:3, 0] = p_base[k] - oMf.translation
             rhs[3:, 0] = pin.log3(R_base_tcp @ oMf.rotation.T)
             residual2 = float(rhs[:, 0] @ rhs[:, 0])
-            sol = PartialPivLU(J).solve(rhs)
+            sol = _solve(J, rhs)
             if residual2 <= tol2:
                 break
             if iteration == config.ik_max_iterations:
@@ -119,7 +127,10 @@ def refine_batch(
         residual = np.linalg.norm(error, axis=1)
         rhs = np.stack([error, np.broadcast_to(twist, error.shape)], axis=2)
         try:
-            sol = np.linalg.solve(J, rhs)
+            if J.shape[1] == J.shape[2]:
+                sol = np.linalg.solve(J, rhs)
+            else:  # redundant arm: the minimum-norm step J^T (J J^T)^-1 rhs, per sample
+                sol = np.swapaxes(J, 1, 2) @ np.linalg.solve(J @ np.swapaxes(J, 1, 2), rhs)
         except np.linalg.LinAlgError:  # a sample exactly at a singularity
             k = int(np.argmin(np.abs(np.linalg.det(J))))
             raise LineTrackingFailed(name, robot.tcp_frame, float(s_m[k]), float(residual[k]), iteration) from None
