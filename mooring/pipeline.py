@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-import robots
+from mooring.arms import arm_planning, load_arm
 from mooring.config import MooringConfig, load_config
 from perception.model import BollardModel
 from perception.pipeline import BollardPerception
@@ -24,7 +24,7 @@ from planning.errors import PlanningError
 from planning.planner import plan_placement
 from planning.task import BollardGeometry, PlacementTask
 from planning.types import Plan
-from robots.cell import Cell, load_cell
+from robots.cell import Cell
 from robots.errors import IkError
 from robots.kinematics import T_base_lidar
 from robots.robot import Robot
@@ -78,16 +78,31 @@ class MooringPipeline:
         self.geometry = bollard_geometry(perception.model)
 
     @staticmethod
-    def from_config(path: str | Path | None = None, seed: int | None = None) -> MooringPipeline:
-        """The pipeline of a site configuration; ``seed`` overrides perception's random seed."""
+    def from_config(
+        path: str | Path | None = None, seed: int | None = None, robot: str | None = None, cell: str | None = None
+    ) -> MooringPipeline:
+        """The pipeline of the site configuration ``path`` (default ``config/mooring.toml``); ``seed``
+        overrides perception's random seed; ``robot`` and ``cell`` choose another arm and cell than the
+        site's (``--robot``/``--cell``): that arm then comes with its own defaults (its cell, observation pose
+        and ``robots/<arm>/planning.toml``)."""
         config = load_config(path)
+        site_file = config.source  # (replace() does not carry it: not an init field)
         if seed is not None:
             config = replace(config, perception=config.perception.with_seed(seed))
         app = config.app
         template = app.path(app.calibration_template) if app.calibration_template else None
         perception = BollardPerception.from_config(config.perception, calibration=template)
-        robot = robots.load(app.robot, app.path(app.robot_config) if app.robot_config else None)
-        return MooringPipeline(config, perception, robot, load_cell(app.cell))
+        if robot is None or robot == app.robot:
+            arm, arm_config = app.robot, app.path(app.robot_config) if app.robot_config else None
+            cell_name = cell or app.cell
+        else:  # another arm than the site's: its own config.toml and cell, unless --cell says otherwise
+            arm, arm_config, cell_name = robot, None, cell
+        loaded_robot, loaded_cell = load_arm(arm, cell_name, arm_config)
+        planning = arm_planning(arm, site_file)
+        if planning is not None:
+            config = replace(config, planning=planning)
+        object.__setattr__(config, "source", site_file)  # frozen, and not an init field
+        return MooringPipeline(config, perception, loaded_robot, loaded_cell)
 
     def perceive(self, scan: Scan, method: str) -> Detection:
         return self.perception.detect(scan, method)
