@@ -24,6 +24,7 @@ import numpy as np
 
 from mooring.controller import cli as controller_cli
 from mooring.errors import ExitCode
+from mooring.joints_csv import JOINTS_FILE, JointsFileError, read_joints_csv
 from perception.evaluation.jsonable import jsonable
 
 
@@ -157,6 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--config", type=Path, help="site configuration (default config/mooring.toml)")
     ap.add_argument("--seed", type=int, help="perception's random seed (default from the configuration)")
+    ap.add_argument(
+        "--robot",
+        help="the arm (robots/<name>: abb_irb4600, panda, ur10, ur5; default the site's), with its own cell, "
+        "observation pose and planning defaults",
+    )
+    ap.add_argument("--cell", help="the cell (robots/cells/<name>; default the arm's own)")
     ap.add_argument("--json", type=Path, help="write the result (the output contract) here")
     ap.add_argument("--csv", type=Path, help="write the trajectory as a table here")
     ap.add_argument("--preview", action="store_true", help="serve a live Meshcat preview on 127.0.0.1 until Ctrl-C")
@@ -234,12 +241,17 @@ def _run(args: argparse.Namespace) -> int:
     t_read = time.perf_counter()
 
     from mooring.pipeline import MooringPipeline
+    from planning.config import ConfigError as PlanningConfigError
+    from planning.errors import PlanningError
+    from robots.errors import RobotError
     from robots.kinematics import outside_limits
 
     try:
-        pipeline = MooringPipeline.from_config(args.config, seed=args.seed)
-    except (ConfigFileError, PerceptionError) as exc:
+        pipeline = MooringPipeline.from_config(args.config, seed=args.seed, robot=args.robot, cell=args.cell)
+    except (ConfigFileError, PerceptionError, RobotError, PlanningConfigError) as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
+    except PlanningError as exc:  # no observation pose of the arm in the chosen cell
+        return _fail(ExitCode.BAD_INPUT, f"no observation pose of {args.robot} in cell {args.cell}: {exc}")
     try:
         link_cfg = controller_cli.config_from_args(args, pipeline.config.controller, pipeline.config.planning.dt_s)
     except controller_cli.ConfigError as exc:
@@ -250,17 +262,22 @@ def _run(args: argparse.Namespace) -> int:
     try:
         if args.joints:
             q = parse_joints(args.joints, robot.nq)
-        elif (args.scene.parent / "joints.csv").exists():
-            q = joints_for_scan(args.scene, args.scene.parent / "joints.csv", robot.nq)
+        elif (args.scene.parent / JOINTS_FILE).exists():
+            q = read_joints_csv(args.scene.parent / JOINTS_FILE, args.scene, robot.name, robot.nq)
         else:
             q = robot.q_observe.copy()
+            print(
+                f"notice: no --joints and no {JOINTS_FILE} beside {args.scene.name}: assuming it was taken from "
+                f"{robot.name}'s observation pose in cell {pipeline.cell.name}",
+                file=sys.stderr,
+            )
         outside = outside_limits(robot.limits, q)
         if outside is not None:
             raise InputError(
                 f"joint {robot.joint_names[outside.joint]} = {outside.q_rad:.4f} rad is outside its limits "
                 f"[{outside.q_min_rad:.4f}, {outside.q_max_rad:.4f}] rad: the arm cannot have taken the scan there"
             )
-    except InputError as exc:
+    except (InputError, JointsFileError) as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
 
     result = pipeline.run(scan, q, args.method)
