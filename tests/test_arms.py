@@ -1,0 +1,148 @@
+"""Any arm end to end: ``mooring.scene`` simulates a scan from the arm's pose in its cell, ``mooring.plan
+--robot`` plans it; the joints file is keyed by robot; ``mooring.scan_joints`` maps scans to joint angles."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from mooring import plan, scan_joints, scene
+from mooring.joints_csv import JointsFileError, read_joints_csv, write_joints_csv
+from perception.io import read_pcd
+
+REPO = Path(__file__).resolve().parents[1]
+ARMS = ("ur5", "ur10", "panda")
+TOL_P_BASE_M = 0.015  # MFCM on simulated (CAD-shaped) scans: see tests/test_end_to_end.py
+
+
+def urdf_limits(robot: robots.Robot) -> dict[str, tuple[float, float]]:
+    """Position limits [rad] straight from the arm's URDF file, by joint name (not from the loader)."""
+    model = pin.buildModelFromUrdf(str(robot.urdf_path))
+    return {
+        name: (float(model.lowerPositionLimit[model.joints[j].idx_q]), float(model.upperPositionLimit[model.joints[j].idx_q]))
+        for j, name in enumerate(model.names)
+        if j > 0
+    }  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """One simulated scene per arm, the bollard 5 cm off its nominal place and turned 20 degrees."""
+    out = {}
+    for name in ARMS:
+        folder = tmp_path_factory.mktemp(name)
+        assert scene.main(["--robot", name, "--out", str(folder), "--offset", "0.04,-0.03", "--yaw", "20"]) == 0
+        out[name] = folder
+    return out
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_scene_then_plan_makes_a_plan_inside_the_urdf_limits(
+    name: str, scenes: dict[str, Path], tmp_path: Path
+) -> None:
+    folder = scenes[name]
+    out = tmp_path / "plan.json"
+    code = plan.main([str(folder / scene.SCAN_FILE), "--robot", name, "--json", str(out), "-q"])
+    doc = json.loads(out.read_text())
+    assert code == 0, doc["plan"]["reason"]
+    robot = robots.load(name)
+    truth = json.loads((folder / scene.TRUTH_FILE).read_text())
+    assert doc["robot"] == name == truth["robot"]
+    assert doc["plan"]["joint_names"] == list(robot.joint_names)
+    q = np.array(doc["plan"]["q"])
+    assert q.ndim == 2 and q.shape[1] == robot.nq and len(q) > 100
+    limits = urdf_limits(robot)
+    lo = np.array([limits[j][0] for j in robot.joint_names])
+    hi = np.array([limits[j][1] for j in robot.joint_names])
+    assert np.all(q >= lo) and np.all(q <= hi)
+    np.testing.assert_allclose(doc["q_scan"], truth["q"], atol=1e-8)  # the scene's joints.csv row was used
+    np.testing.assert_allclose(q[0], truth["q"], atol=1e-6)
+    assert np.linalg.norm(np.array(doc["bollard"]["p_base"]) - truth["p_base_top_centroid"]) < TOL_P_BASE_M
+
+
+def test_scene_has_the_bundled_scans_layout(scenes: dict[str, Path]) -> None:
+    simulated = read_pcd(scenes["ur10"] / scene.SCAN_FILE)
+    real = read_pcd(REPO / "data" / "scans" / "point_cloud_99.pcd")
+    assert simulated.points.dtype == real.points.dtype
+    assert (simulated.width, simulated.height, simulated.order) == (real.width, real.height, real.order)
+    assert 5_000 < int(simulated.valid.sum()) < simulated.width * simulated.height
+    with (scenes["ur10"] / "joints.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["robot"], r["scene"]) for r in rows] == [("ur10", scene.SCAN_FILE)]
+
+
+def test_joints_of_another_arm_are_refused(scenes: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    code = plan.main([str(scenes["ur5"] / scene.SCAN_FILE), "--robot", "ur10", "-q"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "for ur5, not for ur10" in err and len(err.strip().splitlines()) == 1
+
+
+def test_assumed_observation_pose_gives_one_notice(
+    scenes: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    shutil.copy(scenes["ur5"] / scene.SCAN_FILE, tmp_path / "scan.pcd")  # no joints.csv beside it
+    code = plan.main([str(tmp_path / "scan.pcd"), "--robot", "ur5", "-q"])
+    notices = [line for line in capsys.readouterr().err.splitlines() if line.startswith("notice:")]
+    assert code == 0
+    assert len(notices) == 1 and "observation pose" in notices[0] and "ur5" in notices[0]
+
+
+def test_joints_file_without_robot_column_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "joints.csv"
+    path.write_text("scene,q1,q2,q3,q4,q5,q6\nscan.pcd,0,0,0,0,0,0\n")
+    with pytest.raises(JointsFileError, match="no 'robot'"):
+        read_joints_csv(path, Path("scan.pcd"), "ur10", 6)
+
+
+def test_joints_file_round_trip_and_its_refusals(tmp_path: Path) -> None:
+    path = write_joints_csv(tmp_path / "joints.csv", "panda", [("a.pcd", np.arange(7) * 0.1)])
+    np.testing.assert_allclose(read_joints_csv(path, Path("a.pcd"), "panda", 7), np.arange(7) * 0.1)
+    with pytest.raises(JointsFileError, match="more than the 6 joints"):
+        read_joints_csv(path, Path("a.pcd"), "panda", 6)
+    with pytest.raises(JointsFileError, match="no joint angles for b.pcd"):
+        read_joints_csv(path, Path("b.pcd"), "panda", 7)
+
+
+def test_unknown_robot_is_a_clean_refusal(capsys: pytest.CaptureFixture[str]) -> None:
+    assert scene.main(["--robot", "kuka", "--out", "/nonexistent/never-written"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown robot 'kuka'" in err and "Traceback" not in err
+
+
+def test_scan_joints_reproduces_the_bundled_joints(tmp_path: Path) -> None:
+    out = tmp_path / "joints.csv"
+    args = [str(REPO / "data" / "scans"), str(REPO / "data" / "scan_to_calibration.csv"), "--out", str(out)]
+    assert scan_joints.main([*args, "--robot", "abb_irb4600"]) == 0
+    with out.open() as a, (REPO / "data" / "scans" / "joints.csv").open() as b:
+        assert list(csv.DictReader(a)) == list(csv.DictReader(b))
+
+
+def test_scan_joints_skips_and_lists_unreachable_scans(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The UR10 (1.3 m reach) cannot reach the ABB's tilted views of the dataset: those are listed, the
+    others written."""
+    out = tmp_path / "joints.csv"
+    args = [str(REPO / "data" / "scans"), str(REPO / "data" / "scan_to_calibration.csv"), "--out", str(out)]
+    assert scan_joints.main([*args, "--robot", "ur10"]) == 0
+    skipped = [line for line in capsys.readouterr().err.splitlines() if line.startswith("skipped")]
+    with out.open() as fh:
+        written = [r["scene"] for r in csv.DictReader(fh)]
+    assert skipped and written
+    assert len(skipped) + len(written) == len(list((REPO / "data" / "scans").glob("*.pcd")))
+    assert "point_cloud_99.pcd" in written  # the reference scan itself is the observation pose
+
+
+def test_scan_joints_help_runs_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "joints.csv"
+    args = [str(REPO / "data" / "scans"), str(REPO / "data" / "scan_to_calibration.csv"), "--out", str(out)]
+    with pytest.raises(SystemExit) as exit_:
+        scan_joints.main([*args, "--robot", "abb_irb4600", "--help"])
+    assert exit_.value.code == 0 and "usage:" in capsys.readouterr().out
+    assert not out.exists()
