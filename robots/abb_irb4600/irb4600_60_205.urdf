@@ -6,8 +6,9 @@
   Geometry is simple boxes and cylinders sized like the real links (for collision checks, not looks).
 
   Frames: flange (the J6 frame), tool0 (flange rotated rpy (0, pi/2, 0): z out of the flange),
-  lidar and rope_tcp. The lidar and rope_tcp placements below are only the defaults: the loader
-  (robots/loader.py) overwrites them from robots/abb_irb4600/config.toml, [mount.lidar] and [gripper].
+  lidar and rope_tcp. The lidar and rope_tcp placements below are those of robots/abb_irb4600/config.toml
+  ([mount.lidar], [gripper]), which the loader applies: after editing them there, rewrite them here with
+  robots.export's sync-urdf option (see robots/export.py; tests/test_export.py checks that they agree).
 -->
 <robot name="abb_irb4600_60_205">
   <material name="abb_orange"><color rgba="1.0 0.43 0.0 1.0"/></material>
@@ -194,17 +195,17 @@
     <child link="gripper"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
   </joint>
-  <!-- Default lidar mount (overwritten from config.toml [mount.lidar]): beside the gripper on the tool
-       plate; columns of R_tool0_lidar are (-y_tool, -z_tool, x_tool), so lidar -y looks along tool +z. -->
+  <!-- Lidar mount (= config.toml [mount.lidar]): beside the gripper on the tool plate; columns of
+       R_tool0_lidar are (-y_tool, -z_tool, x_tool), so lidar -y looks along tool +z. -->
   <joint name="tool0-lidar" type="fixed">
     <parent link="tool0"/>
     <child link="lidar"/>
-    <origin xyz="0 0.15 0.06" rpy="-1.5707963267948966 0 -1.5707963267948966"/>
+    <origin xyz="0 0.15 0.06" rpy="-1.5707963267949 0 -1.5707963267949"/>
   </joint>
-  <!-- Default rope TCP (overwritten from config.toml [gripper]): the centre of the rope's eye. -->
+  <!-- Rope TCP (= config.toml [gripper]): the centre of the rope's eye, 0.65 m out along tool z. -->
   <joint name="tool0-rope_tcp" type="fixed">
     <parent link="tool0"/>
     <child link="rope_tcp"/>
-    <origin xyz="0 0 0.45" rpy="0 0 0"/>
+    <origin xyz="0 0 0.65" rpy="0 0 0"/>
   </joint>
 </robot>
