@@ -24,8 +24,11 @@ import numpy as np
 
 from mooring.controller import cli as controller_cli
 from mooring.errors import ExitCode
+from mooring.export import joint_trajectory, trajectory_samples, write_trajectory_csv
 from mooring.joints_csv import JOINTS_FILE, JointsFileError, read_joints_csv
 from perception.evaluation.jsonable import jsonable
+
+EMPTY_SAMPLES: dict[str, Any] = {"t": [], "q": [], "qd": [], "qdd": [], "phases": {}, "phase_timeline": []}
 
 
 class InputError(ValueError):
@@ -87,9 +90,7 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
         "duration_s": float(traj.duration_s) if traj else 0.0,
         "dt_s": float(traj.dt_s) if traj else float(cfg.dt_s),
         "joint_names": list(pipeline.robot.joint_names),
-        "t": [float(v) for v in traj.t] if traj else [],
-        "q": np.round(traj.q, 9).tolist() if traj else [],
-        "phases": {k: list(v) for k, v in traj.phases.items()} if traj else {},
+        **(trajectory_samples(traj) if traj else EMPTY_SAMPLES),  # t, q, qd, qdd, phases, phase_timeline
         "report": plan.report.as_dict() if plan else {},
     }
     return {
@@ -101,15 +102,6 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
         "plan": plan_json,
         "timing_ms": {k: round(float(v), 3) for k, v in timing_ms.items()},
     }
-
-
-def write_csv(path: Path, trajectory: Any) -> None:
-    """One row per sample: t [s], q_i [rad], qd_i [rad/s], qdd_i [rad/s^2]."""
-    names = trajectory.joint_names
-    header = ["t_s"] + [f"q_{n}" for n in names] + [f"qd_{n}" for n in names] + [f"qdd_{n}" for n in names]
-    table = np.column_stack([trajectory.t, trajectory.q, trajectory.qd, trajectory.qdd])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
 
 
 def summary(result: Any) -> str:
@@ -165,7 +157,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--cell", help="the cell (robots/cells/<name>; default the arm's own)")
     ap.add_argument("--json", type=Path, help="write the result (the output contract) here")
-    ap.add_argument("--csv", type=Path, help="write the trajectory as a table here")
+    ap.add_argument(
+        "--csv", type=Path, help="write the trajectory as a table here (t_s, phase, q_*_rad, qd_*_rad_per_s, ...)"
+    )
+    ap.add_argument(
+        "--joint-trajectory",
+        type=Path,
+        metavar="OUT.json",
+        help="write the trajectory as a trajectory_msgs/JointTrajectory document here",
+    )
     ap.add_argument("--preview", action="store_true", help="serve a live Meshcat preview on 127.0.0.1 until Ctrl-C")
     ap.add_argument("--html", type=Path, help="write the preview as one self-contained HTML page")
     ap.add_argument("-q", "--quiet", action="store_true", help="no summary on stdout")
@@ -290,7 +290,10 @@ def _run(args: argparse.Namespace) -> int:
         doc = jsonable({**result_json(result, pipeline, timing), **(link.json if link else {})})
         args.json.write_text(json.dumps(doc, indent=1, allow_nan=False))
     if args.csv and result.plan:
-        write_csv(args.csv, result.plan.trajectory)
+        write_trajectory_csv(args.csv, result.plan.trajectory)
+    if args.joint_trajectory and result.plan and result.plan.trajectory:
+        args.joint_trajectory.parent.mkdir(parents=True, exist_ok=True)
+        args.joint_trajectory.write_text(json.dumps(joint_trajectory(result.plan.trajectory), indent=1))
     if not args.quiet:
         print(summary(result))
     if args.html or args.preview:

@@ -67,7 +67,7 @@ def test_csv_holds_the_sampled_trajectory(planned: tuple[int, dict, Path]) -> No
     _, doc, out = planned
     table = np.genfromtxt(out / "traj.csv", delimiter=",", names=True)
     assert len(table) == len(doc["plan"]["t"])
-    assert np.allclose(table["q_joint_1"], np.array(doc["plan"]["q"])[:, 0], atol=1e-8)
+    assert np.allclose(table["q_joint_1_rad"], np.array(doc["plan"]["q"])[:, 0], atol=1e-8)
 
 
 def _write(path: Path, text: str | bytes) -> Path:
