@@ -1,8 +1,9 @@
 """Plan a rope placement at the default cell's nominal bollard and print durations and checks.
 
-Run from the repository root:  .venv/bin/python examples/plan_placement.py [--tcp-z-m 0.65]
-(``--tcp-z-m -1`` keeps the arm's own rope TCP, 0.45 m along tool z, whose gripper bar reaches into the
-bollard's head at release depth: the planner then refuses with CollisionDetected.)
+Run from the repository root:  .venv/bin/python examples/plan_placement.py [--tcp-z-m 0.45]
+(the default keeps the configured rope TCP, 0.65 m along tool z; ``--tcp-z-m 0.45`` holds the eye closer
+to the gripper bar, which then reaches into the bollard's head at release depth: the planner refuses with
+CollisionDetected.)
 """
 
 from __future__ import annotations
