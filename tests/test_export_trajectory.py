@@ -110,3 +110,20 @@ def test_converters_on_a_small_trajectory() -> None:
     assert msg["header"]["frame_id"] == "base_link"
     assert [p["time_from_start"] for p in msg["points"]][-1] == {"sec": 2, "nanosec": 0}
     assert msg["points"][2]["positions"] == [1.0, -1.0]
+
+
+def test_python_api_gives_the_clis_result(outputs: tuple[dict, Path, dict]) -> None:
+    """The README's API example: the same bollard and the same samples as the CLI's JSON."""
+    from mooring.joints_csv import read_joints_csv
+    from mooring.pipeline import MooringPipeline
+    from perception.io import read_pcd
+
+    scan = REPO / "data" / "scans" / "point_cloud_54.pcd"
+    pipeline = MooringPipeline.from_config()
+    robot = pipeline.robot
+    q = read_joints_csv(scan.parent / "joints.csv", scan, robot.name, robot.nq)
+    result = pipeline.run(read_pcd(scan), q)
+    doc = outputs[0]
+    np.testing.assert_allclose(result.target.p_base, doc["bollard"]["p_base"], atol=1e-12)
+    np.testing.assert_allclose(result.plan.trajectory.q, doc["plan"]["q"], atol=1e-9)
+    assert result.plan.trajectory.duration_s == doc["plan"]["duration_s"]
