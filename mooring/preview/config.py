@@ -46,8 +46,8 @@ class DetectionStyle(Checked):
     point_size_m: float = setting(0.025, gt=0.0, le=1.0, unit="m")
     centroid_colour: Rgb = setting((1.0, 0.0, 0.0), ge=0.0, le=1.0)
     centroid_radius_m: float = setting(0.03, gt=0.0, le=1.0, unit="m")
-    bollard_colour: Rgb = setting((0.72, 0.74, 0.80), ge=0.0, le=1.0)
-    bollard_opacity: float = setting(0.7, ge=0.0, le=1.0)
+    bollard_colour: Rgb = setting((0.40, 0.44, 0.54), ge=0.0, le=1.0)  # slate: shows against the background and scan
+    bollard_opacity: float = setting(0.9, ge=0.0, le=1.0)
     rejected_opacity: float = setting(0.35, ge=0.0, le=1.0)  # a failed detection's best candidate is drawn faint
 
 

@@ -6,6 +6,7 @@ import html as html_text
 from pathlib import Path
 
 from mooring.preview.config import PreviewConfig
+from mooring.preview.legend import legend_entries, status_line
 from mooring.preview.scene import PreviewScene, SceneSummary, build_scene
 from mooring.preview.server import LoopbackViewer
 
@@ -15,10 +16,34 @@ _BANNER_STYLE = (
 )
 
 
-def decorate(page: str, summary: SceneSummary, config: PreviewConfig) -> str:
-    """Meshcat's page with the scene's title, and the operator's message (if any) as a banner too."""
+_STATUS_STYLE = (
+    "position:absolute;left:0;bottom:0;margin:8px;padding:5px 10px;max-width:80vw;font:13px sans-serif;"
+    "color:#fff;background:rgba(30,30,30,0.85);border-radius:4px;z-index:10"
+)
+
+
+def status_panel(scene: PreviewScene, config: PreviewConfig) -> str:
+    """The page's status line (what was found, the plan's outcome) with a legend of the colours, folded
+    (a ``<details>`` element: a click opens it)."""
+    items = "".join(
+        f'<li><span style="display:inline-block;width:10px;height:10px;margin-right:6px;'
+        f'background:rgb({int(255 * r)},{int(255 * g)},{int(255 * b)})"></span>{html_text.escape(label)}</li>'
+        for label, (r, g, b) in legend_entries(config)
+    )
+    return (
+        f'<div id="preview-status" style="{_STATUS_STYLE}"><div>{html_text.escape(status_line(scene))}</div>'
+        f'<details id="preview-legend"><summary>legend</summary><ul style="list-style:none;margin:4px 0;'
+        f'padding:0">{items}</ul></details></div>'
+    )
+
+
+def decorate(page: str, summary: SceneSummary, config: PreviewConfig, scene: PreviewScene | None = None) -> str:
+    """Meshcat's page with the scene's title, the operator's message (if any) as a banner too, and (given
+    the scene) the status line with the legend."""
     title = html_text.escape(summary.title)
     page = page.replace("<title>MeshCat</title>", f"<title>{title}</title>", 1)
+    if scene is not None:
+        page = page.replace('<div id="meshcat-pane">', status_panel(scene, config) + '<div id="meshcat-pane">', 1)
     if summary.message is not None:
         r, g, b = config.message.panel_colour
         banner = (
@@ -35,7 +60,7 @@ def render_html(scene: PreviewScene, config: PreviewConfig | None = None) -> tup
     with LoopbackViewer(cfg.server) as viewer:
         summary = build_scene(viewer.vis, scene, cfg, autoplay=cfg.animation.autoplay_html)
         page = viewer.static_html()
-    return decorate(page, summary, cfg), summary
+    return decorate(page, summary, cfg, scene), summary
 
 
 def write_html(path: str | Path, scene: PreviewScene, config: PreviewConfig | None = None) -> Path:
