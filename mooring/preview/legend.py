@@ -32,7 +32,7 @@ def status_line(scene: PreviewScene) -> str:
     det = scene.detection
     if det is None:
         parts.append("no detection run")
-    elif not det.found:
+    elif not det.found or det.p_lidar is None:
         parts.append(f"bollard NOT found ({det.reason or 'no reason given'})")
     else:
         p = det.p_lidar
