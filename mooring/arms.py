@@ -17,10 +17,21 @@ import numpy as np
 import configkit
 import robots
 from planning.config import PlanningConfig
+from planning.errors import PlanningError
 from robots.cell import Cell, load_cell, observation_pose
+from robots.errors import RobotError
 from robots.robot import Robot
 
 PLANNING_FILE = "planning.toml"
+
+
+class NoObservationPose(ValueError):
+    """The arm cannot take the cell's observation pose (out of reach, no IK solution within its limits)."""
+
+    def __init__(self, robot: str, cell: str, cause: Exception) -> None:
+        self.robot = robot
+        self.cell = cell
+        super().__init__(f"{robot} has no observation pose in cell {cell}: {str(cause).rstrip('.')}.")
 
 
 def arm_planning_file(name: str) -> Path | None:
@@ -53,10 +64,13 @@ def arm_planning(name: str, site_file: str | Path | None) -> PlanningConfig | No
 def load_arm(name: str, cell_name: str | None = None, config: Path | None = None) -> tuple[Robot, Cell]:
     """Arm ``name`` (optionally with another ``config.toml``) and its cell: ``cell_name``, or the cell its
     observation pose was computed for. In another cell, ``q_observe`` is re-solved for that cell's
-    observation (starting from the stored pose)."""
+    observation (starting from the stored pose); ``NoObservationPose`` if it cannot."""
     robot = robots.load(name, config)
     cell = load_cell(cell_name or robot.observe_cell)
     if cell.name != robot.observe_cell:
-        q = observation_pose(robot, cell)
+        try:
+            q = observation_pose(robot, cell)
+        except (PlanningError, RobotError) as exc:  # IK's refusals (planning.ik today, robots.ik later)
+            raise NoObservationPose(robot.name, cell.name, exc) from exc
         robot = dataclasses.replace(robot, q_observe=np.asarray(q, dtype=float), observe_cell=cell.name)
     return robot, cell

@@ -240,18 +240,16 @@ def _run(args: argparse.Namespace) -> int:
         return _fail(ExitCode.BAD_INPUT, f"cannot read the scan {args.scene}: {exc.strerror or exc}")
     t_read = time.perf_counter()
 
+    from mooring.arms import NoObservationPose
     from mooring.pipeline import MooringPipeline
     from planning.config import ConfigError as PlanningConfigError
-    from planning.errors import PlanningError
     from robots.errors import RobotError
     from robots.kinematics import outside_limits
 
     try:
         pipeline = MooringPipeline.from_config(args.config, seed=args.seed, robot=args.robot, cell=args.cell)
-    except (ConfigFileError, PerceptionError, RobotError, PlanningConfigError) as exc:
+    except (ConfigFileError, PerceptionError, RobotError, PlanningConfigError, NoObservationPose) as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
-    except PlanningError as exc:  # no observation pose of the arm in the chosen cell
-        return _fail(ExitCode.BAD_INPUT, f"no observation pose of {args.robot} in cell {args.cell}: {exc}")
     try:
         link_cfg = controller_cli.config_from_args(args, pipeline.config.controller, pipeline.config.planning.dt_s)
     except controller_cli.ConfigError as exc:

@@ -146,3 +146,21 @@ def test_scan_joints_help_runs_nothing(tmp_path: Path, capsys: pytest.CaptureFix
         scan_joints.main([*args, "--robot", "abb_irb4600", "--help"])
     assert exit_.value.code == 0 and "usage:" in capsys.readouterr().out
     assert not out.exists()
+
+
+def test_another_cell_solves_the_observation_pose_there(tmp_path: Path) -> None:
+    """The UR10 in the compact cell (not its own): its observation pose is solved by IK for that cell, and
+    the scan taken there plans with --cell."""
+    assert scene.main(["--robot", "ur10", "--cell", "compact", "--out", str(tmp_path)]) == 0
+    truth = json.loads((tmp_path / scene.TRUTH_FILE).read_text())
+    assert truth["cell"] == "compact"
+    assert not np.allclose(truth["q"], robots.load("ur10").q_observe, atol=1e-3)
+    code = plan.main([str(tmp_path / scene.SCAN_FILE), "--robot", "ur10", "--cell", "compact", "-q"])
+    assert code == 0
+
+
+def test_a_cell_out_of_the_arms_reach_is_a_clean_refusal(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert scene.main(["--robot", "ur5", "--cell", "ur10", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "ur5 has no observation pose in cell ur10" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
