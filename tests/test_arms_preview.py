@@ -3,15 +3,29 @@
 from __future__ import annotations
 
 import html
+import subprocess
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 import robots
-from mooring.preview import PreviewConfig, PreviewScene, render_html
+from mooring.preview import PreviewConfig, PreviewScene, render_html, write_html
+from mooring.preview.config import AnimationStyle
 from mooring.preview.legend import legend_entries, status_line
 from robots.cell import load_cell
-from tests.test_preview_fixtures import failed_detection, load_scan, reference_detection, smooth_trajectory
+from tests.test_preview_fixtures import (
+    CHROMIUM,
+    CHROMIUM_FLAGS,
+    SCREENSHOT_TIMEOUT_S,
+    failed_detection,
+    has_chromium,
+    load_scan,
+    reference_detection,
+    smooth_trajectory,
+)
 
 
 @pytest.fixture(scope="module")
@@ -41,3 +55,28 @@ def test_html_page_carries_the_status_and_a_folded_legend(scan, ur10: robots.Rob
     assert html.escape(status_line(scene)) in page
     for label, _ in legend_entries(PreviewConfig()):
         assert html.escape(label) in page
+
+
+def _shot(uri: str, png: Path) -> np.ndarray:
+    with tempfile.TemporaryDirectory() as profile:
+        cmd = [
+            CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", "--window-size=640,400",
+            "--virtual-time-budget=2500", f"--screenshot={png}", uri,
+        ]  # fmt: skip
+        subprocess.run(cmd, check=True, capture_output=True, timeout=SCREENSHOT_TIMEOUT_S)
+    return np.asarray(Image.open(png).convert("RGB")).astype(np.float64)
+
+
+def test_html_page_plays_the_placement_on_open(scan, abb: robots.Robot, tmp_path: Path) -> None:
+    traj = smooth_trajectory(abb, np.array([0.6, 0.3, -0.3, 0.4, -0.4, 0.6]), duration_s=4.0)
+    scene = PreviewScene(scan=scan, detection=reference_detection(scan), robot=abb, trajectory=traj)
+    page = write_html(tmp_path / "p.html", scene)
+    assert 'id="preview-autoplay"' in page.read_text()
+    still_cfg = PreviewConfig().replace(animation=AnimationStyle(autoplay_html=False))
+    assert "preview-autoplay" not in render_html(scene, still_cfg)[0]
+    if not has_chromium():
+        pytest.skip("no chromium")
+    uri = page.resolve().as_uri()
+    opened, still = _shot(uri, tmp_path / "open.png"), _shot(uri + "#still", tmp_path / "still.png")
+    moved = np.mean(np.abs(opened - still).sum(-1) > 30)
+    assert moved > 0.01, f"only {moved:.1%} of the view changed: the arm did not move on open"

@@ -105,7 +105,7 @@ def screenshot(html: Path, png: Path) -> None:
     with tempfile.TemporaryDirectory() as profile:
         cmd = [
             CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--window-size={VIEW_W},{VIEW_H}",
-            "--virtual-time-budget=5000", f"--screenshot={png}", html.resolve().as_uri(),
+            "--virtual-time-budget=5000", f"--screenshot={png}", html.resolve().as_uri() + "#still",  # the first frame, not the playing animation
         ]  # fmt: skip
         subprocess.run(cmd, check=True, capture_output=True, timeout=SCREENSHOT_TIMEOUT_S)
 

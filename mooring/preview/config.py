@@ -89,7 +89,7 @@ class AnimationStyle(Checked):
 
     fps: float = setting(30.0, gt=0.0, le=240.0, unit="1/s")
     autoplay_live: bool = True  # the live viewer starts playing at once
-    autoplay_html: bool = False  # the static page opens at the first frame (press play)
+    autoplay_html: bool = True  # the static page plays the placement once on open (page.html#still: first frame)
     repetitions: int = setting(1, ge=1, le=1000)
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from mooring.preview.config import PreviewConfig
 from mooring.preview.legend import legend_entries, status_line
+from mooring.preview.paths import STILL_FRAGMENT
 from mooring.preview.scene import PreviewScene, SceneSummary, build_scene
 from mooring.preview.server import LoopbackViewer
 
@@ -37,6 +38,19 @@ def status_panel(scene: PreviewScene, config: PreviewConfig) -> str:
     )
 
 
+# Plays the placement once the scene's commands (fetched asynchronously) have loaded the animation.
+_AUTOPLAY_SCRIPT = """<script id="preview-autoplay">
+(function () {
+  if (location.hash.indexOf("@STILL@") >= 0) return;
+  var tries = 0;
+  var timer = setInterval(function () {
+    var ready = viewer.animator.actions.length > 0;
+    if (ready || ++tries > 200) { clearInterval(timer); if (ready) viewer.animator.play(); }
+  }, 50);
+})();
+</script>""".replace("@STILL@", STILL_FRAGMENT)
+
+
 def decorate(page: str, summary: SceneSummary, config: PreviewConfig, scene: PreviewScene | None = None) -> str:
     """Meshcat's page with the scene's title, the operator's message (if any) as a banner too, and (given
     the scene) the status line with the legend."""
@@ -44,6 +58,8 @@ def decorate(page: str, summary: SceneSummary, config: PreviewConfig, scene: Pre
     page = page.replace("<title>MeshCat</title>", f"<title>{title}</title>", 1)
     if scene is not None:
         page = page.replace('<div id="meshcat-pane">', status_panel(scene, config) + '<div id="meshcat-pane">', 1)
+    if summary.n_animation_frames and config.animation.autoplay_html:
+        page = page.replace("</body>", _AUTOPLAY_SCRIPT + "\n</body>", 1)
     if summary.message is not None:
         r, g, b = config.message.panel_colour
         banner = (
@@ -58,7 +74,8 @@ def render_html(scene: PreviewScene, config: PreviewConfig | None = None) -> tup
     """The page's text and what it shows (a loopback meshcat server is run briefly to build it)."""
     cfg = config or PreviewConfig()
     with LoopbackViewer(cfg.server) as viewer:
-        summary = build_scene(viewer.vis, scene, cfg, autoplay=cfg.animation.autoplay_html)
+        # never played by the scene's own commands: the page's script starts it (unless opened as #still)
+        summary = build_scene(viewer.vis, scene, cfg, autoplay=False)
         page = viewer.static_html()
     return decorate(page, summary, cfg, scene), summary
 

@@ -14,3 +14,5 @@ QUAY = "quay"
 EYE = "eye"
 TCP_PATH = "tcp_path"
 MESSAGE = "/Cameras/default/rotated/<object>/message"  # a panel riding on the camera
+
+STILL_FRAGMENT = "still"  # the static page opened as page.html#still stays at the first frame (snapshots, tests)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from mooring.preview.config import SnapshotConfig
 from mooring.preview.errors import SnapshotError
+from mooring.preview.paths import STILL_FRAGMENT
 
 HEADLESS_FLAGS = (
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -38,7 +39,7 @@ def screenshot(html: str | Path, png: str | Path, config: SnapshotConfig | None 
         cmd = [
             browser, *HEADLESS_FLAGS, f"--user-data-dir={profile}",
             f"--window-size={cfg.width_px},{cfg.height_px}",
-            f"--virtual-time-budget={cfg.virtual_time_budget_ms}", f"--screenshot={out}", page.as_uri(),
+            f"--virtual-time-budget={cfg.virtual_time_budget_ms}", f"--screenshot={out}", f"{page.as_uri()}#{STILL_FRAGMENT}",
         ]  # fmt: skip
         try:
             run = subprocess.run(cmd, capture_output=True, text=True, timeout=cfg.timeout_s)
