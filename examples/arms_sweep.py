@@ -11,7 +11,6 @@ head-top centroid's error in the base frame (median / max, [mm]) and the plan du
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -36,8 +35,7 @@ def main() -> None:
     for name in args.robots:
         pipeline = MooringPipeline.from_config(robot=name)
         robot, cell = pipeline.robot, pipeline.cell
-        bollard = dataclasses.replace(pipeline.config.perception.bollard, scale=cell.bollard.cad_scale)
-        model = load_bollard_model(bollard)
+        model = load_bollard_model(pipeline.config.perception.bollard)
         errors, durations, refusals = [], [], []
         for k, offset in enumerate(OFFSETS_XY_M):
             for seed in range(args.seeds):

@@ -17,7 +17,6 @@ itself are not in the simulated world. Exit 0 when written, 2 on invalid input (
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 from collections.abc import Sequence
@@ -170,8 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             j = int(outside[0])
             raise SceneInputError(f"--joints: joint {robot.joint_names[j]} = {q[j]:.4f} rad is outside its limits")
         site = load_config(args.config)
-        bollard = dataclasses.replace(site.perception.bollard, scale=cell.bollard.cad_scale)
-        model = load_bollard_model(bollard)
+        model = load_bollard_model(site.perception.bollard)  # the scaled CAD the detector also uses
         sim = SimConfig(range_sigma_m=float(args.noise))
         scene = simulate_cell_scan(robot, cell, model, q, offset, np.radians(args.yaw), sim, args.seed)
     except (SceneInputError, ValueError, ConfigFileError, RobotError, PlanningError, PerceptionError) as exc:
