@@ -92,11 +92,12 @@ class MooringPipeline:
         app = config.app
         template = app.path(app.calibration_template) if app.calibration_template else None
         perception = BollardPerception.from_config(config.perception, calibration=template)
+        cell_name: str | None = cell
         if robot is None or robot == app.robot:
             arm, arm_config = app.robot, app.path(app.robot_config) if app.robot_config else None
             cell_name = cell or app.cell
         else:  # another arm than the site's: its own config.toml and cell, unless --cell says otherwise
-            arm, arm_config, cell_name = robot, None, cell
+            arm, arm_config = robot, None
         loaded_robot, loaded_cell = load_arm(arm, cell_name, arm_config)
         planning = arm_planning(arm, site_file)
         if planning is not None:
