@@ -164,3 +164,14 @@ def test_a_cell_out_of_the_arms_reach_is_a_clean_refusal(tmp_path: Path, capsys:
     err = capsys.readouterr().err
     assert "ur5 has no observation pose in cell ur10" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_arm_planning_defaults_under_the_sites_planning_section(tmp_path: Path) -> None:
+    from mooring.arms import arm_planning
+
+    assert arm_planning("abb_irb4600", None) is None  # the ABB keeps the stage's own defaults
+    assert arm_planning("ur10", None).keepout.min_base_distance_m == pytest.approx(0.45)
+    site = tmp_path / "site.toml"
+    site.write_text("[planning.keepout]\nmin_base_distance_m = 0.6\n[planning]\ndt_s = 0.008\n")
+    planning = arm_planning("ur10", site)
+    assert planning.keepout.min_base_distance_m == pytest.approx(0.6) and planning.dt_s == pytest.approx(0.008)
