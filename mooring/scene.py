@@ -130,7 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--cell", help="a cell of robots/cells/ (default: the arm's own, [observe] cell)")
     ap.add_argument(
         "--joints",
-        help="the joint angles of the scan: 'q1,...,qN' [rad] or 'deg:a1,...'; default: the arm's observation pose",
+        help="the joint angles of the scan: --joints=q1,...,qN [rad] or --joints=deg:a1,... (write '=' when the first "
+        "angle is negative); default: the arm's observation pose",
     )
     ap.add_argument("--offset", default="0,0", help="the bollard's offset from the cell's nominal place 'dx,dy' [m]")
     ap.add_argument("--yaw", type=float, default=0.0, help="the bollard's yaw about the vertical [deg]")

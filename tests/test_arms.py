@@ -175,3 +175,28 @@ def test_arm_planning_defaults_under_the_sites_planning_section(tmp_path: Path) 
     site.write_text("[planning.keepout]\nmin_base_distance_m = 0.6\n[planning]\ndt_s = 0.008\n")
     planning = arm_planning("ur10", site)
     assert planning.keepout.min_base_distance_m == pytest.approx(0.6) and planning.dt_s == pytest.approx(0.008)
+
+
+def test_scan_joints_recovers_known_joint_angles(tmp_path: Path) -> None:
+    """Two simulated UR10 scans, the reference from its observation pose and one from known other joint
+    angles: their relative pose alone gives those joint angles back (IK of the lidar frame)."""
+    from robots.kinematics import T_base_lidar
+
+    robot = robots.load("ur10")
+    q_other = robot.q_observe + np.array([0.10, -0.05, 0.08, 0.12, -0.06, 0.20])
+    scans = tmp_path / "scans"
+    for name, q in (("point_cloud_0", robot.q_observe), ("point_cloud_1", q_other)):
+        joints = "--joints=" + ",".join(map(str, q))  # "=": the first angle may start with a minus sign
+        assert scene.main(["--robot", "ur10", joints, "--out", str(tmp_path / name)]) == 0
+        scans.mkdir(exist_ok=True)
+        shutil.copy(tmp_path / name / scene.SCAN_FILE, scans / f"{name}.pcd")
+    T_ref = T_base_lidar(robot, robot.q_observe)
+    rows = ["scene," + ",".join(f"T{i}{j}" for i in range(4) for j in range(4))]
+    for sid, q in ((0, robot.q_observe), (1, q_other)):
+        T = np.linalg.inv(T_ref) @ T_base_lidar(robot, q)
+        rows.append(f"{sid}," + ",".join(f"{v:.12f}" for v in T.reshape(-1)))
+    (tmp_path / "poses.csv").write_text("\n".join(rows) + "\n")
+    out = tmp_path / "joints.csv"
+    assert scan_joints.main([str(scans), str(tmp_path / "poses.csv"), "--robot", "ur10", "--out", str(out)]) == 0
+    np.testing.assert_allclose(read_joints_csv(out, Path("point_cloud_1.pcd"), "ur10", 6), q_other, atol=1e-6)
+    np.testing.assert_allclose(read_joints_csv(out, Path("point_cloud_0.pcd"), "ur10", 6), robot.q_observe, atol=1e-6)
