@@ -287,7 +287,7 @@ def _run(args: argparse.Namespace) -> int:
         # Strict JSON for the tools that read it: numpy types made plain, NaN/inf written as null.
         doc = jsonable({**result_json(result, pipeline, timing), **(link.json if link else {})})
         args.json.write_text(json.dumps(doc, indent=1, allow_nan=False))
-    if args.csv and result.plan:
+    if args.csv and result.plan and result.plan.trajectory:
         write_trajectory_csv(args.csv, result.plan.trajectory)
     if args.joint_trajectory and result.plan and result.plan.trajectory:
         args.joint_trajectory.parent.mkdir(parents=True, exist_ok=True)
