@@ -7,6 +7,8 @@ surface the bollard stands on), so a detection's pose ``T_lidar_bollard`` means 
 from __future__ import annotations
 
 import json
+import os
+import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -22,6 +24,7 @@ if TYPE_CHECKING:
     from perception.scan import Scan
 
 TEMPLATE_FORMAT = 1
+MAX_TEMPLATE_BYTES = 64 * 1024 * 1024  # cap on a template file and on its unpacked arrays [bytes]
 
 
 def cad_template(model: BollardModel, config: PerceptionConfig) -> Template:
@@ -80,25 +83,60 @@ def save_template(path: str | Path, template: Template) -> Path:
 
 
 def load_template(path: str | Path) -> Template:
-    """Read a template written by :func:`save_template`; ``TemplateError`` if it is not one."""
+    """Read a template written by :func:`save_template`; ``TemplateError`` if it is not one.
+
+    Bounded like every input: a regular file of at most ``MAX_TEMPLATE_BYTES``, whose arrays unpack to
+    at most that many bytes, with finite ``(N, 3)`` points and normals.
+    """
+    from perception.io import InputFileError, open_regular_file
+
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if int(z["format"]) != TEMPLATE_FORMAT:
-                raise TemplateError(f"template {path} has format {int(z['format'])}, expected {TEMPLATE_FORMAT}")
-            return Template(
-                points=z["points"].astype(np.float64),
-                normals=z["normals"].astype(np.float64),
-                top_mask=z["top_mask"].astype(bool),
-                centroid=z["centroid"],
-                normal=z["normal"],
-                kind=str(z["kind"]),
-                scale=float(z["scale"]),
-                source=str(z["source"]),
-                meta=json.loads(str(z["meta"])),
-            )
-    except (OSError, KeyError, ValueError) as exc:
-        raise TemplateError(f"cannot read template {path}: {exc}") from exc
+        with open_regular_file(path, "template") as fh:
+            if os.fstat(fh.fileno()).st_size > MAX_TEMPLATE_BYTES:
+                raise TemplateError(f"template {path} is larger than {MAX_TEMPLATE_BYTES} bytes")
+            with zipfile.ZipFile(fh) as archive:
+                unpacked = sum(info.file_size for info in archive.infolist())
+            if unpacked > MAX_TEMPLATE_BYTES:
+                raise TemplateError(f"template {path} unpacks to {unpacked} bytes, more than {MAX_TEMPLATE_BYTES}")
+            fh.seek(0)
+            with np.load(fh, allow_pickle=False) as z:
+                if int(z["format"]) != TEMPLATE_FORMAT:
+                    raise TemplateError(f"template {path} has format {int(z['format'])}, expected {TEMPLATE_FORMAT}")
+                template = Template(
+                    points=z["points"].astype(np.float64),
+                    normals=z["normals"].astype(np.float64),
+                    top_mask=z["top_mask"].astype(bool),
+                    centroid=z["centroid"],
+                    normal=z["normal"],
+                    kind=str(z["kind"]),
+                    scale=float(z["scale"]),
+                    source=str(z["source"]),
+                    meta=json.loads(str(z["meta"])),
+                )
+    except InputFileError as exc:
+        raise TemplateError(str(exc).rstrip(".")) from None
+    except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+        raise TemplateError(f"cannot read template {path}: {str(exc)[:120]}") from None
+    n = len(template.points)
+    shapes_ok = (
+        template.points.shape == (n, 3)
+        and template.normals.shape == (n, 3)
+        and template.top_mask.shape == (n,)
+        and np.shape(template.centroid) == (3,)
+        and np.shape(template.normal) == (3,)
+    )
+    if n == 0 or not shapes_ok:
+        raise TemplateError(f"template {path} does not hold (N, 3) points and normals with N > 0")
+    numbers = (
+        template.points,
+        template.normals,
+        np.asarray(template.centroid, float),
+        np.asarray(template.normal, float),
+    )
+    if not all(np.isfinite(a).all() for a in numbers) or not np.isfinite(template.scale):
+        raise TemplateError(f"template {path} holds NaN or infinite values")
+    return template
 
 
 def calibration_template(scan: Scan, cad: PreparedTemplate, config: PerceptionConfig, neighbours: int = 16) -> Template:
