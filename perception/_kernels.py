@@ -1,12 +1,44 @@
 """Compiled inner loops of the per-frame path (numba): point-to-plane ICP against a voxel lookup table.
 
 Kept tiny and free of policy: :mod:`perception.icp` owns the data structures and the meaning.
+
+Each public kernel is a thin Python entry that converts its arguments to the one set of types it is
+compiled for (coordinates float32 or float64, indices int64, scalars float/int), so no input (a PCD
+with integer or double x/y/z, an integer in a configuration) makes numba compile and cache a new
+specialisation. The compiled code is cached outside the package tree, in :func:`kernel_cache_dir`.
 """
 
 from __future__ import annotations
 
+import os
+import tempfile
+from pathlib import Path
+
+import numba
 import numpy as np
 from numba import njit
+
+
+def kernel_cache_dir() -> Path:
+    """Where numba caches the compiled kernels: ``$NUMBA_CACHE_DIR`` if set, else
+    ``$XDG_CACHE_HOME/mooring/numba`` (``~/.cache/mooring/numba``), else a per-user temporary folder."""
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    for candidate in (Path(base) / "mooring" / "numba", Path(tempfile.gettempdir()) / f"mooring-numba-{os.getuid()}"):
+        try:
+            candidate.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(candidate, os.W_OK | os.X_OK):
+            return candidate
+    return Path(tempfile.mkdtemp(prefix="mooring-numba-"))
+
+
+# numba reads NUMBA_CACHE_DIR once, when it is first imported; its config is what the cache locators read
+# when the decorators below run. Without it, numba writes into the package's own __pycache__.
+if not numba.config.CACHE_DIR:
+    numba.config.CACHE_DIR = str(kernel_cache_dir())
 
 
 @njit(cache=True, fastmath=False)
@@ -65,7 +97,7 @@ def _rodrigues(x: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def icp_point_to_plane(
+def _icp_point_to_plane(
     src: np.ndarray,
     T0: np.ndarray,
     points: np.ndarray,
@@ -122,7 +154,7 @@ def icp_point_to_plane(
 
 
 @njit(cache=True)
-def roi_mask(
+def _roi_mask(
     x_flat: np.ndarray,
     y_flat: np.ndarray,
     z_flat: np.ndarray,
@@ -160,7 +192,7 @@ def roi_mask(
 
 
 @njit(cache=True)
-def grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
+def _grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
     """For each filled pixel of an ``(H, W, 3)`` image, how many of its 8 neighbours lie within ``reach``."""
     h, w = filled.shape
     out = np.zeros((h, w), dtype=np.int64)
@@ -187,7 +219,7 @@ def grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> n
 
 
 @njit(cache=True)
-def point_to_plane_score(
+def _point_to_plane_score(
     src: np.ndarray,
     T: np.ndarray,
     points: np.ndarray,
@@ -215,6 +247,89 @@ def point_to_plane_score(
     return n_in, ss
 
 
+def _f32(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float32)
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _i64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+def roi_mask(
+    x_flat: np.ndarray,
+    y_flat: np.ndarray,
+    z_flat: np.ndarray,
+    h: int,
+    w: int,
+    column_major: bool,
+    shift: np.ndarray,
+    p0: np.ndarray,
+    r_max: float,
+    min_range: float,
+) -> np.ndarray:
+    """See :func:`_roi_mask`; the scan's coordinate fields [m] (any PCD type) are converted to float32
+    (an integer field means its value in metres, as the PCD says; doubles are rounded)."""
+    return _roi_mask(
+        _f32(x_flat), _f32(y_flat), _f32(z_flat), int(h), int(w), bool(column_major), _i64(shift), _f64(p0),
+        float(r_max), float(min_range),
+    )  # fmt: skip
+
+
+def grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
+    """See :func:`_grid_neighbour_count` (``img`` [m] as float64, ``reach`` [m])."""
+    return _grid_neighbour_count(_f64(img), np.ascontiguousarray(filled, dtype=np.bool_), float(reach))
+
+
+def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
+    """See :func:`_ransac_plane_counts` (points [m] as float64, ``threshold`` [m])."""
+    return _ransac_plane_counts(_f64(pts), _f64(normals), _f64(anchors), float(threshold))
+
+
+def icp_point_to_plane(
+    src: np.ndarray,
+    T0: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+    iterations: int,
+    huber: float,
+    convergence: float,
+) -> tuple[np.ndarray, int]:
+    """See :func:`_icp_point_to_plane` (coordinates [m] as float64, the lookup table as int32)."""
+    return _icp_point_to_plane(
+        _f64(src), _f64(T0), _f64(points), _f64(normals), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin),
+        float(inv_cell), _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
+    )  # fmt: skip
+
+
+def point_to_plane_score(
+    src: np.ndarray,
+    T: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+) -> tuple[int, float]:
+    """See :func:`_point_to_plane_score` (same argument types as :func:`icp_point_to_plane`)."""
+    return _point_to_plane_score(
+        _f64(src), _f64(T), _f64(points), _f64(normals), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin),
+        float(inv_cell), _i64(dims), _i64(strides), float(max_dist),
+    )  # fmt: skip
+
+
 def warm_up() -> None:
     """Load (or compile) every kernel now, so the first frame does not pay for it (~0.3 s from cache)."""
     xyz = np.zeros((2, 2, 3))
@@ -230,7 +345,7 @@ def warm_up() -> None:
 
 
 @njit(cache=True)
-def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
+def _ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
     """For each hypothesis (unit ``normals[k]`` through ``anchors[k]``), how many ``pts`` lie within ``threshold``."""
     out = np.zeros(normals.shape[0], dtype=np.int64)
     for k in range(normals.shape[0]):
