@@ -4,57 +4,111 @@ A thin shell over :class:`mooring.pipeline.MooringPipeline`: parse the arguments
 pipeline, print a summary, write the JSON contract (``--json``) and the trajectory table (``--csv``),
 and exit with a code that says what happened (see :class:`mooring.errors.ExitCode`):
 
-    0 a verified plan was made        2 unreadable or invalid input (scan, joints, configuration)
+    0 a verified plan was made        2 unreadable or invalid input (scan, joints, configuration, outputs)
     3 no bollard in the scan          4 the bollard was found but no safe plan exists
     5 the controller link failed or refused (``--egm``; see :mod:`mooring.controller`)
+    130 interrupted (Ctrl-C) before a result was made
+
+Every refusal is one line on stderr, ``error: <sentence>``; no traceback. The output paths are checked
+before any work and written atomically (:mod:`mooring.outputs`).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
+import re
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
 from mooring.controller import cli as controller_cli
 from mooring.errors import ExitCode
+from mooring.outputs import OutputError, Outputs
 from perception.evaluation.jsonable import jsonable
+from perception.io import InputFileError, clip, parse_decimal, read_regular_file
+
+MAX_JOINTS_FILE_BYTES = 1024 * 1024  # cap on a joints.csv [bytes] (the bundled one: under 2 kB)
+MAX_CONFIG_BYTES = 1024 * 1024  # cap on the --config file [bytes]
+MAX_ARGUMENT_CHARS = 4096  # cap on one command-line argument [characters]
+MAX_MESSAGE_CHARS = 500  # an error line is clipped to this many characters
+NEGATIVE_VALUE = re.compile(r"-[0-9.]")  # "-0.8,0.3,...": a value, not an option
+OPTIONS_WITH_NUMBERS = ("--joints",)
 
 
 class InputError(ValueError):
     """Invalid command-line input (names the argument)."""
 
 
+class UsageError(InputError):
+    """The command line does not parse (argparse's message)."""
+
+
 def parse_joints(text: str, n: int) -> np.ndarray:
-    """``"q1,q2,..."`` in radians (or ``"deg:a1,a2,..."`` in degrees) -> (n,) array [rad]."""
+    """``"q1,q2,..."`` in radians (or ``"deg:a1,a2,..."`` in degrees) -> (n,) array [rad].
+
+    Each field is a plain ASCII decimal (``-0.8``, ``1.5e-1``), spaces around it allowed; empty fields,
+    NaN, inf, overflowing (``1e400``) and odd numerals (``0x1``, ``1_0``, non-ASCII digits) are refused.
+    """
     unit = 1.0
     if text.startswith("deg:"):
         text, unit = text[4:], np.pi / 180.0
-    try:
-        q = np.array([float(v) for v in text.replace(" ", "").split(",") if v != ""])
-    except ValueError as exc:
-        raise InputError(f"--joints must be {n} comma-separated numbers, not {text!r}") from exc
-    if q.shape != (n,) or not np.isfinite(q).all():
-        raise InputError(f"--joints must be {n} finite comma-separated numbers, got {text!r}")
+    fields = text.split(",")
+    if len(fields) != n:
+        raise InputError(f"--joints must be {n} comma-separated numbers, got {len(fields)} fields in {clip(text)}")
+    q = np.empty(n)
+    for i, field in enumerate(fields):
+        if not field.strip():
+            raise InputError(
+                f"--joints must be {n} comma-separated numbers, and field {i + 1} of {clip(text)} is empty"
+            )
+        value = parse_decimal(field)
+        if value is None:
+            raise InputError(
+                f"--joints must be {n} comma-separated finite decimal numbers, and field {i + 1}, "
+                f"{clip(field.strip())}, is not one"
+            )
+        q[i] = value
     return q * unit
 
 
 def joints_for_scan(scene: Path, joints_file: Path, n: int) -> np.ndarray:
-    """The arm's joint angles [rad] recorded for ``scene`` in a CSV with columns ``scene, q1..qn``."""
-    with joints_file.open() as fh:
-        for row in csv.DictReader(fh):
+    """The arm's joint angles [rad] recorded for ``scene`` in a CSV with columns ``scene, q1..qn``.
+
+    The file must be a regular UTF-8 file of at most :data:`MAX_JOINTS_FILE_BYTES`; every angle a finite
+    plain decimal number (see :func:`parse_joints`). Raises :class:`InputError` naming the file and row.
+    """
+    try:
+        text = read_regular_file(joints_file, MAX_JOINTS_FILE_BYTES, "joints file").decode("utf-8")
+    except InputFileError as exc:
+        raise InputError(str(exc).rstrip(".")) from None
+    except UnicodeDecodeError:
+        raise InputError(f"joints file {joints_file} is not UTF-8 text") from None
+    try:
+        for row in csv.DictReader(io.StringIO(text)):
             if row.get("scene") in (scene.name, scene.stem, str(scene)):
-                try:
-                    return np.array([float(row[f"q{i + 1}"]) for i in range(n)])
-                except (KeyError, ValueError) as exc:
-                    raise InputError(f"{joints_file}: the row for {scene.name} lacks q1..q{n}") from exc
-    raise InputError(f"{joints_file} has no joint angles for {scene.name}")
+                q = np.empty(n)
+                for i in range(n):
+                    value = row.get(f"q{i + 1}")
+                    if value is None:
+                        raise InputError(f"joints file {joints_file}: the row for {scene.name} lacks q1..q{n}")
+                    number = parse_decimal(value)
+                    if number is None:
+                        raise InputError(
+                            f"joints file {joints_file}: the row for {scene.name} has q{i + 1} = {clip(value)}, "
+                            f"not a finite number"
+                        )
+                    q[i] = number
+                return q
+    except csv.Error as exc:
+        raise InputError(f"joints file {joints_file} is not a readable CSV table ({clip(str(exc))})") from None
+    raise InputError(f"joints file {joints_file} has no joint angles for {scene.name}")
 
 
 def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict[str, Any]:
@@ -102,13 +156,20 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
     }
 
 
-def write_csv(path: Path, trajectory: Any) -> None:
+def trajectory_csv(trajectory: Any) -> str:
     """One row per sample: t [s], q_i [rad], qd_i [rad/s], qdd_i [rad/s^2]."""
     names = trajectory.joint_names
     header = ["t_s"] + [f"q_{n}" for n in names] + [f"qd_{n}" for n in names] + [f"qdd_{n}" for n in names]
     table = np.column_stack([trajectory.t, trajectory.q, trajectory.qd, trajectory.qdd])
+    buffer = io.StringIO()
+    np.savetxt(buffer, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
+    return buffer.getvalue()
+
+
+def write_csv(path: Path, trajectory: Any) -> None:
+    """:func:`trajectory_csv` written to ``path`` (its folder made if needed)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, table, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
+    path.write_text(trajectory_csv(trajectory))
 
 
 def summary(result: Any) -> str:
@@ -140,19 +201,28 @@ def summary(result: Any) -> str:
     return "\n".join(lines)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad command line raises :class:`UsageError` (one sentence) instead of printing the
+    usage and exiting."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{message} (see --help)")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="python -m mooring.plan",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan, 5 controller link failed",
+        epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan, "
+        "5 controller link failed, 130 interrupted (Ctrl-C)",
     )
     ap.add_argument("scene", type=Path, nargs="?", help="the lidar scan (PCD: ascii, binary or binary_compressed)")
     ap.add_argument("--method", choices=("mfcm", "3dfm"), help="detector (default from the config: mfcm)")
     ap.add_argument(
         "--joints",
         help="the arm's joint angles when the scan was taken: 'q1,...,q6' [rad] or "
-        "'deg:a1,...,a6'; default: the scan folder's joints.csv row for this scan "
+        "'deg:a1,...,a6' (a leading minus is fine: --joints -0.8,0.3,...); default: the scan folder's joints.csv row for this scan "
         "if there is one, else the documented observation pose",
     )
     ap.add_argument("--config", type=Path, help="site configuration (default config/mooring.toml)")
@@ -171,17 +241,37 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def attach_negative_values(argv: Sequence[str]) -> list[str]:
+    """``--joints -0.8,0.3,...`` -> ``--joints=-0.8,0.3,...``: argparse would take the value for an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in OPTIONS_WITH_NUMBERS and i + 1 < len(argv) and NEGATIVE_VALUE.match(argv[i + 1]):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if args.dump_config:
-        return _dump_config(args.config)
-    if args.scene is None:
-        parser.error("the following arguments are required: scene")
+    """The CLI; returns the exit code (see the module docstring). Ctrl-C gives 130, never success."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        for i, arg in enumerate(argv):
+            if len(arg) > MAX_ARGUMENT_CHARS:
+                raise UsageError(f"argument {i + 1} is longer than {MAX_ARGUMENT_CHARS} characters ({clip(arg)})")
+        args = build_parser().parse_args(attach_negative_values(argv))
+        if args.dump_config:
+            return _dump_config(args.config)
+        if args.scene is None:
+            raise UsageError("the following arguments are required: scene (see --help)")
         return _run(args)
+    except (InputError, OutputError) as exc:
+        return _fail(ExitCode.BAD_INPUT, str(exc))
     except KeyboardInterrupt:
-        return ExitCode.OK
+        return _fail(ExitCode.INTERRUPTED, "interrupted (Ctrl-C): no plan was made and no output was written")
 
 
 def bundled_scene(scene: Path) -> Path:
@@ -208,14 +298,36 @@ def _dump_config(path: Path | None) -> int:
 
 
 def _fail(code: ExitCode, message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
+    """Print ``error: <message>`` as exactly one line on stderr; returns ``code``."""
+    line = " ".join(message.split())
+    if len(line) > MAX_MESSAGE_CHARS:
+        line = line[: MAX_MESSAGE_CHARS - 3] + "..."
+    print(f"error: {line}", file=sys.stderr)
     return int(code)
 
 
+def _check_config(path: Path | None) -> None:
+    """``--config`` must be a regular file of at most :data:`MAX_CONFIG_BYTES` (never a FIFO or a device)."""
+    if path is None:
+        return
+    try:
+        read_regular_file(path, MAX_CONFIG_BYTES, "configuration file")
+    except InputFileError as exc:
+        raise InputError(str(exc).rstrip(".")) from None
+
+
 def _run(args: argparse.Namespace) -> int:
+    # Everything the run will write is checked (and its temporary file opened) before any work.
+    inputs = tuple(p for p in (args.scene, args.config) if p is not None)
+    with Outputs({"--json": args.json, "--csv": args.csv, "--html": args.html}, inputs) as outputs:
+        return _plan(args, outputs)
+
+
+def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
     from mooring.config import ConfigFileError
     from perception.errors import PerceptionError
     from perception.io import read_pcd
+    from robots.errors import RobotError
 
     t0 = time.perf_counter()
     args.scene = bundled_scene(args.scene)
@@ -223,14 +335,11 @@ def _run(args: argparse.Namespace) -> int:
         controller_cli.check_arguments(args)  # --egm's syntax, before any work
     except controller_cli.ConfigError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
-    if not args.scene.exists():
-        return _fail(ExitCode.BAD_INPUT, f"the scan {args.scene} does not exist")
+    _check_config(args.config)
     try:
         scan = read_pcd(args.scene)
     except PerceptionError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
-    except OSError as exc:
-        return _fail(ExitCode.BAD_INPUT, f"cannot read the scan {args.scene}: {exc.strerror or exc}")
     t_read = time.perf_counter()
 
     from mooring.pipeline import MooringPipeline
@@ -238,7 +347,7 @@ def _run(args: argparse.Namespace) -> int:
 
     try:
         pipeline = MooringPipeline.from_config(args.config, seed=args.seed)
-    except (ConfigFileError, PerceptionError) as exc:
+    except (ConfigFileError, PerceptionError, RobotError, ValueError, OSError) as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
     try:
         link_cfg = controller_cli.config_from_args(args, pipeline.config.controller, pipeline.config.planning.dt_s)
@@ -247,37 +356,34 @@ def _run(args: argparse.Namespace) -> int:
     t_setup = time.perf_counter()
 
     robot = pipeline.robot
-    try:
-        if args.joints:
-            q = parse_joints(args.joints, robot.nq)
-        elif (args.scene.parent / "joints.csv").exists():
-            q = joints_for_scan(args.scene, args.scene.parent / "joints.csv", robot.nq)
-        else:
-            q = robot.q_observe.copy()
-        outside = outside_limits(robot.limits, q)
-        if outside is not None:
-            raise InputError(
-                f"joint {robot.joint_names[outside.joint]} = {outside.q_rad:.4f} rad is outside its limits "
-                f"[{outside.q_min_rad:.4f}, {outside.q_max_rad:.4f}] rad: the arm cannot have taken the scan there"
-            )
-    except InputError as exc:
-        return _fail(ExitCode.BAD_INPUT, str(exc))
+    joints_csv = args.scene.parent / "joints.csv"
+    if args.joints:
+        q = parse_joints(args.joints, robot.nq)
+    elif joints_csv.exists():
+        q = joints_for_scan(args.scene, joints_csv, robot.nq)
+    else:
+        q = robot.q_observe.copy()
+    outside = outside_limits(robot.limits, q)
+    if outside is not None:
+        raise InputError(
+            f"joint {robot.joint_names[outside.joint]} = {outside.q_rad:.4f} rad is outside its limits "
+            f"[{outside.q_min_rad:.4f}, {outside.q_max_rad:.4f}] rad: the arm cannot have taken the scan there"
+        )
 
     result = pipeline.run(scan, q, args.method)
     timing = {"read": 1e3 * (t_read - t0), "setup": 1e3 * (t_setup - t_read), **result.timing_ms}
     timing.setdefault("plan", 0.0)
     link = controller_cli.deliver(args, result, pipeline, link_cfg) if args.rapid or args.egm else None
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
+    if out := outputs.get("--json"):
         # Strict JSON for the tools that read it: numpy types made plain, NaN/inf written as null.
         doc = jsonable({**result_json(result, pipeline, timing), **(link.json if link else {})})
-        args.json.write_text(json.dumps(doc, indent=1, allow_nan=False))
-    if args.csv and result.plan:
-        write_csv(args.csv, result.plan.trajectory)
+        out.commit(json.dumps(doc, indent=1, allow_nan=False))
+    if (out := outputs.get("--csv")) and result.plan:
+        out.commit(trajectory_csv(result.plan.trajectory))
     if not args.quiet:
         print(summary(result))
     if args.html or args.preview:
-        _preview(args, scan, result, pipeline)
+        _preview(args, scan, result, pipeline, outputs)
     if not result.detection.found:
         return _fail(ExitCode.NOT_FOUND, f"no bollard found in {args.scene}: {result.detection.reason}")
     if result.plan is None:
@@ -287,7 +393,7 @@ def _run(args: argparse.Namespace) -> int:
     return int(ExitCode.OK)
 
 
-def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any) -> None:
+def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any, outputs: Outputs) -> None:
     from mooring.preview import LoopbackViewer, PreviewScene, build_scene, write_html
 
     model = pipeline.perception.model
@@ -309,9 +415,9 @@ def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any) ->
         message=message,
         q_scan=result.q_scan,
     )
-    if args.html:
-        path = write_html(args.html, scene, pipeline.config.preview)
-        print(f"preview  written to {path}")
+    if out := outputs.get("--html"):
+        write_html(out.temporary_path, scene, pipeline.config.preview)
+        print(f"preview  written to {out.commit_written()}")
     if args.preview:
         with LoopbackViewer(pipeline.config.preview.server) as viewer:
             build_scene(viewer.vis, scene, pipeline.config.preview)

@@ -1,0 +1,176 @@
+"""The CLI's output files (``--json``, ``--csv``, ``--html``): checked before any work, written atomically.
+
+:class:`OutputFile` checks a requested path when it is made (not a directory, not a device, its folder a
+folder that can be written) and, when the folder exists, already opens a temporary file beside the target,
+so an unwritable folder is found before the scan is read. :meth:`OutputFile.commit` writes the content
+to that temporary file and renames it over the target: a reader sees the old file or the whole new one,
+never half of it (a full disk leaves the old file as it was). :meth:`OutputFile.discard` removes the
+temporary file; :class:`Outputs` does that for every file not committed when its ``with`` block ends.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+import tempfile
+from pathlib import Path
+from types import TracebackType
+
+from perception.io import clip
+
+
+class OutputError(ValueError):
+    """An output path cannot be used or written; ``option`` is the argument that named it."""
+
+    def __init__(self, option: str, path: str | Path, problem: str) -> None:
+        self.option = option
+        self.path = str(path)
+        self.problem = problem
+        shown = self.path if len(self.path) <= 240 else clip(self.path)
+        super().__init__(f"{option} {shown} {problem}")
+
+
+def _first_existing(folder: Path) -> Path:
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    return folder
+
+
+class OutputFile:
+    """One requested output file (see the module docstring)."""
+
+    def __init__(self, option: str, path: Path) -> None:
+        self.option = option
+        self.path = path
+        self._tmp: str | None = None
+        self._fd: int | None = None
+        try:
+            self._check()
+        except OSError as exc:  # ENAMETOOLONG, ELOOP, EACCES on stat
+            raise OutputError(option, path, f"cannot be used ({(exc.strerror or str(exc)).lower()})") from None
+        except ValueError:  # an embedded NUL
+            raise OutputError(option, clip(str(path)), "is not a usable path") from None
+
+    def _check(self) -> None:
+        path = self.path
+        if str(path) in ("", ".") or path.name in ("", ".", ".."):
+            raise OutputError(self.option, path, "names a folder, not a file")
+        if path.exists():
+            mode = path.stat().st_mode
+            if stat.S_ISDIR(mode):
+                raise OutputError(self.option, path, "is a directory, not a file")
+            if not stat.S_ISREG(mode):
+                raise OutputError(self.option, path, "is a device, FIFO or socket, not a regular file")
+        folder = _first_existing(path.parent)
+        if not folder.is_dir():
+            raise OutputError(self.option, path, f"cannot be made: {folder} is a file, not a folder")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            raise OutputError(self.option, path, f"cannot be written: the folder {folder} is not writable")
+        if folder == path.parent:  # the folder exists: open the temporary file now, a real test of writing
+            try:
+                self._fd, self._tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name[:64]}.", suffix=".part")
+            except OSError as exc:
+                problem = f"cannot be written in {folder} ({(exc.strerror or str(exc)).lower()})"
+                raise OutputError(self.option, path, problem) from None
+
+    def same_as(self, other: Path) -> bool:
+        """Whether this output would overwrite ``other`` (an input, or another output)."""
+        try:
+            return self.path.resolve() == other.resolve() or (other.exists() and self.path.samefile(other))
+        except (OSError, ValueError):
+            return False
+
+    def commit(self, content: str | bytes) -> Path:
+        """Write ``content`` (text as UTF-8) to the target, atomically; :class:`OutputError` on failure."""
+        data = content.encode("utf-8") if isinstance(content, str) else content
+        try:
+            if self._fd is None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._fd, self._tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name[:64]}.")
+            view = memoryview(data)
+            while view:
+                view = view[os.write(self._fd, view) :]
+            os.fsync(self._fd)
+            os.close(self._fd)
+            self._fd = None
+            tmp = self.temporary_path
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, self.path)
+            self._tmp = None
+        except OSError as exc:
+            self.discard()
+            problem = f"could not be written ({(exc.strerror or str(exc)).lower()})"
+            raise OutputError(self.option, self.path, problem) from None
+        return self.path
+
+    @property
+    def temporary_path(self) -> Path:
+        """The temporary file beside the target (opened now if it is not yet), for writers that need a name."""
+        if self._tmp is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fd, self._tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name[:64]}.")
+        return Path(self._tmp)
+
+    def commit_written(self) -> Path:
+        """Rename the temporary file (filled by another writer through :attr:`temporary_path`) over the target."""
+        try:
+            if self._fd is not None:
+                os.close(self._fd)
+                self._fd = None
+            os.chmod(self.temporary_path, 0o644)
+            os.replace(self.temporary_path, self.path)
+            self._tmp = None
+        except OSError as exc:
+            self.discard()
+            problem = f"could not be written ({(exc.strerror or str(exc)).lower()})"
+            raise OutputError(self.option, self.path, problem) from None
+        return self.path
+
+    def discard(self) -> None:
+        """Remove the temporary file, if any (the target is left as it was)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        if self._tmp is not None:
+            try:
+                os.unlink(self._tmp)
+            except OSError:
+                pass
+            self._tmp = None
+
+
+class Outputs:
+    """The run's requested output files by option name; a ``with`` block discards what was not committed."""
+
+    def __init__(self, requested: dict[str, Path | None], inputs: tuple[Path, ...] = ()) -> None:
+        self.files: dict[str, OutputFile] = {}
+        try:
+            for option, path in requested.items():
+                if path is None:
+                    continue
+                out = OutputFile(option, path)
+                self.files[option] = out
+                for other_option, other in self.files.items():
+                    if other is not out and out.same_as(other.path):
+                        raise OutputError(option, path, f"is also given to {other_option}")
+                for source in inputs:
+                    if out.same_as(source):
+                        raise OutputError(option, path, "is an input of this run and would be overwritten")
+        except BaseException:
+            self.close()
+            raise
+
+    def get(self, option: str) -> OutputFile | None:
+        return self.files.get(option)
+
+    def close(self) -> None:
+        for out in self.files.values():
+            out.discard()
+
+    def __enter__(self) -> Outputs:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, value: BaseException | None, traceback: TracebackType | None
+    ) -> None:
+        self.close()
