@@ -46,6 +46,8 @@ class OutputFile:
         self._fd: int | None = None
         try:
             self._check()
+        except OutputError:
+            raise
         except OSError as exc:  # ENAMETOOLONG, ELOOP, EACCES on stat
             raise OutputError(option, path, f"cannot be used ({(exc.strerror or str(exc)).lower()})") from None
         except ValueError:  # an embedded NUL

@@ -50,16 +50,17 @@ class UsageError(InputError):
     """The command line does not parse (argparse's message)."""
 
 
-def parse_joints(text: str, n: int) -> np.ndarray:
+def parse_joints(text: str, n: int | None) -> np.ndarray:
     """``"q1,q2,..."`` in radians (or ``"deg:a1,a2,..."`` in degrees) -> (n,) array [rad].
 
-    Each field is a plain ASCII decimal (``-0.8``, ``1.5e-1``), spaces around it allowed; empty fields,
+    ``n`` None: any number of fields (the arm, which says how many, is not loaded yet). Each field is a plain ASCII decimal (``-0.8``, ``1.5e-1``), spaces around it allowed; empty fields,
     NaN, inf, overflowing (``1e400``) and odd numerals (``0x1``, ``1_0``, non-ASCII digits) are refused.
     """
     unit = 1.0
     if text.startswith("deg:"):
         text, unit = text[4:], np.pi / 180.0
     fields = text.split(",")
+    n = len(fields) if n is None else n
     if len(fields) != n:
         raise InputError(f"--joints must be {n} comma-separated numbers, got {len(fields)} fields in {clip(text)}")
     q = np.empty(n)
@@ -336,6 +337,7 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
     except controller_cli.ConfigError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
     _check_config(args.config)
+    q_given = None if args.joints is None else parse_joints(args.joints, None)  # the syntax, before any work
     try:
         scan = read_pcd(args.scene)
     except PerceptionError as exc:
@@ -357,7 +359,7 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
 
     robot = pipeline.robot
     joints_csv = args.scene.parent / "joints.csv"
-    if args.joints:
+    if q_given is not None:
         q = parse_joints(args.joints, robot.nq)
     elif joints_csv.exists():
         q = joints_for_scan(args.scene, joints_csv, robot.nq)

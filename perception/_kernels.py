@@ -37,8 +37,8 @@ def kernel_cache_dir() -> Path:
 
 # numba reads NUMBA_CACHE_DIR once, when it is first imported; its config is what the cache locators read
 # when the decorators below run. Without it, numba writes into the package's own __pycache__.
-if not numba.config.CACHE_DIR:
-    numba.config.CACHE_DIR = str(kernel_cache_dir())
+if not getattr(numba.config, "CACHE_DIR", ""):
+    setattr(numba.config, "CACHE_DIR", str(kernel_cache_dir()))  # noqa: B010 (a dynamic attribute of numba)
 
 
 @njit(cache=True, fastmath=False)

@@ -118,23 +118,15 @@ def load_template(path: str | Path) -> Template:
         raise TemplateError(str(exc).rstrip(".")) from None
     except (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise TemplateError(f"cannot read template {path}: {str(exc)[:120]}") from None
-    n = len(template.points)
+    points, normals, top_mask = template.points, np.asarray(template.normals), np.asarray(template.top_mask)
+    centroid, normal = np.asarray(template.centroid, float), np.asarray(template.normal, float)
+    n = len(points)
     shapes_ok = (
-        template.points.shape == (n, 3)
-        and template.normals.shape == (n, 3)
-        and template.top_mask.shape == (n,)
-        and np.shape(template.centroid) == (3,)
-        and np.shape(template.normal) == (3,)
+        points.shape == normals.shape == (n, 3) and top_mask.shape == (n,) and centroid.shape == normal.shape == (3,)
     )
     if n == 0 or not shapes_ok:
         raise TemplateError(f"template {path} does not hold (N, 3) points and normals with N > 0")
-    numbers = (
-        template.points,
-        template.normals,
-        np.asarray(template.centroid, float),
-        np.asarray(template.normal, float),
-    )
-    if not all(np.isfinite(a).all() for a in numbers) or not np.isfinite(template.scale):
+    if not all(np.isfinite(a).all() for a in (points, normals, centroid, normal)) or not np.isfinite(template.scale):
         raise TemplateError(f"template {path} holds NaN or infinite values")
     return template
 
