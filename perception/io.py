@@ -258,13 +258,13 @@ def parse_header(raw: bytes, path: str | Path, max_points: int = MAX_POINTS) -> 
     comments: list[str] = []
     pos = 0
     while "DATA" not in items:
+        if pos >= MAX_HEADER_BYTES:
+            problem = f"has no DATA header line within its first {MAX_HEADER_BYTES} bytes"
+            raise PcdLimitError(path, problem, keyword="DATA", limit=MAX_HEADER_BYTES)
         if pos >= len(raw):
             if not items:
                 raise PcdFormatError(path, "has no PCD header, only comments")
             raise PcdHeaderError(path, "lacks the DATA header line", keyword="DATA")
-        if pos >= MAX_HEADER_BYTES:
-            problem = f"has no DATA header line within its first {MAX_HEADER_BYTES} bytes"
-            raise PcdLimitError(path, problem, keyword="DATA", limit=MAX_HEADER_BYTES)
         end = raw.find(b"\n", pos, pos + MAX_HEADER_LINE + 2)
         if end < 0 and len(raw) - pos > MAX_HEADER_LINE + 1:
             if not items and not comments:
@@ -272,10 +272,7 @@ def parse_header(raw: bytes, path: str | Path, max_points: int = MAX_POINTS) -> 
             problem = f"has a header line longer than {MAX_HEADER_LINE} characters"
             raise PcdLimitError(path, problem, keyword="?", limit=MAX_HEADER_LINE)
         end = len(raw) if end < 0 else end
-        try:
-            line = raw[pos:end].decode("ascii").strip()
-        except UnicodeDecodeError:
-            line = "\ufffd"  # binary junk: not a keyword
+        line = raw[pos:end].decode("ascii", errors="replace").strip()  # non-ASCII: U+FFFD, never a keyword or value
         pos = end + 1
         if not line:
             continue

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import struct
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import lzf
@@ -19,6 +21,7 @@ from perception.io import (
     PcdFieldError,
     PcdFormatError,
     PcdHeaderError,
+    PcdLimitError,
     PcdNonFiniteError,
     PcdOrderError,
     PcdTruncatedError,
@@ -268,6 +271,28 @@ REFUSALS = [  # (id, file content, error class, context attribute, its value, me
      "corrupt"),
     ("lzf-size", pcd_bytes(struct.pack("<II", 4, 99) + b"abcd", DATA=LZF), PcdDataError, None, None, "99 uncomp"),
     ("nan", pcd_bytes(NAN_ROWS), PcdNonFiniteError, "index", 4, "y = nan at point 4 (ring 0, column 2)"),
+    ("arabic-digit", pcd_bytes(ascii_rows(), WIDTH="\u0663"), PcdHeaderError, "keyword",
+     "WIDTH", "not a non-negative integer"),
+    ("superscript", pcd_bytes(ascii_rows(), HEIGHT="\u00b2"), PcdHeaderError, "keyword", "HEIGHT", "not a non-neg"),
+    ("huge-integer", pcd_bytes(ascii_rows(), POINTS="9" * 30), PcdHeaderError, "keyword", "POINTS", "not a non-neg"),
+    ("viewpoint-nan", pcd_bytes(ascii_rows(), VIEWPOINT="0 0 nan 1 0 0 0"), PcdHeaderError, "keyword", "VIEWPOINT",
+     "'nan', not a finite number"),
+    ("viewpoint-underscore", pcd_bytes(ascii_rows(), VIEWPOINT="0 0 1_0 1 0 0 0"), PcdHeaderError, "keyword",
+     "VIEWPOINT", "'1_0'"),
+    ("viewpoint-overflow", pcd_bytes(ascii_rows(), VIEWPOINT="0 0 1e400 1 0 0 0"), PcdHeaderError, "keyword",
+     "VIEWPOINT", "'1e400'"),
+    ("no-points", pcd_bytes(b"", WIDTH="0", POINTS="0"), PcdHeaderError, "keyword", "POINTS", "declares no points"),
+    ("too-many-points", pcd_bytes(b"", WIDTH="2048", HEIGHT="1024", POINTS=str(2048 * 1024)), PcdLimitError, "limit",
+     1_048_576, "more than the 1048576"),
+    ("fat-points", pcd_bytes(b"", COUNT="1 1 1 200"), PcdLimitError, "limit", 128, "212 bytes per point"),
+    ("many-fields", pcd_bytes(b"", FIELDS=" ".join(f"f{i}" for i in range(70)), SIZE="4 " * 70, TYPE="F " * 70,
+     COUNT="1 " * 70), PcdLimitError, "limit", 64, "70 FIELDS"),
+    ("lzf-size-lie", pcd_bytes(struct.pack("<II", 2**31, 78) + b"abcd", DATA=LZF), PcdDataError, None, None,
+     "2147483648 compressed bytes, more than LZF makes of 78"),
+    ("long-line", pcd_bytes(ascii_rows()).replace(b"FIELDS", b"# " + b"c" * 5000 + b"\nFIELDS"), PcdLimitError,
+     "limit", 4096, "longer than 4096"),
+    ("long-first-line", b"A" * 100_000, PcdFormatError, None, None, "very long"),
+    ("long-header", b"# c\n" * 20_000 + pcd_bytes(ascii_rows()), PcdLimitError, "limit", 65536, "first 65536"),
     ("inf", pcd_bytes(INF_ROWS, DATA="binary"), PcdNonFiniteError, "field", "z", "z = -inf at point 5"),
 ]  # fmt: skip
 
@@ -311,3 +336,58 @@ def test_example_prints_the_scan_summary() -> None:
     assert "64 rings x 1024 columns = 65536 points (column-major)" in result.stdout
     assert f"valid points: {scan.valid.sum()} " in result.stdout
     assert "range image: (64, 1024)" in result.stdout
+
+
+# --- bounded reading: what the file is, how much it says, how much is read ------------------------------
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory", "dev-zero", "missing"])
+def test_only_regular_files_are_read(tmp_path: Path, kind: str) -> None:
+    path = tmp_path / "s.pcd"
+    if kind == "fifo":
+        os.mkfifo(path)  # opening it for reading would block until a writer comes: it must not be opened so
+    elif kind == "directory":
+        path.mkdir()
+    elif kind == "dev-zero":
+        path.symlink_to("/dev/zero")
+    with pytest.raises(PcdFormatError) as caught:
+        read_pcd(path)
+    expected = {"fifo": "is a FIFO", "directory": "is a directory", "dev-zero": "device", "missing": "does not exist"}
+    assert expected[kind] in str(caught.value)
+
+
+def _zeros_pcd(width: int, height: int, data: str = "binary_compressed") -> bytes:
+    n = width * height
+    body = bytes(12 * n)
+    if data == "binary_compressed":
+        packed = lzf.compress(body, len(body) + len(body) // 16 + 64)
+        body = struct.pack("<II", len(packed), len(body)) + packed
+    header = {"FIELDS": "x y z", "SIZE": "4 4 4", "TYPE": "F F F", "COUNT": "1 1 1", "WIDTH": str(width),
+              "HEIGHT": str(height), "POINTS": str(n), "DATA": data}  # fmt: skip
+    return pcd_bytes(body, **header)
+
+
+def test_point_cap_admits_an_os1_128_frame_and_is_configurable(tmp_path: Path) -> None:
+    path = pcd(tmp_path, _zeros_pcd(2048, 128))  # OS-1-128 in 2048-column mode: 262,144 points
+    assert read_pcd(path).points.shape == (262_144,)
+    with pytest.raises(PcdLimitError, match="more than the 100000") as caught:
+        read_pcd(path, max_points=100_000)
+    assert caught.value.limit == 100_000 and caught.value.keyword == "POINTS"
+
+
+def test_binary_reads_only_the_declared_bytes_of_a_sparse_2gb_file(tmp_path: Path) -> None:
+    path = tmp_path / "sparse.pcd"
+    with path.open("wb") as fh:
+        fh.write(_zeros_pcd(4, 3, "binary"))
+        fh.truncate(2**31)  # a hole: no disk used, but reading it whole would take 2 GB
+    t0 = time.perf_counter()
+    scan = read_pcd(path)
+    assert scan.points.shape == (12,) and time.perf_counter() - t0 < 5.0
+
+
+def test_huge_misspelt_keyword_is_not_fed_to_the_fuzzy_matcher_nor_echoed(tmp_path: Path) -> None:
+    content = pcd_bytes(ascii_rows()).replace(b"FIELDS", b"FEILDS" + b"S" * 3000)
+    with pytest.raises(PcdHeaderError) as caught:
+        read_pcd(pcd(tmp_path, content))
+    message = str(caught.value)
+    assert "did you mean" not in message and len(message) < len(str(tmp_path)) + 200 and "(3006 characters)" in message
