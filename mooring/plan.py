@@ -59,21 +59,20 @@ def parse_joints(text: str, n: int | None) -> np.ndarray:
     unit = 1.0
     if text.startswith("deg:"):
         text, unit = text[4:], np.pi / 180.0
+    if not text.strip():
+        raise InputError("--joints is empty: it takes the arm's joint angles, 'q1,...,qn' [rad]")
     fields = text.split(",")
-    n = len(fields) if n is None else n
-    if len(fields) != n:
-        raise InputError(f"--joints must be {n} comma-separated numbers, got {len(fields)} fields in {clip(text)}")
-    q = np.empty(n)
+    count = "comma-separated" if n is None else f"{n} comma-separated"
+    if n is not None and len(fields) != n:
+        raise InputError(f"--joints must be {count} numbers, got {len(fields)} fields in {clip(text)}")
+    q = np.empty(len(fields))
     for i, field in enumerate(fields):
         if not field.strip():
-            raise InputError(
-                f"--joints must be {n} comma-separated numbers, and field {i + 1} of {clip(text)} is empty"
-            )
+            raise InputError(f"--joints must be {count} numbers, and field {i + 1} of {clip(text)} is empty")
         value = parse_decimal(field)
         if value is None:
             raise InputError(
-                f"--joints must be {n} comma-separated finite decimal numbers, and field {i + 1}, "
-                f"{clip(field.strip())}, is not one"
+                f"--joints must be {count} finite decimal numbers, and field {i + 1}, {clip(field.strip())}, is not one"
             )
         q[i] = value
     return q * unit

@@ -189,3 +189,243 @@ def test_html_preview_is_one_self_contained_page(tmp_path: Path, capsys: pytest.
     page = (tmp_path / "p.html").read_text()
     assert "<html" in page.lower() and len(page) > 100_000  # the viewer's JavaScript is inlined
     assert 'src="http' not in page and "src='http" not in page  # nothing to fetch: it opens offline
+
+
+# --- every bad input: exit 2 and one sentence, checked before any work --------------------------------
+
+
+def _one_line_refusal(code: int, err: str) -> str:
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("error: "), err
+    assert "Traceback" not in err and len(lines[0]) <= 500
+    return lines[0]
+
+
+ROW_0 = "-0.587572277,0.382233287,0.024331116,0.344091076,1.710502795,0.903633625"  # joints.csv's scan 0
+
+
+def test_negative_joints_in_the_readme_form(capsys: pytest.CaptureFixture[str]) -> None:
+    scan_0 = ROOT / "data" / "scans" / "point_cloud_0.pcd"
+    code, out, err = run(capsys, scan_0, "--joints", ROW_0)
+    assert code == 0, err
+    assert "p_base" in out
+
+
+@pytest.mark.parametrize(
+    "joints, words",
+    [
+        ("1e400,0,0,0,0,0", "'1e400'"), ("\u0663,0,0,0,0,0", "field 1"), ("0x1,0,0,0,0,0", "'0x1'"),
+        ("1_0,0,0,0,0,0", "'1_0'"), ("nan,0,0,0,0,0", "'nan'"), ("0,-inf,0,0,0,0", "'-inf'"),
+        ("0,,0,0,0,0", "field 2"), ("0,0,0,0,0,0,", "field 7"), ("", "is empty"), ("deg:", "is empty"),
+        ("9" * 3000, "(3000 characters)"),
+    ],
+)  # fmt: skip
+def test_odd_joints_are_refused_before_any_work(capsys: pytest.CaptureFixture[str], joints: str, words: str) -> None:
+    code, _, err = run(capsys, "no/such/scan.pcd", "--joints", joints)  # refused before the scan is read
+    assert words in _one_line_refusal(code, err)
+
+
+def test_joint_count_is_the_arms(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, SCAN, "--joints", "-0.8,0.3")
+    assert "must be 6 comma-separated numbers, got 2 fields" in _one_line_refusal(code, err)
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        ((), "required: scene"), (("--bogus",), "unrecognized arguments: --bogus"),
+        (("--method", "icp"), "invalid choice"), (("--joints",), "expected one argument"),
+    ],
+)  # fmt: skip
+def test_bad_command_lines_are_one_sentence(capsys: pytest.CaptureFixture[str], args: tuple, words: str) -> None:
+    code, _, err = run(capsys, *([SCAN] if args else []), *args)
+    assert words in _one_line_refusal(code, err)
+
+
+@pytest.mark.parametrize(
+    "option, target, words",
+    [
+        ("--json", "{tmp}", "is a directory"), ("--csv", "{scan}/t.csv", "is a file, not a folder"),
+        ("--json", "/dev/full", "not a regular file"), ("--html", "/dev/null", "not a regular file"),
+        ("--json", "{scan}", "is an input of this run"), ("--json", "", "names a folder"),
+    ],
+)  # fmt: skip
+def test_bad_output_paths_are_refused_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], option: str, target: str, words: str
+) -> None:
+    broken = _write(tmp_path / "broken.pcd", b"not a scan")  # the output is checked first
+    path = target.format(tmp=tmp_path, scan=broken)
+    code, _, err = run(capsys, broken, option, path)
+    assert words in _one_line_refusal(code, err) and option in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.pcd"]
+
+
+def test_one_path_for_two_outputs_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, SCAN, "--json", tmp_path / "o", "--csv", tmp_path / "o")
+    assert "is also given to --json" in _one_line_refusal(code, err)
+
+
+def test_a_full_disk_leaves_no_half_written_output(tmp_path: Path) -> None:
+    """The JSON is about 160 kB: with a 64 kB file size limit (and SIGXFSZ ignored, so writing fails with
+    EFBIG as on a full disk) the run is refused and the previous file is left whole."""
+    import resource
+    import signal
+
+    old = _write(tmp_path / "plan.json", '{"old": true}')
+
+    def limit() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "mooring.plan", str(SCAN), "--json", str(old), "-q"],
+        capture_output=True, text=True, cwd=ROOT, timeout=300, preexec_fn=limit,
+    )  # fmt: skip
+    assert "could not be written (file too large)" in _one_line_refusal(proc.returncode, proc.stderr)
+    assert old.read_text() == '{"old": true}' and sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]
+
+
+@pytest.mark.parametrize(
+    "kind, words",
+    [
+        ("nan", "q2 = 'nan', not a finite number"), ("not-utf8", "is not UTF-8"), ("directory", "is a directory"),
+        ("fifo", "is a FIFO"), ("short", "lacks q1..q6"),
+    ],
+)  # fmt: skip
+def test_bad_joints_file_beside_the_scan(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str, words: str
+) -> None:
+    import os
+
+    scan = _write(tmp_path / SCAN.name, SCAN.read_bytes())
+    joints = tmp_path / "joints.csv"
+    row = f"{SCAN.name},0.0,0.1,0.2,0.0,1.3,1.5"
+    if kind == "nan":
+        joints.write_text(f"scene,q1,q2,q3,q4,q5,q6\n{row.replace('0.1', 'nan')}\n")
+    elif kind == "not-utf8":
+        joints.write_bytes(b"scene,q1,q2,q3,q4,q5,q6\n" + row.encode().replace(b"0.1", b"\xff") + b"\n")
+    elif kind == "directory":
+        joints.mkdir()
+    elif kind == "fifo":
+        os.mkfifo(joints)
+    else:
+        joints.write_text(f"scene,q1,q2,q3,q4,q5,q6\n{SCAN.name},0,0\n")
+    code, _, err = run(capsys, scan)
+    assert words in _one_line_refusal(code, err)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dev-zero", "directory"])
+def test_config_must_be_a_regular_file(tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str) -> None:
+    import os
+
+    config = tmp_path / "site.toml"
+    if kind == "fifo":
+        os.mkfifo(config)
+    elif kind == "dev-zero":
+        config.symlink_to("/dev/zero")
+    else:
+        config.mkdir()
+    code, _, err = run(capsys, SCAN, "--config", config)
+    assert "not a regular file" in _one_line_refusal(code, err)
+
+
+def test_garbage_template_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    template = _write(tmp_path / "t.npz", (ROOT / "data" / "templates" / "calibration_99.npz").read_bytes()[:3000])
+    text = CONFIG.read_text().replace("data/templates/calibration_99.npz", str(template))
+    code, _, err = run(capsys, SCAN, "--config", _write(tmp_path / "site.toml", text))
+    assert "template" in _one_line_refusal(code, err)
+
+
+def test_panda_is_a_clean_refusal_or_a_plan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    text = CONFIG.read_text().replace('robot = "abb_irb4600"', 'robot = "panda"')
+    config = _write(tmp_path / "site.toml", text)
+    code, _, err = run(capsys, SCAN, "--config", config, "--joints", "0,-0.5,0,-2.0,0,1.6,0.8")
+    assert code in (0, 2, 3, 4) and "Traceback" not in err
+    if code:
+        assert len(err.strip().splitlines()) == 1
+
+
+def test_ctrl_c_is_exit_130_and_writes_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from mooring.pipeline import MooringPipeline
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(MooringPipeline, "run", interrupted)
+    code, _, err = run(capsys, SCAN, "--json", tmp_path / "o.json", "--csv", tmp_path / "t.csv")
+    assert code == 130 and err.strip().splitlines() == [
+        "error: interrupted (Ctrl-C): no plan was made and no output was written"
+    ]
+    assert not any(tmp_path.iterdir())
+
+
+def test_sigint_during_a_run_is_not_success() -> None:
+    import signal
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mooring.plan", str(SCAN), "-q"], cwd=ROOT, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(1.5)  # past the imports: reading, setting up or planning
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal arrived")
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
+
+
+# --- no writes outside the requested outputs ----------------------------------------------------------
+
+
+def _retyped(scan: Scan, numpy_type: str) -> Scan:
+    dtype = np.dtype([(n, numpy_type if n in "xyz" else scan.points.dtype[n]) for n in scan.points.dtype.names])
+    pts = np.zeros(len(scan.points), dtype)
+    for n in scan.points.dtype.names:
+        pts[n] = scan.points[n] if n not in "xyz" or dtype[n].kind == "f" else np.round(scan.points[n] * 100)
+    return Scan(points=pts, width=scan.width, height=scan.height, order=scan.order)
+
+
+def _tree(root: Path) -> dict[str, tuple[int, int]]:
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in root.rglob("*")
+        if p.is_file() and ".git" not in p.parts and "out" not in p.parts[:1]
+    }
+
+
+def test_a_plan_writes_nothing_in_the_package_tree(tmp_path: Path) -> None:
+    """Double and integer x/y/z (which once made numba compile and cache new specialisations beside the
+    code) and a normal scan: afterwards the tree is unchanged and the outputs are exactly the requested."""
+    from perception._kernels import kernel_cache_dir
+
+    scans = [SCAN]
+    for kind in ("<f8", "<i4"):
+        scans.append(write_pcd(tmp_path / f"scan_{kind[1:]}.pcd", _retyped(read_pcd(SCAN), kind), data="binary"))
+    subprocess.run([sys.executable, "-m", "mooring.plan", str(SCAN), "-q"], cwd=ROOT, timeout=300)  # .pyc, cache
+    before = _tree(ROOT)
+    codes = []
+    for i, scan in enumerate(scans):
+        out = tmp_path / f"out{i}"
+        cmd = [str(scan), "--json", str(out / "plan.json"), "--csv", str(out / "traj.csv"), "-q"]
+        proc = subprocess.run([sys.executable, "-m", "mooring.plan", *cmd], cwd=ROOT, timeout=300)
+        codes.append(proc.returncode)
+        assert sorted(p.name for p in out.iterdir()) == (["plan.json", "traj.csv"] if proc.returncode == 0 else
+                                                        ["plan.json"])  # fmt: skip
+    assert codes[0] == 0 and codes[1] == 0 and codes[2] == 3  # doubles plan; centimetre integers are no bollard
+    assert _tree(ROOT) == before
+    assert any(kernel_cache_dir().rglob("*_roi_mask*.nbi"))  # numba's cache lives outside the tree
+
+
+def test_kernels_are_compiled_once_whatever_the_coordinate_type() -> None:
+    from perception import _kernels
+
+    scan = read_pcd(SCAN)
+    shift = np.zeros(scan.height, np.int64)
+    masks = []
+    for kind in ("<f4", "<f8", "<i4", "<u2"):
+        pts = _retyped(scan, kind).points
+        masks.append(_kernels.roi_mask(pts["x"], pts["y"], pts["z"], 64, 1024, True, shift, np.zeros(3), 5, 0))
+    assert len(_kernels._roi_mask.signatures) == 1
+    assert masks[0].sum() > 0 and np.array_equal(masks[0], masks[1])
