@@ -4,7 +4,7 @@ PY    := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SCENE ?= data/scans/point_cloud_54.pcd
 
-.PHONY: setup plan lint test bench evaluate preview clean
+.PHONY: setup plan lint test bench evaluate preview fuzz clean
 
 setup: $(STAMP)
 
@@ -38,6 +38,11 @@ evaluate: $(STAMP)
 preview: $(STAMP)
 	$(PY) -m mooring.plan $(SCENE) --html out/preview.html
 	$(PY) -m mooring.preview.snapshot out/preview.html docs/preview.png
+
+# The hardening campaign: hundreds of mutated scans, arguments and configurations, each a subprocess of
+# mooring.plan; prints the counts, the worst memory and time, and fails on any traceback, hang or bad exit.
+fuzz: $(STAMP)
+	$(PY) scripts/fuzz.py --seed 0 -j 2
 
 clean:
 	rm -rf out .pytest_cache

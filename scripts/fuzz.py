@@ -1,11 +1,12 @@
 """A seeded fuzz campaign against ``python -m mooring.plan``: mutated PCDs, arguments and configurations.
 
 Every case runs as its own subprocess of ``python -m mooring.plan`` (in a fresh folder, with a timeout);
-its peak memory comes from ``os.wait4`` (``ru_maxrss`` of that one child), its wall time from the clock.
+its peak memory and CPU time come from GNU ``/usr/bin/time`` (``ru_maxrss`` of that one run), its wall
+time from the clock.
 A case fails the campaign if it tracebacks, hangs (killed at the timeout), exits outside {0, 2, 3, 4}
 (130 for the SIGINT cases), prints anything but one ``error: ...`` line on stderr when it refuses, leaves
-a half-written or temporary output behind, uses more than 1 GB or takes more than 10 s, or (for inputs
-known to be invalid) does not exit 2.
+a half-written or temporary output behind (or any output when it exits 2), uses more than 1 GB or more
+than 10 s of CPU, or (for inputs known to be invalid) does not exit 2.
 
     python scripts/fuzz.py                    # the full campaign (make fuzz), seed 0
     python scripts/fuzz.py --subset 40 -j 2   # a seeded sample of the cases that refuse early
@@ -37,9 +38,9 @@ SITE = REPO / "config" / "mooring.toml"
 PLANNING_DEFAULTS = REPO / "planning" / "default.toml"
 OK_CODES = frozenset({0, 2, 3, 4})
 MAX_RSS_BYTES = 1 << 30  # 1 GB
-MAX_WALL_S = 10.0
-TIMEOUT_S = 30.0  # a hang: killed here (well above MAX_WALL_S, so a slow machine is told apart from a hang)
-KILL_RSS_BYTES = 3 << 30  # a runaway child is killed here to protect the machine
+MAX_CPU_S = 10.0  # CPU time (user + system) of one run: the 10 s bound, free of other users' load
+TIMEOUT_S = 60.0  # a hang: killed here (well above 10 s, so a loaded machine is told apart from a hang)
+TIME = "/usr/bin/time"  # GNU time: peak RSS and CPU time of the run alone
 MB = 1024 * 1024
 
 # Nasty values for header fields, arguments and configuration values.
@@ -70,6 +71,7 @@ class Outcome:
     case: Case
     code: int | None  # None: killed at the timeout
     wall_s: float
+    cpu_s: float  # user + system [s]
     rss_bytes: int
     stderr: str
     problems: list[str]
@@ -165,8 +167,9 @@ def pcd_cases(rng: random.Random, bases: dict[str, bytes], n_random: int) -> lis
     add("lzf-size-lie-big", _join(lzf_lines, struct.pack("<II", 2**32 - 1, 27 * 65536) + lzf_data[8:]), expect=bad)
     add("lzf-size-lie-small", _join(lzf_lines, struct.pack("<II", 100, 27 * 65536) + lzf_data[8:]), expect=bad)
     add("lzf-raw-lie", _join(lzf_lines, struct.pack("<II", len(lzf_data) - 8, 2**32 - 1) + lzf_data[8:]), expect=bad)
-    add("long-first-line", b"A" * (20 * MB), expect=bad)
-    add("long-header-line", _join([lzf_lines[0], b"# " + b"c" * (8 * MB)] + lzf_lines[1:], lzf_data), expect=bad)
+    add("long-first-line", lambda p: p.write_bytes(b"A" * (100 * MB)), expect=bad)  # fed whole to difflib once
+    long_line = [lzf_lines[0], b"# " + b"c" * (8 * MB)] + lzf_lines[1:]
+    add("long-header-line", lambda p: p.write_bytes(_join(long_line, lzf_data)), expect=bad)
     add("many-comments", b"# c\n" * 400_000 + bases["tiny"], expect=bad)
     add("misspelt-huge-key", b"FIELDZ" + b"Z" * (2 * MB) + b" x y z\n" + bases["tiny"], expect=bad)
     add("binary-junk", bytes(rng.randrange(256) for _ in range(100_000)), expect=bad)
@@ -229,23 +232,31 @@ def pcd_cases(rng: random.Random, bases: dict[str, bytes], n_random: int) -> lis
             lines[i] = rng.choice(KEYWORDS).encode() + b" " + rng.choice(TOKENS).encode()
         return lines
 
+    def writer(base: str, lines: list[bytes] | None, cut: int | None, flips: list[tuple[int, int]]):
+        """The file made only when the case runs (hundreds of multi-megabyte mutants are not held at once)."""
+
+        def make(path: Path) -> None:
+            head, data = _split(bases[base])
+            whole = bytearray(_join(head if lines is None else lines, data))
+            for pos, bit in flips:
+                whole[pos] ^= 1 << bit
+            path.write_bytes(bytes(whole[:cut]) if cut is not None else bytes(whole))
+
+        return make
+
     for k in range(n_random):
         base = rng.choice(["lzf", "bin", "ascii", "tiny"])
         lines, data = _split(bases[base])
+        size, head_size = len(lines) + sum(map(len, lines)) + len(data), sum(map(len, lines)) + len(lines)
         op = rng.choice(["header", "header", "header", "truncate", "flip", "flip-header"])
         if op == "header":
-            content = _join(header_mutation(lines), data)
+            make = writer(base, header_mutation(lines), None, [])
         elif op == "truncate":
-            whole = _join(lines, data)
-            content = whole[: rng.randrange(len(whole))]
+            make = writer(base, None, rng.randrange(size), [])
         else:
-            whole = bytearray(_join(lines, data))
-            span = len(_join(lines, b"")) if op == "flip-header" else len(whole)
-            for _ in range(rng.randint(1, 8)):
-                pos = rng.randrange(span)
-                whole[pos] ^= 1 << rng.randrange(8)
-            content = bytes(whole)
-        add(f"random-{k:03d}-{base}-{op}", content, early=False)
+            span = head_size if op == "flip-header" else size
+            make = writer(base, None, None, [(rng.randrange(span), rng.randrange(8)) for _ in range(rng.randint(1, 8))])
+        add(f"random-{k:03d}-{base}-{op}", make, early=False)
     return cases
 
 
@@ -491,68 +502,92 @@ def _make_files(folder: Path, files: dict[str, bytes | Callable[[Path], None]]) 
             path.write_bytes(content)
 
 
-def _rss_now(pid: int) -> int:
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 0
-
-
 def run_case(case: Case, python: str = sys.executable) -> Outcome:
-    """Run one case in a fresh folder; measure wall time and the child's peak RSS (``os.wait4``)."""
+    """Run one case in a fresh folder; measure its wall time, CPU time and peak RSS.
+
+    The case runs under ``/usr/bin/time`` (GNU time, a small process): a child's ``ru_maxrss`` counts the
+    memory of the process that forked it, so measuring from this (large) process would add its own size.
+    """
     with tempfile.TemporaryDirectory(prefix="fuzz-") as tmp:
         folder = Path(tmp)
         _make_files(folder, case.files)
         before = {p.name for p in folder.iterdir()}
         env = dict(os.environ, PYTHONPATH=str(REPO))
+        usage = folder / ".usage"
+        cmd = [TIME, "-f", "%M %U %S", "-o", str(usage), python, "-m", "mooring.plan", *case.argv]
         with (folder / ".stderr").open("wb") as err, open(os.devnull, "wb") as out:
             t0 = time.perf_counter()
-            proc = subprocess.Popen([python, "-m", "mooring.plan", *case.argv], cwd=folder, stdout=out, stderr=err,
-                                    env=env, stdin=subprocess.DEVNULL)  # fmt: skip
-            code, rusage, killed, sent = None, None, False, False
-            while True:
-                pid, status, rusage = os.wait4(proc.pid, os.WNOHANG)
-                if pid:
-                    code = os.waitstatus_to_exitcode(status)
-                    proc.returncode = code
-                    break
+            proc = subprocess.Popen(cmd, cwd=folder, stdout=out, stderr=err, env=env, stdin=subprocess.DEVNULL,
+                                    start_new_session=True)  # fmt: skip
+            killed, sent = False, False
+            while proc.poll() is None:
                 elapsed = time.perf_counter() - t0
                 if case.sigint_after_s is not None and not sent and elapsed > case.sigint_after_s:
-                    proc.send_signal(signal.SIGINT)
+                    os.killpg(proc.pid, signal.SIGINT)  # GNU time ignores it; the run gets it as from a terminal
                     sent = True
-                if elapsed > TIMEOUT_S or _rss_now(proc.pid) > KILL_RSS_BYTES:
-                    proc.kill()
+                if elapsed > TIMEOUT_S:
+                    os.killpg(proc.pid, signal.SIGKILL)
                     killed = True
+                    proc.wait()
+                    break
                 time.sleep(0.01)
             wall = time.perf_counter() - t0
+        code = proc.returncode
         stderr = (folder / ".stderr").read_text(errors="replace")
-        new = [str(p.relative_to(folder)) for p in folder.rglob("*") if p.name not in before and p.name != ".stderr"]
-        rss = rusage.ru_maxrss * 1024 if rusage else 0
+        rss, cpu = 0, 0.0
+        try:
+            kb, user, system = usage.read_text().strip().splitlines()[-1].split()
+            rss, cpu = int(kb) * 1024, float(user) + float(system)
+        except (OSError, ValueError):
+            pass
+        hidden = {".stderr", ".usage"}
+        new = [str(p.relative_to(folder)) for p in folder.rglob("*") if p.name not in before | hidden]
         problems = []
         if killed:
-            problems.append(f"killed after {wall:.1f} s (hang or runaway memory)")
+            problems.append(f"killed after {wall:.1f} s (a hang)")
             code = None
         elif "Traceback" in stderr:
             problems.append("traceback")
         if code is not None and code not in case.expect:
             problems.append(f"exit {code}, expected {sorted(case.expect)}")
-        lines = stderr.strip().splitlines()
+        lines = [ln for ln in stderr.strip().splitlines() if not ln.startswith("Command ")]  # GNU time's note
         if code not in (0, None) and not (len(lines) == 1 and lines[0].startswith("error: ")):
             problems.append(f"stderr is {len(lines)} lines, not one 'error: ...' line")
         if any(len(line) > 600 for line in lines):
             problems.append("an error line longer than 600 characters")
         if rss > MAX_RSS_BYTES:
             problems.append(f"peak memory {rss / MB:.0f} MB > 1 GB")
-        if wall > MAX_WALL_S:
-            problems.append(f"wall time {wall:.1f} s > {MAX_WALL_S:.0f} s")
+        if cpu > MAX_CPU_S:
+            problems.append(f"CPU time {cpu:.1f} s > {MAX_CPU_S:.0f} s")
         if any(p.endswith(".part") for p in new):
             problems.append(f"temporary output left behind: {new}")
         elif code == 2 and new:
             problems.append(f"refused but wrote {new}")
-        return Outcome(case, code, wall, rss, stderr.strip()[:300], problems)
+        return Outcome(case, code, wall, cpu, rss, stderr.strip()[:300], problems)
+
+
+def warm_up() -> None:
+    """Compile (or load) the numba kernels once, so that no case pays for a cold cache."""
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    subprocess.run([sys.executable, "-c", "import perception._kernels as k; k.warm_up()"], env=env, check=True)
+
+
+def run_cases(cases: list[Case], jobs: int = 2, progress: bool = False) -> list[Outcome]:
+    """Run ``cases``, ``jobs`` at a time; with ``progress``, one line on stderr per finished case."""
+    done = 0
+
+    def one(case: Case) -> Outcome:
+        nonlocal done
+        outcome = run_case(case)
+        done += 1
+        if progress:
+            mark = "FAIL" if outcome.problems else "ok"
+            print(f"[{done}/{len(cases)}] {mark} {case.family}/{case.name} exit {outcome.code} "
+                  f"{outcome.wall_s:.1f} s ({outcome.cpu_s:.1f} s CPU) {outcome.rss_bytes / MB:.0f} MB", file=sys.stderr, flush=True)  # fmt: skip
+        return outcome
+
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        return list(pool.map(one, cases))
 
 
 def all_cases(seed: int, n_pcd: int = 300, n_args: int = 100, n_config: int = 60) -> list[Case]:
@@ -571,13 +606,19 @@ def summarise(outcomes: list[Outcome], seconds: float) -> tuple[str, int]:
         lines.append(f"  {family:7s} {len(group):4d} cases ({shown})")
     worst_rss = max(outcomes, key=lambda o: o.rss_bytes)
     worst_wall = max(outcomes, key=lambda o: o.wall_s)
+    worst_cpu = max(outcomes, key=lambda o: o.cpu_s)
     count = Counter(p.split(" ")[0] for o in failing for p in o.problems)
     lines.append(
-        f"  tracebacks {count['traceback']}, hangs {count['killed']}, over 1 GB {count['peak']}, over 10 s "
-        f"{count['wall']}, bad exit codes {count['exit']}, bad stderr {count['stderr'] + count['an']}"
+        f"  tracebacks {count['traceback']}, hangs {count['killed']}, over 1 GB {count['peak']}, over 10 s CPU "
+        f"{count['CPU']}, bad exit codes {count['exit']}, bad stderr {count['stderr'] + count['an']}, "
+        f"outputs left by refusals {count['refused'] + count['temporary']}"
     )
     lines.append(f"  worst memory {worst_rss.rss_bytes / MB:.0f} MB ({worst_rss.case.family}/{worst_rss.case.name})")
-    lines.append(f"  worst time   {worst_wall.wall_s:.1f} s ({worst_wall.case.family}/{worst_wall.case.name})")
+    lines.append(f"  worst CPU    {worst_cpu.cpu_s:.1f} s ({worst_cpu.case.family}/{worst_cpu.case.name})")
+    lines.append(
+        f"  worst wall   {worst_wall.wall_s:.1f} s ({worst_wall.case.family}/{worst_wall.case.name}; "
+        f"{os.cpu_count()} cores shared, load {os.getloadavg()[0]:.1f})"
+    )
     lines.append(f"  failing cases: {len(failing)}")
     return "\n".join(lines), len(failing)
 
@@ -598,12 +639,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.subset:
         early = [c for c in cases if c.early]
         cases = random.Random(args.seed).sample(early, min(args.subset, len(early)))
-    # Compile (or load) the numba kernels once, so that no case pays for a cold cache.
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    subprocess.run([sys.executable, "-c", "import perception._kernels as k; k.warm_up()"], env=env, check=True)
+    warm_up()
     t0 = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-        outcomes = list(pool.map(run_case, cases))
+    outcomes = run_cases(cases, args.jobs, progress=True)
     for o in outcomes:
         if o.problems:
             print(f"FAIL {o.case.family}/{o.case.name}: {'; '.join(o.problems)} | {o.stderr[:200]!r}")
