@@ -49,6 +49,7 @@ TOKENS = [
     "1e9", "1.5", "nan", "inf", "-inf", "1e400", "\u0663", "\u00b2", "0x10", "1_0", "", "x", "F", "U", "I", "ascii",
     "binary", "binary_compressed", "lzf", "A" * 5000, "\u00e9\u00e8", "-0", "+3",
 ]  # fmt: skip
+Content = bytes | Callable[[Path], object]  # a file's bytes, or what makes it (a FIFO, a symlink, a big file)
 KEYWORDS = ["VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA"]
 
 
@@ -60,7 +61,7 @@ class Case:
     name: str
     family: str
     argv: list[str]
-    files: dict[str, bytes | Callable[[Path], None]] = field(default_factory=dict)
+    files: dict[str, Content] = field(default_factory=dict)
     expect: frozenset[int] = OK_CODES
     early: bool = True
     sigint_after_s: float | None = None
@@ -123,14 +124,14 @@ def _retype_xyz(lines: list[bytes], data: bytes, to: str) -> bytes:
     header, _ = parse_header(_join(lines, b""), "base")
     old = np.frombuffer(data[: header.points * header.dtype.itemsize], header.dtype)
     numpy_type = {"F8": "<f8", "I4": "<i4", "I2": "<i2", "U1": "u1", "I8": "<i8"}[to]
-    new_dtype = np.dtype([(n, numpy_type if n in "xyz" else old.dtype[n]) for n in old.dtype.names])
+    new_dtype = np.dtype([(n, numpy_type if n in "xyz" else old.dtype[n]) for n in old.dtype.names or ()])
     new = np.zeros(len(old), new_dtype)
-    for n in old.dtype.names:
+    for n in old.dtype.names or ():
         values = old[n] if n not in "xyz" or to == "F8" else np.clip(np.round(old[n] * 10), 0, 100)
         new[n] = values  # integers: decimetres, clipped (a meaningful PCD but no bollard at that scale)
-    sizes = b"SIZE " + b" ".join(str(new_dtype[n].itemsize).encode() for n in new_dtype.names)
+    sizes = b"SIZE " + b" ".join(str(new_dtype[n].itemsize).encode() for n in new_dtype.names or ())
     kinds = {"f": b"F", "i": b"I", "u": b"U"}
-    types = b"TYPE " + b" ".join(kinds[new_dtype[n].kind] for n in new_dtype.names)
+    types = b"TYPE " + b" ".join(kinds[new_dtype[n].kind] for n in new_dtype.names or ())
     out = [sizes if ln.startswith(b"SIZE") else types if ln.startswith(b"TYPE") else ln for ln in lines]
     return _join(out, new.tobytes())
 
@@ -138,7 +139,7 @@ def _retype_xyz(lines: list[bytes], data: bytes, to: str) -> bytes:
 def pcd_cases(rng: random.Random, bases: dict[str, bytes], n_random: int) -> list[Case]:
     cases: list[Case] = []
 
-    def add(name: str, content: bytes | Callable[[Path], None], early: bool = True, expect=OK_CODES) -> None:
+    def add(name: str, content: Content, early: bool = True, expect=OK_CODES) -> None:
         cases.append(Case(name, "pcd", ["scan.pcd", "-q"], {"scan.pcd": content}, expect=expect, early=early))
 
     # Deterministic cases: each named bad input of the issue.
@@ -147,23 +148,24 @@ def pcd_cases(rng: random.Random, bases: dict[str, bytes], n_random: int) -> lis
     bad = frozenset({2})
     for to in ("F8", "I4", "I2", "U1", "I8"):  # valid files with other coordinate types: plan or no bollard
         add(f"xyz-as-{to}", _retype_xyz(bin_lines, bin_data, to), early=False)
-    huge = [ln for ln in lzf_lines]
+
+    def xyz_header(width: int, height: int, data: str) -> list[bytes]:
+        return [b"VERSION 0.7", b"FIELDS x y z", b"SIZE 4 4 4", b"TYPE F F F", b"COUNT 1 1 1", b"WIDTH %d" % width,
+                b"HEIGHT %d" % height, b"VIEWPOINT 0 0 0 1 0 0 0", b"POINTS %d" % (width * height),
+                b"DATA " + data.encode()]  # fmt: skip
+
     for w, h in ((1024, 1024), (2048, 128), (1024, 1025), (4096, 4096), (2**20, 2**12)):
-        lines = [
-            b"WIDTH %d" % w if ln.startswith(b"WIDTH") else
-            b"HEIGHT %d" % h if ln.startswith(b"HEIGHT") else
-            b"POINTS %d" % (w * h) if ln.startswith(b"POINTS") else ln
-            for ln in huge
-        ]  # fmt: skip
         n = w * h
         if n <= 1 << 20:  # within the cap: a real, consistent LZF block of zeros (no returns: exit 3)
-            raw = bytes(27 * n)
             import lzf
 
+            raw = bytes(12 * n)
             comp = lzf.compress(raw, len(raw) + len(raw) // 16 + 64)
-            add(f"lzf-consistent-{w}x{h}", _join(lines, struct.pack("<II", len(comp), len(raw)) + comp), early=False)
+            block = struct.pack("<II", len(comp), len(raw)) + comp
+            add(f"lzf-consistent-{w}x{h}", _join(xyz_header(w, h, "binary_compressed"), block), early=False)
         else:  # over the cap: refused from the header (the 14 MB file inflating to 2.4 GB)
-            add(f"lzf-huge-{w}x{h}", _join(lines, struct.pack("<II", 2**31, 27 * n % 2**32) + bytes(1000)), expect=bad)
+            block = struct.pack("<II", 2**31, 12 * n % 2**32) + bytes(1000)
+            add(f"lzf-huge-{w}x{h}", _join(xyz_header(w, h, "binary_compressed"), block), expect=bad)
     add("lzf-size-lie-big", _join(lzf_lines, struct.pack("<II", 2**32 - 1, 27 * 65536) + lzf_data[8:]), expect=bad)
     add("lzf-size-lie-small", _join(lzf_lines, struct.pack("<II", 100, 27 * 65536) + lzf_data[8:]), expect=bad)
     add("lzf-raw-lie", _join(lzf_lines, struct.pack("<II", len(lzf_data) - 8, 2**32 - 1) + lzf_data[8:]), expect=bad)
@@ -178,7 +180,7 @@ def pcd_cases(rng: random.Random, bases: dict[str, bytes], n_random: int) -> lis
 
     def sparse_2gb(path: Path) -> None:  # a valid binary header, then a 2 GB hole: only the declared bytes
         with path.open("wb") as fh:
-            fh.write(_join(bin_lines, b""))
+            fh.write(_join(xyz_header(1024, 64, "binary"), b""))
             fh.truncate(2**31)
 
     def fifo(path: Path) -> None:
@@ -322,7 +324,7 @@ def argument_cases(rng: random.Random, n_random: int) -> list[Case]:
         cases.append(Case(f"random-{k:03d}", "args", argv, expect=OK_CODES, early=False))
     scan_bytes = SCAN.read_bytes()
     good_row = SCAN.name + ",0.0,0.3,0.2,0.0,1.2,0.4\n"
-    joints_files: list[tuple[str, bytes | Callable[[Path], None]]] = [
+    joints_files: list[tuple[str, Content]] = [
         ("nan", ("scene,q1,q2,q3,q4,q5,q6\n" + good_row.replace("0.3", "nan")).encode()),
         ("inf", ("scene,q1,q2,q3,q4,q5,q6\n" + good_row.replace("0.3", "-inf")).encode()),
         ("not-utf8", b"scene,q1,q2,q3,q4,q5,q6\n" + SCAN.name.encode() + b",\xff\xfe,0,0,0,0,0\n"),
@@ -364,11 +366,11 @@ def _toml_value(value: object) -> str:
     return str(value)
 
 
-def _site_with(settings: dict[str, dict[str, object]], planning_file: str = "planning.toml") -> dict[str, bytes]:
+def _site_with(settings: dict[str, dict[str, object]], planning_file: str = "planning.toml") -> dict[str, Content]:
     """The bundled site file with ``settings`` (table -> key -> value) laid over it; planning keys go to
     the site's ``[planning]`` table or to a planning file, whichever the loader takes."""
     site = tomllib.loads(SITE.read_text())
-    files: dict[str, bytes] = {}
+    files: dict[str, Content] = {}
     tables: dict[str, dict[str, object]] = {}
 
     def flatten(prefix: str, table: dict[str, object]) -> None:
@@ -441,7 +443,7 @@ def config_cases(rng: random.Random, n_random: int) -> list[Case]:
     bad = frozenset({2})
     cases: list[Case] = []
 
-    def add(name: str, files: dict[str, bytes | Callable[[Path], None]], expect=bad, early=False) -> None:
+    def add(name: str, files: dict[str, Content], expect=bad, early=False) -> None:
         argv = [str(SCAN), "--config", "site.toml", "-q"]
         cases.append(Case(name, "config", argv, files, expect=expect, early=early))
 
@@ -479,6 +481,10 @@ def config_cases(rng: random.Random, n_random: int) -> list[Case]:
         files = dict(_site_with({"app": {"robot_config": "robot.toml"}}))
         files["robot.toml"] = content
         add(f"robot-config-{name}", files)
+    for name, make in (("fifo", lambda p: os.mkfifo(p)), ("dev-zero", lambda p: p.symlink_to("/dev/zero"))):
+        files = dict(_site_with({"app": {"robot_config": "robot.toml"}}))
+        files["robot.toml"] = make
+        add(f"robot-config-{name}", files)
     # Random: one to three invalid settings together, and random type/value swaps on valid keys.
     for k in range(n_random):
         chosen = rng.sample(INVALID_SETTINGS, rng.randint(1, 3))
@@ -492,7 +498,7 @@ def config_cases(rng: random.Random, n_random: int) -> list[Case]:
 # --------------------------------------------------------------------------------------------- the runner
 
 
-def _make_files(folder: Path, files: dict[str, bytes | Callable[[Path], None]]) -> None:
+def _make_files(folder: Path, files: dict[str, Content]) -> None:
     for name, content in files.items():
         path = folder / name
         path.parent.mkdir(parents=True, exist_ok=True)

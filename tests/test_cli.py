@@ -19,7 +19,7 @@ SCAN = ROOT / "data" / "scans" / "point_cloud_54.pcd"
 CONFIG = ROOT / "config" / "mooring.toml"
 
 
-def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+def run(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str, str]:
     code = main([str(a) for a in args])
     out, err = capsys.readouterr()
     return code, out, err
@@ -380,9 +380,9 @@ def test_sigint_during_a_run_is_not_success() -> None:
 
 
 def _retyped(scan: Scan, numpy_type: str) -> Scan:
-    dtype = np.dtype([(n, numpy_type if n in "xyz" else scan.points.dtype[n]) for n in scan.points.dtype.names])
+    dtype = np.dtype([(n, numpy_type if n in "xyz" else scan.points.dtype[n]) for n in scan.points.dtype.names or ()])
     pts = np.zeros(len(scan.points), dtype)
-    for n in scan.points.dtype.names:
+    for n in scan.points.dtype.names or ():
         pts[n] = scan.points[n] if n not in "xyz" or dtype[n].kind == "f" else np.round(scan.points[n] * 100)
     return Scan(points=pts, width=scan.width, height=scan.height, order=scan.order)
 

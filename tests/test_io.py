@@ -362,9 +362,10 @@ def _zeros_pcd(width: int, height: int, data: str = "binary_compressed") -> byte
     if data == "binary_compressed":
         packed = lzf.compress(body, len(body) + len(body) // 16 + 64)
         body = struct.pack("<II", len(packed), len(body)) + packed
-    header = {"FIELDS": "x y z", "SIZE": "4 4 4", "TYPE": "F F F", "COUNT": "1 1 1", "WIDTH": str(width),
-              "HEIGHT": str(height), "POINTS": str(n), "DATA": data}  # fmt: skip
-    return pcd_bytes(body, **header)
+    return pcd_bytes(
+        body, FIELDS="x y z", SIZE="4 4 4", TYPE="F F F", COUNT="1 1 1", WIDTH=str(width), HEIGHT=str(height),
+        POINTS=str(n), DATA=data,
+    )  # fmt: skip
 
 
 def test_point_cap_admits_an_os1_128_frame_and_is_configurable(tmp_path: Path) -> None:
