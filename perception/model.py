@@ -62,21 +62,40 @@ class BollardModel:
         return pts, self.face_normals[pick]
 
 
+MAX_MESH_BYTES = 64 * 1024 * 1024  # cap on the OBJ file [bytes] (the bundled CAD: about 2 MB)
+
+
 def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and triangles of a Wavefront OBJ (polygons fanned into triangles)."""
+    """Vertices and triangles of a Wavefront OBJ (polygons fanned into triangles).
+
+    The file must be a regular UTF-8 file of at most :data:`MAX_MESH_BYTES`, with finite vertices and
+    faces that index them; ``ModelError`` names the file and the line otherwise.
+    """
+    from perception.io import InputFileError, clip, read_regular_file
+
     verts: list[list[float]] = []
     faces: list[list[int]] = []
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ModelError(f"cannot read the bollard mesh {path}: {exc.strerror}") from exc
-    for line in text.splitlines():
-        if line.startswith("v "):
-            verts.append([float(t) for t in line.split()[1:4]])
-        elif line.startswith("f "):
-            ids = [int(t.split("/")[0]) for t in line.split()[1:]]
-            ids = [i - 1 if i > 0 else len(verts) + i for i in ids]
-            faces.extend([ids[0], ids[k], ids[k + 1]] for k in range(1, len(ids) - 1))
+        text = read_regular_file(path, MAX_MESH_BYTES, "bollard mesh").decode("utf-8")
+    except InputFileError as exc:
+        raise ModelError(str(exc).rstrip(".")) from None
+    except UnicodeDecodeError:
+        raise ModelError(f"the bollard mesh {path} is not UTF-8 text") from None
+    for number, line in enumerate(text.splitlines(), start=1):
+        try:
+            if line.startswith("v "):
+                verts.append([float(t) for t in line.split()[1:4]])
+                if len(verts[-1]) != 3 or not np.isfinite(verts[-1]).all():
+                    raise ValueError("a vertex needs three finite numbers")
+            elif line.startswith("f "):
+                ids = [int(t.split("/")[0]) for t in line.split()[1:]]
+                ids = [i - 1 if i > 0 else len(verts) + i for i in ids]
+                if len(ids) < 3 or not all(0 <= i < len(verts) for i in ids):
+                    raise ValueError("a face needs three or more indices of vertices defined before it")
+                faces.extend([ids[0], ids[k], ids[k + 1]] for k in range(1, len(ids) - 1))
+        except ValueError as exc:
+            reason = str(exc) if str(exc).startswith("a ") else "a value is not a number"  # no echo of the token
+            raise ModelError(f"the bollard mesh {path} has a bad line {number} ({clip(line)}): {reason}") from None
     if not verts or not faces:
         raise ModelError(f"the bollard mesh {path} has no triangles")
     return np.asarray(verts, float), np.asarray(faces, np.int64)

@@ -485,6 +485,18 @@ def config_cases(rng: random.Random, n_random: int) -> list[Case]:
         files = dict(_site_with({"app": {"robot_config": "robot.toml"}}))
         files["robot.toml"] = make
         add(f"robot-config-{name}", files)
+        files = dict(_site_with({"perception.bollard": {"mesh": "mesh.obj"}}))
+        files["mesh.obj"] = make
+        add(f"mesh-{name}", files)
+    for name, content in (
+        ("garbage", b"v 1 2 x\nf 1 2 3\n"),
+        ("bad-index", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n"),
+        ("not-utf8", b"v \xff 0 0\n"),
+        ("nan", b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"),
+    ):
+        files = dict(_site_with({"perception.bollard": {"mesh": "mesh.obj"}}))
+        files["mesh.obj"] = content
+        add(f"mesh-{name}", files)
     # Random: one to three invalid settings together, and random type/value swaps on valid keys.
     for k in range(n_random):
         chosen = rng.sample(INVALID_SETTINGS, rng.randint(1, 3))
