@@ -556,7 +556,7 @@ def run_case(case: Case, python: str = sys.executable) -> Outcome:
         try:
             kb, user, system = usage.read_text().strip().splitlines()[-1].split()
             rss, cpu = int(kb) * 1024, float(user) + float(system)
-        except (OSError, ValueError):
+        except (OSError, ValueError, IndexError):  # GNU time killed with the run: no usage line
             pass
         hidden = {".stderr", ".usage"}
         new = [str(p.relative_to(folder)) for p in folder.rglob("*") if p.name not in before | hidden]
