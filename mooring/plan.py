@@ -264,6 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise UsageError(f"argument {i + 1} is longer than {MAX_ARGUMENT_CHARS} characters ({clip(arg)})")
         args = build_parser().parse_args(attach_negative_values(argv))
         if args.dump_config:
+            _check_config(args.config)
             return _dump_config(args.config)
         if args.scene is None:
             raise UsageError("the following arguments are required: scene (see --help)")
@@ -318,6 +319,7 @@ def _check_config(path: Path | None) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     # Everything the run will write is checked (and its temporary file opened) before any work.
+    args.scene = bundled_scene(args.scene)
     inputs = tuple(p for p in (args.scene, args.config) if p is not None)
     with Outputs({"--json": args.json, "--csv": args.csv, "--html": args.html}, inputs) as outputs:
         return _plan(args, outputs)
@@ -330,7 +332,6 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
     from robots.errors import RobotError
 
     t0 = time.perf_counter()
-    args.scene = bundled_scene(args.scene)
     try:
         controller_cli.check_arguments(args)  # --egm's syntax, before any work
     except controller_cli.ConfigError as exc:
