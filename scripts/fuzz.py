@@ -49,6 +49,7 @@ TOKENS = [
     "1e9", "1.5", "nan", "inf", "-inf", "1e400", "\u0663", "\u00b2", "0x10", "1_0", "", "x", "F", "U", "I", "ascii",
     "binary", "binary_compressed", "lzf", "A" * 5000, "\u00e9\u00e8", "-0", "+3",
 ]  # fmt: skip
+CASE_DIR = "@CASE@"  # in a file's bytes: the case's folder (a configuration names its files by absolute path)
 Content = bytes | Callable[[Path], object]  # a file's bytes, or what makes it (a FIFO, a symlink, a big file)
 KEYWORDS = ["VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA"]
 
@@ -467,10 +468,10 @@ def config_cases(rng: random.Random, n_random: int) -> list[Case]:
         ("garbage", garbage_npz),
         ("truncated", (REPO / "data/templates/calibration_99.npz").read_bytes()[:3000]),
     ):
-        files = dict(_site_with({"app": {"calibration_template": "t.npz"}}))
+        files = dict(_site_with({"app": {"calibration_template": f"{CASE_DIR}/t.npz"}}))
         files["t.npz"] = content
         add(f"template-{name}", files)
-    files = dict(_site_with({"app": {"calibration_template": "t.npz"}}))
+    files = dict(_site_with({"app": {"calibration_template": f"{CASE_DIR}/t.npz"}}))
     files["t.npz"] = lambda p: os.mkfifo(p)
     add("template-fifo", files)
     for name, content in (
@@ -478,14 +479,14 @@ def config_cases(rng: random.Random, n_random: int) -> list[Case]:
         ("unknown-key", b"bogus = 1\n"),
         ("looser-limit", b"[limits]\nv_max = [99.0]\n"),
     ):
-        files = dict(_site_with({"app": {"robot_config": "robot.toml"}}))
+        files = dict(_site_with({"app": {"robot_config": f"{CASE_DIR}/robot.toml"}}))
         files["robot.toml"] = content
         add(f"robot-config-{name}", files)
     for name, make in (("fifo", lambda p: os.mkfifo(p)), ("dev-zero", lambda p: p.symlink_to("/dev/zero"))):
-        files = dict(_site_with({"app": {"robot_config": "robot.toml"}}))
+        files = dict(_site_with({"app": {"robot_config": f"{CASE_DIR}/robot.toml"}}))
         files["robot.toml"] = make
         add(f"robot-config-{name}", files)
-        files = dict(_site_with({"perception.bollard": {"mesh": "mesh.obj"}}))
+        files = dict(_site_with({"perception.bollard": {"mesh": f"{CASE_DIR}/mesh.obj"}}))
         files["mesh.obj"] = make
         add(f"mesh-{name}", files)
     for name, content in (
@@ -494,7 +495,7 @@ def config_cases(rng: random.Random, n_random: int) -> list[Case]:
         ("not-utf8", b"v \xff 0 0\n"),
         ("nan", b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"),
     ):
-        files = dict(_site_with({"perception.bollard": {"mesh": "mesh.obj"}}))
+        files = dict(_site_with({"perception.bollard": {"mesh": f"{CASE_DIR}/mesh.obj"}}))
         files["mesh.obj"] = content
         add(f"mesh-{name}", files)
     # Random: one to three invalid settings together, and random type/value swaps on valid keys.
@@ -517,7 +518,7 @@ def _make_files(folder: Path, files: dict[str, Content]) -> None:
         if callable(content):
             content(path)
         else:
-            path.write_bytes(content)
+            path.write_bytes(content.replace(CASE_DIR.encode(), str(folder).encode()))
 
 
 def run_case(case: Case, python: str = sys.executable) -> Outcome:
