@@ -201,6 +201,13 @@ def summary(result: Any) -> str:
     return "\n".join(lines)
 
 
+def plain_integer(text: str) -> int:
+    """An integer written in plain ASCII digits (``int`` would also take ``1_0``, ``٣`` and spaces)."""
+    if not re.fullmatch(r"-?[0-9]{1,18}", text):
+        raise argparse.ArgumentTypeError(f"{clip(text)} is not an integer in plain digits")
+    return int(text)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a bad command line raises :class:`UsageError` (one sentence) instead of printing the
     usage and exiting."""
@@ -226,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
         "if there is one, else the documented observation pose",
     )
     ap.add_argument("--config", type=Path, help="site configuration (default config/mooring.toml)")
-    ap.add_argument("--seed", type=int, help="perception's random seed (default from the configuration)")
+    ap.add_argument("--seed", type=plain_integer, help="perception's random seed (default from the configuration)")
     ap.add_argument("--json", type=Path, help="write the result (the output contract) here")
     ap.add_argument("--csv", type=Path, help="write the trajectory as a table here")
     ap.add_argument("--preview", action="store_true", help="serve a live Meshcat preview on 127.0.0.1 until Ctrl-C")

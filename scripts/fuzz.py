@@ -307,6 +307,11 @@ def argument_cases(rng: random.Random, n_random: int) -> list[Case]:
         ("config-directory", [scan, "--config", "."], bad, True),
         ("config-dev-zero", [scan, "--config", "/dev/zero"], bad, True),
         ("help", ["--help"], frozenset({0}), True),
+        ("seed-underscore", [scan, "--seed", "1_0"], bad, True),
+        ("seed-arabic-digit", [scan, "--seed", "\u0663"], bad, True),
+        ("seed-float", [scan, "--seed", "1.5"], bad, True),
+        ("seed-huge", [scan, "--seed", "9" * 40], bad, True),
+        ("seed-negative", [scan, "--seed", "-1", "-q"], OK_CODES, False),
     ]
     cases = [Case(n, "args", a, expect=e, early=early) for n, a, e, early in fixed]
     options = ["--method", "--joints", "--json", "--csv", "--html", "--config", "-q", "--quiet", "--nope", "-x"]

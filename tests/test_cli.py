@@ -235,6 +235,7 @@ def test_joint_count_is_the_arms(capsys: pytest.CaptureFixture[str]) -> None:
     [
         ((), "required: scene"), (("--bogus",), "unrecognized arguments: --bogus"),
         (("--method", "icp"), "invalid choice"), (("--joints",), "expected one argument"),
+        (("--seed", "1_0"), "'1_0' is not an integer in plain digits"), (("--seed", "\u0663"), "plain digits"),
     ],
 )  # fmt: skip
 def test_bad_command_lines_are_one_sentence(capsys: pytest.CaptureFixture[str], args: tuple, words: str) -> None:
