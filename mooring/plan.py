@@ -328,7 +328,8 @@ def _run(args: argparse.Namespace) -> int:
     # Everything the run will write is checked (and its temporary file opened) before any work.
     args.scene = bundled_scene(args.scene)
     inputs = tuple(p for p in (args.scene, args.config) if p is not None)
-    with Outputs({"--json": args.json, "--csv": args.csv, "--html": args.html}, inputs) as outputs:
+    requested = {"--json": args.json, "--csv": args.csv, "--html": args.html, "--rapid": args.rapid}
+    with Outputs(requested, inputs) as outputs:  # --rapid: checked here, written by mooring.controller
         return _plan(args, outputs)
 
 
