@@ -302,6 +302,8 @@ def argument_cases(rng: random.Random, n_random: int) -> list[Case]:
         ("json-equals-csv", [scan, "--json", "o.txt", "--csv", "o.txt"], bad, True),
         ("json-empty", [scan, "--json", ""], bad, True),
         ("json-in-proc", [scan, "--json", "/proc/self/nope/x.json"], bad, True),
+        ("rapid-directory", [scan, "--rapid", "."], bad, True),
+        ("rapid-over-scene", [scan, "--rapid", scan], bad, True),
         ("json-new-folder", [scan, "--json", "new/folder/out.json", "--csv", "t.csv", "-q"], OK_CODES, False),
         ("config-missing", [scan, "--config", "no/such.toml"], bad, True),
         ("config-directory", [scan, "--config", "."], bad, True),
@@ -314,7 +316,7 @@ def argument_cases(rng: random.Random, n_random: int) -> list[Case]:
         ("seed-negative", [scan, "--seed", "-1", "-q"], OK_CODES, False),
     ]
     cases = [Case(n, "args", a, expect=e, early=early) for n, a, e, early in fixed]
-    options = ["--method", "--joints", "--json", "--csv", "--html", "--config", "-q", "--quiet", "--nope", "-x"]
+    options = ["--method", "--joints", "--json", "--csv", "--html", "--rapid", "--config", "--seed", "-q", "--nope"]
     for k in range(n_random):
         argv = [scan] if rng.random() < 0.9 else []
         for _ in range(rng.randint(1, 4)):
