@@ -2,7 +2,7 @@
 
 - :func:`trajectory_samples`: the JSON contract's per-sample arrays (``t`` [s], ``q`` [rad], ``qd`` [rad/s],
   ``qdd`` [rad/s^2]) and the phases, both as sample ranges and as a named timeline with times [s];
-- :func:`write_trajectory_csv`: one row per sample, a header whose names carry the units, a ``phase`` column;
+- :func:`trajectory_csv` / :func:`write_trajectory_csv`: one row per sample, a header whose names carry the units, a ``phase`` column;
 - :func:`joint_trajectory`: a ``trajectory_msgs/msg/JointTrajectory`` as a JSON-ready dict (``header``,
   ``joint_names``, ``points`` with ``positions``, ``velocities``, ``accelerations``, ``effort`` and
   ``time_from_start`` as ``{sec, nanosec}``), e.g. for ``ros2 topic pub`` or a ``FollowJointTrajectory`` goal.
@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 from typing import Any
 
@@ -67,16 +68,23 @@ def csv_header(joint_names: tuple[str, ...] | list[str]) -> list[str]:
     )
 
 
+def trajectory_csv(trajectory: Trajectory) -> str:
+    """The trajectory as CSV text, one row per sample: time [s], phase, q [rad], qd [rad/s], qdd [rad/s^2]
+    of every joint, under a header whose names carry the units (:func:`csv_header`)."""
+    buffer = io.StringIO(newline="")
+    writer = csv.writer(buffer)
+    writer.writerow(csv_header(trajectory.joint_names))
+    values = np.column_stack([trajectory.q, trajectory.qd, trajectory.qdd])
+    for t, phase, row in zip(trajectory.t, phase_of_samples(trajectory), values):
+        writer.writerow([f"{t:.9g}", phase] + [f"{v:.9g}" for v in row])
+    return buffer.getvalue()
+
+
 def write_trajectory_csv(path: Path, trajectory: Trajectory) -> Path:
-    """One row per sample: time [s], phase, q [rad], qd [rad/s], qdd [rad/s^2] of every joint."""
+    """:func:`trajectory_csv` written to ``path`` (its folder made if needed); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    values = np.column_stack([trajectory.q, trajectory.qd, trajectory.qdd])
-    with path.open("w", newline="") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(csv_header(trajectory.joint_names))
-        for t, phase, row in zip(trajectory.t, phase_of_samples(trajectory), values):
-            writer.writerow([f"{t:.9g}", phase] + [f"{v:.9g}" for v in row])
+    path.write_text(trajectory_csv(trajectory), newline="")
     return path
 
 

@@ -15,8 +15,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from mooring.joints_csv import read_joints_csv
 from mooring.pipeline import MooringPipeline
-from mooring.plan import joints_for_scan
 from perception.io import read_pcd
 from planning.obstacles import cell_obstacles
 from planning.task import PlacementTask
@@ -45,7 +45,7 @@ def test_every_bundled_scan_gets_a_plan_that_passes_independent_checks(
     pipeline: MooringPipeline, scan_path: Path, method: str
 ) -> None:
     robot = pipeline.robot
-    q_scan = joints_for_scan(scan_path, scan_path.parent / "joints.csv", robot.nq)
+    q_scan = read_joints_csv(scan_path.parent / "joints.csv", scan_path, robot.name, robot.nq)
     result = pipeline.run(read_pcd(scan_path), q_scan, method)
     assert result.detection.found, result.detection.reason
     assert result.plan is not None, str(result.plan_error)
