@@ -1,0 +1,173 @@
+"""The cell's settings: typed, frozen, validated on construction (a bad value never reaches the loop).
+
+``SEA_STATES`` are the scenarios of ``../shared/docs/ship-and-sensor-facts.md`` (heave, surge, sway,
+roll as tabled; pitch and yaw are not tabled there and are our inference: pitch a quarter of the roll at
+0.8 of its period, yaw 0.1/0.3/0.5 deg with the long waves). ``TrackerConfig`` tunes the Kalman filter,
+``LoopConfig`` the 4 ms loop (rates, latencies, gates, margins, timeouts).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from mooring.cell.errors import CellConfigError
+
+
+def _positive(obj: Any, *keys: str) -> None:
+    for key in keys:
+        value = getattr(obj, key)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+            raise CellConfigError(key, value, "must be a positive finite number")
+
+
+def _non_negative(obj: Any, *keys: str) -> None:
+    for key in keys:
+        value = getattr(obj, key)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+            raise CellConfigError(key, value, "must be a non-negative finite number")
+
+
+@dataclass(frozen=True)
+class DofMotion:
+    """One degree of freedom of the ship: peak ``amplitude`` ([m] or [rad]) at ``period_s`` [s]."""
+
+    amplitude: float
+    period_s: float
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "amplitude")
+        _positive(self, "period_s")
+
+
+@dataclass(frozen=True)
+class SeaState:
+    """A moored ship's motion at the quay; translations [m], rotations [rad] (peaks), periods [s].
+
+    surge: along the ship (= along the quay edge), sway: across, heave: up; roll about the ship's long
+    axis, pitch about the transverse axis, yaw about the vertical.
+    """
+
+    name: str
+    surge: DofMotion
+    sway: DofMotion
+    heave: DofMotion
+    roll: DofMotion
+    pitch: DofMotion
+    yaw: DofMotion
+    sensor_rate_hz: float = 10.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "sensor_rate_hz")
+
+
+def _sea(name: str, heave: tuple, surge: tuple, sway: tuple, roll_deg: tuple, yaw_deg: float) -> SeaState:
+    r = math.radians
+    return SeaState(
+        name,
+        surge=DofMotion(*surge),
+        sway=DofMotion(*sway),
+        heave=DofMotion(*heave),
+        roll=DofMotion(r(roll_deg[0]), roll_deg[1]),
+        pitch=DofMotion(r(roll_deg[0] / 4.0), 0.8 * roll_deg[1]),
+        yaw=DofMotion(r(yaw_deg), sway[1]),
+    )
+
+
+SEA_STATES: dict[str, SeaState] = {
+    "calm": _sea("calm", (0.05, 8.0), (0.2, 90.0), (0.1, 60.0), (0.5, 10.0), 0.1),
+    "moderate": _sea("moderate", (0.2, 8.0), (0.6, 90.0), (0.3, 60.0), (2.0, 10.0), 0.3),
+    "rough": _sea("rough", (0.5, 7.0), (1.0, 70.0), (0.4, 40.0), (4.0, 9.0), 0.5),
+}
+
+
+def sea_state(name: str) -> SeaState:
+    """The tabled scenario ``name``; ``CellConfigError`` listing the known ones otherwise."""
+    if name not in SEA_STATES:
+        raise CellConfigError("sea_state", name, f"is not one of {', '.join(SEA_STATES)}")
+    return SEA_STATES[name]
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """The bollard tracker (constant-velocity Kalman filter on the head top and on the axis tilt).
+
+    ``accel_sigma_mps2``: white-acceleration process noise of the head top [m/s^2] (the swell's
+    acceleration: moderate heave 0.12 m/s^2, rough 0.4 m/s^2); ``tilt_accel_sigma_radps2`` the same for
+    the axis tilt [rad/s^2]; ``meas_sigma_floor_m``: the smallest 1-sigma accepted from perception [m];
+    ``tilt_sigma_rad``: the axis measurement's 1-sigma [rad]; ``gate_chi2``: the Mahalanobis gate on the
+    position innovation (3 DoF; 16.27 = 99.9 %); ``reset_after_rejects``: consecutive gated-out
+    measurements after which the filter restarts from the latest one; ``init_speed_sigma_mps``: the
+    initial velocity's 1-sigma [m/s].
+    """
+
+    accel_sigma_mps2: float = 0.15
+    tilt_accel_sigma_radps2: float = 0.05
+    meas_sigma_floor_m: float = 0.004
+    tilt_sigma_rad: float = 0.01
+    gate_chi2: float = 16.27
+    reset_after_rejects: int = 4
+    init_speed_sigma_mps: float = 0.4
+
+    def __post_init__(self) -> None:
+        _positive(
+            self, "accel_sigma_mps2", "tilt_accel_sigma_radps2", "meas_sigma_floor_m", "tilt_sigma_rad", "gate_chi2"
+        )
+        _positive(self, "init_speed_sigma_mps")
+        if not isinstance(self.reset_after_rejects, int) or self.reset_after_rejects < 1:
+            raise CellConfigError("reset_after_rejects", self.reset_after_rejects, "must be an integer >= 1")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The 4 ms loop and its gates.
+
+    Rates and latencies: ``dt_s`` the setpoint period [s]; ``frame_rate_hz`` the lidar's sweeps [Hz];
+    ``window_processing``: process the azimuth window of columns that see the bollard as soon as they
+    are in (else wait for the whole sweep); ``window_half_deg`` its half-width [deg];
+    ``perception_latency_s``: transport + detection time from the last column used to the measurement
+    being available [s] (the simulator's clock; the measured detection time is logged beside it).
+    Gates and margins: ``sigma_factor`` k on the predicted 1-sigma (as the static plan's);
+    ``padding_m`` added to it [m]; ``track_tolerance_m``: the eye's largest offset from the moving
+    hover point before the descent starts [m]; ``settle_s``: how long it must hold there [s];
+    ``max_hold_s``: how long the eye may hold above waiting for the gate before the loop aborts [s];
+    ``max_blind_s``: the longest time without an accepted measurement before the loop aborts [s];
+    ``timeout_s``: the whole attempt [s]. Motion: ``descent_v_mps``/``descent_a_mps2``/``descent_j_mps3``:
+    the descent's and retreat's profile along the axis; ``ik_tolerance``: Newton residual of the per-cycle IK.
+    """
+
+    dt_s: float = 0.004
+    frame_rate_hz: float = 10.0
+    window_processing: bool = True
+    window_half_deg: float = 45.0
+    perception_latency_s: float = 0.015
+    sigma_factor: float = 3.0
+    padding_m: float = 0.02
+    track_tolerance_m: float = 0.01
+    settle_s: float = 0.3
+    max_hold_s: float = 6.0
+    max_blind_s: float = 0.6
+    timeout_s: float = 30.0
+    descent_v_mps: float = 0.25
+    descent_a_mps2: float = 1.0
+    descent_j_mps3: float = 5.0
+    ik_tolerance: float = 1e-10
+
+    def __post_init__(self) -> None:
+        _positive(self, "dt_s", "frame_rate_hz", "window_half_deg", "sigma_factor", "track_tolerance_m")
+        _positive(self, "max_hold_s", "max_blind_s", "timeout_s", "descent_v_mps", "descent_a_mps2", "descent_j_mps3")
+        _positive(self, "ik_tolerance")
+        _non_negative(self, "perception_latency_s", "padding_m", "settle_s")
+        if not isinstance(self.window_processing, bool):
+            raise CellConfigError("window_processing", self.window_processing, "must be true or false")
+        if self.window_half_deg > 180.0:
+            raise CellConfigError("window_half_deg", self.window_half_deg, "must be at most 180")
+        if self.dt_s * self.frame_rate_hz > 1.0:
+            raise CellConfigError("dt_s", self.dt_s, "must be shorter than one lidar frame")
+
+
+def replace(config: Any, **changes: Any) -> Any:
+    """``dataclasses.replace`` that validates again (every config here checks itself on construction)."""
+    return dataclasses.replace(config, **changes)

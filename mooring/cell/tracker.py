@@ -1,0 +1,187 @@
+"""Tracking the bollard in the moving base frame: a constant-velocity Kalman filter, gated.
+
+State per tracked quantity: value and rate, ``x = [p (n), v (n)]``; the motion model is white
+acceleration of spectral density ``sigma_a^2`` (discrete: ``Q = sigma_a^2 [[dt^3/3, dt^2/2], [dt^2/2,
+dt]]`` per axis). Two filters: the head-top point ``p_top_base`` (3 DoF, [m]) and the axis as its tilt
+``(up_x / up_z, up_y / up_z)`` (2 DoF, [-]). A position measurement whose squared Mahalanobis distance
+``d2 = y^T S^-1 y`` (innovation ``y``, its covariance ``S``) exceeds the gate is rejected (an outlier: a
+wrong detection, a bad joint time stamp); after ``reset_after_rejects`` rejections in a row the filter
+starts again from the latest measurement (the world did jump, or the track was wrong). Between
+measurements the state is only predicted, with its covariance growing: the loop reads the prediction
+at every 4 ms cycle, at the time the next setpoint takes effect.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mooring.cell.config import TrackerConfig
+
+
+class ConstantVelocityKF:
+    """A constant-velocity Kalman filter of ``n`` independent axes with full measurement covariance.
+
+    The state is held at ``t_s`` (the last update); ``predict(t)`` gives it at any later time without
+    changing it. Units are the caller's: value [u], rate [u/s], ``accel_sigma`` [u/s^2 / sqrt(Hz)].
+    """
+
+    def __init__(self, n: int, accel_sigma: float, init_rate_sigma: float) -> None:
+        self.n = n
+        self.accel_sigma = float(accel_sigma)
+        self.init_rate_sigma = float(init_rate_sigma)
+        self.t_s = float("nan")
+        self.x = np.zeros(2 * n)
+        self.P = np.eye(2 * n)
+        self.H = np.hstack([np.eye(n), np.zeros((n, n))])
+
+    @property
+    def initialized(self) -> bool:
+        return bool(np.isfinite(self.t_s))
+
+    def reset(self, t_s: float, z: np.ndarray, R: np.ndarray) -> None:
+        """Start from the measurement ``z`` (n,) with covariance ``R`` (n, n) at ``t_s`` [s], rate 0."""
+        n = self.n
+        self.t_s = float(t_s)
+        self.x = np.concatenate([np.asarray(z, float), np.zeros(n)])
+        self.P = np.zeros((2 * n, 2 * n))
+        self.P[:n, :n] = R
+        self.P[n:, n:] = self.init_rate_sigma**2 * np.eye(n)
+
+    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        n, q = self.n, self.accel_sigma**2
+        F = np.eye(2 * n)
+        F[:n, n:] = dt * np.eye(n)
+        Q = np.zeros((2 * n, 2 * n))
+        Q[:n, :n] = q * dt**3 / 3.0 * np.eye(n)
+        Q[:n, n:] = Q[n:, :n] = q * dt**2 / 2.0 * np.eye(n)
+        Q[n:, n:] = q * dt * np.eye(n)
+        return F, Q
+
+    def predict(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """State (2n,) and covariance (2n, 2n) at ``t_s`` (>= the last update's time) [s]."""
+        dt = max(0.0, float(t_s) - self.t_s)
+        F, Q = self._transition(dt)
+        return F @ self.x, F @ self.P @ F.T + Q
+
+    def innovation(self, t_s: float, z: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """Innovation ``y`` (n,), its covariance ``S`` (n, n) and squared Mahalanobis distance of ``z`` at ``t_s``."""
+        x, P = self.predict(t_s)
+        y = np.asarray(z, float) - self.H @ x
+        S = self.H @ P @ self.H.T + R
+        return y, S, float(y @ np.linalg.solve(S, y))
+
+    def update(self, t_s: float, z: np.ndarray, R: np.ndarray) -> None:
+        """Fuse ``z`` (n,) with covariance ``R`` measured at ``t_s`` [s] (Joseph form, stays symmetric)."""
+        x, P = self.predict(t_s)
+        y = np.asarray(z, float) - self.H @ x
+        S = self.H @ P @ self.H.T + R
+        K = np.linalg.solve(S, self.H @ P).T
+        I_KH = np.eye(2 * self.n) - K @ self.H
+        self.x = x + K @ y
+        self.P = I_KH @ P @ I_KH.T + K @ R @ K.T
+        self.t_s = float(t_s)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One frame's bollard in the base frame at the time ``t_s`` [s] of the columns that saw it:
+    head-top point ``p_top_base`` (3,) [m], axis ``up_base`` (3,), perception's 1-sigma ``sigma_m`` [m]."""
+
+    t_s: float
+    p_top_base: np.ndarray
+    up_base: np.ndarray
+    sigma_m: float
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The tracker's belief at ``t_s`` [s]: head top ``p_top_base`` (3,) [m] and its velocity ``v_base``
+    (3,) [m/s], axis ``up_base`` (3,) (unit), position covariance ``P_pos`` (3, 3) [m^2], and the time
+    since the last accepted measurement ``age_s`` [s]."""
+
+    t_s: float
+    p_top_base: np.ndarray
+    v_base: np.ndarray
+    up_base: np.ndarray
+    P_pos: np.ndarray
+    age_s: float
+
+    def sigma_across_m(self) -> float:
+        """The largest 1-sigma [m] of the head top across its axis (what the eye's margin must absorb)."""
+        up = self.up_base
+        B = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]  # two unit vectors perpendicular to up
+        return float(np.sqrt(max(np.linalg.eigvalsh(B.T @ self.P_pos @ B)[-1], 0.0)))
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    """What became of a measurement: ``accepted``, its squared Mahalanobis distance ``d2`` (NaN when it
+    started the track), and ``reset`` when it (re)started the filter."""
+
+    accepted: bool
+    d2: float
+    reset: bool
+
+
+def _tilt(up: np.ndarray) -> np.ndarray:
+    return np.array([up[0] / up[2], up[1] / up[2]])
+
+
+class BollardTracker:
+    """The bollard's head top and axis in the base frame, from gated measurements (see module doc)."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.config = config
+        self.position = ConstantVelocityKF(3, config.accel_sigma_mps2, config.init_speed_sigma_mps)
+        self.tilt = ConstantVelocityKF(2, config.tilt_accel_sigma_radps2, 0.1)
+        self.rejects_in_a_row = 0
+
+    @property
+    def initialized(self) -> bool:
+        return self.position.initialized
+
+    def _R(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        sigma = max(float(m.sigma_m) if np.isfinite(m.sigma_m) else 0.0, self.config.meas_sigma_floor_m)
+        return sigma**2 * np.eye(3), self.config.tilt_sigma_rad**2 * np.eye(2)
+
+    def update(self, m: Measurement) -> UpdateResult:
+        """Fuse one measurement (times must not go backwards); gated as described in the module doc."""
+        up = np.asarray(m.up_base, float) / np.linalg.norm(m.up_base)
+        R_pos, R_tilt = self._R(m)
+        if self.position.initialized and m.t_s < self.position.t_s:
+            raise ValueError(f"measurement at t = {m.t_s:.4f} s is older than the track ({self.position.t_s:.4f} s)")
+        if not self.position.initialized:
+            self.position.reset(m.t_s, m.p_top_base, R_pos)
+            self.tilt.reset(m.t_s, _tilt(up), R_tilt)
+            return UpdateResult(True, float("nan"), True)
+        _, _, d2 = self.position.innovation(m.t_s, m.p_top_base, R_pos)
+        if d2 > self.config.gate_chi2:
+            self.rejects_in_a_row += 1
+            if self.rejects_in_a_row >= self.config.reset_after_rejects:
+                self.position.reset(m.t_s, m.p_top_base, R_pos)
+                self.tilt.reset(m.t_s, _tilt(up), R_tilt)
+                self.rejects_in_a_row = 0
+                return UpdateResult(True, d2, True)
+            return UpdateResult(False, d2, False)
+        self.rejects_in_a_row = 0
+        self.position.update(m.t_s, m.p_top_base, R_pos)
+        self.tilt.update(m.t_s, _tilt(up), R_tilt)
+        return UpdateResult(True, d2, False)
+
+    def predict(self, t_s: float) -> Prediction:
+        """The belief at ``t_s`` [s] (not before the last accepted measurement); ``ValueError`` before any."""
+        if not self.initialized:
+            raise ValueError("the tracker has no measurement yet")
+        x, P = self.position.predict(t_s)
+        tx, _ = self.tilt.predict(t_s)
+        up = np.array([tx[0], tx[1], 1.0])
+        return Prediction(
+            t_s=float(t_s),
+            p_top_base=x[:3],
+            v_base=x[3:],
+            up_base=up / np.linalg.norm(up),
+            P_pos=P[:3, :3],
+            age_s=float(t_s) - self.position.t_s,
+        )

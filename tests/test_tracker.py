@@ -1,0 +1,118 @@
+"""The bollard tracker against known motion: a swell-like heave, a constant velocity, dropouts, outliers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mooring.cell.config import TrackerConfig
+from mooring.cell.tracker import BollardTracker, ConstantVelocityKF, Measurement
+
+UP = np.array([0.0, 0.0, 1.0])
+P0 = np.array([1.1, 0.0, -0.05])
+
+
+def heave(t: np.ndarray) -> np.ndarray:
+    """Moderate heave: 0.2 m at 8 s (peak 0.16 m/s, 0.12 m/s^2), plus a slow sway."""
+    return P0 + np.stack([0.05 * np.sin(2 * np.pi * t / 60.0), 0 * t, 0.2 * np.sin(2 * np.pi * t / 8.0)], axis=-1)
+
+
+def measurements(times: np.ndarray, sigma: float, seed: int) -> list[Measurement]:
+    rng = np.random.default_rng(seed)
+    p = heave(times) + rng.normal(0.0, sigma, (len(times), 3))
+    return [Measurement(float(t), p[k], UP, sigma) for k, t in enumerate(times)]
+
+
+def test_constant_velocity_is_followed_exactly() -> None:
+    kf = ConstantVelocityKF(1, accel_sigma=0.01, init_rate_sigma=1.0)
+    R = np.array([[1e-8]])
+    for k in range(30):
+        t = 0.1 * k
+        if not kf.initialized:
+            kf.reset(t, np.array([0.3 * t]), R)
+        else:
+            kf.update(t, np.array([0.3 * t]), R)
+    x, _ = kf.predict(3.5)
+    assert x[0] == pytest.approx(0.3 * 3.5, abs=1e-4)
+    assert x[1] == pytest.approx(0.3, abs=1e-3)
+
+
+@pytest.mark.parametrize("sigma_m, ratio", [(0.005, 0.9), (0.0005, 0.3)])
+def test_swell_prediction_beats_the_last_measurement_and_is_consistent(sigma_m: float, ratio: float) -> None:
+    """10 Hz frames with noise; predicted 60 ms ahead (the latency to the next setpoint) after each frame.
+    With 5 mm noise the filter's gain is mostly smoothing; nearly noise-free, mostly the prediction."""
+    tracker = BollardTracker(TrackerConfig())
+    times = np.arange(0.0, 16.0, 0.1)
+    errors, held, normalised = [], [], []
+    for m in measurements(times, sigma_m, seed=1):
+        assert tracker.update(m).accepted
+        if m.t_s < 2.0:
+            continue
+        pred = tracker.predict(m.t_s + 0.06)
+        truth = heave(np.array([m.t_s + 0.06]))[0]
+        errors.append(np.linalg.norm(pred.p_top_base - truth))
+        held.append(np.linalg.norm(m.p_top_base - truth))
+        e = pred.p_top_base - truth
+        normalised.append(float(e @ np.linalg.solve(pred.P_pos, e)))
+    assert np.median(errors) < ratio * np.median(held)  # the filter knows where the swell is going
+    assert np.max(errors) < 0.02
+    # consistent covariance: the 3-DoF NEES stays within its 99.9 % bound nearly always
+    assert np.mean(np.array(normalised) < 16.27) > 0.95
+
+
+def test_dropouts_are_bridged_by_prediction_with_growing_covariance() -> None:
+    tracker = BollardTracker(TrackerConfig())
+    times = np.arange(0.0, 12.0, 0.1)
+    dropped = (times > 6.0) & (times < 6.8)  # eight frames lost
+    sigmas = []
+    for m in measurements(times, 0.005, seed=2):
+        if 6.0 < m.t_s < 6.8:
+            pred = tracker.predict(m.t_s)
+            sigmas.append(pred.sigma_across_m())
+            truth = heave(np.array([m.t_s]))[0]
+            assert np.linalg.norm(pred.p_top_base - truth) < 3.0 * np.sqrt(np.trace(pred.P_pos))
+            continue
+        tracker.update(m)
+    assert dropped.sum() == 7 and np.all(np.diff(sigmas) > 0.0)
+    final = tracker.predict(12.0)
+    assert np.linalg.norm(final.p_top_base - heave(np.array([12.0]))[0]) < 0.01
+    assert final.age_s == pytest.approx(12.0 - times[-1])
+
+
+def test_outliers_are_gated_and_a_persistent_jump_restarts_the_track() -> None:
+    tracker = BollardTracker(TrackerConfig(reset_after_rejects=3))
+    ms = measurements(np.arange(0.0, 5.0, 0.1), 0.005, seed=3)
+    for m in ms[:30]:
+        tracker.update(m)
+    before = tracker.predict(3.0).p_top_base
+    wrong = Measurement(3.0, ms[30].p_top_base + np.array([0.25, 0.0, 0.0]), UP, 0.005)
+    result = tracker.update(wrong)
+    assert not result.accepted and result.d2 > 100.0
+    assert np.allclose(tracker.predict(3.0).p_top_base, before)  # the outlier changed nothing
+    for m in ms[31:40]:
+        assert tracker.update(m).accepted
+    # the bollard is now truly 0.3 m away (e.g. a wrong track): three rejections, then a restart there
+    jumped = [Measurement(m.t_s, m.p_top_base + np.array([0.0, 0.3, 0.0]), UP, 0.005) for m in ms[40:43]]
+    results = [tracker.update(m) for m in jumped]
+    assert [r.accepted for r in results[:2]] == [False, False] and results[2].reset and results[2].accepted
+    assert np.linalg.norm(tracker.predict(jumped[2].t_s).p_top_base - jumped[2].p_top_base) < 1e-9
+
+
+def test_axis_tilt_is_tracked() -> None:
+    tracker = BollardTracker(TrackerConfig())
+    for k in range(60):
+        t = 0.1 * k
+        angle = np.radians(2.0) * np.sin(2 * np.pi * t / 10.0)
+        up = np.array([np.sin(angle), 0.0, np.cos(angle)])
+        tracker.update(Measurement(t, P0, up, 0.005))
+    t = 6.0 + 0.05
+    angle = np.radians(2.0) * np.sin(2 * np.pi * t / 10.0)
+    truth = np.array([np.sin(angle), 0.0, np.cos(angle)])
+    assert np.degrees(np.arccos(tracker.predict(t).up_base @ truth)) < 0.3
+
+
+def test_measurements_must_not_go_back_in_time() -> None:
+    tracker = BollardTracker(TrackerConfig())
+    tracker.update(Measurement(1.0, P0, UP, 0.005))
+    with pytest.raises(ValueError, match="older than the track"):
+        tracker.update(Measurement(0.5, P0, UP, 0.005))
