@@ -1,0 +1,144 @@
+"""Checks of every commanded sample, online: joint limits, the eye's clearance around the head, collisions.
+
+The static plan checks a whole sampled trajectory after the fact (``planning.verify``); the loop has one
+new sample per 4 ms cycle and checks it before it is sent, with the same limits and the same collision
+scene (``planning.collision.build_scene``: the arm's links, the bollard cylinder and the quay box), but
+with the obstacles where the tracker predicts them in the moving base frame.
+
+Collisions use planning's motion bound incrementally: each checked pair keeps a slack (its last measured
+distance minus its padding) that every cycle uses up by the pair's bound on how far the arm can have
+moved it (``scene.motion_coeff @ |dq|``) plus how far its obstacle moved; only pairs whose slack is gone
+are measured again with coal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from planning.collision import CollisionScene
+from planning.differences import UNITS
+from planning.errors import CollisionDetected, InsufficientMargin, LimitViolation
+from robots.robot import Robot
+
+
+@dataclass(frozen=True)
+class ObstacleMotion:
+    """How far any point of an obstacle moves when its pose changes: ``extent_m`` bounds the distance
+    of its points from its origin [m]."""
+
+    geometry_id: int
+    extent_m: float
+
+
+class CollisionMonitor:
+    """Incremental collision checking of one sample per call against moving obstacles."""
+
+    def __init__(self, scene: CollisionScene, extents_m: dict[str, float]) -> None:
+        self.scene = scene
+        self.model = scene.robot.model
+        self.data = self.model.createData()
+        self.geometry_data = scene.geometry_model.createData()
+        objects = scene.geometry_model.geometryObjects
+        ids = {o.name: i for i, o in enumerate(objects)}
+        self.obstacles = {name: ObstacleMotion(ids[name], extents_m[name]) for name in scene.obstacle_names}
+        self.pair_obstacle = [other if other in scene.obstacle_names else None for _, other in scene.pair_names]
+        self.slack = np.full(len(scene.pair_names), -1.0)  # measure every pair at the first sample
+        self.last_q: np.ndarray | None = None
+        self.min_distance_m = np.inf
+        self.n_queries = 0
+
+    def _move_obstacles(self, poses: dict[str, pin.SE3]) -> dict[str, float]:
+        moved = {}
+        for name, pose in poses.items():
+            ob = self.obstacles[name]
+            obj = self.scene.geometry_model.geometryObjects[ob.geometry_id]
+            old = obj.placement
+            angle = float(np.linalg.norm(pin.log3(old.rotation.T @ pose.rotation)))
+            moved[name] = float(np.linalg.norm(pose.translation - old.translation)) + angle * ob.extent_m
+            obj.placement = pose
+        return moved
+
+    def check(self, q: np.ndarray, obstacle_poses: dict[str, pin.SE3], t_s: float) -> float:
+        """Raise ``CollisionDetected`` if sample ``q`` [rad] brings a pair inside its padding; returns the
+        smallest distance measured this call [m] (inf when no pair needed measuring)."""
+        moved = self._move_obstacles(obstacle_poses)
+        if self.last_q is not None:
+            use = self.scene.motion_coeff @ np.abs(q - self.last_q)
+            use += np.array([moved.get(o, 0.0) if o else 0.0 for o in self.pair_obstacle])
+            self.slack -= use
+        self.last_q = np.array(q, dtype=float)
+        due = np.flatnonzero(self.slack <= 0.0)
+        if not due.size:
+            return float("inf")
+        pin.updateGeometryPlacements(self.model, self.data, self.scene.geometry_model, self.geometry_data, q)
+        smallest = float("inf")
+        for p in due:
+            d = float(pin.computeDistance(self.scene.geometry_model, self.geometry_data, int(p)).min_distance)
+            self.n_queries += 1
+            smallest = min(smallest, d)
+            padding = float(self.scene.padding_m[p])
+            if d < padding:
+                link, other = self.scene.pair_names[p]
+                raise CollisionDetected(link, other, t_s, d, padding)
+            self.slack[p] = d - padding
+        self.min_distance_m = min(self.min_distance_m, smallest)
+        return smallest
+
+
+class LimitMonitor:
+    """Position limits of each sample and finite-difference velocity, acceleration and jerk over the last
+    four samples, as ``planning.verify.check_limits`` does for a whole trajectory (same ``rtol``)."""
+
+    def __init__(self, robot: Robot, dt_s: float, rtol: float, q0: np.ndarray) -> None:
+        self.robot = robot
+        self.dt = dt_s
+        self.rtol = rtol
+        self.history = [np.array(q0, float)] * 4  # at rest before the first sample
+        lim = robot.limits
+        self.bounds = (lim.v_max, lim.a_max, lim.j_max)
+
+    def check(self, q: np.ndarray, t_s: float) -> None:
+        """Raise ``LimitViolation`` (joint, quantity, time, value, limit) if sample ``q`` breaks a limit."""
+        lim, names = self.robot.limits, self.robot.joint_names
+        span = lim.q_max - lim.q_min
+        for excess, bound in (
+            (lim.q_min - q - self.rtol * span, lim.q_min),
+            (q - lim.q_max - self.rtol * span, lim.q_max),
+        ):
+            if np.any(excess > 0.0):
+                j = int(np.argmax(excess))
+                raise LimitViolation(names[j], "position", t_s, float(q[j]), float(bound[j]), UNITS["position"])
+        q3, q2, q1, q0 = self.history[-3], self.history[-2], self.history[-1], q
+        dt = self.dt
+        derivatives = {
+            "velocity": (q0 - q1) / dt,
+            "acceleration": (q0 - 2 * q1 + q2) / dt**2,
+            "jerk": (q0 - 3 * q1 + 3 * q2 - q3) / dt**3,
+        }
+        for (quantity, value), limit in zip(derivatives.items(), self.bounds):
+            ratio = np.abs(value) / limit
+            j = int(np.argmax(ratio))
+            if ratio[j] > 1.0 + self.rtol:
+                raise LimitViolation(names[j], quantity, t_s, float(value[j]), float(limit[j]), UNITS[quantity])
+        self.history = [*self.history[-3:], np.array(q, float)]
+
+
+def eye_clearance_m(
+    p_eye: np.ndarray, p_top: np.ndarray, up: np.ndarray, eye_radius_m: float, head_radius_m: float
+) -> tuple[float, float]:
+    """(height of the eye centre above the head top along the axis [m], clearance between the eye's rim
+    and the head: eye radius - head radius - the eye centre's distance from the axis [m])."""
+    rel = np.asarray(p_eye, float) - np.asarray(p_top, float)
+    h = float(rel @ up)
+    offset = float(np.linalg.norm(rel - h * up))
+    return h, eye_radius_m - head_radius_m - offset
+
+
+def check_clearance(h_m: float, clearance_m: float, required_m: float, head_depth_m: float, t_s: float) -> None:
+    """``InsufficientMargin`` if the eye is level with the head (from its top down to its underside) and
+    its clearance is below ``required_m`` [m] (k * the predicted 1-sigma)."""
+    if -head_depth_m <= h_m <= 0.0 and clearance_m < required_m:
+        raise InsufficientMargin(clearance_m, required_m, where=f"eye clearance around the head at t = {t_s:.3f} s:")

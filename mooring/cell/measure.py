@@ -1,0 +1,85 @@
+"""From one frame to one measurement in the base frame: detection, the columns' time, the joints then.
+
+The detection is in the lidar frame of the columns that saw the bollard. Those columns fired within a few
+milliseconds of each other; their time (the mean of the ``t`` field over the returns on the head,
+``t_meas``) is when the measurement holds, and the arm's joints at that time map it into the base frame
+(``MooringPipeline.to_base``). The region of interest follows the tracker: the head top is expected
+where the prediction puts it in the lidar frame (the arm moves down towards it during the placement).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mooring.cell.tracker import Measurement
+from mooring.pipeline import MooringPipeline
+from perception.detect import detect
+from perception.scan import Scan
+from perception.types import Detection
+
+_HEAD_BALL_EXTRA_M = 0.05  # returns within the head's radius plus this of the detection count as the head's
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One processed frame: the ``detection``, the ``measurement`` (None if not found), the time span of
+    the head's columns [s] (absolute), and the detector's wall-clock time [ms]."""
+
+    detection: Detection
+    measurement: Measurement | None
+    t_first_s: float
+    t_last_s: float
+    detect_ms: float
+
+
+def perceive(
+    app: MooringPipeline, scan: Scan, method: str, expected_depth_m: float | None, pixel_shift: tuple[int, ...] | None
+) -> Detection:
+    """Detect with the site's configuration, the ROI's expected depth [m] and the stagger replaced if given."""
+    cfg = app.perception.config
+    if expected_depth_m is not None:
+        cfg = dataclasses.replace(cfg, roi=dataclasses.replace(cfg.roi, expected_depth_m=float(expected_depth_m)))
+    if pixel_shift is not None:
+        cfg = dataclasses.replace(cfg, sensor=dataclasses.replace(cfg.sensor, pixel_shift=tuple(pixel_shift)))
+    template = app.perception.cad if method == "3dfm" else app.perception.calibration
+    if template is None:
+        raise ValueError("MFCM needs a calibration template; the configuration has none")
+    return detect(scan, template, cfg, method=method)
+
+
+def head_times(scan: Scan, p_lidar: np.ndarray, radius_m: float) -> np.ndarray:
+    """The ``t`` values [s] (from the sweep's start) of the returns within ``radius_m`` of ``p_lidar``."""
+    xyz = scan.xyz
+    near = scan.valid & (np.linalg.norm(xyz - np.asarray(p_lidar)[None, None, :], axis=-1) < radius_m)
+    return scan.image("t")[near].astype(np.float64) * 1e-9
+
+
+def process_frame(
+    app: MooringPipeline,
+    scan: Scan,
+    t_start_s: float,
+    q_at: Callable[[np.ndarray], np.ndarray],
+    method: str,
+    expected_depth_m: float | None = None,
+    pixel_shift: tuple[int, ...] | None = None,
+) -> FrameResult:
+    """Detect the bollard in ``scan`` (swept from ``t_start_s`` [s]) and map it into the base frame with
+    the joints ``q_at(t)`` [rad] at the head columns' time."""
+    t0 = time.perf_counter()
+    det = perceive(app, scan, method, expected_depth_m, pixel_shift)
+    ms = 1e3 * (time.perf_counter() - t0)
+    if not det.found or det.p_lidar is None:
+        return FrameResult(det, None, float("nan"), float("nan"), ms)
+    times = head_times(scan, det.p_lidar, app.geometry.head_radius_m + _HEAD_BALL_EXTRA_M)
+    if times.size == 0:
+        return FrameResult(det, None, float("nan"), float("nan"), ms)
+    t_meas = t_start_s + float(times.mean())
+    q = q_at(np.array([t_meas]))[0]
+    target = app.to_base(det, q)
+    m = Measurement(t_meas, target.p_base_axis_top, target.up_base, float(det.sigma_m))
+    return FrameResult(det, m, t_start_s + float(times.min()), t_start_s + float(times.max()), ms)

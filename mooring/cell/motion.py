@@ -1,0 +1,378 @@
+"""Online motion: every 4 ms cycle, Ruckig from the current commanded state to a target riding on the
+predicted bollard.
+
+Design: **Ruckig in joint space with IK targets.** Each cycle the eye's target pose is built from the
+prediction (the head top ``p``, the axis ``up`` and a height ``s`` of the eye above the top along the
+axis: approach and hover at ``clearance``, the descent down to the release depth, the retreat up),
+solved by IK (warm-started from the last cycle's solution, a few Newton steps), and its joint velocity
+from the Jacobian (the bollard's predicted velocity plus ``ds/dt`` along the axis). Ruckig (community
+version, one state-to-state input per cycle, no waypoints) then gives the next sample within the joint
+velocity, acceleration and jerk limits by construction, whatever the target does (a measurement moving
+the prediction by a few millimetres makes a step in the target, never in the commanded motion). Joint
+space rather than Cartesian: the approach needs a large wrist rotation (Cartesian Ruckig on the eye's
+position would leave the orientation and the joint limits to IK afterwards), and Ruckig's guarantees then
+hold for the quantities the controller is limited by. The descent's ``s(t)`` is its own 1-DoF online
+Ruckig profile (the static plan's line limits), so the eye goes down the moving axis jerk-limited.
+
+Gates: the descent starts once the eye has held within ``track_tolerance_m`` of the moving hover point
+for ``settle_s`` and ``k sigma + padding + offset <= eye radius - head radius`` (sigma: the predicted
+1-sigma across the axis; offset: the eye's distance from the predicted axis); while that fails the eye
+goes back up and holds above, and after ``max_hold_s`` of holding (or ``max_blind_s`` without a
+measurement) the loop aborts: it lifts the eye along the axis if it is low, then returns to the
+observation pose, and reports why. Every commanded sample is checked (``mooring.cell.checks``) before
+it is returned; a failed limit or collision check stops the arm (Ruckig to zero velocity) and aborts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization
+
+from mooring.cell.checks import CollisionMonitor, LimitMonitor, check_clearance, eye_clearance_m
+from mooring.cell.config import LoopConfig
+from mooring.cell.tracker import Prediction
+from planning.collision import build_scene
+from planning.config import PlanningConfig
+from planning.errors import CollisionDetected, IkError, InsufficientMargin, LimitViolation
+from planning.ik import IkConfig, IkSolver
+from planning.obstacles import bollard_obstacle, quay_obstacle
+from planning.task import BollardGeometry, PlacementTask, eye_rotation
+from robots.cell import Cell
+from robots.robot import Robot
+
+_LIMIT_SCALE = 0.98  # Ruckig gets slightly stricter limits than the checks (rounding of sampled differences)
+_SPEED_MATCH_MPS = 0.03  # the eye's speed relative to the hover point to count as riding on it [m/s]
+_IK_HOLD_S = 0.2  # how long a target may stay without an IK solution before the loop aborts [s]
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One commanded sample at ``t_s`` [s]: joints ``q`` [rad], ``qd`` [rad/s], ``qdd`` [rad/s^2], the
+    ``phase``, and what the loop believed: the eye's height above the predicted head top ``h_m`` [m],
+    its offset from the predicted axis ``offset_m`` [m], the predicted 1-sigma across the axis ``sigma_m``."""
+
+    t_s: float
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    phase: str
+    h_m: float
+    offset_m: float
+    sigma_m: float
+
+
+@dataclass
+class Outcome:
+    """The attempt's end: ``outcome`` "placed" | "aborted" | None while running, ``reason``, the sample
+    index at which the eye is let go (``release_index``)."""
+
+    outcome: str | None = None
+    reason: str | None = None
+    release_index: int | None = None
+    events: list[tuple[float, str]] = field(default_factory=list)
+
+
+def _quay_pose_from_bollard(cell: Cell, pred: Prediction, p_nominal_top: np.ndarray) -> pin.SE3:
+    """The quay box's pose implied by the predicted bollard (the bollard stands rigidly on the quay):
+    the smallest rotation taking +z to the predicted axis, about the nominal head top."""
+    up = pred.up_base
+    axis = np.cross([0.0, 0.0, 1.0], up)
+    s = float(np.linalg.norm(axis))
+    R = pin.exp3(axis / s * np.arcsin(min(s, 1.0))) if s > 1e-12 else np.eye(3)
+    T = cell.quay.T_base_quay
+    centre = R @ (T[:3, 3] - p_nominal_top) + pred.p_top_base
+    return pin.SE3(R @ T[:3, :3], centre)
+
+
+class OnlinePlacement:
+    """The placement as a state machine stepped once per cycle (see the module doc)."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        cell: Cell,
+        bollard: BollardGeometry,
+        planning: PlanningConfig,
+        loop: LoopConfig,
+        q_start: np.ndarray,
+        t0_s: float = 0.0,
+    ) -> None:
+        self.robot, self.cell, self.bollard, self.planning, self.loop = robot, cell, bollard, planning, loop
+        self.dt = loop.dt_s
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.tcp = robot.frame_id(robot.tcp_frame)
+        self.ik = IkSolver(robot, robot.tcp_frame, IkConfig(n_random_seeds=0, check_reach=True))
+        self.ik_full = IkSolver(robot, robot.tcp_frame)
+        q0 = np.array(q_start, dtype=float)
+        pin.framesForwardKinematics(self.model, self.data, q0)
+        self.R_start = self.data.oMf[self.tcp].rotation.copy()
+        self.state = (q0.copy(), np.zeros(robot.nq), np.zeros(robot.nq))
+        self.t_s = float(t0_s)
+        self.phase = "wait"
+        self.result = Outcome()
+        self.index = 0  # index of the current sample (0 = the start state)
+        self.q_target: np.ndarray | None = None
+        self.ik_failed_since: float | None = None
+        self.hold_since: float | None = None
+        self.settled_since: float | None = None
+        self.phase_since = float(t0_s)
+        self.s = np.array([planning.clearance_m, 0.0, 0.0])  # eye height above the top, its rate and accel.
+        self.eye_prev: np.ndarray | None = None
+        self.p_nominal_top = cell.p_base_head_top
+        # Ruckig, joint space
+        lim = robot.limits
+        self.otg = Ruckig(robot.nq, self.dt)
+        self.inp = InputParameter(robot.nq)
+        self.out = OutputParameter(robot.nq)
+        self.inp.max_velocity = (_LIMIT_SCALE * lim.v_max).tolist()
+        self.inp.max_acceleration = (_LIMIT_SCALE * lim.a_max).tolist()
+        self.inp.max_jerk = (_LIMIT_SCALE * lim.j_max).tolist()
+        self.inp.synchronization = Synchronization.Time
+        # Ruckig, the eye's height along the axis
+        self.otg_s = Ruckig(1, self.dt)
+        self.inp_s = InputParameter(1)
+        self.out_s = OutputParameter(1)
+        self.inp_s.max_velocity = [loop.descent_v_mps]
+        self.inp_s.max_acceleration = [loop.descent_a_mps2]
+        self.inp_s.max_jerk = [loop.descent_j_mps3]
+        # checks
+        nominal = PlacementTask(self.p_nominal_top, np.array([0.0, 0.0, 1.0]), bollard, 0.0)
+        obstacles = [bollard_obstacle(nominal), quay_obstacle(cell)]
+        self.scene = build_scene(robot, obstacles, planning.collision_padding_m, planning.self_collision_padding_m)
+        extents = {
+            "bollard": float(np.hypot(0.5 * bollard.height_m, bollard.head_radius_m)),
+            "quay": 0.5 * float(np.linalg.norm(cell.quay.size_m)),
+        }
+        self.collisions = CollisionMonitor(self.scene, extents)
+        self.limits = LimitMonitor(robot, self.dt, planning.checks.limit_rtol, q0)
+        self.eye_radius = planning.eye_radius_m
+        self.margin = planning.eye_radius_m - bollard.head_radius_m
+        self.s_bottom = -(bollard.head_depth_m + planning.release_depth_m)
+
+    # -- helpers ---------------------------------------------------------------------------------------
+    def _eye(self, q: np.ndarray) -> np.ndarray:
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.tcp].translation.copy()
+
+    def _event(self, text: str) -> None:
+        self.result.events.append((self.t_s, text))
+
+    def _set_phase(self, phase: str) -> None:
+        self._event(f"{self.phase} -> {phase}")
+        self.phase = phase
+        self.phase_since = self.t_s
+        self.settled_since = None
+
+    def _abort(self, reason: str) -> None:
+        if self.result.outcome is None:
+            self.result.outcome, self.result.reason = "aborted", reason
+            self._event(f"abort: {reason}")
+        low = self.phase in ("descend", "release", "retreat") or self.s[0] < self.planning.clearance_m - 0.01
+        self._set_phase("lift" if low else "return")
+
+    def _s_step(self, s_goal: float) -> None:
+        self.inp_s.current_position = [float(self.s[0])]
+        self.inp_s.current_velocity = [float(self.s[1])]
+        self.inp_s.current_acceleration = [float(self.s[2])]
+        self.inp_s.target_position = [s_goal]
+        self.inp_s.target_velocity = [0.0]
+        self.inp_s.target_acceleration = [0.0]
+        self.otg_s.update(self.inp_s, self.out_s)
+        self.s = np.array([self.out_s.new_position[0], self.out_s.new_velocity[0], self.out_s.new_acceleration[0]])
+
+    def _target(self, pred: Prediction) -> tuple[np.ndarray, np.ndarray] | None:
+        """Joint target and its velocity for the eye at height ``s`` above the predicted head top."""
+        up = pred.up_base
+        R = eye_rotation(up, self.R_start)
+        p = pred.p_top_base + self.s[0] * up
+        v = pred.v_base + self.s[1] * up
+        q_near = self.state[0] if self.q_target is None else self.q_target
+        try:
+            solver = self.ik if self.q_target is not None else self.ik_full
+            q_t = solver.solve(pin.SE3(R, p), q_near).q
+        except IkError as exc:
+            if self.ik_failed_since is None:
+                self.ik_failed_since = self.t_s
+            if self.t_s - self.ik_failed_since > _IK_HOLD_S:
+                self._abort(f"no IK solution for the eye's target: {exc}")
+            return None
+        self.ik_failed_since = None
+        self.q_target = q_t
+        J = pin.computeFrameJacobian(self.model, self.data, q_t, self.tcp, pin.LOCAL_WORLD_ALIGNED)
+        qd_t = np.linalg.lstsq(J, np.concatenate([v, np.zeros(3)]), rcond=None)[0]
+        lim = _LIMIT_SCALE * self.robot.limits.v_max
+        return q_t, np.clip(qd_t, -0.9 * lim, 0.9 * lim)
+
+    def _ruckig(self, q_t: np.ndarray | None, qd_t: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q, qd, qdd = self.state
+        self.inp.current_position, self.inp.current_velocity, self.inp.current_acceleration = (
+            q.tolist(),
+            qd.tolist(),
+            qdd.tolist(),
+        )
+        if q_t is None:  # brake to a standstill wherever that is
+            self.inp.control_interface = ControlInterface.Velocity
+            self.inp.target_velocity = [0.0] * self.robot.nq
+        else:
+            assert qd_t is not None
+            self.inp.control_interface = ControlInterface.Position
+            self.inp.target_position = q_t.tolist()
+            self.inp.target_velocity = qd_t.tolist()
+        self.inp.target_acceleration = [0.0] * self.robot.nq
+        result = self.otg.update(self.inp, self.out)
+        if result not in (Result.Working, Result.Finished):
+            self.inp.synchronization = Synchronization.No
+            result = self.otg.update(self.inp, self.out)
+            self.inp.synchronization = Synchronization.Time
+            if result not in (Result.Working, Result.Finished):
+                raise RuntimeError(f"Ruckig refused the cycle's input ({result.name})")
+        return np.array(self.out.new_position), np.array(self.out.new_velocity), np.array(self.out.new_acceleration)
+
+    # -- the cycle ----------------------------------------------------------------------------------------
+    def _gates(self, pred: Prediction, eye: np.ndarray) -> tuple[float, float, float, bool]:
+        h, clearance = eye_clearance_m(eye, pred.p_top_base, pred.up_base, self.eye_radius, self.bollard.head_radius_m)
+        offset = self.margin - clearance
+        sigma = pred.sigma_across_m()
+        ok = self.loop.sigma_factor * sigma + self.loop.padding_m + offset <= self.margin
+        return h, offset, sigma, ok
+
+    def _hold(self, reason: str) -> None:
+        if self.hold_since is None:
+            self.hold_since = self.t_s
+            self._event(f"hold: {reason}")
+        if self.t_s - self.hold_since > self.loop.max_hold_s:
+            self._abort(f"held above for {self.loop.max_hold_s:.1f} s: {reason}")
+
+    def _advance_phase(
+        self, pred: Prediction, eye: np.ndarray, h: float, offset: float, sigma: float, ok: bool
+    ) -> None:
+        loop, planning = self.loop, self.planning
+        if pred.age_s > loop.max_blind_s and self.phase in ("approach", "hover", "descend"):
+            self._abort(f"no accepted measurement of the bollard for {pred.age_s:.2f} s")
+            return
+        if self.phase == "wait":
+            self._set_phase("approach")
+        elif self.phase == "approach":
+            target = pred.p_top_base + planning.clearance_m * pred.up_base
+            v_eye = np.zeros(3) if self.eye_prev is None else (eye - self.eye_prev) / self.dt
+            if (
+                np.linalg.norm(eye - target) < loop.track_tolerance_m
+                and np.linalg.norm(v_eye - pred.v_base) < _SPEED_MATCH_MPS
+            ):
+                self._set_phase("hover")
+        elif self.phase == "hover":
+            riding = np.linalg.norm(eye - (pred.p_top_base + self.s[0] * pred.up_base)) < loop.track_tolerance_m
+            if riding and ok:
+                self.hold_since = None
+                if self.settled_since is None:
+                    self.settled_since = self.t_s
+                if self.t_s - self.settled_since >= loop.settle_s and abs(self.s[0] - planning.clearance_m) < 1e-4:
+                    self._set_phase("descend")
+            else:
+                self.settled_since = None
+                self._hold(
+                    f"predicted {loop.sigma_factor:g} sigma {1e3 * loop.sigma_factor * sigma:.1f} mm + padding "
+                    f"{1e3 * loop.padding_m:.0f} mm + eye offset {1e3 * offset:.1f} mm exceed the eye's margin "
+                    f"{1e3 * self.margin:.0f} mm"
+                    if not ok
+                    else "the eye is not yet riding on the hover point"
+                )
+        elif self.phase == "descend":
+            if not ok:
+                self._event("gate failed in the descent: back up to hover")
+                self._set_phase("hover")
+            elif abs(self.s[0] - self.s_bottom) < 1e-5 and abs(self.s[1]) < 1e-6:
+                self._set_phase("release")
+                self.result.release_index = self.index + 1
+        elif self.phase == "release":
+            if self.t_s - self.phase_since >= planning.release_dwell_s:
+                self._set_phase("retreat")
+        elif self.phase in ("retreat", "lift"):
+            if abs(self.s[0] - planning.retreat_height_m) < 1e-5 and abs(self.s[1]) < 1e-6:
+                self._set_phase("return")
+
+    def step(self, pred: Prediction | None) -> Sample:
+        """The sample for the next cycle, ``t_s + dt``, from the prediction for that time (None before
+        any measurement). Raises nothing: refusals end the attempt as "aborted" with the reason."""
+        t_next = self.t_s + self.dt
+        q, _, _ = self.state
+        eye = self._eye(q)
+        h = offset = sigma = float("nan")
+        if pred is not None and self.phase not in ("return", "done", "stop"):
+            h, offset, sigma, ok = self._gates(pred, eye)
+            self._advance_phase(pred, eye, h, offset, sigma, ok)
+        elif pred is None and self.phase == "wait" and self.t_s - self.phase_since > self.loop.max_blind_s * 5:
+            self._abort("no bollard seen")
+        if self.t_s > self.loop.timeout_s and self.result.outcome is None:
+            self._abort(f"the attempt took longer than {self.loop.timeout_s:.0f} s")
+        s_goal = {
+            "descend": self.s_bottom,
+            "release": self.s_bottom,
+            "retreat": self.planning.retreat_height_m,
+            "lift": self.planning.retreat_height_m,
+        }.get(self.phase, self.planning.clearance_m)
+        if self.phase in ("hover", "descend", "release", "retreat", "lift"):
+            self._s_step(s_goal)
+        target: tuple[np.ndarray, np.ndarray] | None = None
+        if self.phase == "return":
+            target = (self.robot.q_observe, np.zeros(self.robot.nq))
+        elif self.phase in ("approach", "hover", "descend", "release", "retreat", "lift") and pred is not None:
+            target = self._target(pred)
+            if self.phase == "return":  # the IK failure aborted
+                target = (self.robot.q_observe, np.zeros(self.robot.nq))
+        if target is None and self.phase not in ("wait", "done"):
+            target = (self.state[0], np.zeros(self.robot.nq)) if self.phase != "stop" else None
+        if self.phase == "wait" or self.phase == "done":
+            target = (self.state[0], np.zeros(self.robot.nq))
+        new = self._ruckig(*(target if target is not None else (None, None)))
+        new = self._checked(new, pred, t_next)
+        if (
+            self.phase == "return"
+            and np.abs(new[0] - self.robot.q_observe).max() < 1e-6
+            and np.abs(new[1]).max() < 1e-6
+        ):
+            self._set_phase("done")
+            if self.result.outcome is None:
+                self.result.outcome = "placed"
+        if self.phase == "stop" and np.abs(new[1]).max() < 1e-9:
+            self._set_phase("done")
+        self.eye_prev = eye
+        self.state = new
+        self.t_s = t_next
+        self.index += 1
+        return Sample(t_next, new[0], new[1], new[2], self.phase, h, offset, sigma)
+
+    def _checked(
+        self, new: tuple[np.ndarray, np.ndarray, np.ndarray], pred: Prediction | None, t_s: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        q = new[0]
+        try:
+            self.limits.check(q, t_s)
+            if pred is not None:
+                task = PlacementTask(pred.p_top_base, pred.up_base, self.bollard, 0.0)
+                poses = {
+                    "bollard": bollard_obstacle(task).T_base_obstacle,
+                    "quay": _quay_pose_from_bollard(self.cell, pred, self.p_nominal_top),
+                }
+                self.collisions.check(q, poses, t_s)
+                if self.phase in ("hover", "descend"):
+                    h, clearance = eye_clearance_m(
+                        self._eye(q), pred.p_top_base, pred.up_base, self.eye_radius, self.bollard.head_radius_m
+                    )
+                    check_clearance(
+                        h, clearance, self.loop.sigma_factor * pred.sigma_across_m(), self.bollard.head_depth_m, t_s
+                    )
+        except InsufficientMargin as exc:
+            self._abort(str(exc))  # lift out along the axis; the sample itself is kinematically fine
+        except (LimitViolation, CollisionDetected) as exc:
+            if self.result.outcome is None:
+                self.result.outcome, self.result.reason = "aborted", str(exc)
+                self._event(f"stop: {exc}")
+            self.phase = "stop"
+            new = self._ruckig(None, None)
+            self.limits.check(new[0], t_s)
+        return new
