@@ -130,8 +130,8 @@ class LoopConfig:
     ``perception_latency_s``: transport + detection time from the last column used to the measurement
     being available [s] (the simulator's clock; the measured detection time is logged beside it).
     Gates and margins: ``sigma_factor`` k on the predicted 1-sigma (as the static plan's);
-    ``padding_m`` added to it [m]; ``track_tolerance_m``: the eye's largest offset from the moving
-    hover point before the descent starts [m]; ``settle_s``: how long it must hold there [s];
+    ``padding_m`` added to it [m]; ``track_tolerance_m``: the eye's largest offset across the axis from
+    the moving hover point before the descent starts [m] (along the axis: three times that); ``settle_s``: how long it must hold there [s];
     ``max_hold_s``: how long the eye may hold above waiting for the gate before the loop aborts [s];
     ``max_blind_s``: the longest time without an accepted measurement before the loop aborts [s];
     ``timeout_s``: the whole attempt [s]. Motion: ``descent_v_mps``/``descent_a_mps2``/``descent_j_mps3``:
@@ -145,7 +145,7 @@ class LoopConfig:
     perception_latency_s: float = 0.015
     sigma_factor: float = 3.0
     padding_m: float = 0.02
-    track_tolerance_m: float = 0.01
+    track_tolerance_m: float = 0.02
     settle_s: float = 0.3
     max_hold_s: float = 6.0
     max_blind_s: float = 0.6

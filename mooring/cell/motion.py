@@ -14,8 +14,8 @@ position would leave the orientation and the joint limits to IK afterwards), and
 hold for the quantities the controller is limited by. The descent's ``s(t)`` is its own 1-DoF online
 Ruckig profile (the static plan's line limits), so the eye goes down the moving axis jerk-limited.
 
-Gates: the descent starts once the eye has held within ``track_tolerance_m`` of the moving hover point
-for ``settle_s`` and ``k sigma + padding + offset <= eye radius - head radius`` (sigma: the predicted
+Gates: the descent starts once the eye has held within ``track_tolerance_m`` across the axis of the
+moving hover point (three times that along it) for ``settle_s`` and ``k sigma + padding + offset <= eye radius - head radius`` (sigma: the predicted
 1-sigma across the axis; offset: the eye's distance from the predicted axis); while that fails the eye
 goes back up and holds above, and after ``max_hold_s`` of holding (or ``max_blind_s`` without a
 measurement) the loop aborts: it lifts the eye along the axis if it is low, then returns to the
@@ -265,7 +265,7 @@ class OnlinePlacement:
             ):
                 self._set_phase("hover")
         elif self.phase == "hover":
-            riding = np.linalg.norm(eye - (pred.p_top_base + self.s[0] * pred.up_base)) < loop.track_tolerance_m
+            riding = offset < loop.track_tolerance_m and abs(h - self.s[0]) < 3.0 * loop.track_tolerance_m
             if riding and ok:
                 self.hold_since = None
                 if self.settled_since is None:

@@ -1,0 +1,140 @@
+"""``python -m mooring.cell``: the mooring cell's closed loop, on the simulator or on recorded frames.
+
+    python -m mooring.cell --source sim --sea-state moderate --seed 3 --json out/cell.json
+    python -m mooring.cell --source sim --motion motion.csv
+    python -m mooring.cell --source 'recording/*.pcd'         # with recording/frames.csv
+    python -m mooring.cell --source run.mcap                  # a ROS 2 bag (.mcap or a .db3 folder)
+    python -m mooring.cell --source sim --egm 127.0.0.1:6510  # setpoints to the controller link
+
+Exit codes: 0 placed, 2 bad input, 3 no bollard seen, 4 aborted (the reason on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from mooring.cell.config import LoopConfig, TrackerConfig, sea_state
+from mooring.cell.errors import CellError
+from mooring.errors import ExitCode
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m mooring.cell", description=__doc__.split("\n")[0])
+    p.add_argument("--source", default="sim", help="'sim', a folder or glob of PCD files, or a ROS 2 bag")
+    p.add_argument("--sea-state", default="moderate", help="calm | moderate | rough (simulator)")
+    p.add_argument("--motion", help="a ship-motion CSV instead of a sea state (simulator)")
+    p.add_argument("--seed", type=int, default=0, help="random phases of the sea, sensor noise (simulator)")
+    p.add_argument("--method", default=None, help="mfcm | 3dfm (default: the configuration's)")
+    p.add_argument("--config", default=None, help="site configuration (default config/mooring.toml)")
+    p.add_argument("--json", dest="json_out", help="write the log here")
+    p.add_argument("--egm", help="[HOST:]PORT of the controller link (default: a dry run)")
+    p.add_argument("--full-frame", action="store_true", help="wait for whole sweeps instead of the azimuth window")
+    p.add_argument("--frame-rate", type=float, default=None, help="lidar sweeps per second (default: the sea state's)")
+    p.add_argument("--preview", action="store_true", help="animate the log (not available yet)")
+    return p
+
+
+class _Refusal(Exception):
+    pass
+
+
+def _egm_sink(spec: str) -> object:
+    host, _, port = spec.rpartition(":")
+    try:
+        port_n = int(port)
+    except ValueError:
+        raise _Refusal(f"--egm {spec!r} is not [HOST:]PORT.") from None
+    if not 0 < port_n < 65536:
+        raise _Refusal(f"--egm port {port_n} is outside 1..65535.")
+    try:
+        from mooring.controller import egm  # type: ignore[import-not-found]  # the controller issue's package
+    except ImportError:
+        raise _Refusal(
+            "--egm needs the controller link (mooring.controller), which this checkout does not have yet."
+        ) from None
+    return egm.sink(host or "127.0.0.1", port_n)  # pragma: no cover - wired when the package lands
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _run(args)
+    except _Refusal as exc:
+        print(f"mooring.cell: {exc}", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+    except (CellError, ValueError, OSError) as exc:
+        print(f"mooring.cell: {exc}", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world
+    from mooring.cell.log import run_log, write_log
+    from mooring.cell.ship import TabulatedMotion
+    from mooring.cell.sinks import RealTimeSink, SetpointSink
+    from mooring.config import ConfigFileError
+    from mooring.pipeline import MooringPipeline
+
+    if args.preview:
+        raise _Refusal("--preview is not available yet; write --json and view the log instead.")
+    sea = sea_state(args.sea_state)
+    rate = args.frame_rate if args.frame_rate is not None else sea.sensor_rate_hz
+    loop = LoopConfig(frame_rate_hz=rate, window_processing=not args.full_frame)
+    tracker = TrackerConfig()
+    sink: SetpointSink | None = None
+    if args.egm:
+        sink = RealTimeSink(_egm_sink(args.egm))  # type: ignore[arg-type]
+    try:
+        app = MooringPipeline.from_config(args.config)
+    except ConfigFileError as exc:
+        raise _Refusal(str(exc)) from None
+    method = args.method or app.config.app.method
+    if method not in ("mfcm", "3dfm"):
+        raise _Refusal(f"--method {method!r} is not mfcm or 3dfm.")
+    if args.source == "sim":
+        motion = TabulatedMotion.from_csv(args.motion) if args.motion else motion_for(sea, args.seed)
+        world = sim_world(app, motion, loop, args.seed)
+        result = loop_attempt(app, world, loop, tracker, method, sink)
+        truth = world.truth
+    else:
+        from mooring.cell.run import run_loop
+        from mooring.cell.sources import open_source
+
+        source, q_start = open_source(args.source, app.robot, loop)
+        result = run_loop(app, source, loop, tracker, method, q_start, sink, recorded_joints=True)
+        truth = None
+    log = run_log(app, result, truth)
+    if args.json_out:
+        write_log(args.json_out, log)
+    found = sum(f.found for f in result.frames)
+    lat = [f.latency_s for f in result.frames if f.latency_s is not None]
+    cyc = np.array(result.cycle_ms)
+    print(f"outcome  {log['outcome']}" + (f": {log['reason']}" if log["reason"] else ""))
+    ri = log["release_index"]
+    release = "never" if ri is None else f"t = {log['t'][ri]:.3f} s (sample {ri})"
+    print(f"release  {release}")
+    print(
+        f"frames   {len(result.frames)}, bollard found in {found}; latency last column -> setpoint median "
+        f"{1e3 * np.median(lat) if lat else float('nan'):.1f} ms ({'window' if loop.window_processing else 'full sweep'})"
+    )
+    print(f"cycle    median {np.median(cyc):.3f} ms, p99 {np.percentile(cyc, 99):.3f} ms over {len(cyc)} cycles")
+    if truth is not None:
+        j = judge_loop(app, result)
+        miss = "n/a" if j.miss_m is None else f"{1e3 * j.miss_m:.1f} mm"
+        print(
+            f"truth    eye-to-axis miss at release {miss}; contact while held: {'YES' if j.contact else 'no'}; "
+            f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm"
+        )
+    if log["outcome"] == "placed":
+        return int(ExitCode.OK)
+    if found == 0:
+        return int(ExitCode.NOT_FOUND)
+    print(f"mooring.cell: aborted: {log['reason']}", file=sys.stderr)
+    return int(ExitCode.NO_PLAN)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

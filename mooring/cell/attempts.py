@@ -1,0 +1,122 @@
+"""One attempt on the simulated moving ship, by the closed loop or by today's static plan (the baseline).
+
+The static plan is ``MooringPipeline``'s: one frame at the observation pose at t = 0, perception, a plan
+from rest, executed open loop from the moment the frame's measurement is available, while the ship moves.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mooring.cell.config import LoopConfig, SeaState, TrackerConfig
+from mooring.cell.evaluate import Judgement, judge
+from mooring.cell.measure import process_frame
+from mooring.cell.run import RunResult, SimSource, run_loop, truth_for
+from mooring.cell.sensor import SimLidar, column_time_s, window_columns
+from mooring.cell.ship import Ship, ShipMotion, WaveMotion
+from mooring.cell.sinks import SetpointSink
+from mooring.pipeline import MooringPipeline
+from perception.sim import SimConfig
+from planning.errors import PlanningError
+
+Truth = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class SimWorld:
+    """The simulated ship and lidar of one seed, and the truth they imply."""
+
+    ship: Ship
+    lidar: SimLidar
+    truth: Truth
+
+
+def sim_world(app: MooringPipeline, motion: ShipMotion, loop: LoopConfig, seed: int) -> SimWorld:
+    ship = Ship(motion, tuple(float(v) for v in app.cell.quay.edge_direction))  # type: ignore[arg-type]
+    lidar = SimLidar(app.robot, app.cell, app.perception.model, ship, SimConfig(frame_rate_hz=loop.frame_rate_hz), seed)
+    return SimWorld(ship, lidar, truth_for(app, ship, lidar))
+
+
+def motion_for(sea: SeaState, seed: int) -> ShipMotion:
+    return WaveMotion.from_sea_state(sea, seed)
+
+
+def loop_attempt(
+    app: MooringPipeline,
+    world: SimWorld,
+    loop: LoopConfig,
+    tracker: TrackerConfig,
+    method: str,
+    sink: SetpointSink | None = None,
+) -> RunResult:
+    """The closed loop from rest at the observation pose."""
+    n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
+    result = run_loop(app, SimSource(world.lidar, loop, n_frames), loop, tracker, method, app.robot.q_observe, sink)
+    result.truth = world.truth
+    return result
+
+
+@dataclass(frozen=True)
+class StaticAttempt:
+    """The static plan's run: samples ``t`` (n,) [s] and ``q`` (n, nq), the release sample, why it failed."""
+
+    t: np.ndarray
+    q: np.ndarray
+    release_index: int | None
+    reason: str | None
+
+
+def static_attempt(app: MooringPipeline, world: SimWorld, loop: LoopConfig, method: str) -> StaticAttempt:
+    """Today's pipeline: scan at rest at t = 0, plan once, play the plan back open loop."""
+    q0 = app.robot.q_observe
+    cfg = world.lidar.config
+    cols = window_columns(-0.5 * np.pi, loop.window_half_deg, cfg)
+    frame = world.lidar.frame(0.0, cols, lambda t: np.tile(q0, (len(np.atleast_1d(t)), 1)))
+    res = process_frame(app, frame.scan, 0.0, lambda t: np.tile(q0, (len(np.atleast_1d(t)), 1)), method)
+    ready = float(column_time_s(cols, cfg).max()) + loop.perception_latency_s
+    if res.measurement is None or not res.detection.found:
+        return StaticAttempt(np.zeros(1), q0[None, :], None, f"no bollard in the first frame: {res.detection.reason}")
+    target = app.to_base(res.detection, q0)
+    try:
+        plan = app.plan(res.detection, target, q0)
+    except PlanningError as exc:
+        return StaticAttempt(np.zeros(1), q0[None, :], None, f"no plan: {exc}")
+    traj = plan.trajectory
+    assert traj is not None
+    n_wait = int(np.ceil(ready / traj.dt_s))
+    t = np.concatenate([np.arange(n_wait) * traj.dt_s, n_wait * traj.dt_s + traj.t])
+    q = np.vstack([np.tile(q0, (n_wait, 1)), traj.q])
+    return StaticAttempt(t, q, n_wait + traj.phases["release"][0], None)
+
+
+def judge_static(app: MooringPipeline, world: SimWorld, attempt: StaticAttempt) -> Judgement:
+    return judge(
+        app.robot,
+        attempt.t,
+        attempt.q,
+        attempt.release_index,
+        world.truth,
+        app.config.planning.eye_radius_m,
+        app.geometry.head_radius_m,
+        app.geometry.head_depth_m,
+    )
+
+
+def judge_loop(app: MooringPipeline, result: RunResult) -> Judgement:
+    from mooring.cell.log import samples_t_q
+
+    assert result.truth is not None
+    t, q = samples_t_q(result)
+    return judge(
+        app.robot,
+        t,
+        q,
+        result.outcome.release_index if result.outcome.outcome == "placed" else result.outcome.release_index,
+        result.truth,
+        app.config.planning.eye_radius_m,
+        app.geometry.head_radius_m,
+        app.geometry.head_depth_m,
+    )

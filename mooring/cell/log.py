@@ -1,0 +1,66 @@
+"""The ``--json`` log: exactly the issue's fields.
+
+``outcome`` ("placed" | "aborted"), ``reason``, ``dt_s``, ``t`` [s] and ``q`` [rad] (the commanded joints
+at every 4 ms sample, the start state first), ``release_index`` (the sample at which the eye is let go,
+null if never), ``T_tool0_eye`` (4x4: the eye's centre, z along its axis, in tool0), ``eye_inner_radius_m``,
+``head_radius_m``, ``head_depth_m``, ``frames`` (per frame: its time, found, the estimate in the base frame,
+latency), and for the simulator ``bollard_true`` with ``p_top_base`` and ``up_base`` at every sample.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mooring.cell.run import RunResult
+from mooring.pipeline import MooringPipeline
+from perception.evaluation.jsonable import jsonable
+from robots.kinematics import fk
+
+
+def samples_t_q(result: RunResult) -> tuple[np.ndarray, np.ndarray]:
+    """Times (n,) [s] and commanded joints (n, nq) [rad] of the log, the start state first."""
+    t = np.array([0.0] + [s.t_s for s in result.samples])
+    q = np.vstack([result.q_start[None, :]] + [s.q[None, :] for s in result.samples])
+    return t, q
+
+
+def T_tool0_eye(app: MooringPipeline) -> np.ndarray:
+    """The eye's pose in the flange frame (4x4), configuration-independent."""
+    r = app.robot
+    return np.linalg.inv(fk(r, r.q_observe, r.tool_frame)) @ fk(r, r.q_observe, r.tcp_frame)
+
+
+def run_log(
+    app: MooringPipeline, result: RunResult, truth: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None
+) -> dict[str, Any]:
+    t, q = samples_t_q(result)
+    bollard_true = None
+    if truth is not None:
+        p, up = truth(t)
+        bollard_true = {"p_top_base": p.tolist(), "up_base": up.tolist()}
+    return {
+        "outcome": result.outcome.outcome or "aborted",
+        "reason": result.outcome.reason,
+        "dt_s": result.dt_s,
+        "t": t.tolist(),
+        "q": q.tolist(),
+        "release_index": result.outcome.release_index,
+        "T_tool0_eye": T_tool0_eye(app).tolist(),
+        "eye_inner_radius_m": app.config.planning.eye_radius_m,
+        "head_radius_m": app.geometry.head_radius_m,
+        "head_depth_m": app.geometry.head_depth_m,
+        "frames": [f.as_dict() for f in result.frames],
+        "bollard_true": bollard_true,
+    }
+
+
+def write_log(path: str | Path, log: dict[str, Any]) -> None:
+    """Strict JSON (NaN/inf as null), parent folders created."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(jsonable(log), allow_nan=False))
