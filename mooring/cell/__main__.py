@@ -50,7 +50,7 @@ def _egm_sink(spec: str) -> object:
     if not 0 < port_n < 65536:
         raise _Refusal(f"--egm port {port_n} is outside 1..65535.")
     try:
-        from mooring.controller import egm  # type: ignore[import-not-found]  # the controller issue's package
+        from mooring.controller import egm  # the controller issue's package
     except ImportError:
         raise _Refusal(
             "--egm needs the controller link (mooring.controller), which this checkout does not have yet."

@@ -1,0 +1,154 @@
+"""The online placement against known bollard motion (no perception): placed without contact within the
+limits, and every abort path: too uncertain, blind, lost during the descent."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robots
+from mooring.cell.checks import CollisionMonitor, LimitMonitor
+from mooring.cell.config import LoopConfig, sea_state
+from mooring.cell.evaluate import judge
+from mooring.cell.motion import OnlinePlacement, Sample
+from mooring.cell.ship import Ship, WaveMotion
+from mooring.cell.tracker import Prediction
+from planning.collision import build_scene, check_path
+from planning.config import load_config
+from planning.errors import CollisionDetected, LimitViolation
+from planning.obstacles import cell_obstacles
+from planning.task import nominal_bollard, nominal_task
+from planning.types import Trajectory
+from planning.verify import check_limits
+from robots.cell import load_cell
+
+UP = np.array([0.0, 0.0, 1.0])
+
+
+@pytest.fixture(scope="module")
+def setting():
+    robot = robots.load("abb_irb4600")
+    cell = load_cell()
+    planning = load_config()
+    return robot, cell, planning, nominal_bollard(cell, planning)
+
+
+def known(ship: Ship, p_top: np.ndarray, sigma_m: float, age_s: float = 0.05):
+    def predict(t: float) -> Prediction:
+        p, up = ship.bollard_in_base(np.array([t, t + 1e-3]), p_top, UP)
+        return Prediction(t, p[0], (p[1] - p[0]) / 1e-3, up[0], sigma_m**2 * np.eye(3), age_s)
+
+    return predict
+
+
+def attempt(setting, predict, loop: LoopConfig, t_max_s: float = 25.0) -> tuple[OnlinePlacement, list[Sample]]:
+    robot, cell, planning, bollard = setting
+    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
+    samples = []
+    while op.phase != "done" and op.t_s < t_max_s:
+        samples.append(op.step(predict(op.t_s + loop.dt_s)))
+    return op, samples
+
+
+def trajectory(robot, op: OnlinePlacement, samples: list[Sample]) -> Trajectory:
+    q = np.vstack([robot.q_observe] + [s.q for s in samples])
+    t = np.arange(len(q)) * op.dt
+    return Trajectory(t, q, np.zeros_like(q), np.zeros_like(q), op.dt, robot.joint_names)
+
+
+def test_moderate_sea_known_motion_is_placed_within_limits_without_contact(setting) -> None:
+    robot, cell, planning, bollard = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("moderate"), seed=5))
+    op, samples = attempt(setting, known(ship, cell.p_base_head_top, 0.003), LoopConfig())
+    assert op.result.outcome == "placed" and op.result.reason is None
+    traj = trajectory(robot, op, samples)
+    check_limits(traj, robot, planning.checks.limit_rtol)  # planning's own whole-trajectory check agrees
+    assert np.abs(traj.q[-1] - robot.q_observe).max() < 1e-6  # back at the observation pose
+    phases = [s.phase for s in samples]
+    for a, b in [("approach", "hover"), ("hover", "descend"), ("descend", "release"), ("release", "retreat")]:
+        assert phases.index(a) < phases.index(b)
+
+    def truth(t):
+        return ship.bollard_in_base(t, cell.p_base_head_top, UP)
+
+    j = judge(robot, traj.t, traj.q, op.result.release_index, truth, planning.eye_radius_m, bollard.head_radius_m,
+              bollard.head_depth_m)  # fmt: skip
+    assert j.placed and not j.contact
+    assert j.miss_m is not None and j.miss_m < 0.01  # known motion: centred on the moving head
+    # the eye went down the moving axis: while level with the head it stayed centred
+    assert j.min_clearance_m > planning.eye_radius_m - bollard.head_radius_m - 0.015
+    # and it was released at the planned depth below the moving head top
+    rel = samples[op.result.release_index - 1]
+    assert rel.h_m == pytest.approx(-(bollard.head_depth_m + planning.release_depth_m), abs=0.01)
+
+
+def test_too_uncertain_holds_above_then_aborts_with_the_reason(setting) -> None:
+    robot, cell, _, _ = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=1))
+    op, samples = attempt(setting, known(ship, cell.p_base_head_top, 0.04), LoopConfig(max_hold_s=1.0))
+    assert op.result.outcome == "aborted" and op.result.release_index is None
+    assert "exceed the eye's margin" in op.result.reason and "held above" in op.result.reason
+    assert "descend" not in {s.phase for s in samples}
+    assert np.abs(samples[-1].q - robot.q_observe).max() < 1e-6 and samples[-1].phase == "done"
+
+
+def test_blind_tracker_aborts(setting) -> None:
+    _, cell, _, _ = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=1))
+    op, _ = attempt(setting, known(ship, cell.p_base_head_top, 0.003, age_s=1.0), LoopConfig(max_blind_s=0.6))
+    assert op.result.outcome == "aborted" and "no accepted measurement" in op.result.reason
+
+
+def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> None:
+    """The bollard is lost half-way down: the covariance grows, the gate closes, the eye goes back up the
+    axis to hover, holds, and after max_hold_s the attempt is aborted: never a release."""
+    _, cell, _, _ = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=2))
+    base = known(ship, cell.p_base_head_top, 0.003)
+    state = {"t_lost": None}
+
+    def predict(t: float) -> Prediction:
+        p = base(t)
+        if state["t_lost"] is None:
+            return p
+        grown = 0.003 + 0.2 * (t - state["t_lost"])  # 20 cm/s growth of 1 sigma while blind
+        return Prediction(t, p.p_top_base, p.v_base, p.up_base, grown**2 * np.eye(3), p.age_s)
+
+    robot, _, planning, bollard = setting
+    op = OnlinePlacement(robot, cell, bollard, planning, LoopConfig(max_hold_s=0.5), robot.q_observe)
+    samples = []
+    while op.phase != "done" and op.t_s < 25.0:
+        if op.phase == "descend" and samples and samples[-1].h_m < 0.02 and state["t_lost"] is None:
+            state["t_lost"] = op.t_s
+        samples.append(op.step(predict(op.t_s + op.dt)))
+    assert op.result.outcome == "aborted" and op.result.release_index is None
+    h_after = [s.h_m for s in samples if s.t_s > state["t_lost"] and np.isfinite(s.h_m)]
+    assert max(h_after) > 0.09  # back up above the head before giving up
+    assert any(e.startswith("gate failed in the descent") for _, e in op.result.events)
+
+
+def test_collision_monitor_agrees_with_planning_on_a_colliding_path(setting) -> None:
+    robot, cell, planning, bollard = setting
+    task = nominal_task(cell, planning, 0.01)
+    scene = build_scene(robot, cell_obstacles(task, cell), planning.collision_padding_m, 0.005)
+    q_down = robot.q_observe + np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])  # the elbow folds the gripper into the arm
+    path = robot.q_observe + np.linspace(0.0, 1.0, 200)[:, None] * (q_down - robot.q_observe)
+    with pytest.raises(CollisionDetected) as planned:
+        check_path(scene, path, 0.004)
+    monitor = CollisionMonitor(build_scene(robot, cell_obstacles(task, cell), planning.collision_padding_m, 0.005),
+                               {"bollard": 0.3, "quay": 4.3})  # fmt: skip
+    poses = {}
+    with pytest.raises(CollisionDetected) as online:
+        for k, q in enumerate(path):
+            monitor.check(q, poses, k * 0.004)
+    assert online.value.t_s == pytest.approx(planned.value.t_s, abs=0.004 * 3)
+    assert monitor.n_queries < 200 * len(scene.pair_names) / 4  # the motion bound skipped most queries
+
+
+def test_limit_monitor_names_the_joint(setting) -> None:
+    robot = setting[0]
+    mon = LimitMonitor(robot, 0.004, 1e-6, robot.q_observe)
+    step = robot.q_observe.copy()
+    step[2] += 0.01  # 2.5 rad/s on joint 3, beyond 1.5 rad/s
+    with pytest.raises(LimitViolation, match="joint_3"):
+        mon.check(step, 0.004)
