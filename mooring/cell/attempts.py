@@ -69,27 +69,55 @@ class StaticAttempt:
     reason: str | None
 
 
-def static_attempt(app: MooringPipeline, world: SimWorld, loop: LoopConfig, method: str) -> StaticAttempt:
-    """Today's pipeline: scan at rest at t = 0, plan once, play the plan back open loop."""
+def static_attempt(
+    app: MooringPipeline, world: SimWorld, loop: LoopConfig, method: str, max_wait_s: float = 3.0
+) -> StaticAttempt:
+    """Today's pipeline: scan at rest from t = 0 (a sweep every frame until the bollard is found, at most
+    ``max_wait_s``), plan once, play the plan back open loop.
+
+    The planner is given the quay where it was at the scan (the cell's quay moved by the measured
+    bollard's offset from its nominal place): the most favourable static baseline, right at the moment of
+    its scan, so that what it misses is the motion during the plan's execution only (with the cell's fixed
+    quay its keep-out checks refuse most frames on a moving ship outright).
+    """
+    import dataclasses
+
     q0 = app.robot.q_observe
     cfg = world.lidar.config
     cols = window_columns(-0.5 * np.pi, loop.window_half_deg, cfg)
-    frame = world.lidar.frame(0.0, cols, lambda t: np.tile(q0, (len(np.atleast_1d(t)), 1)))
-    res = process_frame(app, frame.scan, 0.0, lambda t: np.tile(q0, (len(np.atleast_1d(t)), 1)), method)
-    ready = float(column_time_s(cols, cfg).max()) + loop.perception_latency_s
-    if res.measurement is None or not res.detection.found:
-        return StaticAttempt(np.zeros(1), q0[None, :], None, f"no bollard in the first frame: {res.detection.reason}")
-    target = app.to_base(res.detection, q0)
-    try:
-        plan = app.plan(res.detection, target, q0)
-    except PlanningError as exc:
-        return StaticAttempt(np.zeros(1), q0[None, :], None, f"no plan: {exc}")
-    traj = plan.trajectory
-    assert traj is not None
-    n_wait = int(np.ceil(ready / traj.dt_s))
-    t = np.concatenate([np.arange(n_wait) * traj.dt_s, n_wait * traj.dt_s + traj.t])
-    q = np.vstack([np.tile(q0, (n_wait, 1)), traj.q])
-    return StaticAttempt(t, q, n_wait + traj.phases["release"][0], None)
+
+    def still(t: np.ndarray) -> np.ndarray:
+        return np.tile(q0, (len(np.atleast_1d(t)), 1))
+
+    reason = "no frame"
+    for k in range(int(max_wait_s * cfg.frame_rate_hz) + 1):
+        t_start = k / cfg.frame_rate_hz
+        frame = world.lidar.frame(t_start, cols, still)
+        res = process_frame(app, frame.scan, t_start, still, method)
+        if res.measurement is None or not res.detection.found:
+            reason = f"no bollard in the frames of the first {max_wait_s:.0f} s: {res.detection.reason}"
+            continue
+        ready = t_start + float(column_time_s(cols, cfg).max()) + loop.perception_latency_s
+        target = app.to_base(res.detection, q0)
+        shift = target.p_base_axis_top - app.cell.p_base_head_top
+        quay = app.cell.quay
+        moved = dataclasses.replace(
+            quay,
+            edge_point_xy_m=tuple(float(v) for v in np.asarray(quay.edge_point_xy_m) + shift[:2]),
+            top_z_m=quay.top_z_m + float(shift[2]),
+        )
+        static_app = MooringPipeline(app.config, app.perception, app.robot, dataclasses.replace(app.cell, quay=moved))
+        try:
+            plan = static_app.plan(res.detection, target, q0)
+        except PlanningError as exc:
+            return StaticAttempt(np.zeros(1), q0[None, :], None, f"no plan: {exc}")
+        traj = plan.trajectory
+        assert traj is not None
+        n_wait = int(np.ceil(ready / traj.dt_s))
+        t = np.concatenate([np.arange(n_wait) * traj.dt_s, n_wait * traj.dt_s + traj.t])
+        q = np.vstack([np.tile(q0, (n_wait, 1)), traj.q])
+        return StaticAttempt(t, q, n_wait + traj.phases["release"][0], None)
+    return StaticAttempt(np.zeros(1), q0[None, :], None, reason)
 
 
 def judge_static(app: MooringPipeline, world: SimWorld, attempt: StaticAttempt) -> Judgement:

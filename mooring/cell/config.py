@@ -92,8 +92,11 @@ def sea_state(name: str) -> SeaState:
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """The bollard tracker (constant-velocity Kalman filter on the head top and on the axis tilt).
+    """The bollard tracker (Kalman filters on the head top and on the axis tilt).
 
+    ``model``: the head top's motion model, "ca" (constant acceleration, white jerk of density
+    ``jerk_sigma_mps3^2`` [m/s^3]: it estimates the swell's acceleration, which the loop feeds forward)
+    or "cv" (constant velocity, white acceleration ``accel_sigma_mps2``);
     ``accel_sigma_mps2``: white-acceleration process noise of the head top [m/s^2] (the swell's
     acceleration: moderate heave 0.12 m/s^2, rough 0.4 m/s^2); ``tilt_accel_sigma_radps2`` the same for
     the axis tilt [rad/s^2]; ``meas_sigma_floor_m``: the smallest 1-sigma accepted from perception [m];
@@ -103,7 +106,9 @@ class TrackerConfig:
     initial velocity's 1-sigma [m/s].
     """
 
+    model: str = "ca"
     accel_sigma_mps2: float = 0.15
+    jerk_sigma_mps3: float = 0.5
     tilt_accel_sigma_radps2: float = 0.05
     meas_sigma_floor_m: float = 0.004
     tilt_sigma_rad: float = 0.01
@@ -115,7 +120,9 @@ class TrackerConfig:
         _positive(
             self, "accel_sigma_mps2", "tilt_accel_sigma_radps2", "meas_sigma_floor_m", "tilt_sigma_rad", "gate_chi2"
         )
-        _positive(self, "init_speed_sigma_mps")
+        _positive(self, "init_speed_sigma_mps", "jerk_sigma_mps3")
+        if self.model not in ("cv", "ca"):
+            raise CellConfigError("model", self.model, "must be 'cv' or 'ca'")
         if not isinstance(self.reset_after_rejects, int) or self.reset_after_rejects < 1:
             raise CellConfigError("reset_after_rejects", self.reset_after_rejects, "must be an integer >= 1")
 

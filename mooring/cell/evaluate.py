@@ -5,7 +5,7 @@ radius r_h from its top down to its underside (``head_depth_m``). While the eye'
 the head (height above the true top in ``[-head_depth, 0]``) its rim passes through the head when its
 centre's distance d from the true axis lies between ``r_e - r_h`` and ``r_e + r_h`` (beyond, the whole
 ring is beside the head: no contact; the arm's links are the collision checks' business). ``miss`` is that distance at the release sample: the
-eye lands around the head when it is below ``r_e - r_h``.
+eye is placed when it is let go below the head's underside with ``miss < r_e - r_h``.
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ class Judgement:
     contact: bool
     min_clearance_m: float
     miss_m: float | None
+    release_height_m: float | None
     time_to_place_s: float | None
     placed: bool
 
@@ -54,13 +55,19 @@ def judge(
     clearance = eye_radius_m - head_radius_m - offset
     min_clearance = float(clearance[level].min()) if level.any() else float("inf")
     contact = bool(level.any() and min_clearance < 0.0)
-    miss = None
+    miss = height = None
     if release_index is not None:
         _, p_rel = frame_placements(robot, q[release_index : release_index + 1], robot.tcp_frame)
         p, u = truth(t_s[release_index : release_index + 1])
         r = p_rel[0] - p[0]
-        miss = float(np.linalg.norm(r - (r @ u[0]) * u[0]))
-    placed = release_index is not None and not contact and miss is not None and miss < eye_radius_m - head_radius_m
-    return Judgement(
-        contact, min_clearance, miss, None if release_index is None else float(t_s[release_index]), bool(placed)
+        height = float(r @ u[0])
+        miss = float(np.linalg.norm(r - height * u[0]))
+    placed = (
+        not contact
+        and miss is not None
+        and height is not None
+        and miss < eye_radius_m - head_radius_m
+        and height < -head_depth_m
     )
+    t_place = None if release_index is None else float(t_s[release_index])
+    return Judgement(contact, min_clearance, miss, height, t_place, bool(placed))

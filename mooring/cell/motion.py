@@ -184,12 +184,15 @@ class OnlinePlacement:
         self.otg_s.update(self.inp_s, self.out_s)
         self.s = np.array([self.out_s.new_position[0], self.out_s.new_velocity[0], self.out_s.new_acceleration[0]])
 
-    def _target(self, pred: Prediction) -> tuple[np.ndarray, np.ndarray] | None:
-        """Joint target and its velocity for the eye at height ``s`` above the predicted head top."""
+    def _target(self, pred: Prediction) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Joint target, its velocity and acceleration for the eye at height ``s`` above the predicted
+        head top (the acceleration fed forward: without it Ruckig's pursuit of a heaving target lags by
+        centimetres in a rough sea)."""
         up = pred.up_base
         R = eye_rotation(up, self.R_start)
         p = pred.p_top_base + self.s[0] * up
-        v = pred.v_base + self.s[1] * up
+        v = pred.v_base + self.s[1] * up + self.s[0] * pred.up_rate_base
+        omega = np.cross(up, pred.up_rate_base)  # the eye's z (= -up) turns with the axis
         q_near = self.state[0] if self.q_target is None else self.q_target
         try:
             solver = self.ik if self.q_target is not None else self.ik_full
@@ -203,11 +206,17 @@ class OnlinePlacement:
         self.ik_failed_since = None
         self.q_target = q_t
         J = pin.computeFrameJacobian(self.model, self.data, q_t, self.tcp, pin.LOCAL_WORLD_ALIGNED)
-        qd_t = np.linalg.lstsq(J, np.concatenate([v, np.zeros(3)]), rcond=None)[0]
-        lim = _LIMIT_SCALE * self.robot.limits.v_max
-        return q_t, np.clip(qd_t, -0.9 * lim, 0.9 * lim)
+        lim = self.robot.limits
+        qd_t = np.clip(np.linalg.solve(J, np.concatenate([v, omega])), -0.9 * lim.v_max, 0.9 * lim.v_max)
+        a = pred.a_base + self.s[2] * up + 2.0 * self.s[1] * pred.up_rate_base
+        pin.forwardKinematics(self.model, self.data, q_t, qd_t, np.zeros(self.robot.nq))
+        bias = pin.getFrameClassicalAcceleration(self.model, self.data, self.tcp, pin.LOCAL_WORLD_ALIGNED)
+        qdd_t = np.linalg.solve(J, np.concatenate([a - bias.linear, -bias.angular]))
+        return q_t, qd_t, np.clip(qdd_t, -0.5 * lim.a_max, 0.5 * lim.a_max)
 
-    def _ruckig(self, q_t: np.ndarray | None, qd_t: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _ruckig(
+        self, q_t: np.ndarray | None, qd_t: np.ndarray | None, qdd_t: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         q, qd, qdd = self.state
         self.inp.current_position, self.inp.current_velocity, self.inp.current_acceleration = (
             q.tolist(),
@@ -222,7 +231,7 @@ class OnlinePlacement:
             self.inp.control_interface = ControlInterface.Position
             self.inp.target_position = q_t.tolist()
             self.inp.target_velocity = qd_t.tolist()
-        self.inp.target_acceleration = [0.0] * self.robot.nq
+        self.inp.target_acceleration = [0.0] * self.robot.nq if qdd_t is None else qdd_t.tolist()
         result = self.otg.update(self.inp, self.out)
         if result not in (Result.Working, Result.Finished):
             self.inp.synchronization = Synchronization.No
@@ -285,7 +294,11 @@ class OnlinePlacement:
             if not ok:
                 self._event("gate failed in the descent: back up to hover")
                 self._set_phase("hover")
-            elif abs(self.s[0] - self.s_bottom) < 1e-5 and abs(self.s[1]) < 1e-6:
+            elif (
+                abs(self.s[0] - self.s_bottom) < 1e-5
+                and abs(self.s[1]) < 1e-6
+                and abs(h - self.s_bottom) < loop.track_tolerance_m
+            ):
                 self._set_phase("release")
                 self.result.release_index = self.index + 1
         elif self.phase == "release":
@@ -317,18 +330,19 @@ class OnlinePlacement:
         }.get(self.phase, self.planning.clearance_m)
         if self.phase in ("hover", "descend", "release", "retreat", "lift"):
             self._s_step(s_goal)
-        target: tuple[np.ndarray, np.ndarray] | None = None
+        zero = np.zeros(self.robot.nq)
+        target: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if self.phase == "return":
-            target = (self.robot.q_observe, np.zeros(self.robot.nq))
+            target = (self.robot.q_observe, zero, zero)
         elif self.phase in ("approach", "hover", "descend", "release", "retreat", "lift") and pred is not None:
             target = self._target(pred)
             if self.phase == "return":  # the IK failure aborted
-                target = (self.robot.q_observe, np.zeros(self.robot.nq))
+                target = (self.robot.q_observe, zero, zero)
         if target is None and self.phase not in ("wait", "done"):
-            target = (self.state[0], np.zeros(self.robot.nq)) if self.phase != "stop" else None
+            target = (self.state[0], zero, zero) if self.phase != "stop" else None
         if self.phase == "wait" or self.phase == "done":
-            target = (self.state[0], np.zeros(self.robot.nq))
-        new = self._ruckig(*(target if target is not None else (None, None)))
+            target = (self.state[0], zero, zero)
+        new = self._ruckig(*(target if target is not None else (None, None, None)))
         new = self._checked(new, pred, t_next)
         if (
             self.phase == "return"

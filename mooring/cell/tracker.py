@@ -13,54 +13,67 @@ at every 4 ms cycle, at the time the next setpoint takes effect.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from mooring.cell.config import TrackerConfig
 
 
-class ConstantVelocityKF:
-    """A constant-velocity Kalman filter of ``n`` independent axes with full measurement covariance.
+class KinematicKF:
+    """A Kalman filter of ``n`` independent axes, each a chain of ``order + 1`` derivatives (value, rate,
+    and for ``order = 2`` acceleration) driven by white noise of the highest derivative's rate (spectral
+    density ``sigma^2``), with a full measurement covariance on the values.
 
     The state is held at ``t_s`` (the last update); ``predict(t)`` gives it at any later time without
-    changing it. Units are the caller's: value [u], rate [u/s], ``accel_sigma`` [u/s^2 / sqrt(Hz)].
+    changing it. Units are the caller's: value [u], rate [u/s], ``sigma`` [u/s^(order+1) / sqrt(Hz)].
     """
 
-    def __init__(self, n: int, accel_sigma: float, init_rate_sigma: float) -> None:
+    def __init__(self, n: int, sigma: float, init_rate_sigma: float, order: int = 1) -> None:
+        if order not in (1, 2):
+            raise ValueError(f"order must be 1 (constant velocity) or 2 (constant acceleration), not {order}")
         self.n = n
-        self.accel_sigma = float(accel_sigma)
+        self.order = order
+        self.m = order + 1  # states per axis
+        self.sigma = float(sigma)
         self.init_rate_sigma = float(init_rate_sigma)
         self.t_s = float("nan")
-        self.x = np.zeros(2 * n)
-        self.P = np.eye(2 * n)
-        self.H = np.hstack([np.eye(n), np.zeros((n, n))])
+        self.x = np.zeros(self.m * n)
+        self.P = np.eye(self.m * n)
+        self.H = np.hstack([np.eye(n)] + [np.zeros((n, n))] * order)
 
     @property
     def initialized(self) -> bool:
         return bool(np.isfinite(self.t_s))
 
     def reset(self, t_s: float, z: np.ndarray, R: np.ndarray) -> None:
-        """Start from the measurement ``z`` (n,) with covariance ``R`` (n, n) at ``t_s`` [s], rate 0."""
+        """Start from the measurement ``z`` (n,) with covariance ``R`` (n, n) at ``t_s`` [s], at rest."""
         n = self.n
         self.t_s = float(t_s)
-        self.x = np.concatenate([np.asarray(z, float), np.zeros(n)])
-        self.P = np.zeros((2 * n, 2 * n))
+        self.x = np.concatenate([np.asarray(z, float), np.zeros(self.order * n)])
+        self.P = np.zeros((self.m * n, self.m * n))
         self.P[:n, :n] = R
-        self.P[n:, n:] = self.init_rate_sigma**2 * np.eye(n)
+        self.P[n : 2 * n, n : 2 * n] = self.init_rate_sigma**2 * np.eye(n)
+        if self.order == 2:  # the acceleration: as uncertain as a rate change of init_rate_sigma per second
+            self.P[2 * n :, 2 * n :] = self.init_rate_sigma**2 * np.eye(n)
 
     def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        n, q = self.n, self.accel_sigma**2
-        F = np.eye(2 * n)
-        F[:n, n:] = dt * np.eye(n)
-        Q = np.zeros((2 * n, 2 * n))
-        Q[:n, :n] = q * dt**3 / 3.0 * np.eye(n)
-        Q[:n, n:] = Q[n:, :n] = q * dt**2 / 2.0 * np.eye(n)
-        Q[n:, n:] = q * dt * np.eye(n)
-        return F, Q
+        n, m, q = self.n, self.m, self.sigma**2
+        f = np.array([[dt ** (j - i) / math.factorial(j - i) if j >= i else 0.0 for j in range(m)] for i in range(m)])
+        top = 2 * self.order + 1
+        qb = np.array(
+            [
+                [q * dt ** (top - i - j) / (math.factorial(self.order - i) * math.factorial(self.order - j) * (top - i - j))
+                 for j in range(m)]
+                for i in range(m)
+            ]
+        )  # fmt: skip
+        eye = np.eye(n)
+        return np.kron(f, eye), np.kron(qb, eye)
 
     def predict(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """State (2n,) and covariance (2n, 2n) at ``t_s`` (>= the last update's time) [s]."""
+        """State (m n,) and covariance at ``t_s`` (>= the last update's time) [s]."""
         dt = max(0.0, float(t_s) - self.t_s)
         F, Q = self._transition(dt)
         return F @ self.x, F @ self.P @ F.T + Q
@@ -78,10 +91,15 @@ class ConstantVelocityKF:
         y = np.asarray(z, float) - self.H @ x
         S = self.H @ P @ self.H.T + R
         K = np.linalg.solve(S, self.H @ P).T
-        I_KH = np.eye(2 * self.n) - K @ self.H
+        I_KH = np.eye(len(x)) - K @ self.H
         self.x = x + K @ y
         self.P = I_KH @ P @ I_KH.T + K @ R @ K.T
         self.t_s = float(t_s)
+
+
+def ConstantVelocityKF(n: int, accel_sigma: float, init_rate_sigma: float) -> KinematicKF:
+    """The constant-velocity filter (white acceleration of density ``accel_sigma^2``)."""
+    return KinematicKF(n, accel_sigma, init_rate_sigma, order=1)
 
 
 @dataclass(frozen=True)
@@ -98,8 +116,10 @@ class Measurement:
 @dataclass(frozen=True)
 class Prediction:
     """The tracker's belief at ``t_s`` [s]: head top ``p_top_base`` (3,) [m] and its velocity ``v_base``
-    (3,) [m/s], axis ``up_base`` (3,) (unit), position covariance ``P_pos`` (3, 3) [m^2], and the time
-    since the last accepted measurement ``age_s`` [s]."""
+    (3,) [m/s] and acceleration ``a_base`` (3,) [m/s^2] (zero for the constant-velocity model), axis
+    ``up_base`` (3,) (unit), position covariance ``P_pos`` (3, 3) [m^2], the time
+    since the last accepted measurement ``age_s`` [s], and the axis' rate of change ``up_rate_base`` (3,)
+    [1/s]."""
 
     t_s: float
     p_top_base: np.ndarray
@@ -107,6 +127,8 @@ class Prediction:
     up_base: np.ndarray
     P_pos: np.ndarray
     age_s: float
+    up_rate_base: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    a_base: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def sigma_across_m(self) -> float:
         """The largest 1-sigma [m] of the head top across its axis (what the eye's margin must absorb)."""
@@ -134,8 +156,10 @@ class BollardTracker:
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
-        self.position = ConstantVelocityKF(3, config.accel_sigma_mps2, config.init_speed_sigma_mps)
-        self.tilt = ConstantVelocityKF(2, config.tilt_accel_sigma_radps2, 0.1)
+        order = 2 if config.model == "ca" else 1
+        sigma = config.jerk_sigma_mps3 if order == 2 else config.accel_sigma_mps2
+        self.position = KinematicKF(3, sigma, config.init_speed_sigma_mps, order)
+        self.tilt = KinematicKF(2, config.tilt_accel_sigma_radps2, 0.1, order=1)
         self.rejects_in_a_row = 0
 
     @property
@@ -176,12 +200,16 @@ class BollardTracker:
             raise ValueError("the tracker has no measurement yet")
         x, P = self.position.predict(t_s)
         tx, _ = self.tilt.predict(t_s)
-        up = np.array([tx[0], tx[1], 1.0])
+        w = np.array([tx[0], tx[1], 1.0])
+        up = w / np.linalg.norm(w)
+        up_rate = (np.eye(3) - np.outer(up, up)) @ np.array([tx[2], tx[3], 0.0]) / np.linalg.norm(w)
         return Prediction(
             t_s=float(t_s),
             p_top_base=x[:3],
-            v_base=x[3:],
-            up_base=up / np.linalg.norm(up),
+            v_base=x[3:6],
+            up_base=up,
             P_pos=P[:3, :3],
             age_s=float(t_s) - self.position.t_s,
+            up_rate_base=up_rate,
+            a_base=x[6:9] if self.position.order == 2 else np.zeros(3),
         )
