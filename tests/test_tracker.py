@@ -37,11 +37,14 @@ def test_constant_velocity_is_followed_exactly() -> None:
     assert x[1] == pytest.approx(0.3, abs=1e-3)
 
 
+@pytest.mark.parametrize("model", ["cv", "ca"])
 @pytest.mark.parametrize("sigma_m, ratio", [(0.005, 0.9), (0.0005, 0.3)])
-def test_swell_prediction_beats_the_last_measurement_and_is_consistent(sigma_m: float, ratio: float) -> None:
+def test_swell_prediction_beats_the_last_measurement_and_is_consistent(
+    model: str, sigma_m: float, ratio: float
+) -> None:
     """10 Hz frames with noise; predicted 60 ms ahead (the latency to the next setpoint) after each frame.
     With 5 mm noise the filter's gain is mostly smoothing; nearly noise-free, mostly the prediction."""
-    tracker = BollardTracker(TrackerConfig())
+    tracker = BollardTracker(TrackerConfig(model=model))
     times = np.arange(0.0, 16.0, 0.1)
     errors, held, normalised = [], [], []
     for m in measurements(times, sigma_m, seed=1):
@@ -116,3 +119,15 @@ def test_measurements_must_not_go_back_in_time() -> None:
     tracker.update(Measurement(1.0, P0, UP, 0.005))
     with pytest.raises(ValueError, match="older than the track"):
         tracker.update(Measurement(0.5, P0, UP, 0.005))
+
+
+def test_constant_acceleration_model_estimates_the_swell_acceleration() -> None:
+    """What the loop feeds forward to Ruckig: the heave's acceleration (0.2 m at 8 s: peak 0.12 m/s^2)."""
+    tracker = BollardTracker(TrackerConfig(model="ca"))
+    errors = []
+    for m in measurements(np.arange(0.0, 16.0, 0.1), 0.001, seed=4):
+        tracker.update(m)
+        if m.t_s > 4.0:
+            truth = -0.2 * (2 * np.pi / 8.0) ** 2 * np.sin(2 * np.pi * m.t_s / 8.0)
+            errors.append(tracker.predict(m.t_s).a_base[2] - truth)
+    assert np.sqrt(np.mean(np.square(errors))) < 0.04  # a third of the peak, against zero for the CV model

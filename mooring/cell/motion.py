@@ -25,6 +25,7 @@ it is returned; a failed limit or collision check stops the arm (Ruckig to zero 
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -115,6 +116,7 @@ class OnlinePlacement:
         self.phase = "wait"
         self.result = Outcome()
         self.index = 0  # index of the current sample (0 = the start state)
+        self.stage_s: dict[str, float] = {"ik": 0.0, "ruckig": 0.0, "checks": 0.0}  # the last cycle's [s]
         self.q_target: np.ndarray | None = None
         self.ik_failed_since: float | None = None
         self.hold_since: float | None = None
@@ -312,6 +314,7 @@ class OnlinePlacement:
         """The sample for the next cycle, ``t_s + dt``, from the prediction for that time (None before
         any measurement). Raises nothing: refusals end the attempt as "aborted" with the reason."""
         t_next = self.t_s + self.dt
+        self.stage_s["ik"] = 0.0
         q, _, _ = self.state
         eye = self._eye(q)
         h = offset = sigma = float("nan")
@@ -335,15 +338,20 @@ class OnlinePlacement:
         if self.phase == "return":
             target = (self.robot.q_observe, zero, zero)
         elif self.phase in ("approach", "hover", "descend", "release", "retreat", "lift") and pred is not None:
+            c0 = time.perf_counter()
             target = self._target(pred)
+            self.stage_s["ik"] = time.perf_counter() - c0
             if self.phase == "return":  # the IK failure aborted
                 target = (self.robot.q_observe, zero, zero)
         if target is None and self.phase not in ("wait", "done"):
             target = (self.state[0], zero, zero) if self.phase != "stop" else None
         if self.phase == "wait" or self.phase == "done":
             target = (self.state[0], zero, zero)
+        c1 = time.perf_counter()
         new = self._ruckig(*(target if target is not None else (None, None, None)))
+        c2 = time.perf_counter()
         new = self._checked(new, pred, t_next)
+        self.stage_s["ruckig"], self.stage_s["checks"] = c2 - c1, time.perf_counter() - c2
         if (
             self.phase == "return"
             and np.abs(new[0] - self.robot.q_observe).max() < 1e-6
