@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world
+    from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world, start_pose
     from mooring.cell.log import run_log, write_log
     from mooring.cell.ship import TabulatedMotion
     from mooring.cell.sinks import RealTimeSink, SetpointSink
@@ -97,7 +97,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.source == "sim":
         motion = TabulatedMotion.from_csv(args.motion) if args.motion else motion_for(sea, args.seed)
         world = sim_world(app, motion, loop, args.seed)
-        result = loop_attempt(app, world, loop, tracker, method, sink)
+        q_start = start_pose(app, None if args.motion else sea)
+        result = loop_attempt(app, world, loop, tracker, method, sink, q_start)
         truth = world.truth
     else:
         from mooring.cell.run import run_loop

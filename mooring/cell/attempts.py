@@ -44,6 +44,31 @@ def motion_for(sea: SeaState, seed: int) -> ShipMotion:
     return WaveMotion.from_sea_state(sea, seed)
 
 
+def head_envelope_m(sea: SeaState, p_top_base: np.ndarray) -> float:
+    """How high the head top can rise in the base frame [m]: heave plus roll and pitch at its lever arm."""
+    lever = float(np.linalg.norm(p_top_base[:2]))
+    return sea.heave.amplitude + lever * (np.sin(sea.roll.amplitude) + np.sin(sea.pitch.amplitude))
+
+
+def start_pose(app: MooringPipeline, sea: SeaState | None, clearance_m: float = 0.1) -> np.ndarray:
+    """The observation pose, raised straight up until the eye is ``clearance_m`` above the highest the
+    heaving head top can reach (in a rough sea the documented pose, eye 0.56 m above the nominal head
+    top, is within the head's reach)."""
+    from planning.ik import IkSolver
+    from robots.kinematics import Kinematics
+
+    q0 = app.robot.q_observe
+    if sea is None:
+        return q0
+    T = Kinematics(app.robot).placement(q0, app.robot.tcp_frame)
+    need = app.cell.p_base_head_top[2] + head_envelope_m(sea, app.cell.p_base_head_top) + clearance_m
+    if T.translation[2] >= need:
+        return q0
+    target = T.copy()
+    target.translation = np.array([T.translation[0], T.translation[1], need])
+    return IkSolver(app.robot, app.robot.tcp_frame).solve(target, q0).q
+
+
 def loop_attempt(
     app: MooringPipeline,
     world: SimWorld,
@@ -51,10 +76,12 @@ def loop_attempt(
     tracker: TrackerConfig,
     method: str,
     sink: SetpointSink | None = None,
+    q_start: np.ndarray | None = None,
 ) -> RunResult:
-    """The closed loop from rest at the observation pose."""
+    """The closed loop from rest at ``q_start`` (default: the observation pose)."""
     n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
-    result = run_loop(app, SimSource(world.lidar, loop, n_frames), loop, tracker, method, app.robot.q_observe, sink)
+    q0 = app.robot.q_observe if q_start is None else q_start
+    result = run_loop(app, SimSource(world.lidar, loop, n_frames), loop, tracker, method, q0, sink)
     result.truth = world.truth
     return result
 

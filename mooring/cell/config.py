@@ -142,7 +142,9 @@ class LoopConfig:
     ``max_hold_s``: how long the eye may hold above waiting for the gate before the loop aborts [s];
     ``max_blind_s``: the longest time without an accepted measurement before the loop aborts [s];
     ``timeout_s``: the whole attempt [s]. Motion: ``descent_v_mps``/``descent_a_mps2``/``descent_j_mps3``:
-    the descent's and retreat's profile along the axis; ``ik_tolerance``: Newton residual of the per-cycle IK.
+    the descent's and retreat's profile along the axis; ``ik_tolerance``: Newton residual of the per-cycle IK;
+    ``safe_height_m``: on an abort the eye is taken straight up to this height above the nominal head top
+    (above anything the heaving head can reach; the observation pose is only 0.56 m above it) and parked [m].
     """
 
     dt_s: float = 0.004
@@ -161,11 +163,12 @@ class LoopConfig:
     descent_a_mps2: float = 1.0
     descent_j_mps3: float = 5.0
     ik_tolerance: float = 1e-10
+    safe_height_m: float = 0.9
 
     def __post_init__(self) -> None:
         _positive(self, "dt_s", "frame_rate_hz", "window_half_deg", "sigma_factor", "track_tolerance_m")
         _positive(self, "max_hold_s", "max_blind_s", "timeout_s", "descent_v_mps", "descent_a_mps2", "descent_j_mps3")
-        _positive(self, "ik_tolerance")
+        _positive(self, "ik_tolerance", "safe_height_m")
         _non_negative(self, "perception_latency_s", "padding_m", "settle_s")
         if not isinstance(self.window_processing, bool):
             raise CellConfigError("window_processing", self.window_processing, "must be true or false")

@@ -19,7 +19,8 @@ moving hover point (three times that along it) for ``settle_s`` and ``k sigma + 
 1-sigma across the axis; offset: the eye's distance from the predicted axis); while that fails the eye
 goes back up and holds above, and after ``max_hold_s`` of holding (or ``max_blind_s`` without a
 measurement) the loop aborts: it lifts the eye along the axis if it is low, then returns to the
-observation pose, and reports why. Every commanded sample is checked (``mooring.cell.checks``) before
+park pose (the eye straight up, ``safe_height_m`` above the nominal head top, out of the heaving head's
+reach), and reports why. Every commanded sample is checked (``mooring.cell.checks``) before
 it is returned; a failed limit or collision check stops the arm (Ruckig to zero velocity) and aborts.
 """
 
@@ -118,6 +119,7 @@ class OnlinePlacement:
         self.index = 0  # index of the current sample (0 = the start state)
         self.stage_s: dict[str, float] = {"ik": 0.0, "ruckig": 0.0, "checks": 0.0}  # the last cycle's [s]
         self.q_target: np.ndarray | None = None
+        self.q_home: np.ndarray = robot.q_observe  # where "return" goes: the observation pose, or the park
         self.ik_failed_since: float | None = None
         self.hold_since: float | None = None
         self.settled_since: float | None = None
@@ -169,10 +171,24 @@ class OnlinePlacement:
         self.phase_since = self.t_s
         self.settled_since = None
 
+    def _park(self) -> np.ndarray:
+        """Joints with the eye straight above where it is, ``safe_height_m`` above the nominal head top."""
+        q = self.state[0]
+        pin.framesForwardKinematics(self.model, self.data, q)
+        T = self.data.oMf[self.tcp]
+        p = T.translation.copy()
+        p[2] = max(p[2], self.p_nominal_top[2] + self.loop.safe_height_m)
+        try:
+            return self.ik_full.solve(pin.SE3(T.rotation.copy(), p), q).q
+        except IkError as exc:
+            self._event(f"no IK for the park pose ({exc}); returning to the observation pose")
+            return self.robot.q_observe
+
     def _abort(self, reason: str) -> None:
         if self.result.outcome is None:
             self.result.outcome, self.result.reason = "aborted", reason
             self._event(f"abort: {reason}")
+            self.q_home = self._park()
         low = self.phase in ("descend", "release", "retreat") or self.s[0] < self.planning.clearance_m - 0.01
         self._set_phase("lift" if low else "return")
 
@@ -336,13 +352,13 @@ class OnlinePlacement:
         zero = np.zeros(self.robot.nq)
         target: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if self.phase == "return":
-            target = (self.robot.q_observe, zero, zero)
+            target = (self.q_home, zero, zero)
         elif self.phase in ("approach", "hover", "descend", "release", "retreat", "lift") and pred is not None:
             c0 = time.perf_counter()
             target = self._target(pred)
             self.stage_s["ik"] = time.perf_counter() - c0
             if self.phase == "return":  # the IK failure aborted
-                target = (self.robot.q_observe, zero, zero)
+                target = (self.q_home, zero, zero)
         if target is None and self.phase not in ("wait", "done"):
             target = (self.state[0], zero, zero) if self.phase != "stop" else None
         if self.phase == "wait" or self.phase == "done":

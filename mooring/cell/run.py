@@ -164,11 +164,10 @@ def run_loop(
             while planned is not None and t >= planned.t_ready_s:
                 q_at = _history_lookup(t_hist, q_hist)
                 frame = planned.make(q_at)
-                depth = None
-                if tracker.initialized:
-                    p_now = tracker.predict(t).p_top_base
-                    T = kin.fk(frame.q_at(np.array([t]))[0], robot.lidar_frame)
-                    depth = -float((T[:3, :3].T @ (p_now - T[:3, 3]))[1])
+                # the ROI: where the tracker expects the head, or before a track at the cell's nominal place
+                p_now = tracker.predict(t).p_top_base if tracker.initialized else app.cell.p_base_head_top
+                T = kin.fk(frame.q_at(np.array([t]))[0], robot.lidar_frame)
+                depth = -float((T[:3, :3].T @ (p_now - T[:3, 3]))[1])
                 res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, method, depth, frame.pixel_shift)
                 det = res.detection
                 log = FrameLog(

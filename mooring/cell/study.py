@@ -69,13 +69,21 @@ def _path_relative(app: Any, t: np.ndarray, q: np.ndarray, truth: Any, stop: int
 
 def run_one(sea: str, seed: int, method: str, keep_path: bool = False) -> tuple[list[Row], dict[str, Any]]:
     """Loop and static plan for one sea state and seed."""
-    from mooring.cell.attempts import judge_loop, judge_static, loop_attempt, motion_for, sim_world, static_attempt
+    from mooring.cell.attempts import (
+        judge_loop,
+        judge_static,
+        loop_attempt,
+        motion_for,
+        sim_world,
+        start_pose,
+        static_attempt,
+    )
     from mooring.cell.log import samples_t_q
 
     app = _app()
     loop = LoopConfig(frame_rate_hz=sea_state(sea).sensor_rate_hz)
     world = sim_world(app, motion_for(sea_state(sea), seed), loop, seed)
-    res = loop_attempt(app, world, loop, TrackerConfig(), method)
+    res = loop_attempt(app, world, loop, TrackerConfig(), method, q_start=start_pose(app, sea_state(sea)))
     j = judge_loop(app, res)
     outcome = (
         "contact"
