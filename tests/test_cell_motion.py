@@ -89,7 +89,14 @@ def test_too_uncertain_holds_above_then_aborts_with_the_reason(setting) -> None:
     assert op.result.outcome == "aborted" and op.result.release_index is None
     assert "exceed the eye's margin" in op.result.reason and "held above" in op.result.reason
     assert "descend" not in {s.phase for s in samples}
-    assert np.abs(samples[-1].q - robot.q_observe).max() < 1e-6 and samples[-1].phase == "done"
+    assert samples[-1].phase == "done"
+    # parked: the eye straight up, safe_height_m above the nominal head top, out of the heave's reach
+    from robots.kinematics import fk
+
+    at_abort = next(s for s in samples if s.phase == "return")
+    T_start, T_end = fk(robot, at_abort.q, robot.tcp_frame), fk(robot, samples[-1].q, robot.tcp_frame)
+    assert T_end[2, 3] == pytest.approx(cell.p_base_head_top[2] + LoopConfig().safe_height_m, abs=1e-6)
+    assert np.linalg.norm(T_end[:2, 3] - T_start[:2, 3]) < 0.05
 
 
 def test_blind_tracker_aborts(setting) -> None:

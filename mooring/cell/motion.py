@@ -368,11 +368,7 @@ class OnlinePlacement:
         c2 = time.perf_counter()
         new = self._checked(new, pred, t_next)
         self.stage_s["ruckig"], self.stage_s["checks"] = c2 - c1, time.perf_counter() - c2
-        if (
-            self.phase == "return"
-            and np.abs(new[0] - self.robot.q_observe).max() < 1e-6
-            and np.abs(new[1]).max() < 1e-6
-        ):
+        if self.phase == "return" and np.abs(new[0] - self.q_home).max() < 1e-6 and np.abs(new[1]).max() < 1e-6:
             self._set_phase("done")
             if self.result.outcome is None:
                 self.result.outcome = "placed"
