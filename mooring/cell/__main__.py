@@ -112,6 +112,7 @@ def _run(args: argparse.Namespace) -> int:
         write_log(args.json_out, log)
     found = sum(f.found for f in result.frames)
     lat = [f.latency_s for f in result.frames if f.latency_s is not None]
+    age = [f.age_s for f in result.frames if f.age_s is not None]
     cyc = np.array(result.cycle_ms)
     print(f"outcome  {log['outcome']}" + (f": {log['reason']}" if log["reason"] else ""))
     ri = log["release_index"]
@@ -119,7 +120,8 @@ def _run(args: argparse.Namespace) -> int:
     print(f"release  {release}")
     print(
         f"frames   {len(result.frames)}, bollard found in {found}; latency last column -> setpoint median "
-        f"{1e3 * np.median(lat) if lat else float('nan'):.1f} ms ({'window' if loop.window_processing else 'full sweep'})"
+        f"{1e3 * np.median(lat) if lat else float('nan'):.1f} ms ({'window' if loop.window_processing else 'full sweep'}), "
+        f"age of the bollard's columns then {1e3 * np.median(age) if age else float('nan'):.1f} ms"
     )
     print(f"cycle    median {np.median(cyc):.3f} ms, p99 {np.percentile(cyc, 99):.3f} ms over {len(cyc)} cycles")
     if truth is not None:

@@ -100,8 +100,9 @@ class FrameLog:
     sigma_m: float | None
     t_last_column_s: float | None
     t_available_s: float | None
-    latency_s: float | None
+    latency_s: float | None  # from the last column used to the first setpoint reflecting it [s]
     detect_ms: float
+    age_s: float | None = None  # the bollard's columns' age at that setpoint (t_s to setpoint) [s]
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -187,7 +188,7 @@ def run_loop(
                 )
                 frames.append(log)
                 if res.measurement is not None:
-                    last = planned.t_ready_s if loop.window_processing else planned.t_ready_s
+                    last = planned.t_ready_s  # the window's last column, or the sweep's end
                     log.t_last_column_s = last
                     log.t_available_s = last + loop.perception_latency_s
                     pending.append((log.t_available_s, res, log))
@@ -208,6 +209,7 @@ def run_loop(
             sink.send(sample.t_s, sample.q, sample.qd)
             for log in awaiting_setpoint:
                 log.latency_s = sample.t_s - (log.t_last_column_s or sample.t_s)
+                log.age_s = sample.t_s - (log.t_s or sample.t_s)
             awaiting_setpoint.clear()
             if not recorded_joints:
                 t_hist.append(sample.t_s)
