@@ -159,3 +159,35 @@ def test_limit_monitor_names_the_joint(setting) -> None:
     step[2] += 0.01  # 2.5 rad/s on joint 3, beyond 1.5 rad/s
     with pytest.raises(LimitViolation, match="joint_3"):
         mon.check(step, 0.004)
+
+
+@pytest.mark.parametrize("sea, seed", [("rough", 3), ("moderate", 8)])
+def test_tracked_noisy_measurements_place_without_contact(setting, sea: str, seed: int) -> None:
+    """The real tracker fed 10 Hz measurements with 6 mm noise of the known motion, as the loop runs it:
+    placed (or, in a rough sea, aborted) and never touching the head while held."""
+    from mooring.cell.config import TrackerConfig
+    from mooring.cell.tracker import BollardTracker, Measurement
+
+    robot, cell, planning, bollard = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state(sea), seed))
+    rng = np.random.default_rng(seed)
+    tracker = BollardTracker(TrackerConfig())
+    loop = LoopConfig()
+    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
+    samples, next_frame = [], 0.0
+    while op.phase != "done" and op.t_s < 30.0:
+        if op.t_s >= next_frame + loop.perception_latency_s:
+            p, up = ship.bollard_in_base(np.array([next_frame]), cell.p_base_head_top, UP)
+            tracker.update(Measurement(next_frame, p[0] + rng.normal(0.0, 0.006, 3), up[0], 0.006))
+            next_frame += 0.1
+        samples.append(op.step(tracker.predict(op.t_s + loop.dt_s) if tracker.initialized else None))
+    traj = trajectory(robot, op, samples)
+
+    def truth(t):
+        return ship.bollard_in_base(t, cell.p_base_head_top, UP)
+
+    j = judge(robot, traj.t, traj.q, op.result.release_index, truth, planning.eye_radius_m, bollard.head_radius_m,
+              bollard.head_depth_m)  # fmt: skip
+    assert not j.contact
+    assert j.placed if sea != "rough" else (j.placed or op.result.outcome == "aborted")
+    check_limits(traj, robot, planning.checks.limit_rtol)
