@@ -30,7 +30,7 @@ def setting():
     robot = robots.load("abb_irb4600")
     cell = load_cell()
     planning = load_config()
-    return robot, cell, planning, nominal_bollard(cell, planning)
+    return robot, cell, planning, nominal_bollard(cell)
 
 
 def known(ship: Ship, p_top: np.ndarray, sigma_m: float, age_s: float = 0.05):
@@ -136,7 +136,7 @@ def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> 
 
 def test_collision_monitor_agrees_with_planning_on_a_colliding_path(setting) -> None:
     robot, cell, planning, bollard = setting
-    task = nominal_task(cell, planning, 0.01)
+    task = nominal_task(cell, 0.01)
     scene = build_scene(robot, cell_obstacles(task, cell), planning.collision_padding_m, 0.005)
     q_down = robot.q_observe + np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])  # the elbow folds the gripper into the arm
     path = robot.q_observe + np.linspace(0.0, 1.0, 200)[:, None] * (q_down - robot.q_observe)
