@@ -8,6 +8,7 @@
     [planning]     the rope placement                                              (planning.config)
     [preview]      the Meshcat preview                                             (mooring.preview.config)
     [controller]   the ABB controller link: EGM streaming, RAPID export            (mooring.controller.config)
+    [cell]         the closed loop on a moving ship: [cell.loop], [cell.tracker]   (mooring.cell.config)
 
 Each stage is handed its own section only. Defaults live in the sections' dataclasses (one place); the
 file says what the site sets. The project's one loader (:mod:`configkit`) refuses unknown keys, wrong
@@ -33,6 +34,7 @@ import configkit
 from configkit import Checked, ConfigError, setting
 from configkit.resources import default_site_config, resolve
 from mooring.controller.config import ControllerConfig
+from mooring.cell.config import CellConfig
 from mooring.preview.config import PreviewConfig
 from perception.config import PerceptionConfig
 from planning.config import PlanningConfig
@@ -78,6 +80,7 @@ class SiteConfig(Checked):
     planning: PlanningConfig = field(default_factory=PlanningConfig)
     preview: PreviewConfig = field(default_factory=PreviewConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
+    cell: CellConfig = field(default_factory=CellConfig)
     source: str = field(default="<defaults>", init=False, compare=False)  # the file it was read from
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from configkit import ConfigError
 from mooring.cell.config import LoopConfig, TrackerConfig, sea_state
 from mooring.cell.errors import CellConfigError, MotionFileError
 from mooring.cell.ship import Ship, TabulatedMotion, WaveMotion
@@ -72,11 +73,27 @@ def test_bad_motion_files_are_refused(tmp_path: Path, text: str, match: str) -> 
 def test_settings_are_validated() -> None:
     with pytest.raises(CellConfigError, match="sea_state"):
         sea_state("storm")
-    with pytest.raises(CellConfigError, match="dt_s"):
+    with pytest.raises(ConfigError, match="dt_s"):
         LoopConfig(dt_s=-0.004)
-    with pytest.raises(CellConfigError, match="dt_s"):
-        LoopConfig(dt_s=0.2)
-    with pytest.raises(CellConfigError, match="gate_chi2"):
+    with pytest.raises(ConfigError, match="dt_s"):
+        LoopConfig(dt_s=0.05, frame_rate_hz=25.0)  # a setpoint period longer than a frame
+    with pytest.raises(ConfigError, match="gate_chi2"):
         TrackerConfig(gate_chi2=float("nan"))
-    with pytest.raises(CellConfigError, match="reset_after_rejects"):
+    with pytest.raises(ConfigError, match="reset_after_rejects"):
         TrackerConfig(reset_after_rejects=0)
+    with pytest.raises(ConfigError, match="model"):
+        TrackerConfig(model="kalman")  # type: ignore[arg-type]
+
+
+def test_site_file_cell_section_is_read_and_refused_strictly(tmp_path: Path) -> None:
+    from mooring.config import load_config
+
+    good = tmp_path / "site.toml"
+    good.write_text('[cell.loop]\nmax_hold_s = 3.0\nwindow_processing = false\n[cell.tracker]\nmodel = "cv"\n')
+    cfg = load_config(good)
+    assert cfg.cell.loop.max_hold_s == 3.0 and not cfg.cell.loop.window_processing and cfg.cell.tracker.model == "cv"
+    for text, key in [("[cell.loop]\nmax_hold_s = -1.0\n", "max_hold_s"), ("[cell.tracker]\ngate = 3\n", "gate")]:
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text)
+        with pytest.raises(ConfigError, match=key):
+            load_config(bad)

@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 
-from mooring.cell.config import LoopConfig, TrackerConfig, sea_state
+from mooring.cell.config import replace, sea_state
 from mooring.cell.errors import CellError
 from mooring.errors import ExitCode
 
@@ -32,7 +32,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", dest="json_out", help="write the log here")
     p.add_argument("--egm", help="[HOST:]PORT of the controller link (default: a dry run)")
     p.add_argument("--full-frame", action="store_true", help="wait for whole sweeps instead of the azimuth window")
-    p.add_argument("--frame-rate", type=float, default=None, help="lidar sweeps per second (default: the sea state's)")
+    p.add_argument("--frame-rate", type=float, default=None, help="lidar sweeps per second (default: [cell.loop])")
     p.add_argument("--preview", action="store_true", help="animate the log (not available yet)")
     return p
 
@@ -81,9 +81,6 @@ def _run(args: argparse.Namespace) -> int:
     if args.preview:
         raise _Refusal("--preview is not available yet; write --json and view the log instead.")
     sea = sea_state(args.sea_state)
-    rate = args.frame_rate if args.frame_rate is not None else sea.sensor_rate_hz
-    loop = LoopConfig(frame_rate_hz=rate, window_processing=not args.full_frame)
-    tracker = TrackerConfig()
     sink: SetpointSink | None = None
     if args.egm:
         sink = RealTimeSink(_egm_sink(args.egm))  # type: ignore[arg-type]
@@ -91,6 +88,10 @@ def _run(args: argparse.Namespace) -> int:
         app = MooringPipeline.from_config(args.config)
     except ConfigFileError as exc:
         raise _Refusal(str(exc)) from None
+    site = app.config.cell  # the site file's [cell.loop] and [cell.tracker]
+    rate = args.frame_rate if args.frame_rate is not None else site.loop.frame_rate_hz
+    loop = replace(site.loop, frame_rate_hz=rate, window_processing=site.loop.window_processing and not args.full_frame)
+    tracker = site.tracker
     method = args.method or app.config.app.method
     if method not in ("mfcm", "3dfm"):
         raise _Refusal(f"--method {method!r} is not mfcm or 3dfm.")

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Literal
 
+from configkit import Checked, ConfigError, setting
 from mooring.cell.errors import CellConfigError
 
 
@@ -91,45 +92,33 @@ def sea_state(name: str) -> SeaState:
 
 
 @dataclass(frozen=True)
-class TrackerConfig:
-    """The bollard tracker (Kalman filters on the head top and on the axis tilt).
+class TrackerConfig(Checked):
+    """The bollard tracker (Kalman filters on the head top and on the axis tilt); site file: ``[cell.tracker]``.
 
     ``model``: the head top's motion model, "ca" (constant acceleration, white jerk of density
     ``jerk_sigma_mps3^2`` [m/s^3]: it estimates the swell's acceleration, which the loop feeds forward)
-    or "cv" (constant velocity, white acceleration ``accel_sigma_mps2``);
-    ``accel_sigma_mps2``: white-acceleration process noise of the head top [m/s^2] (the swell's
-    acceleration: moderate heave 0.12 m/s^2, rough 0.4 m/s^2); ``tilt_accel_sigma_radps2`` the same for
-    the axis tilt [rad/s^2]; ``meas_sigma_floor_m``: the smallest 1-sigma accepted from perception [m];
-    ``tilt_sigma_rad``: the axis measurement's 1-sigma [rad]; ``gate_chi2``: the Mahalanobis gate on the
-    position innovation (3 DoF; 16.27 = 99.9 %); ``reset_after_rejects``: consecutive gated-out
+    or "cv" (constant velocity, white acceleration ``accel_sigma_mps2`` [m/s^2]); ``tilt_accel_sigma_radps2``
+    the same for the axis tilt [rad/s^2]; ``meas_sigma_floor_m``: the smallest 1-sigma accepted from
+    perception [m]; ``tilt_sigma_rad``: the axis measurement's 1-sigma [rad]; ``gate_chi2``: the Mahalanobis
+    gate on the position innovation (3 DoF; 16.27 = 99.9 %); ``reset_after_rejects``: consecutive gated-out
     measurements after which the filter restarts from the latest one; ``init_speed_sigma_mps``: the
     initial velocity's 1-sigma [m/s].
     """
 
-    model: str = "ca"
-    accel_sigma_mps2: float = 0.15
-    jerk_sigma_mps3: float = 0.5
-    tilt_accel_sigma_radps2: float = 0.05
-    meas_sigma_floor_m: float = 0.004
-    tilt_sigma_rad: float = 0.01
-    gate_chi2: float = 16.27
-    reset_after_rejects: int = 4
-    init_speed_sigma_mps: float = 0.4
-
-    def __post_init__(self) -> None:
-        _positive(
-            self, "accel_sigma_mps2", "tilt_accel_sigma_radps2", "meas_sigma_floor_m", "tilt_sigma_rad", "gate_chi2"
-        )
-        _positive(self, "init_speed_sigma_mps", "jerk_sigma_mps3")
-        if self.model not in ("cv", "ca"):
-            raise CellConfigError("model", self.model, "must be 'cv' or 'ca'")
-        if not isinstance(self.reset_after_rejects, int) or self.reset_after_rejects < 1:
-            raise CellConfigError("reset_after_rejects", self.reset_after_rejects, "must be an integer >= 1")
+    model: Literal["cv", "ca"] = "ca"
+    accel_sigma_mps2: float = setting(0.15, gt=0.0, le=20.0, unit="m/s^2")
+    jerk_sigma_mps3: float = setting(0.5, gt=0.0, le=50.0, unit="m/s^3")
+    tilt_accel_sigma_radps2: float = setting(0.05, gt=0.0, le=10.0, unit="rad/s^2")
+    meas_sigma_floor_m: float = setting(0.004, gt=0.0, le=0.5, unit="m")
+    tilt_sigma_rad: float = setting(0.01, gt=0.0, le=1.0, unit="rad")
+    gate_chi2: float = setting(16.27, gt=0.0, le=1e4)
+    reset_after_rejects: int = setting(4, ge=1, le=1000)
+    init_speed_sigma_mps: float = setting(0.4, gt=0.0, le=10.0, unit="m/s")
 
 
 @dataclass(frozen=True)
-class LoopConfig:
-    """The 4 ms loop and its gates.
+class LoopConfig(Checked):
+    """The 4 ms loop and its gates; site file: ``[cell.loop]``.
 
     Rates and latencies: ``dt_s`` the setpoint period [s]; ``frame_rate_hz`` the lidar's sweeps [Hz];
     ``window_processing``: process the azimuth window of columns that see the bollard as soon as they
@@ -138,7 +127,8 @@ class LoopConfig:
     being available [s] (the simulator's clock; the measured detection time is logged beside it).
     Gates and margins: ``sigma_factor`` k on the predicted 1-sigma (as the static plan's);
     ``padding_m`` added to it [m]; ``track_tolerance_m``: the eye's largest offset across the axis from
-    the moving hover point before the descent starts [m] (along the axis: three times that); ``settle_s``: how long it must hold there [s];
+    the moving hover point before the descent starts [m] (along the axis: three times that);
+    ``settle_s``: how long it must hold there [s];
     ``max_hold_s``: how long the eye may hold above waiting for the gate before the loop aborts [s];
     ``max_blind_s``: the longest time without an accepted measurement before the loop aborts [s];
     ``timeout_s``: the whole attempt [s]. Motion: ``descent_v_mps``/``descent_a_mps2``/``descent_j_mps3``:
@@ -147,35 +137,36 @@ class LoopConfig:
     (above anything the heaving head can reach; the observation pose is only 0.56 m above it) and parked [m].
     """
 
-    dt_s: float = 0.004
-    frame_rate_hz: float = 10.0
+    dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
+    frame_rate_hz: float = setting(10.0, ge=1.0, le=50.0, unit="Hz")
     window_processing: bool = True
-    window_half_deg: float = 45.0
-    perception_latency_s: float = 0.015
-    sigma_factor: float = 3.0
-    padding_m: float = 0.02
-    track_tolerance_m: float = 0.02
-    settle_s: float = 0.3
-    max_hold_s: float = 6.0
-    max_blind_s: float = 0.6
-    timeout_s: float = 30.0
-    descent_v_mps: float = 0.25
-    descent_a_mps2: float = 1.0
-    descent_j_mps3: float = 5.0
-    ik_tolerance: float = 1e-10
-    safe_height_m: float = 0.9
+    window_half_deg: float = setting(45.0, gt=0.0, le=180.0, unit="deg")
+    perception_latency_s: float = setting(0.015, ge=0.0, le=1.0, unit="s")
+    sigma_factor: float = setting(3.0, gt=0.0, le=10.0)
+    padding_m: float = setting(0.02, ge=0.0, le=0.5, unit="m")
+    track_tolerance_m: float = setting(0.02, gt=0.0, le=0.5, unit="m")
+    settle_s: float = setting(0.3, ge=0.0, le=10.0, unit="s")
+    max_hold_s: float = setting(6.0, gt=0.0, le=120.0, unit="s")
+    max_blind_s: float = setting(0.6, gt=0.0, le=10.0, unit="s")
+    timeout_s: float = setting(30.0, gt=0.0, le=600.0, unit="s")
+    descent_v_mps: float = setting(0.25, gt=0.0, le=2.0, unit="m/s")
+    descent_a_mps2: float = setting(1.0, gt=0.0, le=10.0, unit="m/s^2")
+    descent_j_mps3: float = setting(5.0, gt=0.0, le=100.0, unit="m/s^3")
+    ik_tolerance: float = setting(1e-10, gt=0.0, le=1e-3)
+    safe_height_m: float = setting(0.9, gt=0.0, le=3.0, unit="m")
 
     def __post_init__(self) -> None:
-        _positive(self, "dt_s", "frame_rate_hz", "window_half_deg", "sigma_factor", "track_tolerance_m")
-        _positive(self, "max_hold_s", "max_blind_s", "timeout_s", "descent_v_mps", "descent_a_mps2", "descent_j_mps3")
-        _positive(self, "ik_tolerance", "safe_height_m")
-        _non_negative(self, "perception_latency_s", "padding_m", "settle_s")
-        if not isinstance(self.window_processing, bool):
-            raise CellConfigError("window_processing", self.window_processing, "must be true or false")
-        if self.window_half_deg > 180.0:
-            raise CellConfigError("window_half_deg", self.window_half_deg, "must be at most 180")
+        super().__post_init__()
         if self.dt_s * self.frame_rate_hz > 1.0:
-            raise CellConfigError("dt_s", self.dt_s, "must be shorter than one lidar frame")
+            raise ConfigError("dt_s", self.dt_s, f"must be shorter than one lidar frame (1/{self.frame_rate_hz:g} s)")
+
+
+@dataclass(frozen=True)
+class CellConfig(Checked):
+    """The site file's ``[cell]`` section: the closed loop (``[cell.loop]``) and its tracker (``[cell.tracker]``)."""
+
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
 
 def replace(config: Any, **changes: Any) -> Any:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from mooring.cell.config import SEA_STATES, LoopConfig, TrackerConfig, sea_state
+from mooring.cell.config import SEA_STATES, replace, sea_state
 
 
 @dataclass(frozen=True)
@@ -81,9 +81,10 @@ def run_one(sea: str, seed: int, method: str, keep_path: bool = False) -> tuple[
     from mooring.cell.log import samples_t_q
 
     app = _app()
-    loop = LoopConfig(frame_rate_hz=sea_state(sea).sensor_rate_hz)
+    loop = replace(app.config.cell.loop, frame_rate_hz=sea_state(sea).sensor_rate_hz)
     world = sim_world(app, motion_for(sea_state(sea), seed), loop, seed)
-    res = loop_attempt(app, world, loop, TrackerConfig(), method, q_start=start_pose(app, sea_state(sea)))
+    tracker = app.config.cell.tracker
+    res = loop_attempt(app, world, loop, tracker, method, q_start=start_pose(app, sea_state(sea)))
     j = judge_loop(app, res)
     outcome = (
         "contact"
