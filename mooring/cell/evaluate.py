@@ -45,10 +45,24 @@ def judge(
     head_depth_m: float,
 ) -> Judgement:
     """The attempt ``q`` (n, nq) [rad] at times ``t_s`` (n,) [s] against the true bollard ``truth(t)``."""
+    _, p_eye = frame_placements(robot, q, robot.tcp_frame)
+    return judge_eye(t_s, p_eye, release_index, truth, eye_radius_m, head_radius_m, head_depth_m)
+
+
+def judge_eye(
+    t_s: np.ndarray,
+    p_eye: np.ndarray,
+    release_index: int | None,
+    truth: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    eye_radius_m: float,
+    head_radius_m: float,
+    head_depth_m: float,
+) -> Judgement:
+    """:func:`judge` on the eye's centre ``p_eye`` (n, 3) [m] in the base frame at times ``t_s``."""
     held = slice(0, len(t_s) if release_index is None else release_index)
-    _, p_eye = frame_placements(robot, q[held], robot.tcp_frame)
     p_top, up = truth(t_s[held])
-    rel = p_eye - p_top
+    p_eye_held = p_eye[held]
+    rel = p_eye_held - p_top
     h = np.einsum("ij,ij->i", rel, up)
     offset = np.linalg.norm(rel - h[:, None] * up, axis=1)
     level = (h >= -head_depth_m) & (h <= 0.0) & (offset < eye_radius_m + head_radius_m)
@@ -57,9 +71,8 @@ def judge(
     contact = bool(level.any() and min_clearance < 0.0)
     miss = height = None
     if release_index is not None:
-        _, p_rel = frame_placements(robot, q[release_index : release_index + 1], robot.tcp_frame)
         p, u = truth(t_s[release_index : release_index + 1])
-        r = p_rel[0] - p[0]
+        r = p_eye[release_index] - p[0]
         height = float(r @ u[0])
         miss = float(np.linalg.norm(r - height * u[0]))
     placed = (
