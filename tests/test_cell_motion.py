@@ -191,3 +191,38 @@ def test_tracked_noisy_measurements_place_without_contact(setting, sea: str, see
     assert not j.contact
     assert j.placed if sea != "rough" else (j.placed or op.result.outcome == "aborted")
     check_limits(traj, robot, planning.checks.limit_rtol)
+
+
+def test_fast_eye_rotation_is_planning_s() -> None:
+    from mooring.cell.motion import eye_rotation_fast
+    from planning.task import eye_rotation
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        up = np.array([*rng.normal(0.0, 0.1, 2), 1.0])
+        up /= np.linalg.norm(up)
+        R0 = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        R0 *= np.sign(np.linalg.det(R0))
+        assert np.allclose(eye_rotation_fast(up, R0), eye_rotation(up, R0), atol=1e-12)
+
+
+def test_sigma_across_the_axis() -> None:
+    P = np.diag([4e-4, 1e-4, 9e-4])  # 2 cm, 1 cm, 3 cm
+    p = Prediction(0.0, np.zeros(3), np.zeros(3), UP, P, 0.0)
+    assert p.sigma_across_m() == pytest.approx(0.02)  # the vertical 3 cm does not count
+    tilted = Prediction(0.0, np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0]), P, 0.0)
+    assert tilted.sigma_across_m() == pytest.approx(0.03)
+
+
+def test_bollard_pose_is_planning_s_obstacle() -> None:
+    from mooring.cell.motion import bollard_pose
+    from planning.obstacles import bollard_obstacle
+    from planning.task import BollardGeometry, PlacementTask
+
+    geometry = BollardGeometry(0.16, 0.075, 0.25)
+    for up in (np.array([0.0, 0.0, 1.0]), np.array([0.05, -0.03, 1.0]), np.array([0.95, 0.0, 0.3])):
+        up = up / np.linalg.norm(up)
+        p = np.array([1.1, 0.1, -0.05])
+        ours = bollard_pose(p, up, geometry.height_m)
+        theirs = bollard_obstacle(PlacementTask(p, up, geometry, 0.0)).T_base_obstacle
+        assert np.allclose(ours.homogeneous, theirs.homogeneous, atol=1e-12)

@@ -97,12 +97,13 @@ class LimitMonitor:
         self.dt = dt_s
         self.rtol = rtol
         self.history = [np.array(q0, float)] * 4  # at rest before the first sample
+        self.names = robot.joint_names
         lim = robot.limits
         self.bounds = (lim.v_max, lim.a_max, lim.j_max)
 
     def check(self, q: np.ndarray, t_s: float) -> None:
         """Raise ``LimitViolation`` (joint, quantity, time, value, limit) if sample ``q`` breaks a limit."""
-        lim, names = self.robot.limits, self.robot.joint_names
+        lim, names = self.robot.limits, self.names
         span = lim.q_max - lim.q_min
         for excess, bound in (
             (lim.q_min - q - self.rtol * span, lim.q_min),

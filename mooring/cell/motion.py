@@ -41,7 +41,7 @@ from planning.config import PlanningConfig
 from planning.errors import CollisionDetected, IkError, InsufficientMargin, LimitViolation
 from planning.ik import IkConfig, IkSolver
 from planning.obstacles import bollard_obstacle, quay_obstacle
-from planning.task import BollardGeometry, PlacementTask, eye_rotation
+from planning.task import BollardGeometry, PlacementTask
 from robots.cell import Cell
 from robots.robot import Robot
 
@@ -77,11 +77,38 @@ class Outcome:
     events: list[tuple[float, str]] = field(default_factory=list)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (numpy's cross costs ~40 us a call, a sixth of a cycle)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def eye_rotation_fast(up_base: np.ndarray, R_base_tcp_start: np.ndarray) -> np.ndarray:
+    """``planning.task.eye_rotation`` (TCP z = -up, the yaw nearest the start's), with the cheap cross
+    product; the tests check the two agree."""
+    z = -np.asarray(up_base, dtype=float)
+    x_s, y_s = R_base_tcp_start[:, 0], R_base_tcp_start[:, 1]
+    x = x_s + _cross(y_s, z)
+    x = x - (x @ z) * z
+    if x @ x < 1e-18:
+        x = x_s - (x_s @ z) * z
+    x = x / np.sqrt(x @ x)
+    return np.column_stack([x, _cross(z, x), z])
+
+
+def bollard_pose(p_top: np.ndarray, up: np.ndarray, height_m: float) -> pin.SE3:
+    """The placement of ``planning.obstacles.bollard_obstacle``'s cylinder (its centre, z along the axis),
+    without building a task and a coal shape every cycle; the tests check the two agree."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = _cross(helper, up)
+    x = x / np.sqrt(x @ x)
+    return pin.SE3(np.column_stack([x, _cross(up, x), up]), p_top - 0.5 * height_m * up)
+
+
 def _quay_pose_from_bollard(cell: Cell, pred: Prediction, p_nominal_top: np.ndarray) -> pin.SE3:
     """The quay box's pose implied by the predicted bollard (the bollard stands rigidly on the quay):
     the smallest rotation taking +z to the predicted axis, about the nominal head top."""
     up = pred.up_base
-    axis = np.cross([0.0, 0.0, 1.0], up)
+    axis = _cross(np.array([0.0, 0.0, 1.0]), up)
     s = float(np.linalg.norm(axis))
     R = pin.exp3(axis / s * np.arcsin(min(s, 1.0))) if s > 1e-12 else np.eye(3)
     T = cell.quay.T_base_quay
@@ -207,10 +234,10 @@ class OnlinePlacement:
         head top (the acceleration fed forward: without it Ruckig's pursuit of a heaving target lags by
         centimetres in a rough sea)."""
         up = pred.up_base
-        R = eye_rotation(up, self.R_start)
+        R = eye_rotation_fast(up, self.R_start)
         p = pred.p_top_base + self.s[0] * up
         v = pred.v_base + self.s[1] * up + self.s[0] * pred.up_rate_base
-        omega = np.cross(up, pred.up_rate_base)  # the eye's z (= -up) turns with the axis
+        omega = _cross(up, pred.up_rate_base)  # the eye's z (= -up) turns with the axis
         q_near = self.state[0] if self.q_target is None else self.q_target
         try:
             solver = self.ik if self.q_target is not None else self.ik_full
@@ -387,9 +414,8 @@ class OnlinePlacement:
         try:
             self.limits.check(q, t_s)
             if pred is not None:
-                task = PlacementTask(pred.p_top_base, pred.up_base, self.bollard, 0.0)
                 poses = {
-                    "bollard": bollard_obstacle(task).T_base_obstacle,
+                    "bollard": bollard_pose(pred.p_top_base, pred.up_base, self.bollard.height_m),
                     "quay": _quay_pose_from_bollard(self.cell, pred, self.p_nominal_top),
                 }
                 self.collisions.check(q, poses, t_s)

@@ -59,18 +59,27 @@ class KinematicKF:
             self.P[2 * n :, 2 * n :] = self.init_rate_sigma**2 * np.eye(n)
 
     def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        n, m, q = self.n, self.m, self.sigma**2
-        f = np.array([[dt ** (j - i) / math.factorial(j - i) if j >= i else 0.0 for j in range(m)] for i in range(m)])
-        top = 2 * self.order + 1
-        qb = np.array(
-            [
-                [q * dt ** (top - i - j) / (math.factorial(self.order - i) * math.factorial(self.order - j) * (top - i - j))
-                 for j in range(m)]
-                for i in range(m)
-            ]
-        )  # fmt: skip
-        eye = np.eye(n)
-        return np.kron(f, eye), np.kron(qb, eye)
+        """F and Q over ``dt`` [s]: per axis ``f[i, j] = dt^(j-i) / (j-i)!`` and the white-noise integral
+        ``q dt^(2o+1-i-j) / ((o-i)! (o-j)! (2o+1-i-j))``, laid out block-diagonally over the axes."""
+        if not hasattr(self, "_blocks"):
+            o, m, n = self.order, self.m, self.n
+            i, j = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
+            fact = np.array([math.factorial(k) for k in range(2 * m + 2)], dtype=float)
+            upper = j >= i
+            self._f_exp = np.where(upper, j - i, 0)
+            self._f_coef = np.where(upper, 1.0 / fact[np.abs(j - i)], 0.0)
+            self._q_exp = 2 * o + 1 - i - j
+            self._q_coef = 1.0 / (fact[o - i] * fact[o - j] * self._q_exp)
+            d = np.arange(n)
+            self._blocks = ((i.ravel()[:, None] * n + d).ravel(), (j.ravel()[:, None] * n + d).ravel())
+        f = self._f_coef * dt**self._f_exp
+        qb = self.sigma**2 * self._q_coef * dt**self._q_exp
+        size = self.m * self.n
+        F = np.zeros((size, size))
+        Q = np.zeros((size, size))
+        F[self._blocks] = np.repeat(f.ravel(), self.n)
+        Q[self._blocks] = np.repeat(qb.ravel(), self.n)
+        return F, Q
 
     def predict(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """State (m n,) and covariance at ``t_s`` (>= the last update's time) [s]."""
@@ -132,9 +141,15 @@ class Prediction:
 
     def sigma_across_m(self) -> float:
         """The largest 1-sigma [m] of the head top across its axis (what the eye's margin must absorb)."""
-        up = self.up_base
-        B = np.linalg.svd(np.eye(3) - np.outer(up, up))[0][:, :2]  # two unit vectors perpendicular to up
-        return float(np.sqrt(max(np.linalg.eigvalsh(B.T @ self.P_pos @ B)[-1], 0.0)))
+        u = self.up_base
+        a = np.array([0.0, -u[2], u[1]]) if abs(u[0]) < 0.9 else np.array([u[2], 0.0, -u[0]])  # e_x or e_y x u
+        a /= np.sqrt(a @ a)
+        b = np.array([u[1] * a[2] - u[2] * a[1], u[2] * a[0] - u[0] * a[2], u[0] * a[1] - u[1] * a[0]])
+        P = self.P_pos
+        pa, pb = P @ a, P @ b
+        s_aa, s_bb, s_ab = float(a @ pa), float(b @ pb), float(a @ pb)
+        largest = 0.5 * (s_aa + s_bb) + np.sqrt(0.25 * (s_aa - s_bb) ** 2 + s_ab**2)  # 2x2 eigenvalue
+        return float(np.sqrt(max(largest, 0.0)))
 
 
 @dataclass(frozen=True)
