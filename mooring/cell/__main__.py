@@ -6,13 +6,14 @@
     python -m mooring.cell --source run.mcap                  # a ROS 2 bag (.mcap or a .db3 folder)
     python -m mooring.cell --source sim --egm 127.0.0.1:6510  # setpoints to the controller link
 
-Exit codes: 0 placed, 2 bad input, 3 no bollard seen, 4 aborted (the reason on stderr).
+Exit codes: 0 placed, 2 bad input, 3 no bollard seen, 4 aborted, 5 the controller link failed (reason on stderr).
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 import numpy as np
 
@@ -30,7 +31,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default=None, help="mfcm | 3dfm (default: the configuration's)")
     p.add_argument("--config", default=None, help="site configuration (default config/mooring.toml)")
     p.add_argument("--json", dest="json_out", help="write the log here")
-    p.add_argument("--egm", help="[HOST:]PORT of the controller link (default: a dry run)")
+    p.add_argument("--egm", help="[HOST:]PORT: stream the setpoints over EGM (mooring.controller; default: a dry run)")
     p.add_argument("--full-frame", action="store_true", help="wait for whole sweeps instead of the azimuth window")
     p.add_argument("--frame-rate", type=float, default=None, help="lidar sweeps per second (default: [cell.loop])")
     p.add_argument("--preview", action="store_true", help="animate the log (not available yet)")
@@ -39,23 +40,6 @@ def _parser() -> argparse.ArgumentParser:
 
 class _Refusal(Exception):
     pass
-
-
-def _egm_sink(spec: str) -> object:
-    host, _, port = spec.rpartition(":")
-    try:
-        port_n = int(port)
-    except ValueError:
-        raise _Refusal(f"--egm {spec!r} is not [HOST:]PORT.") from None
-    if not 0 < port_n < 65536:
-        raise _Refusal(f"--egm port {port_n} is outside 1..65535.")
-    try:
-        from mooring.controller import egm  # the controller issue's package
-    except ImportError:
-        raise _Refusal(
-            "--egm needs the controller link (mooring.controller), which this checkout does not have yet."
-        ) from None
-    return egm.sink(host or "127.0.0.1", port_n)  # pragma: no cover - wired when the package lands
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,18 +58,16 @@ def _run(args: argparse.Namespace) -> int:
     from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world, start_pose
     from mooring.cell.log import run_log, write_log
     from mooring.cell.ship import TabulatedMotion
-    from mooring.cell.sinks import RealTimeSink, SetpointSink
+    from mooring.cell.sinks import EgmSink, SetpointSink
     from mooring.config import ConfigFileError
     from mooring.pipeline import MooringPipeline
 
     if args.preview:
         raise _Refusal("--preview is not available yet; write --json and view the log instead.")
     sea = sea_state(args.sea_state)
-    sink: SetpointSink | None = None
-    if args.egm:
-        sink = RealTimeSink(_egm_sink(args.egm))  # type: ignore[arg-type]
     try:
         app = MooringPipeline.from_config(args.config)
+        egm_cfg = app.config.controller.with_endpoint(args.egm) if args.egm else None
     except ConfigFileError as exc:
         raise _Refusal(str(exc)) from None
     site = app.config.cell  # the site file's [cell.loop] and [cell.tracker]
@@ -95,10 +77,18 @@ def _run(args: argparse.Namespace) -> int:
     method = args.method or app.config.app.method
     if method not in ("mfcm", "3dfm"):
         raise _Refusal(f"--method {method!r} is not mfcm or 3dfm.")
+    sink: SetpointSink | None = None
+    if egm_cfg is not None:
+        if abs(egm_cfg.cycle_s - loop.dt_s) > 1e-9:
+            raise _Refusal(
+                f"--egm needs controller.cycle_s ({egm_cfg.cycle_s:g} s) equal to cell.loop.dt_s ({loop.dt_s:g} s)."
+            )
     if args.source == "sim":
         motion = TabulatedMotion.from_csv(args.motion) if args.motion else motion_for(sea, args.seed)
         world = sim_world(app, motion, loop, args.seed)
         q_start = start_pose(app, None if args.motion else sea)
+        if egm_cfg is not None:
+            sink = EgmSink(egm_cfg, q_start, loop.dt_s)
         result = loop_attempt(app, world, loop, tracker, method, sink, q_start)
         truth = world.truth
     else:
@@ -106,6 +96,8 @@ def _run(args: argparse.Namespace) -> int:
         from mooring.cell.sources import open_source
 
         source, q_start = open_source(args.source, app.robot, loop)
+        if egm_cfg is not None:
+            sink = EgmSink(egm_cfg, q_start, loop.dt_s)
         result = run_loop(app, source, loop, tracker, method, q_start, sink, recorded_joints=True)
         truth = None
     log = run_log(app, result, truth)
@@ -132,6 +124,14 @@ def _run(args: argparse.Namespace) -> int:
             f"truth    eye-to-axis miss at release {miss}; contact while held: {'YES' if j.contact else 'no'}; "
             f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm"
         )
+    if isinstance(sink, EgmSink) and sink.report is not None:
+        rep: Any = sink.report
+        print(
+            f"egm      {'OK' if rep.ok else 'FAILED'}: {rep.cycles} cycles, {rep.samples_sent}/{rep.samples_total} samples"
+        )
+        if not rep.ok:
+            print(f"mooring.cell: the controller link failed: {rep.reason}", file=sys.stderr)
+            return int(ExitCode.LINK_FAILED)
     if log["outcome"] == "placed":
         return int(ExitCode.OK)
     if found == 0:
