@@ -33,8 +33,8 @@ from typing import Literal
 import configkit
 from configkit import Checked, ConfigError, setting
 from configkit.resources import default_site_config, resolve
-from mooring.controller.config import ControllerConfig
 from mooring.cell.config import CellConfig
+from mooring.controller.config import ControllerConfig
 from mooring.preview.config import PreviewConfig
 from perception.config import PerceptionConfig
 from planning.config import PlanningConfig
