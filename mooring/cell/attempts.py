@@ -54,7 +54,7 @@ def start_pose(app: MooringPipeline, sea: SeaState | None, clearance_m: float = 
     """The observation pose, raised straight up until the eye is ``clearance_m`` above the highest the
     heaving head top can reach (in a rough sea the documented pose, eye 0.56 m above the nominal head
     top, is within the head's reach)."""
-    from planning.ik import IkSolver
+    from robots.ik import IkSolver
     from robots.kinematics import Kinematics
 
     q0 = app.robot.q_observe

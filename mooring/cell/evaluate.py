@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planning.batch_fk import frame_placements
+from robots.batch_fk import frame_placements
 from robots.robot import Robot
 
 

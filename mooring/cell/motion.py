@@ -38,11 +38,12 @@ from mooring.cell.config import LoopConfig
 from mooring.cell.tracker import Prediction
 from planning.collision import build_scene
 from planning.config import PlanningConfig
-from planning.errors import CollisionDetected, IkError, InsufficientMargin, LimitViolation
-from planning.ik import IkConfig, IkSolver
+from planning.errors import CollisionDetected, InsufficientMargin, LimitViolation
 from planning.obstacles import bollard_obstacle, quay_obstacle
 from planning.task import BollardGeometry, PlacementTask
 from robots.cell import Cell
+from robots.errors import IkError
+from robots.ik import IkConfig, IkSolver
 from robots.robot import Robot
 
 _LIMIT_SCALE = 0.98  # Ruckig gets slightly stricter limits than the checks (rounding of sampled differences)

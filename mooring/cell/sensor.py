@@ -24,7 +24,7 @@ from mooring.cell.ship import Ship
 from perception.model import BollardModel
 from perception.scan import Scan
 from perception.sim import SCAN_DTYPE, SimConfig, T_world_bollard_upright, beam_directions, bollard_mesh, box, stagger
-from planning.batch_fk import frame_placements
+from robots.batch_fk import frame_placements
 from robots.cell import Cell
 from robots.robot import Robot
 

@@ -56,7 +56,7 @@ def _app() -> Any:
 
 def _path_relative(app: Any, t: np.ndarray, q: np.ndarray, truth: Any, stop: int | None) -> list[list[float]]:
     """(height above the true top, offset from the true axis) [m] of the eye at every 5th held sample."""
-    from planning.batch_fk import frame_placements
+    from robots.batch_fk import frame_placements
 
     k = slice(0, len(t) if stop is None else stop, 5)
     _, p = frame_placements(app.robot, q[k], app.robot.tcp_frame)
