@@ -1,0 +1,144 @@
+"""``python -m mooring.cell``: the mooring cell's closed loop, on the simulator or on recorded frames.
+
+    python -m mooring.cell --source sim --sea-state moderate --seed 3 --json out/cell.json
+    python -m mooring.cell --source sim --motion motion.csv
+    python -m mooring.cell --source 'recording/*.pcd'         # with recording/frames.csv
+    python -m mooring.cell --source run.mcap                  # a ROS 2 bag (.mcap or a .db3 folder)
+    python -m mooring.cell --source sim --egm 127.0.0.1:6510  # setpoints to the controller link
+
+Exit codes: 0 placed, 2 bad input, 3 no bollard seen, 4 aborted, 5 the controller link failed (reason on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+import numpy as np
+
+from mooring.cell.config import replace, sea_state
+from mooring.cell.errors import CellError
+from mooring.errors import ExitCode
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m mooring.cell", description=__doc__.split("\n")[0])
+    p.add_argument("--source", default="sim", help="'sim', a folder or glob of PCD files, or a ROS 2 bag")
+    p.add_argument("--sea-state", default="moderate", help="calm | moderate | rough (simulator)")
+    p.add_argument("--motion", help="a ship-motion CSV instead of a sea state (simulator)")
+    p.add_argument("--seed", type=int, default=0, help="random phases of the sea, sensor noise (simulator)")
+    p.add_argument("--method", default=None, help="mfcm | 3dfm (default: the configuration's)")
+    p.add_argument("--config", default=None, help="site configuration (default config/mooring.toml)")
+    p.add_argument("--json", dest="json_out", help="write the log here")
+    p.add_argument("--egm", help="[HOST:]PORT: stream the setpoints over EGM (mooring.controller; default: a dry run)")
+    p.add_argument("--full-frame", action="store_true", help="wait for whole sweeps instead of the azimuth window")
+    p.add_argument("--frame-rate", type=float, default=None, help="lidar sweeps per second (default: [cell.loop])")
+    p.add_argument("--preview", action="store_true", help="animate the log (not available yet)")
+    return p
+
+
+class _Refusal(Exception):
+    pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _run(args)
+    except _Refusal as exc:
+        print(f"mooring.cell: {exc}", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+    except (CellError, ValueError, OSError) as exc:
+        print(f"mooring.cell: {exc}", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world, start_pose
+    from mooring.cell.log import run_log, write_log
+    from mooring.cell.ship import TabulatedMotion
+    from mooring.cell.sinks import EgmSink, SetpointSink
+    from mooring.config import ConfigFileError
+    from mooring.pipeline import MooringPipeline
+
+    if args.preview:
+        raise _Refusal("--preview is not available yet; write --json and view the log instead.")
+    sea = sea_state(args.sea_state)
+    try:
+        app = MooringPipeline.from_config(args.config)
+        egm_cfg = app.config.controller.with_endpoint(args.egm) if args.egm else None
+    except ConfigFileError as exc:
+        raise _Refusal(str(exc)) from None
+    site = app.config.cell  # the site file's [cell.loop] and [cell.tracker]
+    rate = args.frame_rate if args.frame_rate is not None else site.loop.frame_rate_hz
+    loop = replace(site.loop, frame_rate_hz=rate, window_processing=site.loop.window_processing and not args.full_frame)
+    tracker = site.tracker
+    method = args.method or app.config.app.method
+    if method not in ("mfcm", "3dfm"):
+        raise _Refusal(f"--method {method!r} is not mfcm or 3dfm.")
+    sink: SetpointSink | None = None
+    if egm_cfg is not None:
+        if abs(egm_cfg.cycle_s - loop.dt_s) > 1e-9:
+            raise _Refusal(
+                f"--egm needs controller.cycle_s ({egm_cfg.cycle_s:g} s) equal to cell.loop.dt_s ({loop.dt_s:g} s)."
+            )
+    if args.source == "sim":
+        motion = TabulatedMotion.from_csv(args.motion) if args.motion else motion_for(sea, args.seed)
+        world = sim_world(app, motion, loop, args.seed)
+        q_start = start_pose(app, None if args.motion else sea)
+        if egm_cfg is not None:
+            sink = EgmSink(egm_cfg, q_start, loop.dt_s)
+        result = loop_attempt(app, world, loop, tracker, method, sink, q_start)
+        truth = world.truth
+    else:
+        from mooring.cell.run import run_loop
+        from mooring.cell.sources import open_source
+
+        source, q_start = open_source(args.source, app.robot, loop)
+        if egm_cfg is not None:
+            sink = EgmSink(egm_cfg, q_start, loop.dt_s)
+        result = run_loop(app, source, loop, tracker, method, q_start, sink, recorded_joints=True)
+        truth = None
+    log = run_log(app, result, truth)
+    if args.json_out:
+        write_log(args.json_out, log)
+    found = sum(f.found for f in result.frames)
+    lat = [f.latency_s for f in result.frames if f.latency_s is not None]
+    age = [f.age_s for f in result.frames if f.age_s is not None]
+    cyc = np.array(result.cycle_ms)
+    print(f"outcome  {log['outcome']}" + (f": {log['reason']}" if log["reason"] else ""))
+    ri = log["release_index"]
+    release = "never" if ri is None else f"t = {log['t'][ri]:.3f} s (sample {ri})"
+    print(f"release  {release}")
+    print(
+        f"frames   {len(result.frames)}, bollard found in {found}; latency last column -> setpoint median "
+        f"{1e3 * np.median(lat) if lat else float('nan'):.1f} ms ({'window' if loop.window_processing else 'full sweep'}), "
+        f"age of the bollard's columns then {1e3 * np.median(age) if age else float('nan'):.1f} ms"
+    )
+    print(f"cycle    median {np.median(cyc):.3f} ms, p99 {np.percentile(cyc, 99):.3f} ms over {len(cyc)} cycles")
+    if truth is not None:
+        j = judge_loop(app, result)
+        miss = "n/a" if j.miss_m is None else f"{1e3 * j.miss_m:.1f} mm"
+        print(
+            f"truth    eye-to-axis miss at release {miss}; contact while held: {'YES' if j.contact else 'no'}; "
+            f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm"
+        )
+    if isinstance(sink, EgmSink) and sink.report is not None:
+        rep: Any = sink.report
+        print(
+            f"egm      {'OK' if rep.ok else 'FAILED'}: {rep.cycles} cycles, {rep.samples_sent}/{rep.samples_total} samples"
+        )
+        if not rep.ok:
+            print(f"mooring.cell: the controller link failed: {rep.reason}", file=sys.stderr)
+            return int(ExitCode.LINK_FAILED)
+    if log["outcome"] == "placed":
+        return int(ExitCode.OK)
+    if found == 0:
+        return int(ExitCode.NOT_FOUND)
+    print(f"mooring.cell: aborted: {log['reason']}", file=sys.stderr)
+    return int(ExitCode.NO_PLAN)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

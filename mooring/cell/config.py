@@ -1,0 +1,174 @@
+"""The cell's settings: typed, frozen, validated on construction (a bad value never reaches the loop).
+
+``SEA_STATES`` are the scenarios of ``../shared/docs/ship-and-sensor-facts.md`` (heave, surge, sway,
+roll as tabled; pitch and yaw are not tabled there and are our inference: pitch a quarter of the roll at
+0.8 of its period, yaw 0.1/0.3/0.5 deg with the long waves). ``TrackerConfig`` tunes the Kalman filter,
+``LoopConfig`` the 4 ms loop (rates, latencies, gates, margins, timeouts).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from configkit import Checked, ConfigError, setting
+from mooring.cell.errors import CellConfigError
+
+
+def _positive(obj: Any, *keys: str) -> None:
+    for key in keys:
+        value = getattr(obj, key)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+            raise CellConfigError(key, value, "must be a positive finite number")
+
+
+def _non_negative(obj: Any, *keys: str) -> None:
+    for key in keys:
+        value = getattr(obj, key)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+            raise CellConfigError(key, value, "must be a non-negative finite number")
+
+
+@dataclass(frozen=True)
+class DofMotion:
+    """One degree of freedom of the ship: peak ``amplitude`` ([m] or [rad]) at ``period_s`` [s]."""
+
+    amplitude: float
+    period_s: float
+
+    def __post_init__(self) -> None:
+        _non_negative(self, "amplitude")
+        _positive(self, "period_s")
+
+
+@dataclass(frozen=True)
+class SeaState:
+    """A moored ship's motion at the quay; translations [m], rotations [rad] (peaks), periods [s].
+
+    surge: along the ship (= along the quay edge), sway: across, heave: up; roll about the ship's long
+    axis, pitch about the transverse axis, yaw about the vertical.
+    """
+
+    name: str
+    surge: DofMotion
+    sway: DofMotion
+    heave: DofMotion
+    roll: DofMotion
+    pitch: DofMotion
+    yaw: DofMotion
+    sensor_rate_hz: float = 10.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "sensor_rate_hz")
+
+
+def _sea(name: str, heave: tuple, surge: tuple, sway: tuple, roll_deg: tuple, yaw_deg: float) -> SeaState:
+    r = math.radians
+    return SeaState(
+        name,
+        surge=DofMotion(*surge),
+        sway=DofMotion(*sway),
+        heave=DofMotion(*heave),
+        roll=DofMotion(r(roll_deg[0]), roll_deg[1]),
+        pitch=DofMotion(r(roll_deg[0] / 4.0), 0.8 * roll_deg[1]),
+        yaw=DofMotion(r(yaw_deg), sway[1]),
+    )
+
+
+SEA_STATES: dict[str, SeaState] = {
+    "calm": _sea("calm", (0.05, 8.0), (0.2, 90.0), (0.1, 60.0), (0.5, 10.0), 0.1),
+    "moderate": _sea("moderate", (0.2, 8.0), (0.6, 90.0), (0.3, 60.0), (2.0, 10.0), 0.3),
+    "rough": _sea("rough", (0.5, 7.0), (1.0, 70.0), (0.4, 40.0), (4.0, 9.0), 0.5),
+}
+
+
+def sea_state(name: str) -> SeaState:
+    """The tabled scenario ``name``; ``CellConfigError`` listing the known ones otherwise."""
+    if name not in SEA_STATES:
+        raise CellConfigError("sea_state", name, f"is not one of {', '.join(SEA_STATES)}")
+    return SEA_STATES[name]
+
+
+@dataclass(frozen=True)
+class TrackerConfig(Checked):
+    """The bollard tracker (Kalman filters on the head top and on the axis tilt); site file: ``[cell.tracker]``.
+
+    ``model``: the head top's motion model, "ca" (constant acceleration, white jerk of density
+    ``jerk_sigma_mps3^2`` [m/s^3]: it estimates the swell's acceleration, which the loop feeds forward)
+    or "cv" (constant velocity, white acceleration ``accel_sigma_mps2`` [m/s^2]); ``tilt_accel_sigma_radps2``
+    the same for the axis tilt [rad/s^2]; ``meas_sigma_floor_m``: the smallest 1-sigma accepted from
+    perception [m]; ``tilt_sigma_rad``: the axis measurement's 1-sigma [rad]; ``gate_chi2``: the Mahalanobis
+    gate on the position innovation (3 DoF; 16.27 = 99.9 %); ``reset_after_rejects``: consecutive gated-out
+    measurements after which the filter restarts from the latest one; ``init_speed_sigma_mps``: the
+    initial velocity's 1-sigma [m/s].
+    """
+
+    model: Literal["cv", "ca"] = "ca"
+    accel_sigma_mps2: float = setting(0.15, gt=0.0, le=20.0, unit="m/s^2")
+    jerk_sigma_mps3: float = setting(0.5, gt=0.0, le=50.0, unit="m/s^3")
+    tilt_accel_sigma_radps2: float = setting(0.05, gt=0.0, le=10.0, unit="rad/s^2")
+    meas_sigma_floor_m: float = setting(0.004, gt=0.0, le=0.5, unit="m")
+    tilt_sigma_rad: float = setting(0.01, gt=0.0, le=1.0, unit="rad")
+    gate_chi2: float = setting(16.27, gt=0.0, le=1e4)
+    reset_after_rejects: int = setting(4, ge=1, le=1000)
+    init_speed_sigma_mps: float = setting(0.4, gt=0.0, le=10.0, unit="m/s")
+
+
+@dataclass(frozen=True)
+class LoopConfig(Checked):
+    """The 4 ms loop and its gates; site file: ``[cell.loop]``.
+
+    Rates and latencies: ``dt_s`` the setpoint period [s]; ``frame_rate_hz`` the lidar's sweeps [Hz];
+    ``window_processing``: process the azimuth window of columns that see the bollard as soon as they
+    are in (else wait for the whole sweep); ``window_half_deg`` its half-width [deg];
+    ``perception_latency_s``: transport + detection time from the last column used to the measurement
+    being available [s] (the simulator's clock; the measured detection time is logged beside it).
+    Gates and margins: ``sigma_factor`` k on the predicted 1-sigma (as the static plan's);
+    ``padding_m`` added to it [m]; ``track_tolerance_m``: the eye's largest offset across the axis from
+    the moving hover point before the descent starts [m] (along the axis: three times that);
+    ``settle_s``: how long it must hold there [s];
+    ``max_hold_s``: how long the eye may hold above waiting for the gate before the loop aborts [s];
+    ``max_blind_s``: the longest time without an accepted measurement before the loop aborts [s];
+    ``timeout_s``: the whole attempt [s]. Motion: ``descent_v_mps``/``descent_a_mps2``/``descent_j_mps3``:
+    the descent's and retreat's profile along the axis; ``ik_tolerance``: Newton residual of the per-cycle IK;
+    ``safe_height_m``: on an abort the eye is taken straight up to this height above the nominal head top
+    (above anything the heaving head can reach; the observation pose is only 0.56 m above it) and parked [m].
+    """
+
+    dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
+    frame_rate_hz: float = setting(10.0, ge=1.0, le=50.0, unit="Hz")
+    window_processing: bool = True
+    window_half_deg: float = setting(45.0, gt=0.0, le=180.0, unit="deg")
+    perception_latency_s: float = setting(0.015, ge=0.0, le=1.0, unit="s")
+    sigma_factor: float = setting(3.0, gt=0.0, le=10.0)
+    padding_m: float = setting(0.02, ge=0.0, le=0.5, unit="m")
+    track_tolerance_m: float = setting(0.02, gt=0.0, le=0.5, unit="m")
+    settle_s: float = setting(0.3, ge=0.0, le=10.0, unit="s")
+    max_hold_s: float = setting(6.0, gt=0.0, le=120.0, unit="s")
+    max_blind_s: float = setting(0.6, gt=0.0, le=10.0, unit="s")
+    timeout_s: float = setting(30.0, gt=0.0, le=600.0, unit="s")
+    descent_v_mps: float = setting(0.25, gt=0.0, le=2.0, unit="m/s")
+    descent_a_mps2: float = setting(1.0, gt=0.0, le=10.0, unit="m/s^2")
+    descent_j_mps3: float = setting(5.0, gt=0.0, le=100.0, unit="m/s^3")
+    ik_tolerance: float = setting(1e-10, gt=0.0, le=1e-3)
+    safe_height_m: float = setting(0.9, gt=0.0, le=3.0, unit="m")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.dt_s * self.frame_rate_hz > 1.0:
+            raise ConfigError("dt_s", self.dt_s, f"must be shorter than one lidar frame (1/{self.frame_rate_hz:g} s)")
+
+
+@dataclass(frozen=True)
+class CellConfig(Checked):
+    """The site file's ``[cell]`` section: the closed loop (``[cell.loop]``) and its tracker (``[cell.tracker]``)."""
+
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+
+
+def replace(config: Any, **changes: Any) -> Any:
+    """``dataclasses.replace`` that validates again (every config here checks itself on construction)."""
+    return dataclasses.replace(config, **changes)
