@@ -199,6 +199,9 @@ class AcceptConfig(Checked):
     )  # (plane RMS / model RMS) of the top points: the model must explain the top about as well as a plane
     #   or better (15 real scans x 5 seeds x 2 methods 1.09-1.23; a head-sized box ray-cast into the bundled
     #   scans median 0.80, p95 0.89: between them)
+    max_see_through: float = setting(
+        0.10, ge=0.0, le=1.0
+    )  # fraction of the model's surface facing the lidar that the scan may see past (see detect.view_check)
     clear_above_m: float = setting(
         0.04, ge=0.0, le=1.0, unit="m"
     )  # free space above the head: no returns this far above its top [m]

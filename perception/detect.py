@@ -100,6 +100,7 @@ class PreparedTemplate:
         self.head_radius_m = float(template.meta["head_radius_m"])
         self.top_radius_m = float(r_top.max())
         self.rim_points = top[r_top >= rim_radius_fraction * self.top_radius_m]
+        self.top_parts = top_parts(top)  # separate caps on the head top (a double bitt has two)
 
 
 def _voxel_first(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -166,6 +167,35 @@ def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
     count = grid_neighbour_count(img, filled, config.denoise.neighbour_distance_m)
     keep = count[roi.rows, roi.cols] >= config.denoise.min_neighbours
     return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape)
+
+
+@dataclass(frozen=True)
+class BeamSpacing:
+    """Angles [rad] between neighbouring beams of the scan: between rings and between columns."""
+
+    ring_rad: float
+    column_rad: float
+
+    def cell_half_diagonal_m(self, range_m: float) -> float:
+        """Half the diagonal of the sampling cell at ``range_m`` [m] (facing the beam): every point of a
+        surface there lies within this distance [m] of a return."""
+        return 0.5 * range_m * float(np.hypot(self.ring_rad, self.column_rad))
+
+
+def beam_spacing(roi: Roi) -> BeamSpacing:
+    """The scan's beam spacing measured on the ROI's grid: the median angle between the directions of
+    returns in neighbouring rings (same column) and in neighbouring columns (same ring). 0 when the ROI
+    has no such neighbours."""
+    img = np.full(roi.shape + (3,), np.nan)
+    if len(roi.points):
+        img[roi.rows, roi.cols] = roi.points / np.linalg.norm(roi.points, axis=1, keepdims=True)
+
+    def median_angle(a: np.ndarray, b: np.ndarray) -> float:
+        chord = np.linalg.norm(a - b, axis=-1)
+        chord = chord[np.isfinite(chord)]
+        return float(2.0 * np.arcsin(min(1.0, 0.5 * np.median(chord)))) if len(chord) else 0.0
+
+    return BeamSpacing(median_angle(img[1:], img[:-1]), median_angle(img[:, 1:], img[:, :-1]))
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -255,7 +285,64 @@ def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: 
         keep = hk >= top - depth
         if keep.sum() >= config.segment.min_points:
             out.append(pts[lab == k][keep])
+    if prepared.reference.top_parts > 1:
+        out = merged_candidates(out, plane, prepared.reference.head_radius_m, config) + out
     return out
+
+
+def top_parts(top_points: np.ndarray, gap_m: float = 0.04, min_share: float = 0.05) -> int:
+    """How many separate parts a template's head top has: connected components of its top points
+    (linked within ``gap_m`` [m]) holding at least ``min_share`` of them. A tee, a kidney or the tb50 has
+    one; a double bitt's two caps, 0.2 m apart, are two."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(top_points) < 2:
+        return 1
+    pairs = cKDTree(top_points).query_pairs(gap_m, output_type="ndarray")
+    n = len(top_points)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels)
+    return max(1, int((sizes >= min_share * n).sum()))
+
+
+def merged_candidates(
+    clusters: list[np.ndarray], plane: Plane, head_radius_m: float, config: PerceptionConfig
+) -> list[np.ndarray]:
+    """For a head made of separate parts (a double bitt's caps): each cluster, largest first, joined by
+    every other cluster whose union with it still fits the head's footprint (horizontal diameter, in the
+    support plane, at most ``2 * head_radius_m`` plus ``segment.height_tolerance_m``). One candidate per
+    distinct union of two or more clusters."""
+    reach = 2.0 * head_radius_m + config.segment.height_tolerance_m
+    n = plane.normal
+
+    def flat(p: np.ndarray) -> np.ndarray:
+        q = _subsample(p, 200)
+        return q - np.outer(q @ n, n)
+
+    flats = [flat(c) for c in clusters]
+    out: list[np.ndarray] = []
+    seen: set[tuple[int, ...]] = set()
+    for i in range(len(clusters)):
+        members = [i]
+        for j in range(len(clusters)):
+            if j == i:
+                continue
+            union = np.vstack([flats[k] for k in [*members, j]])
+            if _diameter(union) <= reach:
+                members.append(j)
+        key = tuple(sorted(members))
+        if len(members) > 1 and key not in seen:
+            seen.add(key)
+            out.append(np.vstack([clusters[k] for k in key]))
+    return out
+
+
+def _diameter(points: np.ndarray) -> float:
+    """Largest distance between two of ``points`` [m]."""
+    d = points[:, None, :] - points[None, :, :]
+    return float(np.sqrt(np.einsum("ijk,ijk->ij", d, d).max()))
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -441,6 +528,7 @@ def locate(
     ]
     if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
+    spacing = beam_spacing(roi)
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in planes:
@@ -452,7 +540,7 @@ def locate(
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
             tried.append(p_top)
-            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method)
+            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing)
             if (
                 best is None
                 or (det.found and not best[0].found)
@@ -498,10 +586,15 @@ class ShapeCheck:
     fitness: float  # fraction of the candidate's points within the inlier distance of the model's surface
     relief: float  # RMS distance of its top points to their plane / their RMS residual to the model
     rim_coverage: float  # fraction of the model top's outer rim with a candidate top point nearby
+    T_bollard_lidar: np.ndarray | None = None  # the pose refined on the CAD template
 
 
 def shape_check(
-    points: np.ndarray, T_bollard_lidar: np.ndarray, reference: PreparedTemplate, config: PerceptionConfig
+    points: np.ndarray,
+    T_bollard_lidar: np.ndarray,
+    reference: PreparedTemplate,
+    config: PerceptionConfig,
+    rim_reach_m: float | None = None,
 ) -> ShapeCheck:
     """Is the candidate shaped like the bollard model? Judged against the CAD template.
 
@@ -513,7 +606,8 @@ def shape_check(
     the head's size). A model with a flat top makes ``relief`` about 1 for any flat top: no harm done.
     ``rim_coverage``: the top's outline and size: the share of the model top's outer rim (beyond
     ``rim_radius_fraction`` of its radius) with a candidate point on the model's top within
-    ``coverage_radius_m``. A ball or a dome smaller than the head fits the middle of the top and the
+    ``rim_reach_m`` (default ``coverage_radius_m``; :func:`rim_reach_m` grows it with the beam spacing at
+    the candidate's range). A ball or a dome smaller than the head fits the middle of the top and the
     head's sides, but nothing of it lies on the rim.
     """
     acc, icp = config.accept, config.icp
@@ -525,14 +619,15 @@ def shape_check(
     inl = np.isfinite(d)
     top = inl & reference.template.top_mask[idx]
     if top.sum() < 4:
-        return ShapeCheck(float(inl.mean()), 0.0, 0.0)
+        return ShapeCheck(float(inl.mean()), 0.0, 0.0, T)
     q = points[top]
     centred = q - q.mean(axis=0)
     plane_rms = float(np.sqrt(np.linalg.svd(centred, compute_uv=False)[-1] ** 2 / len(q)))
     model_rms = float(np.sqrt(np.mean(r[top] ** 2)))
     q_b = q @ T[:3, :3].T + T[:3, 3]
-    dd, _ = cKDTree(q_b).query(reference.rim_points, k=1, distance_upper_bound=acc.coverage_radius_m)
-    return ShapeCheck(float(inl.mean()), plane_rms / max(model_rms, 1e-9), float(np.isfinite(dd).mean()))
+    reach = acc.coverage_radius_m if rim_reach_m is None else rim_reach_m
+    dd, _ = cKDTree(q_b).query(reference.rim_points, k=1, distance_upper_bound=reach)
+    return ShapeCheck(float(inl.mean()), plane_rms / max(model_rms, 1e-9), float(np.isfinite(dd).mean()), T)
 
 
 def _evaluate(
@@ -542,6 +637,7 @@ def _evaluate(
     prepared: PreparedTemplate,
     config: PerceptionConfig,
     method: str,
+    spacing: BeamSpacing | None = None,
 ) -> tuple[Detection, np.ndarray]:
     acc = config.accept
     T_b_l = res.T
@@ -569,13 +665,21 @@ def _evaluate(
     sigma = float(np.hypot(rmse / np.sqrt(n_top), acc.systematic_sigma_m)) if n_top else float("nan")
     others_b = roi_points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
     n_above, n_ring = _free_space_violations(others_b, prepared, config)
-    shape = shape_check(points, T_b_l, prepared.reference, config)
+    reach = rim_reach_m(centroid_l, normal_l, spacing, config)
+    shape = shape_check(points, T_b_l, prepared.reference, config, reach)
+    T_shape = T_b_l if shape.T_bollard_lidar is None else shape.T_bollard_lidar
+    view = view_check(roi_points, T_shape, prepared.reference, spacing, config)
     shape_fitness, relief = shape.fitness, shape.relief
     reasons = []
     if shape.rim_coverage < acc.min_rim_coverage:
         reasons.append(
             f"its top is smaller than the bollard's: {shape.rim_coverage:.0%} of the head top's rim is seen "
             f"(need {acc.min_rim_coverage:.0%})"
+        )
+    if view.see_through > acc.max_see_through:
+        reasons.append(
+            f"the scan sees past {view.see_through:.0%} of the bollard model's surface facing the lidar, "
+            f"{view.n_expected} beams (allowed {acc.max_see_through:.0%}): the model is bigger than it, or shaped otherwise"
         )
     if shape_fitness < acc.min_shape_fitness:
         reasons.append(
@@ -616,3 +720,92 @@ def _evaluate(
         sigma_m=sigma,
     )
     return det, points[inl]
+
+
+def rim_reach_m(
+    p_lidar: np.ndarray, normal_lidar: np.ndarray, spacing: BeamSpacing | None, config: PerceptionConfig
+) -> float:
+    """How near [m] a return must be to a rim point for the rim gate to count it seen: the larger of
+    ``accept.coverage_radius_m`` and the half-diagonal of the beams' sampling cell at the candidate's range
+    (ring and column spacing x range), stretched by the top's incidence (1 / cos of the angle between the
+    beam and the top's normal, at most 2x): farther away the beams sample the top more coarsely, and a
+    fixed radius would call a rim unseen that the beams could not have hit closer."""
+    base = config.accept.coverage_radius_m
+    if spacing is None:
+        return base
+    range_m = float(np.linalg.norm(p_lidar))
+    cos_inc = abs(float(normal_lidar @ p_lidar)) / max(range_m * float(np.linalg.norm(normal_lidar)), 1e-12)
+    return max(base, spacing.cell_half_diagonal_m(range_m) / max(cos_inc, 0.5))
+
+
+@dataclass(frozen=True)
+class ViewCheck:
+    """The model's surface that the view predicts visible, against the scan's beams (see :func:`view_check`)."""
+
+    n_expected: int  # model points facing the lidar with a return along (about) their beam
+    confirmed: float  # fraction of those whose beam's return lies on them
+    see_through: float  # fraction whose beam's return lies beyond them: the scan sees past the model
+
+
+def view_check(
+    roi_points: np.ndarray,
+    T_bollard_lidar: np.ndarray,
+    reference: PreparedTemplate,
+    spacing: BeamSpacing | None,
+    config: PerceptionConfig,
+    min_facing_cos: float = 0.3,
+) -> ViewCheck:
+    """Does the scan confirm the whole model surface the view predicts visible?
+
+    Every CAD template point facing the lidar (its normal within acos(``min_facing_cos``) of the beam)
+    is paired with the return whose beam is nearest its own direction, within half the sampling cell's
+    diagonal (the beam spacing; 2 mrad if unknown). The return *confirms* the point when its range is
+    within the allowance of the point's, is an *occluder* (not counted) when nearer, and shows the scan
+    *sees past* the model when farther and below the model head's underside (the beam went through
+    the head). The allowance is ``accept.inlier_distance_m`` (the range noise)
+    plus how far the surface recedes over the angular offset (range x offset x tan(incidence)).
+    A candidate smaller than the model, or shaped otherwise (a kidney's bean inside a tee's stadium),
+    leaves the model's surface beyond its own outline seen past: beams hit the ground behind it.
+    The real bollard leaves only the silhouette's half-cell band.
+    """
+    R, t = T_bollard_lidar[:3, :3], T_bollard_lidar[:3, 3]
+    p_l = (reference.template.points - t) @ R  # bollard -> lidar: R^T (p - t)
+    n_l = reference.template.normals @ R
+    rng_l = np.linalg.norm(p_l, axis=1)
+    u = p_l / rng_l[:, None]
+    cos_inc = -np.einsum("ij,ij->i", n_l, u)
+    facing = cos_inc >= min_facing_cos
+    tol = (
+        0.002
+        if spacing is None or spacing.ring_rad <= 0.0
+        else 0.5 * float(np.hypot(spacing.ring_rad, spacing.column_rad))
+    )
+    if not facing.any() or len(roi_points) == 0:
+        return ViewCheck(0, 0.0, 0.0)
+    # Only returns within the model's cone (plus the tolerance) can be paired.
+    r_roi = np.linalg.norm(roi_points, axis=1)
+    u_roi = roi_points / r_roi[:, None]
+    c = u[facing].mean(axis=0)
+    c /= np.linalg.norm(c)
+    half_angle = float(np.arccos(np.clip((u[facing] @ c).min(), -1.0, 1.0))) + 2.0 * tol
+    near = u_roi @ c >= np.cos(half_angle)
+    if not near.any():
+        return ViewCheck(0, 0.0, 0.0)
+    d, j = cKDTree(u_roi[near]).query(u[facing], k=1, distance_upper_bound=tol)
+    has = np.isfinite(d)
+    if not has.any():
+        return ViewCheck(0, 0.0, 0.0)
+    rf, cf = rng_l[facing][has], cos_inc[facing][has]
+    diff = r_roi[near][j[has]] - rf
+    tan_inc = np.sqrt(np.maximum(1.0 - cf**2, 0.0)) / cf
+    allow = config.accept.inlier_distance_m + rf * d[has] * tan_inc
+    # Seen past: the beam's return lies beyond the point *and* below the head's underside: the beam went
+    # through where the model has its head (a real head that differs from the CAD by a few cm does not).
+    ret_b = roi_points[near][j[has]] @ R.T + t
+    below = ret_b[:, 1] < float(reference.template.meta["head_underside_m"]) - config.accept.inlier_distance_m
+    beyond = (diff > allow) & below
+    on = np.abs(diff) <= allow
+    counted = int(beyond.sum() + on.sum())
+    if counted == 0:
+        return ViewCheck(0, 0.0, 0.0)
+    return ViewCheck(counted, float(on.sum()) / counted, float(beyond.sum()) / counted)
