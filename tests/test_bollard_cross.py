@@ -43,3 +43,27 @@ def test_each_type_finds_its_own_and_refuses_the_others(bollard: str, repeat: in
         else:
             assert not det.found, f"the {template} detector accepted a {bollard}"
             assert det.reason, f"the {template} detector refused a {bollard} without a reason"
+
+
+def test_the_beam_spacing_is_measured_on_the_grid_and_widens_the_rim_reach() -> None:
+    from perception.detect import beam_spacing, denoise, region_of_interest, rim_reach_m
+    from perception.sim import SimConfig
+
+    sim = view("tee", 0)
+    config = perception_config("tee", DISTANCE_M, BEAMS, COLUMNS)
+    spacing = beam_spacing(denoise(region_of_interest(sim.scan, config), config))
+    cfg = SimConfig.ouster_os1(BEAMS, COLUMNS)
+    ring_rad = np.radians(abs(cfg.elevation_top_deg - cfg.elevation_bottom_deg) / (BEAMS - 1))
+    assert spacing.ring_rad == pytest.approx(ring_rad, rel=0.05)
+    assert spacing.column_rad == pytest.approx(2 * np.pi / COLUMNS, rel=0.05)
+    up = np.array([0.0, 1.0, 0.0])
+    # Near, the 2 cm floor; far, half the cell's diagonal x range (looking straight down at the top).
+    assert rim_reach_m(np.array([0.0, -1.0, 0.0]), up, spacing, config) == config.accept.coverage_radius_m
+    far = rim_reach_m(np.array([0.0, -8.0, 0.0]), up, spacing, config)
+    assert far == pytest.approx(0.5 * 8.0 * np.hypot(spacing.ring_rad, spacing.column_rad))
+    assert rim_reach_m(np.array([0.0, -8.0, 0.0]), up, None, config) == config.accept.coverage_radius_m
+
+
+@pytest.mark.parametrize("kind, parts", [("tb50", 1), ("tee", 1), ("kidney", 1), ("double_bitt", 2)])
+def test_the_head_tops_parts_are_counted_on_the_model(kind: str, parts: int) -> None:
+    assert detector(kind, 0).cad.top_parts == parts
