@@ -182,20 +182,23 @@ class BeamSpacing:
         return 0.5 * range_m * float(np.hypot(self.ring_rad, self.column_rad))
 
 
-def beam_spacing(roi: Roi) -> BeamSpacing:
+def beam_spacing(roi: Roi, max_pairs: int = 2000) -> BeamSpacing:
     """The scan's beam spacing measured on the ROI's grid: the median angle between the directions of
-    returns in neighbouring rings (same column) and in neighbouring columns (same ring). 0 when the ROI
-    has no such neighbours."""
-    img = np.full(roi.shape + (3,), np.nan)
-    if len(roi.points):
-        img[roi.rows, roi.cols] = roi.points / np.linalg.norm(roi.points, axis=1, keepdims=True)
+    returns in neighbouring rings (same column) and in neighbouring columns (same ring), over at most
+    ``max_pairs`` evenly strided pairs each. 0 when the ROI has no such neighbours."""
+    ids = np.full(roi.shape, -1, np.int64)
+    ids[roi.rows, roi.cols] = np.arange(len(roi.points))
 
     def median_angle(a: np.ndarray, b: np.ndarray) -> float:
-        chord = np.linalg.norm(a - b, axis=-1)
-        chord = chord[np.isfinite(chord)]
-        return float(2.0 * np.arcsin(min(1.0, 0.5 * np.median(chord)))) if len(chord) else 0.0
+        both = (a >= 0) & (b >= 0)
+        i, j = _subsample(a[both], max_pairs), _subsample(b[both], max_pairs)
+        if len(i) == 0:
+            return 0.0
+        p, q = roi.points[i], roi.points[j]
+        u = p / np.linalg.norm(p, axis=1, keepdims=True) - q / np.linalg.norm(q, axis=1, keepdims=True)
+        return float(2.0 * np.arcsin(min(1.0, 0.5 * float(np.median(np.linalg.norm(u, axis=1))))))
 
-    return BeamSpacing(median_angle(img[1:], img[:-1]), median_angle(img[:, 1:], img[:, :-1]))
+    return BeamSpacing(median_angle(ids[1:], ids[:-1]), median_angle(ids[:, 1:], ids[:, :-1]))
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -754,12 +757,13 @@ def view_check(
     spacing: BeamSpacing | None,
     config: PerceptionConfig,
     min_facing_cos: float = 0.3,
+    max_model_points: int = 1500,
 ) -> ViewCheck:
     """Does the scan confirm the whole model surface the view predicts visible?
 
-    Every CAD template point facing the lidar (its normal within acos(``min_facing_cos``) of the beam)
-    is paired with the return whose beam is nearest its own direction, within half the sampling cell's
-    diagonal (the beam spacing; 2 mrad if unknown). The return *confirms* the point when its range is
+    Every CAD template point facing the lidar (its normal within acos(``min_facing_cos``) of the beam; at
+    most ``max_model_points`` of them, evenly strided) is paired with the return whose beam is nearest its
+    own direction, within half the sampling cell's diagonal (the beam spacing; 2 mrad if unknown). The return *confirms* the point when its range is
     within the allowance of the point's, is an *occluder* (not counted) when nearer, and shows the scan
     *sees past* the model when farther and below the model head's underside (the beam went through
     the head). The allowance is ``accept.inlier_distance_m`` (the range noise)
@@ -769,8 +773,9 @@ def view_check(
     The real bollard leaves only the silhouette's half-cell band.
     """
     R, t = T_bollard_lidar[:3, :3], T_bollard_lidar[:3, 3]
-    p_l = (reference.template.points - t) @ R  # bollard -> lidar: R^T (p - t)
-    n_l = reference.template.normals @ R
+    pick = _subsample(np.arange(len(reference.template.points)), max_model_points)  # the samples are unordered
+    p_l = (reference.template.points[pick] - t) @ R  # bollard -> lidar: R^T (p - t)
+    n_l = reference.template.normals[pick] @ R
     rng_l = np.linalg.norm(p_l, axis=1)
     u = p_l / rng_l[:, None]
     cos_inc = -np.einsum("ij,ij->i", n_l, u)
