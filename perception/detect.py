@@ -182,7 +182,7 @@ class BeamSpacing:
         return 0.5 * range_m * float(np.hypot(self.ring_rad, self.column_rad))
 
 
-def beam_spacing(roi: Roi, max_pairs: int = 2000) -> BeamSpacing:
+def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
     """The scan's beam spacing measured on the ROI's grid: the median angle between the directions of
     returns in neighbouring rings (same column) and in neighbouring columns (same ring), over at most
     ``max_pairs`` evenly strided pairs each. 0 when the ROI has no such neighbours."""
@@ -757,7 +757,7 @@ def view_check(
     spacing: BeamSpacing | None,
     config: PerceptionConfig,
     min_facing_cos: float = 0.3,
-    max_model_points: int = 1500,
+    max_model_points: int = 800,
 ) -> ViewCheck:
     """Does the scan confirm the whole model surface the view predicts visible?
 
