@@ -101,6 +101,7 @@ class PreparedTemplate:
         self.top_radius_m = float(r_top.max())
         self.rim_points = top[r_top >= rim_radius_fraction * self.top_radius_m]
         self.top_parts = top_parts(top)  # separate caps on the head top (a double bitt has two)
+        self.view_index = _voxel_first(template.points, 0.01)  # one point per 1 cm voxel, for ``view_check``
 
 
 def _voxel_first(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -757,14 +758,14 @@ def view_check(
     spacing: BeamSpacing | None,
     config: PerceptionConfig,
     min_facing_cos: float = 0.3,
-    max_model_points: int = 800,
+    max_model_points: int = 4000,
 ) -> ViewCheck:
     """Does the scan confirm the whole model surface the view predicts visible?
 
-    Every CAD template point facing the lidar (its normal within acos(``min_facing_cos``) of the beam; at
-    most ``max_model_points`` of them, evenly strided) is paired with the return whose beam is nearest its
-    own direction, within half the sampling cell's diagonal (the beam spacing; 2 mrad if unknown). The return *confirms* the point when its range is
-    within the allowance of the point's, is an *occluder* (not counted) when nearer, and shows the scan
+    Every CAD template point facing the lidar (its normal within acos(``min_facing_cos``) of the beam; one
+    per 1 cm voxel, at most ``max_model_points``) is paired with the return whose beam is nearest its
+    own direction, within half the sampling cell's diagonal (the beam spacing; 2 mrad if unknown). The
+    return *confirms* the point when its range is within the allowance of the point's, is an *occluder* (not counted) when nearer, and shows the scan
     *sees past* the model when farther and below the model head's underside (the beam went through
     the head). The allowance is ``accept.inlier_distance_m`` (the range noise)
     plus how far the surface recedes over the angular offset (range x offset x tan(incidence)).
@@ -773,7 +774,7 @@ def view_check(
     The real bollard leaves only the silhouette's half-cell band.
     """
     R, t = T_bollard_lidar[:3, :3], T_bollard_lidar[:3, 3]
-    pick = _subsample(np.arange(len(reference.template.points)), max_model_points)  # the samples are unordered
+    pick = _subsample(reference.view_index, max_model_points)  # spatially even: one per 1 cm voxel
     p_l = (reference.template.points[pick] - t) @ R  # bollard -> lidar: R^T (p - t)
     n_l = reference.template.normals[pick] @ R
     rng_l = np.linalg.norm(p_l, axis=1)
