@@ -200,8 +200,10 @@ class AcceptConfig(Checked):
     #   or better (15 real scans x 5 seeds x 2 methods 1.09-1.23; a head-sized box ray-cast into the bundled
     #   scans median 0.80, p95 0.89: between them)
     max_see_through: float = setting(
-        0.10, ge=0.0, le=1.0
+        0.12, ge=0.0, le=1.0
     )  # fraction of the model's surface facing the lidar that the scan may see past (see detect.view_check)
+    #   (15 real scans x 2 seeds x 2 methods: median 0.1 %, max 8.1 %; another type's head under a template,
+    #   simulated: 13 % and more)
     clear_above_m: float = setting(
         0.04, ge=0.0, le=1.0, unit="m"
     )  # free space above the head: no returns this far above its top [m]
