@@ -47,6 +47,30 @@ class FrameMount(Checked):
     parent: str = setting("tool0", min_length=1)
 
 
+@dataclass(frozen=True, kw_only=True)
+class LidarMount(FrameMount):
+    """``[mount.lidar]``: the lidar's frame plus its body, a cylinder about the lidar's z axis centred on
+    the frame, ``body_radius_m`` [m] across half and ``body_length_m`` [m] tall (collision and preview)."""
+
+    body_radius_m: float = setting(gt=0.0, le=0.5, unit="m")
+    body_length_m: float = setting(gt=0.0, le=0.5, unit="m")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GripperMount(FrameMount):
+    """``[gripper]``: the rope TCP frame plus the gripper's body, a box of ``bar_size_m`` [m] (x, y, z in
+    ``parent``) from ``parent``'s origin out along its +z, ending short of the rope's eye (the TCP)."""
+
+    bar_size_m: tuple[float, ...] = setting(length=3, gt=0.0, le=2.0, unit="m")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.bar_size_m[2] < self.xyz_m[2]:
+            raise ConfigError(
+                "bar_size_m", self.bar_size_m, f"the bar must end short of the rope's eye at z = {self.xyz_m[2]:g} m"
+            )
+
+
 @dataclass(frozen=True)
 class LimitsConfig(Checked):
     """Per-joint limits in joint order: ``v_max`` [rad/s], ``a_max`` [rad/s^2], ``j_max`` [rad/s^3].
@@ -86,8 +110,8 @@ class ArmConfig:
     path: Path
     folder: Path
     model: ModelSource
-    lidar: FrameMount
-    tcp: FrameMount
+    lidar: LidarMount
+    tcp: GripperMount
     limits: LimitsConfig
     reach: ReachConfig
     q_observe: tuple[float, ...]
@@ -99,7 +123,7 @@ class ArmConfig:
 class MountTables(Checked):
     """``[mount.*]``: frames mounted on the arm (the lidar)."""
 
-    lidar: FrameMount = setting()
+    lidar: LidarMount = setting()
 
 
 @dataclass(frozen=True)
@@ -123,7 +147,7 @@ class ArmFile(Checked):
 
     model: ModelSource = setting()
     mount: MountTables = setting()
-    gripper: FrameMount = setting()
+    gripper: GripperMount = setting()
     limits: LimitsConfig = setting()
     reach: ReachConfig = setting()
     observe: ObserveTable = setting()

@@ -3,7 +3,8 @@
 Writes, from the same loaded ``Robot`` the planner uses:
 
 - ``DIR/<name>.urdf``: the arm's URDF with the mounted frames of its ``config.toml`` (``lidar`` and the rope
-  TCP ``rope_tcp``) as fixed joints on the tool frame, so RViz and MoveIt show the tool the planner uses;
+  TCP ``rope_tcp``) as fixed joints on the tool frame, so RViz and MoveIt show the tool the planner uses,
+  and, where the arm's own URDF has none, the gripper bar and lidar body the loader adds (``gripper`` link);
 - ``DIR/<name>.srdf``: group ``manipulator`` (the chain from the root link to the rope TCP), its group
   state ``observe`` (the observation pose), and ``disable_collisions`` for every link pair the planner does
   not check (``Adjacent``: links on the same or neighbouring joints; ``User``: the config's disabled pairs);
@@ -23,11 +24,13 @@ import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from pathlib import Path
 
+import coal
 import numpy as np
 import pinocchio as pin
 import yaml
 
 from robots.robot import Robot
+from robots.tool_bodies import GRIPPER_LINK
 
 GROUP = "manipulator"
 OBSERVE_STATE = "observe"
@@ -61,6 +64,57 @@ def _child(joint: ET.Element) -> str:
     return str(child.get("link"))
 
 
+def _urdf_geometry(obj: pin.GeometryObject) -> ET.Element:
+    """A ``<geometry>`` for a coal box or cylinder (the shapes of ``robots.tool_bodies``)."""
+    geometry = ET.Element("geometry")
+    shape = obj.geometry
+    if isinstance(shape, coal.Box):
+        ET.SubElement(geometry, "box", size=_fmt(2.0 * np.asarray(shape.halfSide)))
+    elif isinstance(shape, coal.Cylinder):
+        ET.SubElement(geometry, "cylinder", radius=f"{shape.radius:.14g}", length=f"{2.0 * shape.halfLength:.14g}")
+    else:
+        raise ValueError(f"geometry {obj.name!r}: no URDF shape for {type(shape).__name__}")
+    return geometry
+
+
+def _add_tool_bodies(robot: Robot, root: ET.Element) -> None:
+    """Give the ``gripper`` and lidar links the geometry the loader added (arms whose URDF lacks them):
+    each tag ``<visual>`` and ``<collision>`` with the shape at its placement in the link's frame."""
+    links = {str(link.get("name")): link for link in root.findall("link")}
+    model = robot.model
+    if GRIPPER_LINK not in links:
+        links[GRIPPER_LINK] = ET.SubElement(root, "link", name=GRIPPER_LINK)
+        joint = ET.SubElement(root, "joint", name=f"{robot.tool_frame}-{GRIPPER_LINK}", type="fixed")
+        M_tool_gripper = model.frames[robot.frame_id(robot.tool_frame)].placement.actInv(
+            model.frames[robot.frame_id(GRIPPER_LINK)].placement
+        )
+        ET.SubElement(joint, "parent", link=robot.tool_frame)
+        ET.SubElement(joint, "child", link=GRIPPER_LINK)
+        ET.SubElement(
+            joint,
+            "origin",
+            xyz=_fmt(M_tool_gripper.translation),
+            rpy=_fmt(pin.rpy.matrixToRpy(M_tool_gripper.rotation)),
+        )
+    for frame in (GRIPPER_LINK, robot.lidar_frame):
+        link = links[frame]
+        if link.find("collision") is not None:
+            continue
+        for tag, geom in (("visual", robot.visual_model), ("collision", robot.collision_model)):
+            for obj in geom.geometryObjects:
+                if model.frames[int(obj.parentFrame)].name != frame:
+                    continue
+                M_link_obj = model.frames[int(obj.parentFrame)].placement.actInv(obj.placement)
+                element = ET.SubElement(link, tag)
+                ET.SubElement(
+                    element,
+                    "origin",
+                    xyz=_fmt(M_link_obj.translation),
+                    rpy=_fmt(pin.rpy.matrixToRpy(M_link_obj.rotation)),
+                )
+                element.append(_urdf_geometry(obj))
+
+
 def urdf_with_mounts(robot: Robot) -> ET.Element:
     """The arm's URDF (from ``robot.urdf_path``) with its lidar and rope-TCP frames placed as the
     configuration says: an existing fixed joint whose child is that frame is re-parented to the tool frame
@@ -85,6 +139,7 @@ def urdf_with_mounts(robot: Robot) -> ET.Element:
             origin = ET.SubElement(joint, "origin")
         origin.set("xyz", _fmt(M.translation))
         origin.set("rpy", _fmt(pin.rpy.matrixToRpy(M.rotation)))
+    _add_tool_bodies(robot, root)
     ET.indent(root)
     return root
 

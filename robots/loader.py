@@ -13,6 +13,7 @@ from robots.config import ArmConfig, FrameMount, ReachConfig
 from robots.errors import LimitLooserThanUrdf, ModelSourceNotFound, RobotConfigError
 from robots.kinematics import Kinematics, outside_limits
 from robots.robot import JointLimits, Reach, Robot
+from robots.tool_bodies import add_tool_bodies
 
 ERD_DISTRIBUTION = "example-robot-data"
 ERD_ROBOTS = "example-robot-data/robots"
@@ -200,6 +201,7 @@ def build_robot(config: ArmConfig) -> Robot:
         raise RobotConfigError(config.path, "model.tool_frame", f"the model has no frame {config.model.tool_frame!r}")
     _mount_frame(config, model, [collision, visual], config.lidar, "mount.lidar")
     _mount_frame(config, model, [collision, visual], config.tcp, "gripper")
+    add_tool_bodies(config, model, collision, visual)
     limits = _limits(config, model)
     q_observe = np.array(config.q_observe, dtype=float)
     if q_observe.shape != (model.nq,) or not np.all(np.isfinite(q_observe)):
