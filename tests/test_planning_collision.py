@@ -10,6 +10,11 @@ import pytest
 import robots
 from planning.collision import Obstacle, build_scene, check_path
 from planning.errors import CollisionDetected
+from planning.obstacles import cell_obstacles
+from planning.task import nominal_task
+from robots.cell import load_cell
+from robots.ik import solve_ik
+from robots.kinematics import Kinematics
 from robots.robot import Robot
 
 DT = 0.004
@@ -99,3 +104,29 @@ def test_a_path_into_the_quay_is_refused_where_brute_force_agrees(robot: Robot) 
     # No earlier sample of any pair violates its padding by more than the first found one could have missed.
     first_violation = int(np.flatnonzero((d < scene.padding_m).any(axis=1))[0])
     assert k >= first_violation
+
+
+def test_a_target_putting_the_gripper_bar_through_the_quay_is_refused_naming_the_bar() -> None:
+    """UR10 (no gripper in its URDF): the rope TCP 0.30 m under the quay top, 0.3 m beside the bollard and
+    0.1 m inside the quay edge, tool down, puts only the bar's end (0.27 m short of the eye) 0.03 m into
+    the quay; every other pair keeps its padding, so the refusal can only come from the bar the loader
+    adds from ``[gripper] bar_size_m``."""
+    robot = robots.load("ur10")
+    cell = load_cell(robot.observe_cell)
+    scene = build_scene(robot, cell_obstacles(nominal_task(cell, 0.01), cell), PAD, SELF_PAD)
+    kin = Kinematics(robot)
+    T_base_tcp = kin.placement(robot.q_observe, robot.tcp_frame)
+    p_base_target = cell.p_base_bollard + np.array([*(0.3 * cell.quay.edge_direction - 0.2 * cell.quay.inland), -0.3])
+    assert cell.quay.contains_xy(p_base_target[:2] - 0.09 * cell.quay.inland)  # well inside the edge
+    target = pin.SE3(T_base_tcp.rotation, p_base_target)
+    q = solve_ik(robot, target, robot.tcp_frame, robot.q_observe).q
+    assert kin.placement(q, robot.tcp_frame).isApprox(target, 1e-6)
+    d = brute_force(robot, scene, q[None])[0]
+    bar = scene.pair_names.index(("gripper_0", "quay"))
+    assert d[bar] < 0.0
+    others = [p for p, pair in enumerate(scene.pair_names) if "gripper_0" not in pair]
+    assert np.all(d[others] > scene.padding_m[others])
+    with pytest.raises(CollisionDetected) as info:
+        check_path(scene, q[None], DT)
+    assert (info.value.link, info.value.obstacle) == ("gripper_0", "quay")
+    assert "gripper_0" in str(info.value)

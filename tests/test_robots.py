@@ -198,12 +198,65 @@ def test_stricter_config_limits_are_applied(tmp_path: Path) -> None:
         ("a_max = [2.0, 2.0, 2.0, 3.0, 3.0, 4.0]", "a_max = [2.0, 0.0, 2.0, 3.0, 3.0, 4.0]", "limits.a_max[1]"),
         ('tool_frame = "tool0"', 'tool_frame = "tool0"\ncolour = "red"', "model.colour"),
         ('parent = "tool0"', 'parent = "tool9"', "mount.lidar.parent"),
+        ("bar_size_m = [0.10, 0.10, 0.38]", "bar_size_m = [0.10, 0.0, 0.38]", "gripper.bar_size_m[1]"),
+        ("bar_size_m = [0.10, 0.10, 0.38]", "bar_size_m = [0.10, 0.10, 0.70]", "gripper.bar_size_m"),  # past the eye
+        ("bar_size_m = [0.10, 0.10, 0.38]", "bar_size_m = [0.10, 0.10, 0.40]", "gripper.bar_size_m"),  # not the URDF's
+        ("body_radius_m = 0.0435", "body_radius_m = 0.05", "mount.lidar.body_radius_m"),  # not the URDF's
+        ("body_length_m = 0.074", "", "mount.lidar.body_length_m"),  # required
     ],
 )
 def test_malformed_config_is_rejected(tmp_path: Path, old: str, new: str, key: str) -> None:
     with pytest.raises(RobotConfigError) as info:
         robots.load("abb_irb4600", config=_write_limits(tmp_path, old, new))
     assert info.value.key == key
+
+
+@pytest.mark.parametrize("name", robots.known_robots())
+def test_every_arm_has_the_configured_gripper_bar_and_lidar_body(name: str) -> None:
+    """Collision and visual geometry on the tool's joint: the bar a box of ``[gripper] bar_size_m`` from the
+    tool frame out along its z, the lidar a cylinder of ``[mount.lidar]``'s size centred on its frame."""
+    robot = robots.load(name)
+    config = load_arm_config(Path(robots.__file__).parent / name / "config.toml")
+    kin = Kinematics(robot)
+    q = _configurations(robot, 1, seed=3)[0]
+    T_base_tool = kin.placement(q, config.tcp.parent)
+    T_base_lidar_frame = kin.placement(q, robot.lidar_frame)
+    for geom in (robot.collision_model, robot.visual_model):
+        data = geom.createData()
+        kin.update_geometry(q, geom, data)
+        by_name = {o.name: (o, data.oMg[i]) for i, o in enumerate(geom.geometryObjects)}
+        bar, T_base_bar = by_name["gripper_0"]
+        assert isinstance(bar.geometry, coal.Box) and robot.model.frames[bar.parentFrame].name == "gripper"
+        np.testing.assert_allclose(2.0 * bar.geometry.halfSide, config.tcp.bar_size_m, atol=1e-12)
+        M_tool_bar = T_base_tool.actInv(T_base_bar)
+        np.testing.assert_allclose(M_tool_bar.translation, [0.0, 0.0, config.tcp.bar_size_m[2] / 2], atol=1e-9)
+        np.testing.assert_allclose(M_tool_bar.rotation, np.eye(3), atol=1e-9)
+        # The bar ends short of the rope's eye, on the TCP's axis.
+        p_tool_tcp = T_base_tool.actInv(kin.placement(q, robot.tcp_frame).translation)
+        assert config.tcp.bar_size_m[2] < p_tool_tcp[2]
+        sensor, T_base_sensor = by_name[f"{robot.lidar_frame}_0"]
+        assert isinstance(sensor.geometry, coal.Cylinder)
+        assert sensor.geometry.radius == pytest.approx(config.lidar.body_radius_m, abs=1e-12)
+        assert 2.0 * sensor.geometry.halfLength == pytest.approx(config.lidar.body_length_m, abs=1e-12)
+        np.testing.assert_allclose(T_base_sensor.homogeneous, T_base_lidar_frame.homogeneous, atol=1e-9)
+
+
+def test_abb_urdf_gripper_box_is_the_configs(abb_config_text: dict) -> None:
+    """The ABB's URDF carries the bar and lidar itself: the same numbers as its config.toml."""
+    urdf = ET.parse(Path(robots.__file__).parent / "abb_irb4600" / "irb4600_60_205.urdf").getroot()
+    links = {link.get("name"): link for link in urdf.findall("link")}
+    bar_size = abb_config_text["gripper"]["bar_size_m"]
+    for tag in ("visual", "collision"):
+        element = links["gripper"].find(tag)
+        assert element is not None
+        box, origin = element.find("geometry/box"), element.find("origin")
+        assert box is not None and origin is not None
+        np.testing.assert_allclose([float(v) for v in str(box.get("size")).split()], bar_size)
+        np.testing.assert_allclose([float(v) for v in str(origin.get("xyz")).split()], [0, 0, bar_size[2] / 2])
+        cylinder = links["lidar"].find(f"{tag}/geometry/cylinder")
+        assert cylinder is not None
+        assert float(str(cylinder.get("radius"))) == abb_config_text["mount"]["lidar"]["body_radius_m"]
+        assert float(str(cylinder.get("length"))) == abb_config_text["mount"]["lidar"]["body_length_m"]
 
 
 def test_config_limits_are_stricter_than_urdf(abb: robots.Robot) -> None:
