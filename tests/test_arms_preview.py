@@ -12,17 +12,21 @@ import pytest
 from PIL import Image
 
 import robots
-from mooring.preview import PreviewConfig, PreviewScene, render_html, write_html
+from mooring.preview import PreviewConfig, PreviewScene, build_scene, render_html, write_html
 from mooring.preview.config import AnimationStyle
 from mooring.preview.legend import legend_entries, status_line
 from robots.cell import load_cell
+from robots.config import load_arm_config
 from tests.test_preview_fixtures import (
     CHROMIUM,
     CHROMIUM_FLAGS,
     SCREENSHOT_TIMEOUT_S,
     failed_detection,
+    frame_pose,
     has_chromium,
     load_scan,
+    matrix_of,
+    recording_visualizer,
     reference_detection,
     smooth_trajectory,
 )
@@ -80,3 +84,27 @@ def test_html_page_plays_the_placement_on_open(scan, abb: robots.Robot, tmp_path
     opened, still = _shot(uri, tmp_path / "open.png"), _shot(uri + "#still", tmp_path / "still.png")
     moved = np.mean(np.abs(opened - still).sum(-1) > 30)
     assert moved > 0.01, f"only {moved:.1%} of the view changed: the arm did not move on open"
+
+
+@pytest.mark.parametrize("name", robots.known_robots())
+def test_the_preview_draws_the_gripper_bar_and_lidar_on_every_arm(scan, name: str) -> None:
+    """The visual model's bar (``[gripper] bar_size_m``) and lidar body are drawn and posed: the bar's
+    centre half its length out along the tool's z from the tool frame, at the scan's joint angles."""
+    robot = robots.load(name)
+    config = load_arm_config(Path(robots.__file__).parent / name / "config.toml")
+    vis, rec = recording_visualizer()
+    scene = PreviewScene(
+        scan=scan, detection=reference_detection(scan), robot=robot, cell=load_cell(robot.observe_cell)
+    )
+    summary = build_scene(vis, scene)
+    assert {"arm/visuals/gripper_0", f"arm/visuals/{robot.lidar_frame}_0"} <= set(summary.nodes)
+    box = rec.last("set_object", "/meshcat/arm/visuals/gripper_0")["object"]["geometries"][0]
+    assert box["type"] == "BoxGeometry"
+    np.testing.assert_allclose([box["width"], box["height"], box["depth"]], config.tcp.bar_size_m, atol=1e-12)
+    sensor = rec.last("set_object", f"/meshcat/arm/visuals/{robot.lidar_frame}_0")["object"]["geometries"][0]
+    assert sensor["type"] == "CylinderGeometry" and sensor["height"] == pytest.approx(config.lidar.body_length_m)
+    q = summary.arm_pose_q
+    T_base_bar = matrix_of(rec.last("set_transform", "/meshcat/arm/visuals/gripper_0"))
+    T_base_tool = frame_pose(robot, q, config.tcp.parent)
+    expected = T_base_tool[:3, 3] + T_base_tool[:3, 2] * config.tcp.bar_size_m[2] / 2
+    np.testing.assert_allclose(T_base_bar[:3, 3], expected, atol=1e-6)
