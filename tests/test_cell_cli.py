@@ -66,6 +66,22 @@ def test_sim_run_writes_the_issue_log(tmp_path: Path, capsys: pytest.CaptureFixt
     assert "contact while held: no" in printed
 
 
+def test_other_arms_run_the_loop(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--robot``: UR10 places with its own cell and pose; the 7-joint Panda runs the loop to a clean outcome
+    (its own rope geometry leaves too little eye margin: aborted with the reason, never a traceback)."""
+    out = tmp_path / "ur10.json"
+    code = main(["--source", "sim", "--sea-state", "calm", "--seed", "0", "--robot", "ur10", "--json", str(out)])
+    assert code == 0, capsys.readouterr().out
+    log = json.loads(out.read_text())
+    assert log["outcome"] == "placed" and np.array(log["q"]).shape[1] == 6
+    out = tmp_path / "panda.json"
+    code = main(["--source", "sim", "--sea-state", "calm", "--seed", "0", "--robot", "panda", "--json", str(out)])
+    log = json.loads(out.read_text())
+    assert np.array(log["q"]).shape[1] == 7
+    assert (code, log["outcome"]) in ((0, "placed"), (4, "aborted"))
+    assert log["outcome"] == "placed" or log["reason"]
+
+
 def _write_pcd_recording(folder: Path, scans: list[Scan], q: np.ndarray) -> None:
     folder.mkdir()
     rows = ["file,t_s," + ",".join(f"joint_{j}" for j in range(1, 7))]

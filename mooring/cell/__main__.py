@@ -30,6 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random phases of the sea, sensor noise (simulator)")
     p.add_argument("--method", default=None, help="mfcm | 3dfm (default: the configuration's)")
     p.add_argument("--config", default=None, help="site configuration (default config/mooring.toml)")
+    p.add_argument("--robot", default=None, help="the arm (robots/<name>; default the site's), as for mooring.plan")
+    p.add_argument("--cell", default=None, help="the cell (robots/cells/<name>; default the arm's own)")
     p.add_argument("--json", dest="json_out", help="write the log here")
     p.add_argument("--egm", help="[HOST:]PORT: stream the setpoints over EGM (mooring.controller; default: a dry run)")
     p.add_argument("--full-frame", action="store_true", help="wait for whole sweeps instead of the azimuth window")
@@ -66,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
         raise _Refusal("--preview is not available yet; write --json and view the log instead.")
     sea = sea_state(args.sea_state)
     try:
-        app = MooringPipeline.from_config(args.config)
+        app = MooringPipeline.from_config(args.config, robot=args.robot, cell=args.cell)
         egm_cfg = app.config.controller.with_endpoint(args.egm) if args.egm else None
     except ConfigFileError as exc:
         raise _Refusal(str(exc)) from None

@@ -253,11 +253,12 @@ class OnlinePlacement:
         self.q_target = q_t
         J = pin.computeFrameJacobian(self.model, self.data, q_t, self.tcp, pin.LOCAL_WORLD_ALIGNED)
         lim = self.robot.limits
-        qd_t = np.clip(np.linalg.solve(J, np.concatenate([v, omega])), -0.9 * lim.v_max, 0.9 * lim.v_max)
+        # least squares: the exact solution for 6 joints, the minimum-norm one for a redundant arm (Panda)
+        qd_t = np.clip(np.linalg.lstsq(J, np.concatenate([v, omega]), rcond=None)[0], -0.9 * lim.v_max, 0.9 * lim.v_max)
         a = pred.a_base + self.s[2] * up + 2.0 * self.s[1] * pred.up_rate_base
         pin.forwardKinematics(self.model, self.data, q_t, qd_t, np.zeros(self.robot.nq))
         bias = pin.getFrameClassicalAcceleration(self.model, self.data, self.tcp, pin.LOCAL_WORLD_ALIGNED)
-        qdd_t = np.linalg.solve(J, np.concatenate([a - bias.linear, -bias.angular]))
+        qdd_t = np.linalg.lstsq(J, np.concatenate([a - bias.linear, -bias.angular]), rcond=None)[0]
         return q_t, qd_t, np.clip(qdd_t, -0.5 * lim.a_max, 0.5 * lim.a_max)
 
     def _ruckig(
