@@ -250,12 +250,13 @@ def _dump_config(path: Path | None) -> int:
     return int(ExitCode.OK)
 
 
-def _fail(code: ExitCode, message: str) -> int:
-    """Print ``error: <message>`` as exactly one line on stderr; returns ``code``."""
+def _fail(code: ExitCode, message: str, hint: str = "") -> int:
+    """Print ``error: <message><hint>`` as exactly one line on stderr (the message clipped, the short
+    ``hint`` kept whole); returns ``code``."""
     line = " ".join(message.split())
     if len(line) > MAX_MESSAGE_CHARS:
         line = line[: MAX_MESSAGE_CHARS - 3] + "..."
-    print(f"error: {line}", file=sys.stderr)
+    print(f"error: {line}{hint}", file=sys.stderr)
     return int(code)
 
 
@@ -328,6 +329,7 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
 
     robot = pipeline.robot
     joints_csv = args.scene.parent / JOINTS_FILE
+    assumed = None  # the hint when the scan's joint angles are assumed (a notice, or part of the refusal)
     try:
         if q_given is not None:
             q = parse_joints(args.joints, robot.nq)
@@ -335,10 +337,9 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
             q = read_joints_csv(joints_csv, args.scene, robot.name, robot.nq)
         else:
             q = robot.q_observe.copy()
-            print(
-                f"notice: no --joints and no {JOINTS_FILE} beside {args.scene.name}: assuming it was taken from "
-                f"{robot.name}'s observation pose in cell {pipeline.cell.name}",
-                file=sys.stderr,
+            assumed = (
+                f"no --joints and no {JOINTS_FILE} beside {args.scene.name}: assuming it was taken from "
+                f"{robot.name}'s observation pose in cell {pipeline.cell.name}"
             )
     except JointsFileError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
@@ -365,12 +366,16 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
         print(summary(result))
     if args.html or args.preview:
         _preview(args, scan, result, pipeline, outputs)
+    # A refusal stays one line on stderr: the assumed pose, often its cause, is said inside it.
+    hint = f" ({assumed})" if assumed else ""
     if not result.detection.found:
-        return _fail(ExitCode.NOT_FOUND, f"no bollard found in {args.scene}: {result.detection.reason}")
+        return _fail(ExitCode.NOT_FOUND, f"no bollard found in {args.scene}: {result.detection.reason}", hint)
     if result.plan is None:
-        return _fail(ExitCode.NO_PLAN, f"no feasible plan: {result.plan_error}")
+        return _fail(ExitCode.NO_PLAN, f"no feasible plan: {result.plan_error}", hint)
     if link and link.code:
-        return _fail(ExitCode(link.code), link.message)
+        return _fail(ExitCode(link.code), link.message, hint)
+    if assumed:
+        print(f"notice: {assumed}", file=sys.stderr)
     return int(ExitCode.OK)
 
 

@@ -154,6 +154,8 @@ def test_scan_without_bollard_exits_3_with_reason(
     path = write_pcd(tmp_path / "no_bollard.pcd", cut)
     code, _, err = run(capsys, path, "--json", tmp_path / "o.json", "-q")
     assert code == 3 and "no bollard" in err
+    # one line, which also says the observation pose was assumed (no joints.csv beside this scan)
+    assert len(err.strip().splitlines()) == 1 and "observation pose" in err
     res = json.loads((tmp_path / "o.json").read_text())
     assert res["bollard"]["found"] is False and res["bollard"]["reason"]
     assert res["bollard"]["p_lidar"] is None and res["plan"]["ok"] is False
@@ -364,13 +366,22 @@ def test_ctrl_c_is_exit_130_and_writes_nothing(
 
 
 def test_sigint_during_a_run_is_not_success() -> None:
+    import os
     import signal
     import time
 
     proc = subprocess.Popen(
         [sys.executable, "-m", "mooring.plan", str(SCAN), "-q"], cwd=ROOT, stderr=subprocess.PIPE, text=True
     )
-    time.sleep(1.5)  # past the imports: reading, setting up or planning
+    # past the imports (0.3 s of CPU) and into reading, setting up or planning (1.7 s of CPU in all):
+    # judged by the child's CPU time, which a loaded machine does not stretch as it does wall time
+    ticks = os.sysconf("SC_CLK_TCK")
+    deadline = time.monotonic() + 60.0
+    while proc.poll() is None and time.monotonic() < deadline:
+        fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        if (int(fields[11]) + int(fields[12])) / ticks >= 0.8:
+            break
+        time.sleep(0.02)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
