@@ -135,6 +135,10 @@ class LoopConfig(Checked):
     the descent's and retreat's profile along the axis; ``ik_tolerance``: Newton residual of the per-cycle IK;
     ``safe_height_m``: on an abort the eye is taken straight up to this height above the nominal head top
     (above anything the heaving head can reach; the observation pose is only 0.56 m above it) and parked [m].
+    Search: ``look_min_shift_m``: before a track, a candidate the detector rejected whose head top lies more
+    than this across the lidar's down axis makes the arm shift the lidar horizontally over it (at the same
+    height and orientation) to look again: a bollard the surge moved towards the edge of the field of view
+    is seen only partly (its rim cut by the top beam), and such views are rightly rejected [m].
     """
 
     dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
@@ -154,6 +158,7 @@ class LoopConfig(Checked):
     descent_j_mps3: float = setting(5.0, gt=0.0, le=100.0, unit="m/s^3")
     ik_tolerance: float = setting(1e-10, gt=0.0, le=1e-3)
     safe_height_m: float = setting(0.9, gt=0.0, le=3.0, unit="m")
+    look_min_shift_m: float = setting(0.1, gt=0.0, le=2.0, unit="m")
 
     def __post_init__(self) -> None:
         super().__post_init__()

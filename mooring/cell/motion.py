@@ -148,6 +148,8 @@ class OnlinePlacement:
         self.stage_s: dict[str, float] = {"ik": 0.0, "ruckig": 0.0, "checks": 0.0}  # the last cycle's [s]
         self.q_target: np.ndarray | None = None
         self.q_home: np.ndarray = robot.q_observe  # where "return" goes: the observation pose, or the park
+        self.q_look: np.ndarray | None = None  # while waiting: joints that put the lidar over a candidate
+        self.p_look: np.ndarray | None = None  # the TCP position [m] (base) of ``q_look``
         self.ik_failed_since: float | None = None
         self.hold_since: float | None = None
         self.settled_since: float | None = None
@@ -288,6 +290,32 @@ class OnlinePlacement:
                 raise RuntimeError(f"Ruckig refused the cycle's input ({result.name})")
         return np.array(self.out.new_position), np.array(self.out.new_velocity), np.array(self.out.new_acceleration)
 
+    def look(self, q_frame: np.ndarray, shift_base: np.ndarray) -> bool:
+        """Before any track: shift the lidar horizontally by ``shift_base`` [m] (base frame, z ignored) from
+        where it was at a frame's joints ``q_frame`` [rad], at the same height and orientation, to look again
+        at a candidate the detector saw near the edge of its field of view. Ignored once the loop has left
+        "wait", for shifts below ``look_min_shift_m`` or within that of the current look, or without IK.
+        Returns whether a new look target was set."""
+        shift = np.array([float(shift_base[0]), float(shift_base[1]), 0.0])
+        if self.phase != "wait" or self.result.outcome is not None or not np.all(np.isfinite(shift)):
+            return False
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q_frame, float))
+        T = self.data.oMf[self.tcp]
+        p = T.translation + shift
+        if np.linalg.norm(shift) < self.loop.look_min_shift_m and self.p_look is None:
+            return False
+        if self.p_look is not None and np.linalg.norm(p - self.p_look) < self.loop.look_min_shift_m:
+            return False
+        try:
+            q = self.ik_full.solve(pin.SE3(T.rotation.copy(), p), self.state[0]).q
+        except IkError as exc:
+            self._event(f"no IK to look at the candidate {np.round(p, 3).tolist()} m ({exc})")
+            return False
+        self.q_look, self.p_look = q, p
+        self.phase_since = self.t_s  # the wait for a bollard starts again from this look
+        self._event(f"look: lidar shifted {np.round(1e3 * shift[:2]).tolist()} mm over a candidate")
+        return True
+
     # -- the cycle ----------------------------------------------------------------------------------------
     def _gates(self, pred: Prediction, eye: np.ndarray) -> tuple[float, float, float, bool]:
         h, clearance = eye_clearance_m(eye, pred.p_top_base, pred.up_base, self.eye_radius, self.bollard.head_radius_m)
@@ -390,7 +418,9 @@ class OnlinePlacement:
                 target = (self.q_home, zero, zero)
         if target is None and self.phase not in ("wait", "done"):
             target = (self.state[0], zero, zero) if self.phase != "stop" else None
-        if self.phase == "wait" or self.phase == "done":
+        if self.phase == "wait":
+            target = (self.state[0] if self.q_look is None else self.q_look, zero, zero)
+        elif self.phase == "done":
             target = (self.state[0], zero, zero)
         c1 = time.perf_counter()
         new = self._ruckig(*(target if target is not None else (None, None, None)))

@@ -171,6 +171,9 @@ def run_loop(
                 depth = -float((T[:3, :3].T @ (p_now - T[:3, 3]))[1])
                 res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, method, depth, frame.pixel_shift)
                 det = res.detection
+                if not tracker.initialized and not det.found and det.p_lidar is not None:
+                    q_frame = frame.q_at(np.array([frame.t_start_s]))[0]
+                    placement.look(q_frame, look_shift_base(kin.fk(q_frame, robot.lidar_frame), det.p_lidar))
                 log = FrameLog(
                     frame.t_start_s,
                     None if res.measurement is None else res.measurement.t_s,
@@ -219,6 +222,15 @@ def run_loop(
     finally:
         sink.close()
     return RunResult(samples, placement.result, frames, np.array(q_start, float), loop.dt_s, cycle_ms=cycle_ms)
+
+
+def look_shift_base(T_base_lidar: np.ndarray, p_lidar: np.ndarray) -> np.ndarray:
+    """The horizontal shift [m] (base frame, z = 0) that brings the lidar's down axis (-y) over the point
+    ``p_lidar`` [m]: its offset across that axis, rotated into the base frame."""
+    across_lidar = np.array([float(p_lidar[0]), 0.0, float(p_lidar[2])])
+    shift = T_base_lidar[:3, :3] @ across_lidar
+    shift[2] = 0.0
+    return shift
 
 
 def _azimuth(

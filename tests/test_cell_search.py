@@ -1,0 +1,80 @@
+"""Before a track the loop looks again at a candidate the detector rejected near the edge of its field of
+view: a bollard the surge moved along the quay is seen only partly from the observation pose (its rim cut
+by the top beam), so the arm shifts the lidar over it, at the same height, and the full view is accepted."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from mooring.cell.__main__ import main
+from mooring.cell.config import LoopConfig
+from mooring.cell.motion import OnlinePlacement
+from mooring.cell.run import look_shift_base
+from planning.config import load_config
+from planning.task import nominal_bollard
+from robots.cell import load_cell
+
+
+@pytest.fixture(scope="module")
+def setting():
+    robot = robots.load("abb_irb4600")
+    cell = load_cell()
+    return robot, cell, load_config(), nominal_bollard(cell)
+
+
+def _tcp(op: OnlinePlacement, q: np.ndarray) -> pin.SE3:
+    pin.framesForwardKinematics(op.model, op.data, q)
+    return op.data.oMf[op.tcp].copy()
+
+
+def test_look_shift_is_the_offset_across_the_down_axis_made_horizontal() -> None:
+    T_base_lidar = np.eye(4)
+    T_base_lidar[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # lidar -y = base -z
+    T_base_lidar[:3, 3] = [1.0, 0.0, 0.7]
+    shift = look_shift_base(T_base_lidar, np.array([0.2, -1.2, 0.3]))
+    assert shift == pytest.approx([0.2, -0.3, 0.0])  # depth along the down axis is not a shift
+
+
+def test_look_moves_the_lidar_horizontally_while_waiting(setting) -> None:
+    robot, cell, planning, bollard = setting
+    loop = LoopConfig()
+    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
+    T0 = _tcp(op, robot.q_observe)
+    assert not op.look(robot.q_observe, np.array([0.05, 0.0, 0.0]))  # below look_min_shift_m: stays
+    assert op.look(robot.q_observe, np.array([0.0, 0.3, 0.4]))  # z of the shift is ignored
+    assert not op.look(robot.q_observe, np.array([0.0, 0.33, 0.0]))  # within look_min_shift_m of that look
+    for _ in range(int(2.0 / loop.dt_s)):
+        op.step(None)
+    assert op.phase == "wait" and op.result.outcome is None  # the look restarted the wait for a bollard
+    T1 = _tcp(op, op.state[0])
+    assert T1.translation - T0.translation == pytest.approx([0.0, 0.3, 0.0], abs=1e-4)
+    assert np.allclose(T1.rotation, T0.rotation, atol=1e-6)
+    assert np.abs(op.state[1]).max() < 1e-6  # at rest there
+
+
+def test_look_is_ignored_once_tracking(setting) -> None:
+    robot, cell, planning, bollard = setting
+    op = OnlinePlacement(robot, cell, bollard, planning, LoopConfig(), robot.q_observe)
+    op.phase = "approach"
+    assert not op.look(robot.q_observe, np.array([0.0, 0.3, 0.0])) and op.q_look is None
+
+
+def test_bollard_moved_along_the_quay_is_found_by_looking_again(tmp_path: Path) -> None:
+    """The ship surged 0.35 m: from the observation pose the head top's rim is cut by the field of view
+    and rejected; without the look the loop aborted with 'no bollard seen' (exit 4), with it it places."""
+    motion = tmp_path / "surge.csv"
+    motion.write_text("t_s,surge_m,sway_m,heave_m,roll_rad,pitch_rad,yaw_rad\n0,-0.35,0,0,0,0,0\n60,-0.35,0,0,0,0,0\n")
+    out = tmp_path / "cell.json"
+    code = main(["--source", "sim", "--motion", str(motion), "--method", "3dfm", "--json", str(out)])
+    log = json.loads(out.read_text())
+    first = log["frames"][0]
+    assert not first["found"] and "rim" in first["reason"]  # the partial view is rejected, as it should be
+    assert code == 0 and log["outcome"] == "placed", log["reason"]
+    p_true = np.array(log["bollard_true"]["p_top_base"][0])
+    assert abs(p_true[1]) > 0.3  # the bollard did stand off its nominal place along the quay
