@@ -84,6 +84,14 @@ class Kinematics:
         """6 x nv Jacobian of frame ``frame_id`` in ``reference`` at the configuration of the last ``update``."""
         return pin.getFrameJacobian(self.model, self.data, frame_id, reference)
 
+    def frame_bias_acceleration(self, q: np.ndarray, v: np.ndarray, frame_id: int) -> np.ndarray:
+        """The classical acceleration (6,) of frame ``frame_id`` at ``q`` [rad] moving at ``v`` [rad/s] with
+        zero joint acceleration, LOCAL_WORLD_ALIGNED: linear [m/s^2] then angular [rad/s^2] (``J qdd`` plus
+        this is the frame's acceleration). ``q`` and ``v`` are (nq,) float arrays, not checked."""
+        pin.forwardKinematics(self.model, self.data, q, v, np.zeros(self.model.nv))
+        a = pin.getFrameClassicalAcceleration(self.model, self.data, frame_id, pin.LOCAL_WORLD_ALIGNED)
+        return np.concatenate([a.linear, a.angular])
+
     def placement(self, q: np.ndarray, frame: str) -> pin.SE3:
         """Pose of ``frame`` in the base frame at ``q`` [rad], as a ``pin.SE3``."""
         q = check_q(self.robot, q)

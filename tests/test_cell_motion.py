@@ -159,6 +159,10 @@ def test_limit_monitor_names_the_joint(setting) -> None:
     step[2] += 0.01  # 2.5 rad/s on joint 3, beyond 1.5 rad/s
     with pytest.raises(LimitViolation, match="joint_3"):
         mon.check(step, 0.004)
+    mon.accept(robot.q_observe)  # the refused step is not history: the next sample is differenced from rest
+    small = robot.q_observe.copy()
+    small[2] += 1e-6
+    mon.check(small, 0.008)
 
 
 @pytest.mark.parametrize("sea, seed", [("rough", 3), ("moderate", 8)])

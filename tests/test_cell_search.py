@@ -19,6 +19,8 @@ from mooring.cell.run import look_shift_base
 from planning.config import load_config
 from planning.task import nominal_bollard
 from robots.cell import load_cell
+from robots.ik import IkSolver
+from robots.kinematics import Kinematics
 
 
 @pytest.fixture(scope="module")
@@ -29,8 +31,7 @@ def setting():
 
 
 def _tcp(op: OnlinePlacement, q: np.ndarray) -> pin.SE3:
-    pin.framesForwardKinematics(op.model, op.data, q)
-    return op.data.oMf[op.tcp].copy()
+    return Kinematics(op.robot).placement(q, op.robot.tcp_frame)
 
 
 def test_look_shift_is_the_offset_across_the_down_axis_made_horizontal() -> None:
@@ -56,6 +57,28 @@ def test_look_moves_the_lidar_horizontally_while_waiting(setting) -> None:
     assert T1.translation - T0.translation == pytest.approx([0.0, 0.3, 0.0], abs=1e-4)
     assert np.allclose(T1.rotation, T0.rotation, atol=1e-6)
     assert np.abs(op.state[1]).max() < 1e-6  # at rest there
+
+
+def test_a_look_move_into_the_nominal_bollard_is_stopped_by_the_collision_check(setting) -> None:
+    """Before a track there is no prediction to check against: the look moves are checked against the
+    cell's nominal bollard and quay, so a look target inside the head stops the arm and aborts."""
+    robot, cell, planning, bollard = setting
+    loop = LoopConfig()
+    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
+    T0 = _tcp(op, robot.q_observe)
+    inside = pin.SE3(T0.rotation, cell.p_base_head_top - np.array([0.0, 0.0, 0.4]))  # the gripper through the head
+    op.q_look = IkSolver(robot, robot.tcp_frame).solve(inside, robot.q_observe).q
+    op.p_look = inside.translation
+    for _ in range(int(10.0 / loop.dt_s)):
+        op.step(None)
+        if op.result.outcome is not None:
+            break
+    assert op.result.outcome == "aborted"
+    assert "from 'bollard'" in (op.result.reason or "")  # the collision check's reason, not 'no bollard seen'
+    assert op.phase == "stop"
+    for _ in range(int(2.0 / loop.dt_s)):  # the brake is within the limits and ends at rest
+        op.step(None)
+    assert op.phase == "done" and np.abs(op.state[1]).max() < 1e-9
 
 
 def test_look_is_ignored_once_tracking(setting) -> None:

@@ -115,3 +115,17 @@ def test_outside_limits_over_samples_and_nan(abb: robots.Robot) -> None:
     q[3, 0] = np.nan  # NaN is outside every limit, and worse than any finite excess
     worst = outside_limits(lim, q)
     assert worst is not None and (worst.sample, worst.joint) == (3, 0)
+
+
+def test_frame_bias_acceleration_is_the_second_derivative_along_a_constant_rate(arm: robots.Robot) -> None:
+    """With zero joint acceleration the TCP's classical acceleration is d2p/dt2 along q(t) = q + qd t."""
+    kin = Kinematics(arm)
+    fid = arm.frame_id(arm.tcp_frame)
+    rng = np.random.default_rng(3)
+    for q in _samples(arm, 4, 7)[:4]:
+        qd = rng.uniform(-1.0, 1.0, arm.nq)
+        h = 1e-4
+        p = [kin.fk(q + s * h * qd, arm.tcp_frame)[:3, 3] for s in (-1.0, 0.0, 1.0)]
+        a_fd = (p[0] - 2.0 * p[1] + p[2]) / h**2
+        a = kin.frame_bias_acceleration(q, qd, fid)
+        assert a[:3] == pytest.approx(a_fd, abs=1e-4 * max(1.0, float(np.abs(a_fd).max())))

@@ -102,7 +102,9 @@ class LimitMonitor:
         self.bounds = (lim.v_max, lim.a_max, lim.j_max)
 
     def check(self, q: np.ndarray, t_s: float) -> None:
-        """Raise ``LimitViolation`` (joint, quantity, time, value, limit) if sample ``q`` breaks a limit."""
+        """Raise ``LimitViolation`` (joint, quantity, time, value, limit) if sample ``q`` breaks a limit
+        as the next sample after the accepted ones (``accept`` it once it is the one commanded: a sample
+        refused by another check must not become the history its replacement is differenced against)."""
         lim, names = self.robot.limits, self.names
         span = lim.q_max - lim.q_min
         for excess, bound in (
@@ -124,6 +126,9 @@ class LimitMonitor:
             j = int(np.argmax(ratio))
             if ratio[j] > 1.0 + self.rtol:
                 raise LimitViolation(names[j], quantity, t_s, float(value[j]), float(limit[j]), UNITS[quantity])
+
+    def accept(self, q: np.ndarray) -> None:
+        """``q`` [rad] is the sample commanded: the next ``check`` differences against it."""
         self.history = [*self.history[-3:], np.array(q, float)]
 
 

@@ -21,7 +21,9 @@ goes back up and holds above, and after ``max_hold_s`` of holding (or ``max_blin
 measurement) the loop aborts: it lifts the eye along the axis if it is low, then returns to the
 park pose (the eye straight up, ``safe_height_m`` above the nominal head top, out of the heaving head's
 reach), and reports why. Every commanded sample is checked (``mooring.cell.checks``) before
-it is returned; a failed limit or collision check stops the arm (Ruckig to zero velocity) and aborts.
+it is returned, the look moves before a track too: limits, and collisions with the predicted bollard and
+quay (before the first measurement, with the cell's nominal ones); a failed limit or collision check stops
+the arm (Ruckig to zero velocity) and aborts.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ from planning.task import BollardGeometry, PlacementTask
 from robots.cell import Cell
 from robots.errors import IkError
 from robots.ik import IkConfig, IkSolver
+from robots.kinematics import Kinematics
 from robots.robot import Robot
 
 _LIMIT_SCALE = 0.98  # Ruckig gets slightly stricter limits than the checks (rounding of sampled differences)
@@ -132,14 +135,12 @@ class OnlinePlacement:
     ) -> None:
         self.robot, self.cell, self.bollard, self.planning, self.loop = robot, cell, bollard, planning, loop
         self.dt = loop.dt_s
-        self.model = robot.model
-        self.data = robot.model.createData()
+        self.kin = Kinematics(robot)
         self.tcp = robot.frame_id(robot.tcp_frame)
         self.ik = IkSolver(robot, robot.tcp_frame, IkConfig(n_random_seeds=0, check_reach=True))
         self.ik_full = IkSolver(robot, robot.tcp_frame)
         q0 = np.array(q_start, dtype=float)
-        pin.framesForwardKinematics(self.model, self.data, q0)
-        self.R_start = self.data.oMf[self.tcp].rotation.copy()
+        self.R_start = self._tcp(q0).rotation.copy()
         self.state = (q0.copy(), np.zeros(robot.nq), np.zeros(robot.nq))
         self.t_s = float(t0_s)
         self.phase = "wait"
@@ -182,15 +183,25 @@ class OnlinePlacement:
             "quay": 0.5 * float(np.linalg.norm(cell.quay.size_m)),
         }
         self.collisions = CollisionMonitor(self.scene, extents)
+        T_base_quay = np.asarray(cell.quay.T_base_quay, dtype=float)
+        self.nominal_poses = {  # before a track (the look moves): the bollard and quay where the cell has them
+            "bollard": bollard_pose(self.p_nominal_top, np.array([0.0, 0.0, 1.0]), bollard.height_m),
+            "quay": pin.SE3(T_base_quay[:3, :3], T_base_quay[:3, 3]),
+        }
         self.limits = LimitMonitor(robot, self.dt, planning.checks.limit_rtol, q0)
         self.eye_radius = planning.eye_radius_m
         self.margin = planning.eye_radius_m - bollard.head_radius_m
         self.s_bottom = -(bollard.head_depth_m + planning.release_depth_m)
 
     # -- helpers ---------------------------------------------------------------------------------------
+    def _tcp(self, q: np.ndarray) -> pin.SE3:
+        """``T_base_tcp`` at ``q`` [rad] (a copy)."""
+        self.kin.update(q)
+        return self.kin.frame_placement(self.tcp).copy()
+
     def _eye(self, q: np.ndarray) -> np.ndarray:
-        pin.framesForwardKinematics(self.model, self.data, q)
-        return self.data.oMf[self.tcp].translation.copy()
+        """The eye's centre [m] (the TCP) in the base frame at ``q`` [rad]."""
+        return self._tcp(q).translation
 
     def _event(self, text: str) -> None:
         self.result.events.append((self.t_s, text))
@@ -204,8 +215,7 @@ class OnlinePlacement:
     def _park(self) -> np.ndarray:
         """Joints with the eye straight above where it is, ``safe_height_m`` above the nominal head top."""
         q = self.state[0]
-        pin.framesForwardKinematics(self.model, self.data, q)
-        T = self.data.oMf[self.tcp]
+        T = self._tcp(q)
         p = T.translation.copy()
         p[2] = max(p[2], self.p_nominal_top[2] + self.loop.safe_height_m)
         try:
@@ -253,14 +263,14 @@ class OnlinePlacement:
             return None
         self.ik_failed_since = None
         self.q_target = q_t
-        J = pin.computeFrameJacobian(self.model, self.data, q_t, self.tcp, pin.LOCAL_WORLD_ALIGNED)
+        self.kin.update(q_t)
+        J = self.kin.frame_jacobian(self.tcp)
         lim = self.robot.limits
         # least squares: the exact solution for 6 joints, the minimum-norm one for a redundant arm (Panda)
         qd_t = np.clip(np.linalg.lstsq(J, np.concatenate([v, omega]), rcond=None)[0], -0.9 * lim.v_max, 0.9 * lim.v_max)
         a = pred.a_base + self.s[2] * up + 2.0 * self.s[1] * pred.up_rate_base
-        pin.forwardKinematics(self.model, self.data, q_t, qd_t, np.zeros(self.robot.nq))
-        bias = pin.getFrameClassicalAcceleration(self.model, self.data, self.tcp, pin.LOCAL_WORLD_ALIGNED)
-        qdd_t = np.linalg.lstsq(J, np.concatenate([a - bias.linear, -bias.angular]), rcond=None)[0]
+        bias = self.kin.frame_bias_acceleration(q_t, qd_t, self.tcp)
+        qdd_t = np.linalg.lstsq(J, np.concatenate([a - bias[:3], -bias[3:]]), rcond=None)[0]
         return q_t, qd_t, np.clip(qdd_t, -0.5 * lim.a_max, 0.5 * lim.a_max)
 
     def _ruckig(
@@ -299,8 +309,7 @@ class OnlinePlacement:
         shift = np.array([float(shift_base[0]), float(shift_base[1]), 0.0])
         if self.phase != "wait" or self.result.outcome is not None or not np.all(np.isfinite(shift)):
             return False
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q_frame, float))
-        T = self.data.oMf[self.tcp]
+        T = self._tcp(np.asarray(q_frame, float))
         p = T.translation + shift
         if np.linalg.norm(shift) < self.loop.look_min_shift_m and self.p_look is None:
             return False
@@ -445,7 +454,9 @@ class OnlinePlacement:
         q = new[0]
         try:
             self.limits.check(q, t_s)
-            if pred is not None:
+            if pred is None:
+                self.collisions.check(q, self.nominal_poses, t_s)
+            else:
                 poses = {
                     "bollard": bollard_pose(pred.p_top_base, pred.up_base, self.bollard.height_m),
                     "quay": _quay_pose_from_bollard(self.cell, pred, self.p_nominal_top),
@@ -465,6 +476,7 @@ class OnlinePlacement:
                 self.result.outcome, self.result.reason = "aborted", str(exc)
                 self._event(f"stop: {exc}")
             self.phase = "stop"
-            new = self._ruckig(None, None)
+            new = self._ruckig(None, None)  # brake from the last commanded state, not the refused sample
             self.limits.check(new[0], t_s)
+        self.limits.accept(new[0])
         return new
