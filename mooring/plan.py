@@ -353,7 +353,11 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
     result = pipeline.run(scan, q, args.method)
     timing = {"read": 1e3 * (t_read - t0), "setup": 1e3 * (t_setup - t_read), **result.timing_ms}
     timing.setdefault("plan", 0.0)
-    link = controller_cli.deliver(args, result, pipeline, link_cfg) if args.rapid or args.egm else None
+    link = (
+        controller_cli.deliver(args, result, pipeline, link_cfg, outputs.get("--rapid"))
+        if args.rapid or args.egm
+        else None
+    )
     if out := outputs.get("--json"):
         # Strict JSON for the tools that read it: numpy types made plain, NaN/inf written as null.
         doc = jsonable({**result_json(result, pipeline, timing), **(link.json if link else {})})

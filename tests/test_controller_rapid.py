@@ -162,3 +162,26 @@ def test_the_controller_side_module_matches_the_sensor_s_settings(exported: tupl
     tool = re.search(r"PERS tooldata tRopeGripper := (\[.*\]);", text)
     assert tool is not None and f"PERS tooldata {cfg.tool_name} := {tool[1]};" in exported[1]
     assert text.startswith("MODULE MooringEGM") and text.rstrip().endswith("ENDMODULE")
+
+
+def test_a_refused_export_leaves_the_old_module_and_no_partial_file(tmp_path: Path, monkeypatch) -> None:
+    """--rapid goes through the checked output file: written whole by rename, or not at all."""
+    import mooring.controller.cli as controller_cli
+
+    target = tmp_path / "plan.mod"
+    target.write_text("MODULE Old\nENDMODULE\n")
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise RapidExportError("a bend sharper than the minimum segment allows (test)")
+
+    monkeypatch.setattr(controller_cli, "write_program", refuse)
+    code = main([str(SCAN), "--rapid", str(target), "-q"])
+    assert code == 4  # ExitCode.NO_PLAN: no program within the bounds
+    assert target.read_text() == "MODULE Old\nENDMODULE\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.mod"]  # no temporary file left beside it
+
+
+def test_an_unwritable_rapid_path_is_refused_before_any_work(tmp_path: Path, capsys) -> None:
+    code = main([str(SCAN), "--rapid", str(tmp_path), "-q"])
+    assert code == 2
+    assert "--rapid" in capsys.readouterr().err

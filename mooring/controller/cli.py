@@ -24,6 +24,7 @@ from mooring.controller.setpoints import SetpointOutOfLimits, Setpoints
 from mooring.controller.streamer import EgmStreamer
 from mooring.controller.supervision import StreamReport
 from mooring.errors import ExitCode
+from mooring.outputs import OutputError, OutputFile
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
@@ -96,8 +97,11 @@ def _version() -> str:
         return "unknown"
 
 
-def deliver(args: argparse.Namespace, result: Any, pipeline: Any, cfg: ControllerConfig) -> Delivery:
-    """Write ``--rapid`` and/or stream ``--egm`` for a verified plan (nothing when there is none)."""
+def deliver(
+    args: argparse.Namespace, result: Any, pipeline: Any, cfg: ControllerConfig, rapid_out: OutputFile | None = None
+) -> Delivery:
+    """Write ``--rapid`` (through ``rapid_out``, the checked output file: atomically) and/or stream ``--egm``
+    for a verified plan (nothing when there is none)."""
     out = Delivery()
     if result.plan is None or result.plan.trajectory is None:
         if args.egm:  # the JSON still says that nothing was streamed, and why
@@ -114,19 +118,19 @@ def deliver(args: argparse.Namespace, result: Any, pipeline: Any, cfg: Controlle
         return out
     if args.rapid:
         try:
-            _write_rapid(args.rapid, traj, robot, result, cfg)
+            _write_rapid(rapid_out or OutputFile("--rapid", Path(args.rapid)), traj, robot, result, cfg)
         except RapidExportError as exc:
             out.code, out.message = int(ExitCode.NO_PLAN), f"no RAPID program within the bounds: {exc}"
             return out
-        except OSError as exc:
-            out.code, out.message = int(ExitCode.BAD_INPUT), f"cannot write {args.rapid}: {exc.strerror or exc}"
+        except OutputError as exc:
+            out.code, out.message = int(ExitCode.BAD_INPUT), str(exc)
             return out
     if args.egm:
         return _stream(traj, robot, cfg, out, quiet=bool(getattr(args, "quiet", False)))
     return out
 
 
-def _write_rapid(path: Path, traj: Any, robot: Any, result: Any, cfg: ControllerConfig) -> None:
+def _write_rapid(out: OutputFile, traj: Any, robot: Any, result: Any, cfg: ControllerConfig) -> None:
     made_by = [
         f"Made by mooring-stack {_version()} (python -m mooring.plan --rapid, mooring.controller.rapid)",
         f"scene {result.scene}, method {result.method}, robot {robot.name}, plan sha256 "
@@ -134,8 +138,7 @@ def _write_rapid(path: Path, traj: Any, robot: Any, result: Any, cfg: Controller
     ]
     bounds = tuple(sorted({int(i) for span in traj.phases.values() for i in (span[0], span[1] - 1)}))
     program = write_program(traj.t, traj.q, traj.qd, traj.dt_s, tool_frame(robot), cfg, made_by, bounds)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(program.text)
+    path = out.commit(program.text)
     print(
         f"rapid    {path}: the start + {len(program.knots) - 1} timed moves, path within {program.max_deviation_deg:.3f} deg of the plan "
         f"({program.max_timed_deviation_deg:.3f} deg in time), "
