@@ -4,13 +4,14 @@ limits, and every abort path: too uncertain, blind, lost during the descent."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import robots
 from mooring.cell.checks import CollisionMonitor, LimitMonitor
 from mooring.cell.config import LoopConfig, sea_state
 from mooring.cell.evaluate import judge
-from mooring.cell.motion import OnlinePlacement, Sample
+from mooring.cell.motion import OnlinePlacement, Sample, bollard_pose
 from mooring.cell.ship import Ship, WaveMotion
 from mooring.cell.tracker import Prediction
 from planning.collision import build_scene, check_path
@@ -230,3 +231,36 @@ def test_bollard_pose_is_planning_s_obstacle() -> None:
         ours = bollard_pose(p, up, geometry.height_m)
         theirs = bollard_obstacle(PlacementTask(p, up, geometry, 0.0)).T_base_obstacle
         assert np.allclose(ours.homogeneous, theirs.homogeneous, atol=1e-12)
+
+
+def test_no_safe_stop_near_a_fast_heaving_head_aborts_by_leaving_not_by_stopping(setting) -> None:
+    """Each sample must leave room to brake: near a head heaving at 0.9 m/s a brake could not keep the
+    gripper clear (the head keeps coming while the arm stops), so the loop aborts and leaves along the axis
+    (a stop there would be the hazard), and the whole path stays outside the padding of the true head."""
+    robot, cell, planning, bollard = setting
+    amplitude_m, omega = 0.3, 3.0  # 0.9 m/s and 2.7 m/s^3 peak, far beyond the rough sea's
+
+    def predict(t: float) -> Prediction:
+        p = cell.p_base_head_top + np.array([0.0, 0.0, amplitude_m * np.sin(omega * t)])
+        v = np.array([0.0, 0.0, amplitude_m * omega * np.cos(omega * t)])
+        a = np.array([0.0, 0.0, -amplitude_m * omega**2 * np.sin(omega * t)])
+        return Prediction(t, p, v, UP, 0.003**2 * np.eye(3), 0.05, a_base=a)
+
+    # a site configured for that sea: its speed and jerk bounds (the defaults are the rough sea's)
+    loop = LoopConfig(head_speed_mps=1.0, head_jerk_mps3=amplitude_m * omega**3)
+    op, samples = attempt(setting, predict, loop)
+    assert op.result.outcome == "aborted"
+    assert (op.result.reason or "").startswith("no safe stop near the moving head")
+    assert "stop" not in {s.phase for s in samples}
+    assert samples[-1].phase == "done"
+    task = nominal_task(cell, 0.01)
+    monitor = CollisionMonitor(build_scene(robot, cell_obstacles(task, cell), planning.collision_padding_m, 0.005),
+                               {"bollard": 0.3, "quay": 4.3})  # fmt: skip
+    T_quay = cell.quay.T_base_quay
+    for s in samples:  # every commanded sample against the true head and quay at its time
+        lift = np.array([0.0, 0.0, amplitude_m * np.sin(omega * s.t_s)])
+        poses = {
+            "bollard": bollard_pose(cell.p_base_head_top + lift, UP, bollard.height_m),
+            "quay": pin.SE3(T_quay[:3, :3], T_quay[:3, 3] + lift),
+        }
+        monitor.check(s.q, poses, s.t_s)

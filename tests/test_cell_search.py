@@ -16,8 +16,10 @@ from mooring.cell.__main__ import main
 from mooring.cell.config import LoopConfig
 from mooring.cell.motion import OnlinePlacement
 from mooring.cell.run import look_shift_base
+from planning.collision import build_scene, check_path
 from planning.config import load_config
-from planning.task import nominal_bollard
+from planning.obstacles import cell_obstacles
+from planning.task import nominal_bollard, nominal_task
 from robots.cell import load_cell
 from robots.ik import IkSolver
 from robots.kinematics import Kinematics
@@ -59,9 +61,10 @@ def test_look_moves_the_lidar_horizontally_while_waiting(setting) -> None:
     assert np.abs(op.state[1]).max() < 1e-6  # at rest there
 
 
-def test_a_look_move_into_the_nominal_bollard_is_stopped_by_the_collision_check(setting) -> None:
+def test_a_look_move_into_the_nominal_bollard_stops_short_of_it(setting) -> None:
     """Before a track there is no prediction to check against: the look moves are checked against the
-    cell's nominal bollard and quay, so a look target inside the head stops the arm and aborts."""
+    cell's nominal bollard and quay, and each sample must leave room to brake; a look target inside the
+    head stops the arm, and the whole commanded path, brake included, stays outside the padding."""
     robot, cell, planning, bollard = setting
     loop = LoopConfig()
     op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
@@ -69,16 +72,15 @@ def test_a_look_move_into_the_nominal_bollard_is_stopped_by_the_collision_check(
     inside = pin.SE3(T0.rotation, cell.p_base_head_top - np.array([0.0, 0.0, 0.4]))  # the gripper through the head
     op.q_look = IkSolver(robot, robot.tcp_frame).solve(inside, robot.q_observe).q
     op.p_look = inside.translation
-    for _ in range(int(10.0 / loop.dt_s)):
-        op.step(None)
-        if op.result.outcome is not None:
-            break
+    q = [robot.q_observe]
+    while op.phase != "done" and op.t_s < 10.0:
+        q.append(op.step(None).q)
     assert op.result.outcome == "aborted"
-    assert "from 'bollard'" in (op.result.reason or "")  # the collision check's reason, not 'no bollard seen'
-    assert op.phase == "stop"
-    for _ in range(int(2.0 / loop.dt_s)):  # the brake is within the limits and ends at rest
-        op.step(None)
-    assert op.phase == "done" and np.abs(op.state[1]).max() < 1e-9
+    assert "'bollard'" in (op.result.reason or "") and "no bollard seen" not in (op.result.reason or "")
+    assert op.phase == "done" and np.abs(op.state[1]).max() < 1e-9  # braked to rest within the limits
+    scene = build_scene(robot, cell_obstacles(nominal_task(cell, 0.01), cell), planning.collision_padding_m, 0.005)
+    summary = check_path(scene, np.array(q), loop.dt_s)  # planning's own check of the path as commanded
+    assert summary.min_distance_m >= planning.collision_padding_m
 
 
 def test_look_is_ignored_once_tracking(setting) -> None:

@@ -139,6 +139,12 @@ class LoopConfig(Checked):
     than this across the lidar's down axis makes the arm shift the lidar horizontally over it (at the same
     height and orientation) to look again: a bollard the surge moved towards the edge of the field of view
     is seen only partly (its rim cut by the top beam), and such views are rightly rejected [m].
+    Stop reserve: ``head_jerk_mps3``: a bound on the head top's jerk in the base frame [m/s^3], for how far
+    the head can leave its constant-acceleration prediction during a brake (the rough sea of the facts
+    table: heave 0.5 m at 7 s is 0.36 m/s^3, roll 4 deg at 9 s on the head's 1.1 m lever 0.03);
+    ``head_speed_mps``: a bound on the speed of any point of the bollard and of the quay near the arm in the
+    base frame [m/s], whatever the prediction says (rough: heave 0.45 m/s, roll 0.05 m/s at the head, surge
+    0.09 m/s).
     """
 
     dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
@@ -159,6 +165,8 @@ class LoopConfig(Checked):
     ik_tolerance: float = setting(1e-10, gt=0.0, le=1e-3)
     safe_height_m: float = setting(0.9, gt=0.0, le=3.0, unit="m")
     look_min_shift_m: float = setting(0.1, gt=0.0, le=2.0, unit="m")
+    head_jerk_mps3: float = setting(0.5, ge=0.0, le=100.0, unit="m/s^3")
+    head_speed_mps: float = setting(0.6, gt=0.0, le=10.0, unit="m/s")
 
     def __post_init__(self) -> None:
         super().__post_init__()

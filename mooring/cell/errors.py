@@ -32,3 +32,16 @@ class SourceError(CellError, ValueError):
     def __init__(self, source: str, problem: str) -> None:
         self.source = source
         super().__init__(f"frame source {source}: {problem}.")
+
+
+class StopReserveExceeded(CellError):
+    """A candidate sample would leave the arm unable to stop without contact: braking from it may bring
+    ``link`` within ``padding_m`` of ``other`` (its known slack ``slack_m`` [m] is less than the bound
+    ``travel_m`` [m] on how far the brake, and the obstacle meanwhile, can close the gap) at ``t_s`` [s]."""
+
+    def __init__(self, link: str, other: str, t_s: float, slack_m: float, travel_m: float) -> None:
+        self.link, self.other, self.t_s, self.slack_m, self.travel_m = link, other, t_s, slack_m, travel_m
+        super().__init__(
+            f"stopping from the sample at t = {t_s:.3f} s could bring link {link!r} to {other!r}: "
+            f"{1e3 * slack_m:.1f} mm beyond the padding, a brake may close {1e3 * travel_m:.1f} mm"
+        )
