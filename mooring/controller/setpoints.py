@@ -1,8 +1,13 @@
-"""The plan in the controller's units: joint setpoints [deg] and speed references [deg/s] every 4 ms."""
+"""The plan in the controller's units: joint setpoints [deg] and speed references [deg/s] every 4 ms.
+
+``Setpoints`` is a finished plan; ``SampleFeed`` is what the EGM streamer reads a sample at a time from
+(``SetpointsFeed`` adapts a finished plan; ``mooring.cell`` feeds its closed loop, computed cycle by cycle).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -43,6 +48,10 @@ class Setpoints:
     def nq(self) -> int:
         return int(self.q_deg.shape[1])
 
+    def feed(self) -> SetpointsFeed:
+        """The plan as a :class:`SampleFeed` (from its first sample)."""
+        return SetpointsFeed(self)
+
     def check_limits(self, q_min_deg: np.ndarray, q_max_deg: np.ndarray) -> None:
         """``SetpointOutOfLimits`` for the first sample outside [q_min, q_max] [deg]."""
         bad = (self.q_deg < q_min_deg) | (self.q_deg > q_max_deg)
@@ -51,3 +60,61 @@ class Setpoints:
             raise SetpointOutOfLimits(
                 joint, sample, float(self.q_deg[sample, joint]), float(q_min_deg[joint]), float(q_max_deg[joint])
             )
+
+
+class SampleFeed(Protocol):
+    """Where :class:`~mooring.controller.streamer.EgmStreamer` takes its setpoints from, one per answered
+    controller cycle.
+
+    ``nq`` joints, the period ``dt_s`` [s] between samples (must equal the controller's cycle), the
+    position the arm must stand at when the stream starts ``start_deg`` (nq,) [deg], and ``samples_total``
+    (None when unknown up front, as for a closed loop computing each sample when asked). ``next`` gets the
+    newest joint feedback [deg] and returns the next ``(q_deg, qd_deg_s)`` (nq,) [deg], [deg/s], or None
+    when the motion is over (the streamer then holds the last point until the arm has settled).
+    """
+
+    @property
+    def nq(self) -> int: ...
+
+    @property
+    def dt_s(self) -> float: ...
+
+    @property
+    def start_deg(self) -> np.ndarray: ...
+
+    @property
+    def samples_total(self) -> int | None: ...
+
+    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None: ...
+
+
+class SetpointsFeed:
+    """A fixed :class:`Setpoints` array as a :class:`SampleFeed`: its samples in order, then None."""
+
+    def __init__(self, setpoints: Setpoints) -> None:
+        self.setpoints = setpoints
+        self.index = 0  # the next sample to hand out
+
+    @property
+    def nq(self) -> int:
+        return self.setpoints.nq
+
+    @property
+    def dt_s(self) -> float:
+        return self.setpoints.dt_s
+
+    @property
+    def start_deg(self) -> np.ndarray:
+        return self.setpoints.q_deg[0]
+
+    @property
+    def samples_total(self) -> int | None:
+        return len(self.setpoints)
+
+    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Sample ``index`` (the feedback is not used: the plan is fixed), None after the last."""
+        if self.index >= len(self.setpoints):
+            return None
+        k = self.index
+        self.index += 1
+        return self.setpoints.q_deg[k], self.setpoints.qd_deg_s[k]

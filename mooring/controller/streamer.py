@@ -6,7 +6,10 @@
 ``speedRef.joints`` [deg/s]). The plan advances one sample per answered controller cycle, so time is the
 controller's: a lost or late cycle delays the plan and never makes it skip ahead, and after a silence it
 resumes from the next sample, never with a jump. It always reads the socket to the newest queued message.
-After the last sample it holds the final point until the feedback converges.
+After the last sample it holds the final point until the feedback converges. The samples come from a
+:class:`~mooring.controller.setpoints.SampleFeed`: a finished plan (``Setpoints``) or a closed loop that
+computes each sample when the controller's cycle asks for it (``mooring.cell``: its length is then not
+known up front, ``samples_total`` is None); every check above holds for both.
 
 Any failure (no first message, arm away from the start, motors off, RAPID stopped, MCI not running, wrong
 joint count, seqno reset, tracking error, silence longer than the timeout, no convergence) ends the stream
@@ -20,6 +23,7 @@ import ipaddress
 import select
 import socket
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,23 +31,43 @@ import numpy as np
 from mooring.controller import egm_schema as egm
 from mooring.controller.config import ControllerConfig
 from mooring.controller.errors import LinkError
-from mooring.controller.setpoints import Setpoints
+from mooring.controller.setpoints import SampleFeed, Setpoints
 from mooring.controller.supervision import StreamReport, TrackingMonitor, feedback_deg, state_error
 
 _HALF = 1 << 31
 _MOD = 1 << 32
 
 
-class EgmStreamer:
-    """One EGM session streaming ``setpoints`` under ``cfg``; use as a context manager (binds on enter)."""
+@dataclass
+class _Session:
+    """The stream's running state between controller cycles (times from ``time.perf_counter`` [s])."""
 
-    def __init__(self, setpoints: Setpoints, cfg: ControllerConfig) -> None:
-        if abs(setpoints.dt_s - cfg.cycle_s) > 1e-9:
+    last_seq: int | None = None
+    last_rx: float = 0.0
+    peer: Any = None
+    last_sent: np.ndarray | None = None  # the last commanded position [deg]
+    finished: bool = False  # the feed has no more samples: hold the last point until the arm settles
+    hold_since: float | None = None
+    first_rx: float | None = None  # when the first EgmRobot arrived
+    converged_since: float | None = None
+
+
+class EgmStreamer:
+    """One EGM session streaming ``source`` under ``cfg``; use as a context manager (binds on enter).
+
+    ``source`` is a finished :class:`Setpoints` plan or any :class:`SampleFeed` (asked for one sample per
+    answered controller cycle, with that cycle's joint feedback; the time it takes is in ``answer_s``).
+    """
+
+    def __init__(self, source: Setpoints | SampleFeed, cfg: ControllerConfig) -> None:
+        feed: SampleFeed = source.feed() if isinstance(source, Setpoints) else source
+        if abs(feed.dt_s - cfg.cycle_s) > 1e-9:
             raise ValueError(
-                f"the plan's period {1e3 * setpoints.dt_s:g} ms differs from the controller's cycle "
+                f"the plan's period {1e3 * feed.dt_s:g} ms differs from the controller's cycle "
                 f"{1e3 * cfg.cycle_s:g} ms: one sample per cycle would change the plan's timing"
             )
-        self.setpoints = setpoints
+        self.feed = feed
+        self.start_deg = np.array(feed.start_deg, float)
         self.cfg = cfg
         self.sock: socket.socket | None = None
         self._seqno = 0
@@ -51,10 +75,8 @@ class EgmStreamer:
         self._last_sent: np.ndarray | None = None  # the last commanded position [deg]
         self._peer: Any = None  # the controller's address (where its EgmRobot came from)
         self._clock_last: tuple[int, int] | None = None  # (seqno, tm [ms]) of the last accepted EgmRobot
-        self._clock_steps: list[float] = []
-        self._first_seq = (
-            0  # the controller's first seqno of this session  # the controller's ms per seqno step, first cycles
-        )
+        self._clock_steps: list[float] = []  # the controller's ms per seqno step, first cycles
+        self._first_seq = 0  # the controller's first seqno of this session
 
     def __enter__(self) -> EgmStreamer:
         family = socket.AF_INET6 if ipaddress.ip_address(self.cfg.host).version == 6 else socket.AF_INET
@@ -80,11 +102,17 @@ class EgmStreamer:
         host, port = self.sock.getsockname()[:2]
         return str(host), int(port)
 
+    def _at(self, k: int) -> str:
+        """'sample k of N' (N only when the feed knows it up front)."""
+        total = self.feed.samples_total
+        return f"sample {k}" if total is None else f"sample {k} of {total}"
+
     # --- the loop -------------------------------------------------------------------------------------------
 
     def run(self) -> StreamReport:
-        """Stream the plan; the report says how it ended (never raises for a link failure)."""
-        report = StreamReport(samples_total=len(self.setpoints))
+        """Stream the plan; the report says how it ended (never raises for a link failure; an exception
+        of the feed itself is raised after one message holding the last commanded point)."""
+        report = StreamReport(samples_total=self.feed.samples_total)
         self._t0 = time.perf_counter()
         try:
             self._loop(report)
@@ -94,124 +122,166 @@ class EgmStreamer:
         except KeyboardInterrupt:  # the operator stopped it: hold where commanded, report, exit 5
             self._hold(self._peer, self._last_sent)
             report.ok, report.fault = False, "interrupted"
-            report.reason = (
-                f"the stream was interrupted by the operator at sample {report.samples_sent} of {len(self.setpoints)}"
-            )
+            report.reason = f"the stream was interrupted by the operator at {self._at(report.samples_sent)}"
         return report
 
     def _loop(self, report: StreamReport) -> None:
-        cfg, sp, sock = self.cfg, self.setpoints, self.sock
+        cfg, sock = self.cfg, self.sock
         assert sock is not None, "bind first (use the streamer as a context manager)"
-        tracker = TrackingMonitor(int(round(cfg.tracking_window_s / cfg.cycle_s)) + 1, sp.q_deg[0])
-        last_seq: int | None = None
-        last_rx = 0.0
-        peer: Any = None
-        k = 0  # the next sample to send
-        last_sent = sp.q_deg[0]
-        hold_since: float | None = None
-        first_rx: float | None = None  # when the first EgmRobot arrived
-        converged_since: float | None = None
+        tracker = TrackingMonitor(int(round(cfg.tracking_window_s / cfg.cycle_s)) + 1, self.start_deg)
+        ss = _Session(last_sent=self.start_deg)
         first_deadline = self._t0 + cfg.first_message_timeout_s
         while True:
-            now = time.perf_counter()
-            if last_seq is None:
-                wait = first_deadline - now
-                if wait <= 0:
-                    raise LinkError(
-                        "no_controller",
-                        f"no EgmRobot arrived on {self.address[0]}:{self.address[1]} within "
-                        f"{cfg.first_message_timeout_s:g} s: is the controller's UDPUC device pointed here "
-                        f"and EGMRunJoint running?",
-                    )
-            else:
-                wait = last_rx + cfg.comm_timeout_s - now
-                if wait <= 0:
-                    self._hold(peer, last_sent)
-                    raise LinkError(
-                        "comm_timeout",
-                        f"the controller fell silent for more than {1e3 * cfg.comm_timeout_s:.0f} ms "
-                        f"({cfg.comm_timeout_cycles} cycles) at sample {k} of {len(sp)}",
-                        cycle=report.cycles,
-                    )
+            wait = self._wait_s(ss, report, first_deadline)
             ready, _, _ = select.select([sock], [], [], wait)
             if not ready:
                 continue
-            newest, last_seq = self._drain(report, last_seq)
+            newest, ss.last_seq = self._drain(report, ss.last_seq)
             if newest is None:
                 continue
-            msg, peer, t_rx = newest
-            self._peer = peer
+            msg, ss.peer, t_rx = newest
+            self._peer = ss.peer
             self._check_clock(msg, report)
-            if report.cycles and last_rx:
-                report.period_s.append(t_rx - last_rx)
-            last_rx = t_rx
-            first = report.cycles == 0
-            feedback, err = feedback_deg(msg, sp.nq)
-            if err is not None:
-                raise err
-            assert feedback is not None
-            state = state_error(msg, first)
-            if state is not None and first:
-                # before the motion: the controller may still be getting ready (EGM connected, MCI not yet
-                # running); hold the reported position for up to start_state_wait_s, then refuse
-                first_rx = first_rx if first_rx is not None else t_rx
-                if t_rx - first_rx < cfg.start_state_wait_s:
-                    self._send(peer, feedback, np.zeros(sp.nq))
-                    report.wait_cycles += 1
-                    continue
-                raise LinkError(state.reason, f"{state} for {cfg.start_state_wait_s:g} s: nothing was streamed")
-            if state is not None:
-                self._hold(peer, last_sent)
-                raise state
-            if first:
-                offset = np.abs(feedback - sp.q_deg[0])
-                if offset.max() > cfg.start_tolerance_deg:
-                    j = int(offset.argmax())
-                    self._hold(peer, feedback)  # no motion: hold where the arm is
-                    raise LinkError(
-                        "away_from_start",
-                        f"the arm is {offset[j]:.2f} deg from the plan's start at joint {j + 1} (tolerance "
-                        f"{cfg.start_tolerance_deg:g} deg): move it to the start first; nothing was streamed",
-                    )
+            if report.cycles and ss.last_rx:
+                report.period_s.append(t_rx - ss.last_rx)
+            ss.last_rx = t_rx
+            feedback = self._accepted_feedback(msg, ss, report, t_rx)
+            if feedback is None:
+                continue
             error = tracker.error(feedback)
             report.max_tracking_error_deg = tracker.max_error_deg
             if error > cfg.tracking_error_deg:
-                self._hold(peer, last_sent)
+                self._hold(ss.peer, ss.last_sent)
                 raise LinkError(
                     "tracking_error",
                     f"the arm is {error:.2f} deg from the commanded path (bound {cfg.tracking_error_deg:g} deg) "
-                    f"at sample {k} of {len(sp)}",
+                    f"at {self._at(report.samples_sent)}",
                     cycle=report.cycles,
                 )
-            if k < len(sp):
-                q_cmd, v_cmd = sp.q_deg[k], sp.qd_deg_s[k]
-                k += 1
-            else:
-                q_cmd, v_cmd = sp.q_deg[-1], np.zeros(sp.nq)
-            self._send(peer, q_cmd, v_cmd)
-            t_tx = time.perf_counter()
-            report.answer_s.append(t_tx - t_rx)
-            report.cycles += 1
-            report.samples_sent = k
-            report.duration_s = t_tx - self._t0
+            q_cmd = self._command(ss, report, feedback, t_rx)
             tracker.sent(q_cmd)
-            last_sent = self._last_sent = q_cmd
-            if k == len(sp):
-                hold_since = hold_since or t_tx
-                if np.abs(feedback - sp.q_deg[-1]).max() <= cfg.converge_deg:
-                    converged_since = converged_since or t_tx
-                    if msg.mciConvergenceMet or t_tx - converged_since >= cfg.settle_s:
-                        return
-                else:
-                    converged_since = None
-                if t_tx - hold_since > cfg.final_hold_timeout_s:
-                    self._hold(peer, last_sent)
-                    raise LinkError(
-                        "no_convergence",
-                        f"the arm did not settle within {cfg.converge_deg:g} deg of the plan's last point in "
-                        f"{cfg.final_hold_timeout_s:g} s",
-                        cycle=report.cycles,
-                    )
+            if ss.finished and self._settled(ss, report, msg, feedback):
+                return
+
+    def _wait_s(self, ss: _Session, report: StreamReport, first_deadline: float) -> float:
+        """How long to wait for the next EgmRobot [s]; raises when the first or the next is overdue."""
+        cfg, now = self.cfg, time.perf_counter()
+        if ss.last_seq is None:
+            wait = first_deadline - now
+            if wait <= 0:
+                raise LinkError(
+                    "no_controller",
+                    f"no EgmRobot arrived on {self.address[0]}:{self.address[1]} within "
+                    f"{cfg.first_message_timeout_s:g} s: is the controller's UDPUC device pointed here "
+                    f"and EGMRunJoint running?",
+                )
+            return wait
+        wait = ss.last_rx + cfg.comm_timeout_s - now
+        if wait <= 0:
+            self._hold(ss.peer, ss.last_sent)
+            raise LinkError(
+                "comm_timeout",
+                f"the controller fell silent for more than {1e3 * cfg.comm_timeout_s:.0f} ms "
+                f"({cfg.comm_timeout_cycles} cycles) at {self._at(report.samples_sent)}",
+                cycle=report.cycles,
+            )
+        return wait
+
+    def _accepted_feedback(self, msg: Any, ss: _Session, report: StreamReport, t_rx: float) -> np.ndarray | None:
+        """The message's feedback [deg] once joint count, state and (first) start position are acceptable;
+        None while the controller is still getting ready (answered with a hold of the reported position)."""
+        cfg, nq = self.cfg, self.feed.nq
+        first = report.cycles == 0
+        feedback, err = feedback_deg(msg, nq)
+        if err is not None:
+            raise err
+        assert feedback is not None
+        state = state_error(msg, first)
+        if state is not None and first:
+            # before the motion: the controller may still be getting ready (EGM connected, MCI not yet
+            # running); hold the reported position for up to start_state_wait_s, then refuse
+            ss.first_rx = ss.first_rx if ss.first_rx is not None else t_rx
+            if t_rx - ss.first_rx < cfg.start_state_wait_s:
+                self._send(ss.peer, feedback, np.zeros(nq))
+                report.wait_cycles += 1
+                return None
+            raise LinkError(state.reason, f"{state} for {cfg.start_state_wait_s:g} s: nothing was streamed")
+        if state is not None:
+            self._hold(ss.peer, ss.last_sent)
+            raise state
+        if first:
+            offset = np.abs(feedback - self.start_deg)
+            if offset.max() > cfg.start_tolerance_deg:
+                j = int(offset.argmax())
+                self._hold(ss.peer, feedback)  # no motion: hold where the arm is
+                raise LinkError(
+                    "away_from_start",
+                    f"the arm is {offset[j]:.2f} deg from the plan's start at joint {j + 1} (tolerance "
+                    f"{cfg.start_tolerance_deg:g} deg): move it to the start first; nothing was streamed",
+                )
+        return feedback
+
+    def _next_sample(self, ss: _Session, feedback: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The feed's next sample, checked (shape, finite); an exception of the feed holds, then rises."""
+        nq = self.feed.nq
+        try:
+            nxt = self.feed.next(feedback)
+        except BaseException:
+            self._hold(ss.peer, ss.last_sent)
+            raise
+        if nxt is None:
+            return None
+        q_cmd, v_cmd = (np.asarray(v, float) for v in nxt)
+        if q_cmd.shape != (nq,) or v_cmd.shape != (nq,) or not (np.isfinite(q_cmd).all() and np.isfinite(v_cmd).all()):
+            self._hold(ss.peer, ss.last_sent)
+            raise LinkError(
+                "bad_setpoint", f"the feed's setpoint is not {nq} finite joint values: nothing more is sent"
+            )
+        return q_cmd, v_cmd
+
+    def _command(self, ss: _Session, report: StreamReport, feedback: np.ndarray, t_rx: float) -> np.ndarray:
+        """Answer this cycle: the feed's next sample, or after the last the last point at zero speed."""
+        nq = self.feed.nq
+        nxt = None if ss.finished else self._next_sample(ss, feedback)
+        if nxt is None:
+            ss.finished = True
+            assert ss.last_sent is not None
+            q_cmd, v_cmd = ss.last_sent, np.zeros(nq)
+        else:
+            q_cmd, v_cmd = nxt
+            report.samples_sent += 1
+        self._send(ss.peer, q_cmd, v_cmd)
+        t_tx = time.perf_counter()
+        report.answer_s.append(t_tx - t_rx)
+        report.cycles += 1
+        report.duration_s = t_tx - self._t0
+        ss.last_sent = self._last_sent = q_cmd
+        total = self.feed.samples_total
+        if total is not None and report.samples_sent >= total:
+            ss.finished = True  # a plan of known length: settling starts with its last sample
+        return q_cmd
+
+    def _settled(self, ss: _Session, report: StreamReport, msg: Any, feedback: np.ndarray) -> bool:
+        """After the last sample: True once the feedback stayed within ``converge_deg`` of the last point
+        for ``settle_s`` (or the controller reports convergence); raises after ``final_hold_timeout_s``."""
+        cfg, t_tx = self.cfg, time.perf_counter()
+        assert ss.last_sent is not None
+        ss.hold_since = ss.hold_since or t_tx
+        if np.abs(feedback - ss.last_sent).max() <= cfg.converge_deg:
+            ss.converged_since = ss.converged_since or t_tx
+            if msg.mciConvergenceMet or t_tx - ss.converged_since >= cfg.settle_s:
+                return True
+        else:
+            ss.converged_since = None
+        if t_tx - ss.hold_since > cfg.final_hold_timeout_s:
+            self._hold(ss.peer, ss.last_sent)
+            raise LinkError(
+                "no_convergence",
+                f"the arm did not settle within {cfg.converge_deg:g} deg of the plan's last point in "
+                f"{cfg.final_hold_timeout_s:g} s",
+                cycle=report.cycles,
+            )
+        return False
 
     def _check_clock(self, msg: Any, report: StreamReport) -> None:
         """The controller's own clock (``header.tm`` [ms] per seqno step) must tick at the plan's period:

@@ -87,6 +87,8 @@ class StreamReport:
     controller's seqno seen (every one of them answered, late or lost), ``lost_cycles`` controller cycles whose
     EgmRobot never arrived (gaps in its seqno), ``late_cycles`` EgmRobot messages already superseded by a
     newer one when read (answered only the newest), ``duplicates`` repeated seqnos (ignored).
+    ``samples_sent`` distinct samples of the feed sent, ``samples_total`` the feed's length (None for a live
+    feed, which computes each sample when asked), ``answer_s`` each cycle's receive-to-answer time [s].
     """
 
     ok: bool = False
@@ -101,7 +103,7 @@ class StreamReport:
     max_tracking_error_deg: float = 0.0
     duration_s: float = 0.0
     samples_sent: int = 0
-    samples_total: int = 0
+    samples_total: int | None = 0  # None: a live feed, its length not known up front
     period_s: list[float] = field(default_factory=list)
     answer_s: list[float] = field(default_factory=list)
 
