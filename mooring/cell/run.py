@@ -13,6 +13,7 @@ Sources: ``SimSource`` (the lidar on the arm at its commanded joints, the ship m
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -20,38 +21,30 @@ from typing import Protocol
 import numpy as np
 
 from mooring.cell.config import LoopConfig, TrackerConfig
-from mooring.cell.measure import FrameResult, process_frame
+from mooring.cell.frames import (
+    Frame,
+    FrameJob,
+    FrameWork,
+    InlinePerception,
+    JointsAt,
+    PerceivedFrame,
+    Perception,
+    PlannedFrame,
+    WorkerPerception,
+    look_shift_base,
+)
 from mooring.cell.motion import OnlinePlacement, Outcome, Sample
 from mooring.cell.sensor import SimLidar, column_time_s, window_columns
 from mooring.cell.ship import Ship
 from mooring.cell.sinks import DryRun, SetpointSink
 from mooring.cell.tracker import BollardTracker, Prediction
 from mooring.pipeline import MooringPipeline, axis_top_bollard
-from perception.scan import Scan
 from perception.sim import SimConfig
 from robots.kinematics import Kinematics
 
-JointsAt = Callable[[np.ndarray], np.ndarray]
-
-
-@dataclass(frozen=True)
-class Frame:
-    """A sweep to process: ``scan`` started at ``t_start_s`` [s]; ``q_at`` the arm's joints at any time in
-    it; ``pixel_shift`` the stagger to assume (None: the site configuration's)."""
-
-    scan: Scan
-    t_start_s: float
-    q_at: JointsAt
-    pixel_shift: tuple[int, ...] | None = None
-
-
-@dataclass(frozen=True)
-class PlannedFrame:
-    """A sweep that will be ready at ``t_ready_s`` [s] (its last used column), made by ``make(q_at)``."""
-
-    t_start_s: float
-    t_ready_s: float
-    make: Callable[[JointsAt], Frame]
+__all__ = [
+    "CellLoop", "Frame", "FrameLog", "JointsAt", "PlannedFrame", "RunResult", "SimSource", "look_shift_base", "run_loop",
+]  # fmt: skip
 
 
 class FrameSource(Protocol):
@@ -132,6 +125,150 @@ def _history_lookup(t_hist: list[float], q_hist: list[np.ndarray]) -> JointsAt:
     return q_at
 
 
+class CellLoop:
+    """One placement attempt as a loop stepped once per 4 ms cycle: ``step()`` makes the next sample.
+
+    Its clock is the number of steps times ``dt_s``: the offline loop (:func:`run_loop`) steps it as fast
+    as it computes, the live EGM loop (``mooring.cell.live``) once per answered controller cycle. With
+    ``live`` the frames are processed on a worker thread (:class:`~mooring.cell.frames.WorkerPerception`)
+    and fused at the first cycle where they are done and available; otherwise at once, deterministically.
+    ``recorded_joints``: the frames carry their own joints (a recording), the commanded ones are not used
+    for them. Use as a context manager (``close`` stops the worker).
+    """
+
+    def __init__(
+        self,
+        app: MooringPipeline,
+        source: FrameSource,
+        loop: LoopConfig,
+        tracker_config: TrackerConfig,
+        method: str,
+        q_start: np.ndarray,
+        recorded_joints: bool = False,
+        live: bool = False,
+    ) -> None:
+        self.app, self.source, self.loop, self.recorded_joints = app, source, loop, recorded_joints
+        self.robot = app.robot
+        self.kin = Kinematics(app.robot)
+        self.tracker = BollardTracker(tracker_config)
+        self.q_start = np.array(q_start, float)
+        self.placement = OnlinePlacement(app.robot, app.cell, app.geometry, app.config.planning, loop, self.q_start)
+        work = FrameWork(app, method)
+        self.perception: Perception = WorkerPerception(work) if live else InlinePerception(work)
+        self.t_hist: list[float] = [0.0]
+        self.q_hist: list[np.ndarray] = [self.q_start.copy()]
+        self.frames: list[FrameLog] = []
+        self.pending: list[tuple[float, PerceivedFrame, FrameLog]] = []  # (t_available_s, frame, log)
+        self.awaiting_setpoint: list[FrameLog] = []
+        self.samples: list[Sample] = []
+        self.cycle_ms: list[float] = []
+        self.k_frame = 0
+        self.planned = source.plan(0, None, loop.window_processing)
+        self._stopped = False  # the return itself never finished within the timeout: no more samples
+
+    def __enter__(self) -> CellLoop:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.perception.close()
+
+    @property
+    def finished(self) -> bool:
+        """The arm is back at rest (placed or aborted), or the attempt ran past its timeout's grace."""
+        return self.placement.phase == "done" or self._stopped
+
+    @property
+    def t_s(self) -> float:
+        """The loop's clock [s]: the time of the last sample (0 = the start state)."""
+        return self.placement.t_s
+
+    def step(self) -> Sample | None:
+        """The next 4 ms sample (frames started, collected and fused first), None once finished."""
+        if self.finished:
+            return None
+        t = self.placement.t_s
+        self._start_frames(t)
+        for perceived in self.perception.completed():
+            self._log_frame(perceived)
+        self._fuse(t)
+        c0 = time.perf_counter()
+        pred: Prediction | None = self.tracker.predict(t + self.loop.dt_s) if self.tracker.initialized else None
+        sample = self.placement.step(pred)
+        self.cycle_ms.append(1e3 * (time.perf_counter() - c0))
+        self.samples.append(sample)
+        for log in self.awaiting_setpoint:
+            log.latency_s = sample.t_s - (log.t_last_column_s or sample.t_s)
+            log.age_s = sample.t_s - (log.t_s or sample.t_s)
+        self.awaiting_setpoint.clear()
+        if not self.recorded_joints:
+            self.t_hist.append(sample.t_s)
+            self.q_hist.append(sample.q)
+        if self.placement.t_s > self.loop.timeout_s + 15.0:
+            self._stopped = True
+        return sample
+
+    def _start_frames(self, t: float) -> None:
+        """Hand every sweep whose last used column has arrived by ``t`` [s] to perception."""
+        while self.planned is not None and t >= self.planned.t_ready_s:
+            tracker = self.tracker
+            # the ROI: where the tracker expects the head, or before a track at the cell's nominal place
+            p_roi = tracker.predict(t).p_top_base if tracker.initialized else self.app.cell.p_base_head_top
+            q_at = _history_lookup(self.t_hist, self.q_hist)
+            self.perception.submit(FrameJob(self.planned, q_at, t, p_roi))
+            self.k_frame += 1
+            azimuth = _azimuth(tracker, self.kin, self.robot, self.q_hist[-1], self.k_frame, self.source)
+            self.planned = self.source.plan(self.k_frame, azimuth, self.loop.window_processing)
+
+    def _log_frame(self, perceived: PerceivedFrame) -> None:
+        """Log a processed frame; queue its measurement for ``perception_latency_s`` after its last
+        column; before a track, a rejected candidate makes the arm look again over it."""
+        res, frame = perceived.result, perceived.frame
+        det, m = res.detection, res.measurement
+        if not self.tracker.initialized and perceived.look_shift_base is not None:
+            self.placement.look(perceived.q_frame, perceived.look_shift_base)
+        log = FrameLog(
+            frame.t_start_s,
+            None if m is None else m.t_s,
+            det.found,
+            det.reason,
+            None,
+            None if m is None else m.p_top_base.tolist(),
+            None if m is None else m.up_base.tolist(),
+            None,
+            None if m is None else m.sigma_m,
+            None,
+            None,
+            None,
+            res.detect_ms,
+        )
+        self.frames.append(log)
+        if m is not None:
+            last = perceived.job.planned.t_ready_s  # the window's last column, or the sweep's end
+            log.t_last_column_s = last
+            log.t_available_s = last + self.loop.perception_latency_s
+            self.pending.append((log.t_available_s, perceived, log))
+
+    def _fuse(self, t: float) -> None:
+        """Fuse the measurements available by ``t`` [s] into the tracker, in order."""
+        while self.pending and t >= self.pending[0][0]:
+            _, perceived, log = self.pending.pop(0)
+            m = perceived.result.measurement
+            assert m is not None
+            upd = self.tracker.update(m)
+            log.accepted = upd.accepted
+            log.estimate_p_top_base = self.tracker.predict(m.t_s).p_top_base.tolist()
+            self.awaiting_setpoint.append(log)
+
+    def result(self) -> RunResult:
+        """Everything so far: the samples, the outcome, the frames (a finished or stopped attempt)."""
+        return RunResult(
+            self.samples, self.placement.result, self.frames, self.q_start, self.loop.dt_s, cycle_ms=self.cycle_ms
+        )
+
+
 def run_loop(
     app: MooringPipeline,
     source: FrameSource,
@@ -142,95 +279,17 @@ def run_loop(
     sink: SetpointSink | None = None,
     recorded_joints: bool = False,
 ) -> RunResult:
-    """Run one placement attempt until the arm is back at rest (placed or aborted) or the timeout."""
-    import time
-
+    """Run one placement attempt on the simulated clock until the arm is back at rest (placed or
+    aborted) or the timeout, each sample to ``sink`` (default: a dry run)."""
     sink = sink or DryRun()
-    robot = app.robot
-    kin = Kinematics(robot)
-    tracker = BollardTracker(tracker_config)
-    placement = OnlinePlacement(robot, app.cell, app.geometry, app.config.planning, loop, q_start)
-    t_hist, q_hist = [0.0], [np.array(q_start, float)]
-    frames: list[FrameLog] = []
-    pending: list[tuple[float, FrameResult, FrameLog]] = []
-    awaiting_setpoint: list[FrameLog] = []
-    samples: list[Sample] = []
-    cycle_ms: list[float] = []
-    k = 0
-    planned = source.plan(0, None, loop.window_processing)
     sink.open()
     try:
-        while placement.phase != "done":
-            t = placement.t_s
-            while planned is not None and t >= planned.t_ready_s:
-                q_at = _history_lookup(t_hist, q_hist)
-                frame = planned.make(q_at)
-                # the ROI: where the tracker expects the head, or before a track at the cell's nominal place
-                p_now = tracker.predict(t).p_top_base if tracker.initialized else app.cell.p_base_head_top
-                T = kin.fk(frame.q_at(np.array([t]))[0], robot.lidar_frame)
-                depth = -float((T[:3, :3].T @ (p_now - T[:3, 3]))[1])
-                res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, method, depth, frame.pixel_shift)
-                det = res.detection
-                if not tracker.initialized and not det.found and det.p_lidar is not None:
-                    q_frame = frame.q_at(np.array([frame.t_start_s]))[0]
-                    placement.look(q_frame, look_shift_base(kin.fk(q_frame, robot.lidar_frame), det.p_lidar))
-                log = FrameLog(
-                    frame.t_start_s,
-                    None if res.measurement is None else res.measurement.t_s,
-                    det.found,
-                    det.reason,
-                    None,
-                    None if res.measurement is None else res.measurement.p_top_base.tolist(),
-                    None if res.measurement is None else res.measurement.up_base.tolist(),
-                    None,
-                    None if res.measurement is None else res.measurement.sigma_m,
-                    None,
-                    None,
-                    None,
-                    res.detect_ms,
-                )
-                frames.append(log)
-                if res.measurement is not None:
-                    last = planned.t_ready_s  # the window's last column, or the sweep's end
-                    log.t_last_column_s = last
-                    log.t_available_s = last + loop.perception_latency_s
-                    pending.append((log.t_available_s, res, log))
-                k += 1
-                planned = source.plan(k, _azimuth(tracker, kin, robot, q_hist[-1], k, source), loop.window_processing)
-            while pending and t >= pending[0][0]:
-                _, res, log = pending.pop(0)
-                assert res.measurement is not None
-                upd = tracker.update(res.measurement)
-                log.accepted = upd.accepted
-                log.estimate_p_top_base = tracker.predict(res.measurement.t_s).p_top_base.tolist()
-                awaiting_setpoint.append(log)
-            c0 = time.perf_counter()
-            pred: Prediction | None = tracker.predict(t + loop.dt_s) if tracker.initialized else None
-            sample = placement.step(pred)
-            cycle_ms.append(1e3 * (time.perf_counter() - c0))
-            samples.append(sample)
-            sink.send(sample.t_s, sample.q, sample.qd)
-            for log in awaiting_setpoint:
-                log.latency_s = sample.t_s - (log.t_last_column_s or sample.t_s)
-                log.age_s = sample.t_s - (log.t_s or sample.t_s)
-            awaiting_setpoint.clear()
-            if not recorded_joints:
-                t_hist.append(sample.t_s)
-                q_hist.append(sample.q)
-            if placement.t_s > loop.timeout_s + 15.0:  # the return itself never finished: stop logging
-                break
+        with CellLoop(app, source, loop, tracker_config, method, q_start, recorded_joints) as cell:
+            while (sample := cell.step()) is not None:
+                sink.send(sample.t_s, sample.q, sample.qd)
     finally:
         sink.close()
-    return RunResult(samples, placement.result, frames, np.array(q_start, float), loop.dt_s, cycle_ms=cycle_ms)
-
-
-def look_shift_base(T_base_lidar: np.ndarray, p_lidar: np.ndarray) -> np.ndarray:
-    """The horizontal shift [m] (base frame, z = 0) that brings the lidar's down axis (-y) over the point
-    ``p_lidar`` [m]: its offset across that axis, rotated into the base frame."""
-    across_lidar = np.array([float(p_lidar[0]), 0.0, float(p_lidar[2])])
-    shift = T_base_lidar[:3, :3] @ across_lidar
-    shift[2] = 0.0
-    return shift
+    return cell.result()
 
 
 def _azimuth(

@@ -1,0 +1,165 @@
+"""A sweep from "all its columns are in" to a processed frame: in the loop's thread, or on a worker.
+
+A :class:`FrameJob` is made by the loop at the first cycle where the sweep's last used column has
+arrived: the planned sweep, the arm's joints over it as known then (a snapshot: the commanded history,
+or the recording's joints) and where the region of interest expects the head. :class:`FrameWork` turns
+it into a :class:`PerceivedFrame` (the sweep itself, perception, the measurement in the base frame, and
+the horizontal shift that would put the lidar over a rejected candidate). It owns its ``Kinematics``
+(one ``pin.Data`` per thread).
+
+Two ways to run it: :class:`InlinePerception` at once, in the loop's thread (the offline and dry runs:
+deterministic, the loop's clock is simulated), and :class:`WorkerPerception` on one worker thread (the
+live EGM loop: a frame takes 5-30 ms, a cycle 4 ms, so the cycles go on while it is processed and the
+loop collects it, without waiting, at the first cycle where it is done).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from mooring.cell.measure import FrameResult, process_frame
+from mooring.pipeline import MooringPipeline
+from perception.scan import Scan
+from robots.kinematics import Kinematics
+
+JointsAt = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Frame:
+    """A sweep to process: ``scan`` started at ``t_start_s`` [s]; ``q_at`` the arm's joints at any time in
+    it; ``pixel_shift`` the stagger to assume (None: the site configuration's)."""
+
+    scan: Scan
+    t_start_s: float
+    q_at: JointsAt
+    pixel_shift: tuple[int, ...] | None = None
+
+
+@dataclass(frozen=True)
+class PlannedFrame:
+    """A sweep that will be ready at ``t_ready_s`` [s] (its last used column), made by ``make(q_at)``."""
+
+    t_start_s: float
+    t_ready_s: float
+    make: Callable[[JointsAt], Frame]
+
+
+@dataclass(frozen=True)
+class FrameJob:
+    """``planned`` is ready at the cycle ``t_s`` [s]; ``q_at`` the joints [rad] known then; the ROI expects
+    the head top at ``p_roi_base`` [m] (base frame, at ``t_s``)."""
+
+    planned: PlannedFrame
+    q_at: JointsAt
+    t_s: float
+    p_roi_base: np.ndarray
+
+
+@dataclass(frozen=True)
+class PerceivedFrame:
+    """A processed job: the ``frame``, perception's ``result``, the joints at the frame's start ``q_frame``
+    [rad] and, for a rejected candidate, the horizontal base-frame shift [m] that puts the lidar over it."""
+
+    job: FrameJob
+    frame: Frame
+    result: FrameResult
+    q_frame: np.ndarray
+    look_shift_base: np.ndarray | None
+
+
+def look_shift_base(T_base_lidar: np.ndarray, p_lidar: np.ndarray) -> np.ndarray:
+    """The horizontal shift [m] (base frame, z = 0) that brings the lidar's down axis (-y) over the point
+    ``p_lidar`` [m]: its offset across that axis, rotated into the base frame."""
+    across_lidar = np.array([float(p_lidar[0]), 0.0, float(p_lidar[2])])
+    shift = T_base_lidar[:3, :3] @ across_lidar
+    shift[2] = 0.0
+    return shift
+
+
+class FrameWork:
+    """Processes a :class:`FrameJob` with ``method`` (thread-confined: one instance per thread)."""
+
+    def __init__(self, app: MooringPipeline, method: str) -> None:
+        self.app = app
+        self.method = method
+        self.kin = Kinematics(app.robot)
+
+    def __call__(self, job: FrameJob) -> PerceivedFrame:
+        app, lidar = self.app, self.app.robot.lidar_frame
+        frame = job.planned.make(job.q_at)
+        T = self.kin.fk(frame.q_at(np.array([job.t_s]))[0], lidar)
+        depth = -float((T[:3, :3].T @ (job.p_roi_base - T[:3, 3]))[1])  # the head's expected depth [m]
+        res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, self.method, depth, frame.pixel_shift)
+        q_frame = frame.q_at(np.array([frame.t_start_s]))[0]
+        det = res.detection
+        shift = None
+        if not det.found and det.p_lidar is not None:
+            shift = look_shift_base(self.kin.fk(q_frame, lidar), det.p_lidar)
+        return PerceivedFrame(job, frame, res, q_frame, shift)
+
+
+class Perception(Protocol):
+    """Where the loop hands its frame jobs: ``submit`` one, ``completed`` the finished ones in order
+    (never waiting), ``close`` at the end."""
+
+    def submit(self, job: FrameJob) -> None: ...
+
+    def completed(self) -> list[PerceivedFrame]: ...
+
+    def close(self) -> None: ...
+
+
+class InlinePerception:
+    """Each job processed when submitted, in the caller's thread: the offline loop's deterministic way."""
+
+    def __init__(self, work: FrameWork) -> None:
+        self.work = work
+        self._done: list[PerceivedFrame] = []
+
+    def submit(self, job: FrameJob) -> None:
+        self._done.append(self.work(job))
+
+    def completed(self) -> list[PerceivedFrame]:
+        done, self._done = self._done, []
+        return done
+
+    def close(self) -> None:
+        pass
+
+
+class WorkerPerception:
+    """Jobs processed in order on one worker thread; ``completed`` returns those done, in order, at once.
+
+    A job's exception is raised by ``completed`` in the loop's thread (the attempt ends with it).
+    ``close`` waits for the job in progress and drops the queued ones.
+    """
+
+    def __init__(self, work: FrameWork) -> None:
+        self.work = work
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cell-perception")
+        self._queue: deque[Future[PerceivedFrame]] = deque()
+
+    def submit(self, job: FrameJob) -> None:
+        self._queue.append(self.pool.submit(self.work, job))
+
+    def completed(self) -> list[PerceivedFrame]:
+        done: list[PerceivedFrame] = []
+        while self._queue and self._queue[0].done():
+            done.append(self._queue.popleft().result())
+        return done
+
+    @property
+    def in_flight(self) -> int:
+        """Jobs submitted and not yet collected."""
+        return len(self._queue)
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+        self._queue.clear()
