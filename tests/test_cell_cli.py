@@ -1,5 +1,6 @@
 """``python -m mooring.cell``: the simulator run and its log, recorded PCD frames, a ROS 2 bag the test
-writes itself with rosbags, and the refusals (exit 2, one sentence)."""
+writes itself with rosbags, and the refusals (exit 2, one sentence). The live ``--egm`` cell against the
+loopback controller simulator: ``test_cell_live.py``."""
 
 from __future__ import annotations
 
@@ -194,56 +195,3 @@ def test_pcd_source_refuses_a_recording_without_joints(tmp_path: Path, frames: l
     write_pcd(folder / "a.pcd", frames[0])
     with pytest.raises(SourceError, match="frames.csv"):
         open_source(str(folder), robots.load("abb_irb4600"), LoopConfig())
-
-
-def test_egm_streams_the_attempt_to_the_loopback_controller_simulator() -> None:
-    """The loop's setpoints (known calm motion, no perception) over EGM to ``mooring.controller.sim``:
-    every sample streamed, the simulated arm ends where the loop commanded."""
-    import threading
-    from dataclasses import replace as dc_replace
-
-    from mooring.cell.config import sea_state
-    from mooring.cell.motion import OnlinePlacement
-    from mooring.cell.ship import Ship, WaveMotion
-    from mooring.cell.sinks import EgmSink
-    from mooring.cell.tracker import Prediction
-    from mooring.config import load_config
-    from mooring.controller.config import ControllerConfig
-    from mooring.controller.sim import ControllerSim
-    from mooring.controller.sim import SimConfig as ControllerSimConfig
-    from planning.task import nominal_bollard
-
-    robot = robots.load("abb_irb4600")
-    cell = load_cell()
-    planning = load_config().planning
-    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), 2))
-    up0 = np.array([0.0, 0.0, 1.0])
-
-    def predict(t: float) -> Prediction:
-        p, up = ship.bollard_in_base(np.array([t, t + 1e-3]), cell.p_base_head_top, up0)
-        return Prediction(t, p[0], (p[1] - p[0]) / 1e-3, up[0], 1e-5 * np.eye(3), 0.05)
-
-    loop = LoopConfig()
-    op = OnlinePlacement(robot, cell, nominal_bollard(cell), planning, loop, robot.q_observe)
-    cfg = ControllerConfig(port=0, first_message_timeout_s=3.0, comm_timeout_cycles=100)
-    box: dict = {}
-
-    def start_controller(address: tuple[str, int]) -> None:
-        sim_cfg = ControllerSimConfig(sensor=address, start_deg=tuple(np.degrees(robot.q_observe)), max_s=30)
-        sim = ControllerSim(dc_replace(sim_cfg, comm_timeout_s=0.5, first_answer_timeout_s=1.0), None)
-        thread = threading.Thread(target=lambda: box.setdefault("r", sim.run()))
-        thread.start()
-        box["thread"] = thread
-
-    sink = EgmSink(cfg, robot.q_observe, loop.dt_s, on_bound=start_controller)
-    sink.open()
-    while op.phase != "done" and op.t_s < 20.0:
-        s = op.step(predict(op.t_s + loop.dt_s))
-        sink.send(s.t_s, s.q, s.qd)
-    assert op.result.outcome == "placed"
-    sink.close()
-    box["thread"].join(timeout=30)
-    report = sink.report
-    assert report.ok, report.reason
-    assert report.samples_sent == report.samples_total == op.index + 1
-    assert np.allclose(np.radians(box["r"].feedback_deg[-1]), op.state[0], atol=np.radians(0.1))

@@ -270,3 +270,66 @@ def test_the_stream_report_is_the_json_section(nominal: tuple[Setpoints, StreamR
     for key in ("ok", "reason", "cycles", "late_cycles", "lost_cycles", "max_tracking_error_deg", "duration_s"):
         assert key in doc
     assert doc["ok"] is True and doc["cycles"] == nominal[1].cycles and doc["duration_s"] > 1.0
+
+
+class _OneByOne:
+    """A live-style feed: the plan's samples handed out one per call, the length unknown up front; it keeps
+    the feedback it was given, and raises at ``fail_at`` (a bug in the loop behind it)."""
+
+    def __init__(self, plan: Setpoints, fail_at: int | None = None) -> None:
+        self.plan, self.k, self.fail_at = plan, 0, fail_at
+        self.feedback: list[np.ndarray] = []
+        self.nq, self.dt_s, self.start_deg, self.samples_total = plan.nq, plan.dt_s, plan.q_deg[0], None
+
+    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        self.feedback.append(np.array(feedback_deg))
+        if self.k == self.fail_at:
+            raise RuntimeError("the loop failed")
+        if self.k >= len(self.plan):
+            return None
+        self.k += 1
+        return self.plan.q_deg[self.k - 1], self.plan.qd_deg_s[self.k - 1]
+
+
+def _stream_feed(feed: _OneByOne) -> tuple[StreamReport | BaseException, SimResult]:
+    with EgmStreamer(feed, RIDE) as streamer:
+        sim_cfg = SimConfig(
+            sensor=streamer.address, start_deg=tuple(feed.start_deg), first_answer_timeout_s=0.5, max_s=20
+        )
+        sim = ControllerSim(sim_cfg)
+        box: dict[str, SimResult] = {}
+        thread = threading.Thread(target=lambda: box.setdefault("r", sim.run()))
+        thread.start()
+        try:
+            out: StreamReport | BaseException = streamer.run()
+        except RuntimeError as exc:
+            out = exc
+        finally:
+            thread.join(timeout=30)
+    return out, box["r"]
+
+
+def test_a_feed_of_unknown_length_is_streamed_sample_by_sample_with_the_feedback() -> None:
+    """A feed asked once per answered cycle, given that cycle's feedback: the same stream as the plan's,
+    ``samples_total`` unknown (None in the JSON), the last point held until the arm settles."""
+    plan = min_jerk(0.6)
+    feed = _OneByOne(plan)
+    report, sim = _stream_feed(feed)
+    assert isinstance(report, StreamReport) and report.ok, report
+    assert report.samples_sent == len(plan) and report.samples_total is None
+    assert report.to_json()["samples_total"] is None
+    q, v, _ = received(sim)
+    assert_plan_in_order(plan, q)
+    assert np.abs(q[len(plan) :] - plan.q_deg[-1]).max() == 0 and np.abs(v[len(plan) :]).max() == 0
+    fed = np.array(feed.feedback)
+    assert len(fed) == len(plan) + 1  # asked until it said None, then only held
+    sim_feedback = np.array(sim.feedback_deg)
+    assert all(np.abs(sim_feedback - f).max(axis=1).min() < 1e-9 for f in fed)  # the controller's own numbers
+
+
+def test_a_feed_that_raises_holds_the_last_point_then_the_error_rises() -> None:
+    plan = min_jerk(0.6)
+    out, sim = _stream_feed(_OneByOne(plan, fail_at=50))
+    assert isinstance(out, RuntimeError)
+    q, v, _ = received(sim)
+    assert len(q) == 51 and np.abs(q[-1] - plan.q_deg[49]).max() == 0 and np.abs(v[-1]).max() == 0

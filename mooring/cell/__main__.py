@@ -4,7 +4,7 @@
     python -m mooring.cell --source sim --motion motion.csv
     python -m mooring.cell --source 'recording/*.pcd'         # with recording/frames.csv
     python -m mooring.cell --source run.mcap                  # a ROS 2 bag (.mcap or a .db3 folder)
-    python -m mooring.cell --source sim --egm 127.0.0.1:6510  # setpoints to the controller link
+    python -m mooring.cell --source sim --egm 127.0.0.1:6510  # the loop stepped by the controller, live
 
 Exit codes: 0 placed, 2 bad input, 3 no bollard seen, 4 aborted, 5 the controller link failed (reason on stderr).
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -44,23 +45,27 @@ class _Refusal(Exception):
     pass
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, int]], None] | None = None) -> int:
+    """The command; ``on_egm_bound`` gets the EGM sensor's bound (host, port) with ``--egm`` (port 0 picks a
+    free one: a caller starting the controller needs to know it)."""
     args = _parser().parse_args(argv)
     try:
-        return _run(args)
+        return _run(args, on_egm_bound)
     except _Refusal as exc:
         print(f"mooring.cell: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
+    except _LinkUnavailable as exc:
+        print(f"mooring.cell: the controller link failed: {exc}", file=sys.stderr)
+        return int(ExitCode.LINK_FAILED)
     except (CellError, ValueError, OSError) as exc:
         print(f"mooring.cell: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run(args: argparse.Namespace, on_egm_bound: Callable[[tuple[str, int]], None] | None = None) -> int:
     from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world, start_pose
     from mooring.cell.log import run_log, write_log
     from mooring.cell.ship import TabulatedMotion
-    from mooring.cell.sinks import EgmSink, SetpointSink
     from mooring.config import ConfigFileError
     from mooring.pipeline import MooringPipeline
 
@@ -79,19 +84,24 @@ def _run(args: argparse.Namespace) -> int:
     method = args.method or app.config.app.method
     if method not in ("mfcm", "3dfm"):
         raise _Refusal(f"--method {method!r} is not mfcm or 3dfm.")
-    sink: SetpointSink | None = None
     if egm_cfg is not None:
         if abs(egm_cfg.cycle_s - loop.dt_s) > 1e-9:
             raise _Refusal(
                 f"--egm needs controller.cycle_s ({egm_cfg.cycle_s:g} s) equal to cell.loop.dt_s ({loop.dt_s:g} s)."
             )
+    live: Any = None  # with --egm: the LiveRun (the loop stepped by the controller's cycles)
     if args.source == "sim":
         motion = TabulatedMotion.from_csv(args.motion) if args.motion else motion_for(sea, args.seed)
         world = sim_world(app, motion, loop, args.seed)
         q_start = start_pose(app, None if args.motion else sea)
         if egm_cfg is not None:
-            sink = EgmSink(egm_cfg, q_start, loop.dt_s)
-        result = loop_attempt(app, world, loop, tracker, method, sink, q_start)
+            from mooring.cell.live import live_sim_attempt
+
+            bound = _egm_bound(on_egm_bound, egm_cfg.first_message_timeout_s)
+            live = _link(lambda: live_sim_attempt(app, world, loop, tracker, method, q_start, egm_cfg, bound), egm_cfg)
+            result = live.result
+        else:
+            result = loop_attempt(app, world, loop, tracker, method, None, q_start)
         truth = world.truth
     else:
         from mooring.cell.run import run_loop
@@ -99,13 +109,21 @@ def _run(args: argparse.Namespace) -> int:
 
         source, q_start = open_source(args.source, app.robot, loop)
         if egm_cfg is not None:
-            sink = EgmSink(egm_cfg, q_start, loop.dt_s)
-        result = run_loop(app, source, loop, tracker, method, q_start, sink, recorded_joints=True)
+            from mooring.cell.live import live_attempt
+
+            bound = _egm_bound(on_egm_bound, egm_cfg.first_message_timeout_s)
+            live = _link(
+                lambda: live_attempt(app, source, loop, tracker, method, q_start, egm_cfg, True, bound), egm_cfg
+            )
+            result = live.result
+        else:
+            result = run_loop(app, source, loop, tracker, method, q_start, None, recorded_joints=True)
         truth = None
     log = run_log(app, result, truth)
     if args.json_out:
         write_log(args.json_out, log)
     found = sum(f.found for f in result.frames)
+    skipped = sum(bool(f.reason and f.reason.startswith("not processed")) for f in result.frames)
     lat = [f.latency_s for f in result.frames if f.latency_s is not None]
     age = [f.age_s for f in result.frames if f.age_s is not None]
     cyc = np.array(result.cycle_ms)
@@ -114,11 +132,14 @@ def _run(args: argparse.Namespace) -> int:
     release = "never" if ri is None else f"t = {log['t'][ri]:.3f} s (sample {ri})"
     print(f"release  {release}")
     print(
-        f"frames   {len(result.frames)}, bollard found in {found}; latency last column -> setpoint median "
+        f"frames   {len(result.frames)}, bollard found in {found}"
+        + (f", {skipped} not processed (perception busy)" if skipped else "")
+        + f"; latency last column -> setpoint median "
         f"{1e3 * np.median(lat) if lat else float('nan'):.1f} ms ({'window' if loop.window_processing else 'full sweep'}), "
         f"age of the bollard's columns then {1e3 * np.median(age) if age else float('nan'):.1f} ms"
     )
-    print(f"cycle    median {np.median(cyc):.3f} ms, p99 {np.percentile(cyc, 99):.3f} ms over {len(cyc)} cycles")
+    if len(cyc):  # none when the controller never came (--egm)
+        print(f"cycle    median {np.median(cyc):.3f} ms, p99 {np.percentile(cyc, 99):.3f} ms over {len(cyc)} cycles")
     if truth is not None:
         j = judge_loop(app, result)
         miss = "n/a" if j.miss_m is None else f"{1e3 * j.miss_m:.1f} mm"
@@ -126,13 +147,10 @@ def _run(args: argparse.Namespace) -> int:
             f"truth    eye-to-axis miss at release {miss}; contact while held: {'YES' if j.contact else 'no'}; "
             f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm"
         )
-    if isinstance(sink, EgmSink) and sink.report is not None:
-        rep: Any = sink.report
-        print(
-            f"egm      {'OK' if rep.ok else 'FAILED'}: {rep.cycles} cycles, {rep.samples_sent}/{rep.samples_total} samples"
-        )
-        if not rep.ok:
-            print(f"mooring.cell: the controller link failed: {rep.reason}", file=sys.stderr)
+    if live is not None:
+        print(_egm_line(live.report))
+        if not live.report.ok:
+            print(f"mooring.cell: the controller link failed: {live.report.reason}", file=sys.stderr)
             return int(ExitCode.LINK_FAILED)
     if log["outcome"] == "placed":
         return int(ExitCode.OK)
@@ -140,6 +158,41 @@ def _run(args: argparse.Namespace) -> int:
         return int(ExitCode.NOT_FOUND)
     print(f"mooring.cell: aborted: {log['reason']}", file=sys.stderr)
     return int(ExitCode.NO_PLAN)
+
+
+class _LinkUnavailable(Exception):
+    """The EGM sensor could not bind its address (exit 5)."""
+
+
+def _egm_bound(on_bound: Callable[[tuple[str, int]], None] | None, wait_s: float) -> Callable[[tuple[str, int]], None]:
+    """Says where the sensor listens, then calls the caller's ``on_bound``."""
+
+    def bound(address: tuple[str, int]) -> None:
+        print(f"egm      listening on {address[0]}:{address[1]} for the controller (up to {wait_s:g} s)", flush=True)
+        if on_bound is not None:
+            on_bound(address)
+
+    return bound
+
+
+def _link(attempt: Callable[[], Any], cfg: Any) -> Any:
+    """Run the live attempt; a failure to bind is the link's failure (exit 5), not bad input."""
+    try:
+        return attempt()
+    except OSError as exc:
+        raise _LinkUnavailable(f"cannot listen on {cfg.host}:{cfg.port}: {exc.strerror or exc}") from None
+
+
+def _egm_line(rep: Any) -> str:
+    """The stream's summary: cycles, samples (the live loop's length is not known up front), the answer
+    time per cycle (receive -> answer, the loop's step included), lost/late cycles, the tracking."""
+    answer = rep.to_json()["answer_ms"]
+    timing = "" if answer["p50"] is None else f", answer median {answer['p50']:.3f} ms, p99 {answer['p99']:.3f} ms"
+    total = "live" if rep.samples_total is None else str(rep.samples_total)
+    return (
+        f"egm      {'OK' if rep.ok else 'FAILED'}: {rep.cycles} cycles, {rep.samples_sent} samples ({total}), "
+        f"{rep.lost_cycles} lost, {rep.late_cycles} late, tracking <= {rep.max_tracking_error_deg:.3f} deg{timing}"
+    )
 
 
 if __name__ == "__main__":

@@ -105,28 +105,39 @@ class FrameWork:
         return PerceivedFrame(job, frame, res, q_frame, shift)
 
 
+@dataclass(frozen=True)
+class DroppedFrame:
+    """A job never processed: the worker was still busy when a newer sweep was ready (the newest wins)."""
+
+    job: FrameJob
+
+
+Processed = PerceivedFrame | DroppedFrame
+
+
 class Perception(Protocol):
-    """Where the loop hands its frame jobs: ``submit`` one, ``completed`` the finished ones in order
-    (never waiting), ``close`` at the end."""
+    """Where the loop hands its frame jobs: ``submit`` one, ``completed`` the finished (or dropped) ones in
+    submission order, never waiting; ``close`` at the end."""
 
     def submit(self, job: FrameJob) -> None: ...
 
-    def completed(self) -> list[PerceivedFrame]: ...
+    def completed(self) -> list[Processed]: ...
 
     def close(self) -> None: ...
 
 
 class InlinePerception:
-    """Each job processed when submitted, in the caller's thread: the offline loop's deterministic way."""
+    """Each job processed when submitted, in the caller's thread: the offline loop's deterministic way
+    (nothing is ever dropped)."""
 
     def __init__(self, work: FrameWork) -> None:
         self.work = work
-        self._done: list[PerceivedFrame] = []
+        self._done: list[Processed] = []
 
     def submit(self, job: FrameJob) -> None:
         self._done.append(self.work(job))
 
-    def completed(self) -> list[PerceivedFrame]:
+    def completed(self) -> list[Processed]:
         done, self._done = self._done, []
         return done
 
@@ -134,32 +145,65 @@ class InlinePerception:
         pass
 
 
-class WorkerPerception:
-    """Jobs processed in order on one worker thread; ``completed`` returns those done, in order, at once.
+@dataclass
+class _Entry:
+    job: FrameJob
+    future: Future[PerceivedFrame] | None = None  # None: not started
+    dropped: bool = False
 
-    A job's exception is raised by ``completed`` in the loop's thread (the attempt ends with it).
-    ``close`` waits for the job in progress and drops the queued ones.
+
+class WorkerPerception:
+    """Jobs processed on one worker thread, one at a time, the newest first: when the worker is free it
+    takes the newest waiting job and drops the older waiting ones (a perception slower than the frame rate
+    skips frames instead of falling ever further behind). ``completed`` returns, in submission order and
+    without waiting, the jobs done or dropped. A job's exception is raised by ``completed`` in the loop's
+    thread. ``close`` waits for the job in progress and drops the rest.
     """
 
     def __init__(self, work: FrameWork) -> None:
         self.work = work
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cell-perception")
-        self._queue: deque[Future[PerceivedFrame]] = deque()
+        self._entries: deque[_Entry] = deque()
+        self._running: _Entry | None = None
 
     def submit(self, job: FrameJob) -> None:
-        self._queue.append(self.pool.submit(self.work, job))
+        self._entries.append(_Entry(job))
+        self._pump()
 
-    def completed(self) -> list[PerceivedFrame]:
-        done: list[PerceivedFrame] = []
-        while self._queue and self._queue[0].done():
-            done.append(self._queue.popleft().result())
+    def _pump(self) -> None:
+        """If the worker is free: start the newest waiting job, drop the older waiting ones."""
+        if self._running is not None and not (self._running.future and self._running.future.done()):
+            return
+        waiting = [e for e in self._entries if e.future is None and not e.dropped]
+        if not waiting:
+            self._running = None
+            return
+        for e in waiting[:-1]:
+            e.dropped = True
+        newest = waiting[-1]
+        newest.future = self.pool.submit(self.work, newest.job)
+        self._running = newest
+
+    def completed(self) -> list[Processed]:
+        self._pump()
+        done: list[Processed] = []
+        while self._entries:
+            head = self._entries[0]
+            if head.dropped:
+                done.append(DroppedFrame(head.job))
+            elif head.future is not None and head.future.done():
+                done.append(head.future.result())
+            else:
+                break
+            self._entries.popleft()
         return done
 
     @property
     def in_flight(self) -> int:
         """Jobs submitted and not yet collected."""
-        return len(self._queue)
+        return len(self._entries)
 
     def close(self) -> None:
         self.pool.shutdown(wait=True, cancel_futures=True)
-        self._queue.clear()
+        self._entries.clear()
+        self._running = None

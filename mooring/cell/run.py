@@ -22,6 +22,7 @@ import numpy as np
 
 from mooring.cell.config import LoopConfig, TrackerConfig
 from mooring.cell.frames import (
+    DroppedFrame,
     Frame,
     FrameJob,
     FrameWork,
@@ -30,6 +31,7 @@ from mooring.cell.frames import (
     PerceivedFrame,
     Perception,
     PlannedFrame,
+    Processed,
     WorkerPerception,
     look_shift_base,
 )
@@ -112,6 +114,15 @@ class RunResult:
     dt_s: float
     truth: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     cycle_ms: list[float] = field(default_factory=list)
+
+
+def _dropped_log(dropped: DroppedFrame) -> FrameLog:
+    """The log entry of a sweep perception never processed (live: the worker was busy)."""
+    reason = "not processed: perception was still busy with an earlier frame when a newer one was ready"
+    planned = dropped.job.planned
+    log = FrameLog(planned.t_start_s, None, False, reason, None, None, None, None, None, None, None, None, float("nan"))
+    log.t_last_column_s = planned.t_ready_s
+    return log
 
 
 def _history_lookup(t_hist: list[float], q_hist: list[np.ndarray]) -> JointsAt:
@@ -222,9 +233,12 @@ class CellLoop:
             azimuth = _azimuth(tracker, self.kin, self.robot, self.q_hist[-1], self.k_frame, self.source)
             self.planned = self.source.plan(self.k_frame, azimuth, self.loop.window_processing)
 
-    def _log_frame(self, perceived: PerceivedFrame) -> None:
+    def _log_frame(self, perceived: Processed) -> None:
         """Log a processed frame; queue its measurement for ``perception_latency_s`` after its last
         column; before a track, a rejected candidate makes the arm look again over it."""
+        if isinstance(perceived, DroppedFrame):
+            self.frames.append(_dropped_log(perceived))
+            return
         res, frame = perceived.result, perceived.frame
         det, m = res.detection, res.measurement
         if not self.tracker.initialized and perceived.look_shift_base is not None:

@@ -1,8 +1,9 @@
 """Where setpoints go: a ``SetpointSink`` gets every commanded 4 ms sample.
 
 ``DryRun`` keeps them (the default: nothing moves). ``RealTimeSink`` wraps another sink and paces it to
-the wall clock (a controller link must not be fed faster than it runs). The EGM link of the controller
-issue plugs in here: any object with ``open``/``send``/``close`` as below does.
+the wall clock. These are for the offline loop (``run_loop``), which pushes its samples as fast as it
+computes them. The EGM controller link is not a sink: there the controller's cycle pulls each sample and
+the loop computes it then (``mooring.cell.live``: the loop as the streamer's sample feed).
 """
 
 from __future__ import annotations
@@ -60,40 +61,3 @@ class RealTimeSink:
 
     def close(self) -> None:
         self.inner.close()
-
-
-class EgmSink:
-    """The controller link of ``mooring.controller``: the attempt's setpoints streamed over EGM.
-
-    The loop runs on the simulator's (or the recording's) clock, ahead of real time, so this sink collects
-    the commanded samples and, when the attempt is over (``close``), streams them with
-    ``mooring.controller.streamer.EgmStreamer``: one sample per controller cycle, with its supervision
-    (state, start position, tracking, timing). ``report`` is its ``StreamReport``. Online streaming, where
-    each controller cycle pulls the loop's next sample, needs the streamer to take samples from a callback;
-    it does not yet.
-    """
-
-    def __init__(self, cfg: object, q_start: np.ndarray, dt_s: float, on_bound: object = None) -> None:
-        self.cfg = cfg
-        self.dt_s = dt_s
-        self.q: list[np.ndarray] = [np.array(q_start, float)]
-        self.qd: list[np.ndarray] = [np.zeros(len(q_start))]
-        self.on_bound = on_bound  # called with the streamer's (host, port) once it listens (tests start a controller)
-        self.report: object = None
-
-    def open(self) -> None:
-        pass
-
-    def send(self, t_s: float, q: np.ndarray, qd: np.ndarray) -> None:
-        self.q.append(np.array(q, float))
-        self.qd.append(np.array(qd, float))
-
-    def close(self) -> None:
-        from mooring.controller.setpoints import Setpoints
-        from mooring.controller.streamer import EgmStreamer
-
-        setpoints = Setpoints.from_trajectory(np.array(self.q), np.array(self.qd), self.dt_s)
-        with EgmStreamer(setpoints, self.cfg) as streamer:  # type: ignore[arg-type]
-            if callable(self.on_bound):
-                self.on_bound(streamer.address)
-            self.report = streamer.run()

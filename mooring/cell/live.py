@@ -1,0 +1,154 @@
+"""The live cell: the closed loop stepped by the controller's EGM cycles (``--egm``).
+
+:class:`CellFeed` is the closed loop as the EGM streamer's :class:`~mooring.controller.setpoints.SampleFeed`:
+every answered ``EgmRobot`` asks it for one sample, and it steps the :class:`~mooring.cell.run.CellLoop`
+once, so the loop's clock is the controller's count of answered cycles times 4 ms (a lost or late cycle
+delays the loop, it never skips a sample). Sample 0 is the start state (the arm must stand there: the
+streamer's start check), then one ``step()`` per cycle until the loop has finished; the streamer then
+holds the last point until the arm has settled. The streamer supervises the feedback on every cycle
+(state, start, the tracking of the commanded path, timing); the simulated lidar is cast from the
+*commanded* joints, and measurements are mapped into the base frame through them (as offline), not through
+the feedback, so that the simulated sensor and its mapping agree.
+
+Perception runs on one worker thread (``CellLoop(live=True)``): a frame takes 5-30 ms here, a cycle 4 ms.
+Each frame is fused at the first cycle where it is done *and* ``perception_latency_s`` after its last
+column has passed, so a slow frame shows up as a longer latency in the log, never as a late cycle.
+
+A failed link ends the attempt: the streamer holds the last commanded point, the loop is not stepped again,
+and the result says ``aborted`` with the link's reason (whatever the loop had reached).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+
+from mooring.cell.attempts import SimWorld
+from mooring.cell.config import LoopConfig, TrackerConfig
+from mooring.cell.motion import Outcome
+from mooring.cell.run import CellLoop, FrameSource, RunResult, SimSource
+from mooring.controller.config import ControllerConfig
+from mooring.controller.streamer import EgmStreamer
+from mooring.controller.supervision import StreamReport
+from mooring.pipeline import MooringPipeline
+
+Bound = Callable[[tuple[str, int]], None]
+GIL_SWITCH_S = 0.0005  # the interpreter's thread switch interval while live [s] (CPython's default: 5 ms)
+
+
+class CellFeed:
+    """A :class:`CellLoop` as a sample feed [deg, deg/s]: the start state first, then one step per call."""
+
+    def __init__(self, cell: CellLoop) -> None:
+        self.cell = cell
+        self.started = False
+        self.last_feedback_deg: np.ndarray | None = None  # the newest controller feedback [deg]
+
+    @property
+    def nq(self) -> int:
+        return int(self.cell.robot.nq)
+
+    @property
+    def dt_s(self) -> float:
+        return float(self.cell.loop.dt_s)
+
+    @property
+    def start_deg(self) -> np.ndarray:
+        return np.degrees(self.cell.q_start)
+
+    @property
+    def samples_total(self) -> int | None:
+        """Unknown up front: the loop decides cycle by cycle when the attempt is over."""
+        return None
+
+    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Sample 0 (the start, at rest), then the loop's next sample; None once the loop has finished."""
+        self.last_feedback_deg = np.asarray(feedback_deg, float)
+        if not self.started:
+            self.started = True
+            return self.start_deg, np.zeros(self.nq)
+        sample = self.cell.step()
+        if sample is None:
+            return None
+        return np.degrees(sample.q), np.degrees(sample.qd)
+
+
+@dataclass
+class LiveRun:
+    """A live attempt: the loop's ``result`` (as offline) and the EGM stream's ``report``."""
+
+    result: RunResult
+    report: StreamReport
+
+
+@contextmanager
+def gil_switch_interval(interval_s: float = GIL_SWITCH_S) -> Iterator[None]:
+    """Switch threads every ``interval_s`` [s] while inside (restored after): the 4 ms cycle waits at most
+    that long for the interpreter when the perception worker runs Python code (the default 5 ms would
+    make a cycle's answer late whenever a frame is processed)."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(interval_s)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(before)
+
+
+def link_aborted(outcome: Outcome, link_reason: str | None) -> Outcome:
+    """The attempt's outcome after a failed link: aborted with the link's reason (and the loop's own,
+    had it already aborted); never placed."""
+    reason = f"the controller link failed: {link_reason}"
+    if outcome.outcome == "aborted" and outcome.reason:
+        reason += f" (the loop had aborted: {outcome.reason})"
+    return dataclasses.replace(outcome, outcome="aborted", reason=reason, events=list(outcome.events))
+
+
+def live_attempt(
+    app: MooringPipeline,
+    source: FrameSource,
+    loop: LoopConfig,
+    tracker_config: TrackerConfig,
+    method: str,
+    q_start: np.ndarray,
+    cfg: ControllerConfig,
+    recorded_joints: bool = False,
+    on_bound: Bound | None = None,
+) -> LiveRun:
+    """One attempt stepped by the controller over EGM (binds ``cfg``'s host and port; ``on_bound`` gets the
+    bound address before the stream waits for the controller). Raises ``OSError`` if it cannot bind."""
+    with (
+        CellLoop(app, source, loop, tracker_config, method, q_start, recorded_joints, live=True) as cell,
+        EgmStreamer(CellFeed(cell), cfg) as streamer,
+    ):
+        if on_bound is not None:
+            on_bound(streamer.address)
+        with gil_switch_interval():
+            report = streamer.run()
+    result = cell.result()
+    if not report.ok:
+        result.outcome = link_aborted(result.outcome, report.reason)
+    return LiveRun(result, report)
+
+
+def live_sim_attempt(
+    app: MooringPipeline,
+    world: SimWorld,
+    loop: LoopConfig,
+    tracker_config: TrackerConfig,
+    method: str,
+    q_start: np.ndarray,
+    cfg: ControllerConfig,
+    on_bound: Bound | None = None,
+) -> LiveRun:
+    """:func:`live_attempt` on the simulated ship and lidar (as ``attempts.loop_attempt`` offline)."""
+    n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
+    run = live_attempt(
+        app, SimSource(world.lidar, loop, n_frames), loop, tracker_config, method, q_start, cfg, on_bound=on_bound
+    )
+    run.result.truth = world.truth
+    return run
