@@ -1,6 +1,14 @@
 """Per-cycle timing of the loop: prediction + IK + Ruckig + checks, on the 4 ms path.
 
     python -m mooring.cell.bench --seeds 2
+    python -m mooring.cell.bench --live --seeds 2 --sea-states calm moderate
+
+``--live``: the whole cell (simulated lidar, perception on its worker thread, tracker, motion) stepped by
+the loopback controller simulator over EGM (``mooring.controller.sim`` in its own process, as a
+controller is), and prints the answer time per cycle (the EgmRobot's receipt to the EgmSensor's send, the
+loop's step included), the step alone, the controller's period, the late and lost cycles and the frames'
+latency (last column used -> first setpoint reflecting it) on the loop's clock. Each attempt runs in
+real time.
 
 Runs whole placements per sea state and seed with the real tracker fed by noisy 10 Hz measurements of
 the true (simulated) bollard, without perception (its cost is per frame, not per cycle:
@@ -53,11 +61,102 @@ def run(sea: str, seed: int, sigma_m: float = 0.006) -> tuple[dict[str, list[flo
     return stages, op.result.outcome
 
 
+def live_run(sea: str, seed: int) -> dict[str, object]:
+    """One live attempt against the simulator in a subprocess; its timings and outcome."""
+    import subprocess
+    import sys
+
+    from mooring.cell import live
+    from mooring.cell.attempts import motion_for, sim_world, start_pose
+    from mooring.pipeline import MooringPipeline
+
+    app = MooringPipeline.from_config(None)
+    site = app.config.cell
+    world = sim_world(app, motion_for(sea_state(sea), seed), site.loop, seed)
+    q0 = start_pose(app, sea_state(sea))
+    cfg = app.config.controller.with_endpoint("127.0.0.1:0")
+    start = "deg:" + ",".join(f"{v:.12f}" for v in np.degrees(q0))
+    procs: list[subprocess.Popen[bytes]] = []
+
+    def start_controller(address: tuple[str, int]) -> None:
+        cmd = [
+            sys.executable,
+            "-m",
+            "mooring.controller.sim",
+            "--sensor",
+            f"{address[0]}:{address[1]}",
+            "--start",
+            start,
+        ]
+        procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL))
+
+    try:
+        run = live.live_sim_attempt(app, world, site.loop, site.tracker, "3dfm", q0, cfg, start_controller)
+    finally:
+        for proc in procs:
+            proc.wait(timeout=60)
+    rep, res = run.report, run.result
+    return {
+        "answer": rep.answer_s,
+        "step": [1e-3 * c for c in res.cycle_ms],
+        "period": rep.period_s,
+        "latency": [f.latency_s for f in res.frames if f.latency_s is not None],
+        "detect": [1e-3 * f.detect_ms for f in res.frames if np.isfinite(f.detect_ms)],
+        "cycles": rep.cycles,
+        "late": rep.late_cycles,
+        "lost": rep.lost_cycles,
+        "skipped": sum(bool(f.reason and f.reason.startswith("not processed")) for f in res.frames),
+        "frames": len(res.frames),
+        "outcome": f"{sea}/{seed}: {res.outcome.outcome}" + ("" if rep.ok else f" (link: {rep.fault})"),
+    }
+
+
+def live_main(seeds: int, sea_states: list[str]) -> int:
+    import os
+
+    total: dict[str, list[float]] = {}
+    counts = {"cycles": 0, "late": 0, "lost": 0, "skipped": 0, "frames": 0}
+    outcomes = []
+    for sea in sea_states:
+        for seed in range(seeds):
+            r = live_run(sea, seed)
+            outcomes.append(str(r["outcome"]))
+            for k in ("answer", "step", "period", "latency", "detect"):
+                total.setdefault(k, []).extend(r[k])  # type: ignore[arg-type]
+            for k in counts:
+                counts[k] += int(r[k])  # type: ignore[call-overload]
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"machine  {os.cpu_count()} cores, load average {load} (1, 5, 15 min)")
+    print(f"live     {counts['cycles']} answered cycles ({', '.join(outcomes)})")
+    cyc = max(counts["cycles"], 1)
+    print(
+        f"cycles   late {counts['late']} ({100 * counts['late'] / cyc:.2f} %), lost {counts['lost']}; frames "
+        f"{counts['frames']}, {counts['skipped']} not processed (perception busy)"
+    )
+    print(f"{'[ms]':30s} {'median':>8s} {'p99':>8s} {'max':>8s}")
+    names = {
+        "answer": "answer (EgmRobot -> EgmSensor)",
+        "step": "loop step alone",
+        "period": "controller period (rx)",
+        "detect": "detection (worker)",
+        "latency": "latency last column -> setpoint",
+    }
+    for k, name in names.items():
+        a = 1e3 * np.array(total.get(k, [np.nan]))
+        print(f"{name:30s} {np.median(a):8.3f} {np.percentile(a, 99):8.3f} {a.max():8.3f}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mooring.cell.bench", description=__doc__.split("\n")[0])
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--sea-states", nargs="+", default=list(SEA_STATES))
+    p.add_argument("--live", action="store_true", help="the live cell against the loopback controller simulator")
     args = p.parse_args(argv)
+    for sea in args.sea_states:
+        sea_state(sea)  # a bad name: ValueError before anything runs
+    if args.live:
+        return live_main(args.seeds, args.sea_states)
     total: dict[str, list[float]] = {}
     outcomes = []
     for sea in args.sea_states:

@@ -21,9 +21,7 @@ and the result says ``aborted`` with the link's reason (whatever the loop had re
 from __future__ import annotations
 
 import dataclasses
-import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,7 +36,6 @@ from mooring.controller.supervision import StreamReport
 from mooring.pipeline import MooringPipeline
 
 Bound = Callable[[tuple[str, int]], None]
-GIL_SWITCH_S = 0.0005  # the interpreter's thread switch interval while live [s] (CPython's default: 5 ms)
 
 
 class CellFeed:
@@ -86,19 +83,6 @@ class LiveRun:
     report: StreamReport
 
 
-@contextmanager
-def gil_switch_interval(interval_s: float = GIL_SWITCH_S) -> Iterator[None]:
-    """Switch threads every ``interval_s`` [s] while inside (restored after): the 4 ms cycle waits at most
-    that long for the interpreter when the perception worker runs Python code (the default 5 ms would
-    make a cycle's answer late whenever a frame is processed)."""
-    before = sys.getswitchinterval()
-    sys.setswitchinterval(interval_s)
-    try:
-        yield
-    finally:
-        sys.setswitchinterval(before)
-
-
 def link_aborted(outcome: Outcome, link_reason: str | None) -> Outcome:
     """The attempt's outcome after a failed link: aborted with the link's reason (and the loop's own,
     had it already aborted); never placed."""
@@ -127,8 +111,7 @@ def live_attempt(
     ):
         if on_bound is not None:
             on_bound(streamer.address)
-        with gil_switch_interval():
-            report = streamer.run()
+        report = streamer.run()
     result = cell.result()
     if not report.ok:
         result.outcome = link_aborted(result.outcome, report.reason)
@@ -147,8 +130,7 @@ def live_sim_attempt(
 ) -> LiveRun:
     """:func:`live_attempt` on the simulated ship and lidar (as ``attempts.loop_attempt`` offline)."""
     n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
-    run = live_attempt(
-        app, SimSource(world.lidar, loop, n_frames), loop, tracker_config, method, q_start, cfg, on_bound=on_bound
-    )
+    source = SimSource(world.lidar, loop, n_frames)
+    run = live_attempt(app, source, loop, tracker_config, method, q_start, cfg, False, on_bound)
     run.result.truth = world.truth
     return run

@@ -13,6 +13,7 @@ Sources: ``SimSource`` (the lidar on the arm at its commanded joints, the ship m
 
 from __future__ import annotations
 
+import bisect
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -125,9 +126,13 @@ def _dropped_log(dropped: DroppedFrame) -> FrameLog:
     return log
 
 
-def _history_lookup(t_hist: list[float], q_hist: list[np.ndarray]) -> JointsAt:
-    T = np.array(t_hist)
-    Q = np.array(q_hist)
+def _history_lookup(t_hist: list[float], q_hist: list[np.ndarray], t_from_s: float = -np.inf) -> JointsAt:
+    """The commanded joints [rad] at any time from ``t_from_s`` [s] on, interpolated in a snapshot of the
+    history's tail from the last sample at or before ``t_from_s`` (a frame needs its own span only: the
+    copy stays a few dozen samples, not the whole attempt, on the 4 ms path)."""
+    i = max(0, bisect.bisect_right(t_hist, t_from_s) - 1)
+    T = np.array(t_hist[i:])
+    Q = np.array(q_hist[i:])
 
     def q_at(times: np.ndarray) -> np.ndarray:
         times = np.atleast_1d(times)
@@ -227,7 +232,7 @@ class CellLoop:
             tracker = self.tracker
             # the ROI: where the tracker expects the head, or before a track at the cell's nominal place
             p_roi = tracker.predict(t).p_top_base if tracker.initialized else self.app.cell.p_base_head_top
-            q_at = _history_lookup(self.t_hist, self.q_hist)
+            q_at = _history_lookup(self.t_hist, self.q_hist, self.planned.t_start_s)
             self.perception.submit(FrameJob(self.planned, q_at, t, p_roi))
             self.k_frame += 1
             azimuth = _azimuth(tracker, self.kin, self.robot, self.q_hist[-1], self.k_frame, self.source)
