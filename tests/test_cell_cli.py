@@ -32,6 +32,10 @@ N_FRAMES = 4
 
 @pytest.fixture(scope="module")
 def frames() -> list[Scan]:
+    return rest_scans()
+
+
+def rest_scans() -> list[Scan]:
     """Four noisy scans of the bollard at rest from the observation pose (the ship at rest)."""
     robot = robots.load("abb_irb4600")
     cell = load_cell()

@@ -18,17 +18,20 @@ from typing import Any
 import numpy as np
 import pytest
 
+import robots
 from mooring.cell.__main__ import main
 from mooring.cell.attempts import start_pose
 from mooring.cell.config import sea_state
 from mooring.pipeline import MooringPipeline
+from tests.test_cell_cli import N_FRAMES, _write_pcd_recording, rest_scans
 
 
-def live_run(tmp_path: Path, sea: str, seed: int, faults: tuple[str, ...] = ()) -> tuple[int, dict, dict]:
-    """The cell on ``sea``/``seed`` with ``--egm 127.0.0.1:0`` against the simulator (its ``faults``);
-    returns the exit code, the cell's log and the simulator's record (received setpoints, feedback)."""
-    app = MooringPipeline.from_config(None)
-    start = "deg:" + ",".join(f"{v:.12f}" for v in np.degrees(start_pose(app, sea_state(sea))))
+def live_main(
+    tmp_path: Path, argv: list[str], start_rad: np.ndarray, faults: tuple[str, ...] = ()
+) -> tuple[int, dict, dict]:
+    """``main(argv + --json + --egm 127.0.0.1:0)`` against the simulator started at ``start_rad`` with its
+    ``faults``; returns the exit code, the cell's log and the simulator's record (received setpoints, feedback)."""
+    start = "deg:" + ",".join(f"{v:.12f}" for v in np.degrees(start_rad))
     record, log_path = tmp_path / "sim.json", tmp_path / "cell.json"
     procs: list[subprocess.Popen[Any]] = []
 
@@ -37,13 +40,19 @@ def live_run(tmp_path: Path, sea: str, seed: int, faults: tuple[str, ...] = ()) 
         args += [a for f in faults for a in ("--fault", f)]
         procs.append(subprocess.Popen([sys.executable, "-m", "mooring.controller.sim", *args]))
 
-    argv = ["--source", "sim", "--sea-state", sea, "--seed", str(seed), "--method", "3dfm"]
     try:
         code = main([*argv, "--json", str(log_path), "--egm", "127.0.0.1:0"], on_egm_bound=start_controller)
     finally:
         for p in procs:
             p.wait(timeout=60)
     return code, json.loads(log_path.read_text()), json.loads(record.read_text())
+
+
+def live_run(tmp_path: Path, sea: str, seed: int, faults: tuple[str, ...] = ()) -> tuple[int, dict, dict]:
+    """The simulated cell on ``sea``/``seed``, live against the simulator (see :func:`live_main`)."""
+    app = MooringPipeline.from_config(None)
+    argv = ["--source", "sim", "--sea-state", sea, "--seed", str(seed), "--method", "3dfm"]
+    return live_main(tmp_path, argv, start_pose(app, sea_state(sea)), faults)
 
 
 def received_deg(record: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -109,15 +118,15 @@ def test_a_slow_perception_delays_the_measurements_not_the_cycles(
     go on (answered throughout, the link never times out) and the frames' latency on the loop's clock
     grows by it (an inline perception would stall the cycles and leave the latency as modelled). With
     ~150 ms of latency the loop's own gates decide: placed, or aborted by them, never in contact."""
-    import mooring.cell.frames as frames
+    import mooring.cell.frames as cell_frames
 
-    original = frames.process_frame
+    original = cell_frames.process_frame
 
     def slow(*args: Any, **kwargs: Any) -> Any:
         time.sleep(SLOW_S)
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(frames, "process_frame", slow)
+    monkeypatch.setattr(cell_frames, "process_frame", slow)
     code, log, record = live_run(tmp_path, "calm", 0)
     printed = capsys.readouterr().out
     assert code in (0, 4) and "egm      OK" in printed and "contact while held: no" in printed, printed
@@ -135,3 +144,20 @@ def test_a_slow_perception_delays_the_measurements_not_the_cycles(
     skipped = [f for f in log["frames"] if not f["found"]]
     assert all(f["reason"].startswith("not processed: perception was still busy") for f in skipped)
     assert [f["t_start_s"] for f in log["frames"]] == sorted(f["t_start_s"] for f in log["frames"])
+
+
+def test_a_recording_runs_live_and_its_own_abort_is_exit_4_not_a_link_failure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Recorded frames (their own joints) stepped by the controller: four frames, then blind: the loop
+    aborts by itself (exit 4, its reason), the link stays OK, and the controller got the logged samples."""
+    robot = robots.load("abb_irb4600")
+    folder = tmp_path / "rec"
+    _write_pcd_recording(folder, rest_scans(), robot.q_observe)
+    code, log, record = live_main(tmp_path, ["--source", str(folder), "--method", "3dfm"], robot.q_observe)
+    out, err = capsys.readouterr()
+    assert code == 4 and "egm      OK" in out, out
+    assert log["outcome"] == "aborted" and "no accepted measurement" in log["reason"] and "link" not in log["reason"]
+    assert [f["found"] for f in log["frames"]] == [True] * N_FRAMES
+    q_rx, _, _ = received_deg(record)
+    assert np.abs(q_rx[: len(log["q"])] - np.degrees(log["q"])).max() < 1e-9
