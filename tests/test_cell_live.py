@@ -22,8 +22,13 @@ import robots
 from mooring.cell.__main__ import main
 from mooring.cell.attempts import start_pose
 from mooring.cell.config import sea_state
+from mooring.config import default_site_config
 from mooring.pipeline import MooringPipeline
 from tests.test_cell_cli import N_FRAMES, _write_pcd_recording, rest_scans
+
+# 400 ms, as the streamer's own tests ride through with: the simulator and the cell share this loaded 2-core
+# machine, and a scheduler stall of 100 ms (the site's default) is not what these tests are about
+COMM_TIMEOUT_CYCLES = 100
 
 
 def live_main(
@@ -40,8 +45,13 @@ def live_main(
         args += [a for f in faults for a in ("--fault", f)]
         procs.append(subprocess.Popen([sys.executable, "-m", "mooring.controller.sim", *args]))
 
+    site = tmp_path / "site.toml"
+    site.write_text(
+        default_site_config().read_text() + f"\n[controller]\ncomm_timeout_cycles = {COMM_TIMEOUT_CYCLES}\n"
+    )
+    argv = [*argv, "--config", str(site), "--json", str(log_path), "--egm", "127.0.0.1:0"]
     try:
-        code = main([*argv, "--json", str(log_path), "--egm", "127.0.0.1:0"], on_egm_bound=start_controller)
+        code = main(argv, on_egm_bound=start_controller)
     finally:
         for p in procs:
             p.wait(timeout=60)
@@ -85,7 +95,7 @@ def test_the_live_cell_places_and_streams_exactly_the_logged_samples(
 @pytest.mark.parametrize(
     "faults, words",
     [
-        (("silence_at=400", "silence_ms=400"), "fell silent for more than 100 ms"),
+        (("silence_at=400", "silence_ms=800"), "fell silent for more than 400 ms"),
         (("stall_at=150",), "from the commanded path"),
     ],
     ids=["controller-silent", "arm-stalled"],
