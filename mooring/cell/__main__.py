@@ -97,7 +97,7 @@ def _run(args: argparse.Namespace, on_egm_bound: Callable[[tuple[str, int]], Non
         if egm_cfg is not None:
             from mooring.cell.live import live_sim_attempt
 
-            bound = _egm_bound(on_egm_bound, egm_cfg.first_message_timeout_s)
+            bound = _egm_bound(on_egm_bound, egm_cfg.first_message_timeout_s, q_start)
             live = _link(lambda: live_sim_attempt(app, world, loop, tracker, method, q_start, egm_cfg, bound), egm_cfg)
             result = live.result
         else:
@@ -111,7 +111,7 @@ def _run(args: argparse.Namespace, on_egm_bound: Callable[[tuple[str, int]], Non
         if egm_cfg is not None:
             from mooring.cell.live import live_attempt
 
-            bound = _egm_bound(on_egm_bound, egm_cfg.first_message_timeout_s)
+            bound = _egm_bound(on_egm_bound, egm_cfg.first_message_timeout_s, q_start)
             live = _link(
                 lambda: live_attempt(app, source, loop, tracker, method, q_start, egm_cfg, True, bound), egm_cfg
             )
@@ -164,11 +164,18 @@ class _LinkUnavailable(Exception):
     """The EGM sensor could not bind its address (exit 5)."""
 
 
-def _egm_bound(on_bound: Callable[[tuple[str, int]], None] | None, wait_s: float) -> Callable[[tuple[str, int]], None]:
-    """Says where the sensor listens, then calls the caller's ``on_bound``."""
+def _egm_bound(
+    on_bound: Callable[[tuple[str, int]], None] | None, wait_s: float, q_start_rad: np.ndarray
+) -> Callable[[tuple[str, int]], None]:
+    """Says where the sensor listens and where the arm must stand [deg], then calls ``on_bound``."""
+    start = "deg:" + ",".join(f"{v:.6f}" for v in np.degrees(q_start_rad))
 
     def bound(address: tuple[str, int]) -> None:
-        print(f"egm      listening on {address[0]}:{address[1]} for the controller (up to {wait_s:g} s)", flush=True)
+        print(
+            f"egm      listening on {address[0]}:{address[1]} for the controller (up to {wait_s:g} s); "
+            f"the arm must stand at {start}",
+            flush=True,
+        )
         if on_bound is not None:
             on_bound(address)
 

@@ -21,7 +21,9 @@ and the result says ``aborted`` with the link's reason (whatever the loop had re
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+import gc
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +85,20 @@ class LiveRun:
     report: StreamReport
 
 
+@contextmanager
+def frozen_heap() -> Iterator[None]:
+    """Collect once, then keep every object alive so far out of the cyclic collector while inside
+    (``gc.freeze``; ``gc.unfreeze`` after). A full collection over this process's heap (the models, the
+    meshes, the libraries) measured 80-150 ms here, beyond the link's 100 ms timeout, and it can fall on
+    any cycle; frozen, a collection only walks what the attempt itself made."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def link_aborted(outcome: Outcome, link_reason: str | None) -> Outcome:
     """The attempt's outcome after a failed link: aborted with the link's reason (and the loop's own,
     had it already aborted); never placed."""
@@ -107,6 +123,7 @@ def live_attempt(
     bound address before the stream waits for the controller). Raises ``OSError`` if it cannot bind."""
     with (
         CellLoop(app, source, loop, tracker_config, method, q_start, recorded_joints, live=True) as cell,
+        frozen_heap(),
         EgmStreamer(CellFeed(cell), cfg) as streamer,
     ):
         if on_bound is not None:
