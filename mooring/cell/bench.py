@@ -154,7 +154,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--live", action="store_true", help="the live cell against the loopback controller simulator")
     args = p.parse_args(argv)
     for sea in args.sea_states:
-        sea_state(sea)  # a bad name: ValueError before anything runs
+        try:
+            sea_state(sea)  # a bad name: refused before anything runs
+        except ValueError as exc:
+            p.error(str(exc))
     if args.live:
         return live_main(args.seeds, args.sea_states)
     total: dict[str, list[float]] = {}

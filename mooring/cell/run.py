@@ -7,6 +7,11 @@ available (``perception_latency_s`` after the last column used), the tracker pre
 latency of a frame is from the last column used to the first setpoint computed after its measurement
 was fused (the setpoint's time stamp).
 
+``CellLoop.step()`` is one cycle. ``run_loop`` steps it on the simulated clock as fast as it computes,
+processing each frame at once in its own thread (deterministic: the study's path); ``mooring.cell.live``
+steps it once per answered controller cycle over EGM, with the frames processed on a worker thread
+(``mooring.cell.frames``) and fused at the first cycle where they are both done and available.
+
 Sources: ``SimSource`` (the lidar on the arm at its commanded joints, the ship moving) and
 ``RecordedSource`` (frames with time stamps and their recorded joints: PCD folders, ROS 2 bags).
 """
