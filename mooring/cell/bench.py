@@ -8,7 +8,8 @@ the loopback controller simulator over EGM (``mooring.controller.sim`` in its ow
 controller is), and prints the answer time per cycle (the EgmRobot's receipt to the EgmSensor's send, the
 loop's step included), the step alone, the controller's period, the late and lost cycles and the frames'
 latency (last column used -> first setpoint reflecting it) on the loop's clock. Each attempt runs in
-real time.
+real time. ``--wake-delay``: how late a thread wakes from a 2 ms sleep while another runs the simulated
+lidar's ray cast or the detection (the interpreter's lock, what the live cycle waits for).
 
 Runs whole placements per sea state and seed with the real tracker fed by noisy 10 Hz measurements of
 the true (simulated) bollard, without perception (its cost is per frame, not per cycle:
@@ -19,7 +20,9 @@ the true (simulated) bollard, without perception (its cost is per frame, not per
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -107,7 +110,9 @@ def live_run(sea: str, seed: int) -> dict[str, object]:
         "lost": rep.lost_cycles,
         "skipped": sum(bool(f.reason and f.reason.startswith("not processed")) for f in res.frames),
         "frames": len(res.frames),
-        "outcome": f"{sea}/{seed}: {res.outcome.outcome}" + ("" if rep.ok else f" (link: {rep.fault})"),
+        "outcome": f"{sea}/{seed}: {res.outcome.outcome}"
+        + ("" if rep.ok else f" (link: {rep.fault})")
+        + (f" ({res.outcome.reason})" if rep.ok and res.outcome.outcome != "placed" else ""),
     }
 
 
@@ -147,17 +152,77 @@ def live_main(seeds: int, sea_states: list[str]) -> int:
     return 0
 
 
+def wake_delay_ms(work: Callable[[], object] | None, n: int = 300, sleep_s: float = 0.002) -> np.ndarray:
+    """How late [ms] this thread wakes from ``sleep_s`` sleeps while another thread runs ``work`` in a loop
+    (None: nothing): the wait for the interpreter's lock a live cycle sees beside the perception worker."""
+    import threading
+
+    stop = threading.Event()
+
+    def loop() -> None:
+        while work is not None and not stop.is_set():
+            work()
+
+    thread = threading.Thread(target=loop)
+    thread.start()
+    late = []
+    try:
+        for _ in range(n):
+            t0 = time.perf_counter()
+            time.sleep(sleep_s)
+            late.append(time.perf_counter() - t0 - sleep_s)
+    finally:
+        stop.set()
+        thread.join()
+    return 1e3 * np.array(late)
+
+
+def wake_main() -> int:
+    """The wake-up delay beside the simulated lidar's ray cast and beside the detection (calm, seed 0)."""
+    from mooring.cell.attempts import motion_for, sim_world, start_pose
+    from mooring.cell.measure import process_frame
+    from mooring.cell.sensor import window_columns
+    from mooring.pipeline import MooringPipeline
+
+    app = MooringPipeline.from_config(None)
+    loop = app.config.cell.loop
+    world = sim_world(app, motion_for(sea_state("calm"), 0), loop, 0)
+    q0 = start_pose(app, sea_state("calm"))
+    cols = window_columns(-0.5 * np.pi, loop.window_half_deg, world.lidar.config)
+
+    def still(t: np.ndarray) -> np.ndarray:
+        return np.tile(q0, (len(np.atleast_1d(t)), 1))
+
+    scan = world.lidar.frame(0.0, cols, still).scan
+    depth = float(app.perception.config.roi.expected_depth_m)
+    cases: dict[str, Callable[[], object] | None] = {
+        "nothing": None,
+        "ray cast (simulated lidar)": lambda: world.lidar.frame(0.0, cols, still),
+        "detection (3dfm)": lambda: process_frame(app, scan, 0.0, still, "3dfm", depth),
+    }
+    print(
+        f"wake-up delay [ms] of a 2 ms sleep, beside another thread running ... (switch interval {1e3 * sys.getswitchinterval():g} ms)"
+    )
+    for name, work in cases.items():
+        a = wake_delay_ms(work)
+        print(f"{name:28s} median {np.median(a):6.2f}  p99 {np.percentile(a, 99):6.2f}  max {a.max():6.2f}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mooring.cell.bench", description=__doc__.split("\n")[0])
     p.add_argument("--seeds", type=int, default=2)
     p.add_argument("--sea-states", nargs="+", default=list(SEA_STATES))
     p.add_argument("--live", action="store_true", help="the live cell against the loopback controller simulator")
+    p.add_argument("--wake-delay", action="store_true", help="a thread's wake-up delay beside perception's work")
     args = p.parse_args(argv)
     for sea in args.sea_states:
         try:
             sea_state(sea)  # a bad name: refused before anything runs
         except ValueError as exc:
             p.error(str(exc))
+    if args.wake_delay:
+        return wake_main()
     if args.live:
         return live_main(args.seeds, args.sea_states)
     total: dict[str, list[float]] = {}
