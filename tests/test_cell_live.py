@@ -171,3 +171,18 @@ def test_a_recording_runs_live_and_its_own_abort_is_exit_4_not_a_link_failure(
     assert [f["found"] for f in log["frames"]] == [True] * N_FRAMES
     q_rx, _, _ = received_deg(record)
     assert np.abs(q_rx[: len(log["q"])] - np.degrees(log["q"])).max() < 1e-9
+
+
+def test_no_controller_is_a_link_failure_exit_5_and_nothing_claims_success(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    site = tmp_path / "site.toml"
+    site.write_text(default_site_config().read_text() + "\n[controller]\nfirst_message_timeout_s = 0.5\n")
+    log_path = tmp_path / "cell.json"
+    argv = ["--source", "sim", "--sea-state", "calm", "--config", str(site), "--json", str(log_path)]
+    assert main([*argv, "--egm", "127.0.0.1:0"]) == 5
+    out, err = capsys.readouterr()
+    assert "no EgmRobot arrived" in err and err.count("\n") == 1 and "Traceback" not in err
+    log = json.loads(log_path.read_text())
+    assert log["outcome"] == "aborted" and "no EgmRobot arrived" in log["reason"] and log["release_index"] is None
+    assert len(log["q"]) == 1 and "egm      FAILED: 0 cycles, 0 samples (live)" in out
