@@ -25,7 +25,7 @@ from robots.kinematics import T_base_lidar
 
 LOG_FIELDS = {
     "outcome", "reason", "dt_s", "t", "q", "release_index", "T_tool0_eye", "eye_inner_radius_m",
-    "head_radius_m", "head_depth_m", "frames", "bollard_true",
+    "head_radius_m", "head_depth_m", "frames", "bollard_true", "robot",
 }  # fmt: skip
 N_FRAMES = 4
 

@@ -5,6 +5,7 @@
     python -m mooring.cell --source 'recording/*.pcd'         # with recording/frames.csv
     python -m mooring.cell --source run.mcap                  # a ROS 2 bag (.mcap or a .db3 folder)
     python -m mooring.cell --source sim --egm 127.0.0.1:6510  # the loop stepped by the controller, live
+    python -m mooring.cell --source sim --html out/cell.html  # the run animated (--preview: live, loopback)
 
 Exit codes: 0 placed, 2 bad input, 3 no bollard seen, 4 aborted, 5 the controller link failed (reason on stderr).
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -21,6 +23,8 @@ import numpy as np
 from mooring.cell.config import replace, sea_state
 from mooring.cell.errors import CellError
 from mooring.errors import ExitCode
+from mooring.outputs import Outputs
+from mooring.preview.errors import PreviewError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -37,7 +41,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--egm", help="[HOST:]PORT: stream the setpoints over EGM (mooring.controller; default: a dry run)")
     p.add_argument("--full-frame", action="store_true", help="wait for whole sweeps instead of the azimuth window")
     p.add_argument("--frame-rate", type=float, default=None, help="lidar sweeps per second (default: [cell.loop])")
-    p.add_argument("--preview", action="store_true", help="animate the log (not available yet)")
+    p.add_argument("--preview", action="store_true", help="serve the run's animation on 127.0.0.1 until Ctrl-C")
+    p.add_argument("--html", type=Path, help="write the run's animation as one self-contained page")
     return p
 
 
@@ -50,7 +55,16 @@ def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, in
     free one: a caller starting the controller needs to know it)."""
     args = _parser().parse_args(argv)
     try:
-        return _run(args, on_egm_bound)
+        # the pages are checked (and their temporary files opened) before the run
+        requested = {"--json": Path(args.json_out) if args.json_out else None, "--html": args.html}
+        inputs = tuple(Path(p) for p in (args.config, args.motion) if p)
+        with Outputs(requested, inputs) as outputs:
+            return _run(args, outputs, on_egm_bound)
+    except PreviewError as exc:
+        from mooring.cell.view import preview_failure
+
+        print(f"mooring.cell: {exc}", file=sys.stderr)
+        return preview_failure(exc)
     except _Refusal as exc:
         print(f"mooring.cell: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
@@ -62,15 +76,15 @@ def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, in
         return int(ExitCode.BAD_INPUT)
 
 
-def _run(args: argparse.Namespace, on_egm_bound: Callable[[tuple[str, int]], None] | None = None) -> int:
+def _run(
+    args: argparse.Namespace, outputs: Outputs, on_egm_bound: Callable[[tuple[str, int]], None] | None = None
+) -> int:
     from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world, start_pose
     from mooring.cell.log import run_log, write_log
     from mooring.cell.ship import TabulatedMotion
     from mooring.config import ConfigFileError
     from mooring.pipeline import MooringPipeline
 
-    if args.preview:
-        raise _Refusal("--preview is not available yet; write --json and view the log instead.")
     sea = sea_state(args.sea_state)
     try:
         app = MooringPipeline.from_config(args.config, robot=args.robot, cell=args.cell)
@@ -147,6 +161,11 @@ def _run(args: argparse.Namespace, on_egm_bound: Callable[[tuple[str, int]], Non
             f"truth    eye-to-axis miss at release {miss}; contact while held: {'YES' if j.contact else 'no'}; "
             f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm"
         )
+    if args.preview or args.html:
+        from mooring.cell.view import show
+        from perception.evaluation.jsonable import jsonable
+
+        show(jsonable(log), app, outputs.get("--html"), live=args.preview)  # the log as --json writes it
     if live is not None:
         print(_egm_line(live.report))
         if not live.report.ok:

@@ -1,10 +1,11 @@
-"""The ``--json`` log: exactly the issue's fields.
+"""The ``--json`` log: the issue's fields and the arm's name.
 
-``outcome`` ("placed" | "aborted"), ``reason``, ``dt_s``, ``t`` [s] and ``q`` [rad] (the commanded joints
-at every 4 ms sample, the start state first), ``release_index`` (the sample at which the eye is let go,
-null if never), ``T_tool0_eye`` (4x4: the eye's centre, z along its axis, in tool0), ``eye_inner_radius_m``,
-``head_radius_m``, ``head_depth_m``, ``frames`` (per frame: its time, found, the estimate in the base frame,
-latency), and for the simulator ``bollard_true`` with ``p_top_base`` and ``up_base`` at every sample.
+``robot`` (the arm's name: the joints are its joints), ``outcome`` ("placed" | "aborted"), ``reason``,
+``dt_s``, ``t`` [s] and ``q`` [rad] (the commanded joints at every 4 ms sample, the start state first),
+``release_index`` (the sample at which the eye is let go, null if never), ``T_tool0_eye`` (4x4: the eye's
+centre, z along its axis, in tool0), ``eye_inner_radius_m``, ``head_radius_m``, ``head_depth_m``, ``frames``
+(per frame: its time, found, the estimate in the base frame, latency), and for the simulator
+``bollard_true`` with ``p_top_base`` and ``up_base`` at every sample.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ def run_log(
         p, up = truth(t)
         bollard_true = {"p_top_base": p.tolist(), "up_base": up.tolist()}
     return {
+        "robot": app.robot.name,  # the arm the joints are for (logs before it was added have none)
         "outcome": result.outcome.outcome or "aborted",
         "reason": result.outcome.reason,
         "dt_s": result.dt_s,

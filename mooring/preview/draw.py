@@ -126,12 +126,11 @@ def draw_message(vis: meshcat.Visualizer, text: str, cfg: PreviewConfig) -> None
     vis[paths.MESSAGE + "/<object>"].set_property("renderOrder", 1000)
 
 
-def animate_arm(
-    vis: meshcat.Visualizer, arm: ArmView, q_frames: np.ndarray, T_base_tcp: np.ndarray, cfg: PreviewConfig,
-    autoplay: bool,
-) -> None:  # fmt: skip
+def arm_animation(
+    vis: meshcat.Visualizer, arm: ArmView, q_frames: np.ndarray, T_base_eye: np.ndarray, cfg: PreviewConfig
+) -> Animation:
     """One animation frame per row of ``q_frames`` [rad]: every arm geometry node and the eye (at
-    ``T_base_tcp[k]``) keyed at frame ``k``, played at ``fps`` by Meshcat's animation controls."""
+    ``T_base_eye[k]`` (K, 4, 4)) keyed at frame ``k``, at ``fps``; more nodes may be keyed before it is sent."""
     anim = Animation(default_framerate=cfg.animation.fps)
     for k, q in enumerate(q_frames):
         frame = anim.at_frame(vis, k)
@@ -139,5 +138,14 @@ def animate_arm(
             node = frame[path]
             node.set_transform(pose.T_base_node)
             node.set_property("scale", "vector3", [float(s) for s in pose.scale])
-        frame[paths.EYE].set_transform(T_base_tcp[k])
+        frame[paths.EYE].set_transform(T_base_eye[k])
+    return anim
+
+
+def animate_arm(
+    vis: meshcat.Visualizer, arm: ArmView, q_frames: np.ndarray, T_base_tcp: np.ndarray, cfg: PreviewConfig,
+    autoplay: bool,
+) -> None:  # fmt: skip
+    """:func:`arm_animation` with the eye at the TCP, sent to ``vis`` and played at once if ``autoplay``."""
+    anim = arm_animation(vis, arm, q_frames, T_base_tcp, cfg)
     vis.set_animation(anim, play=autoplay, repetitions=cfg.animation.repetitions)

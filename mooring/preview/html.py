@@ -26,13 +26,18 @@ _STATUS_STYLE = (
 def status_panel(scene: PreviewScene, config: PreviewConfig) -> str:
     """The page's status line (what was found, the plan's outcome) with a legend of the colours, folded
     (a ``<details>`` element: a click opens it)."""
+    return panel_html(status_line(scene), legend_entries(config))
+
+
+def panel_html(status: str, legend: list[tuple[str, tuple[float, float, float]]]) -> str:
+    """The status panel's HTML: the line ``status`` and the folded legend of ``(label, RGB in [0, 1])``."""
     items = "".join(
         f'<li><span style="display:inline-block;width:10px;height:10px;margin-right:6px;'
         f'background:rgb({int(255 * r)},{int(255 * g)},{int(255 * b)})"></span>{html_text.escape(label)}</li>'
-        for label, (r, g, b) in legend_entries(config)
+        for label, (r, g, b) in legend
     )
     return (
-        f'<div id="preview-status" style="{_STATUS_STYLE}"><div>{html_text.escape(status_line(scene))}</div>'
+        f'<div id="preview-status" style="{_STATUS_STYLE}"><div>{html_text.escape(status)}</div>'
         f'<details id="preview-legend"><summary>legend</summary><ul style="list-style:none;margin:4px 0;'
         f'padding:0">{items}</ul></details></div>'
     )
@@ -51,13 +56,17 @@ _AUTOPLAY_SCRIPT = """<script id="preview-autoplay">
 </script>""".replace("@STILL@", STILL_FRAGMENT)
 
 
-def decorate(page: str, summary: SceneSummary, config: PreviewConfig, scene: PreviewScene | None = None) -> str:
-    """Meshcat's page with the scene's title, the operator's message (if any) as a banner too, and (given
-    the scene) the status line with the legend."""
+def decorate(
+    page: str, summary: SceneSummary, config: PreviewConfig, scene: PreviewScene | None = None, panel: str | None = None
+) -> str:
+    """Meshcat's page with the scene's title, the operator's message (if any) as a banner too, and the status
+    panel: ``panel`` (:func:`panel_html`) if given, else (given the scene) its status line with the legend."""
     title = html_text.escape(summary.title)
     page = page.replace("<title>MeshCat</title>", f"<title>{title}</title>", 1)
-    if scene is not None:
-        page = page.replace('<div id="meshcat-pane">', status_panel(scene, config) + '<div id="meshcat-pane">', 1)
+    if panel is None and scene is not None:
+        panel = status_panel(scene, config)
+    if panel is not None:
+        page = page.replace('<div id="meshcat-pane">', panel + '<div id="meshcat-pane">', 1)
     if summary.n_animation_frames and config.animation.autoplay_html:
         page = page.replace("</body>", _AUTOPLAY_SCRIPT + "\n</body>", 1)
     if summary.message is not None:

@@ -1,0 +1,297 @@
+"""The closed loop's preview: a real run's log (calm sea, seed 0, through ``python -m mooring.cell --json
+--html`` once) drawn into a visualizer that records its commands; bad logs; the CLIs and the live server."""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import robots
+from mooring.cell import view
+from mooring.cell.__main__ import main as cell_main
+from mooring.preview import PreviewConfig, paths
+from mooring.preview.cellrun import LogError, check_robot, parse_log
+from mooring.preview.cellscene import BOLLARD, build_cell_scene, status_line
+from robots.batch_fk import frame_transforms
+from robots.cell import load_cell
+from tests.test_preview_fixtures import REPO, recording_visualizer
+
+EXIT_WAIT_S = 30.0
+
+
+@pytest.fixture(scope="module")
+def run_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """One calm run (seed 0): its log and its page."""
+    out = tmp_path_factory.mktemp("cell_preview")
+    log, page = out / "cell.json", out / "cell.html"
+    argv = ["--source", "sim", "--sea-state", "calm", "--seed", "0", "--method", "3dfm", "--json", str(log)]
+    code = cell_main([*argv, "--html", str(page)])
+    assert code == 0
+    return log, page
+
+
+@pytest.fixture(scope="module")
+def doc(run_files: tuple[Path, Path]) -> dict[str, Any]:
+    return json.loads(run_files[0].read_text())
+
+
+@pytest.fixture(scope="module")
+def robot() -> robots.Robot:
+    return robots.load("abb_irb4600")
+
+
+def _clips(rec: Any) -> dict[str, dict]:
+    anim = rec.last("set_animation", "")
+    return {a["path"]: a["clip"] for a in anim["animations"]}
+
+
+def _track(clip: dict, name: str) -> np.ndarray:
+    keys = next(tr for tr in clip["tracks"] if tr["name"] == name)["keys"]
+    return np.array([k["value"] for k in keys])
+
+
+def _frame_times(doc: dict[str, Any], fps: float) -> np.ndarray:
+    t = np.asarray(doc["t"])
+    n = int(np.ceil((t[-1] - t[0]) * fps - 1e-9)) + 1
+    return t[0] + np.arange(n) / fps
+
+
+def _interp(t_src: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(t, t_src, np.asarray(values)[:, j]) for j in range(np.shape(values)[1])], axis=1)
+
+
+def _rotate(quat_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``v`` (3,) rotated by each quaternion (K, 4) (three.js order x, y, z, w)."""
+    xyz, w = quat_xyzw[:, :3], quat_xyzw[:, 3:]
+    t = 2.0 * np.cross(xyz, v)
+    return v + w * t + np.cross(xyz, t)
+
+
+@pytest.fixture(scope="module")
+def drawn(doc: dict[str, Any], robot: robots.Robot) -> tuple[Any, Any]:
+    vis, rec = recording_visualizer()
+    summary = build_cell_scene(vis, parse_log(doc), robot, load_cell(), autoplay=False)
+    return summary, rec
+
+
+def test_the_run_wrote_its_log_with_the_robot_and_its_page(run_files, doc) -> None:
+    assert doc["robot"] == "abb_irb4600" and doc["outcome"] == "placed"
+    page = run_files[1].read_text()
+    assert "<title>Mooring preview: closed loop, placed</title>" in page
+    assert 'id="preview-status"' in page and "eye-to-axis miss at release" in page and "placed" in page
+    assert 'id="preview-autoplay"' in page  # plays once on open
+    assert not list(run_files[1].parent.glob(".*.part")), "no temporary file is left behind"
+
+
+def test_one_key_frame_per_resampled_sample(drawn, doc) -> None:
+    summary, rec = drawn
+    fps = PreviewConfig().animation.fps
+    n = len(_frame_times(doc, fps))
+    assert summary.n_animation_frames == n and n > 100
+    clips = _clips(rec)
+    for path in (
+        "/meshcat/" + paths.EYE,
+        "/meshcat/" + BOLLARD,
+        "/meshcat/" + paths.QUAY,
+        "/meshcat/arm/visuals/link_3_0",
+    ):
+        keys = next(tr for tr in clips[path]["tracks"] if tr["name"] == ".position")["keys"]
+        assert [k["time"] for k in keys] == list(range(n)), path
+        assert clips[path]["fps"] == fps
+    assert rec.last("set_animation", "")["options"]["play"] is False
+
+
+def test_the_eye_is_held_until_the_release_then_stays_on_the_head(drawn, doc, robot) -> None:
+    _, rec = drawn
+    fps = PreviewConfig().animation.fps
+    t_f = _frame_times(doc, fps)
+    p_eye = _track(_clips(rec)["/meshcat/" + paths.EYE], ".position")
+    t, q = np.asarray(doc["t"]), np.asarray(doc["q"])
+    T_gripper = frame_transforms(robot, _interp(t, q, t_f), robot.tool_frame) @ np.asarray(doc["T_tool0_eye"])
+    t_release = t[doc["release_index"]]
+    held, after = t_f < t_release, t_f >= t_release
+    assert held.sum() > 10 and after.sum() > 10
+    np.testing.assert_allclose(p_eye[held], T_gripper[held, :3, 3], atol=1e-9)
+    # after the release the gripper retreats, the eye does not: it moves as the head top does
+    assert np.linalg.norm(T_gripper[-1, :3, 3] - p_eye[-1]) > 0.2
+    p_top = _interp(t, doc["bollard_true"]["p_top_base"], t_f)
+    p_release = (frame_transforms(robot, q[doc["release_index"]], robot.tool_frame)[0] @ doc["T_tool0_eye"])[:3, 3]
+    drift = (p_eye[after] - p_release) - (p_top[after] - _interp(t, doc["bollard_true"]["p_top_base"], [t_release]))
+    assert np.abs(drift).max() < 5e-3, "relative to the head top the eye stays put (the axis tilts a little)"
+    assert np.ptp(p_top[after], axis=0).max() > 5e-3, "the head moves, so the test can tell"
+
+
+def test_the_bollard_node_moves_as_the_truth(drawn, doc) -> None:
+    _, rec = drawn
+    t_f = _frame_times(doc, PreviewConfig().animation.fps)
+    clip = _clips(rec)["/meshcat/" + BOLLARD]
+    truth = doc["bollard_true"]
+    t = np.asarray(doc["t"])
+    np.testing.assert_allclose(_track(clip, ".position"), _interp(t, truth["p_top_base"], t_f), atol=1e-9)
+    up = _interp(t, truth["up_base"], t_f)
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    np.testing.assert_allclose(_rotate(_track(clip, ".quaternion"), np.array([0.0, 0.0, 1.0])), up, atol=1e-9)
+    # the head itself: a cylinder of the head's radius and depth hanging below that node's origin (the top)
+    head = rec.last("set_object", "/meshcat/bollard/head")["object"]["geometries"][0]
+    assert head["radiusTop"] == pytest.approx(doc["head_radius_m"]) and head["height"] == pytest.approx(
+        doc["head_depth_m"]
+    )
+
+
+def test_the_tracker_estimates_and_measurements_are_drawn(drawn, doc) -> None:
+    _, rec = drawn
+    found = [f for f in doc["frames"] if f["found"]]
+    cloud = rec.last("set_object", "/meshcat/tracker/estimates")["object"]["geometries"][0]
+    positions = np.frombuffer(cloud["data"]["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
+    np.testing.assert_allclose(positions, [f["estimate_p_top_base"] for f in found], atol=1e-6)
+    assert rec.last("set_object", "/meshcat/tracker/measurements") is not None
+
+
+def test_a_recorded_log_without_truth_draws_the_estimates(doc, robot) -> None:
+    recorded = {**doc, "bollard_true": None}
+    run = parse_log(recorded)
+    vis, rec = recording_visualizer()
+    build_cell_scene(vis, run, robot, load_cell())
+    t_f = _frame_times(doc, PreviewConfig().animation.fps)
+    found = [f for f in doc["frames"] if f["found"]]
+    ft = np.array([f["t_s"] for f in found])
+    expect = _interp(ft, [f["estimate_p_top_base"] for f in found], np.clip(t_f, None, doc["t"][-1]))
+    np.testing.assert_allclose(_track(_clips(rec)["/meshcat/" + BOLLARD], ".position"), expect, atol=1e-9)
+    line = status_line(run, robot, load_cell())
+    assert "miss unknown" in line and "placed" in line
+
+
+def test_an_aborted_run_shows_its_reason(doc, robot) -> None:
+    aborted = {**doc, "outcome": "aborted", "reason": "no accepted measurement for 0.6 s", "release_index": None}
+    vis, rec = recording_visualizer()
+    summary = build_cell_scene(vis, parse_log(aborted), robot)
+    assert summary.message == "Aborted: no accepted measurement for 0.6 s"
+    assert rec.last("set_object", paths.MESSAGE) is not None
+    # never released: the eye stays at the gripper to the end
+    p_eye = _track(_clips(rec)["/meshcat/" + paths.EYE], ".position")
+    q_end = np.asarray(doc["q"][-1])
+    p_end = (frame_transforms(robot, q_end, robot.tool_frame)[0] @ doc["T_tool0_eye"])[:3, 3]
+    np.testing.assert_allclose(p_eye[-1], p_end, atol=1e-9)
+
+
+def _set(doc: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
+    bad = copy.deepcopy(doc)
+    *parents, last = path.split(".")
+    node: Any = bad
+    for p in parents:
+        node = node[int(p)] if isinstance(node, list) else node[p]
+    if value is KeyError:
+        del node[last]
+    else:
+        node[int(last) if isinstance(node, list) else last] = value
+    return bad
+
+
+BAD_LOGS = [
+    ("q", KeyError, "'q'", "is missing"),
+    ("dt_s", -0.004, "'dt_s'", "not a positive number"),
+    ("t", [0.0, 0.0], "'t'", "does not increase"),
+    ("q", [[0.0] * 6], "'q'", "has shape (1, 6)"),
+    ("release_index", 10**6, "'release_index'", "not null or a sample index"),
+    ("T_tool0_eye", np.eye(4).tolist()[:3], "'T_tool0_eye'", "has shape (3, 4)"),
+    ("T_tool0_eye", (2 * np.eye(4)).tolist(), "'T_tool0_eye'", "not a rigid transform"),
+    ("outcome", "maybe", "'outcome'", "not one of placed, aborted"),
+    ("frames.2.estimate_p_top_base", None, "'frames[2].estimate_p_top_base'", "is missing in a frame"),
+    ("frames.3.p_top_base", [1.0, "x", 2.0], "'frames[3].p_top_base'", "not an array of numbers"),
+    ("bollard_true.up_base", [[0.0, 0.0, 1.0]], "'bollard_true.up_base'", "has shape (1, 3)"),
+    ("head_radius_m", True, "'head_radius_m'", "not a positive number"),
+    ("robot", 3, "'robot'", "not an arm's name"),
+]
+
+
+@pytest.mark.parametrize(("path", "value", "key", "problem"), BAD_LOGS, ids=[b[0] + ":" + b[3] for b in BAD_LOGS])
+def test_a_bad_log_is_refused_naming_the_key(doc, path, value, key, problem) -> None:
+    with pytest.raises(LogError) as err:
+        parse_log(_set(doc, path, value))
+    assert f"the log's {key}" in str(err.value) and problem in str(err.value)
+
+
+def test_a_foreign_json_is_refused() -> None:
+    with pytest.raises(LogError, match=r"'\(top level\)' is a JSON list"):
+        parse_log([1, 2])
+    with pytest.raises(LogError, match="'outcome' is missing: not a mooring.cell log"):
+        parse_log({"detection": {}, "plan": None})  # mooring.plan's --json
+
+
+def test_a_log_of_another_arm_is_refused_and_an_older_log_is_read(doc, robot) -> None:
+    with pytest.raises(LogError, match="'robot' is 'ur10', but the preview is for 'abb_irb4600'"):
+        check_robot(parse_log({**doc, "robot": "ur10"}), robot)
+    older = {k: v for k, v in doc.items() if k != "robot"}
+    check_robot(parse_log(older), robot)  # no name: the joint count and limits decide
+    seven = {**older, "q": [row + [0.0] for row in doc["q"]]}
+    with pytest.raises(LogError, match="'q' has 7 joints per sample, but robot 'abb_irb4600' has 6"):
+        check_robot(parse_log(seven), robot)
+    wild = {**older, "q": [[10.0] + row[1:] for row in doc["q"]]}
+    with pytest.raises(LogError, match="sample 0 has joint joint_1 = 10.0000 rad outside"):
+        check_robot(parse_log(wild), robot)
+
+
+def test_view_cli_writes_a_page_and_refuses_bad_logs(run_files, tmp_path, capsys) -> None:
+    page = tmp_path / "view.html"
+    assert view.main([str(run_files[0]), "--html", str(page)]) == 0
+    assert 'id="preview-status"' in page.read_text()
+    foreign = tmp_path / "plan.json"
+    foreign.write_text(json.dumps({"detection": {"found": True}}))
+    capsys.readouterr()
+    assert view.main([str(foreign), "--html", str(tmp_path / "x.html")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "'outcome' is missing" in err
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"outcome": ')
+    assert view.main([str(broken)]) == 2
+    assert "is not JSON (line 1" in capsys.readouterr().err
+    assert view.main([str(run_files[0]), "--robot", "ur10", "--html", str(tmp_path / "y.html")]) == 2
+    assert "'robot' is 'abb_irb4600', but the preview is for 'ur10'" in capsys.readouterr().err
+    assert not (tmp_path / "x.html").exists() and not (tmp_path / "y.html").exists()
+    assert view.main([str(run_files[0]), "--html", str(run_files[0])]) == 2  # never over its input
+    assert "is an input of this run" in capsys.readouterr().err
+
+
+def test_cell_cli_refuses_a_bad_output_path_before_any_work(tmp_path, monkeypatch, capsys) -> None:
+    import mooring.pipeline
+
+    def no_work(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the run started before its output path was checked")
+
+    monkeypatch.setattr(mooring.pipeline.MooringPipeline, "from_config", no_work)
+    assert cell_main(["--source", "sim", "--html", str(tmp_path)]) == 2
+    assert "is a directory, not a file" in capsys.readouterr().err
+    assert cell_main(["--source", "sim", "--json", str(tmp_path / "a"), "--html", str(tmp_path / "a")]) == 2
+    assert "is also given to --json" in capsys.readouterr().err
+
+
+def test_view_serves_the_run_live_on_loopback_until_ctrl_c(run_files) -> None:
+    child = subprocess.Popen(
+        [sys.executable, "-m", "mooring.cell.view", str(run_files[0])], cwd=REPO, stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(REPO)},
+    )  # fmt: skip
+    try:
+        assert child.stdout is not None
+        lines = [child.stdout.readline() for _ in range(2)]
+        assert "placed" in lines[0] and lines[1].startswith("preview  http://127.0.0.1:"), lines
+        url = lines[1].split()[1]
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200
+        time.sleep(0.5)  # into wait()
+        child.send_signal(signal.SIGINT)
+        assert child.wait(timeout=EXIT_WAIT_S) == 0
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
