@@ -182,7 +182,7 @@ def test_ros2_bag_is_read_and_tracked(tmp_path: Path, frames: list[Scan], storag
         (["--egm", "host:notaport"], "--egm"),
         (["--egm", "70000"], "65535"),
         (["--egm", "10.0.0.5:6510"], "loopback"),
-        (["--preview"], "--preview"),
+        (["--html", "/"], "--html / names a folder"),
         (["--source", "/nonexistent/*.pcd"], "matches no PCD files"),
         (["--motion", "/nonexistent.csv"], "cannot be read"),
     ],
