@@ -272,6 +272,8 @@ def test_cell_cli_refuses_a_bad_output_path_before_any_work(tmp_path, monkeypatc
     monkeypatch.setattr(mooring.pipeline.MooringPipeline, "from_config", no_work)
     assert cell_main(["--source", "sim", "--html", str(tmp_path)]) == 2
     assert "is a directory, not a file" in capsys.readouterr().err
+    assert cell_main(["--source", "sim", "--html", str(tmp_path / "new") + "/"]) == 2
+    assert "names a folder, not a file" in capsys.readouterr().err and not (tmp_path / "new").exists()
     assert cell_main(["--source", "sim", "--json", str(tmp_path / "a"), "--html", str(tmp_path / "a")]) == 2
     assert "is also given to --json" in capsys.readouterr().err
 

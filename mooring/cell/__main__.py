@@ -42,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--full-frame", action="store_true", help="wait for whole sweeps instead of the azimuth window")
     p.add_argument("--frame-rate", type=float, default=None, help="lidar sweeps per second (default: [cell.loop])")
     p.add_argument("--preview", action="store_true", help="serve the run's animation on 127.0.0.1 until Ctrl-C")
-    p.add_argument("--html", type=Path, help="write the run's animation as one self-contained page")
+    p.add_argument("--html", help="write the run's animation as one self-contained page")
     return p
 
 
@@ -56,7 +56,9 @@ def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, in
     args = _parser().parse_args(argv)
     try:
         # the pages are checked (and their temporary files opened) before the run
-        requested = {"--json": Path(args.json_out) if args.json_out else None, "--html": args.html}
+        from mooring.cell.view import output_path
+
+        requested = {"--json": output_path("--json", args.json_out), "--html": output_path("--html", args.html)}
         inputs = tuple(Path(p) for p in (args.config, args.motion) if p)
         with Outputs(requested, inputs) as outputs:
             return _run(args, outputs, on_egm_bound)

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from mooring.errors import ExitCode
-from mooring.outputs import OutputFile, Outputs
+from mooring.outputs import OutputError, OutputFile, Outputs
 from mooring.pipeline import MooringPipeline
 from mooring.preview.errors import PreviewError, SceneError
 
@@ -34,6 +34,16 @@ def read_log(path: Path) -> Any:
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         where = f" (line {exc.lineno}, column {exc.colno})" if isinstance(exc, json.JSONDecodeError) else ""
         raise ValueError(f"log {path} is not JSON{where}.") from None
+
+
+def output_path(option: str, text: str | None) -> Path | None:
+    """``text`` as an output file's path; ``OutputError`` if it ends in a separator (``Path`` would drop it
+    and write a file named after the folder)."""
+    if text is None:
+        return None
+    if text.endswith(("/", "\\")):
+        raise OutputError(option, text, "names a folder, not a file")
+    return Path(text)
 
 
 def show(log: Any, app: MooringPipeline, html: OutputFile | None, live: bool) -> None:
@@ -67,7 +77,7 @@ def preview_failure(exc: PreviewError) -> int:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m mooring.cell.view", description=__doc__.split("\n")[0])
     p.add_argument("log", type=Path, help="a log written by python -m mooring.cell --json")
-    p.add_argument("--html", type=Path, help="write one self-contained page (and do not serve it live)")
+    p.add_argument("--html", help="write one self-contained page (and do not serve it live)")
     p.add_argument("--preview", action="store_true", help="serve it live as well when --html is given")
     p.add_argument("--config", type=Path, default=None, help="site configuration (default config/mooring.toml)")
     p.add_argument("--robot", default=None, help="the arm (default the site's); must be the log's")
@@ -82,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         inputs = tuple(p for p in (args.log, args.config) if p is not None)
-        with Outputs({"--html": args.html}, inputs) as outputs:  # checked before the log is read
+        with Outputs({"--html": output_path("--html", args.html)}, inputs) as outputs:  # checked before the log is read
             log = read_log(args.log)
             from mooring.preview.cellrun import parse_log
 
