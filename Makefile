@@ -4,7 +4,7 @@ PY    := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SCENE ?= data/scans/point_cloud_54.pcd
 
-.PHONY: setup plan lint test bench evaluate preview fuzz clean
+.PHONY: setup plan lint test bench evaluate preview cell-preview fuzz clean
 
 setup: $(STAMP)
 
@@ -38,6 +38,11 @@ evaluate: $(STAMP)
 preview: $(STAMP)
 	$(PY) -m mooring.plan $(SCENE) --html out/preview.html
 	$(PY) -m mooring.preview.snapshot out/preview.html docs/preview.png
+
+# The closed loop's picture: a moderate-sea run's page, played to its end (the eye left on the head).
+cell-preview: $(STAMP)
+	$(PY) -m mooring.cell --source sim --sea-state moderate --seed 1 --method 3dfm --json out/cell.json --html out/cell.html
+	$(PY) -m mooring.preview.snapshot out/cell.html docs/cell_preview.png --played-ms 12000
 
 # The hardening campaign: hundreds of mutated scans, arguments and configurations, each a subprocess of
 # mooring.plan; prints the counts, the worst memory and time, and fails on any traceback, hang or bad exit.

@@ -24,8 +24,11 @@ HEADLESS_FLAGS = (
 )  # fmt: skip
 
 
-def screenshot(html: str | Path, png: str | Path, config: SnapshotConfig | None = None) -> Path:
-    """Render the page ``html`` into ``png`` (``width_px x height_px``); ``SnapshotError`` if it cannot."""
+def screenshot(html: str | Path, png: str | Path, config: SnapshotConfig | None = None, still: bool = True) -> Path:
+    """Render the page ``html`` into ``png`` (``width_px x height_px``); ``SnapshotError`` if it cannot.
+
+    ``still``: the first frame (``page.html#still``); else the page as it plays for the virtual time budget
+    (an animation that ended shows its last frame)."""
     cfg = config or SnapshotConfig()
     page, out = Path(html).resolve(), Path(png).resolve()
     browser = shutil.which(cfg.browser)
@@ -39,7 +42,8 @@ def screenshot(html: str | Path, png: str | Path, config: SnapshotConfig | None 
         cmd = [
             browser, *HEADLESS_FLAGS, f"--user-data-dir={profile}",
             f"--window-size={cfg.width_px},{cfg.height_px}",
-            f"--virtual-time-budget={cfg.virtual_time_budget_ms}", f"--screenshot={out}", f"{page.as_uri()}#{STILL_FRAGMENT}",
+            f"--virtual-time-budget={cfg.virtual_time_budget_ms}", f"--screenshot={out}",
+            page.as_uri() + (f"#{STILL_FRAGMENT}" if still else ""),
         ]  # fmt: skip
         try:
             run = subprocess.run(cmd, capture_output=True, text=True, timeout=cfg.timeout_s)
@@ -55,10 +59,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("html", type=Path, help="a page written by write_html (or --html)")
     parser.add_argument("png", type=Path, help="the image to write")
     parser.add_argument("--size", default="1280x800", help="WIDTHxHEIGHT in pixels")
+    parser.add_argument(
+        "--played-ms", type=int, default=None, help="let the animation play this long [ms] (default: the first frame)"
+    )
     args = parser.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
     try:
-        print(screenshot(args.html, args.png, SnapshotConfig(width_px=width, height_px=height)))
+        budget = {} if args.played_ms is None else {"virtual_time_budget_ms": args.played_ms}
+        cfg = SnapshotConfig(width_px=width, height_px=height, **budget)
+        print(screenshot(args.html, args.png, cfg, still=args.played_ms is None))
     except SnapshotError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
