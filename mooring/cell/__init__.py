@@ -8,6 +8,7 @@ Modules, one idea each: ``config`` (typed settings), ``ship`` (the base frame's 
 quay: the truth), ``tracker`` (the constant-velocity Kalman filter with Mahalanobis gating),
 ``checks`` (per-sample limits, eye clearance and collisions), ``motion`` (the online phases and Ruckig),
 ``sensor`` (the simulated lidar on the moving arm), ``sources`` (PCD folders and ROS 2 bags), ``sinks``
-(where setpoints go), ``run`` (the cell's event loop), ``log`` (the ``--json`` log), ``study`` and
-``bench``. Entry point: ``python -m mooring.cell``.
+(where setpoints go), ``run`` (the cell's event loop), ``log`` (the ``--json`` log), ``view`` (the log
+animated in the preview: ``python -m mooring.cell.view``), ``study`` and ``bench``. Entry point:
+``python -m mooring.cell``.
 """
