@@ -151,7 +151,8 @@ def test_the_bollard_node_moves_as_the_truth(drawn, doc) -> None:
 
 def test_the_tracker_estimates_and_measurements_are_drawn(drawn, doc) -> None:
     _, rec = drawn
-    found = [f for f in doc["frames"] if f["found"]]
+    found = [f for f in doc["frames"] if f["estimate_p_top_base"] is not None]
+    assert len(found) > 10
     cloud = rec.last("set_object", "/meshcat/tracker/estimates")["object"]["geometries"][0]
     positions = np.frombuffer(cloud["data"]["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
     np.testing.assert_allclose(positions, [f["estimate_p_top_base"] for f in found], atol=1e-6)
@@ -164,7 +165,7 @@ def test_a_recorded_log_without_truth_draws_the_estimates(doc, robot) -> None:
     vis, rec = recording_visualizer()
     build_cell_scene(vis, run, robot, load_cell())
     t_f = _frame_times(doc, PreviewConfig().animation.fps)
-    found = [f for f in doc["frames"] if f["found"]]
+    found = [f for f in doc["frames"] if f["estimate_p_top_base"] is not None]
     ft = np.array([f["t_s"] for f in found])
     expect = _interp(ft, [f["estimate_p_top_base"] for f in found], np.clip(t_f, None, doc["t"][-1]))
     np.testing.assert_allclose(_track(_clips(rec)["/meshcat/" + BOLLARD], ".position"), expect, atol=1e-9)
@@ -183,6 +184,17 @@ def test_an_aborted_run_shows_its_reason(doc, robot) -> None:
     q_end = np.asarray(doc["q"][-1])
     p_end = (frame_transforms(robot, q_end, robot.tool_frame)[0] @ doc["T_tool0_eye"])[:3, 3]
     np.testing.assert_allclose(p_eye[-1], p_end, atol=1e-9)
+
+
+def test_a_run_that_never_saw_the_bollard_draws_no_head(doc, robot) -> None:
+    blind = [{**f, "found": False, "t_s": None, "p_top_base": None, "up_base": None, "estimate_p_top_base": None}
+             for f in doc["frames"]]  # fmt: skip
+    run = parse_log({**doc, "frames": blind, "bollard_true": None, "outcome": "aborted", "reason": "no bollard seen"})
+    vis, rec = recording_visualizer()
+    summary = build_cell_scene(vis, run, robot, load_cell())
+    assert BOLLARD not in summary.nodes and paths.QUAY in summary.nodes and summary.message is not None
+    assert "/meshcat/" + BOLLARD not in _clips(rec) and "/meshcat/" + paths.QUAY not in _clips(rec)  # the quay stands
+    assert "bollard found in 0" in status_line(run, robot, None)
 
 
 def _set(doc: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
@@ -207,7 +219,9 @@ BAD_LOGS = [
     ("T_tool0_eye", np.eye(4).tolist()[:3], "'T_tool0_eye'", "has shape (3, 4)"),
     ("T_tool0_eye", (2 * np.eye(4)).tolist(), "'T_tool0_eye'", "not a rigid transform"),
     ("outcome", "maybe", "'outcome'", "not one of placed, aborted"),
-    ("frames.2.estimate_p_top_base", None, "'frames[2].estimate_p_top_base'", "is missing in a frame"),
+    ("frames.2.estimate_p_top_base", [1.0, 2.0], "'frames[2].estimate_p_top_base'", "has shape (2,)"),
+    ("frames.2.up_base", None, "'frames[2].up_base'", "is missing in a frame with a measurement"),
+    ("frames.1.found", "yes", "'frames[1].found'", "not true or false"),
     ("frames.3.p_top_base", [1.0, "x", 2.0], "'frames[3].p_top_base'", "not an array of numbers"),
     ("bollard_true.up_base", [[0.0, 0.0, 1.0]], "'bollard_true.up_base'", "has shape (1, 3)"),
     ("head_radius_m", True, "'head_radius_m'", "not a positive number"),
@@ -220,6 +234,17 @@ def test_a_bad_log_is_refused_naming_the_key(doc, path, value, key, problem) -> 
     with pytest.raises(LogError) as err:
         parse_log(_set(doc, path, value))
     assert f"the log's {key}" in str(err.value) and problem in str(err.value)
+
+
+def test_a_frame_found_but_not_yet_fused_at_the_end_is_read(doc) -> None:
+    last = {**doc["frames"][-1], "found": True, "estimate_p_top_base": None, "accepted": None}
+    pending = {**doc, "frames": [*doc["frames"][:-1], last]}
+    run = parse_log(pending)
+    assert run.n_found == sum(f["found"] for f in pending["frames"])
+    assert len(run.est_t_s) == len(run.meas_t_s) - 1
+    unmeasured = {**last, "t_s": None, "p_top_base": None, "up_base": None}
+    run = parse_log({**doc, "frames": [*doc["frames"][:-1], unmeasured]})
+    assert len(run.meas_t_s) == len(run.est_t_s) == len(doc["frames"]) - 1
 
 
 def test_a_foreign_json_is_refused() -> None:

@@ -40,9 +40,10 @@ class CellRun:
     ``t_s`` (n,) [s] and ``q`` (n, nq) [rad]: the commanded samples, the start first; ``release_index``: the
     sample at which the eye is let go (None: held throughout); ``T_tool0_eye`` (4, 4): the eye's centre, z
     along its axis, in the flange frame. ``p_top_base``, ``up_base`` (n, 3): the true head top on the axis
-    [m] and the axis at every sample (simulator), else None. ``frame_t_s`` (m,) [s], ``p_meas_base`` and
-    ``p_est_base`` (m, 3) [m], ``up_meas_base`` (m, 3): the frames where the bollard was found, their
-    measurement time, the measurement, the filter's estimate after it, and the measured axis.
+    [m] and the axis at every sample (simulator), else None. ``n_frames`` frames, the bollard found in
+    ``n_found``; ``meas_t_s`` (m,) [s], ``p_meas_base`` (m, 3) [m] and ``up_meas_base`` (m, 3): the frames'
+    measurements (time, head top, axis); ``est_t_s`` (e,) [s] and ``p_est_base`` (e, 3) [m]: the filter's
+    estimate after fusing each (a measurement still pending at the run's end has none).
     """
 
     robot: str | None
@@ -57,9 +58,11 @@ class CellRun:
     head_radius_m: float
     head_depth_m: float
     n_frames: int
-    frame_t_s: np.ndarray
+    n_found: int
+    meas_t_s: np.ndarray
     p_meas_base: np.ndarray
     up_meas_base: np.ndarray
+    est_t_s: np.ndarray
     p_est_base: np.ndarray
     p_top_base: np.ndarray | None = None
     up_base: np.ndarray | None = None
@@ -90,27 +93,51 @@ def _positive(doc: Mapping[str, Any], key: str) -> float:
     return float(value)
 
 
-def _frames(value: Any) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class _Frames:
+    n: int
+    n_found: int
+    meas_t_s: np.ndarray
+    p_meas_base: np.ndarray
+    up_meas_base: np.ndarray
+    est_t_s: np.ndarray
+    p_est_base: np.ndarray
+
+
+def _rows(rows: list[np.ndarray]) -> np.ndarray:
+    return np.array(rows, dtype=np.float64).reshape(-1, 3)
+
+
+def _frames(value: Any) -> _Frames:
+    """The frames' measurements and estimates, where given (a frame found at the run's end may have neither:
+    its measurement was not yet available, so not fused)."""
     if not isinstance(value, list):
         raise LogError("frames", f"is a {type(value).__name__}, not a list")
-    t, meas, up, est = [], [], [], []
+    n_found, meas_t, meas, up, est_t, est = 0, [], [], [], [], []
     for k, frame in enumerate(value):
         key = f"frames[{k}]"
         if not isinstance(frame, Mapping):
             raise LogError(key, f"is a {type(frame).__name__}, not an object")
         if "found" not in frame or not isinstance(frame["found"], bool):
             raise LogError(f"{key}.found", f"is {frame.get('found')!r}, not true or false")
-        if not frame["found"]:
+        n_found += frame["found"]
+        given = {name: frame.get(name) is not None for name in ("t_s", "p_top_base", "up_base", "estimate_p_top_base")}
+        if not any(given.values()):
             continue
-        for name in ("t_s", "p_top_base", "up_base", "estimate_p_top_base"):
-            if frame.get(name) is None:
-                raise LogError(f"{key}.{name}", "is missing in a frame where the bollard was found")
-        t.append(_array(frame["t_s"], f"{key}.t_s", ()))
+        for name in ("t_s", "p_top_base", "up_base"):  # a measurement comes whole
+            if not given[name]:
+                raise LogError(f"{key}.{name}", "is missing in a frame with a measurement")
+        t = _array(frame["t_s"], f"{key}.t_s", ())
+        meas_t.append(t)
         meas.append(_array(frame["p_top_base"], f"{key}.p_top_base", (3,)))
         up.append(_array(frame["up_base"], f"{key}.up_base", (3,)))
-        est.append(_array(frame["estimate_p_top_base"], f"{key}.estimate_p_top_base", (3,)))
-    as3 = (lambda rows: np.array(rows).reshape(-1, 3)) if t else (lambda rows: np.zeros((0, 3)))
-    return len(value), np.array(t, dtype=np.float64), as3(meas), as3(up), as3(est)
+        if given["estimate_p_top_base"]:
+            est_t.append(t)
+            est.append(_array(frame["estimate_p_top_base"], f"{key}.estimate_p_top_base", (3,)))
+    return _Frames(
+        len(value), n_found, np.array(meas_t, dtype=np.float64), _rows(meas), _rows(up),
+        np.array(est_t, dtype=np.float64), _rows(est),
+    )  # fmt: skip
 
 
 def parse_log(doc: Any) -> CellRun:
@@ -143,7 +170,7 @@ def parse_log(doc: Any) -> CellRun:
     T = _array(doc["T_tool0_eye"], "T_tool0_eye", (4, 4))
     if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0]) or not np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-6):
         raise LogError("T_tool0_eye", "is not a rigid transform")
-    n_frames, frame_t, meas, up, est = _frames(doc["frames"])
+    frames = _frames(doc["frames"])
     p_top = up_true = None
     truth = doc.get("bollard_true")
     if truth is not None:
@@ -160,8 +187,9 @@ def parse_log(doc: Any) -> CellRun:
     return CellRun(
         robot=robot, outcome=outcome, reason=reason, dt_s=dt_s, t_s=t_s, q=q, release_index=ri, T_tool0_eye=T,
         eye_inner_radius_m=_positive(doc, "eye_inner_radius_m"), head_radius_m=_positive(doc, "head_radius_m"),
-        head_depth_m=_positive(doc, "head_depth_m"), n_frames=n_frames, frame_t_s=frame_t, p_meas_base=meas,
-        up_meas_base=up, p_est_base=est, p_top_base=p_top, up_base=up_true,
+        head_depth_m=_positive(doc, "head_depth_m"), n_frames=frames.n, n_found=frames.n_found,
+        meas_t_s=frames.meas_t_s, p_meas_base=frames.p_meas_base, up_meas_base=frames.up_meas_base,
+        est_t_s=frames.est_t_s, p_est_base=frames.p_est_base, p_top_base=p_top, up_base=up_true,
     )  # fmt: skip
 
 

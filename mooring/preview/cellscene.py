@@ -65,12 +65,13 @@ def bollard_track(run: CellRun) -> tuple[np.ndarray, np.ndarray, str] | None:
     else the tracker's estimates (interpolated between frames), else None (the bollard was never found)."""
     if run.p_top_base is not None and run.up_base is not None:
         return run.p_top_base, run.up_base, "true pose"
-    if len(run.frame_t_s) == 0:
+    if len(run.est_t_s) == 0 or len(run.meas_t_s) == 0:
         return None
-    order = np.argsort(run.frame_t_s, kind="stable")
-    t = run.frame_t_s[order]
-    up = _interp(t, run.up_meas_base[order], run.t_s)
-    return _interp(t, run.p_est_base[order], run.t_s), up / np.linalg.norm(up, axis=1, keepdims=True), "estimate"
+    order = np.argsort(run.est_t_s, kind="stable")
+    p_top = _interp(run.est_t_s[order], run.p_est_base[order], run.t_s)
+    order = np.argsort(run.meas_t_s, kind="stable")
+    up = _interp(run.meas_t_s[order], run.up_meas_base[order], run.t_s)
+    return p_top, up / np.linalg.norm(up, axis=1, keepdims=True), "estimate"
 
 
 def eye_poses(
@@ -123,7 +124,7 @@ def status_line(run: CellRun, robot: Robot, cell: Cell | None) -> str:
     else:
         miss = "n/a" if j.miss_m is None else f"{1e3 * j.miss_m:.1f} mm"
         parts.append(f"eye-to-axis miss at release {miss}, contact while held: {'YES' if j.contact else 'no'}")
-    parts.append(f"{run.n_frames} frames, bollard found in {len(run.frame_t_s)}")
+    parts.append(f"{run.n_frames} frames, bollard found in {run.n_found}")
     return " · ".join(parts)
 
 
@@ -209,10 +210,12 @@ def build_cell_scene(
     nodes += list(arm.node_paths) + [paths.EYE, paths.TCP_PATH]
 
     det = cfg.detection
-    if len(run.frame_t_s):
+    if len(run.est_t_s):
         _points(vis, ESTIMATES, run.p_est_base, det.centroid_colour, det.point_size_m)
+        nodes.append(ESTIMATES)
+    if len(run.meas_t_s):
         _points(vis, MEASUREMENTS, run.p_meas_base, det.points_colour, det.point_size_m)
-        nodes += [ESTIMATES, MEASUREMENTS]
+        nodes.append(MEASUREMENTS)
 
     anim = arm_animation(vis, arm, q_frames, T_base_eye, cfg)
     key_points = [np.zeros(3), *Kinematics(robot).joint_origins(q_frames[0]), *eye_path]
