@@ -25,6 +25,7 @@ from mooring.preview.cellrun import LogError, check_robot, parse_log
 from mooring.preview.cellscene import BOLLARD, build_cell_scene, status_line
 from robots.batch_fk import frame_transforms
 from robots.cell import load_cell
+from tests.test_cell_cli import _write_pcd_recording, frames  # noqa: F401 (frames: the recording's fixture)
 from tests.test_preview_fixtures import REPO, recording_visualizer
 
 EXIT_WAIT_S = 30.0
@@ -157,6 +158,16 @@ def test_the_tracker_estimates_and_measurements_are_drawn(drawn, doc) -> None:
     positions = np.frombuffer(cloud["data"]["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
     np.testing.assert_allclose(positions, [f["estimate_p_top_base"] for f in found], atol=1e-6)
     assert rec.last("set_object", "/meshcat/tracker/measurements") is not None
+
+
+def test_a_recorded_run_writes_its_page_with_the_estimated_head(tmp_path, frames, robot, capsys) -> None:  # noqa: F811
+    folder = tmp_path / "rec"
+    _write_pcd_recording(folder, frames, robot.q_observe)
+    page = tmp_path / "rec.html"
+    assert cell_main(["--source", str(folder), "--method", "3dfm", "--html", str(page)]) == 4  # aborted: it ends blind
+    text = page.read_text()
+    assert "ABORTED: no accepted measurement" in text and "miss unknown" in text
+    assert "bollard head at the tracker&#x27;s estimate" in text
 
 
 def test_a_recorded_log_without_truth_draws_the_estimates(doc, robot) -> None:
