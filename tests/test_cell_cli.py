@@ -185,6 +185,9 @@ def test_ros2_bag_is_read_and_tracked(tmp_path: Path, frames: list[Scan], storag
         (["--html", "/"], "--html / names a folder"),
         (["--source", "/nonexistent/*.pcd"], "matches no PCD files"),
         (["--motion", "/nonexistent.csv"], "cannot be read"),
+        (["--robot", "nope"], "unknown robot 'nope'"),
+        (["--cell", "nope"], "has no cell 'nope'"),
+        (["--frame-rate", "0"], "frame_rate_hz"),
     ],
 )
 def test_bad_input_is_refused_with_exit_2(argv: list[str], match: str, capsys: pytest.CaptureFixture[str]) -> None:

@@ -25,6 +25,7 @@ from mooring.cell.errors import CellError
 from mooring.errors import ExitCode
 from mooring.outputs import Outputs
 from mooring.preview.errors import PreviewError
+from robots.errors import RobotError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -73,7 +74,7 @@ def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, in
     except _LinkUnavailable as exc:
         print(f"mooring.cell: the controller link failed: {exc}", file=sys.stderr)
         return int(ExitCode.LINK_FAILED)
-    except (CellError, ValueError, OSError) as exc:
+    except (CellError, RobotError, ValueError, OSError) as exc:  # RobotError: --robot/--cell not loadable
         print(f"mooring.cell: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
 
