@@ -216,6 +216,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--live", action="store_true", help="the live cell against the loopback controller simulator")
     p.add_argument("--wake-delay", action="store_true", help="a thread's wake-up delay beside perception's work")
     args = p.parse_args(argv)
+    if args.seeds < 1:
+        p.error(f"--seeds must be at least 1, not {args.seeds}")
     for sea in args.sea_states:
         try:
             sea_state(sea)  # a bad name: refused before anything runs

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 
 from mooring.cell.config import SEA_STATES, replace, sea_state
+from mooring.outputs import OutputError, OutputFile, Outputs
+from perception.parallel import ClusterError, map_tasks
 
 
 @dataclass(frozen=True)
@@ -194,7 +196,13 @@ def figure(summary: dict[str, Any], paths: dict[str, Any], margin_m: float, path
     b.set_title("the eye relative to the moving head (moderate, seed 0)")
     b.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format="png")  # the path may be a temporary file without the suffix
+
+
+def _file(outputs: Outputs, path: Path) -> OutputFile:
+    out = outputs.get(f"--out's {path.name}")
+    assert out is not None
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -213,29 +221,45 @@ def main(argv: list[str] | None = None) -> int:
     if args.seeds < 1:
         print("mooring.cell.study: --seeds must be at least 1.", file=sys.stderr)
         return 2
-    jobs = [(s, k, args.method, s == "moderate" and k == 0) for s in args.sea_states for k in range(args.seeds)]
-    if args.scheduler:
-        from distributed import Client
-
-        with Client(args.scheduler) as client:
-            results = client.gather(client.map(_job, jobs))
-    elif args.workers > 1:
-        with ProcessPoolExecutor(args.workers) as pool:
-            results = list(pool.map(_job, jobs))
-    else:
-        results = [_job(j) for j in jobs]
-    rows = [r for rs, _ in results for r in rs]
-    paths: dict[str, Any] = next((pth for _, pth in results if pth), {})
+    if args.workers < 1:
+        print("mooring.cell.study: --workers must be at least 1.", file=sys.stderr)
+        return 2
+    if args.method not in ("mfcm", "3dfm"):
+        print(f"mooring.cell.study: --method {args.method!r} is not mfcm or 3dfm.", file=sys.stderr)
+        return 2
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    with (out / "results.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(asdict(rows[0])))
+    if out.exists() and not out.is_dir():
+        print(f"mooring.cell.study: --out {out} is a file, not a folder.", file=sys.stderr)
+        return 2
+    try:  # the output files are checked before hours of runs, and written whole or not at all
+        out.mkdir(parents=True, exist_ok=True)  # made now: the temporary files are then opened in it now
+        outputs = Outputs({f"--out's {n}": out / n for n in ("results.csv", "summary.json", "study.png")})
+    except OutputError as exc:
+        print(f"mooring.cell.study: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"mooring.cell.study: --out {out} cannot be made ({(exc.strerror or str(exc)).lower()})", file=sys.stderr)
+        return 2
+    jobs = [(s, k, args.method, s == "moderate" and k == 0) for s in args.sea_states for k in range(args.seeds)]
+    with outputs:
+        try:  # the perception study's path: local processes, or the tasks on a Dask cluster
+            results = map_tasks(_job, jobs, scheduler=args.scheduler, workers=args.workers, desc="attempts")
+        except ClusterError as exc:
+            print(f"mooring.cell.study: {exc}", file=sys.stderr)
+            return 2
+        rows = [r for rs, _ in results for r in rs]
+        paths: dict[str, Any] = next((pth for _, pth in results if pth), {})
+        table = io.StringIO()
+        w = csv.DictWriter(table, fieldnames=list(asdict(rows[0])), lineterminator="\n")
         w.writeheader()
         w.writerows(asdict(r) for r in rows)
-    summary = summarise(rows)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    app = _app()
-    figure(summary, paths, app.config.planning.eye_radius_m - app.geometry.head_radius_m, out / "study.png")
+        _file(outputs, out / "results.csv").commit(table.getvalue())
+        summary = summarise(rows)
+        _file(outputs, out / "summary.json").commit(json.dumps(summary, indent=1))
+        app = _app()
+        png = _file(outputs, out / "study.png")
+        figure(summary, paths, app.config.planning.eye_radius_m - app.geometry.head_radius_m, png.temporary_path)
+        png.commit_written()
     print(f"{'sea':9s} {'ctl':6s} placed contact aborted missed  miss med/max [mm]  time to place [s]")
     for sea, by in summary.items():
         for ctl, s in by.items():
