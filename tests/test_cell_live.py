@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -124,19 +123,21 @@ SLOW_S = 0.05  # the perception's extra time per frame [s] (12.5 cycles; the det
 def test_a_slow_perception_delays_the_measurements_not_the_cycles(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """Each frame's processing made ``SLOW_S`` longer: it runs on the worker, so the controller's cycles
-    go on (answered throughout, the link never times out) and the frames' latency on the loop's clock
-    grows by it (an inline perception would stall the cycles and leave the latency as modelled). With
-    ~150 ms of latency the loop's own gates decide: placed, or aborted by them, never in contact."""
-    import mooring.cell.frames as cell_frames
+    """Each frame's processing made ``SLOW_S`` longer (the worker process's ``delay_s``): it runs in the
+    worker, so the controller's cycles go on (answered throughout, the link never times out) and the
+    frames' latency on the loop's clock grows by it (an inline perception would stall the cycles and leave
+    the latency as modelled). With ~150 ms of latency the loop's own gates decide: placed, or aborted by
+    them, never in contact."""
+    import dataclasses
 
-    original = cell_frames.process_frame
+    from mooring.cell.worker import ProcessPerception, WorkerRecipe
 
-    def slow(*args: Any, **kwargs: Any) -> Any:
-        time.sleep(SLOW_S)
-        return original(*args, **kwargs)
+    original = ProcessPerception.__init__
 
-    monkeypatch.setattr(cell_frames, "process_frame", slow)
+    def slow(self: ProcessPerception, recipe: WorkerRecipe, *args: Any, **kwargs: Any) -> None:
+        original(self, dataclasses.replace(recipe, delay_s=SLOW_S), *args, **kwargs)
+
+    monkeypatch.setattr(ProcessPerception, "__init__", slow)
     code, log, record = live_run(tmp_path, "calm", 0)
     printed = capsys.readouterr().out
     assert code in (0, 4) and "egm      OK" in printed and "contact while held: no" in printed, printed
@@ -186,3 +187,39 @@ def test_no_controller_is_a_link_failure_exit_5_and_nothing_claims_success(
     log = json.loads(log_path.read_text())
     assert log["outcome"] == "aborted" and "no EgmRobot arrived" in log["reason"] and log["release_index"] is None
     assert len(log["q"]) == 1 and "egm      FAILED: 0 cycles, 0 samples (live)" in out
+
+
+KILL_AT_CALL = 400  # the loop's cycle (1.6 s on its clock: tracking, not yet placed) at which the worker is killed
+
+
+def test_a_perception_worker_dying_live_aborts_the_attempt_cleanly_with_its_reason(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The perception process killed at the loop's 400th cycle: the loop aborts (exit 4, the reason names
+    the worker's death), lifts and returns while the link stays OK, and the controller got every logged
+    sample; nothing hangs and nothing claims placed."""
+    import os
+    import signal
+
+    from mooring.cell.worker import ProcessPerception
+
+    original = ProcessPerception.completed
+    calls = [0]
+
+    def completed(self: ProcessPerception) -> Any:
+        calls[0] += 1
+        if calls[0] == KILL_AT_CALL:
+            os.kill(self.process.pid or 0, signal.SIGKILL)
+        return original(self)
+
+    monkeypatch.setattr(ProcessPerception, "completed", completed)
+    code, log, record = live_run(tmp_path, "calm", 0)
+    out, err = capsys.readouterr()
+    assert code == 4 and "egm      OK" in out and "contact while held: no" in out, out
+    assert log["outcome"] == "aborted" and log["release_index"] is None
+    assert "the perception worker failed" in log["reason"] and "died (exit code -9)" in log["reason"]
+    assert "the perception worker failed" in err and "Traceback" not in err
+    q_rx, _, _ = received_deg(record)
+    assert len(q_rx) > len(log["q"]) > KILL_AT_CALL
+    assert np.abs(q_rx[: len(log["q"])] - np.degrees(log["q"])).max() < 1e-9
+    assert np.abs(np.array(record["feedback_deg"][-1]) - np.degrees(log["q"][-1])).max() <= 0.1

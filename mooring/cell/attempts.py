@@ -27,17 +27,18 @@ Truth = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 @dataclass(frozen=True)
 class SimWorld:
-    """The simulated ship and lidar of one seed, and the truth they imply."""
+    """The simulated ship and lidar of one ``seed``, and the truth they imply."""
 
     ship: Ship
     lidar: SimLidar
     truth: Truth
+    seed: int = 0
 
 
 def sim_world(app: MooringPipeline, motion: ShipMotion, loop: LoopConfig, seed: int) -> SimWorld:
     ship = Ship(motion, tuple(float(v) for v in app.cell.quay.edge_direction))  # type: ignore[arg-type]
     lidar = SimLidar(app.robot, app.cell, app.perception.model, ship, SimConfig(frame_rate_hz=loop.frame_rate_hz), seed)
-    return SimWorld(ship, lidar, truth_for(app, ship, lidar))
+    return SimWorld(ship, lidar, truth_for(app, ship, lidar), seed)
 
 
 def motion_for(sea: SeaState, seed: int) -> ShipMotion:

@@ -7,10 +7,12 @@ it into a :class:`PerceivedFrame` (the sweep itself, perception, the measurement
 the horizontal shift that would put the lidar over a rejected candidate). It owns its ``Kinematics``
 (one ``pin.Data`` per thread).
 
-Two ways to run it: :class:`InlinePerception` at once, in the loop's thread (the offline and dry runs:
-deterministic, the loop's clock is simulated), and :class:`WorkerPerception` on one worker thread (the
-live EGM loop: a frame takes 5-30 ms, a cycle 4 ms, so the cycles go on while it is processed and the
-loop collects it, without waiting, at the first cycle where it is done).
+Three ways to run it: :class:`InlinePerception` at once, in the loop's thread (the offline and dry runs:
+deterministic, the loop's clock is simulated), :class:`WorkerPerception` on one worker thread, and
+``mooring.cell.worker.ProcessPerception`` in one worker process (the live EGM loop: a frame takes 5-30 ms,
+a cycle 4 ms, so the cycles go on while it is processed and the loop collects it, without waiting, at the
+first cycle where it is done; in a process the worker's C calls never hold the loop's interpreter lock).
+A worker's failure reaches the loop as :class:`PerceptionFailed` (the loop then aborts the attempt).
 """
 
 from __future__ import annotations
@@ -19,16 +21,49 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
+from mooring.cell.errors import CellError
 from mooring.cell.measure import FrameResult, process_frame
 from mooring.pipeline import MooringPipeline
 from perception.scan import Scan
 from robots.kinematics import Kinematics
 
 JointsAt = Callable[[np.ndarray], np.ndarray]
+
+
+class PerceptionFailed(CellError):
+    """Perception's worker failed (raised, died or never became ready): ``what`` says how, with the worker's
+    own error; ``t_start_s`` [s] is the frame it was processing (None: not a frame's fault)."""
+
+    def __init__(self, what: str, t_start_s: float | None = None) -> None:
+        self.what, self.t_start_s = what, t_start_s
+        at = "" if t_start_s is None else f" on the frame from t = {t_start_s:.3f} s"
+        super().__init__(f"the perception worker failed{at}: {what}")
+
+
+@dataclass(frozen=True)
+class JointHistory:
+    """The arm's joints [rad] at any time by linear interpolation in samples ``t_s`` (n,) [s], ``q`` (n, nq)
+    (clamped outside them): a :data:`JointsAt` that is plain arrays, so it can be sent to a worker process."""
+
+    t_s: np.ndarray
+    q: np.ndarray
+
+    def __call__(self, times: np.ndarray) -> np.ndarray:
+        times = np.atleast_1d(times)
+        return np.stack([np.interp(times, self.t_s, self.q[:, j]) for j in range(self.q.shape[1])], axis=1)
+
+
+class PlanKey(NamedTuple):
+    """How a source planned a frame: ``source.plan(k, azimuth_rad, window)`` (pure: the same key plans the
+    same sweep, so a worker process holding its own copy of the source re-plans it from the key)."""
+
+    k: int
+    azimuth_rad: float | None
+    window: bool
 
 
 @dataclass(frozen=True)
@@ -54,21 +89,23 @@ class PlannedFrame:
 @dataclass(frozen=True)
 class FrameJob:
     """``planned`` is ready at the cycle ``t_s`` [s]; ``q_at`` the joints [rad] known then; the ROI expects
-    the head top at ``p_roi_base`` [m] (base frame, at ``t_s``)."""
+    the head top at ``p_roi_base`` [m] (base frame, at ``t_s``); ``key`` how the source planned it."""
 
     planned: PlannedFrame
     q_at: JointsAt
     t_s: float
     p_roi_base: np.ndarray
+    key: PlanKey | None = None
 
 
 @dataclass(frozen=True)
 class PerceivedFrame:
-    """A processed job: the ``frame``, perception's ``result``, the joints at the frame's start ``q_frame``
-    [rad] and, for a rejected candidate, the horizontal base-frame shift [m] that puts the lidar over it."""
+    """A processed job: the ``frame`` (None: processed in another process, the sweep stayed there),
+    perception's ``result``, the joints at the frame's start ``q_frame`` [rad] and, for a rejected
+    candidate, the horizontal base-frame shift [m] that puts the lidar over it."""
 
     job: FrameJob
-    frame: Frame
+    frame: Frame | None
     result: FrameResult
     q_frame: np.ndarray
     look_shift_base: np.ndarray | None
@@ -157,7 +194,7 @@ class WorkerPerception:
     takes the newest waiting job and drops the older waiting ones (a perception slower than the frame rate
     skips frames instead of falling ever further behind). ``completed`` returns, in submission order and
     without waiting, the jobs done or dropped. A job's exception is raised by ``completed`` in the loop's
-    thread. ``close`` waits for the job in progress and drops the rest.
+    thread as :class:`PerceptionFailed`. ``close`` waits for the job in progress and drops the rest.
     """
 
     def __init__(self, work: FrameWork) -> None:
@@ -192,6 +229,9 @@ class WorkerPerception:
             if head.dropped:
                 done.append(DroppedFrame(head.job))
             elif head.future is not None and head.future.done():
+                exc = head.future.exception()
+                if exc is not None:
+                    raise PerceptionFailed(f"{type(exc).__name__}: {exc}", head.job.planned.t_start_s) from exc
                 done.append(head.future.result())
             else:
                 break

@@ -10,9 +10,14 @@ holds the last point until the arm has settled. The streamer supervises the feed
 *commanded* joints, and measurements are mapped into the base frame through them (as offline), not through
 the feedback, so that the simulated sensor and its mapping agree.
 
-Perception runs on one worker thread (``CellLoop(live=True)``): a frame takes 5-30 ms here, a cycle 4 ms.
-Each frame is fused at the first cycle where it is done *and* ``perception_latency_s`` after its last
-column has passed, so a slow frame shows up as a longer latency in the log, never as a late cycle.
+Perception runs in one worker process (``mooring.cell.worker.ProcessPerception``; ``worker="thread"``: on
+one worker thread, as before): a frame takes 5-30 ms here, a cycle 4 ms. Each frame is fused at the first
+cycle where it is done *and* ``perception_latency_s`` after its last column has passed, so a slow frame
+shows up as a longer latency in the log, never as a late cycle. In a process, the worker's C calls (the
+simulated lidar's ray cast, the detection) never hold the interpreter lock the answering thread needs.
+The worker is built and warmed up before the link is opened; a worker that fails aborts the attempt with
+its error as the reason (the arm lifts and returns, as for any abort); it is stopped at the end, whatever
+the end (placed, aborted, the link failed, Ctrl-C).
 
 A failed link ends the attempt: the streamer holds the last commanded point, the loop is not stepped again,
 and the result says ``aborted`` with the link's reason (whatever the loop had reached).
@@ -25,19 +30,24 @@ import gc
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from mooring.cell.attempts import SimWorld
 from mooring.cell.config import LoopConfig, TrackerConfig
+from mooring.cell.frames import Perception
 from mooring.cell.motion import Outcome
 from mooring.cell.run import CellLoop, FrameSource, RunResult, SimSource
+from mooring.cell.sources import RecordedSource
+from mooring.cell.worker import ProcessPerception, RecordedRecipe, SimRecipe, WorkerRecipe
 from mooring.controller.config import ControllerConfig
 from mooring.controller.streamer import EgmStreamer
 from mooring.controller.supervision import StreamReport
 from mooring.pipeline import MooringPipeline
 
 Bound = Callable[[tuple[str, int]], None]
+WorkerKind = Literal["process", "thread"]
 
 
 class CellFeed:
@@ -118,11 +128,28 @@ def live_attempt(
     cfg: ControllerConfig,
     recorded_joints: bool = False,
     on_bound: Bound | None = None,
+    worker: WorkerKind = "process",
+    recipe: WorkerRecipe | None = None,
 ) -> LiveRun:
     """One attempt stepped by the controller over EGM (binds ``cfg``'s host and port; ``on_bound`` gets the
-    bound address before the stream waits for the controller). Raises ``OSError`` if it cannot bind."""
+    bound address before the stream waits for the controller). Perception on a ``worker`` process (built
+    from ``recipe``; default: a recording re-opened by its path) or thread. Raises ``OSError`` if it cannot
+    bind, :class:`~mooring.cell.frames.PerceptionFailed` if the worker cannot start (before the link)."""
+    perception: Perception | None = None
+    if worker == "process":
+        if recipe is None:
+            if not isinstance(source, RecordedSource):
+                raise TypeError("a perception process needs a recipe for a source other than a recording")
+            recipe = WorkerRecipe.of(app, method, loop, q_start, RecordedRecipe(source.name))
+        perception = ProcessPerception(recipe)
+    try:
+        cell = CellLoop(app, source, loop, tracker_config, method, q_start, recorded_joints, True, perception)
+    except BaseException:
+        if perception is not None:
+            perception.close()
+        raise
     with (
-        CellLoop(app, source, loop, tracker_config, method, q_start, recorded_joints, live=True) as cell,
+        cell,
         frozen_heap(),
         EgmStreamer(CellFeed(cell), cfg) as streamer,
     ):
@@ -144,10 +171,13 @@ def live_sim_attempt(
     q_start: np.ndarray,
     cfg: ControllerConfig,
     on_bound: Bound | None = None,
+    worker: WorkerKind = "process",
 ) -> LiveRun:
-    """:func:`live_attempt` on the simulated ship and lidar (as ``attempts.loop_attempt`` offline)."""
+    """:func:`live_attempt` on the simulated ship and lidar (as ``attempts.loop_attempt`` offline); the
+    worker process builds its own lidar from the world's ship motion and seed."""
     n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
     source = SimSource(world.lidar, loop, n_frames)
-    run = live_attempt(app, source, loop, tracker_config, method, q_start, cfg, False, on_bound)
+    recipe = WorkerRecipe.of(app, method, loop, q_start, SimRecipe(world.ship.motion, world.seed, n_frames))
+    run = live_attempt(app, source, loop, tracker_config, method, q_start, cfg, False, on_bound, worker, recipe)
     run.result.truth = world.truth
     return run

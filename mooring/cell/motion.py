@@ -245,6 +245,14 @@ class OnlinePlacement:
             self._event(f"no IK for the park pose ({exc}); returning to the observation pose")
             return self.robot.q_observe
 
+    def abort(self, reason: str) -> None:
+        """Abort from outside the motion (e.g. the loop's perception failed): as any abort, lift along the
+        axis if low, then return; an attempt already ended (placed or aborted) keeps its outcome."""
+        if self.result.outcome is not None:
+            self._event(f"after the outcome: {reason}")
+            return
+        self._abort(reason)
+
     def _abort(self, reason: str) -> None:
         if self.result.outcome is None:
             self.result.outcome, self.result.reason = "aborted", reason

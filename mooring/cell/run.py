@@ -9,8 +9,9 @@ was fused (the setpoint's time stamp).
 
 ``CellLoop.step()`` is one cycle. ``run_loop`` steps it on the simulated clock as fast as it computes,
 processing each frame at once in its own thread (deterministic: the study's path); ``mooring.cell.live``
-steps it once per answered controller cycle over EGM, with the frames processed on a worker thread
-(``mooring.cell.frames``) and fused at the first cycle where they are both done and available.
+steps it once per answered controller cycle over EGM, with the frames processed on a worker (a process,
+``mooring.cell.worker``, or a thread, ``mooring.cell.frames``) and fused at the first cycle where they are
+both done and available. A worker's failure aborts the attempt (lift, return; the reason names it).
 
 Sources: ``SimSource`` (the lidar on the arm at its commanded joints, the ship moving) and
 ``RecordedSource`` (frames with time stamps and their recorded joints: PCD folders, ROS 2 bags).
@@ -33,9 +34,12 @@ from mooring.cell.frames import (
     FrameJob,
     FrameWork,
     InlinePerception,
+    JointHistory,
     JointsAt,
     PerceivedFrame,
     Perception,
+    PerceptionFailed,
+    PlanKey,
     PlannedFrame,
     Processed,
     WorkerPerception,
@@ -136,14 +140,7 @@ def _history_lookup(t_hist: list[float], q_hist: list[np.ndarray], t_from_s: flo
     history's tail from the last sample at or before ``t_from_s`` (a frame needs its own span only: the
     copy stays a few dozen samples, not the whole attempt, on the 4 ms path)."""
     i = max(0, bisect.bisect_right(t_hist, t_from_s) - 1)
-    T = np.array(t_hist[i:])
-    Q = np.array(q_hist[i:])
-
-    def q_at(times: np.ndarray) -> np.ndarray:
-        times = np.atleast_1d(times)
-        return np.stack([np.interp(times, T, Q[:, j]) for j in range(Q.shape[1])], axis=1)
-
-    return q_at
+    return JointHistory(np.array(t_hist[i:]), np.array(q_hist[i:]))
 
 
 class CellLoop:
@@ -151,8 +148,9 @@ class CellLoop:
 
     Its clock is the number of steps times ``dt_s``: the offline loop (:func:`run_loop`) steps it as fast
     as it computes, the live EGM loop (``mooring.cell.live``) once per answered controller cycle. With
-    ``live`` the frames are processed on a worker thread (:class:`~mooring.cell.frames.WorkerPerception`)
-    and fused at the first cycle where they are done and available; otherwise at once, deterministically.
+    ``live`` the frames are processed on a worker (``perception``, e.g. a worker process; default a worker
+    thread, :class:`~mooring.cell.frames.WorkerPerception`) and fused at the first cycle where they are
+    done and available; otherwise at once, deterministically. The loop owns ``perception`` (closes it).
     ``recorded_joints``: the frames carry their own joints (a recording), the commanded ones are not used
     for them. Use as a context manager (``close`` stops the worker).
     """
@@ -167,6 +165,7 @@ class CellLoop:
         q_start: np.ndarray,
         recorded_joints: bool = False,
         live: bool = False,
+        perception: Perception | None = None,
     ) -> None:
         self.app, self.source, self.loop, self.recorded_joints = app, source, loop, recorded_joints
         self.robot = app.robot
@@ -174,8 +173,11 @@ class CellLoop:
         self.tracker = BollardTracker(tracker_config)
         self.q_start = np.array(q_start, float)
         self.placement = OnlinePlacement(app.robot, app.cell, app.geometry, app.config.planning, loop, self.q_start)
-        work = FrameWork(app, method)
-        self.perception: Perception = WorkerPerception(work) if live else InlinePerception(work)
+        if perception is None:
+            work = FrameWork(app, method)
+            perception = WorkerPerception(work) if live else InlinePerception(work)
+        self.perception: Perception = perception
+        self.perception_ok = True  # False once the worker failed: no more frames, the attempt aborted
         self.t_hist: list[float] = [0.0]
         self.q_hist: list[np.ndarray] = [self.q_start.copy()]
         self.frames: list[FrameLog] = []
@@ -184,7 +186,8 @@ class CellLoop:
         self.samples: list[Sample] = []
         self.cycle_ms: list[float] = []
         self.k_frame = 0
-        self.planned = source.plan(0, None, loop.window_processing)
+        self.plan_key = PlanKey(0, None, loop.window_processing)
+        self.planned = source.plan(*self.plan_key)
         self._stopped = False  # the return itself never finished within the timeout: no more samples
 
     def __enter__(self) -> CellLoop:
@@ -211,9 +214,13 @@ class CellLoop:
         if self.finished:
             return None
         t = self.placement.t_s
-        self._start_frames(t)
-        for perceived in self.perception.completed():
-            self._log_frame(perceived)
+        if self.perception_ok:
+            try:
+                self._start_frames(t)
+                for perceived in self.perception.completed():
+                    self._log_frame(perceived)
+            except PerceptionFailed as exc:
+                self._perception_failed(exc)
         self._fuse(t)
         c0 = time.perf_counter()
         pred: Prediction | None = self.tracker.predict(t + self.loop.dt_s) if self.tracker.initialized else None
@@ -238,10 +245,18 @@ class CellLoop:
             # the ROI: where the tracker expects the head, or before a track at the cell's nominal place
             p_roi = tracker.predict(t).p_top_base if tracker.initialized else self.app.cell.p_base_head_top
             q_at = _history_lookup(self.t_hist, self.q_hist, self.planned.t_start_s)
-            self.perception.submit(FrameJob(self.planned, q_at, t, p_roi))
+            self.perception.submit(FrameJob(self.planned, q_at, t, p_roi, self.plan_key))
             self.k_frame += 1
             azimuth = _azimuth(tracker, self.kin, self.robot, self.q_hist[-1], self.k_frame, self.source)
-            self.planned = self.source.plan(self.k_frame, azimuth, self.loop.window_processing)
+            self.plan_key = PlanKey(self.k_frame, azimuth, self.loop.window_processing)
+            self.planned = self.source.plan(*self.plan_key)
+
+    def _perception_failed(self, exc: PerceptionFailed) -> None:
+        """The worker failed: no more frames; the attempt aborts with its reason (the arm lifts and
+        returns on the tracker's prediction, as for any abort; an eye already released stays placed)."""
+        self.perception_ok = False
+        self.planned = None
+        self.placement.abort(str(exc))
 
     def _log_frame(self, perceived: Processed) -> None:
         """Log a processed frame; queue its measurement for ``perception_latency_s`` after its last
@@ -249,12 +264,12 @@ class CellLoop:
         if isinstance(perceived, DroppedFrame):
             self.frames.append(_dropped_log(perceived))
             return
-        res, frame = perceived.result, perceived.frame
+        res = perceived.result
         det, m = res.detection, res.measurement
         if not self.tracker.initialized and perceived.look_shift_base is not None:
             self.placement.look(perceived.q_frame, perceived.look_shift_base)
         log = FrameLog(
-            frame.t_start_s,
+            perceived.job.planned.t_start_s,
             None if m is None else m.t_s,
             det.found,
             det.reason,
