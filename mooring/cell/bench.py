@@ -2,14 +2,18 @@
 
     python -m mooring.cell.bench --seeds 2
     python -m mooring.cell.bench --live --seeds 2 --sea-states calm moderate
+    python -m mooring.cell.bench --live --seeds 2 --worker thread   # as before: perception on a thread
+    python -m mooring.cell.bench --wake-delay
 
-``--live``: the whole cell (simulated lidar, perception on its worker thread, tracker, motion) stepped by
+``--live``: the whole cell (simulated lidar, perception in its worker process or, with ``--worker
+thread``, on a worker thread, tracker, motion) stepped by
 the loopback controller simulator over EGM (``mooring.controller.sim`` in its own process, as a
 controller is), and prints the answer time per cycle (the EgmRobot's receipt to the EgmSensor's send, the
 loop's step included), the step alone, the controller's period, the late and lost cycles and the frames'
 latency (last column used -> first setpoint reflecting it) on the loop's clock. Each attempt runs in
-real time. ``--wake-delay``: how late a thread wakes from a 2 ms sleep while another runs the simulated
-lidar's ray cast or the detection (the interpreter's lock, what the live cycle waits for).
+real time. ``--wake-delay``: how late a thread wakes from a 2 ms sleep while another thread runs the
+simulated lidar's ray cast or the detection (the interpreter's lock, what the live cycle waits for), and
+while the worker process runs both, frame after frame (as live).
 
 Runs whole placements per sea state and seed with the real tracker fed by noisy 10 Hz measurements of
 the true (simulated) bollard, without perception (its cost is per frame, not per cycle:
@@ -23,6 +27,7 @@ import argparse
 import sys
 import time
 from collections.abc import Callable
+from typing import Any, Literal
 
 import numpy as np
 
@@ -34,6 +39,8 @@ from mooring.cell.tracker import BollardTracker, Measurement
 from planning.config import load_config
 from planning.task import nominal_bollard
 from robots.cell import load_cell
+
+LiveWorker = Literal["process", "thread"]
 
 
 def run(sea: str, seed: int, sigma_m: float = 0.006) -> tuple[dict[str, list[float]], str | None]:
@@ -64,7 +71,7 @@ def run(sea: str, seed: int, sigma_m: float = 0.006) -> tuple[dict[str, list[flo
     return stages, op.result.outcome
 
 
-def live_run(sea: str, seed: int) -> dict[str, object]:
+def live_run(sea: str, seed: int, worker: LiveWorker = "process") -> dict[str, object]:
     """One live attempt against the simulator in a subprocess; its timings and outcome."""
     import subprocess
     import sys
@@ -94,7 +101,7 @@ def live_run(sea: str, seed: int) -> dict[str, object]:
         procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL))
 
     try:
-        run = live.live_sim_attempt(app, world, site.loop, site.tracker, "3dfm", q0, cfg, start_controller)
+        run = live.live_sim_attempt(app, world, site.loop, site.tracker, "3dfm", q0, cfg, start_controller, worker)
     finally:
         for proc in procs:
             proc.wait(timeout=60)
@@ -116,22 +123,24 @@ def live_run(sea: str, seed: int) -> dict[str, object]:
     }
 
 
-def live_main(seeds: int, sea_states: list[str]) -> int:
+def live_main(seeds: int, sea_states: list[str], worker: LiveWorker = "process") -> int:
     import os
 
+    load0 = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     total: dict[str, list[float]] = {}
     counts = {"cycles": 0, "late": 0, "lost": 0, "skipped": 0, "frames": 0}
     outcomes = []
     for sea in sea_states:
         for seed in range(seeds):
-            r = live_run(sea, seed)
+            r = live_run(sea, seed, worker)
             outcomes.append(str(r["outcome"]))
             for k in ("answer", "step", "period", "latency", "detect"):
                 total.setdefault(k, []).extend(r[k])  # type: ignore[arg-type]
             for k in counts:
                 counts[k] += int(r[k])  # type: ignore[call-overload]
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
-    print(f"machine  {os.cpu_count()} cores, load average {load} (1, 5, 15 min)")
+    print(f"machine  {os.cpu_count()} cores, load average {load0} before, {load} after (1, 5, 15 min)")
+    print(f"worker   perception on a {worker}")
     print(f"live     {counts['cycles']} answered cycles ({', '.join(outcomes)})")
     cyc = max(counts["cycles"], 1)
     print(
@@ -143,7 +152,7 @@ def live_main(seeds: int, sea_states: list[str]) -> int:
         "answer": "answer (EgmRobot -> EgmSensor)",
         "step": "loop step alone",
         "period": "controller period (rx)",
-        "detect": "detection (worker)",
+        "detect": f"detection ({worker})",
         "latency": "latency last column -> setpoint",
     }
     for k, name in names.items():
@@ -177,11 +186,31 @@ def wake_delay_ms(work: Callable[[], object] | None, n: int = 300, sleep_s: floa
     return 1e3 * np.array(late)
 
 
+def wake_delay_process_ms(perception: Any, jobs: list[Any], n: int = 300, sleep_s: float = 0.002) -> np.ndarray:
+    """How late [ms] this thread wakes from ``sleep_s`` sleeps while the worker process runs ``jobs`` (ray
+    cast and detection) one after another, handed over and collected between the sleeps as the live loop
+    does."""
+    late = []
+    k = 0
+    for _ in range(n):
+        t0 = time.perf_counter()
+        time.sleep(sleep_s)
+        late.append(time.perf_counter() - t0 - sleep_s)
+        perception.completed()
+        if perception.in_flight == 0:
+            perception.submit(jobs[k % len(jobs)])
+            k += 1
+    return 1e3 * np.array(late)
+
+
 def wake_main() -> int:
     """The wake-up delay beside the simulated lidar's ray cast and beside the detection (calm, seed 0)."""
     from mooring.cell.attempts import motion_for, sim_world, start_pose
+    from mooring.cell.frames import FrameJob, JointHistory, PlanKey
     from mooring.cell.measure import process_frame
+    from mooring.cell.run import SimSource
     from mooring.cell.sensor import window_columns
+    from mooring.cell.worker import ProcessPerception, SimRecipe, WorkerRecipe
     from mooring.pipeline import MooringPipeline
 
     app = MooringPipeline.from_config(None)
@@ -206,6 +235,20 @@ def wake_main() -> int:
     for name, work in cases.items():
         a = wake_delay_ms(work)
         print(f"{name:28s} median {np.median(a):6.2f}  p99 {np.percentile(a, 99):6.2f}  max {a.max():6.2f}")
+    n_frames = 40
+    source = SimSource(world.lidar, loop, n_frames)
+    hist = JointHistory(np.array([0.0]), q0[None, :])
+    jobs = []
+    for k in range(n_frames):
+        key = PlanKey(k, None, loop.window_processing)
+        planned = source.plan(*key)
+        assert planned is not None
+        jobs.append(FrameJob(planned, hist, planned.t_ready_s, app.cell.p_base_head_top, key))
+    recipe = WorkerRecipe.of(app, "3dfm", loop, q0, SimRecipe(motion_for(sea_state("calm"), 0), 0, n_frames))
+    with ProcessPerception(recipe) as worker:
+        a = wake_delay_process_ms(worker, jobs)
+    name = "both, in the worker process"
+    print(f"{name:28s} median {np.median(a):6.2f}  p99 {np.percentile(a, 99):6.2f}  max {a.max():6.2f}")
     return 0
 
 
@@ -215,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sea-states", nargs="+", default=list(SEA_STATES))
     p.add_argument("--live", action="store_true", help="the live cell against the loopback controller simulator")
     p.add_argument("--wake-delay", action="store_true", help="a thread's wake-up delay beside perception's work")
+    p.add_argument("--worker", choices=["process", "thread"], default="process", help="--live: where perception runs")
     args = p.parse_args(argv)
     if args.seeds < 1:
         p.error(f"--seeds must be at least 1, not {args.seeds}")
@@ -226,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.wake_delay:
         return wake_main()
     if args.live:
-        return live_main(args.seeds, args.sea_states)
+        return live_main(args.seeds, args.sea_states, args.worker)
     total: dict[str, list[float]] = {}
     outcomes = []
     for sea in args.sea_states:
