@@ -160,3 +160,16 @@ def test_a_worker_dying_mid_attempt_aborts_it_with_the_reason_and_the_arm_return
     assert cell.placement.phase == "done"  # back at rest
     assert np.abs(result.samples[-1].qd).max() < 1e-9  # [rad/s]
     assert not worker.process.is_alive()
+
+
+def test_a_worker_that_does_not_answer_in_time_is_a_perception_failure(app: MooringPipeline) -> None:
+    import dataclasses
+
+    loop = app.config.cell.loop
+    world = sim_world(app, motion_for(sea_state(SEA), SEED), loop, SEED)
+    job = _jobs(app, SimSource(world.lidar, loop, N_FRAMES), 1)[0]
+    with ProcessPerception(dataclasses.replace(_recipe(app), delay_s=30.0), answer_timeout_s=0.5) as worker:
+        worker.submit(job)  # the worker sleeps 30 s on it: hung, as far as the loop can tell
+        with pytest.raises(PerceptionFailed, match="from t = 0.000 s: it has not answered for 0.5 s"):
+            _collect(worker, 1)
+    assert not worker.process.is_alive()  # terminated by close, not waited for

@@ -71,7 +71,7 @@ def run(sea: str, seed: int, sigma_m: float = 0.006) -> tuple[dict[str, list[flo
     return stages, op.result.outcome
 
 
-def live_run(sea: str, seed: int, worker: LiveWorker = "process") -> dict[str, object]:
+def live_run(sea: str, seed: int, worker: LiveWorker = "process", nice: int | None = None) -> dict[str, object]:
     """One live attempt against the simulator in a subprocess; its timings and outcome."""
     import subprocess
     import sys
@@ -101,7 +101,10 @@ def live_run(sea: str, seed: int, worker: LiveWorker = "process") -> dict[str, o
         procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL))
 
     try:
-        run = live.live_sim_attempt(app, world, site.loop, site.tracker, "3dfm", q0, cfg, start_controller, worker)
+        nice_ = live.WORKER_NICE if nice is None else nice
+        run = live.live_sim_attempt(
+            app, world, site.loop, site.tracker, "3dfm", q0, cfg, start_controller, worker, nice_
+        )
     finally:
         for proc in procs:
             proc.wait(timeout=60)
@@ -123,7 +126,7 @@ def live_run(sea: str, seed: int, worker: LiveWorker = "process") -> dict[str, o
     }
 
 
-def live_main(seeds: int, sea_states: list[str], worker: LiveWorker = "process") -> int:
+def live_main(seeds: int, sea_states: list[str], worker: LiveWorker = "process", nice: int | None = None) -> int:
     import os
 
     load0 = ", ".join(f"{v:.1f}" for v in os.getloadavg())
@@ -132,7 +135,7 @@ def live_main(seeds: int, sea_states: list[str], worker: LiveWorker = "process")
     outcomes = []
     for sea in sea_states:
         for seed in range(seeds):
-            r = live_run(sea, seed, worker)
+            r = live_run(sea, seed, worker, nice)
             outcomes.append(str(r["outcome"]))
             for k in ("answer", "step", "period", "latency", "detect"):
                 total.setdefault(k, []).extend(r[k])  # type: ignore[arg-type]
@@ -140,7 +143,10 @@ def live_main(seeds: int, sea_states: list[str], worker: LiveWorker = "process")
                 counts[k] += int(r[k])  # type: ignore[call-overload]
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
     print(f"machine  {os.cpu_count()} cores, load average {load0} before, {load} after (1, 5, 15 min)")
-    print(f"worker   perception on a {worker}")
+    from mooring.cell.live import WORKER_NICE
+
+    niceness = f" at niceness {WORKER_NICE if nice is None else nice}" if worker == "process" else ""
+    print(f"worker   perception on a {worker}{niceness}")
     print(f"live     {counts['cycles']} answered cycles ({', '.join(outcomes)})")
     cyc = max(counts["cycles"], 1)
     print(
@@ -259,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--live", action="store_true", help="the live cell against the loopback controller simulator")
     p.add_argument("--wake-delay", action="store_true", help="a thread's wake-up delay beside perception's work")
     p.add_argument("--worker", choices=["process", "thread"], default="process", help="--live: where perception runs")
+    p.add_argument("--worker-nice", type=int, default=None, help="--live: the process's niceness (default: live's)")
     args = p.parse_args(argv)
     if args.seeds < 1:
         p.error(f"--seeds must be at least 1, not {args.seeds}")
@@ -270,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.wake_delay:
         return wake_main()
     if args.live:
-        return live_main(args.seeds, args.sea_states, args.worker)
+        return live_main(args.seeds, args.sea_states, args.worker, args.worker_nice)
     total: dict[str, list[float]] = {}
     outcomes = []
     for sea in args.sea_states:

@@ -48,6 +48,9 @@ from mooring.pipeline import MooringPipeline
 
 Bound = Callable[[tuple[str, int]], None]
 WorkerKind = Literal["process", "thread"]
+# the perception process's niceness: the 4 ms answer is the hard deadline (late cycles, the link's timeout),
+# perception the soft one (its latency is measured and gated), so the scheduler favours the loop's process
+WORKER_NICE = 5
 
 
 class CellFeed:
@@ -130,10 +133,11 @@ def live_attempt(
     on_bound: Bound | None = None,
     worker: WorkerKind = "process",
     recipe: WorkerRecipe | None = None,
+    worker_nice: int = WORKER_NICE,
 ) -> LiveRun:
     """One attempt stepped by the controller over EGM (binds ``cfg``'s host and port; ``on_bound`` gets the
     bound address before the stream waits for the controller). Perception on a ``worker`` process (built
-    from ``recipe``; default: a recording re-opened by its path) or thread. Raises ``OSError`` if it cannot
+    from ``recipe``; default: a recording re-opened by its path; at niceness ``worker_nice``) or thread. Raises ``OSError`` if it cannot
     bind, :class:`~mooring.cell.frames.PerceptionFailed` if the worker cannot start (before the link)."""
     perception: Perception | None = None
     if worker == "process":
@@ -141,7 +145,7 @@ def live_attempt(
             if not isinstance(source, RecordedSource):
                 raise TypeError("a perception process needs a recipe for a source other than a recording")
             recipe = WorkerRecipe.of(app, method, loop, q_start, RecordedRecipe(source.name))
-        perception = ProcessPerception(recipe)
+        perception = ProcessPerception(dataclasses.replace(recipe, nice=worker_nice))
     try:
         cell = CellLoop(app, source, loop, tracker_config, method, q_start, recorded_joints, True, perception)
     except BaseException:
@@ -172,12 +176,15 @@ def live_sim_attempt(
     cfg: ControllerConfig,
     on_bound: Bound | None = None,
     worker: WorkerKind = "process",
+    worker_nice: int = WORKER_NICE,
 ) -> LiveRun:
     """:func:`live_attempt` on the simulated ship and lidar (as ``attempts.loop_attempt`` offline); the
     worker process builds its own lidar from the world's ship motion and seed."""
     n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
     source = SimSource(world.lidar, loop, n_frames)
     recipe = WorkerRecipe.of(app, method, loop, q_start, SimRecipe(world.ship.motion, world.seed, n_frames))
-    run = live_attempt(app, source, loop, tracker_config, method, q_start, cfg, False, on_bound, worker, recipe)
+    run = live_attempt(
+        app, source, loop, tracker_config, method, q_start, cfg, False, on_bound, worker, recipe, worker_nice
+    )
     run.result.truth = world.truth
     return run

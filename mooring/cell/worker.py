@@ -19,7 +19,8 @@ the detector's time, the joints at the frame's start, the look shift). One reque
 so the pipe holds at most one message each way (bounded); the waiting frames stay with the parent.
 
 A worker that raises sends the error and goes on; one that dies is seen by the next ``completed`` (its exit
-code); both reach the loop as :class:`~mooring.cell.frames.PerceptionFailed`. ``close`` (also on
+code), one that hangs once a frame is ``answer_timeout_s`` old; all reach the loop as
+:class:`~mooring.cell.frames.PerceptionFailed`. ``close`` (also on
 Ctrl-C, which the worker ignores, and after a link failure) asks it to stop, then terminates it; it is a
 daemon, so the interpreter's exit ends it too.
 """
@@ -28,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import os
 import signal
 import time
 from collections import deque
@@ -54,6 +56,7 @@ from mooring.pipeline import MooringPipeline
 
 START_TIMEOUT_S = 300.0  # how long the worker may take to import, build and warm up [s]
 STOP_WAIT_S = 1.0  # how long ``close`` waits for a worker to finish its frame and stop [s]
+ANSWER_TIMEOUT_S = 2.0  # a frame not answered within this is the worker's failure [s] (a frame takes 5-100 ms)
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,8 @@ class WorkerRecipe:
 
     ``config_path``: the site file (None: the bundled one); ``robot``, ``cell``: names; ``joint_names`` and
     ``p_base_head_top`` [m] the parent's, checked against the worker's; ``q_start`` [rad] the warm-up
-    frame's joints; ``delay_s`` [s] an extra time per frame (to rehearse a slower perception).
+    frame's joints; ``delay_s`` [s] an extra time per frame (to rehearse a slower perception); ``nice`` the
+    worker's niceness increment (0-19: the scheduler then favours the loop's process on a busy machine).
     """
 
     config_path: str | None
@@ -91,6 +95,13 @@ class WorkerRecipe:
     q_start: tuple[float, ...]
     source: SimRecipe | RecordedRecipe
     delay_s: float = 0.0
+    nice: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.nice <= 19:
+            raise ValueError(f"the perception worker's nice = {self.nice} is not within 0..19")
+        if not 0.0 <= self.delay_s < 60.0:
+            raise ValueError(f"the perception worker's delay_s = {self.delay_s} s is not within [0, 60)")
 
     @staticmethod
     def of(
@@ -219,6 +230,8 @@ def serve(conn: Connection, recipe: WorkerRecipe) -> None:
     the parent's end of the pipe closes. Ctrl-C is the parent's to handle (it terminates the worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
+        if recipe.nice:
+            os.nice(recipe.nice)
         state = _WorkerState(recipe)
         warm_ms = state.warm_up()
     except Exception as exc:
@@ -258,13 +271,17 @@ class ProcessPerception:
     :class:`PerceptionFailed` if the worker cannot start, raised on a frame, or died. The constructor
     returns once the worker is ready (warm); use as a context manager or call ``close``."""
 
-    def __init__(self, recipe: WorkerRecipe, start_timeout_s: float = START_TIMEOUT_S) -> None:
+    def __init__(
+        self, recipe: WorkerRecipe, start_timeout_s: float = START_TIMEOUT_S, answer_timeout_s: float = ANSWER_TIMEOUT_S
+    ) -> None:
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=True)
         self.process = ctx.Process(target=serve, args=(child, recipe), name="cell-perception", daemon=True)
         self._entries: deque[_Entry] = deque()
         self._running: _Entry | None = None
         self._seq = 0
+        self._sent_at = 0.0  # when the job in flight was sent (monotonic clock) [s]
+        self.answer_timeout_s = answer_timeout_s
         self.warm_up_ms = float("nan")  # the worker's warm-up frame [ms]
         self.process.start()
         child.close()
@@ -315,6 +332,8 @@ class ProcessPerception:
             if not self._conn.poll(0):
                 if not self.process.is_alive():
                     raise PerceptionFailed(f"it died (exit code {self.process.exitcode})", t_start)
+                if time.monotonic() - self._sent_at > self.answer_timeout_s:
+                    raise PerceptionFailed(f"it has not answered for {self.answer_timeout_s:g} s", t_start)
                 return
             kind, seq, payload = self._conn.recv()
         except (EOFError, OSError) as exc:
@@ -353,6 +372,7 @@ class ProcessPerception:
         except OSError as exc:
             raise PerceptionFailed(self._died(exc), job.planned.t_start_s) from None
         newest.sent = True
+        self._sent_at = time.monotonic()
         self._running = newest
 
     def _died(self, exc: BaseException) -> str:
