@@ -48,9 +48,10 @@ from mooring.pipeline import MooringPipeline
 
 Bound = Callable[[tuple[str, int]], None]
 WorkerKind = Literal["process", "thread"]
-# the perception process's niceness: the 4 ms answer is the hard deadline (late cycles, the link's timeout),
-# perception the soft one (its latency is measured and gated), so the scheduler favours the loop's process
-WORKER_NICE = 5
+# the perception process's niceness. Measured (python -m mooring.cell.bench --live --seeds 2 --worker-nice N,
+# load ~3 from other jobs): 5 made 1.6 % of the cycles late against 4.6 % at 0, but starved perception
+# (110 of 737 frames skipped, latency 112 ms median, three attempts aborted by the eye's clearance gate)
+WORKER_NICE = 0
 
 
 class CellFeed:
