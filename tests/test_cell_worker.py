@@ -19,10 +19,12 @@ from mooring.cell.frames import (
     FrameWork,
     InlinePerception,
     JointHistory,
+    NewestFirst,
     PerceivedFrame,
     PerceptionFailed,
     PlanKey,
     Processed,
+    WorkerPerception,
 )
 from mooring.cell.run import CellLoop, SimSource
 from mooring.cell.worker import ProcessPerception, SimRecipe, WorkerRecipe
@@ -57,7 +59,7 @@ def _jobs(app: MooringPipeline, source: SimSource, n: int) -> list[FrameJob]:
     return jobs
 
 
-def _collect(perception: ProcessPerception, n: int) -> list[Processed]:
+def _collect(perception: NewestFirst, n: int) -> list[Processed]:
     done: list[Processed] = []
     deadline = time.monotonic() + WAIT_S
     while len(done) < n and time.monotonic() < deadline:
@@ -110,6 +112,38 @@ def test_a_busy_process_skips_to_the_newest_frame(app: MooringPipeline) -> None:
         got = _collect(worker, 3)
     assert [type(p) for p in got] == [PerceivedFrame, DroppedFrame, PerceivedFrame]
     assert [p.job for p in got] == jobs
+
+
+def test_a_busy_thread_worker_follows_the_same_newest_first_rule(app: MooringPipeline) -> None:
+    """The thread worker (the same ``NewestFirst`` queue) on a work that blocks until released: the first
+    job runs, the second is overtaken by the third; a job's exception reaches the loop as a failure."""
+    import threading
+
+    loop = app.config.cell.loop
+    world = sim_world(app, motion_for(sea_state(SEA), SEED), loop, SEED)
+    jobs = _jobs(app, SimSource(world.lidar, loop, N_FRAMES), 4)
+    release = threading.Event()
+
+    def work(job: FrameJob) -> PerceivedFrame:
+        assert release.wait(WAIT_S)
+        if job is jobs[3]:
+            raise RuntimeError("the detector broke")
+        return PerceivedFrame(job, None, None, None, None)  # type: ignore[arg-type]
+
+    worker = WorkerPerception(work)
+    try:
+        for job in jobs[:3]:
+            worker.submit(job)
+        assert worker.completed() == [] and worker.in_flight == 3  # never waits
+        release.set()
+        got = _collect(worker, 3)
+        assert [type(p) for p in got] == [PerceivedFrame, DroppedFrame, PerceivedFrame]
+        assert [p.job for p in got] == jobs[:3]
+        worker.submit(jobs[3])
+        with pytest.raises(PerceptionFailed, match="the detector broke"):
+            _collect(worker, 1)
+    finally:
+        worker.close()
 
 
 def test_a_frame_the_worker_raises_on_is_a_perception_failure_naming_its_error(app: MooringPipeline) -> None:

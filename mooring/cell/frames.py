@@ -21,7 +21,7 @@ from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -183,56 +183,72 @@ class InlinePerception:
 
 
 @dataclass
-class _Entry:
+class Entry:
+    """A submitted job in a :class:`NewestFirst` queue: ``seq`` its number, ``started`` once handed to
+    the worker, ``dropped`` if a newer job overtook it, ``handle`` the worker's (a future, a reply)."""
+
     job: FrameJob
-    future: Future[PerceivedFrame] | None = None  # None: not started
+    seq: int
+    started: bool = False
     dropped: bool = False
+    handle: Any = None
 
 
-class WorkerPerception:
-    """Jobs processed on one worker thread, one at a time, the newest first: when the worker is free it
-    takes the newest waiting job and drops the older waiting ones (a perception slower than the frame rate
-    skips frames instead of falling ever further behind). ``completed`` returns, in submission order and
-    without waiting, the jobs done or dropped. A job's exception is raised by ``completed`` in the loop's
-    thread as :class:`PerceptionFailed`. ``close`` waits for the job in progress and drops the rest.
-    """
+class NewestFirst:
+    """The rule of a one-job-at-a-time worker: when the worker is free it takes the newest waiting job and
+    drops the older waiting ones (a perception slower than the frame rate skips frames instead of falling
+    ever further behind); ``completed`` returns, in submission order and without waiting, the jobs done or
+    dropped. The worker is the subclass's: ``_start`` hands it a job, ``_finished`` says whether a started
+    job is done, ``_result`` gives its frame (or raises :class:`PerceptionFailed`), ``_poll`` collects
+    what the worker has sent (never waits)."""
 
-    def __init__(self, work: FrameWork) -> None:
-        self.work = work
-        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cell-perception")
-        self._entries: deque[_Entry] = deque()
-        self._running: _Entry | None = None
+    def __init__(self) -> None:
+        self._entries: deque[Entry] = deque()
+        self._running: Entry | None = None
+        self._seq = 0
+
+    def _start(self, entry: Entry) -> None:
+        raise NotImplementedError
+
+    def _finished(self, entry: Entry) -> bool:
+        raise NotImplementedError
+
+    def _result(self, entry: Entry) -> PerceivedFrame:
+        raise NotImplementedError
+
+    def _poll(self) -> None:
+        pass
 
     def submit(self, job: FrameJob) -> None:
-        self._entries.append(_Entry(job))
+        self._entries.append(Entry(job, self._seq))
+        self._seq += 1
         self._pump()
 
     def _pump(self) -> None:
         """If the worker is free: start the newest waiting job, drop the older waiting ones."""
-        if self._running is not None and not (self._running.future and self._running.future.done()):
+        if self._running is not None and not self._finished(self._running):
             return
-        waiting = [e for e in self._entries if e.future is None and not e.dropped]
+        waiting = [e for e in self._entries if not e.started and not e.dropped]
         if not waiting:
             self._running = None
             return
         for e in waiting[:-1]:
             e.dropped = True
         newest = waiting[-1]
-        newest.future = self.pool.submit(self.work, newest.job)
+        self._start(newest)
+        newest.started = True
         self._running = newest
 
     def completed(self) -> list[Processed]:
+        self._poll()
         self._pump()
         done: list[Processed] = []
         while self._entries:
             head = self._entries[0]
             if head.dropped:
                 done.append(DroppedFrame(head.job))
-            elif head.future is not None and head.future.done():
-                exc = head.future.exception()
-                if exc is not None:
-                    raise PerceptionFailed(f"{type(exc).__name__}: {exc}", head.job.planned.t_start_s) from exc
-                done.append(head.future.result())
+            elif head.started and self._finished(head):
+                done.append(self._result(head))
             else:
                 break
             self._entries.popleft()
@@ -243,7 +259,35 @@ class WorkerPerception:
         """Jobs submitted and not yet collected."""
         return len(self._entries)
 
-    def close(self) -> None:
-        self.pool.shutdown(wait=True, cancel_futures=True)
+    def _forget(self) -> None:
         self._entries.clear()
         self._running = None
+
+
+class WorkerPerception(NewestFirst):
+    """Jobs processed on one worker thread, one at a time, the newest first (:class:`NewestFirst`). A job's
+    exception is raised by ``completed`` in the loop's thread as :class:`PerceptionFailed`. ``close``
+    waits for the job in progress and drops the rest.
+    """
+
+    def __init__(self, work: Callable[[FrameJob], PerceivedFrame]) -> None:
+        super().__init__()
+        self.work = work
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cell-perception")
+
+    def _start(self, entry: Entry) -> None:
+        entry.handle = self.pool.submit(self.work, entry.job)
+
+    def _finished(self, entry: Entry) -> bool:
+        return bool(entry.handle.done())
+
+    def _result(self, entry: Entry) -> PerceivedFrame:
+        future: Future[PerceivedFrame] = entry.handle
+        exc = future.exception()
+        if exc is not None:
+            raise PerceptionFailed(f"{type(exc).__name__}: {exc}", entry.job.planned.t_start_s) from exc
+        return future.result()
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=True, cancel_futures=True)
+        self._forget()

@@ -32,7 +32,6 @@ import multiprocessing
 import os
 import signal
 import time
-from collections import deque
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
@@ -41,14 +40,14 @@ import numpy as np
 
 from mooring.cell.config import LoopConfig
 from mooring.cell.frames import (
-    DroppedFrame,
+    Entry,
     FrameJob,
     FrameWork,
     JointHistory,
+    NewestFirst,
     PerceivedFrame,
     PerceptionFailed,
     PlanKey,
-    Processed,
 )
 from mooring.cell.measure import FrameResult
 from mooring.cell.ship import ShipMotion
@@ -254,16 +253,7 @@ def serve(conn: Connection, recipe: WorkerRecipe) -> None:
         conn.send(("done", req.seq, reply))
 
 
-@dataclass
-class _Entry:
-    job: FrameJob
-    seq: int
-    sent: bool = False
-    dropped: bool = False
-    reply: FrameReply | None = None
-
-
-class ProcessPerception:
+class ProcessPerception(NewestFirst):
     """Frame jobs processed in one worker process, one at a time, the newest first (the rule of
     :class:`~mooring.cell.frames.WorkerPerception`): ``submit`` queues a job and sends it if the worker is
     free; ``completed`` collects the worker's answer without waiting, then sends the newest waiting job
@@ -277,9 +267,7 @@ class ProcessPerception:
         ctx = multiprocessing.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=True)
         self.process = ctx.Process(target=serve, args=(child, recipe), name="cell-perception", daemon=True)
-        self._entries: deque[_Entry] = deque()
-        self._running: _Entry | None = None
-        self._seq = 0
+        super().__init__()
         self._sent_at = 0.0  # when the job in flight was sent (monotonic clock) [s]
         self.answer_timeout_s = answer_timeout_s
         self.warm_up_ms = float("nan")  # the worker's warm-up frame [ms]
@@ -318,14 +306,12 @@ class ProcessPerception:
     def submit(self, job: FrameJob) -> None:
         if job.key is None or not isinstance(job.q_at, JointHistory):
             raise TypeError("a job for the perception process needs its plan key and a JointHistory")
-        self._entries.append(_Entry(job, self._seq))
-        self._seq += 1
-        self._pump()
+        super().submit(job)
 
-    def _receive(self) -> None:
+    def _poll(self) -> None:
         """The worker's answer to the job in flight, if it has come (never waits)."""
         running = self._running
-        if running is None or running.reply is not None:
+        if running is None or running.handle is not None:
             return
         t_start = running.job.planned.t_start_s
         try:
@@ -342,23 +328,14 @@ class ProcessPerception:
             raise PerceptionFailed(str(payload), t_start)
         if kind != "done" or seq != running.seq:
             raise PerceptionFailed(f"it answered {kind!r} for job {seq}, not job {running.seq}", t_start)
-        running.reply = payload
+        running.handle = payload
 
-    def _pump(self) -> None:
-        """If the worker is free: send the newest waiting job, drop the older waiting ones."""
-        if self._running is not None and self._running.reply is None:
-            return
-        waiting = [e for e in self._entries if not e.sent and not e.dropped]
-        if not waiting:
-            self._running = None
-            return
-        for e in waiting[:-1]:
-            e.dropped = True
-        newest = waiting[-1]
-        job, hist = newest.job, newest.job.q_at
+    def _start(self, entry: Entry) -> None:
+        """Send the job to the worker."""
+        job, hist = entry.job, entry.job.q_at
         assert job.key is not None and isinstance(hist, JointHistory)
         req = FrameRequest(
-            newest.seq,
+            entry.seq,
             job.key,
             job.planned.t_start_s,
             job.planned.t_ready_s,
@@ -371,9 +348,14 @@ class ProcessPerception:
             self._conn.send(("job", req))
         except OSError as exc:
             raise PerceptionFailed(self._died(exc), job.planned.t_start_s) from None
-        newest.sent = True
         self._sent_at = time.monotonic()
-        self._running = newest
+
+    def _finished(self, entry: Entry) -> bool:
+        return entry.handle is not None
+
+    def _result(self, entry: Entry) -> PerceivedFrame:
+        r: FrameReply = entry.handle
+        return PerceivedFrame(entry.job, None, r.result, r.q_frame, r.look_shift_base)
 
     def _died(self, exc: BaseException) -> str:
         """Why the pipe broke: the worker's exit code (waited for briefly: this is the failure path)."""
@@ -383,31 +365,9 @@ class ProcessPerception:
             return f"its pipe broke while it still runs ({_describe(exc)})"
         return f"it died (exit code {code})"
 
-    def completed(self) -> list[Processed]:
-        self._receive()
-        self._pump()
-        done: list[Processed] = []
-        while self._entries:
-            head = self._entries[0]
-            if head.dropped:
-                done.append(DroppedFrame(head.job))
-            elif head.reply is not None:
-                r = head.reply
-                done.append(PerceivedFrame(head.job, None, r.result, r.q_frame, r.look_shift_base))
-            else:
-                break
-            self._entries.popleft()
-        return done
-
-    @property
-    def in_flight(self) -> int:
-        """Jobs submitted and not yet collected."""
-        return len(self._entries)
-
     def close(self) -> None:
         """Stop the worker (asked, then terminated, then killed) and drop the jobs left; idempotent."""
-        self._entries.clear()
-        self._running = None
+        self._forget()
         proc = self.process
         if proc.is_alive():
             try:
