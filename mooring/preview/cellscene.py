@@ -23,7 +23,7 @@ from mooring.preview.camera import apply_camera, frame_points
 from mooring.preview.cellrun import CellRun, check_robot
 from mooring.preview.cellview import quay_box
 from mooring.preview.config import PreviewConfig
-from mooring.preview.draw import arm_animation, draw_message, draw_tcp_path, draw_triad, hex_colour
+from mooring.preview.draw import apply_view, arm_animation, draw_message, draw_tcp_path, draw_triad, hex_colour
 from mooring.preview.html import decorate, panel_html
 from mooring.preview.scene import SceneSummary
 from mooring.preview.server import LoopbackViewer
@@ -246,10 +246,7 @@ def build_cell_scene(
     camera = frame_points(np.asarray(key_points), cfg.camera)
     apply_camera(vis, camera)
     view = cfg.view
-    vis["/Background"].set_property("top_color", list(view.background_top))
-    vis["/Background"].set_property("bottom_color", list(view.background_bottom))
-    vis["/Grid"].set_property("visible", view.show_grid)
-    vis["/Axes"].set_property("visible", False)  # the base triad replaces it
+    apply_view(vis, view)
 
     message = None if run.outcome == "placed" else f"Aborted: {run.reason or 'no reason given'}"
     title = f"{view.title}: closed loop, {run.outcome}"

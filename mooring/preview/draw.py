@@ -16,13 +16,21 @@ from meshcat.animation import Animation
 from mooring.preview import paths
 from mooring.preview.arm import ArmView
 from mooring.preview.cellview import quay_box
-from mooring.preview.config import PreviewConfig
+from mooring.preview.config import PreviewConfig, ViewStyle
 from mooring.preview.errors import SceneError
 from mooring.preview.points import scan_cloud
 from mooring.preview.shapes import PlaneGeometry, message_png, torus_mesh
 
 if TYPE_CHECKING:
     from mooring.preview.scene import PreviewScene
+
+
+def apply_view(vis: meshcat.Visualizer, view: ViewStyle) -> None:
+    """The background, the grid's visibility and no default axes (the base triad replaces them)."""
+    vis["/Background"].set_property("top_color", list(view.background_top))
+    vis["/Background"].set_property("bottom_color", list(view.background_bottom))
+    vis["/Grid"].set_property("visible", view.show_grid)
+    vis["/Axes"].set_property("visible", False)
 
 
 def hex_colour(rgb: tuple[float, float, float]) -> int:

@@ -18,6 +18,7 @@ from mooring.preview.camera import CameraPose, apply_camera, frame_points
 from mooring.preview.config import PreviewConfig
 from mooring.preview.draw import (
     animate_arm,
+    apply_view,
     draw_detection,
     draw_eye,
     draw_message,
@@ -181,10 +182,7 @@ def build_scene(
     camera = frame_points(_key_points(scene, T_base_lidar, tcp_path, q_shown), cfg.camera)
     apply_camera(vis, camera)
     view = cfg.view
-    vis["/Background"].set_property("top_color", list(view.background_top))
-    vis["/Background"].set_property("bottom_color", list(view.background_bottom))
-    vis["/Grid"].set_property("visible", view.show_grid)
-    vis["/Axes"].set_property("visible", False)  # the base triad replaces it
+    apply_view(vis, view)
 
     message = scene.operator_message()
     title = view.title if message is None else f"{view.title}: {message}"
