@@ -82,3 +82,26 @@ def test_towards_is_the_drift_against_the_separation() -> None:
     assert drift.towards(np.array([0.0, 0.0, -1.0]))[-1] == pytest.approx(0.4)  # link above a rising head
     assert drift.towards(np.array([0.0, 0.0, 1.0]))[-1] == pytest.approx(0.0)  # link below it
     assert drift.towards(None)[-1] == pytest.approx(0.4)
+
+
+def test_the_filter_s_rate_uncertainty_widens_the_drift_only_when_asked() -> None:
+    """``reserve_sigma_factor`` k adds k (sigma_v t + sigma_a t^2 / 2) in any direction; 0 (the default)
+    leaves the prediction's drift as it was."""
+    from mooring.cell.config import LoopConfig
+    from mooring.cell.motion import OnlinePlacement
+    from mooring.cell.tracker import Prediction
+    from planning.task import nominal_bollard
+
+    robot, cell = robots.load("abb_irb4600"), load_cell()
+    t = np.array([0.0, 0.2, 0.4])
+    sigma_v, sigma_a = 0.03, 0.2
+    pred = Prediction(0.0, cell.p_base_head_top, np.array([0.0, 0.0, 0.1]), np.array([0.0, 0.0, 1.0]),
+                      1e-6 * np.eye(3), 0.05, P_vel=sigma_v**2 * np.eye(3), P_acc=sigma_a**2 * np.eye(3))  # fmt: skip
+    margins = {}
+    for k in (0.0, 2.0):
+        loop = LoopConfig(reserve_sigma_factor=k)
+        op = OnlinePlacement(robot, cell, nominal_bollard(cell), load_config(), loop, robot.q_observe)
+        drift = op._drift(pred, t)
+        assert drift.shift_m[:, 2] == pytest.approx(0.1 * t)  # the prediction itself is the same
+        margins[k] = drift.margin_m
+    assert margins[2.0] - margins[0.0] == pytest.approx(2.0 * (sigma_v * t + 0.5 * sigma_a * t**2))

@@ -57,3 +57,13 @@ def test_one_calm_attempt_writes_the_three_files(tmp_path: Path) -> None:
     assert {r["controller"] for r in rows} == {"loop", "static"}
     assert json.loads((out / "summary.json").read_text())["calm"]["loop"]["runs"] == 1
     assert (out / "study.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_bad_site_file_is_refused_before_any_attempt(
+    no_attempts: None, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "site.toml"
+    bad.write_text("[cell.loop]\nreserve_sigma_factor = -1\n")
+    assert study.main(["--config", str(bad), "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert "cell.loop.reserve_sigma_factor" in err and err.count("\n") == 1

@@ -144,7 +144,9 @@ class LoopConfig(Checked):
     table: heave 0.5 m at 7 s is 0.36 m/s^3, roll 4 deg at 9 s on the head's 1.1 m lever 0.03);
     ``head_speed_mps``: a bound on the speed of any point of the bollard and of the quay near the arm in the
     base frame [m/s], whatever the prediction says (rough: heave 0.45 m/s, roll 0.05 m/s at the head, surge
-    0.09 m/s).
+    0.09 m/s); ``reserve_sigma_factor``: k times the filter's velocity and acceleration 1-sigma carried
+    over the brake added to that drift (0: not added; the filter's white-jerk noise is tuned to follow a
+    rough sea, and k = 1 refuses moderate and rough runs that place cleanly without it).
     """
 
     dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
@@ -167,6 +169,7 @@ class LoopConfig(Checked):
     look_min_shift_m: float = setting(0.1, gt=0.0, le=2.0, unit="m")
     head_jerk_mps3: float = setting(0.5, ge=0.0, le=100.0, unit="m/s^3")
     head_speed_mps: float = setting(0.6, gt=0.0, le=10.0, unit="m/s")
+    reserve_sigma_factor: float = setting(0.0, ge=0.0, le=10.0)
 
     def __post_init__(self) -> None:
         super().__post_init__()

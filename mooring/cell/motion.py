@@ -365,16 +365,20 @@ class OnlinePlacement:
     def _drift(self, pred: Prediction | None, t_s: np.ndarray) -> ObstacleDrift:
         """Where the bollard (and the quay with it) goes at the times ``t_s`` (m,) [s] from now: its
         predicted translation ``v t + a t^2 / 2`` and, in any direction, the jerk bound's ``j t^3 / 6``
-        (how far a sea with that jerk can leave the constant-acceleration prediction) and the axis' tilt at
-        the bollard's height; at most ``head_speed_mps`` t. Before a track: standing (the nominal cell).
-
-        The filter's rate uncertainty is not added: its white-jerk noise is tuned to follow a rough sea, and
-        1 sigma of it refused moderate seed 9 and four rough seeds that place cleanly without it."""
+        (how far a sea with that jerk can leave the constant-acceleration prediction), the axis' tilt at
+        the bollard's height and ``reserve_sigma_factor`` times the filter's rate uncertainty carried over
+        t (default 0: see ``LoopConfig``); at most ``head_speed_mps`` t. Before a track: standing (the
+        nominal cell)."""
         if pred is None:
             return ObstacleDrift.standing(len(t_s))
         shift = t_s[:, None] * pred.v_base + 0.5 * t_s[:, None] ** 2 * pred.a_base
         tilt = float(np.linalg.norm(pred.up_rate_base)) * self.bollard.height_m
         margin = self.loop.head_jerk_mps3 * t_s**3 / 6.0 + tilt * t_s
+        k = self.loop.reserve_sigma_factor
+        if k > 0.0:
+            sigma_v = float(np.sqrt(max(float(np.linalg.eigvalsh(pred.P_vel).max()), 0.0)))
+            sigma_a = float(np.sqrt(max(float(np.linalg.eigvalsh(pred.P_acc).max()), 0.0)))
+            margin = margin + k * (sigma_v * t_s + 0.5 * sigma_a * t_s**2)
         return ObstacleDrift(shift, margin, self.loop.head_speed_mps * t_s)
 
     def look(self, q_frame: np.ndarray, shift_base: np.ndarray) -> bool:

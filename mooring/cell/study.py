@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 
 from mooring.cell.config import SEA_STATES, replace, sea_state
+from mooring.config import ConfigFileError
 from mooring.outputs import OutputError, OutputFile, Outputs
-from perception.parallel import ClusterError, map_tasks
+from perception.parallel import ClusterError, map_tasks, per_process
 
 
 @dataclass(frozen=True)
@@ -44,16 +45,20 @@ class Row:
     time_to_place_s: float | None
 
 
-_APP: Any = None
+@dataclass(frozen=True)
+class _App:
+    """Builds the pipeline of the site file ``config`` (None: the default), once per worker process."""
 
+    config: str | None
 
-def _app() -> Any:
-    global _APP  # one pipeline per worker process (templates, numba warm-up)
-    if _APP is None:
+    def __call__(self) -> Any:
         from mooring.pipeline import MooringPipeline
 
-        _APP = MooringPipeline.from_config()
-    return _APP
+        return MooringPipeline.from_config(self.config)
+
+
+def _app(config: str | None = None) -> Any:
+    return per_process(_App(config))
 
 
 def _path_relative(app: Any, t: np.ndarray, q: np.ndarray, truth: Any, stop: int | None) -> list[list[float]]:
@@ -69,7 +74,9 @@ def _path_relative(app: Any, t: np.ndarray, q: np.ndarray, truth: Any, stop: int
     return np.column_stack([h, off]).tolist()
 
 
-def run_one(sea: str, seed: int, method: str, keep_path: bool = False) -> tuple[list[Row], dict[str, Any]]:
+def run_one(
+    sea: str, seed: int, method: str, keep_path: bool = False, config: str | None = None
+) -> tuple[list[Row], dict[str, Any]]:
     """Loop and static plan for one sea state and seed."""
     from mooring.cell.attempts import (
         judge_loop,
@@ -82,7 +89,7 @@ def run_one(sea: str, seed: int, method: str, keep_path: bool = False) -> tuple[
     )
     from mooring.cell.log import samples_t_q
 
-    app = _app()
+    app = _app(config)
     loop = replace(app.config.cell.loop, frame_rate_hz=sea_state(sea).sensor_rate_hz)
     world = sim_world(app, motion_for(sea_state(sea), seed), loop, seed)
     tracker = app.config.cell.tracker
@@ -137,7 +144,7 @@ def run_one(sea: str, seed: int, method: str, keep_path: bool = False) -> tuple[
     return rows, paths
 
 
-def _job(args: tuple[str, int, str, bool]) -> tuple[list[Row], dict[str, Any]]:
+def _job(args: tuple[str, int, str, bool, str | None]) -> tuple[list[Row], dict[str, Any]]:
     return run_one(*args)
 
 
@@ -212,6 +219,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--method", default="3dfm")
     p.add_argument("--out", default="out/cell_study")
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--config", default=None, help="site configuration (default config/mooring.toml)")
     p.add_argument("--scheduler", help="a Dask scheduler address (runs the jobs there)")
     args = p.parse_args(argv)
     for s in args.sea_states:
@@ -227,6 +235,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.method not in ("mfcm", "3dfm"):
         print(f"mooring.cell.study: --method {args.method!r} is not mfcm or 3dfm.", file=sys.stderr)
         return 2
+    try:  # the site file is read (and refused) here, before any attempt
+        _app(args.config)
+    except ConfigFileError as exc:
+        print(f"mooring.cell.study: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         print(f"mooring.cell.study: --out {out} is a file, not a folder.", file=sys.stderr)
@@ -240,7 +253,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"mooring.cell.study: --out {out} cannot be made ({(exc.strerror or str(exc)).lower()})", file=sys.stderr)
         return 2
-    jobs = [(s, k, args.method, s == "moderate" and k == 0) for s in args.sea_states for k in range(args.seeds)]
+    jobs = [
+        (s, k, args.method, s == "moderate" and k == 0, args.config) for s in args.sea_states for k in range(args.seeds)
+    ]
     with outputs:
         try:  # the perception study's path: local processes, or the tasks on a Dask cluster
             results = map_tasks(_job, jobs, scheduler=args.scheduler, workers=args.workers, desc="attempts")
@@ -256,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
         _file(outputs, out / "results.csv").commit(table.getvalue())
         summary = summarise(rows)
         _file(outputs, out / "summary.json").commit(json.dumps(summary, indent=1))
-        app = _app()
+        app = _app(args.config)
         png = _file(outputs, out / "study.png")
         figure(summary, paths, app.config.planning.eye_radius_m - app.geometry.head_radius_m, png.temporary_path)
         png.commit_written()

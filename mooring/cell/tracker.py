@@ -138,6 +138,8 @@ class Prediction:
     age_s: float
     up_rate_base: np.ndarray = field(default_factory=lambda: np.zeros(3))
     a_base: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    P_vel: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # velocity covariance [m^2/s^2]
+    P_acc: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))  # acceleration covariance [m^2/s^4]
 
     def sigma_across_m(self) -> float:
         """The largest 1-sigma [m] of the head top across its axis (what the eye's margin must absorb)."""
@@ -227,4 +229,6 @@ class BollardTracker:
             age_s=float(t_s) - self.position.t_s,
             up_rate_base=up_rate,
             a_base=x[6:9] if self.position.order == 2 else np.zeros(3),
+            P_vel=P[3:6, 3:6],
+            P_acc=P[6:9, 6:9] if self.position.order == 2 else np.zeros((3, 3)),
         )
