@@ -26,6 +26,7 @@ from mooring.cell.frames import (
     Processed,
     WorkerPerception,
 )
+from mooring.cell.motion import REST_TOL
 from mooring.cell.run import CellLoop, SimSource
 from mooring.cell.worker import ProcessPerception, SimRecipe, WorkerRecipe
 from mooring.pipeline import MooringPipeline
@@ -191,8 +192,9 @@ def test_a_worker_dying_mid_attempt_aborts_it_with_the_reason_and_the_arm_return
     assert result.outcome.outcome == "aborted" and result.outcome.release_index is None
     assert result.outcome.reason is not None and "the perception worker failed" in result.outcome.reason
     assert "died (exit code -9)" in result.outcome.reason
-    assert cell.placement.phase == "done"  # back at rest
-    assert np.abs(result.samples[-1].qd).max() < 1e-9  # [rad/s]
+    assert cell.placement.phase == "done"  # back at rest, by the return's own criterion
+    assert np.abs(result.samples[-1].q - cell.placement.q_home).max() < REST_TOL  # [rad]
+    assert np.abs(result.samples[-1].qd).max() < REST_TOL  # [rad/s] (a stop, not a return, ends at 1e-9)
     assert not worker.process.is_alive()
 
 

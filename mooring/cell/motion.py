@@ -62,6 +62,7 @@ _SPEED_MATCH_MPS = 0.03  # the eye's speed relative to the hover point to count 
 _BRAKE_SAMPLES = 24  # instants of each candidate's braking profile that bound its joint reach
 _NO_BRAKE = 1e6  # the reach [rad] and travel [m] assumed when Ruckig gives no brake (finite: 0 * inf is NaN)
 _LEAVING = ("retreat", "lift", "return")  # phases moving away from the head
+REST_TOL = 1e-6  # the return is over when every joint is this close [rad] and this slow [rad/s]
 _IK_HOLD_S = 0.2  # how long a target may stay without an IK solution before the loop aborts [s]
 
 
@@ -517,7 +518,7 @@ class OnlinePlacement:
         c2 = time.perf_counter()
         new = self._checked(new, pred, t_next)
         self.stage_s["ruckig"], self.stage_s["checks"] = c2 - c1, time.perf_counter() - c2
-        if self.phase == "return" and np.abs(new[0] - self.q_home).max() < 1e-6 and np.abs(new[1]).max() < 1e-6:
+        if self.phase == "return" and np.abs(new[0] - self.q_home).max() < REST_TOL and np.abs(new[1]).max() < REST_TOL:
             self._set_phase("done")
             if self.result.outcome is None:
                 self.result.outcome = "placed"
