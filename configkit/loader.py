@@ -23,7 +23,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     """The parsed TOML file at ``path``.
 
     Refused with :class:`ConfigError` (naming the file): missing, not a regular file (a folder, a FIFO,
-    a device), larger than :data:`MAX_FILE_BYTES`, not UTF-8, not valid TOML.
+    a device), a symlink loop, larger than :data:`MAX_FILE_BYTES`, not UTF-8, not valid TOML, nested too
+    deeply for the parser's recursion.
     """
     path = Path(path)
     source = str(path)
@@ -50,6 +51,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("", None, f"the configuration file is not valid TOML ({exc})", source) from None
+    except RecursionError:  # arrays or inline tables nested hundreds deep: tomllib recurses once per level
+        raise ConfigError("", None, "the configuration file nests its values too deeply to be read", source) from None
 
 
 def load(cls: type[T], path: str | Path, table: str | None = None) -> T:

@@ -7,7 +7,7 @@
     [ik]           inverse kinematics                                              (robots' IkConfig)
     [planning]     the rope placement                                              (planning.config)
     [preview]      the Meshcat preview                                             (mooring.preview.config)
-    [controller]   the ABB controller link: EGM streaming, RAPID export            (mooring.controller.config)
+    [controller]   the ABB controller link: EGM streaming, RAPID export            (controller.config)
     [cell]         the closed loop on a moving ship: [cell.loop], [cell.tracker]   (mooring.cell.config)
 
 Each stage is handed its own section only. Defaults live in the sections' dataclasses (one place); the
@@ -33,8 +33,8 @@ from typing import Literal
 import configkit
 from configkit import Checked, ConfigError, setting
 from configkit.resources import default_site_config, resolve
+from controller.config import ControllerConfig
 from mooring.cell.config import CellConfig
-from mooring.controller.config import ControllerConfig
 from mooring.preview.config import PreviewConfig
 from perception.config import PerceptionConfig
 from planning.config import PlanningConfig

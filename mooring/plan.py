@@ -2,15 +2,15 @@
 
 A thin shell over :class:`mooring.pipeline.MooringPipeline`: parse the arguments, read the scan, run the
 pipeline, print a summary, write the JSON contract (``--json``) and the trajectory table (``--csv``),
-and exit with a code that says what happened (see :class:`mooring.errors.ExitCode`):
+and exit with a code that says what happened (see :class:`clikit.exits.ExitCode`):
 
     0 a verified plan was made        2 unreadable or invalid input (scan, joints, configuration, outputs)
     3 no bollard in the scan          4 the bollard was found but no safe plan exists
-    5 the controller link failed or refused (``--egm``; see :mod:`mooring.controller`)
+    5 the controller link failed or refused (``--egm``; see :mod:`controller`)
     130 interrupted (Ctrl-C) before a result was made
 
 Every refusal is one line on stderr, ``error: <sentence>``; no traceback. The output paths are checked
-before any work and written atomically (:mod:`mooring.outputs`).
+before any work and written atomically (:mod:`clikit.outputs`).
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from mooring.controller import cli as controller_cli
-from mooring.errors import ExitCode
+from clikit.exits import ExitCode
+from clikit.outputs import OutputError, Outputs
+from mooring import controller_link as controller_cli
 from mooring.export import joint_trajectory, trajectory_csv, trajectory_samples
 from mooring.joints_csv import JOINTS_FILE, JointsFileError, parse_joint_text, read_joints_csv
-from mooring.outputs import OutputError, Outputs
 from perception.evaluation.jsonable import jsonable
 from perception.io import InputFileError, clip, read_regular_file
 
@@ -281,7 +281,7 @@ def _run(args: argparse.Namespace) -> int:
         "--html": args.html,
         "--rapid": args.rapid,
     }
-    with Outputs(requested, inputs) as outputs:  # --rapid: checked here, written by mooring.controller
+    with Outputs(requested, inputs) as outputs:  # --rapid: checked here, written by controller
         return _plan(args, outputs)
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mooring.errors import ExitCode
+from clikit.exits import ExitCode
 from robots.robot import Robot
 
 _TRAILING_INT = re.compile(r"(\d+)$")

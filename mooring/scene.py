@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mooring.errors import ExitCode
+from clikit.exits import ExitCode
 from mooring.joints_csv import JOINTS_FILE, write_joints_csv
 from perception.model import BollardModel
 from perception.scan import Scan

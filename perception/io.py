@@ -29,6 +29,7 @@ from typing import BinaryIO
 import lzf
 import numpy as np
 
+from clikit.quote import QUOTE_CHARS, clip
 from perception.errors import PerceptionError
 from perception.scan import Scan, field_names
 
@@ -59,15 +60,7 @@ MAX_HEADER_BYTES = 65_536  # the header (comments included) must end within this
 MAX_HEADER_LINE = 4_096  # cap on one header line [characters]
 MAX_ASCII_BYTES = 128 * 1024 * 1024  # cap on an ASCII data block [bytes] (the dataset's: about 5 MB)
 MAX_INTEGER_DIGITS = 12  # WIDTH, HEIGHT, POINTS, SIZE, COUNT: plain ASCII digits, at most this many
-QUOTE_CHARS = 60  # text quoted from an input in a message is clipped to this many characters
 DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # plain ASCII decimal numbers
-
-
-def clip(text: str, limit: int = QUOTE_CHARS) -> str:
-    """``repr(text)``, clipped to about ``limit`` characters (for quoting untrusted input in a message)."""
-    if len(text) <= limit:
-        return repr(text)
-    return repr(text[:limit]) + f"... ({len(text)} characters)"
 
 
 def token(text: str, limit: int = 20) -> str:

@@ -1,6 +1,6 @@
 """``python -m mooring.cell --egm``: the closed loop stepped by the controller's cycles, live.
 
-The loopback controller simulator (``python -m mooring.controller.sim``) runs as a separate process, as a
+The loopback controller simulator (``python -m controller.sim``) runs as a separate process, as a
 controller is; the cell binds port 0 on 127.0.0.1 and starts it once bound. Each run takes the attempt's
 real time (about 6 s). Asserted: behaviour (outcomes, exit codes, the streamed samples, the latency of a
 slow perception on the loop's clock, no cycle left unanswered for long), never wall-clock speed.
@@ -42,7 +42,7 @@ def live_main(
     def start_controller(address: tuple[str, int]) -> None:
         args = ["--sensor", f"{address[0]}:{address[1]}", "--start", start, "--record", str(record), "--max-s", "60"]
         args += [a for f in faults for a in ("--fault", f)]
-        procs.append(subprocess.Popen([sys.executable, "-m", "mooring.controller.sim", *args]))
+        procs.append(subprocess.Popen([sys.executable, "-m", "controller.sim", *args]))
 
     site = tmp_path / "site.toml"
     site.write_text(

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mooring.controller.config import ControllerConfig
-from mooring.controller.sim import IRB4600_Q_MAX_DEG, IRB4600_Q_MIN_DEG
+from controller.config import ControllerConfig
+from controller.sim import IRB4600_Q_MAX_DEG, IRB4600_Q_MIN_DEG
 from mooring.plan import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +50,7 @@ def test_plan_streams_to_the_simulator_in_two_processes(tmp_path: Path) -> None:
             pytest.fail(f"mooring.plan never listened: {plan.stderr.read() if plan.stderr else ''}")
         start = "deg:" + ",".join(f"{v:.9f}" for v in scan_joints_deg())
         sim = subprocess.run(
-            [sys.executable, "-m", "mooring.controller.sim", "--sensor", f"127.0.0.1:{port}", "--start", start,
+            [sys.executable, "-m", "controller.sim", "--sensor", f"127.0.0.1:{port}", "--start", start,
              "--record", str(tmp_path / "sim.json")],
             cwd=ROOT, capture_output=True, text=True, timeout=120,
         )  # fmt: skip

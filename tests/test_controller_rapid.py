@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mooring.controller.config import ControllerConfig
-from mooring.controller.errors import RapidExportError
-from mooring.controller.knots import decimate, polyline_deviation
-from mooring.controller.rapid import ToolFrame, write_program
-from mooring.controller.rapid_read import RapidParseError, compare, parse_module
+from controller.config import ControllerConfig
+from controller.errors import RapidExportError
+from controller.knots import decimate, polyline_deviation
+from controller.rapid import ToolFrame, write_program
+from controller.rapid_read import RapidParseError, compare, parse_module
 from mooring.plan import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,7 +108,7 @@ def test_the_module_has_the_controller_s_form(exported: tuple[int, str, dict]) -
 def test_rapid_read_prints_the_parse_back_figures(
     exported: tuple[int, str, dict], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from mooring.controller import rapid_read
+    from controller import rapid_read
 
     _, text, doc = exported
     (tmp_path / "m.mod").write_text(text)
@@ -147,9 +147,9 @@ def test_the_reader_refuses_what_the_writer_does_not_make(text: str) -> None:
 
 def test_the_controller_side_module_matches_the_sensor_s_settings(exported: tuple[int, str, dict]) -> None:
     """MooringEGM.mod (the controller's side) agrees with ControllerConfig, the simulator and the export."""
-    from mooring.controller.sim import SimConfig
+    from controller.sim import SimConfig
 
-    text = (ROOT / "mooring" / "controller" / "robotware" / "MooringEGM.mod").read_text()
+    text = (ROOT / "controller" / "robotware" / "MooringEGM.mod").read_text()
     const = dict(re.findall(r"CONST num (\w+) := ([-\d.]+);", text))
     cfg = ControllerConfig()
     assert float(const["sample_rate"]) == 1e3 * cfg.cycle_s
@@ -166,7 +166,7 @@ def test_the_controller_side_module_matches_the_sensor_s_settings(exported: tupl
 
 def test_a_refused_export_leaves_the_old_module_and_no_partial_file(tmp_path: Path, monkeypatch) -> None:
     """--rapid goes through the checked output file: written whole by rename, or not at all."""
-    import mooring.controller.cli as controller_cli
+    import mooring.controller_link as controller_cli
 
     target = tmp_path / "plan.mod"
     target.write_text("MODULE Old\nENDMODULE\n")

@@ -8,8 +8,8 @@ import struct
 import pytest
 
 from configkit import ConfigError
-from mooring.controller import egm_schema as egm
-from mooring.controller.config import ControllerConfig, parse_endpoint
+from controller import egm_schema as egm
+from controller.config import ControllerConfig, parse_endpoint
 
 
 def varint(n: int) -> bytes:

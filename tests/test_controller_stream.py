@@ -15,11 +15,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mooring.controller import egm_schema as egm
-from mooring.controller.bench import START_DEG
-from mooring.controller.config import ControllerConfig
-from mooring.controller.setpoints import Setpoints
-from mooring.controller.sim import (
+from controller import egm_schema as egm
+from controller.bench import START_DEG
+from controller.config import ControllerConfig
+from controller.setpoints import Setpoints
+from controller.sim import (
     IRB4600_Q_MAX_DEG,
     IRB4600_Q_MIN_DEG,
     IRB4600_V_MAX_DEG_S,
@@ -28,8 +28,8 @@ from mooring.controller.sim import (
     SimConfig,
     SimResult,
 )
-from mooring.controller.streamer import EgmStreamer
-from mooring.controller.supervision import StreamReport
+from controller.streamer import EgmStreamer
+from controller.supervision import StreamReport
 
 AMPLITUDE_DEG = np.array([10.0, 8.0, -8.0, 15.0, -10.0, 20.0])
 # Runs that must ride through use a 400 ms communication timeout: the simulator shares this process (and a
@@ -123,7 +123,7 @@ def test_nominal_stream_is_the_plan_one_setpoint_per_cycle(nominal: tuple[Setpoi
 
 def test_cycle_timing_rates(nominal: tuple[Setpoints, StreamReport, SimResult]) -> None:
     """Rates over the run, robust to a loaded machine (the figures themselves: ``python -m
-    mooring.controller.bench``). The controller's clock keeps 250 Hz on average (a late wake-up is caught up,
+    controller.bench``). The controller's clock keeps 250 Hz on average (a late wake-up is caught up,
     as a controller's clock would be); every controller cycle is accounted for as answered, late or lost;
     the sensor answers most cycles, and answers within a cycle."""
     _, report, sim = nominal

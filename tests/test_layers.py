@@ -1,10 +1,14 @@
-"""The stack's layering is one-way: perception < robots < planning < mooring.
+"""The stack's layering is one-way.
 
-perception imports none of robots/planning/mooring; robots none of planning/mooring; planning not mooring;
-mooring (the application) may import everything. Any other top-level package of the repo (a shared
-utility or resource package) sits below all four and imports none of them. Every import of every module is read with ``ast``
-(module level, inside functions, under ``TYPE_CHECKING``, relative ones resolved), so a lazy import
-inside a function cannot hide an upward arrow.
+    perception < robots < planning < mooring, and robots < controller < mooring
+
+perception imports none of the other layers; robots only perception; planning perception and robots;
+controller (the ABB controller interface: EGM, RAPID, the loopback simulator) only robots, so any ABB user
+can take it without the mooring task, and neither perception nor planning may import it; mooring (the
+application) may import everything. Any other top-level package of the repo (a shared utility or resource
+package: configkit, clikit) sits below all of them and imports none of them. Every import of every module
+is read with ``ast`` (module level, inside functions, under ``TYPE_CHECKING``, relative ones resolved), so
+a lazy import inside a function cannot hide an upward arrow.
 """
 
 from __future__ import annotations
@@ -15,7 +19,14 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-RANK = {"perception": 0, "robots": 1, "planning": 2, "mooring": 3}
+MAY_IMPORT: dict[str, frozenset[str]] = {  # each layer: the other layers it may import
+    "perception": frozenset(),
+    "robots": frozenset({"perception"}),
+    "planning": frozenset({"perception", "robots"}),
+    "controller": frozenset({"robots"}),
+    "mooring": frozenset({"perception", "robots", "planning", "controller"}),
+}
+BASE = "<base>"  # the shared packages below every layer
 
 
 def _module_name(path: Path) -> str:
@@ -45,37 +56,51 @@ def imported_modules(path: Path) -> list[tuple[int, str]]:
 
 def base_packages() -> list[str]:
     """The repo's other top-level packages (shared utilities, bundled resources): below every layer."""
-    return sorted(p.parent.name for p in REPO.glob("*/__init__.py") if p.parent.name not in {*RANK, "tests"})
+    return sorted(p.parent.name for p in REPO.glob("*/__init__.py") if p.parent.name not in {*MAY_IMPORT, "tests"})
 
 
-def _rank(package: str) -> int | None:
-    return RANK.get(package, -1 if package in base_packages() else None)
+def _layer(package: str) -> str | None:
+    """The layer of a top-level package: its own name, :data:`BASE`, or None (a library)."""
+    return package if package in MAY_IMPORT else BASE if package in base_packages() else None
 
 
 def upward_imports(path: Path) -> list[str]:
-    """Imports in ``path`` of a package of a higher layer than the file's own, as ``file:line: module``."""
-    own = _rank(_module_name(path).split(".")[0])
+    """Imports in ``path`` of a layer that the file's own layer may not import, as ``file:line: module``."""
+    own = _layer(_module_name(path).split(".")[0])
     assert own is not None, path
+    allowed = MAY_IMPORT.get(own, frozenset())
     found = []
     for line, module in imported_modules(path):
-        theirs = _rank(module.split(".")[0])
-        if theirs is not None and theirs > own:
+        theirs = _layer(module.split(".")[0])
+        if theirs is not None and theirs != BASE and theirs != own and theirs not in allowed:
             found.append(f"{path.relative_to(REPO)}:{line}: imports {module}")
     return found
 
 
 def _package_files() -> list[Path]:
-    return sorted(p for package in RANK for p in (REPO / package).rglob("*.py"))
+    return sorted(p for package in MAY_IMPORT for p in (REPO / package).rglob("*.py"))
 
 
 def test_every_layer_package_is_scanned() -> None:
     files = _package_files()
-    for package in RANK:
+    for package in MAY_IMPORT:
         assert any(_module_name(p).split(".")[0] == package for p in files), package
     assert len(files) > 50  # the whole tree, not an empty glob
+    assert {"clikit", "configkit"} <= set(base_packages())
 
 
-@pytest.mark.parametrize("package", [*RANK, *base_packages()])
+def test_the_controller_stands_alone() -> None:
+    """The ABB controller interface imports only robots and the shared packages (and libraries); the layers
+    below it do not know it exists."""
+    assert MAY_IMPORT["controller"] == {"robots"}
+    for layer in ("perception", "robots", "planning"):
+        assert "controller" not in MAY_IMPORT[layer]
+    imported = {m.split(".")[0] for p in (REPO / "controller").rglob("*.py") for _, m in imported_modules(p)}
+    assert imported & {*MAY_IMPORT, *base_packages()} <= {"controller", "robots", *base_packages()}
+    assert "robots" in imported  # the check reads real imports (the tool frame comes from robots' kinematics)
+
+
+@pytest.mark.parametrize("package", [*MAY_IMPORT, *base_packages()])
 def test_no_package_imports_a_higher_layer(package: str) -> None:
     violations = [v for p in sorted((REPO / package).rglob("*.py")) for v in upward_imports(p)]
     assert violations == [], "upward imports:\n" + "\n".join(violations)
@@ -105,3 +130,11 @@ def test_the_checker_sees_upward_imports(tmp_path: Path, monkeypatch: pytest.Mon
     relative.mkdir(parents=True)
     (relative / "x.py").write_text("from ..pipeline import MooringPipeline\nfrom ...planning import types\n")
     assert [m for _, m in imported_modules(relative / "x.py")] == ["mooring.pipeline", "planning"]
+    controller_dir = tmp_path / "controller"  # beside planning, above robots: neither may import the other
+    controller_dir.mkdir()
+    (controller_dir / "x.py").write_text("from robots.kinematics import Kinematics\nfrom planning import task\n")
+    assert upward_imports(controller_dir / "x.py") == ["controller/x.py:2: imports planning"]
+    planning_dir = tmp_path / "planning"
+    planning_dir.mkdir()
+    (planning_dir / "y.py").write_text("import robots\nimport controller.rapid\n")
+    assert upward_imports(planning_dir / "y.py") == ["planning/y.py:2: imports controller.rapid"]

@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from clikit.exits import ExitCode
+from clikit.outputs import Outputs
 from mooring.cell.config import replace, sea_state
 from mooring.cell.errors import CellError
-from mooring.errors import ExitCode
-from mooring.outputs import Outputs
 from mooring.preview.errors import PreviewError
 from robots.errors import RobotError
 
@@ -39,7 +39,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default=None, help="the arm (robots/<name>; default the site's), as for mooring.plan")
     p.add_argument("--cell", default=None, help="the cell (robots/cells/<name>; default the arm's own)")
     p.add_argument("--json", dest="json_out", help="write the log here")
-    p.add_argument("--egm", help="[HOST:]PORT: stream the setpoints over EGM (mooring.controller; default: a dry run)")
+    p.add_argument("--egm", help="[HOST:]PORT: stream the setpoints over EGM (controller; default: a dry run)")
     p.add_argument("--full-frame", action="store_true", help="wait for whole sweeps instead of the azimuth window")
     p.add_argument("--frame-rate", type=float, default=None, help="lidar sweeps per second (default: [cell.loop])")
     p.add_argument("--preview", action="store_true", help="serve the run's animation on 127.0.0.1 until Ctrl-C")

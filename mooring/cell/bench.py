@@ -7,7 +7,7 @@
 
 ``--live``: the whole cell (simulated lidar, perception in its worker process or, with ``--worker
 thread``, on a worker thread, tracker, motion) stepped by
-the loopback controller simulator over EGM (``mooring.controller.sim`` in its own process, as a
+the loopback controller simulator over EGM (``controller.sim`` in its own process, as a
 controller is), and prints the answer time per cycle (the EgmRobot's receipt to the EgmSensor's send, the
 loop's step included), the step alone, the controller's period, the late and lost cycles and the frames'
 latency (last column used -> first setpoint reflecting it) on the loop's clock. Each attempt runs in
@@ -92,7 +92,7 @@ def live_run(sea: str, seed: int, worker: LiveWorker = "process", nice: int | No
         cmd = [
             sys.executable,
             "-m",
-            "mooring.controller.sim",
+            "controller.sim",
             "--sensor",
             f"{address[0]}:{address[1]}",
             "--start",

@@ -1,6 +1,6 @@
 """The live cell: the closed loop stepped by the controller's EGM cycles (``--egm``).
 
-:class:`CellFeed` is the closed loop as the EGM streamer's :class:`~mooring.controller.setpoints.SampleFeed`:
+:class:`CellFeed` is the closed loop as the EGM streamer's :class:`~controller.setpoints.SampleFeed`:
 every answered ``EgmRobot`` asks it for one sample, and it steps the :class:`~mooring.cell.run.CellLoop`
 once, so the loop's clock is the controller's count of answered cycles times 4 ms (a lost or late cycle
 delays the loop, it never skips a sample). Sample 0 is the start state (the arm must stand there: the
@@ -34,6 +34,9 @@ from typing import Literal
 
 import numpy as np
 
+from controller.config import ControllerConfig
+from controller.streamer import EgmStreamer
+from controller.supervision import StreamReport
 from mooring.cell.attempts import SimWorld
 from mooring.cell.config import LoopConfig, TrackerConfig
 from mooring.cell.frames import Perception
@@ -41,9 +44,6 @@ from mooring.cell.motion import Outcome
 from mooring.cell.run import CellLoop, FrameSource, RunResult, SimSource
 from mooring.cell.sources import RecordedSource
 from mooring.cell.worker import ProcessPerception, RecordedRecipe, SimRecipe, WorkerRecipe
-from mooring.controller.config import ControllerConfig
-from mooring.controller.streamer import EgmStreamer
-from mooring.controller.supervision import StreamReport
 from mooring.pipeline import MooringPipeline
 
 Bound = Callable[[tuple[str, int]], None]

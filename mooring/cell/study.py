@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
+from clikit.outputs import OutputError, OutputFile, Outputs
 from mooring.cell.config import SEA_STATES, replace, sea_state
 from mooring.config import ConfigFileError
-from mooring.outputs import OutputError, OutputFile, Outputs
 from perception.parallel import ClusterError, map_tasks, per_process
 
 

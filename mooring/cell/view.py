@@ -16,8 +16,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from mooring.errors import ExitCode
-from mooring.outputs import OutputError, OutputFile, Outputs
+from clikit.exits import ExitCode
+from clikit.outputs import OutputError, OutputFile, Outputs
 from mooring.pipeline import MooringPipeline
 from mooring.preview.errors import PreviewError, SceneError
 

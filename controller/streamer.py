@@ -7,7 +7,7 @@
 controller's: a lost or late cycle delays the plan and never makes it skip ahead, and after a silence it
 resumes from the next sample, never with a jump. It always reads the socket to the newest queued message.
 After the last sample it holds the final point until the feedback converges. The samples come from a
-:class:`~mooring.controller.setpoints.SampleFeed`: a finished plan (``Setpoints``) or a closed loop that
+:class:`~controller.setpoints.SampleFeed`: a finished plan (``Setpoints``) or a closed loop that
 computes each sample when the controller's cycle asks for it (``mooring.cell``: its length is then not
 known up front, ``samples_total`` is None); every check above holds for both.
 
@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from mooring.controller import egm_schema as egm
-from mooring.controller.config import ControllerConfig
-from mooring.controller.errors import LinkError
-from mooring.controller.setpoints import SampleFeed, Setpoints
-from mooring.controller.supervision import StreamReport, TrackingMonitor, feedback_deg, state_error
+from controller import egm_schema as egm
+from controller.config import ControllerConfig
+from controller.errors import LinkError
+from controller.setpoints import SampleFeed, Setpoints
+from controller.supervision import StreamReport, TrackingMonitor, feedback_deg, state_error
 
 _HALF = 1 << 31
 _MOD = 1 << 32

@@ -16,7 +16,7 @@ import tempfile
 from pathlib import Path
 from types import TracebackType
 
-from perception.io import clip
+from clikit.quote import clip
 
 
 class OutputError(ValueError):

@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from mooring.controller import egm_schema as egm
-from mooring.controller.errors import LinkError
+from controller import egm_schema as egm
+from controller.errors import LinkError
 
 _MOTORS = {0: "undefined", 1: "on", 2: "off"}
 _MCI = {0: "undefined", 1: "error", 2: "stopped", 3: "running"}

@@ -16,7 +16,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from mooring.controller.errors import RapidExportError
+from controller.errors import RapidExportError
 
 
 def segment_deviation(q_deg: np.ndarray, a: int, b: int) -> np.ndarray:

@@ -11,7 +11,7 @@ from typing import Protocol
 
 import numpy as np
 
-from mooring.controller.errors import ControllerError
+from controller.errors import ControllerError
 
 
 class SetpointOutOfLimits(ControllerError):
@@ -63,7 +63,7 @@ class Setpoints:
 
 
 class SampleFeed(Protocol):
-    """Where :class:`~mooring.controller.streamer.EgmStreamer` takes its setpoints from, one per answered
+    """Where :class:`~controller.streamer.EgmStreamer` takes its setpoints from, one per answered
     controller cycle.
 
     ``nq`` joints, the period ``dt_s`` [s] between samples (must equal the controller's cycle), the

@@ -2,7 +2,7 @@
 
 The module holds the gripper's ``tooldata`` (TCP from the robot's configuration, load from
 ``ControllerConfig``) and ``PROC main()``: a first ``MoveAbsJ`` to the plan's start at a slow speed, then one
-``MoveAbsJ ... \\T:=`` per knot (see :mod:`mooring.controller.knots`) so each move takes the plan's time,
+``MoveAbsJ ... \\T:=`` per knot (see :mod:`controller.knots`) so each move takes the plan's time,
 fly-by zones between knots and ``fine`` on the last. Jointtargets are in degrees, with ``9E9`` for the six
 unused external axes. The output depends only on its inputs (no date), so the same plan gives the same file.
 """
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mooring.controller.config import ControllerConfig
-from mooring.controller.knots import decimate, polyline_deviation, standstill_bounds
+from controller.config import ControllerConfig
+from controller.knots import decimate, polyline_deviation, standstill_bounds
 
 EXTERNAL_UNUSED = "[9E9,9E9,9E9,9E9,9E9,9E9]"
 # Jointtargets are written to 1e-4 deg: the knots are chosen within the bound less this margin, so the

@@ -1,4 +1,4 @@
-"""A loopback ABB controller for tests and for users without a robot: ``python -m mooring.controller.sim``.
+"""A loopback ABB controller for tests and for users without a robot: ``python -m controller.sim``.
 
 It plays the controller's side of an EGM joint session: every 4 ms it sends an ``EgmRobot`` (seqno from 0,
 ``tm`` [ms], feedback joints [deg], motors, MCI and RAPID state, convergence) to the sensor's address, and
@@ -9,8 +9,8 @@ When the feedback stays within ``cond_band_deg`` of the reference for ``cond_tim
 ``mciConvergenceMet`` and ends the motion (RAPID's ``EGMRunJoint \\CondTime``); a sensor silent for
 ``comm_timeout_s`` ends it too (``EGMSetupUC \\CommTimeout``). :class:`Faults` injects what a real link does.
 
-    python -m mooring.controller.sim --sensor 127.0.0.1:6510 --start-json out/plan.json
-    python -m mooring.controller.sim --sensor 6510 --start deg:0,-12.7,27.6,0,75.1,90 --fault loss=0.02
+    python -m controller.sim --sensor 127.0.0.1:6510 --start-json out/plan.json
+    python -m controller.sim --sensor 6510 --start deg:0,-12.7,27.6,0,75.1,90 --fault loss=0.02
 """
 
 from __future__ import annotations
@@ -31,9 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from mooring.controller import egm_schema as egm
-from mooring.controller.config import parse_endpoint
-from mooring.controller.supervision import stats_ms
+from clikit.exits import ExitCode
+from clikit.outputs import OutputError, OutputFile
+from controller import egm_schema as egm
+from controller.config import parse_endpoint
+from controller.supervision import stats_ms
 
 # IRB 4600-60/2.05 (abb-arm-facts.md): position limits [deg] and datasheet maximum speeds [deg/s]
 IRB4600_Q_MIN_DEG = (-180.0, -90.0, -180.0, -400.0, -125.0, -400.0)
@@ -333,7 +335,7 @@ def start_from(args: argparse.Namespace) -> tuple[float, ...]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mooring.controller.sim", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m controller.sim", description=__doc__.split("\n")[0])
     ap.add_argument("--sensor", required=True, help="[HOST:]PORT where the EGM sensor listens (host 127.0.0.1)")
     group = ap.add_mutually_exclusive_group(required=True)
     group.add_argument("--start", help="the arm's start joints: 'q1,...' [rad] or 'deg:a1,...'")
@@ -342,14 +344,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--record", type=Path, help="write the received setpoints and the feedback here (JSON)")
     ap.add_argument("--max-s", type=float, default=120.0, help="end after this long [s]")
     args = ap.parse_args(argv)
+    record: OutputFile | None = None
     try:
+        record = OutputFile("--record", args.record) if args.record else None  # checked before the run
         sensor = parse_endpoint(args.sensor, "127.0.0.1")
         faults = Faults(**{k: v for text in args.fault for k, v in parse_fault(text).items()})
         start = start_from(args)
         sim = ControllerSim(SimConfig(sensor=sensor, start_deg=start, max_s=args.max_s), faults)
-    except (ValueError, KeyError, OSError, TypeError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except (RecursionError, ValueError, KeyError, OSError, TypeError) as exc:  # OutputError is a ValueError
+        if record is not None:
+            record.discard()
+        deep = isinstance(exc, RecursionError)
+        print(
+            f"error: --start-json {args.start_json} is nested too deeply to be a plan." if deep else f"error: {exc}",
+            file=sys.stderr,
+        )
+        return int(ExitCode.BAD_INPUT)
     print(
         f"sim      EGM controller on {sim.sock.getsockname()[0]}:{sim.sock.getsockname()[1]} -> sensor "
         f"{sensor[0]}:{sensor[1]}, start {', '.join(f'{v:.2f}' for v in start)} deg",
@@ -358,6 +368,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         res = sim.run()
     except KeyboardInterrupt:
+        if record is not None:
+            record.discard()
         return 0
     s = res.summary()
     why = {
@@ -376,9 +388,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"timing   period p50/p99/max {p['p50']:.3f}/{p['p99']:.3f}/{p['max']:.3f} ms; round trip "
             f"{r['p50']:.3f}/{r['p99']:.3f}/{r['max']:.3f} ms"
         )
-    if args.record:
-        args.record.parent.mkdir(parents=True, exist_ok=True)
-        args.record.write_text(json.dumps({**s, "received": res.received, "feedback_deg": res.feedback_deg}))
+    if record is not None:
+        try:
+            record.commit(json.dumps({**s, "received": res.received, "feedback_deg": res.feedback_deg}))
+        except OutputError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return int(ExitCode.BAD_INPUT)
     return 0
 
 

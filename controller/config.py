@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from configkit import Checked, setting
-from mooring.controller.errors import ControllerConfigError
+from controller.errors import ControllerConfigError
 
 SPEEDS = (
     "v5", "v10", "v20", "v30", "v40", "v50", "v60", "v80", "v100", "v150", "v200", "v300", "v400", "v500",
@@ -47,7 +47,7 @@ class ControllerConfig(Checked):
     RAPID export:
       ``rapid_max_deviation_deg``: largest joint-space (Euclidean, degrees) distance of any 4 ms sample from
       the piecewise-linear path through the knots, and from that path's constant-speed point at the
-      sample's time (see :mod:`mooring.controller.knots`); ``rapid_min_segment_s`` the shortest move [s];
+      sample's time (see :mod:`controller.knots`); ``rapid_min_segment_s`` the shortest move [s];
       ``rapid_zone`` fly-by zone between knots; ``rapid_speed`` the speeddata the ``\\T`` moves carry;
       ``rapid_start_speed`` the first move to the plan's start; ``module_name``, ``tool_name`` identifiers.
     The tool (the rope gripper; the TCP comes from the robot's configuration):

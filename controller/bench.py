@@ -1,4 +1,4 @@
-"""Cycle timing of the EGM link on this machine: ``python -m mooring.controller.bench [--seconds 5]``.
+"""Cycle timing of the EGM link on this machine: ``python -m controller.bench [--seconds 5]``.
 
 Streams a smooth synthetic plan (all six joints, within the IRB 4600's limits) to the loopback simulator
 running as a separate process, as a controller is, and prints p50/p99/max of the cycle period (the
@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mooring.controller.config import ControllerConfig
-from mooring.controller.setpoints import Setpoints
-from mooring.controller.streamer import EgmStreamer
-from mooring.controller.supervision import stats_ms
+from controller.config import ControllerConfig
+from controller.setpoints import Setpoints
+from controller.streamer import EgmStreamer
+from controller.supervision import stats_ms
 
 START_DEG = np.array([0.0, -12.7, 27.6, 0.0, 75.1, 90.0])  # the observation pose of robots/abb_irb4600
 
@@ -47,7 +47,7 @@ def _fmt(name: str, st: dict) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mooring.controller.bench", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m controller.bench", description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="plan duration [s] (default 5, like a mooring plan)")
     args = ap.parse_args(argv)
     if not 0.1 <= args.seconds <= 600:
@@ -60,7 +60,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         record = Path(tmp) / "sim.json"
         start = "deg:" + ",".join(f"{v:.6f}" for v in plan.q_deg[0])
         sim = subprocess.Popen(
-            [sys.executable, "-m", "mooring.controller.sim", "--sensor", f"{host}:{port}", "--start", start,
+            [sys.executable, "-m", "controller.sim", "--sensor", f"{host}:{port}", "--start", start,
              "--record", str(record)],
             stdout=subprocess.DEVNULL,
         )  # fmt: skip

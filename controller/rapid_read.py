@@ -1,8 +1,8 @@
-"""Read a RAPID module written by :mod:`mooring.controller.rapid` back: the tool and every MoveAbsJ.
+"""Read a RAPID module written by :mod:`controller.rapid` back: the tool and every MoveAbsJ.
 
 A strict reader of the subset the writer produces (it refuses what it does not understand, naming the
 line), so tests and users can check a module against the plan it came from:
-``python -m mooring.controller.rapid_read OUT.mod --plan PLAN.json`` prints the parse-back figures.
+``python -m controller.rapid_read OUT.mod --plan PLAN.json`` prints the parse-back figures.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from clikit.exits import ExitCode
 
 _NUM = r"[-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?"
 _MOVE = re.compile(
@@ -156,7 +158,7 @@ def compare(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mooring.controller.rapid_read", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m controller.rapid_read", description=__doc__.split("\n")[0])
     ap.add_argument("module", type=Path, help="a RAPID module written by mooring.plan --rapid")
     ap.add_argument("--plan", type=Path, required=True, help="the JSON output of the same plan (--json)")
     args = ap.parse_args(argv)
@@ -165,9 +167,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         doc = json.loads(args.plan.read_text())
         t, q = np.array(doc["plan"]["t"], float), np.degrees(np.array(doc["plan"]["q"], float))
         robot_name = str(doc["robot"])
-    except (OSError, ValueError, KeyError) as exc:
+    except RecursionError:
+        print(f"error: the plan {args.plan} is nested too deeply to be a plan.", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
         print(f"error: cannot read the module or the plan: {exc}", file=sys.stderr)
-        return 2
+        return int(ExitCode.BAD_INPUT)
     import robots
 
     limits = robots.load(robot_name).limits

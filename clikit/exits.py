@@ -1,4 +1,4 @@
-"""The application's exit codes, one per kind of outcome (documented in the README).
+"""The exit codes of every command line of the stack, one per kind of outcome (README, "Exit codes").
 
 A bad input of any kind (scan, arguments, configuration and the files it names, joints, output paths) is
 ``BAD_INPUT``; ``INTERNAL`` is never returned on purpose (an uncaught exception exits 1 with its traceback).

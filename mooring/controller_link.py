@@ -1,4 +1,4 @@
-"""The controller's part of ``python -m mooring.plan``: the ``--rapid`` and ``--egm`` options.
+"""The controller link's part of ``python -m mooring.plan`` (the package :mod:`controller` does the work): the ``--rapid`` and ``--egm`` options.
 
 ``add_arguments`` declares them, ``config_from_args`` validates them before any work is done (a bad
 endpoint is the CLI's exit 2), and ``deliver`` runs after a verified plan: it writes the RAPID module and/or
@@ -16,15 +16,16 @@ from typing import Any
 
 import numpy as np
 
+from clikit.exits import ExitCode
+from clikit.outputs import OutputError, OutputFile
 from configkit import ConfigError
-from mooring.controller.config import ControllerConfig, parse_endpoint
-from mooring.controller.errors import ControllerConfigError, RapidExportError
-from mooring.controller.rapid import ToolFrame, plan_digest, write_program
-from mooring.controller.setpoints import SetpointOutOfLimits, Setpoints
-from mooring.controller.streamer import EgmStreamer
-from mooring.controller.supervision import StreamReport
-from mooring.errors import ExitCode
-from mooring.outputs import OutputError, OutputFile
+from controller.config import ControllerConfig, parse_endpoint
+from controller.errors import ControllerConfigError, RapidExportError
+from controller.rapid import plan_digest, write_program
+from controller.setpoints import SetpointOutOfLimits, Setpoints
+from controller.streamer import EgmStreamer
+from controller.supervision import StreamReport
+from controller.tool import tool_frame
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
@@ -75,21 +76,6 @@ class Delivery:
     message: str = ""
 
 
-def tool_frame(robot: Any) -> ToolFrame:
-    """The gripper's TCP (``robot.tcp_frame``) in the flange frame ``robot.tool_frame`` (ABB's tool0)."""
-    import pinocchio as pin
-
-    from robots.kinematics import Kinematics
-
-    kin = Kinematics(robot)
-    T = kin.placement(robot.q_observe, robot.tool_frame).inverse() * kin.placement(robot.q_observe, robot.tcp_frame)
-    x, y, z, w = (float(v) for v in pin.Quaternion(T.rotation).coeffs())
-    if w < 0:
-        x, y, z, w = -x, -y, -z, -w
-    xyz = tuple(float(v) for v in np.round(T.translation, 9))
-    return ToolFrame(xyz_m=(xyz[0], xyz[1], xyz[2]), quat_wxyz=(w, x, y, z))
-
-
 def _version() -> str:
     try:
         return metadata.version("mooring-stack")
@@ -132,7 +118,7 @@ def deliver(
 
 def _write_rapid(out: OutputFile, traj: Any, robot: Any, result: Any, cfg: ControllerConfig) -> None:
     made_by = [
-        f"Made by mooring-stack {_version()} (python -m mooring.plan --rapid, mooring.controller.rapid)",
+        f"Made by mooring-stack {_version()} (python -m mooring.plan --rapid, controller.rapid)",
         f"scene {result.scene}, method {result.method}, robot {robot.name}, plan sha256 "
         f"{plan_digest(traj.t, traj.q)}; tool {cfg.tool_name}: TCP {robot.tcp_frame} in {robot.tool_frame}",
     ]

@@ -1,6 +1,6 @@
 MODULE MooringEGM
     ! The controller's side of `python -m mooring.plan SCENE --egm [HOST:]PORT` (mooring-stack,
-    ! mooring.controller): one EGM joint-mode session in which the PC, the EGM "sensor", streams the verified
+    ! package controller): one EGM joint-mode session in which the PC, the EGM "sensor", streams the verified
     ! plan as one joint setpoint [deg] and speed reference [deg/s] per 4 ms controller cycle.
     !
     ! Controller configuration (RobotStudio: Controller > Configuration > Communication > Transmission
