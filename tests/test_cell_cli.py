@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -123,8 +124,21 @@ def _destaggered_row_major(scan: Scan, shift: tuple[int, ...]) -> np.ndarray:
     return out
 
 
+def _bag_writer(path: Path, storage: str) -> Any:
+    """A rosbag2 writer for ``storage``. rosbags 0.9.23 (which ouster-sdk 1.0.1 pins) writes SQLite3 bags only
+    (its ``Writer(path)``); 0.10+ also writes MCAP (``storage_plugin``). Both read either storage."""
+    import rosbags.rosbag2 as rosbag2
+
+    plugins = getattr(rosbag2, "StoragePlugin", None)
+    if plugins is None:
+        if storage == "mcap":
+            pytest.skip("the installed rosbags (0.9.23, pinned by ouster-sdk 1.0.1) cannot write MCAP bags")
+        return rosbag2.Writer(path)
+    plugin = plugins.MCAP if storage == "mcap" else plugins.SQLITE3
+    return rosbag2.Writer(path, version=9, storage_plugin=plugin)  # type: ignore[call-arg]
+
+
 def _write_bag(path: Path, scans: list[Scan], q: np.ndarray, storage: str) -> None:
-    from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     ts = get_typestore(Stores.ROS2_HUMBLE)
@@ -134,8 +148,7 @@ def _write_bag(path: Path, scans: list[Scan], q: np.ndarray, storage: str) -> No
     Header = ts.types["std_msgs/msg/Header"]
     Time = ts.types["builtin_interfaces/msg/Time"]
     kinds = {"<f4": 7, "<u4": 6, "<u2": 4, "|u1": 2}
-    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    with Writer(path, version=9, storage_plugin=plugin) as writer:
+    with _bag_writer(path, storage) as writer:
         c_pts = writer.add_connection("/ouster/points", PointCloud2.__msgtype__, typestore=ts)
         c_js = writer.add_connection("/joint_states", JointState.__msgtype__, typestore=ts)
         t0 = 50.0
@@ -168,7 +181,7 @@ def test_ros2_bag_is_read_and_tracked(tmp_path: Path, frames: list[Scan], storag
     assert source.rate_hz == pytest.approx(10.0)
     scan = source.frames[0].load()
     assert scan.order == "row-major" and (scan.height, scan.width) == (64, 1024)
-    if storage == "mcap":  # the whole loop once (the other storage only differs in the reader)
+    if storage == "sqlite3":  # the whole loop once (the other storage only differs in the reader)
         out = tmp_path / "log.json"
         assert main(["--source", str(bag), "--method", "3dfm", "--json", str(out)]) == 4
         log = json.loads(out.read_text())
