@@ -1,0 +1,246 @@
+"""Lidar packets -> frames -> the project's organised ``Scan``.
+
+:class:`FrameAssembler` takes the lidar packets one at a time (the SDK's ``PacketFormat`` parses each:
+frame id, per-column measurement id, time stamp and status, the channel fields) and puts every column at
+its measurement id. A frame ends when all the columns of the metadata's column window are in (at once,
+not at the next frame's first packet) or when a packet of another frame comes. It is **complete** only
+if every column of the window came exactly once, in order, with a valid status; otherwise its
+``problems`` say what happened (columns missing, a packet duplicated, packets out of order, columns the
+sensor marked invalid), and it is never to be used as a complete frame.
+
+:func:`frame_scan` makes the ``Scan`` (the dataset's fields ``x y z intensity t reflectivity ring noise
+range`` and types, :data:`perception.sim.SCAN_DTYPE`; the dataset calls the ambient near-infrared
+counts ``noise``): HEIGHT = beams, WIDTH = columns, **destaggered** (a column is one azimuth, rows by
+beam), column-major as the dataset; x y z in the SDK's sensor frame (``XYZLut`` without extrinsics) [m],
+``range`` [mm], ``t`` the pixel's own column time [ns] since the frame's first column, ``intensity`` the
+SIGNAL photons (0 for profiles without SIGNAL), no return = ``0 0 0`` and range 0.
+:func:`to_lidar_frame` maps it into the project's ``lidar`` frame (one place).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from perception.ouster.errors import OusterPacketError
+from perception.ouster.meta import SensorMeta, layouts_of_size
+from perception.scan import Scan
+from perception.sim import SCAN_DTYPE
+
+LEGACY_VALID = 0xFFFFFFFF  # a valid column's status on the LEGACY profile (the newer profiles: bit 0)
+
+
+@dataclass
+class AssembledFrame:
+    """One frame's columns, staggered as the packets carry them; indexed by measurement id.
+
+    ``range_mm`` ... ``signal`` are ``(beams, columns)``; ``timestamp_ns`` (columns,) the sensor's clock
+    [ns]; ``valid`` (columns,) a column came with a valid status; ``seen`` it came at all; ``host_ns``
+    (columns,) when its packet arrived on the host's clock [ns] (0: never).
+    """
+
+    frame_id: int
+    range_mm: np.ndarray
+    reflectivity: np.ndarray
+    near_ir: np.ndarray
+    signal: np.ndarray
+    timestamp_ns: np.ndarray
+    status: np.ndarray
+    seen: np.ndarray
+    valid: np.ndarray
+    host_ns: np.ndarray
+    problems: list[str] = field(default_factory=list)
+    packets: int = 0
+    last_column: int = -1
+
+    @property
+    def complete(self) -> bool:
+        return not self.problems
+
+    @property
+    def valid_columns(self) -> int:
+        return int(self.valid.sum())
+
+    def first_last_ns(self) -> tuple[int, int]:
+        """The sensor time stamps [ns] of the first and last valid column (0, 0 if none)."""
+        cols = np.flatnonzero(self.valid)
+        if cols.size == 0:
+            return 0, 0
+        return int(self.timestamp_ns[cols[0]]), int(self.timestamp_ns[cols[-1]])
+
+    def host_first_last_ns(self) -> tuple[int, int]:
+        """When the first and the last of its packets arrived, on the host's clock [ns]."""
+        got = self.host_ns[self.seen]
+        return (int(got.min()), int(got.max())) if got.size else (0, 0)
+
+
+class FrameAssembler:
+    """Packets in, frames out (see the module doc). ``source`` names the input in errors."""
+
+    def __init__(self, meta: SensorMeta, source: str) -> None:
+        from ouster.sdk import core
+
+        self.meta, self.source = meta, source
+        self.pf = core.PacketFormat(meta.info)
+        self.fields = set(self.pf.fields)
+        self._mid, self._ts, self._st = (core.ColHeader.MEASUREMENT_ID, core.ColHeader.TIMESTAMP, core.ColHeader.STATUS)
+        self.legacy = meta.profile == "LEGACY"
+        start, end = meta.column_window
+        w = meta.columns
+        self.window = np.zeros(w, bool)
+        self.window[np.arange(start, start + ((end - start) % w) + 1) % w] = True
+        self.current: AssembledFrame | None = None
+        self.packets = 0
+        self.stray_packets = 0  # packets of a frame already ended (late or duplicated after its end)
+        self._ended: set[int] = set()
+        self.last_stamp_ns: int | None = None  # the newest packet's last valid column time stamp [ns]
+
+    def _new(self, frame_id: int) -> AssembledFrame:
+        h, w = self.meta.beams, self.meta.columns
+        return AssembledFrame(
+            frame_id,
+            np.zeros((h, w), np.uint32),
+            np.zeros((h, w), np.uint16),
+            np.zeros((h, w), np.uint16),
+            np.zeros((h, w), np.float32),
+            np.zeros(w, np.uint64),
+            np.zeros(w, np.uint32),
+            np.zeros(w, bool),
+            np.zeros(w, bool),
+            np.zeros(w, np.int64),
+        )
+
+    def add(self, payload: bytes | np.ndarray, host_ns: int, where: str = "") -> list[AssembledFrame]:
+        """Take one lidar packet (``host_ns``: its arrival [ns]); returns the frames it ended (0, 1 or 2).
+
+        Raises :class:`OusterPacketError` for a packet of another size, sensor or profile, or one whose
+        column headers are impossible (corrupt); ``where`` names the packet in that message.
+        """
+        buf = np.frombuffer(payload, np.uint8) if isinstance(payload, bytes | bytearray) else payload
+        meta, pf = self.meta, self.pf
+        at = where or f"lidar packet {self.packets + 1}"
+        if buf.size != meta.packet_bytes:
+            sizes = layouts_of_size(meta, int(buf.size))
+            of = f" (the size of a {' or a '.join(sizes)} sensor's)" if sizes else ""
+            raise OusterPacketError(
+                self.source,
+                f"has a {buf.size}-byte {at}{of}, but the metadata ({meta.describe()}) gives "
+                f"{meta.packet_bytes}-byte packets: another sensor's metadata or another UDP profile",
+            )
+        self.packets += 1
+        if not self.legacy and meta.init_id and int(pf.init_id(buf)) != meta.init_id:
+            raise OusterPacketError(
+                self.source,
+                f"has {at} from a sensor with init_id {int(pf.init_id(buf))} (serial {int(pf.prod_sn(buf))}), "
+                f"but the metadata is of init_id {meta.init_id} (serial {meta.serial}): another sensor's metadata",
+            )
+        mids = np.asarray(pf.packet_header(self._mid, buf), np.int64)
+        if mids.max() >= meta.columns or np.any(np.diff(mids) != 1):
+            raise OusterPacketError(
+                self.source,
+                f"has {at} with measurement ids {mids.min()}..{mids.max()}, not {meta.columns_per_packet} "
+                f"consecutive columns below {meta.columns} ({meta.lidar_mode}): corrupt, or another lidar mode",
+            )
+        fid = int(pf.frame_id(buf))
+        ended: list[AssembledFrame] = []
+        cur = self.current
+        if cur is not None and fid != cur.frame_id:
+            ended.append(self._end(cur, "a packet of the next frame came"))
+            cur = None
+        if cur is None:
+            if fid in self._ended:
+                self.stray_packets += 1
+                self.current = None
+                return ended
+            cur = self.current = self._new(fid)
+        status = np.asarray(pf.packet_header(self._st, buf), np.uint32)
+        ts = np.asarray(pf.packet_header(self._ts, buf), np.uint64)
+        if cur.seen[mids].any():
+            cur.problems.append(f"columns {mids[0]}..{mids[-1]} came twice (a duplicated packet)")
+        elif mids[0] <= cur.last_column:
+            cur.problems.append(f"columns {mids[0]}..{mids[-1]} came after column {cur.last_column} (out of order)")
+        cur.last_column = max(cur.last_column, int(mids[-1]))
+        cur.range_mm[:, mids] = pf.packet_field("RANGE", buf)
+        cur.reflectivity[:, mids] = pf.packet_field("REFLECTIVITY", buf)
+        cur.near_ir[:, mids] = pf.packet_field("NEAR_IR", buf)
+        if "SIGNAL" in self.fields:
+            cur.signal[:, mids] = pf.packet_field("SIGNAL", buf)
+        cur.timestamp_ns[mids] = ts
+        cur.status[mids] = status
+        cur.seen[mids] = True
+        cur.valid[mids] = (status == LEGACY_VALID) if self.legacy else (status & 1).astype(bool)
+        cur.host_ns[mids] = host_ns
+        ok = np.flatnonzero(cur.valid[mids])
+        self.last_stamp_ns = int(ts[ok[-1]]) if ok.size else None
+        cur.packets += 1
+        if cur.seen[self.window].all():
+            ended.append(self._end(cur, None))
+        return ended
+
+    def flush(self) -> AssembledFrame | None:
+        """The frame in progress at the end of the input (incomplete unless all its columns came)."""
+        cur = self.current
+        return None if cur is None else self._end(cur, "the input ended")
+
+    def _end(self, frame: AssembledFrame, why: str | None) -> AssembledFrame:
+        self.current = None
+        self._ended.add(frame.frame_id)
+        if len(self._ended) > 64:  # only recent frame ids matter (they wrap at 65536)
+            self._ended = set(sorted(self._ended, key=lambda f: (frame.frame_id - f) % 65536)[:32])
+        missing = int((self.window & ~frame.seen).sum())
+        if missing:
+            frame.problems.append(f"{missing} of its columns never came ({why})")
+        invalid = int((self.window & frame.seen & ~frame.valid).sum())
+        if invalid:
+            frame.problems.append(f"the sensor marked {invalid} of its columns invalid")
+        frame.range_mm[:, ~frame.valid] = 0
+        return frame
+
+
+def frame_scan(frame: AssembledFrame, meta: SensorMeta, lut: Any, source: str = "<ouster>") -> Scan:
+    """The frame as a destaggered, column-major ``Scan`` in the sensor frame (see the module doc).
+
+    ``lut`` is :meth:`SensorMeta.xyz_lut` (made once per sensor: it costs a few milliseconds).
+    """
+    from ouster.sdk import core
+
+    h, w = meta.beams, meta.columns
+    xyz = lut(frame.range_mm)  # (h, w, 3) [m], staggered; no return -> 0 0 0
+    t0 = frame.first_last_ns()[0]
+    t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0)
+    staggered = {
+        "x": xyz[..., 0],
+        "y": xyz[..., 1],
+        "z": xyz[..., 2],
+        "intensity": frame.signal,
+        "t": np.broadcast_to(t_cols, (h, w)),
+        "reflectivity": frame.reflectivity,
+        "ring": np.broadcast_to(np.arange(h)[:, None], (h, w)),
+        "noise": frame.near_ir,
+        "range": frame.range_mm,
+    }
+    points = np.zeros(h * w, SCAN_DTYPE)
+    none = core.destagger(meta.info, frame.range_mm) == 0
+    for name, image in staggered.items():
+        img = core.destagger(meta.info, np.ascontiguousarray(image))
+        if name in ("x", "y", "z"):
+            img = np.where(none, 0.0, img)
+        points[name] = img.T.reshape(-1)  # column-major: point k = row k % h of column k // h
+    return Scan(points=points, width=w, height=h, order="column-major", source=source)
+
+
+def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
+    """``scan`` (sensor frame) with x y z in the project's ``lidar`` frame: ``p_lidar = T_lidar_sensor
+    p_sensor`` (the metadata's ``lidar_to_sensor_transform`` inverted; for an OS-1: a half turn about z
+    and 36.18 mm down). The one place the two frames meet; no-returns stay ``0 0 0``."""
+    T = meta.T_lidar_sensor
+    p = np.stack([scan.points["x"], scan.points["y"], scan.points["z"]], axis=1).astype(np.float64)
+    none = ~(np.abs(p).sum(axis=1) > 0.0)
+    q = p @ T[:3, :3].T + T[:3, 3]
+    q[none] = 0.0
+    points = scan.points.copy()
+    for i, name in enumerate("xyz"):
+        points[name] = q[:, i]
+    return Scan(points=points, width=scan.width, height=scan.height, order=scan.order, source=scan.source)
