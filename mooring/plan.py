@@ -155,7 +155,16 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="exit codes: 0 plan made, 2 invalid input, 3 bollard not found, 4 no feasible plan, "
         "5 controller link failed, 130 interrupted (Ctrl-C)",
     )
-    ap.add_argument("scene", type=Path, nargs="?", help="the lidar scan (PCD: ascii, binary or binary_compressed)")
+    ap.add_argument(
+        "scene",
+        type=Path,
+        nargs="?",
+        help="the lidar scan (PCD: ascii, binary or binary_compressed), or an Ouster capture (.pcap, with --meta)",
+    )
+    ap.add_argument("--meta", type=Path, help="the Ouster sensor's metadata (JSON) of a .pcap scene")
+    ap.add_argument(
+        "--frame", type=plain_integer, help="which complete frame of a .pcap scene (0 = the first; default 0)"
+    )
     ap.add_argument("--method", choices=("mfcm", "3dfm"), help="detector (default from the config: mfcm)")
     ap.add_argument(
         "--joints",
@@ -298,10 +307,13 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
         return _fail(ExitCode.BAD_INPUT, str(exc))
     _check_config(args.config)
     q_given = None if args.joints is None else parse_joints(args.joints, None)  # the syntax, before any work
+    capture = args.scene.suffix == ".pcap" or args.meta is not None
     try:
-        scan = read_pcd(args.scene)
+        scan = _read_capture(args) if capture else read_pcd(args.scene)
     except PerceptionError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
+    if not capture and args.frame is not None:
+        raise UsageError("--frame chooses a frame of a .pcap scene (with --meta), not of a PCD file")
     t_read = time.perf_counter()
 
     from mooring.arms import NoObservationPose
@@ -325,6 +337,8 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
         link_cfg = controller_cli.config_from_args(args, pipeline.config.controller, pipeline.config.planning.dt_s)
     except controller_cli.ConfigError as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
+    if capture:  # the capture's frames are destaggered already (perception.ouster)
+        pipeline.perception = pipeline.perception.with_pixel_shift((0,))
     t_setup = time.perf_counter()
 
     robot = pipeline.robot
@@ -381,6 +395,22 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
     if assumed:
         print(f"notice: {assumed}", file=sys.stderr)
     return int(ExitCode.OK)
+
+
+def _read_capture(args: argparse.Namespace) -> Any:
+    """Frame ``--frame`` (default 0) of the complete frames of an Ouster capture, in the lidar frame."""
+    from perception.ouster.meta import load_meta
+    from perception.ouster.sources import capture_scans
+
+    if args.meta is None:
+        raise UsageError(f"{args.scene} is an Ouster capture: give its sensor metadata with --meta META.json")
+    k = 0 if args.frame is None else args.frame
+    frames = capture_scans(args.scene, load_meta(args.meta))
+    if not frames:
+        raise InputError(f"capture {args.scene} holds no complete frame")
+    if k >= len(frames):
+        raise InputError(f"--frame {k} is past the {len(frames)} complete frame(s) of {args.scene}")
+    return frames[k][1]
 
 
 def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any, outputs: Outputs) -> None:

@@ -29,6 +29,7 @@ import numpy as np
 
 from configkit.resources import resolve
 from perception.config import PerceptionConfig
+from perception.errors import PerceptionError
 from perception.evaluation.analysis import (
     analyse_method,
     jsonable,
@@ -42,7 +43,14 @@ from perception.evaluation.figure_set import draw_figures, high_error_scans
 from perception.evaluation.labels import list_scans, read_poses, read_reference, scan_id
 from perception.evaluation.report import write_report
 from perception.evaluation.results import write_results_csv
-from perception.evaluation.runner import DetectorFactory, LoadFn, PipelineFactory, default_loader, run_detections
+from perception.evaluation.runner import (
+    CaptureLoader,
+    DetectorFactory,
+    LoadFn,
+    PipelineFactory,
+    default_loader,
+    run_detections,
+)
 from perception.evaluation.seeds import parse_seeds, seeds_summary
 from perception.parallel import ClusterError, check_scheduler
 
@@ -169,7 +177,10 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m perception.evaluate", description=__doc__.split("\n\n")[0])
-    ap.add_argument("scans_dir", type=Path, help="directory of point_cloud_N.pcd scans")
+    ap.add_argument(
+        "scans_dir", type=Path, help="directory of point_cloud_N.pcd scans, or an Ouster capture (.pcap, with --meta)"
+    )
+    ap.add_argument("--meta", type=Path, help="the sensor metadata (JSON) of a .pcap capture")
     ap.add_argument(
         "--calibration",
         type=Path,
@@ -221,16 +232,30 @@ def _cli_config(args: argparse.Namespace) -> EvaluationConfig:
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; bad input is exit 2 with one sentence on stderr."""
     args = _parser().parse_args(argv)
+    loader: CaptureLoader | None = None
     try:
         cfg = _cli_config(args)
-        scans = list_scans(args.scans_dir)
-    except (OSError, ValueError, EvaluationError, ClusterError) as exc:
+        if args.scans_dir.suffix == ".pcap" or args.meta is not None:
+            if args.meta is None:
+                raise ValueError(f"{args.scans_dir} is an Ouster capture: give its metadata with --meta META.json")
+            loader = CaptureLoader(args.scans_dir, args.meta)
+            scans = loader.names()  # the capture's complete frames as point_cloud_K (K from 0)
+            if not scans:
+                raise ValueError(f"capture {args.scans_dir} holds no complete frame")
+        else:
+            scans = list_scans(args.scans_dir)
+    except (OSError, ValueError, EvaluationError, ClusterError, PerceptionError) as exc:
         return _refuse(str(exc))
     calibration = args.calibration or default_calibration(args.scans_dir, cfg)
+    if loader is not None and calibration is not None and calibration.suffix == ".pcd":
+        return _refuse("a capture's MFCM calibration must be a template (.npz), not a scan")
+    factory = None if loader is None else PipelineFactory(args.config, calibration, pixel_shift=(0,))
     try:
         summary = evaluate(
             scans,
             args.out,
+            detector_factory=factory,
+            load=loader or default_loader,
             reference=args.reference,
             poses=args.poses,
             calibration=calibration,

@@ -9,6 +9,7 @@ Building it loads the CAD mesh and prepares the templates' lookup tables (a frac
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,6 +74,12 @@ class BollardPerception:
         from perception.io import read_pcd
 
         return calibration_template(read_pcd(path), self.cad, self.config)
+
+    def with_pixel_shift(self, pixel_shift: tuple[int, ...]) -> BollardPerception:
+        """This perception for images of another stagger (``(0,)``: already destaggered, as the Ouster
+        frames of :mod:`perception.ouster` and ouster-ros clouds are); the templates are shared."""
+        sensor = dataclasses.replace(self.config.sensor, pixel_shift=tuple(pixel_shift))
+        return dataclasses.replace(self, config=dataclasses.replace(self.config, sensor=sensor))
 
     def detect(self, scan: Scan, method: str = "mfcm") -> Detection:
         """Detect the bollard in ``scan`` with MFCM (the calibration template) or 3DFM (the CAD template)."""

@@ -34,6 +34,7 @@ class PipelineFactory:
 
     config: Path | None = None  # perception TOML (None: defaults)
     calibration: Path | None = None  # MFCM's calibration scan (None: no MFCM template)
+    pixel_shift: tuple[int, ...] | None = None  # the scans' stagger, if not the configuration's ((0,): destaggered)
 
     def __call__(self, seed: int = 0) -> DetectFn:
         from perception.config import PerceptionConfig
@@ -44,7 +45,33 @@ class PipelineFactory:
             base.with_seed(seed),
             calibration=None if self.calibration is None else str(self.calibration),
         )
+        if self.pixel_shift is not None:
+            bp = bp.with_pixel_shift(self.pixel_shift)
         return lambda scan, method: bp.detect(scan, method=method)
+
+
+@dataclass(frozen=True)
+class CaptureLoader:
+    """Loads ``point_cloud_K.pcd`` as the K-th complete frame of an Ouster ``capture`` (with its ``meta``
+    file), in the lidar frame, destaggered (picklable: worker processes decode the capture themselves)."""
+
+    capture: Path
+    meta: Path
+
+    def names(self) -> list[Path]:
+        """One virtual scan path per complete frame of the capture."""
+        from perception.ouster.meta import load_meta
+        from perception.ouster.sources import capture_scans
+
+        n = len(capture_scans(self.capture, load_meta(self.meta)))
+        return [self.capture.parent / f"point_cloud_{k}.pcd" for k in range(n)]
+
+    def __call__(self, path: Path) -> Scan:
+        from perception.evaluation.labels import scan_id
+        from perception.ouster.meta import load_meta
+        from perception.ouster.sources import capture_scans
+
+        return capture_scans(self.capture, load_meta(self.meta))[scan_id(path)][1]
 
 
 def default_loader(path: Path) -> Scan:

@@ -244,3 +244,9 @@ def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
     for i, name in enumerate("xyz"):
         points[name] = q[:, i]
     return Scan(points=points, width=scan.width, height=scan.height, order=scan.order, source=scan.source)
+
+
+def lidar_scan(frame: AssembledFrame, meta: SensorMeta, lut: Any, source: str = "<ouster>") -> Scan:
+    """The frame as perception takes it: :func:`frame_scan` mapped into the lidar frame (destaggered:
+    detect with ``pixel_shift = (0,)``)."""
+    return to_lidar_frame(frame_scan(frame, meta, lut, source), meta)

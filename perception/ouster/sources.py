@@ -20,9 +20,10 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from perception.ouster.errors import OusterError, OusterPacketError, SensorSilent
-from perception.ouster.frames import AssembledFrame, FrameAssembler
+from perception.ouster.frames import AssembledFrame, FrameAssembler, lidar_scan
 from perception.ouster.meta import SensorMeta
 from perception.ouster.pcap import read_datagrams
+from perception.scan import Scan
 
 DEFAULT_LIDAR_PORT = 7502  # the sensor's default lidar UDP port (metadata without config.udp_port_lidar)
 RECV_BYTES = 65_536
@@ -166,3 +167,14 @@ class FrameStream:
     def _count(self, frame: AssembledFrame) -> None:
         self.stats.frames += 1
         self.stats.complete += int(frame.complete)
+
+
+def capture_scans(path: str | Path, meta: SensorMeta) -> list[tuple[AssembledFrame, Scan]]:
+    """The complete frames of a capture and their scans in the lidar frame (destaggered), in order; the
+    incomplete ones are left out (never used as if complete)."""
+    lut = meta.xyz_lut()
+    out: list[tuple[AssembledFrame, Scan]] = []
+    for frame in FrameStream(capture_packets(path, meta), meta, str(path)):
+        if frame.complete:
+            out.append((frame, lidar_scan(frame, meta, lut, source=f"{path}#{len(out)}")))
+    return out
