@@ -4,6 +4,7 @@
     python -m mooring.cell --source sim --motion motion.csv
     python -m mooring.cell --source 'recording/*.pcd'         # with recording/frames.csv
     python -m mooring.cell --source run.mcap                  # a ROS 2 bag (.mcap or a .db3 folder)
+    python -m mooring.cell --source capture.pcap --meta sensor.json   # an Ouster capture (the real sensor)
     python -m mooring.cell --source sim --egm 127.0.0.1:6510  # the loop stepped by the controller, live
     python -m mooring.cell --source sim --html out/cell.html  # the run animated (--preview: live, loopback)
 
@@ -30,7 +31,12 @@ from robots.errors import RobotError
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m mooring.cell", description=__doc__.split("\n")[0])
-    p.add_argument("--source", default="sim", help="'sim', a folder or glob of PCD files, or a ROS 2 bag")
+    p.add_argument(
+        "--source",
+        default="sim",
+        help="'sim', a folder or glob of PCD files, a ROS 2 bag, or an Ouster capture (.pcap)",
+    )
+    p.add_argument("--meta", help="the Ouster sensor's metadata (JSON), with a .pcap source")
     p.add_argument("--sea-state", default="moderate", help="calm | moderate | rough (simulator)")
     p.add_argument("--motion", help="a ship-motion CSV instead of a sea state (simulator)")
     p.add_argument("--seed", type=int, default=0, help="random phases of the sea, sensor noise (simulator)")
@@ -120,6 +126,18 @@ def _run(
         else:
             result = loop_attempt(app, world, loop, tracker, method, None, q_start)
         truth = world.truth
+    elif args.source.endswith(".pcap") or args.meta is not None:
+        from mooring.cell.ouster import ouster_source
+        from mooring.cell.run import run_loop
+
+        if args.meta is None:
+            raise _Refusal(f"--source {args.source} is an Ouster capture: give its metadata with --meta META.json.")
+        if egm_cfg is not None:
+            raise _Refusal("--egm with an Ouster source is not supported yet: run it as a dry run.")
+        sensor = ouster_source(args.source, args.meta, loop)
+        q_start = start_pose(app, None)
+        result = run_loop(app, sensor, loop, tracker, method, q_start, None, recorded_joints=False)
+        truth = None
     else:
         from mooring.cell.run import run_loop
         from mooring.cell.sources import open_source

@@ -29,6 +29,7 @@ from mooring.cell.errors import CellError
 from mooring.cell.measure import FrameResult, process_frame
 from mooring.pipeline import MooringPipeline
 from perception.scan import Scan
+from perception.types import Detection
 from robots.kinematics import Kinematics
 
 JointsAt = Callable[[np.ndarray], np.ndarray]
@@ -78,12 +79,31 @@ class Frame:
 
 
 @dataclass(frozen=True)
+class SensorNote:
+    """What a real sensor said about a sweep (``mooring.cell.ouster``): its ``frame_id``, whether every
+    column came (``complete``; else ``problem`` says why, and the sweep is never used), its valid columns,
+    its first and last column time stamps on the sensor's clock [ns], and the sensor-to-host clock offset
+    [ns] with its spread [ns] as estimated when the sweep ended."""
+
+    frame_id: int
+    complete: bool
+    problem: str | None
+    valid_columns: int
+    t_first_ns: int
+    t_last_ns: int
+    clock_offset_ns: int
+    clock_spread_ns: float
+
+
+@dataclass(frozen=True)
 class PlannedFrame:
-    """A sweep that will be ready at ``t_ready_s`` [s] (its last used column), made by ``make(q_at)``."""
+    """A sweep that will be ready at ``t_ready_s`` [s] (its last used column), made by ``make(q_at)``;
+    ``note``: a real sensor's word on it (None: simulated or recorded)."""
 
     t_start_s: float
     t_ready_s: float
     make: Callable[[JointsAt], Frame]
+    note: SensorNote | None = None
 
 
 @dataclass(frozen=True)
@@ -130,6 +150,11 @@ class FrameWork:
 
     def __call__(self, job: FrameJob) -> PerceivedFrame:
         app, lidar = self.app, self.app.robot.lidar_frame
+        note = job.planned.note
+        if note is not None and not note.complete:  # never used as if complete
+            det = Detection(found=False, method=self.method, reason=f"incomplete frame, not used: {note.problem}")
+            res = FrameResult(det, None, float("nan"), float("nan"), 0.0)
+            return PerceivedFrame(job, None, res, job.q_at(np.array([job.planned.t_start_s]))[0], None)
         frame = job.planned.make(job.q_at)
         T = self.kin.fk(frame.q_at(np.array([job.t_s]))[0], lidar)
         depth = -float((T[:3, :3].T @ (job.p_roi_base - T[:3, 3]))[1])  # the head's expected depth [m]

@@ -42,6 +42,7 @@ from mooring.cell.frames import (
     PlanKey,
     PlannedFrame,
     Processed,
+    SensorNote,
     WorkerPerception,
     look_shift_base,
 )
@@ -108,6 +109,23 @@ class FrameLog:
     latency_s: float | None  # from the last column used to the first setpoint reflecting it [s]
     detect_ms: float
     age_s: float | None = None  # the bollard's columns' age at that setpoint (t_s to setpoint) [s]
+    # a real sensor's frames (mooring.cell.ouster): its frame id, completeness, valid columns, the first and
+    # last column time stamps on the sensor's clock [ns], the clock offset sensor -> host and its spread [ns]
+    sensor_frame_id: int | None = None
+    complete: bool | None = None
+    valid_columns: int | None = None
+    sensor_t_first_ns: int | None = None
+    sensor_t_last_ns: int | None = None
+    clock_offset_ns: int | None = None
+    clock_spread_ns: float | None = None
+
+    def note(self, note: SensorNote | None) -> None:
+        """Record a real sensor's word on the frame."""
+        if note is None:
+            return
+        self.sensor_frame_id, self.complete, self.valid_columns = note.frame_id, note.complete, note.valid_columns
+        self.sensor_t_first_ns, self.sensor_t_last_ns = note.t_first_ns, note.t_last_ns
+        self.clock_offset_ns, self.clock_spread_ns = note.clock_offset_ns, note.clock_spread_ns
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -132,6 +150,7 @@ def _dropped_log(dropped: DroppedFrame) -> FrameLog:
     planned = dropped.job.planned
     log = FrameLog(planned.t_start_s, None, False, reason, None, None, None, None, None, None, None, None, float("nan"))
     log.t_last_column_s = planned.t_ready_s
+    log.note(planned.note)
     return log
 
 
@@ -283,6 +302,7 @@ class CellLoop:
             None,
             res.detect_ms,
         )
+        log.note(perceived.job.planned.note)
         self.frames.append(log)
         if m is not None:
             last = perceived.job.planned.t_ready_s  # the window's last column, or the sweep's end

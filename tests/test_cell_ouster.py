@@ -1,0 +1,71 @@
+"""``mooring.cell --source CAPTURE.pcap --meta META.json``: the real sensor's sweeps in the loop, on the
+sensor's own clock (mapped into the loop's by the online offset), each logged with its frame id, first and
+last column time stamps and valid columns; an incomplete sweep logged and never used; no bollard: exit 3."""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+
+import pytest
+
+from mooring.cell.__main__ import main
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "data" / "ouster"
+CAP128, META128 = DATA / "OS-1-128_v2.3.0_1024x10_lb_n3.pcap", DATA / "OS-1-128_v2.3.0_1024x10.json"
+
+
+def _without_one_lidar_packet(src: Path, dst: Path, k: int) -> Path:
+    raw = src.read_bytes()
+    out, off, n = [raw[:24]], 24, 0
+    while off < len(raw):
+        incl = struct.unpack("<I", raw[off + 8 : off + 12])[0]
+        rec = raw[off : off + 16 + incl]
+        off += 16 + incl
+        if struct.unpack("!H", rec[16 + 36 : 16 + 38])[0] == 7502:
+            n += 1
+            if n == k:
+                continue
+        out.append(rec)
+    dst.write_bytes(b"".join(out))
+    return dst
+
+
+def test_a_capture_runs_in_the_loop_with_the_sensors_clock(tmp_path: Path) -> None:
+    out = tmp_path / "log.json"
+    assert main(["--source", str(CAP128), "--meta", str(META128), "--method", "3dfm", "--json", str(out)]) == 3
+    frames = json.loads(out.read_text())["frames"]
+    assert [f["sensor_frame_id"] for f in frames] == [1795, 1796, 1797]
+    assert all(f["complete"] and f["valid_columns"] == 1024 and not f["found"] for f in frames)
+    for f, g in zip(frames, frames[1:]):  # sweeps 99.9 ms apart on the sensor's clock and on the loop's
+        assert g["sensor_t_first_ns"] - f["sensor_t_first_ns"] == pytest.approx(1e8, rel=1e-3)
+        assert g["t_start_s"] - f["t_start_s"] == pytest.approx(0.1, rel=1e-3)
+    assert frames[0]["t_start_s"] == 0.0
+    assert all(0.0 <= f["clock_spread_ns"] < 5e6 for f in frames)  # the recording host's delays: < 5 ms
+    assert len({f["clock_offset_ns"] for f in frames}) >= 1
+
+
+def test_an_incomplete_sweep_is_logged_and_never_used(tmp_path: Path) -> None:
+    cap = _without_one_lidar_packet(CAP128, tmp_path / "cut.pcap", 64 + 30)
+    out = tmp_path / "log.json"
+    assert main(["--source", str(cap), "--meta", str(META128), "--method", "3dfm", "--json", str(out)]) == 3
+    frames = json.loads(out.read_text())["frames"]
+    assert [f["complete"] for f in frames] == [True, False, True]
+    assert frames[1]["valid_columns"] == 1024 - 16
+    assert frames[1]["reason"].startswith("incomplete frame, not used: 16 of its columns never came")
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--source", str(CAP128)], "give its metadata with --meta"),
+        (["--source", str(CAP128), "--meta", str(DATA / "OS-1-64_sensor_config_reduced.json")], "8448-byte"),
+        (["--source", str(CAP128), "--meta", str(META128), "--egm", "6510"], "not supported yet"),
+    ],
+)
+def test_bad_sensor_input_is_refused(argv: list[str], match: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1 and "Traceback" not in err
