@@ -14,6 +14,7 @@ Frames: ``lidar`` (the scan's), metres; meshes are given in the lidar frame.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import open3d as o3d
@@ -87,11 +88,36 @@ def remove_cylinder(
     return edited, cut
 
 
-def implant(scan: Scan, meshes: list[TriMesh], rng: np.random.Generator, range_sigma_m: float = 0.012) -> Scan:
+def sensor_beam_directions(metadata: str | Path, staggered: bool) -> np.ndarray:
+    """``(beams, columns, 3)`` unit beam directions (lidar frame) from a sensor's metadata file (the SDK's
+    lookup table: every beam's own altitude and azimuth), on the staggered grid as the dataset's scans are
+    stored, or destaggered as :mod:`perception.ouster` frames are."""
+    from perception.ouster.meta import load_meta
+    from perception.sim import stagger
+
+    meta = load_meta(metadata)
+    d = meta.beam_directions_lidar()
+    return stagger(d, meta.pixel_shift) if staggered else d
+
+
+def implant(
+    scan: Scan,
+    meshes: list[TriMesh],
+    rng: np.random.Generator,
+    range_sigma_m: float = 0.012,
+    directions: np.ndarray | None = None,
+) -> Scan:
     """``scan`` with ``meshes`` (lidar frame) ray-cast along each pixel's beam, range noise ``range_sigma_m``
-    [m] (1 sigma) along the beam: a hit nearer than the pixel's return, or on a no-return, replaces it."""
+    [m] (1 sigma) along the beam: a hit nearer than the pixel's return, or on a no-return, replaces it.
+
+    ``directions`` ``(height, width, 3)`` (``Scan.image`` layout): the sensor's own beams, e.g.
+    :func:`sensor_beam_directions` of its metadata; None: fitted on the scan (:func:`beam_directions`)."""
     if not meshes:
         return scan
+    if directions is not None and directions.shape != (scan.height, scan.width, 3):
+        raise ImplantError(
+            f"{scan.source}: beam directions of shape {directions.shape} for a {scan.height}x{scan.width} scan"
+        )
     rc = o3d.t.geometry.RaycastingScene()
     for m in meshes:
         if len(m.faces) == 0:
@@ -100,7 +126,7 @@ def implant(scan: Scan, meshes: list[TriMesh], rng: np.random.Generator, range_s
             o3d.core.Tensor.from_numpy(np.asarray(m.vertices, np.float32)),
             o3d.core.Tensor.from_numpy(np.ascontiguousarray(m.faces, np.uint32)),
         )
-    d = beam_directions(scan)
+    d = beam_directions(scan) if directions is None else np.asarray(directions, float)
     rays = np.hstack([np.zeros((d.size // 3, 3)), d.reshape(-1, 3)]).astype(np.float32)
     t_hit = rc.cast_rays(o3d.core.Tensor.from_numpy(rays))["t_hit"].numpy().astype(np.float64).reshape(d.shape[:2])
     r_now = np.where(scan.valid, np.linalg.norm(scan.xyz, axis=-1), np.inf)

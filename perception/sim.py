@@ -101,6 +101,10 @@ class SimConfig(Checked):
     # intensity falls off as (this / range)^2 beyond it
     intensity_reference_range_m: float = setting(3.0, gt=0.0, le=1000.0, unit="m")
     ambient_noise_counts: float = setting(60.0, ge=0.0, le=1e6)  # mean of the ``noise`` field (Poisson)
+    # a real sensor's metadata (JSON; relative: against the project root): its beam directions (the SDK's
+    # lookup table: every beam's own altitude and azimuth angle) replace the linear elevations and the
+    # offset above ("": none). SimConfig.from_metadata also takes its size, stagger and rate.
+    metadata: str = ""
 
     def __post_init__(self) -> None:
         try:
@@ -146,6 +150,28 @@ class SimConfig(Checked):
         base = SimConfig()
         shift = tuple(int(round(s * columns / base.width)) for s in base.pixel_shift)
         return SimConfig(**{"width": columns, "height": beams, "pixel_shift": shift, **settings})
+
+    @staticmethod
+    def from_metadata(path: str | Path, **settings: Any) -> SimConfig:
+        """The sensor of a metadata file: its beams x columns, per-row stagger, frame rate, beam angles
+        (:func:`beam_directions` uses the metadata's own), the column-0 azimuth and the vertical field of
+        view (for display) from it; further ``settings`` override the defaults (noise, dropouts)."""
+        from perception.ouster.meta import load_meta
+
+        meta = load_meta(path)
+        az0 = float(np.degrees(meta.column_azimuth_rad()[0]))
+        alt = meta.beam_altitude_deg
+        return SimConfig(
+            width=meta.columns,
+            height=meta.beams,
+            elevation_top_deg=float(alt.max()),
+            elevation_bottom_deg=float(alt.min()),
+            azimuth_offset_deg=az0,
+            pixel_shift=meta.pixel_shift,
+            frame_rate_hz=meta.frame_rate_hz,
+            metadata=str(path),
+            **settings,
+        )
 
     def elevations_rad(self) -> np.ndarray:
         """``(height,)`` ring elevations [rad], ring 0 first."""
@@ -280,7 +306,20 @@ def T_world_lidar_looking_at(
 
 
 def beam_directions(config: SimConfig) -> np.ndarray:
-    """``(height, width, 3)`` unit beam directions in the lidar frame, on the destaggered grid."""
+    """``(height, width, 3)`` unit beam directions in the lidar frame, on the destaggered grid: the
+    metadata's own beams when ``config.metadata`` names a file (its size must be the config's), else the
+    linear elevations and the azimuth offset."""
+    if config.metadata:
+        from configkit.resources import resolve
+        from perception.ouster.meta import load_meta
+
+        meta = load_meta(resolve(config.metadata))
+        if (meta.beams, meta.columns) != (config.height, config.width):
+            raise SimError(
+                f"the metadata {config.metadata} is of a {meta.beams} x {meta.columns} sensor, "
+                f"not the configured {config.height} x {config.width}."
+            )
+        return meta.beam_directions_lidar()
     el, az = config.elevations_rad()[:, None], config.azimuths_rad()[None, :]
     return np.stack(np.broadcast_arrays(np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)), axis=-1)
 
