@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import struct
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -69,3 +71,42 @@ def test_bad_sensor_input_is_refused(argv: list[str], match: str, capsys: pytest
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert match in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def _replayer(port: int) -> subprocess.Popen[bytes]:
+    argv = [sys.executable, "-m", "perception.ouster.replay", str(CAP128), "--meta", str(META128), "--port", str(port)]
+    return subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def test_a_live_sensor_replayed_over_loopback_is_the_captures(tmp_path: Path) -> None:
+    """The capture replayed at its pace from another process to 127.0.0.1: the loop gets its three sweeps,
+    complete, with the file's frame ids and first/last column time stamps (whole sweeps: --full-frame)."""
+    started: list[subprocess.Popen[bytes]] = []
+    out = tmp_path / "log.json"
+    argv = ["--source", "udp://127.0.0.1:0", "--meta", str(META128), "--method", "3dfm", "--full-frame",
+            "--sensor-timeout", "8", "--json", str(out)]  # fmt: skip
+    try:
+        code = main(argv, on_sensor_listening=lambda address: started.append(_replayer(address[1])))
+    finally:
+        for p in started:
+            p.communicate(timeout=30)
+    assert started and started[0].returncode == 0
+    assert code == 3, json.loads(out.read_text())["reason"]  # no bollard in the capture
+    frames = json.loads(out.read_text())["frames"]
+    expected = [
+        (1795, 991587364520, 991687215910),
+        (1796, 991687315250, 991787226800),
+        (1797, 991787323080, 991887302080),
+    ]
+    got = [(f["sensor_frame_id"], f["sensor_t_first_ns"], f["sensor_t_last_ns"]) for f in frames]
+    assert got == expected
+    assert [(f["complete"], f["valid_columns"]) for f in frames] == [(True, 1024)] * 3
+    assert [f["clock_spread_ns"] < 50e6 for f in frames] == [True] * 3, [f["clock_spread_ns"] for f in frames]
+
+
+def test_a_silent_sensor_aborts_with_exit_5(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--source", "udp://127.0.0.1:0", "--meta", str(META128), "--sensor-timeout", "0.3"]
+    assert main(argv) == 5
+    err = capsys.readouterr().err
+    assert "the sensor link failed: sensor udp://127.0.0.1:" in err and "sent no lidar packet for 0.3 s" in err
+    assert err.count("\n") == 1

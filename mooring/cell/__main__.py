@@ -5,6 +5,7 @@
     python -m mooring.cell --source 'recording/*.pcd'         # with recording/frames.csv
     python -m mooring.cell --source run.mcap                  # a ROS 2 bag (.mcap or a .db3 folder)
     python -m mooring.cell --source capture.pcap --meta sensor.json   # an Ouster capture (the real sensor)
+    python -m mooring.cell --source udp://192.168.1.10:7502 --meta sensor.json   # a live Ouster sensor
     python -m mooring.cell --source sim --egm 127.0.0.1:6510  # the loop stepped by the controller, live
     python -m mooring.cell --source sim --html out/cell.html  # the run animated (--preview: live, loopback)
 
@@ -36,7 +37,10 @@ def _parser() -> argparse.ArgumentParser:
         default="sim",
         help="'sim', a folder or glob of PCD files, a ROS 2 bag, or an Ouster capture (.pcap)",
     )
-    p.add_argument("--meta", help="the Ouster sensor's metadata (JSON), with a .pcap source")
+    p.add_argument("--meta", help="the Ouster sensor's metadata (JSON), with a .pcap or udp://HOST:PORT source")
+    p.add_argument(
+        "--sensor-timeout", type=float, default=1.0, help="udp:// source: seconds of silence before the abort (exit 5)"
+    )
     p.add_argument("--sea-state", default="moderate", help="calm | moderate | rough (simulator)")
     p.add_argument("--motion", help="a ship-motion CSV instead of a sea state (simulator)")
     p.add_argument("--seed", type=int, default=0, help="random phases of the sea, sensor noise (simulator)")
@@ -57,9 +61,15 @@ class _Refusal(Exception):
     pass
 
 
-def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, int]], None] | None = None) -> int:
+def main(
+    argv: list[str] | None = None,
+    *,
+    on_egm_bound: Callable[[tuple[str, int]], None] | None = None,
+    on_sensor_listening: Callable[[tuple[str, int]], None] | None = None,
+) -> int:
     """The command; ``on_egm_bound`` gets the EGM sensor's bound (host, port) with ``--egm`` (port 0 picks a
-    free one: a caller starting the controller needs to know it)."""
+    free one: a caller starting the controller needs to know it); ``on_sensor_listening`` the bound address
+    of a ``udp://`` lidar source once it listens (a caller starting a replay needs to know when)."""
     args = _parser().parse_args(argv)
     try:
         # the pages are checked (and their temporary files opened) before the run
@@ -68,7 +78,7 @@ def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, in
         requested = {"--json": output_path("--json", args.json_out), "--html": output_path("--html", args.html)}
         inputs = tuple(Path(p) for p in (args.config, args.motion) if p)
         with Outputs(requested, inputs) as outputs:
-            return _run(args, outputs, on_egm_bound)
+            return _run(args, outputs, on_egm_bound, on_sensor_listening)
     except PreviewError as exc:
         from mooring.cell.view import preview_failure
 
@@ -86,7 +96,10 @@ def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, in
 
 
 def _run(
-    args: argparse.Namespace, outputs: Outputs, on_egm_bound: Callable[[tuple[str, int]], None] | None = None
+    args: argparse.Namespace,
+    outputs: Outputs,
+    on_egm_bound: Callable[[tuple[str, int]], None] | None = None,
+    on_sensor_listening: Callable[[tuple[str, int]], None] | None = None,
 ) -> int:
     from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world, start_pose
     from mooring.cell.log import run_log, write_log
@@ -113,6 +126,7 @@ def _run(
                 f"--egm needs controller.cycle_s ({egm_cfg.cycle_s:g} s) equal to cell.loop.dt_s ({loop.dt_s:g} s)."
             )
     live: Any = None  # with --egm: the LiveRun (the loop stepped by the controller's cycles)
+    failure: Exception | None = None  # a live sensor's end (silent past --sensor-timeout, or refused packets)
     if args.source == "sim":
         motion = TabulatedMotion.from_csv(args.motion) if args.motion else motion_for(sea, args.seed)
         world = sim_world(app, motion, loop, args.seed)
@@ -126,6 +140,26 @@ def _run(
         else:
             result = loop_attempt(app, world, loop, tracker, method, None, q_start)
         truth = world.truth
+    elif args.source.startswith("udp://"):
+        from mooring.cell.ouster import live_ouster_source, run_sensor_loop
+
+        if args.meta is None:
+            raise _Refusal(f"--source {args.source} is a live Ouster sensor: give its metadata with --meta META.json.")
+        if egm_cfg is not None:
+            raise _Refusal("--egm with an Ouster source is not supported yet: run it as a dry run.")
+        live_loop = replace(loop, perception_latency_s=0.0)  # the real latency, not a modelled one
+
+        def listening(address: tuple[str, int]) -> None:
+            print(f"sensor   listening on udp://{address[0]}:{address[1]}", flush=True)
+            if on_sensor_listening is not None:
+                on_sensor_listening(address)
+
+        sensor_live = live_ouster_source(args.source, args.meta, live_loop, args.sensor_timeout, listening)
+        q_start = start_pose(app, None)
+        run = run_sensor_loop(app, sensor_live, live_loop, tracker, method, q_start)
+        result = run.result
+        truth = None
+        failure = run.failure
     elif args.source.endswith(".pcap") or args.meta is not None:
         from mooring.cell.ouster import ouster_source
         from mooring.cell.run import run_loop
@@ -192,6 +226,11 @@ def _run(
         if not live.report.ok:
             print(f"mooring.cell: the controller link failed: {live.report.reason}", file=sys.stderr)
             return int(ExitCode.LINK_FAILED)
+    if failure is not None:
+        from perception.ouster import SensorSilent
+
+        print(f"mooring.cell: the sensor link failed: {failure}", file=sys.stderr)
+        return int(ExitCode.LINK_FAILED if isinstance(failure, SensorSilent) else ExitCode.BAD_INPUT)
     if log["outcome"] == "placed":
         return int(ExitCode.OK)
     if found == 0:

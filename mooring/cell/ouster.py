@@ -14,13 +14,18 @@ and the joints are the commanded ones (the arm carries the sensor).
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from mooring.cell.config import LoopConfig
+from mooring.cell.config import LoopConfig, TrackerConfig
 from mooring.cell.errors import SourceError
 from mooring.cell.frames import Frame, JointsAt, PlannedFrame, SensorNote
+from mooring.cell.run import RunResult
+from mooring.cell.sinks import SetpointSink
+from mooring.pipeline import MooringPipeline
 from perception.errors import PerceptionError
 from perception.ouster.frames import AssembledFrame, lidar_scan
 from perception.ouster.meta import SensorMeta, load_meta
@@ -127,3 +132,236 @@ def ouster_source(spec: str, meta_path: str, loop: LoopConfig) -> OusterSource:
     except PerceptionError as exc:
         raise SourceError(meta_path, str(exc).rstrip(".")) from None
     return OusterSource(spec, meta, loop)
+
+
+@dataclass(frozen=True)
+class ReadySweep:
+    """A live sweep (or its azimuth window) ready for perception: the ``scan`` (None if not to be used),
+    its first valid column's time and the arrival of the packet that made it ready, both on the loop's
+    clock [s], and the :class:`SensorNote`."""
+
+    scan: Scan | None
+    t_first_s: float
+    t_ready_s: float
+    note: SensorNote
+
+
+class LiveOusterSource:
+    """``udp://HOST:PORT``: a receiver thread takes the packets as they come (bound to that address only),
+    assembles them and, in window mode, hands the loop a sweep as soon as the raw columns of the azimuth
+    window about the predicted bollard are in (the rest of the sweep is not waited for); otherwise at the
+    sweep's end. The loop's clock is the host's ``time.monotonic`` from :meth:`start`; each column time
+    stamp maps into it through the online clock offset, and a sweep is ready at the arrival of the packet
+    that completed its window. A sensor silent for ``timeout_s`` ends the source (``silent``): the loop
+    aborts, and the cell exits 5. A pending sweep (not yet in) is planned as never ready until it is."""
+
+    def __init__(
+        self,
+        spec: str,
+        meta: SensorMeta,
+        loop: LoopConfig,
+        timeout_s: float,
+        on_listening: Callable[[tuple[str, int]], None] | None = None,
+    ) -> None:
+
+        from perception.ouster.frames import destagger_gather
+
+        self.spec, self.meta, self.loop, self.timeout_s = spec, meta, loop, timeout_s
+        self.column_azimuth_rad = meta.column_azimuth_rad()
+        self.lut, self.gather = meta.xyz_lut(), destagger_gather(meta)
+        self.rate_hz = meta.frame_rate_hz
+        self.ready: list[ReadySweep] = []
+        self.lock = threading.Lock()
+        self.azimuth_rad: float | None = None
+        self.window = loop.window_processing
+        self.failure: Exception | None = None  # SensorSilent, or the packets' refusal
+        self.t0_ns = 0
+        self.thread = threading.Thread(target=self._receive, name="ouster-receiver", daemon=True)
+        self.stop = threading.Event()
+        self.bound: list[tuple[str, int]] = []
+        self.on_listening = on_listening
+        self.listening = threading.Event()
+        self.first_packet = threading.Event()
+
+    def start(self) -> None:
+        """Start listening and wait for the sensor's first packet (at most its timeout): the loop's clock
+        starts with it (a live attempt begins when the sensor is heard)."""
+        import time
+
+        self.thread.start()
+        self.listening.wait(timeout=2.0)
+        if self.on_listening is not None and self.bound:
+            self.on_listening(self.bound[0])
+        self.first_packet.wait(timeout=self.timeout_s + 0.5)  # (a silent sensor: the failure is set by then)
+        if not self.t0_ns:
+            self.t0_ns = time.monotonic_ns()
+
+    def close(self) -> None:
+        self.stop.set()  # the receiver (a daemon thread) ends at its next packet or its socket's timeout
+        self.thread.join(timeout=0.2)
+
+    def _window_raw(self, azimuth_rad: float | None) -> np.ndarray:
+        az = -0.5 * np.pi if azimuth_rad is None else azimuth_rad
+        cols = window_columns(self.meta, self.column_azimuth_rad, az, self.loop.window_half_deg)
+        return raw_columns(self.meta, cols)
+
+    def _receive(self) -> None:
+        from perception.ouster.sources import FrameStream, udp_packets
+
+        def bound(address: tuple[str, int]) -> None:
+            self.bound.append(address)
+            self.listening.set()
+
+        stream = FrameStream(udp_packets(self.spec, self.timeout_s, bound), self.meta, self.spec)
+        asm, clock = stream.assembler, stream.clock
+        emitted: set[int] = set()
+        raw = self._window_raw(None)
+        try:
+            for packet in stream.packets:
+                if self.stop.is_set():
+                    return
+                if not self.first_packet.is_set():
+                    self.t0_ns = packet.host_ns
+                    self.first_packet.set()
+                for frame in asm.add(packet.payload, packet.host_ns, packet.where):
+                    if frame.frame_id not in emitted:  # not used as a window: the whole sweep
+                        self._emit(frame, packet.host_ns, clock.offset_ns, clock.spread_ns)
+                    emitted.discard(frame.frame_id)
+                if asm.last_stamp_ns is not None:
+                    clock.update(asm.last_stamp_ns, packet.host_ns)
+                cur = asm.current
+                if self.window and cur is not None and cur.frame_id not in emitted:
+                    with self.lock:
+                        raw = self._window_raw(self.azimuth_rad)
+                    if cur.seen[raw].all():
+                        emitted.add(cur.frame_id)
+                        self._emit(_snapshot(cur, raw), packet.host_ns, clock.offset_ns, clock.spread_ns)
+        except Exception as exc:  # SensorSilent, or packets refused (another sensor, corrupt): ends the source
+            self.failure = exc
+            self.first_packet.set()
+
+    def _emit(self, frame: AssembledFrame, arrival_ns: int, offset_ns: int, spread_ns: float) -> None:
+        first, last = frame.first_last_ns()
+        note = SensorNote(
+            frame.frame_id, frame.complete, "; ".join(frame.problems) or None, frame.valid_columns,
+            first, last, offset_ns, spread_ns,
+        )  # fmt: skip
+        scan = None
+        if frame.complete:
+            scan = lidar_scan(frame, self.meta, self.lut, f"{self.spec}#{frame.frame_id}", self.gather)
+        t_first = (first + offset_ns - self.t0_ns) * 1e-9 if first else (arrival_ns - self.t0_ns) * 1e-9
+        ready = ReadySweep(scan, t_first, (arrival_ns - self.t0_ns) * 1e-9, note)
+        with self.lock:
+            self.ready.append(ready)
+
+    def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
+        from mooring.cell.frames import PerceptionFailed
+
+        with self.lock:
+            self.azimuth_rad = azimuth_rad
+            sweep = self.ready[k] if k < len(self.ready) else None
+        if sweep is None:
+            if self.failure is not None:
+                raise PerceptionFailed(f"the sensor at {self.spec} failed: {self.failure}")
+            return PlannedFrame(np.inf, np.inf, _never, None)  # not yet in: planned again next cycle
+        scan, t_first = sweep.scan, sweep.t_first_s
+
+        def make(q_at: JointsAt) -> Frame:
+            if scan is None:
+                raise SourceError(self.spec, f"frame {sweep.note.frame_id} is incomplete and has no scan")
+            return Frame(scan, t_first, q_at, (0,))
+
+        return PlannedFrame(t_first, sweep.t_ready_s, make, sweep.note)
+
+
+def _never(q_at: JointsAt) -> Frame:
+    raise SourceError("udp", "a sweep not yet received cannot be made")
+
+
+def _snapshot(frame: AssembledFrame, raw: np.ndarray) -> AssembledFrame:
+    """A copy of a sweep in progress holding only the window's raw columns (the rest no-returns), complete
+    if those came, valid, once and in order and nothing went wrong before."""
+    import copy
+
+    snap = copy.copy(frame)
+    keep = np.zeros(frame.valid.shape, bool)
+    keep[raw] = True
+    snap.valid = frame.valid & keep
+    snap.seen = frame.seen & keep
+    snap.range_mm = np.where(snap.valid[None, :], frame.range_mm, 0).astype(np.uint32)
+    snap.problems = list(frame.problems)
+    if not frame.valid[raw].all():
+        snap.problems.append(f"the sensor marked {int((~frame.valid[raw]).sum())} of the window's columns invalid")
+    return snap
+
+
+@dataclass
+class SensorRun:
+    """A live sensor run: the loop's ``result`` and how late its cycles ran against the wall clock [ms]."""
+
+    result: RunResult
+    late_ms: list[float]
+    failure: Exception | None = None  # the sensor's end while the loop ran (silent, refused packets)
+
+
+def run_sensor_loop(
+    app: MooringPipeline,
+    source: LiveOusterSource,
+    loop: LoopConfig,
+    tracker_config: TrackerConfig,
+    method: str,
+    q_start: np.ndarray,
+    sink: SetpointSink | None = None,
+) -> SensorRun:
+    """The loop on the wall clock, one step every ``dt_s`` from the source's start (perception on a worker
+    thread, the newest sweep first), each sample to ``sink`` (default: a dry run), until the arm is back at
+    rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped)."""
+    import time
+
+    from mooring.cell.run import CellLoop
+    from mooring.cell.sinks import DryRun
+
+    sink = sink or DryRun()
+    late: list[float] = []
+    sink.open()
+    try:
+        with CellLoop(app, source, loop, tracker_config, method, q_start, live=True) as cell:
+            source.start()
+            try:
+                dt_ns, k = int(round(loop.dt_s * 1e9)), 0
+                while True:
+                    due = source.t0_ns + k * dt_ns
+                    while (wait := due - time.monotonic_ns()) > 0:
+                        time.sleep(min(wait * 1e-9, 0.001))
+                    late.append((time.monotonic_ns() - due) * 1e-6)
+                    sample = cell.step()
+                    if sample is None:
+                        break
+                    sink.send(sample.t_s, sample.q, sample.qd)
+                    k += 1
+            finally:
+                failure = source.failure  # what ended the sensor while the loop ran (not its closing)
+                source.close()
+    finally:
+        sink.close()
+    return SensorRun(cell.result(), late, failure)
+
+
+def live_ouster_source(
+    spec: str,
+    meta_path: str,
+    loop: LoopConfig,
+    timeout_s: float,
+    on_listening: Callable[[tuple[str, int]], None] | None = None,
+) -> LiveOusterSource:
+    """A live sensor at ``udp://HOST:PORT`` with its metadata; :class:`SourceError` naming what is wrong."""
+    from perception.ouster.sources import parse_udp
+
+    if not 0.05 <= timeout_s <= 60.0:
+        raise SourceError(spec, f"--sensor-timeout {timeout_s:g} must be within 0.05-60 s")
+    try:
+        parse_udp(spec)
+        meta = load_meta(meta_path)
+    except (PerceptionError, ValueError) as exc:
+        raise SourceError(meta_path, str(exc).rstrip(".")) from None
+    return LiveOusterSource(spec, meta, loop, timeout_s, on_listening)

@@ -235,6 +235,8 @@ class CellLoop:
         t = self.placement.t_s
         if self.perception_ok:
             try:
+                if self.planned is not None and self.planned.t_ready_s == np.inf:  # a live sensor's sweep not in
+                    self.planned = self.source.plan(*self.plan_key)
                 self._start_frames(t)
                 for perceived in self.perception.completed():
                     self._log_frame(perceived)

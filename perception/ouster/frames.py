@@ -199,35 +199,41 @@ class FrameAssembler:
         return frame
 
 
-def frame_scan(frame: AssembledFrame, meta: SensorMeta, lut: Any, source: str = "<ouster>") -> Scan:
+def destagger_gather(meta: SensorMeta) -> np.ndarray:
+    """``(beams * columns,)`` flat index into a staggered ``(beams, columns)`` image of each point of the
+    destaggered, column-major scan: point ``k = c * beams + r`` is raw pixel ``(r, (c - shift[r]) % columns)``
+    (the SDK's ``destagger``; :mod:`perception.ouster.check` holds the two equal)."""
+    h, w = meta.beams, meta.columns
+    c, r = np.divmod(np.arange(h * w), h)
+    return r * w + (c - np.asarray(meta.pixel_shift, np.int64)[r]) % w
+
+
+def frame_scan(
+    frame: AssembledFrame, meta: SensorMeta, lut: Any, source: str = "<ouster>", gather: np.ndarray | None = None
+) -> Scan:
     """The frame as a destaggered, column-major ``Scan`` in the sensor frame (see the module doc).
 
-    ``lut`` is :meth:`SensorMeta.xyz_lut` (made once per sensor: it costs a few milliseconds).
+    ``lut`` is :meth:`SensorMeta.xyz_lut` and ``gather`` :func:`destagger_gather` (made once per sensor:
+    the lookup table costs a few milliseconds).
     """
-    from ouster.sdk import core
-
     h, w = meta.beams, meta.columns
-    xyz = lut(frame.range_mm)  # (h, w, 3) [m], staggered; no return -> 0 0 0
+    src = destagger_gather(meta) if gather is None else gather
+    rng = frame.range_mm.reshape(-1)[src]
+    flat = lut(frame.range_mm).reshape(-1)  # staggered (h, w, 3) [m], flat; no return -> 0 0 0
+    none = rng == 0
     t0 = frame.first_last_ns()[0]
     t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0)
-    staggered = {
-        "x": xyz[..., 0],
-        "y": xyz[..., 1],
-        "z": xyz[..., 2],
-        "intensity": frame.signal,
-        "t": np.broadcast_to(t_cols, (h, w)),
-        "reflectivity": frame.reflectivity,
-        "ring": np.broadcast_to(np.arange(h)[:, None], (h, w)),
-        "noise": frame.near_ir,
-        "range": frame.range_mm,
-    }
-    points = np.zeros(h * w, SCAN_DTYPE)
-    none = core.destagger(meta.info, frame.range_mm) == 0
-    for name, image in staggered.items():
-        img = core.destagger(meta.info, np.ascontiguousarray(image))
-        if name in ("x", "y", "z"):
-            img = np.where(none, 0.0, img)
-        points[name] = img.T.reshape(-1)  # column-major: point k = row k % h of column k // h
+    points = np.empty(h * w, SCAN_DTYPE)
+    for i, name in enumerate("xyz"):  # three 1-D gathers (a gather of (n, 3) rows is ten times slower)
+        axis = flat[3 * src + i]
+        axis[none] = 0.0
+        points[name] = axis
+    points["intensity"] = frame.signal.reshape(-1)[src]
+    points["t"] = t_cols[src % w]
+    points["reflectivity"] = frame.reflectivity.reshape(-1)[src]
+    points["ring"] = src // w
+    points["noise"] = frame.near_ir.reshape(-1)[src]
+    points["range"] = rng
     return Scan(points=points, width=w, height=h, order="column-major", source=source)
 
 
@@ -246,7 +252,9 @@ def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
     return Scan(points=points, width=scan.width, height=scan.height, order=scan.order, source=scan.source)
 
 
-def lidar_scan(frame: AssembledFrame, meta: SensorMeta, lut: Any, source: str = "<ouster>") -> Scan:
+def lidar_scan(
+    frame: AssembledFrame, meta: SensorMeta, lut: Any, source: str = "<ouster>", gather: np.ndarray | None = None
+) -> Scan:
     """The frame as perception takes it: :func:`frame_scan` mapped into the lidar frame (destaggered:
     detect with ``pixel_shift = (0,)``)."""
-    return to_lidar_frame(frame_scan(frame, meta, lut, source), meta)
+    return to_lidar_frame(frame_scan(frame, meta, lut, source, gather), meta)

@@ -10,9 +10,10 @@ sensor: the host address its ``udp_dest`` names; the tests: 127.0.0.1).
 from __future__ import annotations
 
 import socket
+import struct
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -27,12 +28,14 @@ from perception.scan import Scan
 
 DEFAULT_LIDAR_PORT = 7502  # the sensor's default lidar UDP port (metadata without config.udp_port_lidar)
 RECV_BYTES = 65_536
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux's value; Python does not always export it
 
 
 @dataclass(frozen=True)
 class Packet:
     """A lidar packet's ``payload`` and its arrival on the host's clock ``host_ns`` [ns] (a capture: the
-    recording host's time stamp; live: ``time.monotonic_ns()``); ``where`` names it in messages."""
+    recording host's time stamp; live: the kernel's arrival time on ``time.monotonic_ns``'s clock); ``where``
+    names it in messages."""
 
     payload: bytes
     host_ns: int
@@ -68,9 +71,12 @@ def capture_packets(path: str | Path, meta: SensorMeta) -> Iterator[Packet]:
         raise OusterPacketError(str(path), f"holds no datagram to the lidar port {port} (datagrams: {seen})")
 
 
-def udp_packets(spec: str, timeout_s: float, ready: list[tuple[str, int]] | None = None) -> Iterator[Packet]:
+def udp_packets(
+    spec: str, timeout_s: float, on_bound: Callable[[tuple[str, int]], None] | None = None
+) -> Iterator[Packet]:
     """Live lidar packets from ``udp://HOST:PORT`` (bound to that address only); :class:`SensorSilent`
-    after ``timeout_s`` [s] without a packet. ``ready`` receives the bound address (port 0: a free one)."""
+    after ``timeout_s`` [s] without a packet. ``on_bound`` gets the bound address (port 0: a free one)
+    once the socket listens, before the first packet."""
     host, port = parse_udp(spec)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
@@ -79,17 +85,26 @@ def udp_packets(spec: str, timeout_s: float, ready: list[tuple[str, int]] | None
             sock.bind((host, port))
         except OSError as exc:
             raise OusterError(spec, f"cannot be listened on ({(exc.strerror or str(exc)).lower()})") from None
-        if ready is not None:
-            ready.append(sock.getsockname())
+        if on_bound is not None:
+            on_bound(sock.getsockname())
         sock.settimeout(timeout_s)
+        # the kernel's arrival time of each datagram (SO_TIMESTAMPNS, CLOCK_REALTIME), moved onto the
+        # monotonic clock: a receiver held up (the interpreter's lock, the scheduler) still gets true arrivals
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        realtime_minus_monotonic = time.time_ns() - time.monotonic_ns()
         n = 0
         while True:
             try:
-                payload = sock.recv(RECV_BYTES)
+                payload, ancillary, _, _ = sock.recvmsg(RECV_BYTES, socket.CMSG_SPACE(16))
             except TimeoutError:
                 raise SensorSilent(spec, timeout_s) from None
+            host_ns = time.monotonic_ns()
+            for level, kind, data in ancillary:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= 16:
+                    sec, nsec = struct.unpack("qq", data[:16])
+                    host_ns = min(host_ns, sec * 1_000_000_000 + nsec - realtime_minus_monotonic)
             n += 1
-            yield Packet(payload, time.monotonic_ns(), f"lidar packet {n}")
+            yield Packet(payload, host_ns, f"lidar packet {n}")
     finally:
         sock.close()
 
