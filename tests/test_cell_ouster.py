@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mooring.cell.__main__ import main
@@ -110,3 +111,19 @@ def test_a_silent_sensor_aborts_with_exit_5(tmp_path: Path, capsys: pytest.Captu
     err = capsys.readouterr().err
     assert "the sensor link failed: sensor udp://127.0.0.1:" in err and "sent no lidar packet for 0.3 s" in err
     assert err.count("\n") == 1
+
+
+def test_the_benchs_implanted_capture_holds_the_cells_bollard(tmp_path: Path) -> None:
+    """The bench's capture: the cell's bollard implanted into the real OS-1-128 frames along the sensor's
+    beams and re-encoded into its packets; mooring.plan on it finds the bollard where the cell has it."""
+    from mooring.cell.sensor_bench import implanted_capture
+    from mooring.pipeline import MooringPipeline
+    from mooring.plan import main as plan
+
+    app = MooringPipeline.from_config()
+    cap = tmp_path / "implanted.pcap"
+    assert implanted_capture(app, str(CAP128), str(META128), app.robot.q_observe, cap, 2, 0) == 2 * 192
+    out = tmp_path / "plan.json"
+    assert plan([str(cap), "--meta", str(META128), "--frame", "4", "--method", "3dfm", "--json", str(out), "-q"]) == 0
+    p_top = np.array(json.loads(out.read_text())["bollard"]["p_base"])
+    assert np.linalg.norm(p_top - app.cell.p_base_head_top) < 0.05

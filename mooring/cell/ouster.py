@@ -44,9 +44,15 @@ class SensorSweep:
 
 
 def window_columns(meta: SensorMeta, column_azimuth_rad: np.ndarray, azimuth_rad: float, half_deg: float) -> np.ndarray:
-    """Destaggered columns whose azimuth [rad] (lidar frame) is within ``half_deg`` of ``azimuth_rad``."""
+    """Destaggered columns whose azimuth [rad] (lidar frame) is within ``half_deg`` of ``azimuth_rad``, in
+    column order round the window (across the image's wrap: ..., 1022, 1023, 0, 1, ...)."""
     d = np.angle(np.exp(1j * (column_azimuth_rad - azimuth_rad)))
-    return np.flatnonzero(np.abs(d) <= np.radians(half_deg))
+    cols = np.flatnonzero(np.abs(d) <= np.radians(half_deg))
+    if cols.size == 0:
+        return cols
+    w = meta.columns
+    centre = int(np.argmin(np.abs(d)))
+    return cols[np.argsort((cols - centre + w // 2) % w)]
 
 
 def raw_columns(meta: SensorMeta, columns: np.ndarray) -> np.ndarray:
@@ -200,10 +206,11 @@ class LiveOusterSource:
         self.stop.set()  # the receiver (a daemon thread) ends at its next packet or its socket's timeout
         self.thread.join(timeout=0.2)
 
-    def _window_raw(self, azimuth_rad: float | None) -> np.ndarray:
+    def _window(self, azimuth_rad: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """The window's destaggered columns (in order) and the raw columns that hold them."""
         az = -0.5 * np.pi if azimuth_rad is None else azimuth_rad
         cols = window_columns(self.meta, self.column_azimuth_rad, az, self.loop.window_half_deg)
-        return raw_columns(self.meta, cols)
+        return cols, raw_columns(self.meta, cols)
 
     def _receive(self) -> None:
         from perception.ouster.sources import FrameStream, udp_packets
@@ -215,7 +222,7 @@ class LiveOusterSource:
         stream = FrameStream(udp_packets(self.spec, self.timeout_s, bound), self.meta, self.spec)
         asm, clock = stream.assembler, stream.clock
         emitted: set[int] = set()
-        raw = self._window_raw(None)
+        cols, raw = self._window(None)
         try:
             for packet in stream.packets:
                 if self.stop.is_set():
@@ -232,15 +239,24 @@ class LiveOusterSource:
                 cur = asm.current
                 if self.window and cur is not None and cur.frame_id not in emitted:
                     with self.lock:
-                        raw = self._window_raw(self.azimuth_rad)
+                        cols, raw = self._window(self.azimuth_rad)
                     if cur.seen[raw].all():
                         emitted.add(cur.frame_id)
-                        self._emit(_snapshot(cur, raw), packet.host_ns, clock.offset_ns, clock.spread_ns)
+                        snap = _snapshot(cur, raw)
+                        self._emit(snap, packet.host_ns, clock.offset_ns, clock.spread_ns, cols)
         except Exception as exc:  # SensorSilent, or packets refused (another sensor, corrupt): ends the source
             self.failure = exc
             self.first_packet.set()
 
-    def _emit(self, frame: AssembledFrame, arrival_ns: int, offset_ns: int, spread_ns: float) -> None:
+    def _emit(
+        self,
+        frame: AssembledFrame,
+        arrival_ns: int,
+        offset_ns: int,
+        spread_ns: float,
+        columns: np.ndarray | None = None,
+    ) -> None:
+        """Queue a sweep for the loop: the whole one, or (``columns``) its window as a narrower image."""
         first, last = frame.first_last_ns()
         note = SensorNote(
             frame.frame_id, frame.complete, "; ".join(frame.problems) or None, frame.valid_columns,
@@ -248,7 +264,7 @@ class LiveOusterSource:
         )  # fmt: skip
         scan = None
         if frame.complete:
-            scan = lidar_scan(frame, self.meta, self.lut, f"{self.spec}#{frame.frame_id}", self.gather)
+            scan = lidar_scan(frame, self.meta, self.lut, f"{self.spec}#{frame.frame_id}", self.gather, columns)
         t_first = (first + offset_ns - self.t0_ns) * 1e-9 if first else (arrival_ns - self.t0_ns) * 1e-9
         ready = ReadySweep(scan, t_first, (arrival_ns - self.t0_ns) * 1e-9, note)
         with self.lock:

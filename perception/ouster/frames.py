@@ -20,12 +20,11 @@ SIGNAL photons (0 for profiles without SIGNAL), no return = ``0 0 0`` and range 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
 from perception.ouster.errors import OusterPacketError
-from perception.ouster.meta import SensorMeta, layouts_of_size
+from perception.ouster.meta import SensorMeta, XyzLut, layouts_of_size
 from perception.scan import Scan
 from perception.sim import SCAN_DTYPE
 
@@ -209,32 +208,37 @@ def destagger_gather(meta: SensorMeta) -> np.ndarray:
 
 
 def frame_scan(
-    frame: AssembledFrame, meta: SensorMeta, lut: Any, source: str = "<ouster>", gather: np.ndarray | None = None
+    frame: AssembledFrame,
+    meta: SensorMeta,
+    lut: XyzLut,
+    source: str = "<ouster>",
+    gather: np.ndarray | None = None,
+    columns: np.ndarray | None = None,
 ) -> Scan:
     """The frame as a destaggered, column-major ``Scan`` in the sensor frame (see the module doc).
 
-    ``lut`` is :meth:`SensorMeta.xyz_lut` and ``gather`` :func:`destagger_gather` (made once per sensor:
-    the lookup table costs a few milliseconds).
+    ``lut`` is :meth:`SensorMeta.xyz_lut` and ``gather`` :func:`destagger_gather` (made once per sensor).
+    ``columns``: only these destaggered columns, in this order (an azimuth window: a narrower organised
+    image, WIDTH = their count), else all.
     """
     h, w = meta.beams, meta.columns
     src = destagger_gather(meta) if gather is None else gather
+    if columns is not None:
+        cols = np.asarray(columns, np.int64)
+        src = src.reshape(w, h)[cols].reshape(-1)
     rng = frame.range_mm.reshape(-1)[src]
-    flat = lut(frame.range_mm).reshape(-1)  # staggered (h, w, 3) [m], flat; no return -> 0 0 0
-    none = rng == 0
+    xyz = lut.points(src, rng)  # [m]; no return -> 0 0 0
     t0 = frame.first_last_ns()[0]
     t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0)
-    points = np.empty(h * w, SCAN_DTYPE)
-    for i, name in enumerate("xyz"):  # three 1-D gathers (a gather of (n, 3) rows is ten times slower)
-        axis = flat[3 * src + i]
-        axis[none] = 0.0
-        points[name] = axis
+    points = np.empty(src.size, SCAN_DTYPE)
+    points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     points["intensity"] = frame.signal.reshape(-1)[src]
     points["t"] = t_cols[src % w]
     points["reflectivity"] = frame.reflectivity.reshape(-1)[src]
     points["ring"] = src // w
     points["noise"] = frame.near_ir.reshape(-1)[src]
     points["range"] = rng
-    return Scan(points=points, width=w, height=h, order="column-major", source=source)
+    return Scan(points=points, width=src.size // h, height=h, order="column-major", source=source)
 
 
 def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
@@ -253,8 +257,13 @@ def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
 
 
 def lidar_scan(
-    frame: AssembledFrame, meta: SensorMeta, lut: Any, source: str = "<ouster>", gather: np.ndarray | None = None
+    frame: AssembledFrame,
+    meta: SensorMeta,
+    lut: XyzLut,
+    source: str = "<ouster>",
+    gather: np.ndarray | None = None,
+    columns: np.ndarray | None = None,
 ) -> Scan:
-    """The frame as perception takes it: :func:`frame_scan` mapped into the lidar frame (destaggered:
-    detect with ``pixel_shift = (0,)``)."""
-    return to_lidar_frame(frame_scan(frame, meta, lut, source, gather), meta)
+    """The frame (or its ``columns``) as perception takes it: :func:`frame_scan` mapped into the lidar
+    frame (destaggered: detect with ``pixel_shift = (0,)``)."""
+    return to_lidar_frame(frame_scan(frame, meta, lut, source, gather, columns), meta)

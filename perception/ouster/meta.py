@@ -51,11 +51,9 @@ class SensorMeta:
 
         return core.PacketFormat(self.info)
 
-    def xyz_lut(self) -> Any:
-        """The SDK's ``XYZLut`` for the sensor frame (no extrinsics): staggered range [mm] -> (h, w, 3) [m]."""
-        from ouster.sdk import core
-
-        return core.XYZLut(self.info, use_extrinsics=False)
+    def xyz_lut(self) -> XyzLut:
+        """The SDK's ``XYZLut`` for the sensor frame (no extrinsics) as its affine tables (:class:`XyzLut`)."""
+        return XyzLut.of(self)
 
     @property
     def T_lidar_sensor(self) -> np.ndarray:
@@ -93,6 +91,43 @@ class SensorMeta:
         far = np.full((self.beams, self.columns), 1_000_000, np.uint32)  # 1 km: the origin offset is negligible
         p = core.destagger(self.info, self.xyz_lut()(far)) @ self.T_lidar_sensor[:3, :3].T
         return p / np.linalg.norm(p, axis=-1, keepdims=True)
+
+
+@dataclass(frozen=True)
+class XyzLut:
+    """The SDK's ``XYZLut`` (sensor frame, no extrinsics) as what it is, an affine map per pixel:
+    ``xyz = direction * range + offset`` [m] for a return (range [mm] > 0), ``0 0 0`` for none. Read off
+    the SDK's own table once (two constant range images; exact to 1e-13 m), so that a subset of pixels (an
+    azimuth window) is projected without the whole image. ``direction`` and ``offset`` are
+    ``(beams * columns, 3)``, flat over the staggered image."""
+
+    direction: np.ndarray
+    offset: np.ndarray
+    shape: tuple[int, int]
+
+    @staticmethod
+    def of(meta: SensorMeta) -> XyzLut:
+        from ouster.sdk import core
+
+        lut = core.XYZLut(meta.info, use_extrinsics=False)
+        h, w = meta.beams, meta.columns
+        near, far = 1_000, 101_000  # [mm]
+        a = lut(np.full((h, w), near, np.uint32)).reshape(-1, 3)
+        b = lut(np.full((h, w), far, np.uint32)).reshape(-1, 3)
+        direction = (b - a) / (far - near)
+        return XyzLut(direction, a - direction * near, (h, w))
+
+    def points(self, flat_index: np.ndarray, range_mm: np.ndarray) -> np.ndarray:
+        """``(n, 3)`` [m] of the staggered pixels ``flat_index`` with ranges ``range_mm`` (0: ``0 0 0``)."""
+        r = np.asarray(range_mm, np.float64)[:, None]
+        xyz = self.direction[flat_index] * r + self.offset[flat_index]
+        xyz[r[:, 0] == 0] = 0.0
+        return xyz
+
+    def __call__(self, range_mm: np.ndarray) -> np.ndarray:
+        """As the SDK's: a staggered ``(h, w)`` range image [mm] -> ``(h, w, 3)`` [m]."""
+        flat = np.asarray(range_mm).reshape(-1)
+        return self.points(np.arange(flat.size), flat).reshape(*self.shape, 3)
 
 
 def load_meta(path: str | Path) -> SensorMeta:

@@ -1,0 +1,178 @@
+"""The live sensor's latency: a real capture with the cell's bollard implanted, replayed over 127.0.0.1.
+
+    python -m mooring.cell.sensor_bench [--capture C.pcap --meta M.json] [--repeats 20] [--method 3dfm]
+        [--seed 0] [--keep IMPLANTED.pcap]
+
+1. The capture's complete frames (default: the bundled OS-1-128's three) get the cell's quay and bollard
+   implanted where the arm's lidar sees them from the observation pose, ray-cast along the sensor's own beams
+   (``perception.implant`` with the metadata's beam directions, 12 mm range noise), and are re-encoded into
+   the packets (the SDK's ``PacketFormat.set_field``); the frames repeat ``--repeats`` times with their
+   frame ids and column time stamps moved on, written as a capture (the SDK's ``pcap.record``).
+2. ``perception.ouster.replay`` sends it from another process, at its recorded pace, to the cell's
+   ``udp://127.0.0.1`` listener; the loop runs live (:func:`mooring.cell.ouster.run_sensor_loop`: window
+   mode, perception on a worker thread, no ray cast, the real latency: ``perception_latency_s`` = 0).
+3. Prints, over the frames whose bollard was found and fused: the latency from the kernel's arrival of
+   the packet holding the window's last column to the first setpoint reflecting it [ms] (median, p99,
+   max; the loop's own lateness against the wall clock added), the detection time, the clock offset's
+   spread, and the loop's cycles late. Targets: <= 20 ms median, <= 40 ms p99.
+
+The replayed frames do not follow the arm: as the loop moves the lidar towards the head the recorded
+scene stays put in the lidar frame (as for every recorded source), so the attempt's outcome is not the
+point here; its latencies are.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from configkit.resources import resolve
+
+CAPTURE = "data/ouster/OS-1-128_v2.3.0_1024x10_lb_n3.pcap"
+META = "data/ouster/OS-1-128_v2.3.0_1024x10.json"
+
+
+def implanted_capture(
+    app: object, capture: str, meta_path: str, q: np.ndarray, out: Path, repeats: int, seed: int
+) -> int:
+    """Write the implanted, repeated capture to ``out`` (see the module doc); returns its lidar packets."""
+    from ouster.sdk import core, pcap
+
+    from mooring.pipeline import MooringPipeline
+    from perception.implant import TriMesh, implant, sensor_beam_directions
+    from perception.ouster.frames import FrameAssembler, destagger_gather, lidar_scan
+    from perception.ouster.meta import load_meta
+    from perception.ouster.sources import capture_packets
+    from perception.sim import T_world_bollard_upright, bollard_mesh, box
+    from robots.kinematics import T_base_lidar
+
+    assert isinstance(app, MooringPipeline)
+    meta = load_meta(meta_path)
+    pf = core.PacketFormat(meta.info)
+    T_lidar_base = np.linalg.inv(T_base_lidar(app.robot, q))
+    quay = app.cell.quay
+    meshes_base = [
+        box(quay.T_base_quay[:3, 3], quay.size_m, quay.T_base_quay[:3, :3], name="quay"),
+        bollard_mesh(app.perception.model, T_world_bollard_upright(app.cell.p_base_bollard)),
+    ]
+    R, t = T_lidar_base[:3, :3], T_lidar_base[:3, 3]
+    meshes = [TriMesh(m.vertices @ R.T + t, m.faces, m.name) for m in meshes_base]
+    directions = sensor_beam_directions(meta_path, staggered=False)
+    lut, gather = meta.xyz_lut(), destagger_gather(meta)
+    rng = np.random.default_rng(seed)
+    # the complete frames' packets, and their implanted range images (staggered, as the packets carry them)
+    asm = FrameAssembler(meta, capture)
+    by_frame: dict[int, list[tuple[bytes, int]]] = {}
+    ranges: dict[int, np.ndarray] = {}
+    for p in capture_packets(capture, meta):
+        fid = int(pf.frame_id(np.frombuffer(p.payload, np.uint8)))
+        by_frame.setdefault(fid, []).append((p.payload, p.host_ns))
+        for frame in asm.add(p.payload, p.host_ns, p.where):
+            if frame.complete:
+                scan = implant(lidar_scan(frame, meta, lut, gather=gather), meshes, rng, 0.012, directions)
+                raw = np.zeros(meta.beams * meta.columns, np.uint32)
+                raw[gather] = scan.points["range"]
+                ranges[frame.frame_id] = raw.reshape(meta.beams, meta.columns)
+    fids = [f for f in by_frame if f in ranges]
+    if not fids:
+        raise ValueError(f"{capture} holds no complete frame to implant into")
+    firsts = [by_frame[f][0][1] for f in fids]
+    period_ns = int(np.median(np.diff(firsts))) if len(fids) > 1 else int(1e9 / meta.frame_rate_hz)
+    cycle_ns = period_ns * len(fids)
+    stamp = core.ColHeader.TIMESTAMP
+    packets = []
+    for rep in range(repeats):
+        for k, fid in enumerate(fids):
+            for payload, host_ns in by_frame[fid]:
+                pkt = core.LidarPacket(pf)
+                pkt.buf[:] = np.frombuffer(payload, np.uint8)
+                cols = np.asarray(pf.packet_header(core.ColHeader.MEASUREMENT_ID, pkt.buf), np.int64)
+                ts = np.asarray(pf.packet_header(stamp, pkt.buf), np.int64) + rep * cycle_ns
+                pf.set_field(pkt, "RANGE", np.ascontiguousarray(ranges[fid][:, cols]))
+                pf.set_frame_id(pkt, (fids[0] + rep * len(fids) + k) % (pf.max_frame_id + 1))
+                for i in range(cols.size):
+                    pf.set_col_timestamp(pkt, i, int(ts[i]))
+                pkt.host_timestamp = host_ns + rep * cycle_ns
+                packets.append(pkt)
+    pcap.record(packets, str(out), lidar_port=int(meta.info.config.udp_port_lidar or 7502))
+    return len(packets)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from mooring.cell.attempts import start_pose
+    from mooring.cell.config import replace
+    from mooring.cell.ouster import live_ouster_source, run_sensor_loop
+    from mooring.pipeline import MooringPipeline
+
+    ap = argparse.ArgumentParser(prog="python -m mooring.cell.sensor_bench", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--capture", default=CAPTURE)
+    ap.add_argument("--meta", default=META)
+    ap.add_argument("--repeats", type=int, default=20, help="times the capture's frames are replayed")
+    ap.add_argument("--method", default="3dfm", choices=("3dfm", "mfcm"))
+    ap.add_argument("--seed", type=int, default=0, help="the implant's range noise")
+    ap.add_argument("--keep", type=Path, help="also keep the implanted capture here")
+    args = ap.parse_args(argv)
+    capture, meta = str(resolve(args.capture)), str(resolve(args.meta))
+    app = MooringPipeline.from_config()
+    q_start = start_pose(app, None)
+    site = app.config.cell
+    loop = replace(site.loop, perception_latency_s=0.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        implanted = args.keep or Path(tmp) / "implanted.pcap"
+        n = implanted_capture(app, capture, meta, q_start, implanted, args.repeats, args.seed)
+        print(f"implanted capture: {n} lidar packets, {args.repeats} x the frames of {Path(capture).name}")
+        started: list[subprocess.Popen[bytes]] = []
+
+        def replay(address: tuple[str, int]) -> None:
+            cmd = [sys.executable, "-m", "perception.ouster.replay", str(implanted), "--meta", meta,
+                   "--port", str(address[1])]  # fmt: skip
+            started.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+
+        source = live_ouster_source("udp://127.0.0.1:0", meta, loop, 8.0, replay)
+        try:
+            run = run_sensor_loop(app, source, loop, site.tracker, args.method, q_start)
+        finally:
+            for p in started:
+                p.kill()
+                p.wait()
+    frames = run.result.frames
+    dt = loop.dt_s
+    lat, det_ms = [], []
+    late = np.asarray(run.late_ms)
+    for f in frames:
+        if f.latency_s is None or f.t_last_column_s is None:
+            continue
+        i = int(round((f.t_last_column_s + f.latency_s) / dt)) - 1  # the step that made that setpoint
+        lag = float(late[i]) * 1e-3 if 0 <= i < late.size else 0.0
+        lat.append(1e3 * (f.latency_s + lag))
+        det_ms.append(f.detect_ms)
+    found = sum(f.found for f in frames)
+    spread = [f.clock_spread_ns for f in frames if f.clock_spread_ns is not None]
+    print(
+        f"frames {len(frames)}, bollard found in {found}, fused {len(lat)}; outcome {run.result.outcome.outcome}"
+        f" ({run.result.outcome.reason})"
+    )
+    if lat:
+        a = np.asarray(lat)
+        print(
+            f"latency arrival of the window's last packet -> first setpoint [ms]: median {np.median(a):.1f}, "
+            f"p99 {np.percentile(a, 99):.1f}, max {a.max():.1f} (targets <= 20 / <= 40); "
+            f"detection median {np.median(det_ms):.1f} ms"
+        )
+    if spread:
+        print(f"clock offset spread (median arrival delay above the smallest) median {np.median(spread) / 1e3:.0f} us")
+    print(
+        f"loop lateness against the wall clock [ms]: median {np.median(late):.2f}, p99 {np.percentile(late, 99):.2f};"
+        f" {int((late > 4.0).sum())} of {late.size} cycles more than one cycle late"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
