@@ -1,0 +1,129 @@
+"""``mooring.cell --source CAPTURE.pcap --meta META.json``: the real sensor's sweeps in the loop, on the
+sensor's own clock (mapped into the loop's by the online offset), each logged with its frame id, first and
+last column time stamps and valid columns; an incomplete sweep logged and never used; no bollard: exit 3."""
+
+from __future__ import annotations
+
+import json
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mooring.cell.__main__ import main
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "data" / "ouster"
+CAP128, META128 = DATA / "OS-1-128_v2.3.0_1024x10_lb_n3.pcap", DATA / "OS-1-128_v2.3.0_1024x10.json"
+
+
+def _without_one_lidar_packet(src: Path, dst: Path, k: int) -> Path:
+    raw = src.read_bytes()
+    out, off, n = [raw[:24]], 24, 0
+    while off < len(raw):
+        incl = struct.unpack("<I", raw[off + 8 : off + 12])[0]
+        rec = raw[off : off + 16 + incl]
+        off += 16 + incl
+        if struct.unpack("!H", rec[16 + 36 : 16 + 38])[0] == 7502:
+            n += 1
+            if n == k:
+                continue
+        out.append(rec)
+    dst.write_bytes(b"".join(out))
+    return dst
+
+
+def test_a_capture_runs_in_the_loop_with_the_sensors_clock(tmp_path: Path) -> None:
+    out = tmp_path / "log.json"
+    assert main(["--source", str(CAP128), "--meta", str(META128), "--method", "3dfm", "--json", str(out)]) == 3
+    frames = json.loads(out.read_text())["frames"]
+    assert [f["sensor_frame_id"] for f in frames] == [1795, 1796, 1797]
+    assert all(f["complete"] and f["valid_columns"] == 1024 and not f["found"] for f in frames)
+    for f, g in zip(frames, frames[1:]):  # sweeps 99.9 ms apart on the sensor's clock and on the loop's
+        assert g["sensor_t_first_ns"] - f["sensor_t_first_ns"] == pytest.approx(1e8, rel=1e-3)
+        assert g["t_start_s"] - f["t_start_s"] == pytest.approx(0.1, rel=1e-3)
+    assert frames[0]["t_start_s"] == 0.0
+    assert all(0.0 <= f["clock_spread_ns"] < 5e6 for f in frames)  # the recording host's delays: < 5 ms
+    assert len({f["clock_offset_ns"] for f in frames}) >= 1
+
+
+def test_an_incomplete_sweep_is_logged_and_never_used(tmp_path: Path) -> None:
+    cap = _without_one_lidar_packet(CAP128, tmp_path / "cut.pcap", 64 + 30)
+    out = tmp_path / "log.json"
+    assert main(["--source", str(cap), "--meta", str(META128), "--method", "3dfm", "--json", str(out)]) == 3
+    frames = json.loads(out.read_text())["frames"]
+    assert [f["complete"] for f in frames] == [True, False, True]
+    assert frames[1]["valid_columns"] == 1024 - 16
+    assert frames[1]["reason"].startswith("incomplete frame, not used: 16 of its columns never came")
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--source", str(CAP128)], "give its metadata with --meta"),
+        (["--source", str(CAP128), "--meta", str(DATA / "OS-1-64_sensor_config_reduced.json")], "8448-byte"),
+        (["--source", str(CAP128), "--meta", str(META128), "--egm", "6510"], "not supported yet"),
+    ],
+)
+def test_bad_sensor_input_is_refused(argv: list[str], match: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert match in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def _replayer(port: int) -> subprocess.Popen[bytes]:
+    argv = [sys.executable, "-m", "perception.ouster.replay", str(CAP128), "--meta", str(META128), "--port", str(port)]
+    return subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def test_a_live_sensor_replayed_over_loopback_is_the_captures(tmp_path: Path) -> None:
+    """The capture replayed at its pace from another process to 127.0.0.1: the loop gets its three sweeps,
+    complete, with the file's frame ids and first/last column time stamps (whole sweeps: --full-frame)."""
+    started: list[subprocess.Popen[bytes]] = []
+    out = tmp_path / "log.json"
+    argv = ["--source", "udp://127.0.0.1:0", "--meta", str(META128), "--method", "3dfm", "--full-frame",
+            "--sensor-timeout", "8", "--json", str(out)]  # fmt: skip
+    try:
+        code = main(argv, on_sensor_listening=lambda address: started.append(_replayer(address[1])))
+    finally:
+        for p in started:
+            p.communicate(timeout=30)
+    assert started and started[0].returncode == 0
+    assert code == 3, json.loads(out.read_text())["reason"]  # no bollard in the capture
+    frames = json.loads(out.read_text())["frames"]
+    expected = [
+        (1795, 991587364520, 991687215910),
+        (1796, 991687315250, 991787226800),
+        (1797, 991787323080, 991887302080),
+    ]
+    got = [(f["sensor_frame_id"], f["sensor_t_first_ns"], f["sensor_t_last_ns"]) for f in frames]
+    assert got == expected
+    assert [(f["complete"], f["valid_columns"]) for f in frames] == [(True, 1024)] * 3
+    assert [f["clock_spread_ns"] < 50e6 for f in frames] == [True] * 3, [f["clock_spread_ns"] for f in frames]
+
+
+def test_a_silent_sensor_aborts_with_exit_5(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--source", "udp://127.0.0.1:0", "--meta", str(META128), "--sensor-timeout", "0.3"]
+    assert main(argv) == 5
+    err = capsys.readouterr().err
+    assert "the sensor link failed: sensor udp://127.0.0.1:" in err and "sent no lidar packet for 0.3 s" in err
+    assert err.count("\n") == 1
+
+
+def test_the_benchs_implanted_capture_holds_the_cells_bollard(tmp_path: Path) -> None:
+    """The bench's capture: the cell's bollard implanted into the real OS-1-128 frames along the sensor's
+    beams and re-encoded into its packets; mooring.plan on it finds the bollard where the cell has it."""
+    from mooring.cell.sensor_bench import implanted_capture
+    from mooring.pipeline import MooringPipeline
+    from mooring.plan import main as plan
+
+    app = MooringPipeline.from_config()
+    cap = tmp_path / "implanted.pcap"
+    assert implanted_capture(app, str(CAP128), str(META128), app.robot.q_observe, cap, 2, 0) == 2 * 192
+    out = tmp_path / "plan.json"
+    assert plan([str(cap), "--meta", str(META128), "--frame", "4", "--method", "3dfm", "--json", str(out), "-q"]) == 0
+    p_top = np.array(json.loads(out.read_text())["bollard"]["p_base"])
+    assert np.linalg.norm(p_top - app.cell.p_base_head_top) < 0.05
