@@ -18,14 +18,15 @@ import numba
 import numpy as np
 from numba import njit
 
+from perception.cache import cache_root
+
 
 def kernel_cache_dir() -> Path:
     """Where numba caches the compiled kernels: ``$NUMBA_CACHE_DIR`` if set, else
     ``$XDG_CACHE_HOME/mooring/numba`` (``~/.cache/mooring/numba``), else a per-user temporary folder."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return Path(os.environ["NUMBA_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    for candidate in (Path(base) / "mooring" / "numba", Path(tempfile.gettempdir()) / f"mooring-numba-{os.getuid()}"):
+    for candidate in (cache_root() / "numba", Path(tempfile.gettempdir()) / f"mooring-numba-{os.getuid()}"):
         try:
             candidate.mkdir(parents=True, exist_ok=True)
         except OSError:

@@ -1,6 +1,8 @@
 """Per-stage timing of the per-frame path on a real scan.
 
     python -m perception.bench data/scans/point_cloud_54.pcd [--repeat 50] [--seed 0]
+    python -m perception.bench --against efa49ea [SCAN ...] [--rounds 5] [--block 4] [--plan-runs 5]
+    python -m perception.bench --against cffe1cd --answers [--seeds 0-4] [SCAN ...]
 
 Stages: ``read`` (PCD file to Scan), ``preprocess`` (coordinates image, ROI, denoise), ``detect``
 (support plane, candidates, ICP, acceptance), for MFCM and 3DFM. Each repetition works on a fresh Scan
@@ -8,6 +10,11 @@ Stages: ``read`` (PCD file to Scan), ``preprocess`` (coordinates image, ROI, den
 median and the 10th-90th percentile spread [ms]; wall-clock time on one thread, and the process's CPU time
 per frame (``cpu``: what the frame cost this process, less inflated than wall time when other jobs share
 the machine).
+
+``--against REF``: this tree against commit ``REF`` side by side in one run (:mod:`perception.abbench`):
+per-frame wall and CPU time of both methods on the given scans (default: the bundled ``data/scans``) in
+alternating blocks, medians and ratios, the one-shot ``mooring.plan`` set-up of both, the machine's load;
+with ``--answers``, the two trees' answers over ``--seeds`` and on look-alike scenes instead.
 """
 
 from __future__ import annotations
@@ -40,12 +47,24 @@ def _row(name: str, values_ms: list[float]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m perception.bench", description=__doc__.splitlines()[0])
-    ap.add_argument("scan", type=Path)
+    ap.add_argument("scan", type=Path, nargs="*", help="the scan (several with --against)")
     ap.add_argument("--repeat", type=int, default=50)
     ap.add_argument("--calibration", type=Path, default=DEFAULT_TEMPLATE, help="MFCM template (.npz) or scan")
     ap.add_argument("--config", type=Path, help="perception TOML")
     ap.add_argument("--seed", type=int, default=None, help="the detector's random seed (default from the config)")
+    ap.add_argument("--against", metavar="REF", help="compare with this commit (e.g. efa49ea, the first release)")
+    ap.add_argument("--rounds", type=int, default=5, help="--against: alternating rounds")
+    ap.add_argument("--block", type=int, default=4, help="--against: frames per scan, method and tree in a round")
+    ap.add_argument("--plan-runs", type=int, default=5, help="--against: mooring.plan runs of each tree (0: none)")
+    ap.add_argument("--answers", action="store_true", help="--against: compare the answers, not the times")
+    ap.add_argument("--seeds", default="0-4", help="--answers: seeds, e.g. 0-4 or 0,2")
     args = ap.parse_args(argv)
+    if args.against is not None:
+        return _against(args)
+    if len(args.scan) != 1:
+        print("error: give exactly one scan (several only with --against)", file=sys.stderr)
+        return 2
+    args.scan = args.scan[0]
     if args.repeat < 1:
         print(f"error: --repeat {args.repeat} must be at least 1", file=sys.stderr)
         return 2
@@ -87,6 +106,41 @@ def main(argv: list[str] | None = None) -> int:
         print(_row(f"{method} total", total) + ("" if found else "   (bollard NOT found)"))
         print(_row(f"{method} total cpu", cpu))
     return 0
+
+
+def _seeds(text: str) -> list[int]:
+    """``"0-4"`` or ``"0,2,5"`` as a list of seeds; ``ValueError`` otherwise."""
+    out: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.partition("-")
+        out += list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
+    if not out or min(out) < 0:
+        raise ValueError(f"--seeds {text!r} names no seeds")
+    return out
+
+
+def _against(args: argparse.Namespace) -> int:
+    from perception.abbench import ROOT, BenchError, run
+
+    scans = [p.resolve() for p in args.scan] or sorted((ROOT / "data" / "scans").glob("point_cloud_*.pcd"))
+    try:
+        seeds = _seeds(args.seeds) if args.answers else None
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if min(args.rounds, args.block) < 1 or args.plan_runs < 0:
+        print("error: --rounds and --block must be at least 1, --plan-runs at least 0", file=sys.stderr)
+        return 2
+    missing = [p for p in scans if not p.is_file()]
+    if missing or not scans:
+        print(f"error: no such scan {missing[0] if missing else 'data/scans/*.pcd'}", file=sys.stderr)
+        return 2
+    seed = 0 if args.seed is None else args.seed
+    try:
+        return run(args.against, scans, args.rounds, args.block, args.plan_runs, seed, seeds)
+    except BenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
