@@ -42,47 +42,6 @@ if not getattr(numba.config, "CACHE_DIR", ""):
     setattr(numba.config, "CACHE_DIR", str(kernel_cache_dir()))  # noqa: B010 (a dynamic attribute of numba)
 
 
-@njit(cache=True, fastmath=False)
-def _lookup(
-    px: float,
-    py: float,
-    pz: float,
-    origin: np.ndarray,
-    inv_cell: float,
-    dims: np.ndarray,
-    strides: np.ndarray,
-    lut: np.ndarray,
-) -> int:
-    i = int((px - origin[0]) * inv_cell)
-    j = int((py - origin[1]) * inv_cell)
-    k = int((pz - origin[2]) * inv_cell)
-    i = min(max(i, 0), dims[0] - 1)
-    j = min(max(j, 0), dims[1] - 1)
-    k = min(max(k, 0), dims[2] - 1)
-    return lut[i * strides[0] + j * strides[1] + k * strides[2]]
-
-
-@njit(cache=True)
-def _match(
-    src: np.ndarray,
-    a: int,
-    R: np.ndarray,
-    t: np.ndarray,
-    points: np.ndarray,
-    lut: np.ndarray,
-    origin: np.ndarray,
-    inv_cell: float,
-    dims: np.ndarray,
-    strides: np.ndarray,
-) -> tuple[float, float, float, int, float, float, float]:
-    """Source point ``a`` moved by (R, t), its template match ``b`` and the offset from it."""
-    px = R[0, 0] * src[a, 0] + R[0, 1] * src[a, 1] + R[0, 2] * src[a, 2] + t[0]
-    py = R[1, 0] * src[a, 0] + R[1, 1] * src[a, 1] + R[1, 2] * src[a, 2] + t[1]
-    pz = R[2, 0] * src[a, 0] + R[2, 1] * src[a, 1] + R[2, 2] * src[a, 2] + t[2]
-    b = _lookup(px, py, pz, origin, inv_cell, dims, strides, lut)
-    return px, py, pz, b, px - points[b, 0], py - points[b, 1], pz - points[b, 2]
-
-
 @njit(cache=True)
 def _rodrigues(x: np.ndarray) -> np.ndarray:
     T = np.eye(4)
@@ -98,11 +57,10 @@ def _rodrigues(x: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _icp_point_to_plane(
+def _icp_packed(
     src: np.ndarray,
     T0: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
+    packed: np.ndarray,
     lut: np.ndarray,
     origin: np.ndarray,
     inv_cell: float,
@@ -112,37 +70,92 @@ def _icp_point_to_plane(
     iterations: int,
     huber: float,
     convergence: float,
-) -> tuple[np.ndarray, int]:
-    """Gauss-Newton point-to-plane ICP with a Huber kernel; returns (T, iterations done)."""
+) -> tuple[np.ndarray, int, int, float]:
+    """Gauss-Newton point-to-plane ICP with a Huber kernel [m], then its score at the result, in one call.
+
+    The nearest template point of a moved source point is the voxel lookup table's entry for its cell;
+    pairs farther than ``max_dist`` [m] are left out. The template is one ``(N + 1, 6)`` array of rows
+    ``x y z nx ny nz`` (a looked-up neighbour is one cache line, not two) and the normal equations are
+    summed in scalars (registers), not a 6x6 array: the arithmetic of the two kernels this replaced, in
+    the same order, to the last bit, in about half the time. Returns ``(T, iterations done, inliers, sum
+    of squared point-to-plane residuals of the inliers [m^2])``."""
     T = T0.copy()
     n_src = src.shape[0]
     max2 = max_dist * max_dist
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    d0, d1, d2 = dims[0] - 1, dims[1] - 1, dims[2] - 1
+    s0, s1, s2 = strides[0], strides[1], strides[2]
     it = 0
+    H = np.zeros((6, 6))
+    g = np.zeros(6)
     for it in range(1, iterations + 1):  # noqa: B007 (returned: the iterations done)
-        H = np.zeros((6, 6))
-        g = np.zeros(6)
+        h00 = h01 = h02 = h03 = h04 = h05 = 0.0
+        h11 = h12 = h13 = h14 = h15 = 0.0
+        h22 = h23 = h24 = h25 = 0.0
+        h33 = h34 = h35 = 0.0
+        h44 = h45 = 0.0
+        h55 = 0.0
+        g0 = g1 = g2 = g3 = g4 = g5 = 0.0
         count = 0
-        R = T[:3, :3]
-        t = T[:3, 3]
-        J = np.empty(6)
+        r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
+        r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
+        r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
         for a in range(n_src):
-            px, py, pz, b, dx, dy, dz = _match(src, a, R, t, points, lut, origin, inv_cell, dims, strides)
+            sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
+            px = r00 * sx + r01 * sy + r02 * sz + t0
+            py = r10 * sx + r11 * sy + r12 * sz + t1
+            pz = r20 * sx + r21 * sy + r22 * sz + t2
+            i = min(max(int((px - ox) * inv_cell), 0), d0)
+            j = min(max(int((py - oy) * inv_cell), 0), d1)
+            k = min(max(int((pz - oz) * inv_cell), 0), d2)
+            b = lut[i * s0 + j * s1 + k * s2]
+            dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
             if dx * dx + dy * dy + dz * dz > max2:
                 continue
-            nx, ny, nz = normals[b, 0], normals[b, 1], normals[b, 2]
+            nx, ny, nz = packed[b, 3], packed[b, 4], packed[b, 5]
             r = dx * nx + dy * ny + dz * nz
             w = 1.0 if abs(r) <= huber else huber / abs(r)
-            J[0] = py * nz - pz * ny
-            J[1] = pz * nx - px * nz
-            J[2] = px * ny - py * nx
-            J[3], J[4], J[5] = nx, ny, nz
-            for u in range(6):
-                g[u] += w * J[u] * r
-                for v in range(u, 6):
-                    H[u, v] += w * J[u] * J[v]
+            j0 = py * nz - pz * ny
+            j1 = pz * nx - px * nz
+            j2 = px * ny - py * nx
+            w0, w1, w2, w3, w4, w5 = w * j0, w * j1, w * j2, w * nx, w * ny, w * nz
+            g0 += w0 * r
+            g1 += w1 * r
+            g2 += w2 * r
+            g3 += w3 * r
+            g4 += w4 * r
+            g5 += w5 * r
+            h00 += w0 * j0
+            h01 += w0 * j1
+            h02 += w0 * j2
+            h03 += w0 * nx
+            h04 += w0 * ny
+            h05 += w0 * nz
+            h11 += w1 * j1
+            h12 += w1 * j2
+            h13 += w1 * nx
+            h14 += w1 * ny
+            h15 += w1 * nz
+            h22 += w2 * j2
+            h23 += w2 * nx
+            h24 += w2 * ny
+            h25 += w2 * nz
+            h33 += w3 * nx
+            h34 += w3 * ny
+            h35 += w3 * nz
+            h44 += w4 * ny
+            h45 += w4 * nz
+            h55 += w5 * nz
             count += 1
         if count < 6:
             break
+        H[0, 0], H[0, 1], H[0, 2], H[0, 3], H[0, 4], H[0, 5] = h00, h01, h02, h03, h04, h05
+        H[1, 1], H[1, 2], H[1, 3], H[1, 4], H[1, 5] = h11, h12, h13, h14, h15
+        H[2, 2], H[2, 3], H[2, 4], H[2, 5] = h22, h23, h24, h25
+        H[3, 3], H[3, 4], H[3, 5] = h33, h34, h35
+        H[4, 4], H[4, 5] = h44, h45
+        H[5, 5] = h55
+        g[0], g[1], g[2], g[3], g[4], g[5] = g0, g1, g2, g3, g4, g5
         for u in range(6):
             H[u, u] += 1e-9
             for v in range(u):
@@ -151,7 +164,27 @@ def _icp_point_to_plane(
         T = _rodrigues(x) @ T
         if max(abs(x[3]), abs(x[4]), abs(x[5])) < convergence and max(abs(x[0]), abs(x[1]), abs(x[2])) < convergence:
             break
-    return T, it
+    n_in = 0
+    ss = 0.0
+    r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
+    r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
+    r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
+    for a in range(n_src):
+        sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
+        px = r00 * sx + r01 * sy + r02 * sz + t0
+        py = r10 * sx + r11 * sy + r12 * sz + t1
+        pz = r20 * sx + r21 * sy + r22 * sz + t2
+        i = min(max(int((px - ox) * inv_cell), 0), d0)
+        j = min(max(int((py - oy) * inv_cell), 0), d1)
+        k = min(max(int((pz - oz) * inv_cell), 0), d2)
+        b = lut[i * s0 + j * s1 + k * s2]
+        dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
+        if dx * dx + dy * dy + dz * dz > max2:
+            continue
+        r = dx * packed[b, 3] + dy * packed[b, 4] + dz * packed[b, 5]
+        ss += r * r
+        n_in += 1
+    return T, it, n_in, ss
 
 
 @njit(cache=True)
@@ -219,35 +252,6 @@ def _grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> 
     return out
 
 
-@njit(cache=True)
-def _point_to_plane_score(
-    src: np.ndarray,
-    T: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
-    lut: np.ndarray,
-    origin: np.ndarray,
-    inv_cell: float,
-    dims: np.ndarray,
-    strides: np.ndarray,
-    max_dist: float,
-) -> tuple[int, float]:
-    """(number of source points within ``max_dist`` of the template, sum of their squared residuals)."""
-    n_in = 0
-    ss = 0.0
-    max2 = max_dist * max_dist
-    R = T[:3, :3]
-    t = T[:3, 3]
-    for a in range(src.shape[0]):
-        _, _, _, b, dx, dy, dz = _match(src, a, R, t, points, lut, origin, inv_cell, dims, strides)
-        if dx * dx + dy * dy + dz * dz > max2:
-            continue
-        r = dx * normals[b, 0] + dy * normals[b, 1] + dz * normals[b, 2]
-        ss += r * r
-        n_in += 1
-    return n_in, ss
-
-
 def _f32(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32)
 
@@ -290,11 +294,10 @@ def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarra
     return _ransac_plane_counts(_f64(pts), _f64(normals), _f64(anchors), float(threshold))
 
 
-def icp_point_to_plane(
+def icp_align(
     src: np.ndarray,
     T0: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
+    packed: np.ndarray,
     lut: np.ndarray,
     origin: np.ndarray,
     inv_cell: float,
@@ -304,30 +307,12 @@ def icp_point_to_plane(
     iterations: int,
     huber: float,
     convergence: float,
-) -> tuple[np.ndarray, int]:
-    """See :func:`_icp_point_to_plane` (coordinates [m] as float64, the lookup table as int32)."""
-    return _icp_point_to_plane(
-        _f64(src), _f64(T0), _f64(points), _f64(normals), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin),
-        float(inv_cell), _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
-    )  # fmt: skip
-
-
-def point_to_plane_score(
-    src: np.ndarray,
-    T: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
-    lut: np.ndarray,
-    origin: np.ndarray,
-    inv_cell: float,
-    dims: np.ndarray,
-    strides: np.ndarray,
-    max_dist: float,
-) -> tuple[int, float]:
-    """See :func:`_point_to_plane_score` (same argument types as :func:`icp_point_to_plane`)."""
-    return _point_to_plane_score(
-        _f64(src), _f64(T), _f64(points), _f64(normals), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin),
-        float(inv_cell), _i64(dims), _i64(strides), float(max_dist),
+) -> tuple[np.ndarray, int, int, float]:
+    """See :func:`_icp_packed` (coordinates [m] as float64, the template as ``(N + 1, 6)`` rows, the
+    lookup table as int32)."""
+    return _icp_packed(
+        _f64(src), _f64(T0), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
     )  # fmt: skip
 
 
@@ -340,8 +325,7 @@ def warm_up() -> None:
     pts = np.zeros((2, 3))
     lut = np.zeros(1, np.int32)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)
-    T = icp_point_to_plane(pts, np.eye(4), pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)[0]
-    point_to_plane_score(pts, T, pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1)
+    icp_align(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
     ransac_plane_counts(pts, pts, pts, 0.1)
     plane_band_moments(pts, np.array([0.0, 1.0, 0.0]), 0.0, 0.1)
     plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)

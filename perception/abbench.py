@@ -291,6 +291,7 @@ def lookalike_scans(scans: list[Path], folder: Path) -> list[Path]:
 def answers(old: Worker, new: Worker, scans: list[Path], seeds: list[int], out: IO[str]) -> int:
     """Both trees' answers on every scan, method and seed, and on look-alikes; returns 1 if they differ."""
     worst = {"mfcm": 0.0, "3dfm": 0.0}
+    same = {"mfcm": 0, "3dfm": 0}
     differ = 0
     for method in ("mfcm", "3dfm"):
         for scan in scans:
@@ -306,9 +307,12 @@ def answers(old: Worker, new: Worker, scans: list[Path], seeds: list[int], out: 
                 elif a["found"]:
                     d = 1e3 * float(np.linalg.norm(np.subtract(a["p_lidar"], b["p_lidar"])))
                     worst[method] = max(worst[method], d)
+                    same[method] += a["p_lidar"] == b["p_lidar"]
+                else:
+                    same[method] += a["reason"] == b["reason"]
         print(
             f"{method}: {len(scans)} scans x {len(seeds)} seeds, largest head-top difference old-new "
-            f"{worst[method]:.4f} mm",
+            f"{worst[method]:.3g} mm; {same[method]} of {len(scans) * len(seeds)} answers identical to the last bit",
             file=out,
             flush=True,
         )

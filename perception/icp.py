@@ -8,7 +8,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from perception._kernels import icp_point_to_plane, point_to_plane_score
+from perception._kernels import icp_align
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,7 @@ class TemplateMatcher:
         # A far-away sentinel point makes "no neighbour" fall out of the distance test for free.
         self.points_s = np.vstack([self.points, np.full((1, 3), 1e6)])
         self.normals_s = np.vstack([self.normals, np.zeros((1, 3))])
+        self.packed = np.ascontiguousarray(np.hstack([self.points_s, self.normals_s]))  # rows x y z nx ny nz
 
     def lookup(self, p: np.ndarray) -> np.ndarray:
         """Index of the (approximately) nearest template point of each row of ``p``; ``len(points)`` if none."""
@@ -103,11 +104,10 @@ class TemplateMatcher:
         Stops after ``iterations`` or when a step moves less than ``convergence_m`` (and 1e-4 rad).
         """
         src = np.ascontiguousarray(src, dtype=np.float64)
-        T, it = icp_point_to_plane(
+        T, it, n_in, ss = icp_align(
             src,
             np.ascontiguousarray(T0, dtype=np.float64),
-            self.points_s,
-            self.normals_s,
+            self.packed,
             self.lut,
             self.origin,
             1.0 / self.cell_m,
@@ -117,18 +117,6 @@ class TemplateMatcher:
             int(iterations),
             float(huber_m),
             float(convergence_m),
-        )
-        n_in, ss = point_to_plane_score(
-            src,
-            T,
-            self.points_s,
-            self.normals_s,
-            self.lut,
-            self.origin,
-            1.0 / self.cell_m,
-            self.dims,
-            self.strides,
-            float(max_dist),
         )
         rmse = float(np.sqrt(ss / n_in)) if n_in else float("inf")
         return IcpResult(T=T, rmse_m=rmse, fitness=n_in / max(len(src), 1), n_inliers=int(n_in), iterations=it)
