@@ -326,6 +326,10 @@ def warm_up() -> None:
     lut = np.zeros(1, np.int32)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)
     icp_align(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
+    template_residuals(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1)
+    any_within(pts, pts, 0.1)
+    cylinder_mask(pts, np.eye(4), 0.1, 0.0, 1.0)
+    neighbour_chords(np.array([[0, 1], [-1, -1]]), np.ones((2, 3)), 0, 1, 10)
     ransac_plane_counts(pts, pts, pts, 0.1)
     plane_band_moments(pts, np.array([0.0, 1.0, 0.0]), 0.0, 0.1)
     plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)
@@ -395,3 +399,137 @@ def plane_refit(
             break
         n = again
     return normal, c, n
+
+
+@njit(cache=True)
+def _template_residuals(
+    src: np.ndarray,
+    T: np.ndarray,
+    packed: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each source point moved by ``T``: the distance [m] to its looked-up template point (inf beyond
+    ``max_dist`` or off the grid), the point-to-plane residual [m] and the template index (the sentinel
+    row, off the grid, clamped to the last real point), as :meth:`perception.icp.TemplateMatcher.residuals`."""
+    n = src.shape[0]
+    last = packed.shape[0] - 2  # the last real template point (the final row is the far sentinel)
+    d = np.empty(n)
+    r = np.empty(n)
+    idx = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
+        px = T[0, 0] * sx + T[0, 1] * sy + T[0, 2] * sz + T[0, 3]
+        py = T[1, 0] * sx + T[1, 1] * sy + T[1, 2] * sz + T[1, 3]
+        pz = T[2, 0] * sx + T[2, 1] * sy + T[2, 2] * sz + T[2, 3]
+        i = min(max(int((px - origin[0]) * inv_cell), 0), dims[0] - 1)
+        j = min(max(int((py - origin[1]) * inv_cell), 0), dims[1] - 1)
+        k = min(max(int((pz - origin[2]) * inv_cell), 0), dims[2] - 1)
+        b = lut[i * strides[0] + j * strides[1] + k * strides[2]]
+        dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
+        dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+        d[a] = dist if dist <= max_dist else np.inf
+        b = min(b, last)
+        idx[a] = b
+        r[a] = (
+            (px - packed[b, 0]) * packed[b, 3] + (py - packed[b, 1]) * packed[b, 4] + (pz - packed[b, 2]) * packed[b, 5]
+        )
+    return d, r, idx
+
+
+def template_residuals(
+    src: np.ndarray,
+    T: np.ndarray,
+    packed: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_template_residuals` (the same argument types as :func:`icp_align`)."""
+    return _template_residuals(
+        _f64(src), _f64(T), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _i64(dims), _i64(strides), float(max_dist),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """For each query, whether a point lies closer than ``radius`` (strictly, as ``cKDTree.query``'s
+    ``distance_upper_bound``)."""
+    r2 = radius * radius
+    out = np.zeros(queries.shape[0], dtype=np.bool_)
+    for a in range(queries.shape[0]):
+        qx, qy, qz = queries[a, 0], queries[a, 1], queries[a, 2]
+        for b in range(points.shape[0]):
+            dx, dy, dz = qx - points[b, 0], qy - points[b, 1], qz - points[b, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                out[a] = True
+                break
+    return out
+
+
+def any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """See :func:`_any_within` (coordinates [m] as float64, ``radius`` [m]); a brute-force pass, for the few
+    hundred points of a head top (no tree to build)."""
+    return _any_within(_f64(queries), _f64(points), float(radius))
+
+
+@njit(cache=True)
+def _cylinder_mask(points: np.ndarray, T: np.ndarray, radius: float, y_low: float, y_high: float) -> np.ndarray:
+    """Which ``points`` moved by ``T`` lie within ``radius`` of the y axis and at heights ``y_low..y_high``."""
+    out = np.zeros(points.shape[0], dtype=np.bool_)
+    for a in range(points.shape[0]):
+        sx, sy, sz = points[a, 0], points[a, 1], points[a, 2]
+        py = T[1, 0] * sx + T[1, 1] * sy + T[1, 2] * sz + T[1, 3]
+        if py < y_low or py > y_high:
+            continue
+        px = T[0, 0] * sx + T[0, 1] * sy + T[0, 2] * sz + T[0, 3]
+        pz = T[2, 0] * sx + T[2, 1] * sy + T[2, 2] * sz + T[2, 3]
+        out[a] = np.sqrt(px * px + pz * pz) <= radius
+    return out
+
+
+def cylinder_mask(points: np.ndarray, T: np.ndarray, radius: float, y_low: float, y_high: float) -> np.ndarray:
+    """See :func:`_cylinder_mask` (points [m] as float64, ``T`` 4x4, lengths [m])."""
+    return _cylinder_mask(_f64(points), _f64(T), float(radius), float(y_low), float(y_high))
+
+
+@njit(cache=True)
+def _neighbour_angles(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
+    """Angles' chord lengths between the unit directions of neighbouring returns: pixel ``[r, c]`` and
+    ``[r + d_row, c + d_col]`` of the ``ids`` image (point index, -1 for none), in row-major order, at most
+    ``max_pairs`` evenly strided pairs."""
+    h, w = ids.shape
+    a_ids = np.empty(h * w, dtype=np.int64)
+    b_ids = np.empty(h * w, dtype=np.int64)
+    n = 0
+    for r in range(h - d_row):
+        for c in range(w - d_col):
+            a, b = ids[r + d_row, c + d_col], ids[r, c]
+            if a >= 0 and b >= 0:
+                a_ids[n], b_ids[n] = a, b
+                n += 1
+    if n > max_pairs:
+        pick = np.linspace(0, n - 1, max_pairs).astype(np.int64)
+    else:
+        pick = np.arange(n)
+    out = np.empty(len(pick))
+    for m in range(len(pick)):
+        p, q = points[a_ids[pick[m]]], points[b_ids[pick[m]]]
+        np_ = np.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+        nq = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+        ux, uy, uz = p[0] / np_ - q[0] / nq, p[1] / np_ - q[1] / nq, p[2] / np_ - q[2] / nq
+        out[m] = np.sqrt(ux * ux + uy * uy + uz * uz)
+    return out
+
+
+def neighbour_chords(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
+    """See :func:`_neighbour_angles` (``ids`` int64 image, points [m] as float64)."""
+    return _neighbour_angles(_i64(ids), _f64(points), int(d_row), int(d_col), int(max_pairs))

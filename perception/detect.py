@@ -33,7 +33,15 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from perception._kernels import grid_neighbour_count, plane_refit, ransac_plane_counts, roi_mask
+from perception._kernels import (
+    any_within,
+    cylinder_mask,
+    grid_neighbour_count,
+    neighbour_chords,
+    plane_refit,
+    ransac_plane_counts,
+    roi_mask,
+)
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
@@ -190,16 +198,13 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
     ids = np.full(roi.shape, -1, np.int64)
     ids[roi.rows, roi.cols] = np.arange(len(roi.points))
 
-    def median_angle(a: np.ndarray, b: np.ndarray) -> float:
-        both = (a >= 0) & (b >= 0)
-        i, j = _subsample(a[both], max_pairs), _subsample(b[both], max_pairs)
-        if len(i) == 0:
+    def median_angle(d_row: int, d_col: int) -> float:
+        chords = neighbour_chords(ids, roi.points, d_row, d_col, max_pairs)  # |u_p - u_q| of the pairs
+        if len(chords) == 0:
             return 0.0
-        p, q = roi.points[i], roi.points[j]
-        u = p / np.linalg.norm(p, axis=1, keepdims=True) - q / np.linalg.norm(q, axis=1, keepdims=True)
-        return float(2.0 * np.arcsin(min(1.0, 0.5 * float(np.median(np.linalg.norm(u, axis=1))))))
+        return float(2.0 * np.arcsin(min(1.0, 0.5 * float(np.median(chords)))))
 
-    return BeamSpacing(median_angle(ids[1:], ids[:-1]), median_angle(ids[:, 1:], ids[:, :-1]))
+    return BeamSpacing(median_angle(1, 0), median_angle(0, 1))
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -438,15 +443,9 @@ def recut(
     A support plane tilted by clutter or uneven ground lets surface points join the first cut, or cuts
     off part of the head; the registered pose does neither.
     """
-    p_b = roi_points @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
-    r = np.linalg.norm(p_b[:, [0, 2]], axis=1)
     tol = config.segment.height_tolerance_m
-    keep = (
-        (r <= prepared.head_radius_m + config.icp.recut_margin_m)
-        & (p_b[:, 1] >= prepared.recut_low)
-        & (p_b[:, 1] <= prepared.band_high + tol)
-    )
-    return roi_points[keep]
+    radius = prepared.head_radius_m + config.icp.recut_margin_m
+    return roi_points[cylinder_mask(roi_points, T_bollard_lidar, radius, prepared.recut_low, prepared.band_high + tol)]
 
 
 def registered_support(T_bollard_lidar: np.ndarray) -> Plane:
@@ -630,8 +629,8 @@ def shape_check(
     model_rms = float(np.sqrt(np.mean(r[top] ** 2)))
     q_b = q @ T[:3, :3].T + T[:3, 3]
     reach = acc.coverage_radius_m if rim_reach_m is None else rim_reach_m
-    dd, _ = cKDTree(q_b).query(reference.rim_points, k=1, distance_upper_bound=reach)
-    return ShapeCheck(float(inl.mean()), plane_rms / max(model_rms, 1e-9), float(np.isfinite(dd).mean()), T)
+    seen = any_within(reference.rim_points, q_b, reach)  # a rim point is seen with a top point nearer than reach
+    return ShapeCheck(float(inl.mean()), plane_rms / max(model_rms, 1e-9), float(seen.mean()), T)
 
 
 def _evaluate(
@@ -654,8 +653,7 @@ def _evaluate(
     on_top = inl & prepared.template.top_mask[idx]
     # Coverage: fraction of the template's top points with a scan point nearby.
     if on_top.any():
-        dd, _ = cKDTree(p_b[on_top]).query(prepared.top_points, k=1, distance_upper_bound=acc.coverage_radius_m)
-        coverage = float(np.isfinite(dd).mean())
+        coverage = float(any_within(prepared.top_points, p_b[on_top], acc.coverage_radius_m).mean())
     else:
         coverage = 0.0
     centroid_l = T_l_b[:3, :3] @ prepared.template.centroid + T_l_b[:3, 3]

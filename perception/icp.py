@@ -8,7 +8,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from perception._kernels import icp_align
+from perception._kernels import icp_align, template_residuals
 
 
 @dataclass(frozen=True)
@@ -84,11 +84,11 @@ class TemplateMatcher:
         return d, np.minimum(idx, len(self.points) - 1)
 
     def residuals(self, src: np.ndarray, T: np.ndarray, max_dist: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Nearest-neighbour distance, point-to-plane residual and target index of ``T @ src``."""
-        p = src @ T[:3, :3].T + T[:3, 3]
-        d, idx = self.nearest(p, max_dist)
-        r = np.einsum("ij,ij->i", p - self.points[idx], self.normals[idx])
-        return d, r, idx
+        """Nearest-neighbour distance (inf beyond ``max_dist``), point-to-plane residual and target index of
+        ``T @ src`` (one compiled pass)."""
+        return template_residuals(
+            src, T, self.packed, self.lut, self.origin, 1.0 / self.cell_m, self.dims, self.strides, float(max_dist)
+        )
 
     def align(
         self,
