@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from scipy.spatial import cKDTree
 
 from perception._kernels import icp_align, template_residuals
 
@@ -36,6 +35,51 @@ def _small_motion(x: np.ndarray) -> np.ndarray:
     return T
 
 
+def lookup_table(points: np.ndarray, cell_m: float, reach_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(origin [m], dims, lut)`` of the voxel lookup table of ``points`` (see :class:`TemplateMatcher`),
+    from the artefact cache when it holds it (keyed by the points' bytes, the cell, the reach and this
+    module's source; :mod:`perception.cache`), else built (a Euclidean distance transform of the grid:
+    0.2-0.8 s for the CAD template) and stored."""
+    from perception.cache import array_digest, cached_arrays, source_digest
+
+    def build() -> dict[str, np.ndarray]:
+        origin = points.min(axis=0) - reach_m
+        dims = np.ceil((points.max(axis=0) + reach_m - origin) / cell_m).astype(np.int64) + 1
+        # Nearest occupied voxel of every cell (Euclidean distance transform), then that voxel's point.
+        ijk = np.floor((points - origin) / cell_m).astype(np.int64)
+        occupied = np.zeros(tuple(dims), bool)
+        occupied[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
+        owner = np.full(tuple(dims), -1, np.int64)
+        owner[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = np.arange(len(points))
+        dist, (ni, nj, nk) = ndimage.distance_transform_edt(~occupied, return_indices=True)
+        lut = owner[ni, nj, nk]
+        lut[dist * cell_m > reach_m + cell_m] = len(points)
+        lut[[0, -1], :, :] = lut[:, [0, -1], :] = lut[:, :, [0, -1]] = len(points)  # off-grid sentinel
+        return {"origin": origin, "dims": dims, "lut": lut.astype(np.int32).ravel()}
+
+    parts = {
+        "points": array_digest({"p": points}),
+        "cell_m": cell_m,
+        "reach_m": reach_m,
+        "code": source_digest([__file__]),
+    }
+
+    def valid(a: dict[str, np.ndarray]) -> bool:  # the compiled lookups index with these: in range or rebuilt
+        dims, lut = a["dims"], a["lut"]
+        return (
+            a["origin"].shape == (3,)
+            and dims.shape == (3,)
+            and bool((dims >= 2).all())
+            and lut.dtype == np.int32
+            and lut.shape == (int(np.prod(dims)),)
+            and int(lut.min()) >= 0
+            and int(lut.max()) <= len(points)
+        )
+
+    arrays, _ = cached_arrays("template-lut", parts, build, valid)
+    return arrays["origin"].astype(np.float64), arrays["dims"].astype(np.int64), arrays["lut"]
+
+
 class TemplateMatcher:
     """A target cloud with normals, ready for repeated point-to-plane ICP from many starts.
 
@@ -49,21 +93,9 @@ class TemplateMatcher:
     def __init__(self, points: np.ndarray, normals: np.ndarray, cell_m: float = 0.004, reach_m: float = 0.06) -> None:
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self.normals = np.ascontiguousarray(normals, dtype=np.float64)
-        self.tree = cKDTree(self.points)
         self.cell_m = float(cell_m)
-        self.origin = self.points.min(axis=0) - reach_m
-        self.dims = np.ceil((self.points.max(axis=0) + reach_m - self.origin) / cell_m).astype(int) + 1
-        # Nearest occupied voxel of every cell (Euclidean distance transform), then that voxel's point.
-        ijk = np.floor((self.points - self.origin) / cell_m).astype(np.int64)
-        occupied = np.zeros(tuple(self.dims), bool)
-        occupied[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = True
-        owner = np.full(tuple(self.dims), -1, np.int64)
-        owner[ijk[:, 0], ijk[:, 1], ijk[:, 2]] = np.arange(len(self.points))
-        dist, (ni, nj, nk) = ndimage.distance_transform_edt(~occupied, return_indices=True)
-        lut = owner[ni, nj, nk]
-        lut[dist * cell_m > reach_m + cell_m] = len(self.points)
-        lut[[0, -1], :, :] = lut[:, [0, -1], :] = lut[:, :, [0, -1]] = len(self.points)  # off-grid sentinel
-        self.lut = lut.astype(np.int32).ravel()
+        self.origin, self.dims, lut = lookup_table(self.points, self.cell_m, float(reach_m))
+        self.lut = lut
         self.strides = np.array([self.dims[1] * self.dims[2], self.dims[2], 1], dtype=np.int64)
         # A far-away sentinel point makes "no neighbour" fall out of the distance test for free.
         self.points_s = np.vstack([self.points, np.full((1, 3), 1e6)])

@@ -7,6 +7,7 @@ top plane, its underside, its radius and the overall height are all measured on 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -111,15 +112,72 @@ def _ransac_top_plane(points: np.ndarray, threshold: float, rng: np.random.Gener
     return float(np.mean(heights[support[best]]))
 
 
+MODEL_ARRAYS = ("vertices", "faces", "face_normals", "face_areas", "top_centroid")
+MODEL_SCALARS = (
+    "scale",
+    "height_m",
+    "top_plane_height_m",
+    "head_underside_m",
+    "head_radius_m",
+    "post_radius_m",
+    "top_area_m2",
+)
+
+
 def load_bollard_model(config: BollardConfig) -> BollardModel:
-    """Load the CAD mesh, scale it to the real bollard and measure its geometry."""
+    """Load the CAD mesh, scale it to the real bollard and measure its geometry.
+
+    The result is kept in the artefact cache (:mod:`perception.cache`), keyed by the mesh file's content,
+    the configuration values that shape the model (all of ``config`` but the per-frame ``seed`` and the
+    mesh's name) and this module's source: a later run loads it instead of parsing and measuring the mesh
+    again (about 0.5-0.9 s here)."""
     from perception.bollards import mesh_path
+    from perception.cache import cached_arrays, file_digest, source_digest
 
     path = mesh_path(config)  # the configured bollard type's mesh
     if not path.exists():
         raise ModelError(f"the bollard mesh {path} does not exist")
     if not 0.05 <= config.scale <= 20.0:
         raise ModelError(f"bollard scale {config.scale} is not plausible (expected about 0.6-1.0)")
+    try:
+        mesh_digest = file_digest(path)
+    except OSError as exc:
+        raise ModelError(f"cannot read the bollard mesh {path}: {exc.strerror or exc}") from None
+    settings = {k: v for k, v in dataclasses.asdict(config).items() if k not in ("seed", "mesh")}
+    parts = {"mesh": mesh_digest, "config": settings, "code": source_digest([__file__])}
+
+    def build() -> dict[str, np.ndarray]:
+        model = measure_bollard_model(path, config)
+        arrays = {name: getattr(model, name) for name in MODEL_ARRAYS}
+        arrays.update({name: np.float64(getattr(model, name)) for name in MODEL_SCALARS})
+        return arrays
+
+    def valid(a: dict[str, np.ndarray]) -> bool:  # faces index the vertices: in range or rebuilt
+        v, f = a["vertices"], a["faces"]
+        n_f = len(f)
+        shapes = v.ndim == 2 and v.shape[1] == 3 and f.shape == (n_f, 3) and a["face_normals"].shape == (n_f, 3)
+        return bool(shapes and a["face_areas"].shape == (n_f,) and n_f > 0 and 0 <= f.min() and f.max() < len(v))
+
+    arrays, _ = cached_arrays("bollard-model", parts, build, valid)
+    return BollardModel(
+        vertices=arrays["vertices"],
+        faces=arrays["faces"],
+        face_normals=arrays["face_normals"],
+        face_areas=arrays["face_areas"],
+        scale=float(arrays["scale"]),
+        height_m=float(arrays["height_m"]),
+        top_plane_height_m=float(arrays["top_plane_height_m"]),
+        head_underside_m=float(arrays["head_underside_m"]),
+        head_radius_m=float(arrays["head_radius_m"]),
+        post_radius_m=float(arrays["post_radius_m"]),
+        top_centroid=arrays["top_centroid"],
+        top_area_m2=float(arrays["top_area_m2"]),
+        source=str(path),
+    )
+
+
+def measure_bollard_model(path: Path, config: BollardConfig) -> BollardModel:
+    """Read the mesh at ``path``, scale it to the real bollard and measure its geometry (no cache)."""
     v, f = read_obj(path)
     axis = "xyz".index(config.mesh_up_axis)
     if axis != 1:  # rotate so the mesh's up axis becomes +y
