@@ -45,16 +45,50 @@ def phase_timeline(trajectory: Trajectory) -> list[dict[str, Any]]:
     return rows
 
 
-def trajectory_samples(trajectory: Trajectory) -> dict[str, Any]:
-    """The JSON contract's sample arrays and phases of ``trajectory`` (plain lists)."""
+SAMPLES = ("q", "full")  # --json-samples: positions only (the default) or positions, velocities, accelerations
+
+
+def trajectory_samples(trajectory: Trajectory, samples: str = "full") -> dict[str, Any]:
+    """The JSON contract's sample arrays and phases of ``trajectory`` (plain lists).
+
+    ``samples="q"`` keeps every sample's time and joint positions (what the plan's readers use: the RAPID
+    check, the controller simulator's start, a comparison with what was streamed) and writes ``qd`` and
+    ``qdd`` as null: a few seconds' plan is then about a quarter of the size. ``"full"`` writes them too
+    (``mooring.plan --json-samples full``; ``--csv`` and ``--joint-trajectory`` always carry them)."""
+    if samples not in SAMPLES:
+        raise ValueError(f"samples must be one of {SAMPLES}, not {samples!r}")
+    full = samples == "full"
     return {
         "t": [float(v) for v in trajectory.t],
         "q": np.round(trajectory.q, DECIMALS).tolist(),
-        "qd": np.round(trajectory.qd, DECIMALS).tolist(),
-        "qdd": np.round(trajectory.qdd, DECIMALS).tolist(),
+        "qd": np.round(trajectory.qd, DECIMALS).tolist() if full else None,
+        "qdd": np.round(trajectory.qdd, DECIMALS).tolist() if full else None,
+        "samples": samples,
         "phases": {k: [int(v[0]), int(v[1])] for k, v in trajectory.phases.items()},
         "phase_timeline": phase_timeline(trajectory),
     }
+
+
+def dumps_rows(doc: Any, indent: int = 1) -> str:
+    """``json.dumps(doc, indent=indent)``, but every list of numbers (a sample row, a vector) on one line:
+    the same JSON value, without one line per number (a 5 s plan's samples: 2.5x smaller as text)."""
+    import json
+    import re
+
+    rows: list[str] = []
+
+    def fold(value: Any) -> Any:
+        if isinstance(value, dict):
+            return {k: fold(v) for k, v in value.items()}
+        if isinstance(value, list):
+            if value and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                rows.append(json.dumps(value, separators=(",", ":"), allow_nan=False))
+                return f"\u0000row{len(rows) - 1}\u0000"  # a string no document holds (a NUL each side)
+            return [fold(v) for v in value]
+        return value
+
+    text = json.dumps(fold(doc), indent=indent, allow_nan=False)
+    return re.sub(r'"\\u0000row(\d+)\\u0000"', lambda m: rows[int(m.group(1))], text)
 
 
 def csv_header(joint_names: tuple[str, ...] | list[str]) -> list[str]:

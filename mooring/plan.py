@@ -28,7 +28,7 @@ import numpy as np
 
 from mooring.controller import cli as controller_cli
 from mooring.errors import ExitCode
-from mooring.export import joint_trajectory, trajectory_csv, trajectory_samples
+from mooring.export import SAMPLES, dumps_rows, joint_trajectory, trajectory_csv, trajectory_samples
 from mooring.joints_csv import JOINTS_FILE, JointsFileError, parse_joint_text, read_joints_csv
 from mooring.outputs import OutputError, Outputs
 from perception.evaluation.jsonable import jsonable
@@ -42,6 +42,7 @@ NEGATIVE_VALUE = re.compile(r"-[0-9.]")  # "-0.8,0.3,...": a value, not an optio
 OPTIONS_WITH_NUMBERS = ("--joints",)
 
 EMPTY_SAMPLES: dict[str, Any] = {"t": [], "q": [], "qd": [], "qdd": [], "phases": {}, "phase_timeline": []}
+JSON_SAMPLES_DEFAULT = "q"  # the plan's samples in --json: positions (every sample); "full" adds qd, qdd
 
 
 class InputError(ValueError):
@@ -60,8 +61,12 @@ def parse_joints(text: str, n: int | None) -> np.ndarray:
         raise InputError(str(exc)) from None
 
 
-def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict[str, Any]:
-    """The output contract (see the README): scene, method, bollard, plan, timing_ms."""
+def result_json(
+    result: Any, pipeline: Any, timing_ms: dict[str, float], samples: str = JSON_SAMPLES_DEFAULT
+) -> dict[str, Any]:
+    """The output contract (see the README): scene, method, bollard, plan, timing_ms. ``samples``: the
+    plan's per-sample arrays, ``"q"`` (times and positions of every sample; ``qd``, ``qdd`` null) or
+    ``"full"`` (:func:`mooring.export.trajectory_samples`)."""
     det = result.detection
     vec = lambda a: None if a is None else [float(v) for v in np.asarray(a).reshape(-1)]  # noqa: E731
     bollard = {
@@ -89,7 +94,7 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
         "duration_s": float(traj.duration_s) if traj else 0.0,
         "dt_s": float(traj.dt_s) if traj else float(cfg.dt_s),
         "joint_names": list(pipeline.robot.joint_names),
-        **(trajectory_samples(traj) if traj else EMPTY_SAMPLES),  # t, q, qd, qdd, phases, phase_timeline
+        **(trajectory_samples(traj, samples) if traj else EMPTY_SAMPLES),  # t, q, qd, qdd, phases, phase_timeline
         "report": plan.report.as_dict() if plan else {},
     }
     return {
@@ -172,6 +177,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--cell", help="the cell (robots/cells/<name>; default the arm's own)")
     ap.add_argument("--json", type=Path, help="write the result (the output contract) here")
+    ap.add_argument(
+        "--json-samples",
+        choices=SAMPLES,
+        default=JSON_SAMPLES_DEFAULT,
+        help="the plan's samples in --json: 'q' (default: the time and joint positions of every sample, qd and "
+        "qdd null) or 'full' (velocities and accelerations too, about 4x the size)",
+    )
     ap.add_argument(
         "--csv", type=Path, help="write the trajectory as a table here (t_s, phase, q_*_rad, qd_*_rad_per_s, ...)"
     )
@@ -360,8 +372,8 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
     )
     if out := outputs.get("--json"):
         # Strict JSON for the tools that read it: numpy types made plain, NaN/inf written as null.
-        doc = jsonable({**result_json(result, pipeline, timing), **(link.json if link else {})})
-        out.commit(json.dumps(doc, indent=1, allow_nan=False))
+        doc = jsonable({**result_json(result, pipeline, timing, args.json_samples), **(link.json if link else {})})
+        out.commit(dumps_rows(doc))
     if (out := outputs.get("--csv")) and result.plan:
         out.commit(trajectory_csv(result.plan.trajectory))
     if (out := outputs.get("--joint-trajectory")) and result.plan:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mooring.export import csv_header, duration_msg, joint_trajectory, phase_timeline
+from mooring.export import csv_header, dumps_rows, duration_msg, joint_trajectory, phase_timeline
 from mooring.plan import main
 from planning.types import Trajectory
 
@@ -23,6 +23,8 @@ def outputs(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path, dict]
     out = tmp_path_factory.mktemp("export")
     scan = REPO / "data" / "scans" / "point_cloud_54.pcd"
     args = [
+        "--json-samples",
+        "full",
         "--json",
         str(out / "plan.json"),
         "--csv",
@@ -90,6 +92,29 @@ def test_joint_trajectory_document_has_the_ros_message_shape(outputs: tuple[dict
         assert stamp["sec"] + 1e-9 * stamp["nanosec"] == pytest.approx(plan["t"][k], abs=1e-9)
         assert point["positions"] == plan["q"][k] and point["velocities"] == plan["qd"][k]
         assert point["accelerations"] == plan["qdd"][k]
+
+
+def test_the_default_json_keeps_every_position_and_leaves_the_derivatives_to_full(
+    outputs: tuple[dict, Path, dict], tmp_path: Path
+) -> None:
+    """By default the plan's JSON holds every sample's time and positions, ``qd``/``qdd`` null, at about a
+    third of the full document's size; the values are the full document's."""
+    scan = REPO / "data" / "scans" / "point_cloud_54.pcd"
+    assert main([str(scan), "--json", str(tmp_path / "plan.json"), "-q"]) == 0
+    slim, full = json.loads((tmp_path / "plan.json").read_text()), outputs[0]
+    assert slim["plan"]["samples"] == "q" and full["plan"]["samples"] == "full"
+    assert slim["plan"]["qd"] is None and slim["plan"]["qdd"] is None
+    for key in ("t", "q", "phases", "phase_timeline", "dt_s", "duration_s", "joint_names"):
+        assert slim["plan"][key] == full["plan"][key]
+    assert slim["bollard"] == full["bollard"]
+    assert (tmp_path / "plan.json").stat().st_size < 0.5 * len(json.dumps(full, indent=1))
+
+
+def test_rows_on_one_line_are_the_same_json() -> None:
+    doc = {"a": [1.5, -2.0, 3], "b": {"q": [[0.1, 0.2], [0.3, 0.4]], "s": "x", "n": None, "e": []}, "f": [True, 1]}
+    text = dumps_rows(doc)
+    assert json.loads(text) == doc
+    assert '"q": [\n   [0.1,0.2],\n   [0.3,0.4]\n  ]' in text
 
 
 def test_duration_carries_and_refuses() -> None:
