@@ -188,6 +188,37 @@ def _icp_packed(
 
 
 @njit(cache=True)
+def _icp_packed_many(
+    src: np.ndarray,
+    T0s: np.ndarray,
+    packed: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+    iterations: int,
+    huber: float,
+    convergence: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_icp_packed` from each start ``T0s[k]`` (one call for a yaw search): ``(Ts, iterations,
+    inliers, sums of squared residuals)``, one row per start."""
+    k = T0s.shape[0]
+    Ts = np.empty((k, 4, 4))
+    its = np.zeros(k, dtype=np.int64)
+    n_in = np.zeros(k, dtype=np.int64)
+    ss = np.zeros(k)
+    for m in range(k):
+        T, it, n, s2 = _icp_packed(
+            src, T0s[m], packed, lut, origin, inv_cell, dims, strides, max_dist, iterations, huber, convergence
+        )
+        Ts[m] = T
+        its[m], n_in[m], ss[m] = it, n, s2
+    return Ts, its, n_in, ss
+
+
+@njit(cache=True)
 def _roi_mask(
     x_flat: np.ndarray,
     y_flat: np.ndarray,
@@ -294,6 +325,27 @@ def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarra
     return _ransac_plane_counts(_f64(pts), _f64(normals), _f64(anchors), float(threshold))
 
 
+def icp_align_many(
+    src: np.ndarray,
+    T0s: np.ndarray,
+    packed: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+    iterations: int,
+    huber: float,
+    convergence: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_icp_packed_many` (``T0s`` as ``(k, 4, 4)`` float64, otherwise as :func:`icp_align`)."""
+    return _icp_packed_many(
+        _f64(src), _f64(T0s), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
+    )  # fmt: skip
+
+
 def icp_align(
     src: np.ndarray,
     T0: np.ndarray,
@@ -326,8 +378,10 @@ def warm_up() -> None:
     lut = np.zeros(1, np.int32)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)
     icp_align(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
+    icp_align_many(pts, np.eye(4)[None], np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
     template_residuals(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1)
     any_within(pts, pts, 0.1)
+    nearest_within(pts, pts, 0.1, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
     cylinder_mask(pts, np.eye(4), 0.1, 0.0, 1.0)
     neighbour_chords(np.array([[0, 1], [-1, -1]]), np.ones((2, 3)), 0, 1, 10)
     ransac_plane_counts(pts, pts, pts, 0.1)
@@ -533,3 +587,67 @@ def _neighbour_angles(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: in
 def neighbour_chords(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
     """See :func:`_neighbour_angles` (``ids`` int64 image, points [m] as float64)."""
     return _neighbour_angles(_i64(ids), _f64(points), int(d_row), int(d_col), int(max_pairs))
+
+
+@njit(cache=True)
+def _nearest_within(
+    queries: np.ndarray, points: np.ndarray, radius: float, e1: np.ndarray, e2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest of ``points`` to each query closer than ``radius`` (strictly): ``(distance, index)``,
+    ``(inf, len(points))`` when none is, as ``cKDTree.query(k=1, distance_upper_bound=radius)``. The points
+    are binned on a 2-D grid of their coordinates along ``e1`` and ``e2`` (a projection: it never lengthens
+    a distance), cells at least ``radius`` wide, so every point within ``radius`` of a query lies in the
+    query's cell or one of its 8 neighbours; the distances compared are the full 3-D ones."""
+    n = points.shape[0]
+    m = queries.shape[0]
+    dist = np.full(m, np.inf)
+    index = np.full(m, n, dtype=np.int64)
+    if n == 0 or m == 0:
+        return dist, index
+    a = points @ e1
+    b = points @ e2
+    a0, b0 = a.min(), b.min()
+    extent = max(a.max() - a0, b.max() - b0)
+    cell = max(radius, extent / 1000.0, 1e-12)
+    na = int((a.max() - a0) / cell) + 1
+    nb = int((b.max() - b0) / cell) + 1
+    head = np.full(na * nb, -1, dtype=np.int64)
+    nxt = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = int((a[i] - a0) / cell) * nb + int((b[i] - b0) / cell)
+        nxt[i] = head[c]
+        head[c] = i
+    r2 = radius * radius
+    for q in range(m):
+        qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
+        qa = qx * e1[0] + qy * e1[1] + qz * e1[2]
+        qb = qx * e2[0] + qy * e2[1] + qz * e2[2]
+        ia = int(np.floor((qa - a0) / cell))
+        ib = int(np.floor((qb - b0) / cell))
+        best, best_j = np.inf, n
+        for da in range(-1, 2):
+            x = ia + da
+            if x < 0 or x >= na:
+                continue
+            for db in range(-1, 2):
+                y = ib + db
+                if y < 0 or y >= nb:
+                    continue
+                j = head[x * nb + y]
+                while j >= 0:
+                    dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 < best or (d2 == best and j < best_j):
+                        best, best_j = d2, j
+                    j = nxt[j]
+        if best < r2:
+            dist[q] = np.sqrt(best)
+            index[q] = best_j
+    return dist, index
+
+
+def nearest_within(
+    queries: np.ndarray, points: np.ndarray, radius: float, e1: np.ndarray, e2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """See :func:`_nearest_within` (coordinates as float64; ``e1``, ``e2`` orthonormal)."""
+    return _nearest_within(_f64(queries), _f64(points), float(radius), _f64(e1), _f64(e2))

@@ -37,6 +37,7 @@ from perception._kernels import (
     any_within,
     cylinder_mask,
     grid_neighbour_count,
+    nearest_within,
     neighbour_chords,
     plane_refit,
     ransac_plane_counts,
@@ -224,7 +225,15 @@ def support_planes(points: np.ndarray, config: PerceptionConfig, rng: np.random.
         return []
     pts = points if len(points) <= cfg.max_points else points[rng.choice(len(points), cfg.max_points, replace=False)]
     tri = pts[rng.integers(0, len(pts), size=(cfg.ransac_iterations, 3))]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    # a x b by components (np.cross's own formula, without its generality's overhead)
+    n = np.column_stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ]
+    )
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 1e-9
     n = n[ok] / norm[ok, None]
@@ -388,15 +397,16 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     ref_axis /= np.linalg.norm(ref_axis)
     side = _cross(up, ref_axis)
     c_tpl = prepared.top_points.mean(axis=0)
-    coarse: list[IcpResult] = []
+    starts_T: list[np.ndarray] = []
     for yaw in np.linspace(0.0, 2 * np.pi, cfg.yaw_hypotheses, endpoint=False):
         R_lidar_bollard = _frame_from_up(up, np.cos(yaw) * ref_axis + np.sin(yaw) * side)
         T0 = np.eye(4)
         T0[:3, :3] = R_lidar_bollard.T
         T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
-        coarse.append(
-            prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m)
-        )
+        starts_T.append(T0)
+    coarse = prepared.coarse.align_many(
+        src_coarse, starts_T, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m
+    )
     # Refine every distinct coarse result (starts that converged apart) that scored within the margin.
     coarse.sort(key=_score, reverse=True)
     best = _score(coarse[0])
@@ -404,10 +414,9 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     starts = [close[k] for k in _distinct(close)[: cfg.refine_hypotheses]]
     src_mid = _subsample(points, cfg.refine_source_points)
     shape = prepared.reference.matcher
-    refined = [
-        shape.align(src_mid, start.T, cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m)
-        for start in starts
-    ]
+    refined = shape.align_many(
+        src_mid, [start.T for start in starts], cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m
+    )
     refined.sort(key=_score, reverse=True)
     if cfg.final_hypotheses == 0:  # the re-cut's registration is the fine stage
         return refined[0]
@@ -795,7 +804,9 @@ def view_check(
     near = u_roi @ c >= np.cos(half_angle)
     if not near.any():
         return ViewCheck(0, 0.0, 0.0)
-    d, j = cKDTree(u_roi[near]).query(u[facing], k=1, distance_upper_bound=tol)
+    e1 = _cross(c, np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
+    e1 /= np.linalg.norm(e1)
+    d, j = nearest_within(u[facing], u_roi[near], tol, e1, _cross(c, e1))  # directions across the cone's axis
     has = np.isfinite(d)
     if not has.any():
         return ViewCheck(0, 0.0, 0.0)

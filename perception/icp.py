@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from perception._kernels import icp_align, template_residuals
+from perception._kernels import icp_align, icp_align_many, template_residuals
 
 
 @dataclass(frozen=True)
@@ -152,3 +152,38 @@ class TemplateMatcher:
         )
         rmse = float(np.sqrt(ss / n_in)) if n_in else float("inf")
         return IcpResult(T=T, rmse_m=rmse, fitness=n_in / max(len(src), 1), n_inliers=int(n_in), iterations=it)
+
+    def align_many(
+        self,
+        src: np.ndarray,
+        T0s: list[np.ndarray],
+        max_dist: float,
+        iterations: int,
+        convergence_m: float = 1e-4,
+        huber_m: float = 0.01,
+    ) -> list[IcpResult]:
+        """:meth:`align` of one source from each of several starts, in one compiled call (the same results)."""
+        src = np.ascontiguousarray(src, dtype=np.float64)
+        if not T0s:
+            return []
+        Ts, its, n_in, ss = icp_align_many(
+            src,
+            np.ascontiguousarray(np.array(T0s), dtype=np.float64),
+            self.packed,
+            self.lut,
+            self.origin,
+            1.0 / self.cell_m,
+            self.dims,
+            self.strides,
+            float(max_dist),
+            int(iterations),
+            float(huber_m),
+            float(convergence_m),
+        )
+        out = []
+        for T, it, n, s2 in zip(Ts, its, n_in, ss):
+            rmse = float(np.sqrt(s2 / n)) if n else float("inf")
+            out.append(
+                IcpResult(T=T, rmse_m=rmse, fitness=int(n) / max(len(src), 1), n_inliers=int(n), iterations=int(it))
+            )
+        return out
