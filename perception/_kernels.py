@@ -381,6 +381,7 @@ def warm_up() -> None:
     icp_align_many(pts, np.eye(4)[None], np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
     template_residuals(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1)
     any_within(pts, pts, 0.1)
+    label8(np.ones((2, 2), np.bool_))
     nearest_within(pts, pts, 0.1, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
     cylinder_mask(pts, np.eye(4), 0.1, 0.0, 1.0)
     neighbour_chords(np.array([[0, 1], [-1, -1]]), np.ones((2, 3)), 0, 1, 10)
@@ -651,3 +652,70 @@ def nearest_within(
 ) -> tuple[np.ndarray, np.ndarray]:
     """See :func:`_nearest_within` (coordinates as float64; ``e1``, ``e2`` orthonormal)."""
     return _nearest_within(_f64(queries), _f64(points), float(radius), _f64(e1), _f64(e2))
+
+
+@njit(cache=True)
+def _label8(img: np.ndarray) -> tuple[np.ndarray, int]:
+    """8-connected components of a boolean image: ``(labels, count)``, 0 for background, components
+    numbered 1.. in the raster order of their first pixel (``scipy.ndimage.label`` with a 3x3 structure)."""
+    h, w = img.shape
+    labels = np.zeros((h, w), dtype=np.int32)
+    stack = np.empty(h * w, dtype=np.int64)
+    n = 0
+    for i0 in range(h):
+        for j0 in range(w):
+            if not img[i0, j0] or labels[i0, j0] != 0:
+                continue
+            n += 1
+            labels[i0, j0] = n
+            top = 0
+            stack[0] = i0 * w + j0
+            while top >= 0:
+                pix = stack[top]
+                top -= 1
+                i, j = pix // w, pix % w
+                for a in range(max(i - 1, 0), min(i + 2, h)):
+                    for b in range(max(j - 1, 0), min(j + 2, w)):
+                        if img[a, b] and labels[a, b] == 0:
+                            labels[a, b] = n
+                            top += 1
+                            stack[top] = a * w + b
+    return labels, n
+
+
+def label8(img: np.ndarray) -> tuple[np.ndarray, int]:
+    """See :func:`_label8` (``img`` as a boolean array)."""
+    labels, n = _label8(np.ascontiguousarray(img, dtype=np.bool_))
+    return labels, int(n)
+
+
+@njit(cache=True)
+def _linked_components(points: np.ndarray, gap: float) -> np.ndarray:
+    """Component sizes of the graph linking points at most ``gap`` apart (``cKDTree.query_pairs``'s
+    inclusive bound), by union-find over every pair: for the few thousand points of a template's top."""
+    n = points.shape[0]
+    parent = np.arange(n)
+    g2 = gap * gap
+    for a in range(n):
+        for b in range(a + 1, n):
+            dx, dy, dz = points[a, 0] - points[b, 0], points[a, 1] - points[b, 1], points[a, 2] - points[b, 2]
+            if dx * dx + dy * dy + dz * dz <= g2:
+                ra, rb = a, b
+                while parent[ra] != ra:
+                    ra = parent[ra]
+                while parent[rb] != rb:
+                    rb = parent[rb]
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    sizes = np.zeros(n, dtype=np.int64)
+    for a in range(n):
+        r = a
+        while parent[r] != r:
+            r = parent[r]
+        sizes[r] += 1
+    return sizes[sizes > 0]
+
+
+def linked_component_sizes(points: np.ndarray, gap: float) -> np.ndarray:
+    """See :func:`_linked_components` (points [m] as float64, ``gap`` [m])."""
+    return _linked_components(_f64(points), float(gap))

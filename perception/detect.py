@@ -30,13 +30,13 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
-from scipy.spatial import cKDTree
 
 from perception._kernels import (
     any_within,
     cylinder_mask,
     grid_neighbour_count,
+    label8,
+    linked_component_sizes,
     nearest_within,
     neighbour_chords,
     plane_refit,
@@ -286,7 +286,7 @@ def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: 
         return []
     img = np.zeros(roi.shape, bool)
     img[roi.rows[band], roi.cols[band]] = True
-    labels, n = ndimage.label(img, structure=np.ones((3, 3), bool))
+    labels, n = label8(img)  # 8-connected, numbered in raster order (scipy.ndimage.label's numbering)
     lab = labels[roi.rows[band], roi.cols[band]]
     pts, hb = roi.points[band], h[band]
     sizes = np.bincount(lab, minlength=n + 1)
@@ -312,16 +312,10 @@ def top_parts(top_points: np.ndarray, gap_m: float = 0.04, min_share: float = 0.
     """How many separate parts a template's head top has: connected components of its top points
     (linked within ``gap_m`` [m]) holding at least ``min_share`` of them. A tee, a kidney or the tb50 has
     one; a double bitt's two caps, 0.2 m apart, are two."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     if len(top_points) < 2:
         return 1
-    pairs = cKDTree(top_points).query_pairs(gap_m, output_type="ndarray")
     n = len(top_points)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    sizes = np.bincount(labels)
+    sizes = linked_component_sizes(top_points, gap_m)  # compiled: no scipy import on the one-shot path
     return max(1, int((sizes >= min_share * n).sum()))
 
 

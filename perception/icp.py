@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 
 from perception._kernels import icp_align, icp_align_many, template_residuals
 
@@ -43,6 +42,8 @@ def lookup_table(points: np.ndarray, cell_m: float, reach_m: float) -> tuple[np.
     from perception.cache import array_digest, cached_arrays, source_digest
 
     def build() -> dict[str, np.ndarray]:
+        from scipy import ndimage  # only to build a table (about 0.3-0.5 s of import the cache saves)
+
         origin = points.min(axis=0) - reach_m
         dims = np.ceil((points.max(axis=0) + reach_m - origin) / cell_m).astype(np.int64) + 1
         # Nearest occupied voxel of every cell (Euclidean distance transform), then that voxel's point.
