@@ -11,6 +11,8 @@ median and the 10th-90th percentile spread [ms]; wall-clock time on one thread, 
 per frame (``cpu``: what the frame cost this process, less inflated than wall time when other jobs share
 the machine).
 
+``--stages``: the CPU time per stage and per kind of ICP call (:mod:`perception.stages`).
+
 ``--against REF``: this tree against commit ``REF`` side by side in one run (:mod:`perception.abbench`):
 per-frame wall and CPU time of both methods on the given scans (default: the bundled ``data/scans``) in
 alternating blocks, medians and ratios, the one-shot ``mooring.plan`` set-up of both, the machine's load;
@@ -52,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calibration", type=Path, default=DEFAULT_TEMPLATE, help="MFCM template (.npz) or scan")
     ap.add_argument("--config", type=Path, help="perception TOML")
     ap.add_argument("--seed", type=int, default=None, help="the detector's random seed (default from the config)")
+    ap.add_argument(
+        "--stages", action="store_true", help="also the CPU time per stage and ICP call (perception.stages)"
+    )
     ap.add_argument("--against", metavar="REF", help="compare with this commit (e.g. efa49ea, the first release)")
     ap.add_argument("--rounds", type=int, default=5, help="--against: alternating rounds")
     ap.add_argument("--block", type=int, default=4, help="--against: frames per scan, method and tree in a round")
@@ -105,6 +110,17 @@ def main(argv: list[str] | None = None) -> int:
         print(_row(f"{method} detect", det))
         print(_row(f"{method} total", total) + ("" if found else "   (bollard NOT found)"))
         print(_row(f"{method} total cpu", cpu))
+    if args.stages:
+        from perception.stages import stage_table, stage_timers
+
+        for method in ("mfcm", "3dfm"):
+            with stage_timers() as stats:
+                c = time.process_time()
+                for _ in range(args.repeat):
+                    bp.detect(_fresh(scan), method)
+                per_frame = 1e3 * (time.process_time() - c) / args.repeat
+            print(f"\n{method}: {per_frame:.2f} ms CPU per frame with the timers")
+            print("\n".join(stage_table(stats, args.repeat)))
     return 0
 
 

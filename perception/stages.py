@@ -1,0 +1,77 @@
+"""Where a frame's time goes: CPU time per stage of :func:`perception.detect.locate` and per ICP call kind.
+
+    python -m perception.bench data/scans/point_cloud_54.pcd --stages [--repeat 20]
+
+Each stage function of :mod:`perception.detect` (and :class:`perception.icp.TemplateMatcher`'s two
+aligning methods) is wrapped for the run by a timer of the process's CPU time; the stages nest (``register``
+holds the coarse yaw search and the refinement, ``_evaluate`` holds ``shape_check`` and ``view_check``), so
+the rows do not add up to the total. The timers cost a few microseconds per call.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+from perception import detect, icp
+
+STAGES = (
+    "region_of_interest",
+    "denoise",
+    "support_planes",
+    "beam_spacing",
+    "head_candidates",
+    "register",
+    "recut",
+    "_evaluate",
+    "shape_check",
+    "view_check",
+)
+
+
+@contextmanager
+def stage_timers() -> Iterator[dict[str, list[float]]]:
+    """Wrap the stages while the block runs; yields ``{name: [calls, cpu seconds, ICP iterations]}``."""
+    stats: dict[str, list[float]] = defaultdict(lambda: [0, 0.0, 0])
+    saved: list[tuple[Any, str, Any]] = []
+
+    def timed(name: str, fn: Callable[..., Any], icp_kind: bool = False) -> Callable[..., Any]:
+        def wrapper(*args: Any, **kwargs: Any) -> Any:
+            t = time.process_time()
+            out = fn(*args, **kwargs)
+            key = name
+            if icp_kind:  # "align_many 8 x 150 points, 8 iterations": one row per call shape
+                src, starts, iterations = args[1], args[2], args[4]
+                n = len(starts) if isinstance(starts, list) else 1
+                key = f"  ICP {name}: {n} start(s) x {len(src)} points, <= {iterations} iterations"
+                its = sum(r.iterations for r in out) if isinstance(out, list) else out.iterations
+                stats[key][2] += its
+            s = stats[key]
+            s[0] += 1
+            s[1] += time.process_time() - t
+            return out
+
+        return wrapper
+
+    for name in STAGES:
+        saved.append((detect, name, getattr(detect, name)))
+        setattr(detect, name, timed(name, getattr(detect, name)))
+    for name in ("align", "align_many"):
+        saved.append((icp.TemplateMatcher, name, getattr(icp.TemplateMatcher, name)))
+        setattr(icp.TemplateMatcher, name, timed(name, getattr(icp.TemplateMatcher, name), icp_kind=True))
+    try:
+        yield stats
+    finally:
+        for owner, name, fn in saved:
+            setattr(owner, name, fn)
+
+
+def stage_table(stats: dict[str, list[float]], frames: int) -> list[str]:
+    """Rows ``stage  calls/frame  CPU ms/frame``, the most expensive first."""
+    rows = [f"{'stage (CPU time, nested)':<66s} {'calls/frame':>11s} {'ms/frame':>9s}"]
+    for name, (calls, seconds, _) in sorted(stats.items(), key=lambda kv: -kv[1][1]):
+        rows.append(f"{name:<66s} {calls / frames:11.2f} {1e3 * seconds / frames:9.3f}")
+    return rows
