@@ -70,8 +70,8 @@ def extract(ref: str) -> tuple[str, Path]:
     if marker.is_file() and marker.read_text() == sha:
         return sha, folder
     shutil.rmtree(folder, ignore_errors=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{sha[:12]}.", dir=folder.parent if folder.parent.exists() else None))
     folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{sha[:12]}.", dir=folder.parent))  # beside it: the rename is atomic
     archive = tmp / "tree.tar"
     with archive.open("wb") as fh:
         proc = subprocess.run(["git", "-C", str(ROOT), "archive", sha], stdout=fh, stderr=subprocess.PIPE, check=False)
