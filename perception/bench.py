@@ -1,7 +1,7 @@
 """Per-stage timing of the per-frame path on a real scan.
 
     python -m perception.bench data/scans/point_cloud_54.pcd [--repeat 50] [--seed 0]
-    python -m perception.bench --against efa49ea [SCAN ...] [--rounds 5] [--block 4] [--plan-runs 5]
+    python -m perception.bench --against [efa49ea] [SCAN ...] [--rounds 5] [--block 4] [--plan-runs 5]
     python -m perception.bench --against cffe1cd --answers [--seeds 0-4] [SCAN ...]
 
 Stages: ``read`` (PCD file to Scan), ``preprocess`` (coordinates image, ROI, denoise), ``detect``
@@ -35,6 +35,7 @@ from perception.pipeline import BollardPerception
 from perception.scan import Scan
 
 DEFAULT_TEMPLATE = resolve("data/templates/calibration_99.npz")
+FIRST_RELEASE = "efa49ea"  # --against without a commit
 
 
 def _fresh(scan: Scan) -> Scan:
@@ -57,7 +58,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--stages", action="store_true", help="also the CPU time per stage and ICP call (perception.stages)"
     )
-    ap.add_argument("--against", metavar="REF", help="compare with this commit (e.g. efa49ea, the first release)")
+    ap.add_argument(
+        "--against",
+        metavar="REF",
+        nargs="?",
+        const=FIRST_RELEASE,
+        help=f"compare with this commit (without a value: {FIRST_RELEASE}, the first release)",
+    )
     ap.add_argument("--rounds", type=int, default=5, help="--against: alternating rounds")
     ap.add_argument("--block", type=int, default=4, help="--against: frames per scan, method and tree in a round")
     ap.add_argument("--plan-runs", type=int, default=5, help="--against: mooring.plan runs of each tree (0: none)")
@@ -127,9 +134,12 @@ def main(argv: list[str] | None = None) -> int:
 def _seeds(text: str) -> list[int]:
     """``"0-4"`` or ``"0,2,5"`` as a list of seeds; ``ValueError`` otherwise."""
     out: list[int] = []
-    for part in text.split(","):
-        lo, sep, hi = part.partition("-")
-        out += list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
+    try:
+        for part in text.split(","):
+            lo, sep, hi = part.partition("-")
+            out += list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
+    except ValueError:
+        raise ValueError(f"--seeds {text!r} is not a list of seeds like 0-4 or 0,2") from None
     if not out or min(out) < 0:
         raise ValueError(f"--seeds {text!r} names no seeds")
     return out
