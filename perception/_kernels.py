@@ -18,14 +18,15 @@ import numba
 import numpy as np
 from numba import njit
 
+from perception.cache import cache_root
+
 
 def kernel_cache_dir() -> Path:
     """Where numba caches the compiled kernels: ``$NUMBA_CACHE_DIR`` if set, else
     ``$XDG_CACHE_HOME/mooring/numba`` (``~/.cache/mooring/numba``), else a per-user temporary folder."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return Path(os.environ["NUMBA_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    for candidate in (Path(base) / "mooring" / "numba", Path(tempfile.gettempdir()) / f"mooring-numba-{os.getuid()}"):
+    for candidate in (cache_root() / "numba", Path(tempfile.gettempdir()) / f"mooring-numba-{os.getuid()}"):
         try:
             candidate.mkdir(parents=True, exist_ok=True)
         except OSError:
@@ -39,47 +40,6 @@ def kernel_cache_dir() -> Path:
 # when the decorators below run. Without it, numba writes into the package's own __pycache__.
 if not getattr(numba.config, "CACHE_DIR", ""):
     setattr(numba.config, "CACHE_DIR", str(kernel_cache_dir()))  # noqa: B010 (a dynamic attribute of numba)
-
-
-@njit(cache=True, fastmath=False)
-def _lookup(
-    px: float,
-    py: float,
-    pz: float,
-    origin: np.ndarray,
-    inv_cell: float,
-    dims: np.ndarray,
-    strides: np.ndarray,
-    lut: np.ndarray,
-) -> int:
-    i = int((px - origin[0]) * inv_cell)
-    j = int((py - origin[1]) * inv_cell)
-    k = int((pz - origin[2]) * inv_cell)
-    i = min(max(i, 0), dims[0] - 1)
-    j = min(max(j, 0), dims[1] - 1)
-    k = min(max(k, 0), dims[2] - 1)
-    return lut[i * strides[0] + j * strides[1] + k * strides[2]]
-
-
-@njit(cache=True)
-def _match(
-    src: np.ndarray,
-    a: int,
-    R: np.ndarray,
-    t: np.ndarray,
-    points: np.ndarray,
-    lut: np.ndarray,
-    origin: np.ndarray,
-    inv_cell: float,
-    dims: np.ndarray,
-    strides: np.ndarray,
-) -> tuple[float, float, float, int, float, float, float]:
-    """Source point ``a`` moved by (R, t), its template match ``b`` and the offset from it."""
-    px = R[0, 0] * src[a, 0] + R[0, 1] * src[a, 1] + R[0, 2] * src[a, 2] + t[0]
-    py = R[1, 0] * src[a, 0] + R[1, 1] * src[a, 1] + R[1, 2] * src[a, 2] + t[1]
-    pz = R[2, 0] * src[a, 0] + R[2, 1] * src[a, 1] + R[2, 2] * src[a, 2] + t[2]
-    b = _lookup(px, py, pz, origin, inv_cell, dims, strides, lut)
-    return px, py, pz, b, px - points[b, 0], py - points[b, 1], pz - points[b, 2]
 
 
 @njit(cache=True)
@@ -97,11 +57,10 @@ def _rodrigues(x: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _icp_point_to_plane(
+def _icp_packed(
     src: np.ndarray,
     T0: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
+    packed: np.ndarray,
     lut: np.ndarray,
     origin: np.ndarray,
     inv_cell: float,
@@ -111,37 +70,92 @@ def _icp_point_to_plane(
     iterations: int,
     huber: float,
     convergence: float,
-) -> tuple[np.ndarray, int]:
-    """Gauss-Newton point-to-plane ICP with a Huber kernel; returns (T, iterations done)."""
+) -> tuple[np.ndarray, int, int, float]:
+    """Gauss-Newton point-to-plane ICP with a Huber kernel [m], then its score at the result, in one call.
+
+    The nearest template point of a moved source point is the voxel lookup table's entry for its cell;
+    pairs farther than ``max_dist`` [m] are left out. The template is one ``(N + 1, 6)`` array of rows
+    ``x y z nx ny nz`` (a looked-up neighbour is one cache line, not two) and the normal equations are
+    summed in scalars (registers), not a 6x6 array: the arithmetic of the two kernels this replaced, in
+    the same order, to the last bit, in about half the time. Returns ``(T, iterations done, inliers, sum
+    of squared point-to-plane residuals of the inliers [m^2])``."""
     T = T0.copy()
     n_src = src.shape[0]
     max2 = max_dist * max_dist
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    d0, d1, d2 = dims[0] - 1, dims[1] - 1, dims[2] - 1
+    s0, s1, s2 = strides[0], strides[1], strides[2]
     it = 0
+    H = np.zeros((6, 6))
+    g = np.zeros(6)
     for it in range(1, iterations + 1):  # noqa: B007 (returned: the iterations done)
-        H = np.zeros((6, 6))
-        g = np.zeros(6)
+        h00 = h01 = h02 = h03 = h04 = h05 = 0.0
+        h11 = h12 = h13 = h14 = h15 = 0.0
+        h22 = h23 = h24 = h25 = 0.0
+        h33 = h34 = h35 = 0.0
+        h44 = h45 = 0.0
+        h55 = 0.0
+        g0 = g1 = g2 = g3 = g4 = g5 = 0.0
         count = 0
-        R = T[:3, :3]
-        t = T[:3, 3]
-        J = np.empty(6)
+        r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
+        r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
+        r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
         for a in range(n_src):
-            px, py, pz, b, dx, dy, dz = _match(src, a, R, t, points, lut, origin, inv_cell, dims, strides)
+            sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
+            px = r00 * sx + r01 * sy + r02 * sz + t0
+            py = r10 * sx + r11 * sy + r12 * sz + t1
+            pz = r20 * sx + r21 * sy + r22 * sz + t2
+            i = min(max(int((px - ox) * inv_cell), 0), d0)
+            j = min(max(int((py - oy) * inv_cell), 0), d1)
+            k = min(max(int((pz - oz) * inv_cell), 0), d2)
+            b = lut[i * s0 + j * s1 + k * s2]
+            dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
             if dx * dx + dy * dy + dz * dz > max2:
                 continue
-            nx, ny, nz = normals[b, 0], normals[b, 1], normals[b, 2]
+            nx, ny, nz = packed[b, 3], packed[b, 4], packed[b, 5]
             r = dx * nx + dy * ny + dz * nz
             w = 1.0 if abs(r) <= huber else huber / abs(r)
-            J[0] = py * nz - pz * ny
-            J[1] = pz * nx - px * nz
-            J[2] = px * ny - py * nx
-            J[3], J[4], J[5] = nx, ny, nz
-            for u in range(6):
-                g[u] += w * J[u] * r
-                for v in range(u, 6):
-                    H[u, v] += w * J[u] * J[v]
+            j0 = py * nz - pz * ny
+            j1 = pz * nx - px * nz
+            j2 = px * ny - py * nx
+            w0, w1, w2, w3, w4, w5 = w * j0, w * j1, w * j2, w * nx, w * ny, w * nz
+            g0 += w0 * r
+            g1 += w1 * r
+            g2 += w2 * r
+            g3 += w3 * r
+            g4 += w4 * r
+            g5 += w5 * r
+            h00 += w0 * j0
+            h01 += w0 * j1
+            h02 += w0 * j2
+            h03 += w0 * nx
+            h04 += w0 * ny
+            h05 += w0 * nz
+            h11 += w1 * j1
+            h12 += w1 * j2
+            h13 += w1 * nx
+            h14 += w1 * ny
+            h15 += w1 * nz
+            h22 += w2 * j2
+            h23 += w2 * nx
+            h24 += w2 * ny
+            h25 += w2 * nz
+            h33 += w3 * nx
+            h34 += w3 * ny
+            h35 += w3 * nz
+            h44 += w4 * ny
+            h45 += w4 * nz
+            h55 += w5 * nz
             count += 1
         if count < 6:
             break
+        H[0, 0], H[0, 1], H[0, 2], H[0, 3], H[0, 4], H[0, 5] = h00, h01, h02, h03, h04, h05
+        H[1, 1], H[1, 2], H[1, 3], H[1, 4], H[1, 5] = h11, h12, h13, h14, h15
+        H[2, 2], H[2, 3], H[2, 4], H[2, 5] = h22, h23, h24, h25
+        H[3, 3], H[3, 4], H[3, 5] = h33, h34, h35
+        H[4, 4], H[4, 5] = h44, h45
+        H[5, 5] = h55
+        g[0], g[1], g[2], g[3], g[4], g[5] = g0, g1, g2, g3, g4, g5
         for u in range(6):
             H[u, u] += 1e-9
             for v in range(u):
@@ -150,7 +164,58 @@ def _icp_point_to_plane(
         T = _rodrigues(x) @ T
         if max(abs(x[3]), abs(x[4]), abs(x[5])) < convergence and max(abs(x[0]), abs(x[1]), abs(x[2])) < convergence:
             break
-    return T, it
+    n_in = 0
+    ss = 0.0
+    r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
+    r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
+    r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
+    for a in range(n_src):
+        sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
+        px = r00 * sx + r01 * sy + r02 * sz + t0
+        py = r10 * sx + r11 * sy + r12 * sz + t1
+        pz = r20 * sx + r21 * sy + r22 * sz + t2
+        i = min(max(int((px - ox) * inv_cell), 0), d0)
+        j = min(max(int((py - oy) * inv_cell), 0), d1)
+        k = min(max(int((pz - oz) * inv_cell), 0), d2)
+        b = lut[i * s0 + j * s1 + k * s2]
+        dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
+        if dx * dx + dy * dy + dz * dz > max2:
+            continue
+        r = dx * packed[b, 3] + dy * packed[b, 4] + dz * packed[b, 5]
+        ss += r * r
+        n_in += 1
+    return T, it, n_in, ss
+
+
+@njit(cache=True)
+def _icp_packed_many(
+    src: np.ndarray,
+    T0s: np.ndarray,
+    packed: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+    iterations: int,
+    huber: float,
+    convergence: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_icp_packed` from each start ``T0s[k]`` (one call for a yaw search): ``(Ts, iterations,
+    inliers, sums of squared residuals)``, one row per start."""
+    k = T0s.shape[0]
+    Ts = np.empty((k, 4, 4))
+    its = np.zeros(k, dtype=np.int64)
+    n_in = np.zeros(k, dtype=np.int64)
+    ss = np.zeros(k)
+    for m in range(k):
+        T, it, n, s2 = _icp_packed(
+            src, T0s[m], packed, lut, origin, inv_cell, dims, strides, max_dist, iterations, huber, convergence
+        )
+        Ts[m] = T
+        its[m], n_in[m], ss[m] = it, n, s2
+    return Ts, its, n_in, ss
 
 
 @njit(cache=True)
@@ -218,35 +283,6 @@ def _grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> 
     return out
 
 
-@njit(cache=True)
-def _point_to_plane_score(
-    src: np.ndarray,
-    T: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
-    lut: np.ndarray,
-    origin: np.ndarray,
-    inv_cell: float,
-    dims: np.ndarray,
-    strides: np.ndarray,
-    max_dist: float,
-) -> tuple[int, float]:
-    """(number of source points within ``max_dist`` of the template, sum of their squared residuals)."""
-    n_in = 0
-    ss = 0.0
-    max2 = max_dist * max_dist
-    R = T[:3, :3]
-    t = T[:3, 3]
-    for a in range(src.shape[0]):
-        _, _, _, b, dx, dy, dz = _match(src, a, R, t, points, lut, origin, inv_cell, dims, strides)
-        if dx * dx + dy * dy + dz * dz > max2:
-            continue
-        r = dx * normals[b, 0] + dy * normals[b, 1] + dz * normals[b, 2]
-        ss += r * r
-        n_in += 1
-    return n_in, ss
-
-
 def _f32(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32)
 
@@ -289,11 +325,10 @@ def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarra
     return _ransac_plane_counts(_f64(pts), _f64(normals), _f64(anchors), float(threshold))
 
 
-def icp_point_to_plane(
+def icp_align_many(
     src: np.ndarray,
-    T0: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
+    T0s: np.ndarray,
+    packed: np.ndarray,
     lut: np.ndarray,
     origin: np.ndarray,
     inv_cell: float,
@@ -303,30 +338,33 @@ def icp_point_to_plane(
     iterations: int,
     huber: float,
     convergence: float,
-) -> tuple[np.ndarray, int]:
-    """See :func:`_icp_point_to_plane` (coordinates [m] as float64, the lookup table as int32)."""
-    return _icp_point_to_plane(
-        _f64(src), _f64(T0), _f64(points), _f64(normals), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin),
-        float(inv_cell), _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_icp_packed_many` (``T0s`` as ``(k, 4, 4)`` float64, otherwise as :func:`icp_align`)."""
+    return _icp_packed_many(
+        _f64(src), _f64(T0s), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
     )  # fmt: skip
 
 
-def point_to_plane_score(
+def icp_align(
     src: np.ndarray,
-    T: np.ndarray,
-    points: np.ndarray,
-    normals: np.ndarray,
+    T0: np.ndarray,
+    packed: np.ndarray,
     lut: np.ndarray,
     origin: np.ndarray,
     inv_cell: float,
     dims: np.ndarray,
     strides: np.ndarray,
     max_dist: float,
-) -> tuple[int, float]:
-    """See :func:`_point_to_plane_score` (same argument types as :func:`icp_point_to_plane`)."""
-    return _point_to_plane_score(
-        _f64(src), _f64(T), _f64(points), _f64(normals), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin),
-        float(inv_cell), _i64(dims), _i64(strides), float(max_dist),
+    iterations: int,
+    huber: float,
+    convergence: float,
+) -> tuple[np.ndarray, int, int, float]:
+    """See :func:`_icp_packed` (coordinates [m] as float64, the template as ``(N + 1, 6)`` rows, the
+    lookup table as int32)."""
+    return _icp_packed(
+        _f64(src), _f64(T0), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
     )  # fmt: skip
 
 
@@ -339,8 +377,14 @@ def warm_up() -> None:
     pts = np.zeros((2, 3))
     lut = np.zeros(1, np.int32)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)
-    T = icp_point_to_plane(pts, np.eye(4), pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)[0]
-    point_to_plane_score(pts, T, pts, pts, lut, np.zeros(3), 1.0, dims, strides, 0.1)
+    icp_align(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
+    icp_align_many(pts, np.eye(4)[None], np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
+    template_residuals(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1)
+    any_within(pts, pts, 0.1)
+    label8(np.ones((2, 2), np.bool_))
+    nearest_within(pts, pts, 0.1, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    cylinder_mask(pts, np.eye(4), 0.1, 0.0, 1.0)
+    neighbour_chords(np.array([[0, 1], [-1, -1]]), np.ones((2, 3)), 0, 1, 10)
     ransac_plane_counts(pts, pts, pts, 0.1)
     plane_band_moments(pts, np.array([0.0, 1.0, 0.0]), 0.0, 0.1)
     plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)
@@ -410,3 +454,268 @@ def plane_refit(
             break
         n = again
     return normal, c, n
+
+
+@njit(cache=True)
+def _template_residuals(
+    src: np.ndarray,
+    T: np.ndarray,
+    packed: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each source point moved by ``T``: the distance [m] to its looked-up template point (inf beyond
+    ``max_dist`` or off the grid), the point-to-plane residual [m] and the template index (the sentinel
+    row, off the grid, clamped to the last real point), as :meth:`perception.icp.TemplateMatcher.residuals`."""
+    n = src.shape[0]
+    last = packed.shape[0] - 2  # the last real template point (the final row is the far sentinel)
+    d = np.empty(n)
+    r = np.empty(n)
+    idx = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
+        px = T[0, 0] * sx + T[0, 1] * sy + T[0, 2] * sz + T[0, 3]
+        py = T[1, 0] * sx + T[1, 1] * sy + T[1, 2] * sz + T[1, 3]
+        pz = T[2, 0] * sx + T[2, 1] * sy + T[2, 2] * sz + T[2, 3]
+        i = min(max(int((px - origin[0]) * inv_cell), 0), dims[0] - 1)
+        j = min(max(int((py - origin[1]) * inv_cell), 0), dims[1] - 1)
+        k = min(max(int((pz - origin[2]) * inv_cell), 0), dims[2] - 1)
+        b = lut[i * strides[0] + j * strides[1] + k * strides[2]]
+        dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
+        dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+        d[a] = dist if dist <= max_dist else np.inf
+        b = min(b, last)
+        idx[a] = b
+        r[a] = (
+            (px - packed[b, 0]) * packed[b, 3] + (py - packed[b, 1]) * packed[b, 4] + (pz - packed[b, 2]) * packed[b, 5]
+        )
+    return d, r, idx
+
+
+def template_residuals(
+    src: np.ndarray,
+    T: np.ndarray,
+    packed: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    max_dist: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_template_residuals` (the same argument types as :func:`icp_align`)."""
+    return _template_residuals(
+        _f64(src), _f64(T), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _i64(dims), _i64(strides), float(max_dist),
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def _any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """For each query, whether a point lies closer than ``radius`` (strictly, as ``cKDTree.query``'s
+    ``distance_upper_bound``)."""
+    r2 = radius * radius
+    out = np.zeros(queries.shape[0], dtype=np.bool_)
+    for a in range(queries.shape[0]):
+        qx, qy, qz = queries[a, 0], queries[a, 1], queries[a, 2]
+        for b in range(points.shape[0]):
+            dx, dy, dz = qx - points[b, 0], qy - points[b, 1], qz - points[b, 2]
+            if dx * dx + dy * dy + dz * dz < r2:
+                out[a] = True
+                break
+    return out
+
+
+def any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
+    """See :func:`_any_within` (coordinates [m] as float64, ``radius`` [m]); a brute-force pass, for the few
+    hundred points of a head top (no tree to build)."""
+    return _any_within(_f64(queries), _f64(points), float(radius))
+
+
+@njit(cache=True)
+def _cylinder_mask(points: np.ndarray, T: np.ndarray, radius: float, y_low: float, y_high: float) -> np.ndarray:
+    """Which ``points`` moved by ``T`` lie within ``radius`` of the y axis and at heights ``y_low..y_high``."""
+    out = np.zeros(points.shape[0], dtype=np.bool_)
+    for a in range(points.shape[0]):
+        sx, sy, sz = points[a, 0], points[a, 1], points[a, 2]
+        py = T[1, 0] * sx + T[1, 1] * sy + T[1, 2] * sz + T[1, 3]
+        if py < y_low or py > y_high:
+            continue
+        px = T[0, 0] * sx + T[0, 1] * sy + T[0, 2] * sz + T[0, 3]
+        pz = T[2, 0] * sx + T[2, 1] * sy + T[2, 2] * sz + T[2, 3]
+        out[a] = np.sqrt(px * px + pz * pz) <= radius
+    return out
+
+
+def cylinder_mask(points: np.ndarray, T: np.ndarray, radius: float, y_low: float, y_high: float) -> np.ndarray:
+    """See :func:`_cylinder_mask` (points [m] as float64, ``T`` 4x4, lengths [m])."""
+    return _cylinder_mask(_f64(points), _f64(T), float(radius), float(y_low), float(y_high))
+
+
+@njit(cache=True)
+def _neighbour_angles(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
+    """Angles' chord lengths between the unit directions of neighbouring returns: pixel ``[r, c]`` and
+    ``[r + d_row, c + d_col]`` of the ``ids`` image (point index, -1 for none), in row-major order, at most
+    ``max_pairs`` evenly strided pairs."""
+    h, w = ids.shape
+    a_ids = np.empty(h * w, dtype=np.int64)
+    b_ids = np.empty(h * w, dtype=np.int64)
+    n = 0
+    for r in range(h - d_row):
+        for c in range(w - d_col):
+            a, b = ids[r + d_row, c + d_col], ids[r, c]
+            if a >= 0 and b >= 0:
+                a_ids[n], b_ids[n] = a, b
+                n += 1
+    if n > max_pairs:
+        pick = np.linspace(0, n - 1, max_pairs).astype(np.int64)
+    else:
+        pick = np.arange(n)
+    out = np.empty(len(pick))
+    for m in range(len(pick)):
+        p, q = points[a_ids[pick[m]]], points[b_ids[pick[m]]]
+        np_ = np.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+        nq = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+        ux, uy, uz = p[0] / np_ - q[0] / nq, p[1] / np_ - q[1] / nq, p[2] / np_ - q[2] / nq
+        out[m] = np.sqrt(ux * ux + uy * uy + uz * uz)
+    return out
+
+
+def neighbour_chords(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
+    """See :func:`_neighbour_angles` (``ids`` int64 image, points [m] as float64)."""
+    return _neighbour_angles(_i64(ids), _f64(points), int(d_row), int(d_col), int(max_pairs))
+
+
+@njit(cache=True)
+def _nearest_within(
+    queries: np.ndarray, points: np.ndarray, radius: float, e1: np.ndarray, e2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The nearest of ``points`` to each query closer than ``radius`` (strictly): ``(distance, index)``,
+    ``(inf, len(points))`` when none is, as ``cKDTree.query(k=1, distance_upper_bound=radius)``. The points
+    are binned on a 2-D grid of their coordinates along ``e1`` and ``e2`` (a projection: it never lengthens
+    a distance), cells at least ``radius`` wide, so every point within ``radius`` of a query lies in the
+    query's cell or one of its 8 neighbours; the distances compared are the full 3-D ones."""
+    n = points.shape[0]
+    m = queries.shape[0]
+    dist = np.full(m, np.inf)
+    index = np.full(m, n, dtype=np.int64)
+    if n == 0 or m == 0:
+        return dist, index
+    a = points @ e1
+    b = points @ e2
+    a0, b0 = a.min(), b.min()
+    extent = max(a.max() - a0, b.max() - b0)
+    cell = max(radius, extent / 1000.0, 1e-12)
+    na = int((a.max() - a0) / cell) + 1
+    nb = int((b.max() - b0) / cell) + 1
+    head = np.full(na * nb, -1, dtype=np.int64)
+    nxt = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = int((a[i] - a0) / cell) * nb + int((b[i] - b0) / cell)
+        nxt[i] = head[c]
+        head[c] = i
+    r2 = radius * radius
+    for q in range(m):
+        qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
+        qa = qx * e1[0] + qy * e1[1] + qz * e1[2]
+        qb = qx * e2[0] + qy * e2[1] + qz * e2[2]
+        ia = int(np.floor((qa - a0) / cell))
+        ib = int(np.floor((qb - b0) / cell))
+        best, best_j = np.inf, n
+        for da in range(-1, 2):
+            x = ia + da
+            if x < 0 or x >= na:
+                continue
+            for db in range(-1, 2):
+                y = ib + db
+                if y < 0 or y >= nb:
+                    continue
+                j = head[x * nb + y]
+                while j >= 0:
+                    dx, dy, dz = qx - points[j, 0], qy - points[j, 1], qz - points[j, 2]
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 < best or (d2 == best and j < best_j):
+                        best, best_j = d2, j
+                    j = nxt[j]
+        if best < r2:
+            dist[q] = np.sqrt(best)
+            index[q] = best_j
+    return dist, index
+
+
+def nearest_within(
+    queries: np.ndarray, points: np.ndarray, radius: float, e1: np.ndarray, e2: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """See :func:`_nearest_within` (coordinates as float64; ``e1``, ``e2`` orthonormal)."""
+    return _nearest_within(_f64(queries), _f64(points), float(radius), _f64(e1), _f64(e2))
+
+
+@njit(cache=True)
+def _label8(img: np.ndarray) -> tuple[np.ndarray, int]:
+    """8-connected components of a boolean image: ``(labels, count)``, 0 for background, components
+    numbered 1.. in the raster order of their first pixel (``scipy.ndimage.label`` with a 3x3 structure)."""
+    h, w = img.shape
+    labels = np.zeros((h, w), dtype=np.int32)
+    stack = np.empty(h * w, dtype=np.int64)
+    n = 0
+    for i0 in range(h):
+        for j0 in range(w):
+            if not img[i0, j0] or labels[i0, j0] != 0:
+                continue
+            n += 1
+            labels[i0, j0] = n
+            top = 0
+            stack[0] = i0 * w + j0
+            while top >= 0:
+                pix = stack[top]
+                top -= 1
+                i, j = pix // w, pix % w
+                for a in range(max(i - 1, 0), min(i + 2, h)):
+                    for b in range(max(j - 1, 0), min(j + 2, w)):
+                        if img[a, b] and labels[a, b] == 0:
+                            labels[a, b] = n
+                            top += 1
+                            stack[top] = a * w + b
+    return labels, n
+
+
+def label8(img: np.ndarray) -> tuple[np.ndarray, int]:
+    """See :func:`_label8` (``img`` as a boolean array)."""
+    labels, n = _label8(np.ascontiguousarray(img, dtype=np.bool_))
+    return labels, int(n)
+
+
+@njit(cache=True)
+def _linked_components(points: np.ndarray, gap: float) -> np.ndarray:
+    """Component sizes of the graph linking points at most ``gap`` apart (``cKDTree.query_pairs``'s
+    inclusive bound), by union-find over every pair: for the few thousand points of a template's top."""
+    n = points.shape[0]
+    parent = np.arange(n)
+    g2 = gap * gap
+    for a in range(n):
+        for b in range(a + 1, n):
+            dx, dy, dz = points[a, 0] - points[b, 0], points[a, 1] - points[b, 1], points[a, 2] - points[b, 2]
+            if dx * dx + dy * dy + dz * dz <= g2:
+                ra, rb = a, b
+                while parent[ra] != ra:
+                    ra = parent[ra]
+                while parent[rb] != rb:
+                    rb = parent[rb]
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+    sizes = np.zeros(n, dtype=np.int64)
+    for a in range(n):
+        r = a
+        while parent[r] != r:
+            r = parent[r]
+        sizes[r] += 1
+    return sizes[sizes > 0]
+
+
+def linked_component_sizes(points: np.ndarray, gap: float) -> np.ndarray:
+    """See :func:`_linked_components` (points [m] as float64, ``gap`` [m])."""
+    return _linked_components(_f64(points), float(gap))

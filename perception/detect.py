@@ -30,10 +30,19 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
-from scipy.spatial import cKDTree
 
-from perception._kernels import grid_neighbour_count, plane_refit, ransac_plane_counts, roi_mask
+from perception._kernels import (
+    any_within,
+    cylinder_mask,
+    grid_neighbour_count,
+    label8,
+    linked_component_sizes,
+    nearest_within,
+    neighbour_chords,
+    plane_refit,
+    ransac_plane_counts,
+    roi_mask,
+)
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
@@ -190,16 +199,13 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
     ids = np.full(roi.shape, -1, np.int64)
     ids[roi.rows, roi.cols] = np.arange(len(roi.points))
 
-    def median_angle(a: np.ndarray, b: np.ndarray) -> float:
-        both = (a >= 0) & (b >= 0)
-        i, j = _subsample(a[both], max_pairs), _subsample(b[both], max_pairs)
-        if len(i) == 0:
+    def median_angle(d_row: int, d_col: int) -> float:
+        chords = neighbour_chords(ids, roi.points, d_row, d_col, max_pairs)  # |u_p - u_q| of the pairs
+        if len(chords) == 0:
             return 0.0
-        p, q = roi.points[i], roi.points[j]
-        u = p / np.linalg.norm(p, axis=1, keepdims=True) - q / np.linalg.norm(q, axis=1, keepdims=True)
-        return float(2.0 * np.arcsin(min(1.0, 0.5 * float(np.median(np.linalg.norm(u, axis=1))))))
+        return float(2.0 * np.arcsin(min(1.0, 0.5 * float(np.median(chords)))))
 
-    return BeamSpacing(median_angle(ids[1:], ids[:-1]), median_angle(ids[:, 1:], ids[:, :-1]))
+    return BeamSpacing(median_angle(1, 0), median_angle(0, 1))
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -219,7 +225,15 @@ def support_planes(points: np.ndarray, config: PerceptionConfig, rng: np.random.
         return []
     pts = points if len(points) <= cfg.max_points else points[rng.choice(len(points), cfg.max_points, replace=False)]
     tri = pts[rng.integers(0, len(pts), size=(cfg.ransac_iterations, 3))]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    # a x b by components (np.cross's own formula, without its generality's overhead)
+    n = np.column_stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ]
+    )
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 1e-9
     n = n[ok] / norm[ok, None]
@@ -272,7 +286,7 @@ def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: 
         return []
     img = np.zeros(roi.shape, bool)
     img[roi.rows[band], roi.cols[band]] = True
-    labels, n = ndimage.label(img, structure=np.ones((3, 3), bool))
+    labels, n = label8(img)  # 8-connected, numbered in raster order (scipy.ndimage.label's numbering)
     lab = labels[roi.rows[band], roi.cols[band]]
     pts, hb = roi.points[band], h[band]
     sizes = np.bincount(lab, minlength=n + 1)
@@ -298,16 +312,10 @@ def top_parts(top_points: np.ndarray, gap_m: float = 0.04, min_share: float = 0.
     """How many separate parts a template's head top has: connected components of its top points
     (linked within ``gap_m`` [m]) holding at least ``min_share`` of them. A tee, a kidney or the tb50 has
     one; a double bitt's two caps, 0.2 m apart, are two."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     if len(top_points) < 2:
         return 1
-    pairs = cKDTree(top_points).query_pairs(gap_m, output_type="ndarray")
     n = len(top_points)
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    sizes = np.bincount(labels)
+    sizes = linked_component_sizes(top_points, gap_m)  # compiled: no scipy import on the one-shot path
     return max(1, int((sizes >= min_share * n).sum()))
 
 
@@ -383,15 +391,16 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     ref_axis /= np.linalg.norm(ref_axis)
     side = _cross(up, ref_axis)
     c_tpl = prepared.top_points.mean(axis=0)
-    coarse: list[IcpResult] = []
+    starts_T: list[np.ndarray] = []
     for yaw in np.linspace(0.0, 2 * np.pi, cfg.yaw_hypotheses, endpoint=False):
         R_lidar_bollard = _frame_from_up(up, np.cos(yaw) * ref_axis + np.sin(yaw) * side)
         T0 = np.eye(4)
         T0[:3, :3] = R_lidar_bollard.T
         T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
-        coarse.append(
-            prepared.coarse.align(src_coarse, T0, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m)
-        )
+        starts_T.append(T0)
+    coarse = prepared.coarse.align_many(
+        src_coarse, starts_T, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m
+    )
     # Refine every distinct coarse result (starts that converged apart) that scored within the margin.
     coarse.sort(key=_score, reverse=True)
     best = _score(coarse[0])
@@ -399,10 +408,9 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     starts = [close[k] for k in _distinct(close)[: cfg.refine_hypotheses]]
     src_mid = _subsample(points, cfg.refine_source_points)
     shape = prepared.reference.matcher
-    refined = [
-        shape.align(src_mid, start.T, cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m)
-        for start in starts
-    ]
+    refined = shape.align_many(
+        src_mid, [start.T for start in starts], cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m
+    )
     refined.sort(key=_score, reverse=True)
     if cfg.final_hypotheses == 0:  # the re-cut's registration is the fine stage
         return refined[0]
@@ -438,15 +446,9 @@ def recut(
     A support plane tilted by clutter or uneven ground lets surface points join the first cut, or cuts
     off part of the head; the registered pose does neither.
     """
-    p_b = roi_points @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
-    r = np.linalg.norm(p_b[:, [0, 2]], axis=1)
     tol = config.segment.height_tolerance_m
-    keep = (
-        (r <= prepared.head_radius_m + config.icp.recut_margin_m)
-        & (p_b[:, 1] >= prepared.recut_low)
-        & (p_b[:, 1] <= prepared.band_high + tol)
-    )
-    return roi_points[keep]
+    radius = prepared.head_radius_m + config.icp.recut_margin_m
+    return roi_points[cylinder_mask(roi_points, T_bollard_lidar, radius, prepared.recut_low, prepared.band_high + tol)]
 
 
 def registered_support(T_bollard_lidar: np.ndarray) -> Plane:
@@ -630,8 +632,8 @@ def shape_check(
     model_rms = float(np.sqrt(np.mean(r[top] ** 2)))
     q_b = q @ T[:3, :3].T + T[:3, 3]
     reach = acc.coverage_radius_m if rim_reach_m is None else rim_reach_m
-    dd, _ = cKDTree(q_b).query(reference.rim_points, k=1, distance_upper_bound=reach)
-    return ShapeCheck(float(inl.mean()), plane_rms / max(model_rms, 1e-9), float(np.isfinite(dd).mean()), T)
+    seen = any_within(reference.rim_points, q_b, reach)  # a rim point is seen with a top point nearer than reach
+    return ShapeCheck(float(inl.mean()), plane_rms / max(model_rms, 1e-9), float(seen.mean()), T)
 
 
 def _evaluate(
@@ -654,8 +656,7 @@ def _evaluate(
     on_top = inl & prepared.template.top_mask[idx]
     # Coverage: fraction of the template's top points with a scan point nearby.
     if on_top.any():
-        dd, _ = cKDTree(p_b[on_top]).query(prepared.top_points, k=1, distance_upper_bound=acc.coverage_radius_m)
-        coverage = float(np.isfinite(dd).mean())
+        coverage = float(any_within(prepared.top_points, p_b[on_top], acc.coverage_radius_m).mean())
     else:
         coverage = 0.0
     centroid_l = T_l_b[:3, :3] @ prepared.template.centroid + T_l_b[:3, 3]
@@ -797,7 +798,9 @@ def view_check(
     near = u_roi @ c >= np.cos(half_angle)
     if not near.any():
         return ViewCheck(0, 0.0, 0.0)
-    d, j = cKDTree(u_roi[near]).query(u[facing], k=1, distance_upper_bound=tol)
+    e1 = _cross(c, np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
+    e1 /= np.linalg.norm(e1)
+    d, j = nearest_within(u[facing], u_roi[near], tol, e1, _cross(c, e1))  # directions across the cone's axis
     has = np.isfinite(d)
     if not has.any():
         return ViewCheck(0, 0.0, 0.0)
