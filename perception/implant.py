@@ -18,7 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 import open3d as o3d
 
+from perception import rope
 from perception.errors import PerceptionError
+from perception.model import BollardModel
+from perception.rope import RopeEye, RopeLine
 from perception.scan import Scan
 
 
@@ -156,3 +159,15 @@ def cuboid(
     c, s = np.cos(yaw_rad), np.sin(yaw_rad)
     R = _frame(up_lidar) @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return _transformed(v, np.asarray(m.triangles), R, np.asarray(p_base_lidar, float), "box")
+
+
+def rope_meshes(eye: RopeEye, line: RopeLine | None, model: BollardModel, T_lidar_bollard: np.ndarray) -> list[TriMesh]:
+    """An eye (and its line, if any) around the bollard ``model`` posed at ``T_lidar_bollard`` (4x4,
+    :mod:`perception.rope`'s geometry), as meshes in the lidar frame for :func:`implant`."""
+    R, t = np.asarray(T_lidar_bollard)[:3, :3], np.asarray(T_lidar_bollard)[:3, 3]
+    v, f = rope.eye_mesh(eye, model)
+    out = [_transformed(v, f, R, t, "eye")]
+    if line is not None:
+        v, f = rope.line_mesh(eye, line, model)
+        out.append(_transformed(v, f, R, t, "line"))
+    return out
