@@ -225,6 +225,61 @@ class AcceptConfig(Checked):
 
 
 @dataclass(frozen=True)
+class OccupantConfig(Checked):
+    """Rope already on the bollard (another ship's eye and line): how thin returns are told apart and how
+    eyes and lines are found around a found bollard (:mod:`perception.thin`, :mod:`perception.occupants`)."""
+
+    min_tube_diameter_m: float = setting(
+        0.016, gt=0.0, le=0.5, unit="m"
+    )  # the thinnest rope looked for [m]; must not be below the sensor's resolution (below)
+    max_tube_diameter_m: float = setting(0.040, gt=0.0, le=0.5, unit="m")  # the thickest rope [m]
+    sensor_resolution_rad: float = setting(
+        0.0093, gt=0.0, le=0.1, unit="rad"
+    )  # the lidar's coarsest beam spacing [rad] (OS-1-64: 33.4 deg over 63 ring gaps): at the expected
+    #   depth it is the smallest rope width the beams resolve (10.7 mm at 1.15 m)
+    thin_step_m: float = setting(
+        0.06, ge=0.02, le=1.0, unit="m"
+    )  # a thin return has returns this much farther on both sides [m] (5x the range noise)
+    thin_width_factor: float = setting(
+        1.5, ge=1.0, le=5.0
+    )  # ... within this many rope diameters (the thickest) of it on the image
+    min_thin_points: int = setting(12, ge=1, le=10_000)  # a thin part holds at least this many returns ...
+    min_thin_extent_m: float = setting(0.10, ge=0.0, le=5.0, unit="m")  # ... spread over at least this [m]
+    neighbourhood_radius_m: float = setting(
+        0.6, gt=0.0, le=5.0, unit="m"
+    )  # occupants are looked for within this of the bollard's axis [m]
+    model_distance_m: float = setting(
+        0.02, gt=0.0, le=0.2, unit="m"
+    )  # returns this close to the bollard model's surface are the bollard's [m]
+    min_height_m: float = setting(
+        0.012, ge=0.0, le=0.5, unit="m"
+    )  # a rope return stands at least this above the ground around the bollard [m]
+    ground_cell_m: float = setting(0.06, gt=0.0, le=1.0, unit="m")  # cell of the local ground's height map [m]
+    eye_reach_m: float = setting(
+        0.30, gt=0.0, le=5.0, unit="m"
+    )  # an eye's returns lie within this of the bollard's surface, horizontally [m]
+    min_eye_sectors: float = setting(
+        0.5, gt=0.0, le=1.0
+    )  # an eye surrounds the post: rope returns in at least this share of the 16 sectors about the axis
+    #   that the scan sees (a sector is seen when it holds any return within the eye's reach)
+    min_eye_points: int = setting(20, ge=3, le=100_000)  # an eye has at least this many rope returns
+    min_line_points: int = setting(8, ge=2, le=100_000)  # a line has at least this many thin returns ...
+    min_line_length_m: float = setting(0.12, gt=0.0, le=5.0, unit="m")  # ... spread over at least this [m]
+    max_line_width_m: float = setting(
+        0.05, gt=0.0, le=1.0, unit="m"
+    )  # ... and within this RMS of their fitted straight line [m]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.min_tube_diameter_m <= self.max_tube_diameter_m:
+            raise ConfigError(
+                "min_tube_diameter_m",
+                self.min_tube_diameter_m,
+                f"must not exceed max_tube_diameter_m ({self.max_tube_diameter_m})",
+            )
+
+
+@dataclass(frozen=True)
 class PerceptionConfig(Checked):
     sensor: SensorConfig = field(default_factory=SensorConfig)
     bollard: BollardConfig = field(default_factory=BollardConfig)
@@ -234,6 +289,19 @@ class PerceptionConfig(Checked):
     segment: SegmentConfig = field(default_factory=SegmentConfig)
     icp: IcpConfig = field(default_factory=IcpConfig)
     accept: AcceptConfig = field(default_factory=AcceptConfig)
+    occupants: OccupantConfig = field(default_factory=OccupantConfig)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        occ = self.occupants
+        resolution_m = occ.sensor_resolution_rad * self.roi.expected_depth_m
+        if occ.min_tube_diameter_m < resolution_m:
+            raise ConfigError(
+                "occupants.min_tube_diameter_m",
+                occ.min_tube_diameter_m,
+                f"is below the sensor's resolution at the expected depth ({1e3 * resolution_m:.1f} mm: "
+                f"{occ.sensor_resolution_rad} rad x {self.roi.expected_depth_m} m)",
+            )
 
     @staticmethod
     def from_dict(data: dict[str, Any], source: str = "", prefix: str = "perception") -> PerceptionConfig:

@@ -37,6 +37,7 @@ from perception._kernels import grid_neighbour_count, plane_refit, ransac_plane_
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
+from perception.thin import thin_mask
 from perception.types import Detection, Template
 
 
@@ -200,6 +201,15 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
         return float(2.0 * np.arcsin(min(1.0, 0.5 * float(np.median(np.linalg.norm(u, axis=1))))))
 
     return BeamSpacing(median_angle(ids[1:], ids[:-1]), median_angle(ids[:, 1:], ids[:, :-1]))
+
+
+def without_thin(roi: Roi, spacing: BeamSpacing, config: PerceptionConfig) -> Roi:
+    """The ROI without its thin foreground returns (:func:`perception.thin.thin_mask`: rope on the bollard)."""
+    thin = thin_mask(roi.points, roi.rows, roi.cols, roi.shape, spacing.ring_rad, spacing.column_rad, config.occupants)
+    if not thin.any():
+        return roi
+    keep = ~thin
+    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape)
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -533,6 +543,7 @@ def locate(
     if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
+    roi = without_thin(roi, spacing, config)  # rope on the bollard (an eye, a line) is not the bollard
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in planes:
