@@ -233,10 +233,10 @@ class OccupantConfig(Checked):
         0.016, gt=0.0, le=0.5, unit="m"
     )  # the thinnest rope looked for [m]; must not be below the sensor's resolution (below)
     max_tube_diameter_m: float = setting(0.040, gt=0.0, le=0.5, unit="m")  # the thickest rope [m]
-    sensor_resolution_rad: float = setting(
-        0.0093, gt=0.0, le=0.1, unit="rad"
-    )  # the lidar's coarsest beam spacing [rad] (OS-1-64: 33.4 deg over 63 ring gaps): at the expected
-    #   depth it is the smallest rope width the beams resolve (10.7 mm at 1.15 m)
+    sensor_resolution_m: float = setting(
+        0.0107, gt=0.0, le=0.5, unit="m"
+    )  # the lidar's coarsest beam spacing at the working range [m] (OS-1-64: 33.4 deg over 63 ring gaps,
+    #   9.3 mrad, x 1.15 m): the smallest rope width the beams resolve
     thin_step_m: float = setting(
         0.06, ge=0.02, le=1.0, unit="m"
     )  # a thin return has returns this much farther on both sides [m] (5x the range noise)
@@ -257,20 +257,26 @@ class OccupantConfig(Checked):
     ground_cell_m: float = setting(0.06, gt=0.0, le=1.0, unit="m")  # cell of the local ground's height map [m]
     eye_reach_m: float = setting(
         0.30, gt=0.0, le=5.0, unit="m"
-    )  # an eye's returns lie within this of the bollard's surface, horizontally [m]
+    )  # lines are sought among the rope returns beyond this from the axis (where they lead away) [m]
     min_eye_sectors: float = setting(
         0.5, gt=0.0, le=1.0
     )  # an eye surrounds the post: rope returns in at least this share of the 16 sectors about the axis
     #   that the scan sees (a sector is seen when it holds any return within the eye's reach)
     min_eye_points: int = setting(20, ge=3, le=100_000)  # an eye has at least this many rope returns
-    min_line_points: int = setting(8, ge=2, le=100_000)  # a line has at least this many thin returns ...
-    min_line_length_m: float = setting(0.12, gt=0.0, le=5.0, unit="m")  # ... spread over at least this [m]
+    min_line_points: int = setting(30, ge=2, le=100_000)  # a line has at least this many thin returns ...
+    min_line_length_m: float = setting(0.20, gt=0.0, le=5.0, unit="m")  # ... spread over at least this [m]
     max_line_width_m: float = setting(
-        0.05, gt=0.0, le=1.0, unit="m"
-    )  # ... and within this RMS of their fitted straight line [m]
+        0.03, gt=0.0, le=1.0, unit="m"
+    )  # ... each within this of their fitted straight line [m]
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.min_tube_diameter_m < self.sensor_resolution_m:
+            raise ConfigError(
+                "min_tube_diameter_m",
+                self.min_tube_diameter_m,
+                f"is below the sensor's resolution (sensor_resolution_m = {self.sensor_resolution_m} m)",
+            )
         if not self.min_tube_diameter_m <= self.max_tube_diameter_m:
             raise ConfigError(
                 "min_tube_diameter_m",
@@ -290,18 +296,6 @@ class PerceptionConfig(Checked):
     icp: IcpConfig = field(default_factory=IcpConfig)
     accept: AcceptConfig = field(default_factory=AcceptConfig)
     occupants: OccupantConfig = field(default_factory=OccupantConfig)
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        occ = self.occupants
-        resolution_m = occ.sensor_resolution_rad * self.roi.expected_depth_m
-        if occ.min_tube_diameter_m < resolution_m:
-            raise ConfigError(
-                "occupants.min_tube_diameter_m",
-                occ.min_tube_diameter_m,
-                f"is below the sensor's resolution at the expected depth ({1e3 * resolution_m:.1f} mm: "
-                f"{occ.sensor_resolution_rad} rad x {self.roi.expected_depth_m} m)",
-            )
 
     @staticmethod
     def from_dict(data: dict[str, Any], source: str = "", prefix: str = "perception") -> PerceptionConfig:

@@ -9,6 +9,8 @@ Building it loads the CAD mesh and prepares the templates' lookup tables (a frac
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +19,7 @@ from perception.config import PerceptionConfig
 from perception.detect import PreparedTemplate, detect
 from perception.errors import TemplateError
 from perception.model import BollardModel, load_bollard_model
+from perception.occupants import OccupantModel, find_occupants
 from perception.scan import Scan
 from perception.template import cad_template, calibration_template, load_template
 from perception.types import Detection, Template
@@ -30,6 +33,7 @@ class BollardPerception:
     model: BollardModel
     cad: PreparedTemplate
     calibration: PreparedTemplate | None = None
+    occupant_model: OccupantModel | None = None
 
     @staticmethod
     def from_config(
@@ -46,7 +50,7 @@ class BollardPerception:
         model = load_bollard_model(config.bollard)
         rim = config.accept.rim_radius_fraction
         cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m, rim_radius_fraction=rim)
-        bp = BollardPerception(config=config, model=model, cad=cad)
+        bp = BollardPerception(config=config, model=model, cad=cad, occupant_model=OccupantModel(model))
         if calibration is not None:
             bp.calibration = PreparedTemplate(
                 bp._calibration_template(calibration),
@@ -75,11 +79,20 @@ class BollardPerception:
         return calibration_template(read_pcd(path), self.cad, self.config)
 
     def detect(self, scan: Scan, method: str = "mfcm") -> Detection:
-        """Detect the bollard in ``scan`` with MFCM (the calibration template) or 3DFM (the CAD template)."""
+        """Detect the bollard in ``scan`` with MFCM (the calibration template) or 3DFM (the CAD template);
+        a found bollard's occupants (rope already on it, :mod:`perception.occupants`) are in the result."""
         if method == "3dfm":
-            return detect(scan, self.cad, self.config, method="3dfm")
-        if method == "mfcm":
+            det = detect(scan, self.cad, self.config, method="3dfm")
+        elif method == "mfcm":
             if self.calibration is None:
                 raise TemplateError("MFCM needs a calibration template; none was given")
-            return detect(scan, self.calibration, self.config, method="mfcm")
-        raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+            det = detect(scan, self.calibration, self.config, method="mfcm")
+        else:
+            raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
+        if not det.found:
+            return det
+        t0 = time.perf_counter()
+        om = self.occupant_model if self.occupant_model is not None else OccupantModel(self.model)
+        occupants = find_occupants(scan, det, om, self.config)
+        timing = {**det.timing_ms, "occupants": 1e3 * (time.perf_counter() - t0)}
+        return dataclasses.replace(det, occupants=occupants, timing_ms=timing)

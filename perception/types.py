@@ -28,6 +28,54 @@ class Template:
 
 
 @dataclass(frozen=True)
+class EyeSeen:
+    """A rope eye around the bollard's post (:mod:`perception.occupants`), frame ``bollard`` (+y up the
+    axis, ``y`` the height above the quay [m]).
+
+    ``low_m``, ``high_m``: its lowest and highest return above the quay [m] (``high_m`` is the top of the
+    rope seen from the lidar; ``low_m`` the lowest seen surface, not the underside); ``tilt_deg``: its
+    plane from the bollard's horizontal [deg]; ``sector_share``: the share of the 16 sectors about the
+    axis its returns fall in; ``points_b`` (N, 3) its returns [m].
+    """
+
+    low_m: float
+    high_m: float
+    tilt_deg: float
+    sector_share: float
+    n_points: int
+    points_b: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+@dataclass(frozen=True)
+class LineSeen:
+    """A line leading away from the bollard, frame ``bollard`` [m]: from its seen end nearer the axis
+    ``p_from_b`` to its farther one ``p_to_b``; ``direction_b`` unit, away from the bollard;
+    ``rise_deg`` above the bollard's horizontal plane [deg]."""
+
+    p_from_b: np.ndarray
+    p_to_b: np.ndarray
+    direction_b: np.ndarray
+    rise_deg: float
+    n_points: int
+
+
+@dataclass(frozen=True)
+class Occupants:
+    """What is already on a found bollard: ``occupied`` when any eye or line is; ``T_lidar_bollard`` (4x4)
+    the frame their coordinates are in (the detection's registration)."""
+
+    occupied: bool
+    eyes: tuple[EyeSeen, ...] = ()
+    lines: tuple[LineSeen, ...] = ()
+    T_lidar_bollard: np.ndarray | None = None
+
+    @property
+    def highest_eye_m(self) -> float | None:
+        """The highest eye's top above the quay [m], None without an eye."""
+        return max((e.high_m for e in self.eyes), default=None)
+
+
+@dataclass(frozen=True)
 class Detection:
     """The result of one frame's bollard detection, in the lidar frame.
 
@@ -49,3 +97,9 @@ class Detection:
     paper_error_m: float = float("nan")  # Algorithm 1 step 11: |c - o_i| after alignment [m]
     sigma_m: float = float("nan")  # 1-sigma position uncertainty of p_lidar [m]
     timing_ms: dict = field(default_factory=dict)
+    occupants: Occupants | None = None  # what is already on a found bollard (None: not looked for)
+
+    @property
+    def occupied(self) -> bool | None:
+        """Whether rope is already on the found bollard (None when nothing was found or not looked)."""
+        return None if self.occupants is None else self.occupants.occupied

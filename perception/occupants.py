@@ -1,0 +1,174 @@
+"""What is already on a found bollard: other ships' rope eyes around the post and the lines leading away.
+
+Run after the bollard is found (:meth:`perception.pipeline.BollardPerception.detect`), on the frame's region
+of interest in the registered bollard's frame (``bollard``: +y up along its axis, origin on the base's
+bottom face, so a point's ``y`` is its height above the quay [m]):
+
+1. **Rope returns**: the thin foreground returns (:mod:`perception.thin`: returns with the beams going past
+   them on both sides, in long grid-connected parts) within ``neighbourhood_radius_m`` of the axis, not on
+   the bollard model's surface (``model_distance_m``).
+2. **Lines**: RANSAC of straight lines through the rope returns (two-point samples, ``max_line_width_m``);
+   a line needs ``min_line_points`` inliers spread over ``min_line_length_m``; its direction is its
+   principal axis pointing away from the bollard, its rise the angle above the bollard's horizontal plane.
+   Up to two lines are taken.
+3. **Eye**: the rope returns left, if they *surround the post*: they fall in at least ``min_eye_sectors``
+   of the 16 sectors about the axis (a rope leading past the bollard, or clutter beside it, lies on one
+   side). Its lowest and highest return [m] above the quay and its tilt (the angle of the plane fitted to
+   its returns from the bollard's horizontal, [deg]).
+
+Everything is vectorised numpy on a few hundred returns; the only random step (the lines' RANSAC) is
+drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an eye or a line is found.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from perception.config import PerceptionConfig
+from perception.model import BollardModel
+from perception.scan import Scan
+from perception.types import Detection, EyeSeen, LineSeen, Occupants
+
+N_SECTORS = 16  # sectors about the bollard's axis for the eye's "surrounds the post" test
+_LINE_HYPOTHESES = 200  # RANSAC samples per line
+_MAX_LINES = 2
+_MIN_RISE_DEG = -10.0  # a mooring line lies on the quay or rises towards a ship [deg]
+_SURFACE_SPACING_M = 0.004  # sampling of the bollard model's surface for the distance test [m]
+_SAMPLING_SEED = 0  # the model's surface sampling (fixed: not the detection's seed)
+
+
+class OccupantModel:
+    """The bollard model's surface as a lookup tree (built once per model), for "is this return the
+    bollard's" [m]."""
+
+    def __init__(self, model: BollardModel) -> None:
+        points, _ = model.sample(_SURFACE_SPACING_M, np.random.default_rng(_SAMPLING_SEED))
+        self.model = model
+        self.tree = cKDTree(points)
+
+
+def rope_returns(scan: Scan, T_bollard_lidar: np.ndarray, om: OccupantModel, config: PerceptionConfig) -> np.ndarray:
+    """(N, 3) the frame's rope returns in the bollard frame [m] (step 1 of the module)."""
+    from perception.detect import beam_spacing, denoise, region_of_interest
+    from perception.thin import thin_mask
+
+    roi = denoise(region_of_interest(scan, config), config)
+    if len(roi.points) == 0:
+        return np.zeros((0, 3))
+    spacing = beam_spacing(roi)
+    occ = config.occupants
+    thin = thin_mask(roi.points, roi.rows, roi.cols, roi.shape, spacing.ring_rad, spacing.column_rad, occ)
+    p_b = roi.points[thin] @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
+    r = np.hypot(p_b[:, 0], p_b[:, 2])
+    near = (r <= occ.neighbourhood_radius_m) & (p_b[:, 1] <= om.model.height_m + occ.neighbourhood_radius_m)
+    # Rope lies on or above the quay, and not over the head's top (where nothing may be, and where the real
+    # head departs from the CAD by a few cm at its silhouette).
+    m = om.model
+    over_head = (r <= m.head_radius_m + occ.model_distance_m) & (p_b[:, 1] >= m.head_underside_m - occ.model_distance_m)
+    p_b = p_b[near & ~over_head & (p_b[:, 1] >= -occ.model_distance_m)]
+    if len(p_b) == 0:
+        return p_b
+    d, _ = om.tree.query(p_b, k=1, distance_upper_bound=occ.model_distance_m)
+    return p_b[~np.isfinite(d)]
+
+
+def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.ndarray | None:
+    """Inlier mask of the best straight line through ``p`` (n, 3) [m] (RANSAC, then the inliers' principal
+    axis), or None with fewer than two points."""
+    n = len(p)
+    if n < 2:
+        return None
+    ij = rng.integers(0, n, size=(_LINE_HYPOTHESES, 2))
+    ij = ij[ij[:, 0] != ij[:, 1]]
+    if len(ij) == 0:
+        return None
+    a, b = p[ij[:, 0]], p[ij[:, 1]]
+    u = b - a
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    rel = p[None, :, :] - a[:, None, :]  # (H, n, 3)
+    along = np.einsum("hnk,hk->hn", rel, u)
+    dist = np.linalg.norm(rel - along[..., None] * u[:, None, :], axis=2)
+    counts = (dist <= width_m).sum(axis=1)
+    best = int(np.argmax(counts))
+    inl = dist[best] <= width_m
+    # refit on the inliers: their principal axis
+    q = p[inl]
+    c = q.mean(axis=0)
+    axis = np.linalg.svd(q - c, full_matrices=False)[2][0]
+    rel = p - c
+    dist = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
+    return dist <= width_m
+
+
+def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen], np.ndarray]:
+    """The lines among rope returns ``p_b`` (bollard frame [m]) and the mask of the returns left over."""
+    occ = config.occupants
+    rng = np.random.default_rng(config.bollard.seed)
+    left = np.ones(len(p_b), bool)
+    lines: list[LineSeen] = []
+    r = np.hypot(p_b[:, 0], p_b[:, 2])
+    outer = r >= occ.eye_reach_m  # a line is sought where it leads away, beyond most of an eye
+    for _ in range(_MAX_LINES):
+        idx = np.flatnonzero(left & outer)
+        inl = _fit_line(p_b[idx], occ.max_line_width_m, rng)
+        if inl is None or inl.sum() < occ.min_line_points:
+            break
+        # the line's inliers among all the returns (near the bollard too)
+        c0 = p_b[idx[inl]].mean(axis=0)
+        u0 = np.linalg.svd(p_b[idx[inl]] - c0, full_matrices=False)[2][0]
+        rel = p_b - c0
+        on = left & (np.linalg.norm(rel - np.outer(rel @ u0, u0), axis=1) <= occ.max_line_width_m)
+        q = p_b[on]
+        c = q.mean(axis=0)
+        axis = np.linalg.svd(q - c, full_matrices=False)[2][0]
+        s = (q - c) @ axis
+        if float(np.ptp(s)) < occ.min_line_length_m:
+            break
+        # A line leads away from the bollard: orient it from its end nearer the axis to the farther one.
+        ends = c + np.outer([s.min(), s.max()], axis)
+        if np.hypot(ends[0, 0], ends[0, 2]) > np.hypot(ends[1, 0], ends[1, 2]):
+            axis, ends = -axis, ends[::-1]
+        horizontal = float(np.hypot(axis[0], axis[2]))
+        rise_deg = float(np.degrees(np.arctan2(axis[1], horizontal)))
+        if horizontal < 0.2 or rise_deg < _MIN_RISE_DEG:  # nearly vertical, or falling away: not a mooring line
+            break
+        lines.append(LineSeen(p_from_b=ends[0], p_to_b=ends[1], direction_b=axis, rise_deg=rise_deg, n_points=len(q)))
+        left &= ~on
+    return lines, left
+
+
+def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
+    """An eye among rope returns ``p_b`` (bollard frame [m]) if they surround the post, else None."""
+    occ = config.occupants
+    if len(p_b) < occ.min_eye_points:
+        return None
+    az = np.arctan2(p_b[:, 2], p_b[:, 0])
+    sector = np.floor((az + np.pi) / (2.0 * np.pi) * N_SECTORS).astype(np.int64) % N_SECTORS
+    share = len(np.unique(sector)) / N_SECTORS
+    if share < occ.min_eye_sectors:
+        return None
+    c = p_b.mean(axis=0)
+    normal = np.linalg.svd(p_b - c, full_matrices=False)[2][2]
+    tilt_deg = float(np.degrees(np.arccos(min(1.0, abs(float(normal[1]))))))
+    return EyeSeen(
+        low_m=float(p_b[:, 1].min()),
+        high_m=float(p_b[:, 1].max()),
+        tilt_deg=tilt_deg,
+        sector_share=share,
+        n_points=len(p_b),
+        points_b=p_b,
+    )
+
+
+def find_occupants(scan: Scan, detection: Detection, om: OccupantModel, config: PerceptionConfig) -> Occupants:
+    """The eyes and lines on the bollard ``detection`` found in ``scan`` (see the module)."""
+    if not detection.found or detection.T_lidar_template is None:
+        return Occupants(occupied=False)
+    T_lidar_bollard = detection.T_lidar_template
+    T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
+    p_b = rope_returns(scan, T_bollard_lidar, om, config)
+    lines, left = find_lines(p_b, config)
+    eye = find_eye(p_b[left], config)
+    eyes = () if eye is None else (eye,)
+    return Occupants(occupied=bool(eyes or lines), eyes=eyes, lines=tuple(lines), T_lidar_bollard=T_lidar_bollard)
