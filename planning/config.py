@@ -15,7 +15,15 @@ from typing import Any, Literal
 
 from configkit import Checked, ConfigError, from_mapping, load, setting
 
-__all__ = ["ChecksConfig", "ConfigError", "KeepOutConfig", "LineConfig", "PlanningConfig", "load_config"]
+__all__ = [
+    "ChecksConfig",
+    "ConfigError",
+    "KeepOutConfig",
+    "LineConfig",
+    "OccupantsConfig",
+    "PlanningConfig",
+    "load_config",
+]
 
 
 @dataclass(frozen=True)
@@ -53,6 +61,27 @@ class KeepOutConfig(Checked):
 
 
 @dataclass(frozen=True)
+class OccupantsConfig(Checked):
+    """Planning around rope already on the bollard (perception's ``bollard.occupants``)."""
+
+    eye_clearance_m: float = setting(
+        0.03, ge=0.0, le=1.0, unit="m"
+    )  # the release is never lower than the highest existing eye's top plus this [m]
+    min_head_engagement_m: float = setting(
+        0.02, ge=0.0, le=1.0, unit="m"
+    )  # ... and at least this below the head's top, or the placement is refused [m]
+    line_radius_m: float = setting(
+        0.02, gt=0.0, le=0.5, unit="m"
+    )  # a line leading away is an obstacle of this radius about its seen axis [m] (the thickest rope's)
+    line_extension_m: float = setting(
+        0.5, ge=0.0, le=20.0, unit="m"
+    )  # ... extended this far beyond its farthest seen return, towards the ship [m]
+    approach_yaws_deg: tuple[float, ...] = setting(
+        (0.0, 90.0, -90.0, 180.0), ge=-180.0, le=180.0, min_length=1, unit="deg"
+    )  # approach sides tried in turn (the eye's yaw about the bollard's axis) when a line is in the way
+
+
+@dataclass(frozen=True)
 class PlanningConfig(Checked):
     """Everything the placement planner needs besides the task, the robot, the cell and the bollard's
     geometry (which comes from the scaled bollard model, :mod:`perception.model`)."""
@@ -70,6 +99,7 @@ class PlanningConfig(Checked):
     line: LineConfig = field(default_factory=LineConfig)
     checks: ChecksConfig = field(default_factory=ChecksConfig)
     keepout: KeepOutConfig = field(default_factory=KeepOutConfig)
+    occupants: OccupantsConfig = field(default_factory=OccupantsConfig)
 
     @property
     def eye_radius_m(self) -> float:

@@ -125,3 +125,26 @@ class PiecesDoNotJoin(PlanningError):
         self.after = after
         self.gap_rad = gap_rad
         super().__init__(f"piece {after!r} starts {gap_rad:.3g} rad away from where {before!r} ends.")
+
+
+class OccupiedBollard(PlanningError):
+    """Rope already on the bollard leaves no safe placement: the release would be above the head, or every
+    approach side meets a line leading away. ``detail`` says which, with the numbers."""
+
+    def __init__(self, detail: str) -> None:
+        self.detail = detail
+        super().__init__(f"the bollard is occupied: {detail}.")
+
+
+class OccupantTooClose(PlanningError):
+    """The rope's eye on the sampled trajectory comes closer to rope already on the bollard than allowed."""
+
+    def __init__(self, occupant: str, t_s: float, distance_m: float, padding_m: float) -> None:
+        self.occupant = occupant
+        self.t_s = t_s
+        self.distance_m = distance_m
+        self.padding_m = padding_m
+        super().__init__(
+            f"the eye comes {distance_m * 1e3:.1f} mm from {occupant} at t = {t_s:.3f} s "
+            f"(at least {padding_m * 1e3:.1f} mm required)."
+        )

@@ -1,5 +1,5 @@
-"""The cell's fixed obstacles as coal shapes: the bollard (a cylinder enclosing its head, down to the quay)
-and the quay (a box)."""
+"""The cell's fixed obstacles as coal shapes: the bollard (a cylinder enclosing its head, down to the quay),
+the quay (a box) and the rope lines leading away from the bollard (capsules)."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from planning.collision import Obstacle
+from planning.config import OccupantsConfig
 from planning.task import PlacementTask
 from robots.cell import Cell
 
@@ -33,6 +34,24 @@ def quay_obstacle(cell: Cell) -> Obstacle:
     return Obstacle("quay", coal.Box(*(float(s) for s in cell.quay.size_m)), pin.SE3(T[:3, :3], T[:3, 3]))
 
 
-def cell_obstacles(task: PlacementTask, cell: Cell) -> list[Obstacle]:
-    """Every fixed obstacle of a placement: the bollard and the quay."""
-    return [bollard_obstacle(task), quay_obstacle(cell)]
+def line_obstacles(task: PlacementTask, config: OccupantsConfig) -> list[Obstacle]:
+    """The lines leading away from the bollard (``task.occupants``) as capsules of ``line_radius_m`` [m]
+    about their seen axes, each extended ``line_extension_m`` [m] beyond its far end (towards the ship)."""
+    out = []
+    for k, line in enumerate(task.occupants.lines):
+        a, b = np.asarray(line.p_base_from, float), np.asarray(line.p_base_to, float)
+        length = float(np.linalg.norm(b - a))
+        if length < 1e-6:
+            continue
+        u = (b - a) / length
+        b = b + config.line_extension_m * u
+        length += config.line_extension_m
+        T = pin.SE3(_frame_with_z(u), 0.5 * (a + b))
+        out.append(Obstacle(f"rope line {k + 1}", coal.Capsule(config.line_radius_m, length), T))
+    return out
+
+
+def cell_obstacles(task: PlacementTask, cell: Cell, config: OccupantsConfig | None = None) -> list[Obstacle]:
+    """Every fixed obstacle of a placement: the bollard, the quay and the lines leading away from it."""
+    lines = line_obstacles(task, config or OccupantsConfig())
+    return [bollard_obstacle(task), quay_obstacle(cell), *lines]

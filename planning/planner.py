@@ -2,7 +2,8 @@
 
 Phases (all between rest states, sampled at the controller period):
 approach  joint move (Ruckig, phase-synchronised) from the start to the eye above the head;
-descend   straight line down the bollard's axis until the eye is below the head's underside;
+descend   straight line down the bollard's axis until the eye is below the head's underside (never lower
+          than an existing eye's top plus its clearance);
 release   standstill while the gripper lets go;
 retreat   straight line up the axis, then a joint move to the robot's observation pose.
 The plan is a function of (task, robot, start state, cell, config): no globals, no I/O. It returns only
@@ -19,11 +20,12 @@ import numpy as np
 from planning.assemble import Piece, assemble
 from planning.collision import build_scene
 from planning.config import PlanningConfig
-from planning.errors import StartOutOfLimits
+from planning.errors import CollisionDetected, OccupantTooClose, OccupiedBollard, StartOutOfLimits
 from planning.keepout import check_bollard_region
 from planning.line import LineMotion, plan_line
 from planning.line_ik import refine_pose
 from planning.obstacles import cell_obstacles
+from planning.occupancy import check_occupants
 from planning.segments import TimedSegment, dwell, rest_to_rest
 from planning.task import PlacementPoses, PlacementTask, placement_poses
 from planning.types import LimitUsage, Plan, PlanReport, SegmentFigures, StageTimes, Trajectory
@@ -144,14 +146,43 @@ def plan_placement(
 
     Raises ``StartOutOfLimits``, ``BollardInKeepOut``, ``InsufficientMargin``, ``TargetOutOfReach`` /
     ``IkNoSolution`` / ``NearSingularity`` (IK of the poses), ``LineTrackingFailed``, ``LimitViolation``,
-    ``LineDeviation`` or ``CollisionDetected``. ``Plan.report`` (a ``PlanReport``) holds durations, Ruckig
+    ``LineDeviation``, ``CollisionDetected``, ``OccupantTooClose`` or ``OccupiedBollard`` (rope already on
+    the bollard, ``task.occupants``: the release above the highest eye's top plus its clearance would not
+    go over the head, or a line leading away blocks every approach side of ``occupants.approach_yaws_deg``). ``Plan.report`` (a ``PlanReport``) holds durations, Ruckig
     minima, the checks' figures and the time each stage took [ms].
     """
     t0 = time.perf_counter()
     q_start = check_start(robot, q_start)
     check_bollard_region(task, cell, config)
+    if not task.occupants.lines:
+        return _plan_side(task, robot, q_start, cell, config, ik, 0.0, t0)
+    # Lines leading away: try the approach sides in turn; refuse, naming each side's reason, if none is clear.
+    refusals = []
+    for yaw_deg in config.occupants.approach_yaws_deg:
+        try:
+            return _plan_side(task, robot, q_start, cell, config, ik, float(np.radians(yaw_deg)), t0)
+        except CollisionDetected as exc:
+            if not exc.obstacle.startswith("rope line"):
+                raise
+            refusals.append(f"side {yaw_deg:+.0f} deg: {exc}")
+        except OccupantTooClose as exc:
+            refusals.append(f"side {yaw_deg:+.0f} deg: {exc}")
+    raise OccupiedBollard("a line leading away is in the way of every approach side (" + "; ".join(refusals) + ")")
+
+
+def _plan_side(
+    task: PlacementTask,
+    robot: Robot,
+    q_start: np.ndarray,
+    cell: Cell,
+    config: PlanningConfig,
+    ik: IkConfig | None,
+    yaw_rad: float,
+    t0: float,
+) -> Plan:
+    """One approach side of :func:`plan_placement` (the eye turned ``yaw_rad`` about the axis)."""
     R_base_tcp_start = Kinematics(robot).placement(q_start, robot.tcp_frame).rotation
-    poses = placement_poses(task, R_base_tcp_start, config)
+    poses = placement_poses(task, R_base_tcp_start, config, yaw_rad)
 
     solver = IkSolver(robot, robot.tcp_frame, ik)
     for T in (poses.T_base_above, poses.T_base_release, poses.T_base_retreat):
@@ -167,9 +198,10 @@ def plan_placement(
         LineSpec(m.name, *ranges[m.name], m.p_base_from, m.p_base_to, around_head=True)
         for m in (motion.descend, motion.lift)
     ]
-    obstacles = cell_obstacles(task, cell)
+    obstacles = cell_obstacles(task, cell, config.occupants)
     scene = build_scene(robot, obstacles, config.collision_padding_m, config.self_collision_padding_m)
     checks = verify(trajectory, robot, scene, lines, task, config)
+    check_occupants(trajectory, robot, task, config)
     t3 = time.perf_counter()
 
     timing_ms = StageTimes(

@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from planning.config import PlanningConfig
-from planning.errors import InsufficientMargin
+from planning.errors import InsufficientMargin, OccupiedBollard
 from robots.cell import Cell
 
 _DEGENERATE = 1e-9  # below this a direction has no usable horizontal part
@@ -32,6 +32,25 @@ class BollardGeometry:
 
 
 @dataclass(frozen=True)
+class RopeLineObstacle:
+    """A line leading away from the bollard, base frame [m]: its seen axis from ``p_base_from`` (near
+    the bollard) to ``p_base_to``; ``rise_rad`` above the horizontal."""
+
+    p_base_from: np.ndarray
+    p_base_to: np.ndarray
+    rise_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class TaskOccupants:
+    """Rope already on the bollard: ``eye_top_m`` the highest existing eye's top above the bollard's foot,
+    along its axis [m] (None without an eye); ``lines`` leading away."""
+
+    eye_top_m: float | None = None
+    lines: tuple[RopeLineObstacle, ...] = ()
+
+
+@dataclass(frozen=True)
 class PlacementTask:
     """Lay the eye over one bollard.
 
@@ -43,6 +62,7 @@ class PlacementTask:
     up_base: np.ndarray
     bollard: BollardGeometry
     sigma_m: float
+    occupants: TaskOccupants = TaskOccupants()
 
     def __post_init__(self) -> None:
         p = np.asarray(self.p_base_top, dtype=float).reshape(3)
@@ -88,6 +108,27 @@ def eye_margin(task: PlacementTask, config: PlanningConfig) -> tuple[float, floa
     return margin, required
 
 
+def release_depth_m(task: PlacementTask, config: PlanningConfig) -> float:
+    """How far [m] below the head's highest point the eye is released: the head's depth plus
+    ``release_depth_m``, but never lower than the highest existing eye's top plus
+    ``occupants.eye_clearance_m``; ``OccupiedBollard`` if that leaves the eye less than
+    ``occupants.min_head_engagement_m`` below the head's top (it would not go over the head)."""
+    depth = task.bollard.head_depth_m + config.release_depth_m
+    top = task.occupants.eye_top_m
+    if top is None:
+        return depth
+    occ = config.occupants
+    floor_depth = task.bollard.height_m - (top + occ.eye_clearance_m)  # below the head top [m]
+    depth = min(depth, floor_depth)
+    if depth < occ.min_head_engagement_m:
+        raise OccupiedBollard(
+            f"an existing eye's top is {top:.3f} m above the quay, so the release (at least "
+            f"{occ.eye_clearance_m:.3f} m above it) would be {depth:.3f} m below the head's top, "
+            f"less than the {occ.min_head_engagement_m:.3f} m needed to go over the head"
+        )
+    return depth
+
+
 def eye_rotation(up_base: np.ndarray, R_base_tcp_start: np.ndarray) -> np.ndarray:
     """TCP orientation with z = -up and the yaw about the axis closest to the start's orientation.
 
@@ -104,12 +145,18 @@ def eye_rotation(up_base: np.ndarray, R_base_tcp_start: np.ndarray) -> np.ndarra
     return np.column_stack([x, np.cross(z, x), z])
 
 
-def placement_poses(task: PlacementTask, R_base_tcp_start: np.ndarray, config: PlanningConfig) -> PlacementPoses:
-    """The three TCP poses of the placement (above, release, retreat top), after the eye-margin check."""
+def placement_poses(
+    task: PlacementTask, R_base_tcp_start: np.ndarray, config: PlanningConfig, yaw_rad: float = 0.0
+) -> PlacementPoses:
+    """The three TCP poses of the placement (above, release, retreat top), after the eye-margin check;
+    ``yaw_rad`` turns the eye about the bollard's axis from the start's nearest yaw (the approach side)."""
     margin, required = eye_margin(task, config)
     R = eye_rotation(task.up_base, R_base_tcp_start)
+    if yaw_rad:
+        c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+        R = R @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     up, top = task.up_base, task.p_base_top
-    depth_m = task.bollard.head_depth_m + config.release_depth_m
+    depth_m = release_depth_m(task, config)
     return PlacementPoses(
         T_base_above=pin.SE3(R, top + config.clearance_m * up),
         T_base_release=pin.SE3(R, top - depth_m * up),
