@@ -22,7 +22,7 @@ from perception.scan import Scan
 from perception.types import Detection
 from planning.errors import PlanningError
 from planning.planner import plan_placement
-from planning.task import BollardGeometry, PlacementTask
+from planning.task import BollardGeometry, PlacementTask, RopeLineObstacle, TaskOccupants
 from planning.types import Plan
 from robots.cell import Cell
 from robots.errors import IkError
@@ -65,6 +65,27 @@ def axis_top_bollard(model: BollardModel) -> np.ndarray:
     """The point planning aims at, in the bollard frame: on the axis (through the top's centroid), at the
     head's highest point [m]."""
     return np.array([model.top_centroid[0], model.height_m, model.top_centroid[2]])
+
+
+def task_occupants(detection: Detection, T_base_lidar: np.ndarray) -> TaskOccupants:
+    """Planning's view of the rope already on a found bollard: the highest eye's top above the bollard's
+    foot [m] and the lines leading away in the base frame [m] (from ``detection.occupants``, bollard frame)."""
+    occ = detection.occupants
+    if occ is None or occ.T_lidar_bollard is None or not occ.occupied:
+        return TaskOccupants()
+    T = np.asarray(T_base_lidar) @ occ.T_lidar_bollard  # T_base_bollard
+    R, t = T[:3, :3], T[:3, 3]
+    lines = []
+    for line in occ.lines:
+        d = R @ line.direction_b
+        lines.append(
+            RopeLineObstacle(
+                p_base_from=R @ line.p_from_b + t,
+                p_base_to=R @ line.p_to_b + t,
+                rise_rad=float(np.arcsin(np.clip(d[2], -1.0, 1.0))),
+            )
+        )
+    return TaskOccupants(eye_top_m=occ.highest_eye_m, lines=tuple(lines))
 
 
 class MooringPipeline:
@@ -123,6 +144,7 @@ class MooringPipeline:
             up_base=target.up_base,
             bollard=self.geometry,
             sigma_m=float(detection.sigma_m),
+            occupants=task_occupants(detection, target.T_base_lidar),
         )
         return plan_placement(task, self.robot, q_start, self.cell, self.config.planning, self.config.ik)
 

@@ -76,6 +76,8 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
         "rmse_m": float(det.rmse_m) if det.found else None,
         "sigma_m": float(det.sigma_m) if det.found else None,
         "paper_error_m": float(det.paper_error_m) if det.found else None,
+        "occupied": det.occupied if det.found else None,
+        "occupants": occupants_json(det, result.target.T_base_lidar) if result.target else None,
     }
     plan = result.plan
     traj = plan.trajectory if plan else None
@@ -103,6 +105,29 @@ def result_json(result: Any, pipeline: Any, timing_ms: dict[str, float]) -> dict
     }
 
 
+def occupants_json(det: Any, T_base_lidar: np.ndarray) -> dict[str, Any]:
+    """``bollard.occupants``: each eye's lowest and highest point above the quay [m] and tilt [deg]; each
+    line's direction (unit) and rise [deg] in the base frame, and its seen ends [m]."""
+    occ = det.occupants
+    if occ is None or occ.T_lidar_bollard is None:
+        return {"eyes": [], "lines": []}
+    T = np.asarray(T_base_lidar) @ occ.T_lidar_bollard
+    R, t = T[:3, :3], T[:3, 3]
+    vec = lambda a: [round(float(v), 6) for v in a]  # noqa: E731
+    eyes = [{"low_m": e.low_m, "high_m": e.high_m, "tilt_deg": e.tilt_deg, "n_points": e.n_points} for e in occ.eyes]
+    lines = []
+    for line in occ.lines:
+        d = R @ line.direction_b
+        lines.append({
+            "direction_base": vec(d),
+            "rise_deg": float(np.degrees(np.arcsin(np.clip(d[2], -1.0, 1.0)))),
+            "p_base_from": vec(R @ line.p_from_b + t),
+            "p_base_to": vec(R @ line.p_to_b + t),
+            "n_points": line.n_points,
+        })  # fmt: skip
+    return {"eyes": eyes, "lines": lines}
+
+
 def summary(result: Any) -> str:
     det = result.detection
     lines = [f"scene    {result.scene}  (method {result.method})"]
@@ -115,6 +140,12 @@ def summary(result: Any) -> str:
         f"RMSE {1e3 * det.rmse_m:.1f} mm, {det.n_points} top points"
     )
     lines.append(f"         p_base  = ({p_b[0]:+.3f}, {p_b[1]:+.3f}, {p_b[2]:+.3f}) m")
+    occ = det.occupants
+    if occ is not None and occ.occupied:
+        eyes = ", ".join(
+            f"eye {e.low_m:.3f}-{e.high_m:.3f} m above the quay, tilt {e.tilt_deg:.0f} deg" for e in occ.eyes
+        )
+        lines.append(f"occupied {eyes or 'no eye seen'}; {len(occ.lines)} line(s) leading away")
     if result.plan:
         rep = result.plan.report
         traj = result.plan.trajectory
