@@ -246,28 +246,39 @@ class OccupantConfig(Checked):
     min_thin_points: int = setting(12, ge=1, le=10_000)  # a thin part holds at least this many returns ...
     min_thin_extent_m: float = setting(0.10, ge=0.0, le=5.0, unit="m")  # ... spread over at least this [m]
     neighbourhood_radius_m: float = setting(
-        0.6, gt=0.0, le=5.0, unit="m"
+        1.0, gt=0.0, le=5.0, unit="m"
     )  # occupants are looked for within this of the bollard's axis [m]
     model_distance_m: float = setting(
         0.02, gt=0.0, le=0.2, unit="m"
     )  # returns this close to the bollard model's surface are the bollard's [m]
     min_height_m: float = setting(
-        0.012, ge=0.0, le=0.5, unit="m"
-    )  # a rope return stands at least this above the ground around the bollard [m]
+        0.035, ge=-0.5, le=0.5, unit="m"
+    )  # a rope return is at least this above the quay (the bollard's foot plane) [m]: clutter below it is not rope
     ground_cell_m: float = setting(0.06, gt=0.0, le=1.0, unit="m")  # cell of the local ground's height map [m]
     eye_reach_m: float = setting(
         0.30, gt=0.0, le=5.0, unit="m"
     )  # lines are sought among the rope returns beyond this from the axis (where they lead away) [m]
     min_eye_sectors: float = setting(
-        0.5, gt=0.0, le=1.0
-    )  # an eye surrounds the post: rope returns in at least this share of the 16 sectors about the axis
-    #   that the scan sees (a sector is seen when it holds any return within the eye's reach)
-    min_eye_points: int = setting(20, ge=3, le=100_000)  # an eye has at least this many rope returns
+        0.35, gt=0.0, le=1.0
+    )  # an eye surrounds the post: its returns run round at least this share of the 16 sectors about the
+    #   axis without a gap (of more than one sector) ...
+    min_sector_points: int = setting(3, ge=1, le=1000)  # ... a sector counting with this many of them ...
+    max_sector_jump_m: float = setting(
+        0.12, gt=0.0, le=1.0, unit="m"
+    )  # ... and its returns' median distance from the axis within this of the previous sector's [m]
+    min_eye_points: int = setting(20, ge=3, le=100_000)  # an eye has at least this many rope returns ...
+    eye_band_m: float = setting(
+        0.05, gt=0.0, le=1.0, unit="m"
+    )  # ... within a band this thick about its (tilted) plane [m] (the thickest rope plus range noise)
+    max_eye_tilt_deg: float = setting(45.0, ge=0.0, le=80.0, unit="deg")  # ... tilted at most this [deg]
     min_line_points: int = setting(30, ge=2, le=100_000)  # a line has at least this many thin returns ...
     min_line_length_m: float = setting(0.20, gt=0.0, le=5.0, unit="m")  # ... spread over at least this [m]
     max_line_width_m: float = setting(
         0.03, gt=0.0, le=1.0, unit="m"
     )  # ... each within this of their fitted straight line [m]
+    max_line_miss_m: float = setting(
+        0.25, gt=0.0, le=5.0, unit="m"
+    )  # ... whose horizontal track passes within this of the bollard's axis (it leads away from it) [m]
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -49,6 +49,7 @@ class Roi:
     rows: np.ndarray  # (N,)
     cols: np.ndarray  # (N,) column index in the crop
     shape: tuple[int, int]  # crop shape (rings, columns)
+    col_start: int = 0  # the crop's first column in the destaggered image
 
 
 @dataclass(frozen=True)
@@ -155,7 +156,7 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     raw_c = (col_idx[c] - shift[r]) % w
     k = raw_c * h + r if column_major else r * w + raw_c
     points = np.column_stack([x[k], y[k], z[k]]).astype(np.float64)
-    return Roi(points=points, rows=r, cols=c, shape=sub.shape)
+    return Roi(points=points, rows=r, cols=c, shape=sub.shape, col_start=int(start))
 
 
 def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
@@ -168,7 +169,7 @@ def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
     filled[roi.rows, roi.cols] = True
     count = grid_neighbour_count(img, filled, config.denoise.neighbour_distance_m)
     keep = count[roi.rows, roi.cols] >= config.denoise.min_neighbours
-    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape)
+    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
 
 
 @dataclass(frozen=True)
@@ -203,13 +204,13 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
     return BeamSpacing(median_angle(ids[1:], ids[:-1]), median_angle(ids[:, 1:], ids[:, :-1]))
 
 
-def without_thin(roi: Roi, spacing: BeamSpacing, config: PerceptionConfig) -> Roi:
+def without_thin(scan: Scan, roi: Roi, spacing: BeamSpacing, config: PerceptionConfig) -> Roi:
     """The ROI without its thin foreground returns (:func:`perception.thin.thin_mask`: rope on the bollard)."""
-    thin = thin_mask(roi.points, roi.rows, roi.cols, roi.shape, spacing.ring_rad, spacing.column_rad, config.occupants)
+    thin = thin_mask(scan, roi, spacing.ring_rad, spacing.column_rad, config)
     if not thin.any():
         return roi
     keep = ~thin
-    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape)
+    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -543,7 +544,7 @@ def locate(
     if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
-    roi = without_thin(roi, spacing, config)  # rope on the bollard (an eye, a line) is not the bollard
+    roi = without_thin(scan, roi, spacing, config)  # rope on the bollard (an eye, a line) is not the bollard
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in planes:

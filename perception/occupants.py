@@ -5,15 +5,20 @@ of interest in the registered bollard's frame (``bollard``: +y up along its axis
 bottom face, so a point's ``y`` is its height above the quay [m]):
 
 1. **Rope returns**: the thin foreground returns (:mod:`perception.thin`: returns with the beams going past
-   them on both sides, in long grid-connected parts) within ``neighbourhood_radius_m`` of the axis, not on
-   the bollard model's surface (``model_distance_m``).
-2. **Lines**: RANSAC of straight lines through the rope returns (two-point samples, ``max_line_width_m``);
-   a line needs ``min_line_points`` inliers spread over ``min_line_length_m``; its direction is its
+   them on both sides, in long grid-connected parts) within ``neighbourhood_radius_m`` of the axis, at least
+   ``min_height_m`` above the quay, not on the bollard model's surface (``model_distance_m``) nor over its head.
+2. **Lines**: RANSAC of straight lines through the rope returns beyond ``eye_reach_m`` of the axis
+   (two-point samples, ``max_line_width_m``); a line needs ``min_line_points`` inliers spread over
+   ``min_line_length_m``, and its horizontal track must pass within ``max_line_miss_m`` of the axis (it
+   leads away from the bollard); its direction is its
    principal axis pointing away from the bollard, its rise the angle above the bollard's horizontal plane.
    Up to two lines are taken.
-3. **Eye**: the rope returns left, if they *surround the post*: they fall in at least ``min_eye_sectors``
-   of the 16 sectors about the axis (a rope leading past the bollard, or clutter beside it, lies on one
-   side). Its lowest and highest return [m] above the quay and its tilt (the angle of the plane fitted to
+3. **Eye**: among the rope returns left, the band about one plane (RANSAC over tilts up to
+   ``max_eye_tilt_deg``, band ``eye_band_m``) whose returns run round the axis the longest unbroken arc of
+   the 16 sectors about it (a sector counts with ``min_sector_points`` returns); an eye if that arc is
+   at least ``min_eye_sectors`` of the circle: the eye *surrounds the post* (what the head hides of it
+   aside), where a rope leading past the bollard, or clutter beside it, lies on one side or in scattered
+   spots. Its lowest and highest return [m] above the quay and its tilt (the angle of the plane fitted to
    its returns from the bollard's horizontal, [deg]).
 
 Everything is vectorised numpy on a few hundred returns; the only random step (the lines' RANSAC) is
@@ -32,6 +37,9 @@ from perception.types import Detection, EyeSeen, LineSeen, Occupants
 
 N_SECTORS = 16  # sectors about the bollard's axis for the eye's "surrounds the post" test
 _LINE_HYPOTHESES = 200  # RANSAC samples per line
+_PLANE_HYPOTHESES = 200  # RANSAC samples of the eye's plane
+_EYE_FINALISTS = 5  # the best planes whose arcs are checked for continuity in radius
+_LINE_ATTEMPTS = 4  # RANSAC rounds for lines (a rejected one is taken out and another sought)
 _MAX_LINES = 2
 _MIN_RISE_DEG = -10.0  # a mooring line lies on the quay or rises towards a ship [deg]
 _SURFACE_SPACING_M = 0.004  # sampling of the bollard model's surface for the distance test [m]
@@ -58,7 +66,7 @@ def rope_returns(scan: Scan, T_bollard_lidar: np.ndarray, om: OccupantModel, con
         return np.zeros((0, 3))
     spacing = beam_spacing(roi)
     occ = config.occupants
-    thin = thin_mask(roi.points, roi.rows, roi.cols, roi.shape, spacing.ring_rad, spacing.column_rad, occ)
+    thin = thin_mask(scan, roi, spacing.ring_rad, spacing.column_rad, config)
     p_b = roi.points[thin] @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
     r = np.hypot(p_b[:, 0], p_b[:, 2])
     near = (r <= occ.neighbourhood_radius_m) & (p_b[:, 1] <= om.model.height_m + occ.neighbourhood_radius_m)
@@ -66,7 +74,7 @@ def rope_returns(scan: Scan, T_bollard_lidar: np.ndarray, om: OccupantModel, con
     # head departs from the CAD by a few cm at its silhouette).
     m = om.model
     over_head = (r <= m.head_radius_m + occ.model_distance_m) & (p_b[:, 1] >= m.head_underside_m - occ.model_distance_m)
-    p_b = p_b[near & ~over_head & (p_b[:, 1] >= -occ.model_distance_m)]
+    p_b = p_b[near & ~over_head & (p_b[:, 1] >= occ.min_height_m)]
     if len(p_b) == 0:
         return p_b
     d, _ = om.tree.query(p_b, k=1, distance_upper_bound=occ.model_distance_m)
@@ -105,12 +113,15 @@ def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen
     """The lines among rope returns ``p_b`` (bollard frame [m]) and the mask of the returns left over."""
     occ = config.occupants
     rng = np.random.default_rng(config.bollard.seed)
-    left = np.ones(len(p_b), bool)
+    left = np.ones(len(p_b), bool)  # not on an accepted line
+    searched = np.ones(len(p_b), bool)  # not on a line tried
     lines: list[LineSeen] = []
     r = np.hypot(p_b[:, 0], p_b[:, 2])
     outer = r >= occ.eye_reach_m  # a line is sought where it leads away, beyond most of an eye
-    for _ in range(_MAX_LINES):
-        idx = np.flatnonzero(left & outer)
+    for _ in range(_LINE_ATTEMPTS):
+        if len(lines) == _MAX_LINES:
+            break
+        idx = np.flatnonzero(searched & outer)
         inl = _fit_line(p_b[idx], occ.max_line_width_m, rng)
         if inl is None or inl.sum() < occ.min_line_points:
             break
@@ -133,32 +144,120 @@ def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen
         rise_deg = float(np.degrees(np.arctan2(axis[1], horizontal)))
         if horizontal < 0.2 or rise_deg < _MIN_RISE_DEG:  # nearly vertical, or falling away: not a mooring line
             break
+        # A mooring line leads away from the bollard: its horizontal track passes near the axis (it pulls the
+        # eye towards it); a straight run of clutter beside the bollard need not.
+        h = np.array([axis[0], 0.0, axis[2]]) / horizontal
+        c_h = np.array([c[0], 0.0, c[2]])
+        miss_m = float(np.linalg.norm(c_h - (c_h @ h) * h))
+        searched &= ~on
+        if miss_m > occ.max_line_miss_m:
+            continue
         lines.append(LineSeen(p_from_b=ends[0], p_to_b=ends[1], direction_b=axis, rise_deg=rise_deg, n_points=len(q)))
         left &= ~on
     return lines, left
 
 
 def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
-    """An eye among rope returns ``p_b`` (bollard frame [m]) if they surround the post, else None."""
+    """An eye among rope returns ``p_b`` (bollard frame [m]): the returns on one (tilted) plane band
+    (RANSAC, ``eye_band_m``) if they surround the post (``min_eye_sectors``), else None."""
     occ = config.occupants
     if len(p_b) < occ.min_eye_points:
         return None
-    az = np.arctan2(p_b[:, 2], p_b[:, 0])
-    sector = np.floor((az + np.pi) / (2.0 * np.pi) * N_SECTORS).astype(np.int64) % N_SECTORS
-    share = len(np.unique(sector)) / N_SECTORS
-    if share < occ.min_eye_sectors:
+    rng = np.random.default_rng(config.bollard.seed)
+    tri = p_b[rng.integers(0, len(p_b), size=(_PLANE_HYPOTHESES, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-9
+    n, p0 = n[ok] / norm[ok, None], tri[ok, 0]
+    flat = np.abs(n[:, 1]) >= np.cos(np.radians(occ.max_eye_tilt_deg))
+    # the horizontal plane through each return's height: an untilted eye, always a hypothesis
+    n = np.vstack([n[flat], np.tile([0.0, 1.0, 0.0], (len(p_b), 1))])
+    p0 = np.vstack([p0[flat], p_b])
+    dist = np.abs(np.einsum("hk,nk->hn", n, p_b) - np.einsum("hk,hk->h", n, p0)[:, None])
+    sectors = _sectors(p_b)
+    inl = dist <= 0.5 * occ.eye_band_m
+    counts = np.zeros((len(n), N_SECTORS), np.int64)
+    h_idx, pt_idx = np.nonzero(inl)
+    np.add.at(counts, (h_idx, sectors[pt_idx]), 1)
+    arc = longest_arc(counts >= occ.min_sector_points)
+    score = arc * 100_000 + inl.sum(axis=1)  # the longest arc first, then the returns
+    # The best few again, their arcs also unbroken in radius: a loop's distance from the axis changes
+    # smoothly from sector to sector, scattered clutter's does not.
+    radius = np.hypot(p_b[:, 0], p_b[:, 2])
+    best, best_arc, best_keep = -1, 0, np.zeros(len(p_b), bool)
+    for h in np.argsort(score)[::-1][:_EYE_FINALISTS]:
+        keep_h = inl[h] & (counts[h] >= occ.min_sector_points)[sectors]  # not stray returns in the band
+        arc_h = smooth_arc(sectors[keep_h], radius[keep_h], occ.max_sector_jump_m)
+        if arc_h > best_arc:
+            best, best_arc, best_keep = int(h), arc_h, keep_h
+    if best < 0:
         return None
-    c = p_b.mean(axis=0)
-    normal = np.linalg.svd(p_b - c, full_matrices=False)[2][2]
-    tilt_deg = float(np.degrees(np.arccos(min(1.0, abs(float(normal[1]))))))
+    share = best_arc / N_SECTORS
+    keep = best_keep
+    if share < occ.min_eye_sectors or keep.sum() < occ.min_eye_points:
+        return None
+    q = p_b[keep]
+    c = q.mean(axis=0)
+    normal = np.linalg.svd(q - c, full_matrices=False)[2][2]
+    normal = normal if normal[1] >= 0.0 else -normal
+    tilt_deg = float(np.degrees(np.arccos(min(1.0, float(normal[1])))))
+    # Heights on the fitted plane (the rope's top surface) plus the spread about it: the range noise
+    # makes the single highest return overshoot by 2-3 sigma.
+    along = (q - c) @ normal
+    on_plane = q - np.outer(along, normal)
+    spread = float(np.percentile(np.abs(along), 75.0))
     return EyeSeen(
-        low_m=float(p_b[:, 1].min()),
-        high_m=float(p_b[:, 1].max()),
+        low_m=float(on_plane[:, 1].min() - spread),
+        high_m=float(on_plane[:, 1].max() + spread),
         tilt_deg=tilt_deg,
         sector_share=share,
-        n_points=len(p_b),
-        points_b=p_b,
+        n_points=len(q),
+        points_b=q,
     )
+
+
+def longest_arc(covered: np.ndarray) -> np.ndarray:
+    """(H,) the longest circular run of True in each row of ``covered`` (H, N_SECTORS), in sectors; a single
+    empty sector between two covered ones is bridged (where a line leaves the eye, the two merge into a
+    structure too wide to be thin)."""
+    covered = covered | (np.roll(covered, 1, axis=1) & np.roll(covered, -1, axis=1))
+    h, k = covered.shape
+    run = np.zeros(h, np.int64)
+    best = np.zeros(h, np.int64)
+    for c in np.concatenate([covered, covered], axis=1).T:  # twice round: runs across sector 0
+        run = np.where(c, run + 1, 0)
+        best = np.maximum(best, run)
+    return np.minimum(best, k)
+
+
+def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> int:
+    """The longest circular run of covered sectors (as :func:`longest_arc`, one empty sector bridged) whose
+    median distance from the axis [m] changes by at most ``max_jump_m`` from one covered sector to the next."""
+    med = np.full(N_SECTORS, np.nan)
+    for k in np.unique(sectors):
+        med[k] = float(np.median(radius_m[sectors == k]))
+    best = run = 0
+    last = np.nan
+    gap = 0
+    for k in np.concatenate([np.arange(N_SECTORS), np.arange(N_SECTORS)]):
+        if np.isnan(med[k]):
+            gap += 1
+            if gap > 1:
+                run, last = 0, np.nan
+            continue
+        if not np.isnan(last) and abs(med[k] - last) <= max_jump_m:
+            run += gap + 1
+        else:
+            run = 1
+        gap, last = 0, med[k]
+        best = max(best, run)
+    return min(best, N_SECTORS)
+
+
+def _sectors(p_b: np.ndarray) -> np.ndarray:
+    """The sector (0..N_SECTORS-1) about the bollard's axis of each point (bollard frame)."""
+    az = np.arctan2(p_b[:, 2], p_b[:, 0])
+    return np.floor((az + np.pi) / (2.0 * np.pi) * N_SECTORS).astype(np.int64) % N_SECTORS
 
 
 def find_occupants(scan: Scan, detection: Detection, om: OccupantModel, config: PerceptionConfig) -> Occupants:

@@ -7,7 +7,8 @@ the return's range and the scan's beam spacing) hold a return more than ``occupa
 than it (two of them, one may be noise): the beam went past it on either side; and the grid-connected
 thin part it belongs to holds ``min_thin_points`` returns spread over ``min_thin_extent_m`` (a rope is long). A rope 16-40 mm thick is; a bollard's head (0.3 m and more
 across), its post, a box's or a ball's edge is not (one side of an edge is the object itself). Empty pixels
-(no return, outside the region of interest, denoised away) say nothing: holes in a surface are common.
+(no return) say nothing: holes in a surface are common. The neighbours are every return of the scan,
+not only the region of interest's (the ground behind a rope rising towards a ship lies beyond it).
 
 The per-frame detector drops thin returns before it looks for the bollard (:func:`perception.detect.locate`):
 a rope taut against the neck is then neither part of the head's candidate (where it pulled the
@@ -17,34 +18,47 @@ The occupant detector (:mod:`perception.occupants`) reads them back.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy import ndimage
 
-from perception.config import OccupantConfig
+from perception.config import PerceptionConfig
+from perception.scan import Scan
+
+if TYPE_CHECKING:
+    from perception.detect import Roi
 
 _DIRECTIONS = ((1, 0), (0, 1), (1, 1), (1, -1))  # (ring step, column step)
 _MIN_BEHIND = 2  # farther returns needed on each side (one may be noise)
 
 
-def thin_mask(
-    points: np.ndarray,
-    rows: np.ndarray,
-    cols: np.ndarray,
-    shape: tuple[int, int],
-    ring_rad: float,
-    column_rad: float,
-    config: OccupantConfig,
-) -> np.ndarray:
-    """(N,) bool: which of ``points`` [m] (lidar frame; at grid ``rows``, ``cols`` of an image of ``shape``)
-    are thin foreground returns. ``ring_rad``, ``column_rad``: the beam spacing [rad] (0: unknown, nothing
-    is thin)."""
+def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarray:
+    """The ranges [m] of every return of ``scan`` (not only the ROI's) on the ROI's crop of the destaggered
+    image, ``roi.shape``; -inf where there is none."""
+    h, w = scan.height, scan.width
+    shift = np.resize(np.asarray(pixel_shift, np.int64), h)
+    cols = (roi.col_start + np.arange(roi.shape[1])) % w
+    raw_c = (cols[None, :] - shift[:, None]) % w
+    r = np.arange(h)[:, None]
+    k = raw_c * h + r if scan.order == "column-major" else r * w + raw_c
+    x, y, z = (np.asarray(scan.points[c], np.float64)[k] for c in "xyz")
+    rng = np.sqrt(x * x + y * y + z * z)
+    return np.where(rng > 0.0, rng, -np.inf)
+
+
+def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: PerceptionConfig) -> np.ndarray:
+    """(N,) bool: which of the ROI's returns are thin foreground returns, judged against every return of
+    ``scan`` around them. ``ring_rad``, ``column_rad``: the beam spacing [rad] (0: unknown, nothing is thin)."""
+    points, rows, cols, shape = roi.points, roi.rows, roi.cols, roi.shape
     n = len(points)
     if n == 0 or ring_rad <= 0.0 or column_rad <= 0.0:
         return np.zeros(n, bool)
-    rng = np.full(shape, -np.inf)  # empty: never farther
+    rng = crop_ranges(scan, roi, config.sensor.pixel_shift)
     r_pts = np.linalg.norm(points, axis=1)
     rng[rows, cols] = r_pts
-    reach_m = config.thin_width_factor * config.max_tube_diameter_m
+    config_o = config.occupants
+    reach_m = config_o.thin_width_factor * config_o.max_tube_diameter_m
     r_med = float(np.median(r_pts))
     k_ring = max(1, int(np.ceil(reach_m / (r_med * ring_rad))))
     k_col = max(1, int(np.ceil(reach_m / (r_med * column_rad))))
@@ -52,7 +66,7 @@ def thin_mask(
     pad = max(k_ring, k_col)
     padded = np.full((h + 2 * pad, w + 2 * pad), -np.inf)
     padded[pad : pad + h, pad : pad + w] = rng
-    limit = rng + config.thin_step_m  # farther than this is "behind"
+    limit = rng + config_o.thin_step_m  # farther than this is "behind"
     thin = np.zeros(shape, bool)
     for dr, dc in _DIRECTIONS:
         steps = k_ring if dc == 0 else k_col if dr == 0 else min(k_ring, k_col)
@@ -75,6 +89,6 @@ def thin_mask(
     np.minimum.at(lo, lab, points)
     np.maximum.at(hi, lab, points)
     extent = np.linalg.norm(hi - lo, axis=1)
-    keep = (sizes >= config.min_thin_points) & (extent >= config.min_thin_extent_m)
+    keep = (sizes >= config_o.min_thin_points) & (extent >= config_o.min_thin_extent_m)
     keep[0] = False
     return keep[lab]
