@@ -67,9 +67,10 @@ def axis_top_bollard(model: BollardModel) -> np.ndarray:
     return np.array([model.top_centroid[0], model.height_m, model.top_centroid[2]])
 
 
-def task_occupants(detection: Detection, T_base_lidar: np.ndarray) -> TaskOccupants:
+def task_occupants(detection: Detection, T_base_lidar: np.ndarray, reach_m: float) -> TaskOccupants:
     """Planning's view of the rope already on a found bollard: the highest eye's top above the bollard's
-    foot [m] and the lines leading away in the base frame [m] (from ``detection.occupants``, bollard frame)."""
+    foot [m] within ``reach_m`` [m] of the axis (where the new eye drops: its radius plus the padding) and
+    the lines leading away in the base frame [m] (from ``detection.occupants``, bollard frame)."""
     occ = detection.occupants
     if occ is None or occ.T_lidar_bollard is None or not occ.occupied:
         return TaskOccupants()
@@ -85,7 +86,7 @@ def task_occupants(detection: Detection, T_base_lidar: np.ndarray) -> TaskOccupa
                 rise_rad=float(np.arcsin(np.clip(d[2], -1.0, 1.0))),
             )
         )
-    return TaskOccupants(eye_top_m=occ.highest_eye_m, lines=tuple(lines))
+    return TaskOccupants(eye_top_m=occ.highest_eye_within_m(reach_m), lines=tuple(lines))
 
 
 class MooringPipeline:
@@ -126,6 +127,12 @@ class MooringPipeline:
         object.__setattr__(config, "source", site_file)  # frozen, and not an init field
         return MooringPipeline(config, perception, loaded_robot, loaded_cell)
 
+    @property
+    def occupant_reach_m(self) -> float:
+        """How far from the axis [m] an existing eye is under the new one: its radius plus the padding."""
+        planning = self.config.planning
+        return planning.eye_radius_m + planning.collision_padding_m
+
     def perceive(self, scan: Scan, method: str) -> Detection:
         return self.perception.detect(scan, method)
 
@@ -144,7 +151,7 @@ class MooringPipeline:
             up_base=target.up_base,
             bollard=self.geometry,
             sigma_m=float(detection.sigma_m),
-            occupants=task_occupants(detection, target.T_base_lidar),
+            occupants=task_occupants(detection, target.T_base_lidar, self.occupant_reach_m),
         )
         return plan_placement(task, self.robot, q_start, self.cell, self.config.planning, self.config.ik)
 

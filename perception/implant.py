@@ -9,16 +9,28 @@ the bollard cast has no returns behind it, and the room behind the bollard was n
 sensor's other fields (``t``, ``ring``, ``noise``, ...) are kept; a removed pixel's range is 0.
 
 Frames: ``lidar`` (the scan's), metres; meshes are given in the lidar frame.
+
+Rope on the bollard (:mod:`perception.rope`): :func:`rope_meshes` and the command line
+
+    python -m perception.implant data/scans/point_cloud_54.pcd --eye height=0.15,tube=0.024,azimuth=30,tilt=10 \
+        --line rise=25 --out out/occupied_54.pcd
+
+(the bollard registered by 3DFM, the eye and line about it; writes the scan and ``occupied_54.json``, the
+truth). A tube thinner than the scan's beam spacing at the bollard, a negative or zero size: exit 2.
 """
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import open3d as o3d
 
 from perception import rope
+from perception.config import PerceptionConfig
 from perception.errors import PerceptionError
 from perception.model import BollardModel
 from perception.rope import RopeEye, RopeLine
@@ -171,3 +183,110 @@ def rope_meshes(eye: RopeEye, line: RopeLine | None, model: BollardModel, T_lida
         v, f = rope.line_mesh(eye, line, model)
         out.append(_transformed(v, f, R, t, "line"))
     return out
+
+
+def resolution_at_m(scan: Scan, p_lidar: np.ndarray, config: PerceptionConfig) -> float:
+    """The sensor's resolution [m] at ``p_lidar``: the larger beam spacing (rings or columns, measured on
+    the scan's region of interest) times the range."""
+    from perception.detect import beam_spacing, denoise, region_of_interest
+
+    spacing = beam_spacing(denoise(region_of_interest(scan, config), config))
+    return max(spacing.ring_rad, spacing.column_rad) * float(np.linalg.norm(p_lidar))
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="python -m perception.implant",
+        description="Put a rope eye (and the line leading from it) on the bollard of a real scan, ray-cast "
+        "along the scan's own beams; writes the scan and a truth JSON.",
+        epilog="Exit codes: 0 written, 2 bad input, 3 no bollard in the scan.",
+    )
+    ap.add_argument("scan", type=Path, help="a PCD scan with a bollard in it")
+    ap.add_argument(
+        "--eye",
+        action="append",
+        required=True,
+        help="an eye: height=H,inner=D,tube=T,azimuth=A,tilt=B (m, deg; defaults "
+        "height=0.15,inner=0.4,tube=0.024,azimuth=0,tilt=0); repeat for more eyes",
+    )
+    ap.add_argument(
+        "--line",
+        action="append",
+        default=[],
+        help="the line of the eye given in the same position: rise=R,length=L (deg, m); 'none' for no line",
+    )
+    ap.add_argument("--config", type=Path, help="site or perception TOML (the bollard model, the detector)")
+    ap.add_argument("--seed", type=int, default=0, help="range-noise seed")
+    ap.add_argument("--noise", type=float, default=0.012, help="range noise of the rope's returns, 1 sigma [m]")
+    ap.add_argument("--out", type=Path, required=True, help="the scan to write (.pcd); the truth beside it (.json)")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command line: the bollard is registered by 3DFM, the rope placed about it."""
+    import json
+    import os
+    import sys
+
+    from perception.io import read_pcd, write_pcd
+    from perception.pipeline import BollardPerception
+
+    args = _parser().parse_args(argv)
+
+    def fail(code: int, message: str) -> int:
+        print(f"error: {message.rstrip('.')}.", file=sys.stderr)
+        return code
+
+    try:
+        eyes = [rope.eye_from_spec(text) for text in args.eye]
+        lines = [None if t.strip() == "none" else rope.line_from_spec(t) for t in args.line]
+        if len(lines) > len(eyes):
+            raise rope.RopeSpecError(f"{len(lines)} --line for {len(eyes)} --eye: one line per eye at most")
+        if not (np.isfinite(args.noise) and args.noise >= 0.0):
+            raise rope.RopeSpecError(f"--noise {args.noise} must be finite and not negative")
+        if args.out.suffix != ".pcd":
+            raise rope.RopeSpecError(f"--out {args.out} must end in .pcd")
+        config = PerceptionConfig() if args.config is None else PerceptionConfig.from_toml(args.config)
+        scan = read_pcd(args.scan)
+    except (ValueError, OSError, PerceptionError) as exc:
+        return fail(2, str(exc))
+    bp = BollardPerception.from_config(config)
+    det = bp.detect(scan, "3dfm")
+    if not det.found or det.T_lidar_template is None or det.p_lidar is None:
+        return fail(3, f"no bollard found in {args.scan} to put the rope on: {det.reason}")
+    try:
+        resolution = resolution_at_m(scan, det.p_lidar, config)
+        for k, eye in enumerate(eyes):
+            rope.check_resolution(eye.tube_diameter_m, resolution, f"--eye #{k + 1}")
+    except ValueError as exc:
+        return fail(2, str(exc))
+    T = det.T_lidar_template
+    meshes = []
+    truth = []
+    for k, eye in enumerate(eyes):
+        line = lines[k] if k < len(lines) else None
+        meshes += rope_meshes(eye, line, bp.model, T)
+        t = rope.eye_truth(eye, line, bp.model)
+        truth.append({
+            "eye": dataclasses.asdict(eye),
+            "line": None if line is None else dataclasses.asdict(line),
+            "low_m": t.low_m,
+            "high_m": t.high_m,
+            "tilt_deg": t.tilt_deg,
+            "line_direction_bollard": None if t.line_direction_b is None else t.line_direction_b.tolist(),
+        })  # fmt: skip
+    edited = implant(scan, meshes, np.random.default_rng(args.seed), args.noise)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_name(f".{args.out.name}.part")
+    write_pcd(tmp, edited)
+    doc = {"scan": str(args.scan), "T_lidar_bollard": T.tolist(), "occupants": truth}
+    tmp_json = args.out.with_name(f".{args.out.stem}.json.part")
+    tmp_json.write_text(json.dumps(doc, indent=1))
+    os.replace(tmp, args.out)
+    os.replace(tmp_json, args.out.with_suffix(".json"))
+    print(f"wrote {args.out} ({len(eyes)} eye(s), {sum(x is not None for x in lines)} line(s)) and its truth")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -213,6 +213,9 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
         sector_share=share,
         n_points=len(q),
         points_b=q,
+        normal_b=normal,
+        centroid_b=c,
+        spread_m=spread,
     )
 
 

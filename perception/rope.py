@@ -15,6 +15,7 @@ along ``azimuth_deg``, rising ``rise_deg`` above the horizontal (0: slack, lying
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import open3d as o3d
@@ -180,3 +181,56 @@ def plate_top_m(model: BollardModel) -> float:
     r = np.hypot(v[:, 0], v[:, 2])
     low = (v[:, 1] < 0.5 * model.head_underside_m) & (r > model.post_radius_m + 0.02)
     return float(v[low, 1].max()) if low.any() else 0.0
+
+
+class RopeSpecError(ValueError):
+    """A rope specification on a command line is not valid (names the option and the problem)."""
+
+
+def parse_spec(text: str, option: str) -> dict[str, float]:
+    """``"key=value,key=value"`` as a dict of floats; ``RopeSpecError`` naming ``option`` otherwise."""
+    out: dict[str, float] = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, value = part.partition("=")
+        if not sep:
+            raise RopeSpecError(f"{option} takes key=value pairs separated by commas, not {part!r}")
+        try:
+            out[key.strip()] = float(value)
+        except ValueError:
+            raise RopeSpecError(f"{option} {key.strip()}={value!r} is not a number") from None
+    return out
+
+
+EYE_KEYS = {"height": "height_m", "inner": "inner_diameter_m", "tube": "tube_diameter_m", "azimuth": "azimuth_deg",
+            "tilt": "tilt_deg"}  # fmt: skip
+LINE_KEYS = {"rise": "rise_deg", "length": "length_m"}
+
+
+def eye_from_spec(text: str, option: str = "--eye") -> RopeEye:
+    """A :class:`RopeEye` from ``height=0.15,inner=0.4,tube=0.024,azimuth=30,tilt=10`` (metres, degrees);
+    keys left out keep their defaults. ``RopeSpecError`` / ``configkit.ConfigError`` (a ``ValueError``)
+    naming a bad key or value."""
+    return _build(RopeEye, parse_spec(text, option), EYE_KEYS, option)
+
+
+def line_from_spec(text: str, option: str = "--line") -> RopeLine:
+    """A :class:`RopeLine` from ``rise=25,length=1.0`` (degrees, metres)."""
+    return _build(RopeLine, parse_spec(text, option), LINE_KEYS, option)
+
+
+def _build(cls: type, values: dict[str, float], keys: dict[str, str], option: str) -> Any:
+    from configkit import from_mapping
+
+    unknown = sorted(set(values) - set(keys))
+    if unknown:
+        raise RopeSpecError(f"{option} has no key {unknown[0]!r}; it takes {', '.join(keys)}")
+    return from_mapping(cls, {keys[k]: v for k, v in values.items()}, option, "")
+
+
+def check_resolution(tube_diameter_m: float, resolution_m: float, option: str = "--eye") -> None:
+    """``RopeSpecError`` if the tube is thinner than the sensor's resolution [m] where it is placed."""
+    if tube_diameter_m < resolution_m:
+        raise RopeSpecError(
+            f"{option} tube={tube_diameter_m:g} m is below the sensor's resolution there "
+            f"({1e3 * resolution_m:.1f} mm between neighbouring beams): the scan could not show it"
+        )

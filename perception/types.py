@@ -44,6 +44,21 @@ class EyeSeen:
     sector_share: float
     n_points: int
     points_b: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    normal_b: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))  # its plane's normal (up)
+    centroid_b: np.ndarray = field(default_factory=lambda: np.zeros(3))  # a point of its plane [m]
+    spread_m: float = 0.0  # the returns' 75th-percentile distance from the plane [m] (range noise, tube)
+
+    def top_within_m(self, radius_m: float) -> float:
+        """The eye's top [m] above the quay within ``radius_m`` [m] of the bollard's axis (where another
+        eye of that radius drops): its plane's height at its returns there plus ``spread_m``; ``high_m``
+        when none of its returns is that close."""
+        q = self.points_b
+        near = np.hypot(q[:, 0], q[:, 2]) <= radius_m
+        if not near.any():
+            return self.high_m
+        along = (q[near] - self.centroid_b) @ self.normal_b
+        on_plane_y = q[near, 1] - along * self.normal_b[1]
+        return float(on_plane_y.max() + self.spread_m)
 
 
 @dataclass(frozen=True)
@@ -73,6 +88,10 @@ class Occupants:
     def highest_eye_m(self) -> float | None:
         """The highest eye's top above the quay [m], None without an eye."""
         return max((e.high_m for e in self.eyes), default=None)
+
+    def highest_eye_within_m(self, radius_m: float) -> float | None:
+        """The highest eye's top [m] within ``radius_m`` [m] of the axis (:meth:`EyeSeen.top_within_m`)."""
+        return max((e.top_within_m(radius_m) for e in self.eyes), default=None)
 
 
 @dataclass(frozen=True)
