@@ -65,11 +65,13 @@ class OccupantsConfig(Checked):
     """Planning around rope already on the bollard (perception's ``bollard.occupants``)."""
 
     eye_clearance_m: float = setting(
-        0.03, ge=0.0, le=1.0, unit="m"
-    )  # the release is never lower than the highest existing eye's top plus this [m]
+        0.025, ge=0.0, le=1.0, unit="m"
+    )  # the release is never lower than the highest existing eye's top plus this [m] (the sampled path is
+    #   verified against collision_padding_m above that top: a smaller value is refused there)
     min_head_engagement_m: float = setting(
-        0.02, ge=0.0, le=1.0, unit="m"
-    )  # ... and at least this below the head's top, or the placement is refused [m]
+        0.01, ge=0.0, le=1.0, unit="m"
+    )  # ... and at least this below the head's top (the eye around the head, to fall onto the other eye),
+    #   or the placement is refused [m]
     line_radius_m: float = setting(
         0.02, gt=0.0, le=0.5, unit="m"
     )  # a line leading away is an obstacle of this radius about its seen axis [m] (the thickest rope's)
