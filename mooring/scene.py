@@ -17,6 +17,7 @@ itself are not in the simulated world. Exit 0 when written, 2 on invalid input (
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Sequence
@@ -28,8 +29,9 @@ import numpy as np
 from mooring.errors import ExitCode
 from mooring.joints_csv import JOINTS_FILE, write_joints_csv
 from perception.model import BollardModel
+from perception.rope import RopeEye, RopeLine
 from perception.scan import Scan
-from perception.sim import SimConfig, SimScene, T_world_bollard_upright, bollard_mesh, box, simulate
+from perception.sim import SimConfig, SimScene, T_world_bollard_upright, bollard_mesh, box, rope_meshes, simulate
 from robots.cell import Cell
 from robots.kinematics import T_base_lidar
 from robots.robot import Robot
@@ -68,24 +70,35 @@ def simulate_cell_scan(
     yaw_rad: float = 0.0,
     sim: SimConfig | None = None,
     seed: int = 0,
+    ropes: Sequence[tuple[RopeEye, RopeLine | None]] = (),
 ) -> SimulatedScene:
     """The scan ``robot``'s lidar takes at ``q`` [rad] of the bollard ``model`` standing on ``cell``'s quay,
-    ``offset_xy_m`` [m] from the cell's nominal place and turned ``yaw_rad`` [rad] about the vertical."""
+    ``offset_xy_m`` [m] from the cell's nominal place and turned ``yaw_rad`` [rad] about the vertical,
+    with ``ropes`` (eyes and their lines, :mod:`perception.rope`) already on it."""
     quay = cell.quay
     quay_box = box(quay.T_base_quay[:3, 3], quay.size_m, quay.T_base_quay[:3, :3], name="quay")
     p_base_foot = cell.p_base_bollard + np.array([offset_xy_m[0], offset_xy_m[1], 0.0])
     T_base_bollard = T_world_bollard_upright(p_base_foot, yaw_rad)
     T = T_base_lidar(robot, q)
-    world = SimScene((quay_box, bollard_mesh(model, T_base_bollard)))
+    rope_meshes_base = [m for eye, line in ropes for m in rope_meshes(eye, line, model, T_base_bollard)]
+    world = SimScene((quay_box, bollard_mesh(model, T_base_bollard), *rope_meshes_base))
     scan = simulate(world, T, sim or SimConfig(), np.random.default_rng(seed), source=SCAN_FILE)
     p_top = T_base_bollard[:3, :3] @ model.top_centroid + T_base_bollard[:3, 3]
     return SimulatedScene(scan=scan, q=np.asarray(q, float), T_base_lidar=T, T_base_bollard=T_base_bollard,
                           p_base_top_centroid=p_top)  # fmt: skip
 
 
-def truth_json(scene: SimulatedScene, robot: Robot, cell: Cell, seed: int, sigma_m: float) -> dict:
+def truth_json(
+    scene: SimulatedScene,
+    robot: Robot,
+    cell: Cell,
+    seed: int,
+    sigma_m: float,
+    occupants: list[dict] | None = None,
+) -> dict:
     """The truth file's content (plain JSON types)."""
     return {
+        "occupants": occupants or [],
         "robot": robot.name,
         "cell": cell.name,
         "joint_names": list(robot.joint_names),
@@ -99,14 +112,23 @@ def truth_json(scene: SimulatedScene, robot: Robot, cell: Cell, seed: int, sigma
     }
 
 
-def write_scene(out: Path, scene: SimulatedScene, robot: Robot, cell: Cell, seed: int, sigma_m: float) -> Path:
+def write_scene(
+    out: Path,
+    scene: SimulatedScene,
+    robot: Robot,
+    cell: Cell,
+    seed: int,
+    sigma_m: float,
+    occupants: list[dict] | None = None,
+) -> Path:
     """Write the scan, ``joints.csv`` and ``truth.json`` into ``out``; returns the scan's path."""
     from perception.io import write_pcd
 
     out.mkdir(parents=True, exist_ok=True)
     path = write_pcd(out / SCAN_FILE, scene.scan)
     write_joints_csv(out / JOINTS_FILE, robot.name, [(SCAN_FILE, scene.q)])
-    (out / TRUTH_FILE).write_text(json.dumps(truth_json(scene, robot, cell, seed, sigma_m), indent=1))
+    doc = truth_json(scene, robot, cell, seed, sigma_m, occupants)
+    (out / TRUTH_FILE).write_text(json.dumps(doc, indent=1))
     return path
 
 
@@ -118,6 +140,33 @@ def _pair(text: str, option: str) -> tuple[float, float]:
     if len(values) != 2 or not np.isfinite(values).all():
         raise SceneInputError(f"{option} must be two finite comma-separated numbers, not {text!r}")
     return values[0], values[1]
+
+
+def _ropes(eyes: list[str], lines: list[str]) -> list[tuple[RopeEye, RopeLine | None]]:
+    """``--eye`` / ``--line`` specs as (eye, line) pairs; ``ValueError`` naming a bad one."""
+    from perception.rope import eye_from_spec, line_from_spec
+
+    if len(lines) > len(eyes):
+        raise SceneInputError(f"{len(lines)} --line for {len(eyes)} --eye: one line per eye at most")
+    out: list[tuple[RopeEye, RopeLine | None]] = []
+    for k, text in enumerate(eyes):
+        line_text = lines[k] if k < len(lines) else "none"
+        out.append((eye_from_spec(text), None if line_text.strip() == "none" else line_from_spec(line_text)))
+    return out
+
+
+def _truth(eye: RopeEye, line: RopeLine | None, model: BollardModel) -> dict:
+    """An implanted eye's truth for ``truth.json`` (heights above the quay [m], tilt [deg])."""
+    from perception.rope import eye_truth
+
+    t = eye_truth(eye, line, model)
+    return {
+        "eye": dataclasses.asdict(eye),
+        "line": None if line is None else dataclasses.asdict(line),
+        "low_m": t.low_m,
+        "high_m": t.high_m,
+        "tilt_deg": t.tilt_deg,
+    }
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -138,6 +187,16 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--noise", type=float, default=SimConfig().range_sigma_m, help="range noise, 1 sigma [m]")
     ap.add_argument("--seed", type=int, default=0, help="noise seed")
     ap.add_argument(
+        "--eye",
+        action="append",
+        default=[],
+        help="another ship's eye already on the bollard: height=H,inner=D,tube=T,azimuth=A,tilt=B (m, deg; "
+        "perception.rope); repeat for more",
+    )
+    ap.add_argument(
+        "--line", action="append", default=[], help="the line of the eye in the same position: rise=R,length=L"
+    )
+    ap.add_argument(
         "--config", type=Path, help="site configuration for the bollard model (default config/mooring.toml)"
     )
     ap.add_argument("--out", type=Path, required=True, help="folder to write the scan, joints.csv and truth.json")
@@ -156,6 +215,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mooring.joints_csv import parse_joint_text
     from perception.errors import PerceptionError
     from perception.model import load_bollard_model
+    from perception.rope import check_resolution
+    from perception.sim import resolution_m
     from planning.errors import PlanningError
     from robots.errors import RobotError
 
@@ -172,10 +233,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         site = load_config(args.config)
         model = load_bollard_model(site.perception.bollard)  # the scaled CAD the detector also uses
         sim = SimConfig(range_sigma_m=float(args.noise))
-        scene = simulate_cell_scan(robot, cell, model, q, offset, np.radians(args.yaw), sim, args.seed)
+        ropes = _ropes(args.eye, args.line)
+        range_m = float(np.linalg.norm(T_base_lidar(robot, q)[:3, 3] - cell.p_base_head_top))
+        for k, (eye, _) in enumerate(ropes):
+            check_resolution(eye.tube_diameter_m, resolution_m(sim, range_m), f"--eye #{k + 1}")
+        scene = simulate_cell_scan(robot, cell, model, q, offset, np.radians(args.yaw), sim, args.seed, ropes)
     except (SceneInputError, ValueError, ConfigFileError, RobotError, PlanningError, PerceptionError) as exc:
         return _fail(str(exc).rstrip(".") + ".")
-    path = write_scene(args.out, scene, robot, cell, args.seed, float(args.noise))
+    occupants = [_truth(eye, line, model) for eye, line in ropes]
+    path = write_scene(args.out, scene, robot, cell, args.seed, float(args.noise), occupants)
     n_valid = int(scene.scan.valid.sum())
     print(f"scene    {path}  ({robot.name} in cell {cell.name}, {n_valid} returns)")
     p = scene.p_base_top_centroid

@@ -35,9 +35,11 @@ import numpy as np
 import open3d as o3d
 
 from configkit import Checked, ConfigError, from_mapping, read_toml, setting
+from perception import rope
 from perception.config import SensorConfig
 from perception.errors import PerceptionError
 from perception.model import BollardModel
+from perception.rope import RopeEye, RopeLine
 from perception.scan import Scan, field_names
 
 # The real files' fields and types (as perception.io reads data/scans/*.pcd).
@@ -210,6 +212,24 @@ def bollard_mesh(
 ) -> Mesh:
     """The scaled CAD bollard placed in the world by ``T_world_bollard`` (bollard frame: +y up)."""
     return Mesh(model.vertices, model.faces, name, reflectivity).transformed(T_world_bollard)
+
+
+def rope_meshes(eye: RopeEye, line: RopeLine | None, model: BollardModel, T_world_bollard: np.ndarray) -> list[Mesh]:
+    """An eye (and its line) around the bollard ``model`` standing at ``T_world_bollard``
+    (:mod:`perception.rope`'s geometry), as world meshes ``eye`` and ``line``."""
+    v, f = rope.eye_mesh(eye, model)
+    out = [Mesh(v, f, "eye").transformed(T_world_bollard)]
+    if line is not None:
+        v, f = rope.line_mesh(eye, line, model)
+        out.append(Mesh(v, f, "line").transformed(T_world_bollard))
+    return out
+
+
+def resolution_m(config: SimConfig, range_m: float) -> float:
+    """The simulated sensor's resolution [m] at ``range_m`` [m]: its larger beam spacing (rings or
+    columns) times the range."""
+    ring = np.radians(abs(config.elevation_top_deg - config.elevation_bottom_deg)) / max(config.height - 1, 1)
+    return max(float(ring), 2.0 * np.pi / config.width) * range_m
 
 
 def ground_plane(
