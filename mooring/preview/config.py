@@ -49,6 +49,9 @@ class DetectionStyle(Checked):
     bollard_colour: Rgb = setting((0.40, 0.44, 0.54), ge=0.0, le=1.0)  # slate: shows against the background and scan
     bollard_opacity: float = setting(0.9, ge=0.0, le=1.0)
     rejected_opacity: float = setting(0.35, ge=0.0, le=1.0)  # a failed detection's best candidate is drawn faint
+    occupant_colour: Rgb = setting((1.0, 0.55, 0.0), ge=0.0, le=1.0)  # rope already on the bollard: eyes, lines
+    occupant_point_size_m: float = setting(0.02, gt=0.0, le=1.0, unit="m")  # an eye's returns
+    occupant_line_radius_m: float = setting(0.015, gt=0.0, le=1.0, unit="m")  # a line leading away, drawn as a rod
 
 
 @dataclass(frozen=True)

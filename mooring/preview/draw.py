@@ -85,6 +85,42 @@ def draw_detection(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewCon
     return drawn
 
 
+def draw_occupants(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig) -> list[str]:
+    """Rope already on the bollard (``detection.occupants``), in lidar coordinates: each eye's returns as
+    points, each line leading away as a rod along its seen axis; returns the paths drawn."""
+    det, style = scene.detection, cfg.detection
+    occ = None if det is None else det.occupants
+    if occ is None or occ.T_lidar_bollard is None or not occ.occupied:
+        return []
+    R, t = occ.T_lidar_bollard[:3, :3], occ.T_lidar_bollard[:3, 3]
+    rgb = np.asarray(style.occupant_colour, dtype=np.float32)
+    drawn = []
+    for k, eye in enumerate(occ.eyes):
+        pts = (np.asarray(eye.points_b, dtype=np.float64) @ R.T + t).astype(np.float32).T
+        path = f"{paths.OCCUPANTS}/eye_{k}"
+        vis[path].set_object(
+            mg.PointCloud(pts, np.repeat(rgb[:, None], pts.shape[1], axis=1), size=style.occupant_point_size_m)
+        )
+        drawn.append(path)
+    material = mg.MeshLambertMaterial(color=hex_colour(style.occupant_colour))
+    for k, line in enumerate(occ.lines):
+        a, b = R @ line.p_from_b + t, R @ line.p_to_b + t
+        length = float(np.linalg.norm(b - a))
+        if length <= 0.0:
+            continue
+        y = (b - a) / length  # meshcat's cylinder stands along its y axis
+        x = np.cross(y, [0.0, 0.0, 1.0] if abs(y[2]) < 0.9 else [1.0, 0.0, 0.0])
+        x /= np.linalg.norm(x)
+        T = np.eye(4)
+        T[:3, :3] = np.column_stack([x, y, np.cross(x, y)])
+        T[:3, 3] = 0.5 * (a + b)
+        path = f"{paths.OCCUPANTS}/line_{k}"
+        vis[path].set_object(mg.Cylinder(length, style.occupant_line_radius_m), material)
+        vis[path].set_transform(T)
+        drawn.append(path)
+    return drawn
+
+
 def draw_quay(vis: meshcat.Visualizer, scene: PreviewScene, cfg: PreviewConfig) -> list[str]:
     """The cell's quay as a translucent box (nothing without a cell); returns the paths drawn."""
     if scene.cell is None:

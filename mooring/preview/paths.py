@@ -8,6 +8,7 @@ SCAN = "lidar/scan"
 DETECTION_POINTS = "lidar/detection/points"
 CENTROID = "lidar/detection/centroid"
 BOLLARD = "lidar/bollard"
+OCCUPANTS = "lidar/occupants"  # rope already on the bollard: eye_<k> (its returns), line_<k> (a rod)
 LIDAR_TRIAD = "lidar/triad"
 BASE_TRIAD = "base_triad"
 QUAY = "quay"

@@ -22,6 +22,7 @@ from mooring.preview.draw import (
     draw_detection,
     draw_eye,
     draw_message,
+    draw_occupants,
     draw_quay,
     draw_scan,
     draw_tcp_path,
@@ -135,6 +136,7 @@ def build_scene(
     """Draw ``scene`` into ``vis`` (clearing what was there) and return what was drawn.
 
     Draws the scan (thinned, colour-mapped), the detector's points and centroid, the bollard model, the
+    rope already on it (its eyes' returns, its lines as rods), the
     quay box, the arm at the trajectory's first configuration (or at ``q_scan``), the rope's eye
     at the TCP, the base and lidar frames, the trajectory as a Meshcat animation at ``fps`` (played at
     once if ``autoplay``, default from the configuration) and the operator's message, and fixes the
@@ -156,6 +158,7 @@ def build_scene(
     n_scan = draw_scan(vis, scene, cfg)
     nodes += [paths.LIDAR, paths.LIDAR_TRIAD, paths.BASE_TRIAD, paths.SCAN]
     nodes += draw_detection(vis, scene, cfg)
+    nodes += draw_occupants(vis, scene, cfg)
     nodes += draw_quay(vis, scene, cfg)
 
     q_shown, tcp_path, n_frames = None, np.zeros((0, 3)), 0
