@@ -204,13 +204,14 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
     return BeamSpacing(median_angle(ids[1:], ids[:-1]), median_angle(ids[:, 1:], ids[:, :-1]))
 
 
-def without_thin(scan: Scan, roi: Roi, spacing: BeamSpacing, config: PerceptionConfig) -> Roi:
-    """The ROI without its thin foreground returns (:func:`perception.thin.thin_mask`: rope on the bollard)."""
+def without_thin(scan: Scan, roi: Roi, spacing: BeamSpacing, config: PerceptionConfig) -> tuple[Roi, np.ndarray]:
+    """The ROI without its thin foreground returns (:func:`perception.thin.thin_mask`: rope on the bollard),
+    and those returns (N, 3) [m] (lidar frame)."""
     thin = thin_mask(scan, roi, spacing.ring_rad, spacing.column_rad, config)
     if not thin.any():
-        return roi
+        return roi, np.zeros((0, 3))
     keep = ~thin
-    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
+    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start), roi.points[thin]
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -544,7 +545,7 @@ def locate(
     if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
-    roi = without_thin(scan, roi, spacing, config)  # rope on the bollard (an eye, a line) is not the bollard
+    roi, thin_lidar = without_thin(scan, roi, spacing, config)  # rope on the bollard (an eye, a line) is not it
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in planes:
@@ -570,7 +571,7 @@ def locate(
     if best is None:
         return fail("nothing stands at the bollard head's height above the supporting surface")
     timing["detect"] = 1e3 * (time.perf_counter() - t1)
-    return dataclasses.replace(best[0], timing_ms=timing), best[1]
+    return dataclasses.replace(best[0], timing_ms=timing, thin_lidar=thin_lidar), best[1]
 
 
 def _quality(det: Detection) -> float:

@@ -1,7 +1,7 @@
 """What is already on a found bollard: other ships' rope eyes around the post and the lines leading away.
 
-Run after the bollard is found (:meth:`perception.pipeline.BollardPerception.detect`), on the frame's region
-of interest in the registered bollard's frame (``bollard``: +y up along its axis, origin on the base's
+Run after the bollard is found (:meth:`perception.pipeline.BollardPerception.detect`), on the thin returns the
+detector left out of its search (``Detection.thin_lidar``), in the registered bollard's frame (``bollard``: +y up along its axis, origin on the base's
 bottom face, so a point's ``y`` is its height above the quay [m]):
 
 1. **Rope returns**: the thin foreground returns (:mod:`perception.thin`: returns with the beams going past
@@ -32,7 +32,6 @@ from scipy.spatial import cKDTree
 
 from perception.config import PerceptionConfig
 from perception.model import BollardModel
-from perception.scan import Scan
 from perception.types import Detection, EyeSeen, LineSeen, Occupants
 
 N_SECTORS = 16  # sectors about the bollard's axis for the eye's "surrounds the post" test
@@ -56,18 +55,13 @@ class OccupantModel:
         self.tree = cKDTree(points)
 
 
-def rope_returns(scan: Scan, T_bollard_lidar: np.ndarray, om: OccupantModel, config: PerceptionConfig) -> np.ndarray:
-    """(N, 3) the frame's rope returns in the bollard frame [m] (step 1 of the module)."""
-    from perception.detect import beam_spacing, denoise, region_of_interest
-    from perception.thin import thin_mask
-
-    roi = denoise(region_of_interest(scan, config), config)
-    if len(roi.points) == 0:
-        return np.zeros((0, 3))
-    spacing = beam_spacing(roi)
+def rope_returns(
+    thin_lidar: np.ndarray, T_bollard_lidar: np.ndarray, om: OccupantModel, config: PerceptionConfig
+) -> np.ndarray:
+    """(N, 3) the frame's rope returns in the bollard frame [m] (step 1 of the module), from the thin
+    returns ``thin_lidar`` (N, 3) [m] the detector left out (``Detection.thin_lidar``)."""
     occ = config.occupants
-    thin = thin_mask(scan, roi, spacing.ring_rad, spacing.column_rad, config)
-    p_b = roi.points[thin] @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
+    p_b = np.asarray(thin_lidar, np.float64) @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
     r = np.hypot(p_b[:, 0], p_b[:, 2])
     near = (r <= occ.neighbourhood_radius_m) & (p_b[:, 1] <= om.model.height_m + occ.neighbourhood_radius_m)
     # Rope lies on or above the quay, and not over the head's top (where nothing may be, and where the real
@@ -263,13 +257,13 @@ def _sectors(p_b: np.ndarray) -> np.ndarray:
     return np.floor((az + np.pi) / (2.0 * np.pi) * N_SECTORS).astype(np.int64) % N_SECTORS
 
 
-def find_occupants(scan: Scan, detection: Detection, om: OccupantModel, config: PerceptionConfig) -> Occupants:
-    """The eyes and lines on the bollard ``detection`` found in ``scan`` (see the module)."""
+def find_occupants(detection: Detection, om: OccupantModel, config: PerceptionConfig) -> Occupants:
+    """The eyes and lines on the found bollard of ``detection``, from its thin returns (see the module)."""
     if not detection.found or detection.T_lidar_template is None:
         return Occupants(occupied=False)
     T_lidar_bollard = detection.T_lidar_template
     T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
-    p_b = rope_returns(scan, T_bollard_lidar, om, config)
+    p_b = rope_returns(detection.thin_lidar, T_bollard_lidar, om, config)
     lines, left = find_lines(p_b, config)
     eye = find_eye(p_b[left], config)
     eyes = () if eye is None else (eye,)

@@ -93,6 +93,6 @@ class BollardPerception:
             return det
         t0 = time.perf_counter()
         om = self.occupant_model if self.occupant_model is not None else OccupantModel(self.model)
-        occupants = find_occupants(scan, det, om, self.config)
+        occupants = find_occupants(det, om, self.config)
         timing = {**det.timing_ms, "occupants": 1e3 * (time.perf_counter() - t0)}
         return dataclasses.replace(det, occupants=occupants, timing_ms=timing)

@@ -117,6 +117,8 @@ class Detection:
     sigma_m: float = float("nan")  # 1-sigma position uncertainty of p_lidar [m]
     timing_ms: dict = field(default_factory=dict)
     occupants: Occupants | None = None  # what is already on a found bollard (None: not looked for)
+    thin_lidar: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # thin returns (rope) the search
+    #   left out [m] (perception.thin), where perception.occupants looks for eyes and lines
 
     @property
     def occupied(self) -> bool | None:
