@@ -238,8 +238,8 @@ class OccupantConfig(Checked):
     )  # the lidar's coarsest beam spacing at the working range [m] (OS-1-64: 33.4 deg over 63 ring gaps,
     #   9.3 mrad, x 1.15 m): the smallest rope width the beams resolve
     thin_step_m: float = setting(
-        0.06, ge=0.02, le=1.0, unit="m"
-    )  # a thin return has returns this much farther on both sides [m] (5x the range noise)
+        0.05, ge=0.02, le=1.0, unit="m"
+    )  # a thin return has returns this much farther on both sides [m] (4x the range noise)
     thin_width_factor: float = setting(
         1.5, ge=1.0, le=5.0
     )  # ... within this many rope diameters (the thickest) of it on the image

@@ -4,7 +4,10 @@ away) seen against what lies behind it.
 A return is *thin* when, along one of the image's four directions (across the rings, across the columns,
 the two diagonals), both sides within ``occupants.max_tube_diameter_m`` x ``thin_width_factor`` (in pixels at
 the return's range and the scan's beam spacing) hold a return more than ``occupants.thin_step_m`` farther
-than it (two of them, one may be noise): the beam went past it on either side; and the grid-connected
+than it (two of them, one may be noise): the beam went past it on either side; the structure goes on
+along the perpendicular direction both ways (a return within 0.7 of that step of it one or two pixels away: the
+rope continues, where the edge of a convex surface, left on both sides along its tangent, is not); and the
+grid-connected
 thin part it belongs to holds ``min_thin_points`` returns spread over ``min_thin_extent_m`` (a rope is long). A rope 16-40 mm thick is; a bollard's head (0.3 m and more
 across), its post, a box's or a ball's edge is not (one side of an edge is the object itself). Empty pixels
 (no return) say nothing: holes in a surface are common. The neighbours are every return of the scan,
@@ -29,7 +32,9 @@ from perception.scan import Scan
 if TYPE_CHECKING:
     from perception.detect import Roi
 
-_DIRECTIONS = ((1, 0), (0, 1), (1, 1), (1, -1))  # (ring step, column step)
+_DIRECTIONS = (((1, 0), (0, 1)), ((0, 1), (1, 0)), ((1, 1), (1, -1)), ((1, -1), (1, 1)))  # (across, along) steps
+_ALONG_STEPS = 2  # the rope goes on within this many pixels along it ...
+_ALONG_SHARE = 0.7  # ... with a return within this share of the step of its range (3 sigma of two returns)
 _MIN_BEHIND = 2  # farther returns needed on each side (one may be noise)
 
 
@@ -68,15 +73,26 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
     padded[pad : pad + h, pad : pad + w] = rng
     limit = rng + config_o.thin_step_m  # farther than this is "behind"
     thin = np.zeros(shape, bool)
-    for dr, dc in _DIRECTIONS:
+
+    def shifted(a: int, b: int) -> np.ndarray:
+        return padded[pad + a : pad + a + h, pad + b : pad + b + w]
+
+    for (dr, dc), (er, ec) in _DIRECTIONS:
         steps = k_ring if dc == 0 else k_col if dr == 0 else min(k_ring, k_col)
         plus = np.zeros(shape, np.int32)
         minus = np.zeros(shape, np.int32)
         for j in range(1, steps + 1):
-            a, b = j * dr, j * dc
-            plus += padded[pad + a : pad + a + h, pad + b : pad + b + w] > limit
-            minus += padded[pad - a : pad - a + h, pad - b : pad - b + w] > limit
-        thin |= (plus >= _MIN_BEHIND) & (minus >= _MIN_BEHIND)
+            plus += shifted(j * dr, j * dc) > limit
+            minus += shifted(-j * dr, -j * dc) > limit
+        # ... and the structure goes on across that direction, both ways (along the rope): the edge of a
+        # convex surface (a head's rim) is left on both sides along its tangent too, but not along its normal.
+        on_plus = np.zeros(shape, bool)
+        on_minus = np.zeros(shape, bool)
+        with np.errstate(invalid="ignore"):  # empty minus empty: not on it
+            for j in range(1, _ALONG_STEPS + 1):
+                on_plus |= np.abs(shifted(j * er, j * ec) - rng) <= _ALONG_SHARE * config_o.thin_step_m
+                on_minus |= np.abs(shifted(-j * er, -j * ec) - rng) <= _ALONG_SHARE * config_o.thin_step_m
+        thin |= (plus >= _MIN_BEHIND) & (minus >= _MIN_BEHIND) & on_plus & on_minus
     # A rope is long: keep grid-connected thin parts of some size (not a noisy return, nor the narrow tip
     # of a head's silhouette).
     labels, n_parts = ndimage.label(thin, structure=np.ones((3, 3), bool))
