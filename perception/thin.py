@@ -5,7 +5,7 @@ A return is *thin* when, along one of the image's four directions (across the ri
 the two diagonals), both sides within ``occupants.max_tube_diameter_m`` x ``thin_width_factor`` (in pixels at
 the return's range and the scan's beam spacing) hold a return more than ``occupants.thin_step_m`` farther
 than it (two of them, one may be noise): the beam went past it on either side; the structure goes on
-along the perpendicular direction both ways (a return one or two pixels away not behind it by 0.7 of that step: the
+along the perpendicular direction both ways (a return within 0.7 of that step of it one or two pixels away: the
 rope continues, where the edge of a convex surface, left on both sides along its tangent, is not); and the
 grid-connected
 thin part it belongs to holds ``min_thin_points`` returns spread over ``min_thin_extent_m`` (a rope is long). A rope 16-40 mm thick is; a bollard's head (0.3 m and more
@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 
 _DIRECTIONS = (((1, 0), (0, 1)), ((0, 1), (1, 0)), ((1, 1), (1, -1)), ((1, -1), (1, 1)))  # (across, along) steps
 _ALONG_STEPS = 2  # the rope goes on within this many pixels along it ...
-_ALONG_SHARE = 0.7  # ... with a return not behind it by more than this share of the step (3 sigma of two returns)
+_ALONG_SHARE = 0.7  # ... with a return within this share of the step of its range (3 sigma of two returns)
 _MIN_BEHIND = 2  # farther returns needed on each side (one may be noise)
 
 
@@ -88,11 +88,10 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
         # convex surface (a head's rim) is left on both sides along its tangent too, but not along its normal.
         on_plus = np.zeros(shape, bool)
         on_minus = np.zeros(shape, bool)
-        not_behind = rng + _ALONG_SHARE * config_o.thin_step_m
-        for j in range(1, _ALONG_STEPS + 1):  # a return there, not behind it (empty pixels are -inf: excluded)
-            a, b = shifted(j * er, j * ec), shifted(-j * er, -j * ec)
-            on_plus |= (a > -np.inf) & (a <= not_behind)
-            on_minus |= (b > -np.inf) & (b <= not_behind)
+        with np.errstate(invalid="ignore"):  # empty minus empty: not on it
+            for j in range(1, _ALONG_STEPS + 1):
+                on_plus |= np.abs(shifted(j * er, j * ec) - rng) <= _ALONG_SHARE * config_o.thin_step_m
+                on_minus |= np.abs(shifted(-j * er, -j * ec) - rng) <= _ALONG_SHARE * config_o.thin_step_m
         thin |= (plus >= _MIN_BEHIND) & (minus >= _MIN_BEHIND) & on_plus & on_minus
     # A rope is long: keep grid-connected thin parts of some size (not a noisy return, nor the narrow tip
     # of a head's silhouette).
