@@ -108,13 +108,35 @@ def eye_margin(task: PlacementTask, config: PlanningConfig) -> tuple[float, floa
     return margin, required
 
 
+def occupant_top_m(task: PlacementTask, config: PlanningConfig) -> float | None:
+    """The highest rope [m] above the bollard's foot (along its axis) where the new eye comes down: the
+    highest existing eye's top, and every line leading away (its seen axis plus ``line_radius_m``) where it
+    passes within the eye's radius plus the padding and the line's radius of the axis. None without rope."""
+    occ = task.occupants
+    tops = [] if occ.eye_top_m is None else [occ.eye_top_m]
+    up = task.up_base
+    foot = task.p_base_top - task.bollard.height_m * up
+    reach = config.eye_radius_m + config.collision_padding_m + config.occupants.line_radius_m
+    for line in occ.lines:
+        a, b = np.asarray(line.p_base_from, float), np.asarray(line.p_base_to, float)
+        s = np.linspace(0.0, 1.0, max(2, int(np.ceil(np.linalg.norm(b - a) / 0.01)) + 1))[:, None]
+        p = a + s * (b - a) - foot
+        height = p @ up
+        radial = np.linalg.norm(p - np.outer(height, up), axis=1)
+        inside = radial <= reach
+        if inside.any():
+            tops.append(float(height[inside].max()) + config.occupants.line_radius_m)
+    return max(tops) if tops else None
+
+
 def release_depth_m(task: PlacementTask, config: PlanningConfig) -> float:
     """How far [m] below the head's highest point the eye is released: the head's depth plus
-    ``release_depth_m``, but never lower than the highest existing eye's top plus
-    ``occupants.eye_clearance_m``; ``OccupiedBollard`` if that leaves the eye less than
-    ``occupants.min_head_engagement_m`` below the head's top (it would not go over the head)."""
+    ``release_depth_m``, but never lower than the highest rope where it comes down (:func:`occupant_top_m`:
+    an existing eye's top, a line crossing its circle) plus ``occupants.eye_clearance_m``;
+    ``OccupiedBollard`` if that leaves the eye less than ``occupants.min_head_engagement_m`` below the
+    head's top (it would not go over the head)."""
     depth = task.bollard.head_depth_m + config.release_depth_m
-    top = task.occupants.eye_top_m
+    top = occupant_top_m(task, config)
     if top is None:
         return depth
     occ = config.occupants
@@ -122,8 +144,8 @@ def release_depth_m(task: PlacementTask, config: PlanningConfig) -> float:
     depth = min(depth, floor_depth)
     if depth < occ.min_head_engagement_m:
         raise OccupiedBollard(
-            f"an existing eye's top is {top:.3f} m above the quay, so the release (at least "
-            f"{occ.eye_clearance_m:.3f} m above it) would be {depth:.3f} m below the head's top, "
+            f"rope already on it reaches {top:.3f} m above the quay where the eye comes down, so the release "
+            f"(at least {occ.eye_clearance_m:.3f} m above it) would be {depth:.3f} m below the head's top, "
             f"less than the {occ.min_head_engagement_m:.3f} m needed to go over the head"
         )
     return depth

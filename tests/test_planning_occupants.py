@@ -16,7 +16,14 @@ from planning.errors import OccupantTooClose, OccupiedBollard
 from planning.obstacles import cell_obstacles
 from planning.occupancy import check_occupants, eye_ring
 from planning.planner import plan_placement
-from planning.task import PlacementTask, RopeLineObstacle, TaskOccupants, nominal_task, release_depth_m
+from planning.task import (
+    PlacementTask,
+    RopeLineObstacle,
+    TaskOccupants,
+    nominal_task,
+    occupant_top_m,
+    release_depth_m,
+)
 from planning.verify import tcp_poses
 from robots.cell import Cell, load_cell
 from robots.robot import Robot
@@ -53,13 +60,20 @@ def _foot(task: PlacementTask) -> np.ndarray:
 
 
 def _line(
-    task: PlacementTask, azimuth_rad: float, rise_rad: float, start_height_m: float, length_m: float = 1.5
+    task: PlacementTask,
+    azimuth_rad: float,
+    rise_rad: float,
+    start_height_m: float,
+    length_m: float = 1.5,
+    start_radius_m: float | None = None,
 ) -> RopeLineObstacle:
-    """A line from the post (at the head's radius plus 5 cm, ``start_height_m`` above the foot) leading
-    away along ``azimuth_rad`` (base frame, about +z from +x), rising ``rise_rad``, ``length_m`` long."""
+    """A line from ``start_radius_m`` of the axis (default the head's radius plus 5 cm), ``start_height_m``
+    above the foot, leading away along ``azimuth_rad`` (base frame, about +z from +x), rising ``rise_rad``,
+    ``length_m`` long."""
     d = np.array([np.cos(rise_rad) * np.cos(azimuth_rad), np.cos(rise_rad) * np.sin(azimuth_rad), np.sin(rise_rad)])
     h = np.array([np.cos(azimuth_rad), np.sin(azimuth_rad), 0.0])
-    a = _foot(task) + start_height_m * task.up_base + (task.bollard.head_radius_m + 0.05) * h
+    r0 = task.bollard.head_radius_m + 0.05 if start_radius_m is None else start_radius_m
+    a = _foot(task) + start_height_m * task.up_base + r0 * h
     return RopeLineObstacle(p_base_from=a, p_base_to=a + length_m * d, rise_rad=rise_rad)
 
 
@@ -85,7 +99,7 @@ def test_release_rises_above_an_existing_eye(free, robot, cell, config) -> None:
 
 def test_an_eye_too_high_for_the_head_is_refused_with_the_reason(free, robot, cell, config) -> None:
     task = _with(free, eye_top_m=free.bollard.height_m - 0.01)
-    with pytest.raises(OccupiedBollard, match="existing eye's top"):
+    with pytest.raises(OccupiedBollard, match="rope already on it reaches"):
         plan_placement(task, robot, robot.q_observe, cell, config)
 
 
@@ -101,6 +115,20 @@ def test_the_sampled_eye_path_is_checked_against_the_eye(free, robot, cell, conf
         plan_placement(_with(free, eye_top_m=0.12), robot, robot.q_observe, cell, tight)
 
 
+def test_a_line_rising_through_the_eyes_circle_raises_the_release(free, robot, cell, config) -> None:
+    """A taut line leaving the neck crosses the circle the new eye comes down on: the release stops its
+    clearance above the line there (or is refused when that is over the head)."""
+    line = _line(free, azimuth_rad=0.0, rise_rad=np.radians(8.0), start_height_m=0.12)
+    task = _with(free, eye_top_m=0.13, lines=(line,))
+    top = occupant_top_m(task, config)
+    assert top is not None and top > 0.13 + config.occupants.line_radius_m  # the line, higher than the eye there
+    plan = plan_placement(task, robot, robot.q_observe, cell, config)
+    assert check_occupants(plan.trajectory, robot, task, config).to_lines_m >= config.collision_padding_m
+    steep = _with(free, eye_top_m=0.13, lines=(_line(free, 0.0, np.radians(40.0), 0.15),))
+    with pytest.raises(OccupiedBollard, match="rope already on it reaches"):
+        plan_placement(steep, robot, robot.q_observe, cell, config)
+
+
 def test_a_line_leading_away_is_an_obstacle_and_kept_clear(free, robot, cell, config) -> None:
     line = _line(free, azimuth_rad=0.0, rise_rad=0.0, start_height_m=0.03)  # slack, on the quay, away from the ship
     task = _with(free, eye_top_m=0.05, lines=(line,))
@@ -113,18 +141,21 @@ def test_a_line_leading_away_is_an_obstacle_and_kept_clear(free, robot, cell, co
 
 
 def test_a_taut_line_across_the_approach_is_refused_with_the_reason(free, robot, cell, config) -> None:
-    """A line rising from the neck towards the robot (the ship), ending 0.4 m short of its base axis,
-    crosses where every approach side comes down: refused, each side's reason named."""
+    """A line rising steeply towards the robot (the ship) from an eye's far point outside the new eye's
+    circle (0.4 m from the axis, at the foot) crosses where every approach side comes down: refused, each
+    side's reason named; the same line rising 20 deg is planned round."""
     foot = _foot(free)
     towards_base = float(np.arctan2(-foot[1], -foot[0]))
-    line = _line(free, azimuth_rad=towards_base, rise_rad=np.radians(35.0), start_height_m=0.15, length_m=0.6)
-    task = _with(free, eye_top_m=0.17, lines=(line,))
-    short = replace(config, occupants=replace(config.occupants, line_extension_m=0.0))
+    line = _line(free, towards_base, np.radians(65.0), start_height_m=0.05, length_m=0.6, start_radius_m=0.4)
+    task = _with(free, eye_top_m=0.07, lines=(line,))
     with pytest.raises(OccupiedBollard, match="every approach side") as err:
-        plan_placement(task, robot, robot.q_observe, cell, short)
+        plan_placement(task, robot, robot.q_observe, cell, config)
     sides = re.findall(r"side [+-]\d+ deg", str(err.value))
     assert len(sides) == len(config.occupants.approach_yaws_deg)
     assert "rope line 1" in str(err.value)
+    low = _line(free, towards_base, np.radians(20.0), start_height_m=0.05, length_m=0.6, start_radius_m=0.4)
+    plan = plan_placement(_with(free, eye_top_m=0.07, lines=(low,)), robot, robot.q_observe, cell, config)
+    assert plan.report.min_collision_distance_m >= config.collision_padding_m
 
 
 def test_occupant_settings_are_validated() -> None:
