@@ -3,7 +3,8 @@
     python -m perception.bench data/scans/point_cloud_54.pcd [--repeat 50] [--seed 0]
 
 Stages: ``read`` (PCD file to Scan), ``preprocess`` (coordinates image, ROI, denoise), ``detect``
-(support plane, candidates, ICP, acceptance), for MFCM and 3DFM. Each repetition works on a fresh Scan
+(support plane, candidates, ICP, acceptance; the thin-return test of perception.thin included), ``occupants``
+(rope on the found bollard, perception.occupants), for MFCM and 3DFM. Each repetition works on a fresh Scan
 (so the coordinate image is rebuilt: the scan is "in memory" as the reader returns it). Prints the
 median and the 10th-90th percentile spread [ms]; wall-clock time on one thread, and the process's CPU time
 per frame (``cpu``: what the frame cost this process, less inflated than wall time when other jobs share
@@ -71,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     print(_row("read", reads))
     for method in ("mfcm", "3dfm"):
         bp.detect(_fresh(scan), method)  # warm-up: numba's compiled kernels load on first use
-        pre, det, total, cpu = [], [], [], []
+        pre, det, occ, total, cpu = [], [], [], [], []
         found = True
         for _ in range(args.repeat):
             s = _fresh(scan)
@@ -81,9 +82,11 @@ def main(argv: list[str] | None = None) -> int:
             cpu.append(1e3 * (time.process_time() - c))
             pre.append(d.timing_ms["preprocess"])
             det.append(d.timing_ms["detect"])
+            occ.append(d.timing_ms.get("occupants", 0.0))
             found &= d.found
         print(_row(f"{method} preprocess", pre))
         print(_row(f"{method} detect", det))
+        print(_row(f"{method} occupants", occ))
         print(_row(f"{method} total", total) + ("" if found else "   (bollard NOT found)"))
         print(_row(f"{method} total cpu", cpu))
     return 0

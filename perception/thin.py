@@ -24,6 +24,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from perception.config import PerceptionConfig
@@ -32,7 +33,8 @@ from perception.scan import Scan
 if TYPE_CHECKING:
     from perception.detect import Roi
 
-_DIRECTIONS = (((1, 0), (0, 1)), ((0, 1), (1, 0)), ((1, 1), (1, -1)), ((1, -1), (1, 1)))  # (across, along) steps
+# (across ring step, across column step, along ring step, along column step): rings, columns, two diagonals
+_DIRS = np.array([[1, 0, 0, 1], [0, 1, 1, 0], [1, 1, 1, -1], [1, -1, 1, 1]], np.int64)
 _ALONG_STEPS = 2  # the rope goes on within this many pixels along it ...
 _ALONG_SHARE = 0.7  # ... with a return within this share of the step of its range (3 sigma of two returns)
 _MIN_BEHIND = 2  # farther returns needed on each side (one may be noise)
@@ -67,44 +69,74 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
     r_med = float(np.median(r_pts))
     k_ring = max(1, int(np.ceil(reach_m / (r_med * ring_rad))))
     k_col = max(1, int(np.ceil(reach_m / (r_med * column_rad))))
-    h, w = shape
-    pad = max(k_ring, k_col)
-    padded = np.full((h + 2 * pad, w + 2 * pad), -np.inf)
-    padded[pad : pad + h, pad : pad + w] = rng
-    limit = rng + config_o.thin_step_m  # farther than this is "behind"
+    along_tol = _ALONG_SHARE * config_o.thin_step_m
+    is_thin = _thin_returns(rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS)
     thin = np.zeros(shape, bool)
-
-    def shifted(a: int, b: int) -> np.ndarray:
-        return padded[pad + a : pad + a + h, pad + b : pad + b + w]
-
-    for (dr, dc), (er, ec) in _DIRECTIONS:
-        steps = k_ring if dc == 0 else k_col if dr == 0 else min(k_ring, k_col)
-        plus = np.zeros(shape, np.int32)
-        minus = np.zeros(shape, np.int32)
-        for j in range(1, steps + 1):
-            plus += shifted(j * dr, j * dc) > limit
-            minus += shifted(-j * dr, -j * dc) > limit
-        # ... and the structure goes on across that direction, both ways (along the rope): the edge of a
-        # convex surface (a head's rim) is left on both sides along its tangent too, but not along its normal.
-        on_plus = np.zeros(shape, bool)
-        on_minus = np.zeros(shape, bool)
-        with np.errstate(invalid="ignore"):  # empty minus empty: not on it
-            for j in range(1, _ALONG_STEPS + 1):
-                on_plus |= np.abs(shifted(j * er, j * ec) - rng) <= _ALONG_SHARE * config_o.thin_step_m
-                on_minus |= np.abs(shifted(-j * er, -j * ec) - rng) <= _ALONG_SHARE * config_o.thin_step_m
-        thin |= (plus >= _MIN_BEHIND) & (minus >= _MIN_BEHIND) & on_plus & on_minus
+    thin[rows[is_thin], cols[is_thin]] = True
     # A rope is long: keep grid-connected thin parts of some size (not a noisy return, nor the narrow tip
     # of a head's silhouette).
     labels, n_parts = ndimage.label(thin, structure=np.ones((3, 3), bool))
     if n_parts == 0:
         return np.zeros(n, bool)
-    lab = labels[rows, cols]
+    idx = np.flatnonzero(is_thin)
+    lab = labels[rows[idx], cols[idx]]
     sizes = np.bincount(lab, minlength=n_parts + 1)
     lo = np.full((n_parts + 1, 3), np.inf)
     hi = np.full((n_parts + 1, 3), -np.inf)
-    np.minimum.at(lo, lab, points)
-    np.maximum.at(hi, lab, points)
+    np.minimum.at(lo, lab, points[idx])
+    np.maximum.at(hi, lab, points[idx])
     extent = np.linalg.norm(hi - lo, axis=1)
     keep = (sizes >= config_o.min_thin_points) & (extent >= config_o.min_thin_extent_m)
     keep[0] = False
-    return keep[lab]
+    out = np.zeros(n, bool)
+    out[idx] = keep[lab]
+    return out
+
+
+@njit(cache=True)
+def _thin_returns(
+    rng: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    k_ring: int,
+    k_col: int,
+    step_m: float,
+    along_tol_m: float,
+    min_behind: int,
+    along_steps: int,
+) -> np.ndarray:  # pragma: no cover - compiled
+    """(N,) the thin test of the module at each pixel ``(rows[i], cols[i])`` of the range image ``rng`` [m]
+    (-inf: no return; outside the image: nothing)."""
+    h, w = rng.shape
+    out = np.zeros(len(rows), np.bool_)
+    for i in range(len(rows)):
+        r0, c0 = rows[i], cols[i]
+        v = rng[r0, c0]
+        limit = v + step_m
+        for d in range(4):
+            dr, dc, er, ec = _DIRS[d, 0], _DIRS[d, 1], _DIRS[d, 2], _DIRS[d, 3]
+            k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
+            plus = 0
+            minus = 0
+            for j in range(1, k + 1):
+                r, c = r0 + j * dr, c0 + j * dc
+                if 0 <= r < h and 0 <= c < w and rng[r, c] > limit:
+                    plus += 1
+                r, c = r0 - j * dr, c0 - j * dc
+                if 0 <= r < h and 0 <= c < w and rng[r, c] > limit:
+                    minus += 1
+            if plus < min_behind or minus < min_behind:
+                continue
+            on_plus = False
+            on_minus = False
+            for j in range(1, along_steps + 1):
+                r, c = r0 + j * er, c0 + j * ec
+                if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
+                    on_plus = True
+                r, c = r0 - j * er, c0 - j * ec
+                if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
+                    on_minus = True
+            if on_plus and on_minus:
+                out[i] = True
+                break
+    return out
