@@ -1,8 +1,9 @@
 """What is already on a found bollard: other ships' rope eyes around the post and the lines leading away.
 
-Run after the bollard is found (:meth:`perception.pipeline.BollardPerception.detect`), on the thin returns the
-detector left out of its search (``Detection.thin_lidar``), in the registered bollard's frame (``bollard``: +y up along its axis, origin on the base's
-bottom face, so a point's ``y`` is its height above the quay [m]):
+Run after the bollard is found (:meth:`perception.pipeline.BollardPerception.detect`), on the thin returns
+the detector left out of its search (``Detection.thin_lidar``), in the registered bollard's frame
+(``bollard``: +y up along its axis, origin on the base's bottom face, so a point's ``y`` is its height
+above the quay [m]):
 
 1. **Rope returns**: the thin foreground returns (:mod:`perception.thin`: returns with the beams going past
    them on both sides, in long grid-connected parts) within ``neighbourhood_radius_m`` of the axis, at least
@@ -10,19 +11,18 @@ bottom face, so a point's ``y`` is its height above the quay [m]):
 2. **Lines**: RANSAC of straight lines through the rope returns beyond ``eye_reach_m`` of the axis
    (two-point samples, ``max_line_width_m``); a line needs ``min_line_points`` inliers spread over
    ``min_line_length_m``, and its horizontal track must pass within ``max_line_miss_m`` of the axis (it
-   leads away from the bollard); its direction is its
-   principal axis pointing away from the bollard, its rise the angle above the bollard's horizontal plane.
-   Up to two lines are taken.
+   leads away from the bollard); its direction is its principal axis pointing away from the bollard, its
+   rise the angle above the bollard's horizontal plane. Up to two lines are taken.
 3. **Eye**: among the rope returns left, the band about one plane (RANSAC over tilts up to
    ``max_eye_tilt_deg``, band ``eye_band_m``) whose returns run round the axis the longest unbroken arc of
    the 16 sectors about it (a sector counts with ``min_sector_points`` returns); an eye if that arc is
    at least ``min_eye_sectors`` of the circle: the eye *surrounds the post* (what the head hides of it
    aside), where a rope leading past the bollard, or clutter beside it, lies on one side or in scattered
-   spots. Its lowest and highest return [m] above the quay and its tilt (the angle of the plane fitted to
-   its returns from the bollard's horizontal, [deg]).
+   spots. Its lowest and highest point [m] above the quay (its plane at its returns, plus their 75th
+   percentile distance from it) and its tilt (the plane's angle from the bollard's horizontal [deg]).
 
-Everything is vectorised numpy on a few hundred returns; the only random step (the lines' RANSAC) is
-drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an eye or a line is found.
+Everything is vectorised numpy on a few hundred returns; the random steps (the lines' and the eye plane's
+RANSAC) are drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an eye or a line is found.
 """
 
 from __future__ import annotations
