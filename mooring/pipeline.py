@@ -22,7 +22,7 @@ from perception.scan import Scan
 from perception.types import Detection
 from planning.errors import PlanningError
 from planning.planner import plan_placement
-from planning.task import BollardGeometry, PlacementTask
+from planning.task import BollardGeometry, PlacementTask, RopeLineObstacle, TaskOccupants
 from planning.types import Plan
 from robots.cell import Cell
 from robots.errors import IkError
@@ -67,6 +67,28 @@ def axis_top_bollard(model: BollardModel) -> np.ndarray:
     return np.array([model.top_centroid[0], model.height_m, model.top_centroid[2]])
 
 
+def task_occupants(detection: Detection, T_base_lidar: np.ndarray, reach_m: float) -> TaskOccupants:
+    """Planning's view of the rope already on a found bollard: the highest eye's top above the bollard's
+    foot [m] within ``reach_m`` [m] of the axis (where the new eye drops: its radius plus the padding) and
+    the lines leading away in the base frame [m] (from ``detection.occupants``, bollard frame)."""
+    occ = detection.occupants
+    if occ is None or occ.T_lidar_bollard is None or not occ.occupied:
+        return TaskOccupants()
+    T = np.asarray(T_base_lidar) @ occ.T_lidar_bollard  # T_base_bollard
+    R, t = T[:3, :3], T[:3, 3]
+    lines = []
+    for line in occ.lines:
+        d = R @ line.direction_b
+        lines.append(
+            RopeLineObstacle(
+                p_base_from=R @ line.p_from_b + t,
+                p_base_to=R @ line.p_to_b + t,
+                rise_rad=float(np.arcsin(np.clip(d[2], -1.0, 1.0))),
+            )
+        )
+    return TaskOccupants(eye_top_m=occ.highest_eye_within_m(reach_m), lines=tuple(lines))
+
+
 class MooringPipeline:
     """Perception, kinematics and planning wired together for one arm in one cell."""
 
@@ -105,6 +127,12 @@ class MooringPipeline:
         object.__setattr__(config, "source", site_file)  # frozen, and not an init field
         return MooringPipeline(config, perception, loaded_robot, loaded_cell)
 
+    @property
+    def occupant_reach_m(self) -> float:
+        """How far from the axis [m] an existing eye is under the new one: its radius plus the padding."""
+        planning = self.config.planning
+        return planning.eye_radius_m + planning.collision_padding_m
+
     def perceive(self, scan: Scan, method: str) -> Detection:
         return self.perception.detect(scan, method)
 
@@ -123,6 +151,7 @@ class MooringPipeline:
             up_base=target.up_base,
             bollard=self.geometry,
             sigma_m=float(detection.sigma_m),
+            occupants=task_occupants(detection, target.T_base_lidar, self.occupant_reach_m),
         )
         return plan_placement(task, self.robot, q_start, self.cell, self.config.planning, self.config.ik)
 

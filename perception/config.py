@@ -225,6 +225,78 @@ class AcceptConfig(Checked):
 
 
 @dataclass(frozen=True)
+class OccupantConfig(Checked):
+    """Rope already on the bollard (another ship's eye and line): how thin returns are told apart and how
+    eyes and lines are found around a found bollard (:mod:`perception.thin`, :mod:`perception.occupants`)."""
+
+    min_tube_diameter_m: float = setting(
+        0.016, gt=0.0, le=0.5, unit="m"
+    )  # the thinnest rope looked for [m]; must not be below the sensor's resolution (below)
+    max_tube_diameter_m: float = setting(0.040, gt=0.0, le=0.5, unit="m")  # the thickest rope [m]
+    sensor_resolution_m: float = setting(
+        0.0107, gt=0.0, le=0.5, unit="m"
+    )  # the lidar's coarsest beam spacing at the working range [m] (OS-1-64: 33.4 deg over 63 ring gaps,
+    #   9.3 mrad, x 1.15 m): the smallest rope width the beams resolve
+    thin_step_m: float = setting(
+        0.05, ge=0.02, le=1.0, unit="m"
+    )  # a thin return has returns this much farther on both sides [m] (4x the range noise)
+    thin_width_factor: float = setting(
+        1.5, ge=1.0, le=5.0
+    )  # ... within this many rope diameters (the thickest) of it on the image
+    min_thin_points: int = setting(12, ge=1, le=10_000)  # a thin part holds at least this many returns ...
+    min_thin_extent_m: float = setting(0.10, ge=0.0, le=5.0, unit="m")  # ... spread over at least this [m]
+    neighbourhood_radius_m: float = setting(
+        1.0, gt=0.0, le=5.0, unit="m"
+    )  # occupants are looked for within this of the bollard's axis [m]
+    model_distance_m: float = setting(
+        0.02, gt=0.0, le=0.2, unit="m"
+    )  # returns this close to the bollard model's surface are the bollard's [m]
+    min_height_m: float = setting(
+        0.035, ge=-0.5, le=0.5, unit="m"
+    )  # a rope return is at least this above the quay (the bollard's foot plane) [m]: clutter below it is not rope
+    ground_cell_m: float = setting(0.06, gt=0.0, le=1.0, unit="m")  # cell of the local ground's height map [m]
+    eye_reach_m: float = setting(
+        0.30, gt=0.0, le=5.0, unit="m"
+    )  # lines are sought among the rope returns beyond this from the axis (where they lead away) [m]
+    min_eye_sectors: float = setting(
+        0.35, gt=0.0, le=1.0
+    )  # an eye surrounds the post: its returns run round at least this share of the 16 sectors about the
+    #   axis without a gap (of more than one sector) ...
+    min_sector_points: int = setting(3, ge=1, le=1000)  # ... a sector counting with this many of them ...
+    max_sector_jump_m: float = setting(
+        0.12, gt=0.0, le=1.0, unit="m"
+    )  # ... and its returns' median distance from the axis within this of the previous sector's [m]
+    min_eye_points: int = setting(20, ge=3, le=100_000)  # an eye has at least this many rope returns ...
+    eye_band_m: float = setting(
+        0.05, gt=0.0, le=1.0, unit="m"
+    )  # ... within a band this thick about its (tilted) plane [m] (the thickest rope plus range noise)
+    max_eye_tilt_deg: float = setting(45.0, ge=0.0, le=80.0, unit="deg")  # ... tilted at most this [deg]
+    min_line_points: int = setting(30, ge=2, le=100_000)  # a line has at least this many thin returns ...
+    min_line_length_m: float = setting(0.20, gt=0.0, le=5.0, unit="m")  # ... spread over at least this [m]
+    max_line_width_m: float = setting(
+        0.03, gt=0.0, le=1.0, unit="m"
+    )  # ... each within this of their fitted straight line [m]
+    max_line_miss_m: float = setting(
+        0.25, gt=0.0, le=5.0, unit="m"
+    )  # ... whose horizontal track passes within this of the bollard's axis (it leads away from it) [m]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.min_tube_diameter_m < self.sensor_resolution_m:
+            raise ConfigError(
+                "min_tube_diameter_m",
+                self.min_tube_diameter_m,
+                f"is below the sensor's resolution (sensor_resolution_m = {self.sensor_resolution_m} m)",
+            )
+        if not self.min_tube_diameter_m <= self.max_tube_diameter_m:
+            raise ConfigError(
+                "min_tube_diameter_m",
+                self.min_tube_diameter_m,
+                f"must not exceed max_tube_diameter_m ({self.max_tube_diameter_m})",
+            )
+
+
+@dataclass(frozen=True)
 class PerceptionConfig(Checked):
     sensor: SensorConfig = field(default_factory=SensorConfig)
     bollard: BollardConfig = field(default_factory=BollardConfig)
@@ -234,6 +306,7 @@ class PerceptionConfig(Checked):
     segment: SegmentConfig = field(default_factory=SegmentConfig)
     icp: IcpConfig = field(default_factory=IcpConfig)
     accept: AcceptConfig = field(default_factory=AcceptConfig)
+    occupants: OccupantConfig = field(default_factory=OccupantConfig)
 
     @staticmethod
     def from_dict(data: dict[str, Any], source: str = "", prefix: str = "perception") -> PerceptionConfig:

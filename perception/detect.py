@@ -46,6 +46,7 @@ from perception._kernels import (
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
+from perception.thin import thin_mask
 from perception.types import Detection, Template
 
 
@@ -57,6 +58,7 @@ class Roi:
     rows: np.ndarray  # (N,)
     cols: np.ndarray  # (N,) column index in the crop
     shape: tuple[int, int]  # crop shape (rings, columns)
+    col_start: int = 0  # the crop's first column in the destaggered image
 
 
 @dataclass(frozen=True)
@@ -163,7 +165,7 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     raw_c = (col_idx[c] - shift[r]) % w
     k = raw_c * h + r if column_major else r * w + raw_c
     points = np.column_stack([x[k], y[k], z[k]]).astype(np.float64)
-    return Roi(points=points, rows=r, cols=c, shape=sub.shape)
+    return Roi(points=points, rows=r, cols=c, shape=sub.shape, col_start=int(start))
 
 
 def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
@@ -176,7 +178,7 @@ def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
     filled[roi.rows, roi.cols] = True
     count = grid_neighbour_count(img, filled, config.denoise.neighbour_distance_m)
     keep = count[roi.rows, roi.cols] >= config.denoise.min_neighbours
-    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape)
+    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
 
 
 @dataclass(frozen=True)
@@ -206,6 +208,16 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
         return float(2.0 * np.arcsin(min(1.0, 0.5 * float(np.median(chords)))))
 
     return BeamSpacing(median_angle(1, 0), median_angle(0, 1))
+
+
+def without_thin(scan: Scan, roi: Roi, spacing: BeamSpacing, config: PerceptionConfig) -> tuple[Roi, np.ndarray]:
+    """The ROI without its thin foreground returns (:func:`perception.thin.thin_mask`: rope on the bollard),
+    and those returns (N, 3) [m] (lidar frame)."""
+    thin = thin_mask(scan, roi, spacing.ring_rad, spacing.column_rad, config)
+    if not thin.any():
+        return roi, np.zeros((0, 3))
+    keep = ~thin
+    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start), roi.points[thin]
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -535,6 +547,7 @@ def locate(
     if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
+    roi, thin_lidar = without_thin(scan, roi, spacing, config)  # rope on the bollard (an eye, a line) is not it
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in planes:
@@ -560,7 +573,7 @@ def locate(
     if best is None:
         return fail("nothing stands at the bollard head's height above the supporting surface")
     timing["detect"] = 1e3 * (time.perf_counter() - t1)
-    return dataclasses.replace(best[0], timing_ms=timing), best[1]
+    return dataclasses.replace(best[0], timing_ms=timing, thin_lidar=thin_lidar), best[1]
 
 
 def _quality(det: Detection) -> float:
