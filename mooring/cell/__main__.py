@@ -22,6 +22,7 @@ import numpy as np
 
 from mooring.cell.config import replace, sea_state
 from mooring.cell.errors import CellError
+from mooring.cell.sea import resolve_sea_state
 from mooring.errors import ExitCode
 from mooring.outputs import Outputs
 from mooring.preview.errors import PreviewError
@@ -31,7 +32,12 @@ from robots.errors import RobotError
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m mooring.cell", description=__doc__.split("\n")[0])
     p.add_argument("--source", default="sim", help="'sim', a folder or glob of PCD files, or a ROS 2 bag")
-    p.add_argument("--sea-state", default="moderate", help="calm | moderate | rough (simulator)")
+    p.add_argument(
+        "--sea-state",
+        default="moderate",
+        help="calm | moderate | rough, or hs:HS[,TP] (JONSWAP of significant height HS [m], peak period TP [s], "
+        "through the site's [cell.vessel]) (simulator)",
+    )
     p.add_argument("--motion", help="a ship-motion CSV instead of a sea state (simulator)")
     p.add_argument("--seed", type=int, default=0, help="random phases of the sea, sensor noise (simulator)")
     p.add_argument("--method", default=None, help="mfcm | 3dfm (default: the configuration's)")
@@ -88,12 +94,14 @@ def _run(
     from mooring.config import ConfigFileError
     from mooring.pipeline import MooringPipeline
 
-    sea = sea_state(args.sea_state)
+    if not args.sea_state.lower().startswith("hs:"):
+        sea_state(args.sea_state)  # a bad name: refused before the site is loaded
     try:
         app = MooringPipeline.from_config(args.config, robot=args.robot, cell=args.cell)
         egm_cfg = app.config.controller.with_endpoint(args.egm) if args.egm else None
     except ConfigFileError as exc:
         raise _Refusal(str(exc)) from None
+    sea = resolve_sea_state(args.sea_state, app.config.cell.vessel)
     site = app.config.cell  # the site file's [cell.loop] and [cell.tracker]
     rate = args.frame_rate if args.frame_rate is not None else site.loop.frame_rate_hz
     loop = replace(site.loop, frame_rate_hz=rate, window_processing=site.loop.window_processing and not args.full_frame)

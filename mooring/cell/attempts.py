@@ -42,6 +42,12 @@ def sim_world(app: MooringPipeline, motion: ShipMotion, loop: LoopConfig, seed: 
 
 
 def motion_for(sea: SeaState, seed: int) -> ShipMotion:
+    """The ship's motion in ``sea`` for ``seed``: an irregular sea's realisation (JONSWAP through the
+    vessel's RAOs, :mod:`mooring.cell.sea`), or a tabled state's narrow bands."""
+    from mooring.cell.sea import IrregularSea
+
+    if isinstance(sea, IrregularSea):
+        return sea.realise(seed)
     return WaveMotion.from_sea_state(sea, seed)
 
 

@@ -34,8 +34,10 @@ import numpy as np
 import robots
 from mooring.cell.config import SEA_STATES, LoopConfig, TrackerConfig, sea_state
 from mooring.cell.motion import OnlinePlacement
-from mooring.cell.ship import Ship, WaveMotion
+from mooring.cell.sea import resolve_sea_state
+from mooring.cell.ship import Ship
 from mooring.cell.tracker import BollardTracker, Measurement
+from mooring.cell.vessel import VesselConfig
 from planning.config import load_config
 from planning.task import nominal_bollard
 from robots.cell import load_cell
@@ -44,11 +46,13 @@ LiveWorker = Literal["process", "thread"]
 
 
 def run(sea: str, seed: int, sigma_m: float = 0.006) -> tuple[dict[str, list[float]], str | None]:
+    from mooring.cell.attempts import motion_for
+
     robot = robots.load("abb_irb4600")
     cell = load_cell()
     planning = load_config()
     loop = LoopConfig()
-    ship = Ship(WaveMotion.from_sea_state(sea_state(sea), seed))
+    ship = Ship(motion_for(resolve_sea_state(sea, VesselConfig()), seed))
     rng = np.random.default_rng(seed)
     tracker = BollardTracker(TrackerConfig())
     op = OnlinePlacement(robot, cell, nominal_bollard(cell), planning, loop, robot.q_observe)
@@ -82,8 +86,9 @@ def live_run(sea: str, seed: int, worker: LiveWorker = "process", nice: int | No
 
     app = MooringPipeline.from_config(None)
     site = app.config.cell
-    world = sim_world(app, motion_for(sea_state(sea), seed), site.loop, seed)
-    q0 = start_pose(app, sea_state(sea))
+    sea_motion = resolve_sea_state(sea, site.vessel)
+    world = sim_world(app, motion_for(sea_motion, seed), site.loop, seed)
+    q0 = start_pose(app, sea_motion)
     cfg = app.config.controller.with_endpoint("127.0.0.1:0")
     start = "deg:" + ",".join(f"{v:.12f}" for v in np.degrees(q0))
     procs: list[subprocess.Popen[bytes]] = []
@@ -261,7 +266,7 @@ def wake_main() -> int:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mooring.cell.bench", description=__doc__.split("\n")[0])
     p.add_argument("--seeds", type=int, default=2)
-    p.add_argument("--sea-states", nargs="+", default=list(SEA_STATES))
+    p.add_argument("--sea-states", nargs="+", default=list(SEA_STATES), help="calm | moderate | rough | hs:HS[,TP]")
     p.add_argument("--live", action="store_true", help="the live cell against the loopback controller simulator")
     p.add_argument("--wake-delay", action="store_true", help="a thread's wake-up delay beside perception's work")
     p.add_argument("--worker", choices=["process", "thread"], default="process", help="--live: where perception runs")
@@ -271,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--seeds must be at least 1, not {args.seeds}")
     for sea in args.sea_states:
         try:
-            sea_state(sea)  # a bad name: refused before anything runs
+            resolve_sea_state(sea, VesselConfig())  # a bad name or height: refused before anything runs
         except ValueError as exc:
             p.error(str(exc))
     if args.wake_delay:

@@ -15,6 +15,7 @@ from typing import Any, Literal
 
 from configkit import Checked, ConfigError, setting
 from mooring.cell.errors import CellConfigError
+from mooring.cell.vessel import VesselConfig
 
 
 def _positive(obj: Any, *keys: str) -> None:
@@ -179,10 +180,12 @@ class LoopConfig(Checked):
 
 @dataclass(frozen=True)
 class CellConfig(Checked):
-    """The site file's ``[cell]`` section: the closed loop (``[cell.loop]``) and its tracker (``[cell.tracker]``)."""
+    """The site file's ``[cell]`` section: the closed loop (``[cell.loop]``), its tracker (``[cell.tracker]``)
+    and the moored vessel whose response turns a sea given by its wave height into motion (``[cell.vessel]``)."""
 
     loop: LoopConfig = field(default_factory=LoopConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    vessel: VesselConfig = field(default_factory=VesselConfig)
 
 
 def replace(config: Any, **changes: Any) -> Any:

@@ -24,7 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from mooring.cell.config import SEA_STATES, replace, sea_state
+from mooring.cell.config import SEA_STATES, replace
+from mooring.cell.errors import CellConfigError
+from mooring.cell.sea import resolve_sea_state
 from mooring.config import ConfigFileError
 from mooring.outputs import OutputError, OutputFile, Outputs
 from perception.parallel import ClusterError, map_tasks, per_process
@@ -90,10 +92,11 @@ def run_one(
     from mooring.cell.log import samples_t_q
 
     app = _app(config)
-    loop = replace(app.config.cell.loop, frame_rate_hz=sea_state(sea).sensor_rate_hz)
-    world = sim_world(app, motion_for(sea_state(sea), seed), loop, seed)
+    sea_motion = resolve_sea_state(sea, app.config.cell.vessel)
+    loop = replace(app.config.cell.loop, frame_rate_hz=sea_motion.sensor_rate_hz)
+    world = sim_world(app, motion_for(sea_motion, seed), loop, seed)
     tracker = app.config.cell.tracker
-    res = loop_attempt(app, world, loop, tracker, method, q_start=start_pose(app, sea_state(sea)))
+    res = loop_attempt(app, world, loop, tracker, method, q_start=start_pose(app, sea_motion))
     j = judge_loop(app, res)
     outcome = (
         "contact"
@@ -115,7 +118,7 @@ def run_one(
             j.time_to_place_s,
         )
     ]
-    world_static = sim_world(app, motion_for(sea_state(sea), seed), loop, seed)
+    world_static = sim_world(app, motion_for(sea_motion, seed), loop, seed)
     st = static_attempt(app, world_static, loop, method)
     js = judge_static(app, world_static, st)
     s_out = "contact" if js.contact else ("placed" if js.placed else "missed" if st.reason is None else "aborted")
@@ -214,7 +217,7 @@ def _file(outputs: Outputs, path: Path) -> OutputFile:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m mooring.cell.study", description=__doc__.split("\n")[0])
-    p.add_argument("--sea-states", nargs="+", default=list(SEA_STATES))
+    p.add_argument("--sea-states", nargs="+", default=list(SEA_STATES), help="calm | moderate | rough | hs:HS[,TP]")
     p.add_argument("--seeds", type=int, default=10, help="seeds 0..N-1 per sea state")
     p.add_argument("--method", default="3dfm")
     p.add_argument("--out", default="out/cell_study")
@@ -222,10 +225,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--config", default=None, help="site configuration (default config/mooring.toml)")
     p.add_argument("--scheduler", help="a Dask scheduler address (runs the jobs there)")
     args = p.parse_args(argv)
-    for s in args.sea_states:
-        if s not in SEA_STATES:
-            print(f"mooring.cell.study: sea state {s!r} is not one of {', '.join(SEA_STATES)}.", file=sys.stderr)
-            return 2
     if args.seeds < 1:
         print("mooring.cell.study: --seeds must be at least 1.", file=sys.stderr)
         return 2
@@ -235,9 +234,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.method not in ("mfcm", "3dfm"):
         print(f"mooring.cell.study: --method {args.method!r} is not mfcm or 3dfm.", file=sys.stderr)
         return 2
-    try:  # the site file is read (and refused) here, before any attempt
-        _app(args.config)
-    except ConfigFileError as exc:
+    try:  # the site file and the sea states are read (and refused) here, before any attempt
+        vessel = _app(args.config).config.cell.vessel
+        for s in args.sea_states:
+            resolve_sea_state(s, vessel)
+    except (ConfigFileError, CellConfigError) as exc:
         print(f"mooring.cell.study: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
