@@ -226,7 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     from mooring.config import ConfigFileError, load_config
 
     p = argparse.ArgumentParser(prog="python -m mooring.cell.sea", description=main.__doc__)
-    p.add_argument("seas", nargs="*", default=["hs:0.5", "hs:1.5", "hs:2.5"], help="calm | moderate | rough | hs:HS[,TP]")
+    p.add_argument(
+        "seas", nargs="*", default=["hs:0.5", "hs:1.5", "hs:2.5"], help="calm | moderate | rough | hs:HS[,TP]"
+    )
     p.add_argument("--config", default=None, help="site configuration (default config/mooring.toml)")
     args = p.parse_args(argv)
     try:
@@ -236,17 +238,20 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mooring.cell.sea: {exc}", file=sys.stderr)
         return 2
     print(f"vessel   {vessel.name}, waves {vessel.wave_heading_deg:g} deg off the bow's heading (180 head seas)")
-    print(f"{'sea':16s} {'surge':>7s} {'sway':>7s} {'heave':>7s} {'roll':>6s} {'pitch':>6s} {'yaw':>6s}  [m, deg; peaks]")
+    print(
+        f"{'sea':16s} {'surge':>7s} {'sway':>7s} {'heave':>7s} {'roll':>6s} {'pitch':>6s} {'yaw':>6s}  [m, deg; peaks]"
+    )
     for sea in seas:
         d = [getattr(sea, n).amplitude for n in DOFS]
         print(
-            f"{sea.name:16s} {d[0]:7.3f} {d[1]:7.3f} {d[2]:7.3f} "
-            + " ".join(f"{math.degrees(v):6.2f}" for v in d[3:])
+            f"{sea.name:16s} {d[0]:7.3f} {d[1]:7.3f} {d[2]:7.3f} " + " ".join(f"{math.degrees(v):6.2f}" for v in d[3:])
         )
     from mooring.cell.config import SEA_STATES
 
     for name, named in SEA_STATES.items():
-        print(f"{name:9s} heave peak {named.heave.amplitude:.2f} m ~ HS {equivalent_hs(named, vessel):.2f} m for this vessel")
+        print(
+            f"{name:9s} heave peak {named.heave.amplitude:.2f} m ~ HS {equivalent_hs(named, vessel):.2f} m for this vessel"
+        )
     return 0
 
 
