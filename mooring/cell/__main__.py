@@ -168,10 +168,14 @@ def _run(
     if truth is not None:
         j = judge_loop(app, result)
         miss = "n/a" if j.miss_m is None else f"{1e3 * j.miss_m:.1f} mm"
+        rms = "n/a" if j.tracking_rms_m is None else f"{1e3 * j.tracking_rms_m:.1f} mm"
         print(
             f"truth    eye-to-axis miss at release {miss}; contact while held: {'YES' if j.contact else 'no'}; "
-            f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm"
+            f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm; "
+            f"eye off the moving axis over the descent {rms} RMS (where the arm was)"
         )
+    if result.lag_s:
+        print(f"arm      lag read online {1e3 * result.lag_s[-1][1]:.1f} ms (commanded -> where the arm was)")
     if args.preview or args.html:
         from mooring.cell.view import show
         from perception.evaluation.jsonable import jsonable

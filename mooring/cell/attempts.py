@@ -21,6 +21,7 @@ from mooring.cell.sinks import SetpointSink
 from mooring.pipeline import MooringPipeline
 from perception.sim import SimConfig
 from planning.errors import PlanningError
+from robots.following import follow
 
 Truth = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -155,10 +156,11 @@ def static_attempt(
 
 
 def judge_static(app: MooringPipeline, world: SimWorld, attempt: StaticAttempt) -> Judgement:
+    """The static plan judged where the arm was, following its samples with the site's lag."""
     return judge(
         app.robot,
         attempt.t,
-        attempt.q,
+        follow(app.config.controller.following, app.config.planning.dt_s, attempt.q),
         attempt.release_index,
         world.truth,
         app.config.planning.eye_radius_m,
@@ -168,17 +170,21 @@ def judge_static(app: MooringPipeline, world: SimWorld, attempt: StaticAttempt) 
 
 
 def judge_loop(app: MooringPipeline, result: RunResult) -> Judgement:
-    from mooring.cell.log import samples_t_q
+    """The loop's attempt judged where the arm was (not where it was commanded), the eye's tracking error
+    taken over the descent's samples."""
+    from mooring.cell.log import samples_q_actual, samples_t_q
 
     assert result.truth is not None
-    t, q = samples_t_q(result)
+    t, _ = samples_t_q(result)
+    descent = np.array([False] + [s.phase == "descend" for s in result.samples])
     return judge(
         app.robot,
         t,
-        q,
-        result.outcome.release_index if result.outcome.outcome == "placed" else result.outcome.release_index,
+        samples_q_actual(result),
+        result.outcome.release_index,
         result.truth,
         app.config.planning.eye_radius_m,
         app.geometry.head_radius_m,
         app.geometry.head_depth_m,
+        descent,
     )

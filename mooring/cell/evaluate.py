@@ -24,7 +24,8 @@ class Judgement:
     """``contact``: the eye touched the head while held; ``min_clearance_m`` the smallest clearance
     ``r_e - r_h - d`` while level with the head, not wholly beside it, and held [m] (inf if never); ``miss_m`` the eye's distance from the true
     axis at release [m] (None if never released); ``time_to_place_s`` the release time [s]; ``placed``:
-    released around the head without contact."""
+    released around the head without contact; ``tracking_rms_m``: the RMS of the eye's distance from the
+    true moving axis over the tracked samples (the descent) [m], None without any."""
 
     contact: bool
     min_clearance_m: float
@@ -32,6 +33,7 @@ class Judgement:
     release_height_m: float | None
     time_to_place_s: float | None
     placed: bool
+    tracking_rms_m: float | None = None
 
 
 def judge(
@@ -43,10 +45,12 @@ def judge(
     eye_radius_m: float,
     head_radius_m: float,
     head_depth_m: float,
+    tracked: np.ndarray | None = None,
 ) -> Judgement:
-    """The attempt ``q`` (n, nq) [rad] at times ``t_s`` (n,) [s] against the true bollard ``truth(t)``."""
+    """The attempt ``q`` (n, nq) [rad] at times ``t_s`` (n,) [s] against the true bollard ``truth(t)``;
+    ``tracked`` (n,) bool: the samples over which the tracking error is taken."""
     _, p_eye = frame_placements(robot, q, robot.tcp_frame)
-    return judge_eye(t_s, p_eye, release_index, truth, eye_radius_m, head_radius_m, head_depth_m)
+    return judge_eye(t_s, p_eye, release_index, truth, eye_radius_m, head_radius_m, head_depth_m, tracked)
 
 
 def judge_eye(
@@ -57,6 +61,7 @@ def judge_eye(
     eye_radius_m: float,
     head_radius_m: float,
     head_depth_m: float,
+    tracked: np.ndarray | None = None,
 ) -> Judgement:
     """:func:`judge` on the eye's centre ``p_eye`` (n, 3) [m] in the base frame at times ``t_s``."""
     held = slice(0, len(t_s) if release_index is None else release_index)
@@ -83,4 +88,10 @@ def judge_eye(
         and height < -head_depth_m
     )
     t_place = None if release_index is None else float(t_s[release_index])
-    return Judgement(contact, min_clearance, miss, height, t_place, bool(placed))
+    rms = None
+    if tracked is not None and np.any(tracked):
+        p_t, u_t = truth(t_s[tracked])
+        r_t = p_eye[tracked] - p_t
+        across = r_t - np.einsum("ij,ij->i", r_t, u_t)[:, None] * u_t
+        rms = float(np.sqrt(np.mean(np.sum(across**2, axis=1))))
+    return Judgement(contact, min_clearance, miss, height, t_place, bool(placed), rms)

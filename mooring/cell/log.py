@@ -2,6 +2,8 @@
 
 ``robot`` (the arm's name: the joints are its joints), ``outcome`` ("placed" | "aborted"), ``reason``,
 ``dt_s``, ``t`` [s] and ``q`` [rad] (the commanded joints at every 4 ms sample, the start state first),
+``q_actual`` [rad] (where the arm was at the same samples: the controller's feedback, or the simulated arm
+following with its lag), ``lag_estimate_s`` (the loop's readings of that lag: ``[t_s, lag_s]`` pairs),
 ``release_index`` (the sample at which the eye is let go, null if never), ``T_tool0_eye`` (4x4: the eye's
 centre, z along its axis, in tool0), ``eye_inner_radius_m``, ``head_radius_m``, ``head_depth_m``, ``frames``
 (per frame: its time, found, the estimate in the base frame, latency), and for the simulator
@@ -30,6 +32,14 @@ def samples_t_q(result: RunResult) -> tuple[np.ndarray, np.ndarray]:
     return t, q
 
 
+def samples_q_actual(result: RunResult) -> np.ndarray:
+    """Where the arm was (n, nq) [rad] at the log's samples (fed back or simulated), the start state first;
+    the commanded joints for a result that has none (a log from before the arm's lag was modelled)."""
+    if len(result.q_actual) == len(result.samples) + 1:
+        return np.vstack(result.q_actual)
+    return samples_t_q(result)[1]
+
+
 def T_tool0_eye(app: MooringPipeline) -> np.ndarray:
     """The eye's pose in the flange frame (4x4), configuration-independent."""
     r = app.robot
@@ -40,6 +50,7 @@ def run_log(
     app: MooringPipeline, result: RunResult, truth: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None
 ) -> dict[str, Any]:
     t, q = samples_t_q(result)
+    q_actual = samples_q_actual(result)
     bollard_true = None
     if truth is not None:
         p, up = truth(t)
@@ -51,6 +62,8 @@ def run_log(
         "dt_s": result.dt_s,
         "t": t.tolist(),
         "q": q.tolist(),
+        "q_actual": q_actual.tolist(),
+        "lag_estimate_s": [list(v) for v in result.lag_s],
         "release_index": result.outcome.release_index,
         "T_tool0_eye": T_tool0_eye(app).tolist(),
         "eye_inner_radius_m": app.config.planning.eye_radius_m,

@@ -52,11 +52,17 @@ from mooring.cell.sinks import DryRun, SetpointSink
 from mooring.cell.tracker import BollardTracker, Prediction
 from mooring.pipeline import MooringPipeline, axis_top_bollard
 from perception.sim import SimConfig
+from robots.following import ArmFollower, estimate_lag_s
 from robots.kinematics import Kinematics
 
 __all__ = [
     "CellLoop", "Frame", "FrameLog", "JointsAt", "PlannedFrame", "RunResult", "SimSource", "look_shift_base", "run_loop",
 ]  # fmt: skip
+
+
+LAG_EVERY = 25  # cycles between two readings of the arm's lag (100 ms at 4 ms)
+LAG_WINDOW_S = 0.6  # the history each reading looks at [s]
+LAG_MAX_S = 0.2  # the largest lag it can read [s]
 
 
 class FrameSource(Protocol):
@@ -124,6 +130,8 @@ class RunResult:
     dt_s: float
     truth: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     cycle_ms: list[float] = field(default_factory=list)
+    q_actual: list[np.ndarray] = field(default_factory=list)  # where the arm was at each sample [rad]
+    lag_s: list[tuple[float, float]] = field(default_factory=list)  # (t [s], the loop's lag estimate [s])
 
 
 def _dropped_log(dropped: DroppedFrame) -> FrameLog:
@@ -147,7 +155,14 @@ class CellLoop:
     """One placement attempt as a loop stepped once per 4 ms cycle: ``step()`` makes the next sample.
 
     Its clock is the number of steps times ``dt_s``: the offline loop (:func:`run_loop`) steps it as fast
-    as it computes, the live EGM loop (``mooring.cell.live``) once per answered controller cycle. With
+    as it computes, the live EGM loop (``mooring.cell.live``) once per answered controller cycle.
+
+    Where the arm is: the controller's feedback when :meth:`step` is given it (live), else the simulated
+    arm following the commanded samples (:class:`robots.following.ArmFollower`, the site's
+    ``[controller.following]``). The lidar is where the arm is, so frames map into the base frame through
+    the fed-back joints; the loop reads its lag (commanded -> fed back, :func:`robots.following.estimate_lag_s`)
+    every ``LAG_EVERY`` cycles over the last ``LAG_WINDOW_S`` and predicts the bollard that much further
+    ahead, to where the arm will be when the setpoint takes effect. With
     ``live`` the frames are processed on a worker (``perception``, e.g. a worker process; default a worker
     thread, :class:`~mooring.cell.frames.WorkerPerception`) and fused at the first cycle where they are
     done and available; otherwise at once, deterministically. The loop owns ``perception`` (closes it).
@@ -179,7 +194,12 @@ class CellLoop:
         self.perception: Perception = perception
         self.perception_ok = True  # False once the worker failed: no more frames, the attempt aborted
         self.t_hist: list[float] = [0.0]
-        self.q_hist: list[np.ndarray] = [self.q_start.copy()]
+        self.q_hist: list[np.ndarray] = [self.q_start.copy()]  # commanded
+        self.qa_hist: list[np.ndarray] = [self.q_start.copy()]  # where the arm was (fed back or simulated)
+        self.q_actual: list[np.ndarray] = [self.q_start.copy()]  # the same for every sample, for the log
+        self.arm = ArmFollower(app.config.controller.following, loop.dt_s, self.q_start)
+        self.lag_s = 0.0  # the lag estimate [s]: none assumed until the arm has moved enough to read it
+        self.lag_log: list[tuple[float, float]] = []
         self.frames: list[FrameLog] = []
         self.pending: list[tuple[float, PerceivedFrame, FrameLog]] = []  # (t_available_s, frame, log)
         self.awaiting_setpoint: list[FrameLog] = []
@@ -209,8 +229,9 @@ class CellLoop:
         """The loop's clock [s]: the time of the last sample (0 = the start state)."""
         return self.placement.t_s
 
-    def step(self) -> Sample | None:
-        """The next 4 ms sample (frames started, collected and fused first), None once finished."""
+    def step(self, q_feedback: np.ndarray | None = None) -> Sample | None:
+        """The next 4 ms sample (frames started, collected and fused first), None once finished.
+        ``q_feedback`` [rad]: where the controller reports the arm (live); None: the simulated arm."""
         if self.finished:
             return None
         t = self.placement.t_s
@@ -223,7 +244,8 @@ class CellLoop:
                 self._perception_failed(exc)
         self._fuse(t)
         c0 = time.perf_counter()
-        pred: Prediction | None = self.tracker.predict(t + self.loop.dt_s) if self.tracker.initialized else None
+        t_effect = t + self.loop.dt_s + self.lag_s  # when the arm will be where this setpoint puts it
+        pred: Prediction | None = self.tracker.predict(t_effect) if self.tracker.initialized else None
         sample = self.placement.step(pred)
         self.cycle_ms.append(1e3 * (time.perf_counter() - c0))
         self.samples.append(sample)
@@ -231,12 +253,26 @@ class CellLoop:
             log.latency_s = sample.t_s - (log.t_last_column_s or sample.t_s)
             log.age_s = sample.t_s - (log.t_s or sample.t_s)
         self.awaiting_setpoint.clear()
+        q_actual = self.arm.step(sample.q) if q_feedback is None else np.asarray(q_feedback, dtype=float)
+        self.q_actual.append(q_actual)
         if not self.recorded_joints:
             self.t_hist.append(sample.t_s)
             self.q_hist.append(sample.q)
+            self.qa_hist.append(q_actual)
+            if len(self.q_hist) % LAG_EVERY == 0:
+                self._estimate_lag(sample.t_s)
         if self.placement.t_s > self.loop.timeout_s + 15.0:
             self._stopped = True
         return sample
+
+    def _estimate_lag(self, t: float) -> None:
+        """Read the arm's lag from the last ``LAG_WINDOW_S`` of commanded and fed-back joints (kept when
+        the arm stood too still to tell)."""
+        n = int(round(LAG_WINDOW_S / self.loop.dt_s))
+        lag = estimate_lag_s(np.array(self.q_hist[-n:]), np.array(self.qa_hist[-n:]), self.loop.dt_s, LAG_MAX_S)
+        if lag is not None:
+            self.lag_s = lag
+            self.lag_log.append((t, lag))
 
     def _start_frames(self, t: float) -> None:
         """Hand every sweep whose last used column has arrived by ``t`` [s] to perception."""
@@ -244,10 +280,10 @@ class CellLoop:
             tracker = self.tracker
             # the ROI: where the tracker expects the head, or before a track at the cell's nominal place
             p_roi = tracker.predict(t).p_top_base if tracker.initialized else self.app.cell.p_base_head_top
-            q_at = _history_lookup(self.t_hist, self.q_hist, self.planned.t_start_s)
+            q_at = _history_lookup(self.t_hist, self.qa_hist, self.planned.t_start_s)
             self.perception.submit(FrameJob(self.planned, q_at, t, p_roi, self.plan_key))
             self.k_frame += 1
-            azimuth = _azimuth(tracker, self.kin, self.robot, self.q_hist[-1], self.k_frame, self.source)
+            azimuth = _azimuth(tracker, self.kin, self.robot, self.qa_hist[-1], self.k_frame, self.source)
             self.plan_key = PlanKey(self.k_frame, azimuth, self.loop.window_processing)
             self.planned = self.source.plan(*self.plan_key)
 
@@ -304,7 +340,14 @@ class CellLoop:
     def result(self) -> RunResult:
         """Everything so far: the samples, the outcome, the frames (a finished or stopped attempt)."""
         return RunResult(
-            self.samples, self.placement.result, self.frames, self.q_start, self.loop.dt_s, cycle_ms=self.cycle_ms
+            self.samples,
+            self.placement.result,
+            self.frames,
+            self.q_start,
+            self.loop.dt_s,
+            cycle_ms=self.cycle_ms,
+            q_actual=self.q_actual,
+            lag_s=self.lag_log,
         )
 
 

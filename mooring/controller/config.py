@@ -12,11 +12,12 @@ from __future__ import annotations
 import dataclasses
 import ipaddress
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from configkit import Checked, setting
 from mooring.controller.errors import ControllerConfigError
+from robots.following import FollowingConfig
 
 SPEEDS = (
     "v5", "v10", "v20", "v30", "v40", "v50", "v60", "v80", "v100", "v150", "v200", "v300", "v400", "v500",
@@ -44,6 +45,9 @@ class ControllerConfig(Checked):
       ``converge_deg``: final-point convergence band per joint [deg]; ``settle_s`` how long the feedback
       must stay in it [s] unless the controller reports ``mciConvergenceMet``; ``final_hold_timeout_s``
       the longest hold after the last sample [s].
+      ``following`` (``[controller.following]``): how the arm follows the streamed setpoints, a dead time
+      and the controller's low-pass filter (:mod:`robots.following`); the offline loop's simulated arm and
+      the loopback controller simulator both move so.
     RAPID export:
       ``rapid_max_deviation_deg``: largest joint-space (Euclidean, degrees) distance of any 4 ms sample from
       the piecewise-linear path through the knots, and from that path's constant-speed point at the
@@ -78,6 +82,7 @@ class ControllerConfig(Checked):
     tool_mass_kg: float = setting(12.0, ge=1e-3, le=60.0, unit="kg")  # <= the IRB 4600-60's rated payload
     tool_cog_m: tuple[float, float, float] = setting((0.0, 0.0, 0.25), ge=-2.0, le=2.0, unit="m")
     tool_inertia_kgm2: tuple[float, float, float] = setting((0.35, 0.35, 0.05), ge=0.0, le=100.0, unit="kg m^2")
+    following: FollowingConfig = field(default_factory=FollowingConfig)
 
     def __post_init__(self) -> None:
         super().__post_init__()  # types and ranges (configkit)
