@@ -64,16 +64,19 @@ def map_tasks(
     workers: int | None = None,
     progress: bool = False,
     desc: str = "tasks",
+    on_result: Callable[[R], None] | None = None,
 ) -> list[R]:
     """``[fn(t) for t in tasks]``, computed in parallel, in the tasks' order.
 
     ``scheduler``: a Dask scheduler address (``tcp://HOST:PORT``): the tasks run on its workers.
     Otherwise ``workers`` local processes (default: the machine's cores); ``workers=1`` or a single task
-    runs here. ``progress`` shows a tqdm bar on stderr.
+    runs here. ``progress`` shows a tqdm bar on stderr. ``on_result`` is called with each result as soon
+    as it and those of the tasks before it are in (a caller can keep each one before the next arrives).
     """
     tasks = list(tasks)
+    keep = on_result or (lambda r: None)
     if scheduler is not None:
-        return _map_dask(fn, tasks, check_scheduler(scheduler), progress, desc)
+        return _map_dask(fn, tasks, check_scheduler(scheduler), progress, desc, keep)
     n = (os.cpu_count() or 1) if workers is None else int(workers)
     if n < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
@@ -83,18 +86,22 @@ def map_tasks(
         if n == 1 or len(tasks) <= 1:
             for t in tasks:
                 out.append(fn(t))
+                keep(out[-1])
                 bar.update()
         else:
             with ProcessPoolExecutor(max_workers=min(n, len(tasks))) as pool:
                 for r in pool.map(fn, tasks):
                     out.append(r)
+                    keep(r)
                     bar.update()
     finally:
         bar.close()
     return out
 
 
-def _map_dask(fn: Callable[[T], R], tasks: list[T], address: str, progress: bool, desc: str) -> list[R]:
+def _map_dask(
+    fn: Callable[[T], R], tasks: list[T], address: str, progress: bool, desc: str, keep: Callable[[R], None]
+) -> list[R]:
     try:
         from distributed import Client
     except ImportError as exc:  # pragma: no cover - a dependency of the project
@@ -120,6 +127,7 @@ def _map_dask(fn: Callable[[T], R], tasks: list[T], address: str, progress: bool
                         f"a task failed on the cluster ({first}); the scheduler and "
                         "workers must run this repository's code in its environment",
                     ) from exc
+                keep(out[-1])
                 bar.update()
         finally:
             bar.close()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mooring.cell.evaluate import judge_eye
-from mooring.cell.study import Row, summarise
+from mooring.cell.study import Attempt, summarise, wilson
 
 R_EYE, R_HEAD, DEPTH = 0.31, 0.16, 0.075
 TOP = np.array([1.1, 0.0, -0.05])
@@ -55,13 +55,21 @@ def test_a_plan_for_a_still_head_releases_too_high_on_a_heaving_one() -> None:
 
 def test_summary_counts() -> None:
     rows = [
-        Row("calm", 0, "loop", "placed", "", True, False, 0.005, -0.12, 0.1, 3.0),
-        Row("calm", 1, "loop", "aborted", "x", False, False, None, None, float("inf"), None),
-        Row("calm", 0, "static", "contact", "", False, True, 0.2, -0.1, -0.05, 2.0),
+        Attempt("calm", 0, "placed", "", False, 5.0, 8.0, 3.0, "contact", "", True, 200.0, 2.0),
+        Attempt("calm", 1, "aborted", "no bollard seen", False, None, None, None, "placed", "", False, 10.0, 2.5),
     ]
-    s = summarise(rows)
-    assert s["calm"]["loop"] == {
-        "runs": 2, "placed": 1, "contact": 0, "aborted": 1, "missed": 0, "miss_median_mm": 5.0,
-        "miss_max_mm": 5.0, "time_to_place_median_s": 3.0,
-    }  # fmt: skip
-    assert s["calm"]["static"]["contact"] == 1 and s["calm"]["static"]["time_to_place_median_s"] is None
+    s = summarise(rows)["calm"]
+    assert s["attempts"] == 2
+    assert (s["loop"]["placed"], s["loop"]["contact"], s["loop"]["aborted"], s["loop"]["missed"]) == (1, 0, 1, 0)
+    assert s["loop"]["rate"] == 0.5 and s["loop"]["wilson_95"] == wilson(1, 2)
+    assert s["loop"]["miss_mm"]["median"] == 5.0 and s["loop"]["tracking_rms_mm"]["max"] == 8.0
+    assert s["loop"]["time_to_release_s"]["median"] == 3.0
+    assert s["loop"]["not_placed_reasons"] == {"no bollard seen": 1}
+    assert s["static"]["placed"] == 1 and s["static"]["contact"] == 1
+
+
+def test_wilson_interval() -> None:
+    lo, hi = wilson(198, 200)  # the textbook figures: 99.0 %, 96.4-99.7 %
+    assert lo == pytest.approx(0.9643, abs=5e-4) and hi == pytest.approx(0.9973, abs=5e-4)
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == 1.0
+    assert wilson(0, 0) == (0.0, 1.0)

@@ -1,5 +1,5 @@
 """``python -m mooring.cell.study``: bad arguments and unusable outputs are refused before any attempt
-runs (exit 2, one line); a run writes its three files whole."""
+runs (exit 2, one line); a run writes one row per attempt and its summaries; an interrupted study resumes."""
 
 from __future__ import annotations
 
@@ -49,14 +49,69 @@ def test_an_unusable_output_folder_is_refused_before_any_attempt(
     assert "cannot be made" in capsys.readouterr().err
 
 
-def test_one_calm_attempt_writes_the_three_files(tmp_path: Path) -> None:
+def test_one_calm_attempt_writes_the_files(tmp_path: Path) -> None:
     out = tmp_path / "s"
     assert study.main(["--seeds", "1", "--sea-states", "calm", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "study.png", "summary.json"]  # no leftovers
-    rows = list(csv.DictReader((out / "results.csv").open()))
-    assert {r["controller"] for r in rows} == {"loop", "static"}
-    assert json.loads((out / "summary.json").read_text())["calm"]["loop"]["runs"] == 1
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["paths.json", "report.md", "study.csv", "study.png", "summary.json"]  # no leftovers
+    rows = list(csv.DictReader((out / "study.csv").open()))
+    assert len(rows) == 1 and list(rows[0]) == study.COLUMNS
+    assert rows[0]["sea_state"] == "calm" and rows[0]["outcome"] == "placed" and rows[0]["static_outcome"]
+    assert float(rows[0]["tracking_rms_mm"]) > 0.0
+    assert json.loads((out / "summary.json").read_text())["calm"]["attempts"] == 1
+    assert "| calm | 1 |" in (out / "report.md").read_text()
     assert (out / "study.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _fake(sea: str, seed: int, method: str, keep_path: bool = False, config: str | None = None) -> tuple:
+    ok = seed % 3 != 2
+    reason = "" if ok else "no bollard seen"
+    attempt = study.Attempt(
+        sea, seed, "placed" if ok else "aborted", reason, False, 4.0 if ok else None, 9.0, 3.0 if ok else None,
+        "missed", "", False, 80.0, 2.0,
+    )  # fmt: skip
+    return attempt, {}
+
+
+def test_an_interrupted_study_resumes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(study, "run_one", _fake)
+    out = tmp_path / "s"
+    assert study.main(["--seeds", "4", "--sea-states", "hs:1.5", "--out", str(out)]) == 0
+    text = (out / "study.csv").read_text()
+    assert len(text.splitlines()) == 5
+    # killed while writing the fifth attempt: a torn line, then the same command with more seeds
+    (out / "study.csv").write_text(text + "hs:1.5,4,pla")
+    ran: list[int] = []
+
+    def counting(*args: object, **kwargs: object) -> tuple:
+        ran.append(int(args[1]))  # type: ignore[call-overload]
+        return _fake(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(study, "run_one", counting)
+    capsys.readouterr()
+    assert study.main(["--seeds", "6", "--sea-states", "hs:1.5", "--out", str(out)]) == 0
+    assert "resuming: 4 attempts" in capsys.readouterr().out
+    assert ran == [4, 5]  # only the attempts not yet written; the torn one again
+    rows = list(csv.DictReader((out / "study.csv").open()))
+    assert [int(r["seed"]) for r in rows] == [0, 1, 2, 3, 4, 5]
+    summary = json.loads((out / "summary.json").read_text())["hs:1.5"]
+    assert summary["attempts"] == 6 and summary["loop"]["placed"] == 4
+    assert summary["loop"]["wilson_95"] == list(study.wilson(4, 6))
+
+
+def test_a_study_file_of_other_columns_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(study, "run_one", _fake)
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "study.csv").write_text("sea,seed\ncalm,0\n")
+    assert study.main(["--seeds", "1", "--sea-states", "calm", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "has other columns" in err and err.count("\n") == 1
+    assert (out / "study.csv").read_text() == "sea,seed\ncalm,0\n"  # left as it was
 
 
 def test_a_bad_site_file_is_refused_before_any_attempt(

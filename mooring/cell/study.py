@@ -1,14 +1,19 @@
 """The study: the closed loop vs today's static plan on the moving ship, over sea states and seeds.
 
-    python -m mooring.cell.study --seeds 10 --out out/cell_study
-    python -m mooring.cell.study --seeds 10 --out out/cell_study --scheduler tcp://127.0.0.1:8786   # Dask
+    python -m mooring.cell.study --sea-states hs:0.5 hs:1.5 hs:2.5 --seeds 200 --out out/cell_study
+    python -m mooring.cell.study --seeds 200 --out out/cell_study --scheduler tcp://127.0.0.1:8786   # Dask
 
-Each (sea state, seed) runs the closed loop and the static plan (one scan at rest at t = 0, one plan, run
-open loop) on the same simulated ship and sensor, judged against the truth (``mooring.cell.evaluate``):
-placed (released around the head, no contact while held), contact, the eye-to-axis miss at release,
-the time to release. Writes ``results.csv``, ``summary.json``, ``study.png`` (success per sea state; the
-eye's path relative to the moving head, loop vs static, in one moderate run) and prints the summary.
-Runs in one process, in ``--workers`` processes, or on a Dask scheduler (``--scheduler``).
+Each (sea state, seed) is one attempt: the closed loop, and the static plan (one scan at rest at t = 0,
+one plan, run open loop) on the same simulated ship and sensor, both judged where the arm was against the
+truth (``mooring.cell.evaluate``): placed (released around the head, no contact while held), contact, the
+eye-to-axis miss at release, the eye's tracking RMS over the descent, the time to release.
+
+``study.csv`` gets one row per attempt as soon as it is done (a whole line appended and flushed to disk:
+an interrupted study keeps what it wrote). Run the same command again and it resumes: the attempts already
+in ``study.csv`` are not run again (a torn last line is dropped; a file of other columns is refused). At the
+end: ``summary.json``, ``report.md`` (success rates with their 95 % Wilson intervals, tracking, misses, the
+static plan's rates beside them) and ``study.png``. Runs in one process, in ``--workers`` processes, or on a
+Dask scheduler (``--scheduler``).
 """
 
 from __future__ import annotations
@@ -17,8 +22,10 @@ import argparse
 import csv
 import io
 import json
+import math
+import os
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -31,20 +38,58 @@ from mooring.config import ConfigFileError
 from mooring.outputs import OutputError, OutputFile, Outputs
 from perception.parallel import ClusterError, map_tasks, per_process
 
+Z_95 = 1.959964  # the normal quantile of a two-sided 95 % interval
+PATH_SEED = 0  # the attempt whose eye path the figure shows: the first sea state's seed 0
+
 
 @dataclass(frozen=True)
-class Row:
+class Attempt:
+    """One row of ``study.csv``: the loop's attempt and the static plan's on the same sea and seed.
+
+    ``outcome``: "placed" | "aborted" | "missed" | "contact"; ``miss_mm`` the eye's distance from the true axis
+    at release; ``tracking_rms_mm`` over the descent; ``time_to_release_s``; ``static_*`` the same of the
+    static plan (no tracking: it does not track)."""
+
     sea_state: str
     seed: int
-    controller: str  # "loop" | "static"
-    outcome: str  # "placed" | "aborted" | "missed" | "contact"
+    outcome: str
     reason: str
-    placed: bool
     contact: bool
-    miss_m: float | None
-    release_height_m: float | None
-    min_clearance_m: float
-    time_to_place_s: float | None
+    miss_mm: float | None
+    tracking_rms_mm: float | None
+    time_to_release_s: float | None
+    static_outcome: str
+    static_reason: str
+    static_contact: bool
+    static_miss_mm: float | None
+    static_time_to_release_s: float | None
+
+    def row(self) -> dict[str, str]:
+        """The CSV row: numbers as written, None as an empty field."""
+        return {
+            k: "" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v)) for k, v in asdict(self).items()
+        }
+
+    @staticmethod
+    def from_row(row: dict[str, str]) -> Attempt:
+        """The attempt of a ``study.csv`` row (``ValueError`` if a field is not of its type)."""
+        out: dict[str, Any] = {}
+        for f in fields(Attempt):
+            text = row[f.name]
+            if f.type in ("str",):
+                out[f.name] = text
+            elif f.type in ("int",):
+                out[f.name] = int(text)
+            elif f.type in ("bool",):
+                if text not in ("True", "False"):
+                    raise ValueError(f"{f.name} = {text!r} is not True or False")
+                out[f.name] = text == "True"
+            else:
+                out[f.name] = None if text == "" else float(text)
+        return Attempt(**out)
+
+
+COLUMNS = [f.name for f in fields(Attempt)]
 
 
 @dataclass(frozen=True)
@@ -76,10 +121,14 @@ def _path_relative(app: Any, t: np.ndarray, q: np.ndarray, truth: Any, stop: int
     return np.column_stack([h, off]).tolist()
 
 
+def _mm(v: float | None) -> float | None:
+    return None if v is None else 1e3 * v
+
+
 def run_one(
     sea: str, seed: int, method: str, keep_path: bool = False, config: str | None = None
-) -> tuple[list[Row], dict[str, Any]]:
-    """Loop and static plan for one sea state and seed."""
+) -> tuple[Attempt, dict[str, Any]]:
+    """Loop and static plan for one sea state and seed; the eye's paths relative to the head if ``keep_path``."""
     from mooring.cell.attempts import (
         judge_loop,
         judge_static,
@@ -89,7 +138,8 @@ def run_one(
         start_pose,
         static_attempt,
     )
-    from mooring.cell.log import samples_t_q
+    from mooring.cell.log import samples_q_actual, samples_t_q
+    from robots.following import follow
 
     app = _app(config)
     sea_motion = resolve_sea_state(sea, app.config.cell.vessel)
@@ -98,78 +148,135 @@ def run_one(
     tracker = app.config.cell.tracker
     res = loop_attempt(app, world, loop, tracker, method, q_start=start_pose(app, sea_motion))
     j = judge_loop(app, res)
-    outcome = (
-        "contact"
-        if j.contact
-        else ("placed" if j.placed else "aborted" if res.outcome.outcome == "aborted" else "missed")
-    )
-    rows = [
-        Row(
-            sea,
-            seed,
-            "loop",
-            outcome,
-            res.outcome.reason or "",
-            j.placed,
-            j.contact,
-            j.miss_m,
-            j.release_height_m,
-            j.min_clearance_m,
-            j.time_to_place_s,
-        )
-    ]
+    aborted = res.outcome.outcome == "aborted"
+    outcome = "contact" if j.contact else ("placed" if j.placed else "aborted" if aborted else "missed")
     world_static = sim_world(app, motion_for(sea_motion, seed), loop, seed)
     st = static_attempt(app, world_static, loop, method)
     js = judge_static(app, world_static, st)
     s_out = "contact" if js.contact else ("placed" if js.placed else "missed" if st.reason is None else "aborted")
-    rows.append(
-        Row(
-            sea,
-            seed,
-            "static",
-            s_out,
-            st.reason or "",
-            js.placed,
-            js.contact,
-            js.miss_m,
-            js.release_height_m,
-            js.min_clearance_m,
-            js.time_to_place_s,
-        )
+    attempt = Attempt(
+        sea,
+        seed,
+        outcome,
+        res.outcome.reason or "",
+        j.contact,
+        _mm(j.miss_m),
+        _mm(j.tracking_rms_m),
+        j.time_to_place_s,
+        s_out,
+        st.reason or "",
+        js.contact,
+        _mm(js.miss_m),
+        js.time_to_place_s,
     )
     paths: dict[str, Any] = {}
     if keep_path:
-        t, q = samples_t_q(res)
+        t, _ = samples_t_q(res)
+        q_static = follow(app.config.controller.following, app.config.planning.dt_s, st.q)
         paths = {
-            "loop": _path_relative(app, t, q, world.truth, res.outcome.release_index),
-            "static": _path_relative(app, st.t, st.q, world_static.truth, st.release_index),
+            "sea_state": sea,
+            "loop": _path_relative(app, t, samples_q_actual(res), world.truth, res.outcome.release_index),
+            "static": _path_relative(app, st.t, q_static, world_static.truth, st.release_index),
         }
-    return rows, paths
+    return attempt, paths
 
 
-def _job(args: tuple[str, int, str, bool, str | None]) -> tuple[list[Row], dict[str, Any]]:
+def _job(args: tuple[str, int, str, bool, str | None]) -> tuple[Attempt, dict[str, Any]]:
     return run_one(*args)
 
 
-def summarise(rows: list[Row]) -> dict[str, Any]:
+def wilson(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
+    """The Wilson score interval of a rate of ``k`` successes in ``n`` trials (two-sided, ``z``)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    lo = 0.0 if k == 0 else max(0.0, centre - half)  # exact at the ends (where rounding would leave 1e-17)
+    hi = 1.0 if k == n else min(1.0, centre + half)
+    return lo, hi
+
+
+def _stats(values: list[float]) -> dict[str, float | None]:
+    a = np.array(values, dtype=float)
+    if not len(a):
+        return {"median": None, "p95": None, "max": None}
+    return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "max": float(a.max())}
+
+
+def summarise(attempts: list[Attempt]) -> dict[str, Any]:
+    """Per sea state: the loop's and the static plan's counts, rates with Wilson intervals, and figures."""
     out: dict[str, Any] = {}
-    for sea in dict.fromkeys(r.sea_state for r in rows):
-        out[sea] = {}
-        for ctl in ("loop", "static"):
-            rs = [r for r in rows if r.sea_state == sea and r.controller == ctl]
-            miss = [r.miss_m for r in rs if r.miss_m is not None]
-            ttp = [r.time_to_place_s for r in rs if r.placed and r.time_to_place_s is not None]
-            out[sea][ctl] = {
-                "runs": len(rs),
-                "placed": sum(r.placed for r in rs),
-                "contact": sum(r.contact for r in rs),
-                "aborted": sum(r.outcome == "aborted" for r in rs),
-                "missed": sum(r.outcome == "missed" for r in rs),
-                "miss_median_mm": 1e3 * float(np.median(miss)) if miss else None,
-                "miss_max_mm": 1e3 * float(np.max(miss)) if miss else None,
-                "time_to_place_median_s": float(np.median(ttp)) if ttp else None,
-            }
+    for sea in dict.fromkeys(a.sea_state for a in attempts):
+        rs = [a for a in attempts if a.sea_state == sea]
+        n = len(rs)
+        placed = sum(a.outcome == "placed" for a in rs)
+        s_placed = sum(a.static_outcome == "placed" for a in rs)
+        reasons: dict[str, int] = {}
+        for a in rs:
+            if a.outcome != "placed":
+                key = a.reason.split(":")[0] or a.outcome
+                reasons[key] = reasons.get(key, 0) + 1
+        out[sea] = {
+            "attempts": n,
+            "loop": {
+                "placed": placed,
+                "rate": placed / n,
+                "wilson_95": wilson(placed, n),
+                "contact": sum(a.contact for a in rs),
+                "aborted": sum(a.outcome == "aborted" for a in rs),
+                "missed": sum(a.outcome == "missed" for a in rs),
+                "not_placed_reasons": reasons,
+                "tracking_rms_mm": _stats([a.tracking_rms_mm for a in rs if a.tracking_rms_mm is not None]),
+                "miss_mm": _stats([a.miss_mm for a in rs if a.miss_mm is not None]),
+                "time_to_release_s": _stats(
+                    [a.time_to_release_s for a in rs if a.outcome == "placed" and a.time_to_release_s is not None]
+                ),
+            },
+            "static": {
+                "placed": s_placed,
+                "rate": s_placed / n,
+                "wilson_95": wilson(s_placed, n),
+                "contact": sum(a.static_contact for a in rs),
+                "miss_mm": _stats([a.static_miss_mm for a in rs if a.static_miss_mm is not None]),
+            },
+        }
     return out
+
+
+def _fmt(v: float | None, f: str = ".1f") -> str:
+    return "-" if v is None else format(v, f)
+
+
+def report(summary: dict[str, Any], command: str) -> str:
+    """``report.md``: the table of rates and figures per sea state, and the command that made it."""
+    lines = [
+        "# Closed loop vs static plan on the moving ship",
+        "",
+        f"Made by `{command}`. Rates: placed (released around the head, no contact while held) over the",
+        "attempts, with the 95 % Wilson interval; tracking: the RMS of the eye's distance from the true moving",
+        "axis over the descent, where the arm was (the simulated arm follows with its lag).",
+        "",
+        "| sea state | attempts | loop placed | 95 % interval | contact | aborted | missed "
+        "| tracking RMS median / p95 / max [mm] | miss median / max [mm] | static placed | static 95 % |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for sea, s in summary.items():
+        lo, hi = s["loop"]["wilson_95"]
+        slo, shi = s["static"]["wilson_95"]
+        tr, mi = s["loop"]["tracking_rms_mm"], s["loop"]["miss_mm"]
+        lines.append(
+            f"| {sea} | {s['attempts']} | {s['loop']['placed']} ({100 * s['loop']['rate']:.1f} %) "
+            f"| {100 * lo:.1f}-{100 * hi:.1f} % | {s['loop']['contact']} | {s['loop']['aborted']} "
+            f"| {s['loop']['missed']} | {_fmt(tr['median'])} / {_fmt(tr['p95'])} / {_fmt(tr['max'])} "
+            f"| {_fmt(mi['median'])} / {_fmt(mi['max'])} | {s['static']['placed']} ({100 * s['static']['rate']:.1f} %) "
+            f"| {100 * slo:.1f}-{100 * shi:.1f} % |"
+        )
+    lines += ["", "Why attempts were not placed (the loop):", ""]
+    for sea, s in summary.items():
+        why = ", ".join(f"{k} ({v})" for k, v in sorted(s["loop"]["not_placed_reasons"].items())) or "none"
+        lines.append(f"- {sea}: {why}")
+    return "\n".join(lines) + "\n"
 
 
 def figure(summary: dict[str, Any], paths: dict[str, Any], margin_m: float, path: Path) -> None:
@@ -182,8 +289,10 @@ def figure(summary: dict[str, Any], paths: dict[str, Any], margin_m: float, path
     seas = list(summary)
     x = np.arange(len(seas))
     for i, ctl in enumerate(("loop", "static")):
-        rate = [summary[s][ctl]["placed"] / max(1, summary[s][ctl]["runs"]) for s in seas]
-        a.bar(x + (i - 0.5) * 0.38, rate, 0.38, label=f"{ctl}")
+        rate = np.array([summary[s][ctl]["rate"] for s in seas])
+        ci = np.array([summary[s][ctl]["wilson_95"] for s in seas]).reshape(-1, 2)
+        err = np.clip(np.vstack([rate - ci[:, 0], ci[:, 1] - rate]), 0.0, None)  # rounding at 0 and 1
+        a.bar(x + (i - 0.5) * 0.38, rate, 0.38, yerr=err, capsize=3, label=ctl)
         for xi, s in zip(x, seas):
             c = summary[s][ctl]["contact"]
             if c:
@@ -192,9 +301,9 @@ def figure(summary: dict[str, Any], paths: dict[str, Any], margin_m: float, path
     a.set_ylim(0, 1.05)
     a.set_ylabel("placed (released around the head, no contact)")
     a.legend()
-    a.set_title("success rate over seeds")
+    a.set_title("success rate with its 95 % Wilson interval")
     for ctl, style in (("loop", "-"), ("static", "--")):
-        if ctl in paths and paths[ctl]:
+        if paths.get(ctl):
             p = np.array(paths[ctl])
             b.plot(p[:, 1] * 1e3, p[:, 0] * 1e3, style, label=ctl)
     b.axvline(margin_m * 1e3, color="r", lw=0.8, label="eye margin (contact beyond, level with the head)")
@@ -203,16 +312,76 @@ def figure(summary: dict[str, Any], paths: dict[str, Any], margin_m: float, path
     b.set_ylim(-200, 700)
     b.set_xlabel("eye centre's distance from the true (moving) axis [mm]")
     b.set_ylabel("eye height above the true head top [mm]")
-    b.set_title("the eye relative to the moving head (moderate, seed 0)")
+    b.set_title(f"the eye relative to the moving head ({paths.get('sea_state', '-')}, seed {PATH_SEED})")
     b.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110, format="png")  # the path may be a temporary file without the suffix
+
+
+class StudyFileError(ValueError):
+    """``study.csv`` of an earlier run cannot be resumed: ``path`` and the problem."""
+
+    def __init__(self, path: Path, problem: str) -> None:
+        super().__init__(f"{path}: {problem}; move it away to start a new study")
+
+
+def read_done(path: Path) -> list[Attempt]:
+    """The attempts already in ``study.csv`` (none if it does not exist); a torn last line (no newline:
+    the study was killed while writing it) is cut off the file. ``StudyFileError`` for other columns or
+    a row that does not read."""
+    if not path.exists():
+        return []
+    raw = path.read_bytes()
+    if raw and not raw.endswith(b"\n"):
+        raw = raw[: raw.rfind(b"\n") + 1]
+        with path.open("r+b") as fh:
+            fh.truncate(len(raw))
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise StudyFileError(path, "is not UTF-8 text") from None
+    reader = csv.DictReader(io.StringIO(text))
+    if not text:
+        return []
+    if reader.fieldnames != COLUMNS:
+        raise StudyFileError(path, "has other columns than this study writes")
+    try:
+        return [Attempt.from_row(r) for r in reader]
+    except (ValueError, KeyError, TypeError) as exc:
+        raise StudyFileError(path, f"has a row that does not read ({exc})") from None
+
+
+class RowWriter:
+    """Appends one attempt per line to ``study.csv`` (the header first in a new file), each line written
+    in one call and flushed to disk before the next attempt is counted as done."""
+
+    def __init__(self, path: Path) -> None:
+        self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        if os.fstat(self.fd).st_size == 0:
+            self._write(",".join(COLUMNS) + "\n")
+
+    def _write(self, line: str) -> None:
+        os.write(self.fd, line.encode("utf-8"))
+        os.fsync(self.fd)
+
+    def append(self, attempt: Attempt) -> None:
+        buf = io.StringIO()
+        csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n").writerow(attempt.row())
+        self._write(buf.getvalue())
+
+    def close(self) -> None:
+        os.close(self.fd)
 
 
 def _file(outputs: Outputs, path: Path) -> OutputFile:
     out = outputs.get(f"--out's {path.name}")
     assert out is not None
     return out
+
+
+def _refuse(text: str) -> int:
+    print(f"mooring.cell.study: {text}", file=sys.stderr)
+    return 2
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -226,65 +395,81 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scheduler", help="a Dask scheduler address (runs the jobs there)")
     args = p.parse_args(argv)
     if args.seeds < 1:
-        print("mooring.cell.study: --seeds must be at least 1.", file=sys.stderr)
-        return 2
+        return _refuse("--seeds must be at least 1.")
     if args.workers < 1:
-        print("mooring.cell.study: --workers must be at least 1.", file=sys.stderr)
-        return 2
+        return _refuse("--workers must be at least 1.")
     if args.method not in ("mfcm", "3dfm"):
-        print(f"mooring.cell.study: --method {args.method!r} is not mfcm or 3dfm.", file=sys.stderr)
-        return 2
+        return _refuse(f"--method {args.method!r} is not mfcm or 3dfm.")
     try:  # the site file and the sea states are read (and refused) here, before any attempt
         vessel = _app(args.config).config.cell.vessel
         for s in args.sea_states:
             resolve_sea_state(s, vessel)
     except (ConfigFileError, CellConfigError) as exc:
-        print(f"mooring.cell.study: {exc}", file=sys.stderr)
-        return 2
+        return _refuse(str(exc))
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        print(f"mooring.cell.study: --out {out} is a file, not a folder.", file=sys.stderr)
-        return 2
-    try:  # the output files are checked before hours of runs, and written whole or not at all
-        out.mkdir(parents=True, exist_ok=True)  # made now: the temporary files are then opened in it now
-        outputs = Outputs({f"--out's {n}": out / n for n in ("results.csv", "summary.json", "study.png")})
-    except OutputError as exc:
-        print(f"mooring.cell.study: {exc}", file=sys.stderr)
-        return 2
+        return _refuse(f"--out {out} is a file, not a folder.")
+    try:  # the output files are checked before hours of runs; the summaries written whole or not at all
+        out.mkdir(parents=True, exist_ok=True)
+        done = read_done(out / "study.csv")
+        outputs = Outputs({f"--out's {n}": out / n for n in ("summary.json", "report.md", "study.png")})
+    except (OutputError, StudyFileError) as exc:
+        return _refuse(str(exc))
     except OSError as exc:
-        print(f"mooring.cell.study: --out {out} cannot be made ({(exc.strerror or str(exc)).lower()})", file=sys.stderr)
-        return 2
+        return _refuse(f"--out {out} cannot be made ({(exc.strerror or str(exc)).lower()})")
+    have = {(a.sea_state, a.seed) for a in done}
+    first = args.sea_states[0]
     jobs = [
-        (s, k, args.method, s == "moderate" and k == 0, args.config) for s in args.sea_states for k in range(args.seeds)
+        (s, k, args.method, s == first and k == PATH_SEED, args.config)
+        for s in args.sea_states
+        for k in range(args.seeds)
+        if (s, k) not in have
     ]
+    if done:
+        print(f"resuming: {len(done)} attempts already in {out / 'study.csv'}, {len(jobs)} to run", flush=True)
+    paths_file = out / "paths.json"
+    paths: dict[str, Any] = json.loads(paths_file.read_text()) if paths_file.exists() else {}
     with outputs:
+        writer = RowWriter(out / "study.csv")
+        new: list[Attempt] = []
+
+        def keep(result: tuple[Attempt, dict[str, Any]]) -> None:
+            attempt, path = result
+            writer.append(attempt)
+            new.append(attempt)
+            if path:
+                paths.update(path)
+                paths_file.write_text(json.dumps(path))
+
         try:  # the perception study's path: local processes, or the tasks on a Dask cluster
-            results = map_tasks(_job, jobs, scheduler=args.scheduler, workers=args.workers, desc="attempts")
+            map_tasks(_job, jobs, scheduler=args.scheduler, workers=args.workers, desc="attempts", on_result=keep)
         except ClusterError as exc:
-            print(f"mooring.cell.study: {exc}", file=sys.stderr)
-            return 2
-        rows = [r for rs, _ in results for r in rs]
-        paths: dict[str, Any] = next((pth for _, pth in results if pth), {})
-        table = io.StringIO()
-        w = csv.DictWriter(table, fieldnames=list(asdict(rows[0])), lineterminator="\n")
-        w.writeheader()
-        w.writerows(asdict(r) for r in rows)
-        _file(outputs, out / "results.csv").commit(table.getvalue())
-        summary = summarise(rows)
+            return _refuse(str(exc))
+        finally:
+            writer.close()
+        wanted = {(s, k) for s in args.sea_states for k in range(args.seeds)}
+        attempts = [a for a in done + new if (a.sea_state, a.seed) in wanted]
+        attempts.sort(key=lambda a: (args.sea_states.index(a.sea_state), a.seed))
+        summary = summarise(attempts)
         _file(outputs, out / "summary.json").commit(json.dumps(summary, indent=1))
+        command = "python -m mooring.cell.study " + " ".join(argv if argv is not None else sys.argv[1:])
+        _file(outputs, out / "report.md").commit(report(summary, command))
         app = _app(args.config)
         png = _file(outputs, out / "study.png")
         figure(summary, paths, app.config.planning.eye_radius_m - app.geometry.head_radius_m, png.temporary_path)
         png.commit_written()
-    print(f"{'sea':9s} {'ctl':6s} placed contact aborted missed  miss med/max [mm]  time to place [s]")
-    for sea, by in summary.items():
-        for ctl, s in by.items():
-            mm = "-" if s["miss_median_mm"] is None else f"{s['miss_median_mm']:.1f} / {s['miss_max_mm']:.1f}"
-            tt = "-" if s["time_to_place_median_s"] is None else f"{s['time_to_place_median_s']:.2f}"
-            print(
-                f"{sea:9s} {ctl:6s} {s['placed']:3d}/{s['runs']:<3d} {s['contact']:5d} {s['aborted']:7d} {s['missed']:6d}  {mm:>17s}  {tt:>8s}"
-            )
-    print(f"wrote {out}/results.csv, summary.json, study.png")
+    print(
+        f"{'sea':14s} {'n':>4s} {'loop placed':>12s} {'95 % interval':>14s} contact  tracking RMS med/p95 [mm]  static"
+    )
+    for sea, s in summary.items():
+        lo, hi = s["loop"]["wilson_95"]
+        tr = s["loop"]["tracking_rms_mm"]
+        print(
+            f"{sea:14s} {s['attempts']:4d} {100 * s['loop']['rate']:11.1f}% {100 * lo:6.1f}-{100 * hi:5.1f} % "
+            f"{s['loop']['contact']:7d}  {_fmt(tr['median']):>10s} / {_fmt(tr['p95']):<10s}  "
+            f"{100 * s['static']['rate']:.1f} %"
+        )
+    print(f"wrote {out}/study.csv, summary.json, report.md, study.png")
     return 0
 
 
