@@ -126,7 +126,7 @@ def _run(
             live = _link(lambda: live_sim_attempt(app, world, loop, tracker, method, q_start, egm_cfg, bound), egm_cfg)
             result = live.result
         else:
-            result = loop_attempt(app, world, loop, tracker, method, None, q_start)
+            result = loop_attempt(app, world, loop, tracker, method, None, q_start, None if args.motion else sea)
         truth = world.truth
     else:
         from mooring.cell.run import run_loop

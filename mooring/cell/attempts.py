@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mooring.cell.config import LoopConfig, SeaState, TrackerConfig
+from mooring.cell.config import LoopConfig, SeaState, TrackerConfig, replace
 from mooring.cell.evaluate import Judgement, judge
 from mooring.cell.measure import process_frame
 from mooring.cell.run import RunResult, SimSource, run_loop, truth_for
@@ -52,6 +52,13 @@ def motion_for(sea: SeaState, seed: int) -> ShipMotion:
     return WaveMotion.from_sea_state(sea, seed)
 
 
+def search_radius_m(sea: SeaState, p_top_base: np.ndarray) -> float:
+    """How far from its nominal place the head top can be horizontally [m] in ``sea``: surge and sway at
+    their peaks together, plus yaw at the head's lever arm (capped at the setting's largest value, 5 m)."""
+    lever = float(np.linalg.norm(p_top_base[:2]))
+    return min(5.0, float(np.hypot(sea.surge.amplitude, sea.sway.amplitude) + lever * np.sin(sea.yaw.amplitude)))
+
+
 def head_envelope_m(sea: SeaState, p_top_base: np.ndarray) -> float:
     """How high the head top can rise in the base frame [m]: heave plus roll and pitch at its lever arm."""
     lever = float(np.linalg.norm(p_top_base[:2]))
@@ -85,8 +92,12 @@ def loop_attempt(
     method: str,
     sink: SetpointSink | None = None,
     q_start: np.ndarray | None = None,
+    sea: SeaState | None = None,
 ) -> RunResult:
-    """The closed loop from rest at ``q_start`` (default: the observation pose)."""
+    """The closed loop from rest at ``q_start`` (default: the observation pose); with the ``sea``, a search
+    for a bollard not in view reaches as far as the sea can carry it (:func:`search_radius_m`)."""
+    if sea is not None:
+        loop = replace(loop, search_radius_m=search_radius_m(sea, app.cell.p_base_head_top))
     n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
     q0 = app.robot.q_observe if q_start is None else q_start
     result = run_loop(app, SimSource(world.lidar, loop, n_frames), loop, tracker, method, q0, sink)

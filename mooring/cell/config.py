@@ -140,6 +140,11 @@ class LoopConfig(Checked):
     than this across the lidar's down axis makes the arm shift the lidar horizontally over it (at the same
     height and orientation) to look again: a bollard the surge moved towards the edge of the field of view
     is seen only partly (its rim cut by the top beam), and such views are rightly rejected [m].
+    When nothing is seen at all: ``search_radius_m``, how far from its nominal place the bollard can be
+    (the moored ship's excursion; the simulator sets it from the sea state's bounds) [m]; the arm then looks
+    along the lidar's narrow field of view (its spin axis, horizontal) at ``search_step_m`` steps either
+    side of the start, out to that radius, each look reached by a collision-checked move and watched for
+    ``search_dwell_s`` [s]; a bollard in none of them ends the attempt (0: no search).
     Stop reserve: ``head_jerk_mps3``: a bound on the head top's jerk in the base frame [m/s^3], for how far
     the head can leave its constant-acceleration prediction during a brake (the rough sea of the facts
     table: heave 0.5 m at 7 s is 0.36 m/s^3, roll 4 deg at 9 s on the head's 1.1 m lever 0.03);
@@ -168,6 +173,9 @@ class LoopConfig(Checked):
     ik_tolerance: float = setting(1e-10, gt=0.0, le=1e-3)
     safe_height_m: float = setting(0.9, gt=0.0, le=3.0, unit="m")
     look_min_shift_m: float = setting(0.1, gt=0.0, le=2.0, unit="m")
+    search_radius_m: float = setting(0.5, ge=0.0, le=5.0, unit="m")
+    search_step_m: float = setting(0.3, ge=0.05, le=2.0, unit="m")
+    search_dwell_s: float = setting(0.5, ge=0.1, le=10.0, unit="s")
     head_jerk_mps3: float = setting(0.5, ge=0.0, le=100.0, unit="m/s^3")
     head_speed_mps: float = setting(0.6, gt=0.0, le=10.0, unit="m/s")
     reserve_sigma_factor: float = setting(0.0, ge=0.0, le=10.0)

@@ -132,6 +132,21 @@ def _quay_pose_from_bollard(cell: Cell, pred: Prediction, p_nominal_top: np.ndar
     return pin.SE3(R @ T[:3, :3], centre)
 
 
+def search_shifts(kin: Kinematics, robot: Robot, q0: np.ndarray, loop: LoopConfig) -> list[np.ndarray]:
+    """The search's looks: horizontal shifts (base frame) [m] of the lidar from its pose at ``q0``, along
+    the horizontal of its spin axis (the direction its +-16.6 deg field of view is narrow in; the sweep
+    itself sees the other way), ``search_step_m`` apart on alternate sides, out to ``search_radius_m``."""
+    if loop.search_radius_m <= 0.0:
+        return []
+    z = kin.fk(q0, robot.lidar_frame)[:3, 2].copy()
+    z[2] = 0.0
+    if np.linalg.norm(z) < 0.5:  # the spin axis is not horizontal: the sweep sees around it already
+        return []
+    z /= np.linalg.norm(z)
+    n = int(np.floor(loop.search_radius_m / loop.search_step_m + 1e-9))
+    return [sign * k * loop.search_step_m * z for k in range(1, n + 1) for sign in (1.0, -1.0)]
+
+
 class OnlinePlacement:
     """The placement as a state machine stepped once per cycle (see the module doc)."""
 
@@ -163,6 +178,9 @@ class OnlinePlacement:
         self.q_home: np.ndarray = robot.q_observe  # where "return" goes: the observation pose, or the park
         self.q_look: np.ndarray | None = None  # while waiting: joints that put the lidar over a candidate
         self.p_look: np.ndarray | None = None  # the TCP position [m] (base) of ``q_look``
+        self.q_wait = q0.copy()  # where the wait began: the search's looks are shifts from here
+        self.search_left = search_shifts(self.kin, robot, q0, loop)  # the looks not yet made (base, [m])
+        self.searched = 0
         self.ik_failed_since: float | None = None
         self.reserve_noted = False  # a short stop reserve while leaving was logged
         self.hold_since: float | None = None
@@ -382,7 +400,7 @@ class OnlinePlacement:
             margin = margin + k * (sigma_v * t_s + 0.5 * sigma_a * t_s**2)
         return ObstacleDrift(shift, margin, self.loop.head_speed_mps * t_s)
 
-    def look(self, q_frame: np.ndarray, shift_base: np.ndarray) -> bool:
+    def look(self, q_frame: np.ndarray, shift_base: np.ndarray, why: str = "over a candidate") -> bool:
         """Before any track: shift the lidar horizontally by ``shift_base`` [m] (base frame, z ignored) from
         where it was at a frame's joints ``q_frame`` [rad], at the same height and orientation, to look again
         at a candidate the detector saw near the edge of its field of view. Ignored once the loop has left
@@ -404,8 +422,29 @@ class OnlinePlacement:
             return False
         self.q_look, self.p_look = q, p
         self.phase_since = self.t_s  # the wait for a bollard starts again from this look
-        self._event(f"look: lidar shifted {np.round(1e3 * shift[:2]).tolist()} mm over a candidate")
+        self._event(f"look: lidar shifted {np.round(1e3 * shift[:2]).tolist()} mm {why}")
         return True
+
+    def _search(self) -> None:
+        """Nothing seen yet: on reaching a look, watch it for ``search_dwell_s``, then make the next look
+        of the search; once every look is made (or none is to be made), abort after the blind wait."""
+        q, qd, _ = self.state
+        if self.q_look is not None and (np.abs(q - self.q_look).max() > 1e-3 or np.abs(qd).max() > 1e-3):
+            self.phase_since = self.t_s  # still on the way: the watch starts on arrival
+            return
+        waited = self.t_s - self.phase_since
+        while self.search_left and waited > self.loop.search_dwell_s:
+            shift = self.search_left.pop(0)
+            self.searched += 1
+            if self.look(self.q_wait, shift, f"to search ({self.searched} of {self.searched + len(self.search_left)})"):
+                return
+        if not self.search_left and waited > self.loop.max_blind_s * 5:
+            where = (
+                f" in {self.searched + 1} looks out to {self.loop.search_radius_m:.2f} m along the lidar's narrow field"
+                if self.searched
+                else ""
+            )
+            self._abort(f"no bollard seen{where}")
 
     # -- the cycle ----------------------------------------------------------------------------------------
     def _gates(self, pred: Prediction, eye: np.ndarray) -> tuple[float, float, float, bool]:
@@ -485,8 +524,8 @@ class OnlinePlacement:
         if pred is not None and self.phase not in ("return", "done", "stop"):
             h, offset, sigma, ok = self._gates(pred, eye)
             self._advance_phase(pred, eye, h, offset, sigma, ok)
-        elif pred is None and self.phase == "wait" and self.t_s - self.phase_since > self.loop.max_blind_s * 5:
-            self._abort("no bollard seen")
+        elif pred is None and self.phase == "wait":
+            self._search()
         if self.t_s > self.loop.timeout_s and self.result.outcome is None:
             self._abort(f"the attempt took longer than {self.loop.timeout_s:.0f} s")
         s_goal = {

@@ -146,7 +146,7 @@ def run_one(
     loop = replace(app.config.cell.loop, frame_rate_hz=sea_motion.sensor_rate_hz)
     world = sim_world(app, motion_for(sea_motion, seed), loop, seed)
     tracker = app.config.cell.tracker
-    res = loop_attempt(app, world, loop, tracker, method, q_start=start_pose(app, sea_motion))
+    res = loop_attempt(app, world, loop, tracker, method, q_start=start_pose(app, sea_motion), sea=sea_motion)
     j = judge_loop(app, res)
     aborted = res.outcome.outcome == "aborted"
     outcome = "contact" if j.contact else ("placed" if j.placed else "aborted" if aborted else "missed")
