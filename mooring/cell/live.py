@@ -6,9 +6,9 @@ once, so the loop's clock is the controller's count of answered cycles times 4 m
 delays the loop, it never skips a sample). Sample 0 is the start state (the arm must stand there: the
 streamer's start check), then one ``step()`` per cycle until the loop has finished; the streamer then
 holds the last point until the arm has settled. The streamer supervises the feedback on every cycle
-(state, start, the tracking of the commanded path, timing); the simulated lidar is cast from the
-*commanded* joints, and measurements are mapped into the base frame through them (as offline), not through
-the feedback, so that the simulated sensor and its mapping agree.
+(state, start, the tracking of the commanded path, timing); the loop takes the feedback as where the arm
+is: the simulated lidar is cast from it and measurements are mapped into the base frame through it (as
+offline through the simulated arm), and the loop reads the arm's lag from it.
 
 Perception runs in one worker process (``mooring.cell.worker.ProcessPerception``; ``worker="thread"``: on
 one worker thread, as before): a frame takes 5-30 ms here, a cycle 4 ms. Each frame is fused at the first
@@ -85,7 +85,7 @@ class CellFeed:
         if not self.started:
             self.started = True
             return self.start_deg, np.zeros(self.nq)
-        sample = self.cell.step()
+        sample = self.cell.step(np.radians(self.last_feedback_deg))  # the loop's state: where the arm is
         if sample is None:
             return None
         return np.degrees(sample.q), np.degrees(sample.qd)

@@ -2,15 +2,16 @@
 
 It plays the controller's side of an EGM joint session: every 4 ms it sends an ``EgmRobot`` (seqno from 0,
 ``tm`` [ms], feedback joints [deg], motors, MCI and RAPID state, convergence) to the sensor's address, and
-follows the newest ``EgmSensor`` with a servo model: a transport delay of ``delay_cycles``, a first-order
-position loop of time constant ``tau_s`` with the speed reference fed forward, and each joint's speed clamped
-to its maximum. A reference outside the joint limits is an MCI error (the arm stops, ``mciState`` ERROR).
+follows the newest ``EgmSensor`` as the arm does (:mod:`robots.following`, the site file's
+``[controller.following]``, ``--config``): a dead time, then the controller's first-order low-pass filter on
+the reference (defaults 40 ms and 20 Hz, from field reports), each joint's speed clamped to its maximum. A reference outside the joint limits is an MCI error (the arm stops, ``mciState`` ERROR).
 When the feedback stays within ``cond_band_deg`` of the reference for ``cond_time_s`` it reports
 ``mciConvergenceMet`` and ends the motion (RAPID's ``EGMRunJoint \\CondTime``); a sensor silent for
 ``comm_timeout_s`` ends it too (``EGMSetupUC \\CommTimeout``). :class:`Faults` injects what a real link does.
 
     python -m mooring.controller.sim --sensor 127.0.0.1:6510 --start-json out/plan.json
     python -m mooring.controller.sim --sensor 6510 --start deg:0,-12.7,27.6,0,75.1,90 --fault loss=0.02
+    python -m mooring.controller.sim --sensor 6510 --start-json out/plan.json --config config/mooring.toml
 """
 
 from __future__ import annotations
@@ -31,9 +32,11 @@ from typing import Any
 
 import numpy as np
 
+import configkit
 from mooring.controller import egm_schema as egm
 from mooring.controller.config import parse_endpoint
 from mooring.controller.supervision import stats_ms
+from robots.following import FollowingConfig
 
 # IRB 4600-60/2.05 (abb-arm-facts.md): position limits [deg] and datasheet maximum speeds [deg/s]
 IRB4600_Q_MIN_DEG = (-180.0, -90.0, -180.0, -400.0, -125.0, -400.0)
@@ -94,8 +97,7 @@ class SimConfig:
     start_deg: tuple[float, ...]
     bind: tuple[str, int] = ("127.0.0.1", 0)
     cycle_s: float = 0.004
-    delay_cycles: int = 2
-    tau_s: float = 0.012
+    following: FollowingConfig = field(default_factory=FollowingConfig)
     q_min_deg: tuple[float, ...] = IRB4600_Q_MIN_DEG
     q_max_deg: tuple[float, ...] = IRB4600_Q_MAX_DEG
     v_max_deg_s: tuple[float, ...] = IRB4600_V_MAX_DEG_S
@@ -117,8 +119,8 @@ class SimConfig:
             or not (self.start_deg <= np.array(self.q_max_deg)).all()
         ):
             raise ValueError(f"start_deg {self.start_deg!r} is outside the joint limits")
-        if not 0.004 <= self.cycle_s <= 0.1 or not 0 <= self.delay_cycles <= 250 or not 0.001 <= self.tau_s <= 1.0:
-            raise ValueError("cycle_s in [0.004, 0.1] s, delay_cycles in [0, 250], tau_s in [0.001, 1] s")
+        if not 0.004 <= self.cycle_s <= 0.1:
+            raise ValueError("cycle_s must be in [0.004, 0.1] s")
         for name in ("cond_band_deg", "cond_time_s", "comm_timeout_s", "first_answer_timeout_s", "max_s"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be a positive number")
@@ -176,7 +178,8 @@ class ControllerSim:
         q_min, q_max, v_max = (np.array(v, float) for v in (cfg.q_min_deg, cfg.q_max_deg, cfg.v_max_deg_s))
         pos = np.array(cfg.start_deg, float)
         ref, vref = pos.copy(), np.zeros_like(pos)
-        pipeline: deque[tuple[np.ndarray, np.ndarray]] = deque([(ref, vref)] * cfg.delay_cycles)
+        pipeline: deque[tuple[np.ndarray, np.ndarray]] = deque([(ref, vref)] * cfg.following.delay_cycles(dt))
+        alpha = cfg.following.alpha(dt)
         outbox: list[tuple[float, int, bytes]] = []  # (due time, order, datagram) for delayed sends
         seq, tm_ms = 0, 0
         mci = egm.MCI_RUNNING
@@ -231,7 +234,7 @@ class ControllerSim:
             motors_on = f.motors_off_at is None or n < f.motors_off_at
             rapid_running = f.rapid_stopped_at is None or n < f.rapid_stopped_at
             pipeline.append((ref, vref))
-            r, v = pipeline.popleft()
+            r, _ = pipeline.popleft()
             if mci == egm.MCI_RUNNING and have_setpoint and ((r < q_min) | (r > q_max)).any():
                 j = int(np.argmax(np.maximum(r - q_max, q_min - r)))
                 mci = egm.MCI_ERROR
@@ -244,7 +247,7 @@ class ControllerSim:
                 and (f.stall_at is None or n < f.stall_at)
             )
             if moving and have_setpoint:
-                speed = np.clip(v + (r - pos) / cfg.tau_s, -v_max, v_max)
+                speed = np.clip(alpha * (r - pos) / dt, -v_max, v_max)  # the filter, within the speed limits
                 pos = pos + speed * dt
             # convergence (\CondTime): the feedback within the band of the newest reference
             if have_setpoint and np.abs(pos - ref).max() <= cfg.cond_band_deg:
@@ -341,12 +344,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--fault", action="append", default=[], help="NAME=VALUE of a fault (repeatable), e.g. loss=0.05")
     ap.add_argument("--record", type=Path, help="write the received setpoints and the feedback here (JSON)")
     ap.add_argument("--max-s", type=float, default=120.0, help="end after this long [s]")
+    ap.add_argument("--config", type=Path, help="a site file whose [controller.following] the arm follows with")
     args = ap.parse_args(argv)
     try:
         sensor = parse_endpoint(args.sensor, "127.0.0.1")
         faults = Faults(**{k: v for text in args.fault for k, v in parse_fault(text).items()})
         start = start_from(args)
-        sim = ControllerSim(SimConfig(sensor=sensor, start_deg=start, max_s=args.max_s), faults)
+        following = configkit.load(FollowingConfig, args.config, "controller.following") if args.config else None
+        cfg = SimConfig(sensor=sensor, start_deg=start, max_s=args.max_s, following=following or FollowingConfig())
+        sim = ControllerSim(cfg, faults)
     except (ValueError, KeyError, OSError, TypeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
