@@ -46,7 +46,7 @@ def test_look_shift_is_the_offset_across_the_down_axis_made_horizontal() -> None
 
 def test_look_moves_the_lidar_horizontally_while_waiting(setting) -> None:
     robot, cell, planning, bollard = setting
-    loop = LoopConfig()
+    loop = LoopConfig(search_radius_m=0.0)  # the look alone (no search taking over when nothing is seen)
     op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
     T0 = _tcp(op, robot.q_observe)
     assert not op.look(robot.q_observe, np.array([0.05, 0.0, 0.0]))  # below look_min_shift_m: stays
@@ -103,3 +103,25 @@ def test_bollard_moved_along_the_quay_is_found_by_looking_again(tmp_path: Path) 
     assert code == 0 and log["outcome"] == "placed", log["reason"]
     p_true = np.array(log["bollard_true"]["p_top_base"][0])
     assert abs(p_true[1]) > 0.3  # the bollard did stand off its nominal place along the quay
+
+
+def test_nothing_seen_makes_a_bounded_collision_checked_search(setting) -> None:
+    """No bollard in view before a track: the arm looks along the lidar's narrow field of view at the
+    search's steps, either side, out to the radius, each look a checked move watched for the dwell; then
+    the attempt aborts, saying how far it searched, and the arm returns."""
+    robot, cell, planning, bollard = setting
+    loop = LoopConfig(search_radius_m=0.6, search_step_m=0.3, search_dwell_s=0.3)
+    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
+    T0 = _tcp(op, robot.q_observe)
+    reached = []
+    while op.phase != "done" and op.t_s < 40.0:
+        op.step(None)
+        if op.phase == "wait" and op.q_look is not None and np.abs(op.state[1]).max() < 1e-9:
+            shift = _tcp(op, op.state[0]).translation - T0.translation
+            if not reached or np.linalg.norm(shift - reached[-1]) > 1e-3:
+                reached.append(shift)
+    looks = [e for _, e in op.result.events if "to search" in e]
+    assert len(looks) == 4  # 0.3 and 0.6 m on either side
+    assert len(reached) == 4 and all(abs(r[2]) < 1e-4 for r in reached)
+    assert sorted(round(float(np.linalg.norm(r)), 3) for r in reached) == [0.3, 0.3, 0.6, 0.6]
+    assert op.result.outcome == "aborted" and "no bollard seen in 5 looks out to 0.60 m" in (op.result.reason or "")

@@ -496,16 +496,20 @@ class OnlinePlacement:
                     else "the eye is not yet riding on the hover point"
                 )
         elif self.phase == "descend":
-            if not ok:
-                self._event("gate failed in the descent: back up to hover")
-                self._set_phase("hover")
-            elif (
-                abs(self.s[0] - self.s_bottom) < 1e-5
-                and abs(self.s[1]) < 1e-6
-                and abs(h - self.s_bottom) < loop.track_tolerance_m
-            ):
+            # the eye below the head's underside (its centre at least half the release depth below it) and
+            # around the axis with the padding to spare: let go there, even when the gate closes (rising back
+            # past the head is the hazard then, not the release)
+            below = h < -(self.bollard.head_depth_m + 0.5 * planning.release_depth_m)
+            around = offset + loop.padding_m <= self.margin
+            at_bottom = abs(self.s[0] - self.s_bottom) < 1e-5 and abs(self.s[1]) < 1e-6
+            if below and around and (at_bottom or not ok):
+                if not ok:
+                    self._event("gate failed below the head: released around the neck rather than lifted past it")
                 self._set_phase("release")
                 self.result.release_index = self.index + 1
+            elif not ok:
+                self._event("gate failed in the descent: back up to hover")
+                self._set_phase("hover")
         elif self.phase == "release":
             if self.t_s - self.phase_since >= planning.release_dwell_s:
                 self._set_phase("retreat")
@@ -526,7 +530,7 @@ class OnlinePlacement:
             self._advance_phase(pred, eye, h, offset, sigma, ok)
         elif pred is None and self.phase == "wait":
             self._search()
-        if self.t_s > self.loop.timeout_s and self.result.outcome is None:
+        if self.t_s > self.loop.timeout_s and self.result.outcome is None and self.result.release_index is None:
             self._abort(f"the attempt took longer than {self.loop.timeout_s:.0f} s")
         s_goal = {
             "descend": self.s_bottom,
