@@ -26,6 +26,7 @@ from clikit.exits import ExitCode
 from clikit.outputs import Outputs
 from mooring.cell.config import replace, sea_state
 from mooring.cell.errors import CellError
+from mooring.cell.sea import resolve_sea_state
 from mooring.preview.errors import PreviewError
 from robots.errors import RobotError
 
@@ -41,7 +42,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--sensor-timeout", type=float, default=1.0, help="udp:// source: seconds of silence before the abort (exit 5)"
     )
-    p.add_argument("--sea-state", default="moderate", help="calm | moderate | rough (simulator)")
+    p.add_argument(
+        "--sea-state",
+        default="moderate",
+        help="calm | moderate | rough, or hs:HS[,TP] (JONSWAP of significant height HS [m], peak period TP [s], "
+        "through the site's [cell.vessel]) (simulator)",
+    )
     p.add_argument("--motion", help="a ship-motion CSV instead of a sea state (simulator)")
     p.add_argument("--seed", type=int, default=0, help="random phases of the sea, sensor noise (simulator)")
     p.add_argument("--method", default=None, help="mfcm | 3dfm (default: the configuration's)")
@@ -107,12 +113,14 @@ def _run(
     from mooring.config import ConfigFileError
     from mooring.pipeline import MooringPipeline
 
-    sea = sea_state(args.sea_state)
+    if not args.sea_state.lower().startswith("hs:"):
+        sea_state(args.sea_state)  # a bad name: refused before the site is loaded
     try:
         app = MooringPipeline.from_config(args.config, robot=args.robot, cell=args.cell)
         egm_cfg = app.config.controller.with_endpoint(args.egm) if args.egm else None
     except ConfigFileError as exc:
         raise _Refusal(str(exc)) from None
+    sea = resolve_sea_state(args.sea_state, app.config.cell.vessel)
     site = app.config.cell  # the site file's [cell.loop] and [cell.tracker]
     rate = args.frame_rate if args.frame_rate is not None else site.loop.frame_rate_hz
     loop = replace(site.loop, frame_rate_hz=rate, window_processing=site.loop.window_processing and not args.full_frame)
@@ -138,7 +146,7 @@ def _run(
             live = _link(lambda: live_sim_attempt(app, world, loop, tracker, method, q_start, egm_cfg, bound), egm_cfg)
             result = live.result
         else:
-            result = loop_attempt(app, world, loop, tracker, method, None, q_start)
+            result = loop_attempt(app, world, loop, tracker, method, None, q_start, None if args.motion else sea)
         truth = world.truth
     elif args.source.startswith("udp://"):
         from mooring.cell.ouster import live_ouster_source, run_sensor_loop
@@ -212,10 +220,14 @@ def _run(
     if truth is not None:
         j = judge_loop(app, result)
         miss = "n/a" if j.miss_m is None else f"{1e3 * j.miss_m:.1f} mm"
+        rms = "n/a" if j.tracking_rms_m is None else f"{1e3 * j.tracking_rms_m:.1f} mm"
         print(
             f"truth    eye-to-axis miss at release {miss}; contact while held: {'YES' if j.contact else 'no'}; "
-            f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm"
+            f"smallest clearance level with the head {1e3 * j.min_clearance_m:.1f} mm; "
+            f"eye off the moving axis over the descent {rms} RMS (where the arm was)"
         )
+    if result.lag_s:
+        print(f"arm      lag read online {1e3 * result.lag_s[-1][1]:.1f} ms (commanded -> where the arm was)")
     if args.preview or args.html:
         from mooring.cell.view import show
         from perception.evaluation.jsonable import jsonable

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mooring.cell.config import LoopConfig, SeaState, TrackerConfig
+from mooring.cell.config import LoopConfig, SeaState, TrackerConfig, replace
 from mooring.cell.evaluate import Judgement, judge
 from mooring.cell.measure import process_frame
 from mooring.cell.run import RunResult, SimSource, run_loop, truth_for
@@ -21,6 +21,7 @@ from mooring.cell.sinks import SetpointSink
 from mooring.pipeline import MooringPipeline
 from perception.sim import SimConfig
 from planning.errors import PlanningError
+from robots.following import follow
 
 Truth = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -42,7 +43,20 @@ def sim_world(app: MooringPipeline, motion: ShipMotion, loop: LoopConfig, seed: 
 
 
 def motion_for(sea: SeaState, seed: int) -> ShipMotion:
+    """The ship's motion in ``sea`` for ``seed``: an irregular sea's realisation (JONSWAP through the
+    vessel's RAOs, :mod:`mooring.cell.sea`), or a tabled state's narrow bands."""
+    from mooring.cell.sea import IrregularSea
+
+    if isinstance(sea, IrregularSea):
+        return sea.realise(seed)
     return WaveMotion.from_sea_state(sea, seed)
+
+
+def search_radius_m(sea: SeaState, p_top_base: np.ndarray) -> float:
+    """How far from its nominal place the head top can be horizontally [m] in ``sea``: surge and sway at
+    their peaks together, plus yaw at the head's lever arm (capped at the setting's largest value, 5 m)."""
+    lever = float(np.linalg.norm(p_top_base[:2]))
+    return min(5.0, float(np.hypot(sea.surge.amplitude, sea.sway.amplitude) + lever * np.sin(sea.yaw.amplitude)))
 
 
 def head_envelope_m(sea: SeaState, p_top_base: np.ndarray) -> float:
@@ -78,8 +92,12 @@ def loop_attempt(
     method: str,
     sink: SetpointSink | None = None,
     q_start: np.ndarray | None = None,
+    sea: SeaState | None = None,
 ) -> RunResult:
-    """The closed loop from rest at ``q_start`` (default: the observation pose)."""
+    """The closed loop from rest at ``q_start`` (default: the observation pose); with the ``sea``, a search
+    for a bollard not in view reaches as far as the sea can carry it (:func:`search_radius_m`)."""
+    if sea is not None:
+        loop = replace(loop, search_radius_m=search_radius_m(sea, app.cell.p_base_head_top))
     n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
     q0 = app.robot.q_observe if q_start is None else q_start
     result = run_loop(app, SimSource(world.lidar, loop, n_frames), loop, tracker, method, q0, sink)
@@ -149,10 +167,11 @@ def static_attempt(
 
 
 def judge_static(app: MooringPipeline, world: SimWorld, attempt: StaticAttempt) -> Judgement:
+    """The static plan judged where the arm was, following its samples with the site's lag."""
     return judge(
         app.robot,
         attempt.t,
-        attempt.q,
+        follow(app.config.controller.following, app.config.planning.dt_s, attempt.q),
         attempt.release_index,
         world.truth,
         app.config.planning.eye_radius_m,
@@ -162,17 +181,21 @@ def judge_static(app: MooringPipeline, world: SimWorld, attempt: StaticAttempt) 
 
 
 def judge_loop(app: MooringPipeline, result: RunResult) -> Judgement:
-    from mooring.cell.log import samples_t_q
+    """The loop's attempt judged where the arm was (not where it was commanded), the eye's tracking error
+    taken over the descent's samples."""
+    from mooring.cell.log import samples_q_actual, samples_t_q
 
     assert result.truth is not None
-    t, q = samples_t_q(result)
+    t, _ = samples_t_q(result)
+    descent = np.array([False] + [s.phase == "descend" for s in result.samples])
     return judge(
         app.robot,
         t,
-        q,
-        result.outcome.release_index if result.outcome.outcome == "placed" else result.outcome.release_index,
+        samples_q_actual(result),
+        result.outcome.release_index,
         result.truth,
         app.config.planning.eye_radius_m,
         app.geometry.head_radius_m,
         app.geometry.head_depth_m,
+        descent,
     )
