@@ -6,6 +6,7 @@ so an unwritable folder is found before the scan is read. :meth:`OutputFile.comm
 to that temporary file and renames it over the target: a reader sees the old file or the whole new one,
 never half of it (a full disk leaves the old file as it was). :meth:`OutputFile.discard` removes the
 temporary file; :class:`Outputs` does that for every file not committed when its ``with`` block ends.
+:func:`check_folder` does the same check for an output folder (``--out DIR``).
 """
 
 from __future__ import annotations
@@ -31,9 +32,53 @@ class OutputError(ValueError):
 
 
 def _first_existing(folder: Path) -> Path:
-    while not folder.exists() and folder != folder.parent:
+    """The nearest of ``folder`` and its ancestors that exists as a name (a dangling or looping link counts)."""
+    while not os.path.lexists(folder) and folder != folder.parent:
         folder = folder.parent
     return folder
+
+
+def _not_a_folder(folder: Path) -> str:
+    """Why the existing name ``folder`` cannot hold files."""
+    if folder.is_symlink() and not folder.exists():
+        return f"{folder} is a link that does not resolve (dangling, or a loop)"
+    return f"{folder} is a file, not a folder"
+
+
+def _can_make_folder_in(folder: Path) -> str | None:
+    """None if a folder can be made in the existing folder ``folder`` (tried: a temporary one is made and
+    removed), else the reason, lower case. A pseudo-filesystem (``/proc``, ``/sys``) takes no new folder
+    even from root, whom ``os.access`` always answers yes."""
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=folder, prefix=".probe-"))
+    except OSError as exc:
+        return (exc.strerror or str(exc)).lower()
+    return None
+
+
+def check_folder(option: str, path: Path) -> Path:
+    """``path`` checked as an output folder before any work: an existing folder that can be written, or
+    one that can be made (its first existing ancestor takes a new folder); :class:`OutputError` (one
+    sentence, naming ``option``) otherwise. Nothing is left behind; returns ``path``."""
+    try:
+        if str(path) == "":
+            raise OutputError(option, path, "is empty, not a folder")
+        if path.exists() and not path.is_dir():
+            raise OutputError(option, path, "is a file, not a folder")
+        folder = _first_existing(path)
+        if not folder.is_dir():
+            raise OutputError(option, path, f"cannot be made: {_not_a_folder(folder)}")
+        problem = _can_make_folder_in(folder)
+        if problem is not None:
+            where = "written" if folder == path else "made"
+            raise OutputError(option, path, f"cannot be {where}: no folder can be made in {folder} ({problem})")
+    except OSError as exc:  # ENAMETOOLONG, ELOOP, EACCES on stat
+        raise OutputError(option, path, f"cannot be used ({(exc.strerror or str(exc)).lower()})") from None
+    except ValueError as exc:  # an embedded NUL
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(option, clip(str(path)), "is not a usable path") from None
+    return path
 
 
 class OutputFile:
@@ -65,9 +110,13 @@ class OutputFile:
                 raise OutputError(self.option, path, "is a device, FIFO or socket, not a regular file")
         folder = _first_existing(path.parent)
         if not folder.is_dir():
-            raise OutputError(self.option, path, f"cannot be made: {folder} is a file, not a folder")
+            raise OutputError(self.option, path, f"cannot be made: {_not_a_folder(folder)}")
         if not os.access(folder, os.W_OK | os.X_OK):
             raise OutputError(self.option, path, f"cannot be written: the folder {folder} is not writable")
+        if folder != path.parent:  # the folders are made at commit: they must be possible now
+            problem = _can_make_folder_in(folder)
+            if problem is not None:
+                raise OutputError(self.option, path, f"cannot be made: no folder can be made in {folder} ({problem})")
         if folder == path.parent:  # the folder exists: open the temporary file now, a real test of writing
             try:
                 self._fd, self._tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name[:64]}.", suffix=".part")
@@ -79,7 +128,7 @@ class OutputFile:
         """Whether this output would overwrite ``other`` (an input, or another output)."""
         try:
             return self.path.resolve() == other.resolve() or (other.exists() and self.path.samefile(other))
-        except (OSError, ValueError):
+        except (OSError, ValueError, RuntimeError):  # RuntimeError: a symlink loop (Path.resolve, Python 3.11)
             return False
 
     def commit(self, content: str | bytes) -> Path:

@@ -10,3 +10,9 @@ def clip(text: str, limit: int = QUOTE_CHARS) -> str:
     if len(text) <= limit:
         return repr(text)
     return repr(text[:limit]) + f"... ({len(text)} characters)"
+
+
+def os_error(exc: OSError) -> str:
+    """An ``OSError`` as the end of a sentence: ``"FILE cannot be used (too many levels of symbolic links)"``."""
+    reason = (exc.strerror or str(exc)).lower()
+    return f"{exc.filename} cannot be used ({reason})" if exc.filename else reason

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from clikit.exits import ExitCode
+from clikit.quote import os_error
 
 _NUM = r"[-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?"
 _MOVE = re.compile(
@@ -163,14 +164,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--plan", type=Path, required=True, help="the JSON output of the same plan (--json)")
     args = ap.parse_args(argv)
     try:
-        module = parse_module(args.module.read_text())
         doc = json.loads(args.plan.read_text())
+        module = parse_module(args.module.read_text())
         t, q = np.array(doc["plan"]["t"], float), np.degrees(np.array(doc["plan"]["q"], float))
         robot_name = str(doc["robot"])
     except RecursionError:
         print(f"error: the plan {args.plan} is nested too deeply to be a plan.", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
-    except (OSError, ValueError, KeyError, TypeError, IndexError) as exc:
+    except OSError as exc:
+        print(f"error: {os_error(exc)}.", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+    except (ValueError, KeyError, TypeError, IndexError) as exc:
         print(f"error: cannot read the module or the plan: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
     import robots

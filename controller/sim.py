@@ -33,6 +33,7 @@ import numpy as np
 
 from clikit.exits import ExitCode
 from clikit.outputs import OutputError, OutputFile
+from clikit.quote import os_error
 from controller import egm_schema as egm
 from controller.config import parse_endpoint
 from controller.supervision import stats_ms
@@ -351,14 +352,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         faults = Faults(**{k: v for text in args.fault for k, v in parse_fault(text).items()})
         start = start_from(args)
         sim = ControllerSim(SimConfig(sensor=sensor, start_deg=start, max_s=args.max_s), faults)
-    except (RecursionError, ValueError, KeyError, OSError, TypeError) as exc:  # OutputError is a ValueError
+    except (RecursionError, ValueError, KeyError, OSError, TypeError, IndexError) as exc:  # OutputError: a ValueError
         if record is not None:
             record.discard()
-        deep = isinstance(exc, RecursionError)
-        print(
-            f"error: --start-json {args.start_json} is nested too deeply to be a plan." if deep else f"error: {exc}",
-            file=sys.stderr,
-        )
+        if isinstance(exc, RecursionError):
+            message = f"--start-json {args.start_json} is nested too deeply to be a plan"
+        elif isinstance(exc, OSError):
+            message = os_error(exc)
+        elif isinstance(exc, KeyError | TypeError | IndexError):
+            message = f"--start-json {args.start_json} is not a plan of mooring.plan --json (no plan.q or q_scan)"
+        else:
+            message = str(exc).rstrip(".")
+        print(f"error: {message}.", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
     print(
         f"sim      EGM controller on {sim.sock.getsockname()[0]}:{sim.sock.getsockname()[1]} -> sensor "

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from clikit.exits import ExitCode
+from clikit.outputs import check_folder
 from mooring.joints_csv import JOINTS_FILE, write_joints_csv
 from perception.model import BollardModel
 from perception.scan import Scan
@@ -170,6 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             j = int(outside[0])
             raise SceneInputError(f"--joints: joint {robot.joint_names[j]} = {q[j]:.4f} rad is outside its limits")
         site = load_config(args.config)
+        check_folder("--out", Path(args.out))
         model = load_bollard_model(site.perception.bollard)  # the scaled CAD the detector also uses
         sim = SimConfig(range_sigma_m=float(args.noise))
         scene = simulate_cell_scan(robot, cell, model, q, offset, np.radians(args.yaw), sim, args.seed)

@@ -21,6 +21,7 @@ import numpy as np
 
 from configkit.resources import resolve
 from perception.config import PerceptionConfig
+from perception.errors import PerceptionError
 from perception.io import read_pcd
 from perception.pipeline import BollardPerception
 from perception.scan import Scan
@@ -58,11 +59,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     reads = []
-    for _ in range(max(5, args.repeat // 5)):
-        t = time.perf_counter()
-        scan = read_pcd(args.scan)
-        reads.append(1e3 * (time.perf_counter() - t))
-    bp = BollardPerception.from_config(config, calibration=args.calibration)
+    try:  # the scan and the MFCM template: a bad one is refused, exit 2, before any timing
+        for _ in range(max(5, args.repeat // 5)):
+            t = time.perf_counter()
+            scan = read_pcd(args.scan)
+            reads.append(1e3 * (time.perf_counter() - t))
+        bp = BollardPerception.from_config(config, calibration=args.calibration)
+    except PerceptionError as exc:  # InputFileError (the scan, the template), a bad model
+        print(f"error: {str(exc).rstrip('.')}.", file=sys.stderr)
+        return 2
     print(
         f"scan {args.scan} ({scan.height}x{scan.width}, {int(scan.valid.sum())} returns), "
         f"{args.repeat} repetitions, seed {config.bollard.seed}, times in ms"

@@ -17,12 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from clikit.outputs import OutputError, OutputFile
 from configkit import ConfigError
 from perception.config import PerceptionConfig
 from perception.detect import PreparedTemplate, detect
+from perception.errors import PerceptionError, TemplateError
 from perception.model import load_bollard_model
 from perception.scan import Scan
-from perception.template import cad_template, calibration_template, save_template
+from perception.template import cad_template, calibration_template, template_bytes
 
 
 def scale_profile(scan: Scan, config: PerceptionConfig, scales: np.ndarray) -> np.ndarray:
@@ -62,20 +64,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, help="write the MFCM template here (.npz)")
     ap.add_argument("--estimate-scale", action="store_true", help="estimate the bollard's scale and print it")
     args = ap.parse_args(argv)
-    try:
+    out: OutputFile | None = None
+    try:  # the configuration, the output path and the scan, before any work
         config = PerceptionConfig.from_toml(args.config) if args.config else PerceptionConfig()
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        out = OutputFile("--out", args.out) if args.out else None
+        scan = read_pcd(args.scan)
+    except (ConfigError, OutputError, PerceptionError) as exc:  # PerceptionError: the scan (InputFileError)
+        if out is not None:
+            out.discard()
+        print(f"error: {str(exc).rstrip('.')}.", file=sys.stderr)
         return 2
-    scan = read_pcd(args.scan)
     if args.estimate_scale:
         s = estimate_scale(scan, config)
         print(f"estimated bollard scale: {s:.3f} (configured: {config.bollard.scale:.3f})")
-    if args.out:
-        model = load_bollard_model(config.bollard)
-        cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m)
-        tpl = calibration_template(scan, cad, config)
-        save_template(args.out, tpl)
+    if out is not None:
+        try:
+            model = load_bollard_model(config.bollard)
+            cad = PreparedTemplate(cad_template(model, config), config.icp.coarse_template_voxel_m)
+            tpl = calibration_template(scan, cad, config)
+            out.commit(template_bytes(tpl))
+        except (OutputError, PerceptionError) as exc:  # no bollard to take the template from; a full disk
+            out.discard()
+            print(f"error: {str(exc).rstrip('.')}.", file=sys.stderr)
+            return 3 if isinstance(exc, TemplateError) else 2
         visible = np.array(tpl.meta["visible_top_centroid_m"])
         print(
             f"wrote {args.out}: {len(tpl.points)} points, {int(tpl.top_mask.sum())} on the top; reported point "

@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from clikit.outputs import check_folder
+from clikit.quote import os_error
 from configkit.resources import resolve
 from perception.config import PerceptionConfig
 from perception.evaluation.analysis import (
@@ -72,6 +74,8 @@ def evaluate(
     """
     cfg = config or EvaluationConfig()
     out_dir = Path(out_dir)
+    labels = read_reference(reference) if reference is not None else None  # read first: refused before any work
+    T_calib = read_poses(poses) if poses is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = sorted((Path(p) for p in scans), key=scan_id)
     factory = detector_factory or PipelineFactory(config=perception_config, calibration=calibration)
@@ -86,8 +90,6 @@ def evaluate(
         seeds=cfg.seeds,
         scheduler=scheduler,
     )
-    labels = read_reference(reference) if reference is not None else None
-    T_calib = read_poses(poses) if poses is not None else None
     if labels is not None:
         results = with_true_errors(results, labels)
     write_results_csv(out_dir / "results.csv", results)
@@ -193,7 +195,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _refuse(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
+    print(f"error: {message.rstrip('.')}.", file=sys.stderr)
     return 2
 
 
@@ -224,7 +226,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cfg = _cli_config(args)
         scans = list_scans(args.scans_dir)
-    except (OSError, ValueError, EvaluationError, ClusterError) as exc:
+        check_folder("--out", args.out)  # before the detections: a folder that can be made
+    except OSError as exc:
+        return _refuse(os_error(exc))
+    except (ValueError, EvaluationError, ClusterError) as exc:  # OutputError is a ValueError
         return _refuse(str(exc))
     calibration = args.calibration or default_calibration(args.scans_dir, cfg)
     try:
@@ -241,7 +246,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             command="python -m perception.evaluate "
             + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
         )
-    except (OSError, EvaluationError, ClusterError) as exc:  # ClusterError: an unreachable --scheduler
+    except OSError as exc:  # a --reference or --poses file that cannot be read
+        return _refuse(os_error(exc))
+    except (EvaluationError, ClusterError) as exc:  # ClusterError: an unreachable --scheduler
         return _refuse(str(exc))
     for m in cfg.methods:
         runs = summary[m]["seeds"]["all_runs"]

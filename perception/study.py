@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from clikit.outputs import check_folder
 from perception.bollards import BOLLARD_TYPES, type_config
 from perception.config import PerceptionConfig, SensorConfig
 from perception.errors import PerceptionError
@@ -574,13 +575,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.workers is not None and args.workers < 1:
             raise StudyError("workers", args.workers, "must be at least 1")
         base = PerceptionConfig.from_toml(args.config) if args.config is not None else None
+        check_folder("--out", Path(args.out))  # before hours of work: a folder that can be made
         t0 = time.perf_counter()
         runs = run_study(grid, scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress, base=base)
-    except ValueError as exc:  # StudyError, unparsable numbers, a bad --config (ConfigError)
-        print(f"perception.study: {exc}", file=sys.stderr)
+    except ValueError as exc:  # StudyError, unparsable numbers, a bad --config (ConfigError), --out (OutputError)
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     except ClusterError as exc:
-        print(f"perception.study: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     wall = time.perf_counter() - t0
     out = Path(args.out)

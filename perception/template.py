@@ -6,6 +6,7 @@ surface the bollard stands on), so a detection's pose ``T_lidar_bollard`` means 
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import zipfile
@@ -69,8 +70,15 @@ def save_template(path: str | Path, template: Template) -> Path:
     """Write a template to a small ``.npz`` file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(template_bytes(template))
+    return path
+
+
+def template_bytes(template: Template) -> bytes:
+    """A template as the bytes of its ``.npz`` file (for an atomic writer)."""
+    buffer = io.BytesIO()
     np.savez_compressed(
-        path,
+        buffer,
         format=TEMPLATE_FORMAT,
         points=template.points.astype(np.float32),
         normals=template.normals.astype(np.float32),
@@ -82,7 +90,7 @@ def save_template(path: str | Path, template: Template) -> Path:
         source=template.source,
         meta=json.dumps(template.meta),
     )
-    return path
+    return buffer.getvalue()
 
 
 def load_template(path: str | Path) -> Template:

@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
+from clikit.outputs import check_folder
 from robots.robot import Robot
 from robots.tool_bodies import GRIPPER_LINK
 
@@ -265,6 +266,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.out is None and not args.sync_urdf:
         ap.error("give --out DIR and/or --sync-urdf")
     try:
+        if args.out is not None:
+            check_folder("--out", args.out)
         robot = robots.load(args.robot, args.config)
         if args.sync_urdf:
             if robots.ROBOTS_DIR not in robot.urdf_path.parents:

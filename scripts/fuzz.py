@@ -1,6 +1,10 @@
-"""A seeded fuzz campaign against ``python -m mooring.plan``: mutated PCDs, arguments and configurations.
+"""A seeded fuzz campaign against ``python -m mooring.plan``: mutated PCDs, arguments and configurations;
+and against every command line of the stack, three classes of malformed input (family ``malformed``): a
+path that cannot be resolved (symlink loops), an output under a pseudo-filesystem where no folder can be
+made (``/proc``, ``/sys``), and a configuration or JSON document nested deeper than a parser's recursion.
 
-Every case runs as its own subprocess of ``python -m mooring.plan`` (in a fresh folder, with a timeout);
+Every case runs as its own subprocess of ``python -m mooring.plan`` (or of its own command line, ``Case.module``;
+in a fresh folder, with a timeout);
 its peak memory and CPU time come from GNU ``/usr/bin/time`` (``ru_maxrss`` of that one run), its wall
 time from the clock.
 A case fails the campaign if it tracebacks, hangs (killed at the timeout), exits outside {0, 2, 3, 4}
@@ -56,7 +60,7 @@ KEYWORDS = ["VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VI
 
 @dataclass
 class Case:
-    """One run: ``argv`` after ``-m mooring.plan``; ``files`` made in the case's folder first (bytes, or a
+    """One run: ``argv`` after ``-m module``; ``files`` made in the case's folder first (bytes, or a
     callable making the file); ``expect`` the exit codes allowed; ``early``: refuses before planning."""
 
     name: str
@@ -66,6 +70,7 @@ class Case:
     expect: frozenset[int] = OK_CODES
     early: bool = True
     sigint_after_s: float | None = None
+    module: str = "mooring.plan"
 
 
 @dataclass
@@ -515,6 +520,150 @@ def config_cases(rng: random.Random, n_random: int) -> list[Case]:
     return cases
 
 
+# ------------------------------------------------------------------------------ malformed-input classes
+# Three classes of input that once gave tracebacks, each a generator of cases over every command line that
+# takes such an input: every case must exit 2 with one "error: ..." line and write nothing.
+
+# (module, argv with {IN} for an input file, or {OUT} for an output path, or {CFG} for a configuration)
+INPUT_USES: list[tuple[str, list[str]]] = [
+    ("mooring.plan", ["{IN}", "-q"]),
+    ("mooring.plan", [str(SCAN), "--config", "{IN}", "-q"]),
+    ("mooring.cell", ["--source", "sim", "--config", "{IN}"]),
+    ("mooring.cell", ["--source", "sim", "--motion", "{IN}"]),
+    ("mooring.cell.view", ["{IN}", "--html", "page.html"]),
+    ("mooring.scene", ["--robot", "ur10", "--config", "{IN}", "--out", "scene"]),
+    ("perception.bench", ["{IN}", "--repeat", "1"]),
+    ("perception.calibrate", ["{IN}"]),
+    ("perception.evaluate", [str(SCAN.parent), "--reference", "{IN}", "--out", "eval", "--no-progress"]),
+    ("controller.rapid_read", ["{IN}", "--plan", "{IN}"]),
+    ("controller.sim", ["--sensor", "1", "--start-json", "{IN}", "--max-s", "0.1"]),
+    ("robots.export", ["--robot", "ur10", "--config", "{IN}", "--out", "export"]),
+]
+OUTPUT_USES: list[tuple[str, list[str]]] = [
+    ("mooring.plan", [str(SCAN), "--json", "{OUT}", "-q"]),
+    ("mooring.plan", [str(SCAN), "--csv", "{OUT}", "--json", "ok.json", "-q"]),
+    ("mooring.plan", [str(SCAN), "--html", "{OUT}", "-q"]),
+    ("mooring.plan", [str(SCAN), "--rapid", "{OUT}", "-q"]),
+    ("mooring.cell", ["--source", "sim", "--json", "{OUT}"]),
+    ("mooring.cell", ["--source", "sim", "--html", "{OUT}"]),
+    ("mooring.cell.study", ["--seeds", "1", "--out", "{OUT}"]),
+    ("mooring.scene", ["--robot", "ur10", "--out", "{OUT}"]),
+    ("perception.evaluate", [str(SCAN.parent), "--out", "{OUT}", "--no-progress"]),
+    ("perception.calibrate", [str(SCAN), "--out", "{OUT}"]),
+    ("perception.study", ["--distances", "2", "--repeats", "1", "--out", "{OUT}", "--no-progress"]),
+    ("controller.sim", ["--sensor", "1", "--start", "deg:0,0,0,0,0,0", "--record", "{OUT}", "--max-s", "0.1"]),
+    ("robots.export", ["--robot", "ur10", "--out", "{OUT}"]),
+]
+CONFIG_USES: list[tuple[str, list[str]]] = [
+    ("mooring.plan", [str(SCAN), "--config", "{CFG}", "-q"]),
+    ("mooring.cell", ["--source", "sim", "--config", "{CFG}"]),
+    ("mooring.cell.study", ["--seeds", "1", "--config", "{CFG}", "--out", "study"]),
+    ("mooring.scene", ["--robot", "ur10", "--config", "{CFG}", "--out", "scene"]),
+    ("perception.bench", [str(SCAN), "--config", "{CFG}"]),
+    ("perception.calibrate", [str(SCAN), "--config", "{CFG}"]),
+    ("perception.evaluate", [str(SCAN.parent), "--config", "{CFG}", "--out", "eval", "--no-progress"]),
+    ("perception.evaluate", [str(SCAN.parent), "--eval-config", "{CFG}", "--out", "eval", "--no-progress"]),
+    ("perception.study", ["--config", "{CFG}", "--out", "study", "--no-progress"]),
+    ("robots.export", ["--robot", "ur10", "--config", "{CFG}", "--out", "export"]),
+]
+JSON_USES: list[tuple[str, list[str]]] = [
+    ("mooring.cell.view", ["{IN}", "--html", "page.html"]),
+    ("controller.rapid_read", [str(REPO / "controller" / "robotware" / "MooringEGM.mod"), "--plan", "{IN}"]),
+    ("controller.sim", ["--sensor", "1", "--start-json", "{IN}", "--max-s", "0.1"]),
+]
+PSEUDO_ROOTS = ["/proc", "/proc/self", "/proc/sys", "/proc/1", "/sys", "/sys/kernel", "/sys/class", "/sys/fs"]
+
+
+def _fill(argv: list[str], **values: str) -> list[str]:
+    return [a.format(**values) if "{" in a else a for a in argv]
+
+
+def unresolvable_path_cases(rng: random.Random) -> list[Case]:
+    """An input that cannot be resolved: a link to itself, a two-link cycle, a loop as a folder on the way
+    (``loop/x``), a link into a loop; each kind for every command line that reads an input file."""
+    bad = frozenset({2})
+
+    def self_loop(path: Path) -> None:
+        path.symlink_to(path.name)
+
+    def cycle(path: Path) -> None:  # path -> path.b -> path
+        (path.parent / f"{path.name}.b").symlink_to(path.name)
+        path.symlink_to(f"{path.name}.b")
+
+    def into_loop(path: Path) -> None:  # path -> a link that points at itself
+        (path.parent / "loop").symlink_to("loop")
+        path.symlink_to("loop")
+
+    kinds: list[tuple[str, Callable[[Path], object], str]] = [
+        ("self", self_loop, "in"), ("cycle", cycle, "in"), ("into-loop", into_loop, "in"),
+        ("loop-folder", self_loop, "loop/in"),
+    ]  # fmt: skip
+    cases = []
+    for k, (module, argv) in enumerate(INPUT_USES):
+        for name, make, target in rng.sample(kinds, 3):
+            files = {"loop" if target == "loop/in" else "in": make}
+            cases.append(Case(f"loop-{name}-{module}-{k}", "malformed", _fill(argv, IN=target), files, bad, True,
+                              module=module))  # fmt: skip
+    return cases
+
+
+def pseudo_filesystem_output_cases(rng: random.Random) -> list[Case]:
+    """An output under a pseudo-filesystem where no folder can be made: ``/proc/...``, ``/sys/...`` (a
+    missing folder or two below a random root, or a file right in it), for every option that writes."""
+    bad = frozenset({2})
+    cases = []
+    for k, (module, argv) in enumerate(OUTPUT_USES):
+        for j in range(3):
+            root = rng.choice(PSEUDO_ROOTS)
+            depth = rng.choice([0, 1, 1, 2]) if j else 1
+            folders = [f"fuzz{rng.randrange(10**6)}" for _ in range(depth)]
+            out = "/".join([root, *folders, rng.choice(["out.json", "plan.csv", "page.html", "x.mod", "out"])])
+            cases.append(Case(f"pseudo-fs-{module}-{k}-{j}", "malformed", _fill(argv, OUT=out), {}, bad, True,
+                              module=module))  # fmt: skip
+    return cases
+
+
+def _nested(rng: random.Random, depth: int, kind: str) -> str:
+    """A TOML or JSON value nested ``depth`` deep: arrays, inline tables/objects, or both alternating."""
+    if kind == "array":
+        return "[" * depth + "1" + "]" * depth
+    if kind == "toml-table":
+        return "{a = " * depth + "1" + "}" * depth
+    if kind == "json-object":
+        return '{"a": ' * depth + "1" + "}" * depth
+    opens = [rng.choice(["[", "{a = "]) for _ in range(depth)]
+    return "".join(opens) + "1" + "".join("]" if o == "[" else "}" for o in reversed(opens))
+
+
+def deep_nesting_cases(rng: random.Random) -> list[Case]:
+    """A configuration (TOML) or a JSON document nested deeper than the parser's recursion (a few hundred
+    to tens of thousands of levels), as a known key's value, an unknown key's or inside a table."""
+    bad = frozenset({2})
+    cases = []
+    for k, (module, argv) in enumerate(CONFIG_USES):
+        for j in range(3):
+            depth = rng.choice([600, 1500, 5000, 40_000])
+            value = _nested(rng, depth, rng.choice(["array", "toml-table", "mixed"]))
+            where = rng.choice([f"[planning]\ncollision_padding_m = {value}\n", f"deep = {value}\n",
+                                f"[app]\nrobot = {value}\n"])  # fmt: skip
+            files = {"deep.toml": where.encode()}
+            cases.append(Case(f"deep-toml-{module}-{k}-{j}-{depth}", "malformed", _fill(argv, CFG="deep.toml"), files,
+                              bad, True, module=module))  # fmt: skip
+    for k, (module, argv) in enumerate(JSON_USES):
+        for j in range(3):
+            depth = rng.choice([1500, 5000, 100_000])
+            kind = rng.choice(["array", "json-object"])
+            files = {"deep.json": _nested(rng, depth, kind).encode()}
+            cases.append(Case(f"deep-json-{module}-{k}-{j}-{depth}", "malformed", _fill(argv, IN="deep.json"), files,
+                              bad, True, module=module))  # fmt: skip
+    return cases
+
+
+def malformed_cases(rng: random.Random) -> list[Case]:
+    """The three classes, over every command line that takes such an input."""
+    return unresolvable_path_cases(rng) + pseudo_filesystem_output_cases(rng) + deep_nesting_cases(rng)
+
+
 # --------------------------------------------------------------------------------------------- the runner
 
 
@@ -540,7 +689,7 @@ def run_case(case: Case, python: str = sys.executable) -> Outcome:
         before = {p.name for p in folder.iterdir()}
         env = dict(os.environ, PYTHONPATH=str(REPO))
         usage = folder / ".usage"
-        cmd = [TIME, "-f", "%M %U %S", "-o", str(usage), python, "-m", "mooring.plan", *case.argv]
+        cmd = [TIME, "-f", "%M %U %S", "-o", str(usage), python, "-m", case.module, *case.argv]
         with (folder / ".stderr").open("wb") as err, open(os.devnull, "wb") as out:
             t0 = time.perf_counter()
             proc = subprocess.Popen(cmd, cwd=folder, stdout=out, stderr=err, env=env, stdin=subprocess.DEVNULL,
@@ -619,7 +768,8 @@ def run_cases(cases: list[Case], jobs: int = 2, progress: bool = False) -> list[
 def all_cases(seed: int, n_pcd: int = 300, n_args: int = 100, n_config: int = 60) -> list[Case]:
     rng = random.Random(seed)
     bases = _bases()
-    return pcd_cases(rng, bases, n_pcd) + argument_cases(rng, n_args) + config_cases(rng, n_config)
+    cases = pcd_cases(rng, bases, n_pcd) + argument_cases(rng, n_args) + config_cases(rng, n_config)
+    return cases + malformed_cases(rng)
 
 
 def summarise(outcomes: list[Outcome], seconds: float) -> tuple[str, int]:
@@ -654,7 +804,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("-j", "--jobs", type=int, default=2, help="cases run at once (default 2)")
     ap.add_argument("--subset", type=int, help="run a seeded sample of this many early-refusal cases")
-    ap.add_argument("--family", choices=("pcd", "args", "config"), help="only this family")
+    ap.add_argument("--family", choices=("pcd", "args", "config", "malformed"), help="only this family")
     ap.add_argument("-k", help="only cases whose name contains this")
     args = ap.parse_args(argv)
     cases = all_cases(args.seed)

@@ -66,16 +66,16 @@ def main(argv: list[str] | None = None, *, on_egm_bound: Callable[[tuple[str, in
     except PreviewError as exc:
         from mooring.cell.view import preview_failure
 
-        print(f"mooring.cell: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return preview_failure(exc)
     except _Refusal as exc:
-        print(f"mooring.cell: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
     except _LinkUnavailable as exc:
-        print(f"mooring.cell: the controller link failed: {exc}", file=sys.stderr)
+        print(f"error: the controller link failed: {exc}", file=sys.stderr)
         return int(ExitCode.LINK_FAILED)
     except (CellError, RobotError, ValueError, OSError) as exc:  # RobotError: --robot/--cell not loadable
-        print(f"mooring.cell: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
 
 
@@ -172,13 +172,13 @@ def _run(
     if live is not None:
         print(_egm_line(live.report))
         if not live.report.ok:
-            print(f"mooring.cell: the controller link failed: {live.report.reason}", file=sys.stderr)
+            print(f"error: the controller link failed: {live.report.reason}", file=sys.stderr)
             return int(ExitCode.LINK_FAILED)
     if log["outcome"] == "placed":
         return int(ExitCode.OK)
     if found == 0:
         return int(ExitCode.NOT_FOUND)
-    print(f"mooring.cell: aborted: {log['reason']}", file=sys.stderr)
+    print(f"error: aborted: {log['reason']}", file=sys.stderr)
     return int(ExitCode.NO_PLAN)
 
 

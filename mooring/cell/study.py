@@ -224,34 +224,34 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     for s in args.sea_states:
         if s not in SEA_STATES:
-            print(f"mooring.cell.study: sea state {s!r} is not one of {', '.join(SEA_STATES)}.", file=sys.stderr)
+            print(f"error: sea state {s!r} is not one of {', '.join(SEA_STATES)}.", file=sys.stderr)
             return 2
     if args.seeds < 1:
-        print("mooring.cell.study: --seeds must be at least 1.", file=sys.stderr)
+        print("error: --seeds must be at least 1.", file=sys.stderr)
         return 2
     if args.workers < 1:
-        print("mooring.cell.study: --workers must be at least 1.", file=sys.stderr)
+        print("error: --workers must be at least 1.", file=sys.stderr)
         return 2
     if args.method not in ("mfcm", "3dfm"):
-        print(f"mooring.cell.study: --method {args.method!r} is not mfcm or 3dfm.", file=sys.stderr)
+        print(f"error: --method {args.method!r} is not mfcm or 3dfm.", file=sys.stderr)
         return 2
     try:  # the site file is read (and refused) here, before any attempt
         _app(args.config)
     except ConfigFileError as exc:
-        print(f"mooring.cell.study: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
     if out.exists() and not out.is_dir():
-        print(f"mooring.cell.study: --out {out} is a file, not a folder.", file=sys.stderr)
+        print(f"error: --out {out} is a file, not a folder.", file=sys.stderr)
         return 2
     try:  # the output files are checked before hours of runs, and written whole or not at all
         out.mkdir(parents=True, exist_ok=True)  # made now: the temporary files are then opened in it now
         outputs = Outputs({f"--out's {n}": out / n for n in ("results.csv", "summary.json", "study.png")})
     except OutputError as exc:
-        print(f"mooring.cell.study: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"mooring.cell.study: --out {out} cannot be made ({(exc.strerror or str(exc)).lower()})", file=sys.stderr)
+        print(f"error: --out {out} cannot be made ({(exc.strerror or str(exc)).lower()})", file=sys.stderr)
         return 2
     jobs = [
         (s, k, args.method, s == "moderate" and k == 0, args.config) for s in args.sea_states for k in range(args.seeds)
@@ -260,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
         try:  # the perception study's path: local processes, or the tasks on a Dask cluster
             results = map_tasks(_job, jobs, scheduler=args.scheduler, workers=args.workers, desc="attempts")
         except ClusterError as exc:
-            print(f"mooring.cell.study: {exc}", file=sys.stderr)
+            print(f"error: {exc}", file=sys.stderr)
             return 2
         rows = [r for rs, _ in results for r in rs]
         paths: dict[str, Any] = next((pth for _, pth in results if pth), {})

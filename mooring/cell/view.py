@@ -34,6 +34,8 @@ def read_log(path: Path) -> Any:
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         where = f" (line {exc.lineno}, column {exc.colno})" if isinstance(exc, json.JSONDecodeError) else ""
         raise ValueError(f"log {path} is not JSON{where}.") from None
+    except RecursionError:  # arrays or objects nested thousands deep: the decoder recurses once per level
+        raise ValueError(f"log {path} nests its values too deeply to be a mooring.cell log.") from None
 
 
 def output_path(option: str, text: str | None) -> Path | None:
@@ -60,11 +62,11 @@ def show(log: Any, app: MooringPipeline, html: OutputFile | None, live: bool) ->
     cfg = app.config.preview
     print(f"preview  {status_line(run, app.robot, app.cell)}")
     if html is not None:
-        page, _ = render_cell_html(run, app.robot, app.cell, cfg)
+        page, _ = render_cell_html(run, app.robot, app.cell, cfg, bollard=app.perception.model)
         print(f"preview  written to {html.commit(page)}")
     if live:
         with LoopbackViewer(cfg.server) as viewer:
-            build_cell_scene(viewer.vis, run, app.robot, app.cell, cfg)
+            build_cell_scene(viewer.vis, run, app.robot, app.cell, cfg, bollard=app.perception.model)
             print(f"preview  {viewer.url}  (Ctrl-C to stop)", flush=True)
             viewer.wait()
 
@@ -100,13 +102,13 @@ def main(argv: list[str] | None = None) -> int:
             app = MooringPipeline.from_config(args.config, robot=args.robot, cell=args.cell)
             show(log, app, outputs.get("--html"), live=args.html is None or args.preview)
     except PreviewError as exc:
-        print(f"mooring.cell.view: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return preview_failure(exc)
     except (ConfigFileError, RobotError, ValueError, OSError) as exc:
-        print(f"mooring.cell.view: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return int(ExitCode.BAD_INPUT)
     except KeyboardInterrupt:
-        print("mooring.cell.view: interrupted (Ctrl-C)", file=sys.stderr)
+        print("error: interrupted (Ctrl-C)", file=sys.stderr)
         return int(ExitCode.INTERRUPTED)
     return int(ExitCode.OK)
 

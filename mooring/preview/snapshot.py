@@ -14,6 +14,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from clikit.exits import ExitCode
+from clikit.outputs import OutputFile
+from clikit.quote import os_error
 from mooring.preview.config import SnapshotConfig
 from mooring.preview.errors import SnapshotError
 from mooring.preview.paths import STILL_FRAGMENT
@@ -63,10 +66,19 @@ def main(argv: list[str] | None = None) -> int:
         "--played-ms", type=int, default=None, help="let the animation play this long [ms] (default: the first frame)"
     )
     args = parser.parse_args(argv)
-    width, height = (int(v) for v in args.size.lower().split("x"))
-    try:
+    try:  # the arguments and the image's path, before the browser starts
+        width, height = (int(v) for v in args.size.lower().split("x"))
         budget = {} if args.played_ms is None else {"virtual_time_budget_ms": args.played_ms}
         cfg = SnapshotConfig(width_px=width, height_px=height, **budget)
+        OutputFile("png", args.png).discard()  # checked only: the browser writes the image itself
+        Path(args.html).resolve(strict=True)
+    except OSError as exc:
+        print(f"error: {os_error(exc)}.", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+    except (ValueError, RuntimeError) as exc:  # --size, ConfigError, OutputError; RuntimeError: a symlink loop
+        print(f"error: {str(exc).rstrip('.')}.", file=sys.stderr)
+        return int(ExitCode.BAD_INPUT)
+    try:
         print(screenshot(args.html, args.png, cfg, still=args.played_ms is None))
     except SnapshotError as err:
         print(f"error: {err}", file=sys.stderr)
