@@ -22,7 +22,7 @@ from mooring.cell import view
 from mooring.cell.__main__ import main as cell_main
 from mooring.preview import PreviewConfig, paths
 from mooring.preview.cellrun import LogError, check_robot, parse_log
-from mooring.preview.cellscene import BOLLARD, build_cell_scene, status_line
+from mooring.preview.cellscene import BOLLARD, BOLLARD_HEAD, BOLLARD_MODEL, build_cell_scene, status_line
 from robots.batch_fk import frame_transforms
 from robots.cell import load_cell
 from tests.test_cell_cli import _write_pcd_recording, frames  # noqa: F401 (frames: the recording's fixture)
@@ -92,6 +92,7 @@ def test_the_run_wrote_its_log_with_the_robot_and_its_page(run_files, doc) -> No
     assert "<title>Mooring preview: closed loop, placed</title>" in page
     assert 'id="preview-status"' in page and "eye-to-axis miss at release" in page and "placed" in page
     assert 'id="preview-autoplay"' in page  # plays once on open
+    assert "bollard (its CAD model) at the true pose" in page  # the CLI draws the configured bollard whole
     assert not list(run_files[1].parent.glob(".*.part")), "no temporary file is left behind"
 
 
@@ -150,6 +151,60 @@ def test_the_bollard_node_moves_as_the_truth(drawn, doc) -> None:
     )
 
 
+@pytest.fixture(scope="module")
+def model() -> Any:
+    """The configured bollard's scaled CAD model (the one the run's detector used)."""
+    from mooring.config import load_config
+    from perception.model import load_bollard_model
+
+    return load_bollard_model(load_config().perception.bollard)
+
+
+def _mesh(rec: Any, path: str) -> np.ndarray:
+    geometry = rec.last("set_object", path)["object"]["geometries"][0]
+    return np.frombuffer(geometry["data"]["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
+
+
+def test_the_bollard_is_drawn_whole_from_its_cad_model(doc, robot, model) -> None:
+    """Head, post and base from the scaled CAD mesh, hung below the moving node's origin (the head top on
+    the axis): not a floating head."""
+    vis, rec = recording_visualizer()
+    summary = build_cell_scene(vis, parse_log(doc), robot, load_cell(), bollard=model, autoplay=False)
+    assert BOLLARD_MODEL in summary.nodes and BOLLARD_HEAD not in summary.nodes
+    v = _mesh(rec, "/meshcat/" + BOLLARD_MODEL)
+    assert len(v) == len(model.vertices) and doc["head_radius_m"] == pytest.approx(model.head_radius_m)
+    assert v[:, 2].max() == pytest.approx(0.0, abs=1e-5)  # the head's highest point at the node's origin
+    assert v[:, 2].min() == pytest.approx(-model.height_m, abs=1e-5)  # down to the base's bottom, on the quay
+    r_axis = np.linalg.norm(v[:, :2], axis=1)  # about the axis (the node's z)
+    head = v[:, 2] >= -model.head_depth_m - 1e-5
+    assert r_axis[head].max() == pytest.approx(model.head_radius_m, abs=1e-5)  # the head about the eye's axis
+    faces = np.asarray(model.faces)
+    z_lo, z_hi = v[faces, 2].min(axis=1), v[faces, 2].max(axis=1)
+    levels = np.linspace(-model.height_m, 0.0, 200)
+    assert all(((z_lo <= z) & (z_hi >= z)).any() for z in levels)  # no gap from the base to the top
+    z_post = -0.5 * (model.head_depth_m + model.height_m)  # halfway down the post, below the head
+    a, b = v[faces].reshape(-1, 3), v[np.roll(faces, 1, axis=1)].reshape(-1, 3)  # every face's edges
+    cuts = (a[:, 2] - z_post) * (b[:, 2] - z_post) < 0
+    w = (z_post - a[cuts, 2]) / (b[cuts, 2] - a[cuts, 2])
+    section = a[cuts] + w[:, None] * (b[cuts] - a[cuts])  # the mesh's cross-section at that height
+    w_post = np.ptp(section[:, :2], axis=0).max()  # the post's width (it leans: not centred on the axis)
+    assert 0.05 < w_post < 0.8 * 2.0 * model.head_radius_m  # a post, narrower than the head
+    base = v[:, 2] < -0.95 * model.height_m
+    assert base.any() and np.ptp(v[base, :2], axis=0).max() > w_post  # and a base plate wider than the post
+    clip = _clips(rec)["/meshcat/" + BOLLARD]  # the mesh rides on the node that follows the truth
+    np.testing.assert_allclose(_track(clip, ".position")[0], doc["bollard_true"]["p_top_base"][0], atol=1e-9)
+
+
+def test_a_log_of_another_bollard_is_refused_not_drawn_wrong(doc, robot, model) -> None:
+    import dataclasses
+
+    bigger = dataclasses.replace(model, head_radius_m=model.head_radius_m + 0.01)
+    vis, _ = recording_visualizer()
+    with pytest.raises(LogError) as err:
+        build_cell_scene(vis, parse_log(doc), robot, load_cell(), bollard=bigger)
+    assert err.value.key == "head_radius_m" and "another bollard" in str(err.value)
+
+
 def test_the_tracker_estimates_and_measurements_are_drawn(drawn, doc) -> None:
     _, rec = drawn
     found = [f for f in doc["frames"] if f["estimate_p_top_base"] is not None]
@@ -167,7 +222,7 @@ def test_a_recorded_run_writes_its_page_with_the_estimated_head(tmp_path, frames
     assert cell_main(["--source", str(folder), "--method", "3dfm", "--html", str(page)]) == 4  # aborted: it ends blind
     text = page.read_text()
     assert "ABORTED: no accepted measurement" in text and "miss unknown" in text
-    assert "bollard head at the tracker&#x27;s estimate" in text
+    assert "bollard (its CAD model) at the tracker&#x27;s estimate" in text
 
 
 def test_a_recorded_log_without_truth_draws_the_estimates(doc, robot) -> None:

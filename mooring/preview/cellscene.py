@@ -3,8 +3,9 @@
 Everything is in the arm's base frame, which moves with the ship. One Meshcat animation at the preview's
 ``fps`` (the 4 ms samples resampled): the arm along its commanded joints; the rope's eye (a ring of the
 eye's inner radius) at ``tool0 · T_tool0_eye`` until the release sample, then left where it was on the
-head, riding with it; the bollard's head (a cylinder of the head's radius and depth below its top, on its
-axis) at the true pose (simulator) or, without a truth, at the tracker's estimates; the quay carried along
+head, riding with it; the whole bollard (the scaled CAD mesh the detector uses: head, post and base; given
+no model, only a cylinder of the head's radius and depth below its top) on its axis at the true pose
+(simulator) or, without a truth, at the tracker's estimates; the quay carried along
 with the head (the ship's motion seen from the base). Drawn once: the eye's path, the tracker's estimates
 and the measurements (each frame's, where the bollard was found), the base frame. The camera is framed as
 :func:`mooring.preview.scene.build_scene` frames a plan's preview.
@@ -17,10 +18,11 @@ import meshcat.geometry as mg
 import numpy as np
 
 from mooring.cell.evaluate import Judgement, judge_eye
+from mooring.pipeline import axis_top_bollard
 from mooring.preview import paths
 from mooring.preview.arm import ArmView, resample
 from mooring.preview.camera import apply_camera, frame_points
-from mooring.preview.cellrun import CellRun, check_robot
+from mooring.preview.cellrun import CellRun, LogError, check_robot
 from mooring.preview.cellview import quay_box
 from mooring.preview.config import PreviewConfig
 from mooring.preview.draw import apply_view, arm_animation, draw_message, draw_tcp_path, draw_triad, hex_colour
@@ -28,6 +30,7 @@ from mooring.preview.html import decorate, panel_html
 from mooring.preview.scene import SceneSummary
 from mooring.preview.server import LoopbackViewer
 from mooring.preview.shapes import torus_mesh
+from perception.model import BollardModel
 from planning.types import Trajectory
 from robots.batch_fk import frame_transforms
 from robots.cell import Cell
@@ -35,7 +38,10 @@ from robots.kinematics import Kinematics
 from robots.robot import Robot
 
 BOLLARD = "bollard"  # transform: the head top on the axis, z along the axis
-BOLLARD_HEAD = "bollard/head"
+BOLLARD_HEAD = "bollard/head"  # without a model: the head alone
+BOLLARD_MODEL = "bollard/model"  # the whole bollard, from the CAD mesh
+MATCH_TOL_M = 1e-6  # the log's head and the model's: the same numbers (the log writes the model's geometry)
+R_TOP_BOLLARD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # bollard frame (+y up) -> z up
 ESTIMATES = "tracker/estimates"
 MEASUREMENTS = "tracker/measurements"
 
@@ -128,12 +134,12 @@ def status_line(run: CellRun, robot: Robot, cell: Cell | None) -> str:
     return " · ".join(parts)
 
 
-def legend(run: CellRun, cfg: PreviewConfig) -> list[tuple[str, tuple[float, float, float]]]:
-    """(label, RGB in [0, 1]) of what :func:`build_cell_scene` draws."""
+def legend(run: CellRun, cfg: PreviewConfig, whole: bool = True) -> list[tuple[str, tuple[float, float, float]]]:
+    """(label, RGB in [0, 1]) of what :func:`build_cell_scene` draws (``whole``: the bollard's model)."""
     head = "the true pose" if run.has_truth else "the tracker's estimate"
     return [
         ("rope's eye (held, then on the head after the release), its path", cfg.eye.colour),
-        (f"bollard head at {head}", cfg.detection.bollard_colour),
+        (f"{'bollard (its CAD model)' if whole else 'bollard head'} at {head}", cfg.detection.bollard_colour),
         ("tracker's estimates of the head top, per frame", cfg.detection.centroid_colour),
         ("measured head tops, per frame", cfg.detection.points_colour),
         ("quay (moving with the ship's motion as seen from the base)", cfg.cell.quay_colour),
@@ -151,6 +157,34 @@ def draw_head(vis: meshcat.Visualizer, run: CellRun, cfg: PreviewConfig) -> None
     T_head[:3, :3] = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]
     T_head[2, 3] = -0.5 * run.head_depth_m
     vis[BOLLARD_HEAD].set_transform(T_head)
+
+
+def bollard_mesh_top(model: BollardModel) -> tuple[np.ndarray, np.ndarray]:
+    """The model's mesh ``(vertices (V, 3) [m], faces (F, 3))`` in the frame of node :data:`BOLLARD`: the
+    origin on the axis at the head's highest point (what the log's ``p_top_base`` is), z up the axis, x the
+    model's x (the simulator's bollard stands with its x along the quay's, as the base's at rest)."""
+    p_top_bollard = axis_top_bollard(model)
+    return (np.asarray(model.vertices) - p_top_bollard) @ R_TOP_BOLLARD.T, np.asarray(model.faces)
+
+
+def draw_bollard(vis: meshcat.Visualizer, run: CellRun, cfg: PreviewConfig, model: BollardModel) -> None:
+    """The whole bollard under node :data:`BOLLARD`: the scaled CAD mesh, head, post and base.
+
+    ``LogError`` if the log's head (``head_radius_m``, ``head_depth_m``) is not the model's: the log was
+    made with another bollard than the configured one, and drawing this one would show a wrong picture."""
+    for key, logged, modelled in (
+        ("head_radius_m", run.head_radius_m, model.head_radius_m),
+        ("head_depth_m", run.head_depth_m, model.head_depth_m),
+    ):
+        if abs(logged - modelled) > MATCH_TOL_M:
+            raise LogError(
+                key,
+                f"({logged:.4f} m) is not the configured bollard's ({modelled:.4f} m): the run used another bollard "
+                "model; view its log with the run's --config",
+            )
+    det = cfg.detection
+    material = mg.MeshLambertMaterial(color=hex_colour(det.bollard_colour), opacity=det.bollard_opacity)
+    vis[BOLLARD_MODEL].set_object(mg.TriangularMeshGeometry(*bollard_mesh_top(model)), material)
 
 
 def ship_quay(cell: Cell, T_base_bollard: np.ndarray | None) -> np.ndarray:
@@ -179,11 +213,14 @@ def build_cell_scene(
     cell: Cell | None = None,
     config: PreviewConfig | None = None,
     *,
+    bollard: BollardModel | None = None,
     autoplay: bool | None = None,
 ) -> SceneSummary:
     """Draw and animate ``run`` into ``vis`` (clearing it; see the module docstring); returns what was drawn.
 
-    ``LogError`` if the log is not ``robot``'s. An aborted run's reason is the operator's message.
+    ``bollard``: the configured bollard's model, drawn whole (None: the head alone, from the log's sizes).
+    ``LogError`` if the log is not ``robot``'s or not ``bollard``'s. An aborted run's reason is the
+    operator's message.
     """
     cfg = config or PreviewConfig()
     check_robot(run, robot)
@@ -222,8 +259,14 @@ def build_cell_scene(
     T_base_bollard = None
     if track is not None:
         T_base_bollard = T_axis(_interp(run.t_s, track[0], t_frames), _interp(run.t_s, track[1], t_frames))
-        draw_head(vis, run, cfg)
-        nodes += [BOLLARD, BOLLARD_HEAD]
+        if bollard is not None:
+            draw_bollard(vis, run, cfg, bollard)
+            nodes += [BOLLARD, BOLLARD_MODEL]
+            p_base_foot = T_base_bollard[0, :3, :3] @ [0.0, 0.0, -bollard.height_m] + T_base_bollard[0, :3, 3]
+            key_points.append(p_base_foot)  # the camera frames the whole bollard, its base too
+        else:
+            draw_head(vis, run, cfg)
+            nodes += [BOLLARD, BOLLARD_HEAD]
         key_points.append(T_base_bollard[0, :3, 3])
     if cell is not None:
         T_base_quay = ship_quay(cell, T_base_bollard)
@@ -262,13 +305,17 @@ def build_cell_scene(
 
 
 def render_cell_html(
-    run: CellRun, robot: Robot, cell: Cell | None = None, config: PreviewConfig | None = None
+    run: CellRun,
+    robot: Robot,
+    cell: Cell | None = None,
+    config: PreviewConfig | None = None,
+    bollard: BollardModel | None = None,
 ) -> tuple[str, SceneSummary]:
     """The run's preview as one self-contained page (a loopback meshcat server is run briefly to build it),
     with the status line (outcome, reason, miss) and the legend in its panel."""
     cfg = config or PreviewConfig()
     with LoopbackViewer(cfg.server) as viewer:
-        summary = build_cell_scene(viewer.vis, run, robot, cell, cfg, autoplay=False)  # the page's script plays it
+        summary = build_cell_scene(viewer.vis, run, robot, cell, cfg, bollard=bollard, autoplay=False)  # page plays it
         page = viewer.static_html()
-    panel = panel_html(status_line(run, robot, cell), legend(run, cfg))
+    panel = panel_html(status_line(run, robot, cell), legend(run, cfg, whole=bollard is not None))
     return decorate(page, summary, cfg, panel=panel), summary
