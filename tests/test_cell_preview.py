@@ -32,14 +32,9 @@ EXIT_WAIT_S = 30.0
 
 
 @pytest.fixture(scope="module")
-def run_files(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """One calm run (seed 0): its log and its page."""
-    out = tmp_path_factory.mktemp("cell_preview")
-    log, page = out / "cell.json", out / "cell.html"
-    argv = ["--source", "sim", "--sea-state", "calm", "--seed", "0", "--method", "3dfm", "--json", str(log)]
-    code = cell_main([*argv, "--html", str(page)])
-    assert code == 0
-    return log, page
+def run_files(cell_run_files: tuple[Path, Path]) -> tuple[Path, Path]:
+    """One calm run (seed 0): its log and its page (made once per session, ``conftest.cell_run_files``)."""
+    return cell_run_files
 
 
 @pytest.fixture(scope="module")
