@@ -1,10 +1,10 @@
-# The two commands of the README:  make plan   and   make test
+# The two commands of the README:  make plan   and   make test  (make docs: the documentation site)
 VENV  ?= .venv
 PY    := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 SCENE ?= data/scans/point_cloud_54.pcd
 
-.PHONY: setup plan lint test bench evaluate preview cell-preview fuzz clean
+.PHONY: setup plan lint docs test bench evaluate preview cell-preview fuzz clean
 
 setup: $(STAMP)
 
@@ -21,8 +21,14 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
-test: lint
-	$(PY) -m pytest -q
+# The documentation site (docs/ -> out/site/), strict: a broken link or anchor, or a page left out of the nav,
+# fails the build.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
+
+# Every test, on every core (pytest-xdist; the tests that share a port, a file or a cache are safe in parallel).
+test: lint docs
+	$(PY) -m pytest -q -n auto
 
 bench: $(STAMP)
 	$(PY) -m perception.bench $(SCENE)

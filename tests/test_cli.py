@@ -417,6 +417,10 @@ def test_a_plan_writes_nothing_in_the_package_tree(tmp_path: Path) -> None:
     for kind in ("<f8", "<i4"):
         scans.append(write_pcd(tmp_path / f"scan_{kind[1:]}.pcd", _retyped(read_pcd(SCAN), kind), data="binary"))
     subprocess.run([sys.executable, "-m", "mooring.plan", str(SCAN), "-q"], cwd=ROOT, timeout=300)  # .pyc, cache
+    # Every module's bytecode now, as an import would write it: tests running in parallel (pytest-xdist)
+    # then import without writing into the tree either, and the comparison sees only what the plans write.
+    folders = [str(p.parent) for p in ROOT.glob("*/__init__.py")] + [str(ROOT / "scripts"), str(ROOT / "examples")]
+    subprocess.run([sys.executable, "-m", "compileall", "-q", *folders], cwd=ROOT, timeout=300, check=True)
     before = _tree(ROOT)
     codes = []
     for i, scan in enumerate(scans):
