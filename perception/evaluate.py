@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from clikit.outputs import check_folder
+from clikit.quote import os_error
 from configkit.resources import resolve
 from perception.config import PerceptionConfig
 from perception.errors import PerceptionError
@@ -80,6 +82,8 @@ def evaluate(
     """
     cfg = config or EvaluationConfig()
     out_dir = Path(out_dir)
+    labels = read_reference(reference) if reference is not None else None  # read first: refused before any work
+    T_calib = read_poses(poses) if poses is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = sorted((Path(p) for p in scans), key=scan_id)
     factory = detector_factory or PipelineFactory(config=perception_config, calibration=calibration)
@@ -94,8 +98,6 @@ def evaluate(
         seeds=cfg.seeds,
         scheduler=scheduler,
     )
-    labels = read_reference(reference) if reference is not None else None
-    T_calib = read_poses(poses) if poses is not None else None
     if labels is not None:
         results = with_true_errors(results, labels)
     write_results_csv(out_dir / "results.csv", results)
@@ -204,7 +206,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _refuse(message: str) -> int:
-    print(f"error: {message}", file=sys.stderr)
+    print(f"error: {message.rstrip('.')}.", file=sys.stderr)
     return 2
 
 
@@ -244,7 +246,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise ValueError(f"capture {args.scans_dir} holds no complete frame")
         else:
             scans = list_scans(args.scans_dir)
-    except (OSError, ValueError, EvaluationError, ClusterError, PerceptionError) as exc:
+        check_folder("--out", args.out)  # before the detections: a folder that can be made
+    except OSError as exc:
+        return _refuse(os_error(exc))
+    except (ValueError, EvaluationError, ClusterError, PerceptionError) as exc:  # OutputError is a ValueError
         return _refuse(str(exc))
     calibration = args.calibration or default_calibration(args.scans_dir, cfg)
     if loader is not None and calibration is not None and calibration.suffix == ".pcd":
@@ -266,7 +271,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             command="python -m perception.evaluate "
             + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
         )
-    except (OSError, EvaluationError, ClusterError) as exc:  # ClusterError: an unreachable --scheduler
+    except OSError as exc:  # a --reference or --poses file that cannot be read
+        return _refuse(os_error(exc))
+    except (EvaluationError, ClusterError) as exc:  # ClusterError: an unreachable --scheduler
         return _refuse(str(exc))
     for m in cfg.methods:
         runs = summary[m]["seeds"]["all_runs"]

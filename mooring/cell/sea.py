@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
         vessel = load_config(args.config).cell.vessel
         seas = [resolve_sea_state(s, vessel) for s in args.seas]
     except (ConfigFileError, CellConfigError) as exc:
-        print(f"mooring.cell.sea: {exc}", file=sys.stderr)
+        print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"vessel   {vessel.name}, waves {vessel.wave_heading_deg:g} deg off the bow's heading (180 head seas)")
     print(

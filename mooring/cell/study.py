@@ -380,7 +380,7 @@ def _file(outputs: Outputs, path: Path) -> OutputFile:
 
 
 def _refuse(text: str) -> int:
-    print(f"mooring.cell.study: {text}", file=sys.stderr)
+    print(f"error: {text}", file=sys.stderr)
     return 2
 
 
