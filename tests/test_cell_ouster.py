@@ -127,3 +127,45 @@ def test_the_benchs_implanted_capture_holds_the_cells_bollard(tmp_path: Path) ->
     assert plan([str(cap), "--meta", str(META128), "--frame", "4", "--method", "3dfm", "--json", str(out), "-q"]) == 0
     p_top = np.array(json.loads(out.read_text())["bollard"]["p_base"])
     assert np.linalg.norm(p_top - app.cell.p_base_head_top) < 0.05
+
+
+def test_the_sweep_worker_process_perceives_as_inline(tmp_path: Path) -> None:
+    """A live sweep sent to the worker process (``--worker process``) gives inline's measurement, bit for
+    bit; an incomplete one is never sent and comes back unused."""
+    import dataclasses
+    import time
+
+    from mooring.cell.config import LoopConfig
+    from mooring.cell.frames import FrameJob, FrameWork, JointHistory
+    from mooring.cell.ouster import ouster_source
+    from mooring.cell.sensor_bench import implanted_capture
+    from mooring.cell.sensor_worker import SweepProcessPerception, SweepRecipe
+    from mooring.pipeline import MooringPipeline
+
+    app = MooringPipeline.from_config()
+    cap = tmp_path / "implanted.pcap"
+    implanted_capture(app, str(CAP128), str(META128), app.robot.q_observe, cap, 1, 0)
+    planned = ouster_source(str(cap), str(META128), LoopConfig()).plan(1, None, True)
+    assert planned is not None and planned.note is not None
+    q = app.robot.q_observe
+    job = FrameJob(planned, JointHistory(np.array([0.0, 1.0]), np.vstack([q, q])), planned.t_ready_s,
+                   app.cell.p_base_head_top)  # fmt: skip
+    bad = dataclasses.replace(job, planned=dataclasses.replace(planned, note=dataclasses.replace(
+        planned.note, complete=False, problem="16 of its columns never came")))  # fmt: skip
+    inline = FrameWork(app, "3dfm")(job)
+    worker = SweepProcessPerception(SweepRecipe(None, None, None, "3dfm"))
+    done: list = []
+    try:
+        worker.submit(bad)
+        worker.submit(job)  # the newest first: the incomplete one, already answered, is not dropped
+        deadline = time.monotonic() + 120.0
+        while len(done) < 2 and time.monotonic() < deadline:
+            done += worker.completed()
+            time.sleep(0.01)
+    finally:
+        worker.close()
+    assert done[0].result.detection.reason == "incomplete frame, not used: 16 of its columns never came"
+    m, m_inline = done[1].result.measurement, inline.result.measurement
+    assert m is not None and m_inline is not None
+    np.testing.assert_array_equal(m.p_top_base, m_inline.p_top_base)
+    assert m.t_s == m_inline.t_s

@@ -39,6 +39,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--meta", help="the Ouster sensor's metadata (JSON), with a .pcap or udp://HOST:PORT source")
     p.add_argument(
+        "--worker",
+        choices=("process", "thread"),
+        default="process",
+        help="udp:// source: perception in a worker process (default) or on a worker thread",
+    )
+    p.add_argument(
         "--sensor-timeout", type=float, default=1.0, help="udp:// source: seconds of silence before the abort (exit 5)"
     )
     p.add_argument("--sea-state", default="moderate", help="calm | moderate | rough (simulator)")
@@ -156,7 +162,12 @@ def _run(
 
         sensor_live = live_ouster_source(args.source, args.meta, live_loop, args.sensor_timeout, listening)
         q_start = start_pose(app, None)
-        run = run_sensor_loop(app, sensor_live, live_loop, tracker, method, q_start)
+        perception = None
+        if args.worker == "process":
+            from mooring.cell.sensor_worker import SweepProcessPerception, SweepRecipe
+
+            perception = SweepProcessPerception(SweepRecipe(args.config, args.robot, args.cell, method))
+        run = run_sensor_loop(app, sensor_live, live_loop, tracker, method, q_start, perception=perception)
         result = run.result
         truth = None
         failure = run.failure

@@ -140,6 +140,17 @@ def look_shift_base(T_base_lidar: np.ndarray, p_lidar: np.ndarray) -> np.ndarray
     return shift
 
 
+def incomplete_frame(job: FrameJob, method: str) -> PerceivedFrame | None:
+    """The processed job of a real sensor's incomplete sweep (never detected on: found false, the reason
+    says why), or None for a sweep to process."""
+    note = job.planned.note
+    if note is None or note.complete:
+        return None
+    det = Detection(found=False, method=method, reason=f"incomplete frame, not used: {note.problem}")
+    res = FrameResult(det, None, float("nan"), float("nan"), 0.0)
+    return PerceivedFrame(job, None, res, job.q_at(np.array([job.planned.t_start_s]))[0], None)
+
+
 class FrameWork:
     """Processes a :class:`FrameJob` with ``method`` (thread-confined: one instance per thread)."""
 
@@ -150,11 +161,9 @@ class FrameWork:
 
     def __call__(self, job: FrameJob) -> PerceivedFrame:
         app, lidar = self.app, self.app.robot.lidar_frame
-        note = job.planned.note
-        if note is not None and not note.complete:  # never used as if complete
-            det = Detection(found=False, method=self.method, reason=f"incomplete frame, not used: {note.problem}")
-            res = FrameResult(det, None, float("nan"), float("nan"), 0.0)
-            return PerceivedFrame(job, None, res, job.q_at(np.array([job.planned.t_start_s]))[0], None)
+        unused = incomplete_frame(job, self.method)
+        if unused is not None:  # never used as if complete
+            return unused
         frame = job.planned.make(job.q_at)
         T = self.kin.fk(frame.q_at(np.array([job.t_s]))[0], lidar)
         depth = -float((T[:3, :3].T @ (job.p_roi_base - T[:3, 3]))[1])  # the head's expected depth [m]

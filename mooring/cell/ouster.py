@@ -22,7 +22,7 @@ import numpy as np
 
 from mooring.cell.config import LoopConfig, TrackerConfig
 from mooring.cell.errors import SourceError
-from mooring.cell.frames import Frame, JointsAt, PlannedFrame, SensorNote
+from mooring.cell.frames import Frame, JointsAt, Perception, PlannedFrame, SensorNote
 from mooring.cell.run import RunResult
 from mooring.cell.sinks import SetpointSink
 from mooring.pipeline import MooringPipeline
@@ -328,9 +328,11 @@ def run_sensor_loop(
     method: str,
     q_start: np.ndarray,
     sink: SetpointSink | None = None,
+    perception: Perception | None = None,
 ) -> SensorRun:
-    """The loop on the wall clock, one step every ``dt_s`` from the source's start (perception on a worker
-    thread, the newest sweep first), each sample to ``sink`` (default: a dry run), until the arm is back at
+    """The loop on the wall clock, one step every ``dt_s`` from the source's start (perception on
+    ``perception``, e.g. :class:`~mooring.cell.sensor_worker.SweepProcessPerception`, default a worker
+    thread; the newest sweep first), each sample to ``sink`` (default: a dry run), until the arm is back at
     rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped)."""
     import time
 
@@ -341,7 +343,7 @@ def run_sensor_loop(
     late: list[float] = []
     sink.open()
     try:
-        with CellLoop(app, source, loop, tracker_config, method, q_start, live=True) as cell:
+        with CellLoop(app, source, loop, tracker_config, method, q_start, live=True, perception=perception) as cell:
             source.start()
             try:
                 dt_ns, k = int(round(loop.dt_s * 1e9)), 0

@@ -108,6 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mooring.cell.attempts import start_pose
     from mooring.cell.config import replace
     from mooring.cell.ouster import live_ouster_source, run_sensor_loop
+    from mooring.cell.sensor_worker import SweepProcessPerception, SweepRecipe
     from mooring.pipeline import MooringPipeline
 
     ap = argparse.ArgumentParser(prog="python -m mooring.cell.sensor_bench", description=__doc__.split("\n\n")[0])
@@ -117,6 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--method", default="3dfm", choices=("3dfm", "mfcm"))
     ap.add_argument("--seed", type=int, default=0, help="the implant's range noise")
     ap.add_argument("--keep", type=Path, help="also keep the implanted capture here")
+    ap.add_argument("--worker", choices=("process", "thread"), default="process", help="where perception runs")
     args = ap.parse_args(argv)
     capture, meta = str(resolve(args.capture)), str(resolve(args.meta))
     app = MooringPipeline.from_config()
@@ -135,8 +137,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             started.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
 
         source = live_ouster_source("udp://127.0.0.1:0", meta, loop, 8.0, replay)
+        perception = None
+        if args.worker == "process":
+            perception = SweepProcessPerception(SweepRecipe(None, None, None, args.method))
         try:
-            run = run_sensor_loop(app, source, loop, site.tracker, args.method, q_start)
+            run = run_sensor_loop(app, source, loop, site.tracker, args.method, q_start, perception=perception)
         finally:
             for p in started:
                 p.kill()

@@ -1,0 +1,200 @@
+"""Perception of a live sensor's sweeps in its own process: the loop's and the receiver's threads never wait
+for the detection's interpreter lock.
+
+:class:`SweepProcessPerception` has the interface of :class:`~mooring.cell.frames.WorkerPerception` (the
+"a busy worker skips to the newest sweep" rule, :class:`~mooring.cell.frames.NewestFirst`). Unlike
+``mooring.cell.worker.ProcessPerception``, which re-plans each frame from a recipe of its source, a live
+sweep exists once: the parent sends the sweep itself (the window's organised image, a few hundred kB), the
+commanded joints over it and the ROI's centre; the worker (built once from the site file, the arm's and the
+cell's names and the method, in the "spawn" context) runs :class:`~mooring.cell.frames.FrameWork` on it and
+answers the detection, the measurement and the look shift. A worker that raises sends its error; one that
+dies or leaves a sweep unanswered for ``answer_timeout_s`` reaches the loop as
+:class:`~mooring.cell.frames.PerceptionFailed` (the attempt aborts).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from mooring.cell.frames import (
+    Entry,
+    Frame,
+    FrameJob,
+    FrameWork,
+    JointHistory,
+    NewestFirst,
+    PerceivedFrame,
+    PerceptionFailed,
+    PlannedFrame,
+    SensorNote,
+    incomplete_frame,
+)
+from mooring.cell.measure import FrameResult
+from perception.scan import Scan
+
+START_TIMEOUT_S = 300.0  # import, build and warm up [s]
+ANSWER_TIMEOUT_S = 2.0  # a sweep not answered within this is the worker's failure [s]
+
+
+@dataclass(frozen=True)
+class SweepRecipe:
+    """How the worker builds its pipeline: the site file (None: the default), the arm, the cell, the method."""
+
+    config: str | None
+    robot: str | None
+    cell: str | None
+    method: str
+
+
+@dataclass(frozen=True)
+class SweepRequest:
+    """One sweep to perceive: its scan's points and layout, its start [s], pixel shift, note, and the job's
+    joints (``t_s``, ``q``), cycle time ``t_job_s`` [s] and ROI centre ``p_roi_base`` [m]."""
+
+    points: np.ndarray
+    width: int
+    height: int
+    order: str
+    source: str
+    t_start_s: float
+    t_ready_s: float
+    pixel_shift: tuple[int, ...] | None
+    note: SensorNote | None
+    q_t_s: np.ndarray
+    q: np.ndarray
+    t_job_s: float
+    p_roi_base: np.ndarray
+
+
+@dataclass(frozen=True)
+class SweepReply:
+    result: FrameResult | None
+    q_frame: np.ndarray | None
+    look_shift_base: np.ndarray | None
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class _Given:
+    """A planned sweep's ``make``: the frame as received."""
+
+    frame: Frame
+
+    def __call__(self, q_at: Any) -> Frame:
+        return self.frame
+
+
+def _serve(conn: Connection, recipe: SweepRecipe) -> None:
+    """The worker process: build, say ready, then answer each request until ``None``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops it
+    from mooring.pipeline import MooringPipeline
+
+    try:
+        app = MooringPipeline.from_config(recipe.config, robot=recipe.robot, cell=recipe.cell)
+        work = FrameWork(app, recipe.method)
+    except Exception as exc:
+        conn.send(("failed", f"{type(exc).__name__}: {exc}"))
+        return
+    conn.send(("ready", None))
+    while True:
+        req = conn.recv()
+        if req is None:
+            return
+        try:
+            scan = Scan(points=req.points, width=req.width, height=req.height, order=req.order, source=req.source)
+            frame = Frame(scan, req.t_start_s, JointHistory(req.q_t_s, req.q), req.pixel_shift)
+            planned = PlannedFrame(req.t_start_s, req.t_ready_s, _Given(frame), req.note)
+            job = FrameJob(planned, frame.q_at, req.t_job_s, req.p_roi_base)
+            done = work(job)
+            conn.send(SweepReply(done.result, done.q_frame, done.look_shift_base))
+        except Exception as exc:  # the loop aborts on it, with this reason
+            conn.send(SweepReply(None, None, None, f"{type(exc).__name__}: {exc}"))
+
+
+class SweepProcessPerception(NewestFirst):
+    """Live sweeps perceived in one worker process (see the module doc); the constructor returns once the
+    worker is ready."""
+
+    def __init__(self, recipe: SweepRecipe, answer_timeout_s: float = ANSWER_TIMEOUT_S) -> None:
+        super().__init__()
+        ctx = multiprocessing.get_context("spawn")
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_serve, args=(child, recipe), name="sweep-perception", daemon=True)
+        self.proc.start()
+        child.close()
+        self.answer_timeout_s = answer_timeout_s
+        self.method = recipe.method
+        self._sent_at: float | None = None
+        if not self.conn.poll(START_TIMEOUT_S):
+            self.close()
+            raise PerceptionFailed("the sweep worker did not start")
+        kind, detail = self.conn.recv()
+        if kind != "ready":
+            self.close()
+            raise PerceptionFailed(f"the sweep worker could not start: {detail}")
+
+    def _start(self, entry: Entry) -> None:
+        job = entry.job
+        unused = incomplete_frame(job, self.method)
+        if unused is not None:  # never sent, never detected on
+            entry.handle = SweepReply(unused.result, unused.q_frame, None)
+            return
+        frame = job.planned.make(job.q_at)
+        hist: Any = job.q_at
+        if not isinstance(hist, JointHistory):
+            t = np.array([job.planned.t_start_s, job.t_s])
+            hist = JointHistory(t, job.q_at(t))
+        s = frame.scan
+        req = SweepRequest(
+            s.points, s.width, s.height, s.order, s.source, frame.t_start_s, job.planned.t_ready_s,
+            frame.pixel_shift, job.planned.note, hist.t_s, hist.q, job.t_s, np.asarray(job.p_roi_base),
+        )  # fmt: skip
+        try:
+            self.conn.send(req)
+        except OSError as exc:
+            raise PerceptionFailed(f"the sweep worker is gone ({exc})", job.planned.t_start_s) from None
+        self._sent_at = time.monotonic()
+
+    def _poll(self) -> None:
+        running = self._running
+        if running is None or running.handle is not None:
+            return
+        try:
+            if self.conn.poll():
+                running.handle = self.conn.recv()
+                self._sent_at = None
+        except (EOFError, OSError):
+            raise PerceptionFailed("the sweep worker died", running.job.planned.t_start_s) from None
+        if running.handle is None:
+            if not self.proc.is_alive():
+                raise PerceptionFailed(f"the sweep worker died (exit {self.proc.exitcode})")
+            if self._sent_at is not None and time.monotonic() - self._sent_at > self.answer_timeout_s:
+                raise PerceptionFailed(f"the sweep worker left a sweep unanswered for {self.answer_timeout_s:g} s")
+
+    def _finished(self, entry: Entry) -> bool:
+        return entry.handle is not None
+
+    def _result(self, entry: Entry) -> PerceivedFrame:
+        reply: SweepReply = entry.handle
+        if reply.error is not None or reply.result is None or reply.q_frame is None:
+            raise PerceptionFailed(reply.error or "no result", entry.job.planned.t_start_s)
+        return PerceivedFrame(entry.job, None, reply.result, reply.q_frame, reply.look_shift_base)
+
+    def close(self) -> None:
+        try:
+            self.conn.send(None)
+        except OSError:
+            pass
+        self.proc.join(timeout=1.0)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join(timeout=1.0)
+        self.conn.close()
+        self._forget()
