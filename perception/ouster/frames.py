@@ -53,6 +53,7 @@ class AssembledFrame:
     problems: list[str] = field(default_factory=list)
     packets: int = 0
     last_column: int = -1
+    count: int = 0  # columns received (a duplicate counts twice)
 
     @property
     def complete(self) -> bool:
@@ -83,13 +84,14 @@ class FrameAssembler:
 
         self.meta, self.source = meta, source
         self.pf = core.PacketFormat(meta.info)
-        self.fields = set(self.pf.fields)
+        self.has_signal = "SIGNAL" in set(self.pf.fields)
         self._mid, self._ts, self._st = (core.ColHeader.MEASUREMENT_ID, core.ColHeader.TIMESTAMP, core.ColHeader.STATUS)
         self.legacy = meta.profile == "LEGACY"
         start, end = meta.column_window
         w = meta.columns
         self.window = np.zeros(w, bool)
         self.window[np.arange(start, start + ((end - start) % w) + 1) % w] = True
+        self.window_size = int(self.window.sum())
         self.current: AssembledFrame | None = None
         self.packets = 0
         self.stray_packets = 0  # packets of a frame already ended (late or duplicated after its end)
@@ -161,20 +163,23 @@ class FrameAssembler:
         elif mids[0] <= cur.last_column:
             cur.problems.append(f"columns {mids[0]}..{mids[-1]} came after column {cur.last_column} (out of order)")
         cur.last_column = max(cur.last_column, int(mids[-1]))
-        cur.range_mm[:, mids] = pf.packet_field("RANGE", buf)
-        cur.reflectivity[:, mids] = pf.packet_field("REFLECTIVITY", buf)
-        cur.near_ir[:, mids] = pf.packet_field("NEAR_IR", buf)
-        if "SIGNAL" in self.fields:
-            cur.signal[:, mids] = pf.packet_field("SIGNAL", buf)
-        cur.timestamp_ns[mids] = ts
-        cur.status[mids] = status
-        cur.seen[mids] = True
-        cur.valid[mids] = (status == LEGACY_VALID) if self.legacy else (status & 1).astype(bool)
-        cur.host_ns[mids] = host_ns
-        ok = np.flatnonzero(cur.valid[mids])
+        cols = slice(int(mids[0]), int(mids[-1]) + 1)  # consecutive (checked above): a slice, not a gather
+        cur.range_mm[:, cols] = pf.packet_field("RANGE", buf)
+        cur.reflectivity[:, cols] = pf.packet_field("REFLECTIVITY", buf)
+        cur.near_ir[:, cols] = pf.packet_field("NEAR_IR", buf)
+        if self.has_signal:
+            cur.signal[:, cols] = pf.packet_field("SIGNAL", buf)
+        cur.timestamp_ns[cols] = ts
+        cur.status[cols] = status
+        cur.seen[cols] = True
+        valid = (status == LEGACY_VALID) if self.legacy else (status & 1).astype(bool)
+        cur.valid[cols] = valid
+        cur.host_ns[cols] = host_ns
+        cur.count += len(mids)
+        ok = np.flatnonzero(valid)
         self.last_stamp_ns = int(ts[ok[-1]]) if ok.size else None
         cur.packets += 1
-        if cur.seen[self.window].all():
+        if cur.count >= self.window_size and cur.seen[self.window].all():
             ended.append(self._end(cur, None))
         return ended
 
