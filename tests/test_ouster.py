@@ -214,3 +214,15 @@ def test_a_silent_sensor_is_refused(tmp_path: Path, capsys: pytest.CaptureFixtur
     argv = [f"udp://127.0.0.1:{_free_port()}", "--meta", str(META64), "--out", str(out), "--timeout", "0.3"]
     _refused(argv, capsys, "sent no lidar packet for 0.3 s")
     assert list(out.iterdir()) == []
+
+
+@pytest.mark.parametrize("mode", ["1024x20", "2048x10", "512x10"])
+def test_metadata_of_another_lidar_mode_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], mode: str
+) -> None:
+    """The same sensor's metadata in another mode: packets of the same size, columns at another pace."""
+    meta = tmp_path / "meta.json"
+    meta.write_text(META64.read_text().replace('"1024x10"', f'"{mode}"'))
+    assert load_meta(meta).lidar_mode == mode
+    argv = [str(CAP64), "--meta", str(meta), "--out", str(tmp_path / "o")]
+    _refused(argv, capsys, "another lidar mode")

@@ -29,6 +29,9 @@ from perception.scan import Scan
 from perception.sim import SCAN_DTYPE
 
 LEGACY_VALID = 0xFFFFFFFF  # a valid column's status on the LEGACY profile (the newer profiles: bit 0)
+# a packet's column spacing may differ this much (relative) from the mode's; the bundled sensors: 3 %, and
+# the OS-1's modes differ by a factor of 2
+MAX_PERIOD_ERROR = 0.25
 
 
 @dataclass
@@ -158,6 +161,15 @@ class FrameAssembler:
             cur = self.current = self._new(fid)
         status = np.asarray(pf.packet_header(self._st, buf), np.uint32)
         ts = np.asarray(pf.packet_header(self._ts, buf), np.uint64)
+        valid = (status == LEGACY_VALID) if self.legacy else (status & 1).astype(bool)
+        if valid.all() and len(ts) > 1:  # the columns' spacing is the mode's (columns x rate)
+            period_s = float(ts[-1] - ts[0]) * 1e-9 / (len(ts) - 1)
+            if abs(period_s / meta.column_period_s - 1.0) > MAX_PERIOD_ERROR:
+                raise OusterPacketError(
+                    self.source,
+                    f"has {at} with columns {1e6 * period_s:.1f} us apart, but the metadata's lidar mode "
+                    f"{meta.lidar_mode} fires them {1e6 * meta.column_period_s:.1f} us apart: another lidar mode",
+                )
         if cur.seen[mids].any():
             cur.problems.append(f"columns {mids[0]}..{mids[-1]} came twice (a duplicated packet)")
         elif mids[0] <= cur.last_column:
@@ -172,7 +184,6 @@ class FrameAssembler:
         cur.timestamp_ns[cols] = ts
         cur.status[cols] = status
         cur.seen[cols] = True
-        valid = (status == LEGACY_VALID) if self.legacy else (status & 1).astype(bool)
         cur.valid[cols] = valid
         cur.host_ns[cols] = host_ns
         cur.count += len(mids)
