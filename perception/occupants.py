@@ -18,8 +18,7 @@ above the quay [m]):
    the 16 sectors about it (a sector counts with ``min_sector_points`` returns); an eye if that arc is
    at least ``min_eye_sectors`` of the circle: the eye *surrounds the post* (what the head hides of it
    aside), where a rope leading past the bollard, or clutter beside it, lies on one side or in scattered
-   spots. Its lowest and highest point [m] above the quay (its plane at its returns, plus their 75th
-   percentile distance from it) and its tilt (the plane's angle from the bollard's horizontal [deg]).
+   spots. Its lowest and highest point [m] above the quay (its plane at its returns) and its tilt (the plane's angle from the bollard's horizontal [deg]).
 
 Everything is vectorised numpy on a few hundred returns; the random steps (the lines' and the eye plane's
 RANSAC) are drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an eye or a line is found.
@@ -195,14 +194,15 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     normal = np.linalg.svd(q - c, full_matrices=False)[2][2]
     normal = normal if normal[1] >= 0.0 else -normal
     tilt_deg = float(np.degrees(np.arccos(min(1.0, float(normal[1])))))
-    # Heights on the fitted plane (the rope's top surface) plus the spread about it: the range noise
-    # makes the single highest return overshoot by 2-3 sigma.
+    # Heights on the fitted plane (through the rope's seen top surface): the single highest return would
+    # overshoot by 2-3 sigma of range noise. (With the returns' spread added they read 1.4 cm high, median
+    # over perception.occupied's 22 scans x 5 seeds.)
     along = (q - c) @ normal
     on_plane = q - np.outer(along, normal)
     spread = float(np.percentile(np.abs(along), 75.0))
     return EyeSeen(
-        low_m=float(on_plane[:, 1].min() - spread),
-        high_m=float(on_plane[:, 1].max() + spread),
+        low_m=float(on_plane[:, 1].min()),
+        high_m=float(on_plane[:, 1].max()),
         tilt_deg=tilt_deg,
         sector_share=share,
         n_points=len(q),

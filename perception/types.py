@@ -32,8 +32,9 @@ class EyeSeen:
     """A rope eye around the bollard's post (:mod:`perception.occupants`), frame ``bollard`` (+y up the
     axis, ``y`` the height above the quay [m]).
 
-    ``low_m``, ``high_m``: its lowest and highest return above the quay [m] (``high_m`` is the top of the
-    rope seen from the lidar; ``low_m`` the lowest seen surface, not the underside); ``tilt_deg``: its
+    ``low_m``, ``high_m``: its lowest and highest point above the quay [m], its plane at its returns
+    (``high_m`` is the top of the rope seen from the lidar; ``low_m`` the lowest seen surface, not the
+    underside); ``tilt_deg``: its
     plane from the bollard's horizontal [deg]; ``sector_share``: the share of the 16 sectors about the
     axis its returns fall in; ``points_b`` (N, 3) its returns [m].
     """
@@ -50,12 +51,12 @@ class EyeSeen:
 
     def top_within_m(self, radius_m: float) -> float:
         """The eye's top [m] above the quay within ``radius_m`` [m] of the bollard's axis (where another
-        eye of that radius drops): its plane's height at its returns there plus ``spread_m``; ``high_m``
-        when none of its returns is that close."""
+        eye of that radius drops): its plane's height at its returns there plus ``spread_m`` (a margin for
+        planning); ``high_m + spread_m`` when none of its returns is that close."""
         q = self.points_b
         near = np.hypot(q[:, 0], q[:, 2]) <= radius_m
         if not near.any():
-            return self.high_m
+            return self.high_m + self.spread_m
         along = (q[near] - self.centroid_b) @ self.normal_b
         on_plane_y = q[near, 1] - along * self.normal_b[1]
         return float(on_plane_y.max() + self.spread_m)
