@@ -24,6 +24,7 @@ import io
 import json
 import math
 import os
+import re
 import sys
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -215,7 +216,7 @@ def summarise(attempts: list[Attempt]) -> dict[str, Any]:
         reasons: dict[str, int] = {}
         for a in rs:
             if a.outcome != "placed":
-                key = a.reason.split(":")[0] or a.outcome
+                key = re.sub(r" at t = [0-9.]+ s", "", a.reason.split(":")[0]) or a.outcome  # one key per kind
                 reasons[key] = reasons.get(key, 0) + 1
         out[sea] = {
             "attempts": n,
