@@ -18,7 +18,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from configkit import Checked, setting
 
@@ -71,6 +70,9 @@ class ArmFollower:
 def follow(config: FollowingConfig, dt_s: float, q_cmd: np.ndarray, q0: np.ndarray | None = None) -> np.ndarray:
     """Where the arm is (n, nq) [rad] along commanded samples ``q_cmd`` (n, nq) [rad] every ``dt_s`` [s],
     at rest at ``q0`` (default the first sample) before them: :class:`ArmFollower` for a whole trajectory."""
+    from scipy.signal import lfilter  # here, not at the top: scipy.signal imports scipy.spatial (40 ms), and
+    # this module is imported by every site configuration (the controller's section), the one-shot plan's too
+
     q_cmd = np.asarray(q_cmd, dtype=float)
     start = q_cmd[0] if q0 is None else np.asarray(q0, dtype=float)
     n = config.delay_cycles(dt_s)
