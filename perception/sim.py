@@ -161,17 +161,17 @@ class SimConfig(Checked):
         meta = load_meta(path)
         az0 = float(np.degrees(meta.column_azimuth_rad()[0]))
         alt = meta.beam_altitude_deg
-        return SimConfig(
-            width=meta.columns,
-            height=meta.beams,
-            elevation_top_deg=float(alt.max()),
-            elevation_bottom_deg=float(alt.min()),
-            azimuth_offset_deg=az0,
-            pixel_shift=meta.pixel_shift,
-            frame_rate_hz=meta.frame_rate_hz,
-            metadata=str(path),
-            **settings,
-        )
+        sensor: dict[str, Any] = {
+            "width": meta.columns,
+            "height": meta.beams,
+            "elevation_top_deg": float(alt.max()),
+            "elevation_bottom_deg": float(alt.min()),
+            "azimuth_offset_deg": az0,
+            "pixel_shift": meta.pixel_shift,
+            "frame_rate_hz": meta.frame_rate_hz,
+            "metadata": str(path),
+        }
+        return SimConfig(**{**sensor, **settings})
 
     def elevations_rad(self) -> np.ndarray:
         """``(height,)`` ring elevations [rad], ring 0 first."""

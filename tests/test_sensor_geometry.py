@@ -77,3 +77,17 @@ def test_implant_along_a_real_frames_own_beams() -> None:
     u = out.xyz[hit] / np.linalg.norm(out.xyz[hit], axis=-1, keepdims=True)
     np.testing.assert_allclose(u, d[hit], atol=1e-6)  # the new returns lie exactly on the sensor's beams
     assert (np.abs(np.linalg.norm(out.xyz[hit] - p_base - [0, 0, 0.15], axis=-1) - 0.15) < 0.005).all()
+
+
+def test_the_cell_simulates_a_real_sensors_beams_and_places(tmp_path: Path) -> None:
+    """``mooring.cell --source sim --meta META.json``: the closed loop with the OS-1-128's own beams (its
+    128 rows, stagger 24/16/8/0 and beam angles) finds the bollard in every frame and places the eye."""
+    import json
+
+    from mooring.cell.__main__ import main
+
+    out = tmp_path / "log.json"
+    argv = ["--source", "sim", "--meta", str(META128), "--sea-state", "calm", "--seed", "0", "--method", "3dfm"]
+    assert main([*argv, "--json", str(out)]) == 0
+    log = json.loads(out.read_text())
+    assert log["outcome"] == "placed" and all(f["found"] for f in log["frames"])

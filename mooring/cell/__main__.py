@@ -135,7 +135,18 @@ def _run(
     failure: Exception | None = None  # a live sensor's end (silent past --sensor-timeout, or refused packets)
     if args.source == "sim":
         motion = TabulatedMotion.from_csv(args.motion) if args.motion else motion_for(sea, args.seed)
-        world = sim_world(app, motion, loop, args.seed)
+        sim_config = None
+        if args.meta is not None:  # simulate that sensor: its beams, size and stagger
+            from perception.errors import PerceptionError
+            from perception.sim import SimConfig
+
+            if egm_cfg is not None:
+                raise _Refusal("--egm with a simulated sensor of --meta is not supported yet.")
+            try:
+                sim_config = SimConfig.from_metadata(args.meta, frame_rate_hz=loop.frame_rate_hz)
+            except (PerceptionError, ValueError) as exc:
+                raise _Refusal(str(exc).rstrip(".") + ".") from None
+        world = sim_world(app, motion, loop, args.seed, sim_config)
         q_start = start_pose(app, None if args.motion else sea)
         if egm_cfg is not None:
             from mooring.cell.live import live_sim_attempt

@@ -35,9 +35,14 @@ class SimWorld:
     seed: int = 0
 
 
-def sim_world(app: MooringPipeline, motion: ShipMotion, loop: LoopConfig, seed: int) -> SimWorld:
+def sim_world(
+    app: MooringPipeline, motion: ShipMotion, loop: LoopConfig, seed: int, sim: SimConfig | None = None
+) -> SimWorld:
+    """The simulated ship and lidar; ``sim``: another sensor than the dataset's OS-1-64 (e.g.
+    ``SimConfig.from_metadata``: a real sensor's beams, size and stagger)."""
     ship = Ship(motion, tuple(float(v) for v in app.cell.quay.edge_direction))  # type: ignore[arg-type]
-    lidar = SimLidar(app.robot, app.cell, app.perception.model, ship, SimConfig(frame_rate_hz=loop.frame_rate_hz), seed)
+    config = sim or SimConfig(frame_rate_hz=loop.frame_rate_hz)
+    lidar = SimLidar(app.robot, app.cell, app.perception.model, ship, config, seed)
     return SimWorld(ship, lidar, truth_for(app, ship, lidar), seed)
 
 

@@ -85,8 +85,10 @@ class SimSource:
         last = float(column_time_s(cols, self.config).max()) if window else 1.0 / self.config.frame_rate_hz
         lidar = self.lidar
 
+        shift = self.config.pixel_shift  # the simulated sensor's stagger (the site's, unless --meta says)
+
         def make(q_at: JointsAt) -> Frame:
-            return Frame(lidar.frame(t_start, cols, q_at).scan, t_start, q_at)
+            return Frame(lidar.frame(t_start, cols, q_at).scan, t_start, q_at, shift)
 
         return PlannedFrame(t_start, t_start + last, make)
 
