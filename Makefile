@@ -26,9 +26,11 @@ lint: $(STAMP)
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --quiet
 
-# Every test, on every core (pytest-xdist; the tests that share a port, a file or a cache are safe in parallel).
+# Every test: first on every core (pytest-xdist; the tests that share a port, a file or a cache are safe in
+# parallel), then the realtime ones (live 4 ms EGM cycles judged on the wall clock) alone, undisturbed.
 test: lint docs
-	$(PY) -m pytest -q -n auto
+	$(PY) -m pytest -q -n auto -m "not realtime"
+	$(PY) -m pytest -q -m realtime
 
 bench: $(STAMP)
 	$(PY) -m perception.bench $(SCENE)

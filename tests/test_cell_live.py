@@ -25,6 +25,8 @@ from mooring.config import default_site_config
 from mooring.pipeline import MooringPipeline
 from tests.test_cell_cli import N_FRAMES, _write_pcd_recording, rest_scans
 
+pytestmark = pytest.mark.realtime  # judged on the wall clock: make test runs these alone, after the rest
+
 # 400 ms, as the streamer's own tests ride through with: the simulator and the cell share this loaded 2-core
 # machine, and a scheduler stall of 100 ms (the site's default) is not what these tests are about
 COMM_TIMEOUT_CYCLES = 100

@@ -401,10 +401,12 @@ def _retyped(scan: Scan, numpy_type: str) -> Scan:
 
 
 def _tree(root: Path) -> dict[str, tuple[int, int]]:
+    """Size and time of every file of the checkout but git's, the Makefile's ``out/`` and the environment
+    ``.venv`` (the libraries' own caches there are written by the tests running beside this one)."""
     return {
         str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns)
         for p in root.rglob("*")
-        if p.is_file() and ".git" not in p.parts and "out" not in p.parts[:1]
+        if p.is_file() and ".git" not in p.parts and p.parts[len(root.parts)] not in ("out", ".venv")
     }
 
 

@@ -27,6 +27,7 @@ def scan_joints_deg() -> list[float]:
     return [float(np.degrees(float(row[f"q{i}"]))) for i in range(1, 7)]
 
 
+@pytest.mark.realtime  # 4 ms cycles between two processes, judged on the wall clock
 def test_plan_streams_to_the_simulator_in_two_processes(tmp_path: Path) -> None:
     """The one full-length run (about 5 s of 4 ms cycles): the README's two terminals."""
     plan_cmd = [

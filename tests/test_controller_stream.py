@@ -31,6 +31,8 @@ from controller.sim import (
 from controller.streamer import EgmStreamer
 from controller.supervision import StreamReport
 
+pytestmark = pytest.mark.realtime  # judged on the wall clock: make test runs these alone, after the rest
+
 AMPLITUDE_DEG = np.array([10.0, 8.0, -8.0, 15.0, -10.0, 20.0])
 # Runs that must ride through use a 400 ms communication timeout: the simulator shares this process (and a
 # loaded 2-core machine), and a scheduler stall of its thread is not a link failure. The default 100 ms is
