@@ -29,7 +29,7 @@ docs: $(STAMP)
 # Every test: first on every core (pytest-xdist; the tests that share a port, a file or a cache are safe in
 # parallel), then the realtime ones (live 4 ms EGM cycles judged on the wall clock) alone, undisturbed.
 test: lint docs
-	$(PY) -m pytest -q -n auto -m "not realtime"
+	$(PY) -m pytest -q -n auto --dist loadgroup -m "not realtime"
 	$(PY) -m pytest -q -m realtime
 
 bench: $(STAMP)

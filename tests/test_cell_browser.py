@@ -35,9 +35,12 @@ from tests.test_preview_fixtures import (
 )
 from tests.test_preview_server import alive, listening
 
-pytestmark = pytest.mark.skipif(
-    not has_chromium(), reason=f"{CHROMIUM} is missing: run scripts/setup_browser.sh (installs Debian's chromium)"
-)
+pytestmark = [
+    pytest.mark.skipif(
+        not has_chromium(), reason=f"{CHROMIUM} is missing: run scripts/setup_browser.sh (installs Debian's chromium)"
+    ),
+    pytest.mark.xdist_group("cell_run"),  # on the worker that made the session's closed-loop run already
+]
 
 
 @pytest.fixture(scope="module")

@@ -29,6 +29,7 @@ from tests.test_cell_cli import _write_pcd_recording, frames  # noqa: F401 (fram
 from tests.test_preview_fixtures import REPO, recording_visualizer
 
 EXIT_WAIT_S = 30.0
+pytestmark = pytest.mark.xdist_group("cell_run")  # one worker makes the session's closed-loop run for both files
 
 
 @pytest.fixture(scope="module")
