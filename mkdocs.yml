@@ -34,12 +34,14 @@ nav:
   - Overview: index.md
   - The main command: plan.md
   - Perception: perception.md
-  # Perception's further pages, added at merge: sensor.md (the Ouster sensor source),
-  # performance.md (speed), occupied.md (the occupied bollard).
+  - The Ouster sensor: sensor.md
+  - The occupied bollard: occupied.md
+  - Speed: performance.md
   - Robot and kinematics: robot.md
   - Planning: planning.md
   - Controller: controller.md
   - Closed loop: closed-loop.md
+  - Seas, the arm's lag, search: sea.md
   - Evaluation and studies: evaluation.md
   - Configuration: configuration.md
   - Data: data.md
