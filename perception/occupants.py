@@ -26,8 +26,9 @@ RANSAC) are drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an 
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
-from scipy.spatial import cKDTree
 
 from perception.config import PerceptionConfig
 from perception.model import BollardModel
@@ -49,9 +50,19 @@ class OccupantModel:
     bollard's" [m]."""
 
     def __init__(self, model: BollardModel) -> None:
-        points, _ = model.sample(_SURFACE_SPACING_M, np.random.default_rng(_SAMPLING_SEED))
         self.model = model
-        self.tree = cKDTree(points)
+        self._tree: Any = None
+
+    @property
+    def tree(self) -> Any:
+        """The surface's cKDTree, built on first use (a found bollard's occupants need it, the one-shot
+        set-up does not: scipy.spatial alone takes a tenth of a second to import)."""
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            points, _ = self.model.sample(_SURFACE_SPACING_M, np.random.default_rng(_SAMPLING_SEED))
+            self._tree = cKDTree(points)
+        return self._tree
 
 
 def rope_returns(
