@@ -17,6 +17,7 @@ import tempfile
 from pathlib import Path
 from types import TracebackType
 
+from clikit import interrupt
 from clikit.quote import clip
 
 
@@ -132,7 +133,9 @@ class OutputFile:
             return False
 
     def commit(self, content: str | bytes) -> Path:
-        """Write ``content`` (text as UTF-8) to the target, atomically; :class:`OutputError` on failure."""
+        """Write ``content`` (text as UTF-8) to the target, atomically; :class:`OutputError` on failure
+        (``KeyboardInterrupt`` after a Ctrl-C: nothing is committed then, :mod:`clikit.interrupt`)."""
+        interrupt.check()
         data = content.encode("utf-8") if isinstance(content, str) else content
         try:
             if self._fd is None:
@@ -164,6 +167,7 @@ class OutputFile:
 
     def commit_written(self) -> Path:
         """Rename the temporary file (filled by another writer through :attr:`temporary_path`) over the target."""
+        interrupt.check()
         try:
             if self._fd is not None:
                 os.close(self._fd)

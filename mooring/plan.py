@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 import time
@@ -26,6 +27,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from clikit import interrupt
 from clikit.exits import ExitCode
 from clikit.outputs import OutputError, Outputs
 from mooring import controller_link as controller_cli
@@ -272,7 +274,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _dump_config(args.config)
         if args.scene is None:
             raise UsageError("the following arguments are required: scene (see --help)")
-        return _run(args)
+        with interrupt.latched_sigint():
+            code = _run(args)
+            interrupt.check()  # a Ctrl-C a library's callback swallowed is still no success
+        return code
     except (InputError, OutputError) as exc:
         return _fail(ExitCode.BAD_INPUT, str(exc))
     except KeyboardInterrupt:
@@ -488,5 +493,18 @@ def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any, ou
             viewer.wait()
 
 
+def cli() -> NoReturn:
+    """The process's entry (``python -m mooring.plan``, the ``mooring-plan`` script): :func:`main`'s code
+    as the exit status. After a Ctrl-C the process leaves at once with 130: a KeyboardInterrupt that
+    broke into a library's code compiled at run time (numba's kernels on a first run) can leave the
+    interpreter to re-raise SIGINT as it finalises, and the status would read as killed (-2), not 130."""
+    code = main()
+    if code == ExitCode.INTERRUPTED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()
