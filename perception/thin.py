@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
+from perception._kernels import label8
 from perception.config import PerceptionConfig
 from perception.scan import Scan
 
@@ -139,56 +140,3 @@ def _thin_returns(
                 out[i] = True
                 break
     return out
-
-
-@njit(cache=True)
-def _root(parent: np.ndarray, k: int) -> int:
-    while parent[k] != k:
-        parent[k] = parent[parent[k]]  # path halving
-        k = parent[k]
-    return k
-
-
-@njit(cache=True)
-def label8(mask: np.ndarray) -> tuple[np.ndarray, int]:
-    """The 8-connected parts of the boolean image ``mask``: labels (h, w) int32 (0 outside, 1..n inside,
-    numbered by their first pixel in raster order) and n; the partition of ``scipy.ndimage.label`` with a
-    3x3 structure, without importing scipy.ndimage (a quarter of a second) on the one-shot path."""
-    h, w = mask.shape
-    lab = np.zeros((h, w), np.int32)
-    parent = np.zeros(h * w + 1, np.int32)
-    nxt = 1
-    for r in range(h):
-        for c in range(w):
-            if not mask[r, c]:
-                continue
-            best = 0
-            for k in range(4):  # the neighbours already visited: up-left, up, up-right, left
-                rr = r - 1 if k < 3 else r
-                cc = c + (k - 1) if k < 3 else c - 1
-                if rr < 0 or cc < 0 or cc >= w or lab[rr, cc] == 0:
-                    continue
-                a = _root(parent, lab[rr, cc])
-                if best == 0:
-                    best = a
-                elif a != best:
-                    lo, hi = (a, best) if a < best else (best, a)
-                    parent[hi] = lo
-                    best = lo
-            if best == 0:
-                parent[nxt] = nxt
-                lab[r, c] = nxt
-                nxt += 1
-            else:
-                lab[r, c] = best
-    remap = np.zeros(nxt, np.int32)
-    n = 0
-    for r in range(h):
-        for c in range(w):
-            if lab[r, c] > 0:
-                a = _root(parent, lab[r, c])
-                if remap[a] == 0:
-                    n += 1
-                    remap[a] = n
-                lab[r, c] = remap[a]
-    return lab, n

@@ -87,18 +87,3 @@ def test_the_one_shot_path_imports_no_meshcat_and_no_scipy_ndimage_or_spatial(tm
         )
         assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == ""
-
-
-def test_thin_parts_are_labelled_as_scipy_does() -> None:
-    """perception.thin.label8 gives scipy.ndimage.label's 8-connected labels, numbering included."""
-    from scipy import ndimage
-
-    from perception.thin import label8
-
-    rng = np.random.default_rng(5)
-    for _ in range(200):
-        h, w = int(rng.integers(1, 70)), int(rng.integers(1, 300))
-        mask = rng.random((h, w)) < rng.uniform(0.02, 0.7)
-        expected, n_expected = ndimage.label(mask, structure=np.ones((3, 3), bool))
-        labels, n = label8(mask)
-        assert n == n_expected and np.array_equal(labels, expected)
