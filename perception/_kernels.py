@@ -56,7 +56,45 @@ def _rodrigues(x: np.ndarray) -> np.ndarray:
     return T
 
 
-@njit(cache=True)
+# The ICP kernels may reassociate and contract floating-point sums (so the normal equations' 27 sums
+# vectorise), never assume away NaN or infinity: results differ from strict order in the last bits only.
+_SUMS = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@njit(cache=True, fastmath=_SUMS)
+def _move_and_look_up(
+    src: np.ndarray,
+    T: np.ndarray,
+    lut: np.ndarray,
+    origin: np.ndarray,
+    inv_cell: float,
+    dims: np.ndarray,
+    strides: np.ndarray,
+    moved: np.ndarray,
+    owner: np.ndarray,
+) -> None:
+    """``moved[a] = T @ src[a]`` [m] and ``owner[a]`` its cell's template row in the lookup table (the
+    far sentinel off the grid). A pass of independent loads on its own: the memory system fetches many
+    table entries at once, where a loop that waits for each before its arithmetic fetches one at a time."""
+    ox, oy, oz = origin[0], origin[1], origin[2]
+    d0, d1, d2 = dims[0] - 1, dims[1] - 1, dims[2] - 1
+    s0, s1, s2 = strides[0], strides[1], strides[2]
+    r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
+    r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
+    r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
+    for a in range(src.shape[0]):
+        sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
+        px = r00 * sx + r01 * sy + r02 * sz + t0
+        py = r10 * sx + r11 * sy + r12 * sz + t1
+        pz = r20 * sx + r21 * sy + r22 * sz + t2
+        i = min(max(int((px - ox) * inv_cell), 0), d0)
+        j = min(max(int((py - oy) * inv_cell), 0), d1)
+        k = min(max(int((pz - oz) * inv_cell), 0), d2)
+        owner[a] = lut[i * s0 + j * s1 + k * s2]
+        moved[a, 0], moved[a, 1], moved[a, 2] = px, py, pz
+
+
+@njit(cache=True, fastmath=_SUMS)
 def _icp_packed(
     src: np.ndarray,
     T0: np.ndarray,
@@ -76,19 +114,20 @@ def _icp_packed(
     The nearest template point of a moved source point is the voxel lookup table's entry for its cell;
     pairs farther than ``max_dist`` [m] are left out. The template is one ``(N + 1, 6)`` array of rows
     ``x y z nx ny nz`` (a looked-up neighbour is one cache line, not two) and the normal equations are
-    summed in scalars (registers), not a 6x6 array: the arithmetic of the two kernels this replaced, in
-    the same order, to the last bit, in about half the time. Returns ``(T, iterations done, inliers, sum
-    of squared point-to-plane residuals of the inliers [m^2])``."""
+    summed in scalars (registers), not a 6x6 array. Each iteration first moves every source point and
+    looks its neighbour up (:func:`_move_and_look_up`), then sums: about twice as fast as one loop doing
+    both. Returns ``(T, iterations done, inliers, sum of squared point-to-plane residuals of the inliers
+    [m^2])``."""
     T = T0.copy()
     n_src = src.shape[0]
     max2 = max_dist * max_dist
-    ox, oy, oz = origin[0], origin[1], origin[2]
-    d0, d1, d2 = dims[0] - 1, dims[1] - 1, dims[2] - 1
-    s0, s1, s2 = strides[0], strides[1], strides[2]
     it = 0
     H = np.zeros((6, 6))
     g = np.zeros(6)
+    moved = np.empty((n_src, 3))
+    owner = np.empty(n_src, dtype=np.int64)
     for it in range(1, iterations + 1):  # noqa: B007 (returned: the iterations done)
+        _move_and_look_up(src, T, lut, origin, inv_cell, dims, strides, moved, owner)
         h00 = h01 = h02 = h03 = h04 = h05 = 0.0
         h11 = h12 = h13 = h14 = h15 = 0.0
         h22 = h23 = h24 = h25 = 0.0
@@ -97,18 +136,9 @@ def _icp_packed(
         h55 = 0.0
         g0 = g1 = g2 = g3 = g4 = g5 = 0.0
         count = 0
-        r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
-        r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
-        r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
         for a in range(n_src):
-            sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
-            px = r00 * sx + r01 * sy + r02 * sz + t0
-            py = r10 * sx + r11 * sy + r12 * sz + t1
-            pz = r20 * sx + r21 * sy + r22 * sz + t2
-            i = min(max(int((px - ox) * inv_cell), 0), d0)
-            j = min(max(int((py - oy) * inv_cell), 0), d1)
-            k = min(max(int((pz - oz) * inv_cell), 0), d2)
-            b = lut[i * s0 + j * s1 + k * s2]
+            b = owner[a]
+            px, py, pz = moved[a, 0], moved[a, 1], moved[a, 2]
             dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
             if dx * dx + dy * dy + dz * dz > max2:
                 continue
@@ -164,21 +194,12 @@ def _icp_packed(
         T = _rodrigues(x) @ T
         if max(abs(x[3]), abs(x[4]), abs(x[5])) < convergence and max(abs(x[0]), abs(x[1]), abs(x[2])) < convergence:
             break
+    _move_and_look_up(src, T, lut, origin, inv_cell, dims, strides, moved, owner)
     n_in = 0
     ss = 0.0
-    r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
-    r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
-    r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
     for a in range(n_src):
-        sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
-        px = r00 * sx + r01 * sy + r02 * sz + t0
-        py = r10 * sx + r11 * sy + r12 * sz + t1
-        pz = r20 * sx + r21 * sy + r22 * sz + t2
-        i = min(max(int((px - ox) * inv_cell), 0), d0)
-        j = min(max(int((py - oy) * inv_cell), 0), d1)
-        k = min(max(int((pz - oz) * inv_cell), 0), d2)
-        b = lut[i * s0 + j * s1 + k * s2]
-        dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
+        b = owner[a]
+        dx, dy, dz = moved[a, 0] - packed[b, 0], moved[a, 1] - packed[b, 1], moved[a, 2] - packed[b, 2]
         if dx * dx + dy * dy + dz * dz > max2:
             continue
         r = dx * packed[b, 3] + dy * packed[b, 4] + dz * packed[b, 5]
@@ -456,7 +477,7 @@ def plane_refit(
     return normal, c, n
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_SUMS)
 def _template_residuals(
     src: np.ndarray,
     T: np.ndarray,
@@ -473,18 +494,14 @@ def _template_residuals(
     row, off the grid, clamped to the last real point), as :meth:`perception.icp.TemplateMatcher.residuals`."""
     n = src.shape[0]
     last = packed.shape[0] - 2  # the last real template point (the final row is the far sentinel)
+    moved = np.empty((n, 3))
+    idx = np.empty(n, dtype=np.int64)
+    _move_and_look_up(src, T, lut, origin, inv_cell, dims, strides, moved, idx)
     d = np.empty(n)
     r = np.empty(n)
-    idx = np.empty(n, dtype=np.int64)
     for a in range(n):
-        sx, sy, sz = src[a, 0], src[a, 1], src[a, 2]
-        px = T[0, 0] * sx + T[0, 1] * sy + T[0, 2] * sz + T[0, 3]
-        py = T[1, 0] * sx + T[1, 1] * sy + T[1, 2] * sz + T[1, 3]
-        pz = T[2, 0] * sx + T[2, 1] * sy + T[2, 2] * sz + T[2, 3]
-        i = min(max(int((px - origin[0]) * inv_cell), 0), dims[0] - 1)
-        j = min(max(int((py - origin[1]) * inv_cell), 0), dims[1] - 1)
-        k = min(max(int((pz - origin[2]) * inv_cell), 0), dims[2] - 1)
-        b = lut[i * strides[0] + j * strides[1] + k * strides[2]]
+        b = idx[a]
+        px, py, pz = moved[a, 0], moved[a, 1], moved[a, 2]
         dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
         dist = np.sqrt(dx * dx + dy * dy + dz * dz)
         d[a] = dist if dist <= max_dist else np.inf
