@@ -278,29 +278,32 @@ def _roi_mask(
 
 
 @njit(cache=True)
-def _grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
-    """For each filled pixel of an ``(H, W, 3)`` image, how many of its 8 neighbours lie within ``reach``."""
-    h, w = filled.shape
-    out = np.zeros((h, w), dtype=np.int64)
+def _neighbour_count(
+    points: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: int, w: int, reach: float
+) -> np.ndarray:
+    """For each of ``points`` [m] at grid pixel ``(rows[a], cols[a])`` of an ``h x w`` image, how many of
+    its 8 grid neighbours hold a point within ``reach`` [m] of it."""
+    owner = np.full((h, w), -1, dtype=np.int64)
+    for a in range(points.shape[0]):
+        owner[rows[a], cols[a]] = a
+    out = np.zeros(points.shape[0], dtype=np.int64)
     r2 = reach * reach
-    for i in range(h):
-        for j in range(w):
-            if not filled[i, j]:
-                continue
-            n = 0
-            for di in range(-1, 2):
-                for dj in range(-1, 2):
-                    if di == 0 and dj == 0:
-                        continue
-                    a, b = i + di, j + dj
-                    if a < 0 or a >= h or b < 0 or b >= w or not filled[a, b]:
-                        continue
-                    dx = img[a, b, 0] - img[i, j, 0]
-                    dy = img[a, b, 1] - img[i, j, 1]
-                    dz = img[a, b, 2] - img[i, j, 2]
-                    if dx * dx + dy * dy + dz * dz <= r2:
-                        n += 1
-            out[i, j] = n
+    for a in range(points.shape[0]):
+        i, j = rows[a], cols[a]
+        px, py, pz = points[a, 0], points[a, 1], points[a, 2]
+        n = 0
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                u, v = i + di, j + dj
+                if (di == 0 and dj == 0) or u < 0 or u >= h or v < 0 or v >= w:
+                    continue
+                b = owner[u, v]
+                if b < 0:
+                    continue
+                dx, dy, dz = points[b, 0] - px, points[b, 1] - py, points[b, 2] - pz
+                if dx * dx + dy * dy + dz * dz <= r2:
+                    n += 1
+        out[a] = n
     return out
 
 
@@ -336,9 +339,11 @@ def roi_mask(
     )  # fmt: skip
 
 
-def grid_neighbour_count(img: np.ndarray, filled: np.ndarray, reach: float) -> np.ndarray:
-    """See :func:`_grid_neighbour_count` (``img`` [m] as float64, ``reach`` [m])."""
-    return _grid_neighbour_count(_f64(img), np.ascontiguousarray(filled, dtype=np.bool_), float(reach))
+def neighbour_count(
+    points: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], reach: float
+) -> np.ndarray:
+    """See :func:`_neighbour_count` (points [m] as float64, pixels as int64, ``reach`` [m])."""
+    return _neighbour_count(_f64(points), _i64(rows), _i64(cols), int(shape[0]), int(shape[1]), float(reach))
 
 
 def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
@@ -391,10 +396,9 @@ def icp_align(
 
 def warm_up() -> None:
     """Load (or compile) every kernel now, so the first frame does not pay for it (~0.3 s from cache)."""
-    xyz = np.zeros((2, 2, 3))
     flat = np.zeros(4, np.float32)
     roi_mask(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), np.zeros(3), 1.0, 0.1)
-    grid_neighbour_count(xyz, np.zeros((2, 2), np.bool_), 0.1)
+    neighbour_count(np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64), (1, 1), 0.1)
     pts = np.zeros((2, 3))
     lut = np.zeros(1, np.int32)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)

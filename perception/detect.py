@@ -34,11 +34,11 @@ import numpy as np
 from perception._kernels import (
     any_within,
     cylinder_mask,
-    grid_neighbour_count,
     label8,
     linked_component_sizes,
     nearest_within,
     neighbour_chords,
+    neighbour_count,
     plane_refit,
     ransac_plane_counts,
     roi_mask,
@@ -141,9 +141,7 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     p0 = np.array([0.0, -roi_cfg.expected_depth_m, 0.0])
     shift = np.resize(np.asarray(config.sensor.pixel_shift, np.int64), h)
     mask_d = roi_mask(
-        x,
-        y,
-        z,
+        *scan.flat_xyz32(),
         h,
         w,
         column_major,
@@ -172,12 +170,8 @@ def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
     """Keep points with at least ``min_neighbours`` of their 8 grid neighbours within reach [m]."""
     if len(roi.points) == 0:
         return roi
-    img = np.zeros(roi.shape + (3,))
-    filled = np.zeros(roi.shape, bool)
-    img[roi.rows, roi.cols] = roi.points
-    filled[roi.rows, roi.cols] = True
-    count = grid_neighbour_count(img, filled, config.denoise.neighbour_distance_m)
-    keep = count[roi.rows, roi.cols] >= config.denoise.min_neighbours
+    count = neighbour_count(roi.points, roi.rows, roi.cols, roi.shape, config.denoise.neighbour_distance_m)
+    keep = count >= config.denoise.min_neighbours
     return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
 
 

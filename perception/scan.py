@@ -63,6 +63,14 @@ class Scan:
             )
         return self._cache["xyz"]
 
+    def flat_xyz32(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The coordinate fields [m] in file order as contiguous float32 arrays (converted once per scan;
+        an integer field is its value in metres, doubles are rounded)."""
+        if "xyz32" not in self._cache:
+            self._cache["xyz32"] = tuple(np.ascontiguousarray(self.points[c], dtype=np.float32) for c in "xyz")
+        out: tuple[np.ndarray, np.ndarray, np.ndarray] = self._cache["xyz32"]
+        return out
+
     @property
     def valid(self) -> np.ndarray:
         """``(height, width)`` mask of real returns (finite and not the ``0 0 0`` no-return marker)."""

@@ -43,15 +43,36 @@ _MIN_BEHIND = 2  # farther returns needed on each side (one may be noise)
 def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarray:
     """The ranges [m] of every return of ``scan`` (not only the ROI's) on the ROI's crop of the destaggered
     image, ``roi.shape``; -inf where there is none."""
-    h, w = scan.height, scan.width
-    shift = np.resize(np.asarray(pixel_shift, np.int64), h)
-    cols = (roi.col_start + np.arange(roi.shape[1])) % w
-    raw_c = (cols[None, :] - shift[:, None]) % w
-    r = np.arange(h)[:, None]
-    k = raw_c * h + r if scan.order == "column-major" else r * w + raw_c
-    x, y, z = (np.asarray(scan.points[c], np.float64)[k] for c in "xyz")
-    rng = np.sqrt(x * x + y * y + z * z)
-    return np.where(rng > 0.0, rng, -np.inf)
+    x, y, z = scan.flat_xyz32()
+    shift = np.resize(np.asarray(pixel_shift, np.int64), scan.height)
+    return _crop_ranges(
+        x, y, z, scan.height, scan.width, scan.order == "column-major", shift, roi.col_start, roi.shape[1]
+    )
+
+
+@njit(cache=True)
+def _crop_ranges(
+    x: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    h: int,
+    w: int,
+    column_major: bool,
+    shift: np.ndarray,
+    col_start: int,
+    span: int,
+) -> np.ndarray:  # pragma: no cover - compiled
+    """:func:`crop_ranges` from the scan's flat float32 coordinate fields [m]: pixel ``[r, c]`` is raw
+    ``[r, (col_start + c - shift[r]) % w]``."""
+    out = np.empty((h, span))
+    for r in range(h):
+        for c in range(span):
+            cr = (col_start + c - shift[r]) % w
+            k = cr * h + r if column_major else r * w + cr
+            xf, yf, zf = float(x[k]), float(y[k]), float(z[k])
+            v = np.sqrt(xf * xf + yf * yf + zf * zf)
+            out[r, c] = v if v > 0.0 else -np.inf
+    return out
 
 
 def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: PerceptionConfig) -> np.ndarray:
@@ -80,17 +101,34 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
         return np.zeros(n, bool)
     idx = np.flatnonzero(is_thin)
     lab = labels[rows[idx], cols[idx]]
-    sizes = np.bincount(lab, minlength=n_parts + 1)
-    lo = np.full((n_parts + 1, 3), np.inf)
-    hi = np.full((n_parts + 1, 3), -np.inf)
-    np.minimum.at(lo, lab, points[idx])
-    np.maximum.at(hi, lab, points[idx])
-    extent = np.linalg.norm(hi - lo, axis=1)
+    sizes, extent = _part_sizes(lab, np.ascontiguousarray(points[idx]), n_parts)
     keep = (sizes >= config_o.min_thin_points) & (extent >= config_o.min_thin_extent_m)
     keep[0] = False
     out = np.zeros(n, bool)
     out[idx] = keep[lab]
     return out
+
+
+@njit(cache=True)
+def _part_sizes(lab: np.ndarray, points: np.ndarray, n_parts: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """``(returns, extent [m])`` of each labelled part (index 0: none): how many of ``points`` [m] carry
+    its label, and the diagonal of their axis-aligned bounding box."""
+    sizes = np.zeros(n_parts + 1, np.int64)
+    lo = np.full((n_parts + 1, 3), np.inf)
+    hi = np.full((n_parts + 1, 3), -np.inf)
+    for i in range(len(lab)):
+        k = lab[i]
+        sizes[k] += 1
+        for a in range(3):
+            lo[k, a] = min(lo[k, a], points[i, a])
+            hi[k, a] = max(hi[k, a], points[i, a])
+    extent = np.zeros(n_parts + 1)
+    for k in range(n_parts + 1):
+        if sizes[k] > 0:
+            extent[k] = np.sqrt(((hi[k] - lo[k]) ** 2).sum())
+        else:
+            extent[k] = np.nan
+    return sizes, extent
 
 
 @njit(cache=True)
@@ -116,27 +154,47 @@ def _thin_returns(
         for d in range(4):
             dr, dc, er, ec = _DIRS[d, 0], _DIRS[d, 1], _DIRS[d, 2], _DIRS[d, 3]
             k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
-            plus = 0
-            minus = 0
-            for j in range(1, k + 1):
-                r, c = r0 + j * dr, c0 + j * dc
-                if 0 <= r < h and 0 <= c < w and rng[r, c] > limit:
-                    plus += 1
-                r, c = r0 - j * dr, c0 - j * dc
-                if 0 <= r < h and 0 <= c < w and rng[r, c] > limit:
-                    minus += 1
-            if plus < min_behind or minus < min_behind:
+            if not (
+                _farther(rng, r0, c0, dr, dc, k, limit, min_behind)
+                and _farther(rng, r0, c0, -dr, -dc, k, limit, min_behind)
+            ):
                 continue
-            on_plus = False
-            on_minus = False
-            for j in range(1, along_steps + 1):
-                r, c = r0 + j * er, c0 + j * ec
-                if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
-                    on_plus = True
-                r, c = r0 - j * er, c0 - j * ec
-                if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
-                    on_minus = True
-            if on_plus and on_minus:
+            if _continues(rng, r0, c0, er, ec, along_steps, v, along_tol_m) and _continues(
+                rng, r0, c0, -er, -ec, along_steps, v, along_tol_m
+            ):
                 out[i] = True
                 break
     return out
+
+
+@njit(cache=True, inline="always")
+def _farther(
+    rng: np.ndarray, r0: int, c0: int, dr: int, dc: int, k: int, limit: float, need: int
+) -> bool:  # pragma: no cover - compiled
+    """Whether at least ``need`` of the ``k`` pixels from ``(r0, c0)`` along ``(dr, dc)`` hold a return
+    farther than ``limit`` [m] (stops as soon as it knows)."""
+    h, w = rng.shape
+    found = 0
+    for j in range(1, k + 1):
+        if found + (k - j + 1) < need:
+            return False
+        r, c = r0 + j * dr, c0 + j * dc
+        if 0 <= r < h and 0 <= c < w and rng[r, c] > limit:
+            found += 1
+            if found >= need:
+                return True
+    return found >= need
+
+
+@njit(cache=True, inline="always")
+def _continues(
+    rng: np.ndarray, r0: int, c0: int, er: int, ec: int, steps: int, v: float, tol_m: float
+) -> bool:  # pragma: no cover - compiled
+    """Whether one of the ``steps`` pixels from ``(r0, c0)`` along ``(er, ec)`` holds a return within
+    ``tol_m`` [m] of range ``v``."""
+    h, w = rng.shape
+    for j in range(1, steps + 1):
+        r, c = r0 + j * er, c0 + j * ec
+        if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= tol_m:
+            return True
+    return False
