@@ -256,25 +256,59 @@ def _roi_mask(
 
     Reads the scan's flat coordinate fields in file order (``column_major``: point ``c * h + r`` is ring
     ``r`` of column ``c``; else ``r * w + c``); pixel ``[r, c]`` of the result is raw ``[r, (c - shift[r]) % w]``.
-    No-returns (``0 0 0``) and non-finite points are left out.
+    No-returns (``0 0 0``) and non-finite points are left out. The fields are walked in their own order.
     """
-    out = np.zeros((h, w), dtype=np.bool_)
     r2max, m2 = r_max * r_max, min_range * min_range
-    for r in range(h):
-        s = shift[r]
-        for c in range(w):
-            cr = (c - s) % w
-            k = cr * h + r if column_major else r * w + cr
-            x, y, z = float(x_flat[k]), float(y_flat[k]), float(z_flat[k])
-            if not (y < 0.0):  # also false for NaN
-                continue
-            rr = x * x + y * y + z * z
-            if rr < m2 or not np.isfinite(rr):
-                continue
-            dx, dy, dz = x - p0[0], y - p0[1], z - p0[2]
-            if dx * dx + dy * dy + dz * dz <= r2max:
-                out[r, c] = True
+    px, py, pz = p0[0], p0[1], p0[2]
+    keep = np.empty(h * w, dtype=np.bool_)
+    for k in range(h * w):  # branch-free, so it vectorises; NaN and inf fail a comparison
+        x, y, z = float(x_flat[k]), float(y_flat[k]), float(z_flat[k])
+        dx, dy, dz = x - px, y - py, z - pz
+        keep[k] = (y < 0.0) & (x * x + y * y + z * z >= m2) & (dx * dx + dy * dy + dz * dz <= r2max)
+    out = np.zeros((h, w), dtype=np.bool_)
+    for k in np.flatnonzero(keep):
+        if column_major:
+            r, cr = k % h, k // h
+        else:
+            r, cr = k // w, k % w
+        out[r, (cr + shift[r]) % w] = True
     return out
+
+
+@njit(cache=True)
+def _roi_gather(
+    mask: np.ndarray,
+    x_flat: np.ndarray,
+    y_flat: np.ndarray,
+    z_flat: np.ndarray,
+    column_major: bool,
+    shift: np.ndarray,
+    col_start: int,
+    span: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The masked pixels of the ``span`` columns from ``col_start`` (wrapping) in raster order of the crop:
+    ``(points (N, 3) [m] float64, rows, crop columns)``."""
+    h, w = mask.shape
+    n = 0
+    for r in range(h):
+        for c in range(span):
+            if mask[r, (col_start + c) % w]:
+                n += 1
+    points = np.empty((n, 3))
+    rows = np.empty(n, dtype=np.int64)
+    cols = np.empty(n, dtype=np.int64)
+    i = 0
+    for r in range(h):
+        for c in range(span):
+            cd = (col_start + c) % w
+            if not mask[r, cd]:
+                continue
+            raw_c = (cd - shift[r]) % w
+            k = raw_c * h + r if column_major else r * w + raw_c
+            points[i, 0], points[i, 1], points[i, 2] = float(x_flat[k]), float(y_flat[k]), float(z_flat[k])
+            rows[i], cols[i] = r, c
+            i += 1
+    return points, rows, cols
 
 
 @njit(cache=True)
@@ -339,6 +373,23 @@ def roi_mask(
     )  # fmt: skip
 
 
+def roi_gather(
+    mask: np.ndarray,
+    x_flat: np.ndarray,
+    y_flat: np.ndarray,
+    z_flat: np.ndarray,
+    column_major: bool,
+    shift: np.ndarray,
+    col_start: int,
+    span: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_roi_gather` (the fields as :func:`roi_mask` takes them)."""
+    return _roi_gather(
+        np.ascontiguousarray(mask, dtype=np.bool_), _f32(x_flat), _f32(y_flat), _f32(z_flat), bool(column_major),
+        _i64(shift), int(col_start), int(span),
+    )  # fmt: skip
+
+
 def neighbour_count(
     points: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], reach: float
 ) -> np.ndarray:
@@ -398,6 +449,7 @@ def warm_up() -> None:
     """Load (or compile) every kernel now, so the first frame does not pay for it (~0.3 s from cache)."""
     flat = np.zeros(4, np.float32)
     roi_mask(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), np.zeros(3), 1.0, 0.1)
+    roi_gather(np.ones((2, 2), np.bool_), flat, flat, flat, True, np.zeros(2, np.int64), 0, 2)
     neighbour_count(np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64), (1, 1), 0.1)
     pts = np.zeros((2, 3))
     lut = np.zeros(1, np.int32)
@@ -415,17 +467,19 @@ def warm_up() -> None:
     plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_SUMS)
 def _ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
-    """For each hypothesis (unit ``normals[k]`` through ``anchors[k]``), how many ``pts`` lie within ``threshold``."""
+    """For each hypothesis (unit ``normals[k]`` through ``anchors[k]``), how many ``pts`` lie within ``threshold``.
+
+    The points are read as three contiguous coordinate arrays, so the count over them vectorises."""
+    xs, ys, zs = pts[:, 0].copy(), pts[:, 1].copy(), pts[:, 2].copy()
     out = np.zeros(normals.shape[0], dtype=np.int64)
     for k in range(normals.shape[0]):
         nx, ny, nz = normals[k, 0], normals[k, 1], normals[k, 2]
         d0 = nx * anchors[k, 0] + ny * anchors[k, 1] + nz * anchors[k, 2]
         n = 0
-        for i in range(pts.shape[0]):
-            if abs(nx * pts[i, 0] + ny * pts[i, 1] + nz * pts[i, 2] - d0) <= threshold:
-                n += 1
+        for i in range(xs.shape[0]):
+            n += 1 if abs(nx * xs[i] + ny * ys[i] + nz * zs[i] - d0) <= threshold else 0
         out[k] = n
     return out
 

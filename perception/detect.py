@@ -41,6 +41,7 @@ from perception._kernels import (
     neighbour_count,
     plane_refit,
     ransac_plane_counts,
+    roi_gather,
     roi_mask,
 )
 from perception.config import PerceptionConfig
@@ -135,15 +136,15 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     ``expected_depth_m`` below the lidar; the grid is cropped to the shortest column span holding it.
     """
     roi_cfg = config.roi
-    h, w = scan.height, scan.width
-    x, y, z = scan.points["x"], scan.points["y"], scan.points["z"]
+    h = scan.height
+    xyz32 = scan.flat_xyz32()
     column_major = scan.order == "column-major"
     p0 = np.array([0.0, -roi_cfg.expected_depth_m, 0.0])
     shift = np.resize(np.asarray(config.sensor.pixel_shift, np.int64), h)
     mask_d = roi_mask(
-        *scan.flat_xyz32(),
+        *xyz32,
         h,
-        w,
+        scan.width,
         column_major,
         shift,
         p0,
@@ -155,15 +156,10 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
         return Roi(np.zeros((0, 3)), np.zeros(0, int), np.zeros(0, int), (scan.height, 0))
     # The ROI may wrap around column 0: take the shortest circular span holding all kept columns.
     gaps = np.diff(np.concatenate([cols, [cols[0] + scan.width]]))
-    start = cols[(np.argmax(gaps) + 1) % len(cols)]
+    start = int(cols[(np.argmax(gaps) + 1) % len(cols)])
     span = scan.width - int(gaps.max()) + 1
-    col_idx = (start + np.arange(span)) % scan.width
-    sub = mask_d[:, col_idx]
-    r, c = np.nonzero(sub)
-    raw_c = (col_idx[c] - shift[r]) % w
-    k = raw_c * h + r if column_major else r * w + raw_c
-    points = np.column_stack([x[k], y[k], z[k]]).astype(np.float64)
-    return Roi(points=points, rows=r, cols=c, shape=sub.shape, col_start=int(start))
+    points, r, c = roi_gather(mask_d, *xyz32, column_major, shift, start, span)
+    return Roi(points=points, rows=r, cols=c, shape=(h, span), col_start=start)
 
 
 def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
