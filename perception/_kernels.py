@@ -460,6 +460,7 @@ def warm_up() -> None:
     any_within(pts, pts, 0.1)
     label8(np.ones((2, 2), np.bool_))
     nearest_within(pts, pts, 0.1, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    view_counts(np.ones((2, 3)), np.ones((2, 3)), np.eye(4), np.ones((2, 3)), 0.01, 0.3, 0.01, 0.1)
     cylinder_mask(pts, np.eye(4), 0.1, 0.0, 1.0)
     neighbour_chords(np.array([[0, 1], [-1, -1]]), np.ones((2, 3)), 0, 1, 10)
     ransac_plane_counts(pts, pts, pts, 0.1)
@@ -720,6 +721,125 @@ def _nearest_within(
             dist[q] = np.sqrt(best)
             index[q] = best_j
     return dist, index
+
+
+@njit(cache=True)
+def _view_counts(
+    model_b: np.ndarray,
+    normals_b: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    roi: np.ndarray,
+    tol: float,
+    min_facing_cos: float,
+    inlier_m: float,
+    underside_m: float,
+) -> tuple[int, int, int]:
+    """The counts of :func:`perception.detect.view_check`: ``(paired, confirmed, seen past)``.
+
+    ``model_b``, ``normals_b``: the model's points [m] and normals in the bollard frame; ``R``, ``t``:
+    ``T_bollard_lidar``; ``roi``: the scan's returns [m] (lidar frame); ``tol``: the pairing angle [rad];
+    a return seen past must lie below ``underside_m`` [m] (bollard frame)."""
+    m = model_b.shape[0]
+    u = np.empty((m, 3))
+    rng_l = np.empty(m)
+    cos_inc = np.empty(m)
+    facing = np.zeros(m, dtype=np.bool_)
+    n_facing = 0
+    cx = cy = cz = 0.0
+    for i in range(m):
+        qx, qy, qz = model_b[i, 0] - t[0], model_b[i, 1] - t[1], model_b[i, 2] - t[2]
+        px = qx * R[0, 0] + qy * R[1, 0] + qz * R[2, 0]
+        py = qx * R[0, 1] + qy * R[1, 1] + qz * R[2, 1]
+        pz = qx * R[0, 2] + qy * R[1, 2] + qz * R[2, 2]
+        nx, ny, nz = normals_b[i, 0], normals_b[i, 1], normals_b[i, 2]
+        lx = nx * R[0, 0] + ny * R[1, 0] + nz * R[2, 0]
+        ly = nx * R[0, 1] + ny * R[1, 1] + nz * R[2, 1]
+        lz = nx * R[0, 2] + ny * R[1, 2] + nz * R[2, 2]
+        r = np.sqrt(px * px + py * py + pz * pz)
+        u[i, 0], u[i, 1], u[i, 2] = px / r, py / r, pz / r
+        rng_l[i] = r
+        cos_inc[i] = -(lx * u[i, 0] + ly * u[i, 1] + lz * u[i, 2])
+        if cos_inc[i] >= min_facing_cos:
+            facing[i] = True
+            n_facing += 1
+            cx += u[i, 0]
+            cy += u[i, 1]
+            cz += u[i, 2]
+    n_roi = roi.shape[0]
+    if n_facing == 0 or n_roi == 0:
+        return 0, 0, 0
+    cn = np.sqrt(cx * cx + cy * cy + cz * cz)
+    cx, cy, cz = cx / cn, cy / cn, cz / cn
+    lowest = 1.0
+    for i in range(m):
+        if facing[i]:
+            lowest = min(lowest, u[i, 0] * cx + u[i, 1] * cy + u[i, 2] * cz)
+    cos_half = np.cos(np.arccos(min(max(lowest, -1.0), 1.0)) + 2.0 * tol)
+    near = np.empty(n_roi, dtype=np.int64)
+    n_near = 0
+    for a in range(n_roi):
+        r = np.sqrt(roi[a, 0] ** 2 + roi[a, 1] ** 2 + roi[a, 2] ** 2)
+        if (roi[a, 0] * cx + roi[a, 1] * cy + roi[a, 2] * cz) / r >= cos_half:
+            near[n_near] = a
+            n_near += 1
+    if n_near == 0:
+        return 0, 0, 0
+    u_near = np.empty((n_near, 3))
+    r_near = np.empty(n_near)
+    for b in range(n_near):
+        a = near[b]
+        r = np.sqrt(roi[a, 0] ** 2 + roi[a, 1] ** 2 + roi[a, 2] ** 2)
+        r_near[b] = r
+        u_near[b, 0], u_near[b, 1], u_near[b, 2] = roi[a, 0] / r, roi[a, 1] / r, roi[a, 2] / r
+    u_facing = np.empty((n_facing, 3))
+    which = np.empty(n_facing, dtype=np.int64)
+    f = 0
+    for i in range(m):
+        if facing[i]:
+            u_facing[f] = u[i]
+            which[f] = i
+            f += 1
+    c = np.array([cx, cy, cz])
+    ref = np.array([1.0, 0.0, 0.0]) if abs(cx) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.array([c[1] * ref[2] - c[2] * ref[1], c[2] * ref[0] - c[0] * ref[2], c[0] * ref[1] - c[1] * ref[0]])
+    e1 /= np.sqrt((e1 * e1).sum())
+    e2 = np.array([c[1] * e1[2] - c[2] * e1[1], c[2] * e1[0] - c[0] * e1[2], c[0] * e1[1] - c[1] * e1[0]])
+    d, j = _nearest_within(u_facing, u_near, tol, e1, e2)
+    n_on = 0
+    n_beyond = 0
+    for f in range(n_facing):
+        if not np.isfinite(d[f]):
+            continue
+        i = which[f]
+        rf, cf = rng_l[i], cos_inc[i]
+        diff = r_near[j[f]] - rf
+        allow = inlier_m + rf * d[f] * (np.sqrt(max(1.0 - cf * cf, 0.0)) / cf)
+        a = near[j[f]]
+        ret_y = R[1, 0] * roi[a, 0] + R[1, 1] * roi[a, 1] + R[1, 2] * roi[a, 2] + t[1]
+        if diff > allow and ret_y < underside_m:
+            n_beyond += 1
+        elif abs(diff) <= allow:
+            n_on += 1
+    return n_on + n_beyond, n_on, n_beyond
+
+
+def view_counts(
+    model_b: np.ndarray,
+    normals_b: np.ndarray,
+    T_bollard_lidar: np.ndarray,
+    roi: np.ndarray,
+    tol: float,
+    min_facing_cos: float,
+    inlier_m: float,
+    underside_m: float,
+) -> tuple[int, int, int]:
+    """See :func:`_view_counts` (coordinates [m] as float64, angles [rad])."""
+    T = _f64(T_bollard_lidar)
+    return _view_counts(
+        _f64(model_b), _f64(normals_b), np.ascontiguousarray(T[:3, :3]), np.ascontiguousarray(T[:3, 3]), _f64(roi),
+        float(tol), float(min_facing_cos), float(inlier_m), float(underside_m),
+    )  # fmt: skip
 
 
 def nearest_within(

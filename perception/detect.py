@@ -36,13 +36,13 @@ from perception._kernels import (
     cylinder_mask,
     label8,
     linked_component_sizes,
-    nearest_within,
     neighbour_chords,
     neighbour_count,
     plane_refit,
     ransac_plane_counts,
     roi_gather,
     roi_mask,
+    view_counts,
 )
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
@@ -114,6 +114,18 @@ class PreparedTemplate:
         self.rim_points = top[r_top >= rim_radius_fraction * self.top_radius_m]
         self.top_parts = top_parts(top)  # separate caps on the head top (a double bitt has two)
         self.view_index = _voxel_first(template.points, 0.01)  # one point per 1 cm voxel, for ``view_check``
+        self._view_models: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def view_model(self, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(points, normals)`` [m] of at most ``max_points`` of the template, one per 1 cm voxel, evenly
+        strided (the model :func:`view_check` predicts the view of), made once per size."""
+        if max_points not in self._view_models:
+            pick = _subsample(self.view_index, max_points)
+            self._view_models[max_points] = (
+                np.ascontiguousarray(self.template.points[pick], np.float64),
+                np.ascontiguousarray(self.template.normals[pick], np.float64),
+            )
+        return self._view_models[max_points]
 
 
 def _voxel_first(points: np.ndarray, voxel_m: float) -> np.ndarray:
@@ -777,47 +789,17 @@ def view_check(
     leaves the model's surface beyond its own outline seen past: beams hit the ground behind it.
     The real bollard leaves only the silhouette's half-cell band.
     """
-    R, t = T_bollard_lidar[:3, :3], T_bollard_lidar[:3, 3]
-    pick = _subsample(reference.view_index, max_model_points)  # spatially even: one per 1 cm voxel
-    p_l = (reference.template.points[pick] - t) @ R  # bollard -> lidar: R^T (p - t)
-    n_l = reference.template.normals[pick] @ R
-    rng_l = np.linalg.norm(p_l, axis=1)
-    u = p_l / rng_l[:, None]
-    cos_inc = -np.einsum("ij,ij->i", n_l, u)
-    facing = cos_inc >= min_facing_cos
+    points_b, normals_b = reference.view_model(max_model_points)
     tol = (
         0.002
         if spacing is None or spacing.ring_rad <= 0.0
         else 0.5 * float(np.hypot(spacing.ring_rad, spacing.column_rad))
     )
-    if not facing.any() or len(roi_points) == 0:
-        return ViewCheck(0, 0.0, 0.0)
-    # Only returns within the model's cone (plus the tolerance) can be paired.
-    r_roi = np.linalg.norm(roi_points, axis=1)
-    u_roi = roi_points / r_roi[:, None]
-    c = u[facing].mean(axis=0)
-    c /= np.linalg.norm(c)
-    half_angle = float(np.arccos(np.clip((u[facing] @ c).min(), -1.0, 1.0))) + 2.0 * tol
-    near = u_roi @ c >= np.cos(half_angle)
-    if not near.any():
-        return ViewCheck(0, 0.0, 0.0)
-    e1 = _cross(c, np.array([1.0, 0.0, 0.0]) if abs(c[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
-    e1 /= np.linalg.norm(e1)
-    d, j = nearest_within(u[facing], u_roi[near], tol, e1, _cross(c, e1))  # directions across the cone's axis
-    has = np.isfinite(d)
-    if not has.any():
-        return ViewCheck(0, 0.0, 0.0)
-    rf, cf = rng_l[facing][has], cos_inc[facing][has]
-    diff = r_roi[near][j[has]] - rf
-    tan_inc = np.sqrt(np.maximum(1.0 - cf**2, 0.0)) / cf
-    allow = config.accept.inlier_distance_m + rf * d[has] * tan_inc
-    # Seen past: the beam's return lies beyond the point *and* below the head's underside: the beam went
-    # through where the model has its head (a real head that differs from the CAD by a few cm does not).
-    ret_b = roi_points[near][j[has]] @ R.T + t
-    below = ret_b[:, 1] < float(reference.template.meta["head_underside_m"]) - config.accept.inlier_distance_m
-    beyond = (diff > allow) & below
-    on = np.abs(diff) <= allow
-    counted = int(beyond.sum() + on.sum())
+    acc = config.accept
+    underside_m = float(reference.template.meta["head_underside_m"]) - acc.inlier_distance_m
+    counted, n_on, n_beyond = view_counts(
+        points_b, normals_b, T_bollard_lidar, roi_points, tol, min_facing_cos, acc.inlier_distance_m, underside_m
+    )
     if counted == 0:
         return ViewCheck(0, 0.0, 0.0)
-    return ViewCheck(counted, float(on.sum()) / counted, float(beyond.sum()) / counted)
+    return ViewCheck(counted, n_on / counted, n_beyond / counted)
