@@ -266,7 +266,8 @@ def _roi_mask(
         dx, dy, dz = x - px, y - py, z - pz
         keep[k] = (y < 0.0) & (x * x + y * y + z * z >= m2) & (dx * dx + dy * dy + dz * dz <= r2max)
     out = np.zeros((h, w), dtype=np.bool_)
-    for k in np.flatnonzero(keep):
+    for kk in np.flatnonzero(keep):
+        k = int(kk)
         if column_major:
             r, cr = k % h, k // h
         else:

@@ -1,0 +1,210 @@
+"""The per-frame path's faster compiled loops give what the plain numpy they replaced gave: the region of
+interest's mask and crop, the denoising neighbour counts, RANSAC's counts, the thin test, the view check's
+counts and the ICP's normal equations (docs/performance.md). Each reference below is the straightforward
+numpy (or Python) form of the same definition."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from perception import _kernels as K
+from perception import thin
+from perception.detect import PreparedTemplate, _subsample
+from perception.icp import TemplateMatcher, _small_motion
+from perception.pipeline import BollardPerception
+
+
+@pytest.fixture(scope="module")
+def bollard_perception() -> BollardPerception:
+    return BollardPerception.from_config(None)
+
+
+def _scan_fields(rng: np.random.Generator, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    xyz = rng.normal(0.0, 1.0, (3, h * w)).astype(np.float32)
+    xyz[1] -= 1.0
+    xyz[:, rng.random(h * w) < 0.1] = 0.0  # no returns
+    xyz[0, rng.random(h * w) < 0.01] = np.nan
+    xyz[2, rng.random(h * w) < 0.01] = np.inf
+    return xyz[0], xyz[1], xyz[2]
+
+
+@pytest.mark.parametrize("column_major", [True, False])
+@pytest.mark.parametrize("seed", range(3))
+def test_roi_mask_and_crop_are_the_numpy_ones(column_major: bool, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    h, w = 16, 64
+    x, y, z = _scan_fields(rng, h, w)
+    shift = rng.integers(0, 20, h).astype(np.int64)
+    p0, r_max, min_range = np.array([0.2, -1.0, -0.1]), 0.9, 0.3
+    # reference: pixel [r, c] is raw [r, (c - shift[r]) % w]
+    raw_c = (np.arange(w)[None, :] - shift[:, None]) % w
+    k = raw_c * h + np.arange(h)[:, None] if column_major else np.arange(h)[:, None] * w + raw_c
+    px, py, pz = (a.astype(np.float64)[k] for a in (x, y, z))
+    with np.errstate(invalid="ignore"):
+        rr = px**2 + py**2 + pz**2
+        d2 = (px - p0[0]) ** 2 + (py - p0[1]) ** 2 + (pz - p0[2]) ** 2
+        expected = (py < 0) & np.isfinite(rr) & (rr >= min_range**2) & (d2 <= r_max**2)
+    mask = K.roi_mask(x, y, z, h, w, column_major, shift, p0, r_max, min_range)
+    assert expected.any() and np.array_equal(mask, expected)
+    start, span = 50, 30  # wraps round column 0
+    cols = (start + np.arange(span)) % w
+    r_ref, c_ref = np.nonzero(expected[:, cols])
+    points, rows, crop_cols = K.roi_gather(mask, x, y, z, column_major, shift, start, span)
+    assert np.array_equal(rows, r_ref) and np.array_equal(crop_cols, c_ref)
+    kk = k[:, cols][r_ref, c_ref]
+    np.testing.assert_array_equal(points, np.column_stack([x[kk], y[kk], z[kk]]).astype(np.float64))
+
+
+def test_neighbour_count_is_the_image_count() -> None:
+    rng = np.random.default_rng(4)
+    h, w = 20, 40
+    filled = rng.random((h, w)) < 0.7
+    rows, cols = np.nonzero(filled)
+    points = rng.normal(0.0, 0.05, (len(rows), 3))
+    img = np.zeros((h, w, 3))
+    img[rows, cols] = points
+    expected = np.zeros(len(rows), int)
+    for a, (i, j) in enumerate(zip(rows, cols)):
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                u, v = i + di, j + dj
+                if (di or dj) and 0 <= u < h and 0 <= v < w and filled[u, v]:
+                    expected[a] += np.sum((img[u, v] - img[i, j]) ** 2) <= 0.06**2
+    assert 0 < expected.sum() < 8 * len(rows)
+    assert np.array_equal(K.neighbour_count(points, rows, cols, (h, w), 0.06), expected)
+
+
+def test_ransac_counts_are_numpys() -> None:
+    rng = np.random.default_rng(5)
+    pts = rng.normal(0.0, 1.0, (1500, 3))
+    normals = rng.normal(0.0, 1.0, (100, 3))
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    anchors = pts[:100]
+    d = np.abs(pts @ normals.T - np.einsum("ij,ij->i", normals, anchors)[None, :])
+    expected = (d <= 0.2).sum(axis=0)
+    got = K.ransac_plane_counts(pts, normals, anchors, 0.2)
+    # the compiled sum may round the last bit otherwise: only a point on the band's edge could differ
+    edge = (np.abs(d - 0.2) < 1e-12).sum(axis=0)
+    assert np.all(np.abs(got - expected) <= edge) and expected.min() > 0
+
+
+def _thin_reference(
+    rng_img: np.ndarray, rows: np.ndarray, cols: np.ndarray, k_ring: int, k_col: int, step: float, tol: float
+) -> np.ndarray:
+    h, w = rng_img.shape
+
+    def at(r: int, c: int) -> float:
+        return rng_img[r, c] if 0 <= r < h and 0 <= c < w else -np.inf
+
+    out = np.zeros(len(rows), bool)
+    for i, (r0, c0) in enumerate(zip(rows, cols)):
+        v = rng_img[r0, c0]
+        for dr, dc, er, ec in thin._DIRS:
+            k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
+            plus = sum(at(r0 + j * dr, c0 + j * dc) > v + step for j in range(1, k + 1))
+            minus = sum(at(r0 - j * dr, c0 - j * dc) > v + step for j in range(1, k + 1))
+            on_plus = any(abs(at(r0 + j * er, c0 + j * ec) - v) <= tol for j in (1, 2))
+            on_minus = any(abs(at(r0 - j * er, c0 - j * ec) - v) <= tol for j in (1, 2))
+            if plus >= 2 and minus >= 2 and on_plus and on_minus:
+                out[i] = True
+                break
+    return out
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_thin_returns_are_the_definitions(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    h, w = 24, 60
+    img = 3.0 + rng.normal(0.0, 0.01, (h, w))
+    img[rng.random((h, w)) < 0.05] = -np.inf
+    img[:, 20:23] -= 0.5  # a vertical rope, three pixels wide, in front
+    img[10:12, :] -= 0.4  # a horizontal one
+    img[rng.random((h, w)) < 0.03] += 1.0  # far speckle
+    rows, cols = np.nonzero(np.isfinite(img))
+    got = thin._thin_returns(img, rows, cols, 4, 5, 0.05, 0.035, 2, 2)
+    expected = _thin_reference(img, rows, cols, 4, 5, 0.05, 0.035)
+    assert expected.sum() > 20 and np.array_equal(got, expected)
+
+
+def _view_reference(
+    points_b: np.ndarray,
+    normals_b: np.ndarray,
+    T: np.ndarray,
+    roi: np.ndarray,
+    tol: float,
+    facing_cos: float,
+    inlier: float,
+    underside: float,
+) -> tuple[int, int, int]:
+    R, t = T[:3, :3], T[:3, 3]
+    p_l, n_l = (points_b - t) @ R, normals_b @ R
+    rng_l = np.linalg.norm(p_l, axis=1)
+    u = p_l / rng_l[:, None]
+    cos_inc = -np.einsum("ij,ij->i", n_l, u)
+    facing = cos_inc >= facing_cos
+    r_roi = np.linalg.norm(roi, axis=1)
+    u_roi = roi / r_roi[:, None]
+    c = u[facing].mean(axis=0)
+    c /= np.linalg.norm(c)
+    half = np.arccos(np.clip((u[facing] @ c).min(), -1, 1)) + 2 * tol
+    near = u_roi @ c >= np.cos(half)
+    e1 = np.cross(c, [1.0, 0.0, 0.0] if abs(c[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    d, j = K.nearest_within(u[facing], u_roi[near], tol, e1, np.cross(c, e1))
+    has = np.isfinite(d)
+    rf, cf = rng_l[facing][has], cos_inc[facing][has]
+    diff = r_roi[near][j[has]] - rf
+    allow = inlier + rf * d[has] * np.sqrt(np.maximum(1 - cf**2, 0)) / cf
+    below = (roi[near][j[has]] @ R.T + t)[:, 1] < underside
+    beyond, on = (diff > allow) & below, np.abs(diff) <= allow
+    return int(beyond.sum() + on.sum()), int(on.sum()), int(beyond.sum())
+
+
+def test_view_counts_are_the_numpy_counts(bollard_perception: BollardPerception) -> None:
+    prepared: PreparedTemplate = bollard_perception.cad
+    points_b, normals_b = prepared.view_model(4000)
+    pick = _subsample(prepared.view_index, 4000)
+    assert np.array_equal(points_b, prepared.template.points[pick])
+    rng = np.random.default_rng(6)
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 1.4, 0.0]  # the bollard 1.4 m below the lidar
+    # returns: the model's own surface seen from the lidar, some beyond it, some clutter
+    p_l = points_b - T[:3, 3]
+    roi = np.vstack([p_l[::3] * (1 + rng.normal(0, 0.004, (len(p_l[::3]), 1))), p_l[1::7] * 1.2])
+    for tol in (0.002, 0.01):
+        got = K.view_counts(points_b, normals_b, T, roi, tol, 0.3, 0.01, 0.05)
+        expected = _view_reference(points_b, normals_b, T, roi, tol, 0.3, 0.01, 0.05)
+        assert expected[1] > 50 and expected[2] > 0
+        assert got == expected
+
+
+def _icp_reference(
+    matcher: TemplateMatcher, src: np.ndarray, T0: np.ndarray, max_dist: float, iters: int
+) -> np.ndarray:
+    T = T0.copy()
+    for _ in range(iters):
+        p = src @ T[:3, :3].T + T[:3, 3]
+        b = matcher.lookup(p)
+        q, n = matcher.points_s[b], matcher.normals_s[b]
+        ok = np.sum((p - q) ** 2, axis=1) <= max_dist**2
+        p, q, n = p[ok], q[ok], n[ok]
+        r = np.einsum("ij,ij->i", p - q, n)
+        w = np.where(np.abs(r) <= 0.01, 1.0, 0.01 / np.maximum(np.abs(r), 1e-300))
+        J = np.hstack([np.cross(p, n), n])
+        H = (J * w[:, None]).T @ J + 1e-9 * np.eye(6)
+        x = -np.linalg.solve(H, (J * w[:, None]).T @ r)
+        T = _small_motion(x) @ T
+    return T
+
+
+def test_icp_steps_are_the_normal_equations(bollard_perception: BollardPerception) -> None:
+    matcher = bollard_perception.cad.matcher
+    rng = np.random.default_rng(7)
+    src = matcher.points[rng.choice(len(matcher.points), 400, replace=False)] + rng.normal(0, 0.002, (400, 3))
+    T0 = np.eye(4)
+    T0[:3, 3] = [0.01, -0.008, 0.012]
+    for iters in (1, 3, 6):
+        got = matcher.align(src, T0, 0.05, iters, convergence_m=1e-12)
+        np.testing.assert_allclose(got.T, _icp_reference(matcher, src, T0, 0.05, iters), rtol=0, atol=1e-9)
+    assert np.linalg.norm(matcher.align(src, T0, 0.05, 15).T[:3, 3]) < 0.003  # and it converges
