@@ -486,29 +486,34 @@ def _ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarr
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_SUMS)
 def plane_band_moments(pts: np.ndarray, normal: np.ndarray, offset: float, threshold: float) -> tuple[int, np.ndarray]:
     """Count, sum and sum of outer products of the ``pts`` within ``threshold`` of the plane
-    ``normal . p = offset``: ``(n, m)`` with ``m[0]`` the sum (3,) and ``m[1:]`` the 3x3 second moments."""
-    m = np.zeros((4, 3))
+    ``normal . p = offset``: ``(n, m)`` with ``m[0]`` the sum (3,) and ``m[1:]`` the 3x3 second moments.
+    Summed in scalars, branch-free (a point off the band adds zeros), so the pass vectorises."""
     n = 0
+    sx = sy = sz = sxx = sxy = sxz = syy = syz = szz = 0.0
     nx, ny, nz = normal[0], normal[1], normal[2]
     for i in range(pts.shape[0]):
         x, y, z = pts[i, 0], pts[i, 1], pts[i, 2]
-        if abs(nx * x + ny * y + nz * z - offset) <= threshold:
-            n += 1
-            m[0, 0] += x
-            m[0, 1] += y
-            m[0, 2] += z
-            m[1, 0] += x * x
-            m[1, 1] += x * y
-            m[1, 2] += x * z
-            m[2, 1] += y * y
-            m[2, 2] += y * z
-            m[3, 2] += z * z
-    m[2, 0] = m[1, 1]
-    m[3, 0] = m[1, 2]
-    m[3, 1] = m[2, 2]
+        inside = abs(nx * x + ny * y + nz * z - offset) <= threshold
+        k = 1.0 if inside else 0.0
+        n += 1 if inside else 0
+        x, y, z = k * x, k * y, k * z
+        sx += x
+        sy += y
+        sz += z
+        sxx += x * x
+        sxy += x * y
+        sxz += x * z
+        syy += y * y
+        syz += y * z
+        szz += z * z
+    m = np.empty((4, 3))
+    m[0, 0], m[0, 1], m[0, 2] = sx, sy, sz
+    m[1, 0], m[1, 1], m[1, 2] = sxx, sxy, sxz
+    m[2, 0], m[2, 1], m[2, 2] = sxy, syy, syz
+    m[3, 0], m[3, 1], m[3, 2] = sxz, syz, szz
     return n, m
 
 

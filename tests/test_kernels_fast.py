@@ -208,3 +208,16 @@ def test_icp_steps_are_the_normal_equations(bollard_perception: BollardPerceptio
         got = matcher.align(src, T0, 0.05, iters, convergence_m=1e-12)
         np.testing.assert_allclose(got.T, _icp_reference(matcher, src, T0, 0.05, iters), rtol=0, atol=1e-9)
     assert np.linalg.norm(matcher.align(src, T0, 0.05, 15).T[:3, 3]) < 0.003  # and it converges
+
+
+def test_plane_band_moments_are_numpys() -> None:
+    rng = np.random.default_rng(8)
+    pts = rng.normal(0.0, 0.5, (3000, 3))
+    normal = np.array([0.1, 0.98, -0.05])
+    normal /= np.linalg.norm(normal)
+    band = np.abs(pts @ normal - 0.1) <= 0.2
+    n, m = K.plane_band_moments(pts, normal, 0.1, 0.2)
+    q = pts[band]
+    assert n == band.sum() > 100
+    np.testing.assert_allclose(m[0], q.sum(axis=0), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(m[1:], q.T @ q, rtol=1e-12, atol=1e-12)
