@@ -10,22 +10,22 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from clikit.exits import ExitCode
 from clikit.outputs import OutputError, OutputFile
 from configkit import ConfigError
-from controller.config import ControllerConfig, parse_endpoint
 from controller.errors import ControllerConfigError, RapidExportError
-from controller.rapid import plan_digest, write_program
-from controller.setpoints import SetpointOutOfLimits, Setpoints
-from controller.streamer import EgmStreamer
-from controller.supervision import StreamReport
-from controller.tool import tool_frame
+
+if TYPE_CHECKING:
+    from controller.config import ControllerConfig
+
+# The controller's modules (its configuration, which imports the arms' package and so Pinocchio; the RAPID
+# writer; the EGM streamer with protobuf) are imported where they are used: a plain plan, without --rapid or
+# --egm, does not load them before its set-up (docs/performance.md, "The one-shot set-up").
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> None:
@@ -43,6 +43,8 @@ def check_arguments(args: argparse.Namespace) -> None:
     """``--egm``'s syntax (``[HOST:]PORT``, an integer port in range), before any work; ``ConfigError``.
     Whether HOST may be bound is judged with the site's ``[controller]`` section (:func:`config_from_args`)."""
     if getattr(args, "egm", None):
+        from controller.config import parse_endpoint
+
         _, port = parse_endpoint(args.egm, "127.0.0.1")
         if not 0 <= port <= 65535:
             raise ControllerConfigError("--egm", args.egm, "needs a port in [0, 65535]")
@@ -54,6 +56,8 @@ def config_from_args(
     """The site's controller settings (``base``; defaults when None) with ``--egm``'s endpoint applied;
     ``ConfigError`` when the result is not allowed (a host that is not loopback nor in allowed_hosts, or,
     for ``--egm``, a plan period ``plan_dt_s`` [s] other than the controller's cycle)."""
+    from controller.config import ControllerConfig
+
     cfg = base if base is not None else ControllerConfig()
     if not getattr(args, "egm", None):
         return cfg
@@ -77,6 +81,8 @@ class Delivery:
 
 
 def _version() -> str:
+    from importlib import metadata
+
     try:
         return metadata.version("mooring-stack")
     except metadata.PackageNotFoundError:
@@ -88,6 +94,8 @@ def deliver(
 ) -> Delivery:
     """Write ``--rapid`` (through ``rapid_out``, the checked output file: atomically) and/or stream ``--egm``
     for a verified plan (nothing when there is none)."""
+    from controller.supervision import StreamReport
+
     out = Delivery()
     if result.plan is None or result.plan.trajectory is None:
         if args.egm:  # the JSON still says that nothing was streamed, and why
@@ -117,6 +125,9 @@ def deliver(
 
 
 def _write_rapid(out: OutputFile, traj: Any, robot: Any, result: Any, cfg: ControllerConfig) -> None:
+    from controller.rapid import plan_digest, write_program
+    from controller.tool import tool_frame
+
     made_by = [
         f"Made by mooring-stack {_version()} (python -m mooring.plan --rapid, controller.rapid)",
         f"scene {result.scene}, method {result.method}, robot {robot.name}, plan sha256 "
@@ -133,6 +144,9 @@ def _write_rapid(out: OutputFile, traj: Any, robot: Any, result: Any, cfg: Contr
 
 
 def _stream(traj: Any, robot: Any, cfg: ControllerConfig, out: Delivery, quiet: bool) -> Delivery:
+    from controller.setpoints import SetpointOutOfLimits, Setpoints
+    from controller.streamer import EgmStreamer
+
     try:
         setpoints = Setpoints.from_trajectory(traj.q, traj.qd, traj.dt_s)
         setpoints.check_limits(np.degrees(robot.limits.q_min), np.degrees(robot.limits.q_max))
