@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import importlib.metadata
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -192,16 +192,44 @@ def _checked_pairs(config: ArmConfig, model: pin.Model) -> tuple[tuple[str, str]
     return config.disabled_collision_pairs
 
 
-def build_robot(config: ArmConfig) -> Robot:
-    """The ``Robot`` described by ``config`` (see ``robots.config``)."""
-    urdf, package_dirs = _urdf_and_package_dirs(config)
-    model, collision, visual = pin.buildModelsFromUrdf(str(urdf), package_dirs=list(package_dirs))
-    model, (collision, visual) = _lock_joints(config, model, [collision, visual])
+def _assembled(
+    config: ArmConfig, urdf: Path, package_dirs: tuple[str, ...], visual: bool
+) -> tuple[pin.Model, pin.GeometryModel, pin.GeometryModel | None]:
+    """The kinematic model and its collision geometry (with ``visual``, the visual geometry too) from the
+    URDF: joints locked, the lidar and TCP frames mounted, the tool bodies added. The same steps in the
+    same order every time, so a visual model built later has the frame and joint ids of the first model."""
+    kinds = [pin.GeometryType.COLLISION] + ([pin.GeometryType.VISUAL] if visual else [])
+    model, *geoms = pin.buildModelsFromUrdf(str(urdf), package_dirs=list(package_dirs), geometry_types=kinds)
+    model, geoms = _lock_joints(config, model, geoms)
     if not model.existFrame(config.model.tool_frame):
         raise RobotConfigError(config.path, "model.tool_frame", f"the model has no frame {config.model.tool_frame!r}")
-    _mount_frame(config, model, [collision, visual], config.lidar, "mount.lidar")
-    _mount_frame(config, model, [collision, visual], config.tcp, "gripper")
-    add_tool_bodies(config, model, collision, visual)
+    _mount_frame(config, model, geoms, config.lidar, "mount.lidar")
+    _mount_frame(config, model, geoms, config.tcp, "gripper")
+    add_tool_bodies(config, model, geoms[0], geoms[1] if visual else None)
+    return model, geoms[0], geoms[1] if visual else None
+
+
+@dataclass(frozen=True)
+class VisualBuilder:
+    """Builds the visual geometry when the robot's ``visual_model`` is first read (the preview, the URDF
+    export): a plan never draws it, and an example-robot-data arm's meshes are most of its loading time.
+    Plain values only, so a ``Robot`` still pickles."""
+
+    config: ArmConfig
+    urdf: Path
+    package_dirs: tuple[str, ...]
+
+    def __call__(self) -> pin.GeometryModel:
+        visual = _assembled(self.config, self.urdf, self.package_dirs, visual=True)[2]
+        assert visual is not None
+        return visual
+
+
+def build_robot(config: ArmConfig) -> Robot:
+    """The ``Robot`` described by ``config`` (see ``robots.config``); its visual geometry is built on first
+    use (``Robot.visual_model``)."""
+    urdf, package_dirs = _urdf_and_package_dirs(config)
+    model, collision, _ = _assembled(config, urdf, package_dirs, visual=False)
     limits = _limits(config, model)
     q_observe = np.array(config.q_observe, dtype=float)
     if q_observe.shape != (model.nq,) or not np.all(np.isfinite(q_observe)):
@@ -216,7 +244,7 @@ def build_robot(config: ArmConfig) -> Robot:
         name=config.name,
         model=model,
         collision_model=collision,
-        visual_model=visual,
+        visual_source=VisualBuilder(config, urdf, package_dirs),
         limits=limits,
         tool_frame=config.model.tool_frame,
         lidar_frame=config.lidar.frame,

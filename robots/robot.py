@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +54,7 @@ class Robot:
     name: str
     model: pin.Model
     collision_model: pin.GeometryModel
-    visual_model: pin.GeometryModel
+    visual_source: Callable[[], pin.GeometryModel] = field(compare=False, repr=False)  # see visual_model
     limits: JointLimits
     tool_frame: str
     lidar_frame: str
@@ -63,6 +65,12 @@ class Robot:
     reach: Reach | None = None
     observe_cell: str = "default"
     disabled_collision_pairs: tuple[tuple[str, str], ...] = ()  # link pairs not checked for self-collision
+
+    @functools.cached_property
+    def visual_model(self) -> pin.GeometryModel:
+        """The visual geometry, built by ``visual_source`` when first read (the preview and the URDF export
+        draw it; planning never does, and an example-robot-data arm's meshes take 0.4-0.6 s to load)."""
+        return self.visual_source()
 
     @property
     def joint_names(self) -> tuple[str, ...]:

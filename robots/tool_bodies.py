@@ -91,15 +91,16 @@ def _check_cylinder(config: ArmConfig, model: pin.Model, geom: pin.GeometryModel
 
 
 def add_tool_bodies(
-    config: ArmConfig, model: pin.Model, collision: pin.GeometryModel, visual: pin.GeometryModel
+    config: ArmConfig, model: pin.Model, collision: pin.GeometryModel, visual: pin.GeometryModel | None
 ) -> None:
-    """Give the gripper's bar and the lidar their configured geometry in ``collision`` and ``visual``.
+    """Give the gripper's bar and the lidar their configured geometry in ``collision`` and ``visual``
+    (None: the visual geometry is not built now; see ``robots.loader.build_robot``).
 
     Call after the lidar and TCP frames are mounted. Without a ``gripper`` link in the URDF, a ``gripper``
     frame is added at ``[gripper] parent`` with the box ``gripper_0`` on it, and the cylinder ``lidar_0`` on
     the lidar frame (names as Pinocchio gives a URDF's geometry); with one, both are checked instead.
     """
-    groups = ((collision, "collision"), (visual, "visual"))
+    groups = ((collision, "collision"),) + (((visual, "visual"),) if visual is not None else ())
     if model.existFrame(GRIPPER_LINK):
         for geom, kind in groups:
             _check_box(config, model, geom, kind)

@@ -241,6 +241,36 @@ def test_every_arm_has_the_configured_gripper_bar_and_lidar_body(name: str) -> N
         np.testing.assert_allclose(T_base_sensor.homogeneous, T_base_lidar_frame.homogeneous, atol=1e-9)
 
 
+@pytest.mark.parametrize("name", robots.known_robots())
+def test_the_visual_model_is_built_on_first_use_and_is_the_one_built_with_the_model(name: str) -> None:
+    """``Robot.visual_model`` is built when first read (a plan never draws it), by the same steps as the
+    model and its collision geometry: the same objects, on the same frames and joints of ``robot.model``,
+    at the same placements, with the same shapes, as when all three are built together."""
+    from robots.loader import _assembled
+
+    robot = robots.load(name)
+    assert "visual_model" not in vars(robot)  # not built by loading
+    config = load_arm_config(Path(robots.__file__).parent / name / "config.toml")
+    model, collision, visual = _assembled(config, robot.urdf_path, robot.package_dirs, visual=True)
+    assert visual is not None and list(model.names) == list(robot.model.names)  # (then build_robot sets limits)
+    assert [(f.name, f.parentJoint, f.parentFrame) for f in model.frames] == [
+        (f.name, f.parentJoint, f.parentFrame) for f in robot.model.frames
+    ]
+    for f, g in zip(model.frames, robot.model.frames):
+        np.testing.assert_array_equal(f.placement.homogeneous, g.placement.homogeneous)
+    for lazy, together in ((robot.collision_model, collision), (robot.visual_model, visual)):
+        assert [o.name for o in lazy.geometryObjects] == [o.name for o in together.geometryObjects]
+        for a, b in zip(lazy.geometryObjects, together.geometryObjects):
+            assert (a.parentJoint, a.parentFrame) == (b.parentJoint, b.parentFrame)
+            assert robot.model.frames[a.parentFrame].name == model.frames[b.parentFrame].name
+            np.testing.assert_array_equal(a.placement.homogeneous, b.placement.homogeneous)
+            assert type(a.geometry) is type(b.geometry) and a.meshPath == b.meshPath
+            np.testing.assert_array_equal(a.meshScale, b.meshScale)
+            np.testing.assert_array_equal(a.meshColor, b.meshColor)
+            assert a.geometry.computeVolume() == pytest.approx(b.geometry.computeVolume(), rel=1e-12)
+    assert robot.visual_model is robot.visual_model  # built once
+
+
 def test_abb_urdf_gripper_box_is_the_configs(abb_config_text: dict) -> None:
     """The ABB's URDF carries the bar and lidar itself: the same numbers as its config.toml."""
     urdf = ET.parse(Path(robots.__file__).parent / "abb_irb4600" / "irb4600_60_205.urdf").getroot()
