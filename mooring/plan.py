@@ -343,11 +343,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
-    from mooring.config import ConfigFileError
     from perception.errors import PerceptionError
     from perception.io import read_pcd
-    from robots.errors import RobotError
 
+    # Only light modules are loaded before t0 (as in the first release): everything the pipeline needs
+    # (numba and its kernels, Pinocchio, coal, Ruckig, the configuration's sections) is imported after
+    # t_read, so timing_ms.setup counts it (docs/performance.md, "The one-shot set-up").
     t0 = time.perf_counter()
     try:
         controller_cli.check_arguments(args)  # --egm's syntax, before any work
@@ -365,12 +366,16 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
     t_read = time.perf_counter()
 
     from mooring.arms import NoObservationPose
+    from mooring.config import ConfigFileError
     from mooring.pipeline import MooringPipeline
     from planning.config import ConfigError as PlanningConfigError
+    from robots.errors import RobotError
     from robots.kinematics import outside_limits
 
     try:
         pipeline = MooringPipeline.from_config(args.config, seed=args.seed, robot=args.robot, cell=args.cell)
+        if args.html or args.preview:  # the arm's visual geometry (built on first use): a bad one is exit 2 now
+            _ = pipeline.robot.visual_model
     except (
         ConfigFileError,
         PerceptionError,

@@ -12,7 +12,9 @@ answer is a ratio of medians. Per-frame times exclude reading the scan; CPU time
 ``process_time``. The one-shot set-up is ``timing_ms.setup`` of ``python -m mooring.plan SCAN --json``
 (configuration, models, templates, robot), old and new in turn, after one untimed run of each (the numba
 kernels compiled, the new tree's artefact cache filled); a run of the new tree with an empty artefact cache
-(its numba cache kept) is measured beside it. The machine's load average is printed at the start, between
+(its numba cache kept) is measured beside it. Beside the set-up: the whole command less its read, perceive
+and plan (``not work``: what a tree's own timers cannot move between their buckets by importing earlier),
+its wall clock and its CPU time (the child's user + system). The machine's load average is printed at the start, between
 rounds and at the end.
 
 ``--answers`` compares the answers instead: every scan, method and seed on both trees, the largest
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -208,10 +211,27 @@ def frames_table(result: dict[str, dict[str, dict[str, Series]]], scans: list[Pa
         )
 
 
-def plan_once(root: Path, scan: Path, extra_env: dict[str, str] | None = None) -> tuple[float, float]:
-    """``(timing_ms.setup, whole command [ms])`` of one ``mooring.plan`` run of the tree at ``root``."""
+@dataclass(frozen=True)
+class PlanRun:
+    """One ``mooring.plan`` run: its own ``timing_ms`` and what the benchmark measured around it [ms]."""
+
+    setup_ms: float  # timing_ms.setup: from the scan read to the pipeline built (models, kernels, robot)
+    work_ms: float  # timing_ms read + perceive + plan: the work on the scan
+    command_ms: float  # the whole command, wall clock (interpreter start to exit)
+    cpu_ms: float  # the whole command's CPU time (user + system, the child process's own)
+
+    @property
+    def outside_work_ms(self) -> float:
+        """Everything but the work: interpreter start, every import, the set-up, writing the JSON, exit.
+        The same quantity in any two trees whatever their own timers count as set-up."""
+        return self.command_ms - self.work_ms
+
+
+def plan_once(root: Path, scan: Path, extra_env: dict[str, str] | None = None) -> PlanRun:
+    """One ``mooring.plan SCAN --json`` run of the tree at ``root`` (:class:`PlanRun`)."""
     with tempfile.TemporaryDirectory(prefix="mooring-bench-") as tmp:
         out = Path(tmp) / "plan.json"
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t = time.perf_counter()
         proc = subprocess.run(
             [sys.executable, "-m", "mooring.plan", str(scan), "--json", str(out), "-q"],
@@ -222,19 +242,36 @@ def plan_once(root: Path, scan: Path, extra_env: dict[str, str] | None = None) -
             check=False,
         )
         wall = 1e3 * (time.perf_counter() - t)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
         if not out.is_file():
             raise BenchError(f"mooring.plan of {root} wrote no result: {proc.stderr.strip()[-200:]}")
-        return float(json.loads(out.read_text())["timing_ms"]["setup"]), wall
+        timing = json.loads(out.read_text())["timing_ms"]
+        cpu = 1e3 * (after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
+        work = sum(float(timing.get(k, 0.0)) for k in ("read", "perceive", "plan"))
+        return PlanRun(setup_ms=float(timing["setup"]), work_ms=work, command_ms=wall, cpu_ms=cpu)
+
+
+PLAN_COLUMNS = (  # (heading, the PlanRun figure)
+    ("set-up", lambda r: r.setup_ms),
+    ("not work", lambda r: r.outside_work_ms),
+    ("command", lambda r: r.command_ms),
+    ("cpu", lambda r: r.cpu_ms),
+)
 
 
 def plan_setup(old_root: Path, new_root: Path, scan: Path, runs: int, out: IO[str]) -> None:
-    """The one-shot CLI's set-up, old and new in turn (each tree's own copy of ``scan``, a relative path)."""
+    """The one-shot CLI's set-up, old and new in turn (each tree's own copy of ``scan``, a relative path).
+
+    Columns (medians [ms] and new / old): ``set-up`` is ``timing_ms.setup``; ``not work`` the whole
+    command less its ``read``, ``perceive`` and ``plan`` (interpreter start, imports, set-up, output, exit:
+    the same quantity in both trees wherever their timers start); ``command`` its wall clock; ``cpu`` its
+    CPU time."""
     from perception._kernels import kernel_cache_dir
 
     print(f"\none-shot python -m mooring.plan {scan} --json: {runs} runs of each, alternating", file=out, flush=True)
     plan_once(old_root, old_root / scan)
     plan_once(new_root, new_root / scan)
-    times: dict[str, list[tuple[float, float]]] = {"old": [], "new": [], "cold": []}
+    times: dict[str, list[PlanRun]] = {"old": [], "new": [], "cold": []}
     with tempfile.TemporaryDirectory(prefix="mooring-cold-cache-") as cold:
         for r in range(runs):
             pairs = [("old", old_root), ("new", new_root)]
@@ -248,12 +285,16 @@ def plan_setup(old_root: Path, new_root: Path, scan: Path, runs: int, out: IO[st
                     {"XDG_CACHE_HOME": str(empty), "NUMBA_CACHE_DIR": str(kernel_cache_dir())},
                 )
             )
-    print(f"{'':<28s} {'set-up [ms]':>12s} {'ratio':>6s} {'command [ms]':>13s} {'ratio':>6s}", file=out)
-    base_s, base_w = median([s for s, _ in times["old"]]), median([w for _, w in times["old"]])
+    print(
+        f"{'median [ms], ratio new/old':<28s}" + "".join(f" {h:>9s} {'ratio':>5s}" for h, _ in PLAN_COLUMNS), file=out
+    )
+    base = [median([column(v) for v in times["old"]]) for _, column in PLAN_COLUMNS]
     labels = {"old": "old", "new": "new (cache warm)", "cold": "new (artefact cache empty)"}
     for name in ("old", "new", "cold"):
-        s, w = median([v[0] for v in times[name]]), median([v[1] for v in times[name]])
-        print(f"{labels[name]:<28s} {s:12.0f} {s / base_s:6.2f} {w:13.0f} {w / base_w:6.2f}", file=out)
+        values = [median([column(v) for v in times[name]]) for _, column in PLAN_COLUMNS]
+        print(f"{labels[name]:<28s}" + "".join(f" {v:9.0f} {v / b:5.2f}" for v, b in zip(values, base)), file=out)
+    setups = [f"{v.setup_ms:.0f}/{w.setup_ms:.0f}" for v, w in zip(times["old"], times["new"])]
+    print(f"set-up per round, old/new [ms]: {', '.join(setups)}", file=out)
 
 
 def lookalike_scans(scans: list[Path], folder: Path) -> list[Path]:

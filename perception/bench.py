@@ -16,7 +16,8 @@ the machine).
 
 ``--against REF``: this tree against commit ``REF`` side by side in one run (:mod:`perception.abbench`):
 per-frame wall and CPU time of both methods on the given scans (default: the bundled ``data/scans``) in
-alternating blocks, medians and ratios, the one-shot ``mooring.plan`` set-up of both, the machine's load;
+alternating blocks, medians and ratios, the one-shot ``mooring.plan`` of both (its set-up, everything
+but the work, the whole command's wall and CPU time), the machine's load;
 with ``--answers``, the two trees' answers over ``--seeds`` and on look-alike scenes instead.
 """
 

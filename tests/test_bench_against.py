@@ -34,3 +34,14 @@ def test_bad_comparisons_are_refused_in_one_line(
 
 def test_the_default_commit_is_the_first_release() -> None:
     assert FIRST_RELEASE == "efa49ea"
+
+
+def test_a_one_shot_run_is_measured_whole() -> None:
+    """``plan_once`` reads the plan's own timings and measures the command around them: the set-up and the
+    work lie inside the command, and ``not work`` is the command less the work."""
+    from perception.abbench import PLAN_SCAN, ROOT, plan_once
+
+    run = plan_once(ROOT, ROOT / PLAN_SCAN)
+    assert run.setup_ms > 0 and run.work_ms > 0 and run.cpu_ms > 0
+    assert run.setup_ms + run.work_ms < run.command_ms
+    assert run.outside_work_ms == run.command_ms - run.work_ms
