@@ -28,3 +28,10 @@ fi
 echo "setup: installing the project into $VENV"
 # (pip warns about every missing local index folder of this machine's pip.conf: keep only real messages)
 "$VENV/bin/pip" install -q -e ".[dev]" 2> >(grep -v "^WARNING: Location '.*' is ignored" >&2)
+
+# numba compiles the perception kernels on their first use (30-60 s here) into ~/.cache/mooring/numba, and
+# the first plan fills the artefact cache: one plan of a bundled scan now, so the first plan after the
+# set-up starts in about two seconds (docs/performance.md, "The one-shot set-up").
+echo "setup: compiling the perception kernels and filling the artefact cache (one plan of a bundled scan)"
+"$VENV/bin/python" -m mooring.plan data/scans/point_cloud_54.pcd -q \
+  || echo "setup: warning: the warm-up plan failed; the first plan will compile the kernels itself" >&2
