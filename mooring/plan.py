@@ -500,15 +500,21 @@ def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any, ou
 
 def cli() -> NoReturn:
     """The process's entry (``python -m mooring.plan``, the ``mooring-plan`` script): :func:`main`'s code
-    as the exit status. After a Ctrl-C the process leaves at once with 130: a KeyboardInterrupt that
-    broke into a library's code compiled at run time (numba's kernels on a first run) can leave the
-    interpreter to re-raise SIGINT as it finalises, and the status would read as killed (-2), not 130."""
+    as the exit status, and the process leaves at once (``os._exit``) once stdout and stderr are flushed.
+
+    ``main`` returns only after its ``with`` blocks: every output committed or removed, every file, socket
+    and preview server closed. What the interpreter's own finalisation would still do is free the modules,
+    and with numba's compiler loaded that took 0.4-1.1 s here, longer than the perception and the plan
+    together (docs/performance.md, "The one-shot set-up"). Leaving at once also keeps a Ctrl-C's status
+    130: a KeyboardInterrupt that broke into a library's code compiled at run time (numba's kernels on a
+    first run) can leave the interpreter to re-raise SIGINT as it finalises (the status would read -2)."""
     code = main()
-    if code == ExitCode.INTERRUPTED:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    sys.exit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken pipe: nothing more can be said on it
+            pass
+    os._exit(code)
 
 
 if __name__ == "__main__":

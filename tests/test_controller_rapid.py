@@ -166,7 +166,7 @@ def test_the_controller_side_module_matches_the_sensor_s_settings(exported: tupl
 
 def test_a_refused_export_leaves_the_old_module_and_no_partial_file(tmp_path: Path, monkeypatch) -> None:
     """--rapid goes through the checked output file: written whole by rename, or not at all."""
-    import mooring.controller_link as controller_cli
+    import controller.rapid  # mooring.controller_link imports the writer from it when --rapid is given
 
     target = tmp_path / "plan.mod"
     target.write_text("MODULE Old\nENDMODULE\n")
@@ -174,7 +174,7 @@ def test_a_refused_export_leaves_the_old_module_and_no_partial_file(tmp_path: Pa
     def refuse(*args: object, **kwargs: object) -> None:
         raise RapidExportError("a bend sharper than the minimum segment allows (test)")
 
-    monkeypatch.setattr(controller_cli, "write_program", refuse)
+    monkeypatch.setattr(controller.rapid, "write_program", refuse)
     code = main([str(SCAN), "--rapid", str(target), "-q"])
     assert code == 4  # ExitCode.NO_PLAN: no program within the bounds
     assert target.read_text() == "MODULE Old\nENDMODULE\n"
