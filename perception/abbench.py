@@ -12,10 +12,11 @@ answer is a ratio of medians. Per-frame times exclude reading the scan; CPU time
 ``process_time``. The one-shot set-up is ``timing_ms.setup`` of ``python -m mooring.plan SCAN --json``
 (configuration, models, templates, robot), old and new in turn, after one untimed run of each (the numba
 kernels compiled, the new tree's artefact cache filled); a run of the new tree with an empty artefact cache
-(its numba cache kept) is measured beside it. Beside the set-up: the whole command less its read, perceive
-and plan (``not work``: what a tree's own timers cannot move between their buckets by importing earlier),
-its wall clock and its CPU time (the child's user + system). The machine's load average is printed at the start, between
-rounds and at the end.
+(its numba cache kept) is measured beside it. Beside the set-up: the work (read + perceive + plan, where
+whatever a tree loads on first use lands), the whole command less the work (``not work``: interpreter start,
+imports, set-up, output, exit, however a tree's own timers divide them), the command's wall clock and its
+CPU time (the child's user + system). The machine's load average is printed at the start, between rounds
+and at the end.
 
 ``--answers`` compares the answers instead: every scan, method and seed on both trees, the largest
 distance between their head-top points [mm], any scan found by one and not the other, and look-alike scenes
@@ -253,6 +254,7 @@ def plan_once(root: Path, scan: Path, extra_env: dict[str, str] | None = None) -
 
 PLAN_COLUMNS = (  # (heading, the PlanRun figure)
     ("set-up", lambda r: r.setup_ms),
+    ("work", lambda r: r.work_ms),
     ("not work", lambda r: r.outside_work_ms),
     ("command", lambda r: r.command_ms),
     ("cpu", lambda r: r.cpu_ms),
@@ -262,10 +264,10 @@ PLAN_COLUMNS = (  # (heading, the PlanRun figure)
 def plan_setup(old_root: Path, new_root: Path, scan: Path, runs: int, out: IO[str]) -> None:
     """The one-shot CLI's set-up, old and new in turn (each tree's own copy of ``scan``, a relative path).
 
-    Columns (medians [ms] and new / old): ``set-up`` is ``timing_ms.setup``; ``not work`` the whole
-    command less its ``read``, ``perceive`` and ``plan`` (interpreter start, imports, set-up, output, exit:
-    the same quantity in both trees wherever their timers start); ``command`` its wall clock; ``cpu`` its
-    CPU time."""
+    Columns (medians [ms] and new / old): ``set-up`` is ``timing_ms.setup``; ``work`` its ``read`` +
+    ``perceive`` + ``plan`` (a tree that loads something on first use pays it here); ``not work`` the
+    whole command less the work (interpreter start, imports, set-up, output, exit: the same quantity in
+    both trees wherever their timers start); ``command`` its wall clock; ``cpu`` its CPU time."""
     from perception._kernels import kernel_cache_dir
 
     print(f"\none-shot python -m mooring.plan {scan} --json: {runs} runs of each, alternating", file=out, flush=True)
