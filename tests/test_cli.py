@@ -161,6 +161,29 @@ def test_scan_without_bollard_exits_3_with_reason(
     assert res["bollard"]["p_lidar"] is None and res["plan"]["ok"] is False
 
 
+def test_the_entry_point_leaves_with_its_outputs_and_its_one_line(
+    tmp_path: Path, planned: tuple[int, dict, Path]
+) -> None:
+    """``cli`` leaves by ``os._exit`` (no interpreter finalisation): the JSON is whole, the summary on a
+    pipe and the refusal's one line on stderr are flushed, and the status is the exit code (3 here)."""
+    _, doc, _ = planned
+    path = write_pcd(
+        tmp_path / "no_bollard.pcd", _without_bollard(read_pcd(SCAN), np.array(doc["bollard"]["p_lidar"]), 0.35)
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "mooring.plan", str(path), "--json", str(tmp_path / "o.json")],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
+    assert proc.returncode == 3
+    assert proc.stdout.splitlines()[-1].startswith("bollard  NOT FOUND:")
+    assert len(proc.stderr.strip().splitlines()) == 1 and proc.stderr.startswith("error: no bollard found")
+    assert json.loads((tmp_path / "o.json").read_text())["bollard"]["found"] is False
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["no_bollard.pcd", "o.json"]  # no temporary left
+
+
 def test_too_small_an_eye_exits_4(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     text = CONFIG.read_text().replace("eye_diameter_m = 0.62", "eye_diameter_m = 0.30", 1)
     config = _write(tmp_path / "mooring.toml", text)
