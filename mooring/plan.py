@@ -507,14 +507,18 @@ def cli() -> NoReturn:
     and with numba's compiler loaded that took 0.4-1.1 s here, longer than the perception and the plan
     together (docs/performance.md, "The one-shot set-up"). Leaving at once also keeps a Ctrl-C's status
     130: a KeyboardInterrupt that broke into a library's code compiled at run time (numba's kernels on a
-    first run) can leave the interpreter to re-raise SIGINT as it finalises (the status would read -2)."""
+    first run) can leave the interpreter to re-raise SIGINT as it finalises (the status would read -2).
+    Under a profiler or a tracer (``python -m cProfile``, coverage), which write their results as the
+    interpreter exits, a run that was not interrupted leaves by ``sys.exit``."""
     code = main()
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):  # a closed or broken pipe: nothing more can be said on it
             pass
-    os._exit(code)
+    if code == ExitCode.INTERRUPTED or (sys.getprofile() is None and sys.gettrace() is None):
+        os._exit(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":
