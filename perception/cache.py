@@ -10,7 +10,9 @@ their names or dates), the configuration values that shape it, the source text o
 it and :data:`CACHE_FORMAT`. A changed input is a new key, so a stale entry is never found. An entry
 holds its key and the SHA-256 of its arrays' bytes; one whose key or digest does not match, or that
 does not load (truncated, garbled, not an ``.npz``), is rebuilt and replaced, never used. Entries are
-written to a temporary file and renamed, so a reader sees a whole entry or none. ``MOORING_CACHE=off``
+written to a temporary file and renamed, so a reader sees a whole entry or none. Writing an entry removes
+the entries of its kind that were neither read nor written for :data:`UNUSED_DAYS` days (each edit of the
+code that builds an artefact is a new key, and the old entries would otherwise stay). ``MOORING_CACHE=off``
 builds everything afresh and writes nothing; ``rm -rf ~/.cache/mooring/artefacts`` clears the cache.
 """
 
@@ -20,6 +22,7 @@ import hashlib
 import json
 import os
 import tempfile
+import time
 import zipfile
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -30,6 +33,8 @@ import numpy as np
 CACHE_FORMAT = 1  # bump when the entry layout changes
 DISABLE_ENV = "MOORING_CACHE"  # "off": no artefact cache (build everything, write nothing)
 MAX_ENTRY_BYTES = 256 * 1024 * 1024  # an entry larger than this is not read (and rebuilt) [bytes]
+UNUSED_DAYS = 30  # an entry neither read nor written for this long is removed when its kind is written [days]
+PART_HOURS = 1  # a writer's temporary file older than this was left by a killed writer: removed [hours]
 
 
 def cache_root() -> Path:
@@ -113,6 +118,33 @@ def _write_entry(path: Path, key: str, arrays: dict[str, np.ndarray]) -> None:
         pass
 
 
+def _touch(path: Path) -> None:
+    """Mark an entry as used now (its modification time), so :func:`_prune` keeps it."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass
+
+
+def _prune(folder: Path, now_s: float | None = None) -> list[Path]:
+    """Remove the entries of one kind unused for :data:`UNUSED_DAYS` (another input's, another version of
+    the code's: never found again) and writers' temporary files older than :data:`PART_HOURS`; returns
+    what was removed. A removed entry that is wanted again is rebuilt."""
+    now = time.time() if now_s is None else now_s
+    removed = []
+    for path, max_age_s in (
+        *((q, UNUSED_DAYS * 86400.0) for q in folder.glob("*.npz")),
+        *((q, PART_HOURS * 3600.0) for q in folder.glob(".*.part")),
+    ):
+        try:
+            if now - path.stat().st_mtime > max_age_s:
+                path.unlink()
+                removed.append(path)
+        except OSError:
+            continue
+    return removed
+
+
 def cached_arrays(
     kind: str,
     parts: dict[str, Any],
@@ -133,7 +165,9 @@ def cached_arrays(
         except (KeyError, ValueError, TypeError, IndexError):
             ok = False
         if ok:
+            _touch(path)
             return found, True
     arrays = {name: np.asarray(value) for name, value in build().items()}
     _write_entry(path, key, arrays)
+    _prune(path.parent)
     return arrays, False

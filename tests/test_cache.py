@@ -162,3 +162,30 @@ def test_nothing_is_written_inside_the_package(home: Path) -> None:
     cad_template(load_bollard_model(config.bollard), config)
     after = {p for p in (REPO / "perception").rglob("*.npz")} | {p for p in (REPO / "data").rglob("*.npz")}
     assert after == before and any((home / "artefacts").rglob("*.npz"))
+
+
+def test_entries_unused_for_a_month_are_removed_when_their_kind_is_written(home: Path) -> None:
+    """Each edit of the building code is a new key: the old entries go once unused for UNUSED_DAYS, while
+    one that is still read is kept (a hit marks it used), and a killed writer's temporary file goes too."""
+    import os
+    import time
+
+    folder = home / "artefacts" / "demo"
+    read, unread = {"x": 1}, {"x": 2}
+    cache.cached_arrays("demo", read, Builder())
+    cache.cached_arrays("demo", unread, Builder(2.0))
+    path = {name: folder / f"{cache.artefact_key('demo', k)}.npz" for name, k in (("read", read), ("unread", unread))}
+    left, fresh = folder / ".left-by-a-killed-writer.part", folder / ".being-written.part"
+    left.write_bytes(b"half")
+    fresh.write_bytes(b"half")
+    month_ago = time.time() - (cache.UNUSED_DAYS + 1) * 86400.0
+    for old in (path["read"], path["unread"], left):
+        os.utime(old, (month_ago, month_ago))
+    assert cache.cached_arrays("demo", read, Builder())[1]  # a hit: marked used now
+    assert not cache.cached_arrays("demo", {"x": 3}, Builder(3.0))[1]  # a new entry of the kind: prunes
+    assert path["read"].is_file() and fresh.is_file()
+    assert not path["unread"].exists() and not left.exists()
+    build = Builder(2.0)
+    again, hit = cache.cached_arrays("demo", unread, build)  # the removed entry is simply built again
+    assert not hit and build.calls == 1 and path["unread"].is_file()
+    np.testing.assert_array_equal(again["a"], np.arange(5) * 2.0)
