@@ -343,11 +343,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
-    from mooring.config import ConfigFileError
     from perception.errors import PerceptionError
     from perception.io import read_pcd
-    from robots.errors import RobotError
 
+    # Only light modules are loaded before t0 (as in the first release): everything the pipeline needs
+    # (numba and its kernels, Pinocchio, coal, Ruckig, the configuration's sections) is imported after
+    # t_read, so timing_ms.setup counts it (docs/performance.md, "The one-shot set-up").
     t0 = time.perf_counter()
     try:
         controller_cli.check_arguments(args)  # --egm's syntax, before any work
@@ -365,12 +366,16 @@ def _plan(args: argparse.Namespace, outputs: Outputs) -> int:
     t_read = time.perf_counter()
 
     from mooring.arms import NoObservationPose
+    from mooring.config import ConfigFileError
     from mooring.pipeline import MooringPipeline
     from planning.config import ConfigError as PlanningConfigError
+    from robots.errors import RobotError
     from robots.kinematics import outside_limits
 
     try:
         pipeline = MooringPipeline.from_config(args.config, seed=args.seed, robot=args.robot, cell=args.cell)
+        if args.html or args.preview:  # the arm's visual geometry (built on first use): a bad one is exit 2 now
+            _ = pipeline.robot.visual_model
     except (
         ConfigFileError,
         PerceptionError,
@@ -495,13 +500,23 @@ def _preview(args: argparse.Namespace, scan: Any, result: Any, pipeline: Any, ou
 
 def cli() -> NoReturn:
     """The process's entry (``python -m mooring.plan``, the ``mooring-plan`` script): :func:`main`'s code
-    as the exit status. After a Ctrl-C the process leaves at once with 130: a KeyboardInterrupt that
-    broke into a library's code compiled at run time (numba's kernels on a first run) can leave the
-    interpreter to re-raise SIGINT as it finalises, and the status would read as killed (-2), not 130."""
+    as the exit status, and the process leaves at once (``os._exit``) once stdout and stderr are flushed.
+
+    ``main`` returns only after its ``with`` blocks: every output committed or removed, every file, socket
+    and preview server closed. What the interpreter's own finalisation would still do is free the modules,
+    and with numba's compiler loaded that took 0.4-1.1 s here, longer than the perception and the plan
+    together (docs/performance.md, "The one-shot set-up"). Leaving at once also keeps a Ctrl-C's status
+    130: a KeyboardInterrupt that broke into a library's code compiled at run time (numba's kernels on a
+    first run) can leave the interpreter to re-raise SIGINT as it finalises (the status would read -2).
+    Under a profiler or a tracer (``python -m cProfile``, coverage), which write their results as the
+    interpreter exits, a run that was not interrupted leaves by ``sys.exit``."""
     code = main()
-    if code == ExitCode.INTERRUPTED:
-        sys.stdout.flush()
-        sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed or broken pipe: nothing more can be said on it
+            pass
+    if code == ExitCode.INTERRUPTED or (sys.getprofile() is None and sys.gettrace() is None):
         os._exit(code)
     sys.exit(code)
 
