@@ -329,11 +329,17 @@ def run_sensor_loop(
     q_start: np.ndarray,
     sink: SetpointSink | None = None,
     perception: Perception | None = None,
+    frames_at_start: bool = False,
 ) -> SensorRun:
     """The loop on the wall clock, one step every ``dt_s`` from the source's start (perception on
     ``perception``, e.g. :class:`~mooring.cell.sensor_worker.SweepProcessPerception`, default a worker
     thread; the newest sweep first), each sample to ``sink`` (default: a dry run), until the arm is back at
-    rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped)."""
+    rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped).
+
+    ``frames_at_start``: the sweeps were taken with the arm at ``q_start`` whatever it does now (a replayed
+    recording, e.g. :mod:`mooring.cell.sensor_bench`'s, whose scene was made from that pose): they are
+    mapped into the base frame through ``q_start`` (the loop's ``recorded_joints``), so the recorded
+    bollard stands still in the base frame while the arm moves, instead of moving with the arm."""
     import time
 
     from mooring.cell.run import CellLoop
@@ -343,7 +349,9 @@ def run_sensor_loop(
     late: list[float] = []
     sink.open()
     try:
-        with CellLoop(app, source, loop, tracker_config, method, q_start, live=True, perception=perception) as cell:
+        with CellLoop(
+            app, source, loop, tracker_config, method, q_start, frames_at_start, live=True, perception=perception
+        ) as cell:
             source.start()
             try:
                 dt_ns, k = int(round(loop.dt_s * 1e9)), 0

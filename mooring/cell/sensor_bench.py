@@ -141,7 +141,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.worker == "process":
             perception = SweepProcessPerception(SweepRecipe(None, None, None, args.method))
         try:
-            run = run_sensor_loop(app, source, loop, site.tracker, args.method, q_start, perception=perception)
+            run = run_sensor_loop(
+                app, source, loop, site.tracker, args.method, q_start, perception=perception, frames_at_start=True
+            )
         finally:
             for p in started:
                 p.kill()
