@@ -25,7 +25,7 @@ from pathlib import Path
 
 from perception.errors import PerceptionError
 from perception.io import write_pcd
-from perception.ouster.frames import frame_scan
+from perception.ouster.frames import ScanTables, frame_scan
 from perception.ouster.meta import SensorMeta, load_meta
 from perception.ouster.sources import FrameStream, open_packets
 
@@ -86,14 +86,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _convert(source: str, meta: SensorMeta, staging: Path, limit: int | None, timeout_s: float) -> int:
     """Write the complete frames into ``staging``; returns how many."""
     stream = FrameStream(open_packets(source, meta, timeout_s), meta, source)
-    lut = meta.xyz_lut()
+    tables = ScanTables.of(meta, "sensor")
     rows = ["file,frame_id,t_first_ns,t_last_ns,valid_columns"]
     for frame in stream:
         if not frame.complete:
             print(f"frame {frame.frame_id}: incomplete, skipped ({'; '.join(frame.problems)})")
             continue
         name = f"frame_{len(rows) - 1:04d}.pcd"
-        scan = frame_scan(frame, meta, lut, source=f"{source}#{frame.frame_id}")
+        scan = frame_scan(frame, meta, tables, f"{source}#{frame.frame_id}")
         write_pcd(staging / name, scan)
         first, last = frame.first_last_ns()
         rows.append(f"{name},{frame.frame_id},{first},{last},{frame.valid_columns}")

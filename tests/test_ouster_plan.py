@@ -65,7 +65,7 @@ def test_the_lidar_frame_is_the_sensor_frame_turned_half_about_z() -> None:
     assert np.allclose(meta.T_sensor_lidar[:3, :3], np.diag([-1.0, -1.0, 1.0]))
     assert meta.T_sensor_lidar[2, 3] == pytest.approx(0.03618)
     frame = next(iter(FrameStream(capture_packets(CAP64, meta), meta, "cap")))
-    sensor = frame_scan(frame, meta, meta.xyz_lut())
+    sensor = frame_scan(frame, meta)
     lidar = to_lidar_frame(sensor, meta)
     v = sensor.valid
     assert (lidar.valid == v).all()

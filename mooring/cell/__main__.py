@@ -181,11 +181,12 @@ def _run(
 
         sensor_live = live_ouster_source(args.source, args.meta, live_loop, args.sensor_timeout, listening)
         q_start = start_pose(app, None)
-        perception = None
-        if args.worker == "process":
-            from mooring.cell.sensor_worker import SweepProcessPerception, SweepRecipe
+        from mooring.cell.sensor_worker import SweepRecipe, sensor_perception
 
-            perception = SweepProcessPerception(SweepRecipe(args.config, args.robot, args.cell, method))
+        recipe = SweepRecipe(args.config, args.robot, args.cell, method, args.meta, tuple(map(float, q_start)))
+        perception = sensor_perception(args.worker, app, recipe, live_loop)
+        if perception.warm_up is not None:
+            print(f"warm-up  perception warmed up before the sensor is listened to: {perception.warm_up.describe()}")
         run = run_sensor_loop(app, sensor_live, live_loop, tracker, method, q_start, perception=perception)
         result = run.result
         truth = None

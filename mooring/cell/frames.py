@@ -17,10 +17,11 @@ A worker's failure reaches the loop as :class:`PerceptionFailed` (the loop then 
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
@@ -93,6 +94,8 @@ class SensorNote:
     t_last_ns: int
     clock_offset_ns: int
     clock_spread_ns: float
+    host_ready_ns: int = 0  # live: the arrival of the packet that made the sweep ready [ns, time.monotonic_ns]
+    host_decoded_ns: int = 0  # live: when its scan was built and queued for the loop [ns, time.monotonic_ns]
 
 
 @dataclass(frozen=True)
@@ -122,13 +125,16 @@ class FrameJob:
 class PerceivedFrame:
     """A processed job: the ``frame`` (None: processed in another process, the sweep stayed there),
     perception's ``result``, the joints at the frame's start ``q_frame`` [rad] and, for a rejected
-    candidate, the horizontal base-frame shift [m] that puts the lidar over it."""
+    candidate, the horizontal base-frame shift [m] that puts the lidar over it. ``stamps``: a worker's
+    times of the job on ``time.monotonic`` [s] (``submitted`` by the loop, ``started`` and ``done`` by the
+    worker, ``received`` back in the loop's process; empty inline)."""
 
     job: FrameJob
     frame: Frame | None
     result: FrameResult
     q_frame: np.ndarray
     look_shift_base: np.ndarray | None
+    stamps: dict[str, float] = field(default_factory=dict)
 
 
 def look_shift_base(T_base_lidar: np.ndarray, p_lidar: np.ndarray) -> np.ndarray:
@@ -310,7 +316,14 @@ class WorkerPerception(NewestFirst):
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cell-perception")
 
     def _start(self, entry: Entry) -> None:
-        entry.handle = self.pool.submit(self.work, entry.job)
+        entry.handle = self.pool.submit(self._timed, entry.job, time.monotonic())
+
+    def _timed(self, job: FrameJob, submitted: float) -> PerceivedFrame:
+        """The job on the worker thread, its ``stamps`` kept (the loop collects it as it finishes)."""
+        started = time.monotonic()
+        done = self.work(job)
+        end = time.monotonic()
+        return replace(done, stamps={"submitted": submitted, "started": started, "done": end, "received": end})
 
     def _finished(self, entry: Entry) -> bool:
         return bool(entry.handle.done())

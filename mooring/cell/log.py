@@ -6,7 +6,9 @@
 following with its lag), ``lag_estimate_s`` (the loop's readings of that lag: ``[t_s, lag_s]`` pairs),
 ``release_index`` (the sample at which the eye is let go, null if never), ``T_tool0_eye`` (4x4: the eye's
 centre, z along its axis, in tool0), ``eye_inner_radius_m``, ``head_radius_m``, ``head_depth_m``, ``frames``
-(per frame: its time, found, the estimate in the base frame, latency), and for the simulator
+(per frame: its time, found, the estimate in the base frame, latency), ``warm_up_ms`` (a live sensor's:
+the times of the simulated frames perception was warmed up on before the sensor was listened to, empty
+otherwise), and for the simulator
 ``bollard_true`` with ``p_top_base`` and ``up_base`` at every sample.
 """
 
@@ -70,6 +72,7 @@ def run_log(
         "head_radius_m": app.geometry.head_radius_m,
         "head_depth_m": app.geometry.head_depth_m,
         "frames": [f.as_dict() for f in result.frames],
+        "warm_up_ms": list(result.warm_up_ms),
         "bollard_true": bollard_true,
     }
 

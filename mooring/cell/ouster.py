@@ -14,7 +14,9 @@ and the joints are the commanded ones (the arm carries the sensor).
 
 from __future__ import annotations
 
+import dataclasses
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -27,7 +29,7 @@ from mooring.cell.run import RunResult
 from mooring.cell.sinks import SetpointSink
 from mooring.pipeline import MooringPipeline
 from perception.errors import PerceptionError
-from perception.ouster.frames import AssembledFrame, lidar_scan
+from perception.ouster.frames import AssembledFrame, ScanTables, lidar_scan
 from perception.ouster.meta import SensorMeta, load_meta
 from perception.ouster.sources import FrameStream, capture_packets
 from perception.scan import Scan
@@ -74,7 +76,7 @@ class OusterSource:
     @staticmethod
     def _read(spec: str, meta: SensorMeta) -> list[SensorSweep]:
         stream = FrameStream(capture_packets(spec, meta), meta, spec)
-        lut = meta.xyz_lut()
+        tables = ScanTables.of(meta, "lidar")
         frames: list[tuple[AssembledFrame, int, float]] = []
         try:
             for frame in stream:
@@ -101,7 +103,7 @@ class OusterSource:
                 offset,
                 spread,
             )
-            scan = lidar_scan(frame, meta, lut, source=f"{spec}#{frame.frame_id}") if frame.complete else None
+            scan = lidar_scan(frame, meta, tables, f"{spec}#{frame.frame_id}") if frame.complete else None
             sweeps.append(SensorSweep(scan, t_cols, note))
         return sweeps
 
@@ -170,11 +172,9 @@ class LiveOusterSource:
         on_listening: Callable[[tuple[str, int]], None] | None = None,
     ) -> None:
 
-        from perception.ouster.frames import destagger_gather
-
         self.spec, self.meta, self.loop, self.timeout_s = spec, meta, loop, timeout_s
         self.column_azimuth_rad = meta.column_azimuth_rad()
-        self.lut, self.gather = meta.xyz_lut(), destagger_gather(meta)
+        self.tables = ScanTables.of(meta, "lidar")  # the window's points straight into the lidar frame
         self.rate_hz = meta.frame_rate_hz
         self.ready: list[ReadySweep] = []
         self.lock = threading.Lock()
@@ -264,7 +264,8 @@ class LiveOusterSource:
         )  # fmt: skip
         scan = None
         if frame.complete:
-            scan = lidar_scan(frame, self.meta, self.lut, f"{self.spec}#{frame.frame_id}", self.gather, columns)
+            scan = lidar_scan(frame, self.meta, self.tables, f"{self.spec}#{frame.frame_id}", columns)
+        note = dataclasses.replace(note, host_ready_ns=int(arrival_ns), host_decoded_ns=time.monotonic_ns())
         t_first = (first + offset_ns - self.t0_ns) * 1e-9 if first else (arrival_ns - self.t0_ns) * 1e-9
         ready = ReadySweep(scan, t_first, (arrival_ns - self.t0_ns) * 1e-9, note)
         with self.lock:
@@ -333,7 +334,8 @@ def run_sensor_loop(
 ) -> SensorRun:
     """The loop on the wall clock, one step every ``dt_s`` from the source's start (perception on
     ``perception``, e.g. :class:`~mooring.cell.sensor_worker.SweepProcessPerception`, default a worker
-    thread; the newest sweep first), each sample to ``sink`` (default: a dry run), until the arm is back at
+    thread, :class:`~mooring.cell.warmup.WarmThreadPerception`; the newest sweep first; either warmed up
+    before the sensor is listened to, its times in the result's ``warm_up_ms``), each sample to ``sink`` (default: a dry run), until the arm is back at
     rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped).
 
     ``frames_at_start``: the sweeps were taken with the arm at ``q_start`` whatever it does now (a replayed
@@ -344,8 +346,12 @@ def run_sensor_loop(
 
     from mooring.cell.run import CellLoop
     from mooring.cell.sinks import DryRun
+    from mooring.cell.warmup import WarmThreadPerception
 
     sink = sink or DryRun()
+    if perception is None:
+        perception = WarmThreadPerception(app, method, source.meta.source, loop, q_start)
+    warmed = getattr(perception, "warm_up", None)
     late: list[float] = []
     sink.open()
     try:
@@ -370,7 +376,9 @@ def run_sensor_loop(
                 source.close()
     finally:
         sink.close()
-    return SensorRun(cell.result(), late, failure)
+    result = cell.result()
+    result.warm_up_ms = [] if warmed is None else list(warmed.ms)
+    return SensorRun(result, late, failure)
 
 
 def live_ouster_source(

@@ -61,6 +61,13 @@ __all__ = [
 ]  # fmt: skip
 
 
+# the stages of a live frame's latency, each from the previous stamp: the receiver building the window's
+# scan (decode), the sweep waiting for the loop's next cycle (to_loop), the job handed to the worker
+# (hand_off: pickled, piped, unpickled for a process), the detection, the rest of the frame's work (the
+# measurement into the base frame), the answer back to the loop and collected at a cycle (reply), fused
+# and the next setpoint made (fuse_setpoint)
+STAGES = ("decode", "to_loop", "hand_off", "detect", "frame_work", "reply", "fuse_setpoint")
+
 LAG_EVERY = 25  # cycles between two readings of the arm's lag (100 ms at 4 ms)
 LAG_WINDOW_S = 0.6  # the history each reading looks at [s]
 LAG_MAX_S = 0.2  # the largest lag it can read [s]
@@ -126,6 +133,9 @@ class FrameLog:
     sensor_t_last_ns: int | None = None
     clock_offset_ns: int | None = None
     clock_spread_ns: float | None = None
+    # a live sensor's frames: where the time from the arrival of the packet that made the sweep ready to the
+    # first setpoint reflecting it went [ms] (:data:`STAGES`, on the host's monotonic clock)
+    stages_ms: dict[str, float] | None = None
 
     def note(self, note: SensorNote | None) -> None:
         """Record a real sensor's word on the frame."""
@@ -152,6 +162,7 @@ class RunResult:
     cycle_ms: list[float] = field(default_factory=list)
     q_actual: list[np.ndarray] = field(default_factory=list)  # where the arm was at each sample [rad]
     lag_s: list[tuple[float, float]] = field(default_factory=list)  # (t [s], the loop's lag estimate [s])
+    warm_up_ms: list[float] = field(default_factory=list)  # a live sensor's perception warm-up frames [ms]
 
 
 def _dropped_log(dropped: DroppedFrame) -> FrameLog:
@@ -162,6 +173,20 @@ def _dropped_log(dropped: DroppedFrame) -> FrameLog:
     log.t_last_column_s = planned.t_ready_s
     log.note(planned.note)
     return log
+
+
+def _stages_ms(stamps: dict[str, float], setpoint_s: float, detect_ms: float) -> dict[str, float]:
+    """A live frame's :data:`STAGES` [ms] from its stamps [s, monotonic] and the setpoint's time."""
+    st = stamps
+    return {
+        "decode": 1e3 * (st["decoded"] - st["ready"]),
+        "to_loop": 1e3 * (st["submitted"] - st["decoded"]),
+        "hand_off": 1e3 * (st["started"] - st["submitted"]),
+        "detect": detect_ms,
+        "frame_work": 1e3 * (st["done"] - st["started"]) - detect_ms,
+        "reply": 1e3 * (st["collected"] - st["done"]),
+        "fuse_setpoint": 1e3 * (setpoint_s - st["collected"]),
+    }
 
 
 def _history_lookup(t_hist: list[float], q_hist: list[np.ndarray], t_from_s: float = -np.inf) -> JointsAt:
@@ -229,6 +254,7 @@ class CellLoop:
         self.k_frame = 0
         self.plan_key = PlanKey(0, None, loop.window_processing)
         self.planned = source.plan(*self.plan_key)
+        self._stamps: dict[int, dict[str, float]] = {}  # a live frame's log -> its stamps [s, monotonic]
         self._stopped = False  # the return itself never finished within the timeout: no more samples
 
     def __enter__(self) -> CellLoop:
@@ -272,9 +298,13 @@ class CellLoop:
         sample = self.placement.step(pred)
         self.cycle_ms.append(1e3 * (time.perf_counter() - c0))
         self.samples.append(sample)
+        now = time.monotonic()
         for log in self.awaiting_setpoint:
             log.latency_s = sample.t_s - (log.t_last_column_s or sample.t_s)
             log.age_s = sample.t_s - (log.t_s or sample.t_s)
+            stamps = self._stamps.pop(id(log), None)
+            if stamps is not None:
+                log.stages_ms = _stages_ms(stamps, now, log.detect_ms)
         self.awaiting_setpoint.clear()
         q_actual = self.arm.step(sample.q) if q_feedback is None else np.asarray(q_feedback, dtype=float)
         self.q_actual.append(q_actual)
@@ -342,8 +372,17 @@ class CellLoop:
             None,
             res.detect_ms,
         )
-        log.note(perceived.job.planned.note)
+        note = perceived.job.planned.note
+        log.note(note)
         self.frames.append(log)
+        if m is not None and note is not None and note.host_ready_ns and perceived.stamps:
+            ready, decoded = note.host_ready_ns * 1e-9, note.host_decoded_ns * 1e-9
+            self._stamps[id(log)] = {
+                "ready": ready,
+                "decoded": decoded,
+                **perceived.stamps,
+                "collected": time.monotonic(),
+            }
         if m is not None:
             last = perceived.job.planned.t_ready_s  # the window's last column, or the sweep's end
             log.t_last_column_s = last

@@ -46,7 +46,7 @@ def implanted_capture(
 
     from mooring.pipeline import MooringPipeline
     from perception.implant import TriMesh, implant, sensor_beam_directions
-    from perception.ouster.frames import FrameAssembler, destagger_gather, lidar_scan
+    from perception.ouster.frames import FrameAssembler, ScanTables, destagger_gather, lidar_scan
     from perception.ouster.meta import load_meta
     from perception.ouster.sources import capture_packets
     from perception.sim import T_world_bollard_upright, bollard_mesh, box
@@ -64,7 +64,7 @@ def implanted_capture(
     R, t = T_lidar_base[:3, :3], T_lidar_base[:3, 3]
     meshes = [TriMesh(m.vertices @ R.T + t, m.faces, m.name) for m in meshes_base]
     directions = sensor_beam_directions(meta_path, staggered=False)
-    lut, gather = meta.xyz_lut(), destagger_gather(meta)
+    tables, gather = ScanTables.of(meta, "lidar"), destagger_gather(meta)
     rng = np.random.default_rng(seed)
     # the complete frames' packets, and their implanted range images (staggered, as the packets carry them)
     asm = FrameAssembler(meta, capture)
@@ -75,7 +75,7 @@ def implanted_capture(
         by_frame.setdefault(fid, []).append((p.payload, p.host_ns))
         for frame in asm.add(p.payload, p.host_ns, p.where):
             if frame.complete:
-                scan = implant(lidar_scan(frame, meta, lut, gather=gather), meshes, rng, 0.012, directions)
+                scan = implant(lidar_scan(frame, meta, tables), meshes, rng, 0.012, directions)
                 raw = np.zeros(meta.beams * meta.columns, np.uint32)
                 raw[gather] = scan.points["range"]
                 ranges[frame.frame_id] = raw.reshape(meta.beams, meta.columns)
@@ -108,7 +108,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mooring.cell.attempts import start_pose
     from mooring.cell.config import replace
     from mooring.cell.ouster import live_ouster_source, run_sensor_loop
-    from mooring.cell.sensor_worker import SweepProcessPerception, SweepRecipe
+    from mooring.cell.run import STAGES
+    from mooring.cell.sensor_worker import SweepRecipe, sensor_perception
     from mooring.pipeline import MooringPipeline
 
     ap = argparse.ArgumentParser(prog="python -m mooring.cell.sensor_bench", description=__doc__.split("\n\n")[0])
@@ -137,9 +138,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             started.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
 
         source = live_ouster_source("udp://127.0.0.1:0", meta, loop, 8.0, replay)
-        perception = None
-        if args.worker == "process":
-            perception = SweepProcessPerception(SweepRecipe(None, None, None, args.method))
+        recipe = SweepRecipe(None, None, None, args.method, meta, tuple(map(float, q_start)))
+        perception = sensor_perception(args.worker, app, recipe, loop)
+        if perception.warm_up is not None:
+            print(f"warm-up: perception warmed up before the sensor is listened to: {perception.warm_up.describe()}")
         try:
             run = run_sensor_loop(
                 app, source, loop, site.tracker, args.method, q_start, perception=perception, frames_at_start=True
@@ -171,6 +173,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"latency arrival of the window's last packet -> first setpoint [ms]: median {np.median(a):.1f}, "
             f"p99 {np.percentile(a, 99):.1f}, max {a.max():.1f} (targets <= 20 / <= 40); "
             f"detection median {np.median(det_ms):.1f} ms"
+        )
+    stages = [f.stages_ms for f in frames if f.stages_ms is not None and f.latency_s is not None]
+    if stages:
+        parts = []
+        for name in STAGES:
+            v = np.asarray([st[name] for st in stages])
+            parts.append(f"{name} {np.median(v):.1f} ({np.percentile(v, 99):.1f})")
+        total = np.asarray([sum(st.values()) for st in stages])
+        print(
+            f"stages [ms], median (p99) over {len(stages)} frames: "
+            + ", ".join(parts)
+            + f"; arrival -> setpoint computed {np.median(total):.1f} ({np.percentile(total, 99):.1f}) on the wall clock"
         )
     if spread:
         print(f"clock offset spread (median arrival delay above the smallest) median {np.median(spread) / 1e3:.0f} us")

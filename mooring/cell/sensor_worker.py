@@ -37,6 +37,7 @@ from mooring.cell.frames import (
     incomplete_frame,
 )
 from mooring.cell.measure import FrameResult
+from mooring.cell.warmup import WarmThreadPerception, WarmUp
 from perception.scan import Scan
 
 START_TIMEOUT_S = 300.0  # import, build and warm up [s]
@@ -45,12 +46,16 @@ ANSWER_TIMEOUT_S = 2.0  # a sweep not answered within this is the worker's failu
 
 @dataclass(frozen=True)
 class SweepRecipe:
-    """How the worker builds its pipeline: the site file (None: the default), the arm, the cell, the method."""
+    """How the worker builds its pipeline: the site file (None: the default), the arm, the cell, the method;
+    with the sensor's metadata file ``meta`` and the start pose ``q_start`` [rad], it warms up on simulated
+    frames of that sensor before it says it is ready (:mod:`mooring.cell.warmup`)."""
 
     config: str | None
     robot: str | None
     cell: str | None
     method: str
+    meta: str | None = None
+    q_start: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -75,10 +80,15 @@ class SweepRequest:
 
 @dataclass(frozen=True)
 class SweepReply:
+    """The worker's answer; ``started_s``/``done_s``: when it took the request and when it answered
+    [s, ``time.monotonic``: one clock for both processes]."""
+
     result: FrameResult | None
     q_frame: np.ndarray | None
     look_shift_base: np.ndarray | None
     error: str | None = None
+    started_s: float = float("nan")
+    done_s: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -99,12 +109,19 @@ def _serve(conn: Connection, recipe: SweepRecipe) -> None:
     try:
         app = MooringPipeline.from_config(recipe.config, robot=recipe.robot, cell=recipe.cell)
         work = FrameWork(app, recipe.method)
+        warmed = None
+        if recipe.meta is not None and recipe.q_start is not None:
+            from mooring.cell.warmup import warm_up, warm_up_job
+
+            job = warm_up_job(app, recipe.meta, app.config.cell.loop, np.asarray(recipe.q_start, float))
+            warmed = warm_up(work, job)
     except Exception as exc:
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
-    conn.send(("ready", None))
+    conn.send(("ready", warmed))
     while True:
         req = conn.recv()
+        started = time.monotonic()
         if req is None:
             return
         try:
@@ -113,14 +130,14 @@ def _serve(conn: Connection, recipe: SweepRecipe) -> None:
             planned = PlannedFrame(req.t_start_s, req.t_ready_s, _Given(frame), req.note)
             job = FrameJob(planned, frame.q_at, req.t_job_s, req.p_roi_base)
             done = work(job)
-            conn.send(SweepReply(done.result, done.q_frame, done.look_shift_base))
+            conn.send(SweepReply(done.result, done.q_frame, done.look_shift_base, None, started, time.monotonic()))
         except Exception as exc:  # the loop aborts on it, with this reason
             conn.send(SweepReply(None, None, None, f"{type(exc).__name__}: {exc}"))
 
 
 class SweepProcessPerception(NewestFirst):
     """Live sweeps perceived in one worker process (see the module doc); the constructor returns once the
-    worker is ready."""
+    worker is ready: built, and warmed up if the recipe names the sensor (``warm_up``, else None)."""
 
     def __init__(self, recipe: SweepRecipe, answer_timeout_s: float = ANSWER_TIMEOUT_S) -> None:
         super().__init__()
@@ -132,6 +149,8 @@ class SweepProcessPerception(NewestFirst):
         self.answer_timeout_s = answer_timeout_s
         self.method = recipe.method
         self._sent_at: float | None = None
+        self._submitted = float("nan")
+        self._received: dict[int, tuple[float, float]] = {}  # entry seq -> (submitted, received) [s, monotonic]
         if not self.conn.poll(START_TIMEOUT_S):
             self.close()
             raise PerceptionFailed("the sweep worker did not start")
@@ -139,6 +158,7 @@ class SweepProcessPerception(NewestFirst):
         if kind != "ready":
             self.close()
             raise PerceptionFailed(f"the sweep worker could not start: {detail}")
+        self.warm_up: WarmUp | None = detail
 
     def _start(self, entry: Entry) -> None:
         job = entry.job
@@ -146,6 +166,7 @@ class SweepProcessPerception(NewestFirst):
         if unused is not None:  # never sent, never detected on
             entry.handle = SweepReply(unused.result, unused.q_frame, None)
             return
+        self._submitted = time.monotonic()
         frame = job.planned.make(job.q_at)
         hist: Any = job.q_at
         if not isinstance(hist, JointHistory):
@@ -169,6 +190,7 @@ class SweepProcessPerception(NewestFirst):
         try:
             if self.conn.poll():
                 running.handle = self.conn.recv()
+                self._received[running.seq] = (self._submitted, time.monotonic())
                 self._sent_at = None
         except (EOFError, OSError):
             raise PerceptionFailed("the sweep worker died", running.job.planned.t_start_s) from None
@@ -185,7 +207,9 @@ class SweepProcessPerception(NewestFirst):
         reply: SweepReply = entry.handle
         if reply.error is not None or reply.result is None or reply.q_frame is None:
             raise PerceptionFailed(reply.error or "no result", entry.job.planned.t_start_s)
-        return PerceivedFrame(entry.job, None, reply.result, reply.q_frame, reply.look_shift_base)
+        submitted, received = self._received.pop(entry.seq, (float("nan"), float("nan")))
+        stamps = {"submitted": submitted, "started": reply.started_s, "done": reply.done_s, "received": received}
+        return PerceivedFrame(entry.job, None, reply.result, reply.q_frame, reply.look_shift_base, stamps)
 
     def close(self) -> None:
         try:
@@ -198,3 +222,15 @@ class SweepProcessPerception(NewestFirst):
             self.proc.join(timeout=1.0)
         self.conn.close()
         self._forget()
+
+
+def sensor_perception(
+    where: str, app: Any, recipe: SweepRecipe, loop: Any
+) -> SweepProcessPerception | WarmThreadPerception:
+    """Perception of a live sensor's sweeps, warmed up on ``recipe``'s sensor and start pose before it is
+    returned: in a worker process (``where`` = "process") or on a worker thread of ``app`` ("thread")."""
+    if recipe.meta is None or recipe.q_start is None:
+        raise ValueError("a live sensor's perception needs the sensor's metadata and the start pose to warm up")
+    if where == "process":
+        return SweepProcessPerception(recipe)
+    return WarmThreadPerception(app, recipe.method, recipe.meta, loop, np.asarray(recipe.q_start, float))

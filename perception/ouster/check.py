@@ -27,7 +27,7 @@ import numpy as np
 from configkit.resources import resolve
 from perception.errors import PerceptionError
 from perception.io import read_pcd, write_pcd
-from perception.ouster.frames import frame_scan
+from perception.ouster.frames import ScanTables, frame_scan
 from perception.ouster.meta import SensorMeta, load_meta
 from perception.ouster.sources import FrameStream, capture_packets
 
@@ -95,13 +95,13 @@ def check_capture(path: str | Path, meta: SensorMeta) -> tuple[list[FrameCheck],
     """Compare every complete frame of ``path``; also the median decoding times [ms] of both paths."""
     ours: dict[int, Any] = {}
     ours_ms: list[float] = []
-    lut = meta.xyz_lut()
+    tables = ScanTables.of(meta, "sensor")
     with tempfile.TemporaryDirectory() as tmp:
         stream = FrameStream(capture_packets(path, meta), meta, str(path))
         t0 = time.perf_counter()
         for frame in stream:
             if frame.complete:
-                scan = frame_scan(frame, meta, lut)
+                scan = frame_scan(frame, meta, tables)
                 ours_ms.append(1e3 * (time.perf_counter() - t0))
                 file = Path(tmp) / f"{frame.frame_id}.pcd"
                 write_pcd(file, scan)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perception.ouster.errors import OusterPacketError
-from perception.ouster.meta import SensorMeta, XyzLut, layouts_of_size
+from perception.ouster.meta import SensorMeta, layouts_of_size
 from perception.scan import Scan
 from perception.sim import SCAN_DTYPE
 
@@ -223,38 +223,94 @@ def destagger_gather(meta: SensorMeta) -> np.ndarray:
     return r * w + (c - np.asarray(meta.pixel_shift, np.int64)[r]) % w
 
 
+@dataclass(frozen=True)
+class ScanTables:
+    """One sensor's per-point tables in the destaggered, column-major scan order (made once): ``src`` the
+    flat staggered pixel of each point (:func:`destagger_gather`), its raw column ``src_column`` and beam
+    ``ring``, and the affine map ``xyz = direction * range + offset`` [m per mm, m] of its pixel in the
+    target frame (``frame``: "sensor", the SDK's ``XYZLut`` as :class:`XyzLut` reads it; "lidar", with
+    ``T_lidar_sensor`` folded in, so the window of a sweep is projected straight into the lidar frame).
+    float32, as the scan stores x y z."""
+
+    frame: str
+    src: np.ndarray
+    src_column: np.ndarray
+    ring: np.ndarray
+    direction: np.ndarray
+    offset: np.ndarray
+    beams: int
+
+    @staticmethod
+    def of(meta: SensorMeta, frame: str = "lidar") -> ScanTables:
+        lut = meta.xyz_lut()
+        src = destagger_gather(meta)
+        direction, offset = lut.direction[src], lut.offset[src]
+        if frame == "lidar":
+            T = meta.T_lidar_sensor
+            direction, offset = direction @ T[:3, :3].T, offset @ T[:3, :3].T + T[:3, 3]
+        elif frame != "sensor":
+            raise ValueError(f"frame must be 'sensor' or 'lidar', not {frame!r}")
+        return ScanTables(
+            frame, src, src % meta.columns, (src // meta.columns).astype(np.uint8),
+            direction.astype(np.float32), offset.astype(np.float32), meta.beams,
+        )  # fmt: skip
+
+    def points_of(self, columns: np.ndarray | None) -> np.ndarray | slice:
+        """The scan points of the destaggered ``columns`` (in that order), or all (None)."""
+        if columns is None:
+            return slice(None)
+        cols = np.asarray(columns, np.int64)
+        return (cols[:, None] * self.beams + np.arange(self.beams)[None, :]).reshape(-1)
+
+
+def tables_scan(
+    frame: AssembledFrame, tables: ScanTables, source: str = "<ouster>", columns: np.ndarray | None = None
+) -> Scan:
+    """The frame as a destaggered, column-major ``Scan`` in ``tables.frame`` (see the module doc), from
+    the sensor's :class:`ScanTables`; ``columns``: only these destaggered columns, in this order (an
+    azimuth window: a narrower organised image, WIDTH = their count), else all."""
+    k = tables.points_of(columns)
+    src = tables.src[k]
+    rng = frame.range_mm.reshape(-1)[src]
+    t0 = frame.first_last_ns()[0]
+    t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0).astype(np.uint32)
+    points = np.empty(src.size, SCAN_DTYPE)
+    r = rng.astype(np.float32)
+    none = rng == 0
+    for i, name in enumerate("xyz"):
+        v = tables.direction[k, i] * r
+        v += tables.offset[k, i]
+        v[none] = 0.0  # no return -> 0 0 0
+        points[name] = v
+    points["intensity"] = frame.signal.reshape(-1)[src]
+    points["t"] = t_cols[tables.src_column[k]]
+    points["reflectivity"] = frame.reflectivity.reshape(-1)[src]
+    points["ring"] = tables.ring[k]
+    points["noise"] = frame.near_ir.reshape(-1)[src]
+    points["range"] = rng
+    return Scan(points=points, width=src.size // tables.beams, height=tables.beams, order="column-major", source=source)
+
+
 def frame_scan(
     frame: AssembledFrame,
     meta: SensorMeta,
-    lut: XyzLut,
+    tables: ScanTables | None = None,
     source: str = "<ouster>",
-    gather: np.ndarray | None = None,
     columns: np.ndarray | None = None,
 ) -> Scan:
-    """The frame as a destaggered, column-major ``Scan`` in the sensor frame (see the module doc).
-
-    ``lut`` is :meth:`SensorMeta.xyz_lut` and ``gather`` :func:`destagger_gather` (made once per sensor).
+    """The frame as a destaggered, column-major ``Scan`` in the sensor frame (see the module doc), through
+    ``tables`` (:class:`ScanTables` of the sensor frame, made once per sensor; made here if not given).
     ``columns``: only these destaggered columns, in this order (an azimuth window: a narrower organised
-    image, WIDTH = their count), else all.
-    """
-    h, w = meta.beams, meta.columns
-    src = destagger_gather(meta) if gather is None else gather
-    if columns is not None:
-        cols = np.asarray(columns, np.int64)
-        src = src.reshape(w, h)[cols].reshape(-1)
-    rng = frame.range_mm.reshape(-1)[src]
-    xyz = lut.points(src, rng)  # [m]; no return -> 0 0 0
-    t0 = frame.first_last_ns()[0]
-    t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0)
-    points = np.empty(src.size, SCAN_DTYPE)
-    points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-    points["intensity"] = frame.signal.reshape(-1)[src]
-    points["t"] = t_cols[src % w]
-    points["reflectivity"] = frame.reflectivity.reshape(-1)[src]
-    points["ring"] = src // w
-    points["noise"] = frame.near_ir.reshape(-1)[src]
-    points["range"] = rng
-    return Scan(points=points, width=src.size // h, height=h, order="column-major", source=source)
+    image, WIDTH = their count), else all."""
+    return tables_scan(frame, _tables(meta, tables, "sensor"), source, columns)
+
+
+def _tables(meta: SensorMeta, tables: ScanTables | None, frame: str) -> ScanTables:
+    if tables is None:
+        return ScanTables.of(meta, frame)
+    if tables.frame != frame or tables.beams != meta.beams or tables.src.size != meta.beams * meta.columns:
+        raise ValueError(f"the tables are of another sensor or of the {tables.frame} frame, not the {frame} frame")
+    return tables
 
 
 def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
@@ -275,11 +331,12 @@ def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
 def lidar_scan(
     frame: AssembledFrame,
     meta: SensorMeta,
-    lut: XyzLut,
+    tables: ScanTables | None = None,
     source: str = "<ouster>",
-    gather: np.ndarray | None = None,
     columns: np.ndarray | None = None,
 ) -> Scan:
-    """The frame (or its ``columns``) as perception takes it: :func:`frame_scan` mapped into the lidar
-    frame (destaggered: detect with ``pixel_shift = (0,)``)."""
-    return to_lidar_frame(frame_scan(frame, meta, lut, source, gather, columns), meta)
+    """The frame (or its ``columns``) as perception takes it: :func:`frame_scan` in the lidar frame
+    (destaggered: detect with ``pixel_shift = (0,)``): ``to_lidar_frame(frame_scan(...))``'s points, but
+    projected straight into the lidar frame through ``tables`` (:class:`ScanTables` of the lidar frame,
+    made once per sensor; made here if not given)."""
+    return tables_scan(frame, _tables(meta, tables, "lidar"), source, columns)

@@ -21,7 +21,7 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from perception.ouster.errors import OusterError, OusterPacketError, SensorSilent
-from perception.ouster.frames import AssembledFrame, FrameAssembler, lidar_scan
+from perception.ouster.frames import AssembledFrame, FrameAssembler, ScanTables, lidar_scan
 from perception.ouster.meta import SensorMeta
 from perception.ouster.pcap import read_datagrams
 from perception.scan import Scan
@@ -187,9 +187,9 @@ class FrameStream:
 def capture_scans(path: str | Path, meta: SensorMeta) -> list[tuple[AssembledFrame, Scan]]:
     """The complete frames of a capture and their scans in the lidar frame (destaggered), in order; the
     incomplete ones are left out (never used as if complete)."""
-    lut = meta.xyz_lut()
+    tables = ScanTables.of(meta, "lidar")
     out: list[tuple[AssembledFrame, Scan]] = []
     for frame in FrameStream(capture_packets(path, meta), meta, str(path)):
         if frame.complete:
-            out.append((frame, lidar_scan(frame, meta, lut, source=f"{path}#{len(out)}")))
+            out.append((frame, lidar_scan(frame, meta, tables, f"{path}#{len(out)}")))
     return out
