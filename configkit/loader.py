@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import stat
 import tomllib
 import types
@@ -89,9 +90,16 @@ class Checked:
         check(self)
 
 
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    """``cls``'s resolved field types, once per class (resolving them is most of a check's cost: a config
+    replaced on a per-frame path, such as the ROI's expected depth, is checked every frame)."""
+    return typing.get_type_hints(cls)
+
+
 def _build(cls: type, data: Any, key: str) -> Any:
     if isinstance(data, cls):  # an instance built in code: check its values, keep it as it is
-        hints = typing.get_type_hints(cls)
+        hints = _hints(cls)
         for f in dataclasses.fields(cls):
             dotted_name = f"{key}.{f.name}" if key else f.name
             _convert(getattr(data, f.name), hints[f.name], spec_of(f), dotted_name)
@@ -101,7 +109,7 @@ def _build(cls: type, data: Any, key: str) -> Any:
     else:
         raise ConfigError(key, data, "must be a table")
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     dotted = (lambda name: f"{key}.{name}") if key else (lambda name: name)
     for name in values:
         if name not in fields:

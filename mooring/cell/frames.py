@@ -27,8 +27,9 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from mooring.cell.errors import CellError
-from mooring.cell.measure import FrameResult, process_frame
+from mooring.cell.measure import FrameResult, process_frame, with_pixel_shift
 from mooring.pipeline import MooringPipeline
+from perception.config import PerceptionConfig
 from perception.scan import Scan
 from perception.types import Detection
 from robots.kinematics import Kinematics
@@ -164,6 +165,7 @@ class FrameWork:
         self.app = app
         self.method = method
         self.kin = Kinematics(app.robot)
+        self._shifted: dict[tuple[int, ...], PerceptionConfig] = {}  # the site's config per sensor stagger
 
     def __call__(self, job: FrameJob) -> PerceivedFrame:
         app, lidar = self.app, self.app.robot.lidar_frame
@@ -173,7 +175,13 @@ class FrameWork:
         frame = job.planned.make(job.q_at)
         T = self.kin.fk(frame.q_at(np.array([job.t_s]))[0], lidar)
         depth = -float((T[:3, :3].T @ (job.p_roi_base - T[:3, 3]))[1])  # the head's expected depth [m]
-        res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, self.method, depth, frame.pixel_shift)
+        stagger = None if frame.pixel_shift is None else tuple(frame.pixel_shift)
+        config = None
+        if stagger is not None:  # the stagger's config made once (a checked config costs ms per frame)
+            config = self._shifted.get(stagger)
+            if config is None:
+                config = self._shifted[stagger] = with_pixel_shift(app.perception.config, stagger)
+        res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, self.method, depth, None, config)
         q_frame = frame.q_at(np.array([frame.t_start_s]))[0]
         det = res.detection
         shift = None

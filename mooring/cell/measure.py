@@ -18,6 +18,7 @@ import numpy as np
 
 from mooring.cell.tracker import Measurement
 from mooring.pipeline import MooringPipeline
+from perception.config import PerceptionConfig
 from perception.detect import detect
 from perception.scan import Scan
 from perception.types import Detection
@@ -37,15 +38,26 @@ class FrameResult:
     detect_ms: float
 
 
+def with_pixel_shift(config: PerceptionConfig, pixel_shift: tuple[int, ...]) -> PerceptionConfig:
+    """``config`` with the sensor's stagger replaced (made once per stagger: a checked config costs)."""
+    return dataclasses.replace(config, sensor=dataclasses.replace(config.sensor, pixel_shift=tuple(pixel_shift)))
+
+
 def perceive(
-    app: MooringPipeline, scan: Scan, method: str, expected_depth_m: float | None, pixel_shift: tuple[int, ...] | None
+    app: MooringPipeline,
+    scan: Scan,
+    method: str,
+    expected_depth_m: float | None,
+    pixel_shift: tuple[int, ...] | None,
+    config: PerceptionConfig | None = None,
 ) -> Detection:
-    """Detect with the site's configuration, the ROI's expected depth [m] and the stagger replaced if given."""
-    cfg = app.perception.config
+    """Detect with ``config`` (default: the site's), the ROI's expected depth [m] and the stagger
+    replaced if given."""
+    cfg = app.perception.config if config is None else config
     if expected_depth_m is not None:
         cfg = dataclasses.replace(cfg, roi=dataclasses.replace(cfg.roi, expected_depth_m=float(expected_depth_m)))
     if pixel_shift is not None:
-        cfg = dataclasses.replace(cfg, sensor=dataclasses.replace(cfg.sensor, pixel_shift=tuple(pixel_shift)))
+        cfg = with_pixel_shift(cfg, pixel_shift)
     template = app.perception.cad if method == "3dfm" else app.perception.calibration
     if template is None:
         raise ValueError("MFCM needs a calibration template; the configuration has none")
@@ -67,11 +79,12 @@ def process_frame(
     method: str,
     expected_depth_m: float | None = None,
     pixel_shift: tuple[int, ...] | None = None,
+    config: PerceptionConfig | None = None,
 ) -> FrameResult:
     """Detect the bollard in ``scan`` (swept from ``t_start_s`` [s]) and map it into the base frame with
-    the joints ``q_at(t)`` [rad] at the head columns' time."""
+    the joints ``q_at(t)`` [rad] at the head columns' time (``config``: as :func:`perceive`'s)."""
     t0 = time.perf_counter()
-    det = perceive(app, scan, method, expected_depth_m, pixel_shift)
+    det = perceive(app, scan, method, expected_depth_m, pixel_shift, config)
     ms = 1e3 * (time.perf_counter() - t0)
     if not det.found or det.p_lidar is None:
         return FrameResult(det, None, float("nan"), float("nan"), ms)
