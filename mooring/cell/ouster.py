@@ -242,7 +242,7 @@ class LiveOusterSource:
                         cols, raw = self._window(self.azimuth_rad)
                     if cur.seen[raw].all():
                         emitted.add(cur.frame_id)
-                        snap = _snapshot(cur, raw)
+                        snap = _snapshot(asm.fill(cur), raw)
                         self._emit(snap, packet.host_ns, clock.offset_ns, clock.spread_ns, cols)
         except Exception as exc:  # SensorSilent, or packets refused (another sensor, corrupt): ends the source
             self.failure = exc
@@ -312,6 +312,9 @@ def _snapshot(frame: AssembledFrame, raw: np.ndarray) -> AssembledFrame:
     return snap
 
 
+SERVICE_S = 0.001  # between two cycles the live loop hands over ready sweeps and collects answers this often [s]
+
+
 @dataclass
 class SensorRun:
     """A live sensor run: the loop's ``result`` and how late its cycles ran against the wall clock [ms]."""
@@ -363,8 +366,9 @@ def run_sensor_loop(
                 dt_ns, k = int(round(loop.dt_s * 1e9)), 0
                 while True:
                     due = source.t0_ns + k * dt_ns
-                    while (wait := due - time.monotonic_ns()) > 0:
-                        time.sleep(min(wait * 1e-9, 0.001))
+                    while (wait := due - time.monotonic_ns()) > 0:  # between cycles: sweeps in, answers out
+                        cell.service((time.monotonic_ns() - source.t0_ns) * 1e-9)
+                        time.sleep(min(wait * 1e-9, SERVICE_S))
                     late.append((time.monotonic_ns() - due) * 1e-6)
                     sample = cell.step()
                     if sample is None:

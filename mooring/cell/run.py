@@ -282,15 +282,7 @@ class CellLoop:
         if self.finished:
             return None
         t = self.placement.t_s
-        if self.perception_ok:
-            try:
-                if self.planned is not None and self.planned.t_ready_s == np.inf:  # a live sensor's sweep not in
-                    self.planned = self.source.plan(*self.plan_key)
-                self._start_frames(t)
-                for perceived in self.perception.completed():
-                    self._log_frame(perceived)
-            except PerceptionFailed as exc:
-                self._perception_failed(exc)
+        self.service(t)
         self._fuse(t)
         c0 = time.perf_counter()
         t_effect = t + self.loop.dt_s + self.lag_s  # when the arm will be where this setpoint puts it
@@ -317,6 +309,21 @@ class CellLoop:
         if self.placement.t_s > self.loop.timeout_s + 15.0:
             self._stopped = True
         return sample
+
+    def service(self, t_s: float) -> None:
+        """Hand perception the sweeps ready by ``t_s`` [s] and collect the processed ones (their
+        measurements are fused at the next cycle). :meth:`step` does it first; the live sensor loop
+        also does it between two cycles, so a sweep does not wait for the next cycle to be handed over."""
+        if self.finished or not self.perception_ok:
+            return
+        try:
+            if self.planned is not None and self.planned.t_ready_s == np.inf:  # a live sensor's sweep not in
+                self.planned = self.source.plan(*self.plan_key)
+            self._start_frames(t_s)
+            for perceived in self.perception.completed():
+                self._log_frame(perceived)
+        except PerceptionFailed as exc:
+            self._perception_failed(exc)
 
     def _estimate_lag(self, t: float) -> None:
         """Read the arm's lag from the last ``LAG_WINDOW_S`` of commanded and fed-back joints (kept when

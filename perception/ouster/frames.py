@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from perception.ouster.decode import FieldDecoder
 from perception.ouster.errors import OusterPacketError
 from perception.ouster.meta import SensorMeta, layouts_of_size
 from perception.scan import Scan
@@ -57,6 +58,9 @@ class AssembledFrame:
     packets: int = 0
     last_column: int = -1
     count: int = 0  # columns received (a duplicate counts twice)
+    # packets whose channel fields are not yet decoded into the images: (payload, first column); the
+    # assembler decodes them in one pass (:meth:`FrameAssembler.fill`) when the images are needed
+    pending: list[tuple[np.ndarray, int]] = field(default_factory=list, repr=False)
 
     @property
     def complete(self) -> bool:
@@ -88,6 +92,10 @@ class FrameAssembler:
         self.meta, self.source = meta, source
         self.pf = core.PacketFormat(meta.info)
         self.has_signal = "SIGNAL" in set(self.pf.fields)
+        fields = ("RANGE", "REFLECTIVITY", "NEAR_IR") + (("SIGNAL",) if self.has_signal else ())
+        # the channel fields of many packets in one numpy pass at the SDK's layout, self-checked against
+        # the SDK (None: the SDK's per-packet packet_field)
+        self.decoder = FieldDecoder.of(self.pf, fields)
         self._mid, self._ts, self._st = (core.ColHeader.MEASUREMENT_ID, core.ColHeader.TIMESTAMP, core.ColHeader.STATUS)
         self.legacy = meta.profile == "LEGACY"
         start, end = meta.column_window
@@ -176,11 +184,14 @@ class FrameAssembler:
             cur.problems.append(f"columns {mids[0]}..{mids[-1]} came after column {cur.last_column} (out of order)")
         cur.last_column = max(cur.last_column, int(mids[-1]))
         cols = slice(int(mids[0]), int(mids[-1]) + 1)  # consecutive (checked above): a slice, not a gather
-        cur.range_mm[:, cols] = pf.packet_field("RANGE", buf)
-        cur.reflectivity[:, cols] = pf.packet_field("REFLECTIVITY", buf)
-        cur.near_ir[:, cols] = pf.packet_field("NEAR_IR", buf)
-        if self.has_signal:
-            cur.signal[:, cols] = pf.packet_field("SIGNAL", buf)
+        if self.decoder is not None:
+            cur.pending.append((buf, int(mids[0])))
+        else:
+            cur.range_mm[:, cols] = pf.packet_field("RANGE", buf)
+            cur.reflectivity[:, cols] = pf.packet_field("REFLECTIVITY", buf)
+            cur.near_ir[:, cols] = pf.packet_field("NEAR_IR", buf)
+            if self.has_signal:
+                cur.signal[:, cols] = pf.packet_field("SIGNAL", buf)
         cur.timestamp_ns[cols] = ts
         cur.status[cols] = status
         cur.seen[cols] = True
@@ -193,6 +204,31 @@ class FrameAssembler:
         if cur.count >= self.window_size and cur.seen[self.window].all():
             ended.append(self._end(cur, None))
         return ended
+
+    def fill(self, frame: AssembledFrame) -> AssembledFrame:
+        """Decode ``frame``'s pending packets into its images (in arrival order: a duplicate's columns are
+        the later packet's, as packet by packet); a frame in progress can be filled as often as needed."""
+        if not frame.pending or self.decoder is None:
+            return frame
+        bufs = np.stack([b for b, _ in frame.pending])
+        n, per = bufs.shape[0], self.meta.columns_per_packet
+        firsts = np.array([c for _, c in frame.pending], np.int64)
+        where: slice | np.ndarray
+        if n == 1 or np.all(np.diff(firsts) == per):  # in order, once each (the usual): one slice
+            where, keep = slice(int(firsts[0]), int(firsts[0]) + n * per), slice(None)
+        else:
+            cols = (firsts[:, None] + np.arange(per)[None, :]).reshape(-1)
+            keep = cols.size - 1 - np.unique(cols[::-1], return_index=True)[1]  # each column from its latest packet
+            where = cols[keep]
+        images = [("RANGE", frame.range_mm), ("REFLECTIVITY", frame.reflectivity), ("NEAR_IR", frame.near_ir)]
+        if self.has_signal:
+            images.append(("SIGNAL", frame.signal))
+        for name, image in images:
+            values = self.decoder.decode(bufs, name)  # (n, beams, per)
+            values = values.transpose(1, 0, 2).reshape(self.meta.beams, n * per)
+            image[:, where] = values[:, keep]
+        frame.pending = []
+        return frame
 
     def flush(self) -> AssembledFrame | None:
         """The frame in progress at the end of the input (incomplete unless all its columns came)."""
@@ -210,6 +246,7 @@ class FrameAssembler:
         invalid = int((self.window & frame.seen & ~frame.valid).sum())
         if invalid:
             frame.problems.append(f"the sensor marked {invalid} of its columns invalid")
+        self.fill(frame)
         frame.range_mm[:, ~frame.valid] = 0
         return frame
 
@@ -227,7 +264,8 @@ def destagger_gather(meta: SensorMeta) -> np.ndarray:
 class ScanTables:
     """One sensor's per-point tables in the destaggered, column-major scan order (made once): ``src`` the
     flat staggered pixel of each point (:func:`destagger_gather`), its raw column ``src_column`` and beam
-    ``ring``, and the affine map ``xyz = direction * range + offset`` [m per mm, m] of its pixel in the
+    ``ring``, and the affine map ``xyz = direction * range + offset`` [m per mm, m] (each ``(3, points)``,
+    an axis per row) of its pixel in the
     target frame (``frame``: "sensor", the SDK's ``XYZLut`` as :class:`XyzLut` reads it; "lidar", with
     ``T_lidar_sensor`` folded in, so the window of a sweep is projected straight into the lidar frame).
     float32, as the scan stores x y z."""
@@ -252,7 +290,7 @@ class ScanTables:
             raise ValueError(f"frame must be 'sensor' or 'lidar', not {frame!r}")
         return ScanTables(
             frame, src, src % meta.columns, (src // meta.columns).astype(np.uint8),
-            direction.astype(np.float32), offset.astype(np.float32), meta.beams,
+            np.ascontiguousarray(direction.T, np.float32), np.ascontiguousarray(offset.T, np.float32), meta.beams,
         )  # fmt: skip
 
     def points_of(self, columns: np.ndarray | None) -> np.ndarray | slice:
@@ -276,11 +314,13 @@ def tables_scan(
     t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0).astype(np.uint32)
     points = np.empty(src.size, SCAN_DTYPE)
     r = rng.astype(np.float32)
-    none = rng == 0
+    hit = (rng > 0).astype(np.float32)  # no return -> 0 0 0: the offset too is left out
+    v, o = np.empty(src.size, np.float32), np.empty(src.size, np.float32)
     for i, name in enumerate("xyz"):
-        v = tables.direction[k, i] * r
-        v += tables.offset[k, i]
-        v[none] = 0.0  # no return -> 0 0 0
+        np.multiply(tables.direction[i, k], r, out=v)
+        np.multiply(tables.offset[i, k], hit, out=o)
+        v += o
+        v += np.float32(0.0)  # -0.0 (a negative direction times no range) -> +0.0
         points[name] = v
     points["intensity"] = frame.signal.reshape(-1)[src]
     points["t"] = t_cols[tables.src_column[k]]
