@@ -169,3 +169,62 @@ def test_the_sweep_worker_process_perceives_as_inline(tmp_path: Path) -> None:
     assert m is not None and m_inline is not None
     np.testing.assert_array_equal(m.p_top_base, m_inline.p_top_base)
     assert m.t_s == m_inline.t_s
+
+
+def test_perception_is_warmed_up_before_the_sensor_is_listened_to(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The live loop's perception processes simulated frames of the sensor (found) before the listener
+    binds: the warm-up line is out when the sensor is first listened to, and the log has its times."""
+    started: list[subprocess.Popen[bytes]] = []
+    out_at_listening: list[str] = []
+    out = tmp_path / "log.json"
+
+    def listening(address: tuple[str, int]) -> None:
+        out_at_listening.append(capsys.readouterr().out)
+        started.append(_replayer(address[1]))
+
+    argv = ["--source", "udp://127.0.0.1:0", "--meta", str(META128), "--method", "3dfm", "--worker", "thread",
+            "--sensor-timeout", "8", "--json", str(out)]  # fmt: skip
+    try:
+        code = main(argv, on_sensor_listening=listening)
+    finally:
+        for p in started:
+            p.communicate(timeout=30)
+    assert code == 3
+    assert (
+        out_at_listening
+        and "perception warmed up before the sensor is listened to: 2 simulated frames" in (out_at_listening[0])
+    )
+    assert "(found 2 of 2)" in out_at_listening[0]
+    log = json.loads(out.read_text())
+    assert len(log["warm_up_ms"]) == 2 and all(ms > 0 for ms in log["warm_up_ms"])
+
+
+def test_the_sweep_worker_process_warms_up_before_it_is_ready() -> None:
+    from mooring.cell.sensor_worker import SweepProcessPerception, SweepRecipe
+    from mooring.pipeline import MooringPipeline
+
+    q = MooringPipeline.from_config().robot.q_observe
+    worker = SweepProcessPerception(SweepRecipe(None, None, None, "3dfm", str(META128), tuple(map(float, q))))
+    try:
+        assert worker.warm_up is not None and worker.warm_up.found == (True, True)
+    finally:
+        worker.close()
+
+
+def test_the_live_bench_finds_and_fuses_every_sweep_it_processes(capsys: pytest.CaptureFixture[str]) -> None:
+    """The bench's replayed sweeps were implanted from the start pose and are mapped through it: the
+    bollard stands still in the base frame while the arm moves, so every sweep perception processed has
+    it found and accepted (none refused by the tracker's gate); the stages of the latency are printed."""
+    import re
+
+    from mooring.cell import sensor_bench
+
+    assert sensor_bench.main(["--repeats", "3", "--worker", "thread"]) == 0
+    out = capsys.readouterr().out
+    m = re.search(r"frames (\d+), bollard found in (\d+), fused (\d+), accepted (\d+), not processed (\d+)", out)
+    assert m is not None, out
+    frames, found, fused, accepted, dropped = map(int, m.groups())
+    assert frames == found + dropped and found == fused == accepted and found >= 3, out
+    assert "stages [ms], median (p99)" in out and "decode" in out and "fuse_setpoint" in out

@@ -1,24 +1,33 @@
 """The live sensor's latency: a real capture with the cell's bollard implanted, replayed over 127.0.0.1.
 
     python -m mooring.cell.sensor_bench [--capture C.pcap --meta M.json] [--repeats 20] [--method 3dfm]
-        [--seed 0] [--keep IMPLANTED.pcap]
+        [--seed 0] [--keep IMPLANTED.pcap] [--worker process|thread]
 
 1. The capture's complete frames (default: the bundled OS-1-128's three) get the cell's quay and bollard
    implanted where the arm's lidar sees them from the observation pose, ray-cast along the sensor's own beams
    (``perception.implant`` with the metadata's beam directions, 12 mm range noise), and are re-encoded into
    the packets (the SDK's ``PacketFormat.set_field``); the frames repeat ``--repeats`` times with their
    frame ids and column time stamps moved on, written as a capture (the SDK's ``pcap.record``).
-2. ``perception.ouster.replay`` sends it from another process, at its recorded pace, to the cell's
-   ``udp://127.0.0.1`` listener; the loop runs live (:func:`mooring.cell.ouster.run_sensor_loop`: window
-   mode, perception on a worker thread, no ray cast, the real latency: ``perception_latency_s`` = 0).
-3. Prints, over the frames whose bollard was found and fused: the latency from the kernel's arrival of
-   the packet holding the window's last column to the first setpoint reflecting it [ms] (median, p99,
-   max; the loop's own lateness against the wall clock added), the detection time, the clock offset's
+2. Perception is built and warmed up on simulated frames of the sensor (:mod:`mooring.cell.warmup`: the
+   first frame's costs, numba's compilation among them, paid before the sensor is listened to); then
+   ``perception.ouster.replay`` sends the capture from another process, at its recorded pace, to the
+   cell's ``udp://127.0.0.1`` listener; the loop runs live (:func:`mooring.cell.ouster.run_sensor_loop`:
+   window mode, perception in a worker process, ``--worker thread`` on a thread, no ray cast, the real
+   latency: ``perception_latency_s`` = 0).
+3. Prints the frames (found, fused, accepted, not processed), the outcome and when it came against the
+   stream's end, and over the frames fused: the latency from the kernel's arrival of the packet holding
+   the window's last column to the first setpoint reflecting it [ms] (median, p99, max; the loop's own
+   lateness against the wall clock added), the detection time, where that time went
+   (:data:`mooring.cell.run.STAGES`, median and p99, on the host's monotonic clock), the clock offset's
    spread, and the loop's cycles late. Targets: <= 20 ms median, <= 40 ms p99.
 
-The replayed frames do not follow the arm: as the loop moves the lidar towards the head the recorded
-scene stays put in the lidar frame (as for every recorded source), so the attempt's outcome is not the
-point here; its latencies are.
+The replayed frames were implanted from the start pose and do not follow the arm, so the loop is told so
+(``frames_at_start``): it maps them into the base frame through the start pose, where the bollard was
+implanted, and the bollard stands still in the base frame while the arm approaches and descends (were
+they mapped through the moving arm's joints, the recorded bollard would move with the arm, its
+measurements be refused by the tracker's gate and the attempt abort). At ``--repeats 10`` the stream
+lasts 3 s, less than a placement (its release ends about 3.3 s in): an abort after the stream ended is
+the silent sensor's, not perception's; the default 20 repeats (6 s) hold a whole placement.
 """
 
 from __future__ import annotations
@@ -151,6 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 p.kill()
                 p.wait()
     frames = run.result.frames
+    meta_rate_hz = source.rate_hz
     dt = loop.dt_s
     lat, det_ms = [], []
     late = np.asarray(run.late_ms)
@@ -162,10 +172,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         lat.append(1e3 * (f.latency_s + lag))
         det_ms.append(f.detect_ms)
     found = sum(f.found for f in frames)
+    accepted = sum(bool(f.accepted) for f in frames)
+    dropped = sum(bool(f.reason and f.reason.startswith("not processed")) for f in frames)
     spread = [f.clock_spread_ns for f in frames if f.clock_spread_ns is not None]
+    outcome = run.result.outcome
+    ended = [t for t, e in outcome.events if e.startswith("abort")]
+    t_stream = max((f.t_start_s for f in frames), default=0.0) + 1.0 / meta_rate_hz
+    when = ""
+    if ended:
+        when = f" at t = {ended[0]:.2f} s, {'after' if ended[0] > t_stream else 'before'} the stream ended"
     print(
-        f"frames {len(frames)}, bollard found in {found}, fused {len(lat)}; outcome {run.result.outcome.outcome}"
-        f" ({run.result.outcome.reason})"
+        f"frames {len(frames)}, bollard found in {found}, fused {len(lat)}, accepted {accepted}, "
+        f"not processed {dropped} (perception busy); outcome {outcome.outcome or 'aborted'}"
+        + (f" ({outcome.reason}){when}" if outcome.reason else "")
+        + f"; the replayed stream lasted {t_stream:.2f} s"
     )
     if lat:
         a = np.asarray(lat)
