@@ -108,6 +108,10 @@ class FrameAssembler:
         self.stray_packets = 0  # packets of a frame already ended (late or duplicated after its end)
         self._ended: set[int] = set()
         self.last_stamp_ns: int | None = None  # the newest packet's last valid column time stamp [ns]
+        # firmware 3.x ends a non-LEGACY packet with a CRC-64 of the rest (the SDK's ``crc``/``calculate_crc``);
+        # firmware 2.x leaves those bytes unspecified (they do not hold on the bundled 2.3 capture)
+        self.check_crc = not self.legacy and firmware_major(meta.firmware) >= 3 and self.pf.packet_footer_size >= 8
+        self.crc_failures = 0
 
     def _new(self, frame_id: int) -> AssembledFrame:
         h, w = self.meta.beams, self.meta.columns
@@ -142,6 +146,11 @@ class FrameAssembler:
                 f"{meta.packet_bytes}-byte packets: another sensor's metadata or another UDP profile",
             )
         self.packets += 1
+        if self.check_crc and pf.crc(buf) != pf.calculate_crc(buf):  # corrupt: never used, its frame incomplete
+            self.crc_failures += 1
+            if self.current is not None:
+                self.current.problems.append(f"{at} failed its CRC (corrupt in transit), not used")
+            return []
         if not self.legacy and meta.init_id and int(pf.init_id(buf)) != meta.init_id:
             raise OusterPacketError(
                 self.source,
@@ -249,6 +258,15 @@ class FrameAssembler:
         self.fill(frame)
         frame.range_mm[:, ~frame.valid] = 0
         return frame
+
+
+def firmware_major(firmware: str) -> int:
+    """The major version of a firmware string (``v2.3.0``, ``ousteros-image-prod-aries-v3.1.0+...``); 0 if
+    none can be read."""
+    import re
+
+    m = re.search(r"v(\d+)\.\d+", firmware or "")
+    return int(m.group(1)) if m else 0
 
 
 def destagger_gather(meta: SensorMeta) -> np.ndarray:
