@@ -228,3 +228,39 @@ def test_the_live_bench_finds_and_fuses_every_sweep_it_processes(capsys: pytest.
     frames, found, fused, accepted, dropped = map(int, m.groups())
     assert frames == found + dropped and found == fused == accepted and found >= 3, out
     assert "stages [ms], median (p99)" in out and "decode" in out and "fuse_setpoint" in out
+
+
+def test_a_live_sensor_runs_with_the_controller_over_egm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--source udp://... --egm``: the replayed capture as the sensor and the loopback controller
+    simulator as the arm, each its own process: the loop is stepped by the controller's cycles, the
+    sensor's sweeps come in (logged with the file's frame ids), the link stays up, and with no bollard in
+    the capture the attempt ends found false (exit 3)."""
+    from configkit.resources import default_site_config
+    from mooring.pipeline import MooringPipeline
+
+    q = MooringPipeline.from_config().robot.q_observe
+    start = "deg:" + ",".join(f"{v:.12f}" for v in np.degrees(q))
+    procs: list[subprocess.Popen[bytes]] = []
+    sensor: list[tuple[str, int]] = []
+
+    def controller(address: tuple[str, int]) -> None:
+        args = ["--sensor", f"{address[0]}:{address[1]}", "--start", start, "--max-s", "60"]
+        procs.append(subprocess.Popen([sys.executable, "-m", "controller.sim", *args]))
+        procs.append(_replayer(sensor[0][1]))  # the sensor once the controller is on its way
+
+    site = tmp_path / "site.toml"
+    site.write_text(default_site_config().read_text() + "\n[controller]\ncomm_timeout_cycles = 100\n")
+    out = tmp_path / "log.json"
+    argv = ["--source", "udp://127.0.0.1:0", "--meta", str(META128), "--method", "3dfm", "--sensor-timeout", "10",
+            "--config", str(site), "--json", str(out), "--egm", "127.0.0.1:0"]  # fmt: skip
+    try:
+        code = main(argv, on_egm_bound=controller, on_sensor_listening=sensor.append)
+    finally:
+        for p in procs:
+            p.wait(timeout=60)
+    printed = capsys.readouterr().out
+    log = json.loads(out.read_text())
+    assert code == 3, (log["reason"], printed)
+    assert "egm      OK" in printed, printed
+    assert {f["sensor_frame_id"] for f in log["frames"]} <= {1795, 1796, 1797} and log["frames"]
+    assert len(log["warm_up_ms"]) == 2

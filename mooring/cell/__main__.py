@@ -170,8 +170,6 @@ def _run(
 
         if args.meta is None:
             raise _Refusal(f"--source {args.source} is a live Ouster sensor: give its metadata with --meta META.json.")
-        if egm_cfg is not None:
-            raise _Refusal("--egm with an Ouster source is not supported yet: run it as a dry run.")
         live_loop = replace(loop, perception_latency_s=0.0)  # the real latency, not a modelled one
 
         def listening(address: tuple[str, int]) -> None:
@@ -187,10 +185,21 @@ def _run(
         perception = sensor_perception(args.worker, app, recipe, live_loop)
         if perception.warm_up is not None:
             print(f"warm-up  perception warmed up before the sensor is listened to: {perception.warm_up.describe()}")
-        run = run_sensor_loop(app, sensor_live, live_loop, tracker, method, q_start, perception=perception)
-        result = run.result
+        if egm_cfg is not None:  # the loop stepped by the controller's cycles
+            from mooring.cell.live import live_sensor_attempt
+
+            bound = _egm_bound(on_egm_bound, egm_cfg.first_message_timeout_s, q_start)
+            live, failure = _link(
+                lambda: live_sensor_attempt(
+                    app, sensor_live, live_loop, tracker, method, q_start, egm_cfg, perception, bound
+                ),
+                egm_cfg,
+            )
+            result = live.result
+        else:
+            run = run_sensor_loop(app, sensor_live, live_loop, tracker, method, q_start, perception=perception)
+            result, failure = run.result, run.failure
         truth = None
-        failure = run.failure
     elif args.source.endswith(".pcap") or args.meta is not None:
         from mooring.cell.ouster import ouster_source
         from mooring.cell.run import run_loop

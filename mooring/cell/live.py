@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -41,6 +42,7 @@ from mooring.cell.attempts import SimWorld
 from mooring.cell.config import LoopConfig, TrackerConfig
 from mooring.cell.frames import Perception
 from mooring.cell.motion import Outcome
+from mooring.cell.ouster import LiveOusterSource
 from mooring.cell.run import CellLoop, FrameSource, RunResult, SimSource
 from mooring.cell.sources import RecordedSource
 from mooring.cell.worker import ProcessPerception, RecordedRecipe, SimRecipe, WorkerRecipe
@@ -189,3 +191,56 @@ def live_sim_attempt(
     )
     run.result.truth = world.truth
     return run
+
+
+class SensorFeed(CellFeed):
+    """:class:`CellFeed` on a live sensor: at the controller's first cycle the loop's clock starts, and the
+    sensor's sweeps are put on it (:meth:`~mooring.cell.ouster.LiveOusterSource.rebase`)."""
+
+    def __init__(self, cell: CellLoop, source: LiveOusterSource) -> None:
+        super().__init__(cell)
+        self.source = source
+
+    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        if not self.started:
+            self.source.rebase(time.monotonic_ns())
+        return super().next(feedback_deg)
+
+
+def live_sensor_attempt(
+    app: MooringPipeline,
+    source: LiveOusterSource,
+    loop: LoopConfig,
+    tracker_config: TrackerConfig,
+    method: str,
+    q_start: np.ndarray,
+    cfg: ControllerConfig,
+    perception: Perception,
+    on_bound: Bound | None = None,
+) -> tuple[LiveRun, Exception | None]:
+    """One attempt on a live sensor stepped by the controller over EGM: the sensor is listened to, then the
+    EGM sensor bound (``on_bound`` gets its address); the loop's clock starts at the controller's first
+    cycle, and the sweeps map into the base frame through the fed-back joints (the sensor is on the arm).
+    ``perception`` (warmed up, :func:`mooring.cell.sensor_worker.sensor_perception`) is the loop's; returns
+    the run and the sensor's end while the loop ran (silent past its timeout, refused packets), or None."""
+    try:
+        cell = CellLoop(app, source, loop, tracker_config, method, q_start, False, True, perception)
+    except BaseException:
+        perception.close()
+        raise
+    with cell:
+        source.start(wait_for_sensor=False)
+        try:
+            with frozen_heap(), EgmStreamer(SensorFeed(cell, source), cfg) as streamer:
+                if on_bound is not None:
+                    on_bound(streamer.address)
+                report = streamer.run()
+        finally:
+            failure = source.failure
+            source.close()
+    result = cell.result()
+    warmed = getattr(perception, "warm_up", None)
+    result.warm_up_ms = [] if warmed is None else list(warmed.ms)
+    if not report.ok:
+        result.outcome = link_aborted(result.outcome, report.reason)
+    return LiveRun(result, report), failure

@@ -189,18 +189,30 @@ class LiveOusterSource:
         self.listening = threading.Event()
         self.first_packet = threading.Event()
 
-    def start(self) -> None:
+    def start(self, wait_for_sensor: bool = True) -> None:
         """Start listening and wait for the sensor's first packet (at most its timeout): the loop's clock
-        starts with it (a live attempt begins when the sensor is heard)."""
-        import time
-
+        starts with it (a live attempt begins when the sensor is heard). ``wait_for_sensor`` False: return
+        once listening (the loop's clock is then set by :meth:`rebase`, e.g. at the controller's first cycle)."""
         self.thread.start()
         self.listening.wait(timeout=2.0)
         if self.on_listening is not None and self.bound:
             self.on_listening(self.bound[0])
+        if not wait_for_sensor:
+            return
         self.first_packet.wait(timeout=self.timeout_s + 0.5)  # (a silent sensor: the failure is set by then)
-        if not self.t0_ns:
-            self.t0_ns = time.monotonic_ns()
+        with self.lock:
+            if not self.t0_ns:
+                self.t0_ns = time.monotonic_ns()
+
+    def rebase(self, t0_ns: int) -> None:
+        """Put the loop's clock's zero at ``t0_ns`` [ns, ``time.monotonic_ns``] (the EGM loop's first
+        cycle); the sweeps already in move with it (those from before it have negative times)."""
+        with self.lock:
+            d = (t0_ns - self.t0_ns) * 1e-9 if self.t0_ns else 0.0
+            self.ready = [
+                dataclasses.replace(r, t_first_s=r.t_first_s - d, t_ready_s=r.t_ready_s - d) for r in self.ready
+            ]
+            self.t0_ns = t0_ns
 
     def close(self) -> None:
         self.stop.set()  # the receiver (a daemon thread) ends at its next packet or its socket's timeout
@@ -228,7 +240,9 @@ class LiveOusterSource:
                 if self.stop.is_set():
                     return
                 if not self.first_packet.is_set():
-                    self.t0_ns = packet.host_ns
+                    with self.lock:
+                        if not self.t0_ns:  # (not yet rebased onto the controller's first cycle)
+                            self.t0_ns = packet.host_ns
                     self.first_packet.set()
                 for frame in asm.add(packet.payload, packet.host_ns, packet.where):
                     if frame.frame_id not in emitted:  # not used as a window: the whole sweep
@@ -266,10 +280,9 @@ class LiveOusterSource:
         if frame.complete:
             scan = lidar_scan(frame, self.meta, self.tables, f"{self.spec}#{frame.frame_id}", columns)
         note = dataclasses.replace(note, host_ready_ns=int(arrival_ns), host_decoded_ns=time.monotonic_ns())
-        t_first = (first + offset_ns - self.t0_ns) * 1e-9 if first else (arrival_ns - self.t0_ns) * 1e-9
-        ready = ReadySweep(scan, t_first, (arrival_ns - self.t0_ns) * 1e-9, note)
-        with self.lock:
-            self.ready.append(ready)
+        with self.lock:  # (the clock's zero may move: rebase)
+            t_first = (first + offset_ns - self.t0_ns) * 1e-9 if first else (arrival_ns - self.t0_ns) * 1e-9
+            self.ready.append(ReadySweep(scan, t_first, (arrival_ns - self.t0_ns) * 1e-9, note))
 
     def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
         from mooring.cell.frames import PerceptionFailed
