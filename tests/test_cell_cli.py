@@ -26,7 +26,7 @@ from robots.kinematics import T_base_lidar
 
 LOG_FIELDS = {
     "outcome", "reason", "dt_s", "t", "q", "release_index", "T_tool0_eye", "eye_inner_radius_m",
-    "head_radius_m", "head_depth_m", "frames", "bollard_true", "robot", "q_actual", "lag_estimate_s",
+    "head_radius_m", "head_depth_m", "frames", "bollard_true", "robot", "q_actual", "lag_estimate_s", "warm_up_ms",
 }  # fmt: skip
 N_FRAMES = 4
 

@@ -264,3 +264,29 @@ def test_a_live_sensor_runs_with_the_controller_over_egm(tmp_path: Path, capsys:
     assert "egm      OK" in printed, printed
     assert {f["sensor_frame_id"] for f in log["frames"]} <= {1795, 1796, 1797} and log["frames"]
     assert len(log["warm_up_ms"]) == 2
+
+
+def test_detection_on_the_window_equals_detection_on_the_whole_sweep(tmp_path: Path) -> None:
+    """Perception sees only the live window's points (the destaggered +-45 deg about the predicted
+    bollard): on the bench's implanted frames it finds the same head top as on the whole sweep, exactly."""
+    from mooring.cell.config import LoopConfig
+    from mooring.cell.measure import perceive
+    from mooring.cell.ouster import ouster_source, window_columns
+    from mooring.cell.sensor_bench import implanted_capture
+    from mooring.pipeline import MooringPipeline
+    from perception.scan import Scan
+
+    app = MooringPipeline.from_config()
+    cap = tmp_path / "implanted.pcap"
+    implanted_capture(app, str(CAP128), str(META128), app.robot.q_observe, cap, 1, 0)
+    src = ouster_source(str(cap), str(META128), LoopConfig())
+    cols = window_columns(src.meta, src.column_azimuth_rad, -0.5 * np.pi, LoopConfig().window_half_deg)
+    assert 0 < cols.size < src.meta.columns // 3
+    for sweep in src.sweeps:
+        full = sweep.scan
+        assert full is not None
+        pts = full.points.reshape(full.width, full.height)[cols].reshape(-1)
+        window = Scan(points=pts, width=cols.size, height=full.height, order="column-major", source="window")
+        a, b = perceive(app, full, "3dfm", 1.15, (0,)), perceive(app, window, "3dfm", 1.15, (0,))
+        assert a.found and b.found and a.p_lidar is not None and b.p_lidar is not None
+        np.testing.assert_array_equal(a.p_lidar, b.p_lidar)
