@@ -271,10 +271,9 @@ def test_detection_on_the_window_equals_detection_on_the_whole_sweep(tmp_path: P
     bollard): on the bench's implanted frames it finds the same head top as on the whole sweep, exactly."""
     from mooring.cell.config import LoopConfig
     from mooring.cell.measure import perceive
-    from mooring.cell.ouster import ouster_source, window_columns
+    from mooring.cell.ouster import ouster_source, window_columns, window_of
     from mooring.cell.sensor_bench import implanted_capture
     from mooring.pipeline import MooringPipeline
-    from perception.scan import Scan
 
     app = MooringPipeline.from_config()
     cap = tmp_path / "implanted.pcap"
@@ -285,8 +284,8 @@ def test_detection_on_the_window_equals_detection_on_the_whole_sweep(tmp_path: P
     for sweep in src.sweeps:
         full = sweep.scan
         assert full is not None
-        pts = full.points.reshape(full.width, full.height)[cols].reshape(-1)
-        window = Scan(points=pts, width=cols.size, height=full.height, order="column-major", source="window")
+        window = window_of(full, cols)
+        assert (window.width, window.height) == (cols.size, full.height)
         a, b = perceive(app, full, "3dfm", 1.15, (0,)), perceive(app, window, "3dfm", 1.15, (0,))
         assert a.found and b.found and a.p_lidar is not None and b.p_lidar is not None
         np.testing.assert_array_equal(a.p_lidar, b.p_lidar)

@@ -5,7 +5,8 @@ sensor-to-host clock offset estimated online (:class:`perception.ouster.sources.
 packet's arrival: the capture's record times, or live the host's clock), with the loop's clock starting at
 the first sweep's first column: ``t_loop = (t_sensor + offset - host_0) * 1e-9``. A sweep is ready, in window
 mode, when the columns of the destaggered azimuth window about the predicted bollard have all come (the
-latest of their raw columns' time stamps), else at its last column. Each sweep's log entry records its frame
+latest of their raw columns' time stamps), and perception then sees only that window's columns (as live);
+else at its last column, the whole sweep. Each sweep's log entry records its frame
 id, whether it was complete, its valid columns, its first and last column time stamps [ns, sensor clock]
 and the clock offset and spread then; an incomplete sweep is logged and never used (:class:`SensorNote`).
 No ray cast: the scans are the sensor's (in the lidar frame, destaggered: detected with no pixel shift),
@@ -55,6 +56,13 @@ def window_columns(meta: SensorMeta, column_azimuth_rad: np.ndarray, azimuth_rad
     w = meta.columns
     centre = int(np.argmin(np.abs(d)))
     return cols[np.argsort((cols - centre + w // 2) % w)]
+
+
+def window_of(scan: Scan, columns: np.ndarray) -> Scan:
+    """The destaggered ``columns`` of a column-major sweep, in that order, as a narrower organised scan (its
+    ``t`` still from the sweep's first column)."""
+    points = scan.points.reshape(scan.width, scan.height)[np.asarray(columns, np.int64)].reshape(-1)
+    return Scan(points=points, width=len(columns), height=scan.height, order="column-major", source=scan.source)
 
 
 def raw_columns(meta: SensorMeta, columns: np.ndarray) -> np.ndarray:
@@ -118,12 +126,13 @@ class OusterSource:
         t_cols = sweep.t_columns_s  # valid columns only: the scan's t field counts from the first of them
         t_first = float(np.nanmin(t_cols))
         t_ready = float(np.nanmax(t_cols))
-        if window and sweep.scan is not None:
+        scan = sweep.scan
+        if window and scan is not None:  # perception sees the window only, as live
             az = -0.5 * np.pi if azimuth_rad is None else azimuth_rad  # before a track: straight below (-y)
             half = self.loop.window_half_deg
-            cols = raw_columns(self.meta, window_columns(self.meta, self.column_azimuth_rad, az, half))
-            t_ready = float(np.nanmax(t_cols[cols]))
-        scan = sweep.scan
+            columns = window_columns(self.meta, self.column_azimuth_rad, az, half)
+            t_ready = float(np.nanmax(t_cols[raw_columns(self.meta, columns)]))
+            scan = window_of(scan, columns)
 
         def make(q_at: JointsAt) -> Frame:
             if scan is None:  # an incomplete sweep: FrameWork logs it unused (SensorNote), never detects on it
