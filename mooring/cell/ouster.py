@@ -392,6 +392,9 @@ def run_sensor_loop(
                         cell.service((time.monotonic_ns() - source.t0_ns) * 1e-9)
                         time.sleep(min(wait * 1e-9, SERVICE_S))
                     late.append((time.monotonic_ns() - due) * 1e-6)
+                    # the sweeps in by now go to perception even when the loop runs late (fused, as ever,
+                    # once the loop's clock has passed their arrival)
+                    cell.service((time.monotonic_ns() - source.t0_ns) * 1e-9)
                     sample = cell.step()
                     if sample is None:
                         break
