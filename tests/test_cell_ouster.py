@@ -220,6 +220,7 @@ def test_the_live_bench_finds_and_fuses_every_sweep_it_processes(capsys: pytest.
     import re
 
     from mooring.cell import sensor_bench
+    from mooring.cell.run import STAGES
 
     assert sensor_bench.main(["--repeats", "3", "--worker", "thread"]) == 0
     out = capsys.readouterr().out
@@ -227,7 +228,10 @@ def test_the_live_bench_finds_and_fuses_every_sweep_it_processes(capsys: pytest.
     assert m is not None, out
     frames, found, fused, accepted, dropped = map(int, m.groups())
     assert frames == found + dropped and found == fused == accepted and found >= 3, out
-    assert "stages [ms], median (p99)" in out and "decode" in out and "fuse_setpoint" in out
+    stages = re.search(r"stages \[ms\], median \(p99\) over (\d+) frames: (.*?); arrival", out)
+    assert stages is not None, out
+    names = re.findall(r"(\w+) (-?[\d.]+) \((-?[\d.]+)\)", stages.group(2))
+    assert [n for n, _, _ in names] == list(STAGES) and all(float(m) >= 0.0 for _, m, _ in names), out
 
 
 def test_a_live_sensor_runs_with_the_controller_over_egm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -289,3 +293,18 @@ def test_detection_on_the_window_equals_detection_on_the_whole_sweep(tmp_path: P
         a, b = perceive(app, full, "3dfm", 1.15, (0,)), perceive(app, window, "3dfm", 1.15, (0,))
         assert a.found and b.found and a.p_lidar is not None and b.p_lidar is not None
         np.testing.assert_array_equal(a.p_lidar, b.p_lidar)
+
+
+def test_rebase_moves_the_sweeps_already_in_onto_the_new_clock() -> None:
+    """``--egm``: the loop's clock starts at the controller's first cycle; the sweeps already in are put
+    on it (their times shift by the move), later ones are timed from it."""
+    from mooring.cell.config import LoopConfig
+    from mooring.cell.ouster import ReadySweep, live_ouster_source
+
+    source = live_ouster_source("udp://127.0.0.1:0", str(META128), LoopConfig(), 1.0)
+    source.t0_ns = 5_000_000_000
+    source.ready.append(ReadySweep(None, 0.10, 0.15, None))  # type: ignore[arg-type]
+    source.rebase(5_250_000_000)  # 250 ms later
+    (sweep,) = source.ready
+    assert source.t0_ns == 5_250_000_000
+    assert sweep.t_first_s == pytest.approx(-0.15) and sweep.t_ready_s == pytest.approx(-0.10)
