@@ -1,8 +1,9 @@
 """Lidar packets -> frames -> the project's organised ``Scan``.
 
-:class:`FrameAssembler` takes the lidar packets one at a time (the SDK's ``PacketFormat`` parses each:
-frame id, per-column measurement id, time stamp and status, the channel fields) and puts every column at
-its measurement id. A frame ends when all the columns of the metadata's column window are in (at once,
+:class:`FrameAssembler` takes the lidar packets one at a time (the SDK's ``PacketFormat`` parses each's
+headers: frame id, per-column measurement id, time stamp and status; on firmware 3.x its CRC is checked)
+and puts every column at its measurement id; the channel fields of a frame's packets are decoded in one
+pass when its images are needed (:mod:`perception.ouster.decode`, :meth:`FrameAssembler.fill`). A frame ends when all the columns of the metadata's column window are in (at once,
 not at the next frame's first packet) or when a packet of another frame comes. It is **complete** only
 if every column of the window came exactly once, in order, with a valid status; otherwise its
 ``problems`` say what happened (columns missing, a packet duplicated, packets out of order, columns the
@@ -14,7 +15,9 @@ counts ``noise``): HEIGHT = beams, WIDTH = columns, **destaggered** (a column is
 beam), column-major as the dataset; x y z in the SDK's sensor frame (``XYZLut`` without extrinsics) [m],
 ``range`` [mm], ``t`` the pixel's own column time [ns] since the frame's first column, ``intensity`` the
 SIGNAL photons (0 for profiles without SIGNAL), no return = ``0 0 0`` and range 0.
-:func:`to_lidar_frame` maps it into the project's ``lidar`` frame (one place).
+:func:`to_lidar_frame` maps it into the project's ``lidar`` frame, :func:`lidar_scan` builds it there
+directly (the transform folded into the sensor's :class:`ScanTables`); the transform is the metadata's,
+in these two places of this module only.
 """
 
 from __future__ import annotations
