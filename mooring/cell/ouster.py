@@ -361,7 +361,8 @@ def run_sensor_loop(
     ``perception``, e.g. :class:`~mooring.cell.sensor_worker.SweepProcessPerception`, default a worker
     thread, :class:`~mooring.cell.warmup.WarmThreadPerception`; the newest sweep first; either warmed up
     before the sensor is listened to, its times in the result's ``warm_up_ms``), each sample to ``sink`` (default: a dry run), until the arm is back at
-    rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped).
+    rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped). The
+    heap built so far is kept out of the cyclic collector while it runs (``mooring.cell.live.frozen_heap``).
 
     ``frames_at_start``: the sweeps were taken with the arm at ``q_start`` whatever it does now (a replayed
     recording, e.g. :mod:`mooring.cell.sensor_bench`'s, whose scene was made from that pose): they are
@@ -369,6 +370,7 @@ def run_sensor_loop(
     bollard stands still in the base frame while the arm moves, instead of moving with the arm."""
     import time
 
+    from mooring.cell.live import frozen_heap
     from mooring.cell.run import CellLoop
     from mooring.cell.sinks import DryRun
     from mooring.cell.warmup import WarmThreadPerception
@@ -380,9 +382,12 @@ def run_sensor_loop(
     late: list[float] = []
     sink.open()
     try:
-        with CellLoop(
-            app, source, loop, tracker_config, method, q_start, frames_at_start, live=True, perception=perception
-        ) as cell:
+        with (
+            CellLoop(
+                app, source, loop, tracker_config, method, q_start, frames_at_start, live=True, perception=perception
+            ) as cell,
+            frozen_heap(),  # no full collection of the models' heap (90 ms here) on the loop's or receiver's path
+        ):
             source.start()
             try:
                 dt_ns, k = int(round(loop.dt_s * 1e9)), 0

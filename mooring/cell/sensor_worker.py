@@ -14,6 +14,7 @@ dies or leaves a sweep unanswered for ``answer_timeout_s`` reaches the loop as
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import signal
 import time
@@ -118,6 +119,8 @@ def _serve(conn: Connection, recipe: SweepRecipe) -> None:
     except Exception as exc:
         conn.send(("failed", f"{type(exc).__name__}: {exc}"))
         return
+    gc.collect()  # what the build and the warm-up left: out of the cyclic collector from here on, so no
+    gc.freeze()  # full collection over the models' heap (90 ms here) falls on a sweep's detection
     conn.send(("ready", warmed))
     while True:
         req = conn.recv()
