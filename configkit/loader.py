@@ -93,7 +93,8 @@ class Checked:
 @functools.cache
 def _hints(cls: type) -> dict[str, Any]:
     """``typing.get_type_hints(cls)``, evaluated once per class (the annotations are strings, and every
-    checked instance needs them: evaluating them each time was half of loading the site file)."""
+    checked instance needs them: evaluating them each time was half of loading the site file, and most of a
+    check's cost on a per-frame path, where a replaced config such as the ROI's expected depth is checked)."""
     return typing.get_type_hints(cls)
 
 

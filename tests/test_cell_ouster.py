@@ -169,3 +169,142 @@ def test_the_sweep_worker_process_perceives_as_inline(tmp_path: Path) -> None:
     assert m is not None and m_inline is not None
     np.testing.assert_array_equal(m.p_top_base, m_inline.p_top_base)
     assert m.t_s == m_inline.t_s
+
+
+def test_perception_is_warmed_up_before_the_sensor_is_listened_to(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The live loop's perception processes simulated frames of the sensor (found) before the listener
+    binds: the warm-up line is out when the sensor is first listened to, and the log has its times."""
+    started: list[subprocess.Popen[bytes]] = []
+    out_at_listening: list[str] = []
+    out = tmp_path / "log.json"
+
+    def listening(address: tuple[str, int]) -> None:
+        out_at_listening.append(capsys.readouterr().out)
+        started.append(_replayer(address[1]))
+
+    argv = ["--source", "udp://127.0.0.1:0", "--meta", str(META128), "--method", "3dfm", "--worker", "thread",
+            "--sensor-timeout", "8", "--json", str(out)]  # fmt: skip
+    try:
+        code = main(argv, on_sensor_listening=listening)
+    finally:
+        for p in started:
+            p.communicate(timeout=30)
+    assert code == 3
+    assert (
+        out_at_listening
+        and "perception warmed up before the sensor is listened to: 2 simulated frames" in (out_at_listening[0])
+    )
+    assert "(found 2 of 2)" in out_at_listening[0]
+    log = json.loads(out.read_text())
+    assert len(log["warm_up_ms"]) == 2 and all(ms > 0 for ms in log["warm_up_ms"])
+
+
+def test_the_sweep_worker_process_warms_up_before_it_is_ready() -> None:
+    from mooring.cell.sensor_worker import SweepProcessPerception, SweepRecipe
+    from mooring.pipeline import MooringPipeline
+
+    q = MooringPipeline.from_config().robot.q_observe
+    worker = SweepProcessPerception(SweepRecipe(None, None, None, "3dfm", str(META128), tuple(map(float, q))))
+    try:
+        assert worker.warm_up is not None and worker.warm_up.found == (True, True)
+    finally:
+        worker.close()
+
+
+def test_the_live_bench_finds_and_fuses_every_sweep_it_processes(capsys: pytest.CaptureFixture[str]) -> None:
+    """The bench's replayed sweeps were implanted from the start pose and are mapped through it: the
+    bollard stands still in the base frame while the arm moves, so every sweep perception processed has
+    it found and accepted (none refused by the tracker's gate); the stages of the latency are printed."""
+    import re
+
+    from mooring.cell import sensor_bench
+    from mooring.cell.run import STAGES
+
+    assert sensor_bench.main(["--repeats", "3", "--worker", "thread"]) == 0
+    out = capsys.readouterr().out
+    m = re.search(r"frames (\d+), bollard found in (\d+), fused (\d+), accepted (\d+), not processed (\d+)", out)
+    assert m is not None, out
+    frames, found, fused, accepted, dropped = map(int, m.groups())
+    assert frames == found + dropped and found == fused == accepted and found >= 3, out
+    stages = re.search(r"stages \[ms\], median \(p99\) over (\d+) frames: (.*?); arrival", out)
+    assert stages is not None, out
+    names = re.findall(r"(\w+) (-?[\d.]+) \((-?[\d.]+)\)", stages.group(2))
+    assert [n for n, _, _ in names] == list(STAGES) and all(float(m) >= 0.0 for _, m, _ in names), out
+
+
+def test_a_live_sensor_runs_with_the_controller_over_egm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``--source udp://... --egm``: the replayed capture as the sensor and the loopback controller
+    simulator as the arm, each its own process: the loop is stepped by the controller's cycles, the
+    sensor's sweeps come in (logged with the file's frame ids), the link stays up, and with no bollard in
+    the capture the attempt ends found false (exit 3)."""
+    from configkit.resources import default_site_config
+    from mooring.pipeline import MooringPipeline
+
+    q = MooringPipeline.from_config().robot.q_observe
+    start = "deg:" + ",".join(f"{v:.12f}" for v in np.degrees(q))
+    procs: list[subprocess.Popen[bytes]] = []
+    sensor: list[tuple[str, int]] = []
+
+    def controller(address: tuple[str, int]) -> None:
+        args = ["--sensor", f"{address[0]}:{address[1]}", "--start", start, "--max-s", "60"]
+        procs.append(subprocess.Popen([sys.executable, "-m", "controller.sim", *args]))
+        procs.append(_replayer(sensor[0][1]))  # the sensor once the controller is on its way
+
+    site = tmp_path / "site.toml"
+    site.write_text(default_site_config().read_text() + "\n[controller]\ncomm_timeout_cycles = 100\n")
+    out = tmp_path / "log.json"
+    argv = ["--source", "udp://127.0.0.1:0", "--meta", str(META128), "--method", "3dfm", "--sensor-timeout", "10",
+            "--config", str(site), "--json", str(out), "--egm", "127.0.0.1:0"]  # fmt: skip
+    try:
+        code = main(argv, on_egm_bound=controller, on_sensor_listening=sensor.append)
+    finally:
+        for p in procs:
+            p.wait(timeout=60)
+    printed = capsys.readouterr().out
+    log = json.loads(out.read_text())
+    assert code == 3, (log["reason"], printed)
+    assert "egm      OK" in printed, printed
+    assert {f["sensor_frame_id"] for f in log["frames"]} <= {1795, 1796, 1797} and log["frames"]
+    assert len(log["warm_up_ms"]) == 2
+
+
+def test_detection_on_the_window_equals_detection_on_the_whole_sweep(tmp_path: Path) -> None:
+    """Perception sees only the live window's points (the destaggered +-45 deg about the predicted
+    bollard): on the bench's implanted frames it finds the same head top as on the whole sweep, exactly."""
+    from mooring.cell.config import LoopConfig
+    from mooring.cell.measure import perceive
+    from mooring.cell.ouster import ouster_source, window_columns, window_of
+    from mooring.cell.sensor_bench import implanted_capture
+    from mooring.pipeline import MooringPipeline
+
+    app = MooringPipeline.from_config()
+    cap = tmp_path / "implanted.pcap"
+    implanted_capture(app, str(CAP128), str(META128), app.robot.q_observe, cap, 1, 0)
+    src = ouster_source(str(cap), str(META128), LoopConfig())
+    cols = window_columns(src.meta, src.column_azimuth_rad, -0.5 * np.pi, LoopConfig().window_half_deg)
+    assert 0 < cols.size < src.meta.columns // 3
+    for sweep in src.sweeps:
+        full = sweep.scan
+        assert full is not None
+        window = window_of(full, cols)
+        assert (window.width, window.height) == (cols.size, full.height)
+        a, b = perceive(app, full, "3dfm", 1.15, (0,)), perceive(app, window, "3dfm", 1.15, (0,))
+        assert a.found and b.found and a.p_lidar is not None and b.p_lidar is not None
+        np.testing.assert_array_equal(a.p_lidar, b.p_lidar)
+
+
+def test_rebase_moves_the_sweeps_already_in_onto_the_new_clock() -> None:
+    """``--egm``: the loop's clock starts at the controller's first cycle; the sweeps already in are put
+    on it (their times shift by the move), later ones are timed from it."""
+    from mooring.cell.config import LoopConfig
+    from mooring.cell.ouster import ReadySweep, live_ouster_source
+
+    source = live_ouster_source("udp://127.0.0.1:0", str(META128), LoopConfig(), 1.0)
+    source.t0_ns = 5_000_000_000
+    source.ready.append(ReadySweep(None, 0.10, 0.15, None))  # type: ignore[arg-type]
+    source.rebase(5_250_000_000)  # 250 ms later
+    (sweep,) = source.ready
+    assert source.t0_ns == 5_250_000_000
+    assert sweep.t_first_s == pytest.approx(-0.15) and sweep.t_ready_s == pytest.approx(-0.10)

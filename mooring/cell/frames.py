@@ -17,17 +17,19 @@ A worker's failure reaches the loop as :class:`PerceptionFailed` (the loop then 
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
 from mooring.cell.errors import CellError
-from mooring.cell.measure import FrameResult, process_frame
+from mooring.cell.measure import FrameResult, process_frame, with_pixel_shift
 from mooring.pipeline import MooringPipeline
+from perception.config import PerceptionConfig
 from perception.scan import Scan
 from perception.types import Detection
 from robots.kinematics import Kinematics
@@ -93,6 +95,8 @@ class SensorNote:
     t_last_ns: int
     clock_offset_ns: int
     clock_spread_ns: float
+    host_ready_ns: int = 0  # live: the arrival of the packet that made the sweep ready [ns, time.monotonic_ns]
+    host_decoded_ns: int = 0  # live: when its scan was built and queued for the loop [ns, time.monotonic_ns]
 
 
 @dataclass(frozen=True)
@@ -122,13 +126,16 @@ class FrameJob:
 class PerceivedFrame:
     """A processed job: the ``frame`` (None: processed in another process, the sweep stayed there),
     perception's ``result``, the joints at the frame's start ``q_frame`` [rad] and, for a rejected
-    candidate, the horizontal base-frame shift [m] that puts the lidar over it."""
+    candidate, the horizontal base-frame shift [m] that puts the lidar over it. ``stamps``: a worker's
+    times of the job on ``time.monotonic`` [s] (``submitted`` by the loop, ``started`` and ``done`` by the
+    worker, ``received`` back in the loop's process; empty inline)."""
 
     job: FrameJob
     frame: Frame | None
     result: FrameResult
     q_frame: np.ndarray
     look_shift_base: np.ndarray | None
+    stamps: dict[str, float] = field(default_factory=dict)
 
 
 def look_shift_base(T_base_lidar: np.ndarray, p_lidar: np.ndarray) -> np.ndarray:
@@ -158,6 +165,7 @@ class FrameWork:
         self.app = app
         self.method = method
         self.kin = Kinematics(app.robot)
+        self._shifted: dict[tuple[int, ...], PerceptionConfig] = {}  # the site's config per sensor stagger
 
     def __call__(self, job: FrameJob) -> PerceivedFrame:
         app, lidar = self.app, self.app.robot.lidar_frame
@@ -167,7 +175,13 @@ class FrameWork:
         frame = job.planned.make(job.q_at)
         T = self.kin.fk(frame.q_at(np.array([job.t_s]))[0], lidar)
         depth = -float((T[:3, :3].T @ (job.p_roi_base - T[:3, 3]))[1])  # the head's expected depth [m]
-        res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, self.method, depth, frame.pixel_shift)
+        stagger = None if frame.pixel_shift is None else tuple(frame.pixel_shift)
+        config = None
+        if stagger is not None:  # the stagger's config made once (a checked config costs ms per frame)
+            config = self._shifted.get(stagger)
+            if config is None:
+                config = self._shifted[stagger] = with_pixel_shift(app.perception.config, stagger)
+        res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, self.method, depth, None, config)
         q_frame = frame.q_at(np.array([frame.t_start_s]))[0]
         det = res.detection
         shift = None
@@ -310,7 +324,14 @@ class WorkerPerception(NewestFirst):
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cell-perception")
 
     def _start(self, entry: Entry) -> None:
-        entry.handle = self.pool.submit(self.work, entry.job)
+        entry.handle = self.pool.submit(self._timed, entry.job, time.monotonic())
+
+    def _timed(self, job: FrameJob, submitted: float) -> PerceivedFrame:
+        """The job on the worker thread, its ``stamps`` kept (the loop collects it as it finishes)."""
+        started = time.monotonic()
+        done = self.work(job)
+        end = time.monotonic()
+        return replace(done, stamps={"submitted": submitted, "started": started, "done": end, "received": end})
 
     def _finished(self, entry: Entry) -> bool:
         return bool(entry.handle.done())

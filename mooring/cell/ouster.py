@@ -5,7 +5,8 @@ sensor-to-host clock offset estimated online (:class:`perception.ouster.sources.
 packet's arrival: the capture's record times, or live the host's clock), with the loop's clock starting at
 the first sweep's first column: ``t_loop = (t_sensor + offset - host_0) * 1e-9``. A sweep is ready, in window
 mode, when the columns of the destaggered azimuth window about the predicted bollard have all come (the
-latest of their raw columns' time stamps), else at its last column. Each sweep's log entry records its frame
+latest of their raw columns' time stamps), and perception then sees only that window's columns (as live);
+else at its last column, the whole sweep. Each sweep's log entry records its frame
 id, whether it was complete, its valid columns, its first and last column time stamps [ns, sensor clock]
 and the clock offset and spread then; an incomplete sweep is logged and never used (:class:`SensorNote`).
 No ray cast: the scans are the sensor's (in the lidar frame, destaggered: detected with no pixel shift),
@@ -14,7 +15,9 @@ and the joints are the commanded ones (the arm carries the sensor).
 
 from __future__ import annotations
 
+import dataclasses
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -27,7 +30,7 @@ from mooring.cell.run import RunResult
 from mooring.cell.sinks import SetpointSink
 from mooring.pipeline import MooringPipeline
 from perception.errors import PerceptionError
-from perception.ouster.frames import AssembledFrame, lidar_scan
+from perception.ouster.frames import AssembledFrame, ScanTables, lidar_scan
 from perception.ouster.meta import SensorMeta, load_meta
 from perception.ouster.sources import FrameStream, capture_packets
 from perception.scan import Scan
@@ -55,6 +58,13 @@ def window_columns(meta: SensorMeta, column_azimuth_rad: np.ndarray, azimuth_rad
     return cols[np.argsort((cols - centre + w // 2) % w)]
 
 
+def window_of(scan: Scan, columns: np.ndarray) -> Scan:
+    """The destaggered ``columns`` of a column-major sweep, in that order, as a narrower organised scan (its
+    ``t`` still from the sweep's first column)."""
+    points = scan.points.reshape(scan.width, scan.height)[np.asarray(columns, np.int64)].reshape(-1)
+    return Scan(points=points, width=len(columns), height=scan.height, order="column-major", source=scan.source)
+
+
 def raw_columns(meta: SensorMeta, columns: np.ndarray) -> np.ndarray:
     """The raw (packet) columns that hold the destaggered ``columns`` on any row: ``(c - shift[r]) % w``."""
     shift = np.unique(np.asarray(meta.pixel_shift, np.int64))
@@ -74,7 +84,7 @@ class OusterSource:
     @staticmethod
     def _read(spec: str, meta: SensorMeta) -> list[SensorSweep]:
         stream = FrameStream(capture_packets(spec, meta), meta, spec)
-        lut = meta.xyz_lut()
+        tables = ScanTables.of(meta, "lidar")
         frames: list[tuple[AssembledFrame, int, float]] = []
         try:
             for frame in stream:
@@ -101,7 +111,7 @@ class OusterSource:
                 offset,
                 spread,
             )
-            scan = lidar_scan(frame, meta, lut, source=f"{spec}#{frame.frame_id}") if frame.complete else None
+            scan = lidar_scan(frame, meta, tables, f"{spec}#{frame.frame_id}") if frame.complete else None
             sweeps.append(SensorSweep(scan, t_cols, note))
         return sweeps
 
@@ -116,12 +126,13 @@ class OusterSource:
         t_cols = sweep.t_columns_s  # valid columns only: the scan's t field counts from the first of them
         t_first = float(np.nanmin(t_cols))
         t_ready = float(np.nanmax(t_cols))
-        if window and sweep.scan is not None:
+        scan = sweep.scan
+        if window and scan is not None:  # perception sees the window only, as live
             az = -0.5 * np.pi if azimuth_rad is None else azimuth_rad  # before a track: straight below (-y)
             half = self.loop.window_half_deg
-            cols = raw_columns(self.meta, window_columns(self.meta, self.column_azimuth_rad, az, half))
-            t_ready = float(np.nanmax(t_cols[cols]))
-        scan = sweep.scan
+            columns = window_columns(self.meta, self.column_azimuth_rad, az, half)
+            t_ready = float(np.nanmax(t_cols[raw_columns(self.meta, columns)]))
+            scan = window_of(scan, columns)
 
         def make(q_at: JointsAt) -> Frame:
             if scan is None:  # an incomplete sweep: FrameWork logs it unused (SensorNote), never detects on it
@@ -170,11 +181,9 @@ class LiveOusterSource:
         on_listening: Callable[[tuple[str, int]], None] | None = None,
     ) -> None:
 
-        from perception.ouster.frames import destagger_gather
-
         self.spec, self.meta, self.loop, self.timeout_s = spec, meta, loop, timeout_s
         self.column_azimuth_rad = meta.column_azimuth_rad()
-        self.lut, self.gather = meta.xyz_lut(), destagger_gather(meta)
+        self.tables = ScanTables.of(meta, "lidar")  # the window's points straight into the lidar frame
         self.rate_hz = meta.frame_rate_hz
         self.ready: list[ReadySweep] = []
         self.lock = threading.Lock()
@@ -189,18 +198,30 @@ class LiveOusterSource:
         self.listening = threading.Event()
         self.first_packet = threading.Event()
 
-    def start(self) -> None:
+    def start(self, wait_for_sensor: bool = True) -> None:
         """Start listening and wait for the sensor's first packet (at most its timeout): the loop's clock
-        starts with it (a live attempt begins when the sensor is heard)."""
-        import time
-
+        starts with it (a live attempt begins when the sensor is heard). ``wait_for_sensor`` False: return
+        once listening (the loop's clock is then set by :meth:`rebase`, e.g. at the controller's first cycle)."""
         self.thread.start()
         self.listening.wait(timeout=2.0)
         if self.on_listening is not None and self.bound:
             self.on_listening(self.bound[0])
+        if not wait_for_sensor:
+            return
         self.first_packet.wait(timeout=self.timeout_s + 0.5)  # (a silent sensor: the failure is set by then)
-        if not self.t0_ns:
-            self.t0_ns = time.monotonic_ns()
+        with self.lock:
+            if not self.t0_ns:
+                self.t0_ns = time.monotonic_ns()
+
+    def rebase(self, t0_ns: int) -> None:
+        """Put the loop's clock's zero at ``t0_ns`` [ns, ``time.monotonic_ns``] (the EGM loop's first
+        cycle); the sweeps already in move with it (those from before it have negative times)."""
+        with self.lock:
+            d = (t0_ns - self.t0_ns) * 1e-9 if self.t0_ns else 0.0
+            self.ready = [
+                dataclasses.replace(r, t_first_s=r.t_first_s - d, t_ready_s=r.t_ready_s - d) for r in self.ready
+            ]
+            self.t0_ns = t0_ns
 
     def close(self) -> None:
         self.stop.set()  # the receiver (a daemon thread) ends at its next packet or its socket's timeout
@@ -228,7 +249,9 @@ class LiveOusterSource:
                 if self.stop.is_set():
                     return
                 if not self.first_packet.is_set():
-                    self.t0_ns = packet.host_ns
+                    with self.lock:
+                        if not self.t0_ns:  # (not yet rebased onto the controller's first cycle)
+                            self.t0_ns = packet.host_ns
                     self.first_packet.set()
                 for frame in asm.add(packet.payload, packet.host_ns, packet.where):
                     if frame.frame_id not in emitted:  # not used as a window: the whole sweep
@@ -242,7 +265,7 @@ class LiveOusterSource:
                         cols, raw = self._window(self.azimuth_rad)
                     if cur.seen[raw].all():
                         emitted.add(cur.frame_id)
-                        snap = _snapshot(cur, raw)
+                        snap = _snapshot(asm.fill(cur), raw)
                         self._emit(snap, packet.host_ns, clock.offset_ns, clock.spread_ns, cols)
         except Exception as exc:  # SensorSilent, or packets refused (another sensor, corrupt): ends the source
             self.failure = exc
@@ -264,11 +287,11 @@ class LiveOusterSource:
         )  # fmt: skip
         scan = None
         if frame.complete:
-            scan = lidar_scan(frame, self.meta, self.lut, f"{self.spec}#{frame.frame_id}", self.gather, columns)
-        t_first = (first + offset_ns - self.t0_ns) * 1e-9 if first else (arrival_ns - self.t0_ns) * 1e-9
-        ready = ReadySweep(scan, t_first, (arrival_ns - self.t0_ns) * 1e-9, note)
-        with self.lock:
-            self.ready.append(ready)
+            scan = lidar_scan(frame, self.meta, self.tables, f"{self.spec}#{frame.frame_id}", columns)
+        note = dataclasses.replace(note, host_ready_ns=int(arrival_ns), host_decoded_ns=time.monotonic_ns())
+        with self.lock:  # (the clock's zero may move: rebase)
+            t_first = (first + offset_ns - self.t0_ns) * 1e-9 if first else (arrival_ns - self.t0_ns) * 1e-9
+            self.ready.append(ReadySweep(scan, t_first, (arrival_ns - self.t0_ns) * 1e-9, note))
 
     def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
         from mooring.cell.frames import PerceptionFailed
@@ -311,6 +334,9 @@ def _snapshot(frame: AssembledFrame, raw: np.ndarray) -> AssembledFrame:
     return snap
 
 
+SERVICE_S = 0.001  # between two cycles the live loop hands over ready sweeps and collects answers this often [s]
+
+
 @dataclass
 class SensorRun:
     """A live sensor run: the loop's ``result`` and how late its cycles ran against the wall clock [ms]."""
@@ -329,29 +355,51 @@ def run_sensor_loop(
     q_start: np.ndarray,
     sink: SetpointSink | None = None,
     perception: Perception | None = None,
+    frames_at_start: bool = False,
 ) -> SensorRun:
     """The loop on the wall clock, one step every ``dt_s`` from the source's start (perception on
     ``perception``, e.g. :class:`~mooring.cell.sensor_worker.SweepProcessPerception`, default a worker
-    thread; the newest sweep first), each sample to ``sink`` (default: a dry run), until the arm is back at
-    rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped)."""
+    thread, :class:`~mooring.cell.warmup.WarmThreadPerception`; the newest sweep first; either warmed up
+    before the sensor is listened to, its times in the result's ``warm_up_ms``), each sample to ``sink`` (default: a dry run), until the arm is back at
+    rest. A loop that falls behind the wall clock steps at once (its lateness is logged, never skipped). The
+    heap built so far is kept out of the cyclic collector while it runs (``mooring.cell.live.frozen_heap``).
+
+    ``frames_at_start``: the sweeps were taken with the arm at ``q_start`` whatever it does now (a replayed
+    recording, e.g. :mod:`mooring.cell.sensor_bench`'s, whose scene was made from that pose): they are
+    mapped into the base frame through ``q_start`` (the loop's ``recorded_joints``), so the recorded
+    bollard stands still in the base frame while the arm moves, instead of moving with the arm."""
     import time
 
+    from mooring.cell.live import frozen_heap
     from mooring.cell.run import CellLoop
     from mooring.cell.sinks import DryRun
+    from mooring.cell.warmup import WarmThreadPerception
 
     sink = sink or DryRun()
+    if perception is None:
+        perception = WarmThreadPerception(app, method, source.meta.source, loop, q_start)
+    warmed = getattr(perception, "warm_up", None)
     late: list[float] = []
     sink.open()
     try:
-        with CellLoop(app, source, loop, tracker_config, method, q_start, live=True, perception=perception) as cell:
+        with (
+            CellLoop(
+                app, source, loop, tracker_config, method, q_start, frames_at_start, live=True, perception=perception
+            ) as cell,
+            frozen_heap(),  # no full collection of the models' heap (90 ms here) on the loop's or receiver's path
+        ):
             source.start()
             try:
                 dt_ns, k = int(round(loop.dt_s * 1e9)), 0
                 while True:
                     due = source.t0_ns + k * dt_ns
-                    while (wait := due - time.monotonic_ns()) > 0:
-                        time.sleep(min(wait * 1e-9, 0.001))
+                    while (wait := due - time.monotonic_ns()) > 0:  # between cycles: sweeps in, answers out
+                        cell.service((time.monotonic_ns() - source.t0_ns) * 1e-9)
+                        time.sleep(min(wait * 1e-9, SERVICE_S))
                     late.append((time.monotonic_ns() - due) * 1e-6)
+                    # the sweeps in by now go to perception even when the loop runs late (fused, as ever,
+                    # once the loop's clock has passed their arrival)
+                    cell.service((time.monotonic_ns() - source.t0_ns) * 1e-9)
                     sample = cell.step()
                     if sample is None:
                         break
@@ -362,7 +410,9 @@ def run_sensor_loop(
                 source.close()
     finally:
         sink.close()
-    return SensorRun(cell.result(), late, failure)
+    result = cell.result()
+    result.warm_up_ms = [] if warmed is None else list(warmed.ms)
+    return SensorRun(result, late, failure)
 
 
 def live_ouster_source(

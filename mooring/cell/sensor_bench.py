@@ -1,24 +1,33 @@
 """The live sensor's latency: a real capture with the cell's bollard implanted, replayed over 127.0.0.1.
 
     python -m mooring.cell.sensor_bench [--capture C.pcap --meta M.json] [--repeats 20] [--method 3dfm]
-        [--seed 0] [--keep IMPLANTED.pcap]
+        [--seed 0] [--keep IMPLANTED.pcap] [--worker process|thread]
 
 1. The capture's complete frames (default: the bundled OS-1-128's three) get the cell's quay and bollard
    implanted where the arm's lidar sees them from the observation pose, ray-cast along the sensor's own beams
    (``perception.implant`` with the metadata's beam directions, 12 mm range noise), and are re-encoded into
    the packets (the SDK's ``PacketFormat.set_field``); the frames repeat ``--repeats`` times with their
    frame ids and column time stamps moved on, written as a capture (the SDK's ``pcap.record``).
-2. ``perception.ouster.replay`` sends it from another process, at its recorded pace, to the cell's
-   ``udp://127.0.0.1`` listener; the loop runs live (:func:`mooring.cell.ouster.run_sensor_loop`: window
-   mode, perception on a worker thread, no ray cast, the real latency: ``perception_latency_s`` = 0).
-3. Prints, over the frames whose bollard was found and fused: the latency from the kernel's arrival of
-   the packet holding the window's last column to the first setpoint reflecting it [ms] (median, p99,
-   max; the loop's own lateness against the wall clock added), the detection time, the clock offset's
+2. Perception is built and warmed up on simulated frames of the sensor (:mod:`mooring.cell.warmup`: the
+   first frame's costs, numba's compilation among them, paid before the sensor is listened to); then
+   ``perception.ouster.replay`` sends the capture from another process, at its recorded pace, to the
+   cell's ``udp://127.0.0.1`` listener; the loop runs live (:func:`mooring.cell.ouster.run_sensor_loop`:
+   window mode, perception in a worker process, ``--worker thread`` on a thread, no ray cast, the real
+   latency: ``perception_latency_s`` = 0).
+3. Prints the frames (found, fused, accepted, not processed), the outcome and when it came against the
+   stream's end, and over the frames fused: the latency from the kernel's arrival of the packet holding
+   the window's last column to the first setpoint reflecting it [ms] (median, p99, max; the loop's own
+   lateness against the wall clock added), the detection time, where that time went
+   (:data:`mooring.cell.run.STAGES`, median and p99, on the host's monotonic clock), the clock offset's
    spread, and the loop's cycles late. Targets: <= 20 ms median, <= 40 ms p99.
 
-The replayed frames do not follow the arm: as the loop moves the lidar towards the head the recorded
-scene stays put in the lidar frame (as for every recorded source), so the attempt's outcome is not the
-point here; its latencies are.
+The replayed frames were implanted from the start pose and do not follow the arm, so the loop is told so
+(``frames_at_start``): it maps them into the base frame through the start pose, where the bollard was
+implanted, and the bollard stands still in the base frame while the arm approaches and descends (were
+they mapped through the moving arm's joints, the recorded bollard would move with the arm, its
+measurements be refused by the tracker's gate and the attempt abort). At ``--repeats 10`` the stream
+lasts 3 s, less than a placement (its release ends about 3.3 s in): an abort after the stream ended is
+the silent sensor's, not perception's; the default 20 repeats (6 s) hold a whole placement.
 """
 
 from __future__ import annotations
@@ -46,7 +55,7 @@ def implanted_capture(
 
     from mooring.pipeline import MooringPipeline
     from perception.implant import TriMesh, implant, sensor_beam_directions
-    from perception.ouster.frames import FrameAssembler, destagger_gather, lidar_scan
+    from perception.ouster.frames import FrameAssembler, ScanTables, destagger_gather, lidar_scan
     from perception.ouster.meta import load_meta
     from perception.ouster.sources import capture_packets
     from perception.sim import T_world_bollard_upright, bollard_mesh, box
@@ -64,7 +73,7 @@ def implanted_capture(
     R, t = T_lidar_base[:3, :3], T_lidar_base[:3, 3]
     meshes = [TriMesh(m.vertices @ R.T + t, m.faces, m.name) for m in meshes_base]
     directions = sensor_beam_directions(meta_path, staggered=False)
-    lut, gather = meta.xyz_lut(), destagger_gather(meta)
+    tables, gather = ScanTables.of(meta, "lidar"), destagger_gather(meta)
     rng = np.random.default_rng(seed)
     # the complete frames' packets, and their implanted range images (staggered, as the packets carry them)
     asm = FrameAssembler(meta, capture)
@@ -75,7 +84,7 @@ def implanted_capture(
         by_frame.setdefault(fid, []).append((p.payload, p.host_ns))
         for frame in asm.add(p.payload, p.host_ns, p.where):
             if frame.complete:
-                scan = implant(lidar_scan(frame, meta, lut, gather=gather), meshes, rng, 0.012, directions)
+                scan = implant(lidar_scan(frame, meta, tables), meshes, rng, 0.012, directions)
                 raw = np.zeros(meta.beams * meta.columns, np.uint32)
                 raw[gather] = scan.points["range"]
                 ranges[frame.frame_id] = raw.reshape(meta.beams, meta.columns)
@@ -108,7 +117,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mooring.cell.attempts import start_pose
     from mooring.cell.config import replace
     from mooring.cell.ouster import live_ouster_source, run_sensor_loop
-    from mooring.cell.sensor_worker import SweepProcessPerception, SweepRecipe
+    from mooring.cell.run import STAGES
+    from mooring.cell.sensor_worker import SweepRecipe, sensor_perception
     from mooring.pipeline import MooringPipeline
 
     ap = argparse.ArgumentParser(prog="python -m mooring.cell.sensor_bench", description=__doc__.split("\n\n")[0])
@@ -137,16 +147,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             started.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
 
         source = live_ouster_source("udp://127.0.0.1:0", meta, loop, 8.0, replay)
-        perception = None
-        if args.worker == "process":
-            perception = SweepProcessPerception(SweepRecipe(None, None, None, args.method))
+        recipe = SweepRecipe(None, None, None, args.method, meta, tuple(map(float, q_start)))
+        perception = sensor_perception(args.worker, app, recipe, loop)
+        if perception.warm_up is not None:
+            print(f"warm-up: perception warmed up before the sensor is listened to: {perception.warm_up.describe()}")
         try:
-            run = run_sensor_loop(app, source, loop, site.tracker, args.method, q_start, perception=perception)
+            run = run_sensor_loop(
+                app, source, loop, site.tracker, args.method, q_start, perception=perception, frames_at_start=True
+            )
         finally:
             for p in started:
                 p.kill()
                 p.wait()
     frames = run.result.frames
+    meta_rate_hz = source.rate_hz
     dt = loop.dt_s
     lat, det_ms = [], []
     late = np.asarray(run.late_ms)
@@ -158,10 +172,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         lat.append(1e3 * (f.latency_s + lag))
         det_ms.append(f.detect_ms)
     found = sum(f.found for f in frames)
+    accepted = sum(bool(f.accepted) for f in frames)
+    dropped = sum(bool(f.reason and f.reason.startswith("not processed")) for f in frames)
     spread = [f.clock_spread_ns for f in frames if f.clock_spread_ns is not None]
+    outcome = run.result.outcome
+    ended = [t for t, e in outcome.events if e.startswith("abort")]
+    t_stream = max((f.t_start_s for f in frames), default=0.0) + 1.0 / meta_rate_hz
+    when = ""
+    if ended:
+        when = f" at t = {ended[0]:.2f} s, {'after' if ended[0] > t_stream else 'before'} the stream ended"
     print(
-        f"frames {len(frames)}, bollard found in {found}, fused {len(lat)}; outcome {run.result.outcome.outcome}"
-        f" ({run.result.outcome.reason})"
+        f"frames {len(frames)}, bollard found in {found}, fused {len(lat)}, accepted {accepted}, "
+        f"not processed {dropped} (perception busy); outcome {outcome.outcome or 'aborted'}"
+        + (f" ({outcome.reason}){when}" if outcome.reason else "")
+        + f"; the replayed stream lasted {t_stream:.2f} s"
     )
     if lat:
         a = np.asarray(lat)
@@ -169,6 +193,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"latency arrival of the window's last packet -> first setpoint [ms]: median {np.median(a):.1f}, "
             f"p99 {np.percentile(a, 99):.1f}, max {a.max():.1f} (targets <= 20 / <= 40); "
             f"detection median {np.median(det_ms):.1f} ms"
+        )
+    stages = [f.stages_ms for f in frames if f.stages_ms is not None and f.latency_s is not None]
+    if stages:
+        parts = []
+        for name in STAGES:
+            v = np.asarray([st[name] for st in stages])
+            parts.append(f"{name} {np.median(v):.1f} ({np.percentile(v, 99):.1f})")
+        total = np.asarray([sum(st.values()) for st in stages])
+        print(
+            f"stages [ms], median (p99) over {len(stages)} frames: "
+            + ", ".join(parts)
+            + f"; arrival -> setpoint computed {np.median(total):.1f} ({np.percentile(total, 99):.1f}) on the wall clock"
         )
     if spread:
         print(f"clock offset spread (median arrival delay above the smallest) median {np.median(spread) / 1e3:.0f} us")

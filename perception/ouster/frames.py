@@ -1,8 +1,9 @@
 """Lidar packets -> frames -> the project's organised ``Scan``.
 
-:class:`FrameAssembler` takes the lidar packets one at a time (the SDK's ``PacketFormat`` parses each:
-frame id, per-column measurement id, time stamp and status, the channel fields) and puts every column at
-its measurement id. A frame ends when all the columns of the metadata's column window are in (at once,
+:class:`FrameAssembler` takes the lidar packets one at a time (the SDK's ``PacketFormat`` parses each's
+headers: frame id, per-column measurement id, time stamp and status; on firmware 3.x its CRC is checked)
+and puts every column at its measurement id; the channel fields of a frame's packets are decoded in one
+pass when its images are needed (:mod:`perception.ouster.decode`, :meth:`FrameAssembler.fill`). A frame ends when all the columns of the metadata's column window are in (at once,
 not at the next frame's first packet) or when a packet of another frame comes. It is **complete** only
 if every column of the window came exactly once, in order, with a valid status; otherwise its
 ``problems`` say what happened (columns missing, a packet duplicated, packets out of order, columns the
@@ -14,7 +15,9 @@ counts ``noise``): HEIGHT = beams, WIDTH = columns, **destaggered** (a column is
 beam), column-major as the dataset; x y z in the SDK's sensor frame (``XYZLut`` without extrinsics) [m],
 ``range`` [mm], ``t`` the pixel's own column time [ns] since the frame's first column, ``intensity`` the
 SIGNAL photons (0 for profiles without SIGNAL), no return = ``0 0 0`` and range 0.
-:func:`to_lidar_frame` maps it into the project's ``lidar`` frame (one place).
+:func:`to_lidar_frame` maps it into the project's ``lidar`` frame, :func:`lidar_scan` builds it there
+directly (the transform folded into the sensor's :class:`ScanTables`); the transform is the metadata's,
+in these two places of this module only.
 """
 
 from __future__ import annotations
@@ -23,8 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from perception.ouster.decode import FieldDecoder
 from perception.ouster.errors import OusterPacketError
-from perception.ouster.meta import SensorMeta, XyzLut, layouts_of_size
+from perception.ouster.meta import SensorMeta, layouts_of_size
 from perception.scan import Scan
 from perception.sim import SCAN_DTYPE
 
@@ -57,6 +61,9 @@ class AssembledFrame:
     packets: int = 0
     last_column: int = -1
     count: int = 0  # columns received (a duplicate counts twice)
+    # packets whose channel fields are not yet decoded into the images: (payload, first column); the
+    # assembler decodes them in one pass (:meth:`FrameAssembler.fill`) when the images are needed
+    pending: list[tuple[np.ndarray, int]] = field(default_factory=list, repr=False)
 
     @property
     def complete(self) -> bool:
@@ -88,6 +95,10 @@ class FrameAssembler:
         self.meta, self.source = meta, source
         self.pf = core.PacketFormat(meta.info)
         self.has_signal = "SIGNAL" in set(self.pf.fields)
+        fields = ("RANGE", "REFLECTIVITY", "NEAR_IR") + (("SIGNAL",) if self.has_signal else ())
+        # the channel fields of many packets in one numpy pass at the SDK's layout, self-checked against
+        # the SDK (None: the SDK's per-packet packet_field)
+        self.decoder = FieldDecoder.of(self.pf, fields)
         self._mid, self._ts, self._st = (core.ColHeader.MEASUREMENT_ID, core.ColHeader.TIMESTAMP, core.ColHeader.STATUS)
         self.legacy = meta.profile == "LEGACY"
         start, end = meta.column_window
@@ -100,6 +111,10 @@ class FrameAssembler:
         self.stray_packets = 0  # packets of a frame already ended (late or duplicated after its end)
         self._ended: set[int] = set()
         self.last_stamp_ns: int | None = None  # the newest packet's last valid column time stamp [ns]
+        # firmware 3.x ends a non-LEGACY packet with a CRC-64 of the rest (the SDK's ``crc``/``calculate_crc``);
+        # firmware 2.x leaves those bytes unspecified (they do not hold on the bundled 2.3 capture)
+        self.check_crc = not self.legacy and firmware_major(meta.firmware) >= 3 and self.pf.packet_footer_size >= 8
+        self.crc_failures = 0
 
     def _new(self, frame_id: int) -> AssembledFrame:
         h, w = self.meta.beams, self.meta.columns
@@ -134,6 +149,11 @@ class FrameAssembler:
                 f"{meta.packet_bytes}-byte packets: another sensor's metadata or another UDP profile",
             )
         self.packets += 1
+        if self.check_crc and pf.crc(buf) != pf.calculate_crc(buf):  # corrupt: never used, its frame incomplete
+            self.crc_failures += 1
+            if self.current is not None:
+                self.current.problems.append(f"{at} failed its CRC (corrupt in transit), not used")
+            return []
         if not self.legacy and meta.init_id and int(pf.init_id(buf)) != meta.init_id:
             raise OusterPacketError(
                 self.source,
@@ -176,11 +196,14 @@ class FrameAssembler:
             cur.problems.append(f"columns {mids[0]}..{mids[-1]} came after column {cur.last_column} (out of order)")
         cur.last_column = max(cur.last_column, int(mids[-1]))
         cols = slice(int(mids[0]), int(mids[-1]) + 1)  # consecutive (checked above): a slice, not a gather
-        cur.range_mm[:, cols] = pf.packet_field("RANGE", buf)
-        cur.reflectivity[:, cols] = pf.packet_field("REFLECTIVITY", buf)
-        cur.near_ir[:, cols] = pf.packet_field("NEAR_IR", buf)
-        if self.has_signal:
-            cur.signal[:, cols] = pf.packet_field("SIGNAL", buf)
+        if self.decoder is not None:
+            cur.pending.append((buf, int(mids[0])))
+        else:
+            cur.range_mm[:, cols] = pf.packet_field("RANGE", buf)
+            cur.reflectivity[:, cols] = pf.packet_field("REFLECTIVITY", buf)
+            cur.near_ir[:, cols] = pf.packet_field("NEAR_IR", buf)
+            if self.has_signal:
+                cur.signal[:, cols] = pf.packet_field("SIGNAL", buf)
         cur.timestamp_ns[cols] = ts
         cur.status[cols] = status
         cur.seen[cols] = True
@@ -193,6 +216,31 @@ class FrameAssembler:
         if cur.count >= self.window_size and cur.seen[self.window].all():
             ended.append(self._end(cur, None))
         return ended
+
+    def fill(self, frame: AssembledFrame) -> AssembledFrame:
+        """Decode ``frame``'s pending packets into its images (in arrival order: a duplicate's columns are
+        the later packet's, as packet by packet); a frame in progress can be filled as often as needed."""
+        if not frame.pending or self.decoder is None:
+            return frame
+        bufs = np.stack([b for b, _ in frame.pending])
+        n, per = bufs.shape[0], self.meta.columns_per_packet
+        firsts = np.array([c for _, c in frame.pending], np.int64)
+        where: slice | np.ndarray
+        if n == 1 or np.all(np.diff(firsts) == per):  # in order, once each (the usual): one slice
+            where, keep = slice(int(firsts[0]), int(firsts[0]) + n * per), slice(None)
+        else:
+            cols = (firsts[:, None] + np.arange(per)[None, :]).reshape(-1)
+            keep = cols.size - 1 - np.unique(cols[::-1], return_index=True)[1]  # each column from its latest packet
+            where = cols[keep]
+        images = [("RANGE", frame.range_mm), ("REFLECTIVITY", frame.reflectivity), ("NEAR_IR", frame.near_ir)]
+        if self.has_signal:
+            images.append(("SIGNAL", frame.signal))
+        for name, image in images:
+            values = self.decoder.decode(bufs, name)  # (n, beams, per)
+            values = values.transpose(1, 0, 2).reshape(self.meta.beams, n * per)
+            image[:, where] = values[:, keep]
+        frame.pending = []
+        return frame
 
     def flush(self) -> AssembledFrame | None:
         """The frame in progress at the end of the input (incomplete unless all its columns came)."""
@@ -210,8 +258,18 @@ class FrameAssembler:
         invalid = int((self.window & frame.seen & ~frame.valid).sum())
         if invalid:
             frame.problems.append(f"the sensor marked {invalid} of its columns invalid")
+        self.fill(frame)
         frame.range_mm[:, ~frame.valid] = 0
         return frame
+
+
+def firmware_major(firmware: str) -> int:
+    """The major version of a firmware string (``v2.3.0``, ``ousteros-image-prod-aries-v3.1.0+...``); 0 if
+    none can be read."""
+    import re
+
+    m = re.search(r"v(\d+)\.\d+", firmware or "")
+    return int(m.group(1)) if m else 0
 
 
 def destagger_gather(meta: SensorMeta) -> np.ndarray:
@@ -223,38 +281,97 @@ def destagger_gather(meta: SensorMeta) -> np.ndarray:
     return r * w + (c - np.asarray(meta.pixel_shift, np.int64)[r]) % w
 
 
+@dataclass(frozen=True)
+class ScanTables:
+    """One sensor's per-point tables in the destaggered, column-major scan order (made once): ``src`` the
+    flat staggered pixel of each point (:func:`destagger_gather`), its raw column ``src_column`` and beam
+    ``ring``, and the affine map ``xyz = direction * range + offset`` [m per mm, m] (each ``(3, points)``,
+    an axis per row) of its pixel in the
+    target frame (``frame``: "sensor", the SDK's ``XYZLut`` as :class:`XyzLut` reads it; "lidar", with
+    ``T_lidar_sensor`` folded in, so the window of a sweep is projected straight into the lidar frame).
+    float32, as the scan stores x y z."""
+
+    frame: str
+    src: np.ndarray
+    src_column: np.ndarray
+    ring: np.ndarray
+    direction: np.ndarray
+    offset: np.ndarray
+    beams: int
+
+    @staticmethod
+    def of(meta: SensorMeta, frame: str = "lidar") -> ScanTables:
+        lut = meta.xyz_lut()
+        src = destagger_gather(meta)
+        direction, offset = lut.direction[src], lut.offset[src]
+        if frame == "lidar":
+            T = meta.T_lidar_sensor
+            direction, offset = direction @ T[:3, :3].T, offset @ T[:3, :3].T + T[:3, 3]
+        elif frame != "sensor":
+            raise ValueError(f"frame must be 'sensor' or 'lidar', not {frame!r}")
+        return ScanTables(
+            frame, src, src % meta.columns, (src // meta.columns).astype(np.uint8),
+            np.ascontiguousarray(direction.T, np.float32), np.ascontiguousarray(offset.T, np.float32), meta.beams,
+        )  # fmt: skip
+
+    def points_of(self, columns: np.ndarray | None) -> np.ndarray | slice:
+        """The scan points of the destaggered ``columns`` (in that order), or all (None)."""
+        if columns is None:
+            return slice(None)
+        cols = np.asarray(columns, np.int64)
+        return (cols[:, None] * self.beams + np.arange(self.beams)[None, :]).reshape(-1)
+
+
+def tables_scan(
+    frame: AssembledFrame, tables: ScanTables, source: str = "<ouster>", columns: np.ndarray | None = None
+) -> Scan:
+    """The frame as a destaggered, column-major ``Scan`` in ``tables.frame`` (see the module doc), from
+    the sensor's :class:`ScanTables`; ``columns``: only these destaggered columns, in this order (an
+    azimuth window: a narrower organised image, WIDTH = their count), else all."""
+    k = tables.points_of(columns)
+    src = tables.src[k]
+    rng = frame.range_mm.reshape(-1)[src]
+    t0 = frame.first_last_ns()[0]
+    t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0).astype(np.uint32)
+    points = np.empty(src.size, SCAN_DTYPE)
+    r = rng.astype(np.float32)
+    hit = (rng > 0).astype(np.float32)  # no return -> 0 0 0: the offset too is left out
+    v, o = np.empty(src.size, np.float32), np.empty(src.size, np.float32)
+    for i, name in enumerate("xyz"):
+        np.multiply(tables.direction[i, k], r, out=v)
+        np.multiply(tables.offset[i, k], hit, out=o)
+        v += o
+        v += np.float32(0.0)  # -0.0 (a negative direction times no range) -> +0.0
+        points[name] = v
+    points["intensity"] = frame.signal.reshape(-1)[src]
+    points["t"] = t_cols[tables.src_column[k]]
+    points["reflectivity"] = frame.reflectivity.reshape(-1)[src]
+    points["ring"] = tables.ring[k]
+    points["noise"] = frame.near_ir.reshape(-1)[src]
+    points["range"] = rng
+    return Scan(points=points, width=src.size // tables.beams, height=tables.beams, order="column-major", source=source)
+
+
 def frame_scan(
     frame: AssembledFrame,
     meta: SensorMeta,
-    lut: XyzLut,
+    tables: ScanTables | None = None,
     source: str = "<ouster>",
-    gather: np.ndarray | None = None,
     columns: np.ndarray | None = None,
 ) -> Scan:
-    """The frame as a destaggered, column-major ``Scan`` in the sensor frame (see the module doc).
-
-    ``lut`` is :meth:`SensorMeta.xyz_lut` and ``gather`` :func:`destagger_gather` (made once per sensor).
+    """The frame as a destaggered, column-major ``Scan`` in the sensor frame (see the module doc), through
+    ``tables`` (:class:`ScanTables` of the sensor frame, made once per sensor; made here if not given).
     ``columns``: only these destaggered columns, in this order (an azimuth window: a narrower organised
-    image, WIDTH = their count), else all.
-    """
-    h, w = meta.beams, meta.columns
-    src = destagger_gather(meta) if gather is None else gather
-    if columns is not None:
-        cols = np.asarray(columns, np.int64)
-        src = src.reshape(w, h)[cols].reshape(-1)
-    rng = frame.range_mm.reshape(-1)[src]
-    xyz = lut.points(src, rng)  # [m]; no return -> 0 0 0
-    t0 = frame.first_last_ns()[0]
-    t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0)
-    points = np.empty(src.size, SCAN_DTYPE)
-    points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-    points["intensity"] = frame.signal.reshape(-1)[src]
-    points["t"] = t_cols[src % w]
-    points["reflectivity"] = frame.reflectivity.reshape(-1)[src]
-    points["ring"] = src // w
-    points["noise"] = frame.near_ir.reshape(-1)[src]
-    points["range"] = rng
-    return Scan(points=points, width=src.size // h, height=h, order="column-major", source=source)
+    image, WIDTH = their count), else all."""
+    return tables_scan(frame, _tables(meta, tables, "sensor"), source, columns)
+
+
+def _tables(meta: SensorMeta, tables: ScanTables | None, frame: str) -> ScanTables:
+    if tables is None:
+        return ScanTables.of(meta, frame)
+    if tables.frame != frame or tables.beams != meta.beams or tables.src.size != meta.beams * meta.columns:
+        raise ValueError(f"the tables are of another sensor or of the {tables.frame} frame, not the {frame} frame")
+    return tables
 
 
 def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
@@ -275,11 +392,12 @@ def to_lidar_frame(scan: Scan, meta: SensorMeta) -> Scan:
 def lidar_scan(
     frame: AssembledFrame,
     meta: SensorMeta,
-    lut: XyzLut,
+    tables: ScanTables | None = None,
     source: str = "<ouster>",
-    gather: np.ndarray | None = None,
     columns: np.ndarray | None = None,
 ) -> Scan:
-    """The frame (or its ``columns``) as perception takes it: :func:`frame_scan` mapped into the lidar
-    frame (destaggered: detect with ``pixel_shift = (0,)``)."""
-    return to_lidar_frame(frame_scan(frame, meta, lut, source, gather, columns), meta)
+    """The frame (or its ``columns``) as perception takes it: :func:`frame_scan` in the lidar frame
+    (destaggered: detect with ``pixel_shift = (0,)``): ``to_lidar_frame(frame_scan(...))``'s points, but
+    projected straight into the lidar frame through ``tables`` (:class:`ScanTables` of the lidar frame,
+    made once per sensor; made here if not given)."""
+    return tables_scan(frame, _tables(meta, tables, "lidar"), source, columns)
