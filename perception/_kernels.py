@@ -10,50 +10,99 @@ specialisation. The compiled code is cached outside the package tree, in :func:`
 
 from __future__ import annotations
 
-import os
-import tempfile
-from pathlib import Path
-
-import numba
 import numpy as np
-from numba import njit
 
-from perception.cache import cache_root
+from perception._compile import kernel, kernel_cache_dir
 
-
-def kernel_cache_dir() -> Path:
-    """Where numba caches the compiled kernels: ``$NUMBA_CACHE_DIR`` if set, else
-    ``$XDG_CACHE_HOME/mooring/numba`` (``~/.cache/mooring/numba``), else a per-user temporary folder."""
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return Path(os.environ["NUMBA_CACHE_DIR"])
-    for candidate in (cache_root() / "numba", Path(tempfile.gettempdir()) / f"mooring-numba-{os.getuid()}"):
-        try:
-            candidate.mkdir(parents=True, exist_ok=True)
-        except OSError:
-            continue
-        if os.access(candidate, os.W_OK | os.X_OK):
-            return candidate
-    return Path(tempfile.mkdtemp(prefix="mooring-numba-"))
+__all__ = ["kernel_cache_dir"]  # numba's cache folder (tests and tools read it here)
 
 
-# numba reads NUMBA_CACHE_DIR once, when it is first imported; its config is what the cache locators read
-# when the decorators below run. Without it, numba writes into the package's own __pycache__.
-if not getattr(numba.config, "CACHE_DIR", ""):
-    setattr(numba.config, "CACHE_DIR", str(kernel_cache_dir()))  # noqa: B010 (a dynamic attribute of numba)
-
-
-@njit(cache=True)
+@kernel()
 def _rodrigues(x: np.ndarray) -> np.ndarray:
+    """4x4 transform of the small motion ``x = (rx, ry, rz, tx, ty, tz)`` (exact rotation, Rodrigues),
+    written out by elements: no BLAS, so the kernels compile ahead of time without scipy."""
     T = np.eye(4)
     th = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
     K = np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
-    if th < 1e-12:
-        R = np.eye(3) + K
-    else:
-        R = np.eye(3) + (np.sin(th) / th) * K + ((1.0 - np.cos(th)) / th**2) * (K @ K)
-    T[:3, :3] = R
-    T[:3, 3] = x[3:]
+    a = 1.0 if th < 1e-12 else np.sin(th) / th
+    b = 0.0 if th < 1e-12 else (1.0 - np.cos(th)) / th**2
+    for i in range(3):
+        for j in range(3):
+            kk = K[i, 0] * K[0, j] + K[i, 1] * K[1, j] + K[i, 2] * K[2, j]
+            T[i, j] = (1.0 if i == j else 0.0) + a * K[i, j] + b * kk
+        T[i, 3] = x[3 + i]
     return T
+
+
+@kernel()
+def _compose(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` of two 4x4 transforms, by elements (no BLAS)."""
+    C = np.empty((4, 4))
+    for i in range(4):
+        for j in range(4):
+            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j] + A[i, 3] * B[3, j]
+    return C
+
+
+@kernel()
+def _solve_spd(H: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``H^-1 g`` for a symmetric positive definite ``H`` (Cholesky, by elements: no LAPACK)."""
+    n = g.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = H[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = np.sqrt(max(s, 1e-300)) if i == j else s / L[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        s = g[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
+@kernel()
+def _smallest_eigenvector(A: np.ndarray) -> np.ndarray:
+    """Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 ``A`` (cyclic Jacobi rotations to
+    machine precision, by elements: no LAPACK)."""
+    a = A.copy()
+    V = np.eye(3)
+    for _ in range(50):
+        off = a[0, 1] ** 2 + a[0, 2] ** 2 + a[1, 2] ** 2
+        if off <= 1e-30 * (a[0, 0] ** 2 + a[1, 1] ** 2 + a[2, 2] ** 2) or off == 0.0:
+            break
+        for p in range(2):
+            for q in range(p + 1, 3):
+                if a[p, q] == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * a[p, q])
+                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(3):  # columns p, q of a
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p], a[k, q] = c * akp - s * akq, s * akp + c * akq
+                for k in range(3):  # rows p, q
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k], a[q, k] = c * apk - s * aqk, s * apk + c * aqk
+                for k in range(3):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p], V[k, q] = c * vkp - s * vkq, s * vkp + c * vkq
+    i = 0
+    for k in range(1, 3):
+        if a[k, k] < a[i, i]:
+            i = k
+    v = V[:, i].copy()
+    return v / np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
 
 
 # The ICP kernels may reassociate and contract floating-point sums (so the normal equations' 27 sums
@@ -61,7 +110,7 @@ def _rodrigues(x: np.ndarray) -> np.ndarray:
 _SUMS = {"reassoc", "contract", "nsz", "arcp"}
 
 
-@njit(cache=True, fastmath=_SUMS)
+@kernel(fastmath=_SUMS)
 def _move_and_look_up(
     src: np.ndarray,
     T: np.ndarray,
@@ -94,7 +143,7 @@ def _move_and_look_up(
         moved[a, 0], moved[a, 1], moved[a, 2] = px, py, pz
 
 
-@njit(cache=True, fastmath=_SUMS)
+@kernel(fastmath=_SUMS)
 def _icp_packed(
     src: np.ndarray,
     T0: np.ndarray,
@@ -190,8 +239,8 @@ def _icp_packed(
             H[u, u] += 1e-9
             for v in range(u):
                 H[u, v] = H[v, u]
-        x = -np.linalg.solve(H, g)
-        T = _rodrigues(x) @ T
+        x = -_solve_spd(H, g)
+        T = _compose(_rodrigues(x), T)
         if max(abs(x[3]), abs(x[4]), abs(x[5])) < convergence and max(abs(x[0]), abs(x[1]), abs(x[2])) < convergence:
             break
     _move_and_look_up(src, T, lut, origin, inv_cell, dims, strides, moved, owner)
@@ -208,7 +257,7 @@ def _icp_packed(
     return T, it, n_in, ss
 
 
-@njit(cache=True)
+@kernel()
 def _icp_packed_many(
     src: np.ndarray,
     T0s: np.ndarray,
@@ -239,7 +288,7 @@ def _icp_packed_many(
     return Ts, its, n_in, ss
 
 
-@njit(cache=True)
+@kernel()
 def _roi_mask(
     x_flat: np.ndarray,
     y_flat: np.ndarray,
@@ -276,7 +325,7 @@ def _roi_mask(
     return out
 
 
-@njit(cache=True)
+@kernel()
 def _roi_gather(
     mask: np.ndarray,
     x_flat: np.ndarray,
@@ -312,7 +361,7 @@ def _roi_gather(
     return points, rows, cols
 
 
-@njit(cache=True)
+@kernel()
 def _neighbour_count(
     points: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: int, w: int, reach: float
 ) -> np.ndarray:
@@ -461,6 +510,7 @@ def warm_up() -> None:
     any_within(pts, pts, 0.1)
     label8(np.ones((2, 2), np.bool_))
     nearest_within(pts, pts, 0.1, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    PointGrid(np.zeros((2, 3)), 0.01).any_within(pts, 0.01)
     view_counts(np.ones((2, 3)), np.ones((2, 3)), np.eye(4), np.ones((2, 3)), 0.01, 0.3, 0.01, 0.1)
     cylinder_mask(pts, np.eye(4), 0.1, 0.0, 1.0)
     neighbour_chords(np.array([[0, 1], [-1, -1]]), np.ones((2, 3)), 0, 1, 10)
@@ -469,7 +519,7 @@ def warm_up() -> None:
     plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)
 
 
-@njit(cache=True, fastmath=_SUMS)
+@kernel(fastmath=_SUMS)
 def _ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
     """For each hypothesis (unit ``normals[k]`` through ``anchors[k]``), how many ``pts`` lie within ``threshold``.
 
@@ -486,7 +536,7 @@ def _ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarr
     return out
 
 
-@njit(cache=True, fastmath=_SUMS)
+@kernel(fastmath=_SUMS)
 def plane_band_moments(pts: np.ndarray, normal: np.ndarray, offset: float, threshold: float) -> tuple[int, np.ndarray]:
     """Count, sum and sum of outer products of the ``pts`` within ``threshold`` of the plane
     ``normal . p = offset``: ``(n, m)`` with ``m[0]`` the sum (3,) and ``m[1:]`` the 3x3 second moments.
@@ -517,7 +567,7 @@ def plane_band_moments(pts: np.ndarray, normal: np.ndarray, offset: float, thres
     return n, m
 
 
-@njit(cache=True)
+@kernel()
 def plane_refit(
     pts: np.ndarray, normal: np.ndarray, offset: float, threshold: float, rounds: int
 ) -> tuple[np.ndarray, np.ndarray, int]:
@@ -531,8 +581,7 @@ def plane_refit(
             break
         c = m[0] / n
         cov = m[1:] / n - np.outer(c, c)
-        _, evecs = np.linalg.eigh(cov)
-        normal = evecs[:, 0].copy()
+        normal = _smallest_eigenvector(cov)
         if normal[1] < 0.0:
             normal = -normal
         again, m = plane_band_moments(pts, normal, normal[0] * c[0] + normal[1] * c[1] + normal[2] * c[2], threshold)
@@ -542,7 +591,7 @@ def plane_refit(
     return normal, c, n
 
 
-@njit(cache=True, fastmath=_SUMS)
+@kernel(fastmath=_SUMS)
 def _template_residuals(
     src: np.ndarray,
     T: np.ndarray,
@@ -596,7 +645,7 @@ def template_residuals(
     )  # fmt: skip
 
 
-@njit(cache=True)
+@kernel()
 def _any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
     """For each query, whether a point lies closer than ``radius`` (strictly, as ``cKDTree.query``'s
     ``distance_upper_bound``)."""
@@ -618,7 +667,7 @@ def any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.nda
     return _any_within(_f64(queries), _f64(points), float(radius))
 
 
-@njit(cache=True)
+@kernel()
 def _cylinder_mask(points: np.ndarray, T: np.ndarray, radius: float, y_low: float, y_high: float) -> np.ndarray:
     """Which ``points`` moved by ``T`` lie within ``radius`` of the y axis and at heights ``y_low..y_high``."""
     out = np.zeros(points.shape[0], dtype=np.bool_)
@@ -638,7 +687,7 @@ def cylinder_mask(points: np.ndarray, T: np.ndarray, radius: float, y_low: float
     return _cylinder_mask(_f64(points), _f64(T), float(radius), float(y_low), float(y_high))
 
 
-@njit(cache=True)
+@kernel()
 def _neighbour_angles(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
     """Angles' chord lengths between the unit directions of neighbouring returns: pixel ``[r, c]`` and
     ``[r + d_row, c + d_col]`` of the ``ids`` image (point index, -1 for none), in row-major order, at most
@@ -672,7 +721,7 @@ def neighbour_chords(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int
     return _neighbour_angles(_i64(ids), _f64(points), int(d_row), int(d_col), int(max_pairs))
 
 
-@njit(cache=True)
+@kernel()
 def _nearest_within(
     queries: np.ndarray, points: np.ndarray, radius: float, e1: np.ndarray, e2: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -687,8 +736,8 @@ def _nearest_within(
     index = np.full(m, n, dtype=np.int64)
     if n == 0 or m == 0:
         return dist, index
-    a = points @ e1
-    b = points @ e2
+    a = points[:, 0] * e1[0] + points[:, 1] * e1[1] + points[:, 2] * e1[2]
+    b = points[:, 0] * e2[0] + points[:, 1] * e2[1] + points[:, 2] * e2[2]
     a0, b0 = a.min(), b.min()
     extent = max(a.max() - a0, b.max() - b0)
     cell = max(radius, extent / 1000.0, 1e-12)
@@ -729,7 +778,7 @@ def _nearest_within(
     return dist, index
 
 
-@njit(cache=True)
+@kernel()
 def _view_counts(
     model_b: np.ndarray,
     normals_b: np.ndarray,
@@ -848,6 +897,73 @@ def view_counts(
     )  # fmt: skip
 
 
+class PointGrid:
+    """Points [m] binned on a cubic grid of ``cell_m``, sorted by cell, for "is a point nearer than r" of
+    many queries (:func:`_grid_any_within`): built once (numpy), queried per frame (compiled)."""
+
+    def __init__(self, points: np.ndarray, cell_m: float) -> None:
+        p = np.ascontiguousarray(points, np.float64)
+        self.cell_m = float(cell_m)
+        self.origin = p.min(axis=0) - self.cell_m
+        ijk = np.floor((p - self.origin) / self.cell_m).astype(np.int64)
+        self.dims = ijk.max(axis=0) + 2
+        keys = (ijk[:, 0] * self.dims[1] + ijk[:, 1]) * self.dims[2] + ijk[:, 2]
+        order = np.argsort(keys, kind="stable")
+        self.keys = np.ascontiguousarray(keys[order])
+        self.points = np.ascontiguousarray(p[order])
+
+    def any_within(self, queries: np.ndarray, radius_m: float) -> np.ndarray:
+        """For each query [m], whether a point lies closer than ``radius_m`` (strictly, as
+        ``cKDTree.query``'s ``distance_upper_bound``)."""
+        reach = int(np.ceil(float(radius_m) / self.cell_m))
+        return _grid_any_within(
+            _f64(queries), self.points, self.keys, _f64(self.origin), self.cell_m, _i64(self.dims), reach,
+            float(radius_m),
+        )  # fmt: skip
+
+
+@kernel()
+def _grid_any_within(
+    queries: np.ndarray,
+    points: np.ndarray,
+    keys: np.ndarray,
+    origin: np.ndarray,
+    cell: float,
+    dims: np.ndarray,
+    reach: int,
+    radius: float,
+) -> np.ndarray:
+    """:meth:`PointGrid.any_within`: the cells within ``reach`` of each query's, each a run of the
+    sorted ``keys`` found by bisection."""
+    r2 = radius * radius
+    out = np.zeros(queries.shape[0], dtype=np.bool_)
+    for q in range(queries.shape[0]):
+        qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
+        ci = int(np.floor((qx - origin[0]) / cell))
+        cj = int(np.floor((qy - origin[1]) / cell))
+        ck = int(np.floor((qz - origin[2]) / cell))
+        hit = False
+        for i in range(ci - reach, ci + reach + 1):
+            if hit or i < 0 or i >= dims[0]:
+                continue
+            for j in range(cj - reach, cj + reach + 1):
+                if hit or j < 0 or j >= dims[1]:
+                    continue
+                for k in range(ck - reach, ck + reach + 1):
+                    if hit or k < 0 or k >= dims[2]:
+                        continue
+                    key = (i * dims[1] + j) * dims[2] + k
+                    a = np.searchsorted(keys, key)
+                    while a < keys.shape[0] and keys[a] == key:
+                        dx, dy, dz = qx - points[a, 0], qy - points[a, 1], qz - points[a, 2]
+                        if dx * dx + dy * dy + dz * dz < r2:
+                            hit = True
+                            break
+                        a += 1
+        out[q] = hit
+    return out
+
+
 def nearest_within(
     queries: np.ndarray, points: np.ndarray, radius: float, e1: np.ndarray, e2: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -855,7 +971,7 @@ def nearest_within(
     return _nearest_within(_f64(queries), _f64(points), float(radius), _f64(e1), _f64(e2))
 
 
-@njit(cache=True)
+@kernel()
 def _label8(img: np.ndarray) -> tuple[np.ndarray, int]:
     """8-connected components of a boolean image: ``(labels, count)``, 0 for background, components
     numbered 1.. in the raster order of their first pixel (``scipy.ndimage.label`` with a 3x3 structure)."""
@@ -890,7 +1006,7 @@ def label8(img: np.ndarray) -> tuple[np.ndarray, int]:
     return labels, int(n)
 
 
-@njit(cache=True)
+@kernel()
 def _linked_components(points: np.ndarray, gap: float) -> np.ndarray:
     """Component sizes of the graph linking points at most ``gap`` apart (``cKDTree.query_pairs``'s
     inclusive bound), by union-find over every pair: for the few thousand points of a template's top."""

@@ -26,10 +26,9 @@ RANSAC) are drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from perception._kernels import PointGrid
 from perception.config import PerceptionConfig
 from perception.model import BollardModel
 from perception.types import Detection, EyeSeen, LineSeen, Occupants
@@ -46,23 +45,21 @@ _SAMPLING_SEED = 0  # the model's surface sampling (fixed: not the detection's s
 
 
 class OccupantModel:
-    """The bollard model's surface as a lookup tree (built once per model), for "is this return the
+    """The bollard model's surface sampled and binned (built once per model), for "is this return the
     bollard's" [m]."""
 
     def __init__(self, model: BollardModel) -> None:
         self.model = model
-        self._tree: Any = None
+        self._grids: dict[float, PointGrid] = {}
 
-    @property
-    def tree(self) -> Any:
-        """The surface's cKDTree, built on first use (a found bollard's occupants need it, the one-shot
-        set-up does not: scipy.spatial alone takes a tenth of a second to import)."""
-        if self._tree is None:
-            from scipy.spatial import cKDTree
-
+    def near_surface(self, p_b: np.ndarray, distance_m: float) -> np.ndarray:
+        """(N,) whether each point ``p_b`` [m] (bollard frame) lies closer than ``distance_m`` to the model's
+        surface (sampled every 4 mm). The sampled surface is binned on first use: a found bollard's
+        occupants need it, the one-shot set-up does not."""
+        if distance_m not in self._grids:
             points, _ = self.model.sample(_SURFACE_SPACING_M, np.random.default_rng(_SAMPLING_SEED))
-            self._tree = cKDTree(points)
-        return self._tree
+            self._grids[distance_m] = PointGrid(points, max(distance_m, _SURFACE_SPACING_M))
+        return self._grids[distance_m].any_within(p_b, distance_m)
 
 
 def rope_returns(
@@ -81,8 +78,7 @@ def rope_returns(
     p_b = p_b[near & ~over_head & (p_b[:, 1] >= occ.min_height_m)]
     if len(p_b) == 0:
         return p_b
-    d, _ = om.tree.query(p_b, k=1, distance_upper_bound=occ.model_distance_m)
-    return p_b[~np.isfinite(d)]
+    return p_b[~om.near_surface(p_b, occ.model_distance_m)]
 
 
 def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.ndarray | None:

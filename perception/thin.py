@@ -24,8 +24,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
+from perception._compile import kernel
 from perception._kernels import label8
 from perception.config import PerceptionConfig
 from perception.scan import Scan
@@ -50,7 +50,7 @@ def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarra
     )
 
 
-@njit(cache=True)
+@kernel()
 def _crop_ranges(
     x: np.ndarray,
     y: np.ndarray,
@@ -101,7 +101,7 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
         return np.zeros(n, bool)
     idx = np.flatnonzero(is_thin)
     lab = labels[rows[idx], cols[idx]]
-    sizes, extent = _part_sizes(lab, np.ascontiguousarray(points[idx]), n_parts)
+    sizes, extent = _part_sizes(lab.astype(np.int64), np.ascontiguousarray(points[idx]), n_parts)
     keep = (sizes >= config_o.min_thin_points) & (extent >= config_o.min_thin_extent_m)
     keep[0] = False
     out = np.zeros(n, bool)
@@ -109,7 +109,7 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
     return out
 
 
-@njit(cache=True)
+@kernel()
 def _part_sizes(lab: np.ndarray, points: np.ndarray, n_parts: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
     """``(returns, extent [m])`` of each labelled part (index 0: none): how many of ``points`` [m] carry
     its label, and the diagonal of their axis-aligned bounding box."""
@@ -131,7 +131,7 @@ def _part_sizes(lab: np.ndarray, points: np.ndarray, n_parts: int) -> tuple[np.n
     return sizes, extent
 
 
-@njit(cache=True)
+@kernel()
 def _thin_returns(
     rng: np.ndarray,
     rows: np.ndarray,
@@ -167,7 +167,7 @@ def _thin_returns(
     return out
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _farther(
     rng: np.ndarray, r0: int, c0: int, dr: int, dc: int, k: int, limit: float, need: int
 ) -> bool:  # pragma: no cover - compiled
@@ -186,7 +186,7 @@ def _farther(
     return found >= need
 
 
-@njit(cache=True, inline="always")
+@kernel(inline="always")
 def _continues(
     rng: np.ndarray, r0: int, c0: int, er: int, ec: int, steps: int, v: float, tol_m: float
 ) -> bool:  # pragma: no cover - compiled
@@ -198,3 +198,12 @@ def _continues(
         if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= tol_m:
             return True
     return False
+
+
+def warm_up() -> None:
+    """Load (or compile) this module's kernels with the per-frame path's types."""
+    flat = np.zeros(4, np.float32)
+    rng = _crop_ranges(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), 0, 2)
+    rows = np.zeros(1, np.int64)
+    _thin_returns(rng, rows, rows, 1, 1, 0.05, 0.035, _MIN_BEHIND, _ALONG_STEPS)
+    _part_sizes(rows, np.zeros((1, 3)), 1)

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from mooring.plan import main
+from perception._compile import aot_module
 from perception.io import read_pcd, write_pcd
 from perception.scan import Scan
 
@@ -438,7 +439,8 @@ def test_a_plan_writes_nothing_in_the_package_tree(tmp_path: Path) -> None:
                                                         ["plan.json"])  # fmt: skip
     assert codes[0] == 0 and codes[1] == 0 and codes[2] == 3  # doubles plan; centimetre integers are no bollard
     assert _tree(ROOT) == before
-    assert any(kernel_cache_dir().rglob("*_roi_mask*.nbi"))  # numba's cache lives outside the tree
+    # the kernels' compiled code lives outside the tree: numba's cache, or the ahead-of-time module
+    assert any(kernel_cache_dir().rglob("*_roi_mask*.nbi")) or aot_module() is not None
 
 
 def test_kernels_are_compiled_once_whatever_the_coordinate_type() -> None:
@@ -450,5 +452,6 @@ def test_kernels_are_compiled_once_whatever_the_coordinate_type() -> None:
     for kind in ("<f4", "<f8", "<i4", "<u2"):
         pts = _retyped(scan, kind).points
         masks.append(_kernels.roi_mask(pts["x"], pts["y"], pts["z"], 64, 1024, True, shift, np.zeros(3), 5, 0))
-    assert len(_kernels._roi_mask.signatures) == 1
+    if aot_module() is None:  # numba's dispatcher: one specialisation (the ahead-of-time module has one by build)
+        assert len(_kernels._roi_mask.signatures) == 1
     assert masks[0].sum() > 0 and np.array_equal(masks[0], masks[1])

@@ -87,3 +87,26 @@ def test_the_one_shot_path_imports_no_meshcat_and_no_scipy_ndimage_or_spatial(tm
         )
         assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == ""
+
+
+def test_point_grid_has_ckdtrees_strict_bound() -> None:
+    from perception._kernels import PointGrid
+
+    rng = np.random.default_rng(9)
+    points = rng.normal(0.0, 0.2, (5000, 3))
+    queries = rng.normal(0.0, 0.25, (2000, 3))
+    for radius, cell in ((0.02, 0.02), (0.03, 0.01), (0.005, 0.004)):
+        d, _ = cKDTree(points).query(queries, k=1, distance_upper_bound=radius)
+        got = PointGrid(points, cell).any_within(queries, radius)
+        assert 0 < got.sum() < len(queries) and np.array_equal(got, np.isfinite(d))
+    edge = np.array([[0.02, 0.0, 0.0], [0.0199999999, 0.0, 0.0], [0.0, 0.0200000001, 0.0]])
+    d, _ = cKDTree(np.zeros((1, 3))).query(edge, k=1, distance_upper_bound=0.02)
+    assert (
+        PointGrid(np.zeros((1, 3)), 0.02).any_within(edge, 0.02).tolist()
+        == np.isfinite(d).tolist()
+        == [
+            False,
+            True,
+            False,
+        ]
+    )
