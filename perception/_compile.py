@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import json
 import os
 import platform
 import shutil
@@ -74,6 +75,33 @@ def _find(folder: Path) -> Path | None:
 
 
 _loaded: dict[str, ModuleType | None] = {}
+_guarded: dict[str, Callable[..., Any]] = {}
+MANIFEST = "kernels.json"  # each exported kernel's argument types: [kind, dtype, ndim] per argument
+
+
+def _guard(name: str, fn: Callable[..., Any], args: list[list[Any]]) -> Callable[..., Any]:
+    """``fn`` behind a check of its arguments: a compiled-ahead function trusts them blindly (an array of
+    another type or layout is read as garbage, or crashes the process), so every array is made contiguous
+    in the exported type (as numba's dispatcher would convert or refuse it) and its dimensions checked,
+    every scalar converted."""
+    import numpy as np
+
+    lines, names = [], [f"a{i}" for i in range(len(args))]
+    for a, (kind, dtype, ndim) in zip(names, args):
+        if kind == "array":
+            lines.append(f"    {a} = _c({a}, _np.{dtype})")
+            lines.append(f"    if {a}.ndim != {ndim}:")
+            lines.append(
+                f"        raise TypeError('{name}: argument {a} has ' + str({a}.ndim) + ' dimensions, not {ndim}')"
+            )
+        else:
+            lines.append(f"    {a} = {kind}({a})")
+    sig = ", ".join(names)
+    src = f"def {name}({sig}):\n" + "\n".join(lines) + f"\n    return _fn({sig})\n"
+    ns: dict[str, Any] = {"_c": np.ascontiguousarray, "_np": np, "_fn": fn}
+    exec(src, ns)  # noqa: S102 (generated from the build's own manifest)
+    guarded: Callable[..., Any] = ns[name]
+    return guarded
 
 
 def aot_module() -> ModuleType | None:
@@ -92,8 +120,12 @@ def aot_module() -> ModuleType | None:
                     raise ImportError(f"no loader for {path}")
                 module = importlib.util.module_from_spec(spec)
                 spec.loader.exec_module(module)
-            except (ImportError, OSError):
+                manifest = json.loads((folder / MANIFEST).read_text())
+                for name, args in manifest.items():
+                    _guarded[name] = _guard(name, getattr(module, name), args)
+            except (ImportError, OSError, ValueError, TypeError, AttributeError, SyntaxError):
                 module = None
+                _guarded.clear()
                 shutil.rmtree(folder, ignore_errors=True)
     _loaded["module"] = module
     return module
@@ -139,8 +171,9 @@ def kernel(**options: Any) -> Callable[[Callable[..., Any]], Any]:
     def wrap(fn: Callable[..., Any]) -> Any:
         REGISTRY.append((fn.__module__, fn.__name__, fn, options))
         aot = aot_module()
-        if aot is not None and hasattr(aot, _export_name(fn.__module__, fn.__name__)):
-            return getattr(aot, _export_name(fn.__module__, fn.__name__))
+        guarded = _guarded.get(_export_name(fn.__module__, fn.__name__)) if aot is not None else None
+        if guarded is not None:
+            return guarded
         if aot is not None:
             return fn  # only ever called by the module's kernels (compiled into them), not from Python
         return _njit()(cache=True, **options)(fn)
@@ -155,6 +188,7 @@ def _export_name(module: str, name: str) -> str:
 def build(folder: Path, signatures: dict[tuple[str, str], list[Any]], verbose: bool = False) -> Path:
     """Compile the kernels with their signatures (``{(module, name): [numba signature, ...]}``, the first of
     each exported) into ``folder``, staged beside it and moved in whole. Returns the module's path."""
+    from numba.core import types
     from numba.pycc import CC  # deprecated by numba, still shipped; only the build uses it
 
     import perception._kernels  # noqa: F401 (the kernels' registry and their dispatchers)
@@ -167,13 +201,33 @@ def build(folder: Path, signatures: dict[tuple[str, str], list[Any]], verbose: b
         cc.output_dir = str(stage)
         cc.verbose = verbose
         cc.target_cpu = "host"
+        manifest: dict[str, list[list[Any]]] = {}
         for (module, name), sigs in signatures.items():
             dispatcher = getattr(sys.modules[module], name)
-            args = ", ".join(f"a{i}" for i in range(len(sigs[0].args)))
+            arg_types, kinds = [], []
+            for t in sigs[0].args:
+                if isinstance(t, types.Array):
+                    arg_types.append(t.copy(layout="C"))
+                    kinds.append(["array", str(t.dtype), t.ndim])
+                elif isinstance(t, types.Boolean):
+                    arg_types.append(t)
+                    kinds.append(["bool", "", 0])
+                elif isinstance(t, types.Integer):
+                    arg_types.append(types.int64)
+                    kinds.append(["int", "", 0])
+                elif isinstance(t, types.Float):
+                    arg_types.append(types.float64)
+                    kinds.append(["float", "", 0])
+                else:
+                    raise TypeError(f"{module}.{name}: argument type {t} cannot be exported")
+            args = ", ".join(f"a{i}" for i in range(len(arg_types)))
             ns: dict[str, Any] = {"_target": dispatcher}
             exec(f"def trampoline({args}):\n    return _target({args})\n", ns)  # noqa: S102 (generated, fixed text)
-            cc.export(_export_name(module, name), sigs[0])(ns["trampoline"])
+            export = _export_name(module, name)
+            cc.export(export, sigs[0].return_type(*arg_types))(ns["trampoline"])
+            manifest[export] = kinds
         cc.compile()
+        (stage / MANIFEST).write_text(json.dumps(manifest, indent=1))
         path = _find(stage)
         if path is None:
             raise RuntimeError("numba.pycc wrote no module")

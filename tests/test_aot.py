@@ -123,3 +123,32 @@ def test_an_unknown_kernel_mode_is_one_line_and_exit_2() -> None:
     )
     assert proc.returncode == 2
     assert proc.stderr.strip() == "error: MOORING_KERNELS must be 'auto' or 'jit', not 'fast'"
+
+
+GUARDS = (
+    "import json, numpy as np\n"
+    "from perception import _compile, _kernels, thin\n"
+    "rng = np.random.default_rng(0)\n"
+    "img = 3.0 + rng.normal(0.0, 0.01, (24, 60))\n"
+    "img[:, 20:23] -= 0.5\n"
+    "rows, cols = np.nonzero(np.isfinite(img))  # views of one (N, 2) array: not contiguous\n"
+    "a = thin._thin_returns(img, rows, cols, 4, 5, 0.05, 0.035, 2, 2)\n"
+    "b = thin._thin_returns(img.astype(np.float32), rows.copy(), cols.astype(np.int32), 4.0, 5, 0.05, 0.035, 2, 2)\n"
+    "try:\n"
+    "    thin._thin_returns(img.ravel(), rows, cols, 4, 5, 0.05, 0.035, 2, 2)\n"
+    "    wrong = 'accepted'\n"
+    "except Exception as exc:  # numba: a TypingError; ahead of time: the guard's TypeError\n"
+    "    wrong = str(exc)\n"
+    "print(json.dumps({'aot': _compile.aot_module() is not None, 'a': a.tolist(), 'same': bool((a == b).all()),\n"
+    "                  'wrong': wrong}))\n"
+)
+
+
+@pytest.mark.xdist_group("aot")
+def test_compiled_ahead_kernels_take_any_layout_and_type_and_refuse_a_wrong_shape(aot_home: Path) -> None:
+    aot = _run(GUARDS, _env(aot_home))
+    jit = _run(GUARDS, _env(aot_home, MOORING_KERNELS="jit"))
+    assert aot["aot"] and not jit["aot"]
+    assert aot["a"] == jit["a"] and sum(aot["a"]) > 20 and aot["same"] and jit["same"]
+    assert "dimensions, not 2" in aot["wrong"]  # not garbage, not a crash
+    assert jit["wrong"] != "accepted"
