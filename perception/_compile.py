@@ -204,7 +204,8 @@ def build(folder: Path, signatures: dict[tuple[str, str], list[Any]], verbose: b
         manifest: dict[str, list[list[Any]]] = {}
         for (module, name), sigs in signatures.items():
             dispatcher = getattr(sys.modules[module], name)
-            arg_types, kinds = [], []
+            arg_types: list[Any] = []
+            kinds: list[list[Any]] = []
             for t in sigs[0].args:
                 if isinstance(t, types.Array):
                     arg_types.append(t.copy(layout="C"))
