@@ -46,7 +46,7 @@ from perception._kernels import (
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
-from perception.thin import thin_mask
+from perception.thin import rope_masks
 from perception.types import Detection, Template
 
 
@@ -210,14 +210,22 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
     return BeamSpacing(median_angle(1, 0), median_angle(0, 1))
 
 
-def without_thin(scan: Scan, roi: Roi, spacing: BeamSpacing, config: PerceptionConfig) -> tuple[Roi, np.ndarray]:
-    """The ROI without its thin foreground returns (:func:`perception.thin.thin_mask`: rope on the bollard),
-    and those returns (N, 3) [m] (lidar frame)."""
-    thin = thin_mask(scan, roi, spacing.ring_rad, spacing.column_rad, config)
-    if not thin.any():
-        return roi, np.zeros((0, 3))
+def without_thin(
+    scan: Scan, roi: Roi, spacing: BeamSpacing, config: PerceptionConfig
+) -> tuple[Roi, np.ndarray, np.ndarray]:
+    """The ROI without its thin foreground returns (:func:`perception.thin.rope_masks`: rope on the bollard);
+    the rope-like returns (N, 3) [m] (lidar frame: the thin ones and those only the slant-tolerant test
+    finds); and which of the returned ROI's returns are rope-like (kept in the search, but not counted in
+    the space a bollard leaves free)."""
+    thin, rope_like = rope_masks(scan, roi, spacing.ring_rad, spacing.column_rad, config)
+    if not rope_like.any():
+        return roi, np.zeros((0, 3)), np.zeros(len(roi.points), bool)
     keep = ~thin
-    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start), roi.points[thin]
+    return (
+        Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start),
+        roi.points[rope_like],
+        rope_like[keep],
+    )
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -547,7 +555,8 @@ def locate(
     if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
-    roi, thin_lidar = without_thin(scan, roi, spacing, config)  # rope on the bollard (an eye, a line) is not it
+    roi, thin_lidar, rope_like = without_thin(scan, roi, spacing, config)  # rope on the bollard is not it
+    gate_points = roi.points[~rope_like]  # what the free-space gate counts (rope may pass through that space)
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in planes:
@@ -559,7 +568,7 @@ def locate(
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
             tried.append(p_top)
-            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing)
+            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing, gate_points)
             if (
                 best is None
                 or (det.found and not best[0].found)
@@ -657,7 +666,10 @@ def _evaluate(
     config: PerceptionConfig,
     method: str,
     spacing: BeamSpacing | None = None,
+    gate_points: np.ndarray | None = None,
 ) -> tuple[Detection, np.ndarray]:
+    """Accept or refuse one registered candidate. ``gate_points`` (lidar frame [m]): the returns the
+    free-space gate counts (default ``roi_points``; :func:`locate` leaves out the rope-like ones)."""
     acc = config.accept
     T_b_l = res.T
     T_l_b = np.linalg.inv(T_b_l)
@@ -681,7 +693,8 @@ def _evaluate(
     n_top = int(on_top.sum())
     # 1-sigma of the reported point: the statistical spread of the fit and the registration's bias.
     sigma = float(np.hypot(rmse / np.sqrt(n_top), acc.systematic_sigma_m)) if n_top else float("nan")
-    others_b = roi_points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
+    gate = roi_points if gate_points is None else gate_points
+    others_b = gate @ T_b_l[:3, :3].T + T_b_l[:3, 3]
     n_above, n_ring = _free_space_violations(others_b, prepared, config)
     reach = rim_reach_m(centroid_l, normal_l, spacing, config)
     shape = shape_check(points, T_b_l, prepared.reference, config, reach)

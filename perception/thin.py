@@ -38,6 +38,7 @@ _DIRS = np.array([[1, 0, 0, 1], [0, 1, 1, 0], [1, 1, 1, -1], [1, -1, 1, 1]], np.
 _ALONG_STEPS = 2  # the rope goes on within this many pixels along it ...
 _ALONG_SHARE = 0.7  # ... with a return within this share of the step of its range (3 sigma of two returns)
 _MIN_BEHIND = 2  # farther returns needed on each side (one may be noise)
+_SLANT = 1  # rope_like: the rope may go on this many pixels aside of the along direction (a slanted rope)
 
 
 def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarray:
@@ -57,10 +58,25 @@ def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarra
 def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: PerceptionConfig) -> np.ndarray:
     """(N,) bool: which of the ROI's returns are thin foreground returns, judged against every return of
     ``scan`` around them. ``ring_rad``, ``column_rad``: the beam spacing [rad] (0: unknown, nothing is thin)."""
-    points, rows, cols, shape = roi.points, roi.rows, roi.cols, roi.shape
+    return rope_masks(scan, roi, ring_rad, column_rad, config)[0]
+
+
+def rope_masks(
+    scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: PerceptionConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(thin, rope_like)``, (N,) bool each over the ROI's returns: :func:`thin_mask`'s returns, and those
+    with the rope's continuation also looked for one pixel aside (``_SLANT``) along the perpendicular.
+
+    A rope crossing the image at a shallow slant is a staircase on the grid: each ring holds a run of
+    it, and the run's last return has its continuation on the next ring, one pixel aside, where the
+    straight test does not look (at 36 deg tilted views whole stretches of an eye on the neck failed it and
+    were counted in the free ring around the head). ``rope_like`` is the superset; the detector still
+    removes only ``thin`` from its search (what it registers on a free bollard is unchanged) and does not
+    count ``rope_like`` returns in the space a bollard leaves free (:func:`perception.detect._evaluate`)."""
+    points, rows, cols = roi.points, roi.rows, roi.cols
     n = len(points)
     if n == 0 or ring_rad <= 0.0 or column_rad <= 0.0:
-        return np.zeros(n, bool)
+        return np.zeros(n, bool), np.zeros(n, bool)
     rng = crop_ranges(scan, roi, config.sensor.pixel_shift)
     r_pts = np.linalg.norm(points, axis=1)
     rng[rows, cols] = r_pts
@@ -70,11 +86,19 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
     k_ring = max(1, int(np.ceil(reach_m / (r_med * ring_rad))))
     k_col = max(1, int(np.ceil(reach_m / (r_med * column_rad))))
     along_tol = _ALONG_SHARE * config_o.thin_step_m
-    is_thin = _thin_returns(rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS)
-    thin = np.zeros(shape, bool)
+    args = (rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS)
+    thin = _long_parts(_thin_returns(*args, 0), roi, config)
+    rope_like = thin | _long_parts(_thin_returns(*args, _SLANT), roi, config)
+    return thin, rope_like
+
+
+def _long_parts(is_thin: np.ndarray, roi: Roi, config: PerceptionConfig) -> np.ndarray:
+    """(N,) ``is_thin`` kept where its grid-connected part is long (``min_thin_points`` returns over
+    ``min_thin_extent_m``): a rope is long, a noisy return or the narrow tip of a head's silhouette is not."""
+    points, rows, cols, n = roi.points, roi.rows, roi.cols, len(roi.points)
+    config_o = config.occupants
+    thin = np.zeros(roi.shape, bool)
     thin[rows[is_thin], cols[is_thin]] = True
-    # A rope is long: keep grid-connected thin parts of some size (not a noisy return, nor the narrow tip
-    # of a head's silhouette).
     labels, n_parts = label8(thin)
     if n_parts == 0:
         return np.zeros(n, bool)
@@ -104,9 +128,11 @@ def _thin_returns(
     along_tol_m: float,
     min_behind: int,
     along_steps: int,
+    slant: int,
 ) -> np.ndarray:  # pragma: no cover - compiled
     """(N,) the thin test of the module at each pixel ``(rows[i], cols[i])`` of the range image ``rng`` [m]
-    (-inf: no return; outside the image: nothing)."""
+    (-inf: no return; outside the image: nothing); the structure's continuation is looked for up to
+    ``slant`` pixels aside of the along direction (0: straight along it)."""
     h, w = rng.shape
     out = np.zeros(len(rows), np.bool_)
     for i in range(len(rows)):
@@ -130,12 +156,13 @@ def _thin_returns(
             on_plus = False
             on_minus = False
             for j in range(1, along_steps + 1):
-                r, c = r0 + j * er, c0 + j * ec
-                if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
-                    on_plus = True
-                r, c = r0 - j * er, c0 - j * ec
-                if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
-                    on_minus = True
+                for o in range(-slant, slant + 1):  # ``slant`` pixels aside too (across the direction)
+                    r, c = r0 + j * er + o * dr, c0 + j * ec + o * dc
+                    if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
+                        on_plus = True
+                    r, c = r0 - j * er + o * dr, c0 - j * ec + o * dc
+                    if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
+                        on_minus = True
             if on_plus and on_minus:
                 out[i] = True
                 break
