@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -215,16 +216,16 @@ def without_thin(
 ) -> tuple[Roi, np.ndarray, np.ndarray]:
     """The ROI without its thin foreground returns (:func:`perception.thin.rope_masks`: rope on the bollard);
     the rope-like returns (N, 3) [m] (lidar frame: the thin ones and those only the slant-tolerant test
-    finds); and which of the returned ROI's returns are rope-like (kept in the search, but not counted in
-    the space a bollard leaves free)."""
-    thin, rope_like = rope_masks(scan, roi, spacing.ring_rad, spacing.column_rad, config)
-    if not rope_like.any():
+    finds) for the occupant step; and which of the returned ROI's returns the free-space gate does not
+    count (rope-like, also at the field of view's edge: kept in the search)."""
+    thin, rope_like, gate_free = rope_masks(scan, roi, spacing.ring_rad, spacing.column_rad, config)
+    if not gate_free.any():
         return roi, np.zeros((0, 3)), np.zeros(len(roi.points), bool)
     keep = ~thin
     return (
         Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start),
         roi.points[rope_like],
-        rope_like[keep],
+        gate_free[keep],
     )
 
 
@@ -521,15 +522,31 @@ def _score(res: IcpResult) -> float:
     return _fit_score(res.fitness, res.rmse_m)
 
 
-def detect(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm") -> Detection:
+Exclude = Callable[[np.ndarray], np.ndarray]  # (N, 3) lidar-frame returns [m] -> (N,) bool: leave out
+
+
+def detect(
+    scan: Scan,
+    prepared: PreparedTemplate,
+    config: PerceptionConfig,
+    method: str = "3dfm",
+    exclude: Exclude | None = None,
+) -> Detection:
     """Find the bollard's head top in one organised scan; never a centroid on something else."""
-    return locate(scan, prepared, config, method)[0]
+    return locate(scan, prepared, config, method, exclude)[0]
 
 
 def locate(
-    scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm"
+    scan: Scan,
+    prepared: PreparedTemplate,
+    config: PerceptionConfig,
+    method: str = "3dfm",
+    exclude: Exclude | None = None,
 ) -> tuple[Detection, np.ndarray]:
-    """:func:`detect`, plus the matched head's inlier points (lidar frame [m]) for building templates."""
+    """:func:`detect`, plus the matched head's inlier points (lidar frame [m]) for building templates.
+
+    ``exclude``: returns to leave out of the search besides the thin ones (where the rope a first
+    detection's occupant step found lies, :func:`perception.occupants.eye_space`)."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(config.bollard.seed)
     roi = denoise(region_of_interest(scan, config), config)
@@ -555,8 +572,12 @@ def locate(
     if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
-    roi, thin_lidar, rope_like = without_thin(scan, roi, spacing, config)  # rope on the bollard is not it
-    gate_points = roi.points[~rope_like]  # what the free-space gate counts (rope may pass through that space)
+    roi, thin_lidar, gate_free = without_thin(scan, roi, spacing, config)  # rope on the bollard is not it
+    if exclude is not None:
+        out = exclude(roi.points)
+        keep, gate_free = ~out, gate_free[~out]
+        roi = Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
+    gate_points = roi.points[~gate_free]  # what the free-space gate counts (rope may pass through that space)
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in planes:

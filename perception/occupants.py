@@ -26,6 +26,7 @@ RANSAC) are drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -266,6 +267,33 @@ def _sectors(p_b: np.ndarray) -> np.ndarray:
     """The sector (0..N_SECTORS-1) about the bollard's axis of each point (bollard frame)."""
     az = np.arctan2(p_b[:, 2], p_b[:, 0])
     return np.floor((az + np.pi) / (2.0 * np.pi) * N_SECTORS).astype(np.int64) % N_SECTORS
+
+
+def eye_space(
+    T_lidar_bollard: np.ndarray, om: OccupantModel, config: PerceptionConfig
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Which returns (N, 3) [m] (lidar frame) lie where an eye lies on the bollard posed at
+    ``T_lidar_bollard``: under the head (below its underside, at least ``min_height_m`` above the quay),
+    within ``eye_reach_m`` of the axis and more than ``model_distance_m`` from the model's surface.
+
+    The rope's returns there are often not thin (the post is just behind an eye pulled against the neck),
+    and in the head's candidate they tilt the registration (3DFM, a 40 mm eye on the neck: 2.5 cm). When
+    a first detection finds rope, :class:`perception.pipeline.BollardPerception` detects again without
+    them (``perception.detect.locate``'s ``exclude``); the head itself is never left out."""
+    T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
+    occ, m = config.occupants, om.model
+
+    def mask(points_lidar: np.ndarray) -> np.ndarray:
+        p_b = np.asarray(points_lidar, np.float64) @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
+        r = np.hypot(p_b[:, 0], p_b[:, 2])
+        out = (p_b[:, 1] < m.head_underside_m) & (p_b[:, 1] >= occ.min_height_m) & (r <= occ.eye_reach_m)
+        idx = np.flatnonzero(out)
+        if len(idx):
+            d, _ = om.tree.query(p_b[idx], k=1, distance_upper_bound=occ.model_distance_m)
+            out[idx] = ~np.isfinite(d)
+        return out
+
+    return mask
 
 
 def find_occupants(detection: Detection, om: OccupantModel, config: PerceptionConfig) -> Occupants:

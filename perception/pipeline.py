@@ -14,17 +14,22 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from perception._kernels import warm_up
 from perception.config import PerceptionConfig
 from perception.detect import PreparedTemplate, detect
 from perception.errors import TemplateError
 from perception.model import BollardModel, load_bollard_model
-from perception.occupants import OccupantModel, find_occupants
+from perception.occupants import OccupantModel, eye_space, find_occupants
 from perception.scan import Scan
 from perception.template import cad_template, calibration_template, load_template
 from perception.types import Detection, Template
 
 METHODS = ("mfcm", "3dfm")
+_AGAIN = 2  # detections again without the eye's space under the head, when rope is found (each about the last pose)
+_AGAIN_SETTLED_M = 0.002  # ... until the reported point moves less than this [m]
+_AGAIN_MAX_MOVE_M = 0.05  # a result farther than this from the last [m] is another object: the last is kept
 
 
 @dataclass
@@ -88,17 +93,34 @@ class BollardPerception:
         """Detect the bollard in ``scan`` with MFCM (the calibration template) or 3DFM (the CAD template);
         a found bollard's occupants (rope already on it, :mod:`perception.occupants`) are in the result."""
         if method == "3dfm":
-            det = detect(scan, self.cad, self.config, method="3dfm")
+            template = self.cad
         elif method == "mfcm":
             if self.calibration is None:
                 raise TemplateError("MFCM needs a calibration template; none was given")
-            det = detect(scan, self.calibration, self.config, method="mfcm")
+            template = self.calibration
         else:
             raise ValueError(f"unknown method {method!r}; choose one of {METHODS}")
-        if not det.found:
+        det = detect(scan, template, self.config, method=method)
+        if not det.found or det.T_lidar_template is None:
             return det
         t0 = time.perf_counter()
         om = self.occupant_model if self.occupant_model is not None else OccupantModel(self.model)
         occupants = find_occupants(det, om, self.config)
         timing = {**det.timing_ms, "occupants": 1e3 * (time.perf_counter() - t0)}
+        for _ in range(_AGAIN if occupants.occupied else 0):
+            # Rope on the bollard: again without the returns where an eye lies under the head (not all of
+            # them thin, they pull the registration), about the latest pose; kept if still found there.
+            assert det.T_lidar_template is not None and det.p_lidar is not None
+            again = detect(scan, template, self.config, method, eye_space(det.T_lidar_template, om, self.config))
+            if not again.found or again.T_lidar_template is None or again.p_lidar is None:
+                break
+            moved_m = float(np.linalg.norm(again.p_lidar - det.p_lidar))
+            if moved_m > _AGAIN_MAX_MOVE_M:  # another object, not the rope's pull
+                break
+            t1 = time.perf_counter()
+            det, occupants = again, find_occupants(again, om, self.config)
+            timing["again"] = timing.get("again", 0.0) + sum(again.timing_ms.values())
+            timing["occupants"] += 1e3 * (time.perf_counter() - t1)
+            if moved_m < _AGAIN_SETTLED_M:
+                break
         return dataclasses.replace(det, occupants=occupants, timing_ms=timing)

@@ -63,20 +63,27 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
 
 def rope_masks(
     scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: PerceptionConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(thin, rope_like)``, (N,) bool each over the ROI's returns: :func:`thin_mask`'s returns, and those
-    with the rope's continuation also looked for one pixel aside (``_SLANT``) along the perpendicular.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(thin, rope_like, gate_free)``, (N,) bool each over the ROI's returns: :func:`thin_mask`'s returns;
+    those with the rope's continuation also looked for one pixel aside (``_SLANT``) along the
+    perpendicular; and those again with the field of view's upper and lower edge taken as open (a rope
+    crossing it has no return beyond).
 
     A rope crossing the image at a shallow slant is a staircase on the grid: each ring holds a run of
     it, and the run's last return has its continuation on the next ring, one pixel aside, where the
     straight test does not look (at 36 deg tilted views whole stretches of an eye on the neck failed it and
-    were counted in the free ring around the head). ``rope_like`` is the superset; the detector still
-    removes only ``thin`` from its search (what it registers on a free bollard is unchanged) and does not
-    count ``rope_like`` returns in the space a bollard leaves free (:func:`perception.detect._evaluate`)."""
+    were counted in the free ring around the head). An eye's far side cut by the field of view's edge
+    has no ring beyond it to show the background (a 40 mm eye on the neck, scan 50: 46 returns on the top
+    four rings counted in that ring, the bollard refused). Each is a superset of the one before. The
+    detector removes only ``thin`` from its search (what it registers on a free bollard is unchanged),
+    gives the occupant step ``rope_like``, and does not count ``gate_free`` returns in the space a bollard
+    leaves free (:func:`perception.detect._evaluate`): at the edge, clutter on the quay's level passes the
+    open test too (two free scans' 30-40 thin returns became 300), so it only keeps rope from refusing a
+    bollard, never makes an occupant."""
     points, rows, cols = roi.points, roi.rows, roi.cols
     n = len(points)
     if n == 0 or ring_rad <= 0.0 or column_rad <= 0.0:
-        return np.zeros(n, bool), np.zeros(n, bool)
+        return np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
     rng = crop_ranges(scan, roi, config.sensor.pixel_shift)
     r_pts = np.linalg.norm(points, axis=1)
     rng[rows, cols] = r_pts
@@ -86,10 +93,15 @@ def rope_masks(
     k_ring = max(1, int(np.ceil(reach_m / (r_med * ring_rad))))
     k_col = max(1, int(np.ceil(reach_m / (r_med * column_rad))))
     along_tol = _ALONG_SHARE * config_o.thin_step_m
-    args = (rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS)
-    thin = _long_parts(_thin_returns(*args, 0), roi, config)
-    rope_like = thin | _long_parts(_thin_returns(*args, _SLANT), roi, config)
-    return thin, rope_like
+    args = (k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS)
+    thin = _long_parts(_thin_returns(rng, rows, cols, *args, 0, False), roi, config)
+    slanted = _thin_returns(rng, rows, cols, *args, _SLANT, False)
+    rope_like = thin | _long_parts(slanted, roi, config)
+    # the field of view's edge open: only the returns within reach of the first or last ring can change
+    edge = (rows < k_ring) | (rows >= rng.shape[0] - k_ring)
+    slanted[edge] |= _thin_returns(rng, rows[edge], cols[edge], *args, _SLANT, True)
+    gate_free = rope_like | _long_parts(slanted, roi, config)
+    return thin, rope_like, gate_free
 
 
 def _long_parts(is_thin: np.ndarray, roi: Roi, config: PerceptionConfig) -> np.ndarray:
@@ -129,10 +141,12 @@ def _thin_returns(
     min_behind: int,
     along_steps: int,
     slant: int,
+    open_edge: bool,
 ) -> np.ndarray:  # pragma: no cover - compiled
     """(N,) the thin test of the module at each pixel ``(rows[i], cols[i])`` of the range image ``rng`` [m]
     (-inf: no return; outside the image: nothing); the structure's continuation is looked for up to
-    ``slant`` pixels aside of the along direction (0: straight along it)."""
+    ``slant`` pixels aside of the along direction (0: straight along it); ``open_edge``: beyond the first and
+    the last ring (the field of view's edge) counts as behind the return (the beams there saw nothing)."""
     h, w = rng.shape
     out = np.zeros(len(rows), np.bool_)
     for i in range(len(rows)):
@@ -146,10 +160,10 @@ def _thin_returns(
             minus = 0
             for j in range(1, k + 1):
                 r, c = r0 + j * dr, c0 + j * dc
-                if 0 <= r < h and 0 <= c < w and rng[r, c] > limit:
+                if 0 <= c < w and ((0 <= r < h and rng[r, c] > limit) or (open_edge and not 0 <= r < h)):
                     plus += 1
                 r, c = r0 - j * dr, c0 - j * dc
-                if 0 <= r < h and 0 <= c < w and rng[r, c] > limit:
+                if 0 <= c < w and ((0 <= r < h and rng[r, c] > limit) or (open_edge and not 0 <= r < h)):
                     minus += 1
             if plus < min_behind or minus < min_behind:
                 continue
