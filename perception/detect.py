@@ -763,6 +763,7 @@ def _evaluate(
         p_lidar=centroid_l,
         normal_lidar=normal_l,
         T_lidar_template=T_l_b,
+        T_lidar_model=np.linalg.inv(T_shape),
         points_lidar=top_pts_l,
         n_points=n_top,
         fitness=fitness,

@@ -1,9 +1,9 @@
 """What is already on a found bollard: other ships' rope eyes around the post and the lines leading away.
 
 Run after the bollard is found (:meth:`perception.pipeline.BollardPerception.detect`), on the thin returns
-the detector left out of its search (``Detection.thin_lidar``), in the registered bollard's frame
-(``bollard``: +y up along its axis, origin on the base's bottom face, so a point's ``y`` is its height
-above the quay [m]):
+the detector left out of its search (``Detection.thin_lidar``), in the registered bollard's frame as the
+CAD model fits it (``Detection.T_lidar_model``; ``bollard``: +y up along its axis, origin on the base's
+bottom face, so a point's ``y`` is its height above the quay [m]):
 
 1. **Rope returns**: the thin foreground returns (:mod:`perception.thin`: returns with the beams going past
    them on both sides, in long grid-connected parts) within ``neighbourhood_radius_m`` of the axis, at least
@@ -201,6 +201,9 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     keep = best_keep
     if share < occ.min_eye_sectors or keep.sum() < occ.min_eye_points:
         return None
+    # Returns far out of their sector's radius (the start of a line leaving the eye, a stray return in the
+    # band) are not the loop's: they tilted its plane up along the line and read its top 4-10 cm high.
+    keep &= _near_sector_radius(sectors, radius, keep, occ.max_sector_jump_m)
     q = p_b[keep]
     c = q.mean(axis=0)
     normal = np.linalg.svd(q - c, full_matrices=False)[2][2]
@@ -263,6 +266,16 @@ def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> 
     return min(best, N_SECTORS)
 
 
+def _near_sector_radius(sectors: np.ndarray, radius_m: np.ndarray, keep: np.ndarray, max_jump_m: float) -> np.ndarray:
+    """(N,) bool: the returns within ``max_jump_m`` [m] of the median distance from the axis of the ``keep``
+    returns of their sector (a sector without any is not judged)."""
+    med = np.full(N_SECTORS, np.nan)
+    for k in np.unique(sectors[keep]):
+        med[k] = float(np.median(radius_m[keep & (sectors == k)]))
+    ref = med[sectors]
+    return ~(np.abs(radius_m - ref) > max_jump_m)
+
+
 def _sectors(p_b: np.ndarray) -> np.ndarray:
     """The sector (0..N_SECTORS-1) about the bollard's axis of each point (bollard frame)."""
     az = np.arctan2(p_b[:, 2], p_b[:, 0])
@@ -300,7 +313,7 @@ def find_occupants(detection: Detection, om: OccupantModel, config: PerceptionCo
     """The eyes and lines on the found bollard of ``detection``, from its thin returns (see the module)."""
     if not detection.found or detection.T_lidar_template is None:
         return Occupants(occupied=False)
-    T_lidar_bollard = detection.T_lidar_template
+    T_lidar_bollard = detection.T_lidar_model if detection.T_lidar_model is not None else detection.T_lidar_template
     T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
     p_b = rope_returns(detection.thin_lidar, T_bollard_lidar, om, config)
     lines, left = find_lines(p_b, config)

@@ -110,8 +110,8 @@ class BollardPerception:
         for _ in range(_AGAIN if occupants.occupied else 0):
             # Rope on the bollard: again without the returns where an eye lies under the head (not all of
             # them thin, they pull the registration), about the latest pose; kept if still found there.
-            assert det.T_lidar_template is not None and det.p_lidar is not None
-            again = detect(scan, template, self.config, method, eye_space(det.T_lidar_template, om, self.config))
+            assert occupants.T_lidar_bollard is not None and det.p_lidar is not None
+            again = detect(scan, template, self.config, method, eye_space(occupants.T_lidar_bollard, om, self.config))
             if not again.found or again.T_lidar_template is None or again.p_lidar is None:
                 break
             moved_m = float(np.linalg.norm(again.p_lidar - det.p_lidar))

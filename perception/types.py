@@ -109,6 +109,9 @@ class Detection:
     p_lidar: np.ndarray | None = None  # (3,) top-surface centroid [m]
     normal_lidar: np.ndarray | None = None  # (3,) bollard up axis (top plane normal), unit
     T_lidar_template: np.ndarray | None = None  # (4, 4) template pose in the lidar frame
+    T_lidar_model: np.ndarray | None = None  # (4, 4) that pose refined on the CAD model (the shape check's):
+    #   the frame occupants are measured in (MFCM's calibration template holds the head's top only, and
+    #   its axis strayed 2-6 deg from 3DFM's on scans 0 and 4: 3-5 cm in a height 0.5 m from the axis)
     points_lidar: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # top-surface points [m]
     n_points: int = 0
     fitness: float = 0.0  # fraction of template points with a scan point within the inlier distance

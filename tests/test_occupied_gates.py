@@ -1,0 +1,158 @@
+"""The occupied bollard's harder views: the cases where an eye made the detector lose the bollard or
+read the eye's top high, on the bundled real scans (the evaluation's own scenes,
+``perception.occupied``), and the pieces that fixed them.
+
+- ``perception.thin.rope_masks``: a rope slanting across the grid (a staircase: each ring's run ends
+  where the next ring's begins one pixel aside) and a rope cut by the field of view's edge are
+  rope-like for the free-space gate, the strict thin set is unchanged;
+- ``perception.occupants.eye_space``: where an eye lies under the head, never the head or the model;
+- the pipeline detects again without that space when rope is found (a 40 mm eye tilted 3DFM's pose);
+- the eye's returns far out of their sector's radius (a line's start) do not tilt its plane;
+- occupants are measured in the CAD-refined pose (``Detection.T_lidar_model``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from perception import detect, occupied, rope
+from perception.config import PerceptionConfig
+from perception.io import read_pcd
+from perception.occupants import N_SECTORS, _near_sector_radius, eye_space
+from perception.pipeline import BollardPerception
+from perception.scan import Scan
+from perception.thin import rope_masks
+
+REPO = Path(__file__).resolve().parents[1]
+CALIBRATION = REPO / "data" / "templates" / "calibration_99.npz"
+METHODS = ("mfcm", "3dfm")
+
+
+@pytest.fixture(scope="module")
+def bp() -> BollardPerception:
+    return BollardPerception.from_config(PerceptionConfig(), calibration=CALIBRATION)
+
+
+def _scene(bp: BollardPerception, name: str, index: int, kind: str) -> tuple[Scan, Scan, rope.EyeTruth]:
+    """``perception.occupied``'s scene ``kind`` of the bundled scan ``name`` with its eye azimuth of the
+    ``index``-th scan (37 deg x index): the free scan, the scene and the eye's truth."""
+    scan = read_pcd(REPO / "data" / "scans" / f"{name}.pcd")
+    ref = bp.detect(scan, "3dfm")
+    assert ref.found and ref.T_lidar_template is not None
+    k = next(s for s in occupied.scene_kinds(bp.model, 37.0 * index) if s.name == kind)
+    assert k.eye is not None
+    return scan, occupied.make_scene(scan, k, bp.model, ref.T_lidar_template), rope.eye_truth(k.eye, k.line, bp.model)
+
+
+def _masks(bp: BollardPerception, scan: Scan) -> tuple[detect.Roi, np.ndarray, np.ndarray, np.ndarray]:
+    config = bp.config
+    roi = detect.denoise(detect.region_of_interest(scan, config), config)
+    spacing = detect.beam_spacing(roi)
+    return (roi, *rope_masks(scan, roi, spacing.ring_rad, spacing.column_rad, config))
+
+
+def test_rope_like_is_a_superset_of_thin_and_the_gate_set_of_rope_like(bp) -> None:
+    scan, scene, _ = _scene(bp, "point_cloud_0", 7, "neck-24")
+    for s in (scan, scene):
+        _, thin, rope_like, gate_free = _masks(bp, s)
+        assert not (thin & ~rope_like).any() and not (rope_like & ~gate_free).any()
+    _, thin, rope_like, gate_free = _masks(bp, scene)
+    assert rope_like.sum() > thin.sum()  # the staircase's run ends
+
+
+def test_the_field_of_view_edge_only_frees_the_gate(bp) -> None:
+    """Rope-like returns at the edge rings are for the gate only: clutter there passes the open test too."""
+    scan, _, _ = _scene(bp, "point_cloud_0", 7, "neck-24")
+    roi, _, rope_like, gate_free = _masks(bp, scan)
+    extra = gate_free & ~rope_like
+    if extra.any():
+        k_ring = 10  # far more than the thin test's reach in rings at these ranges
+        assert ((roi.rows[extra] < k_ring) | (roi.rows[extra] >= scan.height - k_ring)).all()
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_slanted_eye_on_the_neck_in_the_36_deg_view_no_longer_hides_the_bollard(bp, method) -> None:
+    """Scan 0 (tilted 36 deg), the eye towards 259 deg: before, 29-39 of its returns in the free ring
+    around the head refused the bollard in 9 of 10 runs (the staircase's run ends were not thin)."""
+    scan, scene, truth = _scene(bp, "point_cloud_0", 7, "neck-24")
+    free = bp.detect(scan, method)
+    det = bp.detect(scene, method)
+    assert det.found, det.reason
+    assert np.linalg.norm(det.p_lidar - free.p_lidar) < 0.02
+    assert det.occupied is True
+    assert det.occupants.eyes and abs(det.occupants.highest_eye_m - truth.high_m) < 0.03
+
+
+def test_eye_space_is_under_the_head_off_the_model(bp) -> None:
+    m, om, config = bp.model, bp.occupant_model, bp.config
+    mask = eye_space(np.eye(4), om, config)
+    surface, _ = m.sample(0.01, np.random.default_rng(0))
+    r = np.hypot(surface[:, 0], surface[:, 2])
+    neck = surface[(surface[:, 1] > 0.08) & (surface[:, 1] < m.head_underside_m - 0.02) & (r > 0.03)]
+    out = neck * np.array([1.0, 0.0, 1.0]) / np.hypot(neck[:, 0], neck[:, 2])[:, None]  # away from the axis
+    off = neck + 0.06 * out
+    d_off, _ = om.tree.query(off)
+    groove = off[d_off > 2 * config.occupants.model_distance_m]  # clear of the model: where rope lies
+    assert len(groove) > 20
+    assert mask(groove).all()  # rope in the groove under the head: left out
+    assert not mask(neck).any()  # the post's own surface: kept
+    head = surface[surface[:, 1] > m.head_underside_m + 0.01]
+    assert not mask(head).any()  # the head: kept
+    beside = np.array([[m.head_radius_m + 0.05, m.height_m - 0.01, 0.0], [0.25, 0.01, 0.0], [0.0, 0.1, 0.6]])
+    assert not mask(beside).any()  # the free ring beside the head, the quay, beyond eye_reach_m
+    # in the lidar frame of a posed bollard, the same
+    T_lidar_bollard = np.eye(4)
+    T_lidar_bollard[:3, 3] = [0.1, -1.2, 0.3]
+    assert eye_space(T_lidar_bollard, om, config)(groove + T_lidar_bollard[:3, 3]).all()
+
+
+def test_a_40mm_eye_no_longer_tilts_the_registration(bp) -> None:
+    """Scan 65, a 40 mm eye on the neck: one detection (3DFM) is pulled 1.2 cm by the rope's returns under
+    the head that are not thin; detected again without them it is within a few mm of the free scan's."""
+    scan, scene, truth = _scene(bp, "point_cloud_65", 4, "neck-40")
+    free = bp.detect(scan, "3dfm")
+    once = detect.detect(scene, bp.cad, bp.config, "3dfm")
+    det = bp.detect(scene, "3dfm")
+    assert once.found and det.found
+    e_once = float(np.linalg.norm(once.p_lidar - free.p_lidar))
+    e_det = float(np.linalg.norm(det.p_lidar - free.p_lidar))
+    assert "again" in det.timing_ms and e_det < 0.006 and e_det < e_once, (e_once, e_det)
+    assert det.occupants.eyes and abs(det.occupants.highest_eye_m - truth.high_m) < 0.03
+
+
+def test_a_free_scan_is_detected_once(bp) -> None:
+    scan = read_pcd(REPO / "data" / "scans" / "point_cloud_54.pcd")
+    for method in METHODS:
+        det = bp.detect(scan, method)
+        assert det.found and det.occupied is False and "again" not in det.timing_ms
+        once = detect.detect(scan, bp.calibration if method == "mfcm" else bp.cad, bp.config, method)
+        np.testing.assert_array_equal(det.p_lidar, once.p_lidar)
+
+
+def test_occupants_are_measured_in_the_cad_refined_pose(bp) -> None:
+    """MFCM's pose comes from the calibration template (the head's top): its axis strays a few degrees on
+    scan 0; the occupants' frame is the pose refined on the CAD model, nearer 3DFM's axis."""
+    _, scene, _ = _scene(bp, "point_cloud_0", 7, "foot-32")
+    d3 = bp.detect(scene, "3dfm")
+    dm = bp.detect(scene, "mfcm")
+    assert dm.found and dm.T_lidar_model is not None and dm.occupants is not None
+    np.testing.assert_array_equal(dm.occupants.T_lidar_bollard, dm.T_lidar_model)
+
+    def tilt(T: np.ndarray) -> float:
+        return float(np.degrees(np.arccos(min(1.0, float(T[:3, 1] @ d3.T_lidar_model[:3, 1])))))
+
+    assert tilt(dm.T_lidar_model) < tilt(dm.T_lidar_template)
+
+
+def test_returns_far_out_of_their_sector_radius_are_not_the_eye() -> None:
+    sectors = np.array([0, 0, 0, 0, 1, 1, 1])
+    radius = np.array([0.30, 0.31, 0.29, 0.55, 0.30, 0.32, 0.31])  # the 4th: a line's start, 0.25 m out
+    keep = np.ones(7, bool)
+    assert _near_sector_radius(sectors, radius, keep, 0.12).tolist() == [True] * 3 + [False] + [True] * 3
+    # a sector with none kept is not judged
+    keep[4:] = False
+    assert _near_sector_radius(sectors, radius, keep, 0.12)[4:].all()
+    assert N_SECTORS == 16
