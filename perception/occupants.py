@@ -79,6 +79,11 @@ def rope_returns(
     # head departs from the CAD by a few cm at its silhouette).
     m = om.model
     over_head = (r <= m.head_radius_m + occ.model_distance_m) & (p_b[:, 1] >= m.head_underside_m - occ.model_distance_m)
+    # Nor beside the head above its underside: an eye held under the head cannot be there (a tube's width
+    # from its side), the real head's silhouette can (on scan 25 such returns tilted an eye's plane by 7 deg
+    # and read its top 4-6 cm high).
+    beside = r <= m.head_radius_m + occ.max_tube_diameter_m + occ.model_distance_m
+    over_head |= beside & (p_b[:, 1] >= m.head_underside_m + occ.model_distance_m)
     p_b = p_b[near & ~over_head & (p_b[:, 1] >= occ.min_height_m)]
     if len(p_b) == 0:
         return p_b

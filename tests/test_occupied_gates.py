@@ -156,3 +156,19 @@ def test_returns_far_out_of_their_sector_radius_are_not_the_eye() -> None:
     keep[4:] = False
     assert _near_sector_radius(sectors, radius, keep, 0.12)[4:].all()
     assert N_SECTORS == 16
+
+
+def test_returns_beside_the_head_above_its_underside_are_not_rope(bp) -> None:
+    """An eye held under the head cannot lie beside it above its underside (within a tube's width of its
+    side); the real head's silhouette can (scan 25: such returns tilted an eye's plane by 7 deg)."""
+    from perception.occupants import rope_returns
+
+    m, config = bp.model, bp.config
+    r = m.head_radius_m + 0.035  # clear of the model's surface everywhere by more than model_distance_m
+    beside = np.array([[r, m.head_underside_m + 0.04, 0.0], [0.0, m.head_underside_m + 0.05, -r]])
+    below = np.array([[r, m.head_underside_m - 0.03, 0.0], [0.0, m.head_underside_m - 0.03, -r]])
+    far_out = np.array([[0.45, m.head_underside_m + 0.04, 0.0]])  # a tilted eye's far side: rope
+    d, _ = bp.occupant_model.tree.query(np.vstack([beside, below]))
+    assert (d > config.occupants.model_distance_m).all()
+    kept = rope_returns(np.vstack([beside, below, far_out]), np.eye(4), bp.occupant_model, config)
+    np.testing.assert_array_equal(kept, np.vstack([below, far_out]))
