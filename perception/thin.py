@@ -93,14 +93,12 @@ def rope_masks(
     k_ring = max(1, int(np.ceil(reach_m / (r_med * ring_rad))))
     k_col = max(1, int(np.ceil(reach_m / (r_med * column_rad))))
     along_tol = _ALONG_SHARE * config_o.thin_step_m
-    args = (k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS)
-    thin = _long_parts(_thin_returns(rng, rows, cols, *args, 0, False), roi, config)
-    slanted = _thin_returns(rng, rows, cols, *args, _SLANT, False)
-    rope_like = thin | _long_parts(slanted, roi, config)
-    # the field of view's edge open: only the returns within reach of the first or last ring can change
-    edge = (rows < k_ring) | (rows >= rng.shape[0] - k_ring)
-    slanted[edge] |= _thin_returns(rng, rows[edge], cols[edge], *args, _SLANT, True)
-    gate_free = rope_like | _long_parts(slanted, roi, config)
+    tests = _thin_returns(
+        rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS, _SLANT
+    )
+    thin = _long_parts(tests[:, 0], roi, config)
+    rope_like = thin | _long_parts(tests[:, 1], roi, config)
+    gate_free = rope_like | _long_parts(tests[:, 2], roi, config)
     return thin, rope_like, gate_free
 
 
@@ -141,14 +139,14 @@ def _thin_returns(
     min_behind: int,
     along_steps: int,
     slant: int,
-    open_edge: bool,
 ) -> np.ndarray:  # pragma: no cover - compiled
-    """(N,) the thin test of the module at each pixel ``(rows[i], cols[i])`` of the range image ``rng`` [m]
-    (-inf: no return; outside the image: nothing); the structure's continuation is looked for up to
-    ``slant`` pixels aside of the along direction (0: straight along it); ``open_edge``: beyond the first and
-    the last ring (the field of view's edge) counts as behind the return (the beams there saw nothing)."""
+    """(N, 3) the thin test of the module at each pixel ``(rows[i], cols[i])`` of the range image ``rng`` [m]
+    (-inf: no return; outside the image: nothing), three ways: column 0 the strict test; column 1 with
+    the structure's continuation also looked for up to ``slant`` pixels aside of the along direction;
+    column 2 as column 1 with beyond the first and the last ring (the field of view's edge) counted as
+    behind the return (the beams there saw nothing). Each column implies the next."""
     h, w = rng.shape
-    out = np.zeros(len(rows), np.bool_)
+    out = np.zeros((len(rows), 3), np.bool_)
     for i in range(len(rows)):
         r0, c0 = rows[i], cols[i]
         v = rng[r0, c0]
@@ -158,26 +156,48 @@ def _thin_returns(
             k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
             plus = 0
             minus = 0
+            plus_open = 0
+            minus_open = 0
             for j in range(1, k + 1):
                 r, c = r0 + j * dr, c0 + j * dc
-                if 0 <= c < w and ((0 <= r < h and rng[r, c] > limit) or (open_edge and not 0 <= r < h)):
-                    plus += 1
+                if 0 <= c < w:
+                    if 0 <= r < h:
+                        if rng[r, c] > limit:
+                            plus += 1
+                            plus_open += 1
+                    else:
+                        plus_open += 1
                 r, c = r0 - j * dr, c0 - j * dc
-                if 0 <= c < w and ((0 <= r < h and rng[r, c] > limit) or (open_edge and not 0 <= r < h)):
-                    minus += 1
-            if plus < min_behind or minus < min_behind:
+                if 0 <= c < w:
+                    if 0 <= r < h:
+                        if rng[r, c] > limit:
+                            minus += 1
+                            minus_open += 1
+                    else:
+                        minus_open += 1
+            across = plus >= min_behind and minus >= min_behind
+            across_open = plus_open >= min_behind and minus_open >= min_behind
+            if not across_open:
                 continue
             on_plus = False
             on_minus = False
+            on_plus_aside = False
+            on_minus_aside = False
             for j in range(1, along_steps + 1):
                 for o in range(-slant, slant + 1):  # ``slant`` pixels aside too (across the direction)
                     r, c = r0 + j * er + o * dr, c0 + j * ec + o * dc
                     if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
-                        on_plus = True
+                        on_plus_aside = True
+                        on_plus = on_plus or o == 0
                     r, c = r0 - j * er + o * dr, c0 - j * ec + o * dc
                     if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
-                        on_minus = True
-            if on_plus and on_minus:
-                out[i] = True
+                        on_minus_aside = True
+                        on_minus = on_minus or o == 0
+            if across and on_plus and on_minus:
+                out[i, 0] = True
+            if on_plus_aside and on_minus_aside:
+                out[i, 1] = out[i, 1] or across
+                out[i, 2] = True
+            if out[i, 0] and out[i, 1] and out[i, 2]:
                 break
     return out
