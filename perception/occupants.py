@@ -249,7 +249,8 @@ def longest_arc(covered: np.ndarray) -> np.ndarray:
 
 def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> int:
     """The longest circular run of covered sectors (as :func:`longest_arc`, one empty sector bridged) whose
-    median distance from the axis [m] changes by at most ``max_jump_m`` from one covered sector to the next."""
+    median distance from the axis [m] changes by at most ``max_jump_m`` per sector step from one covered sector
+    to the next (twice that across a bridged empty one: the loop's radius changes over both steps)."""
     med = np.full(N_SECTORS, np.nan)
     for k in np.unique(sectors):
         med[k] = float(np.median(radius_m[sectors == k]))
@@ -262,7 +263,7 @@ def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> 
             if gap > 1:
                 run, last = 0, np.nan
             continue
-        if not np.isnan(last) and abs(med[k] - last) <= max_jump_m:
+        if not np.isnan(last) and abs(med[k] - last) <= max_jump_m * (gap + 1):
             run += gap + 1
         else:
             run = 1

@@ -172,3 +172,17 @@ def test_returns_beside_the_head_above_its_underside_are_not_rope(bp) -> None:
     assert (d > config.occupants.model_distance_m).all()
     kept = rope_returns(np.vstack([beside, below, far_out]), np.eye(4), bp.occupant_model, config)
     np.testing.assert_array_equal(kept, np.vstack([below, far_out]))
+
+
+def test_the_loop_radius_may_change_twice_as_much_across_a_bridged_sector() -> None:
+    """Scan 80's 32 mm eye at the foot: 0.41 m from the axis, an empty sector, then 0.23 m; the limit is per
+    sector step (0.12 m), so 0.24 m across the bridged one (it was refused at 0.12 m before)."""
+    from perception.occupants import smooth_arc
+
+    medians = [0.27, 0.36, 0.41, 0.41, None, 0.23, 0.14]
+    sectors = np.array([k for k, m in enumerate(medians) if m is not None])
+    radius = np.array([m for m in medians if m is not None])
+    assert smooth_arc(sectors, radius, 0.12) == 7
+    radius_far = radius.copy()
+    radius_far[4] = 0.10  # 0.31 m across the bridged sector: not one loop
+    assert smooth_arc(sectors, radius_far, 0.12) == 4
