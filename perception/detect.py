@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +48,7 @@ from perception._kernels import (
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.scan import Scan
-from perception.thin import thin_mask
+from perception.thin import rope_masks
 from perception.types import Detection, Template
 
 
@@ -212,14 +213,22 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
     return BeamSpacing(median_angle(1, 0), median_angle(0, 1))
 
 
-def without_thin(scan: Scan, roi: Roi, spacing: BeamSpacing, config: PerceptionConfig) -> tuple[Roi, np.ndarray]:
-    """The ROI without its thin foreground returns (:func:`perception.thin.thin_mask`: rope on the bollard),
-    and those returns (N, 3) [m] (lidar frame)."""
-    thin = thin_mask(scan, roi, spacing.ring_rad, spacing.column_rad, config)
-    if not thin.any():
-        return roi, np.zeros((0, 3))
+def without_thin(
+    scan: Scan, roi: Roi, spacing: BeamSpacing, config: PerceptionConfig
+) -> tuple[Roi, np.ndarray, np.ndarray]:
+    """The ROI without its thin foreground returns (:func:`perception.thin.rope_masks`: rope on the bollard);
+    the rope-like returns (N, 3) [m] (lidar frame: the thin ones and those only the slant-tolerant test
+    finds) for the occupant step; and which of the returned ROI's returns the free-space gate does not
+    count (rope-like, also at the field of view's edge: kept in the search)."""
+    thin, rope_like, gate_free = rope_masks(scan, roi, spacing.ring_rad, spacing.column_rad, config)
+    if not gate_free.any():
+        return roi, np.zeros((0, 3)), np.zeros(len(roi.points), bool)
     keep = ~thin
-    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start), roi.points[thin]
+    return (
+        Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start),
+        roi.points[rope_like],
+        gate_free[keep],
+    )
 
 
 def support_plane(points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator) -> Plane | None:
@@ -515,15 +524,31 @@ def _score(res: IcpResult) -> float:
     return _fit_score(res.fitness, res.rmse_m)
 
 
-def detect(scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm") -> Detection:
+Exclude = Callable[[np.ndarray], np.ndarray]  # (N, 3) lidar-frame returns [m] -> (N,) bool: leave out
+
+
+def detect(
+    scan: Scan,
+    prepared: PreparedTemplate,
+    config: PerceptionConfig,
+    method: str = "3dfm",
+    exclude: Exclude | None = None,
+) -> Detection:
     """Find the bollard's head top in one organised scan; never a centroid on something else."""
-    return locate(scan, prepared, config, method)[0]
+    return locate(scan, prepared, config, method, exclude)[0]
 
 
 def locate(
-    scan: Scan, prepared: PreparedTemplate, config: PerceptionConfig, method: str = "3dfm"
+    scan: Scan,
+    prepared: PreparedTemplate,
+    config: PerceptionConfig,
+    method: str = "3dfm",
+    exclude: Exclude | None = None,
 ) -> tuple[Detection, np.ndarray]:
-    """:func:`detect`, plus the matched head's inlier points (lidar frame [m]) for building templates."""
+    """:func:`detect`, plus the matched head's inlier points (lidar frame [m]) for building templates.
+
+    ``exclude``: returns to leave out of the search besides the thin ones (where the rope a first
+    detection's occupant step found lies, :func:`perception.occupants.eye_space`)."""
     t0 = time.perf_counter()
     rng = np.random.default_rng(config.bollard.seed)
     roi = denoise(region_of_interest(scan, config), config)
@@ -549,7 +574,12 @@ def locate(
     if not planes:
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
-    roi, thin_lidar = without_thin(scan, roi, spacing, config)  # rope on the bollard (an eye, a line) is not it
+    roi, thin_lidar, gate_free = without_thin(scan, roi, spacing, config)  # rope on the bollard is not it
+    if exclude is not None:
+        out = exclude(roi.points)
+        keep, gate_free = ~out, gate_free[~out]
+        roi = Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
+    gate_points = roi.points[~gate_free]  # what the free-space gate counts (rope may pass through that space)
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in planes:
@@ -561,7 +591,7 @@ def locate(
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
             tried.append(p_top)
-            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing)
+            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing, gate_points)
             if (
                 best is None
                 or (det.found and not best[0].found)
@@ -659,7 +689,10 @@ def _evaluate(
     config: PerceptionConfig,
     method: str,
     spacing: BeamSpacing | None = None,
+    gate_points: np.ndarray | None = None,
 ) -> tuple[Detection, np.ndarray]:
+    """Accept or refuse one registered candidate. ``gate_points`` (lidar frame [m]): the returns the
+    free-space gate counts (default ``roi_points``; :func:`locate` leaves out the rope-like ones)."""
     acc = config.accept
     T_b_l = res.T
     T_l_b = np.linalg.inv(T_b_l)
@@ -683,7 +716,8 @@ def _evaluate(
     n_top = int(on_top.sum())
     # 1-sigma of the reported point: the statistical spread of the fit and the registration's bias.
     sigma = float(np.hypot(rmse / np.sqrt(n_top), acc.systematic_sigma_m)) if n_top else float("nan")
-    others_b = roi_points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
+    gate = roi_points if gate_points is None else gate_points
+    others_b = gate @ T_b_l[:3, :3].T + T_b_l[:3, 3]
     n_above, n_ring = _free_space_violations(others_b, prepared, config)
     reach = rim_reach_m(centroid_l, normal_l, spacing, config)
     shape = shape_check(points, T_b_l, prepared.reference, config, reach)
@@ -731,6 +765,7 @@ def _evaluate(
         p_lidar=centroid_l,
         normal_lidar=normal_l,
         T_lidar_template=T_l_b,
+        T_lidar_model=np.linalg.inv(T_shape),
         points_lidar=top_pts_l,
         n_points=n_top,
         fitness=fitness,

@@ -1,9 +1,9 @@
 """What is already on a found bollard: other ships' rope eyes around the post and the lines leading away.
 
 Run after the bollard is found (:meth:`perception.pipeline.BollardPerception.detect`), on the thin returns
-the detector left out of its search (``Detection.thin_lidar``), in the registered bollard's frame
-(``bollard``: +y up along its axis, origin on the base's bottom face, so a point's ``y`` is its height
-above the quay [m]):
+the detector left out of its search (``Detection.thin_lidar``), in the registered bollard's frame as the
+CAD model fits it (``Detection.T_lidar_model``; ``bollard``: +y up along its axis, origin on the base's
+bottom face, so a point's ``y`` is its height above the quay [m]):
 
 1. **Rope returns**: the thin foreground returns (:mod:`perception.thin`: returns with the beams going past
    them on both sides, in long grid-connected parts) within ``neighbourhood_radius_m`` of the axis, at least
@@ -25,6 +25,8 @@ RANSAC) are drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an 
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numpy as np
 
@@ -75,6 +77,11 @@ def rope_returns(
     # head departs from the CAD by a few cm at its silhouette).
     m = om.model
     over_head = (r <= m.head_radius_m + occ.model_distance_m) & (p_b[:, 1] >= m.head_underside_m - occ.model_distance_m)
+    # Nor beside the head above its underside: an eye held under the head cannot be there (a tube's width
+    # from its side), the real head's silhouette can (on scan 25 such returns tilted an eye's plane by 7 deg
+    # and read its top 4-6 cm high).
+    beside = r <= m.head_radius_m + occ.max_tube_diameter_m + occ.model_distance_m
+    over_head |= beside & (p_b[:, 1] >= m.head_underside_m + occ.model_distance_m)
     p_b = p_b[near & ~over_head & (p_b[:, 1] >= occ.min_height_m)]
     if len(p_b) == 0:
         return p_b
@@ -196,6 +203,9 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     keep = best_keep
     if share < occ.min_eye_sectors or keep.sum() < occ.min_eye_points:
         return None
+    # Returns far out of their sector's radius (the start of a line leaving the eye, a stray return in the
+    # band) are not the loop's: they tilted its plane up along the line and read its top 4-10 cm high.
+    keep &= _near_sector_radius(sectors, radius, keep, occ.max_sector_jump_m)
     q = p_b[keep]
     c = q.mean(axis=0)
     normal = np.linalg.svd(q - c, full_matrices=False)[2][2]
@@ -236,7 +246,8 @@ def longest_arc(covered: np.ndarray) -> np.ndarray:
 
 def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> int:
     """The longest circular run of covered sectors (as :func:`longest_arc`, one empty sector bridged) whose
-    median distance from the axis [m] changes by at most ``max_jump_m`` from one covered sector to the next."""
+    median distance from the axis [m] changes by at most ``max_jump_m`` per sector step from one covered sector
+    to the next (twice that across a bridged empty one: the loop's radius changes over both steps)."""
     med = np.full(N_SECTORS, np.nan)
     for k in np.unique(sectors):
         med[k] = float(np.median(radius_m[sectors == k]))
@@ -249,7 +260,7 @@ def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> 
             if gap > 1:
                 run, last = 0, np.nan
             continue
-        if not np.isnan(last) and abs(med[k] - last) <= max_jump_m:
+        if not np.isnan(last) and abs(med[k] - last) <= max_jump_m * (gap + 1):
             run += gap + 1
         else:
             run = 1
@@ -258,17 +269,53 @@ def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> 
     return min(best, N_SECTORS)
 
 
+def _near_sector_radius(sectors: np.ndarray, radius_m: np.ndarray, keep: np.ndarray, max_jump_m: float) -> np.ndarray:
+    """(N,) bool: the returns within ``max_jump_m`` [m] of the median distance from the axis of the ``keep``
+    returns of their sector (a sector without any is not judged)."""
+    med = np.full(N_SECTORS, np.nan)
+    for k in np.unique(sectors[keep]):
+        med[k] = float(np.median(radius_m[keep & (sectors == k)]))
+    ref = med[sectors]
+    return ~(np.abs(radius_m - ref) > max_jump_m)
+
+
 def _sectors(p_b: np.ndarray) -> np.ndarray:
     """The sector (0..N_SECTORS-1) about the bollard's axis of each point (bollard frame)."""
     az = np.arctan2(p_b[:, 2], p_b[:, 0])
     return np.floor((az + np.pi) / (2.0 * np.pi) * N_SECTORS).astype(np.int64) % N_SECTORS
 
 
+def eye_space(
+    T_lidar_bollard: np.ndarray, om: OccupantModel, config: PerceptionConfig
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Which returns (N, 3) [m] (lidar frame) lie where an eye lies on the bollard posed at
+    ``T_lidar_bollard``: under the head (below its underside, at least ``min_height_m`` above the quay),
+    within ``eye_reach_m`` of the axis and more than ``model_distance_m`` from the model's surface.
+
+    The rope's returns there are often not thin (the post is just behind an eye pulled against the neck),
+    and in the head's candidate they tilt the registration (3DFM, a 40 mm eye on the neck: 2.5 cm). When
+    a first detection finds rope, :class:`perception.pipeline.BollardPerception` detects again without
+    them (``perception.detect.locate``'s ``exclude``); the head itself is never left out."""
+    T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
+    occ, m = config.occupants, om.model
+
+    def mask(points_lidar: np.ndarray) -> np.ndarray:
+        p_b = np.asarray(points_lidar, np.float64) @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
+        r = np.hypot(p_b[:, 0], p_b[:, 2])
+        out = (p_b[:, 1] < m.head_underside_m) & (p_b[:, 1] >= occ.min_height_m) & (r <= occ.eye_reach_m)
+        idx = np.flatnonzero(out)
+        if len(idx):
+            out[idx] = ~om.near_surface(p_b[idx], occ.model_distance_m)
+        return out
+
+    return mask
+
+
 def find_occupants(detection: Detection, om: OccupantModel, config: PerceptionConfig) -> Occupants:
     """The eyes and lines on the found bollard of ``detection``, from its thin returns (see the module)."""
     if not detection.found or detection.T_lidar_template is None:
         return Occupants(occupied=False)
-    T_lidar_bollard = detection.T_lidar_template
+    T_lidar_bollard = detection.T_lidar_model if detection.T_lidar_model is not None else detection.T_lidar_template
     T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
     p_b = rope_returns(detection.thin_lidar, T_bollard_lidar, om, config)
     lines, left = find_lines(p_b, config)

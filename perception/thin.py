@@ -38,6 +38,7 @@ _DIRS = np.array([[1, 0, 0, 1], [0, 1, 1, 0], [1, 1, 1, -1], [1, -1, 1, 1]], np.
 _ALONG_STEPS = 2  # the rope goes on within this many pixels along it ...
 _ALONG_SHARE = 0.7  # ... with a return within this share of the step of its range (3 sigma of two returns)
 _MIN_BEHIND = 2  # farther returns needed on each side (one may be noise)
+_SLANT = 1  # rope_like: the rope may go on this many pixels aside of the along direction (a slanted rope)
 
 
 def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarray:
@@ -78,10 +79,32 @@ def _crop_ranges(
 def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: PerceptionConfig) -> np.ndarray:
     """(N,) bool: which of the ROI's returns are thin foreground returns, judged against every return of
     ``scan`` around them. ``ring_rad``, ``column_rad``: the beam spacing [rad] (0: unknown, nothing is thin)."""
-    points, rows, cols, shape = roi.points, roi.rows, roi.cols, roi.shape
+    return rope_masks(scan, roi, ring_rad, column_rad, config)[0]
+
+
+def rope_masks(
+    scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: PerceptionConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(thin, rope_like, gate_free)``, (N,) bool each over the ROI's returns: :func:`thin_mask`'s returns;
+    those with the rope's continuation also looked for one pixel aside (``_SLANT``) along the
+    perpendicular; and those again with the field of view's upper and lower edge taken as open (a rope
+    crossing it has no return beyond).
+
+    A rope crossing the image at a shallow slant is a staircase on the grid: each ring holds a run of
+    it, and the run's last return has its continuation on the next ring, one pixel aside, where the
+    straight test does not look (at 36 deg tilted views whole stretches of an eye on the neck failed it and
+    were counted in the free ring around the head). An eye's far side cut by the field of view's edge
+    has no ring beyond it to show the background (a 40 mm eye on the neck, scan 50: 46 returns on the top
+    four rings counted in that ring, the bollard refused). Each is a superset of the one before. The
+    detector removes only ``thin`` from its search (what it registers on a free bollard is unchanged),
+    gives the occupant step ``rope_like``, and does not count ``gate_free`` returns in the space a bollard
+    leaves free (:func:`perception.detect._evaluate`): at the edge, clutter on the quay's level passes the
+    open test too (two free scans' 30-40 thin returns became 300), so it only keeps rope from refusing a
+    bollard, never makes an occupant."""
+    points, rows, cols = roi.points, roi.rows, roi.cols
     n = len(points)
     if n == 0 or ring_rad <= 0.0 or column_rad <= 0.0:
-        return np.zeros(n, bool)
+        return np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
     rng = crop_ranges(scan, roi, config.sensor.pixel_shift)
     r_pts = np.linalg.norm(points, axis=1)
     rng[rows, cols] = r_pts
@@ -91,11 +114,22 @@ def thin_mask(scan: Scan, roi: Roi, ring_rad: float, column_rad: float, config: 
     k_ring = max(1, int(np.ceil(reach_m / (r_med * ring_rad))))
     k_col = max(1, int(np.ceil(reach_m / (r_med * column_rad))))
     along_tol = _ALONG_SHARE * config_o.thin_step_m
-    is_thin = _thin_returns(rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS)
-    thin = np.zeros(shape, bool)
+    tests = _thin_returns(
+        rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS, _SLANT
+    )
+    thin = _long_parts(tests[:, 0], roi, config)
+    rope_like = thin | _long_parts(tests[:, 1], roi, config)
+    gate_free = rope_like | _long_parts(tests[:, 2], roi, config)
+    return thin, rope_like, gate_free
+
+
+def _long_parts(is_thin: np.ndarray, roi: Roi, config: PerceptionConfig) -> np.ndarray:
+    """(N,) ``is_thin`` kept where its grid-connected part is long (``min_thin_points`` returns over
+    ``min_thin_extent_m``): a rope is long, a noisy return or the narrow tip of a head's silhouette is not."""
+    points, rows, cols, n = roi.points, roi.rows, roi.cols, len(roi.points)
+    config_o = config.occupants
+    thin = np.zeros(roi.shape, bool)
     thin[rows[is_thin], cols[is_thin]] = True
-    # A rope is long: keep grid-connected thin parts of some size (not a noisy return, nor the narrow tip
-    # of a head's silhouette).
     labels, n_parts = label8(thin)
     if n_parts == 0:
         return np.zeros(n, bool)
@@ -142,11 +176,15 @@ def _thin_returns(
     along_tol_m: float,
     min_behind: int,
     along_steps: int,
+    slant: int,
 ) -> np.ndarray:  # pragma: no cover - compiled
-    """(N,) the thin test of the module at each pixel ``(rows[i], cols[i])`` of the range image ``rng`` [m]
-    (-inf: no return; outside the image: nothing)."""
+    """(N, 3) the thin test of the module at each pixel ``(rows[i], cols[i])`` of the range image ``rng`` [m]
+    (-inf: no return; outside the image: nothing), three ways: column 0 the strict test; column 1 with
+    the structure's continuation also looked for up to ``slant`` pixels aside of the along direction;
+    column 2 as column 1 with beyond the first and the last ring (the field of view's edge) counted as
+    behind the return (the beams there saw nothing). Each column implies the next."""
     h, w = rng.shape
-    out = np.zeros(len(rows), np.bool_)
+    out = np.zeros((len(rows), 3), np.bool_)
     for i in range(len(rows)):
         r0, c0 = rows[i], cols[i]
         v = rng[r0, c0]
@@ -154,50 +192,53 @@ def _thin_returns(
         for d in range(4):
             dr, dc, er, ec = _DIRS[d, 0], _DIRS[d, 1], _DIRS[d, 2], _DIRS[d, 3]
             k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
-            if not (
-                _farther(rng, r0, c0, dr, dc, k, limit, min_behind)
-                and _farther(rng, r0, c0, -dr, -dc, k, limit, min_behind)
-            ):
+            plus = 0
+            minus = 0
+            plus_open = 0
+            minus_open = 0
+            for j in range(1, k + 1):
+                r, c = r0 + j * dr, c0 + j * dc
+                if 0 <= c < w:
+                    if 0 <= r < h:
+                        if rng[r, c] > limit:
+                            plus += 1
+                            plus_open += 1
+                    else:
+                        plus_open += 1
+                r, c = r0 - j * dr, c0 - j * dc
+                if 0 <= c < w:
+                    if 0 <= r < h:
+                        if rng[r, c] > limit:
+                            minus += 1
+                            minus_open += 1
+                    else:
+                        minus_open += 1
+            across = plus >= min_behind and minus >= min_behind
+            across_open = plus_open >= min_behind and minus_open >= min_behind
+            if not across_open:
                 continue
-            if _continues(rng, r0, c0, er, ec, along_steps, v, along_tol_m) and _continues(
-                rng, r0, c0, -er, -ec, along_steps, v, along_tol_m
-            ):
-                out[i] = True
+            on_plus = False
+            on_minus = False
+            on_plus_aside = False
+            on_minus_aside = False
+            for j in range(1, along_steps + 1):
+                for o in range(-slant, slant + 1):  # ``slant`` pixels aside too (across the direction)
+                    r, c = r0 + j * er + o * dr, c0 + j * ec + o * dc
+                    if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
+                        on_plus_aside = True
+                        on_plus = on_plus or o == 0
+                    r, c = r0 - j * er + o * dr, c0 - j * ec + o * dc
+                    if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
+                        on_minus_aside = True
+                        on_minus = on_minus or o == 0
+            if across and on_plus and on_minus:
+                out[i, 0] = True
+            if on_plus_aside and on_minus_aside:
+                out[i, 1] = out[i, 1] or across
+                out[i, 2] = True
+            if out[i, 0] and out[i, 1] and out[i, 2]:
                 break
     return out
-
-
-@kernel(inline="always")
-def _farther(
-    rng: np.ndarray, r0: int, c0: int, dr: int, dc: int, k: int, limit: float, need: int
-) -> bool:  # pragma: no cover - compiled
-    """Whether at least ``need`` of the ``k`` pixels from ``(r0, c0)`` along ``(dr, dc)`` hold a return
-    farther than ``limit`` [m] (stops as soon as it knows)."""
-    h, w = rng.shape
-    found = 0
-    for j in range(1, k + 1):
-        if found + (k - j + 1) < need:
-            return False
-        r, c = r0 + j * dr, c0 + j * dc
-        if 0 <= r < h and 0 <= c < w and rng[r, c] > limit:
-            found += 1
-            if found >= need:
-                return True
-    return found >= need
-
-
-@kernel(inline="always")
-def _continues(
-    rng: np.ndarray, r0: int, c0: int, er: int, ec: int, steps: int, v: float, tol_m: float
-) -> bool:  # pragma: no cover - compiled
-    """Whether one of the ``steps`` pixels from ``(r0, c0)`` along ``(er, ec)`` holds a return within
-    ``tol_m`` [m] of range ``v``."""
-    h, w = rng.shape
-    for j in range(1, steps + 1):
-        r, c = r0 + j * er, c0 + j * ec
-        if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= tol_m:
-            return True
-    return False
 
 
 def warm_up() -> None:
@@ -205,5 +246,5 @@ def warm_up() -> None:
     flat = np.zeros(4, np.float32)
     rng = _crop_ranges(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), 0, 2)
     rows = np.zeros(1, np.int64)
-    _thin_returns(rng, rows, rows, 1, 1, 0.05, 0.035, _MIN_BEHIND, _ALONG_STEPS)
+    _thin_returns(rng, rows, rows, 1, 1, 0.05, 0.035, _MIN_BEHIND, _ALONG_STEPS, _SLANT)
     _part_sizes(rows, np.zeros((1, 3)), 1)
