@@ -29,9 +29,13 @@ echo "setup: installing the project into $VENV"
 # (pip warns about every missing local index folder of this machine's pip.conf: keep only real messages)
 "$VENV/bin/pip" install -q -e ".[dev]" 2> >(grep -v "^WARNING: Location '.*' is ignored" >&2)
 
-# numba compiles the perception kernels on their first use (30-60 s here) into ~/.cache/mooring/numba, and
-# the first plan fills the artefact cache: one plan of a bundled scan now, so the first plan after the
-# set-up starts in about two seconds (docs/performance.md, "The one-shot set-up").
-echo "setup: compiling the perception kernels and filling the artefact cache (one plan of a bundled scan)"
+# The perception kernels compiled ahead of time into ~/.cache/mooring/aot (numba compiles them once, then
+# numba.pycc exports them: 1-3 min here), so a one-shot run loads them in milliseconds and never imports
+# numba; without it (a failed build) numba compiles them on first use. Then one plan of a bundled scan fills
+# the artefact cache (docs/performance.md, "Kernels compiled ahead of time", "The one-shot set-up").
+echo "setup: compiling the perception kernels ahead of time"
+"$VENV/bin/python" -m perception.aot \
+  || echo "setup: warning: the kernels were not compiled ahead of time; numba compiles them on first use" >&2
+echo "setup: filling the artefact cache (one plan of a bundled scan)"
 "$VENV/bin/python" -m mooring.plan data/scans/point_cloud_54.pcd -q \
-  || echo "setup: warning: the warm-up plan failed; the first plan will compile the kernels itself" >&2
+  || echo "setup: warning: the warm-up plan failed; the first plan will fill the cache itself" >&2
