@@ -88,18 +88,13 @@ def test_a_module_that_cannot_be_loaded_is_removed_and_numba_used(aot_home: Path
 
 @pytest.mark.xdist_group("aot")
 def test_the_one_shot_plan_with_the_module_imports_neither_numba_nor_scipy(aot_home: Path, tmp_path: Path) -> None:
-    code = (
-        "import json, runpy, sys\n"
-        "sys.argv = ['mooring.plan', sys.argv[1], '--json', sys.argv[2], '-q']\n"
-        "try:\n"
-        "    runpy.run_module('mooring.plan', run_name='__main__')\n"
-        "except SystemExit as e:\n"
-        "    code = e.code\n"
-        "print(json.dumps({'code': code, 'numba': 'numba' in sys.modules, 'scipy': 'scipy' in sys.modules}))\n"
-    )
-    env = _env(aot_home)
-    result = _run(code, env, str(SCANS[1]), str(tmp_path / "plan.json"))
-    assert result == {"code": 0, "numba": False, "scipy": False}
+    cmd = [sys.executable, "-X", "importtime", "-m", "mooring.plan", str(SCANS[1]), "--json", str(tmp_path / "p.json")]
+    proc = subprocess.run(cmd, cwd=REPO, env=_env(aot_home), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    imported = {line.rsplit("|", 1)[-1].strip() for line in proc.stderr.splitlines() if line.startswith("import time:")}
+    assert "pinocchio" in imported  # the import log is whole
+    assert not {m for m in imported if m.split(".")[0] in ("numba", "scipy", "llvmlite")}
+    assert json.loads((tmp_path / "p.json").read_text())["timing_ms"]["setup"] > 0
 
 
 def test_the_module_is_named_by_its_source(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -132,10 +127,10 @@ GUARDS = (
     "img = 3.0 + rng.normal(0.0, 0.01, (24, 60))\n"
     "img[:, 20:23] -= 0.5\n"
     "rows, cols = np.nonzero(np.isfinite(img))  # views of one (N, 2) array: not contiguous\n"
-    "a = thin._thin_returns(img, rows, cols, 4, 5, 0.05, 0.035, 2, 2)\n"
-    "b = thin._thin_returns(img.astype(np.float32), rows.copy(), cols.astype(np.int32), 4.0, 5, 0.05, 0.035, 2, 2)\n"
+    "a = thin._thin_returns(img, rows, cols, 4, 5, 0.05, 0.035, 2, 2, 1)[:, 0]\n"
+    "b = thin._thin_returns(img.astype(np.float32), rows.copy(), cols.astype(np.int32), 4.0, 5, 0.05, 0.035, 2, 2, 1)[:, 0]\n"
     "try:\n"
-    "    thin._thin_returns(img.ravel(), rows, cols, 4, 5, 0.05, 0.035, 2, 2)\n"
+    "    thin._thin_returns(img.ravel(), rows, cols, 4, 5, 0.05, 0.035, 2, 2, 1)\n"
     "    wrong = 'accepted'\n"
     "except Exception as exc:  # numba: a TypingError; ahead of time: the guard's TypeError\n"
     "    wrong = str(exc)\n"

@@ -89,26 +89,49 @@ def test_ransac_counts_are_numpys() -> None:
     assert np.all(np.abs(got - expected) <= edge) and expected.min() > 0
 
 
+def _at(img: np.ndarray, r: int, c: int) -> float:
+    h, w = img.shape
+    return img[r, c] if 0 <= r < h and 0 <= c < w else -np.inf
+
+
+def _across(img: np.ndarray, r0: int, c0: int, d: tuple[int, int], k: int, limit: float, open_edge: bool) -> bool:
+    """Two or more returns beyond ``limit`` within ``k`` pixels along ``d`` (an open edge counting as one)."""
+    h, w = img.shape
+    hits = 0
+    for j in range(1, k + 1):
+        r, c = r0 + j * d[0], c0 + j * d[1]
+        hits += _at(img, r, c) > limit or (open_edge and 0 <= c < w and not 0 <= r < h)
+    return hits >= 2
+
+
+def _goes_on(img: np.ndarray, r0: int, c0: int, e: tuple[int, int], d: tuple[int, int], aside: int, tol: float) -> bool:
+    """A return within ``tol`` of the pixel's range one or two pixels along ``e``, up to ``aside`` along ``d``."""
+    v = img[r0, c0]
+    return any(
+        abs(_at(img, r0 + j * e[0] + o * d[0], c0 + j * e[1] + o * d[1]) - v) <= tol
+        for j in (1, 2)
+        for o in range(-aside, aside + 1)
+    )
+
+
 def _thin_reference(
-    rng_img: np.ndarray, rows: np.ndarray, cols: np.ndarray, k_ring: int, k_col: int, step: float, tol: float
+    img: np.ndarray, rows: np.ndarray, cols: np.ndarray, k_ring: int, k_col: int, step: float, tol: float
 ) -> np.ndarray:
-    h, w = rng_img.shape
-
-    def at(r: int, c: int) -> float:
-        return rng_img[r, c] if 0 <= r < h and 0 <= c < w else -np.inf
-
-    out = np.zeros(len(rows), bool)
+    """(N, 3): the strict test, with the continuation one pixel aside, and that with the image's first and
+    last ring open (perception.thin's definitions), pixel by pixel."""
+    out = np.zeros((len(rows), 3), bool)
     for i, (r0, c0) in enumerate(zip(rows, cols)):
-        v = rng_img[r0, c0]
+        limit = img[r0, c0] + step
         for dr, dc, er, ec in thin._DIRS:
             k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
-            plus = sum(at(r0 + j * dr, c0 + j * dc) > v + step for j in range(1, k + 1))
-            minus = sum(at(r0 - j * dr, c0 - j * dc) > v + step for j in range(1, k + 1))
-            on_plus = any(abs(at(r0 + j * er, c0 + j * ec) - v) <= tol for j in (1, 2))
-            on_minus = any(abs(at(r0 - j * er, c0 - j * ec) - v) <= tol for j in (1, 2))
-            if plus >= 2 and minus >= 2 and on_plus and on_minus:
-                out[i] = True
-                break
+            d, back, e, e_back = (dr, dc), (-dr, -dc), (er, ec), (-er, -ec)
+            strict = _across(img, r0, c0, d, k, limit, False) and _across(img, r0, c0, back, k, limit, False)
+            edge_open = _across(img, r0, c0, d, k, limit, True) and _across(img, r0, c0, back, k, limit, True)
+            straight = _goes_on(img, r0, c0, e, d, 0, tol) and _goes_on(img, r0, c0, e_back, d, 0, tol)
+            slanted = _goes_on(img, r0, c0, e, d, 1, tol) and _goes_on(img, r0, c0, e_back, d, 1, tol)
+            out[i, 0] |= strict and straight
+            out[i, 1] |= strict and slanted
+            out[i, 2] |= edge_open and slanted
     return out
 
 
@@ -120,11 +143,15 @@ def test_thin_returns_are_the_definitions(seed: int) -> None:
     img[rng.random((h, w)) < 0.05] = -np.inf
     img[:, 20:23] -= 0.5  # a vertical rope, three pixels wide, in front
     img[10:12, :] -= 0.4  # a horizontal one
+    for r in range(h):  # a slanted one: a staircase on the grid
+        img[r, 40 + r // 3 : 42 + r // 3] -= 0.6
     img[rng.random((h, w)) < 0.03] += 1.0  # far speckle
     rows, cols = np.nonzero(np.isfinite(img))
-    got = thin._thin_returns(img, rows, cols, 4, 5, 0.05, 0.035, 2, 2)
+    got = thin._thin_returns(img, rows, cols, 4, 5, 0.05, 0.035, 2, 2, 1)
     expected = _thin_reference(img, rows, cols, 4, 5, 0.05, 0.035)
-    assert expected.sum() > 20 and np.array_equal(got, expected)
+    assert expected[:, 0].sum() > 20 and (expected[:, 1] & ~expected[:, 0]).any()
+    assert (expected[:, 2] & ~expected[:, 1]).any()
+    np.testing.assert_array_equal(got, expected)
 
 
 def _view_reference(

@@ -94,8 +94,7 @@ def test_eye_space_is_under_the_head_off_the_model(bp) -> None:
     neck = surface[(surface[:, 1] > 0.08) & (surface[:, 1] < m.head_underside_m - 0.02) & (r > 0.03)]
     out = neck * np.array([1.0, 0.0, 1.0]) / np.hypot(neck[:, 0], neck[:, 2])[:, None]  # away from the axis
     off = neck + 0.06 * out
-    d_off, _ = om.tree.query(off)
-    groove = off[d_off > 2 * config.occupants.model_distance_m]  # clear of the model: where rope lies
+    groove = off[~om.near_surface(off, 2 * config.occupants.model_distance_m)]  # clear of the model: where rope lies
     assert len(groove) > 20
     assert mask(groove).all()  # rope in the groove under the head: left out
     assert not mask(neck).any()  # the post's own surface: kept
@@ -168,8 +167,7 @@ def test_returns_beside_the_head_above_its_underside_are_not_rope(bp) -> None:
     beside = np.array([[r, m.head_underside_m + 0.04, 0.0], [0.0, m.head_underside_m + 0.05, -r]])
     below = np.array([[r, m.head_underside_m - 0.03, 0.0], [0.0, m.head_underside_m - 0.03, -r]])
     far_out = np.array([[0.45, m.head_underside_m + 0.04, 0.0]])  # a tilted eye's far side: rope
-    d, _ = bp.occupant_model.tree.query(np.vstack([beside, below]))
-    assert (d > config.occupants.model_distance_m).all()
+    assert not bp.occupant_model.near_surface(np.vstack([beside, below]), config.occupants.model_distance_m).any()
     kept = rope_returns(np.vstack([beside, below, far_out]), np.eye(4), bp.occupant_model, config)
     np.testing.assert_array_equal(kept, np.vstack([below, far_out]))
 
