@@ -192,27 +192,10 @@ def _thin_returns(
         for d in range(4):
             dr, dc, er, ec = _DIRS[d, 0], _DIRS[d, 1], _DIRS[d, 2], _DIRS[d, 3]
             k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
-            plus = 0
-            minus = 0
-            plus_open = 0
-            minus_open = 0
-            for j in range(1, k + 1):
-                r, c = r0 + j * dr, c0 + j * dc
-                if 0 <= c < w:
-                    if 0 <= r < h:
-                        if rng[r, c] > limit:
-                            plus += 1
-                            plus_open += 1
-                    else:
-                        plus_open += 1
-                r, c = r0 - j * dr, c0 - j * dc
-                if 0 <= c < w:
-                    if 0 <= r < h:
-                        if rng[r, c] > limit:
-                            minus += 1
-                            minus_open += 1
-                    else:
-                        minus_open += 1
+            plus, plus_open = _behind(rng, r0, c0, dr, dc, k, limit, min_behind)
+            if plus_open < min_behind:
+                continue
+            minus, minus_open = _behind(rng, r0, c0, -dr, -dc, k, limit, min_behind)
             across = plus >= min_behind and minus >= min_behind
             across_open = plus_open >= min_behind and minus_open >= min_behind
             if not across_open:
@@ -239,6 +222,33 @@ def _thin_returns(
             if out[i, 0] and out[i, 1] and out[i, 2]:
                 break
     return out
+
+
+@kernel(inline="always")
+def _behind(
+    rng: np.ndarray, r0: int, c0: int, dr: int, dc: int, k: int, limit: float, need: int
+) -> tuple[int, int]:  # pragma: no cover - compiled
+    """``(returns, returns or open)`` among the ``k`` pixels from ``(r0, c0)`` along ``(dr, dc)``: returns
+    farther than ``limit`` [m], and those plus the pixels beyond the first or last ring (the field of view's
+    edge, in a column of the image). Stops as soon as the test against ``need`` is decided: both counts
+    are then exact where it matters (at least ``need``, or below it)."""
+    h, w = rng.shape
+    found = 0
+    found_open = 0
+    for j in range(1, k + 1):
+        if found >= need or found_open + (k - j + 1) < need:
+            break
+        r, c = r0 + j * dr, c0 + j * dc
+        if 0 <= c < w:
+            if 0 <= r < h:
+                if rng[r, c] > limit:
+                    found += 1
+                    found_open += 1
+            else:
+                found_open += 1
+    if found >= need:
+        found_open = max(found_open, found)
+    return found, found_open
 
 
 def warm_up() -> None:
