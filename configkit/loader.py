@@ -98,12 +98,30 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+def _checked_already(value: Any, hint: Any) -> bool:
+    """Whether ``value`` is a frozen :class:`Checked` instance of the config class ``hint``: it was checked
+    whole when it was made and cannot have changed since, so a config replaced on a per-frame path (the ROI's
+    expected depth) re-checks only what was replaced, not every nested table."""
+    return (
+        isinstance(hint, type)
+        and isinstance(value, hint)
+        and isinstance(value, Checked)
+        and bool(getattr(getattr(type(value), "__dataclass_params__", None), "frozen", False))
+    )
+
+
 def _build(cls: type, data: Any, key: str) -> Any:
     if isinstance(data, cls):  # an instance built in code: check its values, keep it as it is
         hints = _hints(cls)
         for f in dataclasses.fields(cls):
+            value, hint = getattr(data, f.name), hints[f.name]
+            if _checked_already(value, hint):
+                continue
             dotted_name = f"{key}.{f.name}" if key else f.name
-            _convert(getattr(data, f.name), hints[f.name], spec_of(f), dotted_name)
+            if dataclasses.is_dataclass(hint) and isinstance(hint, type) and not isinstance(value, hint):
+                # a table (a mapping) is how a file gives it; in code it would stay a mapping in the config
+                raise ConfigError(dotted_name, value, f"must be a {hint.__name__}")
+            _convert(value, hint, spec_of(f), dotted_name)
         return data
     if isinstance(data, Mapping):
         values = dict(data)

@@ -203,3 +203,20 @@ def test_perception_reads_its_section_or_a_file_of_its_own_tables(tmp_path: Path
     own.write_text("[roi]\nexpected_depth_m = 1.3\n[app]\nrobot = 'x'\n")  # not a site file: app is unknown here
     with pytest.raises(ConfigError, match=r"app is not a known key"):
         PerceptionConfig.from_toml(own)
+
+
+def test_a_replaced_config_checks_what_was_replaced_and_trusts_its_frozen_tables() -> None:
+    import dataclasses
+
+    from configkit import ConfigError
+    from perception.config import PerceptionConfig
+
+    cfg = PerceptionConfig()
+    with pytest.raises(ConfigError):
+        dataclasses.replace(cfg.roi, expected_depth_m=-1.0)  # the replaced value is checked
+    with pytest.raises(ConfigError):
+        dataclasses.replace(cfg, roi={"expected_depth_m": 1.4})  # a table of another kind is not trusted
+    with pytest.raises(ConfigError):
+        dataclasses.replace(cfg, roi=cfg.icp)  # nor a checked table of another class
+    moved = dataclasses.replace(cfg, roi=dataclasses.replace(cfg.roi, expected_depth_m=1.2))
+    assert moved.roi.expected_depth_m == 1.2 and moved.icp is cfg.icp
