@@ -390,30 +390,29 @@ def test_ctrl_c_is_exit_130_and_writes_nothing(
 
 
 def test_sigint_during_a_run_is_not_success() -> None:
-    import os
     import signal
-    import time
 
-    # a first run compiles numba's kernels into the cache: a Ctrl-C that lands inside that compilation is
-    # llvmlite's callback's to handle (it can swallow it or crash), not this command's; the run measured is
-    # a normal one (docs/limits.md)
-    subprocess.run([sys.executable, "-m", "mooring.plan", str(SCAN), "-q"], cwd=ROOT, capture_output=True, timeout=300)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "mooring.plan", str(SCAN), "-q"], cwd=ROOT, stderr=subprocess.PIPE, text=True
+    # The run is held inside its work (the pipeline's run waits 30 s first) and interrupted there: a plan
+    # now takes well under a second, so a signal timed by the clock would often come after the end. The
+    # child says on stderr when it is in; the signal comes then.
+    code = (
+        "import sys, time\n"
+        "from mooring.pipeline import MooringPipeline\n"
+        "from mooring.plan import cli\n"
+        "original = MooringPipeline.run\n"
+        "def held(self, *args, **kwargs):\n"
+        "    print('in the run', file=sys.stderr, flush=True)\n"
+        "    time.sleep(30.0)\n"
+        "    return original(self, *args, **kwargs)\n"
+        "MooringPipeline.run = held\n"
+        "sys.argv = ['mooring.plan', sys.argv[1], '-q']\n"
+        "cli()\n"
     )
-    # past the imports (0.3 s of CPU) and into reading, setting up or planning (1.7 s of CPU in all):
-    # judged by the child's CPU time, which a loaded machine does not stretch as it does wall time
-    ticks = os.sysconf("SC_CLK_TCK")
-    deadline = time.monotonic() + 60.0
-    while proc.poll() is None and time.monotonic() < deadline:
-        fields = Path(f"/proc/{proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
-        if (int(fields[11]) + int(fields[12])) / ticks >= 0.8:
-            break
-        time.sleep(0.02)
+    proc = subprocess.Popen([sys.executable, "-c", code, str(SCAN)], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None
+    assert proc.stderr.readline().strip() == "in the run"
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:
-        pytest.skip("the run finished before the signal arrived")
+    _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
 
 
