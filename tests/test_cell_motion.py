@@ -107,9 +107,9 @@ def test_blind_tracker_aborts(setting) -> None:
     assert op.result.outcome == "aborted" and "no accepted measurement" in op.result.reason
 
 
-def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> None:
-    """The bollard is lost half-way down: the covariance grows, the gate closes, the eye goes back up the
-    axis to hover, holds, and after max_hold_s the attempt is aborted: never a release."""
+def _lost_in_the_descent(setting, lost_below_m: float, growth_mps: float) -> tuple[OnlinePlacement, list, float]:
+    """An attempt whose bollard is lost once the descending eye is ``lost_below_m`` above the head top:
+    the covariance then grows (``growth_mps`` of 1 sigma) and the gate closes (0.2 s later at 0.2 m/s)."""
     _, cell, _, _ = setting
     ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=2))
     base = known(ship, cell.p_base_head_top, 0.003)
@@ -119,20 +119,45 @@ def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> 
         p = base(t)
         if state["t_lost"] is None:
             return p
-        grown = 0.003 + 0.2 * (t - state["t_lost"])  # 20 cm/s growth of 1 sigma while blind
+        grown = 0.003 + growth_mps * (t - state["t_lost"])  # the growth of 1 sigma while blind
         return Prediction(t, p.p_top_base, p.v_base, p.up_base, grown**2 * np.eye(3), p.age_s)
 
     robot, _, planning, bollard = setting
     op = OnlinePlacement(robot, cell, bollard, planning, LoopConfig(max_hold_s=0.5), robot.q_observe)
     samples = []
     while op.phase != "done" and op.t_s < 25.0:
-        if op.phase == "descend" and samples and samples[-1].h_m < 0.02 and state["t_lost"] is None:
+        if op.phase == "descend" and samples and samples[-1].h_m < lost_below_m and state["t_lost"] is None:
             state["t_lost"] = op.t_s
         samples.append(op.step(predict(op.t_s + op.dt)))
+    assert state["t_lost"] is not None
+    return op, samples, state["t_lost"]
+
+
+def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> None:
+    """The bollard is lost as the descent starts: the covariance grows fast, the gate closes while the eye
+    can still stop above the head top, it goes back up the axis to hover, holds, and after max_hold_s the
+    attempt is aborted: never a release, and never below the head top on the way back."""
+    op, samples, t_lost = _lost_in_the_descent(setting, 0.098, 0.5)
     assert op.result.outcome == "aborted" and op.result.release_index is None
-    h_after = [s.h_m for s in samples if s.t_s > state["t_lost"] and np.isfinite(s.h_m)]
+    h_after = [s.h_m for s in samples if s.t_s > t_lost and np.isfinite(s.h_m)]
+    assert min(h_after) > 0.0  # it never went below the head top
     assert max(h_after) > 0.09  # back up above the head before giving up
     assert any(e.startswith("gate failed in the descent") for _, e in op.result.events)
+
+
+def test_gate_closing_once_committed_goes_on_down_to_the_release(setting) -> None:
+    """The bollard is lost just above the head top: the gate closes once the eye has passed the top
+    (committed), and the eye goes on down and is let go around the neck, never lifted back past the head."""
+    robot, cell, planning, bollard = setting
+    op, samples, t_lost = _lost_in_the_descent(setting, 0.02, 0.2)
+    assert op.result.outcome == "placed" and op.result.release_index is not None
+    events = [e for _, e in op.result.events]
+    assert any(e.startswith("committed below the head top") and "(gate:" in e for e in events)
+    assert not any(e.startswith("gate failed in the descent") for e in events)
+    held = samples[: op.result.release_index]
+    h = np.array([s.h_m for s in held if s.t_s > t_lost])
+    assert np.all(np.diff(h[h < 0.0]) < 1e-3)  # below the top the eye only ever went down (the heave aside)
+    assert held[-1].h_m < -bollard.head_depth_m
 
 
 def test_collision_monitor_agrees_with_planning_on_a_colliding_path(setting) -> None:

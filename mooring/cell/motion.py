@@ -62,6 +62,7 @@ _SPEED_MATCH_MPS = 0.03  # the eye's speed relative to the hover point to count 
 _BRAKE_SAMPLES = 24  # instants of each candidate's braking profile that bound its joint reach
 _NO_BRAKE = 1e6  # the reach [rad] and travel [m] assumed when Ruckig gives no brake (finite: 0 * inf is NaN)
 _LEAVING = ("retreat", "lift", "return")  # phases moving away from the head
+_PURSUIT = ("approach", "hover", "descend", "release", "retreat", "lift")  # phases riding on the moving head
 REST_TOL = 1e-6  # the return is over when every joint is this close [rad] and this slow [rad/s]
 _IK_HOLD_S = 0.2  # how long a target may stay without an IK solution before the loop aborts [s]
 
@@ -184,6 +185,8 @@ class OnlinePlacement:
         self.ik_failed_since: float | None = None
         self.reserve_noted = False  # a short stop reserve while leaving was logged
         self.hold_since: float | None = None
+        self.committed = False  # the descending eye has reached the head top: it goes on down, never back up
+        self.committed_notes: set[str] = set()  # what was overridden by the commitment (each logged once)
         self.settled_since: float | None = None
         self.phase_since = float(t0_s)
         self.s = np.array([planning.clearance_m, 0.0, 0.0])  # eye height above the top, its rate and accel.
@@ -214,6 +217,16 @@ class OnlinePlacement:
         self.inp_s.max_velocity = [loop.descent_v_mps]
         self.inp_s.max_acceleration = [loop.descent_a_mps2]
         self.inp_s.max_jerk = [loop.descent_j_mps3]
+        self.inp_s_stop = InputParameter(1)  # the height profile's brake: where the eye could stop
+        self.inp_s_stop.max_velocity, self.inp_s_stop.max_acceleration = (
+            self.inp_s.max_velocity,
+            self.inp_s.max_acceleration,
+        )
+        self.inp_s_stop.max_jerk = self.inp_s.max_jerk
+        self.inp_s_stop.control_interface = ControlInterface.Velocity
+        self.inp_s_stop.target_velocity, self.inp_s_stop.target_acceleration = [0.0], [0.0]
+        self.otg_s_stop = Ruckig(1)
+        self.s_stop = Trajectory(1)
         # checks
         nominal = PlacementTask(self.p_nominal_top, np.array([0.0, 0.0, 1.0]), bollard, 0.0)
         obstacles = [bollard_obstacle(nominal), quay_obstacle(cell)]
@@ -248,6 +261,8 @@ class OnlinePlacement:
 
     def _set_phase(self, phase: str) -> None:
         self._event(f"{self.phase} -> {phase}")
+        if phase != "descend":
+            self.committed = False
         self.phase = phase
         self.phase_since = self.t_s
         self.settled_since = None
@@ -270,7 +285,21 @@ class OnlinePlacement:
         if self.result.outcome is not None:
             self._event(f"after the outcome: {reason}")
             return
+        if self._committed_override("abort", reason):
+            return
         self._abort(reason)
+
+    def _committed_override(self, kind: str, reason: str) -> bool:
+        """Whether the eye is committed to its descent (it reached the head top going down), so that a
+        gate, a check or an abort that would send it back up past the head lets it go on down to its
+        release around the neck instead: lifting it back through the head's height takes as long as going
+        on, and a head that heaves into a rising eye is what touched it (``hs:2.5``). Logged once per kind."""
+        if not (self.committed and self.phase == "descend"):
+            return False
+        if kind not in self.committed_notes:
+            self.committed_notes.add(kind)
+            self._event(f"committed below the head top: on down to the release rather than back up ({kind}: {reason})")
+        return True
 
     def _abort(self, reason: str) -> None:
         if self.result.outcome is None:
@@ -279,6 +308,17 @@ class OnlinePlacement:
             self.q_home = self._park()
         low = self.phase in ("descend", "release", "retreat") or self.s[0] < self.planning.clearance_m - 0.01
         self._set_phase("lift" if low else "return")
+
+    def _s_lowest(self) -> float:
+        """The lowest height above the head top [m] the eye's height profile reaches if it brakes now
+        (jerk-limited, the descent's limits): below the top, going back up means first going further down."""
+        self.inp_s_stop.current_position = [float(self.s[0])]
+        self.inp_s_stop.current_velocity = [float(self.s[1])]
+        self.inp_s_stop.current_acceleration = [float(self.s[2])]
+        if self.otg_s_stop.calculate(self.inp_s_stop, self.s_stop) not in (Result.Working, Result.Finished):
+            return -np.inf  # no brake: as if it could not stop above anything
+        # the brake's end (Ruckig's position_extrema reports 0.0 for velocity-interface profiles, see _brake)
+        return float(min(self.s[0], self.s_stop.at_time(float(self.s_stop.duration))[0][0]))
 
     def _s_step(self, s_goal: float) -> None:
         self.inp_s.current_position = [float(self.s[0])]
@@ -321,18 +361,44 @@ class OnlinePlacement:
         qdd_t = np.linalg.lstsq(J, np.concatenate([a - bias[:3], -bias[3:]]), rcond=None)[0]
         return q_t, qd_t, np.clip(qdd_t, -0.5 * lim.a_max, 0.5 * lim.a_max)
 
+    def _pursue(
+        self, q_t: np.ndarray, qd_t: np.ndarray, qdd_t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pursuit's next sample towards the moving target ``q_t`` [rad], ``qd_t`` [rad/s], ``qdd_t``
+        [rad/s^2]: Ruckig's velocity interface to the target's velocity plus ``pursuit_gain_per_s`` times
+        the joint error (that term at most ``pursuit_catch_up`` of the speed limit, so that a far target is
+        approached at a speed the arm can still stop from near the head; the sum at most 0.9 of it), with
+        the target's acceleration fed forward.
+
+        Not Ruckig's position interface to the target's state: that plans to arrive at the target as if it
+        stood still, so it arrives where the target was, the target's speed times its 0.3-1.3 s time to
+        arrive behind it (4-9 cm in a HS 2.5 m sea); the velocity servo has no steady error on a target
+        moving at constant speed and closes an error with the gain's time constant. Velocity,
+        acceleration and jerk stay within their limits by construction (Ruckig), the joint range is the
+        limit checks' business as for every sample."""
+        q = self.state[0]
+        v_lim = self.robot.limits.v_max
+        v_max = 0.9 * v_lim
+        catch_up = self.loop.pursuit_catch_up * v_lim
+        v_goal = qd_t + np.clip(self.loop.pursuit_gain_per_s * (q_t - q), -catch_up, catch_up)
+        saturated = np.abs(v_goal) > v_max
+        a_goal = np.where(saturated, 0.0, qdd_t)
+        return self._ruckig(None, np.clip(v_goal, -v_max, v_max), a_goal)
+
     def _ruckig(
         self, q_t: np.ndarray | None, qd_t: np.ndarray | None, qdd_t: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ruckig's next sample from the commanded state: to the state ``q_t``, ``qd_t``, ``qdd_t``; with
+        ``q_t`` None, to the velocity ``qd_t`` (None: zero, a brake) and acceleration ``qdd_t``."""
         q, qd, qdd = self.state
         self.inp.current_position, self.inp.current_velocity, self.inp.current_acceleration = (
             q.tolist(),
             qd.tolist(),
             qdd.tolist(),
         )
-        if q_t is None:  # brake to a standstill wherever that is
+        if q_t is None:  # to a velocity (zero: brake to a standstill wherever that is)
             self.inp.control_interface = ControlInterface.Velocity
-            self.inp.target_velocity = [0.0] * self.robot.nq
+            self.inp.target_velocity = [0.0] * self.robot.nq if qd_t is None else qd_t.tolist()
         else:
             assert qd_t is not None
             self.inp.control_interface = ControlInterface.Position
@@ -465,9 +531,14 @@ class OnlinePlacement:
         self, pred: Prediction, eye: np.ndarray, h: float, offset: float, sigma: float, ok: bool
     ) -> None:
         loop, planning = self.loop, self.planning
+        if self.phase == "descend" and not self.committed:
+            # committed once a brake of the descent could no longer stop the eye above the commit height
+            self.committed = h + (self._s_lowest() - self.s[0]) <= loop.commit_height_m
         if pred.age_s > loop.max_blind_s and self.phase in ("approach", "hover", "descend"):
-            self._abort(f"no accepted measurement of the bollard for {pred.age_s:.2f} s")
-            return
+            reason = f"no accepted measurement of the bollard for {pred.age_s:.2f} s"
+            if not self._committed_override("blind", reason):
+                self._abort(reason)
+                return
         if self.phase == "wait":
             self._set_phase("approach")
         elif self.phase == "approach":
@@ -507,7 +578,9 @@ class OnlinePlacement:
                     self._event("gate failed below the head: released around the neck rather than lifted past it")
                 self._set_phase("release")
                 self.result.release_index = self.index + 1
-            elif not ok:
+            elif self.committed and at_bottom and not around:
+                self._hold("at the release depth the eye is not around the axis with the padding to spare")
+            elif not ok and not self._committed_override("gate", "the clearance gate closed"):
                 self._event("gate failed in the descent: back up to hover")
                 self._set_phase("hover")
         elif self.phase == "release":
@@ -557,7 +630,10 @@ class OnlinePlacement:
         elif self.phase == "done":
             target = (self.state[0], zero, zero)
         c1 = time.perf_counter()
-        new = self._ruckig(*(target if target is not None else (None, None, None)))
+        if target is not None and self.phase in _PURSUIT and pred is not None:
+            new = self._pursue(*target)
+        else:
+            new = self._ruckig(*(target if target is not None else (None, None, None)))
         c2 = time.perf_counter()
         new = self._checked(new, pred, t_next)
         self.stage_s["ruckig"], self.stage_s["checks"] = c2 - c1, time.perf_counter() - c2
@@ -597,10 +673,13 @@ class OnlinePlacement:
             if self.phase not in ("stop", "done"):
                 self.collisions.check_stop(self._brake(new, pred), t_s)
         except InsufficientMargin as exc:
-            self._abort(str(exc))  # lift out along the axis; the sample itself is kinematically fine
+            if not self._committed_override("clearance", str(exc)):
+                self._abort(str(exc))  # lift out along the axis; the sample itself is kinematically fine
         except StopReserveExceeded as exc:
             if pred is None:  # before a track the cell stands still: brake now (from a verified state)
                 new = self._stop(exc, t_s)
+            elif self._committed_override("stop reserve", str(exc)):
+                pass
             elif self.result.outcome is None and self.phase not in _LEAVING:  # a stop is the hazard: leave
                 self._abort(f"no safe stop near the moving head: {exc}")
             elif not self.reserve_noted:  # leaving already: leaving on is safer than stopping in the head's way
