@@ -69,7 +69,9 @@ class SampleFeed(Protocol):
     ``nq`` joints, the period ``dt_s`` [s] between samples (must equal the controller's cycle), the
     position the arm must stand at when the stream starts ``start_deg`` (nq,) [deg], and ``samples_total``
     (None when unknown up front, as for a closed loop computing each sample when asked). ``next`` gets the
-    newest joint feedback [deg] and returns the next ``(q_deg, qd_deg_s)`` (nq,) [deg], [deg/s], or None
+    newest joint feedback [deg] and the controller's time stamp of it ``t_s`` [s] (its ``header.tm``
+    since its first message: the controller's clock, which also counts cycles that were not answered),
+    and returns the next ``(q_deg, qd_deg_s)`` (nq,) [deg], [deg/s], or None
     when the motion is over (the streamer then holds the last point until the arm has settled).
     """
 
@@ -85,7 +87,7 @@ class SampleFeed(Protocol):
     @property
     def samples_total(self) -> int | None: ...
 
-    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None: ...
+    def next(self, feedback_deg: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray] | None: ...
 
 
 class SetpointsFeed:
@@ -111,8 +113,8 @@ class SetpointsFeed:
     def samples_total(self) -> int | None:
         return len(self.setpoints)
 
-    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Sample ``index`` (the feedback is not used: the plan is fixed), None after the last."""
+    def next(self, feedback_deg: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Sample ``index`` (the feedback and its time are not used: the plan is fixed), None after the last."""
         if self.index >= len(self.setpoints):
             return None
         k = self.index

@@ -50,6 +50,8 @@ class _Session:
     hold_since: float | None = None
     first_rx: float | None = None  # when the first EgmRobot arrived
     converged_since: float | None = None
+    tm_last: int | None = None  # the controller's header.tm [ms] of the newest EgmRobot
+    t_controller_s: float = 0.0  # the controller's clock since its first EgmRobot, tm unwrapped [s]
 
 
 class EgmStreamer:
@@ -142,6 +144,7 @@ class EgmStreamer:
             msg, ss.peer, t_rx = newest
             self._peer = ss.peer
             self._check_clock(msg, report)
+            self._controller_clock(msg, ss)
             if report.cycles and ss.last_rx:
                 report.period_s.append(t_rx - ss.last_rx)
             ss.last_rx = t_rx
@@ -225,7 +228,7 @@ class EgmStreamer:
         """The feed's next sample, checked (shape, finite); an exception of the feed holds, then rises."""
         nq = self.feed.nq
         try:
-            nxt = self.feed.next(feedback)
+            nxt = self.feed.next(feedback, ss.t_controller_s)
         except BaseException:
             self._hold(ss.peer, ss.last_sent)
             raise
@@ -282,6 +285,17 @@ class EgmStreamer:
                 cycle=report.cycles,
             )
         return False
+
+    @staticmethod
+    def _controller_clock(msg: Any, ss: _Session) -> None:
+        """Advance ``ss.t_controller_s`` [s] by the message's ``header.tm`` step (modulo 2^32 ms): the
+        controller's own time stamps, which count its cycles whether or not each one was answered."""
+        tm = int(msg.header.tm)
+        if ss.tm_last is not None:
+            step = (tm - ss.tm_last) % _MOD
+            if step < _HALF:  # a message overtaken by a newer one never turns the clock back
+                ss.t_controller_s += 1e-3 * step
+        ss.tm_last = tm
 
     def _check_clock(self, msg: Any, report: StreamReport) -> None:
         """The controller's own clock (``header.tm`` [ms] per seqno step) must tick at the plan's period:

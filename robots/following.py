@@ -97,7 +97,9 @@ def estimate_lag_s(
     if n <= 2 * m or float(np.ptp(q_fb, axis=0).max()) < min_motion_rad:
         return None
     fb = q_fb[m:]
-    cost = np.array([np.sum((fb - q_cmd[m - d : n - d]) ** 2) for d in range(m + 1)])
+    # every delay d at once: window j of the commanded samples starts at j, so delay d is window m - d
+    windows = np.lib.stride_tricks.sliding_window_view(q_cmd, n - m, axis=0)  # (m + 1, nq, n - m)
+    cost = np.einsum("dqk,dqk->d", *(2 * [windows[::-1] - fb.T[None]]))
     d = int(np.argmin(cost))
     if 0 < d < m:  # the parabola through the three costs about the minimum: a sub-cycle estimate
         c0, c1, c2 = cost[d - 1], cost[d], cost[d + 1]
@@ -105,3 +107,31 @@ def estimate_lag_s(
         frac = 0.5 * (c0 - c2) / denom if denom > 0 else 0.0
         return (d + float(np.clip(frac, -0.5, 0.5))) * dt_s
     return d * dt_s
+
+
+class LagReader:
+    """The arm's lag read online: :meth:`add` takes each cycle's commanded and fed-back joints [rad] and,
+    every ``every`` cycles, reads the lag (:func:`estimate_lag_s`) over the last ``window_s`` [s] of them
+    (at most ``max_lag_s`` [s]); ``lag_s`` [s] is the latest reading (0 until the arm has moved enough
+    to read one), ``log`` the ``(t [s], lag [s])`` readings."""
+
+    def __init__(self, dt_s: float, every: int = 25, window_s: float = 0.6, max_lag_s: float = 0.2) -> None:
+        self.dt_s, self.every, self.max_lag_s = dt_s, every, max_lag_s
+        n = int(round(window_s / dt_s))
+        self._cmd: deque[np.ndarray] = deque(maxlen=n)
+        self._fb: deque[np.ndarray] = deque(maxlen=n)
+        self._count = 0
+        self.lag_s = 0.0
+        self.log: list[tuple[float, float]] = []
+
+    def add(self, t_s: float, q_cmd: np.ndarray, q_fb: np.ndarray) -> float:
+        """One cycle at ``t_s`` [s]; the lag estimate [s] after it."""
+        self._cmd.append(q_cmd)
+        self._fb.append(q_fb)
+        self._count += 1
+        if self._count % self.every == 0:
+            lag = estimate_lag_s(np.array(self._cmd), np.array(self._fb), self.dt_s, self.max_lag_s)
+            if lag is not None:  # kept when the arm stood too still to tell
+                self.lag_s = lag
+                self.log.append((t_s, lag))
+        return self.lag_s

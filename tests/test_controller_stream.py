@@ -281,10 +281,12 @@ class _OneByOne:
     def __init__(self, plan: Setpoints, fail_at: int | None = None) -> None:
         self.plan, self.k, self.fail_at = plan, 0, fail_at
         self.feedback: list[np.ndarray] = []
+        self.times: list[float] = []  # the controller's time stamps of the feedback [s]
         self.nq, self.dt_s, self.start_deg, self.samples_total = plan.nq, plan.dt_s, plan.q_deg[0], None
 
-    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    def next(self, feedback_deg: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         self.feedback.append(np.array(feedback_deg))
+        self.times.append(t_s)
         if self.k == self.fail_at:
             raise RuntimeError("the loop failed")
         if self.k >= len(self.plan):

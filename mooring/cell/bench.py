@@ -17,8 +17,10 @@ while the worker process runs both, frame after frame (as live).
 
 Runs whole placements per sea state and seed with the real tracker fed by noisy 10 Hz measurements of
 the true (simulated) bollard, without perception (its cost is per frame, not per cycle:
-``python -m perception.bench``), and prints the median, p99 and max of each stage and of the cycle
-[ms] (targets: cycle median <= 1 ms, p99 <= 4 ms). Wall clock on this machine, shared by others.
+``python -m perception.bench``), with the arm following through the site's lag model, the loop reading
+that lag online and, for the first ``BLIND_S`` seconds, nothing seen so that the search's looks run; it
+prints the median, p99 and max of each stage and of the cycle [ms] (targets: cycle median <= 1 ms,
+p99 <= 4 ms). Wall clock on this machine, shared by others.
 """
 
 from __future__ import annotations
@@ -41,38 +43,55 @@ from mooring.cell.vessel import VesselConfig
 from planning.config import load_config
 from planning.task import nominal_bollard
 from robots.cell import load_cell
+from robots.following import ArmFollower, FollowingConfig, LagReader
 
 LiveWorker = Literal["process", "thread"]
+BLIND_S = 2.0  # the offline bench's bollard is not seen for this long: the search runs first [s]
 
 
-def run(sea: str, seed: int, sigma_m: float = 0.006) -> tuple[dict[str, list[float]], str | None]:
-    from mooring.cell.attempts import motion_for
+def run(
+    sea: str, seed: int, sigma_m: float = 0.006, blind_s: float = BLIND_S
+) -> tuple[dict[str, list[float]], str | None]:
+    """One whole placement's cycles in ``sea`` for ``seed``, timed per stage [s]: the arm follows the
+    commanded samples with the site's lag model (``[controller.following]``, :class:`ArmFollower`), the
+    loop reads that lag online (:class:`LagReader`, timed as the stage "lag") and predicts through it,
+    and the bollard is not seen for the first ``blind_s`` [s], so that the search's looks run (out to the
+    sea's horizontal bounds, as the simulator's attempts); then noisy 10 Hz measurements of the truth."""
+    from mooring.cell.attempts import motion_for, search_radius_m
+    from mooring.cell.run import LAG_EVERY, LAG_MAX_S, LAG_WINDOW_S
 
     robot = robots.load("abb_irb4600")
     cell = load_cell()
     planning = load_config()
-    loop = LoopConfig()
-    ship = Ship(motion_for(resolve_sea_state(sea, VesselConfig()), seed))
+    sea_motion = resolve_sea_state(sea, VesselConfig())
+    loop = LoopConfig(search_radius_m=search_radius_m(sea_motion, cell.p_base_head_top))
+    ship = Ship(motion_for(sea_motion, seed))
     rng = np.random.default_rng(seed)
     tracker = BollardTracker(TrackerConfig())
     op = OnlinePlacement(robot, cell, nominal_bollard(cell), planning, loop, robot.q_observe)
-    stages: dict[str, list[float]] = {"predict": [], "ik": [], "ruckig": [], "checks": [], "cycle": []}
-    next_frame = 0.0
+    arm = ArmFollower(FollowingConfig(), loop.dt_s, robot.q_observe)
+    lag = LagReader(loop.dt_s, LAG_EVERY, LAG_WINDOW_S, LAG_MAX_S)
+    stages: dict[str, list[float]] = {"predict": [], "ik": [], "ruckig": [], "checks": [], "lag": [], "cycle": []}
+    next_frame = blind_s
     while op.phase != "done" and op.t_s < 40.0:
         if op.t_s >= next_frame + loop.perception_latency_s:
             p, up = ship.bollard_in_base(np.array([next_frame]), cell.p_base_head_top, np.array([0.0, 0.0, 1.0]))
             tracker.update(Measurement(next_frame, p[0] + rng.normal(0.0, sigma_m, 3), up[0], sigma_m))
             next_frame += 1.0 / loop.frame_rate_hz
         c0 = time.perf_counter()
-        pred = tracker.predict(op.t_s + loop.dt_s) if tracker.initialized else None
+        pred = tracker.predict(op.t_s + loop.dt_s + lag.lag_s) if tracker.initialized else None
         c1 = time.perf_counter()
-        op.step(pred)
+        sample = op.step(pred)
         c2 = time.perf_counter()
+        lag.add(sample.t_s, sample.q, arm.step(sample.q))
+        c3 = time.perf_counter()
         stages["predict"].append(c1 - c0)
         for k in ("ik", "ruckig", "checks"):
             stages[k].append(op.stage_s[k])
-        stages["cycle"].append(c2 - c0)
-    return stages, op.result.outcome
+        stages["lag"].append(c3 - c2)
+        stages["cycle"].append(c3 - c0)
+    looks = sum(e.startswith("look:") for _, e in op.result.events)
+    return stages, f"{op.result.outcome} after {looks} looks"
 
 
 def live_run(sea: str, seed: int, worker: LiveWorker = "process", nice: int | None = None) -> dict[str, object]:

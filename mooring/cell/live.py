@@ -2,8 +2,10 @@
 
 :class:`CellFeed` is the closed loop as the EGM streamer's :class:`~controller.setpoints.SampleFeed`:
 every answered ``EgmRobot`` asks it for one sample, and it steps the :class:`~mooring.cell.run.CellLoop`
-once, so the loop's clock is the controller's count of answered cycles times 4 ms (a lost or late cycle
-delays the loop, it never skips a sample). Sample 0 is the start state (the arm must stand there: the
+once. The loop's clock is the controller's: its time stamps (``header.tm``) since the stream's first
+sample, not a count of answered cycles, so a cycle that was lost or not answered moves the loop's time on
+with the world's (the bollard is predicted for when the arm really is there); the samples stay one per
+answered cycle. Sample 0 is the start state (the arm must stand there: the
 streamer's start check), then one ``step()`` per cycle until the loop has finished; the streamer then
 holds the last point until the arm has settled. The streamer supervises the feedback on every cycle
 (state, start, the tracking of the commanded path, timing); the loop takes the feedback as where the arm
@@ -61,6 +63,7 @@ class CellFeed:
         self.cell = cell
         self.started = False
         self.last_feedback_deg: np.ndarray | None = None  # the newest controller feedback [deg]
+        self.t0_s: float | None = None  # the controller's time stamp of the start sample's feedback [s]
 
     @property
     def nq(self) -> int:
@@ -79,13 +82,17 @@ class CellFeed:
         """Unknown up front: the loop decides cycle by cycle when the attempt is over."""
         return None
 
-    def next(self, feedback_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Sample 0 (the start, at rest), then the loop's next sample; None once the loop has finished."""
+    def next(self, feedback_deg: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Sample 0 (the start, at rest), then the loop's next sample; None once the loop has finished.
+        ``t_s`` [s]: the controller's time stamp of the feedback, the loop's clock (from the start sample's)."""
         self.last_feedback_deg = np.asarray(feedback_deg, float)
         if not self.started:
             self.started = True
+            self.t0_s = t_s
             return self.start_deg, np.zeros(self.nq)
-        sample = self.cell.step(np.radians(self.last_feedback_deg))  # the loop's state: where the arm is
+        assert self.t0_s is not None
+        # the loop's state: where the arm is, and when (the controller's clock)
+        sample = self.cell.step(np.radians(self.last_feedback_deg), t_s - self.t0_s)
         if sample is None:
             return None
         return np.degrees(sample.q), np.degrees(sample.qd)

@@ -279,6 +279,14 @@ class OnlinePlacement:
             self._event(f"no IK for the park pose ({exc}); returning to the observation pose")
             return self.robot.q_observe
 
+    def set_clock(self, t_s: float) -> None:
+        """The loop's clock is the controller's: ``t_s`` [s], the time stamp of its newest feedback. A
+        clock ahead of this one by more than half a cycle (cycles lost or not answered) moves it on (and
+        is logged); it never moves back. The next sample is then for ``t_s + dt``."""
+        if t_s > self.t_s + 0.5 * self.dt:
+            self._event(f"the controller's clock is {1e3 * (t_s - self.t_s):.1f} ms ahead: the loop's time moved on")
+            self.t_s = float(t_s)
+
     def abort(self, reason: str) -> None:
         """Abort from outside the motion (e.g. the loop's perception failed): as any abort, lift along the
         axis if low, then return; an attempt already ended (placed or aborted) keeps its outcome."""

@@ -53,7 +53,7 @@ from mooring.cell.sinks import DryRun, SetpointSink
 from mooring.cell.tracker import BollardTracker, Prediction
 from mooring.pipeline import MooringPipeline, axis_top_bollard
 from perception.sim import SimConfig
-from robots.following import ArmFollower, estimate_lag_s
+from robots.following import ArmFollower, LagReader
 from robots.kinematics import Kinematics
 
 __all__ = [
@@ -175,8 +175,9 @@ def _history_lookup(t_hist: list[float], q_hist: list[np.ndarray], t_from_s: flo
 class CellLoop:
     """One placement attempt as a loop stepped once per 4 ms cycle: ``step()`` makes the next sample.
 
-    Its clock is the number of steps times ``dt_s``: the offline loop (:func:`run_loop`) steps it as fast
-    as it computes, the live EGM loop (``mooring.cell.live``) once per answered controller cycle.
+    Its clock: offline (:func:`run_loop`, stepped as fast as it computes) the number of steps times
+    ``dt_s``; live (``mooring.cell.live``, stepped once per answered controller cycle) the controller's
+    time stamp of its feedback, so that a cycle lost or not answered moves the loop on with the world.
 
     Where the arm is: the controller's feedback when :meth:`step` is given it (live), else the simulated
     arm following the commanded samples (:class:`robots.following.ArmFollower`, the site's
@@ -219,8 +220,10 @@ class CellLoop:
         self.qa_hist: list[np.ndarray] = [self.q_start.copy()]  # where the arm was (fed back or simulated)
         self.q_actual: list[np.ndarray] = [self.q_start.copy()]  # the same for every sample, for the log
         self.arm = ArmFollower(app.config.controller.following, loop.dt_s, self.q_start)
-        self.lag_s = 0.0  # the lag estimate [s]: none assumed until the arm has moved enough to read it
-        self.lag_log: list[tuple[float, float]] = []
+        # the lag estimate [s]: none assumed until the arm has moved enough to read it (the start state is
+        # the first sample of its window, as of the histories)
+        self.lag = LagReader(loop.dt_s, LAG_EVERY, LAG_WINDOW_S, LAG_MAX_S)
+        self.lag.add(0.0, self.q_start.copy(), self.q_start.copy())
         self.frames: list[FrameLog] = []
         self.pending: list[tuple[float, PerceivedFrame, FrameLog]] = []  # (t_available_s, frame, log)
         self.awaiting_setpoint: list[FrameLog] = []
@@ -250,11 +253,15 @@ class CellLoop:
         """The loop's clock [s]: the time of the last sample (0 = the start state)."""
         return self.placement.t_s
 
-    def step(self, q_feedback: np.ndarray | None = None) -> Sample | None:
+    def step(self, q_feedback: np.ndarray | None = None, t_feedback_s: float | None = None) -> Sample | None:
         """The next 4 ms sample (frames started, collected and fused first), None once finished.
-        ``q_feedback`` [rad]: where the controller reports the arm (live); None: the simulated arm."""
+        ``q_feedback`` [rad]: where the controller reports the arm (live); None: the simulated arm.
+        ``t_feedback_s`` [s]: the controller's time stamp of that feedback on the loop's clock (live):
+        the loop's clock moves to it (never back); None: one ``dt_s`` per step."""
         if self.finished:
             return None
+        if t_feedback_s is not None:
+            self.placement.set_clock(t_feedback_s)
         t = self.placement.t_s
         if self.perception_ok:
             try:
@@ -267,7 +274,7 @@ class CellLoop:
                 self._perception_failed(exc)
         self._fuse(t)
         c0 = time.perf_counter()
-        t_effect = t + self.loop.dt_s + self.lag_s  # when the arm will be where this setpoint puts it
+        t_effect = t + self.loop.dt_s + self.lag.lag_s  # when the arm will be where this setpoint puts it
         pred: Prediction | None = self.tracker.predict(t_effect) if self.tracker.initialized else None
         sample = self.placement.step(pred)
         self.cycle_ms.append(1e3 * (time.perf_counter() - c0))
@@ -282,20 +289,10 @@ class CellLoop:
             self.t_hist.append(sample.t_s)
             self.q_hist.append(sample.q)
             self.qa_hist.append(q_actual)
-            if len(self.q_hist) % LAG_EVERY == 0:
-                self._estimate_lag(sample.t_s)
+            self.lag.add(sample.t_s, sample.q, q_actual)
         if self.placement.t_s > self.loop.timeout_s + 15.0:
             self._stopped = True
         return sample
-
-    def _estimate_lag(self, t: float) -> None:
-        """Read the arm's lag from the last ``LAG_WINDOW_S`` of commanded and fed-back joints (kept when
-        the arm stood too still to tell)."""
-        n = int(round(LAG_WINDOW_S / self.loop.dt_s))
-        lag = estimate_lag_s(np.array(self.q_hist[-n:]), np.array(self.qa_hist[-n:]), self.loop.dt_s, LAG_MAX_S)
-        if lag is not None:
-            self.lag_s = lag
-            self.lag_log.append((t, lag))
 
     def _start_frames(self, t: float) -> None:
         """Hand every sweep whose last used column has arrived by ``t`` [s] to perception."""
@@ -371,7 +368,7 @@ class CellLoop:
             self.loop.dt_s,
             cycle_ms=self.cycle_ms,
             q_actual=self.q_actual,
-            lag_s=self.lag_log,
+            lag_s=self.lag.log,
         )
 
 
