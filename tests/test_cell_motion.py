@@ -289,3 +289,26 @@ def test_no_safe_stop_near_a_fast_heaving_head_aborts_by_leaving_not_by_stopping
             "quay": pin.SE3(T_quay[:3, :3], T_quay[:3, 3] + lift),
         }
         monitor.check(s.q, poses, s.t_s)
+
+
+def test_the_pursuit_brakes_before_a_joint_range_limit_whatever_the_target(setting) -> None:
+    """A target that keeps moving past joint 3's range (hs:2.5 seed 12 drove the servo into it): the
+    pursuit brakes the joint to a stop inside its range, within its velocity, acceleration and jerk limits."""
+    robot, cell, planning, bollard = setting
+    op = OnlinePlacement(robot, cell, bollard, planning, LoopConfig(), robot.q_observe)
+    lim = robot.limits
+    q = robot.q_observe.copy()
+    q[2] = lim.q_max[2] - 0.15
+    op.state = (q, np.zeros(robot.nq), np.zeros(robot.nq))
+    qd_t = np.zeros(robot.nq)
+    qd_t[2] = 0.5  # [rad/s] on and on past the limit
+    seen = []
+    for k in range(500):
+        q_t = q + qd_t * k * op.dt
+        op.state = op._pursue(q_t, qd_t, np.zeros(robot.nq))
+        seen.append(op.state)
+    qs = np.array([s[0] for s in seen])
+    assert qs[:, 2].max() < lim.q_max[2]
+    assert abs(seen[-1][1][2]) < 1e-3  # stopped there
+    assert np.all(np.abs([s[1] for s in seen]) <= lim.v_max + 1e-9)
+    assert np.all(np.abs([s[2] for s in seen]) <= lim.a_max + 1e-9)

@@ -122,3 +122,18 @@ def test_a_bad_site_file_is_refused_before_any_attempt(
     assert study.main(["--config", str(bad), "--out", str(tmp_path / "s")]) == 2
     err = capsys.readouterr().err
     assert "cell.loop.reserve_sigma_factor" in err and err.count("\n") == 1
+
+
+def test_an_attempt_that_raises_is_a_row_of_its_own_not_the_end_of_the_study(monkeypatch: pytest.MonkeyPatch) -> None:
+    from planning.errors import LimitViolation
+
+    def raises(*args: object, **kwargs: object) -> None:
+        raise LimitViolation("joint_3", "position", 4.148, 1.309, 1.308, "rad")  # does not pickle back
+
+    monkeypatch.setattr(study, "run_one", raises)
+    attempt, paths = study._job(("hs:2.5", 12, "3dfm", False, None))
+    assert attempt.outcome == "error" and attempt.static_outcome == "error" and paths == {}
+    assert attempt.reason.startswith("LimitViolation: joint 'joint_3' position")
+    summary = study.summarise([attempt])["hs:2.5"]["loop"]
+    assert summary["placed"] == 0 and summary["error"] == 1
+    assert study.Attempt.from_row(attempt.row()) == attempt  # a row like any other: resumable

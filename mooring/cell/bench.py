@@ -20,7 +20,8 @@ the true (simulated) bollard, without perception (its cost is per frame, not per
 ``python -m perception.bench``), with the arm following through the site's lag model, the loop reading
 that lag online and, for the first ``BLIND_S`` seconds, nothing seen so that the search's looks run; it
 prints the median, p99 and max of each stage and of the cycle [ms] (targets: cycle median <= 1 ms,
-p99 <= 4 ms). Wall clock on this machine, shared by others.
+p99 <= 4 ms). Wall clock on this machine, shared by others; "cpu" is the cycle's own processor time
+(``time.thread_time``), what the wall clock would be without the other jobs' preemptions.
 """
 
 from __future__ import annotations
@@ -71,25 +72,26 @@ def run(
     op = OnlinePlacement(robot, cell, nominal_bollard(cell), planning, loop, robot.q_observe)
     arm = ArmFollower(FollowingConfig(), loop.dt_s, robot.q_observe)
     lag = LagReader(loop.dt_s, LAG_EVERY, LAG_WINDOW_S, LAG_MAX_S)
-    stages: dict[str, list[float]] = {"predict": [], "ik": [], "ruckig": [], "checks": [], "lag": [], "cycle": []}
+    stages: dict[str, list[float]] = {k: [] for k in ("predict", "ik", "ruckig", "checks", "lag", "cycle", "cpu")}
     next_frame = blind_s
     while op.phase != "done" and op.t_s < 40.0:
         if op.t_s >= next_frame + loop.perception_latency_s:
             p, up = ship.bollard_in_base(np.array([next_frame]), cell.p_base_head_top, np.array([0.0, 0.0, 1.0]))
             tracker.update(Measurement(next_frame, p[0] + rng.normal(0.0, sigma_m, 3), up[0], sigma_m))
             next_frame += 1.0 / loop.frame_rate_hz
-        c0 = time.perf_counter()
+        c0, t0 = time.perf_counter(), time.thread_time()
         pred = tracker.predict(op.t_s + loop.dt_s + lag.lag_s) if tracker.initialized else None
         c1 = time.perf_counter()
         sample = op.step(pred)
         c2 = time.perf_counter()
         lag.add(sample.t_s, sample.q, arm.step(sample.q))
-        c3 = time.perf_counter()
+        c3, t3 = time.perf_counter(), time.thread_time()
         stages["predict"].append(c1 - c0)
         for k in ("ik", "ruckig", "checks"):
             stages[k].append(op.stage_s[k])
         stages["lag"].append(c3 - c2)
         stages["cycle"].append(c3 - c0)
+        stages["cpu"].append(t3 - t0)  # the cycle's own processor time: the wall clock less preemption
     looks = sum(e.startswith("look:") for _, e in op.result.events)
     return stages, f"{op.result.outcome} after {looks} looks"
 

@@ -63,6 +63,7 @@ _BRAKE_SAMPLES = 24  # instants of each candidate's braking profile that bound i
 _NO_BRAKE = 1e6  # the reach [rad] and travel [m] assumed when Ruckig gives no brake (finite: 0 * inf is NaN)
 _LEAVING = ("retreat", "lift", "return")  # phases moving away from the head
 _PURSUIT = ("approach", "hover", "descend", "release", "retreat", "lift")  # phases riding on the moving head
+_RANGE_PAD_RAD = 0.02  # the pursuit brakes to a stop this far inside each joint's range [rad]
 REST_TOL = 1e-6  # the return is over when every joint is this close [rad] and this slow [rad/s]
 _IK_HOLD_S = 0.2  # how long a target may stay without an IK solution before the loop aborts [s]
 
@@ -385,13 +386,20 @@ class OnlinePlacement:
         acceleration and jerk stay within their limits by construction (Ruckig), the joint range is the
         limit checks' business as for every sample."""
         q = self.state[0]
-        v_lim = self.robot.limits.v_max
-        v_max = 0.9 * v_lim
-        catch_up = self.loop.pursuit_catch_up * v_lim
+        lim = self.robot.limits
+        v_max = 0.9 * lim.v_max
+        catch_up = self.loop.pursuit_catch_up * lim.v_max
         v_goal = qd_t + np.clip(self.loop.pursuit_gain_per_s * (q_t - q), -catch_up, catch_up)
-        saturated = np.abs(v_goal) > v_max
-        a_goal = np.where(saturated, 0.0, qdd_t)
-        return self._ruckig(None, np.clip(v_goal, -v_max, v_max), a_goal)
+        # never faster towards a joint's range limit than it can brake from at half its acceleration before
+        # it (a target beyond the range stays unreached: the gates see the eye fall behind)
+        a_brake = 0.5 * lim.a_max
+        room_hi = np.maximum(lim.q_max - _RANGE_PAD_RAD - q, 0.0)
+        room_lo = np.maximum(q - lim.q_min - _RANGE_PAD_RAD, 0.0)
+        v_hi = np.minimum(v_max, np.sqrt(2.0 * a_brake * room_hi))
+        v_lo = np.minimum(v_max, np.sqrt(2.0 * a_brake * room_lo))
+        limited = (v_goal > v_hi) | (v_goal < -v_lo)
+        a_goal = np.where(limited, 0.0, qdd_t)
+        return self._ruckig(None, np.clip(v_goal, -v_lo, v_hi), a_goal)
 
     def _ruckig(
         self, q_t: np.ndarray | None, qd_t: np.ndarray | None, qdd_t: np.ndarray | None = None
@@ -706,5 +714,8 @@ class OnlinePlacement:
             self._event(f"stop: {exc}")
         self.phase = "stop"
         new = self._ruckig(None, None)  # brake from the last commanded state, not the refused sample
-        self.limits.check(new[0], t_s)
+        try:
+            self.limits.check(new[0], t_s)
+        except LimitViolation as beyond:  # the brake itself: nothing safer to command than braking on
+            self._event(f"the brake leaves the limits: {beyond}")
         return new

@@ -47,7 +47,8 @@ PATH_SEED = 0  # the attempt whose eye path the figure shows: the first sea stat
 class Attempt:
     """One row of ``study.csv``: the loop's attempt and the static plan's on the same sea and seed.
 
-    ``outcome``: "placed" | "aborted" | "missed" | "contact"; ``miss_mm`` the eye's distance from the true axis
+    ``outcome``: "placed" | "aborted" | "missed" | "contact" | "error" (an exception in the attempt: a
+    defect, its type and message the reason); ``miss_mm`` the eye's distance from the true axis
     at release; ``tracking_rms_mm`` over the descent; ``time_to_release_s``; ``static_*`` the same of the
     static plan (no tracking: it does not track)."""
 
@@ -183,7 +184,15 @@ def run_one(
 
 
 def _job(args: tuple[str, int, str, bool, str | None]) -> tuple[Attempt, dict[str, Any]]:
-    return run_one(*args)
+    """One attempt; an exception inside it (a defect, not an outcome of the sea) is its row's outcome
+    "error" with the exception as the reason, so that one defect neither ends the study nor is lost (an
+    exception that does not pickle would break the worker pool)."""
+    try:
+        return run_one(*args)
+    except Exception as exc:  # noqa: BLE001 - recorded in the row, counted as not placed
+        sea, seed = args[0], args[1]
+        why = f"{type(exc).__name__}: {exc}"
+        return Attempt(sea, seed, "error", why, False, None, None, None, "error", why, False, None, None), {}
 
 
 def wilson(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
@@ -227,6 +236,7 @@ def summarise(attempts: list[Attempt]) -> dict[str, Any]:
                 "contact": sum(a.contact for a in rs),
                 "aborted": sum(a.outcome == "aborted" for a in rs),
                 "missed": sum(a.outcome == "missed" for a in rs),
+                "error": sum(a.outcome == "error" for a in rs),
                 "not_placed_reasons": reasons,
                 "tracking_rms_mm": _stats([a.tracking_rms_mm for a in rs if a.tracking_rms_mm is not None]),
                 "miss_mm": _stats([a.miss_mm for a in rs if a.miss_mm is not None]),
