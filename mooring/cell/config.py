@@ -186,7 +186,7 @@ class LoopConfig(Checked):
     head_jerk_mps3: float = setting(0.5, ge=0.0, le=100.0, unit="m/s^3")
     head_speed_mps: float = setting(0.6, gt=0.0, le=10.0, unit="m/s")
     reserve_sigma_factor: float = setting(0.0, ge=0.0, le=10.0)
-    pursuit_gain_per_s: float = setting(6.0, gt=0.0, le=50.0, unit="1/s")
+    pursuit_gain_per_s: float = setting(3.0, gt=0.0, le=50.0, unit="1/s")
     pursuit_catch_up: float = setting(0.25, gt=0.0, le=0.9)
     commit_height_m: float = setting(0.0, ge=-0.5, le=0.5, unit="m")
 

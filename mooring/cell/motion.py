@@ -63,7 +63,7 @@ _BRAKE_SAMPLES = 24  # instants of each candidate's braking profile that bound i
 _NO_BRAKE = 1e6  # the reach [rad] and travel [m] assumed when Ruckig gives no brake (finite: 0 * inf is NaN)
 _LEAVING = ("retreat", "lift", "return")  # phases moving away from the head
 _PURSUIT = ("approach", "hover", "descend", "release", "retreat", "lift")  # phases riding on the moving head
-_RANGE_PAD_RAD = 0.02  # the pursuit brakes to a stop this far inside each joint's range [rad]
+_RANGE_PAD_RAD = 0.03  # the pursuit brakes to a stop this far inside each joint's range [rad]
 REST_TOL = 1e-6  # the return is over when every joint is this close [rad] and this slow [rad/s]
 _IK_HOLD_S = 0.2  # how long a target may stay without an IK solution before the loop aborts [s]
 
@@ -390,13 +390,15 @@ class OnlinePlacement:
         v_max = 0.9 * lim.v_max
         catch_up = self.loop.pursuit_catch_up * lim.v_max
         v_goal = qd_t + np.clip(self.loop.pursuit_gain_per_s * (q_t - q), -catch_up, catch_up)
-        # never faster towards a joint's range limit than it can brake from at half its acceleration before
-        # it (a target beyond the range stays unreached: the gates see the eye fall behind)
-        a_brake = 0.5 * lim.a_max
+        # never faster towards a joint's range limit than it can brake from at half its acceleration (and
+        # its jerk) before it (a target beyond the range stays unreached: the gates see the eye fall behind)
+        a_b = 0.5 * lim.a_max
+        t_j = a_b / lim.j_max  # the jerk-limited ramp to that deceleration [s]
         room_hi = np.maximum(lim.q_max - _RANGE_PAD_RAD - q, 0.0)
         room_lo = np.maximum(q - lim.q_min - _RANGE_PAD_RAD, 0.0)
-        v_hi = np.minimum(v_max, np.sqrt(2.0 * a_brake * room_hi))
-        v_lo = np.minimum(v_max, np.sqrt(2.0 * a_brake * room_lo))
+        # the speed v whose stop v^2 / (2 a_b) + v t_j (the ramp's travel) fits in the room left
+        v_hi = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_hi / a_b) - t_j))
+        v_lo = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_lo / a_b) - t_j))
         limited = (v_goal > v_hi) | (v_goal < -v_lo)
         a_goal = np.where(limited, 0.0, qdd_t)
         return self._ruckig(None, np.clip(v_goal, -v_lo, v_hi), a_goal)
