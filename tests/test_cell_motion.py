@@ -3,6 +3,8 @@ limits, and every abort path: too uncertain, blind, lost during the descent."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -312,3 +314,28 @@ def test_the_pursuit_brakes_before_a_joint_range_limit_whatever_the_target(setti
     assert abs(seen[-1][1][2]) < 1e-3  # stopped there
     assert np.all(np.abs([s[1] for s in seen]) <= lim.v_max + 1e-9)
     assert np.all(np.abs([s[2] for s in seen]) <= lim.a_max + 1e-9)
+
+
+def test_the_bollard_lost_in_the_approach_backs_off_to_the_start_then_places(setting) -> None:
+    """Blind for a while in the approach: the arm goes back to where it started (above the head's reach)
+    rather than aborting, approaches again once the bollard is seen, and places; without back-offs
+    (``max_backoffs = 0``) the same attempt aborts as before."""
+    robot, cell, planning, bollard = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=1))
+    seen = known(ship, cell.p_base_head_top, 0.003)
+
+    def predict(t: float) -> Prediction:
+        p = seen(t)
+        blind = 0.5 <= t < 2.5  # [s] no measurement from 0.5 s on, the approach well under way
+        return dataclasses.replace(p, age_s=t - 0.5 if blind else p.age_s)
+
+    op, samples = attempt(setting, predict, LoopConfig(search_radius_m=0.0))
+    assert op.result.outcome == "placed"
+    events = [e for _, e in op.result.events]
+    assert any(
+        e.startswith("back off to the start and approach again (1 of 2): no accepted measurement") for e in events
+    )
+    back = [s for s in samples if s.phase == "backoff"]
+    assert back and np.abs(back[-1].q - robot.q_observe).max() < 1e-3  # back at the start before approaching again
+    op0, _ = attempt(setting, predict, LoopConfig(search_radius_m=0.0, max_backoffs=0))
+    assert op0.result.outcome == "aborted" and "no accepted measurement" in op0.result.reason

@@ -159,7 +159,9 @@ class LoopConfig(Checked):
     (the approach's speed from afar). ``commit_height_m``: once a brake of the descent could no longer
     stop the eye's centre above this height over the predicted head top, the eye is committed: a closing gate, a short stop reserve,
     a clearance check or a blind spell no longer sends it back up past the head; it goes on down and is
-    let go around the neck (as it is anyway once below the underside) [m].
+    let go around the neck (as it is anyway once below the underside) [m]. ``max_backoffs``: how often a
+    short stop reserve in the approach (the arm heading down into a head heaving up) sends the arm back
+    to its start to approach again before the attempt aborts.
     """
 
     dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
@@ -189,6 +191,7 @@ class LoopConfig(Checked):
     pursuit_gain_per_s: float = setting(3.0, gt=0.0, le=50.0, unit="1/s")
     pursuit_catch_up: float = setting(0.25, gt=0.0, le=0.9)
     commit_height_m: float = setting(0.0, ge=-0.5, le=0.5, unit="m")
+    max_backoffs: int = setting(2, ge=0, le=10)
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -61,7 +61,7 @@ _LIMIT_SCALE = 0.98  # Ruckig gets slightly stricter limits than the checks (rou
 _SPEED_MATCH_MPS = 0.03  # the eye's speed relative to the hover point to count as riding on it [m/s]
 _BRAKE_SAMPLES = 24  # instants of each candidate's braking profile that bound its joint reach
 _NO_BRAKE = 1e6  # the reach [rad] and travel [m] assumed when Ruckig gives no brake (finite: 0 * inf is NaN)
-_LEAVING = ("retreat", "lift", "return")  # phases moving away from the head
+_LEAVING = ("retreat", "lift", "return", "backoff")  # phases moving away from the head
 _PURSUIT = ("approach", "hover", "descend", "release", "retreat", "lift")  # phases riding on the moving head
 _RANGE_PAD_RAD = 0.03  # the pursuit brakes to a stop this far inside each joint's range [rad]
 REST_TOL = 1e-6  # the return is over when every joint is this close [rad] and this slow [rad/s]
@@ -186,6 +186,7 @@ class OnlinePlacement:
         self.ik_failed_since: float | None = None
         self.reserve_noted = False  # a short stop reserve while leaving was logged
         self.hold_since: float | None = None
+        self.backoffs = 0  # how often the approach backed off to its start for a short stop reserve
         self.committed = False  # the descending eye has reached the head top: it goes on down, never back up
         self.committed_notes: set[str] = set()  # what was overridden by the commitment (each logged once)
         self.settled_since: float | None = None
@@ -287,6 +288,19 @@ class OnlinePlacement:
         if t_s > self.t_s + 0.5 * self.dt:
             self._event(f"the controller's clock is {1e3 * (t_s - self.t_s):.1f} ms ahead: the loop's time moved on")
             self.t_s = float(t_s)
+
+    def _backoff_pose(self) -> np.ndarray:
+        """Where a backing-off approach goes: the last look's joints, else where the wait began (above
+        the head's reach, the bollard in view) [rad]."""
+        return self.q_wait if self.q_look is None else self.q_look
+
+    def _backoff(self, reason: str) -> None:
+        """A short stop reserve in the approach (the arm, still above the head, heading down into a head
+        heaving up) or the bollard lost in it: back off to :meth:`_backoff_pose` and approach again once
+        there (and seeing it), at most ``max_backoffs`` times (then the attempt aborts as before)."""
+        self.backoffs += 1
+        self._event(f"back off to the start and approach again ({self.backoffs} of {self.loop.max_backoffs}): {reason}")
+        self._set_phase("backoff")
 
     def abort(self, reason: str) -> None:
         """Abort from outside the motion (e.g. the loop's perception failed): as any abort, lift along the
@@ -554,11 +568,22 @@ class OnlinePlacement:
             self.committed = h + (self._s_lowest() - self.s[0]) <= loop.commit_height_m
         if pred.age_s > loop.max_blind_s and self.phase in ("approach", "hover", "descend"):
             reason = f"no accepted measurement of the bollard for {pred.age_s:.2f} s"
+            if self.phase == "approach" and self.backoffs < loop.max_backoffs:
+                self._backoff(reason)
+                return
             if not self._committed_override("blind", reason):
                 self._abort(reason)
                 return
         if self.phase == "wait":
             self._set_phase("approach")
+        elif self.phase == "backoff":
+            q, qd, _ = self.state
+            if np.abs(q - self._backoff_pose()).max() < 1e-3 and np.abs(qd).max() < 1e-3:
+                if pred.age_s <= loop.max_blind_s:
+                    self.hold_since = None
+                    self._set_phase("approach")
+                else:
+                    self._hold(f"no accepted measurement of the bollard for {pred.age_s:.2f} s at the back-off pose")
         elif self.phase == "approach":
             target = pred.p_top_base + planning.clearance_m * pred.up_base
             v_eye = np.zeros(3) if self.eye_prev is None else (eye - self.eye_prev) / self.dt
@@ -635,6 +660,8 @@ class OnlinePlacement:
         target: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if self.phase == "return":
             target = (self.q_home, zero, zero)
+        elif self.phase == "backoff":
+            target = (self._backoff_pose(), zero, zero)
         elif self.phase in ("approach", "hover", "descend", "release", "retreat", "lift") and pred is not None:
             c0 = time.perf_counter()
             target = self._target(pred)
@@ -698,6 +725,8 @@ class OnlinePlacement:
                 new = self._stop(exc, t_s)
             elif self._committed_override("stop reserve", str(exc)):
                 pass
+            elif self.phase == "approach" and self.backoffs < self.loop.max_backoffs:
+                self._backoff(f"no safe stop near the moving head: {exc}")
             elif self.result.outcome is None and self.phase not in _LEAVING:  # a stop is the hazard: leave
                 self._abort(f"no safe stop near the moving head: {exc}")
             elif not self.reserve_noted:  # leaving already: leaving on is safer than stopping in the head's way
