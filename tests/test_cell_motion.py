@@ -326,7 +326,8 @@ def test_the_bollard_lost_in_the_approach_backs_off_to_the_start_then_places(set
 
     def predict(t: float) -> Prediction:
         p = seen(t)
-        blind = 0.5 <= t < 2.5  # [s] no measurement from 0.5 s on, the approach well under way
+        # [s] no measurement from 0.5 s on (the approach under way), seen again by the time the arm is back
+        blind = 0.5 <= t < 1.6
         return dataclasses.replace(p, age_s=t - 0.5 if blind else p.age_s)
 
     op, samples = attempt(setting, predict, LoopConfig(search_radius_m=0.0))

@@ -297,8 +297,10 @@ class OnlinePlacement:
     def _backoff(self, reason: str) -> None:
         """A short stop reserve in the approach (the arm, still above the head, heading down into a head
         heaving up) or the bollard lost in it: back off to :meth:`_backoff_pose` and approach again once
-        there (and seeing it), at most ``max_backoffs`` times (then the attempt aborts as before)."""
+        there and seeing it (blind there: it waits up to ``max_hold_s``, then aborts), at most
+        ``max_backoffs`` times (then the attempt aborts as before)."""
         self.backoffs += 1
+        self.hold_since = None
         self._event(f"back off to the start and approach again ({self.backoffs} of {self.loop.max_backoffs}): {reason}")
         self._set_phase("backoff")
 
@@ -582,8 +584,15 @@ class OnlinePlacement:
                 if pred.age_s <= loop.max_blind_s:
                     self.hold_since = None
                     self._set_phase("approach")
-                else:
-                    self._hold(f"no accepted measurement of the bollard for {pred.age_s:.2f} s at the back-off pose")
+                else:  # back where it saw the bollard: wait there for it, as a hold above would
+                    if self.hold_since is None:
+                        self.hold_since = self.t_s
+                        self._event("backed off: waiting for the bollard to be seen again")
+                    if self.t_s - self.hold_since > loop.max_hold_s:
+                        self._abort(
+                            f"no accepted measurement of the bollard for {pred.age_s:.2f} s "
+                            f"(backed off and waited {loop.max_hold_s:.1f} s)"
+                        )
         elif self.phase == "approach":
             target = pred.p_top_base + planning.clearance_m * pred.up_base
             v_eye = np.zeros(3) if self.eye_prev is None else (eye - self.eye_prev) / self.dt
