@@ -137,3 +137,25 @@ def test_an_attempt_that_raises_is_a_row_of_its_own_not_the_end_of_the_study(mon
     summary = study.summarise([attempt])["hs:2.5"]["loop"]
     assert summary["placed"] == 0 and summary["error"] == 1
     assert study.Attempt.from_row(attempt.row()) == attempt  # a row like any other: resumable
+
+
+def test_the_jobs_go_out_by_their_importable_name(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Run as ``python -m mooring.cell.study`` the module is ``__main__``: a Dask worker cannot unpickle a
+    function of it (every row was a PicklingError), so the jobs are the importable module's."""
+    import runpy
+
+    import perception.parallel
+
+    sent: list[object] = []
+
+    def capture(fn: object, jobs: list, **kwargs: object) -> None:
+        sent.append(fn)
+
+    monkeypatch.setattr(perception.parallel, "map_tasks", capture)
+    monkeypatch.setattr(study, "figure", lambda *a, **k: None)
+    monkeypatch.setattr("sys.argv", ["study", "--sea-states", "hs:0.5", "--seeds", "1", "--out", str(tmp_path / "s")])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_module("mooring.cell.study", run_name="__main__", alter_sys=True)  # as python -m runs it
+    assert done.value.code == 0
+    (fn,) = sent
+    assert getattr(fn, "__module__", None) == "mooring.cell.study" and getattr(fn, "__name__", None) == "_job"

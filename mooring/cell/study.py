@@ -453,7 +453,13 @@ def main(argv: list[str] | None = None) -> int:
                 paths_file.write_text(json.dumps(path))
 
         try:  # the perception study's path: local processes, or the tasks on a Dask cluster
-            map_tasks(_job, jobs, scheduler=args.scheduler, workers=args.workers, desc="attempts", on_result=keep)
+            # the job by its importable module's name: run as ``python -m`` this module is ``__main__``,
+            # which a Dask worker cannot unpickle a function of
+            from mooring.cell import study as importable
+
+            map_tasks(
+                importable._job, jobs, scheduler=args.scheduler, workers=args.workers, desc="attempts", on_result=keep
+            )
         except ClusterError as exc:
             return _refuse(str(exc))
         finally:
