@@ -340,3 +340,25 @@ def test_the_bollard_lost_in_the_approach_backs_off_to_the_start_then_places(set
     assert back and np.abs(back[-1].q - robot.q_observe).max() < 1e-3  # back at the start before approaching again
     op0, _ = attempt(setting, predict, LoopConfig(search_radius_m=0.0, max_backoffs=0))
     assert op0.result.outcome == "aborted" and "no accepted measurement" in op0.result.reason
+
+
+def test_a_head_out_of_reach_in_the_approach_is_waited_for_not_an_abort(setting) -> None:
+    """The head first seen beyond the arm's reach (hs:2.5 seed 46: heaved to its extreme): in the
+    approach the arm holds where it is (it is not yet near the head) until the head comes back within
+    reach, then places; an attempt whose head stays out of reach aborts after max_hold_s with the reason."""
+    robot, cell, planning, bollard = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=1))
+    seen = known(ship, cell.p_base_head_top, 0.003)
+    far = np.array([3.0, 0.0, 0.0])  # [m] beyond the arm's reach
+
+    def predict(t: float) -> Prediction:
+        p = seen(t)
+        return dataclasses.replace(p, p_top_base=p.p_top_base + far) if t < 1.0 else p
+
+    op, samples = attempt(setting, predict, LoopConfig(search_radius_m=0.0))
+    assert op.result.outcome == "placed"
+    assert not any(e.startswith("abort") for _, e in op.result.events)
+    op_far, _ = attempt(setting, lambda t: dataclasses.replace(seen(t), p_top_base=seen(t).p_top_base + far),
+                        LoopConfig(search_radius_m=0.0, max_hold_s=1.0))  # fmt: skip
+    assert op_far.result.outcome == "aborted" and op_far.result.reason.startswith("no IK solution for the eye's target")
+    assert any(e.startswith("abort: no IK") and 1.0 < t < 1.5 for t, e in op_far.result.events)  # after the hold

@@ -371,8 +371,16 @@ class OnlinePlacement:
         except IkError as exc:
             if self.ik_failed_since is None:
                 self.ik_failed_since = self.t_s
-            if self.t_s - self.ik_failed_since > _IK_HOLD_S:
-                self._abort(f"no IK solution for the eye's target: {exc}")
+            # in the approach the arm is not yet near the head: it holds where it is (braking, the stop
+            # reserve checked) for the head to come back within reach, as a hold above would
+            if self.t_s - self.ik_failed_since > (self.loop.max_hold_s if self.phase == "approach" else _IK_HOLD_S):
+                reason = f"no IK solution for the eye's target: {exc}"
+                if self.phase in ("retreat", "lift"):  # already leaving: straight on to the park (joints, no IK)
+                    self._event(f"{reason}; on to the park pose")
+                    self.q_home = self._park() if self.result.outcome is None else self.q_home
+                    self._set_phase("return")
+                else:
+                    self._abort(reason)
             return None
         self.ik_failed_since = None
         self.q_target = q_t
