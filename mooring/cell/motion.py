@@ -6,13 +6,19 @@ prediction (the head top ``p``, the axis ``up`` and a height ``s`` of the eye ab
 axis: approach and hover at ``clearance``, the descent down to the release depth, the retreat up),
 solved by IK (warm-started from the last cycle's solution, a few Newton steps), and its joint velocity
 from the Jacobian (the bollard's predicted velocity plus ``ds/dt`` along the axis). Ruckig (community
-version, one state-to-state input per cycle, no waypoints) then gives the next sample within the joint
-velocity, acceleration and jerk limits by construction, whatever the target does (a measurement moving
+version, one input per cycle, no waypoints; riding on the head its velocity interface to the target's
+velocity plus a gain on the joint error, see ``_pursue``; to rest poses its position interface) then
+gives the next sample within the joint velocity, acceleration and jerk limits by construction, whatever
+the target does (a measurement moving
 the prediction by a few millimetres makes a step in the target, never in the commanded motion). Joint
 space rather than Cartesian: the approach needs a large wrist rotation (Cartesian Ruckig on the eye's
 position would leave the orientation and the joint limits to IK afterwards), and Ruckig's guarantees then
 hold for the quantities the controller is limited by. The descent's ``s(t)`` is its own 1-DoF online
 Ruckig profile (the static plan's line limits), so the eye goes down the moving axis jerk-limited.
+
+A descending eye that can no longer brake above the head top is committed (``_committed_override``):
+nothing sends it back up past the head. A short stop reserve, the bollard lost or the head out of reach
+in the approach make the arm back off or hold rather than abort (``_backoff``, ``max_backoffs``).
 
 Gates: the descent starts once the eye has held within ``track_tolerance_m`` across the axis of the
 moving hover point (three times that along it) for ``settle_s`` and ``k sigma + padding + offset <= eye radius - head radius`` (sigma: the predicted
