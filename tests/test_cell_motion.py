@@ -3,6 +3,8 @@ limits, and every abort path: too uncertain, blind, lost during the descent."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -107,9 +109,9 @@ def test_blind_tracker_aborts(setting) -> None:
     assert op.result.outcome == "aborted" and "no accepted measurement" in op.result.reason
 
 
-def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> None:
-    """The bollard is lost half-way down: the covariance grows, the gate closes, the eye goes back up the
-    axis to hover, holds, and after max_hold_s the attempt is aborted: never a release."""
+def _lost_in_the_descent(setting, lost_below_m: float, growth_mps: float) -> tuple[OnlinePlacement, list, float]:
+    """An attempt whose bollard is lost once the descending eye is ``lost_below_m`` above the head top:
+    the covariance then grows (``growth_mps`` of 1 sigma) and the gate closes (0.2 s later at 0.2 m/s)."""
     _, cell, _, _ = setting
     ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=2))
     base = known(ship, cell.p_base_head_top, 0.003)
@@ -119,20 +121,45 @@ def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> 
         p = base(t)
         if state["t_lost"] is None:
             return p
-        grown = 0.003 + 0.2 * (t - state["t_lost"])  # 20 cm/s growth of 1 sigma while blind
+        grown = 0.003 + growth_mps * (t - state["t_lost"])  # the growth of 1 sigma while blind
         return Prediction(t, p.p_top_base, p.v_base, p.up_base, grown**2 * np.eye(3), p.age_s)
 
     robot, _, planning, bollard = setting
     op = OnlinePlacement(robot, cell, bollard, planning, LoopConfig(max_hold_s=0.5), robot.q_observe)
     samples = []
     while op.phase != "done" and op.t_s < 25.0:
-        if op.phase == "descend" and samples and samples[-1].h_m < 0.02 and state["t_lost"] is None:
+        if op.phase == "descend" and samples and samples[-1].h_m < lost_below_m and state["t_lost"] is None:
             state["t_lost"] = op.t_s
         samples.append(op.step(predict(op.t_s + op.dt)))
+    assert state["t_lost"] is not None
+    return op, samples, state["t_lost"]
+
+
+def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> None:
+    """The bollard is lost as the descent starts: the covariance grows fast, the gate closes while the eye
+    can still stop above the head top, it goes back up the axis to hover, holds, and after max_hold_s the
+    attempt is aborted: never a release, and never below the head top on the way back."""
+    op, samples, t_lost = _lost_in_the_descent(setting, 0.098, 0.5)
     assert op.result.outcome == "aborted" and op.result.release_index is None
-    h_after = [s.h_m for s in samples if s.t_s > state["t_lost"] and np.isfinite(s.h_m)]
+    h_after = [s.h_m for s in samples if s.t_s > t_lost and np.isfinite(s.h_m)]
+    assert min(h_after) > 0.0  # it never went below the head top
     assert max(h_after) > 0.09  # back up above the head before giving up
     assert any(e.startswith("gate failed in the descent") for _, e in op.result.events)
+
+
+def test_gate_closing_once_committed_goes_on_down_to_the_release(setting) -> None:
+    """The bollard is lost just above the head top: the gate closes once the eye has passed the top
+    (committed), and the eye goes on down and is let go around the neck, never lifted back past the head."""
+    robot, cell, planning, bollard = setting
+    op, samples, t_lost = _lost_in_the_descent(setting, 0.02, 0.2)
+    assert op.result.outcome == "placed" and op.result.release_index is not None
+    events = [e for _, e in op.result.events]
+    assert any(e.startswith("committed below the head top") and "(gate:" in e for e in events)
+    assert not any(e.startswith("gate failed in the descent") for e in events)
+    held = samples[: op.result.release_index]
+    h = np.array([s.h_m for s in held if s.t_s > t_lost])
+    assert np.all(np.diff(h[h < 0.0]) < 1e-3)  # below the top the eye only ever went down (the heave aside)
+    assert held[-1].h_m < -bollard.head_depth_m
 
 
 def test_collision_monitor_agrees_with_planning_on_a_colliding_path(setting) -> None:
@@ -264,3 +291,74 @@ def test_no_safe_stop_near_a_fast_heaving_head_aborts_by_leaving_not_by_stopping
             "quay": pin.SE3(T_quay[:3, :3], T_quay[:3, 3] + lift),
         }
         monitor.check(s.q, poses, s.t_s)
+
+
+def test_the_pursuit_brakes_before_a_joint_range_limit_whatever_the_target(setting) -> None:
+    """A target that keeps moving past joint 3's range (hs:2.5 seed 12 drove the servo into it): the
+    pursuit brakes the joint to a stop inside its range, within its velocity, acceleration and jerk limits."""
+    robot, cell, planning, bollard = setting
+    op = OnlinePlacement(robot, cell, bollard, planning, LoopConfig(), robot.q_observe)
+    lim = robot.limits
+    q = robot.q_observe.copy()
+    q[2] = lim.q_max[2] - 0.15
+    op.state = (q, np.zeros(robot.nq), np.zeros(robot.nq))
+    qd_t = np.zeros(robot.nq)
+    qd_t[2] = 0.5  # [rad/s] on and on past the limit
+    seen = []
+    for k in range(500):
+        q_t = q + qd_t * k * op.dt
+        op.state = op._pursue(q_t, qd_t, np.zeros(robot.nq))
+        seen.append(op.state)
+    qs = np.array([s[0] for s in seen])
+    assert qs[:, 2].max() < lim.q_max[2]
+    assert abs(seen[-1][1][2]) < 1e-3  # stopped there
+    assert np.all(np.abs([s[1] for s in seen]) <= lim.v_max + 1e-9)
+    assert np.all(np.abs([s[2] for s in seen]) <= lim.a_max + 1e-9)
+
+
+def test_the_bollard_lost_in_the_approach_backs_off_to_the_start_then_places(setting) -> None:
+    """Blind for a while in the approach: the arm goes back to where it started (above the head's reach)
+    rather than aborting, approaches again once the bollard is seen, and places; without back-offs
+    (``max_backoffs = 0``) the same attempt aborts as before."""
+    robot, cell, planning, bollard = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=1))
+    seen = known(ship, cell.p_base_head_top, 0.003)
+
+    def predict(t: float) -> Prediction:
+        p = seen(t)
+        # [s] no measurement from 0.5 s on (the approach under way), seen again by the time the arm is back
+        blind = 0.5 <= t < 1.6
+        return dataclasses.replace(p, age_s=t - 0.5 if blind else p.age_s)
+
+    op, samples = attempt(setting, predict, LoopConfig(search_radius_m=0.0))
+    assert op.result.outcome == "placed"
+    events = [e for _, e in op.result.events]
+    assert any(
+        e.startswith("back off to the start and approach again (1 of 2): no accepted measurement") for e in events
+    )
+    back = [s for s in samples if s.phase == "backoff"]
+    assert back and np.abs(back[-1].q - robot.q_observe).max() < 1e-3  # back at the start before approaching again
+    op0, _ = attempt(setting, predict, LoopConfig(search_radius_m=0.0, max_backoffs=0))
+    assert op0.result.outcome == "aborted" and "no accepted measurement" in op0.result.reason
+
+
+def test_a_head_out_of_reach_in_the_approach_is_waited_for_not_an_abort(setting) -> None:
+    """The head first seen beyond the arm's reach (hs:2.5 seed 46: heaved to its extreme): in the
+    approach the arm holds where it is (it is not yet near the head) until the head comes back within
+    reach, then places; an attempt whose head stays out of reach aborts after max_hold_s with the reason."""
+    robot, cell, planning, bollard = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=1))
+    seen = known(ship, cell.p_base_head_top, 0.003)
+    far = np.array([3.0, 0.0, 0.0])  # [m] beyond the arm's reach
+
+    def predict(t: float) -> Prediction:
+        p = seen(t)
+        return dataclasses.replace(p, p_top_base=p.p_top_base + far) if t < 1.0 else p
+
+    op, samples = attempt(setting, predict, LoopConfig(search_radius_m=0.0))
+    assert op.result.outcome == "placed"
+    assert not any(e.startswith("abort") for _, e in op.result.events)
+    op_far, _ = attempt(setting, lambda t: dataclasses.replace(seen(t), p_top_base=seen(t).p_top_base + far),
+                        LoopConfig(search_radius_m=0.0, max_hold_s=1.0))  # fmt: skip
+    assert op_far.result.outcome == "aborted" and op_far.result.reason.startswith("no IK solution for the eye's target")
+    assert any(e.startswith("abort: no IK") and 1.0 < t < 1.5 for t, e in op_far.result.events)  # after the hold

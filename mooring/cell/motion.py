@@ -6,13 +6,19 @@ prediction (the head top ``p``, the axis ``up`` and a height ``s`` of the eye ab
 axis: approach and hover at ``clearance``, the descent down to the release depth, the retreat up),
 solved by IK (warm-started from the last cycle's solution, a few Newton steps), and its joint velocity
 from the Jacobian (the bollard's predicted velocity plus ``ds/dt`` along the axis). Ruckig (community
-version, one state-to-state input per cycle, no waypoints) then gives the next sample within the joint
-velocity, acceleration and jerk limits by construction, whatever the target does (a measurement moving
+version, one input per cycle, no waypoints; riding on the head its velocity interface to the target's
+velocity plus a gain on the joint error, see ``_pursue``; to rest poses its position interface) then
+gives the next sample within the joint velocity, acceleration and jerk limits by construction, whatever
+the target does (a measurement moving
 the prediction by a few millimetres makes a step in the target, never in the commanded motion). Joint
 space rather than Cartesian: the approach needs a large wrist rotation (Cartesian Ruckig on the eye's
 position would leave the orientation and the joint limits to IK afterwards), and Ruckig's guarantees then
 hold for the quantities the controller is limited by. The descent's ``s(t)`` is its own 1-DoF online
 Ruckig profile (the static plan's line limits), so the eye goes down the moving axis jerk-limited.
+
+A descending eye that can no longer brake above the head top is committed (``_committed_override``):
+nothing sends it back up past the head. A short stop reserve, the bollard lost or the head out of reach
+in the approach make the arm back off or hold rather than abort (``_backoff``, ``max_backoffs``).
 
 Gates: the descent starts once the eye has held within ``track_tolerance_m`` across the axis of the
 moving hover point (three times that along it) for ``settle_s`` and ``k sigma + padding + offset <= eye radius - head radius`` (sigma: the predicted
@@ -61,7 +67,9 @@ _LIMIT_SCALE = 0.98  # Ruckig gets slightly stricter limits than the checks (rou
 _SPEED_MATCH_MPS = 0.03  # the eye's speed relative to the hover point to count as riding on it [m/s]
 _BRAKE_SAMPLES = 24  # instants of each candidate's braking profile that bound its joint reach
 _NO_BRAKE = 1e6  # the reach [rad] and travel [m] assumed when Ruckig gives no brake (finite: 0 * inf is NaN)
-_LEAVING = ("retreat", "lift", "return")  # phases moving away from the head
+_LEAVING = ("retreat", "lift", "return", "backoff")  # phases moving away from the head
+_PURSUIT = ("approach", "hover", "descend", "release", "retreat", "lift")  # phases riding on the moving head
+_RANGE_PAD_RAD = 0.03  # the pursuit brakes to a stop this far inside each joint's range [rad]
 REST_TOL = 1e-6  # the return is over when every joint is this close [rad] and this slow [rad/s]
 _IK_HOLD_S = 0.2  # how long a target may stay without an IK solution before the loop aborts [s]
 
@@ -184,6 +192,9 @@ class OnlinePlacement:
         self.ik_failed_since: float | None = None
         self.reserve_noted = False  # a short stop reserve while leaving was logged
         self.hold_since: float | None = None
+        self.backoffs = 0  # how often the approach backed off to its start for a short stop reserve
+        self.committed = False  # the descending eye has reached the head top: it goes on down, never back up
+        self.committed_notes: set[str] = set()  # what was overridden by the commitment (each logged once)
         self.settled_since: float | None = None
         self.phase_since = float(t0_s)
         self.s = np.array([planning.clearance_m, 0.0, 0.0])  # eye height above the top, its rate and accel.
@@ -214,6 +225,16 @@ class OnlinePlacement:
         self.inp_s.max_velocity = [loop.descent_v_mps]
         self.inp_s.max_acceleration = [loop.descent_a_mps2]
         self.inp_s.max_jerk = [loop.descent_j_mps3]
+        self.inp_s_stop = InputParameter(1)  # the height profile's brake: where the eye could stop
+        self.inp_s_stop.max_velocity, self.inp_s_stop.max_acceleration = (
+            self.inp_s.max_velocity,
+            self.inp_s.max_acceleration,
+        )
+        self.inp_s_stop.max_jerk = self.inp_s.max_jerk
+        self.inp_s_stop.control_interface = ControlInterface.Velocity
+        self.inp_s_stop.target_velocity, self.inp_s_stop.target_acceleration = [0.0], [0.0]
+        self.otg_s_stop = Ruckig(1)
+        self.s_stop = Trajectory(1)
         # checks
         nominal = PlacementTask(self.p_nominal_top, np.array([0.0, 0.0, 1.0]), bollard, 0.0)
         obstacles = [bollard_obstacle(nominal), quay_obstacle(cell)]
@@ -248,6 +269,8 @@ class OnlinePlacement:
 
     def _set_phase(self, phase: str) -> None:
         self._event(f"{self.phase} -> {phase}")
+        if phase != "descend":
+            self.committed = False
         self.phase = phase
         self.phase_since = self.t_s
         self.settled_since = None
@@ -264,13 +287,50 @@ class OnlinePlacement:
             self._event(f"no IK for the park pose ({exc}); returning to the observation pose")
             return self.robot.q_observe
 
+    def set_clock(self, t_s: float) -> None:
+        """The loop's clock is the controller's: ``t_s`` [s], the time stamp of its newest feedback. A
+        clock ahead of this one by more than half a cycle (cycles lost or not answered) moves it on (and
+        is logged); it never moves back. The next sample is then for ``t_s + dt``."""
+        if t_s > self.t_s + 0.5 * self.dt:
+            self._event(f"the controller's clock is {1e3 * (t_s - self.t_s):.1f} ms ahead: the loop's time moved on")
+            self.t_s = float(t_s)
+
+    def _backoff_pose(self) -> np.ndarray:
+        """Where a backing-off approach goes: the last look's joints, else where the wait began (above
+        the head's reach, the bollard in view) [rad]."""
+        return self.q_wait if self.q_look is None else self.q_look
+
+    def _backoff(self, reason: str) -> None:
+        """A short stop reserve in the approach (the arm, still above the head, heading down into a head
+        heaving up) or the bollard lost in it: back off to :meth:`_backoff_pose` and approach again once
+        there and seeing it (blind there: it waits up to ``max_hold_s``, then aborts), at most
+        ``max_backoffs`` times (then the attempt aborts as before)."""
+        self.backoffs += 1
+        self.hold_since = None
+        self._event(f"back off to the start and approach again ({self.backoffs} of {self.loop.max_backoffs}): {reason}")
+        self._set_phase("backoff")
+
     def abort(self, reason: str) -> None:
         """Abort from outside the motion (e.g. the loop's perception failed): as any abort, lift along the
         axis if low, then return; an attempt already ended (placed or aborted) keeps its outcome."""
         if self.result.outcome is not None:
             self._event(f"after the outcome: {reason}")
             return
+        if self._committed_override("abort", reason):
+            return
         self._abort(reason)
+
+    def _committed_override(self, kind: str, reason: str) -> bool:
+        """Whether the eye is committed to its descent (it reached the head top going down), so that a
+        gate, a check or an abort that would send it back up past the head lets it go on down to its
+        release around the neck instead: lifting it back through the head's height takes as long as going
+        on, and a head that heaves into a rising eye is what touched it (``hs:2.5``). Logged once per kind."""
+        if not (self.committed and self.phase == "descend"):
+            return False
+        if kind not in self.committed_notes:
+            self.committed_notes.add(kind)
+            self._event(f"committed below the head top: on down to the release rather than back up ({kind}: {reason})")
+        return True
 
     def _abort(self, reason: str) -> None:
         if self.result.outcome is None:
@@ -279,6 +339,17 @@ class OnlinePlacement:
             self.q_home = self._park()
         low = self.phase in ("descend", "release", "retreat") or self.s[0] < self.planning.clearance_m - 0.01
         self._set_phase("lift" if low else "return")
+
+    def _s_lowest(self) -> float:
+        """The lowest height above the head top [m] the eye's height profile reaches if it brakes now
+        (jerk-limited, the descent's limits): below the top, going back up means first going further down."""
+        self.inp_s_stop.current_position = [float(self.s[0])]
+        self.inp_s_stop.current_velocity = [float(self.s[1])]
+        self.inp_s_stop.current_acceleration = [float(self.s[2])]
+        if self.otg_s_stop.calculate(self.inp_s_stop, self.s_stop) not in (Result.Working, Result.Finished):
+            return -np.inf  # no brake: as if it could not stop above anything
+        # the brake's end (Ruckig's position_extrema reports 0.0 for velocity-interface profiles, see _brake)
+        return float(min(self.s[0], self.s_stop.at_time(float(self.s_stop.duration))[0][0]))
 
     def _s_step(self, s_goal: float) -> None:
         self.inp_s.current_position = [float(self.s[0])]
@@ -306,8 +377,16 @@ class OnlinePlacement:
         except IkError as exc:
             if self.ik_failed_since is None:
                 self.ik_failed_since = self.t_s
-            if self.t_s - self.ik_failed_since > _IK_HOLD_S:
-                self._abort(f"no IK solution for the eye's target: {exc}")
+            # in the approach the arm is not yet near the head: it holds where it is (braking, the stop
+            # reserve checked) for the head to come back within reach, as a hold above would
+            if self.t_s - self.ik_failed_since > (self.loop.max_hold_s if self.phase == "approach" else _IK_HOLD_S):
+                reason = f"no IK solution for the eye's target: {exc}"
+                if self.phase in ("retreat", "lift"):  # already leaving: straight on to the park (joints, no IK)
+                    self._event(f"{reason}; on to the park pose")
+                    self.q_home = self._park() if self.result.outcome is None else self.q_home
+                    self._set_phase("return")
+                else:
+                    self._abort(reason)
             return None
         self.ik_failed_since = None
         self.q_target = q_t
@@ -321,18 +400,53 @@ class OnlinePlacement:
         qdd_t = np.linalg.lstsq(J, np.concatenate([a - bias[:3], -bias[3:]]), rcond=None)[0]
         return q_t, qd_t, np.clip(qdd_t, -0.5 * lim.a_max, 0.5 * lim.a_max)
 
+    def _pursue(
+        self, q_t: np.ndarray, qd_t: np.ndarray, qdd_t: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pursuit's next sample towards the moving target ``q_t`` [rad], ``qd_t`` [rad/s], ``qdd_t``
+        [rad/s^2]: Ruckig's velocity interface to the target's velocity plus ``pursuit_gain_per_s`` times
+        the joint error (that term at most ``pursuit_catch_up`` of the speed limit, so that a far target is
+        approached at a speed the arm can still stop from near the head; the sum at most 0.9 of it), with
+        the target's acceleration fed forward.
+
+        Not Ruckig's position interface to the target's state: that plans to arrive at the target as if it
+        stood still, so it arrives where the target was, the target's speed times its 0.3-1.3 s time to
+        arrive behind it (4-9 cm in a HS 2.5 m sea); the velocity servo has no steady error on a target
+        moving at constant speed and closes an error with the gain's time constant. Velocity,
+        acceleration and jerk stay within their limits by construction (Ruckig), the joint range is the
+        limit checks' business as for every sample."""
+        q = self.state[0]
+        lim = self.robot.limits
+        v_max = 0.9 * lim.v_max
+        catch_up = self.loop.pursuit_catch_up * lim.v_max
+        v_goal = qd_t + np.clip(self.loop.pursuit_gain_per_s * (q_t - q), -catch_up, catch_up)
+        # never faster towards a joint's range limit than it can brake from at half its acceleration (and
+        # its jerk) before it (a target beyond the range stays unreached: the gates see the eye fall behind)
+        a_b = 0.5 * lim.a_max
+        t_j = a_b / lim.j_max  # the jerk-limited ramp to that deceleration [s]
+        room_hi = np.maximum(lim.q_max - _RANGE_PAD_RAD - q, 0.0)
+        room_lo = np.maximum(q - lim.q_min - _RANGE_PAD_RAD, 0.0)
+        # the speed v whose stop v^2 / (2 a_b) + v t_j (the ramp's travel) fits in the room left
+        v_hi = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_hi / a_b) - t_j))
+        v_lo = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_lo / a_b) - t_j))
+        limited = (v_goal > v_hi) | (v_goal < -v_lo)
+        a_goal = np.where(limited, 0.0, qdd_t)
+        return self._ruckig(None, np.clip(v_goal, -v_lo, v_hi), a_goal)
+
     def _ruckig(
         self, q_t: np.ndarray | None, qd_t: np.ndarray | None, qdd_t: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ruckig's next sample from the commanded state: to the state ``q_t``, ``qd_t``, ``qdd_t``; with
+        ``q_t`` None, to the velocity ``qd_t`` (None: zero, a brake) and acceleration ``qdd_t``."""
         q, qd, qdd = self.state
         self.inp.current_position, self.inp.current_velocity, self.inp.current_acceleration = (
             q.tolist(),
             qd.tolist(),
             qdd.tolist(),
         )
-        if q_t is None:  # brake to a standstill wherever that is
+        if q_t is None:  # to a velocity (zero: brake to a standstill wherever that is)
             self.inp.control_interface = ControlInterface.Velocity
-            self.inp.target_velocity = [0.0] * self.robot.nq
+            self.inp.target_velocity = [0.0] * self.robot.nq if qd_t is None else qd_t.tolist()
         else:
             assert qd_t is not None
             self.inp.control_interface = ControlInterface.Position
@@ -465,11 +579,34 @@ class OnlinePlacement:
         self, pred: Prediction, eye: np.ndarray, h: float, offset: float, sigma: float, ok: bool
     ) -> None:
         loop, planning = self.loop, self.planning
+        if self.phase == "descend" and not self.committed:
+            # committed once a brake of the descent could no longer stop the eye above the commit height
+            self.committed = h + (self._s_lowest() - self.s[0]) <= loop.commit_height_m
         if pred.age_s > loop.max_blind_s and self.phase in ("approach", "hover", "descend"):
-            self._abort(f"no accepted measurement of the bollard for {pred.age_s:.2f} s")
-            return
+            reason = f"no accepted measurement of the bollard for {pred.age_s:.2f} s"
+            if self.phase == "approach" and self.backoffs < loop.max_backoffs:
+                self._backoff(reason)
+                return
+            if not self._committed_override("blind", reason):
+                self._abort(reason)
+                return
         if self.phase == "wait":
             self._set_phase("approach")
+        elif self.phase == "backoff":
+            q, qd, _ = self.state
+            if np.abs(q - self._backoff_pose()).max() < 1e-3 and np.abs(qd).max() < 1e-3:
+                if pred.age_s <= loop.max_blind_s:
+                    self.hold_since = None
+                    self._set_phase("approach")
+                else:  # back where it saw the bollard: wait there for it, as a hold above would
+                    if self.hold_since is None:
+                        self.hold_since = self.t_s
+                        self._event("backed off: waiting for the bollard to be seen again")
+                    if self.t_s - self.hold_since > loop.max_hold_s:
+                        self._abort(
+                            f"no accepted measurement of the bollard for {pred.age_s:.2f} s "
+                            f"(backed off and waited {loop.max_hold_s:.1f} s)"
+                        )
         elif self.phase == "approach":
             target = pred.p_top_base + planning.clearance_m * pred.up_base
             v_eye = np.zeros(3) if self.eye_prev is None else (eye - self.eye_prev) / self.dt
@@ -507,7 +644,9 @@ class OnlinePlacement:
                     self._event("gate failed below the head: released around the neck rather than lifted past it")
                 self._set_phase("release")
                 self.result.release_index = self.index + 1
-            elif not ok:
+            elif self.committed and at_bottom and not around:
+                self._hold("at the release depth the eye is not around the axis with the padding to spare")
+            elif not ok and not self._committed_override("gate", "the clearance gate closed"):
                 self._event("gate failed in the descent: back up to hover")
                 self._set_phase("hover")
         elif self.phase == "release":
@@ -544,6 +683,8 @@ class OnlinePlacement:
         target: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if self.phase == "return":
             target = (self.q_home, zero, zero)
+        elif self.phase == "backoff":
+            target = (self._backoff_pose(), zero, zero)
         elif self.phase in ("approach", "hover", "descend", "release", "retreat", "lift") and pred is not None:
             c0 = time.perf_counter()
             target = self._target(pred)
@@ -557,7 +698,10 @@ class OnlinePlacement:
         elif self.phase == "done":
             target = (self.state[0], zero, zero)
         c1 = time.perf_counter()
-        new = self._ruckig(*(target if target is not None else (None, None, None)))
+        if target is not None and self.phase in _PURSUIT and pred is not None:
+            new = self._pursue(*target)
+        else:
+            new = self._ruckig(*(target if target is not None else (None, None, None)))
         c2 = time.perf_counter()
         new = self._checked(new, pred, t_next)
         self.stage_s["ruckig"], self.stage_s["checks"] = c2 - c1, time.perf_counter() - c2
@@ -597,10 +741,15 @@ class OnlinePlacement:
             if self.phase not in ("stop", "done"):
                 self.collisions.check_stop(self._brake(new, pred), t_s)
         except InsufficientMargin as exc:
-            self._abort(str(exc))  # lift out along the axis; the sample itself is kinematically fine
+            if not self._committed_override("clearance", str(exc)):
+                self._abort(str(exc))  # lift out along the axis; the sample itself is kinematically fine
         except StopReserveExceeded as exc:
             if pred is None:  # before a track the cell stands still: brake now (from a verified state)
                 new = self._stop(exc, t_s)
+            elif self._committed_override("stop reserve", str(exc)):
+                pass
+            elif self.phase == "approach" and self.backoffs < self.loop.max_backoffs:
+                self._backoff(f"no safe stop near the moving head: {exc}")
             elif self.result.outcome is None and self.phase not in _LEAVING:  # a stop is the hazard: leave
                 self._abort(f"no safe stop near the moving head: {exc}")
             elif not self.reserve_noted:  # leaving already: leaving on is safer than stopping in the head's way
@@ -619,5 +768,8 @@ class OnlinePlacement:
             self._event(f"stop: {exc}")
         self.phase = "stop"
         new = self._ruckig(None, None)  # brake from the last commanded state, not the refused sample
-        self.limits.check(new[0], t_s)
+        try:
+            self.limits.check(new[0], t_s)
+        except LimitViolation as beyond:  # the brake itself: nothing safer to command than braking on
+            self._event(f"the brake leaves the limits: {beyond}")
         return new
