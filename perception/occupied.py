@@ -84,7 +84,8 @@ def scene_kinds(model: Any, azimuth_deg: float) -> list[OccupiedScene]:
 
 def make_scene(scan: Scan, kind: OccupiedScene, model: Any, T_lidar_bollard: np.ndarray) -> Scan:
     """The scene ``kind`` made from ``scan`` whose bollard stands at ``T_lidar_bollard``."""
-    rng = np.random.default_rng(zlib.crc32(f"{scan.source}#{kind.name}".encode()))
+    # the noise drawn from the scan's file name and the scene (not its path: the same scene wherever the data is)
+    rng = np.random.default_rng(zlib.crc32(f"{Path(scan.source).name}#{kind.name}".encode()))
     if kind.name == "free":
         return scan
     base, up = T_lidar_bollard[:3, 3], T_lidar_bollard[:3, 1]

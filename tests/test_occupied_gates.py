@@ -109,7 +109,7 @@ def test_eye_space_is_under_the_head_off_the_model(bp) -> None:
 
 
 def test_a_40mm_eye_no_longer_tilts_the_registration(bp) -> None:
-    """Scan 65, a 40 mm eye on the neck: one detection (3DFM) is pulled 1.2 cm by the rope's returns under
+    """Scan 65, a 40 mm eye on the neck: one detection (3DFM) is pulled by the rope's returns under
     the head that are not thin; detected again without them it is within a few mm of the free scan's."""
     scan, scene, truth = _scene(bp, "point_cloud_65", 4, "neck-40")
     free = bp.detect(scan, "3dfm")
