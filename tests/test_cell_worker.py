@@ -209,3 +209,22 @@ def test_a_worker_that_does_not_answer_in_time_is_a_perception_failure(app: Moor
         with pytest.raises(PerceptionFailed, match="from t = 0.000 s: it has not answered for 0.5 s"):
             _collect(worker, 1)
     assert not worker.process.is_alive()  # terminated by close, not waited for
+
+
+def test_a_head_expected_above_the_lidar_is_not_seen_not_an_error(app: MooringPipeline) -> None:
+    """A rough sea's heave (or the arm lifted) can put the predicted head level with or above the lidar: the
+    frame is not found, with the reason, where it had raised a ConfigError out of the attempt (the ROI's
+    expected depth must be > 0)."""
+    from pathlib import Path
+
+    from mooring.cell.measure import process_frame
+    from perception.io import read_pcd
+
+    scan = read_pcd(Path(__file__).resolve().parents[1] / "data" / "scans" / "point_cloud_54.pcd")
+    q0 = np.zeros(6)
+    for depth in (-0.05, 0.0):
+        res = process_frame(app, scan, 0.0, lambda t: np.tile(q0, (len(t), 1)), METHOD, depth)
+        assert not res.detection.found and res.measurement is None
+        assert res.detection.reason is not None and "above the lidar" in res.detection.reason
+    res = process_frame(app, scan, 0.0, lambda t: np.tile(q0, (len(t), 1)), METHOD, 1.2)
+    assert res.detection.found  # the same scan with the head expected 1.2 m below: seen

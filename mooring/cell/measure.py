@@ -84,6 +84,14 @@ def process_frame(
     """Detect the bollard in ``scan`` (swept from ``t_start_s`` [s]) and map it into the base frame with
     the joints ``q_at(t)`` [rad] at the head columns' time (``config``: as :func:`perceive`'s)."""
     t0 = time.perf_counter()
+    if expected_depth_m is not None and not expected_depth_m > 0.0:
+        # the head is predicted level with or above the lidar (the arm lifted, the ship heaved up): the
+        # detector looks below the lidar only, so this frame cannot see it; not found, with the reason
+        reason = (
+            f"the bollard's head is expected {max(0.0, -float(expected_depth_m)):.3f} m above the lidar, "
+            "not below it where the detector looks"
+        )
+        return FrameResult(Detection(found=False, method=method, reason=reason), None, float("nan"), float("nan"), 0.0)
     det = perceive(app, scan, method, expected_depth_m, pixel_shift, config)
     ms = 1e3 * (time.perf_counter() - t0)
     if not det.found or det.p_lidar is None:
