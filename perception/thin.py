@@ -230,8 +230,8 @@ def _behind(
 ) -> tuple[int, int]:  # pragma: no cover - compiled
     """``(returns, returns or open)`` among the ``k`` pixels from ``(r0, c0)`` along ``(dr, dc)``: returns
     farther than ``limit`` [m], and those plus the pixels beyond the first or last ring (the field of view's
-    edge, in a column of the image). Stops as soon as the test against ``need`` is decided: both counts
-    are then exact where it matters (at least ``need``, or below it)."""
+    edge, in a column of the image; never fewer than the returns). Stops as soon as the test against ``need``
+    is decided: both counts are then exact where it matters (at least ``need``, or below it)."""
     h, w = rng.shape
     found = 0
     found_open = 0
@@ -246,8 +246,6 @@ def _behind(
                     found_open += 1
             else:
                 found_open += 1
-    if found >= need:
-        found_open = max(found_open, found)
     return found, found_open
 
 
