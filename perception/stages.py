@@ -23,6 +23,7 @@ STAGES = (
     "denoise",
     "support_planes",
     "beam_spacing",
+    "without_thin",
     "head_candidates",
     "register",
     "recut",
