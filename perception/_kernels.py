@@ -517,6 +517,10 @@ def warm_up() -> None:
     ransac_plane_counts(pts, pts, pts, 0.1)
     plane_band_moments(pts, np.array([0.0, 1.0, 0.0]), 0.0, 0.1)
     plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)
+    line_counts(pts, np.zeros(1, np.int64), np.ones(1, np.int64), 0.01)
+    plane_sector_counts(pts, np.zeros(2), pts, np.zeros(2, np.int64), 0.01, 16)
+    sector_medians(np.zeros(2, np.int64), np.zeros(2), 16)
+    longest_runs(np.ones((1, 16), np.bool_))
 
 
 @kernel(fastmath=_SUMS)
@@ -1036,3 +1040,103 @@ def _linked_components(points: np.ndarray, gap: float) -> np.ndarray:
 def linked_component_sizes(points: np.ndarray, gap: float) -> np.ndarray:
     """See :func:`_linked_components` (points [m] as float64, ``gap`` [m])."""
     return _linked_components(_f64(points), float(gap))
+
+
+@kernel()
+def _line_counts(p: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray, width: float) -> np.ndarray:
+    """(H,) how many of ``p`` (n, 3) [m] lie within ``width`` [m] of the line through ``p[a_idx[h]]`` and
+    ``p[b_idx[h]]`` (direction normalised, at least 1e-12 long): a RANSAC's hypothesis counts in one pass."""
+    n_h = a_idx.shape[0]
+    counts = np.zeros(n_h, dtype=np.int64)
+    for h in range(n_h):
+        a, b = a_idx[h], b_idx[h]
+        ux, uy, uz = p[b, 0] - p[a, 0], p[b, 1] - p[a, 1], p[b, 2] - p[a, 2]
+        norm = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-12)
+        ux, uy, uz = ux / norm, uy / norm, uz / norm
+        c = 0
+        for i in range(p.shape[0]):
+            rx, ry, rz = p[i, 0] - p[a, 0], p[i, 1] - p[a, 1], p[i, 2] - p[a, 2]
+            along = rx * ux + ry * uy + rz * uz
+            dx, dy, dz = rx - along * ux, ry - along * uy, rz - along * uz
+            if np.sqrt(dx * dx + dy * dy + dz * dz) <= width:
+                c += 1
+        counts[h] = c
+    return counts
+
+
+def line_counts(p: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray, width: float) -> np.ndarray:
+    """See :func:`_line_counts` (coordinates [m] as float64, indices int64)."""
+    return _line_counts(_f64(p), _i64(a_idx), _i64(b_idx), float(width))
+
+
+@kernel()
+def _plane_sector_counts(
+    normals: np.ndarray, offsets: np.ndarray, p: np.ndarray, sectors: np.ndarray, half_band: float, n_sectors: int
+) -> np.ndarray:
+    """(H, n_sectors) how many of ``p`` (n, 3) [m] lie within ``half_band`` [m] of plane ``h``
+    (``normals[h] . x = offsets[h]``), by each point's sector ``sectors`` (0..n_sectors-1)."""
+    n_h = normals.shape[0]
+    counts = np.zeros((n_h, n_sectors), dtype=np.int64)
+    for h in range(n_h):
+        nx, ny, nz, d = normals[h, 0], normals[h, 1], normals[h, 2], offsets[h]
+        for i in range(p.shape[0]):
+            if abs(nx * p[i, 0] + ny * p[i, 1] + nz * p[i, 2] - d) <= half_band:
+                counts[h, sectors[i]] += 1
+    return counts
+
+
+def plane_sector_counts(
+    normals: np.ndarray, offsets: np.ndarray, p: np.ndarray, sectors: np.ndarray, half_band: float, n_sectors: int
+) -> np.ndarray:
+    """See :func:`_plane_sector_counts` (coordinates [m] as float64, sectors int64)."""
+    return _plane_sector_counts(_f64(normals), _f64(offsets), _f64(p), _i64(sectors), float(half_band), int(n_sectors))
+
+
+@kernel()
+def _sector_medians(sectors: np.ndarray, values: np.ndarray, n_sectors: int) -> np.ndarray:
+    """(n_sectors,) the median of ``values`` in each sector (``sectors``: 0..n_sectors-1 per value); NaN
+    where a sector has none."""
+    out = np.full(n_sectors, np.nan)
+    for k in range(n_sectors):
+        m = 0
+        for i in range(sectors.shape[0]):
+            if sectors[i] == k:
+                m += 1
+        if m == 0:
+            continue
+        v = np.empty(m)
+        m = 0
+        for i in range(sectors.shape[0]):
+            if sectors[i] == k:
+                v[m] = values[i]
+                m += 1
+        out[k] = np.median(v)
+    return out
+
+
+def sector_medians(sectors: np.ndarray, values: np.ndarray, n_sectors: int) -> np.ndarray:
+    """See :func:`_sector_medians` (sectors int64, values float64)."""
+    return _sector_medians(_i64(sectors), _f64(values), int(n_sectors))
+
+
+@kernel()
+def _longest_runs(covered: np.ndarray) -> np.ndarray:
+    """(H,) the longest circular run of True in each row of ``covered`` (H, K), a single False between two
+    True bridged (the run counts it), at most K."""
+    n_h, k = covered.shape
+    out = np.zeros(n_h, dtype=np.int64)
+    for h in range(n_h):
+        best = 0
+        run = 0
+        for j in range(2 * k):  # twice round: runs across sector 0
+            c = j % k
+            on = covered[h, c] or (covered[h, (c - 1) % k] and covered[h, (c + 1) % k])
+            run = run + 1 if on else 0
+            best = max(best, run)
+        out[h] = min(best, k)
+    return out
+
+
+def longest_runs(covered: np.ndarray) -> np.ndarray:
+    """See :func:`_longest_runs` (``covered`` as a boolean array)."""
+    return _longest_runs(np.ascontiguousarray(covered, dtype=np.bool_))

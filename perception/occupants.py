@@ -30,7 +30,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from perception._kernels import PointGrid
+from perception._kernels import PointGrid, line_counts, longest_runs, plane_sector_counts, sector_medians
 from perception.config import PerceptionConfig
 from perception.model import BollardModel
 from perception.types import Detection, EyeSeen, LineSeen, Occupants
@@ -98,15 +98,12 @@ def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.nda
     ij = ij[ij[:, 0] != ij[:, 1]]
     if len(ij) == 0:
         return None
-    a, b = p[ij[:, 0]], p[ij[:, 1]]
-    u = b - a
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-    rel = p[None, :, :] - a[:, None, :]  # (H, n, 3)
-    along = np.einsum("hnk,hk->hn", rel, u)
-    dist = np.linalg.norm(rel - along[..., None] * u[:, None, :], axis=2)
-    counts = (dist <= width_m).sum(axis=1)
+    counts = line_counts(p, ij[:, 0], ij[:, 1], width_m)  # compiled: each hypothesis' inliers
     best = int(np.argmax(counts))
-    inl = dist[best] <= width_m
+    a, b = p[ij[best, 0]], p[ij[best, 1]]
+    u = (b - a) / max(float(np.linalg.norm(b - a)), 1e-12)
+    rel = p - a
+    inl = np.linalg.norm(rel - np.outer(rel @ u, u), axis=1) <= width_m
     # refit on the inliers: their principal axis
     q = p[inl]
     c = q.mean(axis=0)
@@ -180,20 +177,19 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     # the horizontal plane through each return's height: an untilted eye, always a hypothesis
     n = np.vstack([n[flat], np.tile([0.0, 1.0, 0.0], (len(p_b), 1))])
     p0 = np.vstack([p0[flat], p_b])
-    dist = np.abs(np.einsum("hk,nk->hn", n, p_b) - np.einsum("hk,hk->h", n, p0)[:, None])
+    offsets = np.einsum("hk,hk->h", n, p0)
+    half_band = 0.5 * occ.eye_band_m
     sectors = _sectors(p_b)
-    inl = dist <= 0.5 * occ.eye_band_m
-    counts = np.zeros((len(n), N_SECTORS), np.int64)
-    h_idx, pt_idx = np.nonzero(inl)
-    np.add.at(counts, (h_idx, sectors[pt_idx]), 1)
+    counts = plane_sector_counts(n, offsets, p_b, sectors, half_band, N_SECTORS)  # compiled: (H, sectors)
     arc = longest_arc(counts >= occ.min_sector_points)
-    score = arc * 100_000 + inl.sum(axis=1)  # the longest arc first, then the returns
+    score = arc * 100_000 + counts.sum(axis=1)  # the longest arc first, then the returns
     # The best few again, their arcs also unbroken in radius: a loop's distance from the axis changes
     # smoothly from sector to sector, scattered clutter's does not.
     radius = np.hypot(p_b[:, 0], p_b[:, 2])
     best, best_arc, best_keep = -1, 0, np.zeros(len(p_b), bool)
     for h in np.argsort(score)[::-1][:_EYE_FINALISTS]:
-        keep_h = inl[h] & (counts[h] >= occ.min_sector_points)[sectors]  # not stray returns in the band
+        inl_h = np.abs(p_b @ n[h] - offsets[h]) <= half_band
+        keep_h = inl_h & (counts[h] >= occ.min_sector_points)[sectors]  # not stray returns in the band
         arc_h = smooth_arc(sectors[keep_h], radius[keep_h], occ.max_sector_jump_m)
         if arc_h > best_arc:
             best, best_arc, best_keep = int(h), arc_h, keep_h
@@ -234,23 +230,14 @@ def longest_arc(covered: np.ndarray) -> np.ndarray:
     """(H,) the longest circular run of True in each row of ``covered`` (H, N_SECTORS), in sectors; a single
     empty sector between two covered ones is bridged (where a line leaves the eye, the two merge into a
     structure too wide to be thin)."""
-    covered = covered | (np.roll(covered, 1, axis=1) & np.roll(covered, -1, axis=1))
-    h, k = covered.shape
-    run = np.zeros(h, np.int64)
-    best = np.zeros(h, np.int64)
-    for c in np.concatenate([covered, covered], axis=1).T:  # twice round: runs across sector 0
-        run = np.where(c, run + 1, 0)
-        best = np.maximum(best, run)
-    return np.minimum(best, k)
+    return longest_runs(covered)  # compiled
 
 
 def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> int:
     """The longest circular run of covered sectors (as :func:`longest_arc`, one empty sector bridged) whose
     median distance from the axis [m] changes by at most ``max_jump_m`` per sector step from one covered sector
     to the next (twice that across a bridged empty one: the loop's radius changes over both steps)."""
-    med = np.full(N_SECTORS, np.nan)
-    for k in np.unique(sectors):
-        med[k] = float(np.median(radius_m[sectors == k]))
+    med = sector_medians(sectors, radius_m, N_SECTORS)
     best = run = 0
     last = np.nan
     gap = 0
@@ -272,10 +259,7 @@ def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> 
 def _near_sector_radius(sectors: np.ndarray, radius_m: np.ndarray, keep: np.ndarray, max_jump_m: float) -> np.ndarray:
     """(N,) bool: the returns within ``max_jump_m`` [m] of the median distance from the axis of the ``keep``
     returns of their sector (a sector without any is not judged)."""
-    med = np.full(N_SECTORS, np.nan)
-    for k in np.unique(sectors[keep]):
-        med[k] = float(np.median(radius_m[keep & (sectors == k)]))
-    ref = med[sectors]
+    ref = sector_medians(sectors[keep], radius_m[keep], N_SECTORS)[sectors]
     return ~(np.abs(radius_m - ref) > max_jump_m)
 
 

@@ -248,3 +248,58 @@ def test_plane_band_moments_are_numpys() -> None:
     assert n == band.sum() > 100
     np.testing.assert_allclose(m[0], q.sum(axis=0), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(m[1:], q.T @ q, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_occupant_line_counts_are_the_distances(seed: int) -> None:
+    """RANSAC line hypotheses' inlier counts: points within the width of the line through two of them."""
+    rng = np.random.default_rng(seed)
+    p = rng.normal(0.0, 0.2, (80, 3))
+    p[:30] = np.outer(np.linspace(0, 1, 30), [0.6, 0.2, 0.77]) + rng.normal(0, 0.004, (30, 3))  # a line
+    ij = rng.integers(0, len(p), (100, 2))
+    ij = ij[ij[:, 0] != ij[:, 1]]
+    a, b = p[ij[:, 0]], p[ij[:, 1]]
+    u = (b - a) / np.linalg.norm(b - a, axis=1, keepdims=True)
+    rel = p[None] - a[:, None]
+    dist = np.linalg.norm(rel - np.einsum("hnk,hk->hn", rel, u)[..., None] * u[:, None], axis=2)
+    expected = (dist <= 0.01).sum(axis=1)
+    counts = K.line_counts(p, ij[:, 0], ij[:, 1], 0.01)
+    assert expected.max() >= 25 and np.array_equal(counts, expected)
+
+
+def test_occupant_plane_sector_counts_and_medians_are_numpys() -> None:
+    rng = np.random.default_rng(5)
+    p = rng.normal(0.0, 0.2, (120, 3))
+    n = rng.normal(0.0, 1.0, (40, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    offsets = rng.normal(0.0, 0.05, 40)
+    sectors = rng.integers(0, 16, len(p))
+    inl = np.abs(n @ p.T - offsets[:, None]) <= 0.03
+    expected = np.zeros((40, 16), np.int64)
+    h_idx, pt_idx = np.nonzero(inl)
+    np.add.at(expected, (h_idx, sectors[pt_idx]), 1)
+    counts = K.plane_sector_counts(n, offsets, p, sectors, 0.03, 16)
+    assert expected.sum() > 100 and np.array_equal(counts, expected)
+    sectors[sectors == 3] = 4  # an empty sector: NaN
+    values = rng.random(len(p))
+    med = K.sector_medians(sectors, values, 16)
+    ref = [np.median(values[sectors == k]) if (sectors == k).any() else np.nan for k in range(16)]
+    np.testing.assert_array_equal(med, ref)
+
+
+def test_longest_runs_bridge_one_gap_and_wrap_round() -> None:
+    rng = np.random.default_rng(6)
+    covered = rng.random((300, 16)) < 0.6
+    covered[0] = True  # all of it
+    covered[1:3] = False
+    covered[2, [14, 15, 0, 1, 3]] = True  # across sector 0, bridged at 2: 6
+    bridged = covered | (np.roll(covered, 1, axis=1) & np.roll(covered, -1, axis=1))
+    ref = []
+    for row in bridged:
+        best = run = 0
+        for c in np.concatenate([row, row]):
+            run = run + 1 if c else 0
+            best = max(best, run)
+        ref.append(min(best, 16))
+    runs = K.longest_runs(covered)
+    assert runs[:3].tolist() == [16, 0, 6] and np.array_equal(runs, ref)
