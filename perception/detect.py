@@ -26,8 +26,9 @@ the answer does not depend on the seed (``perception.evaluate --seeds`` measures
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -243,9 +244,18 @@ def support_planes(points: np.ndarray, config: PerceptionConfig, rng: np.random.
     ``distinct_deg``, and so on. Where clutter or a layered, uneven surface (a foam block on a table on a
     floor) makes the largest plane not the one the bollard stands on, a later one is.
     """
+    return list(iter_support_planes(points, config, rng, k))
+
+
+def iter_support_planes(
+    points: np.ndarray, config: PerceptionConfig, rng: np.random.Generator, k: int
+) -> Iterator[Plane]:
+    """:func:`support_planes` one at a time: the hypotheses are drawn and counted at the first ``next``
+    (all of ``rng``'s draws), each later plane refitted only when asked for (a bollard found on the first
+    plane never pays for the others' refits)."""
     cfg = config.support
     if len(points) < 3:
-        return []
+        return
     pts = points if len(points) <= cfg.max_points else points[rng.choice(len(points), cfg.max_points, replace=False)]
     tri = pts[rng.integers(0, len(pts), size=(cfg.ransac_iterations, 3))]
     a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
@@ -264,22 +274,20 @@ def support_planes(points: np.ndarray, config: PerceptionConfig, rng: np.random.
     tilt_ok = n[:, 1] >= np.cos(np.radians(cfg.max_tilt_deg))
     n, p0 = n[tilt_ok], tri[ok][tilt_ok, 0]
     if len(n) == 0:
-        return []
+        return
     counts = ransac_plane_counts(pts, np.ascontiguousarray(n), np.ascontiguousarray(p0), cfg.ransac_threshold_m)
     offsets = np.einsum("ij,ij->i", n, p0)
     alive = np.ones(len(n), bool)
-    planes: list[Plane] = []
-    while len(planes) < k and alive.any():
+    made = 0
+    while made < k and alive.any():
         best = int(np.flatnonzero(alive)[np.argmax(counts[alive])])
         normal, c, count = _refit_plane(points, n[best], float(offsets[best]), cfg.ransac_threshold_m)
-        planes.append(
-            Plane(normal=normal, offset=float(normal @ c), inlier_fraction=count / len(points), n_inliers=count)
-        )
+        made += 1
+        yield Plane(normal=normal, offset=float(normal @ c), inlier_fraction=count / len(points), n_inliers=count)
         # Hypotheses of the same surface: nearly parallel and through this plane's band at its centroid.
         same = (n @ normal >= np.cos(np.radians(cfg.distinct_deg))) & (np.abs(offsets - n @ c) <= cfg.distinct_offset_m)
         alive &= ~same
         alive[best] = False
-    return planes
 
 
 def _refit_plane(
@@ -566,12 +574,13 @@ def locate(
             f"({config.roi.expected_depth_m:.2f} m below the lidar), too few to look for a bollard"
         )
     sup = config.support
-    planes = [
+    planes = (  # lazily: a later plane is refitted only if the bollard is not found on the ones before
         p
-        for p in support_planes(roi.points, config, rng, sup.max_planes)
+        for p in iter_support_planes(roi.points, config, rng, sup.max_planes)
         if p.n_inliers >= sup.min_inlier_points and p.inlier_fraction >= sup.min_inlier_fraction
-    ]
-    if not planes:
+    )
+    first = next(planes, None)
+    if first is None:
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
     roi, thin_lidar, gate_free = without_thin(scan, roi, spacing, config)  # rope on the bollard is not it
@@ -582,7 +591,7 @@ def locate(
     gate_points = roi.points[~gate_free]  # what the free-space gate counts (rope may pass through that space)
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
-    for plane in planes:
+    for plane in itertools.chain([first], planes):
         for pts in head_candidates(roi, plane, prepared, config)[: config.segment.max_candidates]:
             res, pts = register_recut(pts, roi.points, plane, prepared, config)
             if config.icp.reseat:  # again, about the support the registered bollard stands on

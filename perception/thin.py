@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from perception._compile import kernel
-from perception._kernels import label8
+from perception._kernels import _label8
 from perception.config import PerceptionConfig
 from perception.scan import Scan
 
@@ -117,29 +117,56 @@ def rope_masks(
     tests = _thin_returns(
         rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS, _SLANT
     )
-    thin = _long_parts(tests[:, 0], roi, config)
-    rope_like = thin | _long_parts(tests[:, 1], roi, config)
-    gate_free = rope_like | _long_parts(tests[:, 2], roi, config)
+    long = _long_parts_each(
+        tests, rows, cols, roi.shape[0], roi.shape[1], np.ascontiguousarray(points, np.float64),
+        config_o.min_thin_points, config_o.min_thin_extent_m,
+    )  # fmt: skip
+    thin = long[:, 0]
+    rope_like = thin | long[:, 1]
+    gate_free = rope_like | long[:, 2]
     return thin, rope_like, gate_free
 
 
-def _long_parts(is_thin: np.ndarray, roi: Roi, config: PerceptionConfig) -> np.ndarray:
-    """(N,) ``is_thin`` kept where its grid-connected part is long (``min_thin_points`` returns over
-    ``min_thin_extent_m``): a rope is long, a noisy return or the narrow tip of a head's silhouette is not."""
-    points, rows, cols, n = roi.points, roi.rows, roi.cols, len(roi.points)
-    config_o = config.occupants
-    thin = np.zeros(roi.shape, bool)
-    thin[rows[is_thin], cols[is_thin]] = True
-    labels, n_parts = label8(thin)
-    if n_parts == 0:
-        return np.zeros(n, bool)
-    idx = np.flatnonzero(is_thin)
-    lab = labels[rows[idx], cols[idx]]
-    sizes, extent = _part_sizes(lab.astype(np.int64), np.ascontiguousarray(points[idx]), n_parts)
-    keep = (sizes >= config_o.min_thin_points) & (extent >= config_o.min_thin_extent_m)
-    keep[0] = False
-    out = np.zeros(n, bool)
-    out[idx] = keep[lab]
+@kernel()
+def _long_parts_each(
+    tests: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    h: int,
+    w: int,
+    points: np.ndarray,
+    min_points: int,
+    min_extent_m: float,
+) -> np.ndarray:  # pragma: no cover - compiled
+    """(N, K): each column of ``tests`` (N, K) kept where its grid-connected part is long (``min_points``
+    returns over ``min_extent_m`` [m], the diagonal of their bounding box): a rope is long, a noisy return
+    or the narrow tip of a head's silhouette is not. The returns are pixels ``rows``, ``cols`` of an
+    ``h x w`` crop, at ``points`` [m]; parts are 8-connected on it."""
+    n, n_tests = tests.shape
+    out = np.zeros((n, n_tests), np.bool_)
+    img = np.zeros((h, w), np.bool_)
+    for t in range(n_tests):
+        img[:, :] = False
+        m = 0
+        for i in range(n):
+            if tests[i, t]:
+                img[rows[i], cols[i]] = True
+                m += 1
+        if m == 0:
+            continue
+        labels, n_parts = _label8(img)
+        idx = np.empty(m, np.int64)
+        lab = np.empty(m, np.int64)
+        m = 0
+        for i in range(n):
+            if tests[i, t]:
+                idx[m] = i
+                lab[m] = labels[rows[i], cols[i]]
+                m += 1
+        sizes, extent = _part_sizes(lab, points[idx], n_parts)
+        for j in range(m):
+            k = lab[j]
+            out[idx[j], t] = k > 0 and sizes[k] >= min_points and extent[k] >= min_extent_m
     return out
 
 
@@ -256,3 +283,4 @@ def warm_up() -> None:
     rows = np.zeros(1, np.int64)
     _thin_returns(rng, rows, rows, 1, 1, 0.05, 0.035, _MIN_BEHIND, _ALONG_STEPS, _SLANT)
     _part_sizes(rows, np.zeros((1, 3)), 1)
+    _long_parts_each(np.zeros((1, 3), np.bool_), rows, rows, 1, 1, np.zeros((1, 3)), 12, 0.1)
