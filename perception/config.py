@@ -266,6 +266,10 @@ class OccupantConfig(Checked):
     max_sector_jump_m: float = setting(
         0.12, gt=0.0, le=1.0, unit="m"
     )  # ... and its returns' median distance from the axis within this of the previous sector's [m]
+    loop_reach_m: float = setting(
+        0.03, ge=0.0, le=0.2, unit="m"
+    )  # returns this close to a found eye's loop (the circle through its returns) are the eye's, left out
+    #   when the bollard is detected again (the half of the thickest rope plus the range noise) [m]
     min_eye_points: int = setting(20, ge=3, le=100_000)  # an eye has at least this many rope returns ...
     eye_band_m: float = setting(
         0.05, gt=0.0, le=1.0, unit="m"

@@ -132,17 +132,7 @@ def implant(
         raise ImplantError(
             f"{scan.source}: beam directions of shape {directions.shape} for a {scan.height}x{scan.width} scan"
         )
-    rc = o3d.t.geometry.RaycastingScene()
-    for m in meshes:
-        if len(m.faces) == 0:
-            raise ImplantError(f"mesh {m.name} has no triangles")
-        rc.add_triangles(
-            o3d.core.Tensor.from_numpy(np.asarray(m.vertices, np.float32)),
-            o3d.core.Tensor.from_numpy(np.ascontiguousarray(m.faces, np.uint32)),
-        )
-    d = beam_directions(scan) if directions is None else np.asarray(directions, float)
-    rays = np.hstack([np.zeros((d.size // 3, 3)), d.reshape(-1, 3)]).astype(np.float32)
-    t_hit = rc.cast_rays(o3d.core.Tensor.from_numpy(rays))["t_hit"].numpy().astype(np.float64).reshape(d.shape[:2])
+    d, t_hit, _ = _cast(scan, meshes, directions)
     r_now = np.where(scan.valid, np.linalg.norm(scan.xyz, axis=-1), np.inf)
     hit = np.isfinite(t_hit) & (t_hit < r_now)
     r_new = t_hit[hit] + rng.normal(0.0, range_sigma_m, int(hit.sum()))
@@ -155,6 +145,39 @@ def implant(
         points["range"][flat] = np.rint(1e3 * r_new).astype(points["range"].dtype)
     names = "+".join(m.name for m in meshes)
     return Scan(points=points, width=scan.width, height=scan.height, order=scan.order, source=f"{scan.source}#{names}")
+
+
+def _cast(
+    scan: Scan, meshes: list[TriMesh], directions: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every pixel's beam cast on ``meshes``: the beams ``(height, width, 3)``, the nearest hit's range [m]
+    (inf where none) and the index of the mesh hit (-1 where none), both ``(height, width)``."""
+    rc = o3d.t.geometry.RaycastingScene()
+    for m in meshes:
+        if len(m.faces) == 0:
+            raise ImplantError(f"mesh {m.name} has no triangles")
+        rc.add_triangles(
+            o3d.core.Tensor.from_numpy(np.asarray(m.vertices, np.float32)),
+            o3d.core.Tensor.from_numpy(np.ascontiguousarray(m.faces, np.uint32)),
+        )
+    d = beam_directions(scan) if directions is None else np.asarray(directions, float)
+    rays = np.hstack([np.zeros((d.size // 3, 3)), d.reshape(-1, 3)]).astype(np.float32)
+    ans = rc.cast_rays(o3d.core.Tensor.from_numpy(rays))
+    t_hit = ans["t_hit"].numpy().astype(np.float64).reshape(d.shape[:2])
+    ids = ans["geometry_ids"].numpy().astype(np.int64).reshape(d.shape[:2])
+    ids[~np.isfinite(t_hit)] = -1
+    return d, t_hit, ids
+
+
+def visible_returns(scan: Scan, meshes: list[TriMesh], directions: np.ndarray | None = None) -> np.ndarray:
+    """``(len(meshes),)`` how many of ``scan``'s pixels each mesh would replace in :func:`implant`: its
+    returns in the edited scan (the beams that hit it first, nearer than the pixel's own return)."""
+    if not meshes:
+        return np.zeros(0, np.int64)
+    _, t_hit, ids = _cast(scan, meshes, directions)
+    r_now = np.where(scan.valid, np.linalg.norm(scan.xyz, axis=-1), np.inf)
+    hit = np.isfinite(t_hit) & (t_hit < r_now)
+    return np.bincount(ids[hit], minlength=len(meshes))
 
 
 def _transformed(v: np.ndarray, f: np.ndarray, R: np.ndarray, t: np.ndarray, name: str) -> TriMesh:

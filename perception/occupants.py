@@ -38,6 +38,7 @@ from perception.types import Detection, EyeSeen, LineSeen, Occupants
 N_SECTORS = 16  # sectors about the bollard's axis for the eye's "surrounds the post" test
 _LINE_HYPOTHESES = 200  # RANSAC samples per line
 _PLANE_HYPOTHESES = 200  # RANSAC samples of the eye's plane
+_LOOP_HYPOTHESES = 400  # RANSAC samples of a round loop (:func:`find_loop`)
 _EYE_FINALISTS = 5  # the best planes whose arcs are checked for continuity in radius
 _LINE_ATTEMPTS = 4  # RANSAC rounds for lines (a rejected one is taken out and another sought)
 _MAX_LINES = 2
@@ -206,7 +207,78 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     # Returns far out of their sector's radius (the start of a line leaving the eye, a stray return in the
     # band) are not the loop's: they tilted its plane up along the line and read its top 4-10 cm high.
     keep &= _near_sector_radius(sectors, radius, keep, occ.max_sector_jump_m)
-    q = p_b[keep]
+    return measure_eye(p_b[keep], share)
+
+
+def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -> EyeSeen | None:
+    """An eye among rope returns ``p_b`` (bollard frame [m]) as a round loop: the circle (RANSAC over the
+    circles through three returns, its plane tilted at most ``max_eye_tilt_deg``) that the most returns
+    lie within half of ``eye_band_m`` of, whose returns run round *its own centre* in the longest unbroken
+    arc of the 16 sectors (a sector counts with ``min_sector_points``; one empty sector bridged), if that
+    arc is at least ``min_eye_sectors`` of the circle and the returns at least ``min_eye_points``. The
+    circle must hold the post: its radius more than ``post_radius_m`` [m] and at most
+    ``neighbourhood_radius_m``, the axis inside it.
+
+    The sectors about the bollard's axis (:func:`find_eye`) judge a loop whose centre is off the axis
+    (its bite pulled against the post) by where it passes the post: a 16 mm eye resting on the base
+    plate, 0.2 m in radius, its centre 0.1 m off the axis, ran round 4-10 of them in the evaluation's
+    scenes (the head hides the bite) and was found in 36-40 % of the runs. About its own centre it runs
+    round 4-12 (6 or more in 19 of the 22 scan files); the clutter beside the free bundled scans'
+    bollards, 2-4, with at most 32 returns near one circle (``perception.occupied``'s scenes)."""
+    occ = config.occupants
+    n = len(p_b)
+    if n < max(3, occ.min_eye_points):
+        return None
+    rng = np.random.default_rng(config.bollard.seed)
+    tri = p_b[rng.integers(0, n, size=(_LOOP_HYPOTHESES, 3))]
+    a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    normal = np.cross(a, b)
+    norm = np.linalg.norm(normal, axis=1)
+    ok = norm > 1e-9
+    tri, a, b, normal, norm = tri[ok], a[ok], b[ok], normal[ok], norm[ok]
+    normal = normal / norm[:, None]
+    normal *= np.where(normal[:, 1] < 0.0, -1.0, 1.0)[:, None]
+    # the circumcentre of each triple
+    centre = (
+        tri[:, 0]
+        + np.cross(np.einsum("hk,hk->h", a, a)[:, None] * b - np.einsum("hk,hk->h", b, b)[:, None] * a, np.cross(a, b))
+        / (2.0 * norm**2)[:, None]
+    )
+    radius = np.linalg.norm(centre - tri[:, 0], axis=1)
+    keep = (
+        (normal[:, 1] >= np.cos(np.radians(occ.max_eye_tilt_deg)))
+        & (radius > post_radius_m)
+        & (radius <= occ.neighbourhood_radius_m)
+        & (np.hypot(centre[:, 0], centre[:, 2]) < radius)  # the axis passes through the loop
+    )
+    if not keep.any():
+        return None
+    centre, radius, normal = centre[keep], radius[keep], normal[keep]
+    rel = p_b[None, :, :] - centre[:, None, :]  # (H, n, 3)
+    h = np.einsum("hnk,hk->hn", rel, normal)
+    flat = rel - h[..., None] * normal[:, None, :]
+    ring = np.linalg.norm(flat, axis=2)
+    inl = np.hypot(ring - radius[:, None], h) <= 0.5 * occ.eye_band_m
+    # sectors about each circle's own centre, in its plane
+    u = np.cross(normal, np.array([0.0, 0.0, 1.0]))
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    v = np.cross(normal, u)
+    ang = np.arctan2(np.einsum("hnk,hk->hn", flat, v), np.einsum("hnk,hk->hn", flat, u))
+    sec = np.floor((ang + np.pi) / (2.0 * np.pi) * N_SECTORS).astype(np.int64) % N_SECTORS
+    h_idx, pt_idx = np.nonzero(inl)
+    cell = h_idx * N_SECTORS + sec[h_idx, pt_idx]
+    counts = np.bincount(cell, minlength=len(centre) * N_SECTORS).reshape(len(centre), N_SECTORS)
+    arc = longest_arc(counts >= occ.min_sector_points)
+    best = int(np.argmax(arc * 100_000 + inl.sum(axis=1)))  # the longest arc first, then the returns
+    share = float(arc[best]) / N_SECTORS
+    if share < occ.min_eye_sectors or inl[best].sum() < occ.min_eye_points:
+        return None
+    return measure_eye(p_b[inl[best]], share)
+
+
+def measure_eye(q: np.ndarray, share: float) -> EyeSeen:
+    """An eye's plane, tilt and heights from its returns ``q`` (n >= 3, bollard frame [m]); ``share`` the
+    share of the sectors about the axis its arc runs round."""
     c = q.mean(axis=0)
     normal = np.linalg.svd(q - c, full_matrices=False)[2][2]
     normal = normal if normal[1] >= 0.0 else -normal
@@ -311,8 +383,77 @@ def eye_space(
     return mask
 
 
-def find_occupants(detection: Detection, om: OccupantModel, config: PerceptionConfig) -> Occupants:
-    """The eyes and lines on the found bollard of ``detection``, from its thin returns (see the module)."""
+def eye_loop(eye: EyeSeen, config: PerceptionConfig) -> tuple[np.ndarray, float] | None:
+    """The circle through an eye's returns in its plane (algebraic least squares, frame ``bollard``): its
+    centre [m] and radius [m]; None when it does not surround the bollard's axis or is wider than
+    ``neighbourhood_radius_m`` (too short or scattered an arc to extrapolate the loop from)."""
+    q = eye.points_b - eye.centroid_b
+    n = eye.normal_b
+    u = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    x, y = q @ u, q @ v
+    if len(x) < 3:
+        return None
+    a = np.column_stack([x, y, np.ones_like(x)])
+    sol = np.linalg.lstsq(a, x**2 + y**2, rcond=None)[0]
+    cx, cy = 0.5 * sol[0], 0.5 * sol[1]
+    r2 = float(sol[2] + cx**2 + cy**2)
+    if not r2 > 0.0:
+        return None
+    radius = float(np.sqrt(r2))
+    centre = eye.centroid_b + cx * u + cy * v
+    if radius > config.occupants.neighbourhood_radius_m or float(np.hypot(centre[0], centre[2])) >= radius:
+        return None
+    return centre, radius
+
+
+def occupant_space(
+    occupants: Occupants, om: OccupantModel, config: PerceptionConfig
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Which returns (N, 3) [m] (lidar frame) to leave out when the bollard is detected again after rope
+    was found on it: :func:`eye_space` about the found pose, and every return within ``loop_reach_m`` of a
+    found eye's loop (:func:`eye_loop`, extrapolated round the post from the returns seen).
+
+    The loop's rope pulled against the neck is not all thin (the head and post are just behind it) and
+    where the first pose is pulled by it, :func:`eye_space` about that pose keeps the rope that pulls: on
+    scan 45 (a 40 mm eye on the neck, 3DFM) the pose was 3.5 cm and 9 deg off, and 117 of the rope's 445
+    returns were left in, in the head's lower rim as that pose saw it. The loop is fitted on the eye's
+    thin returns, lidar-frame facts that the pose's error does not move: 437 of the 445 lie within 3 cm
+    of it, 6 other returns do."""
+    assert occupants.T_lidar_bollard is not None
+    T_lidar_bollard = occupants.T_lidar_bollard
+    T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
+    under = eye_space(T_lidar_bollard, om, config)
+    loops = [(loop[0], loop[1], e.normal_b) for e in occupants.eyes if (loop := eye_loop(e, config)) is not None]
+    reach = config.occupants.loop_reach_m
+
+    def mask(points_lidar: np.ndarray) -> np.ndarray:
+        out = under(points_lidar)
+        if not loops or reach <= 0.0:
+            return out
+        p_b = np.asarray(points_lidar, np.float64) @ T_bollard_lidar[:3, :3].T + T_bollard_lidar[:3, 3]
+        for centre, radius, n in loops:
+            q = p_b - centre
+            h = q @ n
+            ring = np.linalg.norm(q - np.outer(h, n), axis=1)
+            out |= np.hypot(ring - radius, h) < reach
+        return out
+
+    return mask
+
+
+def find_occupants(
+    detection: Detection, om: OccupantModel, config: PerceptionConfig, previous: Occupants | None = None
+) -> Occupants:
+    """The eyes and lines on the found bollard of ``detection``, from its thin returns (see the module).
+
+    ``previous``: what an earlier detection of the same scan found (:class:`perception.pipeline.
+    BollardPerception` detects again when rope is found). An eye or line found there and not here is
+    kept, measured again in this detection's frame (an eye: its returns' plane and heights; a line: its
+    ends and direction): the rope is still there, and the arc test, at its margin, can turn on the pose
+    (scan 45, a 40 mm eye on the neck: found about the pose its rope had pulled 3.5 cm off, its arc one
+    sector short of the test about the pose without the rope's pull)."""
     if not detection.found or detection.T_lidar_template is None:
         return Occupants(occupied=False)
     T_lidar_bollard = detection.T_lidar_model if detection.T_lidar_model is not None else detection.T_lidar_template
@@ -320,5 +461,27 @@ def find_occupants(detection: Detection, om: OccupantModel, config: PerceptionCo
     p_b = rope_returns(detection.thin_lidar, T_bollard_lidar, om, config)
     lines, left = find_lines(p_b, config)
     eye = find_eye(p_b[left], config)
-    eyes = () if eye is None else (eye,)
-    return Occupants(occupied=bool(eyes or lines), eyes=eyes, lines=tuple(lines), T_lidar_bollard=T_lidar_bollard)
+    if eye is None:
+        eye = find_loop(p_b[left], config, om.model.post_radius_m)
+    eyes: tuple[EyeSeen, ...] = () if eye is None else (eye,)
+    found_lines = tuple(lines)
+    if previous is not None and previous.T_lidar_bollard is not None:
+        T_new_old = T_bollard_lidar @ previous.T_lidar_bollard  # the earlier bollard frame in this one
+        if not eyes:
+            eyes = tuple(measure_eye(_moved(e.points_b, T_new_old), e.sector_share) for e in previous.eyes)
+        if not found_lines:
+            found_lines = tuple(_moved_line(line, T_new_old) for line in previous.lines)
+    return Occupants(occupied=bool(eyes or found_lines), eyes=eyes, lines=found_lines, T_lidar_bollard=T_lidar_bollard)
+
+
+def _moved(p: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Points (n, 3) [m] under the rigid transform ``T`` (4x4)."""
+    return np.asarray(p, np.float64) @ T[:3, :3].T + T[:3, 3]
+
+
+def _moved_line(line: LineSeen, T: np.ndarray) -> LineSeen:
+    """``line`` in another bollard frame (``T``: the old frame in the new one); its rise recomputed."""
+    d = T[:3, :3] @ line.direction_b
+    rise_deg = float(np.degrees(np.arctan2(d[1], float(np.hypot(d[0], d[2])))))
+    ends = _moved(np.vstack([line.p_from_b, line.p_to_b]), T)
+    return LineSeen(p_from_b=ends[0], p_to_b=ends[1], direction_b=d, rise_deg=rise_deg, n_points=line.n_points)

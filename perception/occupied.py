@@ -13,7 +13,10 @@ beams (:mod:`perception.implant`, :mod:`perception.rope`):
 
 Every scene is detected by each method with each seed. Per run: found, the distance of the reported point
 from the free scan's with the same method and seed [m] (the rope does not move the bollard), whether
-``occupied`` is right, the highest eye's reported top against the truth [m], the line's rise [deg].
+``occupied`` is right, the highest eye's reported top against the truth [m], the line's rise [deg], and how
+many returns the eye has in the scene (the beams that hit it first: the truth of what the sensor shows of
+it). A miss is *not visible* when the eye has fewer returns than the eye test needs
+(``occupants.min_eye_points``), else *visible*: the report counts the two apart.
 Writes ``results.csv``, ``summary.json`` and ``report.md`` into DIR; prints one line per method.
 Exit 0 when written, 2 on bad input.
 """
@@ -100,7 +103,7 @@ def make_scene(scan: Scan, kind: OccupiedScene, model: Any, T_lidar_bollard: np.
 
 FIELDS = ("scan", "scene", "method", "seed", "found", "expected_found", "position_error_m", "occupied",
           "expected_occupied", "occupied_right", "eyes", "eye_high_m", "truth_high_m", "eye_high_error_m",
-          "lines", "line_rise_deg", "truth_rise_deg", "reason")  # fmt: skip
+          "lines", "line_rise_deg", "truth_rise_deg", "eye_returns", "reason")  # fmt: skip
 
 
 def run(scan_paths: list[Path], seeds: list[int], methods: Sequence[str], config: PerceptionConfig,
@@ -120,12 +123,19 @@ def run(scan_paths: list[Path], seeds: list[int], methods: Sequence[str], config
         for kind in scene_kinds(model, azimuth_deg=37.0 * i):
             scene = make_scene(scan, kind, model, ref.T_lidar_template)
             truth = None if kind.eye is None else rope.eye_truth(kind.eye, kind.line, model)
+            eye_returns = None
+            if kind.eye is not None:  # the eye mesh is the first of the scene's
+                meshes = implant.rope_meshes(kind.eye, kind.line, model, ref.T_lidar_template)
+                eye_returns = int(implant.visible_returns(scan, meshes)[0])
             for method in methods:
                 for seed in seeds:
                     det = detectors[seed].detect(scene, method)
                     if kind.name == "free":
                         free_points[(method, seed)] = det.p_lidar if det.found else None
-                    rows.append(_row(path.name, kind, method, seed, det, truth, free_points.get((method, seed))))
+                    row = _row(path.name, kind, method, seed, det, truth, free_points.get((method, seed)))
+                    if eye_returns is not None:
+                        row["eye_returns"] = eye_returns
+                    rows.append(row)
     return rows
 
 
@@ -154,8 +164,9 @@ def _row(scan: str, kind: OccupiedScene, method: str, seed: int, det: Any, truth
     return row
 
 
-def summarise(rows: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, Any]:
-    """Per method: found / accuracy / occupied figures (see ``report.md``)."""
+def summarise(rows: list[dict[str, Any]], methods: Sequence[str], min_eye_returns: int = 20) -> dict[str, Any]:
+    """Per method: found / accuracy / occupied figures (see ``report.md``); a missed eye with fewer than
+    ``min_eye_returns`` returns in its scene is counted *not visible*."""
     out: dict[str, Any] = {}
     for m in methods:
         rm = [r for r in rows if r["method"] == m]
@@ -168,6 +179,9 @@ def summarise(rows: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, A
         for name in sorted({r["scene"] for r in occupied}):
             rs = [r for r in occupied if r["scene"] == name]
             hs = [r["eye_high_error_m"] for r in rs if r.get("eye_high_error_m") is not None]
+            missed = [r for r in rs if not r["occupied_right"] and r.get("eye_returns") is not None]
+            unseen = [r["eye_returns"] for r in missed if r["eye_returns"] < min_eye_returns]
+            seen = [r["eye_returns"] for r in missed if r["eye_returns"] >= min_eye_returns]
             per_scene[name] = {
                 "runs": len(rs),
                 "found": sum(r["found"] for r in rs),
@@ -177,6 +191,10 @@ def summarise(rows: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, A
                 "eye_high_error_median_m": float(np.median(hs)) if hs else None,
                 "eye_high_error_worst_m": float(np.max(hs)) if hs else None,
                 "eye_high_within_target": sum(h <= HEIGHT_TARGET_M for h in hs),
+                "missed_not_visible": len(unseen),
+                "missed_not_visible_returns": sorted(set(unseen)),
+                "missed_visible": len(seen),
+                "missed_visible_returns": sorted(set(seen)),
             }
         out[m] = {
             "occupied_runs": len(occupied),
@@ -185,6 +203,8 @@ def summarise(rows: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, A
             "position_error_worst_m": float(np.max(errs)) if errs else None,
             "position_within_target": sum(e <= POSITION_TARGET_M for e in errs),
             "occupied_right": sum(bool(r["occupied_right"]) for r in occupied),
+            "missed_not_visible": sum(p["missed_not_visible"] for p in per_scene.values()),
+            "missed_visible": sum(p["missed_visible"] for p in per_scene.values()),
             "free_runs": len(free),
             "free_found": sum(r["found"] for r in free),
             "free_called_occupied": sum(bool(r["occupied"]) for r in free),
@@ -197,6 +217,10 @@ def summarise(rows: list[dict[str, Any]], methods: Sequence[str]) -> dict[str, A
             "scenes": per_scene,
         }
     return out
+
+
+def _counts(values: list[int]) -> str:
+    return ", ".join(str(v) for v in values) if values else "-"
 
 
 def _cm(v: float | None) -> str:
@@ -218,19 +242,21 @@ def report(summary: dict[str, Any], command: str) -> str:
         lines.append(
             f"| {m} | {s['occupied_found']}/{s['occupied_runs']} | {_cm(s['position_error_median_m'])} / "
             f"{_cm(s['position_error_worst_m'])} ({s['position_within_target']} within) | {s['occupied_right']}/"
-            f"{s['occupied_runs']} | {s['free_called_occupied']}/{s['free_runs']} (free found {s['free_found']}) | "
+            f"{s['occupied_runs']} (missed: {s['missed_not_visible']} eye not visible, {s['missed_visible']} visible) | {s['free_called_occupied']}/{s['free_runs']} (free found {s['free_found']}) | "
             f"{s['negative_found']}/{s['negative_runs']} | {_cm(s['eye_high_error_median_m'])} / "
             f"{_cm(s['eye_high_error_worst_m'])}, {s['eye_high_within_target']}/{s['eye_high_runs']} |"
         )
     lines += ["", "Per scene (runs: scans x seeds):", "",
-              "| method | scene | found | occupied | eye seen | line seen | eye top error median / worst [cm] | within 3 cm |",
-              "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+              "| method | scene | found | occupied | eye seen | line seen | eye top error median / worst [cm] | within 3 cm "
+              "| missed: eye not visible (its returns) | missed: eye visible (its returns) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for m, s in summary.items():
         for name, p in s["scenes"].items():
             lines.append(
                 f"| {m} | {name} | {p['found']}/{p['runs']} | {p['occupied']}/{p['runs']} | {p['eye_seen']}/{p['runs']} | "
                 f"{p['line_seen']}/{p['runs']} | {_cm(p['eye_high_error_median_m'])} / {_cm(p['eye_high_error_worst_m'])} | "
-                f"{p['eye_high_within_target']}/{p['eye_seen']} |"
+                f"{p['eye_high_within_target']}/{p['eye_seen']} | {p['missed_not_visible']} ({_counts(p['missed_not_visible_returns'])}) | "
+                f"{p['missed_visible']} ({_counts(p['missed_visible_returns'])}) |"
             )
     return "\n".join(lines) + "\n"
 
@@ -269,7 +295,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {str(exc).rstrip('.')}.", file=sys.stderr)
         return 2
     rows = run(scans, list(seeds), methods, config, args.calibration)
-    summary = summarise(rows, methods)
+    summary = summarise(rows, methods, config.occupants.min_eye_points)
     args.out.mkdir(parents=True, exist_ok=True)
     tmp = args.out / ".results.csv.part"
     with open(tmp, "w", newline="") as fh:
@@ -287,7 +313,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"{m}: occupied found {s['occupied_found']}/{s['occupied_runs']}, position from free median "
             f"{_cm(s['position_error_median_m'])} / worst {_cm(s['position_error_worst_m'])} cm, occupied right "
-            f"{s['occupied_right']}/{s['occupied_runs']}, free called occupied {s['free_called_occupied']}/{s['free_runs']}, "
+            f"{s['occupied_right']}/{s['occupied_runs']} (missed: eye not visible {s['missed_not_visible']}, visible "
+            f"{s['missed_visible']}), free called occupied {s['free_called_occupied']}/{s['free_runs']}, "
             f"look-alike/removed found {s['negative_found']}/{s['negative_runs']}, eye top error median "
             f"{_cm(s['eye_high_error_median_m'])} / worst {_cm(s['eye_high_error_worst_m'])} cm "
             f"({s['eye_high_within_target']}/{s['eye_high_runs']} within 3 cm)"

@@ -21,7 +21,7 @@ from perception.config import PerceptionConfig
 from perception.detect import PreparedTemplate, detect
 from perception.errors import TemplateError
 from perception.model import BollardModel, load_bollard_model
-from perception.occupants import OccupantModel, eye_space, find_occupants
+from perception.occupants import OccupantModel, find_occupants, occupant_space
 from perception.scan import Scan
 from perception.template import cad_template, calibration_template, load_template
 from perception.types import Detection, Template
@@ -109,16 +109,17 @@ class BollardPerception:
         timing = {**det.timing_ms, "occupants": 1e3 * (time.perf_counter() - t0)}
         for _ in range(_AGAIN if occupants.occupied else 0):
             # Rope on the bollard: again without the returns where an eye lies under the head (not all of
-            # them thin, they pull the registration), about the latest pose; kept if still found there.
+            # them thin, they pull the registration) nor along the eyes' loops, about the latest pose; kept if
+            # still found there.
             assert occupants.T_lidar_bollard is not None and det.p_lidar is not None
-            again = detect(scan, template, self.config, method, eye_space(occupants.T_lidar_bollard, om, self.config))
+            again = detect(scan, template, self.config, method, occupant_space(occupants, om, self.config))
             if not again.found or again.T_lidar_template is None or again.p_lidar is None:
                 break
             moved_m = float(np.linalg.norm(again.p_lidar - det.p_lidar))
             if moved_m > _AGAIN_MAX_MOVE_M:  # another object, not the rope's pull
                 break
             t1 = time.perf_counter()
-            det, occupants = again, find_occupants(again, om, self.config)
+            det, occupants = again, find_occupants(again, om, self.config, occupants)
             timing["again"] = timing.get("again", 0.0) + sum(again.timing_ms.values())
             timing["occupants"] += 1e3 * (time.perf_counter() - t1)
             if moved_m < _AGAIN_SETTLED_M:
