@@ -270,6 +270,10 @@ class OccupantConfig(Checked):
         0.03, ge=0.0, le=0.2, unit="m"
     )  # returns this close to a found eye's loop (the circle through its returns) are the eye's, left out
     #   when the bollard is detected again (the half of the thickest rope plus the range noise) [m]
+    min_loop_points: int = setting(
+        40, ge=3, le=100_000
+    )  # an eye found as a round loop about its own centre (occupants.find_loop) has at least this many
+    #   returns near its circle (clutter beside the free scans' bollards: 42 near one, over 3 sectors)
     min_eye_points: int = setting(20, ge=3, le=100_000)  # an eye has at least this many rope returns ...
     eye_band_m: float = setting(
         0.05, gt=0.0, le=1.0, unit="m"

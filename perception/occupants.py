@@ -195,9 +195,11 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     best, best_arc, best_keep = -1, 0, np.zeros(len(p_b), bool)
     for h in np.argsort(score)[::-1][:_EYE_FINALISTS]:
         keep_h = inl[h] & (counts[h] >= occ.min_sector_points)[sectors]  # not stray returns in the band
-        arc_h = smooth_arc(sectors[keep_h], radius[keep_h], occ.max_sector_jump_m)
+        arc_h, held = smooth_arc_sectors(sectors[keep_h], radius[keep_h], occ.max_sector_jump_m)
         if arc_h > best_arc:
-            best, best_arc, best_keep = int(h), arc_h, keep_h
+            # only the arc's returns: a patch of clutter in a sector apart from it (6 returns near the quay
+            # on scan 99) tilted the eye's plane by 14 deg and read its top 3.3 cm high
+            best, best_arc, best_keep = int(h), arc_h, keep_h & held[sectors]
     if best < 0:
         return None
     share = best_arc / N_SECTORS
@@ -207,27 +209,27 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     # Returns far out of their sector's radius (the start of a line leaving the eye, a stray return in the
     # band) are not the loop's: they tilted its plane up along the line and read its top 4-10 cm high.
     keep &= _near_sector_radius(sectors, radius, keep, occ.max_sector_jump_m)
-    return measure_eye(p_b[keep], share)
+    return measure_eye(p_b[keep], share, config)
 
 
 def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -> EyeSeen | None:
-    """An eye among rope returns ``p_b`` (bollard frame [m]) as a round loop: the circle (RANSAC over the
-    circles through three returns, its plane tilted at most ``max_eye_tilt_deg``) that the most returns
-    lie within half of ``eye_band_m`` of, whose returns run round *its own centre* in the longest unbroken
-    arc of the 16 sectors (a sector counts with ``min_sector_points``; one empty sector bridged), if that
-    arc is at least ``min_eye_sectors`` of the circle and the returns at least ``min_eye_points``. The
-    circle must hold the post: its radius more than ``post_radius_m`` [m] and at most
+    """An eye among rope returns ``p_b`` (bollard frame [m]) as a round loop: among the circles through
+    three returns (RANSAC; the circle's plane tilted at most ``max_eye_tilt_deg``) with at least
+    ``min_loop_points`` returns within half of ``eye_band_m`` of them, the one whose returns run round
+    *its own centre* in the longest unbroken arc of the 16 sectors (a sector counts with
+    ``min_sector_points``; one empty sector bridged); an eye if that arc is at least ``min_eye_sectors``
+    of the circle. The circle must hold the post: its radius more than ``post_radius_m`` [m] and at most
     ``neighbourhood_radius_m``, the axis inside it.
 
-    The sectors about the bollard's axis (:func:`find_eye`) judge a loop whose centre is off the axis
-    (its bite pulled against the post) by where it passes the post: a 16 mm eye resting on the base
-    plate, 0.2 m in radius, its centre 0.1 m off the axis, ran round 4-10 of them in the evaluation's
-    scenes (the head hides the bite) and was found in 36-40 % of the runs. About its own centre it runs
-    round 4-12 (6 or more in 19 of the 22 scan files); the clutter beside the free bundled scans'
-    bollards, 2-4, with at most 32 returns near one circle (``perception.occupied``'s scenes)."""
+    The sectors about the bollard's axis (:func:`find_eye`) judge a loop whose centre is off the axis (its
+    bite pulled against the post) by where it passes the post: a 16 mm eye resting on the base plate,
+    0.2 m in radius, its centre 0.1 m off the axis, was found in 36-40 % of ``perception.occupied``'s runs
+    (the head hides its bite). About its own centre its seen returns run round 5-13 sectors (6 or more in
+    20 of the 22 scan files). Beside the free scans' bollards (22 files x 5 seeds x both methods) no
+    circle near 40 returns runs round more than 3 sectors; those near fewer, at most 5 (26 returns)."""
     occ = config.occupants
     n = len(p_b)
-    if n < max(3, occ.min_eye_points):
+    if n < max(3, occ.min_eye_points, occ.min_loop_points):
         return None
     rng = np.random.default_rng(config.bollard.seed)
     tri = p_b[rng.integers(0, n, size=(_LOOP_HYPOTHESES, 3))]
@@ -269,16 +271,24 @@ def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -
     cell = h_idx * N_SECTORS + sec[h_idx, pt_idx]
     counts = np.bincount(cell, minlength=len(centre) * N_SECTORS).reshape(len(centre), N_SECTORS)
     arc = longest_arc(counts >= occ.min_sector_points)
-    best = int(np.argmax(arc * 100_000 + inl.sum(axis=1)))  # the longest arc first, then the returns
+    n_inl = inl.sum(axis=1)
+    # among the circles near enough returns, the longest arc first, then the returns
+    score = np.where(n_inl >= max(occ.min_loop_points, occ.min_eye_points), arc * 100_000 + n_inl, -1)
+    best = int(np.argmax(score))
     share = float(arc[best]) / N_SECTORS
-    if share < occ.min_eye_sectors or inl[best].sum() < occ.min_eye_points:
+    if score[best] < 0 or share < occ.min_eye_sectors:
         return None
-    return measure_eye(p_b[inl[best]], share)
+    return measure_eye(p_b[inl[best]], share, config)
 
 
-def measure_eye(q: np.ndarray, share: float) -> EyeSeen:
+def measure_eye(q: np.ndarray, share: float, config: PerceptionConfig) -> EyeSeen:
     """An eye's plane, tilt and heights from its returns ``q`` (n >= 3, bollard frame [m]); ``share`` the
-    share of the sectors about the axis its arc runs round."""
+    share of the sectors about the axis its arc runs round. The plane is fitted on the returns of the
+    plane (tilted at most ``max_eye_tilt_deg``) that the most of them lie within a quarter of
+    ``eye_band_m`` of, those within half of it kept (:func:`_on_one_plane`)."""
+    on = _on_one_plane(q, config)
+    if on.sum() >= 3:
+        q = q[on]
     c = q.mean(axis=0)
     normal = np.linalg.svd(q - c, full_matrices=False)[2][2]
     normal = normal if normal[1] >= 0.0 else -normal
@@ -302,6 +312,29 @@ def measure_eye(q: np.ndarray, share: float) -> EyeSeen:
     )
 
 
+def _on_one_plane(q: np.ndarray, config: PerceptionConfig) -> np.ndarray:
+    """(n,) bool: the returns ``q`` [m] within half of ``eye_band_m`` of the plane (RANSAC over the planes
+    through three of them and the horizontal ones through each, tilted at most ``max_eye_tilt_deg``) that
+    the most lie within a quarter of it of.
+
+    An eye's arc may take in a patch of clutter in a sector next to it (on scans 25 and 99, 6-9 returns
+    near the quay, 12 cm under a neck eye): the least-squares plane through all of them tilted 14-19 deg
+    and read the eye's top 3-4 cm high."""
+    occ = config.occupants
+    rng = np.random.default_rng(config.bollard.seed)
+    tri = q[rng.integers(0, len(q), size=(_PLANE_HYPOTHESES, 3))]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-9
+    n, p0 = n[ok] / norm[ok, None], tri[ok, 0]
+    flat = np.abs(n[:, 1]) >= np.cos(np.radians(occ.max_eye_tilt_deg))
+    n = np.vstack([n[flat], np.tile([0.0, 1.0, 0.0], (len(q), 1))])
+    p0 = np.vstack([p0[flat], q])
+    dist = np.abs(np.einsum("hk,nk->hn", n, q) - np.einsum("hk,hk->h", n, p0)[:, None])
+    best = int(np.argmax((dist <= 0.25 * occ.eye_band_m).sum(axis=1)))
+    return dist[best] <= 0.5 * occ.eye_band_m
+
+
 def longest_arc(covered: np.ndarray) -> np.ndarray:
     """(H,) the longest circular run of True in each row of ``covered`` (H, N_SECTORS), in sectors; a single
     empty sector between two covered ones is bridged (where a line leaves the eye, the two merge into a
@@ -320,25 +353,38 @@ def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> 
     """The longest circular run of covered sectors (as :func:`longest_arc`, one empty sector bridged) whose
     median distance from the axis [m] changes by at most ``max_jump_m`` per sector step from one covered sector
     to the next (twice that across a bridged empty one: the loop's radius changes over both steps)."""
+    return smooth_arc_sectors(sectors, radius_m, max_jump_m)[0]
+
+
+def smooth_arc_sectors(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> tuple[int, np.ndarray]:
+    """:func:`smooth_arc`, and which of the ``N_SECTORS`` sectors that longest run holds (bool)."""
     med = np.full(N_SECTORS, np.nan)
     for k in np.unique(sectors):
         med[k] = float(np.median(radius_m[sectors == k]))
     best = run = 0
+    members: list[int] = []
+    best_members: list[int] = []
     last = np.nan
     gap = 0
     for k in np.concatenate([np.arange(N_SECTORS), np.arange(N_SECTORS)]):
         if np.isnan(med[k]):
             gap += 1
             if gap > 1:
-                run, last = 0, np.nan
+                run, last, members = 0, np.nan, []
             continue
         if not np.isnan(last) and abs(med[k] - last) <= max_jump_m * (gap + 1):
             run += gap + 1
+            members.append(int(k))
         else:
-            run = 1
+            run, members = 1, [int(k)]
         gap, last = 0, med[k]
-        best = max(best, run)
-    return min(best, N_SECTORS)
+        if run > best:
+            best, best_members = run, list(members)
+    held = np.zeros(N_SECTORS, bool)
+    held[best_members] = True
+    if best >= N_SECTORS:  # round the whole circle: every covered sector
+        held = ~np.isnan(med)
+    return min(best, N_SECTORS), held
 
 
 def _near_sector_radius(sectors: np.ndarray, radius_m: np.ndarray, keep: np.ndarray, max_jump_m: float) -> np.ndarray:
@@ -468,7 +514,7 @@ def find_occupants(
     if previous is not None and previous.T_lidar_bollard is not None:
         T_new_old = T_bollard_lidar @ previous.T_lidar_bollard  # the earlier bollard frame in this one
         if not eyes:
-            eyes = tuple(measure_eye(_moved(e.points_b, T_new_old), e.sector_share) for e in previous.eyes)
+            eyes = tuple(measure_eye(_moved(e.points_b, T_new_old), e.sector_share, config) for e in previous.eyes)
         if not found_lines:
             found_lines = tuple(_moved_line(line, T_new_old) for line in previous.lines)
     return Occupants(occupied=bool(eyes or found_lines), eyes=eyes, lines=found_lines, T_lidar_bollard=T_lidar_bollard)
