@@ -215,18 +215,19 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
 def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -> EyeSeen | None:
     """An eye among rope returns ``p_b`` (bollard frame [m]) as a round loop: among the circles through
     three returns (RANSAC; the circle's plane tilted at most ``max_eye_tilt_deg``) with at least
-    ``min_loop_points`` returns within half of ``eye_band_m`` of them, the one whose returns run round
-    *its own centre* in the longest unbroken arc of the 16 sectors (a sector counts with
-    ``min_sector_points``; one empty sector bridged); an eye if that arc is at least ``min_eye_sectors``
-    of the circle. The circle must hold the post: its radius more than ``post_radius_m`` [m] and at most
-    ``neighbourhood_radius_m``, the axis inside it.
+    ``min_loop_points`` returns within half of ``eye_band_m`` of them, the one whose returns fall in the
+    most of the 16 sectors about *its own centre* (a sector counts with ``min_sector_points``); an eye
+    if they cover at least ``min_eye_sectors`` of them, in one arc or more (the post hides the bite and
+    the line's junction breaks the far point: what is left may be the loop's two sides). The circle must
+    hold the post: its radius more than ``post_radius_m`` [m] and at most ``neighbourhood_radius_m``, the
+    axis inside it.
 
     The sectors about the bollard's axis (:func:`find_eye`) judge a loop whose centre is off the axis (its
     bite pulled against the post) by where it passes the post: a 16 mm eye resting on the base plate,
     0.2 m in radius, its centre 0.1 m off the axis, was found in 36-40 % of ``perception.occupied``'s runs
-    (the head hides its bite). About its own centre its seen returns run round 5-13 sectors (6 or more in
-    20 of the 22 scan files). Beside the free scans' bollards (22 files x 5 seeds x both methods) no
-    circle near 40 returns runs round more than 3 sectors; those near fewer, at most 5 (26 returns)."""
+    (the head hides its bite). About its own centre its seen returns cover 6-13 sectors in every one of
+    the 22 scan files (the 32 mm eye's, 9-13). Beside the free scans' bollards (22 files x 5 seeds x both
+    methods) no circle near 40 returns covers more than 3."""
     occ = config.occupants
     n = len(p_b)
     if n < max(3, occ.min_eye_points, occ.min_loop_points):
@@ -270,12 +271,12 @@ def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -
     h_idx, pt_idx = np.nonzero(inl)
     cell = h_idx * N_SECTORS + sec[h_idx, pt_idx]
     counts = np.bincount(cell, minlength=len(centre) * N_SECTORS).reshape(len(centre), N_SECTORS)
-    arc = longest_arc(counts >= occ.min_sector_points)
+    covered = (counts >= occ.min_sector_points).sum(axis=1)
     n_inl = inl.sum(axis=1)
-    # among the circles near enough returns, the longest arc first, then the returns
-    score = np.where(n_inl >= max(occ.min_loop_points, occ.min_eye_points), arc * 100_000 + n_inl, -1)
+    # among the circles near enough returns, the most sectors first, then the returns
+    score = np.where(n_inl >= max(occ.min_loop_points, occ.min_eye_points), covered * 100_000 + n_inl, -1)
     best = int(np.argmax(score))
-    share = float(arc[best]) / N_SECTORS
+    share = float(covered[best]) / N_SECTORS
     if score[best] < 0 or share < occ.min_eye_sectors:
         return None
     return measure_eye(p_b[inl[best]], share, config)
