@@ -19,6 +19,13 @@ bottom face, so a point's ``y`` is its height above the quay [m]):
    at least ``min_eye_sectors`` of the circle: the eye *surrounds the post* (what the head hides of it
    aside), where a rope leading past the bollard, or clutter beside it, lies on one side or in scattered
    spots. Its lowest and highest point [m] above the quay (its plane at its returns) and its tilt (the plane's angle from the bollard's horizontal [deg]).
+4. **A round loop** when step 3 finds none (:func:`find_loop`): the circle near at least ``min_loop_points``
+   returns whose returns cover at least ``min_eye_sectors`` of the sectors about *its own centre* (an eye
+   pulled against the post has its centre off the axis, and the head hides its bite).
+
+When the bollard is detected again after rope was found (:class:`perception.pipeline.BollardPerception`),
+the returns under the head and along each found eye's loop (:func:`occupant_space`) are left out, and
+what the earlier detection found is kept if the last one does not find it again (:func:`find_occupants`).
 
 Everything is vectorised numpy on a few hundred returns; the random steps (the lines' and the eye plane's
 RANSAC) are drawn from ``bollard.seed``. ``Occupants.occupied`` is true when an eye or a line is found.
@@ -284,7 +291,8 @@ def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -
 
 def measure_eye(q: np.ndarray, share: float, config: PerceptionConfig) -> EyeSeen:
     """An eye's plane, tilt and heights from its returns ``q`` (n >= 3, bollard frame [m]); ``share`` the
-    share of the sectors about the axis its arc runs round. The plane is fitted on the returns of the
+    share of the 16 sectors its returns run round (about the axis, or the loop's own centre for
+    :func:`find_loop`). The plane is fitted on the returns of the
     plane (tilted at most ``max_eye_tilt_deg``) that the most of them lie within a quarter of
     ``eye_band_m`` of, those within half of it kept (:func:`_on_one_plane`)."""
     on = _on_one_plane(q, config)
@@ -318,9 +326,10 @@ def _on_one_plane(q: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     through three of them and the horizontal ones through each, tilted at most ``max_eye_tilt_deg``) that
     the most lie within a quarter of it of.
 
-    An eye's arc may take in a patch of clutter in a sector next to it (on scans 25 and 99, 6-9 returns
-    near the quay, 12 cm under a neck eye): the least-squares plane through all of them tilted 14-19 deg
-    and read the eye's top 3-4 cm high."""
+    An eye's arc may take in a patch of clutter in a sector next to it (scan 99 ``neck-40``: 6 returns
+    near the quay, 12 cm under the eye): the least-squares plane through all of them tilted 14 deg and
+    read the eye's top 3.3 cm high (1.9 cm on this plane). Where the seen arc is short the plane can turn
+    about its chord and a tilted plane holds as many (scans 25 and 37, MFCM: docs/occupied.md)."""
     occ = config.occupants
     rng = np.random.default_rng(config.bollard.seed)
     tri = q[rng.integers(0, len(q), size=(_PLANE_HYPOTHESES, 3))]

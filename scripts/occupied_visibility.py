@@ -58,20 +58,19 @@ def eye_visibility(bp: BollardPerception, paths: list[Path], scene: str) -> None
         p_l = sc.xyz[hit]
         T_b_l = np.linalg.inv(ref.T_lidar_template)
         p_b = p_l @ T_b_l[:3, :3].T + T_b_l[:3, 3]
-        d_model, _ = om.tree.query(p_b)
+        on_model = om.near_surface(p_b, occ.model_distance_m)
         roi, rope_like, spacing = _rope_like(sc, config)
         d_eye, _ = cKDTree(p_l).query(roi.points)
         on = d_eye < 1e-6
         q_b = roi.points[on & rope_like] @ T_b_l[:3, :3].T + T_b_l[:3, 3]
-        d_q, _ = om.tree.query(q_b)
-        q_b = q_b[d_q > occ.model_distance_m]
+        q_b = q_b[~om.near_surface(q_b, occ.model_distance_m)]
         range_m = float(np.median(np.linalg.norm(p_l, axis=1)))
         rows.append((
             1e3 * range_m * spacing.ring_rad,
             1e3 * range_m * spacing.column_rad,
             float((on & rope_like).sum() / max(on.sum(), 1)),
-            float((d_model <= occ.model_distance_m).mean()),
-            len(np.unique(_sectors(p_b[d_model > occ.model_distance_m]))),
+            float(on_model.mean()),
+            len(np.unique(_sectors(p_b[~on_model]))),
             int((np.bincount(_sectors(q_b), minlength=N_SECTORS) >= occ.min_sector_points).sum()),
         ))  # fmt: skip
     a = np.array(rows)
