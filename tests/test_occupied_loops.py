@@ -150,3 +150,19 @@ def test_the_summary_counts_a_missed_eye_visible_or_not() -> None:
     p = s["scenes"]["foot-16"]
     assert p["missed_not_visible_returns"] == [0, 2] and p["missed_visible_returns"] == [108]
     assert "2 eye not visible, 1 visible" in occupied.report({"3dfm": s}, "cmd")
+
+
+def test_visible_returns_counts_the_pixels_each_mesh_replaces(bp) -> None:
+    """The evaluation's ``eye_returns``: the beams that hit a mesh first, nearer than their own return."""
+    from perception import implant
+
+    scan = read_pcd(REPO / "data" / "scans" / "point_cloud_54.pcd")
+    ref = bp.detect(scan, "3dfm")
+    assert ref.T_lidar_template is not None
+    eye = rope.RopeEye(height_m=rope.plate_top_m(bp.model) + 0.008, tube_diameter_m=0.016, azimuth_deg=40.0)
+    meshes = implant.rope_meshes(eye, rope.RopeLine(rise_deg=0.0), bp.model, ref.T_lidar_template)
+    counts = implant.visible_returns(scan, meshes)
+    edited = implant.implant(scan, meshes, np.random.default_rng(0), 0.0)
+    changed = edited.valid & (~scan.valid | (np.abs(edited.xyz - scan.xyz).max(axis=-1) > 1e-6))
+    assert len(counts) == 2 and counts[0] > 0 and int(counts.sum()) == int(changed.sum())
+    assert implant.visible_returns(scan, []).shape == (0,)
