@@ -19,9 +19,10 @@ bottom face, so a point's ``y`` is its height above the quay [m]):
    at least ``min_eye_sectors`` of the circle: the eye *surrounds the post* (what the head hides of it
    aside), where a rope leading past the bollard, or clutter beside it, lies on one side or in scattered
    spots. Its lowest and highest point [m] above the quay (its plane at its returns) and its tilt (the plane's angle from the bollard's horizontal [deg]).
-4. **A round loop** when step 3 finds none (:func:`find_loop`): the circle near at least ``min_loop_points``
-   returns whose returns cover at least ``min_eye_sectors`` of the sectors about *its own centre* (an eye
-   pulled against the post has its centre off the axis, and the head hides its bite).
+4. **A round loop** (:func:`find_loop`): the circle near at least ``min_loop_points`` returns whose returns
+   cover at least ``min_eye_sectors`` of the sectors about *its own centre* (an eye pulled against the
+   post has its centre off the axis, and the head hides its bite). When both tests find an eye, the one
+   that runs round the larger share of its sectors is taken (:func:`_most_seen`).
 
 When the bollard is detected again after rope was found (:class:`perception.pipeline.BollardPerception`),
 the returns under the head and along each found eye's loop (:func:`occupant_space`) are left out, and
@@ -516,9 +517,7 @@ def find_occupants(
     T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
     p_b = rope_returns(detection.thin_lidar, T_bollard_lidar, om, config)
     lines, left = find_lines(p_b, config)
-    eye = find_eye(p_b[left], config)
-    if eye is None:
-        eye = find_loop(p_b[left], config, om.model.post_radius_m)
+    eye = _most_seen(find_eye(p_b[left], config), find_loop(p_b[left], config, om.model.post_radius_m))
     eyes: tuple[EyeSeen, ...] = () if eye is None else (eye,)
     found_lines = tuple(lines)
     if previous is not None and previous.T_lidar_bollard is not None:
@@ -528,6 +527,17 @@ def find_occupants(
         if not found_lines:
             found_lines = tuple(_moved_line(line, T_new_old) for line in previous.lines)
     return Occupants(occupied=bool(eyes or found_lines), eyes=eyes, lines=found_lines, T_lidar_bollard=T_lidar_bollard)
+
+
+def _most_seen(*eyes: EyeSeen | None) -> EyeSeen | None:
+    """Of the eyes the two tests found (either may be None), the one that runs round the larger share of
+    its sectors, then the one with more returns: the same loop, the more of it measured.
+
+    The axis test can hold an arc made long enough by clutter next to it (scan 25 ``neck-24``, MFCM: a
+    5-sector arc and 9 returns near the quay one bridged sector away, its plane tilted 19 deg and its top
+    4.0 cm high), where the round-loop test sees the loop round 13 of its sectors, its top 0.1 cm off."""
+    seen = [e for e in eyes if e is not None]
+    return max(seen, key=lambda e: (e.sector_share, e.n_points)) if seen else None
 
 
 def _moved(p: np.ndarray, T: np.ndarray) -> np.ndarray:

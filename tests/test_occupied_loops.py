@@ -166,3 +166,15 @@ def test_visible_returns_counts_the_pixels_each_mesh_replaces(bp) -> None:
     changed = edited.valid & (~scan.valid | (np.abs(edited.xyz - scan.xyz).max(axis=-1) > 1e-6))
     assert len(counts) == 2 and counts[0] > 0 and int(counts.sum()) == int(changed.sum())
     assert implant.visible_returns(scan, []).shape == (0,)
+
+
+def test_of_two_eyes_the_one_seen_round_more_is_taken(bp) -> None:
+    """Scan 25 ``neck-24`` (MFCM): the axis test's arc, 5 sectors made 8 by clutter near the quay, tilted
+    its plane 19 deg; the round-loop test saw the loop round 13 of its sectors, its top 0.1 cm off."""
+    from perception.occupants import _most_seen
+
+    config = bp.config
+    tilted = measure_eye(_arc(np.array([0.05, 0.0]), 0.22, -20.0, 100.0, 40, 0.17), 0.5, config)
+    round_ = measure_eye(_arc(np.array([0.05, 0.0]), 0.22, -150.0, 150.0, 80, 0.17), 0.81, config)
+    assert _most_seen(tilted, round_) is round_ and _most_seen(round_, tilted) is round_
+    assert _most_seen(None, tilted) is tilted and _most_seen(None, None) is None
