@@ -521,6 +521,8 @@ def warm_up() -> None:
     plane_sector_counts(pts, np.zeros(2), pts, np.zeros(2, np.int64), 0.01, 16)
     sector_medians(np.zeros(2, np.int64), np.zeros(2), 16)
     longest_runs(np.ones((1, 16), np.bool_))
+    loop_sector_counts(pts, pts, np.ones(2), pts, pts, pts, 0.01, 16)
+    smooth_run(np.zeros(16), 0.1)
 
 
 @kernel(fastmath=_SUMS)
@@ -1140,3 +1142,101 @@ def _longest_runs(covered: np.ndarray) -> np.ndarray:
 def longest_runs(covered: np.ndarray) -> np.ndarray:
     """See :func:`_longest_runs` (``covered`` as a boolean array)."""
     return _longest_runs(np.ascontiguousarray(covered, dtype=np.bool_))
+
+
+@kernel()
+def _loop_sector_counts(
+    p: np.ndarray,
+    centre: np.ndarray,
+    radius: np.ndarray,
+    normal: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    half_band: float,
+    n_sectors: int,
+) -> np.ndarray:
+    """(H, n_sectors) how many of ``p`` (n, 3) [m] lie within ``half_band`` [m] of circle ``h`` (``centre``,
+    ``radius`` [m], plane ``normal``; the tube's distance ``hypot(in-plane distance - radius, height)``), by
+    their sector about the circle's centre (the angle of ``atan2(. v, . u)`` in its plane)."""
+    n_h = centre.shape[0]
+    counts = np.zeros((n_h, n_sectors), dtype=np.int64)
+    two_pi = 2.0 * np.pi
+    for h in range(n_h):
+        cx, cy, cz = centre[h, 0], centre[h, 1], centre[h, 2]
+        nx, ny, nz = normal[h, 0], normal[h, 1], normal[h, 2]
+        for i in range(p.shape[0]):
+            rx, ry, rz = p[i, 0] - cx, p[i, 1] - cy, p[i, 2] - cz
+            hh = rx * nx + ry * ny + rz * nz
+            fx, fy, fz = rx - hh * nx, ry - hh * ny, rz - hh * nz
+            ring = np.sqrt(fx * fx + fy * fy + fz * fz)
+            if np.hypot(ring - radius[h], hh) > half_band:
+                continue
+            ang = np.arctan2(fx * v[h, 0] + fy * v[h, 1] + fz * v[h, 2], fx * u[h, 0] + fy * u[h, 1] + fz * u[h, 2])
+            k = int(np.floor((ang + np.pi) / two_pi * n_sectors)) % n_sectors
+            counts[h, k] += 1
+    return counts
+
+
+def loop_sector_counts(
+    p: np.ndarray,
+    centre: np.ndarray,
+    radius: np.ndarray,
+    normal: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    half_band: float,
+    n_sectors: int,
+) -> np.ndarray:
+    """See :func:`_loop_sector_counts` (coordinates [m] as float64)."""
+    return _loop_sector_counts(
+        _f64(p), _f64(centre), _f64(radius), _f64(normal), _f64(u), _f64(v), float(half_band), int(n_sectors)
+    )
+
+
+@kernel()
+def _smooth_run(med: np.ndarray, max_jump: float) -> tuple[int, np.ndarray]:
+    """The longest circular run of sectors with a value (``med``: NaN for none), one empty sector bridged,
+    whose value changes by at most ``max_jump`` per sector step (twice that across a bridged one): ``(its
+    length in sectors, at most K; which sectors with a value it holds)``; every one with a value when the run
+    goes round."""
+    k_all = med.shape[0]
+    best = 0
+    run = 0
+    start = 0
+    best_start = 0
+    best_end = -1
+    last = 0.0
+    have_last = False
+    gap = 0
+    for j in range(2 * k_all):  # twice round: runs across sector 0
+        k = j % k_all
+        if np.isnan(med[k]):
+            gap += 1
+            if gap > 1:
+                run = 0
+                have_last = False
+            continue
+        if have_last and abs(med[k] - last) <= max_jump * (gap + 1):
+            run += gap + 1
+        else:
+            run = 1
+            start = j
+        gap = 0
+        last = med[k]
+        have_last = True
+        if run > best:
+            best, best_start, best_end = run, start, j
+    held = np.zeros(k_all, dtype=np.bool_)
+    for j in range(best_start, best_end + 1):
+        if not np.isnan(med[j % k_all]):
+            held[j % k_all] = True
+    if best >= k_all:
+        for k in range(k_all):
+            held[k] = not np.isnan(med[k])
+    return min(best, k_all), held
+
+
+def smooth_run(med: np.ndarray, max_jump: float) -> tuple[int, np.ndarray]:
+    """See :func:`_smooth_run` (``med`` as float64)."""
+    n, held = _smooth_run(_f64(med), float(max_jump))
+    return int(n), held

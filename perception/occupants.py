@@ -38,7 +38,15 @@ from collections.abc import Callable
 
 import numpy as np
 
-from perception._kernels import PointGrid, line_counts, longest_runs, plane_sector_counts, sector_medians
+from perception._kernels import (
+    PointGrid,
+    line_counts,
+    longest_runs,
+    loop_sector_counts,
+    plane_sector_counts,
+    sector_medians,
+    smooth_run,
+)
 from perception.config import PerceptionConfig
 from perception.model import BollardModel
 from perception.types import Detection, EyeSeen, LineSeen, Occupants
@@ -178,7 +186,7 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
         return None
     rng = np.random.default_rng(config.bollard.seed)
     tri = p_b[rng.integers(0, len(p_b), size=(_PLANE_HYPOTHESES, 3))]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 1e-9
     n, p0 = n[ok] / norm[ok, None], tri[ok, 0]
@@ -239,7 +247,7 @@ def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -
     rng = np.random.default_rng(config.bollard.seed)
     tri = p_b[rng.integers(0, n, size=(_LOOP_HYPOTHESES, 3))]
     a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    normal = np.cross(a, b)
+    normal = _cross(a, b)
     norm = np.linalg.norm(normal, axis=1)
     ok = norm > 1e-9
     tri, a, b, normal, norm = tri[ok], a[ok], b[ok], normal[ok], norm[ok]
@@ -248,7 +256,7 @@ def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -
     # the circumcentre of each triple
     centre = (
         tri[:, 0]
-        + np.cross(np.einsum("hk,hk->h", a, a)[:, None] * b - np.einsum("hk,hk->h", b, b)[:, None] * a, np.cross(a, b))
+        + _cross(np.einsum("hk,hk->h", a, a)[:, None] * b - np.einsum("hk,hk->h", b, b)[:, None] * a, _cross(a, b))
         / (2.0 * norm**2)[:, None]
     )
     radius = np.linalg.norm(centre - tri[:, 0], axis=1)
@@ -261,29 +269,24 @@ def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -
     if not keep.any():
         return None
     centre, radius, normal = centre[keep], radius[keep], normal[keep]
-    rel = p_b[None, :, :] - centre[:, None, :]  # (H, n, 3)
-    h = np.einsum("hnk,hk->hn", rel, normal)
-    flat = rel - h[..., None] * normal[:, None, :]
-    ring = np.linalg.norm(flat, axis=2)
-    inl = np.hypot(ring - radius[:, None], h) <= 0.5 * occ.eye_band_m
     # sectors about each circle's own centre, in its plane
-    u = np.cross(normal, np.array([0.0, 0.0, 1.0]))
+    u = _cross(normal, np.array([0.0, 0.0, 1.0]))
     u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-    v = np.cross(normal, u)
-    ang = np.arctan2(np.einsum("hnk,hk->hn", flat, v), np.einsum("hnk,hk->hn", flat, u))
-    sec = np.floor((ang + np.pi) / (2.0 * np.pi) * N_SECTORS).astype(np.int64) % N_SECTORS
-    h_idx, pt_idx = np.nonzero(inl)
-    cell = h_idx * N_SECTORS + sec[h_idx, pt_idx]
-    counts = np.bincount(cell, minlength=len(centre) * N_SECTORS).reshape(len(centre), N_SECTORS)
+    v = _cross(normal, u)
+    half_band = 0.5 * occ.eye_band_m
+    counts = loop_sector_counts(p_b, centre, radius, normal, u, v, half_band, N_SECTORS)  # compiled: (H, sectors)
     covered = (counts >= occ.min_sector_points).sum(axis=1)
-    n_inl = inl.sum(axis=1)
+    n_inl = counts.sum(axis=1)
     # among the circles near enough returns, the most sectors first, then the returns
     score = np.where(n_inl >= max(occ.min_loop_points, occ.min_eye_points), covered * 100_000 + n_inl, -1)
     best = int(np.argmax(score))
     share = float(covered[best]) / N_SECTORS
     if score[best] < 0 or share < occ.min_eye_sectors:
         return None
-    return measure_eye(p_b[inl[best]], share, config)
+    rel = p_b - centre[best]
+    h = rel @ normal[best]
+    ring = np.linalg.norm(rel - np.outer(h, normal[best]), axis=1)
+    return measure_eye(p_b[np.hypot(ring - radius[best], h) <= half_band], share, config)
 
 
 def measure_eye(q: np.ndarray, share: float, config: PerceptionConfig) -> EyeSeen:
@@ -330,16 +333,17 @@ def _on_one_plane(q: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     occ = config.occupants
     rng = np.random.default_rng(config.bollard.seed)
     tri = q[rng.integers(0, len(q), size=(_PLANE_HYPOTHESES, 3))]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(n, axis=1)
     ok = norm > 1e-9
     n, p0 = n[ok] / norm[ok, None], tri[ok, 0]
     flat = np.abs(n[:, 1]) >= np.cos(np.radians(occ.max_eye_tilt_deg))
     n = np.vstack([n[flat], np.tile([0.0, 1.0, 0.0], (len(q), 1))])
     p0 = np.vstack([p0[flat], q])
-    dist = np.abs(np.einsum("hk,nk->hn", n, q) - np.einsum("hk,hk->h", n, p0)[:, None])
-    best = int(np.argmax((dist <= 0.25 * occ.eye_band_m).sum(axis=1)))
-    return dist[best] <= 0.5 * occ.eye_band_m
+    offsets = np.einsum("hk,hk->h", n, p0)
+    near = plane_sector_counts(n, offsets, q, np.zeros(len(q), np.int64), 0.25 * occ.eye_band_m, 1)[:, 0]  # compiled
+    best = int(np.argmax(near))
+    return np.abs(q @ n[best] - offsets[best]) <= 0.5 * occ.eye_band_m
 
 
 def longest_arc(covered: np.ndarray) -> np.ndarray:
@@ -358,31 +362,7 @@ def smooth_arc(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> 
 
 def smooth_arc_sectors(sectors: np.ndarray, radius_m: np.ndarray, max_jump_m: float) -> tuple[int, np.ndarray]:
     """:func:`smooth_arc`, and which of the ``N_SECTORS`` sectors that longest run holds (bool)."""
-    med = sector_medians(sectors, radius_m, N_SECTORS)
-    best = run = 0
-    members: list[int] = []
-    best_members: list[int] = []
-    last = np.nan
-    gap = 0
-    for k in np.concatenate([np.arange(N_SECTORS), np.arange(N_SECTORS)]):
-        if np.isnan(med[k]):
-            gap += 1
-            if gap > 1:
-                run, last, members = 0, np.nan, []
-            continue
-        if not np.isnan(last) and abs(med[k] - last) <= max_jump_m * (gap + 1):
-            run += gap + 1
-            members.append(int(k))
-        else:
-            run, members = 1, [int(k)]
-        gap, last = 0, med[k]
-        if run > best:
-            best, best_members = run, list(members)
-    held = np.zeros(N_SECTORS, bool)
-    held[best_members] = True
-    if best >= N_SECTORS:  # round the whole circle: every covered sector
-        held = ~np.isnan(med)
-    return min(best, N_SECTORS), held
+    return smooth_run(sector_medians(sectors, radius_m, N_SECTORS), max_jump_m)  # compiled
 
 
 def _near_sector_radius(sectors: np.ndarray, radius_m: np.ndarray, keep: np.ndarray, max_jump_m: float) -> np.ndarray:
@@ -390,6 +370,20 @@ def _near_sector_radius(sectors: np.ndarray, radius_m: np.ndarray, keep: np.ndar
     returns of their sector (a sector without any is not judged)."""
     ref = sector_medians(sectors[keep], radius_m[keep], N_SECTORS)[sectors]
     return ~(np.abs(radius_m - ref) > max_jump_m)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (N, 3) arrays (or one of them a 3-vector), by components: ``np.cross``
+    costs about 100 us a call in its generality, several times the arithmetic on a few hundred rows."""
+    a, b = np.broadcast_arrays(a, b)
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
 
 
 def _sectors(p_b: np.ndarray) -> np.ndarray:

@@ -303,3 +303,77 @@ def test_longest_runs_bridge_one_gap_and_wrap_round() -> None:
         ref.append(min(best, 16))
     runs = K.longest_runs(covered)
     assert runs[:3].tolist() == [16, 0, 6] and np.array_equal(runs, ref)
+
+
+def test_loop_sector_counts_are_the_tube_distances() -> None:
+    rng = np.random.default_rng(7)
+    t = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    p = np.column_stack([0.2 * np.cos(t) + 0.05, 0.1 + 0.01 * np.sin(t), 0.2 * np.sin(t)]) + rng.normal(
+        0, 0.003, (90, 3)
+    )
+    p = np.vstack([p, rng.normal(0.0, 0.2, (40, 3))])
+    centre = rng.normal(0.0, 0.05, (30, 3))
+    centre[0] = [0.05, 0.1, 0.0]
+    radius = rng.uniform(0.1, 0.3, 30)
+    radius[0] = 0.2
+    normal = rng.normal(0.0, 0.2, (30, 3)) + [0.0, 1.0, 0.0]
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    normal[0] = [0.0, 1.0, 0.0]
+    u = np.cross(normal, [0.0, 0.0, 1.0])
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(normal, u)
+    rel = p[None] - centre[:, None]
+    h = np.einsum("hnk,hk->hn", rel, normal)
+    flat = rel - h[..., None] * normal[:, None]
+    inl = np.hypot(np.linalg.norm(flat, axis=2) - radius[:, None], h) <= 0.01
+    ang = np.arctan2(np.einsum("hnk,hk->hn", flat, v), np.einsum("hnk,hk->hn", flat, u))
+    sec = np.floor((ang + np.pi) / (2 * np.pi) * 16).astype(np.int64) % 16
+    expected = np.zeros((30, 16), np.int64)
+    h_idx, pt_idx = np.nonzero(inl)
+    np.add.at(expected, (h_idx, sec[h_idx, pt_idx]), 1)
+    counts = K.loop_sector_counts(p, centre, radius, normal, u, v, 0.01, 16)
+    assert (expected[0] > 0).sum() == 16 and np.array_equal(counts, expected)
+
+
+def _smooth_run_reference(med: np.ndarray, max_jump: float) -> tuple[int, np.ndarray]:
+    """The run's definition as the occupant step had it in Python (before it was compiled)."""
+    k_all = len(med)
+    best = run = 0
+    members: list[int] = []
+    best_members: list[int] = []
+    last, gap = np.nan, 0
+    for k in list(range(k_all)) * 2:
+        if np.isnan(med[k]):
+            gap += 1
+            if gap > 1:
+                run, last, members = 0, np.nan, []
+            continue
+        if not np.isnan(last) and abs(med[k] - last) <= max_jump * (gap + 1):
+            run += gap + 1
+            members.append(k)
+        else:
+            run, members = 1, [k]
+        gap, last = 0, med[k]
+        if run > best:
+            best, best_members = run, list(members)
+    held = np.zeros(k_all, bool)
+    held[best_members] = True
+    if best >= k_all:
+        held = ~np.isnan(med)
+    return min(best, k_all), held
+
+
+def test_smooth_run_is_the_python_definition() -> None:
+    rng = np.random.default_rng(8)
+    cases = [np.full(16, np.nan), np.full(16, 0.2), np.where(np.arange(16) == 5, np.nan, 0.2)]
+    for _ in range(300):
+        med = rng.uniform(0.15, 0.3, 16)
+        med[rng.random(16) < rng.uniform(0.0, 0.6)] = np.nan
+        cases.append(med)
+    lengths = set()
+    for med in cases:
+        n, held = K.smooth_run(med, 0.03)
+        n_ref, held_ref = _smooth_run_reference(med, 0.03)
+        assert n == n_ref and np.array_equal(held, held_ref)
+        lengths.add(n)
+    assert {0, 16} <= lengths and len(lengths) > 5
