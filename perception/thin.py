@@ -219,10 +219,10 @@ def _thin_returns(
         for d in range(4):
             dr, dc, er, ec = _DIRS[d, 0], _DIRS[d, 1], _DIRS[d, 2], _DIRS[d, 3]
             k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
-            plus, plus_open = _behind(rng, r0, c0, dr, dc, k, limit, min_behind)
+            plus, plus_open = _behind(rng, r0, c0, dr, dc, k, limit)
             if plus_open < min_behind:
                 continue
-            minus, minus_open = _behind(rng, r0, c0, -dr, -dc, k, limit, min_behind)
+            minus, minus_open = _behind(rng, r0, c0, -dr, -dc, k, limit)
             across = plus >= min_behind and minus >= min_behind
             across_open = plus_open >= min_behind and minus_open >= min_behind
             if not across_open:
@@ -253,27 +253,22 @@ def _thin_returns(
 
 @kernel(inline="always")
 def _behind(
-    rng: np.ndarray, r0: int, c0: int, dr: int, dc: int, k: int, limit: float, need: int
+    rng: np.ndarray, r0: int, c0: int, dr: int, dc: int, k: int, limit: float
 ) -> tuple[int, int]:  # pragma: no cover - compiled
     """``(returns, returns or open)`` among the ``k`` pixels from ``(r0, c0)`` along ``(dr, dc)``: returns
     farther than ``limit`` [m], and those plus the pixels beyond the first or last ring (the field of view's
-    edge, in a column of the image; never fewer than the returns). Stops as soon as the test against ``need``
-    is decided: both counts are then exact where it matters (at least ``need``, or below it)."""
+    edge, in a column of the image; never fewer than the returns). The pixels inside the image are counted
+    in one branch-free pass over the steps that stay inside it (exact counts: the callers' tests against
+    ``min_behind`` come out as an early exit's would);
+    the open ones beyond a ring edge are the steps inside the columns but past the rings."""
     h, w = rng.shape
+    j_cols = k if dc == 0 else (min(k, w - 1 - c0) if dc > 0 else min(k, c0))  # steps inside the columns
+    j_rings = k if dr == 0 else (min(k, h - 1 - r0) if dr > 0 else min(k, r0))  # ... and inside the rings
     found = 0
-    found_open = 0
-    for j in range(1, k + 1):
-        if found >= need or found_open + (k - j + 1) < need:
-            break
-        r, c = r0 + j * dr, c0 + j * dc
-        if 0 <= c < w:
-            if 0 <= r < h:
-                if rng[r, c] > limit:
-                    found += 1
-                    found_open += 1
-            else:
-                found_open += 1
-    return found, found_open
+    for j in range(1, min(j_cols, j_rings) + 1):
+        if rng[r0 + j * dr, c0 + j * dc] > limit:
+            found += 1
+    return found, found + max(0, j_cols - j_rings)
 
 
 def warm_up() -> None:
