@@ -654,22 +654,28 @@ def template_residuals(
 @kernel()
 def _any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
     """For each query, whether a point lies closer than ``radius`` (strictly, as ``cKDTree.query``'s
-    ``distance_upper_bound``)."""
+    ``distance_upper_bound``). The points are sorted by x once; each query looks only at those whose x is
+    within ``radius`` of its own (found by bisection), the same pairs' test as a pass over all of them."""
     r2 = radius * radius
     out = np.zeros(queries.shape[0], dtype=np.bool_)
+    order = np.argsort(points[:, 0])
+    xs = points[order, 0]
+    ps = points[order]
     for a in range(queries.shape[0]):
         qx, qy, qz = queries[a, 0], queries[a, 1], queries[a, 2]
-        for b in range(points.shape[0]):
-            dx, dy, dz = qx - points[b, 0], qy - points[b, 1], qz - points[b, 2]
+        b = np.searchsorted(xs, qx - radius)  # the first point with x >= qx - radius
+        while b < ps.shape[0] and xs[b] <= qx + radius:
+            dx, dy, dz = qx - ps[b, 0], qy - ps[b, 1], qz - ps[b, 2]
             if dx * dx + dy * dy + dz * dz < r2:
                 out[a] = True
                 break
+            b += 1
     return out
 
 
 def any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
-    """See :func:`_any_within` (coordinates [m] as float64, ``radius`` [m]); a brute-force pass, for the few
-    hundred points of a head top (no tree to build)."""
+    """See :func:`_any_within` (coordinates [m] as float64, ``radius`` [m]): for the few hundred to few
+    thousand points of a head top (no tree to build)."""
     return _any_within(_f64(queries), _f64(points), float(radius))
 
 
