@@ -102,12 +102,15 @@ class SensorNote:
 @dataclass(frozen=True)
 class PlannedFrame:
     """A sweep that will be ready at ``t_ready_s`` [s] (its last used column), made by ``make(q_at)``;
-    ``note``: a real sensor's word on it (None: simulated or recorded)."""
+    ``note``: a real sensor's word on it (None: simulated or recorded); ``shared``: a live sweep's scan in
+    shared memory (:class:`mooring.cell.sweep_slots.SharedScan`), which a worker process reads there
+    instead of being sent the scan (``make`` reads it too)."""
 
     t_start_s: float
     t_ready_s: float
     make: Callable[[JointsAt], Frame]
     note: SensorNote | None = None
+    shared: Any = None
 
 
 @dataclass(frozen=True)

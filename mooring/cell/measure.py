@@ -65,10 +65,17 @@ def perceive(
 
 
 def head_times(scan: Scan, p_lidar: np.ndarray, radius_m: float) -> np.ndarray:
-    """The ``t`` values [s] (from the sweep's start) of the returns within ``radius_m`` of ``p_lidar``."""
-    xyz = scan.xyz
-    near = scan.valid & (np.linalg.norm(xyz - np.asarray(p_lidar)[None, None, :], axis=-1) < radius_m)
-    return scan.image("t")[near].astype(np.float64) * 1e-9
+    """The ``t`` values [s] (from the sweep's start) of the returns within ``radius_m`` of ``p_lidar``, in
+    the scan's point order (on the float32 coordinates the detector already made: no float64 image of
+    the whole scan on the per-frame path)."""
+    x, y, z = scan.flat_xyz32()
+    p = np.asarray(p_lidar, np.float32)
+    d2 = np.square(x - p[0])
+    d2 += np.square(y - p[1])
+    d2 += np.square(z - p[2])
+    near = np.flatnonzero(d2 < np.float32(radius_m) ** 2)
+    hit = (x[near] != 0.0) | (y[near] != 0.0) | (z[near] != 0.0)  # a no-return is 0 0 0
+    return scan.points["t"][near[hit]].astype(np.float64) * 1e-9
 
 
 def process_frame(

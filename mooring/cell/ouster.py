@@ -16,10 +16,10 @@ and the joints are the commanded ones (the arm carries the sensor).
 from __future__ import annotations
 
 import dataclasses
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,13 +27,19 @@ from mooring.cell.config import LoopConfig, TrackerConfig
 from mooring.cell.errors import SourceError
 from mooring.cell.frames import Frame, JointsAt, Perception, PlannedFrame, SensorNote
 from mooring.cell.run import RunResult
+from mooring.cell.sensor_window import raw_columns, window_columns, window_of
 from mooring.cell.sinks import SetpointSink
+from mooring.cell.sweep_slots import SharedScan, SweepOverwritten, SweepSlots
 from mooring.pipeline import MooringPipeline
 from perception.errors import PerceptionError
+from perception.ouster.errors import OusterError
 from perception.ouster.frames import AssembledFrame, ScanTables, lidar_scan
 from perception.ouster.meta import SensorMeta, load_meta
 from perception.ouster.sources import FrameStream, capture_packets
 from perception.scan import Scan
+
+if TYPE_CHECKING:
+    from mooring.cell.ouster_receiver import SweepMessage
 
 
 @dataclass(frozen=True)
@@ -44,31 +50,6 @@ class SensorSweep:
     scan: Scan | None
     t_columns_s: np.ndarray
     note: SensorNote
-
-
-def window_columns(meta: SensorMeta, column_azimuth_rad: np.ndarray, azimuth_rad: float, half_deg: float) -> np.ndarray:
-    """Destaggered columns whose azimuth [rad] (lidar frame) is within ``half_deg`` of ``azimuth_rad``, in
-    column order round the window (across the image's wrap: ..., 1022, 1023, 0, 1, ...)."""
-    d = np.angle(np.exp(1j * (column_azimuth_rad - azimuth_rad)))
-    cols = np.flatnonzero(np.abs(d) <= np.radians(half_deg))
-    if cols.size == 0:
-        return cols
-    w = meta.columns
-    centre = int(np.argmin(np.abs(d)))
-    return cols[np.argsort((cols - centre + w // 2) % w)]
-
-
-def window_of(scan: Scan, columns: np.ndarray) -> Scan:
-    """The destaggered ``columns`` of a column-major sweep, in that order, as a narrower organised scan (its
-    ``t`` still from the sweep's first column)."""
-    points = scan.points.reshape(scan.width, scan.height)[np.asarray(columns, np.int64)].reshape(-1)
-    return Scan(points=points, width=len(columns), height=scan.height, order="column-major", source=scan.source)
-
-
-def raw_columns(meta: SensorMeta, columns: np.ndarray) -> np.ndarray:
-    """The raw (packet) columns that hold the destaggered ``columns`` on any row: ``(c - shift[r]) % w``."""
-    shift = np.unique(np.asarray(meta.pixel_shift, np.int64))
-    return np.unique((np.asarray(columns)[None, :] - shift[:, None]) % meta.columns)
 
 
 class OusterSource:
@@ -153,23 +134,30 @@ def ouster_source(spec: str, meta_path: str, loop: LoopConfig) -> OusterSource:
 
 @dataclass(frozen=True)
 class ReadySweep:
-    """A live sweep (or its azimuth window) ready for perception: the ``scan`` (None if not to be used),
-    its first valid column's time and the arrival of the packet that made it ready, both on the loop's
-    clock [s], and the :class:`SensorNote`."""
+    """A live sweep (or its azimuth window) ready for perception: its scan in the shared sweep ring
+    (``scan``; None if not to be used), its first valid column's time and the arrival of the packet that
+    made it ready, both on the loop's clock [s], and the :class:`SensorNote`."""
 
-    scan: Scan | None
+    scan: SharedScan | None
     t_first_s: float
     t_ready_s: float
     note: SensorNote
 
 
+RECEIVER_START_TIMEOUT_S = 60.0  # the receiver process's imports and set-up [s]
+RECEIVER_BIND_TIMEOUT_S = 5.0  # from "listen" to its socket bound [s]
+
+
 class LiveOusterSource:
-    """``udp://HOST:PORT``: a receiver thread takes the packets as they come (bound to that address only),
-    assembles them and, in window mode, hands the loop a sweep as soon as the raw columns of the azimuth
-    window about the predicted bollard are in (the rest of the sweep is not waited for); otherwise at the
-    sweep's end. The loop's clock is the host's ``time.monotonic`` from :meth:`start`; each column time
-    stamp maps into it through the online clock offset, and a sweep is ready at the arrival of the packet
-    that completed its window. A sensor silent for ``timeout_s`` ends the source (``silent``): the loop
+    """``udp://HOST:PORT``: a receiver **process** (:mod:`mooring.cell.ouster_receiver`, started by
+    :meth:`start`) takes the packets as they come (bound to that address only), assembles them and, in
+    window mode, writes a sweep's window into the shared sweep ring (:mod:`mooring.cell.sweep_slots`) as
+    soon as the raw columns of the azimuth window about the predicted bollard are in (the rest of the sweep
+    is not waited for, nor decoded); otherwise at the sweep's end. Its messages (a few hundred bytes per
+    sweep) are read here whenever the loop plans a frame. The loop's clock is the host's
+    ``time.monotonic`` from the sensor's first packet (or :meth:`rebase`); each column time stamp maps into
+    it through the online clock offset, and a sweep is ready at the arrival of the packet that completed its
+    window. A sensor silent for ``timeout_s`` ends the source (``failure``: :class:`SensorSilent`): the loop
     aborts, and the cell exits 5. A pending sweep (not yet in) is planned as never ready until it is."""
 
     def __init__(
@@ -180,158 +168,168 @@ class LiveOusterSource:
         timeout_s: float,
         on_listening: Callable[[tuple[str, int]], None] | None = None,
     ) -> None:
-
         self.spec, self.meta, self.loop, self.timeout_s = spec, meta, loop, timeout_s
-        self.column_azimuth_rad = meta.column_azimuth_rad()
-        self.tables = ScanTables.of(meta, "lidar")  # the window's points straight into the lidar frame
         self.rate_hz = meta.frame_rate_hz
         self.ready: list[ReadySweep] = []
-        self.lock = threading.Lock()
-        self.azimuth_rad: float | None = None
         self.window = loop.window_processing
-        self.failure: Exception | None = None  # SensorSilent, or the packets' refusal
+        self.half_deg = loop.window_half_deg
+        self._failure: Exception | None = None  # SensorSilent, or the packets' refusal
         self.t0_ns = 0
-        self.thread = threading.Thread(target=self._receive, name="ouster-receiver", daemon=True)
-        self.stop = threading.Event()
         self.bound: list[tuple[str, int]] = []
         self.on_listening = on_listening
-        self.listening = threading.Event()
-        self.first_packet = threading.Event()
+        self.heard = False  # the sensor's first packet came
+        self._proc: Any = None
+        self._conn: Any = None
+        self._slots: SweepSlots | None = None
+        self._control: Any = None
+        self._asked: tuple[float | None, float] | None = None
+        self._started = False  # the receiver process said it is ready
+
+    @property
+    def failure(self) -> Exception | None:
+        """What ended the sensor (silent past its timeout, refused packets, the receiver gone), or None."""
+        self._drain()
+        return self._failure
 
     def start(self, wait_for_sensor: bool = True) -> None:
-        """Start listening and wait for the sensor's first packet (at most its timeout): the loop's clock
-        starts with it (a live attempt begins when the sensor is heard). ``wait_for_sensor`` False: return
-        once listening (the loop's clock is then set by :meth:`rebase`, e.g. at the controller's first cycle)."""
-        self.thread.start()
-        self.listening.wait(timeout=2.0)
+        """Start the receiver process, listen, and wait for the sensor's first packet (at most its timeout):
+        the loop's clock starts with it (a live attempt begins when the sensor is heard). ``wait_for_sensor``
+        False: return once listening (the loop's clock is then set by :meth:`rebase`, e.g. at the
+        controller's first cycle)."""
+        import multiprocessing
+
+        from mooring.cell.ouster_receiver import ReceiverArgs, ReceiverControl, serve
+
+        ctx = multiprocessing.get_context("spawn")  # the parent has threads and sockets: no fork
+        self._slots = SweepSlots.create(self.meta.beams * self.meta.columns)
+        self._control = ReceiverControl.create(ctx, self.half_deg)
+        self._conn, child = ctx.Pipe()
+        args = ReceiverArgs(self.spec, self.meta.source, self.timeout_s, self.window, self._slots.spec)
+        self._proc = ctx.Process(target=serve, args=(child, args, self._control.array), name="ouster-receiver")
+        self._proc.daemon = True
+        self._proc.start()
+        child.close()
+        self._await(lambda: self._started, RECEIVER_START_TIMEOUT_S)
+        if self._failure is None:
+            self._conn.send("listen")
+            self._await(lambda: bool(self.bound), RECEIVER_BIND_TIMEOUT_S)
         if self.on_listening is not None and self.bound:
             self.on_listening(self.bound[0])
         if not wait_for_sensor:
             return
-        self.first_packet.wait(timeout=self.timeout_s + 0.5)  # (a silent sensor: the failure is set by then)
-        with self.lock:
-            if not self.t0_ns:
-                self.t0_ns = time.monotonic_ns()
+        self._await(lambda: self.heard, self.timeout_s + 0.5)  # (a silent sensor: the failure is set by then)
+        if not self.t0_ns:
+            self.t0_ns = time.monotonic_ns()
+
+    def _await(self, done: Callable[[], bool], timeout_s: float) -> None:
+        """Read the receiver's messages until ``done()``, a failure, or ``timeout_s`` [s]."""
+        deadline = time.monotonic() + timeout_s
+        while not done() and self._failure is None and (left := deadline - time.monotonic()) > 0:
+            self._drain(min(left, 0.05))
+
+    def _drain(self, wait_s: float = 0.0) -> None:
+        """Take in the receiver's messages (waiting at most ``wait_s`` [s] for the first)."""
+        conn = self._conn
+        if conn is None:
+            return
+        try:
+            while conn.poll(wait_s):
+                wait_s = 0.0
+                kind, body = conn.recv()
+                self._take(kind, body)
+        except (EOFError, OSError):
+            self._conn = None
+            if self._failure is None:
+                self._proc.join(0.1)
+                self._failure = OusterError(self.spec, f"'s receiver process ended (exit {self._proc.exitcode})")
+
+    def _take(self, kind: str, body: Any) -> None:
+        from mooring.cell.ouster_receiver import failure_of
+
+        if kind == "sweep":
+            self._ready(body)
+        elif kind == "first":
+            self.heard = True
+            if not self.t0_ns:  # (not yet rebased onto the controller's first cycle)
+                self.t0_ns = int(body)
+        elif kind == "ready":
+            self._started = True
+        elif kind == "bound":
+            self.bound.append((str(body[0]), int(body[1])))
+        elif kind == "failed":
+            self._failure = failure_of(body, self.spec)
+
+    def _ready(self, m: SweepMessage) -> None:
+        note = SensorNote(
+            m.frame_id, m.complete, m.problem, m.valid_columns, m.t_first_ns, m.t_last_ns,
+            m.clock_offset_ns, m.clock_spread_ns, host_ready_ns=m.arrival_ns, host_decoded_ns=m.decoded_ns,
+        )  # fmt: skip
+        assert self._slots is not None
+        scan = None
+        if m.complete and m.ref is not None:
+            scan = SharedScan(self._slots.spec, m.ref, m.width, m.height, m.source)
+        first = m.t_first_ns
+        t_first = (first + m.clock_offset_ns - self.t0_ns) * 1e-9 if first else (m.arrival_ns - self.t0_ns) * 1e-9
+        self.ready.append(ReadySweep(scan, t_first, (m.arrival_ns - self.t0_ns) * 1e-9, note))
 
     def rebase(self, t0_ns: int) -> None:
         """Put the loop's clock's zero at ``t0_ns`` [ns, ``time.monotonic_ns``] (the EGM loop's first
         cycle); the sweeps already in move with it (those from before it have negative times)."""
-        with self.lock:
-            d = (t0_ns - self.t0_ns) * 1e-9 if self.t0_ns else 0.0
-            self.ready = [
-                dataclasses.replace(r, t_first_s=r.t_first_s - d, t_ready_s=r.t_ready_s - d) for r in self.ready
-            ]
-            self.t0_ns = t0_ns
+        self._drain()
+        d = (t0_ns - self.t0_ns) * 1e-9 if self.t0_ns else 0.0
+        self.ready = [dataclasses.replace(r, t_first_s=r.t_first_s - d, t_ready_s=r.t_ready_s - d) for r in self.ready]
+        self.t0_ns = t0_ns
 
     def close(self) -> None:
-        self.stop.set()  # the receiver (a daemon thread) ends at its next packet or its socket's timeout
-        self.thread.join(timeout=0.2)
+        """Stop the receiver (asked, then terminated) and remove the sweep ring; idempotent."""
+        if self._proc is not None:
+            self._drain()
+            self._control.stop()  # it ends at its next packet, else it is terminated
+            self._proc.join(timeout=0.2)
+            if self._proc.is_alive():
+                self._proc.terminate()
+                self._proc.join(timeout=1.0)
+            self._proc = None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._slots is not None:
+            self._slots.close()
+            self._slots = None
 
-    def _window(self, azimuth_rad: float | None) -> tuple[np.ndarray, np.ndarray]:
-        """The window's destaggered columns (in order) and the raw columns that hold them."""
-        az = -0.5 * np.pi if azimuth_rad is None else azimuth_rad
-        cols = window_columns(self.meta, self.column_azimuth_rad, az, self.loop.window_half_deg)
-        return cols, raw_columns(self.meta, cols)
-
-    def _receive(self) -> None:
-        from perception.ouster.sources import FrameStream, udp_packets
-
-        def bound(address: tuple[str, int]) -> None:
-            self.bound.append(address)
-            self.listening.set()
-
-        stream = FrameStream(udp_packets(self.spec, self.timeout_s, bound), self.meta, self.spec)
-        asm, clock = stream.assembler, stream.clock
-        emitted: set[int] = set()
-        cols, raw = self._window(None)
-        try:
-            for packet in stream.packets:
-                if self.stop.is_set():
-                    return
-                if not self.first_packet.is_set():
-                    with self.lock:
-                        if not self.t0_ns:  # (not yet rebased onto the controller's first cycle)
-                            self.t0_ns = packet.host_ns
-                    self.first_packet.set()
-                for frame in asm.add(packet.payload, packet.host_ns, packet.where):
-                    if frame.frame_id not in emitted:  # not used as a window: the whole sweep
-                        self._emit(frame, packet.host_ns, clock.offset_ns, clock.spread_ns)
-                    emitted.discard(frame.frame_id)
-                if asm.last_stamp_ns is not None:
-                    clock.update(asm.last_stamp_ns, packet.host_ns)
-                cur = asm.current
-                if self.window and cur is not None and cur.frame_id not in emitted:
-                    with self.lock:
-                        cols, raw = self._window(self.azimuth_rad)
-                    if cur.seen[raw].all():
-                        emitted.add(cur.frame_id)
-                        snap = _snapshot(asm.fill(cur), raw)
-                        self._emit(snap, packet.host_ns, clock.offset_ns, clock.spread_ns, cols)
-        except Exception as exc:  # SensorSilent, or packets refused (another sensor, corrupt): ends the source
-            self.failure = exc
-            self.first_packet.set()
-
-    def _emit(
-        self,
-        frame: AssembledFrame,
-        arrival_ns: int,
-        offset_ns: int,
-        spread_ns: float,
-        columns: np.ndarray | None = None,
-    ) -> None:
-        """Queue a sweep for the loop: the whole one, or (``columns``) its window as a narrower image."""
-        first, last = frame.first_last_ns()
-        note = SensorNote(
-            frame.frame_id, frame.complete, "; ".join(frame.problems) or None, frame.valid_columns,
-            first, last, offset_ns, spread_ns,
-        )  # fmt: skip
-        scan = None
-        if frame.complete:
-            scan = lidar_scan(frame, self.meta, self.tables, f"{self.spec}#{frame.frame_id}", columns)
-        note = dataclasses.replace(note, host_ready_ns=int(arrival_ns), host_decoded_ns=time.monotonic_ns())
-        with self.lock:  # (the clock's zero may move: rebase)
-            t_first = (first + offset_ns - self.t0_ns) * 1e-9 if first else (arrival_ns - self.t0_ns) * 1e-9
-            self.ready.append(ReadySweep(scan, t_first, (arrival_ns - self.t0_ns) * 1e-9, note))
+    def _ask(self, azimuth_rad: float | None) -> None:
+        """Tell the receiver the window for the next sweep (only when it changes)."""
+        asked = (azimuth_rad, self.half_deg)
+        if self._control is not None and asked != self._asked:
+            self._control.set_window(*asked)
+            self._asked = asked
 
     def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
         from mooring.cell.frames import PerceptionFailed
 
-        with self.lock:
-            self.azimuth_rad = azimuth_rad
-            sweep = self.ready[k] if k < len(self.ready) else None
+        self._drain()
+        self._ask(azimuth_rad)
+        sweep = self.ready[k] if k < len(self.ready) else None
         if sweep is None:
-            if self.failure is not None:
-                raise PerceptionFailed(f"the sensor at {self.spec} failed: {self.failure}")
+            if self._failure is not None:
+                raise PerceptionFailed(f"the sensor at {self.spec} failed: {self._failure}")
             return PlannedFrame(np.inf, np.inf, _never, None)  # not yet in: planned again next cycle
-        scan, t_first = sweep.scan, sweep.t_first_s
+        shared, t_first, slots = sweep.scan, sweep.t_first_s, self._slots
 
         def make(q_at: JointsAt) -> Frame:
-            if scan is None:
+            if shared is None or slots is None:
                 raise SourceError(self.spec, f"frame {sweep.note.frame_id} is incomplete and has no scan")
-            return Frame(scan, t_first, q_at, (0,))
+            try:
+                scan = shared.scan(slots)
+            except SweepOverwritten as exc:
+                raise SourceError(self.spec, f"frame {sweep.note.frame_id}: {exc}") from None
+            return Frame(scan, t_first, q_at, shared.pixel_shift)
 
-        return PlannedFrame(t_first, sweep.t_ready_s, make, sweep.note)
+        return PlannedFrame(t_first, sweep.t_ready_s, make, sweep.note, shared)
 
 
 def _never(q_at: JointsAt) -> Frame:
     raise SourceError("udp", "a sweep not yet received cannot be made")
-
-
-def _snapshot(frame: AssembledFrame, raw: np.ndarray) -> AssembledFrame:
-    """A copy of a sweep in progress holding only the window's raw columns (the rest no-returns), complete
-    if those came, valid, once and in order and nothing went wrong before."""
-    import copy
-
-    snap = copy.copy(frame)
-    keep = np.zeros(frame.valid.shape, bool)
-    keep[raw] = True
-    snap.valid = frame.valid & keep
-    snap.seen = frame.seen & keep
-    snap.range_mm = np.where(snap.valid[None, :], frame.range_mm, 0).astype(np.uint32)
-    snap.problems = list(frame.problems)
-    if not frame.valid[raw].all():
-        snap.problems.append(f"the sensor marked {int((~frame.valid[raw]).sum())} of the window's columns invalid")
-    return snap
 
 
 SERVICE_S = 0.001  # between two cycles the live loop hands over ready sweeps and collects answers this often [s]

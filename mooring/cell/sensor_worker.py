@@ -14,6 +14,7 @@ dies or leaves a sweep unanswered for ``answer_timeout_s`` reaches the loop as
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import multiprocessing
 import signal
@@ -38,6 +39,7 @@ from mooring.cell.frames import (
     incomplete_frame,
 )
 from mooring.cell.measure import FrameResult
+from mooring.cell.sweep_slots import SharedScan, SweepSlots
 from mooring.cell.warmup import WarmThreadPerception, WarmUp
 from perception.scan import Scan
 
@@ -62,9 +64,11 @@ class SweepRecipe:
 @dataclass(frozen=True)
 class SweepRequest:
     """One sweep to perceive: its scan's points and layout, its start [s], pixel shift, note, and the job's
-    joints (``t_s``, ``q``), cycle time ``t_job_s`` [s] and ROI centre ``p_roi_base`` [m]."""
+    joints (``t_s``, ``q``), cycle time ``t_job_s`` [s] and ROI centre ``p_roi_base`` [m]. A live sweep in
+    the shared sweep ring comes as ``shared`` (:class:`~mooring.cell.sweep_slots.SharedScan`) and no
+    ``points``: the worker copies it out of the ring itself."""
 
-    points: np.ndarray
+    points: np.ndarray | None
     width: int
     height: int
     order: str
@@ -77,6 +81,7 @@ class SweepRequest:
     q: np.ndarray
     t_job_s: float
     p_roi_base: np.ndarray
+    shared: SharedScan | None = None
 
 
 @dataclass(frozen=True)
@@ -122,18 +127,27 @@ def _serve(conn: Connection, recipe: SweepRecipe) -> None:
     gc.collect()  # what the build and the warm-up left: out of the cyclic collector from here on, so no
     gc.freeze()  # full collection over the models' heap (90 ms here) falls on a sweep's detection
     conn.send(("ready", warmed))
+    rings: dict[str, SweepSlots] = {}  # the shared sweep rings attached so far, by name
     while True:
         req = conn.recv()
         started = time.monotonic()
         if req is None:
             return
         try:
-            scan = Scan(points=req.points, width=req.width, height=req.height, order=req.order, source=req.source)
+            if req.shared is not None:
+                name = req.shared.slots.name
+                ring = rings.get(name) or rings.setdefault(name, SweepSlots.attach(req.shared.slots))
+                scan = req.shared.scan(ring)
+            else:
+                scan = Scan(points=req.points, width=req.width, height=req.height, order=req.order, source=req.source)
             frame = Frame(scan, req.t_start_s, JointHistory(req.q_t_s, req.q), req.pixel_shift)
             planned = PlannedFrame(req.t_start_s, req.t_ready_s, _Given(frame), req.note)
             job = FrameJob(planned, frame.q_at, req.t_job_s, req.p_roi_base)
             done = work(job)
-            conn.send(SweepReply(done.result, done.q_frame, done.look_shift_base, None, started, time.monotonic()))
+            # the loop uses neither the head's nor the thin returns' points: not pickled back
+            det = dataclasses.replace(done.result.detection, points_lidar=np.zeros((0, 3)), thin_lidar=np.zeros((0, 3)))
+            result = dataclasses.replace(done.result, detection=det)
+            conn.send(SweepReply(result, done.q_frame, done.look_shift_base, None, started, time.monotonic()))
         except Exception as exc:  # the loop aborts on it, with this reason
             conn.send(SweepReply(None, None, None, f"{type(exc).__name__}: {exc}"))
 
@@ -170,16 +184,24 @@ class SweepProcessPerception(NewestFirst):
             entry.handle = SweepReply(unused.result, unused.q_frame, None)
             return
         self._submitted = time.monotonic()
-        frame = job.planned.make(job.q_at)
         hist: Any = job.q_at
         if not isinstance(hist, JointHistory):
             t = np.array([job.planned.t_start_s, job.t_s])
             hist = JointHistory(t, job.q_at(t))
-        s = frame.scan
-        req = SweepRequest(
-            s.points, s.width, s.height, s.order, s.source, frame.t_start_s, job.planned.t_ready_s,
-            frame.pixel_shift, job.planned.note, hist.t_s, hist.q, job.t_s, np.asarray(job.p_roi_base),
-        )  # fmt: skip
+        shared: SharedScan | None = job.planned.shared
+        if shared is not None:  # in the shared ring: the worker reads it there
+            req = SweepRequest(
+                None, shared.width, shared.height, "column-major", shared.source, job.planned.t_start_s,
+                job.planned.t_ready_s, shared.pixel_shift, job.planned.note, hist.t_s, hist.q, job.t_s,
+                np.asarray(job.p_roi_base), shared,
+            )  # fmt: skip
+        else:
+            frame = job.planned.make(job.q_at)
+            s = frame.scan
+            req = SweepRequest(
+                s.points, s.width, s.height, s.order, s.source, frame.t_start_s, job.planned.t_ready_s,
+                frame.pixel_shift, job.planned.note, hist.t_s, hist.q, job.t_s, np.asarray(job.p_roi_base),
+            )  # fmt: skip
         try:
             self.conn.send(req)
         except OSError as exc:

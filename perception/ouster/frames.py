@@ -64,6 +64,9 @@ class AssembledFrame:
     # packets whose channel fields are not yet decoded into the images: (payload, first column); the
     # assembler decodes them in one pass (:meth:`FrameAssembler.fill`) when the images are needed
     pending: list[tuple[np.ndarray, int]] = field(default_factory=list, repr=False)
+    # its channel fields are no longer kept (:meth:`FrameAssembler.drop_fields`: a live sweep whose window
+    # was already used): its images are partial, and it is never to be made into a scan
+    fields_dropped: bool = False
 
     @property
     def complete(self) -> bool:
@@ -196,7 +199,9 @@ class FrameAssembler:
             cur.problems.append(f"columns {mids[0]}..{mids[-1]} came after column {cur.last_column} (out of order)")
         cur.last_column = max(cur.last_column, int(mids[-1]))
         cols = slice(int(mids[0]), int(mids[-1]) + 1)  # consecutive (checked above): a slice, not a gather
-        if self.decoder is not None:
+        if cur.fields_dropped:
+            pass
+        elif self.decoder is not None:
             cur.pending.append((buf, int(mids[0])))
         else:
             cur.range_mm[:, cols] = pf.packet_field("RANGE", buf)
@@ -217,14 +222,38 @@ class FrameAssembler:
             ended.append(self._end(cur, None))
         return ended
 
-    def fill(self, frame: AssembledFrame) -> AssembledFrame:
+    def fill(self, frame: AssembledFrame, columns: np.ndarray | None = None) -> AssembledFrame:
         """Decode ``frame``'s pending packets into its images (in arrival order: a duplicate's columns are
-        the later packet's, as packet by packet); a frame in progress can be filled as often as needed."""
+        the later packet's, as packet by packet); a frame in progress can be filled as often as needed.
+        ``columns`` (a ``(columns,)`` mask of raw columns): only the pending packets holding one of them
+        (the others stay pending), so a live window is decoded as its packets come."""
         if not frame.pending or self.decoder is None:
             return frame
-        bufs = np.stack([b for b, _ in frame.pending])
+        todo = frame.pending
+        if columns is not None:
+            per = self.meta.columns_per_packet
+            hit = [bool(columns[c : c + per].any()) for _, c in todo]
+            if not any(hit):
+                return frame
+            todo = [e for e, h in zip(todo, hit, strict=True) if h]
+            frame.pending = [e for e, h in zip(frame.pending, hit, strict=True) if not h]
+        else:
+            frame.pending = []
+        self._decode(frame, todo)
+        return frame
+
+    def drop_fields(self, frame: AssembledFrame) -> None:
+        """Stop keeping ``frame``'s channel fields (its pending packets dropped, later ones not kept): a
+        live sweep whose window was used needs no more decoding; the frame can no longer be made a scan."""
+        frame.pending = []
+        frame.fields_dropped = True
+
+    def _decode(self, frame: AssembledFrame, pending: list[tuple[np.ndarray, int]]) -> None:
+        decoder = self.decoder
+        assert decoder is not None
+        bufs = np.stack([b for b, _ in pending])
         n, per = bufs.shape[0], self.meta.columns_per_packet
-        firsts = np.array([c for _, c in frame.pending], np.int64)
+        firsts = np.array([c for _, c in pending], np.int64)
         where: slice | np.ndarray
         if n == 1 or np.all(np.diff(firsts) == per):  # in order, once each (the usual): one slice
             where, keep = slice(int(firsts[0]), int(firsts[0]) + n * per), slice(None)
@@ -236,11 +265,9 @@ class FrameAssembler:
         if self.has_signal:
             images.append(("SIGNAL", frame.signal))
         for name, image in images:
-            values = self.decoder.decode(bufs, name)  # (n, beams, per)
+            values = decoder.decode(bufs, name)  # (n, beams, per)
             values = values.transpose(1, 0, 2).reshape(self.meta.beams, n * per)
             image[:, where] = values[:, keep]
-        frame.pending = []
-        return frame
 
     def flush(self) -> AssembledFrame | None:
         """The frame in progress at the end of the input (incomplete unless all its columns came)."""
@@ -323,17 +350,30 @@ class ScanTables:
 
 
 def tables_scan(
-    frame: AssembledFrame, tables: ScanTables, source: str = "<ouster>", columns: np.ndarray | None = None
+    frame: AssembledFrame,
+    tables: ScanTables,
+    source: str = "<ouster>",
+    columns: np.ndarray | None = None,
+    out: np.ndarray | None = None,
 ) -> Scan:
     """The frame as a destaggered, column-major ``Scan`` in ``tables.frame`` (see the module doc), from
     the sensor's :class:`ScanTables`; ``columns``: only these destaggered columns, in this order (an
-    azimuth window: a narrower organised image, WIDTH = their count), else all."""
+    azimuth window: a narrower organised image, WIDTH = their count), else all. ``out``: the points are
+    written there (a :data:`~perception.sim.SCAN_DTYPE` array of at least that many points, e.g. shared
+    memory) and the scan holds a view of it."""
+    if frame.fields_dropped:
+        raise ValueError(f"frame {frame.frame_id}'s channel fields were dropped: it cannot be made a scan")
     k = tables.points_of(columns)
     src = tables.src[k]
     rng = frame.range_mm.reshape(-1)[src]
     t0 = frame.first_last_ns()[0]
     t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0).astype(np.uint32)
-    points = np.empty(src.size, SCAN_DTYPE)
+    if out is None:
+        points = np.empty(src.size, SCAN_DTYPE)
+    elif out.dtype != SCAN_DTYPE or out.size < src.size:
+        raise ValueError(f"out holds {out.size} points of {out.dtype}, not {src.size} of the scan's type")
+    else:
+        points = out[: src.size]
     r = rng.astype(np.float32)
     hit = (rng > 0).astype(np.float32)  # no return -> 0 0 0: the offset too is left out
     v, o = np.empty(src.size, np.float32), np.empty(src.size, np.float32)
@@ -395,9 +435,10 @@ def lidar_scan(
     tables: ScanTables | None = None,
     source: str = "<ouster>",
     columns: np.ndarray | None = None,
+    out: np.ndarray | None = None,
 ) -> Scan:
     """The frame (or its ``columns``) as perception takes it: :func:`frame_scan` in the lidar frame
     (destaggered: detect with ``pixel_shift = (0,)``): ``to_lidar_frame(frame_scan(...))``'s points, but
     projected straight into the lidar frame through ``tables`` (:class:`ScanTables` of the lidar frame,
-    made once per sensor; made here if not given)."""
-    return tables_scan(frame, _tables(meta, tables, "lidar"), source, columns)
+    made once per sensor; made here if not given); ``out``: as :func:`tables_scan`'s."""
+    return tables_scan(frame, _tables(meta, tables, "lidar"), source, columns, out)

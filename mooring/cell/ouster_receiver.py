@@ -1,0 +1,235 @@
+"""The live sensor's receiver in its own process: packets in, each sweep's azimuth window out, as it comes.
+
+Why a process: on a thread beside the loop's, every packet (640 a second on an OS-1-128 at 10 Hz) and
+every window's scan waited for the interpreter's lock the loop's thread held through its 4 ms cycles, and
+the loop waited for the receiver's: measured, the window's 1.5 ms of work took 4.6-8.2 ms (median) from
+the packet's arrival to the queued scan, and 10 % of the packets waited more than 8 ms to be read at all.
+
+What it does per packet (:func:`receive`): assemble it (:class:`perception.ouster.frames.FrameAssembler`:
+the headers checked and book-kept), update the clock offset, and, in window mode, decode at once the
+channel fields of a packet that holds one of the window's raw columns (the others are never decoded); once
+the window's raw columns are all in, the window's scan is projected straight into the lidar frame through
+the sensor's tables, **into a slot of the shared sweep ring** (:mod:`mooring.cell.sweep_slots`), and a
+small message tells the loop's process (the frame's note, the arrival of the packet that completed the
+window, the slot). The rest of that sweep's fields are then dropped, not decoded. The window follows the
+loop: its predicted azimuth and half-width are read, at every packet, from a small shared array the
+loop's process writes (:class:`ReceiverControl`). A sweep that ends before its window was used (the
+window holds the sweep's last column, or the sweep is incomplete) is sent as it ended: its window if that
+came, else incomplete (never used).
+
+The parent is :class:`mooring.cell.ouster.LiveOusterSource`.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from mooring.cell.sensor_window import Window, WindowCache, window_view
+from mooring.cell.sweep_slots import SlotRef, SlotsSpec, SweepSlots
+from perception.ouster.errors import OusterError, OusterMetaError, OusterPacketError, SensorSilent
+from perception.ouster.frames import AssembledFrame, ScanTables, lidar_scan
+from perception.ouster.meta import SensorMeta
+from perception.ouster.sources import FrameStream, Packet
+
+_ERRORS: dict[str, type[OusterError]] = {
+    c.__name__: c for c in (OusterError, OusterMetaError, OusterPacketError)
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ReceiverArgs:
+    """What the receiver process is given: the ``udp://HOST:PORT`` to listen on, the metadata file, the
+    silence timeout [s], window mode, and the sweep ring to write into."""
+
+    spec: str
+    meta_path: str
+    timeout_s: float
+    window: bool
+    slots: SlotsSpec
+
+
+@dataclass(frozen=True)
+class SweepMessage:
+    """A sweep ready for the loop: the sensor's word on it (frame id, completeness and the problem, valid
+    columns, first and last valid column time stamps [ns, sensor clock], the clock offset and spread [ns]),
+    the arrival of the packet that made it ready and when its scan was written [ns, ``time.monotonic_ns``],
+    and, if complete, where the scan is (``ref``) and its layout."""
+
+    frame_id: int
+    complete: bool
+    problem: str | None
+    valid_columns: int
+    t_first_ns: int
+    t_last_ns: int
+    clock_offset_ns: int
+    clock_spread_ns: float
+    arrival_ns: int
+    decoded_ns: int
+    ref: SlotRef | None
+    width: int
+    height: int
+    source: str
+
+
+class ReceiverControl:
+    """The window the loop asks for, shared with the receiver process: ``[stop, has azimuth, azimuth
+    [rad], half-width [deg]]`` in a locked shared array (made in the parent, handed to the child)."""
+
+    def __init__(self, array: Any) -> None:
+        self.array = array
+
+    @staticmethod
+    def create(ctx: Any, half_deg: float) -> ReceiverControl:
+        return ReceiverControl(ctx.Array("d", [0.0, 0.0, 0.0, float(half_deg)]))
+
+    def set_window(self, azimuth_rad: float | None, half_deg: float) -> None:
+        with self.array.get_lock():
+            self.array[1] = 0.0 if azimuth_rad is None else 1.0
+            self.array[2] = 0.0 if azimuth_rad is None else float(azimuth_rad)
+            self.array[3] = float(half_deg)
+
+    def window(self) -> tuple[float | None, float]:
+        with self.array.get_lock():
+            has, az, half = self.array[1], self.array[2], self.array[3]
+        return (az if has else None), half
+
+    def stop(self) -> None:
+        self.array[0] = 1.0
+
+    @property
+    def stopped(self) -> bool:
+        return bool(self.array[0])
+
+
+def failure_message(exc: BaseException) -> tuple[str, str, Any]:
+    """An exception of the receiver as plain values for the pipe (:func:`failure_of` rebuilds it)."""
+    if isinstance(exc, SensorSilent):
+        return ("SensorSilent", exc.source, exc.timeout_s)
+    if isinstance(exc, OusterError) and type(exc).__name__ in _ERRORS:
+        return (type(exc).__name__, exc.source, exc.problem)
+    return ("other", "", f"{type(exc).__name__}: {exc}")
+
+
+def failure_of(message: tuple[str, str, Any], spec: str) -> Exception:
+    kind, source, detail = message
+    if kind == "SensorSilent":
+        return SensorSilent(source, float(detail))
+    if kind in _ERRORS:
+        return _ERRORS[kind](source, str(detail))
+    return OusterError(spec, f"'s receiver failed ({detail})")
+
+
+class SweepWriter:
+    """Writes a sweep's scan (whole or its window) into the ring and makes its :class:`SweepMessage`."""
+
+    def __init__(self, meta: SensorMeta, spec: str, slots: SweepSlots) -> None:
+        self.meta, self.spec, self.slots = meta, spec, slots
+        self.tables = ScanTables.of(meta, "lidar")  # the points straight into the lidar frame
+        self.seq = 0
+
+    def message(
+        self, frame: AssembledFrame, arrival_ns: int, offset_ns: int, spread_ns: float, columns: np.ndarray | None
+    ) -> SweepMessage:
+        first, last = frame.first_last_ns()
+        ref, width, height = None, 0, 0
+        source = f"{self.spec}#{frame.frame_id}"
+        if frame.complete:
+            out = self.slots.writable(self.seq)
+            scan = lidar_scan(frame, self.meta, self.tables, source, columns, out=out)
+            ref, width, height = self.slots.publish(self.seq, scan.points.size), scan.width, scan.height
+            self.seq += 1
+        return SweepMessage(
+            frame.frame_id, frame.complete, "; ".join(frame.problems) or None, frame.valid_columns, first, last,
+            int(offset_ns), float(spread_ns), int(arrival_ns), time.monotonic_ns(), ref, width, height, source,
+        )  # fmt: skip
+
+
+def receive(
+    packets: Iterator[Packet],
+    meta: SensorMeta,
+    spec: str,
+    window: bool,
+    asked: Callable[[], tuple[float | None, float]],
+    writer: SweepWriter,
+    send: Callable[[tuple[str, Any]], None],
+    stopped: Callable[[], bool] = lambda: False,
+) -> None:
+    """The receiver's loop (see the module doc): ``asked()`` gives the window (azimuth [rad] or None,
+    half-width [deg]); ``send`` gets ``("first", arrival_ns)`` at the first packet and ``("sweep",
+    SweepMessage)`` per sweep. Ends when ``stopped()``; raises what the packets raise (silent, refused)."""
+    stream = FrameStream(packets, meta, spec)
+    asm, clock = stream.assembler, stream.clock
+    windows = WindowCache(meta)
+    emitted: set[int] = set()  # sweeps whose window was sent
+    first = True
+    for packet in stream.packets:
+        if stopped():
+            return
+        if first:
+            send(("first", packet.host_ns))
+            first = False
+        ended = asm.add(packet.payload, packet.host_ns, packet.where)
+        win: Window | None = windows.get(*asked()) if window else None
+        for frame in ended:
+            if frame.frame_id in emitted:
+                emitted.discard(frame.frame_id)
+                continue
+            if win is None:  # the whole sweep
+                msg = writer.message(frame, packet.host_ns, clock.offset_ns, clock.spread_ns, None)
+            else:  # ended before its window was sent: its window as it came
+                view = window_view(frame, win)
+                msg = writer.message(view, packet.host_ns, clock.offset_ns, clock.spread_ns, win.columns)
+            send(("sweep", msg))
+        if asm.last_stamp_ns is not None:
+            clock.update(asm.last_stamp_ns, packet.host_ns)
+        cur = asm.current
+        if win is not None and cur is not None and cur.frame_id not in emitted:
+            asm.fill(cur, win.raw_mask)  # the window's packets decoded as they come
+            if cur.seen[win.raw].all():
+                emitted.add(cur.frame_id)
+                view = window_view(cur, win)
+                send(("sweep", writer.message(view, packet.host_ns, clock.offset_ns, clock.spread_ns, win.columns)))
+                asm.drop_fields(cur)  # the rest of the sweep is not decoded
+
+
+def serve(conn: Connection, args: ReceiverArgs, control_array: Any) -> None:
+    """The receiver process's main: attach, say ready, wait for ``"listen"``, then receive until stopped
+    (the parent also terminates it), the sensor is silent or its packets are refused (sent as
+    ``("failed", ...)``, :func:`failure_message`)."""
+    from perception.ouster.meta import load_meta
+    from perception.ouster.sources import udp_packets
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops it
+    control = ReceiverControl(control_array)
+    try:
+        meta = load_meta(args.meta_path)
+        slots = SweepSlots.attach(args.slots)
+        writer = SweepWriter(meta, args.spec, slots)
+    except Exception as exc:
+        conn.send(("failed", failure_message(exc)))
+        return
+    conn.send(("ready", None))
+    try:
+        if conn.recv() != "listen":
+            return
+    except (EOFError, OSError):
+        return
+
+    def bound(address: tuple[str, int]) -> None:
+        conn.send(("bound", tuple(address)))
+
+    try:
+        packets = udp_packets(args.spec, args.timeout_s, bound)
+        receive(packets, meta, args.spec, args.window, control.window, writer, conn.send, lambda: control.stopped)
+    except Exception as exc:  # silent, refused packets, or the socket: the loop aborts on it
+        try:
+            conn.send(("failed", failure_message(exc)))
+        except OSError:
+            pass
