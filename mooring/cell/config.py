@@ -123,7 +123,13 @@ class LoopConfig(Checked):
 
     Rates and latencies: ``dt_s`` the setpoint period [s]; ``frame_rate_hz`` the lidar's sweeps [Hz];
     ``window_processing``: process the azimuth window of columns that see the bollard as soon as they
-    are in (else wait for the whole sweep); ``window_half_deg`` its half-width [deg];
+    are in (else wait for the whole sweep); ``window_half_deg`` its half-width [deg] (before a track, and
+    the widest); live, once the bollard is tracked, the window is only as wide as the predicted head needs
+    (:func:`mooring.cell.sensor_window.aimed_half_deg`): the head's radius plus ``window_margin_m`` (the
+    detector's free ring about the head and the support around it) [m] plus ``window_sigma_factor`` times
+    the prediction's largest 1-sigma, seen from the lidar, plus the head's drift since the window's
+    centre was measured, never below ``window_min_half_deg`` [deg] (the detection's time is the live
+    latency, and it grows with the window's columns);
     ``perception_latency_s``: transport + detection time from the last column used to the measurement
     being available [s] (the simulator's clock; the measured detection time is logged beside it).
     Gates and margins: ``sigma_factor`` k on the predicted 1-sigma (as the static plan's);
@@ -168,6 +174,9 @@ class LoopConfig(Checked):
     frame_rate_hz: float = setting(10.0, ge=1.0, le=50.0, unit="Hz")
     window_processing: bool = True
     window_half_deg: float = setting(45.0, gt=0.0, le=180.0, unit="deg")
+    window_min_half_deg: float = setting(20.0, gt=0.0, le=180.0, unit="deg")
+    window_margin_m: float = setting(0.15, ge=0.0, le=2.0, unit="m")
+    window_sigma_factor: float = setting(3.0, ge=0.0, le=10.0)
     perception_latency_s: float = setting(0.015, ge=0.0, le=1.0, unit="s")
     sigma_factor: float = setting(3.0, gt=0.0, le=10.0)
     padding_m: float = setting(0.02, ge=0.0, le=0.5, unit="m")
@@ -197,6 +206,12 @@ class LoopConfig(Checked):
         super().__post_init__()
         if self.dt_s * self.frame_rate_hz > 1.0:
             raise ConfigError("dt_s", self.dt_s, f"must be shorter than one lidar frame (1/{self.frame_rate_hz:g} s)")
+        if self.window_min_half_deg > self.window_half_deg:
+            raise ConfigError(
+                "window_min_half_deg",
+                self.window_min_half_deg,
+                f"must not exceed window_half_deg ({self.window_half_deg:g})",
+            )
 
 
 @dataclass(frozen=True)

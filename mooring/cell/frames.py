@@ -61,12 +61,14 @@ class JointHistory:
 
 
 class PlanKey(NamedTuple):
-    """How a source planned a frame: ``source.plan(k, azimuth_rad, window)`` (pure: the same key plans the
-    same sweep, so a worker process holding its own copy of the source re-plans it from the key)."""
+    """How a source planned a frame: ``source.plan(k, azimuth_rad, window, half_deg)`` (pure: the same key
+    plans the same sweep, so a worker process holding its own copy of the source re-plans it from the key);
+    ``half_deg`` the window's half-width [deg] (None: the loop's ``window_half_deg``)."""
 
     k: int
     azimuth_rad: float | None
     window: bool
+    half_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -97,6 +99,7 @@ class SensorNote:
     clock_spread_ns: float
     host_ready_ns: int = 0  # live: the arrival of the packet that made the sweep ready [ns, time.monotonic_ns]
     host_decoded_ns: int = 0  # live: when its scan was built and queued for the loop [ns, time.monotonic_ns]
+    window_columns: int = 0  # live: the destaggered columns perception is given (the window's width; 0: none)
 
 
 @dataclass(frozen=True)

@@ -100,7 +100,9 @@ class OusterSource:
     def rate_hz(self) -> float:
         return self.meta.frame_rate_hz
 
-    def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
+    def plan(
+        self, k: int, azimuth_rad: float | None, window: bool, half_deg: float | None = None
+    ) -> PlannedFrame | None:
         if k >= len(self.sweeps):
             return None
         sweep = self.sweeps[k]
@@ -110,7 +112,7 @@ class OusterSource:
         scan = sweep.scan
         if window and scan is not None:  # perception sees the window only, as live
             az = -0.5 * np.pi if azimuth_rad is None else azimuth_rad  # before a track: straight below (-y)
-            half = self.loop.window_half_deg
+            half = self.loop.window_half_deg if half_deg is None else half_deg
             columns = window_columns(self.meta, self.column_azimuth_rad, az, half)
             t_ready = float(np.nanmax(t_cols[raw_columns(self.meta, columns)]))
             scan = window_of(scan, columns)
@@ -263,6 +265,7 @@ class LiveOusterSource:
         note = SensorNote(
             m.frame_id, m.complete, m.problem, m.valid_columns, m.t_first_ns, m.t_last_ns,
             m.clock_offset_ns, m.clock_spread_ns, host_ready_ns=m.arrival_ns, host_decoded_ns=m.decoded_ns,
+            window_columns=m.width,
         )  # fmt: skip
         assert self._slots is not None
         scan = None
@@ -297,18 +300,20 @@ class LiveOusterSource:
             self._slots.close()
             self._slots = None
 
-    def _ask(self, azimuth_rad: float | None) -> None:
+    def _ask(self, azimuth_rad: float | None, half_deg: float) -> None:
         """Tell the receiver the window for the next sweep (only when it changes)."""
-        asked = (azimuth_rad, self.half_deg)
+        asked = (azimuth_rad, half_deg)
         if self._control is not None and asked != self._asked:
             self._control.set_window(*asked)
             self._asked = asked
 
-    def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
+    def plan(
+        self, k: int, azimuth_rad: float | None, window: bool, half_deg: float | None = None
+    ) -> PlannedFrame | None:
         from mooring.cell.frames import PerceptionFailed
 
         self._drain()
-        self._ask(azimuth_rad)
+        self._ask(azimuth_rad, self.half_deg if half_deg is None else half_deg)
         sweep = self.ready[k] if k < len(self.ready) else None
         if sweep is None:
             if self._failure is not None:

@@ -48,6 +48,7 @@ from mooring.cell.frames import (
 )
 from mooring.cell.motion import OnlinePlacement, Outcome, Sample
 from mooring.cell.sensor import SimLidar, column_time_s, window_columns
+from mooring.cell.sensor_window import aimed_half_deg
 from mooring.cell.ship import Ship
 from mooring.cell.sinks import DryRun, SetpointSink
 from mooring.cell.tracker import BollardTracker, Prediction
@@ -74,9 +75,12 @@ LAG_MAX_S = 0.2  # the largest lag it can read [s]
 
 
 class FrameSource(Protocol):
-    def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
+    def plan(
+        self, k: int, azimuth_rad: float | None, window: bool, half_deg: float | None = None
+    ) -> PlannedFrame | None:
         """Frame ``k`` (None when there are no more); ``azimuth_rad``: where the tracker expects the
-        bollard in the lidar's azimuth at the frame's start (None before the first measurement)."""
+        bollard in the lidar's azimuth at the frame's start (None before the first measurement);
+        ``half_deg``: the window's half-width [deg] (None: the loop's ``window_half_deg``)."""
         ...
 
 
@@ -89,12 +93,15 @@ class SimSource:
         self.n_frames = n_frames
         self.config: SimConfig = lidar.config
 
-    def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
+    def plan(
+        self, k: int, azimuth_rad: float | None, window: bool, half_deg: float | None = None
+    ) -> PlannedFrame | None:
         if k >= self.n_frames:
             return None
         t_start = k / self.config.frame_rate_hz
         az = -0.5 * np.pi if azimuth_rad is None else azimuth_rad  # before a track: straight below (-y)
-        cols = window_columns(az, self.loop.window_half_deg, self.config)
+        half = self.loop.window_half_deg if half_deg is None else half_deg
+        cols = window_columns(az, half, self.config)
         last = float(column_time_s(cols, self.config).max()) if window else 1.0 / self.config.frame_rate_hz
         lidar = self.lidar
 
@@ -133,6 +140,7 @@ class FrameLog:
     sensor_t_last_ns: int | None = None
     clock_offset_ns: int | None = None
     clock_spread_ns: float | None = None
+    window_columns: int | None = None  # live: the columns of the window perception was given
     # a live sensor's frames: where the time from the arrival of the packet that made the sweep ready to the
     # first setpoint reflecting it went [ms] (:data:`STAGES`, on the host's monotonic clock)
     stages_ms: dict[str, float] | None = None
@@ -144,6 +152,7 @@ class FrameLog:
         self.sensor_frame_id, self.complete, self.valid_columns = note.frame_id, note.complete, note.valid_columns
         self.sensor_t_first_ns, self.sensor_t_last_ns = note.t_first_ns, note.t_last_ns
         self.clock_offset_ns, self.clock_spread_ns = note.clock_offset_ns, note.clock_spread_ns
+        self.window_columns = note.window_columns or None
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -230,6 +239,7 @@ class CellLoop:
         perception: Perception | None = None,
     ) -> None:
         self.app, self.source, self.loop, self.recorded_joints = app, source, loop, recorded_joints
+        self.live = live  # on the wall clock: the live window is aimed narrower (_aim)
         self.robot = app.robot
         self.kin = Kinematics(app.robot)
         self.tracker = BollardTracker(tracker_config)
@@ -340,8 +350,8 @@ class CellLoop:
             q_at = _history_lookup(self.t_hist, self.qa_hist, self.planned.t_start_s)
             self.perception.submit(FrameJob(self.planned, q_at, t, p_roi, self.plan_key))
             self.k_frame += 1
-            azimuth = _azimuth(tracker, self.kin, self.robot, self.qa_hist[-1], self.k_frame, self.source)
-            self.plan_key = PlanKey(self.k_frame, azimuth, self.loop.window_processing)
+            azimuth, half = _aim(tracker, self.kin, self.qa_hist[-1], t, self.loop, self.live, self.app)
+            self.plan_key = PlanKey(self.k_frame, azimuth, self.loop.window_processing, half)
             self.planned = self.source.plan(*self.plan_key)
 
     def _perception_failed(self, exc: PerceptionFailed) -> None:
@@ -441,16 +451,30 @@ def run_loop(
     return cell.result()
 
 
-def _azimuth(
-    tracker: BollardTracker, kin: Kinematics, robot: object, q: np.ndarray, k: int, source: FrameSource
-) -> float | None:
-    """The predicted bollard's azimuth in the lidar frame at the current joints (for the window)."""
+def _aim(
+    tracker: BollardTracker,
+    kin: Kinematics,
+    q: np.ndarray,
+    t_s: float,
+    loop: LoopConfig,
+    live: bool,
+    app: MooringPipeline,
+) -> tuple[float | None, float | None]:
+    """The next window: the tracked bollard's azimuth in the lidar frame at the current joints ``q`` [rad]
+    (None before a track) and, live, its half-width [deg] as the head predicted one sweep after ``t_s``
+    [s] needs (:func:`~mooring.cell.sensor_window.aimed_half_deg`; None: the loop's ``window_half_deg``)."""
     if not tracker.initialized:
-        return None
-    pred = tracker.predict(tracker.position.t_s)
+        return None, None
     T = kin.fk(q, kin.robot.lidar_frame)
-    p = T[:3, :3].T @ (pred.p_top_base - T[:3, 3])
-    return float(np.arctan2(p[1], p[0]))
+    R, o = T[:3, :3], T[:3, 3]
+    p = R.T @ (tracker.predict(tracker.position.t_s).p_top_base - o)
+    azimuth = float(np.arctan2(p[1], p[0]))
+    if not (live and loop.window_processing):
+        return azimuth, None
+    nxt = tracker.predict(max(t_s, tracker.position.t_s) + 1.0 / loop.frame_rate_hz)
+    sigma_m = float(np.sqrt(max(0.0, float(np.linalg.eigvalsh(nxt.P_pos)[-1]))))
+    p_next = R.T @ (nxt.p_top_base - o)
+    return azimuth, aimed_half_deg(loop, p_next, azimuth, sigma_m, app.geometry.head_radius_m)
 
 
 def truth_for(

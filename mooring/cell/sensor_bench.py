@@ -1,7 +1,7 @@
 """The live sensor's latency: a real capture with the cell's bollard implanted, replayed over 127.0.0.1.
 
     python -m mooring.cell.sensor_bench [--capture C.pcap --meta M.json] [--repeats 20] [--method 3dfm]
-        [--seed 0] [--keep IMPLANTED.pcap] [--worker process|thread]
+        [--seed 0] [--keep IMPLANTED.pcap] [--worker process|thread] [--min-window-deg DEG]
 
 1. The capture's complete frames (default: the bundled OS-1-128's three) get the cell's quay and bollard
    implanted where the arm's lidar sees them from the observation pose, ray-cast along the sensor's own beams
@@ -12,14 +12,16 @@
    first frame's costs, numba's compilation among them, paid before the sensor is listened to); then
    ``perception.ouster.replay`` sends the capture from another process, at its recorded pace, to the
    cell's ``udp://127.0.0.1`` listener; the loop runs live (:func:`mooring.cell.ouster.run_sensor_loop`:
-   window mode, perception in a worker process, ``--worker thread`` on a thread, no ray cast, the real
-   latency: ``perception_latency_s`` = 0).
+   window mode, the receiver in its own process, perception in a worker process, ``--worker thread`` on a
+   thread, no ray cast, the real latency: ``perception_latency_s`` = 0; the window aimed at the tracked
+   head, ``--min-window-deg`` its floor: 45, the site's ``window_half_deg``, keeps it fixed).
 3. Prints the frames (found, fused, accepted, not processed), the outcome and when it came against the
    stream's end, and over the frames fused: the latency from the kernel's arrival of the packet holding
    the window's last column to the first setpoint reflecting it [ms] (median, p99, max; the loop's own
    lateness against the wall clock added), the detection time, where that time went
-   (:data:`mooring.cell.run.STAGES`, median and p99, on the host's monotonic clock), the clock offset's
-   spread, and the loop's cycles late. Targets: <= 20 ms median, <= 40 ms p99.
+   (:data:`mooring.cell.run.STAGES`, median and p99, on the host's monotonic clock), the accepted
+   measurements' median head top against the implanted one and their largest deviation, the window's
+   width, the clock offset's spread, and the loop's cycles late. Targets: <= 20 ms median, <= 40 ms p99.
 
 The replayed frames were implanted from the start pose and do not follow the arm, so the loop is told so
 (``frames_at_start``): it maps them into the base frame through the start pose, where the bollard was
@@ -129,12 +131,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="the implant's range noise")
     ap.add_argument("--keep", type=Path, help="also keep the implanted capture here")
     ap.add_argument("--worker", choices=("process", "thread"), default="process", help="where perception runs")
+    ap.add_argument(
+        "--min-window-deg",
+        type=float,
+        help="the aimed window's floor [deg] (the site's window_min_half_deg; its window_half_deg: a fixed window)",
+    )
     args = ap.parse_args(argv)
     capture, meta = str(resolve(args.capture)), str(resolve(args.meta))
     app = MooringPipeline.from_config()
     q_start = start_pose(app, None)
     site = app.config.cell
     loop = replace(site.loop, perception_latency_s=0.0)
+    if args.min_window_deg is not None:
+        loop = replace(loop, window_min_half_deg=args.min_window_deg)
     with tempfile.TemporaryDirectory() as tmp:
         implanted = args.keep or Path(tmp) / "implanted.pcap"
         n = implanted_capture(app, capture, meta, q_start, implanted, args.repeats, args.seed)
@@ -160,7 +169,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 p.kill()
                 p.wait()
     frames = run.result.frames
-    meta_rate_hz = source.rate_hz
+    meta_rate_hz, meta_columns = source.rate_hz, source.meta.columns
     dt = loop.dt_s
     lat, det_ms = [], []
     late = np.asarray(run.late_ms)
@@ -175,6 +184,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     accepted = sum(bool(f.accepted) for f in frames)
     dropped = sum(bool(f.reason and f.reason.startswith("not processed")) for f in frames)
     spread = [f.clock_spread_ns for f in frames if f.clock_spread_ns is not None]
+    widths = [f.window_columns for f in frames if f.window_columns]
     outcome = run.result.outcome
     ended = [t for t, e in outcome.events if e.startswith("abort")]
     t_stream = max((f.t_start_s for f in frames), default=0.0) + 1.0 / meta_rate_hz
@@ -205,6 +215,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"stages [ms], median (p99) over {len(stages)} frames: "
             + ", ".join(parts)
             + f"; arrival -> setpoint computed {np.median(total):.1f} ({np.percentile(total, 99):.1f}) on the wall clock"
+        )
+    tops = np.asarray([f.p_top_base for f in frames if f.accepted and f.p_top_base is not None])
+    if tops.size:
+        med = np.median(tops, axis=0)
+        dev = 1e3 * np.linalg.norm(tops - med, axis=1)
+        release = outcome.release_index
+        print(
+            f"measured head top (base frame), median of the accepted frames [m]: ({med[0]:.4f}, {med[1]:.4f}, "
+            f"{med[2]:.4f}), {1e3 * np.linalg.norm(med - app.cell.p_base_head_top):.1f} mm from the implanted one; "
+            f"largest deviation from the median {dev.max():.1f} mm"
+            + ("" if release is None else f"; eye let go at t = {release * dt:.3f} s")
+        )
+    if widths:
+        w = np.asarray(widths)
+        print(
+            f"window perception was given [columns of {meta_columns}]: median {np.median(w):.0f}, "
+            f"min {w.min()}, max {w.max()}"
         )
     if spread:
         print(f"clock offset spread (median arrival delay above the smallest) median {np.median(spread) / 1e3:.0f} us")

@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from perception.ouster.frames import AssembledFrame
 from perception.ouster.meta import SensorMeta
 from perception.scan import Scan
+
+if TYPE_CHECKING:
+    from mooring.cell.config import LoopConfig
 
 
 def window_columns(meta: SensorMeta, column_azimuth_rad: np.ndarray, azimuth_rad: float, half_deg: float) -> np.ndarray:
@@ -91,3 +95,19 @@ def window_view(frame: AssembledFrame, window: Window) -> AssembledFrame:
     if bad:
         view.problems.append(f"the sensor marked {bad} of the window's columns invalid")
     return view
+
+
+def aimed_half_deg(
+    loop: LoopConfig, p_lidar: np.ndarray, centre_rad: float, sigma_m: float, head_radius_m: float
+) -> float:
+    """The half-width [deg] of a window centred on azimuth ``centre_rad`` [rad] that holds the head whose
+    top is predicted at ``p_lidar`` [m] (lidar frame) with a largest 1-sigma of ``sigma_m`` [m]: the angle
+    the head's radius [m] plus ``loop.window_margin_m`` plus ``loop.window_sigma_factor`` sigmas subtends
+    at the head top's distance from the spin axis (the head top is the head's nearest part, so its angle is
+    the widest), plus the angle from the centre to the predicted azimuth; within ``window_min_half_deg`` ..
+    ``window_half_deg``."""
+    rho = float(np.hypot(p_lidar[0], p_lidar[1]))
+    reach = head_radius_m + loop.window_margin_m + loop.window_sigma_factor * max(0.0, float(sigma_m))
+    spread = 180.0 if reach >= rho else float(np.degrees(np.arcsin(reach / rho)))
+    drift = abs(float(np.degrees(np.angle(np.exp(1j * (np.arctan2(p_lidar[1], p_lidar[0]) - centre_rad))))))
+    return float(np.clip(drift + spread, loop.window_min_half_deg, loop.window_half_deg))

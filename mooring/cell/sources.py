@@ -65,7 +65,9 @@ class RecordedSource:
         starts = np.array([f.t_start_s for f in frames])
         self.rate_hz = float(1.0 / np.median(np.diff(starts))) if len(starts) > 1 else loop.frame_rate_hz
 
-    def plan(self, k: int, azimuth_rad: float | None, window: bool) -> PlannedFrame | None:
+    def plan(
+        self, k: int, azimuth_rad: float | None, window: bool, half_deg: float | None = None
+    ) -> PlannedFrame | None:
         if k >= len(self.frames):
             return None
         rec = self.frames[k]
@@ -74,9 +76,8 @@ class RecordedSource:
             width=scan.width, height=scan.height, frame_rate_hz=self.rate_hz, pixel_shift=self.pixel_shift or (0,)
         )
         if window:
-            cols = window_columns(
-                -0.5 * np.pi if azimuth_rad is None else azimuth_rad, self.loop.window_half_deg, config
-            )
+            half = self.loop.window_half_deg if half_deg is None else half_deg
+            cols = window_columns(-0.5 * np.pi if azimuth_rad is None else azimuth_rad, half, config)
             last = float(column_time_s(cols, config).max())
         else:
             last = 1.0 / self.rate_hz

@@ -1,0 +1,168 @@
+"""The live receiver's logic (``mooring.cell.ouster_receiver.receive``) on the bundled OS-1-128 capture's
+packets, the shared sweep ring (``mooring.cell.sweep_slots``) and the aimed live window
+(``mooring.cell.sensor_window.aimed_half_deg``): the window's scan, decoded as its packets come and
+written into the ring, equals the whole sweep's cut to the window; a window missing a packet is incomplete
+and has no scan; a slot written again is never read as the sweep it held."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from configkit import ConfigError
+from mooring.cell.config import LoopConfig
+from mooring.cell.ouster_receiver import SweepMessage, SweepWriter, failure_message, failure_of, receive
+from mooring.cell.sensor_window import WindowCache, aimed_half_deg, window_of
+from mooring.cell.sweep_slots import SweepOverwritten, SweepSlots
+from perception.ouster.errors import OusterPacketError, SensorSilent
+from perception.ouster.frames import FrameAssembler, ScanTables, lidar_scan
+from perception.ouster.meta import load_meta
+from perception.ouster.sources import capture_packets
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "ouster"
+CAP128, META128 = DATA / "OS-1-128_v2.3.0_1024x10_lb_n3.pcap", DATA / "OS-1-128_v2.3.0_1024x10.json"
+
+
+def _received(packets: list, half_deg: float = 45.0, azimuth: float | None = None) -> tuple[list, SweepSlots]:
+    meta = load_meta(META128)
+    ring = SweepSlots.create(meta.beams * meta.columns)
+    sent: list = []
+    receive(
+        iter(packets), meta, str(CAP128), True, lambda: (azimuth, half_deg), SweepWriter(meta, "udp", ring), sent.append
+    )
+    return sent, ring
+
+
+def _whole_sweeps() -> list:
+    meta = load_meta(META128)
+    asm, tables = FrameAssembler(meta, "x"), ScanTables.of(meta, "lidar")
+    out = []
+    for p in capture_packets(CAP128, meta):
+        out += [(f.frame_id, lidar_scan(f, meta, tables)) for f in asm.add(p.payload, p.host_ns, p.where) if f.complete]
+    return out
+
+
+@pytest.mark.parametrize("half_deg", [45.0, 20.0])
+def test_the_window_written_into_the_ring_is_the_whole_sweeps_window(half_deg: float) -> None:
+    meta = load_meta(META128)
+    packets = list(capture_packets(CAP128, meta))
+    sent, ring = _received(packets, half_deg)
+    try:
+        assert sent[0] == ("first", packets[0].host_ns)
+        sweeps = [m for kind, m in sent if kind == "sweep"]
+        whole = dict(_whole_sweeps())
+        win = WindowCache(meta).get(None, half_deg)
+        used = [m for m in sweeps if m.frame_id in whole]
+        assert len(used) == 3 and all(isinstance(m, SweepMessage) and m.complete and m.ref for m in used)
+        for m in used:
+            assert m.width == win.columns.size and m.height == meta.beams
+            got = ring.read(m.ref)
+            want = window_of(whole[m.frame_id], win.columns).points
+            for name in ("x", "y", "z", "range", "reflectivity", "noise", "ring", "intensity"):
+                assert np.array_equal(got[name], want[name]), name
+            # t counts from the window's first raw column here, from the sweep's first in the whole sweep
+            hit = want["range"] > 0
+            assert np.unique(want["t"][hit].astype(np.int64) - got["t"][hit].astype(np.int64)).size == 1
+            # ready at the arrival of the packet that brought the window's last raw column (no wrap here)
+            last = next(p for p in packets if p.host_ns == m.arrival_ns)
+            c0 = _first_column(meta, last)
+            assert c0 <= int(win.raw.max()) < c0 + meta.columns_per_packet
+    finally:
+        ring.close()
+
+
+def test_a_window_missing_a_packet_is_incomplete_and_has_no_scan() -> None:
+    meta = load_meta(META128)
+    packets = list(capture_packets(CAP128, meta))
+    win = WindowCache(meta).get(None, 45.0)
+    per = meta.columns_per_packet
+    # the second frame's packet holding the window's middle raw column
+    cols = [_first_column(meta, p) for p in packets]
+    second = next(i for i in range(1, len(cols)) if cols[i] < cols[i - 1])
+    k = second + int(win.raw[win.raw.size // 2]) // per
+    assert cols[k] <= int(win.raw[win.raw.size // 2]) < cols[k] + per
+    sent, ring = _received(packets[:k] + packets[k + 1 :])
+    try:
+        sweeps = [m for kind, m in sent if kind == "sweep"]
+        hit = [m for m in sweeps if not m.complete]
+        assert hit and all(m.ref is None for m in hit)
+        assert any("never came" in (m.problem or "") for m in hit)
+    finally:
+        ring.close()
+
+
+def _first_column(meta: object, packet: object) -> int:
+    from ouster.sdk import core
+
+    pf = core.PacketFormat(meta.info)  # type: ignore[attr-defined]
+    buf = np.frombuffer(packet.payload, np.uint8)  # type: ignore[attr-defined]
+    return int(np.asarray(pf.packet_header(core.ColHeader.MEASUREMENT_ID, buf))[0])
+
+
+def test_the_rest_of_a_used_sweep_is_not_decoded_and_cannot_be_made_a_scan() -> None:
+    meta = load_meta(META128)
+    asm = FrameAssembler(meta, "x")
+    packets = list(capture_packets(CAP128, meta))
+    win = WindowCache(meta).get(None, 45.0)
+    ended = []
+    for p in packets:
+        ended += asm.add(p.payload, p.host_ns, p.where)
+        cur = asm.current
+        if cur is not None and not cur.fields_dropped:
+            asm.fill(cur, win.raw_mask)
+            assert all(not win.raw_mask[c : c + meta.columns_per_packet].any() for _, c in cur.pending)
+            if cur.seen[win.raw].all():
+                asm.drop_fields(cur)
+    used = [f for f in ended if f.fields_dropped]
+    assert used and all(not f.pending for f in used)
+    with pytest.raises(ValueError, match="dropped"):
+        lidar_scan(used[0], meta)
+
+
+def test_a_slot_written_again_is_never_read_as_the_sweep_it_held() -> None:
+    ring = SweepSlots.create(10, slots=2)
+    other = SweepSlots.attach(ring.spec)
+    try:
+        ring.writable(0)["range"][:10] = 7
+        ref = ring.publish(0, 10)
+        assert other.read(ref)["range"].tolist() == [7] * 10
+        ring.writable(1)
+        ring.publish(1, 5)
+        assert other.read(ref)["range"].tolist() == [7] * 10  # a slot of its own
+        ring.writable(2)  # the first slot again
+        with pytest.raises(SweepOverwritten):
+            other.read(ref)
+        with pytest.raises(ValueError, match="does not fit"):
+            ring.publish(2, 11)
+    finally:
+        other.close()
+        ring.close()
+
+
+def test_the_receivers_failures_cross_the_pipe_as_their_kind() -> None:
+    silent = failure_of(failure_message(SensorSilent("udp://127.0.0.1:7502", 2.0)), "udp")
+    assert isinstance(silent, SensorSilent) and "2 s" in str(silent)
+    refused = failure_of(failure_message(OusterPacketError("udp://x", "has a 12608-byte lidar packet")), "udp")
+    assert type(refused) is OusterPacketError and "12608" in str(refused)
+
+
+def test_the_aimed_window_holds_the_head_within_its_floor_and_cap() -> None:
+    loop = LoopConfig()
+    r = 0.158
+    far = aimed_half_deg(loop, np.array([0.0, -1.15, 0.0]), -0.5 * np.pi, 0.005, r)
+    near = aimed_half_deg(loop, np.array([0.0, -0.6, 0.0]), -0.5 * np.pi, 0.005, r)
+    assert far == loop.window_min_half_deg  # 1.15 m below: the head and its margin subtend 16 deg
+    assert loop.window_min_half_deg < near < loop.window_half_deg
+    assert near == pytest.approx(np.degrees(np.arcsin((r + loop.window_margin_m + 3 * 0.005) / 0.6)))
+    # the head predicted off the window's centre widens it by that angle; an uncertain one by its sigmas
+    off = aimed_half_deg(loop, np.array([0.6 * np.sin(0.2), -0.6 * np.cos(0.2), 0.0]), -0.5 * np.pi, 0.005, r)
+    assert off == pytest.approx(near + np.degrees(0.2))
+    assert aimed_half_deg(loop, np.array([0.0, -1.15, 0.0]), -0.5 * np.pi, 0.5, r) == loop.window_half_deg
+    assert aimed_half_deg(loop, np.array([0.0, -0.2, 0.0]), -0.5 * np.pi, 0.0, r) == loop.window_half_deg
+
+
+def test_a_floor_wider_than_the_window_is_refused() -> None:
+    with pytest.raises(ConfigError, match="window_min_half_deg"):
+        LoopConfig(window_min_half_deg=50.0)
