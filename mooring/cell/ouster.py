@@ -229,6 +229,15 @@ class LiveOusterSource:
         while not done() and self._failure is None and (left := deadline - time.monotonic()) > 0:
             self._drain(min(left, 0.05))
 
+    @property
+    def connection(self) -> Any:
+        """The receiver's pipe (readable when it has sent something), or None before :meth:`start`."""
+        return self._conn
+
+    def drain(self) -> None:
+        """Take in what the receiver has sent (never waits)."""
+        self._drain()
+
     def _drain(self, wait_s: float = 0.0) -> None:
         """Take in the receiver's messages (waiting at most ``wait_s`` [s] for the first)."""
         conn = self._conn
@@ -241,6 +250,7 @@ class LiveOusterSource:
                 self._take(kind, body)
         except (EOFError, OSError):
             self._conn = None
+            conn.close()
             if self._failure is None:
                 self._proc.join(0.1)
                 self._failure = OusterError(self.spec, f"'s receiver process ended (exit {self._proc.exitcode})")
@@ -337,7 +347,7 @@ def _never(q_at: JointsAt) -> Frame:
     raise SourceError("udp", "a sweep not yet received cannot be made")
 
 
-SERVICE_S = 0.001  # between two cycles the live loop hands over ready sweeps and collects answers this often [s]
+SERVICE_S = 0.001  # between two cycles the live loop looks for ready sweeps and answers at least this often [s]
 
 
 @dataclass
@@ -371,6 +381,7 @@ def run_sensor_loop(
     recording, e.g. :mod:`mooring.cell.sensor_bench`'s, whose scene was made from that pose): they are
     mapped into the base frame through ``q_start`` (the loop's ``recorded_joints``), so the recorded
     bollard stands still in the base frame while the arm moves, instead of moving with the arm."""
+    import select
     import time
 
     from mooring.cell.live import frozen_heap
@@ -392,13 +403,21 @@ def run_sensor_loop(
             frozen_heap(),  # no full collection of the models' heap (90 ms here) on the loop's or receiver's path
         ):
             source.start()
+            # between cycles the loop sleeps until the receiver or the worker process sends something (a
+            # sweep in, an answer back: no polling period on the latency's path), at most SERVICE_S
+            worker = getattr(perception, "connection", None)
             try:
                 dt_ns, k = int(round(loop.dt_s * 1e9)), 0
                 while True:
                     due = source.t0_ns + k * dt_ns
                     while (wait := due - time.monotonic_ns()) > 0:  # between cycles: sweeps in, answers out
                         cell.service((time.monotonic_ns() - source.t0_ns) * 1e-9)
-                        time.sleep(min(wait * 1e-9, SERVICE_S))
+                        source.drain()  # (nothing left unread to wake the wait at once)
+                        pipes = [c for c in (source.connection, worker if cell.perception_ok else None) if c]
+                        if pipes:  # (select: a microsecond timeout; connection.wait's poll rounds up to 1 ms)
+                            select.select(pipes, [], [], min(wait * 1e-9, SERVICE_S))
+                        else:
+                            time.sleep(min(wait * 1e-9, SERVICE_S))
                     late.append((time.monotonic_ns() - due) * 1e-6)
                     # the sweeps in by now go to perception even when the loop runs late (fused, as ever,
                     # once the loop's clock has passed their arrival)

@@ -177,6 +177,11 @@ class SweepProcessPerception(NewestFirst):
             raise PerceptionFailed(f"the sweep worker could not start: {detail}")
         self.warm_up: WarmUp | None = detail
 
+    @property
+    def connection(self) -> Connection:
+        """The worker's pipe: readable when its answer has come (the live loop waits on it)."""
+        return self.conn
+
     def _start(self, entry: Entry) -> None:
         job = entry.job
         unused = incomplete_frame(job, self.method)
