@@ -4,8 +4,9 @@ for the detection's interpreter lock.
 :class:`SweepProcessPerception` has the interface of :class:`~mooring.cell.frames.WorkerPerception` (the
 "a busy worker skips to the newest sweep" rule, :class:`~mooring.cell.frames.NewestFirst`). Unlike
 ``mooring.cell.worker.ProcessPerception``, which re-plans each frame from a recipe of its source, a live
-sweep exists once: the parent sends the sweep itself (the window's organised image, a few hundred kB), the
-commanded joints over it and the ROI's centre; the worker (built once from the site file, the arm's and the
+sweep exists once: the parent sends where the sweep is in the shared sweep ring the receiver wrote it into
+(:mod:`mooring.cell.sweep_slots`; the worker copies its points out: no pickled megabyte), or the sweep itself
+if it is in no ring, with the commanded joints over it and the ROI's centre; the worker (built once from the site file, the arm's and the
 cell's names and the method, in the "spawn" context) runs :class:`~mooring.cell.frames.FrameWork` on it and
 answers the detection, the measurement and the look shift. A worker that raises sends its error; one that
 dies or leaves a sweep unanswered for ``answer_timeout_s`` reaches the loop as
