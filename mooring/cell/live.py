@@ -236,8 +236,8 @@ def live_sensor_attempt(
         perception.close()
         raise
     with cell:
-        source.start(wait_for_sensor=False)
         try:
+            source.start(wait_for_sensor=False)
             with frozen_heap(), EgmStreamer(SensorFeed(cell, source), cfg) as streamer:
                 if on_bound is not None:
                     on_bound(streamer.address)

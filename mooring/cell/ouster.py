@@ -402,11 +402,11 @@ def run_sensor_loop(
             ) as cell,
             frozen_heap(),  # no full collection of the models' heap (90 ms here) on the loop's or receiver's path
         ):
-            source.start()
             # between cycles the loop sleeps until the receiver or the worker process sends something (a
             # sweep in, an answer back: no polling period on the latency's path), at most SERVICE_S
             worker = getattr(perception, "connection", None)
             try:
+                source.start()  # (inside: its receiver process and sweep ring are closed whatever happens)
                 dt_ns, k = int(round(loop.dt_s * 1e9)), 0
                 while True:
                     due = source.t0_ns + k * dt_ns
