@@ -232,6 +232,11 @@ def test_the_live_bench_finds_and_fuses_every_sweep_it_processes(capsys: pytest.
     assert stages is not None, out
     names = re.findall(r"(\w+) (-?[\d.]+) \((-?[\d.]+)\)", stages.group(2))
     assert [n for n, _, _ in names] == list(STAGES) and all(float(m) >= 0.0 for _, m, _ in names), out
+    # the first window is the fixed +-45 deg (256 of 1024 columns); once tracked it is aimed, narrower
+    w = re.search(r"window perception was given \[columns of 1024\]: median (\d+), min (\d+), max (\d+)", out)
+    assert w is not None and int(w.group(3)) == 256 and int(w.group(2)) < 256, out
+    top = re.search(r"([\d.]+) mm from the implanted one", out)
+    assert top is not None and float(top.group(1)) < 50.0, out
 
 
 def test_a_live_sensor_runs_with_the_controller_over_egm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
