@@ -29,13 +29,15 @@ _HEAD_BALL_EXTRA_M = 0.05  # returns within the head's radius plus this of the d
 @dataclass(frozen=True)
 class FrameResult:
     """One processed frame: the ``detection``, the ``measurement`` (None if not found), the time span of
-    the head's columns [s] (absolute), and the detector's wall-clock time [ms]."""
+    the head's columns [s] (absolute), the detector's wall-clock time [ms] and its thread's CPU time
+    ``detect_cpu_ms`` [ms] (the work, without the time the thread was scheduled out)."""
 
     detection: Detection
     measurement: Measurement | None
     t_first_s: float
     t_last_s: float
     detect_ms: float
+    detect_cpu_ms: float = float("nan")
 
 
 def with_pixel_shift(config: PerceptionConfig, pixel_shift: tuple[int, ...]) -> PerceptionConfig:
@@ -99,15 +101,16 @@ def process_frame(
             "not below it where the detector looks"
         )
         return FrameResult(Detection(found=False, method=method, reason=reason), None, float("nan"), float("nan"), 0.0)
+    c0 = time.thread_time()
     det = perceive(app, scan, method, expected_depth_m, pixel_shift, config)
-    ms = 1e3 * (time.perf_counter() - t0)
+    ms, cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
     if not det.found or det.p_lidar is None:
-        return FrameResult(det, None, float("nan"), float("nan"), ms)
+        return FrameResult(det, None, float("nan"), float("nan"), ms, cpu_ms)
     times = head_times(scan, det.p_lidar, app.geometry.head_radius_m + _HEAD_BALL_EXTRA_M)
     if times.size == 0:
-        return FrameResult(det, None, float("nan"), float("nan"), ms)
+        return FrameResult(det, None, float("nan"), float("nan"), ms, cpu_ms)
     t_meas = t_start_s + float(times.mean())
     q = q_at(np.array([t_meas]))[0]
     target = app.to_base(det, q)
     m = Measurement(t_meas, target.p_base_axis_top, target.up_base, float(det.sigma_m))
-    return FrameResult(det, m, t_start_s + float(times.min()), t_start_s + float(times.max()), ms)
+    return FrameResult(det, m, t_start_s + float(times.min()), t_start_s + float(times.max()), ms, cpu_ms)

@@ -141,6 +141,7 @@ class FrameLog:
     clock_offset_ns: int | None = None
     clock_spread_ns: float | None = None
     window_columns: int | None = None  # live: the columns of the window perception was given
+    detect_cpu_ms: float | None = None  # the detector thread's CPU time [ms] (detect_ms: its wall time)
     # a live sensor's frames: where the time from the arrival of the packet that made the sweep ready to the
     # first setpoint reflecting it went [ms] (:data:`STAGES`, on the host's monotonic clock)
     stages_ms: dict[str, float] | None = None
@@ -386,6 +387,7 @@ class CellLoop:
             None,
             res.detect_ms,
         )
+        log.detect_cpu_ms = res.detect_cpu_ms
         note = perceived.job.planned.note
         log.note(note)
         self.frames.append(log)

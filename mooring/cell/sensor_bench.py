@@ -171,7 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     frames = run.result.frames
     meta_rate_hz, meta_columns = source.rate_hz, source.meta.columns
     dt = loop.dt_s
-    lat, det_ms = [], []
+    lat, det_ms, det_cpu = [], [], []
     late = np.asarray(run.late_ms)
     for f in frames:
         if f.latency_s is None or f.t_last_column_s is None:
@@ -180,6 +180,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         lag = float(late[i]) * 1e-3 if 0 <= i < late.size else 0.0
         lat.append(1e3 * (f.latency_s + lag))
         det_ms.append(f.detect_ms)
+        det_cpu.append(f.detect_cpu_ms if f.detect_cpu_ms is not None else float("nan"))
     found = sum(f.found for f in frames)
     accepted = sum(bool(f.accepted) for f in frames)
     dropped = sum(bool(f.reason and f.reason.startswith("not processed")) for f in frames)
@@ -202,7 +203,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"latency arrival of the window's last packet -> first setpoint [ms]: median {np.median(a):.1f}, "
             f"p99 {np.percentile(a, 99):.1f}, max {a.max():.1f} (targets <= 20 / <= 40); "
-            f"detection median {np.median(det_ms):.1f} ms"
+            f"detection median {np.median(det_ms):.1f} ms (its CPU time {np.nanmedian(det_cpu):.1f} ms)"
         )
     stages = [f.stages_ms for f in frames if f.stages_ms is not None and f.latency_s is not None]
     if stages:
