@@ -212,9 +212,15 @@ class LiveOusterSource:
         self._proc.start()
         child.close()
         self._await(lambda: self._started, RECEIVER_START_TIMEOUT_S)
+        if self._failure is None and not self._started:
+            self._failure = OusterError(
+                self.spec, f"'s receiver process did not start in {RECEIVER_START_TIMEOUT_S:g} s"
+            )
         if self._failure is None:
             self._conn.send("listen")
             self._await(lambda: bool(self.bound), RECEIVER_BIND_TIMEOUT_S)
+            if self._failure is None and not self.bound:
+                self._failure = OusterError(self.spec, f"was not listened on within {RECEIVER_BIND_TIMEOUT_S:g} s")
         if self.on_listening is not None and self.bound:
             self.on_listening(self.bound[0])
         if not wait_for_sensor:
