@@ -166,3 +166,20 @@ def test_the_aimed_window_holds_the_head_within_its_floor_and_cap() -> None:
 def test_a_floor_wider_than_the_window_is_refused() -> None:
     with pytest.raises(ConfigError, match="window_min_half_deg"):
         LoopConfig(window_min_half_deg=50.0)
+
+
+def test_an_address_the_receiver_cannot_listen_on_is_the_sources_failure() -> None:
+    from mooring.cell.frames import PerceptionFailed
+    from mooring.cell.ouster import live_ouster_source
+    from perception.ouster.errors import OusterError
+
+    source = live_ouster_source("udp://192.0.2.1:7502", str(META128), LoopConfig(), 1.0)  # not this host's
+    try:
+        source.start()
+        assert isinstance(source.failure, OusterError) and "cannot be listened on" in str(source.failure)
+        assert not source.bound
+        with pytest.raises(PerceptionFailed, match="cannot be listened on"):
+            source.plan(0, None, True)
+    finally:
+        source.close()
+    assert source._proc is None and source._slots is None  # the receiver and the ring are gone
