@@ -1,7 +1,7 @@
 """The live sensor's latency: a real capture with the cell's bollard implanted, replayed over 127.0.0.1.
 
     python -m mooring.cell.sensor_bench [--capture C.pcap --meta M.json] [--repeats 20] [--method 3dfm]
-        [--seed 0] [--keep IMPLANTED.pcap] [--worker process|thread] [--min-window-deg DEG]
+        [--seed 0] [--keep IMPLANTED.pcap] [--worker process|thread] [--min-window-deg DEG] [--rt-priority N]
 
 1. The capture's complete frames (default: the bundled OS-1-128's three) get the cell's quay and bollard
    implanted where the arm's lidar sees them from the observation pose, ray-cast along the sensor's own beams
@@ -14,7 +14,10 @@
    cell's ``udp://127.0.0.1`` listener; the loop runs live (:func:`mooring.cell.ouster.run_sensor_loop`:
    window mode, the receiver in its own process, perception in a worker process, ``--worker thread`` on a
    thread, no ray cast, the real latency: ``perception_latency_s`` = 0; the window aimed at the tracked
-   head, ``--min-window-deg`` its floor: 45, the site's ``window_half_deg``, keeps it fixed).
+   head, ``--min-window-deg`` its floor: 45, the site's ``window_half_deg``, keeps it fixed;
+   ``--rt-priority N``: the loop's, the receiver's, the worker's and the replay's processes at SCHED_FIFO
+   priority N, as a deployed cell's real-time processes would run, ahead of the machine's other jobs, which
+   the kernel still leaves 5 % of each core).
 3. Prints the frames (found, fused, accepted, not processed), the outcome and when it came against the
    stream's end, and over the frames fused: the latency from the kernel's arrival of the packet holding
    the window's last column to the first setpoint reflecting it [ms] (median, p99, max; the loop's own
@@ -35,6 +38,7 @@ the silent sensor's, not perception's; the default 20 repeats (6 s) hold a whole
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -136,7 +140,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=float,
         help="the aimed window's floor [deg] (the site's window_min_half_deg; its window_half_deg: a fixed window)",
     )
+    ap.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="run the loop's, the receiver's, the worker's and the replay's processes at this SCHED_FIFO "
+        "priority (1-99; 0: the default scheduling), as a deployed cell's would run",
+    )
     args = ap.parse_args(argv)
+    if not 0 <= args.rt_priority <= 99:
+        print(f"error: --rt-priority {args.rt_priority} must be within 0-99", file=sys.stderr)
+        return 2
     capture, meta = str(resolve(args.capture)), str(resolve(args.meta))
     app = MooringPipeline.from_config()
     q_start = start_pose(app, None)
@@ -158,6 +172,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         source = live_ouster_source("udp://127.0.0.1:0", meta, loop, 8.0, replay)
         recipe = SweepRecipe(None, None, None, args.method, meta, tuple(map(float, q_start)))
         perception = sensor_perception(args.worker, app, recipe, loop)
+        if args.rt_priority:  # after the warm-up: the stream's processes only (the receiver, the replay inherit it)
+            worker = getattr(perception, "proc", None)
+            try:
+                for pid in (0, *(() if worker is None else (worker.pid,))):
+                    os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(args.rt_priority))
+            except (OSError, AttributeError) as exc:
+                perception.close()
+                print(f"error: --rt-priority {args.rt_priority} cannot be set here ({exc})", file=sys.stderr)
+                return 2
+            print(f"scheduling: the cell's processes at SCHED_FIFO priority {args.rt_priority}")
         if perception.warm_up is not None:
             print(f"warm-up: perception warmed up before the sensor is listened to: {perception.warm_up.describe()}")
         try:
