@@ -313,3 +313,11 @@ def test_rebase_moves_the_sweeps_already_in_onto_the_new_clock() -> None:
     (sweep,) = source.ready
     assert source.t0_ns == 5_250_000_000
     assert sweep.t_first_s == pytest.approx(-0.15) and sweep.t_ready_s == pytest.approx(-0.10)
+
+
+def test_the_live_benchs_priority_out_of_range_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    from mooring.cell import sensor_bench
+
+    assert sensor_bench.main(["--rt-priority", "150"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --rt-priority 150 must be within 0-99") and err.count("\n") == 1
