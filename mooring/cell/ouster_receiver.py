@@ -2,8 +2,8 @@
 
 Why a process: on a thread beside the loop's, every packet (640 a second on an OS-1-128 at 10 Hz) and
 every window's scan waited for the interpreter's lock the loop's thread held through its 4 ms cycles, and
-the loop waited for the receiver's: measured, the window's 1.5 ms of work took 4.6-8.2 ms (median) from
-the packet's arrival to the queued scan, and 10 % of the packets waited more than 8 ms to be read at all.
+the loop waited for the receiver's: ``python -m mooring.cell.sensor_bench``'s ``decode`` stage (the
+packet's arrival to the window's scan queued) was 7.7-8.5 ms median for about 1 ms of work (docs/sensor.md).
 
 What it does per packet (:func:`receive`): assemble it (:class:`perception.ouster.frames.FrameAssembler`:
 the headers checked and book-kept), update the clock offset, and, in window mode, decode at once the
