@@ -61,12 +61,14 @@ class JointHistory:
 
 
 class PlanKey(NamedTuple):
-    """How a source planned a frame: ``source.plan(k, azimuth_rad, window)`` (pure: the same key plans the
-    same sweep, so a worker process holding its own copy of the source re-plans it from the key)."""
+    """How a source planned a frame: ``source.plan(k, azimuth_rad, window, half_deg)`` (pure: the same key
+    plans the same sweep, so a worker process holding its own copy of the source re-plans it from the key);
+    ``half_deg`` the window's half-width [deg] (None: the loop's ``window_half_deg``)."""
 
     k: int
     azimuth_rad: float | None
     window: bool
+    half_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -97,17 +99,21 @@ class SensorNote:
     clock_spread_ns: float
     host_ready_ns: int = 0  # live: the arrival of the packet that made the sweep ready [ns, time.monotonic_ns]
     host_decoded_ns: int = 0  # live: when its scan was built and queued for the loop [ns, time.monotonic_ns]
+    window_columns: int = 0  # live: the destaggered columns perception is given (the window's width; 0: none)
 
 
 @dataclass(frozen=True)
 class PlannedFrame:
     """A sweep that will be ready at ``t_ready_s`` [s] (its last used column), made by ``make(q_at)``;
-    ``note``: a real sensor's word on it (None: simulated or recorded)."""
+    ``note``: a real sensor's word on it (None: simulated or recorded); ``shared``: a live sweep's scan in
+    shared memory (:class:`mooring.cell.sweep_slots.SharedScan`), which a worker process reads there
+    instead of being sent the scan (``make`` reads it too)."""
 
     t_start_s: float
     t_ready_s: float
     make: Callable[[JointsAt], Frame]
     note: SensorNote | None = None
+    shared: Any = None
 
 
 @dataclass(frozen=True)

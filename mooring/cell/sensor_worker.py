@@ -4,8 +4,9 @@ for the detection's interpreter lock.
 :class:`SweepProcessPerception` has the interface of :class:`~mooring.cell.frames.WorkerPerception` (the
 "a busy worker skips to the newest sweep" rule, :class:`~mooring.cell.frames.NewestFirst`). Unlike
 ``mooring.cell.worker.ProcessPerception``, which re-plans each frame from a recipe of its source, a live
-sweep exists once: the parent sends the sweep itself (the window's organised image, a few hundred kB), the
-commanded joints over it and the ROI's centre; the worker (built once from the site file, the arm's and the
+sweep exists once: the parent sends where the sweep is in the shared sweep ring the receiver wrote it into
+(:mod:`mooring.cell.sweep_slots`; the worker copies its points out: no pickled megabyte), or the sweep itself
+if it is in no ring, with the commanded joints over it and the ROI's centre; the worker (built once from the site file, the arm's and the
 cell's names and the method, in the "spawn" context) runs :class:`~mooring.cell.frames.FrameWork` on it and
 answers the detection, the measurement and the look shift. A worker that raises sends its error; one that
 dies or leaves a sweep unanswered for ``answer_timeout_s`` reaches the loop as
@@ -14,6 +15,7 @@ dies or leaves a sweep unanswered for ``answer_timeout_s`` reaches the loop as
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import multiprocessing
 import signal
@@ -38,6 +40,7 @@ from mooring.cell.frames import (
     incomplete_frame,
 )
 from mooring.cell.measure import FrameResult
+from mooring.cell.sweep_slots import SharedScan, SweepSlots
 from mooring.cell.warmup import WarmThreadPerception, WarmUp
 from perception.scan import Scan
 
@@ -62,9 +65,11 @@ class SweepRecipe:
 @dataclass(frozen=True)
 class SweepRequest:
     """One sweep to perceive: its scan's points and layout, its start [s], pixel shift, note, and the job's
-    joints (``t_s``, ``q``), cycle time ``t_job_s`` [s] and ROI centre ``p_roi_base`` [m]."""
+    joints (``t_s``, ``q``), cycle time ``t_job_s`` [s] and ROI centre ``p_roi_base`` [m]. A live sweep in
+    the shared sweep ring comes as ``shared`` (:class:`~mooring.cell.sweep_slots.SharedScan`) and no
+    ``points``: the worker copies it out of the ring itself."""
 
-    points: np.ndarray
+    points: np.ndarray | None
     width: int
     height: int
     order: str
@@ -77,6 +82,7 @@ class SweepRequest:
     q: np.ndarray
     t_job_s: float
     p_roi_base: np.ndarray
+    shared: SharedScan | None = None
 
 
 @dataclass(frozen=True)
@@ -122,18 +128,27 @@ def _serve(conn: Connection, recipe: SweepRecipe) -> None:
     gc.collect()  # what the build and the warm-up left: out of the cyclic collector from here on, so no
     gc.freeze()  # full collection over the models' heap (90 ms here) falls on a sweep's detection
     conn.send(("ready", warmed))
+    rings: dict[str, SweepSlots] = {}  # the shared sweep rings attached so far, by name
     while True:
         req = conn.recv()
         started = time.monotonic()
         if req is None:
             return
         try:
-            scan = Scan(points=req.points, width=req.width, height=req.height, order=req.order, source=req.source)
+            if req.shared is not None:
+                name = req.shared.slots.name
+                ring = rings.get(name) or rings.setdefault(name, SweepSlots.attach(req.shared.slots))
+                scan = req.shared.scan(ring)
+            else:
+                scan = Scan(points=req.points, width=req.width, height=req.height, order=req.order, source=req.source)
             frame = Frame(scan, req.t_start_s, JointHistory(req.q_t_s, req.q), req.pixel_shift)
             planned = PlannedFrame(req.t_start_s, req.t_ready_s, _Given(frame), req.note)
             job = FrameJob(planned, frame.q_at, req.t_job_s, req.p_roi_base)
             done = work(job)
-            conn.send(SweepReply(done.result, done.q_frame, done.look_shift_base, None, started, time.monotonic()))
+            # the loop uses neither the head's nor the thin returns' points: not pickled back
+            det = dataclasses.replace(done.result.detection, points_lidar=np.zeros((0, 3)), thin_lidar=np.zeros((0, 3)))
+            result = dataclasses.replace(done.result, detection=det)
+            conn.send(SweepReply(result, done.q_frame, done.look_shift_base, None, started, time.monotonic()))
         except Exception as exc:  # the loop aborts on it, with this reason
             conn.send(SweepReply(None, None, None, f"{type(exc).__name__}: {exc}"))
 
@@ -163,6 +178,11 @@ class SweepProcessPerception(NewestFirst):
             raise PerceptionFailed(f"the sweep worker could not start: {detail}")
         self.warm_up: WarmUp | None = detail
 
+    @property
+    def connection(self) -> Connection:
+        """The worker's pipe: readable when its answer has come (the live loop waits on it)."""
+        return self.conn
+
     def _start(self, entry: Entry) -> None:
         job = entry.job
         unused = incomplete_frame(job, self.method)
@@ -170,16 +190,24 @@ class SweepProcessPerception(NewestFirst):
             entry.handle = SweepReply(unused.result, unused.q_frame, None)
             return
         self._submitted = time.monotonic()
-        frame = job.planned.make(job.q_at)
         hist: Any = job.q_at
         if not isinstance(hist, JointHistory):
             t = np.array([job.planned.t_start_s, job.t_s])
             hist = JointHistory(t, job.q_at(t))
-        s = frame.scan
-        req = SweepRequest(
-            s.points, s.width, s.height, s.order, s.source, frame.t_start_s, job.planned.t_ready_s,
-            frame.pixel_shift, job.planned.note, hist.t_s, hist.q, job.t_s, np.asarray(job.p_roi_base),
-        )  # fmt: skip
+        shared: SharedScan | None = job.planned.shared
+        if shared is not None:  # in the shared ring: the worker reads it there
+            req = SweepRequest(
+                None, shared.width, shared.height, "column-major", shared.source, job.planned.t_start_s,
+                job.planned.t_ready_s, shared.pixel_shift, job.planned.note, hist.t_s, hist.q, job.t_s,
+                np.asarray(job.p_roi_base), shared,
+            )  # fmt: skip
+        else:
+            frame = job.planned.make(job.q_at)
+            s = frame.scan
+            req = SweepRequest(
+                s.points, s.width, s.height, s.order, s.source, frame.t_start_s, job.planned.t_ready_s,
+                frame.pixel_shift, job.planned.note, hist.t_s, hist.q, job.t_s, np.asarray(job.p_roi_base),
+            )  # fmt: skip
         try:
             self.conn.send(req)
         except OSError as exc:
