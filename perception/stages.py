@@ -2,7 +2,7 @@
 
     python -m perception.bench data/scans/point_cloud_54.pcd --stages [--repeat 20]
 
-Each stage function of :mod:`perception.detect` (and :class:`perception.icp.TemplateMatcher`'s two
+Each stage function of :mod:`perception.detect` (a lazy one, the support planes, timed inside its steps; and :class:`perception.icp.TemplateMatcher`'s two
 aligning methods) is wrapped for the run by a timer of the process's CPU time; the stages nest (``register``
 holds the coarse yaw search and the refinement, ``_evaluate`` holds ``shape_check`` and ``view_check``), so
 the rows do not add up to the total. The timers cost a few microseconds per call.
@@ -10,6 +10,7 @@ the rows do not add up to the total. The timers cost a few microseconds per call
 
 from __future__ import annotations
 
+import inspect
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
@@ -21,7 +22,7 @@ from perception import detect, icp
 STAGES = (
     "region_of_interest",
     "denoise",
-    "support_planes",
+    "iter_support_planes",
     "beam_spacing",
     "without_thin",
     "head_candidates",
@@ -57,9 +58,25 @@ def stage_timers() -> Iterator[dict[str, list[float]]]:
 
         return wrapper
 
+    def timed_generator(name: str, fn: Callable[..., Iterator[Any]]) -> Callable[..., Iterator[Any]]:
+        """A lazy stage (the support planes): the time inside each of its steps, one call per generator."""
+
+        def wrapper(*args: Any, **kwargs: Any) -> Iterator[Any]:
+            s = stats[name]
+            s[0] += 1
+            t = time.process_time()
+            for item in fn(*args, **kwargs):
+                s[1] += time.process_time() - t
+                yield item
+                t = time.process_time()
+            s[1] += time.process_time() - t
+
+        return wrapper
+
     for name in STAGES:
-        saved.append((detect, name, getattr(detect, name)))
-        setattr(detect, name, timed(name, getattr(detect, name)))
+        fn = getattr(detect, name)
+        saved.append((detect, name, fn))
+        setattr(detect, name, timed_generator(name, fn) if inspect.isgeneratorfunction(fn) else timed(name, fn))
     for name in ("align", "align_many"):
         saved.append((icp.TemplateMatcher, name, getattr(icp.TemplateMatcher, name)))
         setattr(icp.TemplateMatcher, name, timed(name, getattr(icp.TemplateMatcher, name), icp_kind=True))
