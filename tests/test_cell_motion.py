@@ -362,3 +362,60 @@ def test_a_head_out_of_reach_in_the_approach_is_waited_for_not_an_abort(setting)
                         LoopConfig(search_radius_m=0.0, max_hold_s=1.0))  # fmt: skip
     assert op_far.result.outcome == "aborted" and op_far.result.reason.startswith("no IK solution for the eye's target")
     assert any(e.startswith("abort: no IK") and 1.0 < t < 1.5 for t, e in op_far.result.events)  # after the hold
+
+
+def _jump_in_the_descent(setting, loop: LoopConfig, jump_m: float) -> tuple[OnlinePlacement, list[Sample], float]:
+    """Known calm motion whose predicted axis steps ``jump_m`` sideways once the descending eye is 5 cm
+    above the head top (a correction the pursuit must catch up with)."""
+    _, cell, _, _ = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=2))
+    base = known(ship, cell.p_base_head_top, 0.003)
+    state = {"t_jump": None}
+
+    def predict(t: float) -> Prediction:
+        p = base(t)
+        if state["t_jump"] is None:
+            return p
+        return dataclasses.replace(p, p_top_base=p.p_top_base + np.array([jump_m, 0.0, 0.0]))
+
+    robot, _, planning, bollard = setting
+    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
+    samples: list[Sample] = []
+    while op.phase != "done" and op.t_s < 25.0:
+        if op.phase == "descend" and samples and samples[-1].h_m < 0.05 and state["t_jump"] is None:
+            state["t_jump"] = op.t_s
+        samples.append(op.step(predict(op.t_s + op.dt)))
+    assert state["t_jump"] is not None
+    return op, samples, state["t_jump"]
+
+
+def test_the_descent_waits_while_the_eye_is_off_the_axis_then_goes_on(setting) -> None:
+    """The predicted axis steps 30 mm sideways in the descent: the eye, now off the axis it is given, makes
+    the descent wait at its height until the pursuit has brought it back within descent_resume_m, then it
+    goes on down and places; without the pacing the same step is followed while descending."""
+    loop = LoopConfig(descent_pause_m=0.008, descent_resume_m=0.004)
+    op, samples, t_jump = _jump_in_the_descent(setting, loop, 0.03)
+    assert op.result.outcome == "placed"
+    events = [(t, e) for t, e in op.result.events]
+    waits = [t for t, e in events if e.startswith("descent waits")]
+    goes = [t for t, e in events if e.startswith("descent goes on") and "back on the axis" in e]
+    assert waits and goes and t_jump <= waits[0] < goes[0]
+    paused = [s for s in samples if waits[0] + 0.3 < s.t_s < goes[0]]
+    assert paused, "the wait lasted less than the profile's brake"
+    h = np.array([s.h_m for s in paused])
+    assert np.ptp(h) < 0.01  # it held its height above the (moving) head top while waiting
+    assert paused[-1].offset_m <= loop.descent_resume_m + 1e-3
+    off, samples_off, _ = _jump_in_the_descent(setting, LoopConfig(descent_pause_m=0.0, descent_resume_m=0.0), 0.03)
+    assert off.result.outcome == "placed"
+    assert not any(e.startswith("descent waits") for _, e in off.result.events)
+    assert off.result.release_index is not None and op.result.release_index is not None
+    assert off.result.release_index < op.result.release_index  # it did not wait
+
+
+def test_descent_pacing_settings_are_validated() -> None:
+    from configkit import ConfigError
+
+    with pytest.raises(ConfigError, match="descent_resume_m"):
+        LoopConfig(descent_pause_m=0.005, descent_resume_m=0.01)
+    with pytest.raises(ConfigError, match="descent_pause_m"):
+        LoopConfig(descent_pause_m=-0.01)

@@ -99,8 +99,12 @@ class TrackerConfig(Checked):
     ``model``: the head top's motion model, "ca" (constant acceleration, white jerk of density
     ``jerk_sigma_mps3^2`` [m/s^3]: it estimates the swell's acceleration, which the loop feeds forward)
     or "cv" (constant velocity, white acceleration ``accel_sigma_mps2`` [m/s^2]); ``tilt_accel_sigma_radps2``
-    the same for the axis tilt [rad/s^2]; ``meas_sigma_floor_m``: the smallest 1-sigma accepted from
-    perception [m]; ``tilt_sigma_rad``: the axis measurement's 1-sigma [rad]; ``gate_chi2``: the Mahalanobis
+    the same for the axis tilt [rad/s^2] (the moored ship tilts the axis slowly: at HS 2.5 m at most 1.5 deg,
+    0.02 rad/s^2); ``meas_sigma_floor_m``: the smallest 1-sigma accepted from perception [m];
+    ``tilt_sigma_rad``: the axis measurement's 1-sigma per tilt component [rad] (3DFM's axis on the
+    simulated OS-1 frames is 1.5 deg RMS off the true one, 0.019 rad per component; trusted as 0.01 rad,
+    each frame turned the eye's target by 1-2 deg and the wrist's joints by up to 0.07 rad, which the
+    pursuit followed with the eye off the axis by centimetres); ``gate_chi2``: the Mahalanobis
     gate on the position innovation (3 DoF; 16.27 = 99.9 %); ``reset_after_rejects``: consecutive gated-out
     measurements after which the filter restarts from the latest one; ``init_speed_sigma_mps``: the
     initial velocity's 1-sigma [m/s].
@@ -109,9 +113,9 @@ class TrackerConfig(Checked):
     model: Literal["cv", "ca"] = "ca"
     accel_sigma_mps2: float = setting(0.15, gt=0.0, le=20.0, unit="m/s^2")
     jerk_sigma_mps3: float = setting(0.5, gt=0.0, le=50.0, unit="m/s^3")
-    tilt_accel_sigma_radps2: float = setting(0.05, gt=0.0, le=10.0, unit="rad/s^2")
+    tilt_accel_sigma_radps2: float = setting(0.005, gt=0.0, le=10.0, unit="rad/s^2")
     meas_sigma_floor_m: float = setting(0.004, gt=0.0, le=0.5, unit="m")
-    tilt_sigma_rad: float = setting(0.01, gt=0.0, le=1.0, unit="rad")
+    tilt_sigma_rad: float = setting(0.02, gt=0.0, le=1.0, unit="rad")
     gate_chi2: float = setting(16.27, gt=0.0, le=1e4)
     reset_after_rejects: int = setting(4, ge=1, le=1000)
     init_speed_sigma_mps: float = setting(0.4, gt=0.0, le=10.0, unit="m/s")
@@ -162,6 +166,11 @@ class LoopConfig(Checked):
     let go around the neck (as it is anyway once below the underside) [m]. ``max_backoffs``: how often a
     short stop reserve in the approach (the arm heading down into a head heaving up) sends the arm back
     to its start to approach again before the attempt aborts.
+    Pacing the descent on what the loop knows: once the commanded eye is more than ``descent_pause_m``
+    across the predicted axis (never the truth, which the loop has not got), the descent brakes and waits
+    at its height, riding on the head, until the eye is back within ``descent_resume_m``; it waits at most
+    ``descent_pause_max_s`` in all per descent, then goes on as before [m, m, s] (``descent_pause_m = 0``:
+    no pacing).
     """
 
     dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
@@ -192,9 +201,18 @@ class LoopConfig(Checked):
     pursuit_catch_up: float = setting(0.25, gt=0.0, le=0.9)
     commit_height_m: float = setting(0.0, ge=-0.5, le=0.5, unit="m")
     max_backoffs: int = setting(2, ge=0, le=10)
+    descent_pause_m: float = setting(0.008, ge=0.0, le=0.5, unit="m")
+    descent_resume_m: float = setting(0.004, ge=0.0, le=0.5, unit="m")
+    descent_pause_max_s: float = setting(1.5, ge=0.0, le=30.0, unit="s")
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.descent_resume_m > self.descent_pause_m:
+            raise ConfigError(
+                "descent_resume_m",
+                self.descent_resume_m,
+                f"must not exceed descent_pause_m ({self.descent_pause_m:g} m)",
+            )
         if self.dt_s * self.frame_rate_hz > 1.0:
             raise ConfigError("dt_s", self.dt_s, f"must be shorter than one lidar frame (1/{self.frame_rate_hz:g} s)")
 

@@ -196,6 +196,8 @@ class OnlinePlacement:
         self.committed = False  # the descending eye has reached the head top: it goes on down, never back up
         self.committed_notes: set[str] = set()  # what was overridden by the commitment (each logged once)
         self.settled_since: float | None = None
+        self.descent_paused = False  # the descent waits at its height for the eye to catch up (_pace_descent)
+        self.paused_s = 0.0  # how long this descent has waited so far [s]
         self.phase_since = float(t0_s)
         self.s = np.array([planning.clearance_m, 0.0, 0.0])  # eye height above the top, its rate and accel.
         self.eye_prev: np.ndarray | None = None
@@ -271,6 +273,7 @@ class OnlinePlacement:
         self._event(f"{self.phase} -> {phase}")
         if phase != "descend":
             self.committed = False
+        self.descent_paused, self.paused_s = False, 0.0
         self.phase = phase
         self.phase_since = self.t_s
         self.settled_since = None
@@ -568,6 +571,32 @@ class OnlinePlacement:
         ok = self.loop.sigma_factor * sigma + self.loop.padding_m + offset <= self.margin
         return h, offset, sigma, ok
 
+    def _pace_descent(self, offset: float) -> None:
+        """Gate the descent on how far the eye is off the axis it is given (``offset`` [m]: the commanded
+        eye from the predicted axis, what the loop knows, never the truth): beyond ``descent_pause_m`` the
+        descent brakes and waits at its height, riding on the head, until the eye is back within
+        ``descent_resume_m``, for at most ``descent_pause_max_s`` in all per descent (then it goes on, as
+        before). The eye falls behind its target when the descent's own motion along the axis and the
+        head's together ask the joints for more than their acceleration: waiting takes the descent's
+        share away while the pursuit closes the error (``python -m mooring.cell.tracking``)."""
+        loop = self.loop
+        if loop.descent_pause_m <= 0.0:
+            return
+        if self.descent_paused:
+            self.paused_s += self.dt
+            if offset <= loop.descent_resume_m or self.paused_s >= loop.descent_pause_max_s:
+                self.descent_paused = False
+                why = "back on the axis" if offset <= loop.descent_resume_m else "waited its longest"
+                self._event(f"descent goes on: the eye {1e3 * offset:.1f} mm off the axis ({why})")
+        elif offset > loop.descent_pause_m and self.paused_s < loop.descent_pause_max_s:
+            self.descent_paused = True
+            self._event(f"descent waits: the eye {1e3 * offset:.1f} mm off the axis")
+
+    def _s_pause_goal(self) -> float:
+        """Where a waiting descent holds [m above the head top]: where its height profile can brake to."""
+        s_stop = self._s_lowest()
+        return float(self.s[0]) if not np.isfinite(s_stop) else max(s_stop, self.s_bottom)
+
     def _hold(self, reason: str) -> None:
         if self.hold_since is None:
             self.hold_since = self.t_s
@@ -649,6 +678,8 @@ class OnlinePlacement:
             elif not ok and not self._committed_override("gate", "the clearance gate closed"):
                 self._event("gate failed in the descent: back up to hover")
                 self._set_phase("hover")
+            else:
+                self._pace_descent(offset)
         elif self.phase == "release":
             if self.t_s - self.phase_since >= planning.release_dwell_s:
                 self._set_phase("retreat")
@@ -672,7 +703,7 @@ class OnlinePlacement:
         if self.t_s > self.loop.timeout_s and self.result.outcome is None and self.result.release_index is None:
             self._abort(f"the attempt took longer than {self.loop.timeout_s:.0f} s")
         s_goal = {
-            "descend": self.s_bottom,
+            "descend": self._s_pause_goal() if self.descent_paused else self.s_bottom,
             "release": self.s_bottom,
             "retreat": self.planning.retreat_height_m,
             "lift": self.planning.retreat_height_m,
