@@ -157,10 +157,11 @@ class LoopConfig(Checked):
     0.09 m/s); ``reserve_sigma_factor``: k times the filter's velocity and acceleration 1-sigma carried
     over the brake added to that drift (0: not added; the filter's white-jerk noise is tuned to follow a
     rough sea, and k = 1 refuses moderate and rough runs that place cleanly without it).
-    Pursuit: ``pursuit_gain_per_s``: while riding on the moving head, the joints are servoed to the
-    target's velocity plus this gain times their error (its inverse is the time constant an error closes
-    with) [1/s]; ``pursuit_catch_up``: the error term's largest speed, a fraction of each joint's limit
-    (the approach's speed from afar). ``commit_height_m``: once a brake of the descent could no longer
+    Pursuit: ``pursuit_omega_radps``: while riding on the moving head, each joint follows its target by a
+    critically damped tracking law of this natural frequency, the target's velocity and acceleration fed
+    forward (its inverse is the time constant an error closes with) [rad/s]; ``pursuit_catch_up``: the
+    largest speed relative to the target the error asks for, a fraction of each joint's limit (the
+    approach's speed from afar). ``commit_height_m``: once a brake of the descent could no longer
     stop the eye's centre above this height over the predicted head top, the eye is committed: a closing gate, a short stop reserve,
     a clearance check or a blind spell no longer sends it back up past the head; it goes on down and is
     let go around the neck (as it is anyway once below the underside) [m]. ``max_backoffs``: how often a
@@ -197,7 +198,7 @@ class LoopConfig(Checked):
     head_jerk_mps3: float = setting(0.5, ge=0.0, le=100.0, unit="m/s^3")
     head_speed_mps: float = setting(0.6, gt=0.0, le=10.0, unit="m/s")
     reserve_sigma_factor: float = setting(0.0, ge=0.0, le=10.0)
-    pursuit_gain_per_s: float = setting(3.0, gt=0.0, le=50.0, unit="1/s")
+    pursuit_omega_radps: float = setting(8.0, gt=0.0, le=50.0, unit="rad/s")
     pursuit_catch_up: float = setting(0.25, gt=0.0, le=0.9)
     commit_height_m: float = setting(0.0, ge=-0.5, le=0.5, unit="m")
     max_backoffs: int = setting(2, ge=0, le=10)

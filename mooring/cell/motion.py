@@ -6,8 +6,8 @@ prediction (the head top ``p``, the axis ``up`` and a height ``s`` of the eye ab
 axis: approach and hover at ``clearance``, the descent down to the release depth, the retreat up),
 solved by IK (warm-started from the last cycle's solution, a few Newton steps), and its joint velocity
 from the Jacobian (the bollard's predicted velocity plus ``ds/dt`` along the axis). Ruckig (community
-version, one input per cycle, no waypoints; riding on the head its velocity interface to the target's
-velocity plus a gain on the joint error, see ``_pursue``; to rest poses its position interface) then
+version, one input per cycle, no waypoints; to rest poses its position interface; riding on the head a
+critically damped tracking law held within the same limits instead, see ``_pursue``) then
 gives the next sample within the joint velocity, acceleration and jerk limits by construction, whatever
 the target does (a measurement moving
 the prediction by a few millimetres makes a step in the target, never in the commanded motion). Joint
@@ -407,22 +407,29 @@ class OnlinePlacement:
         self, q_t: np.ndarray, qd_t: np.ndarray, qdd_t: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pursuit's next sample towards the moving target ``q_t`` [rad], ``qd_t`` [rad/s], ``qdd_t``
-        [rad/s^2]: Ruckig's velocity interface to the target's velocity plus ``pursuit_gain_per_s`` times
-        the joint error (that term at most ``pursuit_catch_up`` of the speed limit, so that a far target is
-        approached at a speed the arm can still stop from near the head; the sum at most 0.9 of it), with
-        the target's acceleration fed forward.
+        [rad/s^2]: a critically damped tracking law per joint, the target's acceleration fed forward,
+        ``a = qdd_t + 2 w (qd_t - qd) + w^2 (q_t - q)`` (``w = pursuit_omega_radps``), the joint error taken
+        at most so large that the speed it asks relative to the target is ``pursuit_catch_up`` of the
+        joint's limit (a far target is approached at a speed the arm can still stop from near the head),
+        then held within the limits: the acceleration only so large that the jerk can take it back to zero
+        before the speed bound (0.9 of the limit, less towards a joint's range limit: at half its
+        acceleration after its jerk ramp it can stop 0.03 rad inside it), within the acceleration limit,
+        and reached at most at the jerk limit within the cycle (the sample integrates that constant jerk).
 
-        Not Ruckig's position interface to the target's state: that plans to arrive at the target as if it
-        stood still, so it arrives where the target was, the target's speed times its 0.3-1.3 s time to
-        arrive behind it (4-9 cm in a HS 2.5 m sea); the velocity servo has no steady error on a target
-        moving at constant speed and closes an error with the gain's time constant. Velocity,
-        acceleration and jerk stay within their limits by construction (Ruckig), the joint range is the
-        limit checks' business as for every sample."""
-        q = self.state[0]
+        A linear law, not Ruckig's velocity interface: Ruckig reaches each cycle's goal velocity in the
+        least time, at full jerk, however small the change, so that every frame's correction of the
+        prediction (a few mm and tens of mm/s) drove the joints to their acceleration limit and back; the
+        eye swung 20-50 mm off the axis with the target's own acceleration below half the limit
+        (``python -m mooring.cell.tracking``). The linear law answers a step of the target in proportion,
+        with its time constant ``1 / w``, and has no steady error on a target moving at constant
+        acceleration. Ruckig's position interface plans as if the target stood still (it arrives where the
+        target was, 4-9 cm behind it in a HS 2.5 m sea)."""
+        q, qd, qdd = self.state
         lim = self.robot.limits
+        dt = self.dt
+        w = self.loop.pursuit_omega_radps
+        jerk_max, a_max = _LIMIT_SCALE * lim.j_max, _LIMIT_SCALE * lim.a_max
         v_max = 0.9 * lim.v_max
-        catch_up = self.loop.pursuit_catch_up * lim.v_max
-        v_goal = qd_t + np.clip(self.loop.pursuit_gain_per_s * (q_t - q), -catch_up, catch_up)
         # never faster towards a joint's range limit than it can brake from at half its acceleration (and
         # its jerk) before it (a target beyond the range stays unreached: the gates see the eye fall behind)
         a_b = 0.5 * lim.a_max
@@ -432,9 +439,18 @@ class OnlinePlacement:
         # the speed v whose stop v^2 / (2 a_b) + v t_j (the ramp's travel) fits in the room left
         v_hi = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_hi / a_b) - t_j))
         v_lo = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_lo / a_b) - t_j))
-        limited = (v_goal > v_hi) | (v_goal < -v_lo)
-        a_goal = np.where(limited, 0.0, qdd_t)
-        return self._ruckig(None, np.clip(v_goal, -v_lo, v_hi), a_goal)
+        # critically damped: the error term's steady speed relative to the target is w e / 2
+        e_max = 2.0 * self.loop.pursuit_catch_up * lim.v_max / w
+        a_goal = qdd_t + 2.0 * w * (qd_t - qd) + w * w * np.clip(q_t - q, -e_max, e_max)
+        # an acceleration a the jerk limit can take back to zero within the speed left: qd + a|a| / 2j in bounds
+        left_hi, left_lo = v_hi - qd, -v_lo - qd
+        a_hi = np.sign(left_hi) * np.sqrt(2.0 * jerk_max * np.abs(left_hi))
+        a_lo = np.sign(left_lo) * np.sqrt(2.0 * jerk_max * np.abs(left_lo))
+        a_goal = np.clip(np.clip(a_goal, np.minimum(a_lo, a_hi), a_hi), -a_max, a_max)
+        jerk = np.clip((a_goal - qdd) / dt, -jerk_max, jerk_max)
+        q_new = q + qd * dt + qdd * dt**2 / 2.0 + jerk * dt**3 / 6.0
+        qd_new = qd + qdd * dt + jerk * dt**2 / 2.0
+        return q_new, qd_new, qdd + jerk * dt
 
     def _ruckig(
         self, q_t: np.ndarray | None, qd_t: np.ndarray | None, qdd_t: np.ndarray | None = None
