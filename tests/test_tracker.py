@@ -101,17 +101,44 @@ def test_outliers_are_gated_and_a_persistent_jump_restarts_the_track() -> None:
     assert np.linalg.norm(tracker.predict(jumped[2].t_s).p_top_base - jumped[2].p_top_base) < 1e-9
 
 
+def _tilted(t: float, amplitude_deg: float = 2.0, period_s: float = 10.0) -> np.ndarray:
+    angle = np.radians(amplitude_deg) * np.sin(2 * np.pi * t / period_s)
+    return np.array([np.sin(angle), 0.0, np.cos(angle)])
+
+
 def test_axis_tilt_is_tracked() -> None:
+    """A 2 deg roll at 10 s (0.014 rad/s^2, a rough sea's at the quay), measured exactly: followed within
+    0.5 deg 50 ms ahead (the filter's lag on the slow tilt; 0.5 deg moves the eye's target 1.5 mm)."""
     tracker = BollardTracker(TrackerConfig())
     for k in range(60):
         t = 0.1 * k
-        angle = np.radians(2.0) * np.sin(2 * np.pi * t / 10.0)
-        up = np.array([np.sin(angle), 0.0, np.cos(angle)])
-        tracker.update(Measurement(t, P0, up, 0.005))
+        tracker.update(Measurement(t, P0, _tilted(t), 0.005))
     t = 6.0 + 0.05
-    angle = np.radians(2.0) * np.sin(2 * np.pi * t / 10.0)
-    truth = np.array([np.sin(angle), 0.0, np.cos(angle)])
-    assert np.degrees(np.arccos(tracker.predict(t).up_base @ truth)) < 0.3
+    assert np.degrees(np.arccos(tracker.predict(t).up_base @ _tilted(t))) < 0.5
+
+
+def test_axis_tilt_noise_is_filtered() -> None:
+    """The same roll measured as perception gives it (1.5 deg RMS off the true axis): each frame turns the
+    predicted axis by a fraction of a degree (0.2 deg RMS; 0.9 deg when the filter trusted the axis as
+    0.01 rad, which turned the eye's target and the wrist with it), and the estimate is nearer the truth
+    than the measurements are."""
+    rng = np.random.default_rng(3)
+    tracker = BollardTracker(TrackerConfig())
+    meas, est, steps = [], [], []
+    for k in range(200):
+        t = 0.1 * k
+        true = _tilted(t)
+        noisy = true + np.array([*rng.normal(0.0, np.radians(1.5) / np.sqrt(2.0), 2), 0.0])
+        before = tracker.predict(t + 0.05).up_base if tracker.initialized else None
+        tracker.update(Measurement(t, P0, noisy, 0.005))
+        after = tracker.predict(t + 0.05).up_base
+        if k >= 30 and before is not None:
+            meas.append(np.degrees(np.arccos(noisy @ true / np.linalg.norm(noisy))))
+            est.append(np.degrees(np.arccos(np.clip(after @ _tilted(t + 0.05), -1.0, 1.0))))
+            steps.append(np.degrees(np.arccos(np.clip(before @ after, -1.0, 1.0))))
+    assert np.sqrt(np.mean(np.square(meas))) == pytest.approx(1.5, rel=0.15)
+    assert np.sqrt(np.mean(np.square(steps))) < 0.35
+    assert np.sqrt(np.mean(np.square(est))) < 0.6 * np.sqrt(np.mean(np.square(meas)))
 
 
 def test_measurements_must_not_go_back_in_time() -> None:
