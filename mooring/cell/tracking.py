@@ -47,9 +47,9 @@ class Decomposition:
     errors: dict[str, np.ndarray]
     head_speed_mps: np.ndarray
     head_accel_mps2: np.ndarray
-    target_m: np.ndarray | None = None  # the eye's target (n, 3) [m], base frame
-    eye_cmd_m: np.ndarray | None = None  # the commanded eye (n, 3) [m]
-    up_true: np.ndarray | None = None  # the true axis at the arm's time (n, 3)
+    p_target_base: np.ndarray | None = None  # the eye's target (n, 3) [m]
+    p_eye_cmd_base: np.ndarray | None = None  # the commanded eye (n, 3) [m]
+    up_true_base: np.ndarray | None = None  # the true axis at the arm's time (n, 3)
 
     def rms_mm(self, name: str, phase: str) -> float:
         """The RMS [mm] of component ``name`` over the samples of ``phase`` (NaN without any)."""
