@@ -99,8 +99,12 @@ class TrackerConfig(Checked):
     ``model``: the head top's motion model, "ca" (constant acceleration, white jerk of density
     ``jerk_sigma_mps3^2`` [m/s^3]: it estimates the swell's acceleration, which the loop feeds forward)
     or "cv" (constant velocity, white acceleration ``accel_sigma_mps2`` [m/s^2]); ``tilt_accel_sigma_radps2``
-    the same for the axis tilt [rad/s^2]; ``meas_sigma_floor_m``: the smallest 1-sigma accepted from
-    perception [m]; ``tilt_sigma_rad``: the axis measurement's 1-sigma [rad]; ``gate_chi2``: the Mahalanobis
+    the same for the axis tilt [rad/s^2] (the moored ship tilts the axis slowly: at HS 2.5 m at most 1.5 deg,
+    0.02 rad/s^2); ``meas_sigma_floor_m``: the smallest 1-sigma accepted from perception [m];
+    ``tilt_sigma_rad``: the axis measurement's 1-sigma per tilt component [rad] (3DFM's axis on the
+    simulated OS-1 frames is 1.5 deg RMS off the true one, 0.019 rad per component; trusted as 0.01 rad,
+    each frame turned the eye's target by 1-2 deg and the wrist's joints by up to 0.07 rad, which the
+    pursuit followed with the eye off the axis by centimetres); ``gate_chi2``: the Mahalanobis
     gate on the position innovation (3 DoF; 16.27 = 99.9 %); ``reset_after_rejects``: consecutive gated-out
     measurements after which the filter restarts from the latest one; ``init_speed_sigma_mps``: the
     initial velocity's 1-sigma [m/s].
@@ -109,9 +113,9 @@ class TrackerConfig(Checked):
     model: Literal["cv", "ca"] = "ca"
     accel_sigma_mps2: float = setting(0.15, gt=0.0, le=20.0, unit="m/s^2")
     jerk_sigma_mps3: float = setting(0.5, gt=0.0, le=50.0, unit="m/s^3")
-    tilt_accel_sigma_radps2: float = setting(0.05, gt=0.0, le=10.0, unit="rad/s^2")
+    tilt_accel_sigma_radps2: float = setting(0.005, gt=0.0, le=10.0, unit="rad/s^2")
     meas_sigma_floor_m: float = setting(0.004, gt=0.0, le=0.5, unit="m")
-    tilt_sigma_rad: float = setting(0.01, gt=0.0, le=1.0, unit="rad")
+    tilt_sigma_rad: float = setting(0.02, gt=0.0, le=1.0, unit="rad")
     gate_chi2: float = setting(16.27, gt=0.0, le=1e4)
     reset_after_rejects: int = setting(4, ge=1, le=1000)
     init_speed_sigma_mps: float = setting(0.4, gt=0.0, le=10.0, unit="m/s")
@@ -159,15 +163,21 @@ class LoopConfig(Checked):
     0.09 m/s); ``reserve_sigma_factor``: k times the filter's velocity and acceleration 1-sigma carried
     over the brake added to that drift (0: not added; the filter's white-jerk noise is tuned to follow a
     rough sea, and k = 1 refuses moderate and rough runs that place cleanly without it).
-    Pursuit: ``pursuit_gain_per_s``: while riding on the moving head, the joints are servoed to the
-    target's velocity plus this gain times their error (its inverse is the time constant an error closes
-    with) [1/s]; ``pursuit_catch_up``: the error term's largest speed, a fraction of each joint's limit
-    (the approach's speed from afar). ``commit_height_m``: once a brake of the descent could no longer
+    Pursuit: ``pursuit_omega_radps``: while riding on the moving head, each joint follows its target by a
+    critically damped tracking law of this natural frequency, the target's velocity and acceleration fed
+    forward (its inverse is the time constant an error closes with) [rad/s]; ``pursuit_catch_up``: the
+    largest speed relative to the target the error asks for, a fraction of each joint's limit (the
+    approach's speed from afar). ``commit_height_m``: once a brake of the descent could no longer
     stop the eye's centre above this height over the predicted head top, the eye is committed: a closing gate, a short stop reserve,
     a clearance check or a blind spell no longer sends it back up past the head; it goes on down and is
     let go around the neck (as it is anyway once below the underside) [m]. ``max_backoffs``: how often a
     short stop reserve in the approach (the arm heading down into a head heaving up) sends the arm back
     to its start to approach again before the attempt aborts.
+    Pacing the descent on what the loop knows: once the commanded eye is more than ``descent_pause_m``
+    across the predicted axis (never the truth, which the loop has not got), the descent brakes and waits
+    at its height, riding on the head, until the eye is back within ``descent_resume_m``; it waits at most
+    ``descent_pause_max_s`` in all per descent, then goes on as before [m, m, s] (``descent_pause_m = 0``:
+    no pacing).
     """
 
     dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
@@ -197,13 +207,22 @@ class LoopConfig(Checked):
     head_jerk_mps3: float = setting(0.5, ge=0.0, le=100.0, unit="m/s^3")
     head_speed_mps: float = setting(0.6, gt=0.0, le=10.0, unit="m/s")
     reserve_sigma_factor: float = setting(0.0, ge=0.0, le=10.0)
-    pursuit_gain_per_s: float = setting(3.0, gt=0.0, le=50.0, unit="1/s")
+    pursuit_omega_radps: float = setting(8.0, gt=0.0, le=50.0, unit="rad/s")
     pursuit_catch_up: float = setting(0.25, gt=0.0, le=0.9)
     commit_height_m: float = setting(0.0, ge=-0.5, le=0.5, unit="m")
     max_backoffs: int = setting(2, ge=0, le=10)
+    descent_pause_m: float = setting(0.008, ge=0.0, le=0.5, unit="m")
+    descent_resume_m: float = setting(0.004, ge=0.0, le=0.5, unit="m")
+    descent_pause_max_s: float = setting(1.5, ge=0.0, le=30.0, unit="s")
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.descent_resume_m > self.descent_pause_m:
+            raise ConfigError(
+                "descent_resume_m",
+                self.descent_resume_m,
+                f"must not exceed descent_pause_m ({self.descent_pause_m:g} m)",
+            )
         if self.dt_s * self.frame_rate_hz > 1.0:
             raise ConfigError("dt_s", self.dt_s, f"must be shorter than one lidar frame (1/{self.frame_rate_hz:g} s)")
         if self.window_min_half_deg > self.window_half_deg:

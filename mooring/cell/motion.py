@@ -6,8 +6,8 @@ prediction (the head top ``p``, the axis ``up`` and a height ``s`` of the eye ab
 axis: approach and hover at ``clearance``, the descent down to the release depth, the retreat up),
 solved by IK (warm-started from the last cycle's solution, a few Newton steps), and its joint velocity
 from the Jacobian (the bollard's predicted velocity plus ``ds/dt`` along the axis). Ruckig (community
-version, one input per cycle, no waypoints; riding on the head its velocity interface to the target's
-velocity plus a gain on the joint error, see ``_pursue``; to rest poses its position interface) then
+version, one input per cycle, no waypoints; to rest poses its position interface; riding on the head a
+critically damped tracking law held within the same limits instead, see ``_pursue``) then
 gives the next sample within the joint velocity, acceleration and jerk limits by construction, whatever
 the target does (a measurement moving
 the prediction by a few millimetres makes a step in the target, never in the commanded motion). Joint
@@ -196,6 +196,8 @@ class OnlinePlacement:
         self.committed = False  # the descending eye has reached the head top: it goes on down, never back up
         self.committed_notes: set[str] = set()  # what was overridden by the commitment (each logged once)
         self.settled_since: float | None = None
+        self.descent_paused = False  # the descent waits at its height for the eye to catch up (_pace_descent)
+        self.paused_s = 0.0  # how long this descent has waited so far [s]
         self.phase_since = float(t0_s)
         self.s = np.array([planning.clearance_m, 0.0, 0.0])  # eye height above the top, its rate and accel.
         self.eye_prev: np.ndarray | None = None
@@ -271,6 +273,7 @@ class OnlinePlacement:
         self._event(f"{self.phase} -> {phase}")
         if phase != "descend":
             self.committed = False
+        self.descent_paused, self.paused_s = False, 0.0
         self.phase = phase
         self.phase_since = self.t_s
         self.settled_since = None
@@ -404,22 +407,29 @@ class OnlinePlacement:
         self, q_t: np.ndarray, qd_t: np.ndarray, qdd_t: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The pursuit's next sample towards the moving target ``q_t`` [rad], ``qd_t`` [rad/s], ``qdd_t``
-        [rad/s^2]: Ruckig's velocity interface to the target's velocity plus ``pursuit_gain_per_s`` times
-        the joint error (that term at most ``pursuit_catch_up`` of the speed limit, so that a far target is
-        approached at a speed the arm can still stop from near the head; the sum at most 0.9 of it), with
-        the target's acceleration fed forward.
+        [rad/s^2]: a critically damped tracking law per joint, the target's acceleration fed forward,
+        ``a = qdd_t + 2 w (qd_t - qd) + w^2 (q_t - q)`` (``w = pursuit_omega_radps``), the joint error taken
+        at most so large that the speed it asks relative to the target is ``pursuit_catch_up`` of the
+        joint's limit (a far target is approached at a speed the arm can still stop from near the head),
+        then held within the limits: the acceleration only so large that the jerk can take it back to zero
+        before the speed bound (0.9 of the limit, less towards a joint's range limit: at half its
+        acceleration after its jerk ramp it can stop 0.03 rad inside it), within the acceleration limit,
+        and reached at most at the jerk limit within the cycle (the sample integrates that constant jerk).
 
-        Not Ruckig's position interface to the target's state: that plans to arrive at the target as if it
-        stood still, so it arrives where the target was, the target's speed times its 0.3-1.3 s time to
-        arrive behind it (4-9 cm in a HS 2.5 m sea); the velocity servo has no steady error on a target
-        moving at constant speed and closes an error with the gain's time constant. Velocity,
-        acceleration and jerk stay within their limits by construction (Ruckig), the joint range is the
-        limit checks' business as for every sample."""
-        q = self.state[0]
+        A linear law, not Ruckig's velocity interface: Ruckig reaches each cycle's goal velocity in the
+        least time, at full jerk, however small the change, so that every frame's correction of the
+        prediction (a few mm and tens of mm/s) drove the joints to their acceleration limit and back; the
+        eye swung 20-50 mm off the axis with the target's own acceleration below half the limit
+        (``python -m mooring.cell.tracking``). The linear law answers a step of the target in proportion,
+        with its time constant ``1 / w``, and has no steady error on a target moving at constant
+        acceleration. Ruckig's position interface plans as if the target stood still (it arrives where the
+        target was, 4-9 cm behind it in a HS 2.5 m sea)."""
+        q, qd, qdd = self.state
         lim = self.robot.limits
+        dt = self.dt
+        w = self.loop.pursuit_omega_radps
+        jerk_max, a_max = _LIMIT_SCALE * lim.j_max, _LIMIT_SCALE * lim.a_max
         v_max = 0.9 * lim.v_max
-        catch_up = self.loop.pursuit_catch_up * lim.v_max
-        v_goal = qd_t + np.clip(self.loop.pursuit_gain_per_s * (q_t - q), -catch_up, catch_up)
         # never faster towards a joint's range limit than it can brake from at half its acceleration (and
         # its jerk) before it (a target beyond the range stays unreached: the gates see the eye fall behind)
         a_b = 0.5 * lim.a_max
@@ -429,9 +439,18 @@ class OnlinePlacement:
         # the speed v whose stop v^2 / (2 a_b) + v t_j (the ramp's travel) fits in the room left
         v_hi = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_hi / a_b) - t_j))
         v_lo = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_lo / a_b) - t_j))
-        limited = (v_goal > v_hi) | (v_goal < -v_lo)
-        a_goal = np.where(limited, 0.0, qdd_t)
-        return self._ruckig(None, np.clip(v_goal, -v_lo, v_hi), a_goal)
+        # critically damped: the error term's steady speed relative to the target is w e / 2
+        e_max = 2.0 * self.loop.pursuit_catch_up * lim.v_max / w
+        a_goal = qdd_t + 2.0 * w * (qd_t - qd) + w * w * np.clip(q_t - q, -e_max, e_max)
+        # an acceleration a the jerk limit can take back to zero within the speed left: qd + a|a| / 2j in bounds
+        left_hi, left_lo = v_hi - qd, -v_lo - qd
+        a_hi = np.sign(left_hi) * np.sqrt(2.0 * jerk_max * np.abs(left_hi))
+        a_lo = np.sign(left_lo) * np.sqrt(2.0 * jerk_max * np.abs(left_lo))
+        a_goal = np.clip(np.clip(a_goal, np.minimum(a_lo, a_hi), a_hi), -a_max, a_max)
+        jerk = np.clip((a_goal - qdd) / dt, -jerk_max, jerk_max)
+        q_new = q + qd * dt + qdd * dt**2 / 2.0 + jerk * dt**3 / 6.0
+        qd_new = qd + qdd * dt + jerk * dt**2 / 2.0
+        return q_new, qd_new, qdd + jerk * dt
 
     def _ruckig(
         self, q_t: np.ndarray | None, qd_t: np.ndarray | None, qdd_t: np.ndarray | None = None
@@ -568,6 +587,32 @@ class OnlinePlacement:
         ok = self.loop.sigma_factor * sigma + self.loop.padding_m + offset <= self.margin
         return h, offset, sigma, ok
 
+    def _pace_descent(self, offset: float) -> None:
+        """Gate the descent on how far the eye is off the axis it is given (``offset`` [m]: the commanded
+        eye from the predicted axis, what the loop knows, never the truth): beyond ``descent_pause_m`` the
+        descent brakes and waits at its height, riding on the head, until the eye is back within
+        ``descent_resume_m``, for at most ``descent_pause_max_s`` in all per descent (then it goes on, as
+        before). The eye falls behind its target when the descent's own motion along the axis and the
+        head's together ask the joints for more than their acceleration: waiting takes the descent's
+        share away while the pursuit closes the error (``python -m mooring.cell.tracking``)."""
+        loop = self.loop
+        if loop.descent_pause_m <= 0.0:
+            return
+        if self.descent_paused:
+            self.paused_s += self.dt
+            if offset <= loop.descent_resume_m or self.paused_s >= loop.descent_pause_max_s:
+                self.descent_paused = False
+                why = "back on the axis" if offset <= loop.descent_resume_m else "waited its longest"
+                self._event(f"descent goes on: the eye {1e3 * offset:.1f} mm off the axis ({why})")
+        elif offset > loop.descent_pause_m and self.paused_s < loop.descent_pause_max_s:
+            self.descent_paused = True
+            self._event(f"descent waits: the eye {1e3 * offset:.1f} mm off the axis")
+
+    def _s_pause_goal(self) -> float:
+        """Where a waiting descent holds [m above the head top]: where its height profile can brake to."""
+        s_stop = self._s_lowest()
+        return float(self.s[0]) if not np.isfinite(s_stop) else max(s_stop, self.s_bottom)
+
     def _hold(self, reason: str) -> None:
         if self.hold_since is None:
             self.hold_since = self.t_s
@@ -649,6 +694,8 @@ class OnlinePlacement:
             elif not ok and not self._committed_override("gate", "the clearance gate closed"):
                 self._event("gate failed in the descent: back up to hover")
                 self._set_phase("hover")
+            else:
+                self._pace_descent(offset)
         elif self.phase == "release":
             if self.t_s - self.phase_since >= planning.release_dwell_s:
                 self._set_phase("retreat")
@@ -672,7 +719,7 @@ class OnlinePlacement:
         if self.t_s > self.loop.timeout_s and self.result.outcome is None and self.result.release_index is None:
             self._abort(f"the attempt took longer than {self.loop.timeout_s:.0f} s")
         s_goal = {
-            "descend": self.s_bottom,
+            "descend": self._s_pause_goal() if self.descent_paused else self.s_bottom,
             "release": self.s_bottom,
             "retreat": self.planning.retreat_height_m,
             "lift": self.planning.retreat_height_m,
