@@ -184,17 +184,7 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     occ = config.occupants
     if len(p_b) < occ.min_eye_points:
         return None
-    rng = np.random.default_rng(config.bollard.seed)
-    tri = p_b[rng.integers(0, len(p_b), size=(_PLANE_HYPOTHESES, 3))]
-    n = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    norm = np.linalg.norm(n, axis=1)
-    ok = norm > 1e-9
-    n, p0 = n[ok] / norm[ok, None], tri[ok, 0]
-    flat = np.abs(n[:, 1]) >= np.cos(np.radians(occ.max_eye_tilt_deg))
-    # the horizontal plane through each return's height: an untilted eye, always a hypothesis
-    n = np.vstack([n[flat], np.tile([0.0, 1.0, 0.0], (len(p_b), 1))])
-    p0 = np.vstack([p0[flat], p_b])
-    offsets = np.einsum("hk,hk->h", n, p0)
+    n, offsets = _eye_planes(p_b, config)
     half_band = 0.5 * occ.eye_band_m
     sectors = _sectors(p_b)
     counts = plane_sector_counts(n, offsets, p_b, sectors, half_band, N_SECTORS)  # compiled: (H, sectors)
@@ -321,6 +311,23 @@ def measure_eye(q: np.ndarray, share: float, config: PerceptionConfig) -> EyeSee
     )
 
 
+def _eye_planes(p: np.ndarray, config: PerceptionConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The eye-plane hypotheses among returns ``p`` (n, 3) [m]: ``(normals (H, 3), offsets (H,))`` of the
+    planes through ``_PLANE_HYPOTHESES`` random triples (drawn from ``bollard.seed``) tilted at most
+    ``max_eye_tilt_deg``, then the horizontal plane through each return's height (an untilted eye, always
+    a hypothesis)."""
+    rng = np.random.default_rng(config.bollard.seed)
+    tri = p[rng.integers(0, len(p), size=(_PLANE_HYPOTHESES, 3))]
+    n = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-9
+    n, p0 = n[ok] / norm[ok, None], tri[ok, 0]
+    flat = np.abs(n[:, 1]) >= np.cos(np.radians(config.occupants.max_eye_tilt_deg))
+    n = np.vstack([n[flat], np.tile([0.0, 1.0, 0.0], (len(p), 1))])
+    p0 = np.vstack([p0[flat], p])
+    return n, np.einsum("hk,hk->h", n, p0)
+
+
 def _on_one_plane(q: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     """(n,) bool: the returns ``q`` [m] within half of ``eye_band_m`` of the plane (RANSAC over the planes
     through three of them and the horizontal ones through each, tilted at most ``max_eye_tilt_deg``) that
@@ -331,16 +338,7 @@ def _on_one_plane(q: np.ndarray, config: PerceptionConfig) -> np.ndarray:
     read the eye's top 3.3 cm high (1.9 cm on this plane). Where the seen arc is short the plane can turn
     about its chord and a tilted plane holds as many (scans 25 and 37, MFCM: docs/occupied.md)."""
     occ = config.occupants
-    rng = np.random.default_rng(config.bollard.seed)
-    tri = q[rng.integers(0, len(q), size=(_PLANE_HYPOTHESES, 3))]
-    n = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    norm = np.linalg.norm(n, axis=1)
-    ok = norm > 1e-9
-    n, p0 = n[ok] / norm[ok, None], tri[ok, 0]
-    flat = np.abs(n[:, 1]) >= np.cos(np.radians(occ.max_eye_tilt_deg))
-    n = np.vstack([n[flat], np.tile([0.0, 1.0, 0.0], (len(q), 1))])
-    p0 = np.vstack([p0[flat], q])
-    offsets = np.einsum("hk,hk->h", n, p0)
+    n, offsets = _eye_planes(q, config)
     near = plane_sector_counts(n, offsets, q, np.zeros(len(q), np.int64), 0.25 * occ.eye_band_m, 1)[:, 0]  # compiled
     best = int(np.argmax(near))
     return np.abs(q @ n[best] - offsets[best]) <= 0.5 * occ.eye_band_m

@@ -54,19 +54,19 @@ def test_the_window_written_into_the_ring_is_the_whole_sweeps_window(half_deg: f
         sweeps = [m for kind, m in sent if kind == "sweep"]
         whole = dict(_whole_sweeps())
         win = WindowCache(meta).get(None, half_deg)
-        used = [m for m in sweeps if m.frame_id in whole]
-        assert len(used) == 3 and all(isinstance(m, SweepMessage) and m.complete and m.ref for m in used)
+        used = [m for m in sweeps if m.note.frame_id in whole]
+        assert len(used) == 3 and all(isinstance(m, SweepMessage) and m.note.complete and m.ref for m in used)
         for m in used:
             assert m.width == win.columns.size and m.height == meta.beams
             got = ring.read(m.ref)
-            want = window_of(whole[m.frame_id], win.columns).points
+            want = window_of(whole[m.note.frame_id], win.columns).points
             for name in ("x", "y", "z", "range", "reflectivity", "noise", "ring", "intensity"):
                 assert np.array_equal(got[name], want[name]), name
             # t counts from the window's first raw column here, from the sweep's first in the whole sweep
             hit = want["range"] > 0
             assert np.unique(want["t"][hit].astype(np.int64) - got["t"][hit].astype(np.int64)).size == 1
             # ready at the arrival of the packet that brought the window's last raw column (no wrap here)
-            last = next(p for p in packets if p.host_ns == m.arrival_ns)
+            last = next(p for p in packets if p.host_ns == m.note.host_ready_ns)
             c0 = _first_column(meta, last)
             assert c0 <= int(win.raw.max()) < c0 + meta.columns_per_packet
     finally:
@@ -86,9 +86,9 @@ def test_a_window_missing_a_packet_is_incomplete_and_has_no_scan() -> None:
     sent, ring = _received(packets[:k] + packets[k + 1 :])
     try:
         sweeps = [m for kind, m in sent if kind == "sweep"]
-        hit = [m for m in sweeps if not m.complete]
+        hit = [m for m in sweeps if not m.note.complete]
         assert hit and all(m.ref is None for m in hit)
-        assert any("never came" in (m.problem or "") for m in hit)
+        assert any("never came" in (m.note.problem or "") for m in hit)
     finally:
         ring.close()
 

@@ -25,8 +25,9 @@ import numpy as np
 
 from mooring.cell.config import LoopConfig, TrackerConfig
 from mooring.cell.errors import SourceError
-from mooring.cell.frames import Frame, JointsAt, Perception, PlannedFrame, SensorNote
+from mooring.cell.frames import Frame, JointsAt, Perception, PlannedFrame
 from mooring.cell.run import RunResult
+from mooring.cell.sensor_note import SensorNote
 from mooring.cell.sensor_window import raw_columns, window_columns, window_of
 from mooring.cell.sinks import SetpointSink
 from mooring.cell.sweep_slots import SharedScan, SweepOverwritten, SweepSlots
@@ -278,18 +279,14 @@ class LiveOusterSource:
             self._failure = failure_of(body, self.spec)
 
     def _ready(self, m: SweepMessage) -> None:
-        note = SensorNote(
-            m.frame_id, m.complete, m.problem, m.valid_columns, m.t_first_ns, m.t_last_ns,
-            m.clock_offset_ns, m.clock_spread_ns, host_ready_ns=m.arrival_ns, host_decoded_ns=m.decoded_ns,
-            window_columns=m.width,
-        )  # fmt: skip
+        note = m.note
         assert self._slots is not None
         scan = None
-        if m.complete and m.ref is not None:
+        if note.complete and m.ref is not None:
             scan = SharedScan(self._slots.spec, m.ref, m.width, m.height, m.source)
-        first = m.t_first_ns
-        t_first = (first + m.clock_offset_ns - self.t0_ns) * 1e-9 if first else (m.arrival_ns - self.t0_ns) * 1e-9
-        self.ready.append(ReadySweep(scan, t_first, (m.arrival_ns - self.t0_ns) * 1e-9, note))
+        first, arrival = note.t_first_ns, note.host_ready_ns
+        t_first = (first + note.clock_offset_ns - self.t0_ns) * 1e-9 if first else (arrival - self.t0_ns) * 1e-9
+        self.ready.append(ReadySweep(scan, t_first, (arrival - self.t0_ns) * 1e-9, note))
 
     def rebase(self, t0_ns: int) -> None:
         """Put the loop's clock's zero at ``t0_ns`` [ns, ``time.monotonic_ns``] (the EGM loop's first

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from mooring.cell.sensor_note import SensorNote
 from mooring.cell.sensor_window import Window, WindowCache, window_view
 from mooring.cell.sweep_slots import SlotRef, SlotsSpec, SweepSlots
 from perception.ouster.errors import OusterError, OusterMetaError, OusterPacketError, SensorSilent
@@ -57,21 +58,13 @@ class ReceiverArgs:
 
 @dataclass(frozen=True)
 class SweepMessage:
-    """A sweep ready for the loop: the sensor's word on it (frame id, completeness and the problem, valid
-    columns, first and last valid column time stamps [ns, sensor clock], the clock offset and spread [ns]),
-    the arrival of the packet that made it ready and when its scan was written [ns, ``time.monotonic_ns``],
-    and, if complete, where the scan is (``ref``) and its layout."""
+    """A sweep ready for the loop: the sensor's word on it (``note``: frame id, completeness and the
+    problem, valid columns, first and last valid column time stamps [ns, sensor clock], the clock offset
+    and spread [ns], the arrival of the packet that made it ready and when its scan was written [ns,
+    ``time.monotonic_ns``], the columns written), and, if complete, where the scan is (``ref``) and its
+    layout."""
 
-    frame_id: int
-    complete: bool
-    problem: str | None
-    valid_columns: int
-    t_first_ns: int
-    t_last_ns: int
-    clock_offset_ns: int
-    clock_spread_ns: float
-    arrival_ns: int
-    decoded_ns: int
+    note: SensorNote
     ref: SlotRef | None
     width: int
     height: int
@@ -145,10 +138,12 @@ class SweepWriter:
             scan = lidar_scan(frame, self.meta, self.tables, source, columns, out=out)
             ref, width, height = self.slots.publish(self.seq, scan.points.size), scan.width, scan.height
             self.seq += 1
-        return SweepMessage(
+        note = SensorNote(
             frame.frame_id, frame.complete, "; ".join(frame.problems) or None, frame.valid_columns, first, last,
-            int(offset_ns), float(spread_ns), int(arrival_ns), time.monotonic_ns(), ref, width, height, source,
+            int(offset_ns), float(spread_ns), host_ready_ns=int(arrival_ns), host_decoded_ns=time.monotonic_ns(),
+            window_columns=width,
         )  # fmt: skip
+        return SweepMessage(note, ref, width, height, source)
 
 
 def receive(
