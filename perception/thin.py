@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from perception._compile import kernel
-from perception._kernels import _label8
+from perception._kernels import _label8, row_norms
 from perception.config import PerceptionConfig
 from perception.scan import Scan
 
@@ -106,7 +106,7 @@ def rope_masks(
     if n == 0 or ring_rad <= 0.0 or column_rad <= 0.0:
         return np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
     rng = crop_ranges(scan, roi, config.sensor.pixel_shift)
-    r_pts = np.linalg.norm(points, axis=1)
+    r_pts = row_norms(points)
     rng[rows, cols] = r_pts
     config_o = config.occupants
     reach_m = config_o.thin_width_factor * config_o.max_tube_diameter_m
@@ -146,6 +146,16 @@ def _long_parts_each(
     out = np.zeros((n, n_tests), np.bool_)
     img = np.zeros((h, w), np.bool_)
     for t in range(n_tests):
+        if t > 0:  # the same returns as the test before (each test implies the next; often all alike): its parts
+            same = True
+            for i in range(n):
+                if tests[i, t] != tests[i, t - 1]:
+                    same = False
+                    break
+            if same:
+                for i in range(n):
+                    out[i, t] = out[i, t - 1]
+                continue
         img[:, :] = False
         m = 0
         for i in range(n):
@@ -209,38 +219,65 @@ def _thin_returns(
     (-inf: no return; outside the image: nothing), three ways: column 0 the strict test; column 1 with
     the structure's continuation also looked for up to ``slant`` pixels aside of the along direction;
     column 2 as column 1 with beyond the first and the last ring (the field of view's edge) counted as
-    behind the return (the beams there saw nothing). Each column implies the next."""
+    behind the return (the beams there saw nothing). Each column implies the next.
+
+    The image is copied once into a flat one with a border of ``-inf`` as wide as the farthest look (no
+    return there: what the test says of outside the image), so every look is a fixed offset from the
+    pixel, with no bounds test; the open steps beyond a ring edge are counted from the pixel's position."""
     h, w = rng.shape
+    pad = max(k_ring, k_col, along_steps + slant)
+    wp = w + 2 * pad
+    img = np.full((h + 2 * pad) * wp, -np.inf)
+    for r in range(h):
+        base = (r + pad) * wp + pad
+        for c in range(w):
+            img[base + c] = rng[r, c]
+    n_along = along_steps * (2 * slant + 1)
+    along = np.empty((4, n_along), np.int64)  # offsets of the continuation's looks, along + (minus: negated)
+    straight = np.zeros((4, n_along), np.bool_)
+    for d in range(4):
+        dr, dc, er, ec = _DIRS[d, 0], _DIRS[d, 1], _DIRS[d, 2], _DIRS[d, 3]
+        m = 0
+        for j in range(1, along_steps + 1):
+            for o in range(-slant, slant + 1):
+                along[d, m] = (j * er + o * dr) * wp + (j * ec + o * dc)
+                straight[d, m] = o == 0
+                m += 1
     out = np.zeros((len(rows), 3), np.bool_)
     for i in range(len(rows)):
         r0, c0 = rows[i], cols[i]
-        v = rng[r0, c0]
+        at = (r0 + pad) * wp + c0 + pad
+        v = img[at]
         limit = v + step_m
         for d in range(4):
-            dr, dc, er, ec = _DIRS[d, 0], _DIRS[d, 1], _DIRS[d, 2], _DIRS[d, 3]
+            dr, dc = _DIRS[d, 0], _DIRS[d, 1]
             k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
-            plus, plus_open = _behind(rng, r0, c0, dr, dc, k, limit)
+            stride = dr * wp + dc
+            plus = 0
+            for j in range(1, k + 1):
+                plus += img[at + j * stride] > limit
+            plus_open = plus + _open_steps(h, w, r0, c0, dr, dc, k)
             if plus_open < min_behind:
                 continue
-            minus, minus_open = _behind(rng, r0, c0, -dr, -dc, k, limit)
-            across = plus >= min_behind and minus >= min_behind
-            across_open = plus_open >= min_behind and minus_open >= min_behind
-            if not across_open:
+            minus = 0
+            for j in range(1, k + 1):
+                minus += img[at - j * stride] > limit
+            minus_open = minus + _open_steps(h, w, r0, c0, -dr, -dc, k)
+            if minus_open < min_behind:
                 continue
+            across = plus >= min_behind and minus >= min_behind
             on_plus = False
             on_minus = False
             on_plus_aside = False
             on_minus_aside = False
-            for j in range(1, along_steps + 1):
-                for o in range(-slant, slant + 1):  # ``slant`` pixels aside too (across the direction)
-                    r, c = r0 + j * er + o * dr, c0 + j * ec + o * dc
-                    if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
-                        on_plus_aside = True
-                        on_plus = on_plus or o == 0
-                    r, c = r0 - j * er + o * dr, c0 - j * ec + o * dc
-                    if 0 <= r < h and 0 <= c < w and abs(rng[r, c] - v) <= along_tol_m:
-                        on_minus_aside = True
-                        on_minus = on_minus or o == 0
+            for m in range(n_along):
+                off = along[d, m]
+                if abs(img[at + off] - v) <= along_tol_m:
+                    on_plus_aside = True
+                    on_plus = on_plus or straight[d, m]
+                if abs(img[at - off] - v) <= along_tol_m:
+                    on_minus_aside = True
+                    on_minus = on_minus or straight[d, m]
             if across and on_plus and on_minus:
                 out[i, 0] = True
             if on_plus_aside and on_minus_aside:
@@ -252,23 +289,12 @@ def _thin_returns(
 
 
 @kernel(inline="always")
-def _behind(
-    rng: np.ndarray, r0: int, c0: int, dr: int, dc: int, k: int, limit: float
-) -> tuple[int, int]:  # pragma: no cover - compiled
-    """``(returns, returns or open)`` among the ``k`` pixels from ``(r0, c0)`` along ``(dr, dc)``: returns
-    farther than ``limit`` [m], and those plus the pixels beyond the first or last ring (the field of view's
-    edge, in a column of the image; never fewer than the returns). The pixels inside the image are counted
-    in one branch-free pass over the steps that stay inside it (exact counts: the callers' tests against
-    ``min_behind`` come out as an early exit's would);
-    the open ones beyond a ring edge are the steps inside the columns but past the rings."""
-    h, w = rng.shape
+def _open_steps(h: int, w: int, r0: int, c0: int, dr: int, dc: int, k: int) -> int:  # pragma: no cover - compiled
+    """How many of the ``k`` steps from ``(r0, c0)`` along ``(dr, dc)`` lie beyond the first or the last ring
+    (the field of view's edge: the beams there saw nothing, an open side) but inside the image's columns."""
     j_cols = k if dc == 0 else (min(k, w - 1 - c0) if dc > 0 else min(k, c0))  # steps inside the columns
     j_rings = k if dr == 0 else (min(k, h - 1 - r0) if dr > 0 else min(k, r0))  # ... and inside the rings
-    found = 0
-    for j in range(1, min(j_cols, j_rings) + 1):
-        if rng[r0 + j * dr, c0 + j * dc] > limit:
-            found += 1
-    return found, found + max(0, j_cols - j_rings)
+    return max(0, j_cols - j_rings)
 
 
 def warm_up() -> None:

@@ -377,3 +377,42 @@ def test_smooth_run_is_the_python_definition() -> None:
         assert n == n_ref and np.array_equal(held, held_ref)
         lengths.add(n)
     assert {0, 16} <= lengths and len(lengths) > 5
+
+
+def _long_parts_reference(
+    tests: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], points: np.ndarray, k: int, e: float
+) -> np.ndarray:
+    """Each test's returns kept where their 8-connected part holds ``k`` returns over ``e`` [m] (scipy's labels)."""
+    from scipy import ndimage
+
+    out = np.zeros(tests.shape, bool)
+    for t in range(tests.shape[1]):
+        img = np.zeros(shape, bool)
+        img[rows[tests[:, t]], cols[tests[:, t]]] = True
+        lab, n = ndimage.label(img, structure=np.ones((3, 3)))
+        for part in range(1, n + 1):
+            mine = tests[:, t] & (lab[rows, cols] == part)
+            extent = float(np.linalg.norm(np.ptp(points[mine], axis=0)))
+            out[mine, t] = mine.sum() >= k and extent >= e
+    return out
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_long_parts_each_are_the_definition(seed: int) -> None:
+    """The thin test's long parts, per test column, also where a column repeats the one before (reused)."""
+    rng = np.random.default_rng(seed)
+    h, w = 20, 40
+    rows, cols = np.nonzero(rng.random((h, w)) < 0.6)
+    points = np.column_stack([cols * 0.01, rows * 0.01, rng.normal(2.0, 0.01, len(rows))])
+    first = rng.random(len(rows)) < 0.5
+    tests = np.column_stack([first, first, first | (rng.random(len(rows)) < 0.3)])  # column 1 repeats column 0
+    got = thin._long_parts_each(tests, rows, cols, h, w, points, 6, 0.05)
+    expected = _long_parts_reference(tests, rows, cols, (h, w), points, 6, 0.05)
+    assert expected[:, 0].any() and not expected[:, 0].all() and (expected[:, 2] & ~expected[:, 0]).any()
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_row_norms_are_numpys_to_the_bit() -> None:
+    p = np.random.default_rng(7).normal(0.0, 2.0, (5000, 3))
+    p[::97] = 0.0
+    np.testing.assert_array_equal(K.row_norms(p), np.linalg.norm(p, axis=1))
