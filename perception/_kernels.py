@@ -315,13 +315,14 @@ def _roi_mask(
         dx, dy, dz = x - px, y - py, z - pz
         keep[k] = (y < 0.0) & (x * x + y * y + z * z >= m2) & (dx * dx + dy * dy + dz * dz <= r2max)
     out = np.zeros((h, w), dtype=np.bool_)
-    for kk in np.flatnonzero(keep):
-        k = int(kk)
-        if column_major:
-            r, cr = k % h, k // h
-        else:
-            r, cr = k // w, k % w
-        out[r, (cr + shift[r]) % w] = True
+    sh = np.empty(h, dtype=np.int64)  # each ring's shift in [0, w): a destaggered column is one compare away
+    for r in range(h):
+        sh[r] = shift[r] % w
+    for cr in range(w):
+        for r in range(h):
+            if keep[cr * h + r if column_major else r * w + cr]:
+                c = cr + sh[r]
+                out[r, c - w if c >= w else c] = True
     return out
 
 
@@ -339,21 +340,28 @@ def _roi_gather(
     """The masked pixels of the ``span`` columns from ``col_start`` (wrapping) in raster order of the crop:
     ``(points (N, 3) [m] float64, rows, crop columns)``."""
     h, w = mask.shape
+    start = col_start % w
+    cd_of = np.empty(span, dtype=np.int64)  # the crop's columns in the destaggered image (wrapping)
+    for c in range(span):
+        cd = start + c % w
+        cd_of[c] = cd - w if cd >= w else cd
     n = 0
     for r in range(h):
         for c in range(span):
-            if mask[r, (col_start + c) % w]:
-                n += 1
+            n += mask[r, cd_of[c]]
     points = np.empty((n, 3))
     rows = np.empty(n, dtype=np.int64)
     cols = np.empty(n, dtype=np.int64)
     i = 0
     for r in range(h):
+        sh = shift[r] % w
         for c in range(span):
-            cd = (col_start + c) % w
+            cd = cd_of[c]
             if not mask[r, cd]:
                 continue
-            raw_c = (cd - shift[r]) % w
+            raw_c = cd - sh
+            if raw_c < 0:
+                raw_c += w
             k = raw_c * h + r if column_major else r * w + raw_c
             points[i, 0], points[i, 1], points[i, 2] = float(x_flat[k]), float(y_flat[k]), float(z_flat[k])
             rows[i], cols[i] = r, c
@@ -407,6 +415,94 @@ def _row_norms(points: np.ndarray) -> np.ndarray:
 def row_norms(points: np.ndarray) -> np.ndarray:
     """See :func:`_row_norms` (``points`` as float64)."""
     return _row_norms(_f64(points))
+
+
+@kernel()
+def _select_pixels(
+    points: np.ndarray, rows: np.ndarray, cols: np.ndarray, keep: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(points[keep], rows[keep], cols[keep])`` in one pass (numpy's boolean indexing takes one per array)."""
+    n = 0
+    for a in range(keep.shape[0]):
+        n += keep[a]
+    p = np.empty((n, 3))
+    r = np.empty(n, dtype=np.int64)
+    c = np.empty(n, dtype=np.int64)
+    m = 0
+    for a in range(keep.shape[0]):
+        if keep[a]:
+            p[m, 0], p[m, 1], p[m, 2] = points[a, 0], points[a, 1], points[a, 2]
+            r[m], c[m] = rows[a], cols[a]
+            m += 1
+    return p, r, c
+
+
+def select_pixels(
+    points: np.ndarray, rows: np.ndarray, cols: np.ndarray, keep: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_select_pixels` (points [m] as float64, pixels as int64)."""
+    if len(keep) != len(points) or len(rows) != len(points) or len(cols) != len(points):
+        raise ValueError(f"{len(points)} points, {len(rows)} rows, {len(cols)} columns and {len(keep)} flags")
+    return _select_pixels(_f64(points), _i64(rows), _i64(cols), np.ascontiguousarray(keep, dtype=np.bool_))
+
+
+@kernel()
+def _free_space_counts(
+    points: np.ndarray,
+    skip: np.ndarray,
+    T: np.ndarray,
+    cx: float,
+    cz: float,
+    head_r: float,
+    above_y: float,
+    underside_y: float,
+    band_y: float,
+    ring_lo: float,
+    ring_hi: float,
+) -> tuple[int, int]:
+    """``(above, ring)``: how many of ``points`` (lidar frame [m]; not those flagged in ``skip``), moved by
+    ``T`` into the bollard frame, lie above ``above_y`` within ``head_r`` of the axis through ``(cx, cz)``,
+    and how many lie between ``underside_y`` and ``band_y`` (included) at a distance from the axis
+    between ``ring_lo`` and ``ring_hi`` (excluded) [m]. One pass, no copy of the points."""
+    r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
+    r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
+    r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
+    above = 0
+    ring = 0
+    for a in range(points.shape[0]):
+        if skip[a]:
+            continue
+        x, y, z = points[a, 0], points[a, 1], points[a, 2]
+        bx = r00 * x + r01 * y + r02 * z + t0
+        by = r10 * x + r11 * y + r12 * z + t1
+        bz = r20 * x + r21 * y + r22 * z + t2
+        dx, dz = bx - cx, bz - cz
+        r = np.sqrt(dx * dx + dz * dz)
+        above += by > above_y and r < head_r
+        ring += by > underside_y and by <= band_y and r > ring_lo and r < ring_hi
+    return above, ring
+
+
+def free_space_counts(
+    points: np.ndarray,
+    skip: np.ndarray,
+    T: np.ndarray,
+    axis_xz: tuple[float, float],
+    head_r: float,
+    above_y: float,
+    underside_y: float,
+    band_y: float,
+    ring_m: tuple[float, float],
+) -> tuple[int, int]:
+    """See :func:`_free_space_counts` (``axis_xz``: the axis' bollard-frame x and z [m]; ``ring_m``: the
+    ring's inner and outer distance from it [m])."""
+    if len(skip) != len(points):
+        raise ValueError(f"{len(points)} points but {len(skip)} flags of which to skip")
+    above, ring = _free_space_counts(
+        _f64(points), np.ascontiguousarray(skip, dtype=np.bool_), _f64(T), float(axis_xz[0]), float(axis_xz[1]),
+        float(head_r), float(above_y), float(underside_y), float(band_y), float(ring_m[0]), float(ring_m[1]),
+    )  # fmt: skip
+    return int(above), int(ring)
 
 
 def _f32(a: np.ndarray) -> np.ndarray:
@@ -520,6 +616,8 @@ def warm_up() -> None:
     roi_gather(np.ones((2, 2), np.bool_), flat, flat, flat, True, np.zeros(2, np.int64), 0, 2)
     neighbour_count(np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64), (1, 1), 0.1)
     row_norms(np.zeros((1, 3)))
+    free_space_counts(np.zeros((1, 3)), np.zeros(1, np.bool_), np.eye(4), (0.0, 0.0), 0.1, 0.1, 0.0, 0.1, (0.1, 0.2))
+    select_pixels(np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64), np.ones(1, np.bool_))
     pts = np.zeros((2, 3))
     lut = np.zeros(1, np.int32)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)

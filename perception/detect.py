@@ -36,6 +36,7 @@ import numpy as np
 from perception._kernels import (
     any_within,
     cylinder_mask,
+    free_space_counts,
     label8,
     linked_component_sizes,
     neighbour_chords,
@@ -44,10 +45,12 @@ from perception._kernels import (
     ransac_plane_counts,
     roi_gather,
     roi_mask,
+    select_pixels,
     view_counts,
 )
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
+from perception.quantiles import median, percentile_linear
 from perception.scan import Scan
 from perception.thin import rope_masks
 from perception.types import Detection, Template
@@ -62,6 +65,11 @@ class Roi:
     cols: np.ndarray  # (N,) column index in the crop
     shape: tuple[int, int]  # crop shape (rings, columns)
     col_start: int = 0  # the crop's first column in the destaggered image
+
+    def kept(self, keep: np.ndarray) -> Roi:
+        """The ROI's returns where ``keep`` (N,) bool is set, on the same crop."""
+        points, rows, cols = select_pixels(self.points, self.rows, self.cols, keep)
+        return Roi(points, rows, cols, self.shape, self.col_start)
 
 
 @dataclass(frozen=True)
@@ -182,7 +190,7 @@ def denoise(roi: Roi, config: PerceptionConfig) -> Roi:
         return roi
     count = neighbour_count(roi.points, roi.rows, roi.cols, roi.shape, config.denoise.neighbour_distance_m)
     keep = count >= config.denoise.min_neighbours
-    return Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
+    return roi.kept(keep)
 
 
 @dataclass(frozen=True)
@@ -209,7 +217,7 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
         chords = neighbour_chords(ids, roi.points, d_row, d_col, max_pairs)  # |u_p - u_q| of the pairs
         if len(chords) == 0:
             return 0.0
-        return float(2.0 * np.arcsin(min(1.0, 0.5 * float(np.median(chords)))))
+        return float(2.0 * np.arcsin(min(1.0, 0.5 * median(chords))))
 
     return BeamSpacing(median_angle(1, 0), median_angle(0, 1))
 
@@ -226,7 +234,7 @@ def without_thin(
         return roi, np.zeros((0, 3)), np.zeros(len(roi.points), bool)
     keep = ~thin
     return (
-        Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start),
+        roi.kept(keep),
         roi.points[rope_like],
         gate_free[keep],
     )
@@ -330,7 +338,7 @@ def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: 
         # Trim to the template's height span below the cluster's own top: the support found by RANSAC
         # may lie below what the bollard really stands on (a block, a raised kerb).
         hk = hb[lab == k]
-        top = np.percentile(hk, 95.0)
+        top = percentile_linear(hk, 95.0)
         keep = hk >= top - depth
         if keep.sum() >= config.segment.min_points:
             out.append(pts[lab == k][keep])
@@ -587,8 +595,7 @@ def locate(
     if exclude is not None:
         out = exclude(roi.points)
         keep, gate_free = ~out, gate_free[~out]
-        roi = Roi(roi.points[keep], roi.rows[keep], roi.cols[keep], roi.shape, roi.col_start)
-    gate_points = roi.points[~gate_free]  # what the free-space gate counts (rope may pass through that space)
+        roi = roi.kept(keep)
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in itertools.chain([first], planes):
@@ -600,7 +607,7 @@ def locate(
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
             tried.append(p_top)
-            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing, gate_points)
+            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing, gate_free)
             if (
                 best is None
                 or (det.found and not best[0].found)
@@ -622,21 +629,28 @@ def _quality(det: Detection) -> float:
 
 
 def _free_space_violations(
-    others_b: np.ndarray, prepared: PreparedTemplate, config: PerceptionConfig
+    roi_points: np.ndarray,
+    not_counted: np.ndarray,
+    T_bollard_lidar: np.ndarray,
+    prepared: PreparedTemplate,
+    config: PerceptionConfig,
 ) -> tuple[int, int]:
-    """Returns in the space a bollard leaves free: above its top, and in a ring around its head."""
+    """Returns in the space a bollard leaves free: above its top, and in a ring around its head; of
+    ``roi_points`` (lidar frame [m]) those not flagged ``not_counted``."""
     acc = config.accept
     meta = prepared.template.meta
-    r = np.linalg.norm(others_b[:, [0, 2]] - prepared.template.centroid[[0, 2]], axis=1)
     head_r = float(meta["head_radius_m"])
-    above = (others_b[:, 1] > prepared.band_high + acc.clear_above_m) & (r < head_r)
-    ring = (
-        (others_b[:, 1] > float(meta["head_underside_m"]))
-        & (others_b[:, 1] <= prepared.band_high)
-        & (r > head_r + acc.clear_ring_m[0])
-        & (r < head_r + acc.clear_ring_m[1])
+    return free_space_counts(
+        roi_points,
+        not_counted,
+        T_bollard_lidar,
+        (float(prepared.template.centroid[0]), float(prepared.template.centroid[2])),
+        head_r,
+        prepared.band_high + acc.clear_above_m,
+        float(meta["head_underside_m"]),
+        prepared.band_high,
+        (head_r + acc.clear_ring_m[0], head_r + acc.clear_ring_m[1]),
     )
-    return int(above.sum()), int(ring.sum())
 
 
 @dataclass(frozen=True)
@@ -698,10 +712,10 @@ def _evaluate(
     config: PerceptionConfig,
     method: str,
     spacing: BeamSpacing | None = None,
-    gate_points: np.ndarray | None = None,
+    gate_free: np.ndarray | None = None,
 ) -> tuple[Detection, np.ndarray]:
-    """Accept or refuse one registered candidate. ``gate_points`` (lidar frame [m]): the returns the
-    free-space gate counts (default ``roi_points``; :func:`locate` leaves out the rope-like ones)."""
+    """Accept or refuse one registered candidate. ``gate_free`` (over ``roi_points``): the returns the
+    free-space gate does not count (default none; :func:`locate` leaves out the rope-like ones)."""
     acc = config.accept
     T_b_l = res.T
     T_l_b = np.linalg.inv(T_b_l)
@@ -725,9 +739,8 @@ def _evaluate(
     n_top = int(on_top.sum())
     # 1-sigma of the reported point: the statistical spread of the fit and the registration's bias.
     sigma = float(np.hypot(rmse / np.sqrt(n_top), acc.systematic_sigma_m)) if n_top else float("nan")
-    gate = roi_points if gate_points is None else gate_points
-    others_b = gate @ T_b_l[:3, :3].T + T_b_l[:3, 3]
-    n_above, n_ring = _free_space_violations(others_b, prepared, config)
+    not_counted = np.zeros(len(roi_points), bool) if gate_free is None else gate_free
+    n_above, n_ring = _free_space_violations(roi_points, not_counted, T_b_l, prepared, config)
     reach = rim_reach_m(centroid_l, normal_l, spacing, config)
     shape = shape_check(points, T_b_l, prepared.reference, config, reach)
     T_shape = T_b_l if shape.T_bollard_lidar is None else shape.T_bollard_lidar

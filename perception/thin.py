@@ -28,6 +28,7 @@ import numpy as np
 from perception._compile import kernel
 from perception._kernels import _label8, row_norms
 from perception.config import PerceptionConfig
+from perception.quantiles import median
 from perception.scan import Scan
 
 if TYPE_CHECKING:
@@ -67,8 +68,10 @@ def _crop_ranges(
     ``[r, (col_start + c - shift[r]) % w]``."""
     out = np.empty((h, span))
     for r in range(h):
+        cr = (col_start - shift[r]) % w  # then one column on per pixel, wrapping
         for c in range(span):
-            cr = (col_start + c - shift[r]) % w
+            if c > 0:
+                cr = cr + 1 if cr < w - 1 else 0
             k = cr * h + r if column_major else r * w + cr
             xf, yf, zf = float(x[k]), float(y[k]), float(z[k])
             v = np.sqrt(xf * xf + yf * yf + zf * zf)
@@ -110,7 +113,7 @@ def rope_masks(
     rng[rows, cols] = r_pts
     config_o = config.occupants
     reach_m = config_o.thin_width_factor * config_o.max_tube_diameter_m
-    r_med = float(np.median(r_pts))
+    r_med = median(r_pts)
     k_ring = max(1, int(np.ceil(reach_m / (r_med * ring_rad))))
     k_col = max(1, int(np.ceil(reach_m / (r_med * column_rad))))
     along_tol = _ALONG_SHARE * config_o.thin_step_m

@@ -35,7 +35,7 @@ def test_roi_mask_and_crop_are_the_numpy_ones(column_major: bool, seed: int) -> 
     rng = np.random.default_rng(seed)
     h, w = 16, 64
     x, y, z = _scan_fields(rng, h, w)
-    shift = rng.integers(0, 20, h).astype(np.int64)
+    shift = rng.integers(0, 20 if seed < 2 else 200, h).astype(np.int64)  # beyond the width too (wraps)
     p0, r_max, min_range = np.array([0.2, -1.0, -0.1]), 0.9, 0.3
     # reference: pixel [r, c] is raw [r, (c - shift[r]) % w]
     raw_c = (np.arange(w)[None, :] - shift[:, None]) % w
@@ -416,3 +416,65 @@ def test_row_norms_are_numpys_to_the_bit() -> None:
     p = np.random.default_rng(7).normal(0.0, 2.0, (5000, 3))
     p[::97] = 0.0
     np.testing.assert_array_equal(K.row_norms(p), np.linalg.norm(p, axis=1))
+
+
+def test_select_pixels_is_boolean_indexing() -> None:
+    rng = np.random.default_rng(8)
+    points, rows, cols = rng.normal(size=(300, 3)), rng.integers(0, 64, 300), rng.integers(0, 200, 300)
+    keep = rng.random(300) < 0.4
+    got = K.select_pixels(points, rows, cols, keep)
+    for a, b in zip(got, (points[keep], rows[keep], cols[keep])):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="300 points, 300 rows, 300 columns and 299 flags"):
+        K.select_pixels(points, rows, cols, keep[:-1])
+
+
+def test_free_space_counts_are_the_definition() -> None:
+    """Above the head within its radius, and in the ring around it between the underside and the band's top."""
+    rng = np.random.default_rng(9)
+    points = rng.uniform(-0.6, 0.6, (4000, 3))
+    skip = rng.random(4000) < 0.2
+    T = np.eye(4)
+    T[:3, :3] = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    T[:3, 3] = (0.05, 0.1, -0.02)
+    p_b = points[~skip] @ T[:3, :3].T + T[:3, 3]
+    r = np.hypot(p_b[:, 0] - 0.01, p_b[:, 2] + 0.02)
+    above = int(((p_b[:, 1] > 0.3) & (r < 0.15)).sum())
+    ring = int(((p_b[:, 1] > 0.1) & (p_b[:, 1] <= 0.25) & (r > 0.2) & (r < 0.35)).sum())
+    assert above > 10 and ring > 10
+    assert K.free_space_counts(points, skip, T, (0.01, -0.02), 0.15, 0.3, 0.1, 0.25, (0.2, 0.35)) == (above, ring)
+    with pytest.raises(ValueError, match="4000 points but 3999 flags"):
+        K.free_space_counts(points, skip[1:], T, (0.01, -0.02), 0.15, 0.3, 0.1, 0.25, (0.2, 0.35))
+
+
+def test_median_and_percentile_are_numpys_to_the_bit() -> None:
+    from perception.quantiles import median, percentile_linear
+
+    rng = np.random.default_rng(10)
+    for n in (1, 2, 3, 20, 21, 999, 4000):
+        for a in (rng.normal(0.0, 0.3, n), np.round(rng.normal(0.0, 0.3, n), 2)):  # ties too
+            assert median(a) == np.median(a), n
+            for q in (0.0, 5.0, 50.0, 95.0, 99.9, 100.0):
+                assert percentile_linear(a, q) == np.percentile(a, q), (n, q)
+    with pytest.raises(ValueError, match="one or more"):
+        percentile_linear(np.zeros(0), 95.0)
+    with pytest.raises(ValueError, match="one or more"):
+        median(np.zeros((2, 2)))
+
+
+@pytest.mark.parametrize("column_major", [True, False])
+def test_crop_ranges_are_the_numpy_ones(column_major: bool) -> None:
+    """The thin test's range image: pixel [r, c] of the crop is raw [r, (start + c - shift[r]) % w], -inf if empty."""
+    rng = np.random.default_rng(11)
+    h, w = 16, 64
+    x, y, z = _scan_fields(rng, h, w)
+    x, z = np.nan_to_num(x), np.nan_to_num(z, posinf=0.0)
+    shift = rng.integers(0, 200, h).astype(np.int64)
+    start, span = 50, 30
+    raw_c = (start + np.arange(span)[None, :] - shift[:, None]) % w
+    k = raw_c * h + np.arange(h)[:, None] if column_major else np.arange(h)[:, None] * w + raw_c
+    xk, yk, zk = x[k], y[k], z[k]
+    r = np.sqrt(xk * xk + yk * yk + zk * zk).astype(np.float64)  # in the fields' float32, as compiled
+    expected = np.where(r > 0.0, r, -np.inf)
+    assert np.isinf(expected).any()
+    np.testing.assert_array_equal(thin._crop_ranges(x, y, z, h, w, column_major, shift, start, span), expected)
