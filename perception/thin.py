@@ -228,7 +228,8 @@ def _thin_returns(
     return there: what the test says of outside the image), so every look is a fixed offset from the
     pixel, with no bounds test; the open steps beyond a ring edge are counted from the pixel's position."""
     h, w = rng.shape
-    pad = max(k_ring, k_col, along_steps + slant)
+    k_ring, k_col = int(k_ring), int(k_col)
+    pad = max(k_ring, k_col, int(along_steps) + int(slant))
     wp = w + 2 * pad
     img = np.full((h + 2 * pad) * wp, -np.inf)
     for r in range(h):
