@@ -401,9 +401,9 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _frame_from_up(up: np.ndarray, yaw_axis: np.ndarray) -> np.ndarray:
-    """Rotation R_lidar_bollard whose y column is ``up`` and x column the projection of ``yaw_axis``."""
-    y = up / np.linalg.norm(up)
+def _frame_from_unit_up(y: np.ndarray, yaw_axis: np.ndarray) -> np.ndarray:
+    """Rotation R_lidar_bollard whose y column is the unit vector ``y`` (up) and x column the projection
+    of ``yaw_axis``."""
     x = yaw_axis - (yaw_axis @ y) * y
     x /= np.linalg.norm(x)
     return np.column_stack([x, y, _cross(x, y)])
@@ -431,8 +431,9 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     side = _cross(up, ref_axis)
     c_tpl = prepared.top_points.mean(axis=0)
     starts_T: list[np.ndarray] = []
+    y_up = up / np.linalg.norm(up)
     for yaw in np.linspace(0.0, 2 * np.pi, cfg.yaw_hypotheses, endpoint=False):
-        R_lidar_bollard = _frame_from_up(up, np.cos(yaw) * ref_axis + np.sin(yaw) * side)
+        R_lidar_bollard = _frame_from_unit_up(y_up, np.cos(yaw) * ref_axis + np.sin(yaw) * side)
         T0 = np.eye(4)
         T0[:3, :3] = R_lidar_bollard.T
         T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
@@ -603,7 +604,8 @@ def locate(
             res, pts = register_recut(pts, roi.points, plane, prepared, config)
             if config.icp.reseat:  # again, about the support the registered bollard stands on
                 res, pts = register_recut(pts, roi.points, registered_support(res.T), prepared, config)
-            p_top = np.linalg.inv(res.T)[:3, :3] @ prepared.template.centroid + np.linalg.inv(res.T)[:3, 3]
+            T_lidar_bollard = np.linalg.inv(res.T)
+            p_top = T_lidar_bollard[:3, :3] @ prepared.template.centroid + T_lidar_bollard[:3, 3]
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
             tried.append(p_top)
