@@ -373,15 +373,12 @@ def _near_sector_radius(sectors: np.ndarray, radius_m: np.ndarray, keep: np.ndar
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of (N, 3) arrays (or one of them a 3-vector), by components: ``np.cross``
     costs about 100 us a call in its generality, several times the arithmetic on a few hundred rows."""
-    a, b = np.broadcast_arrays(a, b)
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
+    x = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    y = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    z = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    out = np.empty(np.shape(x) + (3,))
+    out[..., 0], out[..., 1], out[..., 2] = x, y, z
+    return out
 
 
 def _sectors(p_b: np.ndarray) -> np.ndarray:

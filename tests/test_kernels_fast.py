@@ -478,3 +478,15 @@ def test_crop_ranges_are_the_numpy_ones(column_major: bool) -> None:
     expected = np.where(r > 0.0, r, -np.inf)
     assert np.isinf(expected).any()
     np.testing.assert_array_equal(thin._crop_ranges(x, y, z, h, w, column_major, shift, start, span), expected)
+
+
+def test_occupants_cross_is_numpys() -> None:
+    """Row-wise, one side a single 3-vector, or both: ``np.cross`` to the bit."""
+    from perception.occupants import _cross
+
+    rng = np.random.default_rng(12)
+    a, b, v = rng.normal(size=(50, 3)), rng.normal(size=(50, 3)), np.array([0.0, 0.0, 1.0])
+    for x, y in ((a, b), (a, v), (v, a), (v, 2.0 * v + 1.0)):
+        got = _cross(x, y)
+        assert got.shape == np.cross(x, y).shape
+        np.testing.assert_array_equal(got, np.cross(x, y))
