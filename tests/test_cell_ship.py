@@ -83,6 +83,25 @@ def test_settings_are_validated() -> None:
         TrackerConfig(reset_after_rejects=0)
     with pytest.raises(ConfigError, match="model"):
         TrackerConfig(model="kalman")  # type: ignore[arg-type]
+    for period in (-6.0, 1.5, 31.0, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="wave_period_s"):
+            TrackerConfig(wave_period_s=period)
+    with pytest.raises(ConfigError, match="model = 'ca'"):
+        TrackerConfig(model="cv", wave_period_s=6.0)
+    assert TrackerConfig(wave_period_s=2.0).wave_period_s == 2.0  # the shortest accepted
+
+
+def test_a_simulated_attempt_s_tracker_is_told_the_sea_s_peak_period_unless_the_site_gives_one() -> None:
+    from mooring.cell.attempts import tracker_for
+    from mooring.cell.sea import resolve_sea_state
+    from mooring.cell.vessel import VesselConfig
+
+    hs = resolve_sea_state("hs:1.5,5.5", VesselConfig())
+    assert tracker_for(TrackerConfig(), hs).wave_period_s == 5.5
+    assert tracker_for(TrackerConfig(), sea_state("rough")).wave_period_s == sea_state("rough").heave.period_s
+    assert tracker_for(TrackerConfig(wave_period_s=9.0), hs).wave_period_s == 9.0  # the site's own kept
+    assert tracker_for(TrackerConfig(), None).wave_period_s == 0.0  # a motion file: nothing known
+    assert tracker_for(TrackerConfig(model="cv"), hs).wave_period_s == 0.0
 
 
 def test_site_file_cell_section_is_read_and_refused_strictly(tmp_path: Path) -> None:
@@ -92,7 +111,11 @@ def test_site_file_cell_section_is_read_and_refused_strictly(tmp_path: Path) -> 
     good.write_text('[cell.loop]\nmax_hold_s = 3.0\nwindow_processing = false\n[cell.tracker]\nmodel = "cv"\n')
     cfg = load_config(good)
     assert cfg.cell.loop.max_hold_s == 3.0 and not cfg.cell.loop.window_processing and cfg.cell.tracker.model == "cv"
-    for text, key in [("[cell.loop]\nmax_hold_s = -1.0\n", "max_hold_s"), ("[cell.tracker]\ngate = 3\n", "gate")]:
+    for text, key in [
+        ("[cell.loop]\nmax_hold_s = -1.0\n", "max_hold_s"),
+        ("[cell.tracker]\ngate = 3\n", "gate"),
+        ("[cell.tracker]\nwave_period_s = 1.0\n", "wave_period_s"),
+    ]:
         bad = tmp_path / "bad.toml"
         bad.write_text(text)
         with pytest.raises(ConfigError, match=key):

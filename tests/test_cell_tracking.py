@@ -29,6 +29,10 @@ def test_the_parts_add_up_to_the_error_the_judge_measures(calm) -> None:
     assert d.rms_mm("following", "descend") < 2.0
     table = report(d)
     assert all(name in table for name in COMPONENTS) and "| descend |" in table
+    # the rates the pursuit was fed against the true head's (calm: the head at 0.01 m/s, the error ~30 mm/s of noise)
+    assert d.v_error_mps is not None and "rate error [mm/s]" in table
+    assert np.isfinite(d.v_error_mps[d.phase == "descend"]).all()
+    assert np.sqrt(np.mean(np.sum(d.v_error_mps[d.phase == "descend"] ** 2, axis=1))) < 0.05
 
 
 def test_a_bad_sea_state_is_refused_in_one_line(capsys) -> None:

@@ -158,3 +158,63 @@ def test_constant_acceleration_model_estimates_the_swell_acceleration() -> None:
             truth = -0.2 * (2 * np.pi / 8.0) ** 2 * np.sin(2 * np.pi * m.t_s / 8.0)
             errors.append(tracker.predict(m.t_s).a_base[2] - truth)
     assert np.sqrt(np.mean(np.square(errors))) < 0.04  # a third of the peak, against zero for the CV model
+
+
+def lively_head(t: np.ndarray) -> np.ndarray:
+    """A head in a 6 s sea: 0.4 m heave, 0.3 m across (peak 0.42 and 0.31 m/s, 0.44 and 0.33 m/s^2), a
+    smaller component off the peak period (5.1 s) and a slow one (7 s)."""
+    w = 2 * np.pi / 6.0
+    x = 1.1 + 0.3 * np.sin(w * t + 0.4) + 0.05 * np.sin(2 * np.pi * t / 5.1)
+    return np.stack([x, 0.1 * np.sin(2 * np.pi * t / 7.0), 0.4 * np.sin(w * t)], axis=-1)
+
+
+def _rate_errors(config: TrackerConfig, ahead_s: float = 0.15) -> tuple[float, float]:
+    """RMS errors of the predicted velocity [m/s] and acceleration [m/s^2], ``ahead_s`` after each 10 Hz
+    measurement (3 mm of noise, reported as perception does: 10 mm, its systematic floor), after 8 s."""
+    rng = np.random.default_rng(3)
+    times = np.arange(0.0, 30.0, 0.1)
+    z = lively_head(times) + rng.normal(0.0, 0.003, (len(times), 3))
+    tracker = BollardTracker(config)
+    h = 1e-4
+    ev, ea = [], []
+    for k, t in enumerate(times):
+        tracker.update(Measurement(float(t), z[k], UP, 0.01))
+        if t > 8.0:
+            ta = np.array([t + ahead_s])
+            v = (lively_head(ta + h) - lively_head(ta - h))[0] / (2 * h)
+            a = (lively_head(ta + h) - 2 * lively_head(ta) + lively_head(ta - h))[0] / h**2
+            pred = tracker.predict(float(ta[0]))
+            ev.append(pred.v_base - v)
+            ea.append(pred.a_base - a)
+    return float(np.sqrt(np.mean(np.sum(np.square(ev), 1)))), float(np.sqrt(np.mean(np.sum(np.square(ea), 1))))
+
+
+def test_the_wave_model_follows_a_lively_head_s_rates_that_the_constant_acceleration_model_lags() -> None:
+    """The rates the pursuit feeds forward: the constant-acceleration model predicts no jerk, so that
+    its velocity lags a head in a 6 s sea (56 mm/s RMS here); told the sea's period, the acceleration
+    turns with the sea: the velocity error is about half (30 mm/s), the acceleration's a third; a period a third too long
+    (8 s) still does better than none."""
+    v_ca, a_ca = _rate_errors(TrackerConfig())
+    v_wave, a_wave = _rate_errors(TrackerConfig(wave_period_s=6.0))
+    v_off, _ = _rate_errors(TrackerConfig(wave_period_s=8.0))
+    assert v_wave < 0.65 * v_ca and a_wave < 0.4 * a_ca
+    assert v_wave < v_off < 0.8 * v_ca
+
+
+def test_the_wave_transition_is_the_exact_one_and_none_is_the_constant_acceleration_model() -> None:
+    from scipy.linalg import expm
+
+    from mooring.cell.tracker import KinematicKF
+
+    w, dt = 2 * np.pi / 6.0, 0.17
+    kf = KinematicKF(1, 0.5, 0.4, order=2, omega_radps=w)
+    F, Q = kf._transition(dt)
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -(w**2), 0.0]])
+    np.testing.assert_allclose(F, expm(A * dt), atol=1e-12)
+    F_ca, Q_ca = KinematicKF(1, 0.5, 0.4, order=2)._transition(dt)
+    np.testing.assert_allclose(F_ca, expm(np.triu(A) * dt), atol=1e-12)  # the polynomial chain
+    np.testing.assert_array_equal(Q, Q_ca)
+    with pytest.raises(ValueError, match="order 2"):
+        KinematicKF(1, 0.5, 0.4, order=1, omega_radps=w)
+    with pytest.raises(ValueError, match="negative"):
+        KinematicKF(1, 0.5, 0.4, order=2, omega_radps=-1.0)

@@ -113,7 +113,7 @@ def _run(
     on_egm_bound: Callable[[tuple[str, int]], None] | None = None,
     on_sensor_listening: Callable[[tuple[str, int]], None] | None = None,
 ) -> int:
-    from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world, start_pose
+    from mooring.cell.attempts import judge_loop, loop_attempt, motion_for, sim_world, start_pose, tracker_for
     from mooring.cell.log import run_log, write_log
     from mooring.cell.ship import TabulatedMotion
     from mooring.config import ConfigFileError
@@ -156,6 +156,7 @@ def _run(
                 raise _Refusal(str(exc).rstrip(".") + ".") from None
         world = sim_world(app, motion, loop, args.seed, sim_config)
         q_start = start_pose(app, None if args.motion else sea)
+        tracker = tracker_for(tracker, None if args.motion else sea)
         if egm_cfg is not None:
             from mooring.cell.live import live_sim_attempt
 

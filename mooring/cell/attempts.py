@@ -64,6 +64,22 @@ def search_radius_m(sea: SeaState, p_top_base: np.ndarray) -> float:
     return min(5.0, float(np.hypot(sea.surge.amplitude, sea.sway.amplitude) + lever * np.sin(sea.yaw.amplitude)))
 
 
+def wave_period_s(sea: SeaState) -> float:
+    """The sea's peak period [s]: a wave-height sea's ``TP``, a named state's heave period."""
+    from mooring.cell.sea import IrregularSea
+
+    return float(sea.spectrum.tp_s) if isinstance(sea, IrregularSea) else float(sea.heave.period_s)
+
+
+def tracker_for(tracker: TrackerConfig, sea: SeaState | None) -> TrackerConfig:
+    """The tracker of a simulated attempt in ``sea``: the site's, with the sea's peak period
+    (:func:`wave_period_s`) when the site gives none (``wave_period_s = 0``; a site's own value is kept,
+    to try a wrong one). Without a sea (a motion file) the site's as it is."""
+    if sea is None or tracker.wave_period_s > 0.0 or tracker.model != "ca":
+        return tracker
+    return replace(tracker, wave_period_s=wave_period_s(sea))
+
+
 def head_envelope_m(sea: SeaState, p_top_base: np.ndarray) -> float:
     """How high the head top can rise in the base frame [m]: heave plus roll and pitch at its lever arm."""
     lever = float(np.linalg.norm(p_top_base[:2]))
@@ -103,6 +119,7 @@ def loop_attempt(
     for a bollard not in view reaches as far as the sea can carry it (:func:`search_radius_m`)."""
     if sea is not None:
         loop = replace(loop, search_radius_m=search_radius_m(sea, app.cell.p_base_head_top))
+    tracker = tracker_for(tracker, sea)
     n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
     q0 = app.robot.q_observe if q_start is None else q_start
     result = run_loop(app, SimSource(world.lidar, loop, n_frames), loop, tracker, method, q0, sink)

@@ -58,7 +58,7 @@ def run(
     loop reads that lag online (:class:`LagReader`, timed as the stage "lag") and predicts through it,
     and the bollard is not seen for the first ``blind_s`` [s], so that the search's looks run (out to the
     sea's horizontal bounds, as the simulator's attempts); then noisy 10 Hz measurements of the truth."""
-    from mooring.cell.attempts import motion_for, search_radius_m
+    from mooring.cell.attempts import motion_for, search_radius_m, tracker_for
     from mooring.cell.run import LAG_EVERY, LAG_MAX_S, LAG_WINDOW_S
 
     robot = robots.load("abb_irb4600")
@@ -68,7 +68,7 @@ def run(
     loop = LoopConfig(search_radius_m=search_radius_m(sea_motion, cell.p_base_head_top))
     ship = Ship(motion_for(sea_motion, seed))
     rng = np.random.default_rng(seed)
-    tracker = BollardTracker(TrackerConfig())
+    tracker = BollardTracker(tracker_for(TrackerConfig(), sea_motion))
     op = OnlinePlacement(robot, cell, nominal_bollard(cell), planning, loop, robot.q_observe)
     arm = ArmFollower(FollowingConfig(), loop.dt_s, robot.q_observe)
     lag = LagReader(loop.dt_s, LAG_EVERY, LAG_WINDOW_S, LAG_MAX_S)
@@ -102,7 +102,7 @@ def live_run(sea: str, seed: int, worker: LiveWorker = "process", nice: int | No
     import sys
 
     from mooring.cell import live
-    from mooring.cell.attempts import motion_for, sim_world, start_pose
+    from mooring.cell.attempts import motion_for, sim_world, start_pose, tracker_for
     from mooring.pipeline import MooringPipeline
 
     app = MooringPipeline.from_config(None)
@@ -128,9 +128,8 @@ def live_run(sea: str, seed: int, worker: LiveWorker = "process", nice: int | No
 
     try:
         nice_ = live.WORKER_NICE if nice is None else nice
-        run = live.live_sim_attempt(
-            app, world, site.loop, site.tracker, "3dfm", q0, cfg, start_controller, worker, nice_
-        )
+        tracker = tracker_for(site.tracker, sea_motion)
+        run = live.live_sim_attempt(app, world, site.loop, tracker, "3dfm", q0, cfg, start_controller, worker, nice_)
     finally:
         for proc in procs:
             proc.wait(timeout=60)

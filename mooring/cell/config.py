@@ -92,6 +92,9 @@ def sea_state(name: str) -> SeaState:
     return SEA_STATES[name]
 
 
+WAVE_PERIOD_MIN_S = 2.0  # the shortest peak period a sea at a quay is given with [s]
+
+
 @dataclass(frozen=True)
 class TrackerConfig(Checked):
     """The bollard tracker (Kalman filters on the head top and on the axis tilt); site file: ``[cell.tracker]``.
@@ -107,7 +110,13 @@ class TrackerConfig(Checked):
     pursuit followed with the eye off the axis by centimetres); ``gate_chi2``: the Mahalanobis
     gate on the position innovation (3 DoF; 16.27 = 99.9 %); ``reset_after_rejects``: consecutive gated-out
     measurements after which the filter restarts from the latest one; ``init_speed_sigma_mps``: the
-    initial velocity's 1-sigma [m/s].
+    initial velocity's 1-sigma [m/s]. ``wave_period_s``: the sea's peak period [s] (the port's wave
+    forecast or buoy; 0: not known). With it the "ca" model's acceleration turns with the sea (``da/dt =
+    -(2 pi / wave_period_s)^2 v`` plus the white jerk, ``mooring.cell.tracker.KinematicKF``): the
+    constant-acceleration model predicts no jerk, so that its velocity and acceleration lagged a lively
+    head by up to 80 mm/s and 0.3 m/s^2 for seconds (``hs:1.5`` seed 110), and the pursuit, which feeds
+    them forward, held the eye 20-30 mm off the axis. Simulated attempts take the sea state's peak period
+    when the site gives none (``mooring.cell.attempts.tracker_for``).
     """
 
     model: Literal["cv", "ca"] = "ca"
@@ -119,6 +128,18 @@ class TrackerConfig(Checked):
     gate_chi2: float = setting(16.27, gt=0.0, le=1e4)
     reset_after_rejects: int = setting(4, ge=1, le=1000)
     init_speed_sigma_mps: float = setting(0.4, gt=0.0, le=10.0, unit="m/s")
+    wave_period_s: float = setting(0.0, ge=0.0, le=30.0, unit="s")
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if 0.0 < self.wave_period_s < WAVE_PERIOD_MIN_S:
+            raise ConfigError(
+                "wave_period_s",
+                self.wave_period_s,
+                f"must be 0 (not known) or at least {WAVE_PERIOD_MIN_S:g} s (a sea's peak period)",
+            )
+        if self.wave_period_s > 0.0 and self.model != "ca":
+            raise ConfigError("wave_period_s", self.wave_period_s, "needs model = 'ca' (it turns the acceleration)")
 
 
 @dataclass(frozen=True)

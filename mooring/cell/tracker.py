@@ -26,15 +26,25 @@ class KinematicKF:
     and for ``order = 2`` acceleration) driven by white noise of the highest derivative's rate (spectral
     density ``sigma^2``), with a full measurement covariance on the values.
 
+    With ``omega_radps`` > 0 (order 2 only) the acceleration is not a random walk but turns with the
+    sea: ``da/dt = -omega^2 v + w``, exact for any sinusoid of that frequency about a fixed point (the
+    constant-acceleration model's ``da/dt = w`` predicts no jerk at all, so that its rates lag a lively
+    head's). Its transition is exact (``expm``); its process noise is the constant-acceleration model's
+    (their difference is of order ``(omega dt)^2``, under 4 % over the 0.2 s the loop predicts ahead at
+    ``omega`` = 1 rad/s).
+
     The state is held at ``t_s`` (the last update); ``predict(t)`` gives it at any later time without
     changing it. Units are the caller's: value [u], rate [u/s], ``sigma`` [u/s^(order+1) / sqrt(Hz)].
     """
 
-    def __init__(self, n: int, sigma: float, init_rate_sigma: float, order: int = 1) -> None:
+    def __init__(self, n: int, sigma: float, init_rate_sigma: float, order: int = 1, omega_radps: float = 0.0) -> None:
         if order not in (1, 2):
             raise ValueError(f"order must be 1 (constant velocity) or 2 (constant acceleration), not {order}")
+        if omega_radps < 0.0 or (omega_radps > 0.0 and order != 2):
+            raise ValueError(f"a wave frequency ({omega_radps:g} rad/s) needs order 2 and must not be negative")
         self.n = n
         self.order = order
+        self.omega_radps = float(omega_radps)
         self.m = order + 1  # states per axis
         self.sigma = float(sigma)
         self.init_rate_sigma = float(init_rate_sigma)
@@ -72,7 +82,7 @@ class KinematicKF:
             self._q_coef = 1.0 / (fact[o - i] * fact[o - j] * self._q_exp)
             d = np.arange(n)
             self._blocks = ((i.ravel()[:, None] * n + d).ravel(), (j.ravel()[:, None] * n + d).ravel())
-        f = self._f_coef * dt**self._f_exp
+        f = self._f_coef * dt**self._f_exp if self.omega_radps == 0.0 else _wave_transition(self.omega_radps, dt)
         qb = self.sigma**2 * self._q_coef * dt**self._q_exp
         size = self.m * self.n
         F = np.zeros((size, size))
@@ -104,6 +114,13 @@ class KinematicKF:
         self.x = x + K @ y
         self.P = I_KH @ P @ I_KH.T + K @ R @ K.T
         self.t_s = float(t_s)
+
+
+def _wave_transition(omega_radps: float, dt: float) -> np.ndarray:
+    """``expm(A dt)`` of one axis of the wave model ``(p, v, a)' = (v, a, -omega^2 v)`` (3, 3)."""
+    w = omega_radps
+    c, s = math.cos(w * dt), math.sin(w * dt)
+    return np.array([[1.0, s / w, (1.0 - c) / w**2], [0.0, c, s / w], [0.0, -w * s, c]])
 
 
 def ConstantVelocityKF(n: int, accel_sigma: float, init_rate_sigma: float) -> KinematicKF:
@@ -175,7 +192,8 @@ class BollardTracker:
         self.config = config
         order = 2 if config.model == "ca" else 1
         sigma = config.jerk_sigma_mps3 if order == 2 else config.accel_sigma_mps2
-        self.position = KinematicKF(3, sigma, config.init_speed_sigma_mps, order)
+        omega = 2.0 * math.pi / config.wave_period_s if config.wave_period_s > 0.0 else 0.0
+        self.position = KinematicKF(3, sigma, config.init_speed_sigma_mps, order, omega)
         self.tilt = KinematicKF(2, config.tilt_accel_sigma_radps2, 0.1, order=1)
         self.rejects_in_a_row = 0
 

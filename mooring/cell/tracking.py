@@ -15,6 +15,10 @@ the true axis at ``t_j`` is the sum of three parts, each taken across the true a
 - **following**: where the arm was at ``t_j`` minus where it was commanded at ``t_k`` (the lag model's
   filter against the pure delay the loop assumes).
 
+Beside them, the **rate error**: the velocity of the head top the loop fed forward (the tracker's, for
+``t_k + lag``) minus the true one at ``t_j`` [mm/s]. A persistent one holds the pursuit off by about
+``2 error / pursuit_omega_radps`` (``docs/sea.md``).
+
 The truth is the simulator's: this is a diagnosis, the loop never sees it.
 """
 
@@ -50,6 +54,7 @@ class Decomposition:
     p_target_base: np.ndarray | None = None  # the eye's target (n, 3) [m]
     p_eye_cmd_base: np.ndarray | None = None  # the commanded eye (n, 3) [m]
     up_true_base: np.ndarray | None = None  # the true axis at the arm's time (n, 3)
+    v_error_mps: np.ndarray | None = None  # the fed-forward head velocity minus the true one (n, 3) [m/s]
 
     def rms_mm(self, name: str, phase: str) -> float:
         """The RMS [mm] of component ``name`` over the samples of ``phase`` (NaN without any)."""
@@ -67,7 +72,7 @@ def _across(v: np.ndarray, up: np.ndarray) -> np.ndarray:
 def decompose(app: MooringPipeline, sea: str, seed: int, method: str = "3dfm") -> tuple[Decomposition, Judgement]:
     """Run the loop of ``sea`` and ``seed`` as the study does, recording each cycle's prediction, and split
     its tracking error (see the module doc). Returns the decomposition and the attempt's judgement."""
-    from mooring.cell.attempts import judge_loop, motion_for, search_radius_m, sim_world, start_pose
+    from mooring.cell.attempts import judge_loop, motion_for, search_radius_m, sim_world, start_pose, tracker_for
     from mooring.cell.run import CellLoop, SimSource
     from mooring.cell.sea import resolve_sea_state
     from robots.batch_fk import frame_placements
@@ -79,8 +84,9 @@ def decompose(app: MooringPipeline, sea: str, seed: int, method: str = "3dfm") -
     n_frames = int(np.ceil((loop.timeout_s + 15.0) * loop.frame_rate_hz))
     q0 = start_pose(app, sea_motion)
     dt = loop.dt_s
-    t_k, phase, target, now_p, now_up, now_t = [], [], [], [], [], []
-    with CellLoop(app, SimSource(world.lidar, loop, n_frames), loop, app.config.cell.tracker, method, q0) as cell:
+    t_k, phase, target, now_p, now_up, now_t, v_fed = [], [], [], [], [], [], []
+    tracker = tracker_for(app.config.cell.tracker, sea_motion)
+    with CellLoop(app, SimSource(world.lidar, loop, n_frames), loop, tracker, method, q0) as cell:
         while (sample := cell.step()) is not None:
             tr = cell.tracker
             t_k.append(sample.t_s)
@@ -89,11 +95,13 @@ def decompose(app: MooringPipeline, sea: str, seed: int, method: str = "3dfm") -
                 # the same prediction the step used: the tracker is unchanged since (fused before it)
                 pred = tr.predict(sample.t_s + cell.lag.lag_s)
                 target.append(pred.p_top_base + cell.placement.s[0] * pred.up_base)
+                v_fed.append(pred.v_base)
                 nc = tr.predict(sample.t_s - dt)
                 now_p.append(nc.p_top_base)
                 now_up.append(nc.up_base)
             else:
                 target.append(np.full(3, np.nan))
+                v_fed.append(np.full(3, np.nan))
                 now_p.append(np.full(3, np.nan))
                 now_up.append(np.array([0.0, 0.0, 1.0]))
             now_t.append(sample.t_s - dt)
@@ -129,22 +137,31 @@ def decompose(app: MooringPipeline, sea: str, seed: int, method: str = "3dfm") -
     h = 1e-3
     p_a, _ = world.truth(t_j - h)
     p_b, _ = world.truth(t_j + h)
-    speed = np.linalg.norm(p_b - p_a, axis=1) / (2 * h)
+    v_true = (p_b - p_a) / (2 * h)
+    speed = np.linalg.norm(v_true, axis=1)
     accel = np.linalg.norm(p_b - 2 * p_true + p_a, axis=1) / h**2
-    return Decomposition(t, np.array(phase[:n]), errors, speed, accel, P, eye_cmd, up_true), judgement
+    v_error = np.array(v_fed[:n]) - v_true
+    return Decomposition(t, np.array(phase[:n]), errors, speed, accel, P, eye_cmd, up_true, v_error), judgement
 
 
 def report(d: Decomposition, phases: tuple[str, ...] = ("approach", "hover", "descend", "release")) -> str:
     """A table: per phase, the RMS of each component [mm] and the true head's mean speed and acceleration."""
-    head = "| phase | samples | " + " | ".join(COMPONENTS) + " | head speed [m/s] | head accel [m/s^2] |"
-    lines = [head, "|" + "---|" * (len(COMPONENTS) + 4)]
+    head = (
+        "| phase | samples | "
+        + " | ".join(COMPONENTS)
+        + " | rate error [mm/s] | head speed [m/s] | head accel [m/s^2] |"
+    )
+    lines = [head, "|" + "---|" * (len(COMPONENTS) + 5)]
     for ph in phases:
         sel = d.phase == ph
         if not sel.any():
             continue
         cells = " | ".join(f"{d.rms_mm(c, ph):.1f}" for c in COMPONENTS)
+        rate = (
+            "n/a" if d.v_error_mps is None else f"{1e3 * np.sqrt(np.mean(np.sum(d.v_error_mps[sel] ** 2, axis=1))):.0f}"
+        )
         lines.append(
-            f"| {ph} | {int(sel.sum())} | {cells} | {d.head_speed_mps[sel].mean():.2f} "
+            f"| {ph} | {int(sel.sum())} | {cells} | {rate} | {d.head_speed_mps[sel].mean():.2f} "
             f"| {d.head_accel_mps2[sel].mean():.2f} |"
         )
     speed, accel = d.head_speed_mps.mean(), d.head_accel_mps2.mean()
