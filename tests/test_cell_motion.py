@@ -364,9 +364,12 @@ def test_a_head_out_of_reach_in_the_approach_is_waited_for_not_an_abort(setting)
     assert any(e.startswith("abort: no IK") and 1.0 < t < 1.5 for t, e in op_far.result.events)  # after the hold
 
 
-def _jump_in_the_descent(setting, loop: LoopConfig, jump_m: float) -> tuple[OnlinePlacement, list[Sample], float]:
-    """Known calm motion whose predicted axis steps ``jump_m`` sideways once the descending eye is 5 cm
-    above the head top (a correction the pursuit must catch up with)."""
+def _jump_in_the_descent(
+    setting, loop: LoopConfig, jump_m: float, below_m: float = 0.095
+) -> tuple[OnlinePlacement, list[Sample], float]:
+    """Known calm motion whose predicted axis steps ``jump_m`` sideways once the descending eye is below
+    ``below_m`` above the head top (a correction the pursuit must catch up with; 9.5 cm: 5 mm into the
+    descent from the hover, still able to brake above the head top: at 9 cm it can no longer)."""
     _, cell, _, _ = setting
     ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=2))
     base = known(ship, cell.p_base_head_top, 0.003)
@@ -382,7 +385,7 @@ def _jump_in_the_descent(setting, loop: LoopConfig, jump_m: float) -> tuple[Onli
     op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
     samples: list[Sample] = []
     while op.phase != "done" and op.t_s < 25.0:
-        if op.phase == "descend" and samples and samples[-1].h_m < 0.05 and state["t_jump"] is None:
+        if op.phase == "descend" and samples and samples[-1].h_m < below_m and state["t_jump"] is None:
             state["t_jump"] = op.t_s
         samples.append(op.step(predict(op.t_s + op.dt)))
     assert state["t_jump"] is not None
@@ -390,17 +393,17 @@ def _jump_in_the_descent(setting, loop: LoopConfig, jump_m: float) -> tuple[Onli
 
 
 def test_the_descent_waits_while_the_eye_is_off_the_axis_then_goes_on(setting) -> None:
-    """The predicted axis steps 30 mm sideways in the descent: the eye, now off the axis it is given, makes
+    """The predicted axis steps 50 mm sideways early in the descent: the eye, now off the axis it is given, makes
     the descent wait at its height until the pursuit has brought it back within descent_resume_m, then it
     goes on down and places; without the pacing the same step is followed while descending."""
     loop = LoopConfig(descent_pause_m=0.008, descent_resume_m=0.004)
-    op, samples, t_jump = _jump_in_the_descent(setting, loop, 0.03)
+    op, samples, t_jump = _jump_in_the_descent(setting, loop, 0.05)
     assert op.result.outcome == "placed"
     events = [(t, e) for t, e in op.result.events]
     waits = [t for t, e in events if e.startswith("descent waits")]
     goes = [t for t, e in events if e.startswith("descent goes on") and "back on the axis" in e]
     assert waits and goes and t_jump <= waits[0] < goes[0]
-    paused = [s for s in samples if waits[0] + 0.3 < s.t_s < goes[0]]
+    paused = [s for s in samples if waits[0] + 0.5 < s.t_s < goes[0]]  # after the brake (0.4 s from mid-ramp)
     assert paused, "the wait lasted less than the profile's brake"
     h = np.array([s.h_m for s in paused])
     assert np.ptp(h) < 0.01  # it held its height above the (moving) head top while waiting
@@ -412,6 +415,20 @@ def test_the_descent_waits_while_the_eye_is_off_the_axis_then_goes_on(setting) -
     assert off.result.release_index < op.result.release_index  # it did not wait
 
 
+def test_a_committed_descent_does_not_wait_at_the_head_s_level(setting) -> None:
+    """hs:2.5 seed 181: the descent waited 1.5 s in all with the eye already around the head (committed:
+    it could no longer brake above the head top), while the head heaved out of the arm's range; the
+    eye's rim caught it. A committed eye goes on down to the release, however far off the axis it is
+    (the gates and checks of the descent still apply); before, the same step made it wait there."""
+    loop = LoopConfig(descent_pause_m=0.008, descent_resume_m=0.004)
+    op, samples, t_jump = _jump_in_the_descent(setting, loop, 0.03, below_m=-0.02)
+    assert op.result.outcome == "placed"
+    assert op.committed or any(s.phase == "release" for s in samples)
+    assert not any(e.startswith("descent waits") for _, e in op.result.events)
+    jumped = [s for s in samples if s.t_s > t_jump and s.phase == "descend"]
+    assert jumped and max(s.offset_m for s in jumped) > loop.descent_pause_m  # it was off the axis, and went on
+
+
 def test_descent_pacing_settings_are_validated() -> None:
     from configkit import ConfigError
 
@@ -419,3 +436,36 @@ def test_descent_pacing_settings_are_validated() -> None:
         LoopConfig(descent_pause_m=0.005, descent_resume_m=0.01)
     with pytest.raises(ConfigError, match="descent_pause_m"):
         LoopConfig(descent_pause_m=-0.01)
+
+
+def test_the_descent_starts_only_with_the_eye_s_target_inside_the_arm_s_range(setting) -> None:
+    """hs:2.5 seed 181: the head heaved out of the elbow's range while the eye was around it, the arm
+    stood at the limit and the eye's rim caught the head. The descent starts (and goes on until
+    committed) only while the eye's joint target is reach_margin_rad inside every joint's range: asked
+    for more room than the hover target has, the eye holds above and aborts with the reason, never
+    descending; with the default margin the same attempt places."""
+    robot, cell, planning, bollard = setting
+    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=1))
+    predict = known(ship, cell.p_base_head_top, 0.003)
+    loop = LoopConfig(search_radius_m=0.0, max_hold_s=1.0)
+    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
+    rooms = []
+    while op.phase != "done" and op.t_s < 25.0:
+        sample = op.step(predict(op.t_s + loop.dt_s))
+        if sample.phase == "hover":
+            rooms.append(op.reach_room_rad)
+    assert op.result.outcome == "placed" and rooms and min(rooms) > loop.reach_margin_rad
+    tight = LoopConfig(search_radius_m=0.0, max_hold_s=1.0, reach_margin_rad=max(rooms) + 0.05)
+    op_tight, samples = attempt(setting, predict, tight)
+    assert op_tight.result.outcome == "aborted"
+    assert "of joint" in op_tight.result.reason and "held above" in op_tight.result.reason
+    assert not any(s.phase == "descend" for s in samples)
+
+
+def test_the_reach_margin_is_validated() -> None:
+    from configkit import ConfigError
+
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ConfigError, match="reach_margin_rad"):
+            LoopConfig(reach_margin_rad=bad)
+    assert LoopConfig(reach_margin_rad=0.0).reach_margin_rad == 0.0  # no reach gate

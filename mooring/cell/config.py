@@ -198,7 +198,11 @@ class LoopConfig(Checked):
     across the predicted axis (never the truth, which the loop has not got), the descent brakes and waits
     at its height, riding on the head, until the eye is back within ``descent_resume_m``; it waits at most
     ``descent_pause_max_s`` in all per descent, then goes on as before [m, m, s] (``descent_pause_m = 0``:
-    no pacing).
+    no pacing). Reach: the descent starts, and goes on until committed, only while the eye's joint target,
+    moving on at its rate for ``reach_horizon_s``, stays at least ``reach_margin_rad`` inside every joint's
+    range; otherwise the eye goes back up to hover and holds there (a head heaving out of the arm's range
+    dragged the eye's rim into it while the arm stood at its elbow limit, ``hs:2.5`` seed 181) [rad, s]
+    (``reach_margin_rad = 0`` and ``reach_horizon_s = 0``: no reach gate).
     """
 
     dt_s: float = setting(0.004, gt=0.0, le=0.05, unit="s")
@@ -235,6 +239,8 @@ class LoopConfig(Checked):
     descent_pause_m: float = setting(0.008, ge=0.0, le=0.5, unit="m")
     descent_resume_m: float = setting(0.004, ge=0.0, le=0.5, unit="m")
     descent_pause_max_s: float = setting(1.5, ge=0.0, le=30.0, unit="s")
+    reach_margin_rad: float = setting(0.1, ge=0.0, le=1.0, unit="rad")
+    reach_horizon_s: float = setting(0.5, ge=0.0, le=5.0, unit="s")
 
     def __post_init__(self) -> None:
         super().__post_init__()

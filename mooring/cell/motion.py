@@ -196,6 +196,8 @@ class OnlinePlacement:
         self.committed = False  # the descending eye has reached the head top: it goes on down, never back up
         self.committed_notes: set[str] = set()  # what was overridden by the commitment (each logged once)
         self.settled_since: float | None = None
+        self.reach_room_rad = np.inf  # how far the eye's joint target is inside the nearest joint limit [rad]
+        self.reach_joint = 0  # that joint's index
         self.descent_paused = False  # the descent waits at its height for the eye to catch up (_pace_descent)
         self.paused_s = 0.0  # how long this descent has waited so far [s]
         self.phase_since = float(t0_s)
@@ -401,6 +403,13 @@ class OnlinePlacement:
         a = pred.a_base + self.s[2] * up + 2.0 * self.s[1] * pred.up_rate_base
         bias = self.kin.frame_bias_acceleration(q_t, qd_t, self.tcp)
         qdd_t = np.linalg.lstsq(J, np.concatenate([a - bias[:3], -bias[3:]]), rcond=None)[0]
+        # the room the target keeps to each joint's limits over the reach horizon, at its rate towards them
+        horizon = self.loop.reach_horizon_s
+        room = np.minimum(
+            lim.q_max - q_t - np.maximum(qd_t, 0.0) * horizon, q_t - lim.q_min + np.minimum(qd_t, 0.0) * horizon
+        )
+        self.reach_joint = int(np.argmin(room))
+        self.reach_room_rad = float(room[self.reach_joint])
         return q_t, qd_t, np.clip(qdd_t, -0.5 * lim.a_max, 0.5 * lim.a_max)
 
     def _pursue(
@@ -587,6 +596,19 @@ class OnlinePlacement:
         ok = self.loop.sigma_factor * sigma + self.loop.padding_m + offset <= self.margin
         return h, offset, sigma, ok
 
+    def _in_reach(self) -> bool:
+        """Whether the eye's joint target, moving on at its rate for ``reach_horizon_s``, stays at least
+        ``reach_margin_rad`` inside every joint's range: the descent starts, and goes on until committed,
+        only then (a head heaving or drifting out of the arm's
+        range drags the eye's rim into it while the arm stands at the limit, ``hs:2.5`` seed 181)."""
+        return self.reach_room_rad >= self.loop.reach_margin_rad
+
+    def _reach_reason(self) -> str:
+        return (
+            f"the eye's target comes within {self.reach_room_rad:.3f} rad of joint {self.reach_joint + 1}'s limit "
+            f"in {self.loop.reach_horizon_s:g} s (less than {self.loop.reach_margin_rad:g} rad)"
+        )
+
     def _pace_descent(self, offset: float) -> None:
         """Gate the descent on how far the eye is off the axis it is given (``offset`` [m]: the commanded
         eye from the predicted axis, what the loop knows, never the truth): beyond ``descent_pause_m`` the
@@ -597,6 +619,11 @@ class OnlinePlacement:
         share away while the pursuit closes the error (``python -m mooring.cell.tracking``)."""
         loop = self.loop
         if loop.descent_pause_m <= 0.0:
+            return
+        if self.committed:  # around the head already: on down to the release, not waiting at its level
+            if self.descent_paused:
+                self.descent_paused = False
+                self._event(f"descent goes on: the eye {1e3 * offset:.1f} mm off the axis (committed)")
             return
         if self.descent_paused:
             self.paused_s += self.dt
@@ -662,7 +689,7 @@ class OnlinePlacement:
                 self._set_phase("hover")
         elif self.phase == "hover":
             riding = offset < loop.track_tolerance_m and abs(h - self.s[0]) < 3.0 * loop.track_tolerance_m
-            if riding and ok:
+            if riding and ok and self._in_reach():
                 self.hold_since = None
                 if self.settled_since is None:
                     self.settled_since = self.t_s
@@ -676,6 +703,8 @@ class OnlinePlacement:
                     f"{1e3 * self.margin:.0f} mm"
                     if not ok
                     else "the eye is not yet riding on the hover point"
+                    if not riding
+                    else self._reach_reason()
                 )
         elif self.phase == "descend":
             # the eye below the head's underside (its centre at least half the release depth below it) and
@@ -693,6 +722,9 @@ class OnlinePlacement:
                 self._hold("at the release depth the eye is not around the axis with the padding to spare")
             elif not ok and not self._committed_override("gate", "the clearance gate closed"):
                 self._event("gate failed in the descent: back up to hover")
+                self._set_phase("hover")
+            elif not self._in_reach() and not self._committed_override("reach", self._reach_reason()):
+                self._event(f"{self._reach_reason()} in the descent: back up to hover")
                 self._set_phase("hover")
             else:
                 self._pace_descent(offset)
