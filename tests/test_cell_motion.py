@@ -468,4 +468,7 @@ def test_the_reach_margin_is_validated() -> None:
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(ConfigError, match="reach_margin_rad"):
             LoopConfig(reach_margin_rad=bad)
+    for bad in (-0.5, 6.0, float("inf")):
+        with pytest.raises(ConfigError, match="reach_horizon_s"):
+            LoopConfig(reach_horizon_s=bad)
     assert LoopConfig(reach_margin_rad=0.0).reach_margin_rad == 0.0  # no reach gate
