@@ -4,6 +4,7 @@ limits, and every abort path: too uncertain, blind, lost during the descent."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -109,30 +110,42 @@ def test_blind_tracker_aborts(setting) -> None:
     assert op.result.outcome == "aborted" and "no accepted measurement" in op.result.reason
 
 
-def _lost_in_the_descent(setting, lost_below_m: float, growth_mps: float) -> tuple[OnlinePlacement, list, float]:
-    """An attempt whose bollard is lost once the descending eye is ``lost_below_m`` above the head top:
-    the covariance then grows (``growth_mps`` of 1 sigma) and the gate closes (0.2 s later at 0.2 m/s)."""
+def _changed_in_the_descent(
+    setting, loop: LoopConfig, below_m: float, change: Callable[[Prediction, float], Prediction]
+) -> tuple[OnlinePlacement, list[Sample], float]:
+    """Known calm motion (seed 2) whose prediction is ``change(p, t - t0)`` from the moment ``t0`` the
+    descending eye is below ``below_m`` above the head top; returns the attempt, its samples and ``t0``."""
     _, cell, _, _ = setting
     ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=2))
     base = known(ship, cell.p_base_head_top, 0.003)
-    state = {"t_lost": None}
+    state: dict[str, float | None] = {"t0": None}
 
     def predict(t: float) -> Prediction:
         p = base(t)
-        if state["t_lost"] is None:
-            return p
-        grown = 0.003 + growth_mps * (t - state["t_lost"])  # the growth of 1 sigma while blind
-        return Prediction(t, p.p_top_base, p.v_base, p.up_base, grown**2 * np.eye(3), p.age_s)
+        t0 = state["t0"]
+        return p if t0 is None else change(p, t - t0)
 
     robot, _, planning, bollard = setting
-    op = OnlinePlacement(robot, cell, bollard, planning, LoopConfig(max_hold_s=0.5), robot.q_observe)
-    samples = []
+    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
+    samples: list[Sample] = []
     while op.phase != "done" and op.t_s < 25.0:
-        if op.phase == "descend" and samples and samples[-1].h_m < lost_below_m and state["t_lost"] is None:
-            state["t_lost"] = op.t_s
+        if op.phase == "descend" and samples and samples[-1].h_m < below_m and state["t0"] is None:
+            state["t0"] = op.t_s
         samples.append(op.step(predict(op.t_s + op.dt)))
-    assert state["t_lost"] is not None
-    return op, samples, state["t_lost"]
+    t0 = state["t0"]
+    assert t0 is not None
+    return op, samples, t0
+
+
+def _lost_in_the_descent(setting, lost_below_m: float, growth_mps: float) -> tuple[OnlinePlacement, list, float]:
+    """An attempt whose bollard is lost once the descending eye is ``lost_below_m`` above the head top:
+    the covariance then grows (``growth_mps`` of 1 sigma) and the gate closes (0.2 s later at 0.2 m/s)."""
+
+    def grown(p: Prediction, dt_s: float) -> Prediction:
+        sigma = 0.003 + growth_mps * dt_s  # the growth of 1 sigma while blind
+        return Prediction(p.t_s, p.p_top_base, p.v_base, p.up_base, sigma**2 * np.eye(3), p.age_s)
+
+    return _changed_in_the_descent(setting, LoopConfig(max_hold_s=0.5), lost_below_m, grown)
 
 
 def test_uncertainty_growing_in_the_descent_lifts_the_eye_out_first(setting) -> None:
@@ -370,26 +383,10 @@ def _jump_in_the_descent(
     """Known calm motion whose predicted axis steps ``jump_m`` sideways once the descending eye is below
     ``below_m`` above the head top (a correction the pursuit must catch up with; 9.5 cm: 5 mm into the
     descent from the hover, still able to brake above the head top: at 9 cm it can no longer)."""
-    _, cell, _, _ = setting
-    ship = Ship(WaveMotion.from_sea_state(sea_state("calm"), seed=2))
-    base = known(ship, cell.p_base_head_top, 0.003)
-    state = {"t_jump": None}
-
-    def predict(t: float) -> Prediction:
-        p = base(t)
-        if state["t_jump"] is None:
-            return p
-        return dataclasses.replace(p, p_top_base=p.p_top_base + np.array([jump_m, 0.0, 0.0]))
-
-    robot, _, planning, bollard = setting
-    op = OnlinePlacement(robot, cell, bollard, planning, loop, robot.q_observe)
-    samples: list[Sample] = []
-    while op.phase != "done" and op.t_s < 25.0:
-        if op.phase == "descend" and samples and samples[-1].h_m < below_m and state["t_jump"] is None:
-            state["t_jump"] = op.t_s
-        samples.append(op.step(predict(op.t_s + op.dt)))
-    assert state["t_jump"] is not None
-    return op, samples, state["t_jump"]
+    step = np.array([jump_m, 0.0, 0.0])
+    return _changed_in_the_descent(
+        setting, loop, below_m, lambda p, _dt: dataclasses.replace(p, p_top_base=p.p_top_base + step)
+    )
 
 
 def test_the_descent_waits_while_the_eye_is_off_the_axis_then_goes_on(setting) -> None:
