@@ -505,6 +505,84 @@ def free_space_counts(
     return int(above), int(ring)
 
 
+@kernel()
+def _yaw_starts(
+    up: np.ndarray, ref_axis: np.ndarray, side: np.ndarray, c_tpl: np.ndarray, c_scan: np.ndarray, k: int
+) -> np.ndarray:
+    """``(k, 4, 4)`` starts ``T_bollard_lidar`` of a yaw search: for the yaws ``2 pi m / k`` about the unit
+    ``up``, the rotation whose y column (up) is ``up`` and whose x column is the yaw's direction
+    ``cos(yaw) ref_axis + sin(yaw) side`` made normal to it, inverted, and the translation that puts
+    ``c_scan`` (lidar frame [m]) on ``c_tpl`` (bollard frame [m])."""
+    out = np.zeros((k, 4, 4))
+    step = 2.0 * np.pi / k
+    for m in range(k):
+        yaw = m * step
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        a0 = cy * ref_axis[0] + sy * side[0]
+        a1 = cy * ref_axis[1] + sy * side[1]
+        a2 = cy * ref_axis[2] + sy * side[2]
+        d = a0 * up[0] + a1 * up[1] + a2 * up[2]
+        x0, x1, x2 = a0 - d * up[0], a1 - d * up[1], a2 - d * up[2]
+        nx = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+        x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
+        z0 = x1 * up[2] - x2 * up[1]
+        z1 = x2 * up[0] - x0 * up[2]
+        z2 = x0 * up[1] - x1 * up[0]
+        # R_lidar_bollard = [x | up | z] (columns); T_bollard_lidar's rotation is its transpose.
+        out[m, 0, 0], out[m, 0, 1], out[m, 0, 2] = x0, x1, x2
+        out[m, 1, 0], out[m, 1, 1], out[m, 1, 2] = up[0], up[1], up[2]
+        out[m, 2, 0], out[m, 2, 1], out[m, 2, 2] = z0, z1, z2
+        for i in range(3):
+            rc = out[m, i, 0] * c_scan[0] + out[m, i, 1] * c_scan[1] + out[m, i, 2] * c_scan[2]
+            out[m, i, 3] = c_tpl[i] - rc
+        out[m, 3, 3] = 1.0
+    return out
+
+
+def yaw_starts(
+    up: np.ndarray, ref_axis: np.ndarray, side: np.ndarray, c_tpl: np.ndarray, c_scan: np.ndarray, k: int
+) -> np.ndarray:
+    """See :func:`_yaw_starts` (vectors as float64 3-vectors, ``k`` >= 1 starts)."""
+    if k < 1:
+        raise ValueError(f"a yaw search needs at least one start, not {k}")
+    return _yaw_starts(_f64(up), _f64(ref_axis), _f64(side), _f64(c_tpl), _f64(c_scan), int(k))
+
+
+@kernel()
+def _distinct_poses(Ts: np.ndarray, move_m: float, turn: float) -> np.ndarray:
+    """Indices (in order) of the 4x4 poses ``Ts`` that differ from every earlier kept one: translations
+    more than ``move_m`` [m] apart or a rotation entry more than ``turn`` apart."""
+    k = Ts.shape[0]
+    kept = np.empty(k, np.int64)
+    n = 0
+    for i in range(k):
+        new = True
+        for q in range(n):
+            j = kept[q]
+            dx = Ts[i, 0, 3] - Ts[j, 0, 3]
+            dy = Ts[i, 1, 3] - Ts[j, 1, 3]
+            dz = Ts[i, 2, 3] - Ts[j, 2, 3]
+            if np.sqrt(dx * dx + dy * dy + dz * dz) > move_m:
+                continue
+            far = False
+            for u in range(3):
+                for v in range(3):
+                    if abs(Ts[i, u, v] - Ts[j, u, v]) > turn:
+                        far = True
+            if not far:
+                new = False
+                break
+        if new:
+            kept[n] = i
+            n += 1
+    return kept[:n].copy()
+
+
+def distinct_poses(Ts: np.ndarray, move_m: float, turn: float) -> np.ndarray:
+    """See :func:`_distinct_poses` (``Ts`` as ``(k, 4, 4)`` float64, ``move_m`` [m])."""
+    return _distinct_poses(_f64(Ts), float(move_m), float(turn))
+
+
 def _f32(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32)
 
@@ -618,6 +696,9 @@ def warm_up() -> None:
     row_norms(np.zeros((1, 3)))
     free_space_counts(np.zeros((1, 3)), np.zeros(1, np.bool_), np.eye(4), (0.0, 0.0), 0.1, 0.1, 0.0, 0.1, (0.1, 0.2))
     select_pixels(np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64), np.ones(1, np.bool_))
+    e = np.eye(3)
+    yaw_starts(e[1], e[0], e[2], e[0], e[0], 2)
+    distinct_poses(np.eye(4)[None], 0.01, 0.05)
     pts = np.zeros((2, 3))
     lut = np.zeros(1, np.int32)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)

@@ -36,6 +36,7 @@ import numpy as np
 from perception._kernels import (
     any_within,
     cylinder_mask,
+    distinct_poses,
     free_space_counts,
     label8,
     linked_component_sizes,
@@ -47,6 +48,7 @@ from perception._kernels import (
     roi_mask,
     select_pixels,
     view_counts,
+    yaw_starts,
 )
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
@@ -401,14 +403,6 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def _frame_from_unit_up(y: np.ndarray, yaw_axis: np.ndarray) -> np.ndarray:
-    """Rotation R_lidar_bollard whose y column is the unit vector ``y`` (up) and x column the projection
-    of ``yaw_axis``."""
-    x = yaw_axis - (yaw_axis @ y) * y
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, y, _cross(x, y)])
-
-
 def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig) -> IcpResult:
     """Best ICP of candidate ``points`` (lidar frame) onto the template; ``T`` is ``T_bollard_lidar``.
 
@@ -430,14 +424,7 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     ref_axis /= np.linalg.norm(ref_axis)
     side = _cross(up, ref_axis)
     c_tpl = prepared.top_points.mean(axis=0)
-    starts_T: list[np.ndarray] = []
-    y_up = up / np.linalg.norm(up)
-    for yaw in np.linspace(0.0, 2 * np.pi, cfg.yaw_hypotheses, endpoint=False):
-        R_lidar_bollard = _frame_from_unit_up(y_up, np.cos(yaw) * ref_axis + np.sin(yaw) * side)
-        T0 = np.eye(4)
-        T0[:3, :3] = R_lidar_bollard.T
-        T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
-        starts_T.append(T0)
+    starts_T = yaw_starts(up / np.linalg.norm(up), ref_axis, side, c_tpl, c_scan, cfg.yaw_hypotheses)
     coarse = prepared.coarse.align_many(
         src_coarse, starts_T, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m
     )
@@ -464,16 +451,7 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
 def _distinct(results: list[IcpResult], move_m: float = 0.01, turn: float = 0.05) -> list[int]:
     """Indices of the results (best first) whose poses differ from every earlier kept one: more than
     ``move_m`` [m] apart or a rotation entry more than ``turn`` (about 3 deg) apart (one ICP basin each)."""
-    t = np.array([r.T[:3, 3] for r in results])
-    R = np.array([r.T[:3, :3].ravel() for r in results])
-    same = (np.linalg.norm(t[:, None] - t[None], axis=-1) <= move_m) & (
-        np.abs(R[:, None] - R[None]).max(axis=-1) <= turn
-    )
-    kept: list[int] = []
-    for i in range(len(results)):
-        if not any(same[i, k] for k in kept):
-            kept.append(i)
-    return kept
+    return distinct_poses(np.array([r.T for r in results]), move_m, turn).tolist()
 
 
 def recut(
@@ -529,7 +507,13 @@ def _subsample(points: np.ndarray, n: int) -> np.ndarray:
     """At most ``n`` of ``points``, evenly strided through their (grid) order: deterministic."""
     if len(points) <= n:
         return points
-    return points[np.linspace(0, len(points) - 1, n).astype(np.int64)]
+    if n <= 1:
+        return points[:n]
+    # np.linspace(0, len - 1, n).astype(int64), by its own arithmetic (index times step, the end exact)
+    # without its generality's overhead: the same indices.
+    pick = (np.arange(n, dtype=np.float64) * ((len(points) - 1) / (n - 1))).astype(np.int64)
+    pick[-1] = len(points) - 1
+    return points[pick]
 
 
 def _fit_score(fitness: float, rmse_m: float) -> float:

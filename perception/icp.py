@@ -157,7 +157,7 @@ class TemplateMatcher:
     def align_many(
         self,
         src: np.ndarray,
-        T0s: list[np.ndarray],
+        T0s: list[np.ndarray] | np.ndarray,
         max_dist: float,
         iterations: int,
         convergence_m: float = 1e-4,
@@ -165,7 +165,7 @@ class TemplateMatcher:
     ) -> list[IcpResult]:
         """:meth:`align` of one source from each of several starts, in one compiled call (the same results)."""
         src = np.ascontiguousarray(src, dtype=np.float64)
-        if not T0s:
+        if len(T0s) == 0:
             return []
         Ts, its, n_in, ss = icp_align_many(
             src,

@@ -47,7 +47,7 @@ def stage_timers() -> Iterator[dict[str, list[float]]]:
             key = name
             if icp_kind:  # "align_many 8 x 150 points, 8 iterations": one row per call shape
                 src, starts, iterations = args[1], args[2], args[4]
-                n = len(starts) if isinstance(starts, list) else 1
+                n = len(starts) if isinstance(starts, list) or getattr(starts, "ndim", 2) == 3 else 1
                 key = f"  ICP {name}: {n} start(s) x {len(src)} points, <= {iterations} iterations"
                 its = sum(r.iterations for r in out) if isinstance(out, list) else out.iterations
                 stats[key][2] += its

@@ -490,3 +490,54 @@ def test_occupants_cross_is_numpys() -> None:
         got = _cross(x, y)
         assert got.shape == np.cross(x, y).shape
         np.testing.assert_array_equal(got, np.cross(x, y))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_yaw_starts_are_the_per_yaw_frames(seed: int) -> None:
+    # reference: the yaw search's starts as they were built, one numpy frame per yaw
+    rng = np.random.default_rng(seed)
+    up = rng.normal(size=3)
+    up[1] = abs(up[1]) + 2.0
+    up /= np.linalg.norm(up)
+    ref_axis = np.cross(up, [0.0, 0.0, 1.0])
+    ref_axis /= np.linalg.norm(ref_axis)
+    side = np.cross(up, ref_axis)
+    c_tpl, c_scan = rng.normal(size=3), rng.normal(size=3)
+    k = 8
+    got = K.yaw_starts(up, ref_axis, side, c_tpl, c_scan, k)
+    assert got.shape == (k, 4, 4)
+    for m, yaw in enumerate(np.linspace(0.0, 2 * np.pi, k, endpoint=False)):
+        a = np.cos(yaw) * ref_axis + np.sin(yaw) * side
+        x = a - (a @ up) * up
+        x /= np.linalg.norm(x)
+        R_lidar_bollard = np.column_stack([x, up, np.cross(x, up)])
+        T0 = np.eye(4)
+        T0[:3, :3] = R_lidar_bollard.T
+        T0[:3, 3] = c_tpl - R_lidar_bollard.T @ c_scan
+        np.testing.assert_allclose(got[m], T0, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="at least one start"):
+        K.yaw_starts(up, ref_axis, side, c_tpl, c_scan, 0)
+
+
+def test_distinct_poses_are_the_pairwise_definition() -> None:
+    rng = np.random.default_rng(4)
+    base = [_small_motion(rng.normal(0.0, 0.3, 6)) for _ in range(4)]
+    Ts = np.array([b @ _small_motion(rng.normal(0.0, 0.004, 6)) for b in base for _ in range(3)])
+    Ts = Ts[rng.permutation(len(Ts))]
+    t, R = Ts[:, :3, 3], Ts[:, :3, :3].reshape(len(Ts), 9)
+    same = (np.linalg.norm(t[:, None] - t[None], axis=-1) <= 0.01) & (np.abs(R[:, None] - R[None]).max(-1) <= 0.05)
+    kept: list[int] = []
+    for i in range(len(Ts)):
+        if not any(same[i, k] for k in kept):
+            kept.append(i)
+    assert 4 <= len(kept) < len(Ts)  # near poses are merged, far ones kept
+    assert K.distinct_poses(Ts, 0.01, 0.05).tolist() == kept
+    assert K.distinct_poses(Ts[:0], 0.01, 0.05).tolist() == []
+
+
+@pytest.mark.parametrize("n_points", [1, 2, 3, 199, 200, 201, 600, 1999, 12345])
+def test_subsample_is_linspaces_pick(n_points: int) -> None:
+    points = np.arange(3 * n_points, dtype=float).reshape(n_points, 3)
+    for n in (0, 1, 2, 3, 150, 200, 600):
+        want = points if n_points <= n else points[np.linspace(0, n_points - 1, n).astype(np.int64)]
+        np.testing.assert_array_equal(_subsample(points, n), want)
