@@ -54,6 +54,7 @@ from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
 from perception.quantiles import median, percentile_linear
 from perception.scan import Scan
+from perception.seeded import generator
 from perception.thin import rope_masks
 from perception.types import Detection, Template
 
@@ -551,7 +552,7 @@ def locate(
     ``exclude``: returns to leave out of the search besides the thin ones (where the rope a first
     detection's occupant step found lies, :func:`perception.occupants.eye_space`)."""
     t0 = time.perf_counter()
-    rng = np.random.default_rng(config.bollard.seed)
+    rng = generator(config.bollard.seed)
     roi = denoise(region_of_interest(scan, config), config)
     t1 = time.perf_counter()
     timing = {"preprocess": 1e3 * (t1 - t0)}

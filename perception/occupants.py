@@ -49,6 +49,7 @@ from perception._kernels import (
 )
 from perception.config import PerceptionConfig
 from perception.model import BollardModel
+from perception.seeded import generator
 from perception.types import Detection, EyeSeen, LineSeen, Occupants
 
 N_SECTORS = 16  # sectors about the bollard's axis for the eye's "surrounds the post" test
@@ -133,7 +134,7 @@ def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.nda
 def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen], np.ndarray]:
     """The lines among rope returns ``p_b`` (bollard frame [m]) and the mask of the returns left over."""
     occ = config.occupants
-    rng = np.random.default_rng(config.bollard.seed)
+    rng = generator(config.bollard.seed)
     left = np.ones(len(p_b), bool)  # not on an accepted line
     searched = np.ones(len(p_b), bool)  # not on a line tried
     lines: list[LineSeen] = []
@@ -234,7 +235,7 @@ def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -
     n = len(p_b)
     if n < max(3, occ.min_eye_points, occ.min_loop_points):
         return None
-    rng = np.random.default_rng(config.bollard.seed)
+    rng = generator(config.bollard.seed)
     tri = p_b[rng.integers(0, n, size=(_LOOP_HYPOTHESES, 3))]
     a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     normal = _cross(a, b)
@@ -316,7 +317,7 @@ def _eye_planes(p: np.ndarray, config: PerceptionConfig) -> tuple[np.ndarray, np
     planes through ``_PLANE_HYPOTHESES`` random triples (drawn from ``bollard.seed``) tilted at most
     ``max_eye_tilt_deg``, then the horizontal plane through each return's height (an untilted eye, always
     a hypothesis)."""
-    rng = np.random.default_rng(config.bollard.seed)
+    rng = generator(config.bollard.seed)
     tri = p[rng.integers(0, len(p), size=(_PLANE_HYPOTHESES, 3))]
     n = _cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     norm = np.linalg.norm(n, axis=1)

@@ -541,3 +541,13 @@ def test_subsample_is_linspaces_pick(n_points: int) -> None:
     for n in (0, 1, 2, 3, 150, 200, 600):
         want = points if n_points <= n else points[np.linspace(0, n_points - 1, n).astype(np.int64)]
         np.testing.assert_array_equal(_subsample(points, n), want)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 7, 2**40])
+def test_seeded_generator_is_default_rngs_stream(seed: int) -> None:
+    from perception.seeded import generator
+
+    a, b = generator(seed), np.random.default_rng(seed)
+    np.testing.assert_array_equal(a.integers(0, 1000, 50), b.integers(0, 1000, 50))
+    np.testing.assert_array_equal(a.choice(5000, 300, replace=False), b.choice(5000, 300, replace=False))
+    np.testing.assert_array_equal(generator(seed).random(5), np.random.default_rng(seed).random(5))  # fresh each call
