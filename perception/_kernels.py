@@ -165,7 +165,9 @@ def _icp_packed(
     ``x y z nx ny nz`` (a looked-up neighbour is one cache line, not two) and the normal equations are
     summed in scalars (registers), not a 6x6 array. Each iteration first moves every source point and
     looks its neighbour up (:func:`_move_and_look_up`), then sums: about twice as fast as one loop doing
-    both. Returns ``(T, iterations done, inliers, sum of squared point-to-plane residuals of the inliers
+    both. The sums have no branch: a pair beyond ``max_dist`` adds with weight 0 (adding zeros leaves each
+    sum as it was), so the sums do not stall on the mispredicted tests that a loop skipping the far pairs
+    pays in a frame's first (cold) registration, about a fifth of the kernel's time. Returns ``(T, iterations done, inliers, sum of squared point-to-plane residuals of the inliers
     [m^2])``."""
     T = T0.copy()
     n_src = src.shape[0]
@@ -189,11 +191,11 @@ def _icp_packed(
             b = owner[a]
             px, py, pz = moved[a, 0], moved[a, 1], moved[a, 2]
             dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
-            if dx * dx + dy * dy + dz * dz > max2:
-                continue
+            ok = dx * dx + dy * dy + dz * dz <= max2  # a pair farther apart weighs 0 (no branch)
             nx, ny, nz = packed[b, 3], packed[b, 4], packed[b, 5]
             r = dx * nx + dy * ny + dz * nz
-            w = 1.0 if abs(r) <= huber else huber / abs(r)
+            w = min(1.0, huber / max(abs(r), 1e-300))  # Huber: 1 within huber, huber / |r| beyond
+            w = w if ok else 0.0
             j0 = py * nz - pz * ny
             j1 = pz * nx - px * nz
             j2 = px * ny - py * nx
@@ -225,7 +227,7 @@ def _icp_packed(
             h44 += w4 * ny
             h45 += w4 * nz
             h55 += w5 * nz
-            count += 1
+            count += ok
         if count < 6:
             break
         H[0, 0], H[0, 1], H[0, 2], H[0, 3], H[0, 4], H[0, 5] = h00, h01, h02, h03, h04, h05
@@ -249,11 +251,10 @@ def _icp_packed(
     for a in range(n_src):
         b = owner[a]
         dx, dy, dz = moved[a, 0] - packed[b, 0], moved[a, 1] - packed[b, 1], moved[a, 2] - packed[b, 2]
-        if dx * dx + dy * dy + dz * dz > max2:
-            continue
+        ok = dx * dx + dy * dy + dz * dz <= max2
         r = dx * packed[b, 3] + dy * packed[b, 4] + dz * packed[b, 5]
-        ss += r * r
-        n_in += 1
+        ss += r * r if ok else 0.0
+        n_in += ok
     return T, it, n_in, ss
 
 
