@@ -584,6 +584,44 @@ def distinct_poses(Ts: np.ndarray, move_m: float, turn: float) -> np.ndarray:
     return _distinct_poses(_f64(Ts), float(move_m), float(turn))
 
 
+@kernel()
+def _plane_hypotheses(tri: np.ndarray, min_up: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(normals, anchors, offsets)`` of RANSAC's plane hypotheses: for each triple of points ``tri[m]``
+    (``(m, 3, 3)`` [m]) not collinear (the normal ``(b - a) x (c - a)`` longer than 1e-9), its unit normal
+    turned towards +y, kept where its y component is at least ``min_up``; the anchor ``a`` and the
+    offset ``normal . a`` [m]. In the order of the triples."""
+    m = tri.shape[0]
+    normals = np.empty((m, 3))
+    anchors = np.empty((m, 3))
+    offsets = np.empty(m)
+    k = 0
+    for q in range(m):
+        ax, ay, az = tri[q, 1, 0] - tri[q, 0, 0], tri[q, 1, 1] - tri[q, 0, 1], tri[q, 1, 2] - tri[q, 0, 2]
+        bx, by, bz = tri[q, 2, 0] - tri[q, 0, 0], tri[q, 2, 1] - tri[q, 0, 1], tri[q, 2, 2] - tri[q, 0, 2]
+        nx = ay * bz - az * by
+        ny = az * bx - ax * bz
+        nz = ax * by - ay * bx
+        norm = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if not norm > 1e-9:
+            continue
+        nx, ny, nz = nx / norm, ny / norm, nz / norm
+        if ny < 0.0:
+            nx, ny, nz = -nx, -ny, -nz
+        if not ny >= min_up:
+            continue
+        normals[k, 0], normals[k, 1], normals[k, 2] = nx, ny, nz
+        anchors[k, 0], anchors[k, 1], anchors[k, 2] = tri[q, 0, 0], tri[q, 0, 1], tri[q, 0, 2]
+        offsets[k] = nx * tri[q, 0, 0] + ny * tri[q, 0, 1] + nz * tri[q, 0, 2]
+        k += 1
+    return normals[:k].copy(), anchors[:k].copy(), offsets[:k].copy()
+
+
+def plane_hypotheses(tri: np.ndarray, min_up: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_plane_hypotheses` (``tri`` as ``(m, 3, 3)`` float64, ``min_up`` the cosine of the largest
+    tilt from +y)."""
+    return _plane_hypotheses(_f64(tri), float(min_up))
+
+
 def _f32(a: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float32)
 
@@ -698,6 +736,7 @@ def warm_up() -> None:
     free_space_counts(np.zeros((1, 3)), np.zeros(1, np.bool_), np.eye(4), (0.0, 0.0), 0.1, 0.1, 0.0, 0.1, (0.1, 0.2))
     select_pixels(np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64), np.ones(1, np.bool_))
     e = np.eye(3)
+    plane_hypotheses(np.array([e]), 0.5)
     yaw_starts(e[1], e[0], e[2], e[0], e[0], 2)
     distinct_poses(np.eye(4)[None], 0.01, 0.05)
     pts = np.zeros((2, 3))

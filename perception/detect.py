@@ -42,6 +42,7 @@ from perception._kernels import (
     linked_component_sizes,
     neighbour_chords,
     neighbour_count,
+    plane_hypotheses,
     plane_refit,
     ransac_plane_counts,
     roi_gather,
@@ -269,25 +270,11 @@ def iter_support_planes(
         return
     pts = points if len(points) <= cfg.max_points else points[rng.choice(len(points), cfg.max_points, replace=False)]
     tri = pts[rng.integers(0, len(pts), size=(cfg.ransac_iterations, 3))]
-    a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    # a x b by components (np.cross's own formula, without its generality's overhead)
-    n = np.column_stack(
-        [
-            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
-        ]
-    )
-    norm = np.linalg.norm(n, axis=1)
-    ok = norm > 1e-9
-    n = n[ok] / norm[ok, None]
-    n *= np.sign(n[:, 1])[:, None] + (n[:, 1] == 0)[:, None]  # orient towards +y (up, the lidar's side)
-    tilt_ok = n[:, 1] >= np.cos(np.radians(cfg.max_tilt_deg))
-    n, p0 = n[tilt_ok], tri[ok][tilt_ok, 0]
+    # each triple's unit normal towards +y (up, the lidar's side), those tilted too far left out
+    n, p0, offsets = plane_hypotheses(tri, np.cos(np.radians(cfg.max_tilt_deg)))
     if len(n) == 0:
         return
-    counts = ransac_plane_counts(pts, np.ascontiguousarray(n), np.ascontiguousarray(p0), cfg.ransac_threshold_m)
-    offsets = np.einsum("ij,ij->i", n, p0)
+    counts = ransac_plane_counts(pts, n, p0, cfg.ransac_threshold_m)
     alive = np.ones(len(n), bool)
     made = 0
     while made < k and alive.any():

@@ -551,3 +551,25 @@ def test_seeded_generator_is_default_rngs_stream(seed: int) -> None:
     np.testing.assert_array_equal(a.integers(0, 1000, 50), b.integers(0, 1000, 50))
     np.testing.assert_array_equal(a.choice(5000, 300, replace=False), b.choice(5000, 300, replace=False))
     np.testing.assert_array_equal(generator(seed).random(5), np.random.default_rng(seed).random(5))  # fresh each call
+
+
+def test_plane_hypotheses_are_the_numpy_normals() -> None:
+    # reference: the RANSAC hypotheses' normals as numpy made them (cross product, unit, towards +y, tilt gate)
+    rng = np.random.default_rng(5)
+    tri = rng.normal(size=(400, 3, 3))
+    tri[:5, 2] = tri[:5, 1]  # collinear triples: no normal
+    tri[5:10, :, 1] = 0.0  # horizontal planes: normal along y exactly
+    min_up = np.cos(np.radians(30.0))
+    a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    n = np.cross(a, b)
+    norm = np.linalg.norm(n, axis=1)
+    ok = norm > 1e-9
+    n = n[ok] / norm[ok, None]
+    n *= np.sign(n[:, 1])[:, None] + (n[:, 1] == 0)[:, None]
+    up = n[:, 1] >= min_up
+    n, p0 = n[up], tri[ok][up, 0]
+    got_n, got_p0, got_offsets = K.plane_hypotheses(tri, min_up)
+    assert 10 < len(n) < 400
+    np.testing.assert_array_equal(got_n, n)
+    np.testing.assert_array_equal(got_p0, p0)
+    np.testing.assert_allclose(got_offsets, np.einsum("ij,ij->i", n, p0), rtol=0, atol=1e-15)
