@@ -144,6 +144,8 @@ def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen
         if len(lines) == _MAX_LINES:
             break
         idx = np.flatnonzero(searched & outer)
+        if len(idx) < occ.min_line_points:  # its inliers are among these: too few for a line, whatever is drawn
+            break
         inl = _fit_line(p_b[idx], occ.max_line_width_m, rng)
         if inl is None or inl.sum() < occ.min_line_points:
             break

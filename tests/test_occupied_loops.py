@@ -178,3 +178,16 @@ def test_of_two_eyes_the_one_seen_round_more_is_taken(bp) -> None:
     round_ = measure_eye(_arc(np.array([0.05, 0.0]), 0.22, -150.0, 150.0, 80, 0.17), 0.81, config)
     assert _most_seen(tilted, round_) is round_ and _most_seen(round_, tilted) is round_
     assert _most_seen(None, tilted) is tilted and _most_seen(None, None) is None
+
+
+def test_a_line_needs_its_least_count_of_returns_leading_away() -> None:
+    # a straight rope rising away from the bollard: found with min_line_points returns, not with one fewer
+    config = PerceptionConfig()
+    occ = config.occupants
+    n = occ.min_line_points
+    t = np.linspace(occ.eye_reach_m + 0.05, occ.eye_reach_m + 0.05 + max(0.6, 2 * occ.min_line_length_m), n)
+    rope_b = np.column_stack([t, 0.1 + 0.3 * t, np.zeros(n)])  # along +x, rising ~17 deg
+    lines, left = find_lines(rope_b, config)
+    assert len(lines) == 1 and not left.any()
+    lines, left = find_lines(rope_b[:-1], config)
+    assert lines == [] and left.all()
