@@ -14,7 +14,13 @@ import numpy as np
 
 from perception._compile import kernel, kernel_cache_dir
 
-__all__ = ["kernel_cache_dir"]  # numba's cache folder (tests and tools read it here)
+__all__ = ["LUT_DTYPE", "kernel_cache_dir"]  # numba's cache folder (tests and tools read it here)
+
+# The ICP's voxel lookup tables hold template row indices as 16-bit unsigned integers: a table of the CAD
+# head (about a million cells) is 1.7 MB, not 3.4 MB, and a frame's first registrations, which find it
+# out of the cache, wait on half as much memory (6-7 % of a frame). Templates are limited to 65,534
+# points (:class:`perception.icp.TemplateMatcher` refuses more); the bundled ones have 669 and 3,745.
+LUT_DTYPE = np.uint16
 
 
 @kernel()
@@ -699,7 +705,7 @@ def icp_align_many(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """See :func:`_icp_packed_many` (``T0s`` as ``(k, 4, 4)`` float64, otherwise as :func:`icp_align`)."""
     return _icp_packed_many(
-        _f64(src), _f64(T0s), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _f64(src), _f64(T0s), _f64(packed), np.ascontiguousarray(lut, dtype=LUT_DTYPE), _f64(origin), float(inv_cell),
         _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
     )  # fmt: skip
 
@@ -719,9 +725,9 @@ def icp_align(
     convergence: float,
 ) -> tuple[np.ndarray, int, int, float]:
     """See :func:`_icp_packed` (coordinates [m] as float64, the template as ``(N + 1, 6)`` rows, the
-    lookup table as int32)."""
+    lookup table as :data:`LUT_DTYPE`)."""
     return _icp_packed(
-        _f64(src), _f64(T0), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _f64(src), _f64(T0), _f64(packed), np.ascontiguousarray(lut, dtype=LUT_DTYPE), _f64(origin), float(inv_cell),
         _i64(dims), _i64(strides), float(max_dist), int(iterations), float(huber), float(convergence),
     )  # fmt: skip
 
@@ -740,7 +746,7 @@ def warm_up() -> None:
     yaw_starts(e[1], e[0], e[2], e[0], e[0], 2)
     distinct_poses(np.eye(4)[None], 0.01, 0.05)
     pts = np.zeros((2, 3))
-    lut = np.zeros(1, np.int32)
+    lut = np.zeros(1, LUT_DTYPE)
     dims, strides = np.ones(3, np.int64), np.ones(3, np.int64)
     icp_align(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
     icp_align_many(pts, np.eye(4)[None], np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1, 1, 0.01, 1e-4)
@@ -884,7 +890,7 @@ def template_residuals(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """See :func:`_template_residuals` (the same argument types as :func:`icp_align`)."""
     return _template_residuals(
-        _f64(src), _f64(T), _f64(packed), np.ascontiguousarray(lut, dtype=np.int32), _f64(origin), float(inv_cell),
+        _f64(src), _f64(T), _f64(packed), np.ascontiguousarray(lut, dtype=LUT_DTYPE), _f64(origin), float(inv_cell),
         _i64(dims), _i64(strides), float(max_dist),
     )  # fmt: skip
 

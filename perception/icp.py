@@ -6,7 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception._kernels import icp_align, icp_align_many, template_residuals
+from perception._kernels import LUT_DTYPE, icp_align, icp_align_many, template_residuals
+from perception.errors import TemplateError
+
+MAX_TEMPLATE_POINTS = int(np.iinfo(LUT_DTYPE).max) - 1  # the table's entries index the points (and one sentinel)
 
 
 @dataclass(frozen=True)
@@ -56,7 +59,7 @@ def lookup_table(points: np.ndarray, cell_m: float, reach_m: float) -> tuple[np.
         lut = owner[ni, nj, nk]
         lut[dist * cell_m > reach_m + cell_m] = len(points)
         lut[[0, -1], :, :] = lut[:, [0, -1], :] = lut[:, :, [0, -1]] = len(points)  # off-grid sentinel
-        return {"origin": origin, "dims": dims, "lut": lut.astype(np.int32).ravel()}
+        return {"origin": origin, "dims": dims, "lut": lut.astype(LUT_DTYPE).ravel()}
 
     parts = {
         "points": array_digest({"p": points}),
@@ -71,7 +74,7 @@ def lookup_table(points: np.ndarray, cell_m: float, reach_m: float) -> tuple[np.
             a["origin"].shape == (3,)
             and dims.shape == (3,)
             and bool((dims >= 2).all())
-            and lut.dtype == np.int32
+            and lut.dtype == LUT_DTYPE
             and lut.shape == (int(np.prod(dims)),)
             and int(lut.min()) >= 0
             and int(lut.max()) <= len(points)
@@ -92,6 +95,11 @@ class TemplateMatcher:
     """
 
     def __init__(self, points: np.ndarray, normals: np.ndarray, cell_m: float = 0.004, reach_m: float = 0.06) -> None:
+        if len(points) > MAX_TEMPLATE_POINTS:
+            raise TemplateError(
+                f"a template of {len(points)} points is more than the ICP's lookup table indexes "
+                f"({MAX_TEMPLATE_POINTS}); sample the model or the calibration surface more coarsely"
+            )
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self.normals = np.ascontiguousarray(normals, dtype=np.float64)
         self.cell_m = float(cell_m)

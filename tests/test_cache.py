@@ -148,12 +148,28 @@ def test_a_lookup_table_out_of_range_is_rebuilt(home: Path) -> None:
     with np.load(path) as z:
         content = {k: z[k] for k in z.files}
     lut = content["lut"].copy()
-    lut[0] = 10**6
+    lut[0] = len(tpl.points) + 100  # past the template's rows and its sentinel
     arrays = {"origin": content["origin"], "dims": content["dims"], "lut": lut}
     np.savez(path, __key__=content["__key__"], __digest__=np.array(cache.array_digest(arrays)), **arrays)
     again = TemplateMatcher(tpl.points, tpl.normals)
     np.testing.assert_array_equal(again.lut, fresh.lut)
     assert int(again.lut.max()) <= len(tpl.points)
+
+
+def test_a_lookup_table_of_another_index_type_is_rebuilt(home: Path) -> None:
+    """An entry written with another integer type (a table from before its entries became 16-bit) fails
+    validation and is rebuilt."""
+    config = PerceptionConfig()
+    tpl = cad_template(load_bollard_model(config.bollard), config)
+    fresh = TemplateMatcher(tpl.points, tpl.normals)
+    (path,) = (home / "artefacts" / "template-lut").glob("*.npz")
+    with np.load(path) as z:
+        content = {k: z[k] for k in z.files}
+    arrays = {"origin": content["origin"], "dims": content["dims"], "lut": content["lut"].astype(np.int32)}
+    np.savez(path, __key__=content["__key__"], __digest__=np.array(cache.array_digest(arrays)), **arrays)
+    again = TemplateMatcher(tpl.points, tpl.normals)
+    assert again.lut.dtype == fresh.lut.dtype
+    np.testing.assert_array_equal(again.lut, fresh.lut)
 
 
 def test_nothing_is_written_inside_the_package(home: Path) -> None:

@@ -573,3 +573,13 @@ def test_plane_hypotheses_are_the_numpy_normals() -> None:
     np.testing.assert_array_equal(got_n, n)
     np.testing.assert_array_equal(got_p0, p0)
     np.testing.assert_allclose(got_offsets, np.einsum("ij,ij->i", n, p0), rtol=0, atol=1e-15)
+
+
+def test_a_template_too_big_for_the_lookup_table_is_refused() -> None:
+    from perception.errors import TemplateError
+    from perception.icp import MAX_TEMPLATE_POINTS
+
+    assert MAX_TEMPLATE_POINTS == 65_534
+    points = np.zeros((MAX_TEMPLATE_POINTS + 1, 3))
+    with pytest.raises(TemplateError, match="65535 points is more than the ICP's lookup table indexes"):
+        TemplateMatcher(points, np.tile([0.0, 1.0, 0.0], (len(points), 1)))
