@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from perception._compile import kernel
-from perception._kernels import _label8, row_norms
+from perception._kernels import row_norms
 from perception.config import PerceptionConfig
 from perception.quantiles import median
 from perception.scan import Scan
@@ -147,7 +147,12 @@ def _long_parts_each(
     ``h x w`` crop, at ``points`` [m]; parts are 8-connected on it."""
     n, n_tests = tests.shape
     out = np.zeros((n, n_tests), np.bool_)
-    img = np.zeros((h, w), np.bool_)
+    # Parts are found from the test's own returns (a flood over an image of their indices, cleared after
+    # each test), not by labelling the whole crop: a test holds tens to hundreds of its thousands of pixels.
+    at = np.full((h, w), -1, np.int64)
+    stack = np.empty(n, np.int64)
+    members = np.empty(n, np.int64)
+    seen = np.zeros(n, np.bool_)
     for t in range(n_tests):
         if t > 0:  # the same returns as the test before (each test implies the next; often all alike): its parts
             same = True
@@ -159,50 +164,45 @@ def _long_parts_each(
                 for i in range(n):
                     out[i, t] = out[i, t - 1]
                 continue
-        img[:, :] = False
-        m = 0
         for i in range(n):
             if tests[i, t]:
-                img[rows[i], cols[i]] = True
+                at[rows[i], cols[i]] = i
+        for i0 in range(n):
+            if not tests[i0, t] or seen[i0]:
+                continue
+            seen[i0] = True
+            stack[0] = i0
+            top = 0
+            m = 0
+            while top >= 0:  # every return 8-connected to i0 through the test's returns
+                i = stack[top]
+                top -= 1
+                members[m] = i
                 m += 1
-        if m == 0:
-            continue
-        labels, n_parts = _label8(img)
-        idx = np.empty(m, np.int64)
-        lab = np.empty(m, np.int64)
-        m = 0
-        for i in range(n):
+                r, c = rows[i], cols[i]
+                for a in range(max(r - 1, 0), min(r + 2, h)):
+                    for b in range(max(c - 1, 0), min(c + 2, w)):
+                        q = at[a, b]
+                        if q >= 0 and not seen[q]:
+                            seen[q] = True
+                            top += 1
+                            stack[top] = q
+            lo0 = lo1 = lo2 = np.inf
+            hi0 = hi1 = hi2 = -np.inf
+            for u in range(m):
+                i = members[u]
+                lo0, hi0 = min(lo0, points[i, 0]), max(hi0, points[i, 0])
+                lo1, hi1 = min(lo1, points[i, 1]), max(hi1, points[i, 1])
+                lo2, hi2 = min(lo2, points[i, 2]), max(hi2, points[i, 2])
+            d0, d1, d2 = hi0 - lo0, hi1 - lo1, hi2 - lo2
+            long = m >= min_points and np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) >= min_extent_m
+            for u in range(m):
+                out[members[u], t] = long
+        for i in range(n):  # clear for the next test
             if tests[i, t]:
-                idx[m] = i
-                lab[m] = labels[rows[i], cols[i]]
-                m += 1
-        sizes, extent = _part_sizes(lab, points[idx], n_parts)
-        for j in range(m):
-            k = lab[j]
-            out[idx[j], t] = k > 0 and sizes[k] >= min_points and extent[k] >= min_extent_m
+                at[rows[i], cols[i]] = -1
+                seen[i] = False
     return out
-
-
-@kernel()
-def _part_sizes(lab: np.ndarray, points: np.ndarray, n_parts: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
-    """``(returns, extent [m])`` of each labelled part (index 0: none): how many of ``points`` [m] carry
-    its label, and the diagonal of their axis-aligned bounding box."""
-    sizes = np.zeros(n_parts + 1, np.int64)
-    lo = np.full((n_parts + 1, 3), np.inf)
-    hi = np.full((n_parts + 1, 3), -np.inf)
-    for i in range(len(lab)):
-        k = lab[i]
-        sizes[k] += 1
-        for a in range(3):
-            lo[k, a] = min(lo[k, a], points[i, a])
-            hi[k, a] = max(hi[k, a], points[i, a])
-    extent = np.zeros(n_parts + 1)
-    for k in range(n_parts + 1):
-        if sizes[k] > 0:
-            extent[k] = np.sqrt(((hi[k] - lo[k]) ** 2).sum())
-        else:
-            extent[k] = np.nan
-    return sizes, extent
 
 
 @kernel()
@@ -307,5 +307,4 @@ def warm_up() -> None:
     rng = _crop_ranges(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), 0, 2)
     rows = np.zeros(1, np.int64)
     _thin_returns(rng, rows, rows, 1, 1, 0.05, 0.035, _MIN_BEHIND, _ALONG_STEPS, _SLANT)
-    _part_sizes(rows, np.zeros((1, 3)), 1)
     _long_parts_each(np.zeros((1, 3), np.bool_), rows, rows, 1, 1, np.zeros((1, 3)), 12, 0.1)
