@@ -141,6 +141,29 @@ def test_a_slot_written_again_is_never_read_as_the_sweep_it_held() -> None:
         ring.close()
 
 
+def test_a_slot_seen_in_place_is_the_sweeps_until_the_writer_comes_round() -> None:
+    ring = SweepSlots.create(10, slots=2)
+    other = SweepSlots.attach(ring.spec)
+    try:
+        ring.writable(0)["range"][:10] = 7
+        ref = ring.publish(0, 10)
+        view = other.view(ref)
+        assert view["range"].tolist() == [7] * 10 and np.shares_memory(view, other.data[0])  # not copied
+        ring.writable(1)
+        ring.publish(1, 5)
+        assert other.holds(ref)  # a slot of its own
+        ring.writable(2)["range"][:10] = 9  # the first slot again, while the view is in use
+        assert not other.holds(ref)  # so whoever used the view knows its points may be another sweep's
+        with pytest.raises(SweepOverwritten):
+            other.view(ref)
+        ring.publish(2, 10)
+        assert not other.holds(ref)
+    finally:
+        del view
+        other.close()
+        ring.close()
+
+
 def test_the_receivers_failures_cross_the_pipe_as_their_kind() -> None:
     silent = failure_of(failure_message(SensorSilent("udp://127.0.0.1:7502", 2.0)), "udp")
     assert isinstance(silent, SensorSilent) and "2 s" in str(silent)

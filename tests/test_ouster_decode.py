@@ -135,3 +135,7 @@ def test_a_window_scan_is_the_whole_sweeps_columns() -> None:
     assert (win.width, win.height) == (cols.size, meta.beams)
     expect = whole.points.reshape(meta.columns, meta.beams)[cols].reshape(-1)
     np.testing.assert_array_equal(win.points, expect)
+    one = cols[:257]  # one run of consecutive columns: the tables read as views
+    assert len(tables.points_of(one)) == 1 and len(tables.points_of(cols)) == 3
+    expect = whole.points.reshape(meta.columns, meta.beams)[one].reshape(-1)
+    np.testing.assert_array_equal(tables_scan(frame, tables, columns=one).points, expect)

@@ -5,7 +5,8 @@ for the detection's interpreter lock.
 "a busy worker skips to the newest sweep" rule, :class:`~mooring.cell.frames.NewestFirst`). Unlike
 ``mooring.cell.worker.ProcessPerception``, which re-plans each frame from a recipe of its source, a live
 sweep exists once: the parent sends where the sweep is in the shared sweep ring the receiver wrote it into
-(:mod:`mooring.cell.sweep_slots`; the worker copies its points out: no pickled megabyte), or the sweep itself
+(:mod:`mooring.cell.sweep_slots`; the worker detects on its points in their slot, not copied, and
+refuses the sweep if the receiver came round to the slot meanwhile: no pickled megabyte, no copy), or the sweep itself
 if it is in no ring, with the commanded joints over it and the ROI's centre; the worker (built once from the site file, the arm's and the
 cell's names and the method, in the "spawn" context) runs :class:`~mooring.cell.frames.FrameWork` on it and
 answers the detection, the measurement and the look shift. A worker that raises sends its error; one that
@@ -40,7 +41,7 @@ from mooring.cell.frames import (
     incomplete_frame,
 )
 from mooring.cell.measure import FrameResult
-from mooring.cell.sweep_slots import SharedScan, SweepSlots
+from mooring.cell.sweep_slots import SharedScan, SweepOverwritten, SweepSlots
 from mooring.cell.warmup import WarmThreadPerception, WarmUp
 from perception.scan import Scan
 
@@ -135,16 +136,19 @@ def _serve(conn: Connection, recipe: SweepRecipe) -> None:
         if req is None:
             return
         try:
-            if req.shared is not None:
+            ring: SweepSlots | None = None
+            if req.shared is not None:  # detected in its slot, not copied out: checked still there after
                 name = req.shared.slots.name
                 ring = rings.get(name) or rings.setdefault(name, SweepSlots.attach(req.shared.slots))
-                scan = req.shared.scan(ring)
+                scan = req.shared.scan(ring, copy=False)
             else:
                 scan = Scan(points=req.points, width=req.width, height=req.height, order=req.order, source=req.source)
             frame = Frame(scan, req.t_start_s, JointHistory(req.q_t_s, req.q), req.pixel_shift)
             planned = PlannedFrame(req.t_start_s, req.t_ready_s, _Given(frame), req.note)
             job = FrameJob(planned, frame.q_at, req.t_job_s, req.p_roi_base)
             done = work(job)
+            if ring is not None and req.shared is not None and not ring.holds(req.shared.ref):
+                raise SweepOverwritten(f"sweep {req.shared.ref.seq}'s slot was written again while it was perceived")
             # the loop uses neither the head's nor the thin returns' points: not pickled back
             det = dataclasses.replace(done.result.detection, points_lidar=np.zeros((0, 3)), thin_lidar=np.zeros((0, 3)))
             result = dataclasses.replace(done.result, detection=det)

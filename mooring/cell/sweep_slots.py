@@ -5,7 +5,8 @@ process boundaries on its way to the detector: receiver -> loop -> perception wo
 pipe each time it costs a copy, a pickle and an unpickle per hop (1.4-2.7 ms for the last hop alone,
 measured); here the receiver writes the points once into one of :data:`SLOTS` slots of a shared-memory
 block, the pipes carry only a :class:`SlotRef` (slot, sequence number, point count), and the reader copies
-the points out of the slot.
+the points out of the slot, or (the perception worker) reads them in place and checks afterwards that the
+slot still holds the sweep (:meth:`SweepSlots.view`, :meth:`SweepSlots.holds`).
 
 Each slot has a header (its sequence number, -1 while being written, and its point count) and room for a
 whole sweep (beams x columns points of :data:`perception.sim.SCAN_DTYPE`). A writer marks the slot -1,
@@ -101,15 +102,25 @@ class SweepSlots:
         self.headers[k]["seq"] = seq
         return SlotRef(k, seq, points)
 
+    def holds(self, ref: SlotRef) -> bool:
+        """Whether the sweep's slot still holds it (not marked for, or written with, a later sweep)."""
+        return int(self.headers[ref.slot]["seq"][0]) == ref.seq
+
     def read(self, ref: SlotRef) -> np.ndarray:
         """A copy of the sweep's points; :class:`SweepOverwritten` if its slot no longer holds it."""
-        h = self.headers[ref.slot]
-        if int(h["seq"][0]) != ref.seq:
-            raise SweepOverwritten(f"sweep {ref.seq}'s slot was written again before it was read")
-        points = self.data[ref.slot][: ref.points].copy()
-        if int(h["seq"][0]) != ref.seq:
+        points = self.view(ref).copy()
+        if not self.holds(ref):
             raise SweepOverwritten(f"sweep {ref.seq}'s slot was written again while it was read")
         return points
+
+    def view(self, ref: SlotRef) -> np.ndarray:
+        """The sweep's points in their slot, not copied (:class:`SweepOverwritten` if the slot no longer
+        holds it): they stay the sweep's until the writer comes round to the slot, :data:`SLOTS` sweeps
+        later, so a reader that used them checks :meth:`holds` afterwards (the worker, after the frame's
+        work: a copy of the window cost 0.25-0.6 ms of it, measured)."""
+        if not self.holds(ref):
+            raise SweepOverwritten(f"sweep {ref.seq}'s slot was written again before it was read")
+        return self.data[ref.slot][: ref.points]
 
     def close(self) -> None:
         """Detach (and, in the owning process, remove the block)."""
@@ -134,9 +145,11 @@ class SharedScan:
     source: str
     pixel_shift: tuple[int, ...] = (0,)
 
-    def scan(self, ring: SweepSlots) -> Scan:
-        """The scan, its points copied out of ``ring`` (:class:`SweepOverwritten` if no longer there)."""
+    def scan(self, ring: SweepSlots, copy: bool = True) -> Scan:
+        """The scan, its points copied out of ``ring`` (:class:`SweepOverwritten` if no longer there);
+        ``copy`` False: a view of its slot (:meth:`SweepSlots.view`: check :meth:`SweepSlots.holds` after
+        using it)."""
         if ring.spec.name != self.slots.name:
             raise ValueError(f"the sweep is in ring {self.slots.name}, not {ring.spec.name}")
-        points = ring.read(self.ref)
+        points = ring.read(self.ref) if copy else ring.view(self.ref)
         return Scan(points=points, width=self.width, height=self.height, order="column-major", source=self.source)

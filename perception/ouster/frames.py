@@ -341,12 +341,26 @@ class ScanTables:
             np.ascontiguousarray(direction.T, np.float32), np.ascontiguousarray(offset.T, np.float32), meta.beams,
         )  # fmt: skip
 
-    def points_of(self, columns: np.ndarray | None) -> np.ndarray | slice:
-        """The scan points of the destaggered ``columns`` (in that order), or all (None)."""
+    def points_of(self, columns: np.ndarray | None) -> list[slice]:
+        """The scan points of the destaggered ``columns`` (in that order), or all (None), as slices of the
+        tables' point order, one per run of consecutive columns (a window is one run, or two across the
+        image's wrap): the tables are read as views, not gathered point by point."""
         if columns is None:
-            return slice(None)
+            return [slice(None)]
         cols = np.asarray(columns, np.int64)
-        return (cols[:, None] * self.beams + np.arange(self.beams)[None, :]).reshape(-1)
+        if cols.size == 0:
+            return [slice(0, 0)]
+        breaks = np.flatnonzero(np.diff(cols) != 1) + 1
+        starts, stops = np.concatenate([[0], breaks]), np.concatenate([breaks, [cols.size]])
+        b = self.beams
+        return [slice(int(cols[i]) * b, (int(cols[j - 1]) + 1) * b) for i, j in zip(starts, stops, strict=True)]
+
+
+def _runs(table: np.ndarray, runs: list[slice]) -> np.ndarray:
+    """``table``'s points (its last axis) over ``runs`` (:meth:`ScanTables.points_of`): a view for one run."""
+    if len(runs) == 1:
+        return table[..., runs[0]]
+    return np.concatenate([table[..., r] for r in runs], axis=-1)
 
 
 def tables_scan(
@@ -363,8 +377,8 @@ def tables_scan(
     memory) and the scan holds a view of it."""
     if frame.fields_dropped:
         raise ValueError(f"frame {frame.frame_id}'s channel fields were dropped: it cannot be made a scan")
-    k = tables.points_of(columns)
-    src = tables.src[k]
+    runs = tables.points_of(columns)
+    src = _runs(tables.src, runs)
     rng = frame.range_mm.reshape(-1)[src]
     t0 = frame.first_last_ns()[0]
     t_cols = np.where(frame.valid, frame.timestamp_ns.astype(np.int64) - t0, 0).astype(np.uint32)
@@ -377,16 +391,17 @@ def tables_scan(
     r = rng.astype(np.float32)
     hit = (rng > 0).astype(np.float32)  # no return -> 0 0 0: the offset too is left out
     v, o = np.empty(src.size, np.float32), np.empty(src.size, np.float32)
+    direction, offset = _runs(tables.direction, runs), _runs(tables.offset, runs)
     for i, name in enumerate("xyz"):
-        np.multiply(tables.direction[i, k], r, out=v)
-        np.multiply(tables.offset[i, k], hit, out=o)
+        np.multiply(direction[i], r, out=v)
+        np.multiply(offset[i], hit, out=o)
         v += o
         v += np.float32(0.0)  # -0.0 (a negative direction times no range) -> +0.0
         points[name] = v
     points["intensity"] = frame.signal.reshape(-1)[src]
-    points["t"] = t_cols[tables.src_column[k]]
+    points["t"] = t_cols[_runs(tables.src_column, runs)]
     points["reflectivity"] = frame.reflectivity.reshape(-1)[src]
-    points["ring"] = tables.ring[k]
+    points["ring"] = _runs(tables.ring, runs)
     points["noise"] = frame.near_ir.reshape(-1)[src]
     points["range"] = rng
     return Scan(points=points, width=src.size // tables.beams, height=tables.beams, order="column-major", source=source)
