@@ -7,7 +7,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -73,6 +73,12 @@ class SampleFeed(Protocol):
     since its first message: the controller's clock, which also counts cycles that were not answered),
     and returns the next ``(q_deg, qd_deg_s)`` (nq,) [deg], [deg/s], or None
     when the motion is over (the streamer then holds the last point until the arm has settled).
+
+    A feed with work of its own between two cycles (a closed loop taking in a sensor's sweeps and a worker's
+    answers) may also have ``wakers()``: the objects with a ``fileno`` (pipes, sockets) it takes data in
+    from, and ``between_cycles()``: called when one of them is readable while the streamer waits for the
+    controller's next cycle (it must not wait, and must take in what woke it). The streamer then waits on
+    them too (:func:`wakers`), so that work does not wait for the next cycle.
     """
 
     @property
@@ -88,6 +94,12 @@ class SampleFeed(Protocol):
     def samples_total(self) -> int | None: ...
 
     def next(self, feedback_deg: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray] | None: ...
+
+
+def wakers(feed: SampleFeed) -> list[Any]:
+    """What a feed takes data in from between two cycles (:class:`SampleFeed`'s ``wakers``; none by default)."""
+    handles = getattr(feed, "wakers", None)
+    return [] if handles is None else list(handles())
 
 
 class SetpointsFeed:

@@ -9,7 +9,9 @@ resumes from the next sample, never with a jump. It always reads the socket to t
 After the last sample it holds the final point until the feedback converges. The samples come from a
 :class:`~controller.setpoints.SampleFeed`: a finished plan (``Setpoints``) or a closed loop that
 computes each sample when the controller's cycle asks for it (``mooring.cell``: its length is then not
-known up front, ``samples_total`` is None); every check above holds for both.
+known up front, ``samples_total`` is None); every check above holds for both. A closed loop's own inputs
+(a sensor's sweeps, a perception worker's answers: the feed's ``wakers``) are waited on with the controller's
+socket once the stream runs, and taken in as they come (the feed's ``between_cycles``), not at the next cycle.
 
 Any failure (no first message, arm away from the start, motors off, RAPID stopped, MCI not running, wrong
 joint count, seqno reset, tracking error, silence longer than the timeout, no convergence) ends the stream
@@ -31,7 +33,7 @@ import numpy as np
 from controller import egm_schema as egm
 from controller.config import ControllerConfig
 from controller.errors import LinkError
-from controller.setpoints import SampleFeed, Setpoints
+from controller.setpoints import SampleFeed, Setpoints, wakers
 from controller.supervision import StreamReport, TrackingMonitor, feedback_deg, state_error
 
 _HALF = 1 << 31
@@ -135,7 +137,11 @@ class EgmStreamer:
         first_deadline = self._t0 + cfg.first_message_timeout_s
         while True:
             wait = self._wait_s(ss, report, first_deadline)
-            ready, _, _ = select.select([sock], [], [], wait)
+            others = wakers(self.feed) if report.cycles else []  # the feed's own inputs, once it streams
+            ready, _, _ = select.select([sock, *others], [], [], wait)
+            if ready and sock not in ready:  # the feed's work between two cycles (it never waits)
+                self.feed.between_cycles()  # type: ignore[attr-defined]
+                continue
             if not ready:
                 continue
             newest, ss.last_seq = self._drain(report, ss.last_seq)

@@ -315,6 +315,26 @@ def test_rebase_moves_the_sweeps_already_in_onto_the_new_clock() -> None:
     assert sweep.t_first_s == pytest.approx(-0.15) and sweep.t_ready_s == pytest.approx(-0.10)
 
 
+def test_the_live_bench_runs_with_the_controller_over_egm(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--egm``: the loop stepped by ``python -m controller.sim`` in its own process, the replay started once
+    the controller is on its way: the link stays up, every sweep processed is found and accepted, and the
+    latency to the EGM setpoint sent is printed with its stages (on the host's clock, their sum)."""
+    import re
+
+    from mooring.cell import sensor_bench
+
+    assert sensor_bench.main(["--repeats", "3", "--worker", "thread", "--egm"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"egm OK: \d+ cycles answered", out), out
+    m = re.search(r"frames (\d+), bollard found in (\d+), fused (\d+), accepted (\d+), not processed (\d+)", out)
+    assert m is not None, out
+    frames, found, fused, accepted, dropped = map(int, m.groups())
+    assert frames == found + dropped and found == fused == accepted and found >= 3, out
+    sent = re.search(r"first EGM setpoint sent \[ms\]: median ([\d.]+)", out)
+    total = re.search(r"arrival -> setpoint computed ([\d.]+) \(", out)
+    assert sent is not None and total is not None and sent.group(1) == total.group(1), out
+
+
 def test_the_live_benchs_priority_out_of_range_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
     from mooring.cell import sensor_bench
 

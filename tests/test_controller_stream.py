@@ -337,3 +337,43 @@ def test_a_feed_that_raises_holds_the_last_point_then_the_error_rises() -> None:
     assert isinstance(out, RuntimeError)
     q, v, _ = received(sim)
     assert len(q) == 51 and np.abs(q[-1] - plan.q_deg[49]).max() == 0 and np.abs(v[-1]).max() == 0
+
+
+class _WithInputs(_OneByOne):
+    """A closed loop's feed with inputs of its own (a sensor's sweeps): a byte in its socket before the
+    stream starts and one written during cycle 20, both to be taken in between two cycles."""
+
+    def __init__(self, plan: Setpoints) -> None:
+        super().__init__(plan)
+        self.mine, self.theirs = socket.socketpair()
+        self.theirs.send(b"s")  # in before the controller's first cycle
+        self.taken: list[tuple[int, int]] = []  # (samples asked for so far, bytes taken in)
+
+    def next(self, feedback_deg: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        if self.k == 20:
+            self.theirs.send(b"s")
+        return super().next(feedback_deg, t_s)
+
+    def wakers(self) -> list[socket.socket]:
+        return [self.mine]
+
+    def between_cycles(self) -> None:
+        self.taken.append((len(self.feedback), len(self.mine.recv(16))))
+
+
+def test_a_feeds_own_inputs_are_taken_in_between_cycles_once_it_streams() -> None:
+    """The streamer waits on the feed's inputs with the controller's socket and hands them over as they
+    come: the byte sent during cycle 20 is taken in before cycle 21 asks for a sample, the one in before
+    the stream only once the first cycle was answered; the stream is the plan's, one sample per cycle."""
+    plan = min_jerk(0.4)
+    feed = _WithInputs(plan)
+    try:
+        report, sim = _stream_feed(feed)
+    finally:
+        feed.mine.close()
+        feed.theirs.close()
+    assert isinstance(report, StreamReport) and report.ok, report
+    assert feed.taken and feed.taken[0][0] >= 1  # not before the stream ran
+    assert sum(n for _, n in feed.taken) == 2 and any(asked == 21 for asked, _ in feed.taken), feed.taken
+    q, _, _ = received(sim)
+    assert_plan_in_order(plan, q)

@@ -33,7 +33,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -213,6 +213,21 @@ class SensorFeed(CellFeed):
             self.source.rebase(time.monotonic_ns())
         return super().next(feedback_deg, t_s)
 
+    def wakers(self) -> list[Any]:
+        """The receiver's and the perception worker's pipes, while the loop runs: the streamer wakes on
+        them between two of the controller's cycles (:meth:`between_cycles`)."""
+        cell = self.cell
+        if cell.finished:
+            return []
+        worker = getattr(cell.perception, "connection", None) if cell.perception_ok else None
+        return [c for c in (self.source.connection, worker) if c is not None]
+
+    def between_cycles(self) -> None:
+        """A sweep in or an answer back between two cycles: handed to perception, or collected, now (as
+        :func:`mooring.cell.ouster.run_sensor_loop` does between its cycles), on the loop's clock."""
+        self.cell.service((time.monotonic_ns() - self.source.t0_ns) * 1e-9)
+        self.source.drain()  # (nothing left unread to wake the wait at once)
+
 
 def live_sensor_attempt(
     app: MooringPipeline,
@@ -224,14 +239,17 @@ def live_sensor_attempt(
     cfg: ControllerConfig,
     perception: Perception,
     on_bound: Bound | None = None,
+    frames_at_start: bool = False,
 ) -> tuple[LiveRun, Exception | None]:
     """One attempt on a live sensor stepped by the controller over EGM: the sensor is listened to, then the
     EGM sensor bound (``on_bound`` gets its address); the loop's clock starts at the controller's first
-    cycle, and the sweeps map into the base frame through the fed-back joints (the sensor is on the arm).
+    cycle, and the sweeps map into the base frame through the fed-back joints (the sensor is on the arm;
+    ``frames_at_start``: through ``q_start``, a replayed recording's, as
+    :func:`mooring.cell.ouster.run_sensor_loop`'s).
     ``perception`` (warmed up, :func:`mooring.cell.sensor_worker.sensor_perception`) is the loop's; returns
     the run and the sensor's end while the loop ran (silent past its timeout, refused packets), or None."""
     try:
-        cell = CellLoop(app, source, loop, tracker_config, method, q_start, False, True, perception)
+        cell = CellLoop(app, source, loop, tracker_config, method, q_start, frames_at_start, True, perception)
     except BaseException:
         perception.close()
         raise

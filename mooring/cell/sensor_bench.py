@@ -2,6 +2,7 @@
 
     python -m mooring.cell.sensor_bench [--capture C.pcap --meta M.json] [--repeats 20] [--method 3dfm]
         [--seed 0] [--keep IMPLANTED.pcap] [--worker process|thread] [--min-window-deg DEG] [--rt-priority N]
+        [--egm]
 
 1. The capture's complete frames (default: the bundled OS-1-128's three) get the cell's quay and bollard
    implanted where the arm's lidar sees them from the observation pose, ray-cast along the sensor's own beams
@@ -25,6 +26,14 @@
    (:data:`mooring.cell.run.STAGES`, median and p99, on the host's monotonic clock), the accepted
    measurements' median head top against the implanted one and their largest deviation, the window's
    width, the clock offset's spread, and the loop's cycles late. Targets: <= 20 ms median, <= 40 ms p99.
+
+``--egm``: the loop is stepped by a controller instead of its own 4 ms clock: ``python -m controller.sim``
+in its own process (the loopback ABB controller, the arm following the setpoints) answers over EGM on
+127.0.0.1 (:func:`mooring.cell.live.live_sensor_attempt`, as ``mooring.cell --source udp://... --egm``);
+the replay starts once the controller is on its way, and the loop's clock is the controller's from its first
+cycle. The latency is then to the first EGM setpoint reflecting the sweep, sent in the answer to the
+controller's cycle (its time stamp, as above, and when it was sent, on the host's clock); sweeps that came
+before the controller's first cycle are counted apart (they waited for the link, not for the cell).
 
 The replayed frames were implanted from the start pose and do not follow the arm, so the loop is told so
 (``frames_at_start``): it maps them into the base frame through the start pose, where the bollard was
@@ -122,6 +131,7 @@ def implanted_capture(
 def main(argv: Sequence[str] | None = None) -> int:
     from mooring.cell.attempts import start_pose
     from mooring.cell.config import replace
+    from mooring.cell.live import live_sensor_attempt
     from mooring.cell.ouster import live_ouster_source, run_sensor_loop
     from mooring.cell.run import STAGES
     from mooring.cell.sensor_worker import SweepRecipe, sensor_perception
@@ -147,6 +157,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="run the loop's, the receiver's, the worker's and the replay's processes at this SCHED_FIFO "
         "priority (1-99; 0: the default scheduling), as a deployed cell's would run",
     )
+    ap.add_argument(
+        "--egm",
+        action="store_true",
+        help="the loop stepped by python -m controller.sim over EGM on 127.0.0.1 (default: its own 4 ms clock, a dry run)",
+    )
     args = ap.parse_args(argv)
     if not 0 <= args.rt_priority <= 99:
         print(f"error: --rt-priority {args.rt_priority} must be within 0-99", file=sys.stderr)
@@ -158,18 +173,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     loop = replace(site.loop, perception_latency_s=0.0)
     if args.min_window_deg is not None:
         loop = replace(loop, window_min_half_deg=args.min_window_deg)
+    egm = app.config.controller.with_endpoint("127.0.0.1:0") if args.egm else None
+    if egm is not None and abs(egm.cycle_s - loop.dt_s) > 1e-9:
+        print(f"error: --egm needs controller.cycle_s ({egm.cycle_s:g} s) equal to cell.loop.dt_s ({loop.dt_s:g} s)",
+              file=sys.stderr)  # fmt: skip
+        return 2
     with tempfile.TemporaryDirectory() as tmp:
         implanted = args.keep or Path(tmp) / "implanted.pcap"
         n = implanted_capture(app, capture, meta, q_start, implanted, args.repeats, args.seed)
         print(f"implanted capture: {n} lidar packets, {args.repeats} x the frames of {Path(capture).name}")
         started: list[subprocess.Popen[bytes]] = []
 
-        def replay(address: tuple[str, int]) -> None:
-            cmd = [sys.executable, "-m", "perception.ouster.replay", str(implanted), "--meta", meta,
-                   "--port", str(address[1])]  # fmt: skip
-            started.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+        sensor: list[tuple[str, int]] = []
 
-        source = live_ouster_source("udp://127.0.0.1:0", meta, loop, 8.0, replay)
+        def start(*cmd: str) -> None:
+            started.append(subprocess.Popen([sys.executable, "-m", *cmd], stdout=subprocess.DEVNULL,
+                                            stderr=subprocess.PIPE))  # fmt: skip
+
+        def replay(address: tuple[str, int]) -> None:
+            start("perception.ouster.replay", str(implanted), "--meta", meta, "--port", str(address[1]))
+
+        def listening(address: tuple[str, int]) -> None:  # the sensor's socket: replayed to at once, or
+            sensor.append(address)  # with --egm once the controller is on its way
+            if egm is None:
+                replay(address)
+
+        def controller(address: tuple[str, int]) -> None:  # the EGM sensor's socket is bound
+            at = "deg:" + ",".join(f"{v:.12f}" for v in np.degrees(q_start))
+            start("controller.sim", "--sensor", f"{address[0]}:{address[1]}", "--start", at, "--max-s", "60")
+            replay(sensor[0])
+
+        source = live_ouster_source("udp://127.0.0.1:0", meta, loop, 8.0, listening)
         recipe = SweepRecipe(None, None, None, args.method, meta, tuple(map(float, q_start)))
         perception = sensor_perception(args.worker, app, recipe, loop)
         if args.rt_priority:  # after the warm-up: the stream's processes only (the receiver, the replay inherit it)
@@ -184,25 +218,41 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"scheduling: the cell's processes at SCHED_FIFO priority {args.rt_priority}")
         if perception.warm_up is not None:
             print(f"warm-up: perception warmed up before the sensor is listened to: {perception.warm_up.describe()}")
+        report = None
         try:
-            run = run_sensor_loop(
-                app, source, loop, site.tracker, args.method, q_start, perception=perception, frames_at_start=True
-            )
+            if egm is None:
+                run = run_sensor_loop(
+                    app, source, loop, site.tracker, args.method, q_start, perception=perception, frames_at_start=True
+                )
+                result, late = run.result, np.asarray(run.late_ms)
+            else:
+                live, _ = live_sensor_attempt(
+                    app, source, loop, site.tracker, args.method, q_start, egm, perception, controller, True
+                )
+                result, report, late = live.result, live.report, np.zeros(0)
         finally:
             for p in started:
                 p.kill()
                 p.wait()
-    frames = run.result.frames
+    frames = result.frames
     meta_rate_hz, meta_columns = source.rate_hz, source.meta.columns
     dt = loop.dt_s
-    lat, det_ms, det_cpu = [], [], []
-    late = np.asarray(run.late_ms)
+    lat, det_ms, det_cpu, stamp_ahead = [], [], [], []
+    early = 0  # --egm: sweeps in before the controller's first cycle (they waited for the link)
     for f in frames:
         if f.latency_s is None or f.t_last_column_s is None:
             continue
-        i = int(round((f.t_last_column_s + f.latency_s) / dt)) - 1  # the step that made that setpoint
-        lag = float(late[i]) * 1e-3 if 0 <= i < late.size else 0.0
-        lat.append(1e3 * (f.latency_s + lag))
+        if egm is not None:  # on the host's clock: arrival -> the answer carrying the setpoint sent
+            if f.t_last_column_s < 0.0 or f.stages_ms is None:
+                early += f.t_last_column_s < 0.0
+                continue
+            sent = sum(f.stages_ms.values())
+            lat.append(sent)
+            stamp_ahead.append(1e3 * f.latency_s - sent)  # its time stamp, on the controller's clock
+        else:  # to the setpoint's time stamp, the loop's lateness against the wall clock added
+            i = int(round((f.t_last_column_s + f.latency_s) / dt)) - 1  # the step that made that setpoint
+            lag = float(late[i]) * 1e-3 if 0 <= i < late.size else 0.0
+            lat.append(1e3 * (f.latency_s + lag))
         det_ms.append(f.detect_ms)
         det_cpu.append(f.detect_cpu_ms if f.detect_cpu_ms is not None else float("nan"))
     found = sum(f.found for f in frames)
@@ -210,7 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     dropped = sum(bool(f.reason and f.reason.startswith("not processed")) for f in frames)
     spread = [f.clock_spread_ns for f in frames if f.clock_spread_ns is not None]
     widths = [f.window_columns for f in frames if f.window_columns]
-    outcome = run.result.outcome
+    outcome = result.outcome
     ended = [t for t, e in outcome.events if e.startswith("abort")]
     t_stream = max((f.t_start_s for f in frames), default=0.0) + 1.0 / meta_rate_hz
     when = ""
@@ -222,14 +272,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         + (f" ({outcome.reason}){when}" if outcome.reason else "")
         + f"; the replayed stream lasted {t_stream:.2f} s"
     )
+    if report is not None:
+        answer = report.to_json()["answer_ms"]
+        print(
+            f"egm {'OK' if report.ok else 'FAILED'}{'' if report.ok else f' ({report.reason})'}: {report.cycles} "
+            f"cycles answered, {report.lost_cycles} lost, {report.late_cycles} late, answer (receive -> send) "
+            f"median {answer['p50'] or float('nan'):.3f} ms, p99 {answer['p99'] or float('nan'):.3f} ms; "
+            f"{early} sweeps in before the controller's first cycle, not counted"
+            + (f"; the setpoints' time stamps (the controller's clock) minus when they were sent: median "
+               f"{np.median(stamp_ahead):.1f} ms" if stamp_ahead else "")
+        )  # fmt: skip
     if lat:
         a = np.asarray(lat)
         print(
-            f"latency arrival of the window's last packet -> first setpoint [ms]: median {np.median(a):.1f}, "
+            f"latency arrival of the window's last packet -> first {'setpoint' if egm is None else 'EGM setpoint sent'} [ms]: "
+            f"median {np.median(a):.1f}, "
             f"p99 {np.percentile(a, 99):.1f}, max {a.max():.1f} (targets <= 20 / <= 40); "
             f"detection median {np.median(det_ms):.1f} ms (its CPU time {np.nanmedian(det_cpu):.1f} ms)"
         )
-    stages = [f.stages_ms for f in frames if f.stages_ms is not None and f.latency_s is not None]
+    stages = [
+        f.stages_ms
+        for f in frames
+        if f.stages_ms is not None and f.latency_s is not None and (egm is None or (f.t_last_column_s or 0.0) >= 0.0)
+    ]
     if stages:
         parts = []
         for name in STAGES:
@@ -240,6 +305,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"stages [ms], median (p99) over {len(stages)} frames: "
             + ", ".join(parts)
             + f"; arrival -> setpoint computed {np.median(total):.1f} ({np.percentile(total, 99):.1f}) on the wall clock"
+            + (", then sent in that cycle's answer" if egm is not None else "")
         )
     tops = np.asarray([f.p_top_base for f in frames if f.accepted and f.p_top_base is not None])
     if tops.size:
@@ -260,11 +326,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     if spread:
         print(f"clock offset spread (median arrival delay above the smallest) median {np.median(spread) / 1e3:.0f} us")
-    print(
-        f"loop lateness against the wall clock [ms]: median {np.median(late):.2f}, p99 {np.percentile(late, 99):.2f};"
-        f" {int((late > 4.0).sum())} of {late.size} cycles more than one cycle late"
-    )
-    return 0
+    if late.size:
+        print(
+            f"loop lateness against the wall clock [ms]: median {np.median(late):.2f}, p99 {np.percentile(late, 99):.2f};"
+            f" {int((late > 4.0).sum())} of {late.size} cycles more than one cycle late"
+        )
+    return 5 if report is not None and not report.ok else 0  # a failed link is the link's failure
 
 
 if __name__ == "__main__":
