@@ -66,6 +66,7 @@ from robots.robot import Robot
 _LIMIT_SCALE = 0.98  # Ruckig gets slightly stricter limits than the checks (rounding of sampled differences)
 _SPEED_MATCH_MPS = 0.03  # the eye's speed relative to the hover point to count as riding on it [m/s]
 _BRAKE_SAMPLES = 24  # instants of each candidate's braking profile that bound its joint reach
+_BRAKE_STEPS = np.arange(_BRAKE_SAMPLES + 1, dtype=float)
 _NO_BRAKE = 1e6  # the reach [rad] and travel [m] assumed when Ruckig gives no brake (finite: 0 * inf is NaN)
 _LEAVING = ("retreat", "lift", "return", "backoff")  # phases moving away from the head
 _PURSUIT = ("approach", "hover", "descend", "release", "retreat", "lift")  # phases riding on the moving head
@@ -128,14 +129,15 @@ def bollard_pose(p_top: np.ndarray, up: np.ndarray, height_m: float) -> pin.SE3:
     return pin.SE3(np.column_stack([x, _cross(up, x), up]), p_top - 0.5 * height_m * up)
 
 
-def _quay_pose_from_bollard(cell: Cell, pred: Prediction, p_nominal_top: np.ndarray) -> pin.SE3:
-    """The quay box's pose implied by the predicted bollard (the bollard stands rigidly on the quay):
-    the smallest rotation taking +z to the predicted axis, about the nominal head top."""
+def _quay_pose_from_bollard(T_base_quay: np.ndarray, pred: Prediction, p_nominal_top: np.ndarray) -> pin.SE3:
+    """The quay box's pose implied by the predicted bollard (the bollard stands rigidly on the quay, at
+    ``T_base_quay`` (4, 4) in the nominal cell): the smallest rotation taking +z to the predicted axis,
+    about the nominal head top."""
     up = pred.up_base
     axis = _cross(np.array([0.0, 0.0, 1.0]), up)
     s = float(np.linalg.norm(axis))
     R = pin.exp3(axis / s * np.arcsin(min(s, 1.0))) if s > 1e-12 else np.eye(3)
-    T = cell.quay.T_base_quay
+    T = T_base_quay
     centre = R @ (T[:3, 3] - p_nominal_top) + pred.p_top_base
     return pin.SE3(R @ T[:3, :3], centre)
 
@@ -248,7 +250,8 @@ class OnlinePlacement:
             "quay": 0.5 * float(np.linalg.norm(cell.quay.size_m)),
         }
         self.collisions = CollisionMonitor(self.scene, extents)
-        T_base_quay = np.asarray(cell.quay.T_base_quay, dtype=float)
+        # the nominal quay's pose, made once (a property of the cell: ~60 us a cycle when asked every cycle)
+        self.T_base_quay = T_base_quay = np.asarray(cell.quay.T_base_quay, dtype=float)
         self.nominal_poses = {  # before a track (the look moves): the bollard and quay where the cell has them
             "bollard": bollard_pose(self.p_nominal_top, np.array([0.0, 0.0, 1.0]), bollard.height_m),
             "quay": pin.SE3(T_base_quay[:3, :3], T_base_quay[:3, 3]),
@@ -508,7 +511,8 @@ class OnlinePlacement:
         duration = float(self.brake.duration)
         if duration <= 0.0:
             return Brake(np.zeros(nq), 0.0, lambda: (q[None, :], self._drift(pred, np.zeros(1))))
-        times = np.linspace(0.0, duration, _BRAKE_SAMPLES + 1)
+        times = _BRAKE_STEPS * (duration / _BRAKE_SAMPLES)  # np.linspace(0, duration, n + 1), bit for bit,
+        times[-1] = duration  # without its generality (a sixth of this method's time)
         path = np.array([q] + [self.brake.at_time(float(t))[0] for t in times[1:]])
         gap = duration / _BRAKE_SAMPLES
         reach = np.max(np.abs(path - q), axis=0) + np.abs(np.diff(path, axis=0)).max(axis=0)
@@ -807,7 +811,7 @@ class OnlinePlacement:
             else:
                 poses = {
                     "bollard": bollard_pose(pred.p_top_base, pred.up_base, self.bollard.height_m),
-                    "quay": _quay_pose_from_bollard(self.cell, pred, self.p_nominal_top),
+                    "quay": _quay_pose_from_bollard(self.T_base_quay, pred, self.p_nominal_top),
                 }
                 self.collisions.check(q, poses, t_s)
                 if self.phase in ("hover", "descend"):
