@@ -31,9 +31,11 @@
 in its own process (the loopback ABB controller, the arm following the setpoints) answers over EGM on
 127.0.0.1 (:func:`mooring.cell.live.live_sensor_attempt`, as ``mooring.cell --source udp://... --egm``);
 the replay starts once the controller is on its way, and the loop's clock is the controller's from its first
-cycle. The latency is then to the first EGM setpoint reflecting the sweep, sent in the answer to the
-controller's cycle (its time stamp, as above, and when it was sent, on the host's clock); sweeps that came
-before the controller's first cycle are counted apart (they waited for the link, not for the cell).
+cycle. The latency is then from the arrival to the first EGM setpoint reflecting the sweep **sent** in the
+answer to a controller cycle, on the host's clock (the sum of the stages: the answer goes out as the setpoint
+is computed; the setpoints' time stamps are on the controller's clock, printed against when they were
+sent); sweeps that came before the controller's first cycle are counted apart (they waited for the link,
+not for the cell); a failed link exits 5.
 
 The replayed frames were implanted from the start pose and do not follow the arm, so the loop is told so
 (``frames_at_start``): it maps them into the base frame through the start pose, where the bollard was
@@ -201,7 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         def controller(address: tuple[str, int]) -> None:  # the EGM sensor's socket is bound
             at = "deg:" + ",".join(f"{v:.12f}" for v in np.degrees(q_start))
             start("controller.sim", "--sensor", f"{address[0]}:{address[1]}", "--start", at, "--max-s", "60")
-            replay(sensor[0])
+            if sensor:  # (none: the receiver did not start; the loop aborts on the sensor's failure)
+                replay(sensor[0])
 
         source = live_ouster_source("udp://127.0.0.1:0", meta, loop, 8.0, listening)
         recipe = SweepRecipe(None, None, None, args.method, meta, tuple(map(float, q_start)))
