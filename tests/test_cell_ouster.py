@@ -315,6 +315,60 @@ def test_rebase_moves_the_sweeps_already_in_onto_the_new_clock() -> None:
     assert sweep.t_first_s == pytest.approx(-0.15) and sweep.t_ready_s == pytest.approx(-0.10)
 
 
+def test_the_live_bench_detects_sweeps_ahead_of_the_loops_job(capsys: pytest.CaptureFixture[str]) -> None:
+    """With the worker process, the receiver hands each complete window straight to the worker, which
+    detects it before the loop's job comes: sweeps are detected ahead, and still every sweep processed is
+    found and accepted, the head top where it was implanted."""
+    import re
+
+    from mooring.cell import sensor_bench
+
+    assert sensor_bench.main(["--repeats", "3"]) == 0
+    out = capsys.readouterr().out
+    m = re.search(r"frames (\d+), bollard found in (\d+), fused (\d+), accepted (\d+), not processed (\d+) "
+                  r"\(perception busy\), detected ahead of the loop's job (\d+)", out)  # fmt: skip
+    assert m is not None, out
+    frames, found, fused, accepted, dropped, ahead = map(int, m.groups())
+    assert frames == found + dropped and found == fused == accepted and found >= 3, out
+    assert ahead >= 1, out
+    top = re.search(r"([\d.]+) mm from the implanted one", out)
+    assert top is not None and float(top.group(1)) < 50.0, out
+
+
+def test_a_detection_ahead_maps_through_the_jobs_own_joints() -> None:
+    """A sweep detected ahead (the ROI from the loop's advice) and then given its job gives the job's own
+    result: with the advice the job's, exactly the frame's result without it; with stale joints advised
+    (the arm moved since), the same detection here, mapped through the job's joints, not the advised."""
+    from mooring.cell.attempts import start_pose
+    from mooring.cell.frames import FrameWork
+    from mooring.cell.warmup import warm_up_job
+    from mooring.pipeline import MooringPipeline
+
+    app = MooringPipeline.from_config()
+    q = start_pose(app, None)
+    job = warm_up_job(app, str(META128), app.config.cell.loop, q)
+    work = FrameWork(app, "3dfm")
+    plain = work(job)
+    frame = job.planned.make(job.q_at)
+    q_job = frame.q_at(np.array([job.t_s]))[0]
+    m0 = plain.result.measurement
+    assert m0 is not None and plain.result.detection.p_lidar is not None
+    detected = work.detect_ahead(frame.scan, frame.pixel_shift, q_job, job.p_roi_base)
+    assert detected is not None
+    done = work(job, detected)
+    m = done.result.measurement
+    assert done.result.detection is detected.detection and m is not None
+    np.testing.assert_array_equal(detected.detection.p_lidar, plain.result.detection.p_lidar)
+    np.testing.assert_array_equal(m.p_top_base, m0.p_top_base)
+    assert m.t_s == m0.t_s
+    stale = q_job + np.radians([0.0, 1.0, -1.0, 0.0, 1.0, 0.0])  # the ROI's depth from where the arm was
+    detected = work.detect_ahead(frame.scan, frame.pixel_shift, stale, job.p_roi_base)
+    assert detected is not None
+    m = work(job, detected).result.measurement
+    assert m is not None and np.linalg.norm(m.p_top_base - m0.p_top_base) < 1e-4  # the job's joints
+    assert np.linalg.norm(app.to_base(detected.detection, stale).p_base_axis_top - m0.p_top_base) > 5e-3
+
+
 def test_the_live_bench_runs_with_the_controller_over_egm(capsys: pytest.CaptureFixture[str]) -> None:
     """``--egm``: the loop stepped by ``python -m controller.sim`` in its own process, the replay started once
     the controller is on its way: the link stays up, every sweep processed is found and accepted, and the

@@ -15,23 +15,32 @@ from configkit import ConfigError
 from mooring.cell.config import LoopConfig
 from mooring.cell.ouster_receiver import SweepMessage, SweepWriter, failure_message, failure_of, receive
 from mooring.cell.sensor_window import WindowCache, aimed_half_deg, window_of
-from mooring.cell.sweep_slots import SweepOverwritten, SweepSlots
+from mooring.cell.sweep_slots import SharedScan, SlotRef, SlotsSpec, SweepOverwritten, SweepSlots
 from perception.ouster.errors import OusterPacketError, SensorSilent
 from perception.ouster.frames import FrameAssembler, ScanTables, lidar_scan
 from perception.ouster.meta import load_meta
 from perception.ouster.sources import capture_packets
+from perception.scan import Scan
+from perception.sim import SCAN_DTYPE
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "ouster"
 CAP128, META128 = DATA / "OS-1-128_v2.3.0_1024x10_lb_n3.pcap", DATA / "OS-1-128_v2.3.0_1024x10.json"
 
 
-def _received(packets: list, half_deg: float = 45.0, azimuth: float | None = None) -> tuple[list, SweepSlots]:
+def _received(
+    packets: list, half_deg: float = 45.0, azimuth: float | None = None, to_worker: list | None = None
+) -> tuple[list, SweepSlots]:
     meta = load_meta(META128)
     ring = SweepSlots.create(meta.beams * meta.columns)
     sent: list = []
-    receive(
-        iter(packets), meta, str(CAP128), True, lambda: (azimuth, half_deg), SweepWriter(meta, "udp", ring), sent.append
-    )
+
+    def worker(shared: object) -> None:  # the worker's pipe: what it got, and how much the loop had by then
+        assert to_worker is not None
+        to_worker.append((shared, len(sent)))
+
+    writer = SweepWriter(meta, "udp", ring)
+    receive(iter(packets), meta, str(CAP128), True, lambda: (azimuth, half_deg), writer, sent.append,
+            to_worker=None if to_worker is None else worker)  # fmt: skip
     return sent, ring
 
 
@@ -206,3 +215,63 @@ def test_an_address_the_receiver_cannot_listen_on_is_the_sources_failure() -> No
     finally:
         source.close()
     assert source._proc is None and source._slots is None  # the receiver and the ring are gone
+
+
+def test_the_worker_is_sent_each_complete_windows_slot_first_and_never_an_incomplete_one() -> None:
+    """With the worker's pipe, each complete window's slot goes to the worker (to detect ahead) just before
+    the loop's message of it, the same slot and layout; an incomplete window (a packet lost) never."""
+    meta = load_meta(META128)
+    packets = list(capture_packets(CAP128, meta))
+    win = WindowCache(meta).get(None, 45.0)
+    per = meta.columns_per_packet
+    lost = next(
+        i for i, p in enumerate(packets) if _first_column(meta, p) <= int(win.raw[3]) < _first_column(meta, p) + per
+    )
+    early: list = []
+    sent, ring = _received(packets[:lost] + packets[lost + 1 :], to_worker=early)
+    try:
+        sweeps = [m for kind, m in sent if kind == "sweep"]
+        complete = [m for m in sweeps if m.ref is not None]
+        assert complete and any(m.ref is None and not m.note.complete for m in sweeps)  # the one with the loss
+        assert [e.ref for e, _ in early] == [m.ref for m in complete]
+        for (shared, before), m in zip(early, complete, strict=True):
+            assert isinstance(shared, SharedScan) and shared.slots == ring.spec
+            assert (shared.width, shared.height, shared.source) == (m.width, m.height, m.source)
+            assert sent[before][1] is m  # the loop's message of it came right after
+    finally:
+        ring.close()
+
+
+def test_a_detection_ahead_is_used_by_its_own_job_only() -> None:
+    """The worker's bookkeeping of detections ahead: the newest early sweep only; a job takes the detection
+    of its own slot (once); a detection of an older sweep than the job's is dropped (the loop went on to a
+    newer sweep), one of a newer sweep is kept for that sweep's job; an early sweep the loop's jobs already
+    passed is never detected."""
+    from mooring.cell.measure import Detected
+    from mooring.cell.sensor_worker import Ahead
+    from perception.types import Detection
+
+    spec = SlotsSpec("ring", 16, 10)
+
+    def shared(seq: int) -> SharedScan:
+        return SharedScan(spec, SlotRef(seq % 16, seq, 10), 1, 10, f"udp#{seq}")
+
+    scan = Scan(points=np.zeros(10, SCAN_DTYPE), width=1, height=10, order="column-major")
+    det = Detected(Detection(found=False, method="3dfm"), 8.0, 8.0, 1.15)
+    ahead = Ahead()
+    ahead.offer(shared(3))
+    ahead.offer(shared(4))  # the newest only
+    sweep = ahead.take_pending()
+    assert sweep is not None and sweep.ref.seq == 4 and ahead.take_pending() is None
+    ahead.keep(4, scan, det, 1.0)
+    assert ahead.for_job(3) is None  # an older sweep's job: detected when it comes, the one ahead kept
+    assert ahead.for_job(4) == (scan, det, 1.0) and ahead.for_job(4) is None  # its own job, once
+    ahead.offer(shared(4))  # an early sweep already taken by its job: never detected again
+    assert ahead.take_pending() is None
+    ahead.offer(shared(5))
+    sweep = ahead.take_pending()
+    assert sweep is not None
+    ahead.keep(5, scan, det, 2.0)
+    assert ahead.for_job(6) is None and ahead.for_job(5) is None  # the loop went on to 6: 5's is dropped
+    ahead.offer(shared(7))
+    assert ahead.for_job(7) is None and ahead.take_pending() is None  # its job came first: not detected ahead

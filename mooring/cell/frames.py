@@ -27,7 +27,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from mooring.cell.errors import CellError
-from mooring.cell.measure import FrameResult, process_frame, with_pixel_shift
+from mooring.cell.measure import Detected, FrameResult, detect_timed, process_frame, with_pixel_shift
 from mooring.cell.sensor_note import SensorNote
 from mooring.pipeline import MooringPipeline
 from perception.config import PerceptionConfig
@@ -154,21 +154,44 @@ class FrameWork:
         self.kin = Kinematics(app.robot)
         self._shifted: dict[tuple[int, ...], PerceptionConfig] = {}  # the site's config per sensor stagger
 
-    def __call__(self, job: FrameJob) -> PerceivedFrame:
+    def _depth_m(self, q: np.ndarray, p_roi_base: np.ndarray) -> float:
+        """The head's expected depth [m] below the lidar at the joints ``q`` [rad], the ROI at ``p_roi_base``."""
+        T = self.kin.fk(q, self.app.robot.lidar_frame)
+        return -float((T[:3, :3].T @ (np.asarray(p_roi_base, float) - T[:3, 3]))[1])
+
+    def _config(self, pixel_shift: tuple[int, ...] | None) -> PerceptionConfig | None:
+        """The site's perception config with the sensor's stagger (made once per stagger: a checked config
+        costs ms per frame); None without one."""
+        if pixel_shift is None:
+            return None
+        stagger = tuple(pixel_shift)
+        config = self._shifted.get(stagger)
+        if config is None:
+            config = self._shifted[stagger] = with_pixel_shift(self.app.perception.config, stagger)
+        return config
+
+    def detect_ahead(
+        self, scan: Scan, pixel_shift: tuple[int, ...] | None, q: np.ndarray, p_roi_base: np.ndarray
+    ) -> Detected | None:
+        """Detect in a sweep before its job comes (a live sweep as soon as it is in), the ROI from the
+        joints ``q`` [rad] and the head top ``p_roi_base`` [m] known then; None if the head is expected
+        level with or above the lidar (the job's own processing says why)."""
+        depth = self._depth_m(q, p_roi_base)
+        if not depth > 0.0:
+            return None
+        return detect_timed(self.app, scan, self.method, depth, None, self._config(pixel_shift))
+
+    def __call__(self, job: FrameJob, detected: Detected | None = None) -> PerceivedFrame:
+        """Process ``job`` (``detected``: its sweep's detection already made, :meth:`detect_ahead`: only
+        mapped into the base frame here)."""
         app, lidar = self.app, self.app.robot.lidar_frame
         unused = incomplete_frame(job, self.method)
         if unused is not None:  # never used as if complete
             return unused
         frame = job.planned.make(job.q_at)
-        T = self.kin.fk(frame.q_at(np.array([job.t_s]))[0], lidar)
-        depth = -float((T[:3, :3].T @ (job.p_roi_base - T[:3, 3]))[1])  # the head's expected depth [m]
-        stagger = None if frame.pixel_shift is None else tuple(frame.pixel_shift)
-        config = None
-        if stagger is not None:  # the stagger's config made once (a checked config costs ms per frame)
-            config = self._shifted.get(stagger)
-            if config is None:
-                config = self._shifted[stagger] = with_pixel_shift(app.perception.config, stagger)
-        res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, self.method, depth, None, config)
+        depth = self._depth_m(frame.q_at(np.array([job.t_s]))[0], job.p_roi_base)
+        config = self._config(frame.pixel_shift)
+        res = process_frame(app, frame.scan, frame.t_start_s, frame.q_at, self.method, depth, None, config, detected)
         q_frame = frame.q_at(np.array([frame.t_start_s]))[0]
         det = res.detection
         shift = None

@@ -254,6 +254,7 @@ def live_sensor_attempt(
         perception.close()
         raise
     with cell:
+        source.feed_worker(getattr(perception, "early_writer", None))  # the worker detects sweeps ahead
         try:
             source.start(wait_for_sensor=False)
             with frozen_heap(), EgmStreamer(SensorFeed(cell, source), cfg) as streamer:

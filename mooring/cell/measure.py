@@ -80,6 +80,31 @@ def head_times(scan: Scan, p_lidar: np.ndarray, radius_m: float) -> np.ndarray:
     return scan.points["t"][near[hit]].astype(np.float64) * 1e-9
 
 
+@dataclass(frozen=True)
+class Detected:
+    """A detection made ahead of its frame's job (a live sweep detected as soon as it was in): the
+    ``detection``, its wall-clock and CPU time [ms], and the ROI's expected depth ``depth_m`` [m] it used."""
+
+    detection: Detection
+    ms: float
+    cpu_ms: float
+    depth_m: float
+
+
+def detect_timed(
+    app: MooringPipeline,
+    scan: Scan,
+    method: str,
+    expected_depth_m: float,
+    pixel_shift: tuple[int, ...] | None = None,
+    config: PerceptionConfig | None = None,
+) -> Detected:
+    """:func:`perceive`, timed (wall clock and the thread's CPU time)."""
+    t0, c0 = time.perf_counter(), time.thread_time()
+    det = perceive(app, scan, method, expected_depth_m, pixel_shift, config)
+    return Detected(det, 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0), float(expected_depth_m))
+
+
 def process_frame(
     app: MooringPipeline,
     scan: Scan,
@@ -89,10 +114,15 @@ def process_frame(
     expected_depth_m: float | None = None,
     pixel_shift: tuple[int, ...] | None = None,
     config: PerceptionConfig | None = None,
+    detected: Detected | None = None,
 ) -> FrameResult:
     """Detect the bollard in ``scan`` (swept from ``t_start_s`` [s]) and map it into the base frame with
-    the joints ``q_at(t)`` [rad] at the head columns' time (``config``: as :func:`perceive`'s)."""
+    the joints ``q_at(t)`` [rad] at the head columns' time (``config``: as :func:`perceive`'s);
+    ``detected``: its detection already made (:class:`Detected`), only mapped here."""
     t0 = time.perf_counter()
+    if detected is not None:
+        det, ms, cpu_ms = detected.detection, detected.ms, detected.cpu_ms
+        return _measured(app, scan, t_start_s, q_at, det, ms, cpu_ms)
     if expected_depth_m is not None and not expected_depth_m > 0.0:
         # the head is predicted level with or above the lidar (the arm lifted, the ship heaved up): the
         # detector looks below the lidar only, so this frame cannot see it; not found, with the reason
@@ -104,6 +134,19 @@ def process_frame(
     c0 = time.thread_time()
     det = perceive(app, scan, method, expected_depth_m, pixel_shift, config)
     ms, cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
+    return _measured(app, scan, t_start_s, q_at, det, ms, cpu_ms)
+
+
+def _measured(
+    app: MooringPipeline,
+    scan: Scan,
+    t_start_s: float,
+    q_at: Callable[[np.ndarray], np.ndarray],
+    det: Detection,
+    ms: float,
+    cpu_ms: float,
+) -> FrameResult:
+    """The detection in ``scan`` mapped into the base frame at its head columns' time (see :func:`process_frame`)."""
     if not det.found or det.p_lidar is None:
         return FrameResult(det, None, float("nan"), float("nan"), ms, cpu_ms)
     times = head_times(scan, det.p_lidar, app.geometry.head_radius_m + _HEAD_BALL_EXTRA_M)

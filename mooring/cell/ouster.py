@@ -187,6 +187,13 @@ class LiveOusterSource:
         self._control: Any = None
         self._asked: tuple[float | None, float] | None = None
         self._started = False  # the receiver process said it is ready
+        self.worker_feed: Any = None  # the perception worker's early-sweep pipe, handed to the receiver
+
+    def feed_worker(self, connection: Any) -> None:
+        """Have the receiver (started after this) also send each complete sweep's slot straight to the
+        perception worker on ``connection`` (:attr:`mooring.cell.sensor_worker.SweepProcessPerception.early_writer`;
+        None: not)."""
+        self.worker_feed = connection
 
     @property
     def failure(self) -> Exception | None:
@@ -208,7 +215,9 @@ class LiveOusterSource:
         self._control = ReceiverControl.create(ctx, self.half_deg)
         self._conn, child = ctx.Pipe()
         args = ReceiverArgs(self.spec, self.meta.source, self.timeout_s, self.window, self._slots.spec)
-        self._proc = ctx.Process(target=serve, args=(child, args, self._control.array), name="ouster-receiver")
+        self._proc = ctx.Process(
+            target=serve, args=(child, args, self._control.array, self.worker_feed), name="ouster-receiver"
+        )
         self._proc.daemon = True
         self._proc.start()
         child.close()
@@ -408,6 +417,7 @@ def run_sensor_loop(
             # between cycles the loop sleeps until the receiver or the worker process sends something (a
             # sweep in, an answer back: no polling period on the latency's path), at most SERVICE_S
             worker = getattr(perception, "connection", None)
+            source.feed_worker(getattr(perception, "early_writer", None))  # the worker detects sweeps ahead
             try:
                 source.start()  # (inside: its receiver process and sweep ring are closed whatever happens)
                 dt_ns, k = int(round(loop.dt_s * 1e9)), 0

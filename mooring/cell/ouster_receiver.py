@@ -15,7 +15,9 @@ window, the slot). The rest of that sweep's fields are then dropped, not decoded
 loop: its predicted azimuth and half-width are read, at every packet, from a small shared array the
 loop's process writes (:class:`ReceiverControl`). A sweep that ends before its window was used (the
 window holds the sweep's last column, or the sweep is incomplete) is sent as it ended: its window if that
-came, else incomplete (never used).
+came, else incomplete (never used). A complete sweep's slot is also sent, first, straight to the
+perception worker when the loop handed the receiver the worker's pipe (``to_worker``: the worker detects
+on it ahead of the loop's job, :mod:`mooring.cell.sensor_worker`).
 
 The parent is :class:`mooring.cell.ouster.LiveOusterSource`.
 """
@@ -33,7 +35,7 @@ import numpy as np
 
 from mooring.cell.sensor_note import SensorNote
 from mooring.cell.sensor_window import Window, WindowCache, window_view
-from mooring.cell.sweep_slots import SlotRef, SlotsSpec, SweepSlots
+from mooring.cell.sweep_slots import SharedScan, SlotRef, SlotsSpec, SweepSlots
 from perception.ouster.errors import OusterError, OusterMetaError, OusterPacketError, SensorSilent
 from perception.ouster.frames import AssembledFrame, ScanTables, lidar_scan
 from perception.ouster.meta import SensorMeta
@@ -155,10 +157,22 @@ def receive(
     writer: SweepWriter,
     send: Callable[[tuple[str, Any]], None],
     stopped: Callable[[], bool] = lambda: False,
+    to_worker: Callable[[Any], None] | None = None,
 ) -> None:
     """The receiver's loop (see the module doc): ``asked()`` gives the window (azimuth [rad] or None,
     half-width [deg]); ``send`` gets ``("first", arrival_ns)`` at the first packet and ``("sweep",
-    SweepMessage)`` per sweep. Ends when ``stopped()``; raises what the packets raise (silent, refused)."""
+    SweepMessage)`` per sweep; ``to_worker``, if given, each complete sweep's slot
+    (:class:`~mooring.cell.sweep_slots.SharedScan`) just before. Ends when ``stopped()``; raises what the
+    packets raise (silent, refused)."""
+
+    def out(msg: SweepMessage) -> None:
+        if to_worker is not None and msg.ref is not None:
+            try:
+                to_worker(SharedScan(writer.slots.spec, msg.ref, msg.width, msg.height, msg.source))
+            except OSError:  # the worker is gone: the loop's job for the sweep says so
+                pass
+        send(("sweep", msg))
+
     stream = FrameStream(packets, meta, spec)
     asm, clock = stream.assembler, stream.clock
     windows = WindowCache(meta)
@@ -181,7 +195,7 @@ def receive(
             else:  # ended before its window was sent: its window as it came
                 view = window_view(frame, win)
                 msg = writer.message(view, packet.host_ns, clock.offset_ns, clock.spread_ns, win.columns)
-            send(("sweep", msg))
+            out(msg)
         if asm.last_stamp_ns is not None:
             clock.update(asm.last_stamp_ns, packet.host_ns)
         cur = asm.current
@@ -190,14 +204,14 @@ def receive(
             if cur.seen[win.raw].all():
                 emitted.add(cur.frame_id)
                 view = window_view(cur, win)
-                send(("sweep", writer.message(view, packet.host_ns, clock.offset_ns, clock.spread_ns, win.columns)))
+                out(writer.message(view, packet.host_ns, clock.offset_ns, clock.spread_ns, win.columns))
                 asm.drop_fields(cur)  # the rest of the sweep is not decoded
 
 
-def serve(conn: Connection, args: ReceiverArgs, control_array: Any) -> None:
+def serve(conn: Connection, args: ReceiverArgs, control_array: Any, worker: Connection | None = None) -> None:
     """The receiver process's main: attach, say ready, wait for ``"listen"``, then receive until stopped
     (the parent also terminates it), the sensor is silent or its packets are refused (sent as
-    ``("failed", ...)``, :func:`failure_message`)."""
+    ``("failed", ...)``, :func:`failure_message`); ``worker``: the perception worker's early-sweep pipe."""
     from perception.ouster.meta import load_meta
     from perception.ouster.sources import udp_packets
 
@@ -222,7 +236,10 @@ def serve(conn: Connection, args: ReceiverArgs, control_array: Any) -> None:
 
     try:
         packets = udp_packets(args.spec, args.timeout_s, bound)
-        receive(packets, meta, args.spec, args.window, control.window, writer, conn.send, lambda: control.stopped)
+        to_worker = None if worker is None else worker.send
+        receive(
+            packets, meta, args.spec, args.window, control.window, writer, conn.send, lambda: control.stopped, to_worker
+        )
     except Exception as exc:  # silent, refused packets, or the socket: the loop aborts on it
         try:
             conn.send(("failed", failure_message(exc)))

@@ -63,11 +63,12 @@ __all__ = [
 
 
 # the stages of a live frame's latency, each from the previous stamp: the receiver building the window's
-# scan (decode), the sweep waiting for the loop's next cycle (to_loop), the job handed to the worker
-# (hand_off: pickled, piped, unpickled for a process), the detection, the rest of the frame's work (the
-# measurement into the base frame), the answer back to the loop and collected at a cycle (reply), fused
-# and the next setpoint made (fuse_setpoint)
-STAGES = ("decode", "to_loop", "hand_off", "detect", "frame_work", "reply", "fuse_setpoint")
+# scan (decode), the sweep reaching the worker's detection (to_worker: straight from the receiver when the
+# worker detects it ahead, else through the loop: the loop taking the receiver's message, the job pickled,
+# piped, unpickled), the detection, the rest of the frame's work (the measurement into the base frame, and
+# for a sweep detected ahead the wait for the loop's job), the answer back to the loop and collected
+# (reply), fused at the next cycle and its setpoint made (fuse_setpoint)
+STAGES = ("decode", "to_worker", "detect", "frame_work", "reply", "fuse_setpoint")
 
 LAG_EVERY = 25  # cycles between two readings of the arm's lag (100 ms at 4 ms)
 LAG_WINDOW_S = 0.6  # the history each reading looks at [s]
@@ -145,6 +146,7 @@ class FrameLog:
     # a live sensor's frames: where the time from the arrival of the packet that made the sweep ready to the
     # first setpoint reflecting it went [ms] (:data:`STAGES`, on the host's monotonic clock)
     stages_ms: dict[str, float] | None = None
+    detected_ahead: bool | None = None  # live: the worker detected it as it came, ahead of the loop's job
 
     def note(self, note: SensorNote | None) -> None:
         """Record a real sensor's word on the frame."""
@@ -190,8 +192,7 @@ def _stages_ms(stamps: dict[str, float], setpoint_s: float, detect_ms: float) ->
     st = stamps
     return {
         "decode": 1e3 * (st["decoded"] - st["ready"]),
-        "to_loop": 1e3 * (st["submitted"] - st["decoded"]),
-        "hand_off": 1e3 * (st["started"] - st["submitted"]),
+        "to_worker": 1e3 * (st["started"] - st["decoded"]),
         "detect": detect_ms,
         "frame_work": 1e3 * (st["done"] - st["started"]) - detect_ms,
         "reply": 1e3 * (st["collected"] - st["done"]),
@@ -270,6 +271,15 @@ class CellLoop:
         self.planned = source.plan(*self.plan_key)
         self._stamps: dict[int, dict[str, float]] = {}  # a live frame's log -> its stamps [s, monotonic]
         self._stopped = False  # the return itself never finished within the timeout: no more samples
+        # a perception worker that detects live sweeps as they come is told where to look for the next one:
+        # the head top predicted for its arrival, and the joints it maps through as known at each cycle
+        self._advise_roi = getattr(self.perception, "advise_roi", None)
+        self._advise_joints = getattr(self.perception, "advise_joints", None)
+        self._next_sweep_s = 0.0  # when the next sweep is expected in [s]
+        if self._advise_roi is not None:
+            self._advise_roi(np.asarray(app.cell.p_base_head_top, float))
+        if self._advise_joints is not None:
+            self._advise_joints(self.q_start)
 
     def __enter__(self) -> CellLoop:
         return self
@@ -323,6 +333,8 @@ class CellLoop:
             self.q_hist.append(sample.q)
             self.qa_hist.append(q_actual)
             self.lag.add(sample.t_s, sample.q, q_actual)
+            if self._advise_joints is not None:
+                self._advise_joints(q_actual)
         if self.placement.t_s > self.loop.timeout_s + 15.0:
             self._stopped = True
         return sample
@@ -354,6 +366,14 @@ class CellLoop:
             azimuth, half = _aim(tracker, self.kin, self.qa_hist[-1], t, self.loop, self.live, self.app)
             self.plan_key = PlanKey(self.k_frame, azimuth, self.loop.window_processing, half)
             self.planned = self.source.plan(*self.plan_key)
+            self._next_sweep_s = t + 1.0 / self.loop.frame_rate_hz
+            self._advise()
+
+    def _advise(self) -> None:
+        """Tell a worker that detects sweeps as they come the head top predicted for the next one's
+        arrival (as the job's ROI: where the tracker expects the head; before a track the cell's nominal)."""
+        if self._advise_roi is not None and self.tracker.initialized:
+            self._advise_roi(self.tracker.predict(max(self._next_sweep_s, self.tracker.position.t_s)).p_top_base)
 
     def _perception_failed(self, exc: PerceptionFailed) -> None:
         """The worker failed: no more frames; the attempt aborts with its reason (the arm lifts and
@@ -388,6 +408,8 @@ class CellLoop:
             res.detect_ms,
         )
         log.detect_cpu_ms = res.detect_cpu_ms
+        if "ahead" in perceived.stamps:
+            log.detected_ahead = bool(perceived.stamps["ahead"])
         note = perceived.job.planned.note
         log.note(note)
         self.frames.append(log)
@@ -415,6 +437,8 @@ class CellLoop:
             log.accepted = upd.accepted
             log.estimate_p_top_base = self.tracker.predict(m.t_s).p_top_base.tolist()
             self.awaiting_setpoint.append(log)
+            if upd.accepted:
+                self._advise()
 
     def result(self) -> RunResult:
         """Everything so far: the samples, the outcome, the frames (a finished or stopped attempt)."""

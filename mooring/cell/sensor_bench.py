@@ -261,6 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     found = sum(f.found for f in frames)
     accepted = sum(bool(f.accepted) for f in frames)
     dropped = sum(bool(f.reason and f.reason.startswith("not processed")) for f in frames)
+    ahead = sum(bool(f.detected_ahead) for f in frames)
     spread = [f.clock_spread_ns for f in frames if f.clock_spread_ns is not None]
     widths = [f.window_columns for f in frames if f.window_columns]
     outcome = result.outcome
@@ -271,7 +272,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         when = f" at t = {ended[0]:.2f} s, {'after' if ended[0] > t_stream else 'before'} the stream ended"
     print(
         f"frames {len(frames)}, bollard found in {found}, fused {len(lat)}, accepted {accepted}, "
-        f"not processed {dropped} (perception busy); outcome {outcome.outcome or 'aborted'}"
+        f"not processed {dropped} (perception busy), detected ahead of the loop's job {ahead}; "
+        f"outcome {outcome.outcome or 'aborted'}"
         + (f" ({outcome.reason}){when}" if outcome.reason else "")
         + f"; the replayed stream lasted {t_stream:.2f} s"
     )
