@@ -19,7 +19,7 @@
    ``--rt-priority N``: the loop's, the receiver's, the worker's and the replay's processes at SCHED_FIFO
    priority N, as a deployed cell's real-time processes would run, ahead of the machine's other jobs, which
    the kernel still leaves 5 % of each core).
-3. Prints the frames (found, fused, accepted, not processed), the outcome and when it came against the
+3. Prints the frames (found, fused, accepted, not processed, detected ahead by the worker), the outcome and when it came against the
    stream's end, and over the frames fused: the latency from the kernel's arrival of the packet holding
    the window's last column to the first setpoint reflecting it [ms] (median, p99, max; the loop's own
    lateness against the wall clock added), the detection time, where that time went
