@@ -19,10 +19,10 @@
    ``--rt-priority N``: the loop's, the receiver's, the worker's and the replay's processes at SCHED_FIFO
    priority N, as a deployed cell's real-time processes would run, ahead of the machine's other jobs, which
    the kernel still leaves 5 % of each core).
-3. Prints the frames (found, fused, accepted, not processed, detected ahead by the worker), the outcome and when it came against the
-   stream's end, and over the frames fused: the latency from the kernel's arrival of the packet holding
-   the window's last column to the first setpoint reflecting it [ms] (median, p99, max; the loop's own
-   lateness against the wall clock added), the detection time, where that time went
+3. Prints the frames (found, fused, accepted, not processed, detected ahead by the worker), the outcome
+   and when it came against the stream's end, and over the frames fused: the latency from the kernel's
+   arrival of the packet holding the window's last column to the first setpoint reflecting it [ms]
+   (median, p99, max; the loop's own lateness against the wall clock added), the detection time, where that time went
    (:data:`mooring.cell.run.STAGES`, median and p99, on the host's monotonic clock), the accepted
    measurements' median head top against the implanted one and their largest deviation, the window's
    width, the clock offset's spread, and the loop's cycles late. Targets: <= 20 ms median, <= 40 ms p99.
