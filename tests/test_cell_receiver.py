@@ -275,3 +275,37 @@ def test_a_detection_ahead_is_used_by_its_own_job_only() -> None:
     assert ahead.for_job(6) is None and ahead.for_job(5) is None  # the loop went on to 6: 5's is dropped
     ahead.offer(shared(7))
     assert ahead.for_job(7) is None and ahead.take_pending() is None  # its job came first: not detected ahead
+
+
+@pytest.mark.parametrize("half_deg, at_wrap", [(45.0, False), (20.0, False), (20.0, True)])
+def test_the_window_projected_as_it_comes_is_the_windows_scan_value_for_value(
+    half_deg: float, at_wrap: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The receiver projects a window's points as its packets come and only finishes them at its last
+    packet: every field of every point (``t`` too) is the whole window's projection at that packet, bit
+    for bit (the same windows with the projection turned off), about the image's wrap too."""
+    from mooring.cell.ouster_receiver import WindowProjection
+
+    meta = load_meta(META128)
+    packets = list(capture_packets(CAP128, meta))
+    azimuth = float(WindowCache(meta).column_azimuth_rad[0]) if at_wrap else None
+    finished: list[int] = []
+    finish = WindowProjection.finish
+    monkeypatch.setattr(WindowProjection, "finish", lambda self, view: finished.append(1) or finish(self, view))
+    as_it_came, ring = _received(packets, half_deg, azimuth)
+    assert len(finished) == 3  # each window projected as it came, finished at its last packet
+    try:
+        got = [ring.read(m.ref) for kind, m in as_it_came if kind == "sweep" and m.ref is not None]
+    finally:
+        ring.close()
+    monkeypatch.setattr(WindowProjection, "complete", lambda self, view: False)  # the whole window at the end
+    at_once, ring = _received(packets, half_deg, azimuth)
+    try:
+        want = [ring.read(m.ref) for kind, m in at_once if kind == "sweep" and m.ref is not None]
+    finally:
+        ring.close()
+    assert len(got) == len(want) == 3
+    win = WindowCache(meta).get(azimuth, half_deg)
+    assert not at_wrap or (0 in win.columns and meta.columns - 1 in win.columns)
+    for a, b in zip(got, want, strict=True):
+        assert a.tobytes() == b.tobytes()

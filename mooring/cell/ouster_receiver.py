@@ -121,13 +121,77 @@ def failure_of(message: tuple[str, str, Any], spec: str) -> Exception:
     return OusterError(spec, f"'s receiver failed ({detail})")
 
 
+class WindowProjection:
+    """A sweep's window projected into its ring slot **as its packets come** (the points of each raw column
+    once it is decoded), so that at the window's last packet only that packet's columns are left (and the
+    ``t`` field, which counts from the window's first valid column): the same points as
+    :func:`perception.ouster.frames.lidar_scan` of the whole window then, value for value, without its
+    whole projection on the latency's path (about 1 ms live). For one sweep (``frame_id``) and one
+    ``window``; started again if either changes."""
+
+    def __init__(self, tables: ScanTables, frame_id: int, window: Window, out: np.ndarray) -> None:
+        self.tables, self.frame_id, self.window = tables, frame_id, window
+        runs = tables.points_of(window.columns)
+        self.k = np.concatenate([np.arange(r.start, r.stop) for r in runs])  # the tables' points, scan order
+        self.src = tables.src[self.k]  # their staggered pixels
+        self.src_column = tables.src_column[self.k]  # their raw columns
+        self.points = out[: self.k.size]
+        self.done = np.zeros(tables.src_column.max() + 1, bool)  # raw columns projected
+
+    def add(self, frame: AssembledFrame) -> None:
+        """Project the window's points of the raw columns decoded since the last call (``frame.seen``)."""
+        new = frame.seen & self.window.raw_mask & ~self.done
+        if not new.any():
+            return
+        self.done |= new
+        idx = np.flatnonzero(new[self.src_column])
+        t, k, src = self.tables, self.k[idx], self.src[idx]
+        rng = frame.range_mm.reshape(-1)[src]
+        r = rng.astype(np.float32)
+        hit = (rng > 0).astype(np.float32)
+        v, o = np.empty(idx.size, np.float32), np.empty(idx.size, np.float32)
+        pts = self.points
+        for i, name in enumerate("xyz"):  # as tables_scan: direction * range + offset (0 0 0: no return)
+            np.multiply(t.direction[i, k], r, out=v)
+            np.multiply(t.offset[i, k], hit, out=o)
+            v += o
+            v += np.float32(0.0)
+            pts[name][idx] = v
+        pts["intensity"][idx] = frame.signal.reshape(-1)[src]
+        pts["reflectivity"][idx] = frame.reflectivity.reshape(-1)[src]
+        pts["ring"][idx] = t.ring[k]
+        pts["noise"][idx] = frame.near_ir.reshape(-1)[src]
+        pts["range"][idx] = rng
+
+    def complete(self, view: AssembledFrame) -> bool:
+        """Whether every raw column of the window was projected (then only ``t`` is left)."""
+        return bool(self.done[self.window.raw].all()) and view.frame_id == self.frame_id
+
+    def finish(self, view: AssembledFrame) -> int:
+        """Write the ``t`` field (from the window view's first valid column, as ``tables_scan``); the points."""
+        t0 = view.first_last_ns()[0]
+        t_cols = np.where(view.valid, view.timestamp_ns.astype(np.int64) - t0, 0).astype(np.uint32)
+        self.points["t"] = t_cols[self.src_column]
+        return int(self.k.size)
+
+
 class SweepWriter:
-    """Writes a sweep's scan (whole or its window) into the ring and makes its :class:`SweepMessage`."""
+    """Writes a sweep's scan (whole or its window) into the ring and makes its :class:`SweepMessage`; a
+    window projected as it came (:meth:`projection`) is only finished."""
 
     def __init__(self, meta: SensorMeta, spec: str, slots: SweepSlots) -> None:
         self.meta, self.spec, self.slots = meta, spec, slots
         self.tables = ScanTables.of(meta, "lidar")  # the points straight into the lidar frame
         self.seq = 0
+        self._projection: WindowProjection | None = None
+
+    def projection(self, frame: AssembledFrame, window: Window) -> WindowProjection:
+        """The projection into the next slot of ``frame``'s ``window`` (started again for another sweep or
+        window; the slot is marked being written)."""
+        p = self._projection
+        if p is None or p.frame_id != frame.frame_id or p.window is not window:
+            p = self._projection = WindowProjection(self.tables, frame.frame_id, window, self.slots.writable(self.seq))
+        return p
 
     def message(
         self, frame: AssembledFrame, arrival_ns: int, offset_ns: int, spread_ns: float, columns: np.ndarray | None
@@ -135,10 +199,21 @@ class SweepWriter:
         first, last = frame.first_last_ns()
         ref, width, height = None, 0, 0
         source = f"{self.spec}#{frame.frame_id}"
+        projected, self._projection = self._projection, None
         if frame.complete:
-            out = self.slots.writable(self.seq)
-            scan = lidar_scan(frame, self.meta, self.tables, source, columns, out=out)
-            ref, width, height = self.slots.publish(self.seq, scan.points.size), scan.width, scan.height
+            if (
+                projected is not None
+                and columns is not None
+                and projected.complete(frame)
+                and (projected.window.columns is columns)
+            ):
+                n = projected.finish(frame)
+                width, height = columns.size, self.meta.beams
+            else:
+                out = self.slots.writable(self.seq)
+                scan = lidar_scan(frame, self.meta, self.tables, source, columns, out=out)
+                n, width, height = scan.points.size, scan.width, scan.height
+            ref = self.slots.publish(self.seq, n)
             self.seq += 1
         note = SensorNote(
             frame.frame_id, frame.complete, "; ".join(frame.problems) or None, frame.valid_columns, first, last,
@@ -193,6 +268,7 @@ def receive(
             if win is None:  # the whole sweep
                 msg = writer.message(frame, packet.host_ns, clock.offset_ns, clock.spread_ns, None)
             else:  # ended before its window was sent: its window as it came
+                writer.projection(frame, win).add(frame)  # (its last packets: decoded as it ended)
                 view = window_view(frame, win)
                 msg = writer.message(view, packet.host_ns, clock.offset_ns, clock.spread_ns, win.columns)
             out(msg)
@@ -200,7 +276,8 @@ def receive(
             clock.update(asm.last_stamp_ns, packet.host_ns)
         cur = asm.current
         if win is not None and cur is not None and cur.frame_id not in emitted:
-            asm.fill(cur, win.raw_mask)  # the window's packets decoded as they come
+            asm.fill(cur, win.raw_mask)  # the window's packets decoded, and projected, as they come
+            writer.projection(cur, win).add(cur)
             if cur.seen[win.raw].all():
                 emitted.add(cur.frame_id)
                 view = window_view(cur, win)
