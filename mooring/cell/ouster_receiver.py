@@ -7,10 +7,10 @@ packet's arrival to the window's scan queued) was 7.7-8.5 ms median for about 1 
 
 What it does per packet (:func:`receive`): assemble it (:class:`perception.ouster.frames.FrameAssembler`:
 the headers checked and book-kept), update the clock offset, and, in window mode, decode at once the
-channel fields of a packet that holds one of the window's raw columns (the others are never decoded); once
-the window's raw columns are all in, the window's scan is projected straight into the lidar frame through
-the sensor's tables, **into a slot of the shared sweep ring** (:mod:`mooring.cell.sweep_slots`), and a
-small message tells the loop's process (the frame's note, the arrival of the packet that completed the
+channel fields of a packet that holds one of the window's raw columns (the others are never decoded) and
+project its points straight into the lidar frame through the sensor's tables, **into a slot of the shared
+sweep ring** (:mod:`mooring.cell.sweep_slots`; :class:`WindowProjection`); once the window's raw columns
+are all in, its ``t`` field is written, and a small message tells the loop's process (the frame's note, the arrival of the packet that completed the
 window, the slot). The rest of that sweep's fields are then dropped, not decoded. The window follows the
 loop: its predicted azimuth and half-width are read, at every packet, from a small shared array the
 loop's process writes (:class:`ReceiverControl`). A sweep that ends before its window was used (the
