@@ -439,6 +439,8 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
 def _distinct(results: list[IcpResult], move_m: float = 0.01, turn: float = 0.05) -> list[int]:
     """Indices of the results (best first) whose poses differ from every earlier kept one: more than
     ``move_m`` [m] apart or a rotation entry more than ``turn`` (about 3 deg) apart (one ICP basin each)."""
+    if not results:
+        return []
     return distinct_poses(np.array([r.T for r in results]), move_m, turn).tolist()
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from perception import _kernels as K
 from perception import thin
-from perception.detect import PreparedTemplate, _subsample
+from perception.detect import PreparedTemplate, _distinct, _subsample
 from perception.icp import TemplateMatcher, _small_motion
 from perception.pipeline import BollardPerception
 
@@ -533,6 +533,7 @@ def test_distinct_poses_are_the_pairwise_definition() -> None:
     assert 4 <= len(kept) < len(Ts)  # near poses are merged, far ones kept
     assert K.distinct_poses(Ts, 0.01, 0.05).tolist() == kept
     assert K.distinct_poses(Ts[:0], 0.01, 0.05).tolist() == []
+    assert _distinct([]) == []
 
 
 @pytest.mark.parametrize("n_points", [1, 2, 3, 199, 200, 201, 600, 1999, 12345])
