@@ -25,6 +25,7 @@ from robots.toml_io import build, read_toml, table
 
 TWO_PI = 2.0 * np.pi
 _EYE3 = np.eye(3)
+_EYE6 = np.eye(6)  # (read only)
 
 
 @dataclass(frozen=True)
@@ -112,7 +113,8 @@ class IkSolver:
         if reach is None or self._wrist_in_frame is None:
             return
         p_base_wrist = T_target.act(self._wrist_in_frame)
-        distance = float(np.linalg.norm(p_base_wrist - reach.center_m))
+        offset = p_base_wrist - reach.center_m
+        distance = math.sqrt(offset.dot(offset))  # (np.linalg.norm's own arithmetic, without its checks)
         if distance > reach.radius_m:
             raise TargetOutOfReach(self.frame, _p(T_target), distance, reach.radius_m)
 
@@ -121,7 +123,7 @@ class IkSolver:
         cfg = self.config
         kin, fid = self.kin, self.frame_id
         q = np.minimum(np.maximum(q0, self.q_min), self.q_max)
-        eye6 = np.eye(6)
+        eye6 = _EYE6
         e_pos = e_rot = np.inf
         for it in range(cfg.max_iterations + 1):
             kin.update(q)

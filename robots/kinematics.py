@@ -75,6 +75,11 @@ class Kinematics:
         """FK and every joint's Jacobian at ``q`` [rad] (an (nq,) float array, not checked)."""
         pin.computeJointJacobians(self.model, self.data, q)
 
+    def update_placements(self, q: np.ndarray) -> None:
+        """FK only at ``q`` [rad] (an (nq,) float array, not checked): the joints' placements, bit for bit
+        those of :meth:`update`, without the Jacobians (``frame_jacobian`` is not valid after it)."""
+        pin.forwardKinematics(self.model, self.data, q)
+
     def frame_placement(self, frame_id: int) -> pin.SE3:
         """``T_base_frame`` of frame ``frame_id`` at the configuration of the last ``update`` (a view into
         this object's data: copy it to keep it past the next update)."""

@@ -251,6 +251,34 @@ def test_fast_eye_rotation_is_planning_s() -> None:
         assert np.allclose(eye_rotation_fast(up, R0), eye_rotation(up, R0), atol=1e-12)
 
 
+def test_the_cycle_s_clip_is_numpy_s_bit_for_bit() -> None:
+    """``motion._clip`` (the pursuit's and the target's bounds, all nonzero) is ``np.clip`` exactly,
+    NaN and values on the bounds included."""
+    from mooring.cell.motion import _clip
+
+    rng = np.random.default_rng(1)
+    hi = rng.uniform(0.1, 3.0, 6)
+    for _ in range(200):
+        x = rng.normal(0.0, 2.0, 6)
+        k = int(rng.integers(6))
+        x[k] = (hi[k], -hi[k], np.nan, 0.0, -0.0)[int(rng.integers(5))]  # on a bound, NaN, either zero
+        np.testing.assert_array_equal(_clip(x, -hi, hi), np.clip(x, -hi, hi))
+
+
+def test_the_eye_kept_from_the_last_check_is_the_fk_s(setting) -> None:
+    """The eye's position the loop keeps between cycles (``_eye``: the last checked sample is the next
+    cycle's state) is the TCP's at the joints asked for, whatever joints were asked in between."""
+    from robots.kinematics import Kinematics
+
+    robot, cell, planning, bollard = setting
+    op = OnlinePlacement(robot, cell, bollard, planning, LoopConfig(), robot.q_observe)
+    kin = Kinematics(robot)
+    rng = np.random.default_rng(2)
+    qs = [robot.q_observe + rng.normal(0.0, 0.05, robot.nq) for _ in range(4)]
+    for q in [qs[0], qs[0], qs[1], qs[0], qs[2], qs[3], qs[3]]:
+        np.testing.assert_array_equal(op._eye(q), kin.fk(q, robot.tcp_frame)[:3, 3])
+
+
 def test_sigma_across_the_axis() -> None:
     P = np.diag([4e-4, 1e-4, 9e-4])  # 2 cm, 1 cm, 3 cm
     p = Prediction(0.0, np.zeros(3), np.zeros(3), UP, P, 0.0)

@@ -71,6 +71,18 @@ def test_the_solvers_unchecked_path_equals_the_checked_one(arm: robots.Robot) ->
         np.testing.assert_allclose(R @ J_local[3:], J_world[3:], atol=1e-12, rtol=0)
 
 
+def test_placements_only_are_the_full_update_s_bit_for_bit(arm: robots.Robot) -> None:
+    """``update_placements`` (FK without the Jacobians: the cell's 4 ms path) gives every frame's pose
+    exactly as ``update`` does, so that the loop's samples do not change with the cheaper call."""
+    full, fk = Kinematics(arm), Kinematics(arm)
+    for q in _samples(arm, 30, seed=5):
+        full.update(q)
+        fk.update_placements(q)
+        for frame in (arm.tcp_frame, arm.lidar_frame, arm.tool_frame):
+            fid = arm.frame_id(frame)
+            np.testing.assert_array_equal(fk.frame_placement(fid).homogeneous, full.frame_placement(fid).homogeneous)
+
+
 def test_joint_origins_and_geometry_placements_follow_fk(abb: robots.Robot) -> None:
     kin = Kinematics(abb)
     q = _samples(abb, 3, seed=4)[0]

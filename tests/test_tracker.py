@@ -218,3 +218,17 @@ def test_the_wave_transition_is_the_exact_one_and_none_is_the_constant_accelerat
         KinematicKF(1, 0.5, 0.4, order=1, omega_radps=w)
     with pytest.raises(ValueError, match="negative"):
         KinematicKF(1, 0.5, 0.4, order=2, omega_radps=-1.0)
+
+
+@pytest.mark.parametrize("order, omega", [(1, 0.0), (2, 0.0), (2, 1.1)])
+def test_the_state_alone_is_the_full_prediction_s_bit_for_bit(order: int, omega: float) -> None:
+    """``predict_state`` (the tilt's, every cycle) gives exactly the state ``predict`` gives, at any time."""
+    from mooring.cell.tracker import KinematicKF
+
+    rng = np.random.default_rng(3)
+    kf = KinematicKF(3, 0.4, 0.2, order, omega)
+    kf.reset(0.2, rng.normal(size=3), 1e-4 * np.eye(3))
+    for t in (0.3, 0.41, 0.5):
+        kf.update(t, rng.normal(size=3), 1e-4 * np.eye(3))
+    for t in (0.5, 0.5037, 0.61, 2.0, 0.1):
+        np.testing.assert_array_equal(kf.predict_state(t), kf.predict(t)[0])

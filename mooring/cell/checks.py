@@ -19,6 +19,7 @@ are measured again with coal.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -114,8 +115,10 @@ class CollisionMonitor:
             ob = self.obstacles[name]
             obj = self.scene.geometry_model.geometryObjects[ob.geometry_id]
             old = obj.placement
-            angle = float(np.linalg.norm(pin.log3(old.rotation.T @ pose.rotation)))
-            moved[name] = float(np.linalg.norm(pose.translation - old.translation)) + angle * ob.extent_m
+            # (math.sqrt of the dot product: np.linalg.norm's own arithmetic for a vector, without its checks)
+            turn = pin.log3(old.rotation.T @ pose.rotation)
+            step = pose.translation - old.translation
+            moved[name] = math.sqrt(step.dot(step)) + math.sqrt(turn.dot(turn)) * ob.extent_m
             obj.placement = pose
         return moved
 
@@ -198,19 +201,19 @@ class LimitMonitor:
         self.names = robot.joint_names
         lim = robot.limits
         self.bounds = (lim.v_max, lim.a_max, lim.j_max)
+        self.q_tol = rtol * (lim.q_max - lim.q_min)  # the positions' tolerance [rad], made once
 
     def check(self, q: np.ndarray, t_s: float) -> None:
         """Raise ``LimitViolation`` (joint, quantity, time, value, limit) if sample ``q`` breaks a limit
         as the next sample after the accepted ones (``accept`` it once it is the one commanded: a sample
         refused by another check must not become the history its replacement is differenced against)."""
-        lim, names = self.robot.limits, self.names
-        span = lim.q_max - lim.q_min
+        lim, names, q_tol = self.robot.limits, self.names, self.q_tol
         for excess, bound in (
-            (lim.q_min - q - self.rtol * span, lim.q_min),
-            (q - lim.q_max - self.rtol * span, lim.q_max),
+            (lim.q_min - q - q_tol, lim.q_min),
+            (q - lim.q_max - q_tol, lim.q_max),
         ):
-            if np.any(excess > 0.0):
-                j = int(np.argmax(excess))
+            if (excess > 0.0).any():
+                j = int(excess.argmax())
                 raise LimitViolation(names[j], "position", t_s, float(q[j]), float(bound[j]), UNITS["position"])
         q3, q2, q1, q0 = self.history[-3], self.history[-2], self.history[-1], q
         dt = self.dt
@@ -221,7 +224,7 @@ class LimitMonitor:
         }
         for (quantity, value), limit in zip(derivatives.items(), self.bounds):
             ratio = np.abs(value) / limit
-            j = int(np.argmax(ratio))
+            j = int(ratio.argmax())
             if ratio[j] > 1.0 + self.rtol:
                 raise LimitViolation(names[j], quantity, t_s, float(value[j]), float(limit[j]), UNITS[quantity])
 

@@ -34,6 +34,7 @@ the arm (Ruckig to zero velocity) and aborts.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -73,6 +74,7 @@ _PURSUIT = ("approach", "hover", "descend", "release", "retreat", "lift")  # pha
 _RANGE_PAD_RAD = 0.03  # the pursuit brakes to a stop this far inside each joint's range [rad]
 REST_TOL = 1e-6  # the return is over when every joint is this close [rad] and this slow [rad/s]
 _IK_HOLD_S = 0.2  # how long a target may stay without an IK solution before the loop aborts [s]
+_E_X, _E_Y, _E_Z = np.eye(3)  # the base axes (read only)
 
 
 @dataclass(frozen=True)
@@ -107,6 +109,12 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
+def _clip(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``np.clip(x, lo, hi)`` bit for bit for bounds ``lo < 0 < hi`` (none a zero, whose sign the two would
+    treat apart), without its Python layers (five a cycle)."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def eye_rotation_fast(up_base: np.ndarray, R_base_tcp_start: np.ndarray) -> np.ndarray:
     """``planning.task.eye_rotation`` (TCP z = -up, the yaw nearest the start's), with the cheap cross
     product; the tests check the two agree."""
@@ -117,16 +125,19 @@ def eye_rotation_fast(up_base: np.ndarray, R_base_tcp_start: np.ndarray) -> np.n
     if x @ x < 1e-18:
         x = x_s - (x_s @ z) * z
     x = x / np.sqrt(x @ x)
-    return np.column_stack([x, _cross(z, x), z])
+    R = np.empty((3, 3))  # the columns x, z x x, z (np.column_stack's generality costs ~10 us a cycle)
+    R[:, 0], R[:, 1], R[:, 2] = x, _cross(z, x), z
+    return R
 
 
 def bollard_pose(p_top: np.ndarray, up: np.ndarray, height_m: float) -> pin.SE3:
     """The placement of ``planning.obstacles.bollard_obstacle``'s cylinder (its centre, z along the axis),
     without building a task and a coal shape every cycle; the tests check the two agree."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = _cross(helper, up)
+    x = _cross(_E_X if abs(up[0]) < 0.9 else _E_Y, up)
     x = x / np.sqrt(x @ x)
-    return pin.SE3(np.column_stack([x, _cross(up, x), up]), p_top - 0.5 * height_m * up)
+    R = np.empty((3, 3))
+    R[:, 0], R[:, 1], R[:, 2] = x, _cross(up, x), up
+    return pin.SE3(R, p_top - 0.5 * height_m * up)
 
 
 def _quay_pose_from_bollard(T_base_quay: np.ndarray, pred: Prediction, p_nominal_top: np.ndarray) -> pin.SE3:
@@ -134,8 +145,8 @@ def _quay_pose_from_bollard(T_base_quay: np.ndarray, pred: Prediction, p_nominal
     ``T_base_quay`` (4, 4) in the nominal cell): the smallest rotation taking +z to the predicted axis,
     about the nominal head top."""
     up = pred.up_base
-    axis = _cross(np.array([0.0, 0.0, 1.0]), up)
-    s = float(np.linalg.norm(axis))
+    axis = _cross(_E_Z, up)
+    s = math.sqrt(axis.dot(axis))  # np.linalg.norm's own arithmetic, without its checks
     R = pin.exp3(axis / s * np.arcsin(min(s, 1.0))) if s > 1e-12 else np.eye(3)
     T = T_base_quay
     centre = R @ (T[:3, 3] - p_nominal_top) + pred.p_top_base
@@ -205,6 +216,7 @@ class OnlinePlacement:
         self.phase_since = float(t0_s)
         self.s = np.array([planning.clearance_m, 0.0, 0.0])  # eye height above the top, its rate and accel.
         self.eye_prev: np.ndarray | None = None
+        self._eye_last: tuple[bytes, np.ndarray] | None = None  # (joints' bytes, the eye there) (_eye)
         self.p_nominal_top = cell.p_base_head_top
         # Ruckig, joint space
         lim = robot.limits
@@ -257,6 +269,23 @@ class OnlinePlacement:
             "quay": pin.SE3(T_base_quay[:3, :3], T_base_quay[:3, 3]),
         }
         self.limits = LimitMonitor(robot, self.dt, planning.checks.limit_rtol, q0)
+        # the pursuit's bounds (_pursue), made once: the jerk and acceleration limits, the speed bound (0.9 of
+        # the limit); never faster towards a joint's range limit than it can brake from at half its
+        # acceleration a_b (and its jerk) before it, after the jerk-limited ramp t_j to it [s] (a target
+        # beyond the range stays unreached: the gates see the eye fall behind), the range's top less the
+        # pad; critically damped, the error term's steady speed relative to the target is w e / 2: e_max
+        a_b = 0.5 * lim.a_max
+        t_j = a_b / lim.j_max
+        self._pursuit_bounds = (
+            _LIMIT_SCALE * lim.j_max,
+            _LIMIT_SCALE * lim.a_max,
+            0.9 * lim.v_max,
+            a_b,
+            t_j,
+            t_j**2,
+            lim.q_max - _RANGE_PAD_RAD,
+            2.0 * loop.pursuit_catch_up * lim.v_max / loop.pursuit_omega_radps,
+        )
         self.eye_radius = planning.eye_radius_m
         self.margin = planning.eye_radius_m - bollard.head_radius_m
         self.s_bottom = -(bollard.head_depth_m + planning.release_depth_m)
@@ -264,12 +293,16 @@ class OnlinePlacement:
     # -- helpers ---------------------------------------------------------------------------------------
     def _tcp(self, q: np.ndarray) -> pin.SE3:
         """``T_base_tcp`` at ``q`` [rad] (a copy)."""
-        self.kin.update(q)
+        self.kin.update_placements(q)
         return self.kin.frame_placement(self.tcp).copy()
 
     def _eye(self, q: np.ndarray) -> np.ndarray:
-        """The eye's centre [m] (the TCP) in the base frame at ``q`` [rad]."""
-        return self._tcp(q).translation
+        """The eye's centre [m] (the TCP) in the base frame at ``q`` [rad] (read only: the last one is kept,
+        as a cycle's checked sample is the next cycle's commanded state)."""
+        key = q.tobytes()
+        if self._eye_last is None or self._eye_last[0] != key:
+            self._eye_last = (key, self._tcp(q).translation)
+        return self._eye_last[1]
 
     def _event(self, text: str) -> None:
         self.result.events.append((self.t_s, text))
@@ -402,7 +435,8 @@ class OnlinePlacement:
         J = self.kin.frame_jacobian(self.tcp)
         lim = self.robot.limits
         # least squares: the exact solution for 6 joints, the minimum-norm one for a redundant arm (Panda)
-        qd_t = np.clip(np.linalg.lstsq(J, np.concatenate([v, omega]), rcond=None)[0], -0.9 * lim.v_max, 0.9 * lim.v_max)
+        _, _, v_max, a_b, *_ = self._pursuit_bounds  # 0.9 of the speed limit, half the acceleration limit
+        qd_t = _clip(np.linalg.lstsq(J, np.concatenate([v, omega]), rcond=None)[0], -v_max, v_max)
         a = pred.a_base + self.s[2] * up + 2.0 * self.s[1] * pred.up_rate_base
         bias = self.kin.frame_bias_acceleration(q_t, qd_t, self.tcp)
         qdd_t = np.linalg.lstsq(J, np.concatenate([a - bias[:3], -bias[3:]]), rcond=None)[0]
@@ -413,7 +447,7 @@ class OnlinePlacement:
         )
         self.reach_joint = int(np.argmin(room))
         self.reach_room_rad = float(room[self.reach_joint])
-        return q_t, qd_t, np.clip(qdd_t, -0.5 * lim.a_max, 0.5 * lim.a_max)
+        return q_t, qd_t, _clip(qdd_t, -a_b, a_b)
 
     def _pursue(
         self, q_t: np.ndarray, qd_t: np.ndarray, qdd_t: np.ndarray
@@ -440,26 +474,19 @@ class OnlinePlacement:
         lim = self.robot.limits
         dt = self.dt
         w = self.loop.pursuit_omega_radps
-        jerk_max, a_max = _LIMIT_SCALE * lim.j_max, _LIMIT_SCALE * lim.a_max
-        v_max = 0.9 * lim.v_max
-        # never faster towards a joint's range limit than it can brake from at half its acceleration (and
-        # its jerk) before it (a target beyond the range stays unreached: the gates see the eye fall behind)
-        a_b = 0.5 * lim.a_max
-        t_j = a_b / lim.j_max  # the jerk-limited ramp to that deceleration [s]
-        room_hi = np.maximum(lim.q_max - _RANGE_PAD_RAD - q, 0.0)
+        jerk_max, a_max, v_max, a_b, t_j, t_j2, q_top, e_max = self._pursuit_bounds
+        room_hi = np.maximum(q_top - q, 0.0)
         room_lo = np.maximum(q - lim.q_min - _RANGE_PAD_RAD, 0.0)
         # the speed v whose stop v^2 / (2 a_b) + v t_j (the ramp's travel) fits in the room left
-        v_hi = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_hi / a_b) - t_j))
-        v_lo = np.minimum(v_max, a_b * (np.sqrt(t_j**2 + 2.0 * room_lo / a_b) - t_j))
-        # critically damped: the error term's steady speed relative to the target is w e / 2
-        e_max = 2.0 * self.loop.pursuit_catch_up * lim.v_max / w
-        a_goal = qdd_t + 2.0 * w * (qd_t - qd) + w * w * np.clip(q_t - q, -e_max, e_max)
+        v_hi = np.minimum(v_max, a_b * (np.sqrt(t_j2 + 2.0 * room_hi / a_b) - t_j))
+        v_lo = np.minimum(v_max, a_b * (np.sqrt(t_j2 + 2.0 * room_lo / a_b) - t_j))
+        a_goal = qdd_t + 2.0 * w * (qd_t - qd) + w * w * _clip(q_t - q, -e_max, e_max)
         # an acceleration a the jerk limit can take back to zero within the speed left: qd + a|a| / 2j in bounds
         left_hi, left_lo = v_hi - qd, -v_lo - qd
         a_hi = np.sign(left_hi) * np.sqrt(2.0 * jerk_max * np.abs(left_hi))
         a_lo = np.sign(left_lo) * np.sqrt(2.0 * jerk_max * np.abs(left_lo))
-        a_goal = np.clip(np.clip(a_goal, np.minimum(a_lo, a_hi), a_hi), -a_max, a_max)
-        jerk = np.clip((a_goal - qdd) / dt, -jerk_max, jerk_max)
+        a_goal = _clip(np.clip(a_goal, np.minimum(a_lo, a_hi), a_hi), -a_max, a_max)  # (a_hi may be a zero)
+        jerk = _clip((a_goal - qdd) / dt, -jerk_max, jerk_max)
         q_new = q + qd * dt + qdd * dt**2 / 2.0 + jerk * dt**3 / 6.0
         qd_new = qd + qdd * dt + jerk * dt**2 / 2.0
         return q_new, qd_new, qdd + jerk * dt
@@ -513,9 +540,9 @@ class OnlinePlacement:
             return Brake(np.zeros(nq), 0.0, lambda: (q[None, :], self._drift(pred, np.zeros(1))))
         times = _BRAKE_STEPS * (duration / _BRAKE_SAMPLES)  # np.linspace(0, duration, n + 1), bit for bit,
         times[-1] = duration  # without its generality (a sixth of this method's time)
-        path = np.array([q] + [self.brake.at_time(float(t))[0] for t in times[1:]])
+        path = np.array([q] + [self.brake.at_time(t)[0] for t in times[1:].tolist()])
         gap = duration / _BRAKE_SAMPLES
-        reach = np.max(np.abs(path - q), axis=0) + np.abs(np.diff(path, axis=0)).max(axis=0)
+        reach = np.abs(path - q).max(axis=0) + np.abs(path[1:] - path[:-1]).max(axis=0)  # (np.diff's arithmetic)
         reach += 0.125 * self.robot.limits.a_max * gap**2
         drift_m = float(self._drift(pred, times).towards(None).max())
         profile = self.brake
@@ -537,7 +564,8 @@ class OnlinePlacement:
         if pred is None:
             return ObstacleDrift.standing(len(t_s))
         shift = t_s[:, None] * pred.v_base + 0.5 * t_s[:, None] ** 2 * pred.a_base
-        tilt = float(np.linalg.norm(pred.up_rate_base)) * self.bollard.height_m
+        up_rate = pred.up_rate_base
+        tilt = math.sqrt(up_rate.dot(up_rate)) * self.bollard.height_m  # (np.linalg.norm's arithmetic)
         margin = self.loop.head_jerk_mps3 * t_s**3 / 6.0 + tilt * t_s
         k = self.loop.reserve_sigma_factor
         if k > 0.0:
@@ -786,7 +814,7 @@ class OnlinePlacement:
         else:
             new = self._ruckig(*(target if target is not None else (None, None, None)))
         c2 = time.perf_counter()
-        new = self._checked(new, pred, t_next)
+        new = self._checked(new, pred, t_next, sigma)
         self.stage_s["ruckig"], self.stage_s["checks"] = c2 - c1, time.perf_counter() - c2
         if self.phase == "return" and np.abs(new[0] - self.q_home).max() < REST_TOL and np.abs(new[1]).max() < REST_TOL:
             self._set_phase("done")
@@ -801,8 +829,14 @@ class OnlinePlacement:
         return Sample(t_next, new[0], new[1], new[2], self.phase, h, offset, sigma)
 
     def _checked(
-        self, new: tuple[np.ndarray, np.ndarray, np.ndarray], pred: Prediction | None, t_s: float
+        self,
+        new: tuple[np.ndarray, np.ndarray, np.ndarray],
+        pred: Prediction | None,
+        t_s: float,
+        sigma_m: float = float("nan"),
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``new`` checked (see the module doc), or what replaces it; ``sigma_m``: ``pred``'s 1-sigma across
+        the axis [m] when this cycle's gates computed it already (NaN: computed here if needed)."""
         q = new[0]
         try:
             self.limits.check(q, t_s)
@@ -818,9 +852,8 @@ class OnlinePlacement:
                     h, clearance = eye_clearance_m(
                         self._eye(q), pred.p_top_base, pred.up_base, self.eye_radius, self.bollard.head_radius_m
                     )
-                    check_clearance(
-                        h, clearance, self.loop.sigma_factor * pred.sigma_across_m(), self.bollard.head_depth_m, t_s
-                    )
+                    sigma = sigma_m if math.isfinite(sigma_m) else pred.sigma_across_m()
+                    check_clearance(h, clearance, self.loop.sigma_factor * sigma, self.bollard.head_depth_m, t_s)
             if self.phase not in ("stop", "done"):
                 self.collisions.check_stop(self._brake(new, pred), t_s)
         except InsufficientMargin as exc:

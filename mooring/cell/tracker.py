@@ -68,9 +68,10 @@ class KinematicKF:
         if self.order == 2:  # the acceleration: as uncertain as a rate change of init_rate_sigma per second
             self.P[2 * n :, 2 * n :] = self.init_rate_sigma**2 * np.eye(n)
 
-    def _transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def _transition(self, dt: float, noise: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
         """F and Q over ``dt`` [s]: per axis ``f[i, j] = dt^(j-i) / (j-i)!`` and the white-noise integral
-        ``q dt^(2o+1-i-j) / ((o-i)! (o-j)! (2o+1-i-j))``, laid out block-diagonally over the axes."""
+        ``q dt^(2o+1-i-j) / ((o-i)! (o-j)! (2o+1-i-j))``, laid out block-diagonally over the axes
+        (Q None without ``noise``)."""
         if not hasattr(self, "_blocks"):
             o, m, n = self.order, self.m, self.n
             i, j = np.meshgrid(np.arange(m), np.arange(m), indexing="ij")
@@ -83,11 +84,13 @@ class KinematicKF:
             d = np.arange(n)
             self._blocks = ((i.ravel()[:, None] * n + d).ravel(), (j.ravel()[:, None] * n + d).ravel())
         f = self._f_coef * dt**self._f_exp if self.omega_radps == 0.0 else _wave_transition(self.omega_radps, dt)
-        qb = self.sigma**2 * self._q_coef * dt**self._q_exp
         size = self.m * self.n
         F = np.zeros((size, size))
-        Q = np.zeros((size, size))
         F[self._blocks] = np.repeat(f.ravel(), self.n)
+        if not noise:
+            return F, None
+        qb = self.sigma**2 * self._q_coef * dt**self._q_exp
+        Q = np.zeros((size, size))
         Q[self._blocks] = np.repeat(qb.ravel(), self.n)
         return F, Q
 
@@ -95,7 +98,13 @@ class KinematicKF:
         """State (m n,) and covariance at ``t_s`` (>= the last update's time) [s]."""
         dt = max(0.0, float(t_s) - self.t_s)
         F, Q = self._transition(dt)
+        assert Q is not None
         return F @ self.x, F @ self.P @ F.T + Q
+
+    def predict_state(self, t_s: float) -> np.ndarray:
+        """The state (m n,) at ``t_s`` [s] alone, as :meth:`predict` gives it (its covariance not made)."""
+        F, _ = self._transition(max(0.0, float(t_s) - self.t_s), noise=False)
+        return F @ self.x
 
     def innovation(self, t_s: float, z: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """Innovation ``y`` (n,), its covariance ``S`` (n, n) and squared Mahalanobis distance of ``z`` at ``t_s``."""
@@ -234,10 +243,11 @@ class BollardTracker:
         if not self.initialized:
             raise ValueError("the tracker has no measurement yet")
         x, P = self.position.predict(t_s)
-        tx, _ = self.tilt.predict(t_s)
+        tx = self.tilt.predict_state(t_s)  # (the tilt's covariance is not part of the belief)
         w = np.array([tx[0], tx[1], 1.0])
-        up = w / np.linalg.norm(w)
-        up_rate = (np.eye(3) - np.outer(up, up)) @ np.array([tx[2], tx[3], 0.0]) / np.linalg.norm(w)
+        w_norm = math.sqrt(w.dot(w))  # (np.linalg.norm's own arithmetic, once)
+        up = w / w_norm
+        up_rate = (np.eye(3) - np.outer(up, up)) @ np.array([tx[2], tx[3], 0.0]) / w_norm
         return Prediction(
             t_s=float(t_s),
             p_top_base=x[:3],
