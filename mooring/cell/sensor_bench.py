@@ -2,7 +2,7 @@
 
     python -m mooring.cell.sensor_bench [--capture C.pcap --meta M.json] [--repeats 20] [--method 3dfm]
         [--seed 0] [--keep IMPLANTED.pcap] [--worker process|thread] [--min-window-deg DEG] [--rt-priority N]
-        [--egm]
+        [--egm] [--cpu-latency-us US]
 
 1. The capture's complete frames (default: the bundled OS-1-128's three) get the cell's quay and bollard
    implanted where the arm's lidar sees them from the observation pose, ray-cast along the sensor's own beams
@@ -26,6 +26,10 @@
    (:data:`mooring.cell.run.STAGES`, median and p99, on the host's monotonic clock), the accepted
    measurements' median head top against the implanted one and their largest deviation, the window's
    width, the clock offset's spread, and the loop's cycles late. Targets: <= 20 ms median, <= 40 ms p99.
+
+``--cpu-latency-us US``: the kernel's PM QoS CPU latency request held at ``US`` while the stream runs
+(:mod:`mooring.cell.idle`; 0: the idle CPUs poll instead of halting, so the loop's cycle does not start on
+caches the host has had meanwhile).
 
 ``--egm``: the loop is stepped by a controller instead of its own 4 ms clock: ``python -m controller.sim``
 in its own process (the loopback ABB controller, the arm following the setpoints) answers over EGM on
@@ -54,6 +58,7 @@ import subprocess
 import sys
 import tempfile
 from collections.abc import Sequence
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
@@ -133,6 +138,7 @@ def implanted_capture(
 def main(argv: Sequence[str] | None = None) -> int:
     from mooring.cell.attempts import start_pose
     from mooring.cell.config import replace
+    from mooring.cell.idle import MAX_LATENCY_US, cpu_latency_bound
     from mooring.cell.live import live_sensor_attempt
     from mooring.cell.ouster import live_ouster_source, run_sensor_loop
     from mooring.cell.run import STAGES
@@ -160,6 +166,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         "priority (1-99; 0: the default scheduling), as a deployed cell's would run",
     )
     ap.add_argument(
+        "--cpu-latency-us",
+        type=int,
+        help="hold the kernel's PM QoS CPU latency request at this bound [us] while the stream runs "
+        "(/dev/cpu_dma_latency, root; 0: idle CPUs poll instead of halting; default: none)",
+    )
+    ap.add_argument(
         "--egm",
         action="store_true",
         help="the loop stepped by python -m controller.sim over EGM on 127.0.0.1 (default: its own 4 ms clock, a dry run)",
@@ -167,6 +179,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if not 0 <= args.rt_priority <= 99:
         print(f"error: --rt-priority {args.rt_priority} must be within 0-99", file=sys.stderr)
+        return 2
+    if args.cpu_latency_us is not None and not 0 <= args.cpu_latency_us <= MAX_LATENCY_US:
+        print(f"error: --cpu-latency-us {args.cpu_latency_us} must be within 0-{MAX_LATENCY_US}", file=sys.stderr)
         return 2
     capture, meta = str(resolve(args.capture)), str(resolve(args.meta))
     app = MooringPipeline.from_config()
@@ -222,6 +237,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         if perception.warm_up is not None:
             print(f"warm-up: perception warmed up before the sensor is listened to: {perception.warm_up.describe()}")
         report = None
+        qos = ExitStack()  # the idle CPUs' latency request, held until the stream's processes are stopped
+        try:
+            qos.enter_context(cpu_latency_bound(args.cpu_latency_us))
+        except (OSError, ValueError) as exc:
+            perception.close()
+            print(f"error: --cpu-latency-us {args.cpu_latency_us} cannot be held here ({exc})", file=sys.stderr)
+            return 2
+        if args.cpu_latency_us is not None:
+            print(f"idle: the CPUs' PM QoS latency request held at {args.cpu_latency_us} us")
         try:
             if egm is None:
                 run = run_sensor_loop(
@@ -234,6 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 )
                 result, report, late = live.result, live.report, np.zeros(0)
         finally:
+            qos.close()
             for p in started:
                 p.kill()
                 p.wait()
