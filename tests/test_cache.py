@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -138,38 +139,40 @@ def _scaled(line: str, factor: float) -> str:
     return "v " + " ".join(f"{factor * float(t):.9g}" for t in line.split()[1:4])
 
 
-def test_a_lookup_table_out_of_range_is_rebuilt(home: Path) -> None:
-    """An entry whose digest is right but whose indices would read outside the template (a crafted file)
-    fails validation and is rebuilt: the compiled lookups never see it."""
+def _cached_table_rewritten(home: Path, edit: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, np.ndarray, int]:
+    """Build the CAD template's lookup table, rewrite its cache entry's table as ``edit`` makes it (the
+    digest made right, as a crafted file would), build it again: ``(fresh table, table after, points)``."""
     config = PerceptionConfig()
     tpl = cad_template(load_bollard_model(config.bollard), config)
     fresh = TemplateMatcher(tpl.points, tpl.normals)
     (path,) = (home / "artefacts" / "template-lut").glob("*.npz")
     with np.load(path) as z:
         content = {k: z[k] for k in z.files}
-    lut = content["lut"].copy()
-    lut[0] = len(tpl.points) + 100  # past the template's rows and its sentinel
-    arrays = {"origin": content["origin"], "dims": content["dims"], "lut": lut}
+    arrays = {"origin": content["origin"], "dims": content["dims"], "lut": edit(content["lut"].copy())}
     np.savez(path, __key__=content["__key__"], __digest__=np.array(cache.array_digest(arrays)), **arrays)
     again = TemplateMatcher(tpl.points, tpl.normals)
-    np.testing.assert_array_equal(again.lut, fresh.lut)
-    assert int(again.lut.max()) <= len(tpl.points)
+    return fresh.lut, again.lut, len(tpl.points)
+
+
+def test_a_lookup_table_out_of_range_is_rebuilt(home: Path) -> None:
+    """An entry whose digest is right but whose indices would read outside the template (a crafted file)
+    fails validation and is rebuilt: the compiled lookups never see it."""
+
+    def past_the_rows(lut: np.ndarray) -> np.ndarray:
+        lut[0] = int(lut.max()) + 100  # past the template's rows and its sentinel
+        return lut
+
+    fresh, again, n_points = _cached_table_rewritten(home, past_the_rows)
+    np.testing.assert_array_equal(again, fresh)
+    assert int(again.max()) <= n_points
 
 
 def test_a_lookup_table_of_another_index_type_is_rebuilt(home: Path) -> None:
     """An entry written with another integer type (a table from before its entries became 16-bit) fails
     validation and is rebuilt."""
-    config = PerceptionConfig()
-    tpl = cad_template(load_bollard_model(config.bollard), config)
-    fresh = TemplateMatcher(tpl.points, tpl.normals)
-    (path,) = (home / "artefacts" / "template-lut").glob("*.npz")
-    with np.load(path) as z:
-        content = {k: z[k] for k in z.files}
-    arrays = {"origin": content["origin"], "dims": content["dims"], "lut": content["lut"].astype(np.int32)}
-    np.savez(path, __key__=content["__key__"], __digest__=np.array(cache.array_digest(arrays)), **arrays)
-    again = TemplateMatcher(tpl.points, tpl.normals)
-    assert again.lut.dtype == fresh.lut.dtype
-    np.testing.assert_array_equal(again.lut, fresh.lut)
+    fresh, again, _ = _cached_table_rewritten(home, lambda lut: lut.astype(np.int32))
+    assert again.dtype == fresh.dtype
+    np.testing.assert_array_equal(again, fresh)
 
 
 def test_nothing_is_written_inside_the_package(home: Path) -> None:
