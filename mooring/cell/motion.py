@@ -301,7 +301,9 @@ class OnlinePlacement:
         as a cycle's checked sample is the next cycle's commanded state)."""
         key = q.tobytes()
         if self._eye_last is None or self._eye_last[0] != key:
-            self._eye_last = (key, self._tcp(q).translation)
+            eye = np.array(self._tcp(q).translation)
+            eye.flags.writeable = False  # shared by the cycles that ask for it: nobody may change it
+            self._eye_last = (key, eye)
         return self._eye_last[1]
 
     def _event(self, text: str) -> None:
