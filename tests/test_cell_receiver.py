@@ -257,7 +257,7 @@ def test_a_detection_ahead_is_used_by_its_own_job_only() -> None:
         return SharedScan(spec, SlotRef(seq % 16, seq, 10), 1, 10, f"udp#{seq}")
 
     scan = Scan(points=np.zeros(10, SCAN_DTYPE), width=1, height=10, order="column-major")
-    det = Detected(Detection(found=False, method="3dfm"), 8.0, 8.0, 1.15)
+    det = Detected(Detection(found=False, method="3dfm"), 8.0, 8.0)
     ahead = Ahead()
     ahead.offer(shared(3))
     ahead.offer(shared(4))  # the newest only

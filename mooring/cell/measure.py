@@ -82,27 +82,26 @@ def head_times(scan: Scan, p_lidar: np.ndarray, radius_m: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Detected:
-    """A detection made ahead of its frame's job (a live sweep detected as soon as it was in): the
-    ``detection``, its wall-clock and CPU time [ms], and the ROI's expected depth ``depth_m`` [m] it used."""
+    """A detection with its wall-clock and CPU time [ms]; made ahead of its frame's job, a live sweep
+    detected as soon as it was in (:func:`process_frame` then only maps it)."""
 
     detection: Detection
     ms: float
     cpu_ms: float
-    depth_m: float
 
 
 def detect_timed(
     app: MooringPipeline,
     scan: Scan,
     method: str,
-    expected_depth_m: float,
+    expected_depth_m: float | None,
     pixel_shift: tuple[int, ...] | None = None,
     config: PerceptionConfig | None = None,
 ) -> Detected:
     """:func:`perceive`, timed (wall clock and the thread's CPU time)."""
     t0, c0 = time.perf_counter(), time.thread_time()
     det = perceive(app, scan, method, expected_depth_m, pixel_shift, config)
-    return Detected(det, 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0), float(expected_depth_m))
+    return Detected(det, 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0))
 
 
 def process_frame(
@@ -119,10 +118,8 @@ def process_frame(
     """Detect the bollard in ``scan`` (swept from ``t_start_s`` [s]) and map it into the base frame with
     the joints ``q_at(t)`` [rad] at the head columns' time (``config``: as :func:`perceive`'s);
     ``detected``: its detection already made (:class:`Detected`), only mapped here."""
-    t0 = time.perf_counter()
     if detected is not None:
-        det, ms, cpu_ms = detected.detection, detected.ms, detected.cpu_ms
-        return _measured(app, scan, t_start_s, q_at, det, ms, cpu_ms)
+        return _measured(app, scan, t_start_s, q_at, detected)
     if expected_depth_m is not None and not expected_depth_m > 0.0:
         # the head is predicted level with or above the lidar (the arm lifted, the ship heaved up): the
         # detector looks below the lidar only, so this frame cannot see it; not found, with the reason
@@ -131,10 +128,7 @@ def process_frame(
             "not below it where the detector looks"
         )
         return FrameResult(Detection(found=False, method=method, reason=reason), None, float("nan"), float("nan"), 0.0)
-    c0 = time.thread_time()
-    det = perceive(app, scan, method, expected_depth_m, pixel_shift, config)
-    ms, cpu_ms = 1e3 * (time.perf_counter() - t0), 1e3 * (time.thread_time() - c0)
-    return _measured(app, scan, t_start_s, q_at, det, ms, cpu_ms)
+    return _measured(app, scan, t_start_s, q_at, detect_timed(app, scan, method, expected_depth_m, pixel_shift, config))
 
 
 def _measured(
@@ -142,11 +136,10 @@ def _measured(
     scan: Scan,
     t_start_s: float,
     q_at: Callable[[np.ndarray], np.ndarray],
-    det: Detection,
-    ms: float,
-    cpu_ms: float,
+    detected: Detected,
 ) -> FrameResult:
     """The detection in ``scan`` mapped into the base frame at its head columns' time (see :func:`process_frame`)."""
+    det, ms, cpu_ms = detected.detection, detected.ms, detected.cpu_ms
     if not det.found or det.p_lidar is None:
         return FrameResult(det, None, float("nan"), float("nan"), ms, cpu_ms)
     times = head_times(scan, det.p_lidar, app.geometry.head_radius_m + _HEAD_BALL_EXTRA_M)
