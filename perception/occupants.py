@@ -187,9 +187,30 @@ def find_eye(p_b: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
     occ = config.occupants
     if len(p_b) < occ.min_eye_points:
         return None
+    sectors = _sectors(p_b)
+    if arc_bound(sectors, occ.min_sector_points) / N_SECTORS < occ.min_eye_sectors:
+        return None  # no plane's band can run round enough sectors: the search's answer, without it
+    return _eye_search(p_b, sectors, config)
+
+
+def arc_bound(sectors: np.ndarray, min_sector_points: int) -> int:
+    """The longest arc (sectors, as :func:`longest_arc`) that the returns of ``sectors`` (their sector
+    about the axis) could run round on any plane: the arc of the sectors that hold ``min_sector_points``
+    of them all. A band about a plane holds a subset of each sector's returns, and a subset's arc, in
+    sectors or unbroken in radius (:func:`smooth_arc`), is never longer: :func:`find_eye` skips its plane
+    search (about half of its time on a free bollard, whose clutter lies on one side) when even this arc
+    is too short."""
+    total = np.bincount(sectors, minlength=N_SECTORS)
+    return int(longest_arc((total >= min_sector_points)[None, :])[0])
+
+
+def _eye_search(p_b: np.ndarray, sectors: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
+    """:func:`find_eye`'s plane search over the rope returns ``p_b`` [m] (their ``sectors`` about the axis)."""
+    occ = config.occupants
+    if len(p_b) < occ.min_eye_points:
+        return None
     n, offsets = _eye_planes(p_b, config)
     half_band = 0.5 * occ.eye_band_m
-    sectors = _sectors(p_b)
     counts = plane_sector_counts(n, offsets, p_b, sectors, half_band, N_SECTORS)  # compiled: (H, sectors)
     arc = longest_arc(counts >= occ.min_sector_points)
     score = arc * 100_000 + counts.sum(axis=1)  # the longest arc first, then the returns
