@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from perception import rigid
 from perception._kernels import (
     any_within,
     cylinder_mask,
@@ -53,8 +54,8 @@ from perception._kernels import (
 )
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
-from perception.quantiles import median, percentile_linear
-from perception.scan import Scan
+from perception.quantiles import mean_rows, median, percentile_linear, share
+from perception.scan import Scan, ring_shifts
 from perception.seeded import generator
 from perception.thin import rope_masks
 from perception.types import Detection, Template
@@ -166,7 +167,7 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     xyz32 = scan.flat_xyz32()
     column_major = scan.order == "column-major"
     p0 = np.array([0.0, -roi_cfg.expected_depth_m, 0.0])
-    shift = np.resize(np.asarray(config.sensor.pixel_shift, np.int64), h)
+    shift = ring_shifts(tuple(config.sensor.pixel_shift), h)
     mask_d = roi_mask(
         *xyz32,
         h,
@@ -405,13 +406,13 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
     src_coarse = _subsample(points, cfg.coarse_source_points)
     up = plane.normal
     top = points[plane.height(points) >= float(prepared.template.meta["top_plane_m"]) - 0.02]
-    c_scan = (top if len(top) >= 3 else points).mean(axis=0)
+    c_scan = mean_rows(top if len(top) >= 3 else points)
     ref_axis = _cross(up, np.array([0.0, 0.0, 1.0]))
     if np.linalg.norm(ref_axis) < 1e-6:
         ref_axis = _cross(up, np.array([1.0, 0.0, 0.0]))
     ref_axis /= np.linalg.norm(ref_axis)
     side = _cross(up, ref_axis)
-    c_tpl = prepared.top_points.mean(axis=0)
+    c_tpl = prepared.top_centroid_points  # the template's top centroid, made once
     starts_T = yaw_starts(up / np.linalg.norm(up), ref_axis, side, c_tpl, c_scan, cfg.yaw_hypotheses)
     coarse = prepared.coarse.align_many(
         src_coarse, starts_T, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m
@@ -462,7 +463,7 @@ def recut(
 def registered_support(T_bollard_lidar: np.ndarray) -> Plane:
     """The support a registered bollard stands on: the plane through its base (bollard-frame y = 0),
     normal to its registered axis, in the lidar frame."""
-    T_l_b = np.linalg.inv(T_bollard_lidar)
+    T_l_b = rigid.inverse(T_bollard_lidar)
     normal = T_l_b[:3, 1].copy()
     return Plane(normal=normal, offset=float(normal @ T_l_b[:3, 3]), inlier_fraction=0.0)
 
@@ -578,7 +579,7 @@ def locate(
             res, pts = register_recut(pts, roi.points, plane, prepared, config)
             if config.icp.reseat:  # again, about the support the registered bollard stands on
                 res, pts = register_recut(pts, roi.points, registered_support(res.T), prepared, config)
-            T_lidar_bollard = np.linalg.inv(res.T)
+            T_lidar_bollard = rigid.inverse(res.T)
             p_top = T_lidar_bollard[:3, :3] @ prepared.template.centroid + T_lidar_bollard[:3, 3]
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
@@ -669,15 +670,15 @@ def shape_check(
     inl = np.isfinite(d)
     top = inl & reference.template.top_mask[idx]
     if top.sum() < 4:
-        return ShapeCheck(float(inl.mean()), 0.0, 0.0, T)
+        return ShapeCheck(share(inl), 0.0, 0.0, T)
     q = points[top]
-    centred = q - q.mean(axis=0)
+    centred = q - mean_rows(q)
     plane_rms = float(np.sqrt(np.linalg.svd(centred, compute_uv=False)[-1] ** 2 / len(q)))
-    model_rms = float(np.sqrt(np.mean(r[top] ** 2)))
+    model_rms = float(np.sqrt(mean_rows(r[top] ** 2)))
     q_b = q @ T[:3, :3].T + T[:3, 3]
     reach = acc.coverage_radius_m if rim_reach_m is None else rim_reach_m
     seen = any_within(reference.rim_points, q_b, reach)  # a rim point is seen with a top point nearer than reach
-    return ShapeCheck(float(inl.mean()), plane_rms / max(model_rms, 1e-9), float(seen.mean()), T)
+    return ShapeCheck(share(inl), plane_rms / max(model_rms, 1e-9), share(seen), T)
 
 
 def _evaluate(
@@ -694,23 +695,23 @@ def _evaluate(
     free-space gate does not count (default none; :func:`locate` leaves out the rope-like ones)."""
     acc = config.accept
     T_b_l = res.T
-    T_l_b = np.linalg.inv(T_b_l)
+    T_l_b = rigid.inverse(T_b_l)
     p_b = points @ T_b_l[:3, :3].T + T_b_l[:3, 3]
     d, r, idx = prepared.matcher.residuals(points, T_b_l, acc.inlier_distance_m)
     inl = np.isfinite(d)
-    fitness = float(inl.mean())
-    rmse = float(np.sqrt(np.mean(r[inl] ** 2))) if inl.any() else float("inf")
+    fitness = share(inl)
+    rmse = float(np.sqrt(mean_rows(r[inl] ** 2))) if inl.any() else float("inf")
     on_top = inl & prepared.template.top_mask[idx]
     # Coverage: fraction of the template's top points with a scan point nearby.
     if on_top.any():
-        coverage = float(any_within(prepared.top_points, p_b[on_top], acc.coverage_radius_m).mean())
+        coverage = share(any_within(prepared.top_points, p_b[on_top], acc.coverage_radius_m))
     else:
         coverage = 0.0
     centroid_l = T_l_b[:3, :3] @ prepared.template.centroid + T_l_b[:3, 3]
     normal_l = T_l_b[:3, :3] @ prepared.template.normal
     top_pts_l = points[on_top]
     paper_err = (
-        float(np.linalg.norm(prepared.top_centroid_points - p_b[on_top].mean(0))) if on_top.any() else float("nan")
+        float(np.linalg.norm(prepared.top_centroid_points - mean_rows(p_b[on_top]))) if on_top.any() else float("nan")
     )
     n_top = int(on_top.sum())
     # 1-sigma of the reported point: the statistical spread of the fit and the registration's bias.
@@ -763,7 +764,7 @@ def _evaluate(
         p_lidar=centroid_l,
         normal_lidar=normal_l,
         T_lidar_template=T_l_b,
-        T_lidar_model=np.linalg.inv(T_shape),
+        T_lidar_model=rigid.inverse(T_shape),
         points_lidar=top_pts_l,
         n_points=n_top,
         fitness=fitness,

@@ -38,6 +38,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from perception import rigid
 from perception._kernels import (
     PointGrid,
     line_counts,
@@ -49,6 +50,7 @@ from perception._kernels import (
 )
 from perception.config import PerceptionConfig
 from perception.model import BollardModel
+from perception.quantiles import mean_rows
 from perception.seeded import generator
 from perception.types import Detection, EyeSeen, LineSeen, Occupants
 
@@ -124,7 +126,7 @@ def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.nda
     inl = np.linalg.norm(rel - np.outer(rel @ u, u), axis=1) <= width_m
     # refit on the inliers: their principal axis
     q = p[inl]
-    c = q.mean(axis=0)
+    c = mean_rows(q)
     axis = np.linalg.svd(q - c, full_matrices=False)[2][0]
     rel = p - c
     dist = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
@@ -134,7 +136,7 @@ def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.nda
 def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen], np.ndarray]:
     """The lines among rope returns ``p_b`` (bollard frame [m]) and the mask of the returns left over."""
     occ = config.occupants
-    rng = generator(config.bollard.seed)
+    rng: np.random.Generator | None = None  # made at the first fit (most free bollards have too few returns)
     left = np.ones(len(p_b), bool)  # not on an accepted line
     searched = np.ones(len(p_b), bool)  # not on a line tried
     lines: list[LineSeen] = []
@@ -146,16 +148,17 @@ def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen
         idx = np.flatnonzero(searched & outer)
         if len(idx) < occ.min_line_points:  # its inliers are among these: too few for a line, whatever is drawn
             break
+        rng = generator(config.bollard.seed) if rng is None else rng
         inl = _fit_line(p_b[idx], occ.max_line_width_m, rng)
         if inl is None or inl.sum() < occ.min_line_points:
             break
         # the line's inliers among all the returns (near the bollard too)
-        c0 = p_b[idx[inl]].mean(axis=0)
+        c0 = mean_rows(p_b[idx[inl]])
         u0 = np.linalg.svd(p_b[idx[inl]] - c0, full_matrices=False)[2][0]
         rel = p_b - c0
         on = left & (np.linalg.norm(rel - np.outer(rel @ u0, u0), axis=1) <= occ.max_line_width_m)
         q = p_b[on]
-        c = q.mean(axis=0)
+        c = mean_rows(q)
         axis = np.linalg.svd(q - c, full_matrices=False)[2][0]
         s = (q - c) @ axis
         if float(np.ptp(s)) < occ.min_line_length_m:
@@ -312,7 +315,7 @@ def measure_eye(q: np.ndarray, share: float, config: PerceptionConfig) -> EyeSee
     on = _on_one_plane(q, config)
     if on.sum() >= 3:
         q = q[on]
-    c = q.mean(axis=0)
+    c = mean_rows(q)
     normal = np.linalg.svd(q - c, full_matrices=False)[2][2]
     normal = normal if normal[1] >= 0.0 else -normal
     tilt_deg = float(np.degrees(np.arccos(min(1.0, float(normal[1])))))
@@ -422,7 +425,7 @@ def eye_space(
     and in the head's candidate they tilt the registration (3DFM, a 40 mm eye on the neck: 2.5 cm). When
     a first detection finds rope, :class:`perception.pipeline.BollardPerception` detects again without
     them (``perception.detect.locate``'s ``exclude``); the head itself is never left out."""
-    T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
+    T_bollard_lidar = rigid.inverse(T_lidar_bollard)
     occ, m = config.occupants, om.model
 
     def mask(points_lidar: np.ndarray) -> np.ndarray:
@@ -477,7 +480,7 @@ def occupant_space(
     of it, 6 other returns do."""
     assert occupants.T_lidar_bollard is not None
     T_lidar_bollard = occupants.T_lidar_bollard
-    T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
+    T_bollard_lidar = rigid.inverse(T_lidar_bollard)
     under = eye_space(T_lidar_bollard, om, config)
     loops = [(loop[0], loop[1], e.normal_b) for e in occupants.eyes if (loop := eye_loop(e, config)) is not None]
     reach = config.occupants.loop_reach_m
@@ -511,7 +514,7 @@ def find_occupants(
     if not detection.found or detection.T_lidar_template is None:
         return Occupants(occupied=False)
     T_lidar_bollard = detection.T_lidar_model if detection.T_lidar_model is not None else detection.T_lidar_template
-    T_bollard_lidar = np.linalg.inv(T_lidar_bollard)
+    T_bollard_lidar = rigid.inverse(T_lidar_bollard)
     p_b = rope_returns(detection.thin_lidar, T_bollard_lidar, om, config)
     lines, left = find_lines(p_b, config)
     eye = _most_seen(find_eye(p_b[left], config), find_loop(p_b[left], config, om.model.post_radius_m))

@@ -1,6 +1,7 @@
-"""numpy's median and (linear) percentile of a 1-D array of finite values, to the bit, without the overhead
-of their generality (50-100 us a call: axes, NaN checks, methods, weights), which the per-frame path paid
-several times a frame. The same order statistics (:func:`numpy.partition`) and the same arithmetic."""
+"""numpy's median and (linear) percentile of a 1-D array of finite values, and its mean of rows and of a
+mask, to the bit, without the overhead of their generality (50-100 us a median call: axes, NaN checks,
+methods, weights; a few us a mean: ``np.mean``'s Python layers), which the per-frame path paid several
+times a frame. The same order statistics (:func:`numpy.partition`), the same sums and the same arithmetic."""
 
 from __future__ import annotations
 
@@ -38,3 +39,19 @@ def percentile_linear(values: np.ndarray, q: float) -> float:
     t = virtual - i
     diff = hi - lo
     return float(hi - diff * (1.0 - t)) if t >= 0.5 else float(lo + diff * t)
+
+
+def mean_rows(values: np.ndarray) -> np.ndarray:
+    """``values.mean(axis=0)`` of a float (n, ...) array with n >= 1: the same sum (``np.add.reduce``) over the
+    same count; for a 1-D array a numpy scalar."""
+    a = np.asarray(values)
+    if len(a) == 0:
+        raise ValueError("a mean of no values")
+    return np.add.reduce(a, axis=0) / len(a)
+
+
+def share(mask: np.ndarray) -> float:
+    """``float(mask.mean())`` of a boolean array (NaN when empty, as numpy's with its warning): the share
+    of its entries that are true."""
+    m = np.asarray(mask, np.bool_)
+    return np.count_nonzero(m) / m.size if m.size else float("nan")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -12,6 +13,19 @@ def field_names(dtype: np.dtype) -> tuple[str, ...]:
     if dtype.names is None:
         raise TypeError(f"a point type has named fields, not {dtype}")
     return dtype.names
+
+
+def ring_shifts(pixel_shift: tuple[int, ...], height: int) -> np.ndarray:
+    """(height,) int64: each ring's column shift of a staggered image, ``pixel_shift`` cycled over the
+    rings (``np.resize``'s cycle, made once per stagger and height; a copy each call)."""
+    return _ring_shifts(tuple(pixel_shift), int(height)).copy()
+
+
+@lru_cache(maxsize=16)
+def _ring_shifts(pixel_shift: tuple[int, ...], height: int) -> np.ndarray:
+    shift = np.resize(np.asarray(pixel_shift, np.int64), height)
+    shift.setflags(write=False)
+    return shift
 
 
 @dataclass(frozen=True)

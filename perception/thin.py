@@ -29,7 +29,7 @@ from perception._compile import kernel
 from perception._kernels import row_norms
 from perception.config import PerceptionConfig
 from perception.quantiles import median
-from perception.scan import Scan
+from perception.scan import Scan, ring_shifts
 
 if TYPE_CHECKING:
     from perception.detect import Roi
@@ -46,7 +46,7 @@ def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarra
     """The ranges [m] of every return of ``scan`` (not only the ROI's) on the ROI's crop of the destaggered
     image, ``roi.shape``; -inf where there is none."""
     x, y, z = scan.flat_xyz32()
-    shift = np.resize(np.asarray(pixel_shift, np.int64), scan.height)
+    shift = ring_shifts(tuple(pixel_shift), scan.height)
     return _crop_ranges(
         x, y, z, scan.height, scan.width, scan.order == "column-major", shift, roi.col_start, roi.shape[1]
     )

@@ -584,3 +584,49 @@ def test_a_template_too_big_for_the_lookup_table_is_refused() -> None:
     points = np.zeros((MAX_TEMPLATE_POINTS + 1, 3))
     with pytest.raises(TemplateError, match="65535 points is more than the ICP's lookup table indexes"):
         TemplateMatcher(points, np.tile([0.0, 1.0, 0.0], (len(points), 1)))
+
+
+def test_rigid_inverse_is_linalgs_for_a_rotation() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from perception.rigid import inverse
+
+    for k in range(20):
+        T = np.eye(4)
+        T[:3, :3] = Rotation.random(random_state=k).as_matrix()
+        T[:3, 3] = np.random.default_rng(k).uniform(-3.0, 3.0, 3)
+        T_inv = inverse(T)
+        np.testing.assert_allclose(T_inv, np.linalg.inv(T), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(T_inv @ T, np.eye(4), rtol=0, atol=1e-14)
+        assert T_inv[3].tolist() == [0.0, 0.0, 0.0, 1.0]
+    T_before = T.copy()
+    inverse(T)[:3, 3] = 99.0  # the result is a new array: the input is untouched
+    np.testing.assert_array_equal(T, T_before)
+
+
+def test_mean_rows_and_share_are_numpys_to_the_bit() -> None:
+    from perception.quantiles import mean_rows, share
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 7, 150, 601, 4097):
+        a = rng.normal(size=(n, 3)) * 10.0 ** rng.integers(-3, 3)
+        np.testing.assert_array_equal(mean_rows(a), a.mean(axis=0))
+        r = rng.normal(size=n)
+        assert mean_rows(r**2) == np.mean(r**2)
+        mask = rng.random(n) < 0.37
+        assert share(mask) == float(mask.mean())
+    assert np.isnan(share(np.zeros(0, bool)))
+    with pytest.raises(ValueError, match="no values"):
+        mean_rows(np.zeros((0, 3)))
+
+
+@pytest.mark.parametrize("shift", [(18, 12, 6, 0), (0,), (3, 1, 4, 1, 5)])
+def test_ring_shifts_cycle_as_numpys_resize(shift: tuple[int, ...]) -> None:
+    from perception.scan import ring_shifts
+
+    for h in (1, 16, 64, 128):
+        got = ring_shifts(shift, h)
+        np.testing.assert_array_equal(got, np.resize(np.asarray(shift, np.int64), h))
+        assert got.dtype == np.int64 and got.flags.writeable
+        got[:] = -1  # a copy: the next call is not changed
+        assert ring_shifts(shift, h).min() >= 0
