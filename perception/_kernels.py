@@ -77,9 +77,9 @@ def _solve_spd(H: np.ndarray, g: np.ndarray) -> np.ndarray:
 
 
 @kernel()
-def _smallest_eigenvector(A: np.ndarray) -> np.ndarray:
-    """Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 ``A`` (cyclic Jacobi rotations to
-    machine precision, by elements: no LAPACK)."""
+def _jacobi3(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigen-decomposition of a symmetric 3x3 ``A`` by cyclic Jacobi rotations to machine precision, by
+    elements (no LAPACK): ``(eigenvalues (3,), eigenvectors as the columns of V (3, 3))``, unsorted."""
     a = A.copy()
     V = np.eye(3)
     for _ in range(50):
@@ -103,12 +103,89 @@ def _smallest_eigenvector(A: np.ndarray) -> np.ndarray:
                 for k in range(3):
                     vkp, vkq = V[k, p], V[k, q]
                     V[k, p], V[k, q] = c * vkp - s * vkq, s * vkp + c * vkq
+    w = np.empty(3)
+    for k in range(3):
+        w[k] = a[k, k]
+    return w, V
+
+
+@kernel()
+def _smallest_eigenvector(A: np.ndarray) -> np.ndarray:
+    """Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 ``A`` (:func:`_jacobi3`)."""
+    w, V = _jacobi3(A)
     i = 0
     for k in range(1, 3):
-        if a[k, k] < a[i, i]:
+        if w[k] < w[i]:
             i = k
     v = V[:, i].copy()
     return v / np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+
+
+@kernel()
+def _scatter_eigen(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The scatter matrix ``d^T d`` of the (centred) rows ``d`` (n, 3) [m], decomposed (:func:`_jacobi3`):
+    ``(eigenvalues ascending [m^2], unit eigenvectors as the columns of V in that order)``. Its eigenvalues
+    are the squared singular values of ``d``, its eigenvectors ``d``'s right singular vectors (up to sign):
+    what ``np.linalg.svd(d)`` gives, without LAPACK's set-up (100-150 us a call in a frame)."""
+    S = np.zeros((3, 3))
+    for i in range(d.shape[0]):
+        x, y, z = d[i, 0], d[i, 1], d[i, 2]
+        S[0, 0] += x * x
+        S[0, 1] += x * y
+        S[0, 2] += x * z
+        S[1, 1] += y * y
+        S[1, 2] += y * z
+        S[2, 2] += z * z
+    S[1, 0], S[2, 0], S[2, 1] = S[0, 1], S[0, 2], S[1, 2]
+    w, V = _jacobi3(S)
+    order = np.argsort(w)
+    w_sorted = np.empty(3)
+    V_sorted = np.empty((3, 3))
+    for k in range(3):
+        w_sorted[k] = w[order[k]]
+        v = V[:, order[k]]
+        norm = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        for j in range(3):
+            V_sorted[j, k] = v[j] / norm
+    return w_sorted, V_sorted
+
+
+def scatter_eigen(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """See :func:`_scatter_eigen` (``d`` (n, 3) as float64)."""
+    return _scatter_eigen(_f64(d))
+
+
+@kernel()
+def _beam_medians(
+    points: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: int, w: int, max_pairs: int
+) -> tuple[float, int, float, int]:
+    """The median chord between the unit directions of neighbouring returns (:func:`_neighbour_angles`:
+    ring neighbours, then column neighbours) of the returns ``points`` [m] at pixels ``rows``, ``cols``
+    of an ``h x w`` crop: ``(ring median, ring pairs, column median, column pairs)``, a median 0 with no
+    pair. The median is ``np.median``'s: the middle value, or the mean of the two middle ones."""
+    ids = np.full((h, w), -1, dtype=np.int64)
+    for i in range(points.shape[0]):
+        ids[rows[i], cols[i]] = i
+    out = np.zeros(4)
+    for k in range(2):
+        chords = np.sort(_neighbour_angles(ids, points, 1 - k, k, max_pairs))
+        n = len(chords)
+        m = n // 2
+        if n == 0:
+            med = 0.0
+        elif n % 2:
+            med = chords[m]
+        else:
+            med = (chords[m - 1] + chords[m]) / 2.0
+        out[2 * k], out[2 * k + 1] = med, n
+    return out[0], int(out[1]), out[2], int(out[3])
+
+
+def beam_medians(
+    points: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], max_pairs: int
+) -> tuple[float, int, float, int]:
+    """See :func:`_beam_medians` (points [m] as float64, pixels as int64 on a ``shape`` crop)."""
+    return _beam_medians(_f64(points), _i64(rows), _i64(cols), int(shape[0]), int(shape[1]), int(max_pairs))
 
 
 # The ICP kernels may reassociate and contract floating-point sums (so the normal equations' 27 sums
@@ -167,8 +244,8 @@ def _icp_packed(
     """Gauss-Newton point-to-plane ICP with a Huber kernel [m], then its score at the result, in one call.
 
     The nearest template point of a moved source point is the voxel lookup table's entry for its cell;
-    pairs farther than ``max_dist`` [m] are left out. The template is one ``(N + 1, 6)`` array of rows
-    ``x y z nx ny nz`` (a looked-up neighbour is one cache line, not two) and the normal equations are
+    pairs farther than ``max_dist`` [m] are left out. The template is one ``(N + 1, 8)`` array of rows
+    ``x y z nx ny nz`` and two of padding, aligned (a looked-up neighbour is one cache line, not two) and the normal equations are
     summed in scalars (registers), not a 6x6 array. Each iteration first moves every source point and
     looks its neighbour up (:func:`_move_and_look_up`), then sums: about twice as fast as one loop doing
     both. The sums have no branch: a pair beyond ``max_dist`` adds with weight 0 (adding zeros leaves each
@@ -331,6 +408,43 @@ def _roi_mask(
                 c = cr + sh[r]
                 out[r, c - w if c >= w else c] = True
     return out
+
+
+@kernel()
+def _column_span(mask: np.ndarray) -> tuple[int, int]:
+    """The shortest circular run of columns of ``mask`` (H, W) holding every column with a set pixel:
+    ``(first column, number of columns)``, ``(0, 0)`` with none. The run leaves out the widest gap between
+    consecutive such columns (across column 0 too); of equally wide gaps the first, in column order, the
+    gap across column 0 last."""
+    h, w = mask.shape
+    seen = np.zeros(w, dtype=np.bool_)
+    for r in range(h):
+        for c in range(w):
+            if mask[r, c]:
+                seen[c] = True
+    first = -1
+    last = -1
+    best_gap = -1
+    start = 0
+    for c in range(w):
+        if not seen[c]:
+            continue
+        if first < 0:
+            first = c
+        elif c - last > best_gap:
+            best_gap, start = c - last, c
+        last = c
+    if first < 0:
+        return 0, 0
+    if first + w - last > best_gap:  # the gap across column 0
+        best_gap, start = first + w - last, first
+    return start, w - best_gap + 1
+
+
+def column_span(mask: np.ndarray) -> tuple[int, int]:
+    """See :func:`_column_span` (``mask`` as a boolean array)."""
+    start, span = _column_span(np.ascontiguousarray(mask, dtype=np.bool_))
+    return int(start), int(span)
 
 
 @kernel()
@@ -724,7 +838,7 @@ def icp_align(
     huber: float,
     convergence: float,
 ) -> tuple[np.ndarray, int, int, float]:
-    """See :func:`_icp_packed` (coordinates [m] as float64, the template as ``(N + 1, 6)`` rows, the
+    """See :func:`_icp_packed` (coordinates [m] as float64, the template as ``(N + 1, 8)`` rows, the
     lookup table as :data:`LUT_DTYPE`)."""
     return _icp_packed(
         _f64(src), _f64(T0), _f64(packed), np.ascontiguousarray(lut, dtype=LUT_DTYPE), _f64(origin), float(inv_cell),
@@ -737,6 +851,7 @@ def warm_up() -> None:
     flat = np.zeros(4, np.float32)
     roi_mask(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), np.zeros(3), 1.0, 0.1)
     roi_gather(np.ones((2, 2), np.bool_), flat, flat, flat, True, np.zeros(2, np.int64), 0, 2)
+    column_span(np.ones((2, 2), np.bool_))
     neighbour_count(np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64), (1, 1), 0.1)
     row_norms(np.zeros((1, 3)))
     free_space_counts(np.zeros((1, 3)), np.zeros(1, np.bool_), np.eye(4), (0.0, 0.0), 0.1, 0.1, 0.0, 0.1, (0.1, 0.2))
@@ -753,11 +868,14 @@ def warm_up() -> None:
     template_residuals(pts, np.eye(4), np.zeros((2, 6)), lut, np.zeros(3), 1.0, dims, strides, 0.1)
     any_within(pts, pts, 0.1)
     label8(np.ones((2, 2), np.bool_))
+    index, part, _ = band_labels(np.zeros(2), np.zeros(2, np.int64), np.arange(2), (1, 2), -1.0, 1.0)
+    part_below_top(np.zeros(2), index, part, 1, 0.1)
     nearest_within(pts, pts, 0.1, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
     PointGrid(np.zeros((2, 3)), 0.01).any_within(pts, 0.01)
     view_counts(np.ones((2, 3)), np.ones((2, 3)), np.eye(4), np.ones((2, 3)), 0.01, 0.3, 0.01, 0.1)
     cylinder_mask(pts, np.eye(4), 0.1, 0.0, 1.0)
-    neighbour_chords(np.array([[0, 1], [-1, -1]]), np.ones((2, 3)), 0, 1, 10)
+    beam_medians(np.ones((2, 3)), np.zeros(2, np.int64), np.arange(2), (1, 2), 10)
+    scatter_eigen(np.ones((3, 3)))
     ransac_plane_counts(pts, pts, pts, 0.1)
     plane_band_moments(pts, np.array([0.0, 1.0, 0.0]), 0.0, 0.1)
     plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)
@@ -970,11 +1088,6 @@ def _neighbour_angles(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: in
         ux, uy, uz = p[0] / np_ - q[0] / nq, p[1] / np_ - q[1] / nq, p[2] / np_ - q[2] / nq
         out[m] = np.sqrt(ux * ux + uy * uy + uz * uz)
     return out
-
-
-def neighbour_chords(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
-    """See :func:`_neighbour_angles` (``ids`` int64 image, points [m] as float64)."""
-    return _neighbour_angles(_i64(ids), _f64(points), int(d_row), int(d_col), int(max_pairs))
 
 
 @kernel()
@@ -1254,6 +1367,78 @@ def _label8(img: np.ndarray) -> tuple[np.ndarray, int]:
                             top += 1
                             stack[top] = a * w + b
     return labels, n
+
+
+@kernel()
+def _band_labels(
+    height: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: int, w: int, low: float, high: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The returns whose ``height`` [m] is within ``[low, high]`` and their 8-connected parts on the
+    ``h x w`` grid (pixels ``rows``, ``cols``; :func:`_label8`'s numbering): ``(their indices, their part
+    (1..), each part's size (index 0 unused))``."""
+    img = np.zeros((h, w), dtype=np.bool_)
+    n_band = 0
+    for i in range(height.shape[0]):
+        if height[i] >= low and height[i] <= high:
+            img[rows[i], cols[i]] = True
+            n_band += 1
+    labels, n = _label8(img)
+    index = np.empty(n_band, dtype=np.int64)
+    part = np.empty(n_band, dtype=np.int64)
+    sizes = np.zeros(n + 1, dtype=np.int64)
+    m = 0
+    for i in range(height.shape[0]):
+        if height[i] >= low and height[i] <= high:
+            k = labels[rows[i], cols[i]]
+            index[m], part[m] = i, k
+            sizes[k] += 1
+            m += 1
+    return index, part, sizes
+
+
+def band_labels(
+    height: np.ndarray, rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int], low: float, high: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_band_labels` (heights [m] as float64, pixels as int64)."""
+    return _band_labels(_f64(height), _i64(rows), _i64(cols), int(shape[0]), int(shape[1]), float(low), float(high))
+
+
+@kernel()
+def _part_below_top(height: np.ndarray, index: np.ndarray, part: np.ndarray, k: int, depth: float) -> np.ndarray:
+    """The returns ``index`` of part ``k`` (``part``) whose ``height`` [m] is at least the part's 95th
+    percentile (``np.percentile``'s linear one) less ``depth`` [m], in their order."""
+    n_k = 0
+    for m in range(part.shape[0]):
+        n_k += part[m] == k
+    hk = np.empty(n_k)
+    j = 0
+    for m in range(part.shape[0]):
+        if part[m] == k:
+            hk[j] = height[index[m]]
+            j += 1
+    virtual = (n_k - 1) * (95.0 / 100.0)
+    if virtual >= n_k - 1:
+        top = hk.max()
+    else:
+        s = np.sort(hk)
+        i = int(np.floor(virtual))
+        lo, hi = s[i], s[i + 1]
+        t = virtual - i
+        diff = hi - lo
+        top = hi - diff * (1.0 - t) if t >= 0.5 else lo + diff * t
+    limit = top - depth
+    out = np.empty(n_k, dtype=np.int64)
+    j = 0
+    for m in range(part.shape[0]):
+        if part[m] == k and height[index[m]] >= limit:
+            out[j] = index[m]
+            j += 1
+    return out[:j]
+
+
+def part_below_top(height: np.ndarray, index: np.ndarray, part: np.ndarray, k: int, depth: float) -> np.ndarray:
+    """See :func:`_part_below_top` (heights [m] as float64, indices as int64)."""
+    return _part_below_top(_f64(height), _i64(index), _i64(part), int(k), float(depth))
 
 
 def label8(img: np.ndarray) -> tuple[np.ndarray, int]:

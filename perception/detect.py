@@ -36,25 +36,28 @@ import numpy as np
 from perception import rigid
 from perception._kernels import (
     any_within,
+    band_labels,
+    beam_medians,
+    column_span,
     cylinder_mask,
     distinct_poses,
     free_space_counts,
-    label8,
     linked_component_sizes,
-    neighbour_chords,
     neighbour_count,
+    part_below_top,
     plane_hypotheses,
     plane_refit,
     ransac_plane_counts,
     roi_gather,
     roi_mask,
+    scatter_eigen,
     select_pixels,
     view_counts,
     yaw_starts,
 )
 from perception.config import PerceptionConfig
 from perception.icp import IcpResult, TemplateMatcher
-from perception.quantiles import mean_rows, median, percentile_linear, share
+from perception.quantiles import mean_rows, share
 from perception.scan import Scan, ring_shifts
 from perception.seeded import generator
 from perception.thin import rope_masks
@@ -178,13 +181,10 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
         roi_cfg.depth_tolerance_m + roi_cfg.lateral_radius_m,
         roi_cfg.min_range_m,
     )
-    cols = np.flatnonzero(mask_d.any(axis=0))
-    if len(cols) == 0:
+    # The ROI may wrap around column 0: the shortest circular span holding all kept columns.
+    start, span = column_span(mask_d)
+    if span == 0:
         return Roi(np.zeros((0, 3)), np.zeros(0, int), np.zeros(0, int), (scan.height, 0))
-    # The ROI may wrap around column 0: take the shortest circular span holding all kept columns.
-    gaps = np.diff(np.concatenate([cols, [cols[0] + scan.width]]))
-    start = int(cols[(np.argmax(gaps) + 1) % len(cols)])
-    span = scan.width - int(gaps.max()) + 1
     points, r, c = roi_gather(mask_d, *xyz32, column_major, shift, start, span)
     return Roi(points=points, rows=r, cols=c, shape=(h, span), col_start=start)
 
@@ -215,16 +215,12 @@ def beam_spacing(roi: Roi, max_pairs: int = 500) -> BeamSpacing:
     """The scan's beam spacing measured on the ROI's grid: the median angle between the directions of
     returns in neighbouring rings (same column) and in neighbouring columns (same ring), over at most
     ``max_pairs`` evenly strided pairs each. 0 when the ROI has no such neighbours."""
-    ids = np.full(roi.shape, -1, np.int64)
-    ids[roi.rows, roi.cols] = np.arange(len(roi.points))
+    ring_chord, n_ring, column_chord, n_column = beam_medians(roi.points, roi.rows, roi.cols, roi.shape, max_pairs)
 
-    def median_angle(d_row: int, d_col: int) -> float:
-        chords = neighbour_chords(ids, roi.points, d_row, d_col, max_pairs)  # |u_p - u_q| of the pairs
-        if len(chords) == 0:
-            return 0.0
-        return float(2.0 * np.arcsin(min(1.0, 0.5 * median(chords))))
+    def angle(chord: float, n_pairs: int) -> float:  # the median |u_p - u_q| of the pairs as an angle
+        return float(2.0 * np.arcsin(min(1.0, 0.5 * chord))) if n_pairs else 0.0
 
-    return BeamSpacing(median_angle(1, 0), median_angle(0, 1))
+    return BeamSpacing(angle(ring_chord, n_ring), angle(column_chord, n_column))
 
 
 def without_thin(
@@ -311,28 +307,22 @@ def head_candidates(roi: Roi, plane: Plane, prepared: PreparedTemplate, config: 
     """Grid-connected clusters of points in the head's height band above the support, largest first."""
     tol = config.segment.height_tolerance_m
     h = plane.height(roi.points)
-    band = (h >= prepared.band_low - tol) & (h <= prepared.band_high + tol)
-    if not band.any():
+    index, part, sizes = band_labels(
+        h, roi.rows, roi.cols, roi.shape, prepared.band_low - tol, prepared.band_high + tol
+    )  # compiled: the band's returns, their 8-connected parts (scipy.ndimage.label's numbering) and sizes
+    if len(index) == 0:
         return []
-    img = np.zeros(roi.shape, bool)
-    img[roi.rows[band], roi.cols[band]] = True
-    labels, n = label8(img)  # 8-connected, numbered in raster order (scipy.ndimage.label's numbering)
-    lab = labels[roi.rows[band], roi.cols[band]]
-    pts, hb = roi.points[band], h[band]
-    sizes = np.bincount(lab, minlength=n + 1)
     order = np.argsort(sizes[1:])[::-1] + 1
     depth = prepared.band_high - prepared.band_low
     out = []
     for k in order:
         if sizes[k] < config.segment.min_points:
             break
-        # Trim to the template's height span below the cluster's own top: the support found by RANSAC
-        # may lie below what the bollard really stands on (a block, a raised kerb).
-        hk = hb[lab == k]
-        top = percentile_linear(hk, 95.0)
-        keep = hk >= top - depth
-        if keep.sum() >= config.segment.min_points:
-            out.append(pts[lab == k][keep])
+        # Trim to the template's height span below the cluster's own top (its 95th percentile): the
+        # support found by RANSAC may lie below what the bollard really stands on (a block, a raised kerb).
+        kept = part_below_top(h, index, part, int(k), depth)
+        if len(kept) >= config.segment.min_points:
+            out.append(roi.points[kept])
     if prepared.reference.top_parts > 1:
         out = merged_candidates(out, plane, prepared.reference.head_radius_m, config) + out
     return out
@@ -672,8 +662,8 @@ def shape_check(
     if top.sum() < 4:
         return ShapeCheck(share(inl), 0.0, 0.0, T)
     q = points[top]
-    centred = q - mean_rows(q)
-    plane_rms = float(np.sqrt(np.linalg.svd(centred, compute_uv=False)[-1] ** 2 / len(q)))
+    # the RMS distance to their best plane: the smallest singular value of the centred points
+    plane_rms = float(np.sqrt(max(float(scatter_eigen(q - mean_rows(q))[0][0]), 0.0) / len(q)))
     model_rms = float(np.sqrt(mean_rows(r[top] ** 2)))
     q_b = q @ T[:3, :3].T + T[:3, 3]
     reach = acc.coverage_radius_m if rim_reach_m is None else rim_reach_m

@@ -84,6 +84,18 @@ def lookup_table(points: np.ndarray, cell_m: float, reach_m: float) -> tuple[np.
     return arrays["origin"].astype(np.float64), arrays["dims"].astype(np.int64), arrays["lut"]
 
 
+def _cache_line_rows(rows: np.ndarray) -> np.ndarray:
+    """``rows`` (n, 6) as float64 rows of 8 (two zeros of padding) starting on a 64-byte boundary: each
+    row one cache line (a 48-byte row straddles two lines every other row, and a looked-up neighbour then
+    costs two fetches)."""
+    n = len(rows)
+    buf = np.zeros(n * 8 + 8)
+    first = (-(buf.ctypes.data // 8)) % 8  # elements to the next 64-byte boundary (numpy aligns to 8 at least)
+    out = buf[first : first + n * 8].reshape(n, 8)
+    out[:, :6] = rows
+    return out
+
+
 class TemplateMatcher:
     """A target cloud with normals, ready for repeated point-to-plane ICP from many starts.
 
@@ -109,7 +121,7 @@ class TemplateMatcher:
         # A far-away sentinel point makes "no neighbour" fall out of the distance test for free.
         self.points_s = np.vstack([self.points, np.full((1, 3), 1e6)])
         self.normals_s = np.vstack([self.normals, np.zeros((1, 3))])
-        self.packed = np.ascontiguousarray(np.hstack([self.points_s, self.normals_s]))  # rows x y z nx ny nz
+        self.packed = _cache_line_rows(np.hstack([self.points_s, self.normals_s]))  # rows x y z nx ny nz 0 0
 
     def lookup(self, p: np.ndarray) -> np.ndarray:
         """Index of the (approximately) nearest template point of each row of ``p``; ``len(points)`` if none."""

@@ -45,6 +45,7 @@ from perception._kernels import (
     longest_runs,
     loop_sector_counts,
     plane_sector_counts,
+    scatter_eigen,
     sector_medians,
     smooth_run,
 )
@@ -108,6 +109,12 @@ def rope_returns(
     return p_b[~om.near_surface(p_b, occ.model_distance_m)]
 
 
+def principal_axis(d: np.ndarray) -> np.ndarray:
+    """The unit direction [m/m] along which the centred points ``d`` (n, 3) [m] spread the most (their
+    first right singular vector, its sign either way: every use here is sign-free or orients it)."""
+    return scatter_eigen(d)[1][:, 2]
+
+
 def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.ndarray | None:
     """Inlier mask of the best straight line through ``p`` (n, 3) [m] (RANSAC, then the inliers' principal
     axis), or None with fewer than two points."""
@@ -127,7 +134,7 @@ def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.nda
     # refit on the inliers: their principal axis
     q = p[inl]
     c = mean_rows(q)
-    axis = np.linalg.svd(q - c, full_matrices=False)[2][0]
+    axis = principal_axis(q - c)
     rel = p - c
     dist = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
     return dist <= width_m
@@ -154,12 +161,12 @@ def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen
             break
         # the line's inliers among all the returns (near the bollard too)
         c0 = mean_rows(p_b[idx[inl]])
-        u0 = np.linalg.svd(p_b[idx[inl]] - c0, full_matrices=False)[2][0]
+        u0 = principal_axis(p_b[idx[inl]] - c0)
         rel = p_b - c0
         on = left & (np.linalg.norm(rel - np.outer(rel @ u0, u0), axis=1) <= occ.max_line_width_m)
         q = p_b[on]
         c = mean_rows(q)
-        axis = np.linalg.svd(q - c, full_matrices=False)[2][0]
+        axis = principal_axis(q - c)
         s = (q - c) @ axis
         if float(np.ptp(s)) < occ.min_line_length_m:
             break

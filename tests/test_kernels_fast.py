@@ -630,3 +630,156 @@ def test_ring_shifts_cycle_as_numpys_resize(shift: tuple[int, ...]) -> None:
         assert got.dtype == np.int64 and got.flags.writeable
         got[:] = -1  # a copy: the next call is not changed
         assert ring_shifts(shift, h).min() >= 0
+
+
+def test_scatter_eigen_is_the_svd_of_the_centred_points() -> None:
+    from perception._kernels import scatter_eigen
+
+    rng = np.random.default_rng(11)
+    for n, spread in (
+        (3, (1.0, 1.0, 1.0)),
+        (50, (0.3, 0.05, 0.001)),
+        (700, (0.2, 0.2, 0.002)),
+        (90, (1.0, 0.01, 0.01)),
+    ):
+        q = rng.normal(size=(n, 3)) * spread @ np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        d = q - q.mean(axis=0)
+        w, V = scatter_eigen(d)
+        s, vt = np.linalg.svd(d, full_matrices=False)[1:]
+        np.testing.assert_allclose(np.sqrt(np.maximum(w, 0.0)), s[::-1], rtol=1e-9, atol=1e-12)
+        assert (np.diff(w) >= 0.0).all()
+        for k in range(3):  # each eigenvector is the singular vector, up to its sign
+            np.testing.assert_allclose(abs(V[:, k] @ vt[2 - k]), 1.0, atol=1e-9)
+        np.testing.assert_allclose(V.T @ V, np.eye(3), atol=1e-12)
+
+
+def test_beam_medians_are_the_median_chords_of_the_neighbour_pairs() -> None:
+    from perception._kernels import beam_medians
+
+    rng = np.random.default_rng(4)
+    h, w = 12, 40
+    for fill in (0.0, 0.05, 0.6, 1.0):
+        keep = rng.random((h, w)) < fill
+        rows, cols = np.nonzero(keep)  # raster order, as an ROI
+        points = rng.normal(size=(len(rows), 3)) + np.array([0.0, -1.4, 0.0])
+        ids = np.full((h, w), -1)
+        ids[rows, cols] = np.arange(len(rows))
+        for max_pairs in (7, 500):
+            got = beam_medians(points, rows, cols, (h, w), max_pairs)
+            for k, (d_row, d_col) in enumerate(((1, 0), (0, 1))):
+                a, b = ids[d_row:, d_col:], ids[: h - d_row, : w - d_col]
+                both = (a >= 0) & (b >= 0)
+                pa, pb = a[both], b[both]  # row-major order of the pairs
+                if len(pa) > max_pairs:
+                    pick = np.linspace(0, len(pa) - 1, max_pairs).astype(np.int64)
+                    pa, pb = pa[pick], pb[pick]
+                u = points / np.linalg.norm(points, axis=1, keepdims=True)
+                chords = np.linalg.norm(u[pa] - u[pb], axis=1)
+                assert got[2 * k + 1] == len(chords)
+                if len(chords):
+                    np.testing.assert_allclose(got[2 * k], np.median(chords), rtol=1e-15)
+                else:
+                    assert got[2 * k] == 0.0
+
+
+def test_column_span_is_the_numpy_one() -> None:
+    from perception._kernels import column_span
+
+    def reference(mask: np.ndarray) -> tuple[int, int]:
+        cols = np.flatnonzero(mask.any(axis=0))
+        if len(cols) == 0:
+            return 0, 0
+        gaps = np.diff(np.concatenate([cols, [cols[0] + mask.shape[1]]]))
+        return int(cols[(np.argmax(gaps) + 1) % len(cols)]), mask.shape[1] - int(gaps.max()) + 1
+
+    rng = np.random.default_rng(8)
+    w = 64
+    cases = [np.zeros((4, w), bool)]
+    for cols in ([0], [w - 1], [0, w - 1], [3, 10, 40], [5, 6, 7, 37, 38, 39], list(range(w)), [0, 32]):
+        m = np.zeros((4, w), bool)
+        m[rng.integers(0, 4, len(cols)), cols] = True
+        cases.append(m)
+    cases += [rng.random((4, w)) < p for p in (0.01, 0.03, 0.1, 0.5) for _ in range(20)]
+    for m in cases:
+        assert column_span(m) == reference(m), np.flatnonzero(m.any(axis=0))
+
+
+def _head_candidates_numpy(roi, plane, prepared, config) -> list[np.ndarray]:  # noqa: ANN001 (the reference)
+    """``perception.detect.head_candidates`` as numpy (and the image labelling) wrote it (one part heads)."""
+    from scipy import ndimage
+
+    tol = config.segment.height_tolerance_m
+    h = roi.points @ plane.normal - plane.offset
+    band = (h >= prepared.band_low - tol) & (h <= prepared.band_high + tol)
+    if not band.any():
+        return []
+    img = np.zeros(roi.shape, bool)
+    img[roi.rows[band], roi.cols[band]] = True
+    labels, n = ndimage.label(img, structure=np.ones((3, 3)))
+    lab = labels[roi.rows[band], roi.cols[band]]
+    pts, hb = roi.points[band], h[band]
+    sizes = np.bincount(lab, minlength=n + 1)
+    out = []
+    for k in np.argsort(sizes[1:])[::-1] + 1:
+        if sizes[k] < config.segment.min_points:
+            break
+        hk = hb[lab == k]
+        keep = hk >= np.percentile(hk, 95.0) - (prepared.band_high - prepared.band_low)
+        if keep.sum() >= config.segment.min_points:
+            out.append(pts[lab == k][keep])
+    return out
+
+
+@pytest.mark.parametrize("scan_name", ["point_cloud_0", "point_cloud_54", "point_cloud_99"])
+def test_head_candidates_are_the_numpy_ones(bollard_perception: BollardPerception, scan_name: str) -> None:
+    import dataclasses
+    from pathlib import Path
+
+    from perception.detect import Plane, denoise, head_candidates, iter_support_planes, region_of_interest
+    from perception.io import read_pcd
+
+    data = Path(__file__).resolve().parents[1] / "data"
+    bp = BollardPerception.from_config(bollard_perception.config, calibration=data / "templates" / "calibration_99.npz")
+    config = bp.config
+    scan = read_pcd(data / "scans" / f"{scan_name}.pcd")
+    roi = denoise(region_of_interest(scan, config), config)
+    planes = list(iter_support_planes(roi.points, config, np.random.default_rng(0), 3))
+    rng = np.random.default_rng(1)
+    for _ in range(6):  # tilted and shifted planes too: other bands, other parts
+        tilt = planes[0].normal + rng.normal(0.0, 0.05, 3)
+        planes.append(Plane(tilt / np.linalg.norm(tilt), planes[0].offset + rng.normal(0.0, 0.05), 0.0))
+    assert bp.calibration is not None
+    for prepared in (bp.cad, bp.calibration):
+        for plane in planes:
+            for min_points in (config.segment.min_points, 5):
+                cfg = dataclasses.replace(config, segment=dataclasses.replace(config.segment, min_points=min_points))
+                got, want = (
+                    head_candidates(roi, plane, prepared, cfg),
+                    _head_candidates_numpy(roi, plane, prepared, cfg),
+                )
+                assert len(got) == len(want)
+                for a, b in zip(got, want):
+                    np.testing.assert_array_equal(a, b)
+
+
+def test_the_template_rows_are_cache_lines_and_align_alike() -> None:
+    from perception.icp import _cache_line_rows
+
+    rng = np.random.default_rng(2)
+    rows = rng.normal(size=(1001, 6))
+    packed = _cache_line_rows(rows)
+    assert packed.shape == (1001, 8) and packed.flags.c_contiguous and packed.ctypes.data % 64 == 0
+    np.testing.assert_array_equal(packed[:, :6], rows)
+    assert not packed[:, 6:].any()
+    # the ICP on the padded rows is the ICP on the plain ones, to the bit
+    pts = rng.normal(size=(400, 3)) * [0.1, 0.01, 0.1]
+    normals = np.tile([0.0, 1.0, 0.0], (400, 1))
+    matcher = TemplateMatcher(pts, normals)
+    src = pts[::3] + [0.003, 0.002, -0.004]
+    T0 = np.eye(4)
+    plain = np.ascontiguousarray(matcher.packed[:, :6])
+    args = (matcher.lut, matcher.origin, 1.0 / matcher.cell_m, matcher.dims, matcher.strides, 0.03, 10, 0.01, 1e-4)
+    a = K.icp_align(src, T0, matcher.packed, *args)
+    b = K.icp_align(src, T0, plain, *args)
+    np.testing.assert_array_equal(a[0], b[0])
+    assert a[1:] == b[1:]
