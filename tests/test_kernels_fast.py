@@ -783,3 +783,22 @@ def test_the_template_rows_are_cache_lines_and_align_alike() -> None:
     b = K.icp_align(src, T0, plain, *args)
     np.testing.assert_array_equal(a[0], b[0])
     assert a[1:] == b[1:]
+
+
+def test_the_compiled_lookup_is_the_matchers_numpy_one() -> None:
+    # every point's cell as numpy finds it (truncate, clamp to the grid), on and far off the grid
+    rng = np.random.default_rng(6)
+    pts = rng.normal(size=(300, 3)) * [0.1, 0.02, 0.1]
+    matcher = TemplateMatcher(pts, np.tile([0.0, 1.0, 0.0], (300, 1)))
+    lo, hi = matcher.origin, matcher.origin + matcher.dims * matcher.cell_m
+    queries = np.vstack(
+        [
+            rng.uniform(lo - 0.05, hi + 0.05, (4000, 3)),  # inside, beside and beyond every face
+            rng.uniform(-50.0, 50.0, (500, 3)),  # far away
+            lo + rng.integers(-3, 4, (500, 3)) * matcher.cell_m,  # on cell boundaries near the corner
+            pts[:200],
+        ]
+    )
+    _, _, idx = matcher.residuals(queries, np.eye(4), 10.0)
+    want = np.minimum(matcher.lookup(queries), len(pts) - 1)  # the residuals clamp the sentinel the same way
+    np.testing.assert_array_equal(idx, want)
