@@ -411,6 +411,25 @@ def _roi_mask(
 
 
 @kernel()
+def _strided_rows(points: np.ndarray, n: int) -> np.ndarray:
+    """``n`` (2 or more, fewer than the rows) rows of ``points`` (m, 3) evenly strided through them, the
+    last one last: the rows ``np.linspace(0, m - 1, n).astype(np.int64)`` picks, by its arithmetic (index
+    times step, truncated; the end exact)."""
+    m = points.shape[0]
+    step = (m - 1) / (n - 1)
+    out = np.empty((n, 3))
+    for i in range(n):
+        j = int(float(i) * step) if i < n - 1 else m - 1
+        out[i, 0], out[i, 1], out[i, 2] = points[j, 0], points[j, 1], points[j, 2]
+    return out
+
+
+def strided_rows(points: np.ndarray, n: int) -> np.ndarray:
+    """See :func:`_strided_rows` (points (m, 3) [m] as float64, 2 <= n < m)."""
+    return _strided_rows(_f64(points), int(n))
+
+
+@kernel()
 def _column_span(mask: np.ndarray) -> tuple[int, int]:
     """The shortest circular run of columns of ``mask`` (H, W) holding every column with a set pixel:
     ``(first column, number of columns)``, ``(0, 0)`` with none. The run leaves out the widest gap between
@@ -798,9 +817,15 @@ def neighbour_count(
     return _neighbour_count(_f64(points), _i64(rows), _i64(cols), int(shape[0]), int(shape[1]), float(reach))
 
 
-def ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
-    """See :func:`_ransac_plane_counts` (points [m] as float64, ``threshold`` [m])."""
-    return _ransac_plane_counts(_f64(pts), _f64(normals), _f64(anchors), float(threshold))
+def ransac_plane_counts(
+    points: np.ndarray, index: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float
+) -> np.ndarray:
+    """See :func:`_ransac_plane_counts` (points [m] as float64, the sample's indices as int64 in range,
+    ``threshold`` [m])."""
+    index = _i64(index)
+    if len(index) and (int(index.min()) < 0 or int(index.max()) >= len(points)):
+        raise IndexError(f"a RANSAC sample index outside the {len(points)} points")
+    return _ransac_plane_counts(_f64(points), index, _f64(normals), _f64(anchors), float(threshold))
 
 
 def icp_align_many(
@@ -852,6 +877,7 @@ def warm_up() -> None:
     roi_mask(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), np.zeros(3), 1.0, 0.1)
     roi_gather(np.ones((2, 2), np.bool_), flat, flat, flat, True, np.zeros(2, np.int64), 0, 2)
     column_span(np.ones((2, 2), np.bool_))
+    strided_rows(np.zeros((3, 3)), 2)
     neighbour_count(np.zeros((1, 3)), np.zeros(1, np.int64), np.zeros(1, np.int64), (1, 1), 0.1)
     row_norms(np.zeros((1, 3)))
     free_space_counts(np.zeros((1, 3)), np.zeros(1, np.bool_), np.eye(4), (0.0, 0.0), 0.1, 0.1, 0.0, 0.1, (0.1, 0.2))
@@ -876,7 +902,7 @@ def warm_up() -> None:
     cylinder_mask(pts, np.eye(4), 0.1, 0.0, 1.0)
     beam_medians(np.ones((2, 3)), np.zeros(2, np.int64), np.arange(2), (1, 2), 10)
     scatter_eigen(np.ones((3, 3)))
-    ransac_plane_counts(pts, pts, pts, 0.1)
+    ransac_plane_counts(pts, np.arange(2), pts, pts, 0.1)
     plane_band_moments(pts, np.array([0.0, 1.0, 0.0]), 0.0, 0.1)
     plane_refit(np.eye(3), np.array([0.0, 1.0, 0.0]), 0.0, 0.1, 2)
     line_counts(pts, np.zeros(1, np.int64), np.ones(1, np.int64), 0.01)
@@ -888,11 +914,18 @@ def warm_up() -> None:
 
 
 @kernel(fastmath=_SUMS)
-def _ransac_plane_counts(pts: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float) -> np.ndarray:
-    """For each hypothesis (unit ``normals[k]`` through ``anchors[k]``), how many ``pts`` lie within ``threshold``.
+def _ransac_plane_counts(
+    points: np.ndarray, index: np.ndarray, normals: np.ndarray, anchors: np.ndarray, threshold: float
+) -> np.ndarray:
+    """For each hypothesis (unit ``normals[k]`` through ``anchors[k]``), how many of the sample
+    ``points[index]`` lie within ``threshold``.
 
-    The points are read as three contiguous coordinate arrays, so the count over them vectorises."""
-    xs, ys, zs = pts[:, 0].copy(), pts[:, 1].copy(), pts[:, 2].copy()
+    The sample is gathered into three contiguous coordinate arrays, so the count over them vectorises."""
+    m = index.shape[0]
+    xs, ys, zs = np.empty(m), np.empty(m), np.empty(m)
+    for i in range(m):
+        j = index[i]
+        xs[i], ys[i], zs[i] = points[j, 0], points[j, 1], points[j, 2]
     out = np.zeros(normals.shape[0], dtype=np.int64)
     for k in range(normals.shape[0]):
         nx, ny, nz = normals[k, 0], normals[k, 1], normals[k, 2]

@@ -52,6 +52,7 @@ from perception._kernels import (
     roi_mask,
     scatter_eigen,
     select_pixels,
+    strided_rows,
     view_counts,
     yaw_starts,
 )
@@ -265,13 +266,18 @@ def iter_support_planes(
     cfg = config.support
     if len(points) < 3:
         return
-    pts = points if len(points) <= cfg.max_points else points[rng.choice(len(points), cfg.max_points, replace=False)]
-    tri = pts[rng.integers(0, len(pts), size=(cfg.ransac_iterations, 3))]
+    # the sample: at most max_points of the returns (their indices; the counting kernel reads them there)
+    pick = (
+        np.arange(len(points))
+        if len(points) <= cfg.max_points
+        else rng.choice(len(points), cfg.max_points, replace=False)
+    )
+    tri = points[pick[rng.integers(0, len(pick), size=(cfg.ransac_iterations, 3))]]
     # each triple's unit normal towards +y (up, the lidar's side), those tilted too far left out
     n, p0, offsets = plane_hypotheses(tri, np.cos(np.radians(cfg.max_tilt_deg)))
     if len(n) == 0:
         return
-    counts = ransac_plane_counts(pts, n, p0, cfg.ransac_threshold_m)
+    counts = ransac_plane_counts(points, pick, n, p0, cfg.ransac_threshold_m)
     alive = np.ones(len(n), bool)
     made = 0
     while made < k and alive.any():
@@ -490,6 +496,8 @@ def _subsample(points: np.ndarray, n: int) -> np.ndarray:
         return points
     if n <= 1:
         return points[:n]
+    if points.ndim == 2 and points.shape[1] == 3 and points.dtype == np.float64:
+        return strided_rows(points, n)  # compiled: the picks and the gather in one pass
     # np.linspace(0, len - 1, n).astype(int64), by its own arithmetic (index times step, the end exact)
     # without its generality's overhead: the same indices.
     pick = (np.arange(n, dtype=np.float64) * ((len(points) - 1) / (n - 1))).astype(np.int64)

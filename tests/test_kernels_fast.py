@@ -83,10 +83,18 @@ def test_ransac_counts_are_numpys() -> None:
     anchors = pts[:100]
     d = np.abs(pts @ normals.T - np.einsum("ij,ij->i", normals, anchors)[None, :])
     expected = (d <= 0.2).sum(axis=0)
-    got = K.ransac_plane_counts(pts, normals, anchors, 0.2)
+    got = K.ransac_plane_counts(pts, np.arange(len(pts)), normals, anchors, 0.2)
     # the compiled sum may round the last bit otherwise: only a point on the band's edge could differ
     edge = (np.abs(d - 0.2) < 1e-12).sum(axis=0)
     assert np.all(np.abs(got - expected) <= edge) and expected.min() > 0
+    # on a sample of the points (their indices, repeats allowed): the counts of the gathered sample
+    pick = rng.choice(len(pts), 700, replace=False)
+    np.testing.assert_array_equal(
+        K.ransac_plane_counts(pts, pick, normals, anchors, 0.2),
+        K.ransac_plane_counts(pts[pick], np.arange(700), normals, anchors, 0.2),
+    )
+    with pytest.raises(IndexError, match="outside the 1500 points"):
+        K.ransac_plane_counts(pts, np.array([0, 1500]), normals, anchors, 0.2)
 
 
 def _at(img: np.ndarray, r: int, c: int) -> float:
@@ -538,10 +546,12 @@ def test_distinct_poses_are_the_pairwise_definition() -> None:
 
 @pytest.mark.parametrize("n_points", [1, 2, 3, 199, 200, 201, 600, 1999, 12345])
 def test_subsample_is_linspaces_pick(n_points: int) -> None:
-    points = np.arange(3 * n_points, dtype=float).reshape(n_points, 3)
+    points = np.random.default_rng(n_points).normal(size=(n_points, 3))  # rows of coordinates: compiled
+    ids = np.arange(n_points) * 7  # any other array: numpy
     for n in (0, 1, 2, 3, 150, 200, 600):
-        want = points if n_points <= n else points[np.linspace(0, n_points - 1, n).astype(np.int64)]
-        np.testing.assert_array_equal(_subsample(points, n), want)
+        for a in (points, ids):
+            want = a if n_points <= n else a[np.linspace(0, n_points - 1, n).astype(np.int64)]
+            np.testing.assert_array_equal(_subsample(a, n), want)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 7, 2**40])
