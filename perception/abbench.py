@@ -1,6 +1,6 @@
 """Today's perception and one-shot set-up against another commit's, side by side in one run.
 
-    python -m perception.bench --against efa49ea [--rounds 5] [--block 4] [--plan-runs 5]
+    python -m perception.bench --against efa49ea [--rounds 5] [--block 20] [--plan-runs 5]
     python -m perception.bench --against cffe1cd --answers [--seeds 0-4]
 
 The other commit is extracted with ``git archive`` (once per commit, into

@@ -1,7 +1,7 @@
 """Per-stage timing of the per-frame path on a real scan.
 
     python -m perception.bench data/scans/point_cloud_54.pcd [--repeat 50] [--seed 0]
-    python -m perception.bench --against [efa49ea] [SCAN ...] [--rounds 5] [--block 4] [--plan-runs 5]
+    python -m perception.bench --against [efa49ea] [SCAN ...] [--rounds 5] [--block 20] [--plan-runs 5]
     python -m perception.bench --against cffe1cd --answers [--seeds 0-4] [SCAN ...]
 
 Stages: ``read`` (PCD file to Scan), ``preprocess`` (coordinates image, ROI, denoise), ``detect``
@@ -69,7 +69,13 @@ def main(argv: list[str] | None = None) -> int:
         help=f"compare with this commit (without a value: {FIRST_RELEASE}, the first release)",
     )
     ap.add_argument("--rounds", type=int, default=5, help="--against: alternating rounds")
-    ap.add_argument("--block", type=int, default=4, help="--against: frames per scan, method and tree in a round")
+    ap.add_argument(
+        "--block",
+        type=int,
+        default=20,
+        help="--against: frames per scan, method and tree in a round (20, as the issue measured: a tree's first "
+        "frame after the other's block finds the caches cold, and short blocks measure mostly that)",
+    )
     ap.add_argument("--plan-runs", type=int, default=5, help="--against: mooring.plan runs of each tree (0: none)")
     ap.add_argument("--answers", action="store_true", help="--against: compare the answers, not the times")
     ap.add_argument("--seeds", default="0-4", help="--answers: seeds, e.g. 0-4 or 0,2")
