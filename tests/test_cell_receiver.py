@@ -6,6 +6,8 @@ and has no scan; a slot written again is never read as the sweep it held."""
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -130,12 +132,22 @@ def test_the_rest_of_a_used_sweep_is_not_decoded_and_cannot_be_made_a_scan() -> 
         lidar_scan(used[0], meta)
 
 
-def test_a_slot_written_again_is_never_read_as_the_sweep_it_held() -> None:
+@contextlib.contextmanager
+def _ring_with_a_sweep() -> Iterator[tuple[SweepSlots, SweepSlots, SlotRef]]:
+    """A ring of two 10-point slots, a reader attached to it (another process's side) and a first sweep
+    (every range 7) published: ``(ring, reader, the sweep's reference)``; both closed after."""
     ring = SweepSlots.create(10, slots=2)
     other = SweepSlots.attach(ring.spec)
     try:
         ring.writable(0)["range"][:10] = 7
-        ref = ring.publish(0, 10)
+        yield ring, other, ring.publish(0, 10)
+    finally:
+        other.close()
+        ring.close()
+
+
+def test_a_slot_written_again_is_never_read_as_the_sweep_it_held() -> None:
+    with _ring_with_a_sweep() as (ring, other, ref):
         assert other.read(ref)["range"].tolist() == [7] * 10
         ring.writable(1)
         ring.publish(1, 5)
@@ -145,32 +157,24 @@ def test_a_slot_written_again_is_never_read_as_the_sweep_it_held() -> None:
             other.read(ref)
         with pytest.raises(ValueError, match="does not fit"):
             ring.publish(2, 11)
-    finally:
-        other.close()
-        ring.close()
 
 
 def test_a_slot_seen_in_place_is_the_sweeps_until_the_writer_comes_round() -> None:
-    ring = SweepSlots.create(10, slots=2)
-    other = SweepSlots.attach(ring.spec)
-    try:
-        ring.writable(0)["range"][:10] = 7
-        ref = ring.publish(0, 10)
+    with _ring_with_a_sweep() as (ring, other, ref):
         view = other.view(ref)
-        assert view["range"].tolist() == [7] * 10 and np.shares_memory(view, other.data[0])  # not copied
-        ring.writable(1)
-        ring.publish(1, 5)
-        assert other.holds(ref)  # a slot of its own
-        ring.writable(2)["range"][:10] = 9  # the first slot again, while the view is in use
-        assert not other.holds(ref)  # so whoever used the view knows its points may be another sweep's
-        with pytest.raises(SweepOverwritten):
-            other.view(ref)
-        ring.publish(2, 10)
-        assert not other.holds(ref)
-    finally:
-        del view
-        other.close()
-        ring.close()
+        try:
+            assert view["range"].tolist() == [7] * 10 and np.shares_memory(view, other.data[0])  # not copied
+            ring.writable(1)
+            ring.publish(1, 5)
+            assert other.holds(ref)  # a slot of its own
+            ring.writable(2)["range"][:10] = 9  # the first slot again, while the view is in use
+            assert not other.holds(ref)  # so whoever used the view knows its points may be another sweep's
+            with pytest.raises(SweepOverwritten):
+                other.view(ref)
+            ring.publish(2, 10)
+            assert not other.holds(ref)
+        finally:
+            del view  # the shared memory closes only once no view of it is left
 
 
 def test_the_receivers_failures_cross_the_pipe_as_their_kind() -> None:
