@@ -156,29 +156,34 @@ def scatter_eigen(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @kernel()
+def _median_chord(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> tuple[float, int]:
+    """``(the median, how many)`` of :func:`_neighbour_angles`'s chords (0 with none): ``np.median``'s, the
+    middle value or the mean of the two middle ones."""
+    chords = np.sort(_neighbour_angles(ids, points, d_row, d_col, max_pairs))
+    n = len(chords)
+    m = n // 2
+    if n == 0:
+        return 0.0, 0
+    if n % 2:
+        return chords[m], n
+    return (chords[m - 1] + chords[m]) / 2.0, n
+
+
+@kernel()
 def _beam_medians(
     points: np.ndarray, rows: np.ndarray, cols: np.ndarray, h: int, w: int, max_pairs: int
 ) -> tuple[float, int, float, int]:
-    """The median chord between the unit directions of neighbouring returns (:func:`_neighbour_angles`:
-    ring neighbours, then column neighbours) of the returns ``points`` [m] at pixels ``rows``, ``cols``
-    of an ``h x w`` crop: ``(ring median, ring pairs, column median, column pairs)``, a median 0 with no
-    pair. The median is ``np.median``'s: the middle value, or the mean of the two middle ones."""
+    """The median chord between the unit directions of neighbouring returns (:func:`_median_chord`) of the
+    returns ``points`` [m] at pixels ``rows``, ``cols`` of an ``h x w`` crop: ``(ring median, ring pairs,
+    column median, column pairs)``."""
     ids = np.full((h, w), -1, dtype=np.int64)
     for i in range(points.shape[0]):
         ids[rows[i], cols[i]] = i
-    out = np.zeros(4)
-    for k in range(2):
-        chords = np.sort(_neighbour_angles(ids, points, 1 - k, k, max_pairs))
-        n = len(chords)
-        m = n // 2
-        if n == 0:
-            med = 0.0
-        elif n % 2:
-            med = chords[m]
-        else:
-            med = (chords[m - 1] + chords[m]) / 2.0
-        out[2 * k], out[2 * k + 1] = med, n
-    return out[0], int(out[1]), out[2], int(out[3])
+    medians = np.zeros(2)
+    pairs = np.zeros(2, dtype=np.int64)
+    for k in range(2):  # ring neighbours (one row on), then column neighbours (one column on)
+        medians[k], pairs[k] = _median_chord(ids, points, 1 - k, k, max_pairs)
+    return medians[0], pairs[0], medians[1], pairs[1]
 
 
 def beam_medians(
@@ -245,8 +250,8 @@ def _icp_packed(
 
     The nearest template point of a moved source point is the voxel lookup table's entry for its cell;
     pairs farther than ``max_dist`` [m] are left out. The template is one ``(N + 1, 8)`` array of rows
-    ``x y z nx ny nz`` and two of padding, aligned (a looked-up neighbour is one cache line, not two) and the normal equations are
-    summed in scalars (registers), not a 6x6 array. Each iteration first moves every source point and
+    ``x y z nx ny nz`` and two of padding, aligned (a looked-up neighbour is one cache line, not two), and
+    the normal equations are summed in scalars (registers), not a 6x6 array. Each iteration first moves every source point and
     looks its neighbour up (:func:`_move_and_look_up`), then sums: about twice as fast as one loop doing
     both. The sums have no branch: a pair beyond ``max_dist`` adds with weight 0 (adding zeros leaves each
     sum as it was), so the sums do not stall on the mispredicted tests that a loop skipping the far pairs

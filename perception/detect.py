@@ -156,8 +156,7 @@ def _voxel_first(points: np.ndarray, voxel_m: float) -> np.ndarray:
 
 def destagger_index(height: int, width: int, pixel_shift: tuple[int, ...]) -> np.ndarray:
     """``(height, width)`` raw column index of each destaggered pixel: ``raw[r, (c - shift[r]) % width]``."""
-    shift = np.resize(np.asarray(pixel_shift, int), height)
-    return (np.arange(width)[None, :] - shift[:, None]) % width
+    return (np.arange(width)[None, :] - ring_shifts(pixel_shift, height)[:, None]) % width
 
 
 def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
@@ -171,7 +170,7 @@ def region_of_interest(scan: Scan, config: PerceptionConfig) -> Roi:
     xyz32 = scan.flat_xyz32()
     column_major = scan.order == "column-major"
     p0 = np.array([0.0, -roi_cfg.expected_depth_m, 0.0])
-    shift = ring_shifts(tuple(config.sensor.pixel_shift), h)
+    shift = ring_shifts(config.sensor.pixel_shift, h)
     mask_d = roi_mask(
         *xyz32,
         h,

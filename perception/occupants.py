@@ -215,10 +215,9 @@ def arc_bound(sectors: np.ndarray, min_sector_points: int) -> int:
 
 
 def _eye_search(p_b: np.ndarray, sectors: np.ndarray, config: PerceptionConfig) -> EyeSeen | None:
-    """:func:`find_eye`'s plane search over the rope returns ``p_b`` [m] (their ``sectors`` about the axis)."""
+    """:func:`find_eye`'s plane search over the rope returns ``p_b`` [m] (their ``sectors`` about the axis;
+    at least ``min_eye_points`` of them, as :func:`find_eye` checks)."""
     occ = config.occupants
-    if len(p_b) < occ.min_eye_points:
-        return None
     n, offsets = _eye_planes(p_b, config)
     half_band = 0.5 * occ.eye_band_m
     counts = plane_sector_counts(n, offsets, p_b, sectors, half_band, N_SECTORS)  # compiled: (H, sectors)

@@ -1,7 +1,7 @@
-"""numpy's median and (linear) percentile of a 1-D array of finite values, and its mean of rows and of a
-mask, to the bit, without the overhead of their generality (50-100 us a median call: axes, NaN checks,
-methods, weights; a few us a mean: ``np.mean``'s Python layers), which the per-frame path paid several
-times a frame. The same order statistics (:func:`numpy.partition`), the same sums and the same arithmetic."""
+"""numpy's median of a 1-D array of finite values, and its mean of rows and of a mask, to the bit, without
+the overhead of their generality (50-100 us a median call: axes, NaN checks, methods, weights; a few us a
+mean: ``np.mean``'s Python layers), which the per-frame path paid several times a frame. The same order
+statistics (:func:`numpy.partition`), the same sums and the same arithmetic."""
 
 from __future__ import annotations
 
@@ -24,21 +24,6 @@ def median(values: np.ndarray) -> float:
         return float(np.partition(a, m)[m])
     part = np.partition(a, [m - 1, m])
     return float((part[m - 1] + part[m]) / 2.0)
-
-
-def percentile_linear(values: np.ndarray, q: float) -> float:
-    """``np.percentile(values, q)`` with its default (linear) method, ``q`` in [0, 100]."""
-    a = _values(values)
-    n = len(a)
-    virtual = (n - 1) * (q / 100.0)
-    if virtual >= n - 1:
-        return float(a.max())
-    i = int(np.floor(virtual))
-    part = np.partition(a, [i, i + 1])
-    lo, hi = part[i], part[i + 1]
-    t = virtual - i
-    diff = hi - lo
-    return float(hi - diff * (1.0 - t)) if t >= 0.5 else float(lo + diff * t)
 
 
 def mean_rows(values: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ from perception.config import SensorConfig
 from perception.errors import PerceptionError
 from perception.model import BollardModel
 from perception.rope import RopeEye, RopeLine
-from perception.scan import Scan, field_names
+from perception.scan import Scan, field_names, ring_shifts
 
 # The real files' fields and types (as perception.io reads data/scans/*.pcd).
 SCAN_DTYPE = np.dtype([
@@ -348,8 +348,7 @@ def stagger(image: np.ndarray, pixel_shift: tuple[int, ...]) -> np.ndarray:
     """The raw image of a destaggered ``image`` (rings x columns [x channels]): ``raw[r, c] = img[r, (c +
     shift[r]) % width]``, the inverse of the reader's ``img[r, c] = raw[r, (c - shift[r]) % width]``."""
     h, w = image.shape[:2]
-    shift = np.resize(np.asarray(pixel_shift, np.int64), h)
-    idx = (np.arange(w)[None, :] + shift[:, None]) % w
+    idx = (np.arange(w)[None, :] + ring_shifts(pixel_shift, h)[:, None]) % w
     return image[np.arange(h)[:, None], idx]
 
 

@@ -46,7 +46,7 @@ def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarra
     """The ranges [m] of every return of ``scan`` (not only the ROI's) on the ROI's crop of the destaggered
     image, ``roi.shape``; -inf where there is none."""
     x, y, z = scan.flat_xyz32()
-    shift = ring_shifts(tuple(pixel_shift), scan.height)
+    shift = ring_shifts(pixel_shift, scan.height)
     return _crop_ranges(
         x, y, z, scan.height, scan.width, scan.order == "column-major", shift, roi.col_start, roi.shape[1]
     )

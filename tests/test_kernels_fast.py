@@ -455,17 +455,25 @@ def test_free_space_counts_are_the_definition() -> None:
         K.free_space_counts(points, skip[1:], T, (0.01, -0.02), 0.15, 0.3, 0.1, 0.25, (0.2, 0.35))
 
 
-def test_median_and_percentile_are_numpys_to_the_bit() -> None:
-    from perception.quantiles import median, percentile_linear
+def test_the_median_and_the_trims_percentile_are_numpys_to_the_bit() -> None:
+    from perception.quantiles import median
 
     rng = np.random.default_rng(10)
     for n in (1, 2, 3, 20, 21, 999, 4000):
         for a in (rng.normal(0.0, 0.3, n), np.round(rng.normal(0.0, 0.3, n), 2)):  # ties too
             assert median(a) == np.median(a), n
-            for q in (0.0, 5.0, 50.0, 95.0, 99.9, 100.0):
-                assert percentile_linear(a, q) == np.percentile(a, q), (n, q)
+            # the head candidates' trim (compiled): a part's returns at least its 95th percentile less a depth
+            part = rng.integers(1, 4, n)
+            index = rng.permutation(n)
+            h = np.zeros(n)
+            h[index] = a
+            for k in (1, 2, 3):
+                if (part == k).any():
+                    limit = np.percentile(a[part == k], 95.0) - 0.1
+                    want = index[(part == k) & (a >= limit)]
+                    np.testing.assert_array_equal(K.part_below_top(h, index, part, k, 0.1), want)
     with pytest.raises(ValueError, match="one or more"):
-        percentile_linear(np.zeros(0), 95.0)
+        median(np.zeros(0))
     with pytest.raises(ValueError, match="one or more"):
         median(np.zeros((2, 2)))
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -62,7 +63,7 @@ from robots.cell import Cell
 from robots.errors import IkError
 from robots.ik import IkConfig, IkSolver
 from robots.kinematics import Kinematics
-from robots.robot import Robot
+from robots.robot import JointLimits, Robot
 
 _LIMIT_SCALE = 0.98  # Ruckig gets slightly stricter limits than the checks (rounding of sampled differences)
 _SPEED_MATCH_MPS = 0.03  # the eye's speed relative to the hover point to count as riding on it [m/s]
@@ -75,6 +76,37 @@ _RANGE_PAD_RAD = 0.03  # the pursuit brakes to a stop this far inside each joint
 REST_TOL = 1e-6  # the return is over when every joint is this close [rad] and this slow [rad/s]
 _IK_HOLD_S = 0.2  # how long a target may stay without an IK solution before the loop aborts [s]
 _E_X, _E_Y, _E_Z = np.eye(3)  # the base axes (read only)
+
+
+class _PursuitBounds(NamedTuple):
+    """The pursuit's per-joint bounds, from the arm's limits and the loop's settings (made once)."""
+
+    jerk_max: np.ndarray  # the jerk limit, scaled as Ruckig's [rad/s^3]
+    a_max: np.ndarray  # the acceleration limit, scaled as Ruckig's [rad/s^2]
+    v_max: np.ndarray  # the speed bound: 0.9 of the limit [rad/s]
+    a_b: np.ndarray  # the braking deceleration towards a range limit: half the acceleration limit [rad/s^2]
+    t_j: np.ndarray  # the jerk-limited ramp to it [s]
+    t_j2: np.ndarray  # its square [s^2]
+    q_top: np.ndarray  # the range's top less the pad [rad]
+    e_max: np.ndarray  # the largest error the law feeds back: critically damped, its steady speed relative to
+    #   the target is w e / 2 [rad]
+
+    @classmethod
+    def of(cls, lim: JointLimits, loop: LoopConfig) -> _PursuitBounds:
+        """Never faster towards a joint's range limit than it can brake from at ``a_b`` (and its jerk) before
+        it (a target beyond the range stays unreached: the gates see the eye fall behind)."""
+        a_b = 0.5 * lim.a_max
+        t_j = a_b / lim.j_max
+        return cls(
+            _LIMIT_SCALE * lim.j_max,
+            _LIMIT_SCALE * lim.a_max,
+            0.9 * lim.v_max,
+            a_b,
+            t_j,
+            t_j**2,
+            lim.q_max - _RANGE_PAD_RAD,
+            2.0 * loop.pursuit_catch_up * lim.v_max / loop.pursuit_omega_radps,
+        )
 
 
 @dataclass(frozen=True)
@@ -269,23 +301,7 @@ class OnlinePlacement:
             "quay": pin.SE3(T_base_quay[:3, :3], T_base_quay[:3, 3]),
         }
         self.limits = LimitMonitor(robot, self.dt, planning.checks.limit_rtol, q0)
-        # the pursuit's bounds (_pursue), made once: the jerk and acceleration limits, the speed bound (0.9 of
-        # the limit); never faster towards a joint's range limit than it can brake from at half its
-        # acceleration a_b (and its jerk) before it, after the jerk-limited ramp t_j to it [s] (a target
-        # beyond the range stays unreached: the gates see the eye fall behind), the range's top less the
-        # pad; critically damped, the error term's steady speed relative to the target is w e / 2: e_max
-        a_b = 0.5 * lim.a_max
-        t_j = a_b / lim.j_max
-        self._pursuit_bounds = (
-            _LIMIT_SCALE * lim.j_max,
-            _LIMIT_SCALE * lim.a_max,
-            0.9 * lim.v_max,
-            a_b,
-            t_j,
-            t_j**2,
-            lim.q_max - _RANGE_PAD_RAD,
-            2.0 * loop.pursuit_catch_up * lim.v_max / loop.pursuit_omega_radps,
-        )
+        self._bounds = _PursuitBounds.of(lim, loop)  # the pursuit's (_target, _pursue), made once
         self.eye_radius = planning.eye_radius_m
         self.margin = planning.eye_radius_m - bollard.head_radius_m
         self.s_bottom = -(bollard.head_depth_m + planning.release_depth_m)
@@ -437,7 +453,7 @@ class OnlinePlacement:
         J = self.kin.frame_jacobian(self.tcp)
         lim = self.robot.limits
         # least squares: the exact solution for 6 joints, the minimum-norm one for a redundant arm (Panda)
-        _, _, v_max, a_b, *_ = self._pursuit_bounds  # 0.9 of the speed limit, half the acceleration limit
+        v_max, a_b = self._bounds.v_max, self._bounds.a_b
         qd_t = _clip(np.linalg.lstsq(J, np.concatenate([v, omega]), rcond=None)[0], -v_max, v_max)
         a = pred.a_base + self.s[2] * up + 2.0 * self.s[1] * pred.up_rate_base
         bias = self.kin.frame_bias_acceleration(q_t, qd_t, self.tcp)
@@ -476,7 +492,7 @@ class OnlinePlacement:
         lim = self.robot.limits
         dt = self.dt
         w = self.loop.pursuit_omega_radps
-        jerk_max, a_max, v_max, a_b, t_j, t_j2, q_top, e_max = self._pursuit_bounds
+        jerk_max, a_max, v_max, a_b, t_j, t_j2, q_top, e_max = self._bounds
         room_hi = np.maximum(q_top - q, 0.0)
         room_lo = np.maximum(q - lim.q_min - _RANGE_PAD_RAD, 0.0)
         # the speed v whose stop v^2 / (2 a_b) + v t_j (the ramp's travel) fits in the room left

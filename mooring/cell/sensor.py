@@ -22,7 +22,7 @@ import open3d as o3d
 
 from mooring.cell.ship import Ship
 from perception.model import BollardModel
-from perception.scan import Scan
+from perception.scan import Scan, ring_shifts
 from perception.sim import SCAN_DTYPE, SimConfig, T_world_bollard_upright, beam_directions, bollard_mesh, box, stagger
 from robots.batch_fk import frame_placements
 from robots.cell import Cell
@@ -49,8 +49,7 @@ def window_columns(azimuth_rad: float, half_deg: float, config: SimConfig) -> np
 
 def column_time_s(columns: np.ndarray, config: SimConfig) -> np.ndarray:
     """Firing time [s] from the sweep's start of destaggered ``columns`` for every ring: (rings, n)."""
-    shift = np.resize(np.asarray(config.pixel_shift, np.int64), config.height)
-    raw = (np.asarray(columns)[None, :] - shift[:, None]) % config.width
+    raw = (np.asarray(columns)[None, :] - ring_shifts(config.pixel_shift, config.height)[:, None]) % config.width
     return raw / (config.frame_rate_hz * config.width)
 
 
