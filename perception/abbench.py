@@ -45,6 +45,7 @@ from typing import IO, Any
 import numpy as np
 
 from perception.cache import cache_root
+from perception.host import cpu_times, describe_since
 
 ROOT = Path(__file__).resolve().parents[1]
 WORKER = Path(__file__).with_name("bench_worker.py")
@@ -391,6 +392,7 @@ def run(
     sha, old_root = extract(ref)
     print(f"old: {ref} = {sha[:12]} (git archive in {old_root}); new: this tree {this_tree()} ({ROOT})", file=out)
     print(f"python {sys.executable}; load at the start {load_text()}", file=out, flush=True)
+    host_start = cpu_times()
     old, new = Worker("old", old_root), Worker("new", ROOT)
     try:
         if seeds is not None:
@@ -404,4 +406,7 @@ def run(
     if plan_runs > 0:
         plan_setup(old_root, ROOT, PLAN_SCAN, plan_runs, out)
     print(f"\nload at the end {load_text()}", file=out)
+    host = describe_since(host_start)
+    if host is not None:
+        print(host, file=out)
     return 0

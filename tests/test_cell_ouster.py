@@ -237,6 +237,9 @@ def test_the_live_bench_finds_and_fuses_every_sweep_it_processes(capsys: pytest.
     assert w is not None and int(w.group(3)) == 256 and int(w.group(2)) < 256, out
     top = re.search(r"([\d.]+) mm from the implanted one", out)
     assert top is not None and float(top.group(1)) < 50.0, out
+    if Path("/proc/stat").exists():  # the host's accounting over the stream, printed beside the figures
+        host = r"host CPU time over the run: busy \d+ %, idle \d+ %, stolen by the hypervisor [\d.]+ %"
+        assert re.search(host, out), out
 
 
 def test_a_live_sensor_runs_with_the_controller_over_egm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

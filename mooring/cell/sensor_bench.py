@@ -144,6 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mooring.cell.run import STAGES
     from mooring.cell.sensor_worker import SweepRecipe, sensor_perception
     from mooring.pipeline import MooringPipeline
+    from perception.host import cpu_times, describe_since
 
     ap = argparse.ArgumentParser(prog="python -m mooring.cell.sensor_bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("--capture", default=CAPTURE)
@@ -246,6 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         if args.cpu_latency_us is not None:
             print(f"idle: the CPUs' PM QoS latency request held at {args.cpu_latency_us} us")
+        host_start = cpu_times()  # the host's accounting over the stream (its processes, the replay)
         try:
             if egm is None:
                 run = run_sensor_loop(
@@ -262,6 +264,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             for p in started:
                 p.kill()
                 p.wait()
+            host = describe_since(host_start)
     frames = result.frames
     meta_rate_hz, meta_columns = source.rate_hz, source.meta.columns
     dt = loop.dt_s
@@ -361,6 +364,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"loop lateness against the wall clock [ms]: median {np.median(late):.2f}, p99 {np.percentile(late, 99):.2f};"
             f" {int((late > 4.0).sum())} of {late.size} cycles more than one cycle late"
         )
+    if host is not None:
+        print(host)
     return 5 if report is not None and not report.ok else 0  # a failed link is the link's failure
 
 
