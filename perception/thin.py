@@ -226,7 +226,10 @@ def _thin_returns(
 
     The image is copied once into a flat one with a border of ``-inf`` as wide as the farthest look (no
     return there: what the test says of outside the image), so every look is a fixed offset from the
-    pixel, with no bounds test; the open steps beyond a ring edge are counted from the pixel's position."""
+    pixel. The farther returns on each side of each direction are counted for the whole image at once,
+    ring by ring (:func:`_behind_counts`, passes over contiguous runs that vectorise), and which directions
+    have enough on both sides is one byte per pixel (:func:`_both_sides`); the continuation is then looked
+    for only at the ROI's returns that have such a direction (about a quarter of them)."""
     h, w = rng.shape
     k_ring, k_col = int(k_ring), int(k_col)
     pad = max(k_ring, k_col, int(along_steps) + int(slant))
@@ -247,29 +250,20 @@ def _thin_returns(
                 along[d, m] = (j * er + o * dr) * wp + (j * ec + o * dc)
                 straight[d, m] = o == 0
                 m += 1
+    behind = _behind_counts(img, h, w, pad, k_ring, k_col, step_m, min_behind)
+    both = _both_sides(behind, h, w, k_ring, k_col, min_behind)
     out = np.zeros((len(rows), 3), np.bool_)
     for i in range(len(rows)):
         r0, c0 = rows[i], cols[i]
+        dirs = both[r0, c0]
+        if dirs == 0:
+            continue
         at = (r0 + pad) * wp + c0 + pad
         v = img[at]
-        limit = v + step_m
         for d in range(4):
-            dr, dc = _DIRS[d, 0], _DIRS[d, 1]
-            k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
-            stride = dr * wp + dc
-            plus = 0
-            for j in range(1, k + 1):
-                plus += img[at + j * stride] > limit
-            plus_open = plus + _open_steps(h, w, r0, c0, dr, dc, k)
-            if plus_open < min_behind:
+            if not (dirs >> d) & 1:
                 continue
-            minus = 0
-            for j in range(1, k + 1):
-                minus += img[at - j * stride] > limit
-            minus_open = minus + _open_steps(h, w, r0, c0, -dr, -dc, k)
-            if minus_open < min_behind:
-                continue
-            across = plus >= min_behind and minus >= min_behind
+            across = behind[2 * d, r0, c0] >= min_behind and behind[2 * d + 1, r0, c0] >= min_behind
             on_plus = False
             on_minus = False
             on_plus_aside = False
@@ -290,6 +284,70 @@ def _thin_returns(
             if out[i, 0] and out[i, 1] and out[i, 2]:
                 break
     return out
+
+
+@kernel()
+def _behind_counts(
+    img: np.ndarray, h: int, w: int, pad: int, k_ring: int, k_col: int, step_m: float, min_behind: int
+) -> np.ndarray:  # pragma: no cover - compiled
+    """(8, h, w) int8: for every pixel of the bordered flat image ``img`` (``h x w`` inside a border of
+    ``pad``), how many of the ``k`` pixels on each side of each direction (``2 d``: along ``_DIRS[d]``,
+    ``2 d + 1``: against it) hold a return more than ``step_m`` farther than the pixel's, counted up to
+    ``min_behind`` (all the test asks). Each look is a pass over a ring's run of pixels against the run
+    ``j`` steps on: slices, so the compiler sees contiguous runs it may vectorise (an index computed from a
+    signed offset keeps Python's negative-index wrap, and the loop scalar)."""
+    wp = w + 2 * pad
+    cap = np.int8(min(min_behind, 127))  # saturating at what the test asks: each count stays in a byte
+    counts = np.zeros((8, h, w), np.int8)
+    limit = np.empty(w)
+    for d in range(4):
+        dr, dc = _DIRS[d, 0], _DIRS[d, 1]
+        k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
+        stride = dr * wp + dc
+        for r in range(h):
+            base = (r + pad) * wp + pad
+            own = img[base : base + w]
+            for c in range(w):
+                limit[c] = own[c] + step_m
+            ahead_count = counts[2 * d, r]
+            back_count = counts[2 * d + 1, r]
+            for j in range(1, k + 1):
+                ahead = img[base + j * stride : base + j * stride + w]
+                back = img[base - j * stride : base - j * stride + w]
+                for c in range(w):
+                    ahead_count[c] = min(ahead_count[c] + np.int8(ahead[c] > limit[c]), cap)
+                    back_count[c] = min(back_count[c] + np.int8(back[c] > limit[c]), cap)
+    return counts
+
+
+@kernel()
+def _both_sides(
+    counts: np.ndarray, h: int, w: int, k_ring: int, k_col: int, min_behind: int
+) -> np.ndarray:  # pragma: no cover - compiled
+    """(h, w) uint8: bit ``d`` set where direction ``d`` has ``min_behind`` farther returns on both sides
+    (:func:`_behind_counts`), the steps beyond the first or the last ring counted as such (open,
+    :func:`_open_steps`: only within ``k`` rings of them)."""
+    both = np.zeros((h, w), np.uint8)
+    for d in range(4):
+        dr, dc = _DIRS[d, 0], _DIRS[d, 1]
+        k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
+        bit = np.uint8(1 << d)
+        for r in range(h):
+            ahead = counts[2 * d, r]
+            back = counts[2 * d + 1, r]
+            row = both[r]
+            if dr == 0 or (r >= k and r <= h - 1 - k):  # no open step this far from the ring edges
+                for c in range(w):
+                    if ahead[c] >= min_behind and back[c] >= min_behind:
+                        row[c] |= bit
+            else:
+                for c in range(w):
+                    if (
+                        ahead[c] + _open_steps(h, w, r, c, dr, dc, k) >= min_behind
+                        and back[c] + _open_steps(h, w, r, c, -dr, -dc, k) >= min_behind
+                    ):
+                        row[c] |= bit
+    return both
 
 
 @kernel(inline="always")

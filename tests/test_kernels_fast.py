@@ -143,8 +143,11 @@ def _thin_reference(
     return out
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_thin_returns_are_the_definitions(seed: int) -> None:
+@pytest.mark.parametrize(("seed", "k_ring", "k_col"), [(0, 4, 5), (1, 4, 5), (2, 4, 5), (3, 9, 11), (4, 3, 3)])
+def test_thin_returns_are_the_definitions(seed: int, k_ring: int, k_col: int) -> None:
+    """The compiled test (farther returns counted image-wide, the continuation looked for per return)
+    against the definitions pixel by pixel; windows narrower and wider than the ropes, and reaching past
+    the image's first and last rings."""
     rng = np.random.default_rng(seed)
     h, w = 24, 60
     img = 3.0 + rng.normal(0.0, 0.01, (h, w))
@@ -155,10 +158,30 @@ def test_thin_returns_are_the_definitions(seed: int) -> None:
         img[r, 40 + r // 3 : 42 + r // 3] -= 0.6
     img[rng.random((h, w)) < 0.03] += 1.0  # far speckle
     rows, cols = np.nonzero(np.isfinite(img))
-    got = thin._thin_returns(img, rows, cols, 4, 5, 0.05, 0.035, 2, 2, 1)
-    expected = _thin_reference(img, rows, cols, 4, 5, 0.05, 0.035)
+    got = thin._thin_returns(img, rows, cols, k_ring, k_col, 0.05, 0.035, 2, 2, 1)
+    expected = _thin_reference(img, rows, cols, k_ring, k_col, 0.05, 0.035)
     assert expected[:, 0].sum() > 20 and (expected[:, 1] & ~expected[:, 0]).any()
     assert (expected[:, 2] & ~expected[:, 1]).any()
+    np.testing.assert_array_equal(got, expected)
+
+
+@pytest.mark.parametrize(("k_ring", "k_col"), [(2, 3), (3, 4), (4, 6), (6, 5)])
+def test_thin_returns_at_the_rings_edges(k_ring: int, k_col: int) -> None:
+    """A short rope across the columns on every ring, each in its own columns: near the first and the last
+    ring the looks across the rings run off the image, where the edge-open test counts the steps beyond it
+    as behind the return and the strict test does not (each ring's distance to the edge, both edges)."""
+    h, w = 12, 12 * 8
+    img = np.full((h, w), 3.0)
+    for r in range(h):
+        img[r, 8 * r + 1 : 8 * r + 7] = 2.4  # six pixels of rope on ring r, nearer than the background
+    rows, cols = np.nonzero(np.isfinite(img))
+    got = thin._thin_returns(img, rows, cols, k_ring, k_col, 0.05, 0.035, 2, 2, 1)
+    expected = _thin_reference(img, rows, cols, k_ring, k_col, 0.05, 0.035)
+    rope = img[rows, cols] < 3.0
+    inner = rope & (cols % 8 >= 2) & (cols % 8 <= 5)  # it goes on both ways along it (not its ends)
+    edge_rings = (rows < k_ring) | (rows >= h - k_ring)
+    assert expected[inner & ~edge_rings, 0].all()  # away from the edges: thin
+    assert (expected[:, 2] & ~expected[:, 1] & rope & edge_rings).any()  # at the edges: only open
     np.testing.assert_array_equal(got, expected)
 
 
