@@ -176,7 +176,7 @@ def _beam_medians(
     """The median chord between the unit directions of neighbouring returns (:func:`_median_chord`) of the
     returns ``points`` [m] at pixels ``rows``, ``cols`` of an ``h x w`` crop: ``(ring median, ring pairs,
     column median, column pairs)``."""
-    ids = np.full((h, w), -1, dtype=np.int64)
+    ids = np.full((h, w), -1, dtype=np.int32)  # 4 bytes a pixel: half the lines a cold call fetches
     for i in range(points.shape[0]):
         ids[rows[i], cols[i]] = i
     medians = np.zeros(2)
@@ -521,28 +521,37 @@ def _neighbour_count(
     """For each of ``points`` [m] at grid pixel ``(rows[a], cols[a])`` of an ``h x w`` image, how many of
     its 8 grid neighbours hold a point within ``reach`` [m] of it.
 
-    The coordinates are laid out as an image of ``x y z`` rows with a one-pixel border, NaN where there is
-    no point (a NaN distance fails the test): each neighbour is read at a fixed offset from its point, with
-    no lookup of which point it is and no bounds test (1.7-2x faster than through an image of indices)."""
+    The coordinates are laid out as three planes ``x``, ``y``, ``z`` of the image with a one-pixel border,
+    and a plane saying which pixels hold a point; every pixel's 8 neighbours are then counted for the
+    whole image, ring by ring, as passes over contiguous runs (slices: they vectorise), and each point
+    reads its pixel's count. A pixel with no point is never counted (its coordinates are whatever the
+    allocator left there: the plane of points masks them) and never read."""
     wp = w + 2
-    P = np.full(((h + 2) * wp, 3), np.nan)
+    size = (h + 2) * wp
+    xs, ys, zs = np.empty(size), np.empty(size), np.empty(size)
+    held = np.zeros(size, np.bool_)
     for a in range(points.shape[0]):
         i = (rows[a] + 1) * wp + cols[a] + 1
-        P[i, 0], P[i, 1], P[i, 2] = points[a, 0], points[a, 1], points[a, 2]
+        xs[i], ys[i], zs[i] = points[a, 0], points[a, 1], points[a, 2]
+        held[i] = True
     r2 = reach * reach
-    out = np.zeros(points.shape[0], dtype=np.int64)
-    for a in range(points.shape[0]):
-        i = (rows[a] + 1) * wp + cols[a] + 1
-        px, py, pz = P[i, 0], P[i, 1], P[i, 2]
-        n = 0
+    counts = np.zeros((h, w), np.int8)
+    for r in range(h):
+        base = (r + 1) * wp + 1
+        x0, y0, z0 = xs[base : base + w], ys[base : base + w], zs[base : base + w]
+        row = counts[r]
         for di in range(-1, 2):
             for dj in range(-1, 2):
                 if di == 0 and dj == 0:
                     continue
-                j = i + di * wp + dj
-                dx, dy, dz = P[j, 0] - px, P[j, 1] - py, P[j, 2] - pz
-                n += dx * dx + dy * dy + dz * dz <= r2
-        out[a] = n
+                o = base + di * wp + dj
+                x1, y1, z1, there = xs[o : o + w], ys[o : o + w], zs[o : o + w], held[o : o + w]
+                for c in range(w):
+                    dx, dy, dz = x1[c] - x0[c], y1[c] - y0[c], z1[c] - z0[c]
+                    row[c] += np.int8(there[c] and dx * dx + dy * dy + dz * dz <= r2)
+    out = np.empty(points.shape[0], dtype=np.int64)
+    for a in range(points.shape[0]):
+        out[a] = counts[rows[a], cols[a]]
     return out
 
 
@@ -1103,28 +1112,37 @@ def cylinder_mask(points: np.ndarray, T: np.ndarray, radius: float, y_low: float
 def _neighbour_angles(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
     """Angles' chord lengths between the unit directions of neighbouring returns: pixel ``[r, c]`` and
     ``[r + d_row, c + d_col]`` of the ``ids`` image (point index, -1 for none), in row-major order, at most
-    ``max_pairs`` evenly strided pairs."""
+    ``max_pairs`` evenly strided pairs. Two walks over the image: the pairs counted, then the strided
+    ones measured as they come (no list of every pair)."""
     h, w = ids.shape
-    a_ids = np.empty(h * w, dtype=np.int64)
-    b_ids = np.empty(h * w, dtype=np.int64)
     n = 0
     for r in range(h - d_row):
         for c in range(w - d_col):
-            a, b = ids[r + d_row, c + d_col], ids[r, c]
-            if a >= 0 and b >= 0:
-                a_ids[n], b_ids[n] = a, b
-                n += 1
-    if n > max_pairs:
+            n += ids[r + d_row, c + d_col] >= 0 and ids[r, c] >= 0
+    if n > max_pairs:  # strictly increasing: the strides are longer than one pair
         pick = np.linspace(0, n - 1, max_pairs).astype(np.int64)
     else:
         pick = np.arange(n)
     out = np.empty(len(pick))
-    for m in range(len(pick)):
-        p, q = points[a_ids[pick[m]]], points[b_ids[pick[m]]]
-        np_ = np.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
-        nq = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
-        ux, uy, uz = p[0] / np_ - q[0] / nq, p[1] / np_ - q[1] / nq, p[2] / np_ - q[2] / nq
-        out[m] = np.sqrt(ux * ux + uy * uy + uz * uz)
+    k = 0  # the pair's number in row-major order
+    m = 0  # the next pick
+    for r in range(h - d_row):
+        if m == len(pick):
+            break
+        for c in range(w - d_col):
+            a, b = ids[r + d_row, c + d_col], ids[r, c]
+            if a < 0 or b < 0:
+                continue
+            if k == pick[m]:
+                p, q = points[a], points[b]
+                np_ = np.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+                nq = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+                ux, uy, uz = p[0] / np_ - q[0] / nq, p[1] / np_ - q[1] / nq, p[2] / np_ - q[2] / nq
+                out[m] = np.sqrt(ux * ux + uy * uy + uz * uz)
+                m += 1
+                if m == len(pick):
+                    break
+            k += 1
     return out
 
 

@@ -149,7 +149,7 @@ def _long_parts_each(
     out = np.zeros((n, n_tests), np.bool_)
     # Parts are found from the test's own returns (a flood over an image of their indices, cleared after
     # each test), not by labelling the whole crop: a test holds tens to hundreds of its thousands of pixels.
-    at = np.full((h, w), -1, np.int64)
+    at = np.full((h, w), -1, np.int32)  # 4 bytes a pixel: half the lines a cold call fetches
     stack = np.empty(n, np.int64)
     members = np.empty(n, np.int64)
     seen = np.zeros(n, np.bool_)
