@@ -210,12 +210,15 @@ def _move_and_look_up(
     moved: np.ndarray,
     owner: np.ndarray,
 ) -> None:
-    """``moved[a] = T @ src[a]`` [m] and ``owner[a]`` its cell's template row in the lookup table (the
-    far sentinel off the grid). A pass of independent loads on its own: the memory system fetches many
-    table entries at once, where a loop that waits for each before its arithmetic fetches one at a time."""
+    """``moved[a] = T @ src[a]`` [m] and ``owner[a]`` (uint32) its cell's template row in the lookup table
+    (the far sentinel off the grid). A pass of independent loads on its own: the memory system fetches many
+    table entries at once, where a loop that waits for each before its arithmetic fetches one at a time.
+    The cell's index is unsigned arithmetic (the clamped cell is never negative), and so is ``owner``: an
+    index numba cannot know is non-negative keeps Python's negative-index wrap on every table and row
+    read (a compare and a select per lane; the alignment 0.75-0.77 of its time without it)."""
     ox, oy, oz = origin[0], origin[1], origin[2]
     d0, d1, d2 = dims[0] - 1, dims[1] - 1, dims[2] - 1
-    s0, s1, s2 = strides[0], strides[1], strides[2]
+    s0, s1, s2 = np.uint64(strides[0]), np.uint64(strides[1]), np.uint64(strides[2])
     r00, r01, r02, t0 = T[0, 0], T[0, 1], T[0, 2], T[0, 3]
     r10, r11, r12, t1 = T[1, 0], T[1, 1], T[1, 2], T[1, 3]
     r20, r21, r22, t2 = T[2, 0], T[2, 1], T[2, 2], T[2, 3]
@@ -227,7 +230,7 @@ def _move_and_look_up(
         i = min(max(int((px - ox) * inv_cell), 0), d0)
         j = min(max(int((py - oy) * inv_cell), 0), d1)
         k = min(max(int((pz - oz) * inv_cell), 0), d2)
-        owner[a] = lut[i * s0 + j * s1 + k * s2]
+        owner[a] = lut[np.uint64(i) * s0 + np.uint64(j) * s1 + np.uint64(k) * s2]
         moved[a, 0], moved[a, 1], moved[a, 2] = px, py, pz
 
 
@@ -264,7 +267,7 @@ def _icp_packed(
     H = np.zeros((6, 6))
     g = np.zeros(6)
     moved = np.empty((n_src, 3))
-    owner = np.empty(n_src, dtype=np.int64)
+    owner = np.empty(n_src, dtype=np.uint32)  # unsigned: each row read without the negative-index wrap
     for it in range(1, iterations + 1):  # noqa: B007 (returned: the iterations done)
         _move_and_look_up(src, T, lut, origin, inv_cell, dims, strides, moved, owner)
         h00 = h01 = h02 = h03 = h04 = h05 = 0.0
@@ -1024,20 +1027,21 @@ def _template_residuals(
     n = src.shape[0]
     last = packed.shape[0] - 2  # the last real template point (the final row is the far sentinel)
     moved = np.empty((n, 3))
+    owner = np.empty(n, dtype=np.uint32)
+    _move_and_look_up(src, T, lut, origin, inv_cell, dims, strides, moved, owner)
     idx = np.empty(n, dtype=np.int64)
-    _move_and_look_up(src, T, lut, origin, inv_cell, dims, strides, moved, idx)
     d = np.empty(n)
     r = np.empty(n)
     for a in range(n):
-        b = idx[a]
+        b = owner[a]
         px, py, pz = moved[a, 0], moved[a, 1], moved[a, 2]
         dx, dy, dz = px - packed[b, 0], py - packed[b, 1], pz - packed[b, 2]
         dist = np.sqrt(dx * dx + dy * dy + dz * dz)
         d[a] = dist if dist <= max_dist else np.inf
-        b = min(b, last)
-        idx[a] = b
+        t = min(np.int64(b), last)  # the sentinel clamped to the last real point
+        idx[a] = t
         r[a] = (
-            (px - packed[b, 0]) * packed[b, 3] + (py - packed[b, 1]) * packed[b, 4] + (pz - packed[b, 2]) * packed[b, 5]
+            (px - packed[t, 0]) * packed[t, 3] + (py - packed[t, 1]) * packed[t, 4] + (pz - packed[t, 2]) * packed[t, 5]
         )
     return d, r, idx
 
