@@ -215,7 +215,7 @@ def _move_and_look_up(
     table entries at once, where a loop that waits for each before its arithmetic fetches one at a time.
     The cell's index is unsigned arithmetic (the clamped cell is never negative), and so is ``owner``: an
     index numba cannot know is non-negative keeps Python's negative-index wrap on every table and row
-    read (a compare and a select per lane; the alignment 0.75-0.77 of its time without it)."""
+    read (a compare and a select per lane; the alignments 0.75-0.90 of their time without it)."""
     ox, oy, oz = origin[0], origin[1], origin[2]
     d0, d1, d2 = dims[0] - 1, dims[1] - 1, dims[2] - 1
     s0, s1, s2 = np.uint64(strides[0]), np.uint64(strides[1]), np.uint64(strides[2])
