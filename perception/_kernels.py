@@ -24,12 +24,15 @@ LUT_DTYPE = np.uint16
 
 
 @kernel()
-def _rodrigues(x: np.ndarray) -> np.ndarray:
-    """4x4 transform of the small motion ``x = (rx, ry, rz, tx, ty, tz)`` (exact rotation, Rodrigues),
-    written out by elements: no BLAS, so the kernels compile ahead of time without scipy."""
-    T = np.eye(4)
+def _rodrigues(x: np.ndarray, T: np.ndarray, K: np.ndarray) -> None:
+    """``T`` (4x4, written) the transform of the small motion ``x = (rx, ry, rz, tx, ty, tz)`` (exact
+    rotation, Rodrigues), written out by elements: no BLAS, so the kernels compile ahead of time without
+    scipy. ``K`` (3x3) is scratch: the ICP's iterations reuse their buffers (an array made in a compiled
+    loop is an allocation, several a Gauss-Newton step: about half of its fixed cost)."""
     th = np.sqrt(x[0] ** 2 + x[1] ** 2 + x[2] ** 2)
-    K = np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+    K[0, 0], K[0, 1], K[0, 2] = 0.0, -x[2], x[1]
+    K[1, 0], K[1, 1], K[1, 2] = x[2], 0.0, -x[0]
+    K[2, 0], K[2, 1], K[2, 2] = -x[1], x[0], 0.0
     a = 1.0 if th < 1e-12 else np.sin(th) / th
     b = 0.0 if th < 1e-12 else (1.0 - np.cos(th)) / th**2
     for i in range(3):
@@ -37,43 +40,39 @@ def _rodrigues(x: np.ndarray) -> np.ndarray:
             kk = K[i, 0] * K[0, j] + K[i, 1] * K[1, j] + K[i, 2] * K[2, j]
             T[i, j] = (1.0 if i == j else 0.0) + a * K[i, j] + b * kk
         T[i, 3] = x[3 + i]
-    return T
+    T[3, 0], T[3, 1], T[3, 2], T[3, 3] = 0.0, 0.0, 0.0, 1.0
 
 
 @kernel()
-def _compose(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A @ B`` of two 4x4 transforms, by elements (no BLAS)."""
-    C = np.empty((4, 4))
+def _compose(A: np.ndarray, B: np.ndarray, C: np.ndarray) -> None:
+    """``C = A @ B`` of two 4x4 transforms, by elements (no BLAS); ``C`` is neither of them."""
     for i in range(4):
         for j in range(4):
             C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j] + A[i, 3] * B[3, j]
-    return C
 
 
 @kernel()
-def _solve_spd(H: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """``H^-1 g`` for a symmetric positive definite ``H`` (Cholesky, by elements: no LAPACK)."""
+def _solve_spd(H: np.ndarray, g: np.ndarray, L: np.ndarray, y: np.ndarray, x: np.ndarray) -> None:
+    """``x = H^-1 g`` (written) for a symmetric positive definite ``H`` (Cholesky, by elements: no LAPACK).
+    ``L`` (n x n) and ``y`` (n) are scratch; every entry of ``L`` read is written first (its lower triangle,
+    row by row)."""
     n = g.shape[0]
-    L = np.zeros((n, n))
     for i in range(n):
         for j in range(i + 1):
             s = H[i, j]
             for k in range(j):
                 s -= L[i, k] * L[j, k]
             L[i, j] = np.sqrt(max(s, 1e-300)) if i == j else s / L[j, j]
-    y = np.empty(n)
     for i in range(n):
         s = g[i]
         for k in range(i):
             s -= L[i, k] * y[k]
         y[i] = s / L[i, i]
-    x = np.empty(n)
     for i in range(n - 1, -1, -1):
         s = y[i]
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
-    return x
 
 
 @kernel()
@@ -266,6 +265,9 @@ def _icp_packed(
     it = 0
     H = np.zeros((6, 6))
     g = np.zeros(6)
+    L, y, step, x = np.empty((6, 6)), np.empty(6), np.empty(6), np.empty(6)  # the step's buffers, reused
+    step_T, scratch = np.empty((4, 4)), np.empty((3, 3))
+    T_next = np.empty((4, 4))
     moved = np.empty((n_src, 3))
     owner = np.empty(n_src, dtype=np.uint32)  # unsigned: each row read without the negative-index wrap
     for it in range(1, iterations + 1):  # noqa: B007 (returned: the iterations done)
@@ -332,8 +334,12 @@ def _icp_packed(
             H[u, u] += 1e-9
             for v in range(u):
                 H[u, v] = H[v, u]
-        x = -_solve_spd(H, g)
-        T = _compose(_rodrigues(x), T)
+        _solve_spd(H, g, L, y, step)
+        for u in range(6):
+            x[u] = -step[u]
+        _rodrigues(x, step_T, scratch)
+        _compose(step_T, T, T_next)
+        T, T_next = T_next, T
         if max(abs(x[3]), abs(x[4]), abs(x[5])) < convergence and max(abs(x[0]), abs(x[1]), abs(x[2])) < convergence:
             break
     _move_and_look_up(src, T, lut, origin, inv_cell, dims, strides, moved, owner)
