@@ -38,7 +38,7 @@ if TYPE_CHECKING:
 _DIRS = np.array([[1, 0, 0, 1], [0, 1, 1, 0], [1, 1, 1, -1], [1, -1, 1, 1]], np.int64)
 _ALONG_STEPS = 2  # the rope goes on within this many pixels along it ...
 _ALONG_SHARE = 0.7  # ... with a return within this share of the step of its range (3 sigma of two returns)
-_MIN_BEHIND = 2  # farther returns needed on each side (one may be noise)
+_MIN_BEHIND = 2  # farther returns needed on each side (one may be noise; at most 127: counted in bytes)
 _SLANT = 1  # rope_like: the rope may go on this many pixels aside of the along direction (a slanted rope)
 
 
