@@ -302,7 +302,7 @@ def _behind_counts(
     limit = np.empty(w)
     for d in range(4):
         dr, dc = _DIRS[d, 0], _DIRS[d, 1]
-        k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
+        k = _reach(dr, dc, k_ring, k_col)
         stride = dr * wp + dc
         for r in range(h):
             base = (r + pad) * wp + pad
@@ -330,7 +330,7 @@ def _both_sides(
     both = np.zeros((h, w), np.uint8)
     for d in range(4):
         dr, dc = _DIRS[d, 0], _DIRS[d, 1]
-        k = k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
+        k = _reach(dr, dc, k_ring, k_col)
         bit = np.uint8(1 << d)
         for r in range(h):
             ahead = counts[2 * d, r]
@@ -348,6 +348,13 @@ def _both_sides(
                     ):
                         row[c] |= bit
     return both
+
+
+@kernel(inline="always")
+def _reach(dr: int, dc: int, k_ring: int, k_col: int) -> int:  # pragma: no cover - compiled
+    """How many pixels the test looks along the direction ``(dr, dc)``: ``k_ring`` across the rings,
+    ``k_col`` across the columns, the fewer of the two along a diagonal."""
+    return k_ring if dc == 0 else (k_col if dr == 0 else min(k_ring, k_col))
 
 
 @kernel(inline="always")
