@@ -485,7 +485,9 @@ def register_recut(
             break
     if prepared.reference is not prepared:  # MFCM: the calibration surface refines the CAD's pose
         src = _subsample(points, cfg.max_source_points)
-        res = prepared.matcher.align(src, res.T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        res = prepared.matcher.align(
+            src, res.T, cfg.fine_correspondence_m, cfg.calibration_iterations, cfg.convergence_m
+        )
     return res, points
 
 

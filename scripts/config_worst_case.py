@@ -27,7 +27,7 @@ AT_CAP = {
     "support": {"ransac_iterations", "max_points"},
     "segment": {"max_candidates"},
     "icp": {"yaw_hypotheses", "refine_hypotheses", "coarse_iterations", "coarse_source_points"}
-    | {"fine_iterations", "max_source_points", "shape_iterations", "refine_margin"},
+    | {"fine_iterations", "calibration_iterations", "max_source_points", "shape_iterations", "refine_margin"},
     "ik": {"n_random_seeds", "max_iterations", "stall_iterations"},
     "line": {"ik_max_iterations", "max_slowdowns"},
     "planning": {"release_dwell_s"},

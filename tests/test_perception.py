@@ -9,6 +9,7 @@ the dataset's viewing sphere). The truth is the CAD model's head-top centroid un
 from __future__ import annotations
 
 import csv
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -429,6 +430,34 @@ def test_every_bundled_scan_is_found_by_both_methods(perception: BollardPercepti
         det = perception.detect(scan, method)
         assert det.found, f"{method}: {det.reason}"
         assert np.linalg.norm(det.p_lidar - labels[name.split("_")[-1]]) < TOL_LABELS_M
+
+
+def test_mfcm_refines_on_the_calibration_surface_for_its_own_iteration_count(real_scans) -> None:
+    """``icp.calibration_iterations`` bounds MFCM's last step (the calibration surface's ICP), not the CAD's
+    re-cut registrations (``fine_iterations``); 3DFM never aligns on the calibration surface."""
+    from configkit import ConfigError
+
+    icp = dataclasses.replace(CONFIG.icp, calibration_iterations=3, fine_iterations=11)
+    bp = BollardPerception.from_config(dataclasses.replace(CONFIG, icp=icp), calibration=CALIBRATION)
+    asked: list[int] = []
+    done: list[int] = []
+    original = bp.calibration.matcher.align
+
+    def spy(src, T0, max_dist, iterations, *rest):
+        res = original(src, T0, max_dist, iterations, *rest)
+        asked.append(iterations)
+        done.append(res.iterations)
+        return res
+
+    bp.calibration.matcher.align = spy  # type: ignore[method-assign]
+    scan = real_scans[SCANS[0].stem]
+    assert bp.detect(scan, "mfcm").found
+    assert asked and set(asked) == {3} and max(done) <= 3
+    asked.clear()
+    assert bp.detect(scan, "3dfm").found
+    assert asked == []
+    with pytest.raises(ConfigError, match="calibration_iterations = 0 is not allowed"):
+        dataclasses.replace(CONFIG.icp, calibration_iterations=0)
 
 
 @pytest.mark.parametrize("name", [p.stem for p in SCANS])
