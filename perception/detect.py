@@ -465,10 +465,12 @@ def registered_support(T_bollard_lidar: np.ndarray) -> Plane:
 
 def register_recut(
     points: np.ndarray, roi_points: np.ndarray, plane: Plane, prepared: PreparedTemplate, config: PerceptionConfig
-) -> tuple[IcpResult, np.ndarray]:
-    """:func:`register`, then ``recut_rounds`` of re-cut (:func:`recut`) and re-registration from the pose.
+) -> tuple[IcpResult, np.ndarray, np.ndarray]:
+    """:func:`register`, then ``recut_rounds`` of re-cut (:func:`recut`) and re-registration from the pose;
+    MFCM then refines on the calibration surface for ``calibration_iterations``.
 
-    Returns the final fit and the points it was made on (the re-cut candidate).
+    Returns the final fit, the points it was made on (the re-cut candidate) and the CAD template's
+    registration ``T_bollard_lidar`` (4x4; the final fit's for 3DFM, the one before the refinement for MFCM).
     """
     cfg = config.icp
     shape = prepared.reference.matcher
@@ -483,12 +485,13 @@ def register_recut(
         res = again
         if not moved:
             break
+    T_cad = res.T  # the CAD template's registration
     if prepared.reference is not prepared:  # MFCM: the calibration surface refines the CAD's pose
         src = _subsample(points, cfg.max_source_points)
         res = prepared.matcher.align(
             src, res.T, cfg.fine_correspondence_m, cfg.calibration_iterations, cfg.convergence_m
         )
-    return res, points
+    return res, points, T_cad
 
 
 def _subsample(points: np.ndarray, n: int) -> np.ndarray:
@@ -567,6 +570,7 @@ def locate(
         return fail("no surface for a bollard to stand on was found below the lidar")
     spacing = beam_spacing(roi)
     roi, thin_lidar, gate_free = without_thin(scan, roi, spacing, config)  # rope on the bollard is not it
+    roi_cut = roi  # the candidates are cut with the left-out returns in: leaving them out can split the head
     if exclude is not None:
         out = exclude(roi.points)
         keep, gate_free = ~out, gate_free[~out]
@@ -574,16 +578,18 @@ def locate(
     best: tuple[Detection, np.ndarray] | None = None
     tried: list[np.ndarray] = []  # registered head-top points of the candidates tried (one per bollard pose)
     for plane in itertools.chain([first], planes):
-        for pts in head_candidates(roi, plane, prepared, config)[: config.segment.max_candidates]:
-            res, pts = register_recut(pts, roi.points, plane, prepared, config)
+        for pts in _without(head_candidates(roi_cut, plane, prepared, config), exclude, config)[
+            : config.segment.max_candidates
+        ]:
+            res, pts, T_cad = register_recut(pts, roi.points, plane, prepared, config)
             if config.icp.reseat:  # again, about the support the registered bollard stands on
-                res, pts = register_recut(pts, roi.points, registered_support(res.T), prepared, config)
+                res, pts, T_cad = register_recut(pts, roi.points, registered_support(res.T), prepared, config)
             T_lidar_bollard = rigid.inverse(res.T)
             p_top = T_lidar_bollard[:3, :3] @ prepared.template.centroid + T_lidar_bollard[:3, 3]
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
             tried.append(p_top)
-            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing, gate_free)
+            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing, gate_free, T_cad)
             if (
                 best is None
                 or (det.found and not best[0].found)
@@ -598,6 +604,16 @@ def locate(
         return fail("nothing stands at the bollard head's height above the supporting surface")
     timing["detect"] = 1e3 * (time.perf_counter() - t1)
     return dataclasses.replace(best[0], timing_ms=timing, thin_lidar=thin_lidar), best[1]
+
+
+def _without(candidates: list[np.ndarray], exclude: Exclude | None, config: PerceptionConfig) -> list[np.ndarray]:
+    """The candidates (lidar frame [m]) without the returns ``exclude`` leaves out, those still holding
+    ``segment.min_points``, in their order. Cut first and left out after: a ring left out about a rope's
+    loop across the head would otherwise split it in two, and its smaller part can register off the head."""
+    if exclude is None:
+        return candidates
+    kept = (c[~exclude(c)] for c in candidates)
+    return [c for c in kept if len(c) >= config.segment.min_points]
 
 
 def _quality(det: Detection) -> float:
@@ -689,9 +705,12 @@ def _evaluate(
     method: str,
     spacing: BeamSpacing | None = None,
     gate_free: np.ndarray | None = None,
+    T_cad_lidar: np.ndarray | None = None,
 ) -> tuple[Detection, np.ndarray]:
     """Accept or refuse one registered candidate. ``gate_free`` (over ``roi_points``): the returns the
-    free-space gate does not count (default none; :func:`locate` leaves out the rope-like ones)."""
+    free-space gate does not count (default none; :func:`locate` leaves out the rope-like ones).
+    ``T_cad_lidar``: the candidate's registration on the CAD template, where the shape check starts
+    (default ``res.T``; MFCM's pose before the calibration surface refined it)."""
     acc = config.accept
     T_b_l = res.T
     T_l_b = rigid.inverse(T_b_l)
@@ -718,7 +737,7 @@ def _evaluate(
     not_counted = np.zeros(len(roi_points), bool) if gate_free is None else gate_free
     n_above, n_ring = _free_space_violations(roi_points, not_counted, T_b_l, prepared, config)
     reach = rim_reach_m(centroid_l, normal_l, spacing, config)
-    shape = shape_check(points, T_b_l, prepared.reference, config, reach)
+    shape = shape_check(points, T_b_l if T_cad_lidar is None else T_cad_lidar, prepared.reference, config, reach)
     T_shape = T_b_l if shape.T_bollard_lidar is None else shape.T_bollard_lidar
     view = view_check(roi_points, T_shape, prepared.reference, spacing, config)
     shape_fitness, relief = shape.fitness, shape.relief

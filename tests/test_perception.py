@@ -460,6 +460,31 @@ def test_mfcm_refines_on_the_calibration_surface_for_its_own_iteration_count(rea
         dataclasses.replace(CONFIG.icp, calibration_iterations=0)
 
 
+@pytest.mark.parametrize("method", ["mfcm", "3dfm"])
+def test_returns_left_out_across_the_head_do_not_split_it_into_a_candidate_found_off(
+    perception: BollardPerception, real_scans, method: str
+) -> None:
+    """What a detection again after rope was found leaves out (``exclude``: the eye's space, a ring about
+    its loop) can cross the head. Left out before the candidates were cut, a 4 cm band through the axis of
+    the calibration view split the head in two and one half was accepted 3.7-4.0 cm off; the candidates
+    are cut with those returns in and leave them out afterwards."""
+    from perception.detect import detect
+
+    scan = real_scans["point_cloud_99"]
+    prepared = perception.calibration if method == "mfcm" else perception.cad
+    free = detect(scan, prepared, perception.config, method)
+    assert free.found and free.T_lidar_template is not None
+    T_bollard_lidar = np.linalg.inv(free.T_lidar_template)
+
+    def band(points: np.ndarray) -> np.ndarray:  # |z| < 2 cm in the bollard's frame: across the head
+        return np.abs(points @ T_bollard_lidar[2, :3] + T_bollard_lidar[2, 3]) < 0.02
+
+    det = detect(scan, prepared, perception.config, method, exclude=band)
+    assert det.found, det.reason
+    assert np.linalg.norm(det.p_lidar - free.p_lidar) < 0.01
+    assert not band(det.points_lidar).any()  # and none of the left-out returns is in its top
+
+
 @pytest.mark.parametrize("name", [p.stem for p in SCANS])
 def test_bundled_scans_with_the_bollard_cut_out_are_not_found(
     perception: BollardPerception, model: BollardModel, real_scans, name: str
