@@ -460,6 +460,33 @@ def test_mfcm_refines_on_the_calibration_surface_for_its_own_iteration_count(rea
         dataclasses.replace(CONFIG.icp, calibration_iterations=0)
 
 
+def test_mfcms_shape_check_starts_from_the_cad_templates_registration(real_scans) -> None:
+    """The shape check refines on the CAD template: MFCM's starts where the CAD's own re-cut registration
+    ended, not from the calibration surface's refinement after it (``shape_iterations`` 7, told apart from
+    the re-cut's ``fine_iterations``)."""
+    icp = dataclasses.replace(CONFIG.icp, shape_iterations=7)
+    bp = BollardPerception.from_config(dataclasses.replace(CONFIG, icp=icp), calibration=CALIBRATION)
+    calls: list[tuple[int, np.ndarray, np.ndarray]] = []  # (iterations, start, result) of CAD alignments
+    cad = bp.cad.matcher
+    original = cad.align
+
+    def spy(src, T0, max_dist, iterations, *rest):
+        res = original(src, T0, max_dist, iterations, *rest)
+        calls.append((iterations, np.array(T0), res.T.copy()))
+        return res
+
+    cad.align = spy  # type: ignore[method-assign]
+    det = bp.detect(real_scans[SCANS[0].stem], "mfcm")
+    assert det.found
+    shape = [k for k, c in enumerate(calls) if c[0] == 7]
+    assert shape and shape[0] > 0
+    k = shape[0]
+    assert calls[k - 1][0] == CONFIG.icp.fine_iterations  # the re-cut registration just before it
+    np.testing.assert_array_equal(calls[k][1], calls[k - 1][2])
+    assert det.T_lidar_template is not None
+    assert not np.allclose(np.linalg.inv(det.T_lidar_template), calls[k][1])  # the refinement moved it
+
+
 @pytest.mark.parametrize("method", ["mfcm", "3dfm"])
 def test_returns_left_out_across_the_head_do_not_split_it_into_a_candidate_found_off(
     perception: BollardPerception, real_scans, method: str
