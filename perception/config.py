@@ -160,8 +160,9 @@ class IcpConfig(Checked):
         4, ge=1, le=50
     )  # MFCM: the calibration surface refines the CAD's pose for this many iterations. It shows the head from
     #   above only: the first steps settle the top's height, further ones slide the pose along what it leaves
-    #   loose (15 scans x 5 seeds, 15 -> 4: median to the labels 1.05 -> 0.81 cm, seed spread 2.9 -> 1.4 mm,
-    #   viewpoint RMS 0.97 -> 0.83 cm; docs/perception.md, "The calibration refinement's iterations")
+    #   loose (15 scans x seeds 0-4, 15 -> 4: median to the labels 1.05 -> 0.81 cm, seed spread 2.9 -> 1.4 mm,
+    #   viewpoint RMS 0.97 -> 0.83 cm; seeds 5-14: median 1.04 -> 0.82 cm, but the worst scan's seed spread
+    #   3.3 -> 4.0 mm; docs/perception.md, "The calibration refinement's iterations")
     max_correspondence_m: float = setting(0.05, gt=0.0, le=1.0, unit="m")
     fine_correspondence_m: float = setting(0.03, gt=0.0, le=1.0, unit="m")
     max_source_points: int = setting(

@@ -485,13 +485,13 @@ def register_recut(
         res = again
         if not moved:
             break
-    T_cad = res.T  # the CAD template's registration
+    T_cad_lidar = res.T  # the CAD template's registration (T_bollard_lidar on the CAD)
     if prepared.reference is not prepared:  # MFCM: the calibration surface refines the CAD's pose
         src = _subsample(points, cfg.max_source_points)
         res = prepared.matcher.align(
             src, res.T, cfg.fine_correspondence_m, cfg.calibration_iterations, cfg.convergence_m
         )
-    return res, points, T_cad
+    return res, points, T_cad_lidar
 
 
 def _subsample(points: np.ndarray, n: int) -> np.ndarray:
@@ -581,15 +581,17 @@ def locate(
         for pts in _without(head_candidates(roi_cut, plane, prepared, config), exclude, config)[
             : config.segment.max_candidates
         ]:
-            res, pts, T_cad = register_recut(pts, roi.points, plane, prepared, config)
+            res, pts, T_cad_lidar = register_recut(pts, roi.points, plane, prepared, config)
             if config.icp.reseat:  # again, about the support the registered bollard stands on
-                res, pts, T_cad = register_recut(pts, roi.points, registered_support(res.T), prepared, config)
+                res, pts, T_cad_lidar = register_recut(pts, roi.points, registered_support(res.T), prepared, config)
             T_lidar_bollard = rigid.inverse(res.T)
             p_top = T_lidar_bollard[:3, :3] @ prepared.template.centroid + T_lidar_bollard[:3, 3]
             if any(np.linalg.norm(p_top - q) < 0.01 for q in tried):
                 continue  # the same candidate, reached from another plane
             tried.append(p_top)
-            det, inliers = _evaluate(pts, roi.points, res, prepared, config, method, spacing, gate_free, T_cad)
+            det, inliers = _evaluate(
+                pts, roi.points, res, prepared, config, method, spacing, gate_free, T_cad_lidar=T_cad_lidar
+            )
             if (
                 best is None
                 or (det.found and not best[0].found)
@@ -705,12 +707,13 @@ def _evaluate(
     method: str,
     spacing: BeamSpacing | None = None,
     gate_free: np.ndarray | None = None,
-    T_cad_lidar: np.ndarray | None = None,
+    *,
+    T_cad_lidar: np.ndarray,
 ) -> tuple[Detection, np.ndarray]:
     """Accept or refuse one registered candidate. ``gate_free`` (over ``roi_points``): the returns the
     free-space gate does not count (default none; :func:`locate` leaves out the rope-like ones).
     ``T_cad_lidar``: the candidate's registration on the CAD template, where the shape check starts
-    (default ``res.T``; MFCM's pose before the calibration surface refined it)."""
+    (``res.T`` for 3DFM; MFCM's pose before the calibration surface refined it)."""
     acc = config.accept
     T_b_l = res.T
     T_l_b = rigid.inverse(T_b_l)
@@ -737,7 +740,7 @@ def _evaluate(
     not_counted = np.zeros(len(roi_points), bool) if gate_free is None else gate_free
     n_above, n_ring = _free_space_violations(roi_points, not_counted, T_b_l, prepared, config)
     reach = rim_reach_m(centroid_l, normal_l, spacing, config)
-    shape = shape_check(points, T_b_l if T_cad_lidar is None else T_cad_lidar, prepared.reference, config, reach)
+    shape = shape_check(points, T_cad_lidar, prepared.reference, config, reach)
     T_shape = T_b_l if shape.T_bollard_lidar is None else shape.T_bollard_lidar
     view = view_check(roi_points, T_shape, prepared.reference, spacing, config)
     shape_fitness, relief = shape.fitness, shape.relief
