@@ -155,10 +155,12 @@ def scatter_eigen(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @kernel()
-def _median_chord(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> tuple[float, int]:
+def _median_chord(
+    ids: np.ndarray, points: np.ndarray, rows: np.ndarray, cols: np.ndarray, d_row: int, d_col: int, max_pairs: int
+) -> tuple[float, int]:
     """``(the median, how many)`` of :func:`_neighbour_angles`'s chords (0 with none): ``np.median``'s, the
     middle value or the mean of the two middle ones."""
-    chords = np.sort(_neighbour_angles(ids, points, d_row, d_col, max_pairs))
+    chords = np.sort(_neighbour_angles(ids, points, rows, cols, d_row, d_col, max_pairs))
     n = len(chords)
     m = n // 2
     if n == 0:
@@ -174,14 +176,32 @@ def _beam_medians(
 ) -> tuple[float, int, float, int]:
     """The median chord between the unit directions of neighbouring returns (:func:`_median_chord`) of the
     returns ``points`` [m] at pixels ``rows``, ``cols`` of an ``h x w`` crop: ``(ring median, ring pairs,
-    column median, column pairs)``."""
+    column median, column pairs)``. The pairs are walked from the returns (an ROI holds a third to two
+    thirds of its crop's pixels), in raster order of their pixels: an ROI's own order, sorted when not."""
+    n = points.shape[0]
     ids = np.full((h, w), -1, dtype=np.int32)  # 4 bytes a pixel: half the lines a cold call fetches
-    for i in range(points.shape[0]):
+    for i in range(n):
         ids[rows[i], cols[i]] = i
+    raster = True  # strictly increasing pixels: the returns' own order is the image's
+    for i in range(1, n):
+        if rows[i] * w + cols[i] <= rows[i - 1] * w + cols[i - 1]:
+            raster = False
+            break
+    if not raster:  # each pixel once (its return the last one written there), in raster order
+        order = np.argsort(rows * w + cols, kind="mergesort")
+        m = 0
+        for i in order:
+            if ids[rows[i], cols[i]] == i:
+                order[m] = i
+                m += 1
+        order = order[:m]
+        points, rows, cols = points[order], rows[order], cols[order]
+        for i in range(m):
+            ids[rows[i], cols[i]] = i
     medians = np.zeros(2)
     pairs = np.zeros(2, dtype=np.int64)
     for k in range(2):  # ring neighbours (one row on), then column neighbours (one column on)
-        medians[k], pairs[k] = _median_chord(ids, points, 1 - k, k, max_pairs)
+        medians[k], pairs[k] = _median_chord(ids, points, rows, cols, 1 - k, k, max_pairs)
     return medians[0], pairs[0], medians[1], pairs[1]
 
 
@@ -933,6 +953,8 @@ def warm_up() -> None:
     sector_medians(np.zeros(2, np.int64), np.zeros(2), 16)
     longest_runs(np.ones((1, 16), np.bool_))
     loop_sector_counts(pts, pts, np.ones(2), pts, pts, pts, 0.01, 16)
+    loop_circles(pts, np.zeros((1, 3), np.int64), 0.5, 0.1, 0.5)
+    line_fit(pts, np.zeros(1, np.int64), np.ones(1, np.int64), 0.01)
     smooth_run(np.zeros(16), 0.1)
 
 
@@ -1119,16 +1141,20 @@ def cylinder_mask(points: np.ndarray, T: np.ndarray, radius: float, y_low: float
 
 
 @kernel()
-def _neighbour_angles(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: int, max_pairs: int) -> np.ndarray:
+def _neighbour_angles(
+    ids: np.ndarray, points: np.ndarray, rows: np.ndarray, cols: np.ndarray, d_row: int, d_col: int, max_pairs: int
+) -> np.ndarray:
     """Angles' chord lengths between the unit directions of neighbouring returns: pixel ``[r, c]`` and
-    ``[r + d_row, c + d_col]`` of the ``ids`` image (point index, -1 for none), in row-major order, at most
-    ``max_pairs`` evenly strided pairs. Two walks over the image: the pairs counted, then the strided
+    ``[r + d_row, c + d_col]`` of the ``ids`` image (point index, -1 for none), in row-major order of
+    ``[r, c]``, at most ``max_pairs`` evenly strided pairs. The returns ``points`` lie at pixels ``rows``,
+    ``cols``, one per pixel, in raster order. Two walks over them: the pairs counted, then the strided
     ones measured as they come (no list of every pair)."""
     h, w = ids.shape
     n = 0
-    for r in range(h - d_row):
-        for c in range(w - d_col):
-            n += ids[r + d_row, c + d_col] >= 0 and ids[r, c] >= 0
+    for b in range(len(rows)):
+        r, c = rows[b], cols[b]
+        if r + d_row < h and c + d_col < w:
+            n += ids[r + d_row, c + d_col] >= 0
     if n > max_pairs:  # strictly increasing: the strides are longer than one pair
         pick = np.linspace(0, n - 1, max_pairs).astype(np.int64)
     else:
@@ -1136,23 +1162,24 @@ def _neighbour_angles(ids: np.ndarray, points: np.ndarray, d_row: int, d_col: in
     out = np.empty(len(pick))
     k = 0  # the pair's number in row-major order
     m = 0  # the next pick
-    for r in range(h - d_row):
+    for b in range(len(rows)):
         if m == len(pick):
             break
-        for c in range(w - d_col):
-            a, b = ids[r + d_row, c + d_col], ids[r, c]
-            if a < 0 or b < 0:
-                continue
-            if k == pick[m]:
-                p, q = points[a], points[b]
-                np_ = np.sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
-                nq = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
-                ux, uy, uz = p[0] / np_ - q[0] / nq, p[1] / np_ - q[1] / nq, p[2] / np_ - q[2] / nq
-                out[m] = np.sqrt(ux * ux + uy * uy + uz * uz)
-                m += 1
-                if m == len(pick):
-                    break
-            k += 1
+        r, c = rows[b], cols[b]
+        if r + d_row >= h or c + d_col >= w:
+            continue
+        a = ids[r + d_row, c + d_col]
+        if a < 0:
+            continue
+        if k == pick[m]:
+            px, py, pz = points[a, 0], points[a, 1], points[a, 2]
+            qx, qy, qz = points[b, 0], points[b, 1], points[b, 2]
+            np_ = np.sqrt(px * px + py * py + pz * pz)
+            nq = np.sqrt(qx * qx + qy * qy + qz * qz)
+            ux, uy, uz = px / np_ - qx / nq, py / np_ - qy / nq, pz / np_ - qz / nq
+            out[m] = np.sqrt(ux * ux + uy * uy + uz * uz)
+            m += 1
+        k += 1
     return out
 
 
@@ -1692,6 +1719,116 @@ def loop_sector_counts(
     return _loop_sector_counts(
         _f64(p), _f64(centre), _f64(radius), _f64(normal), _f64(u), _f64(v), float(half_band), int(n_sectors)
     )
+
+
+@kernel()
+def _loop_circles(
+    p: np.ndarray, tri: np.ndarray, min_up: float, min_radius: float, max_radius: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The circles through the triples of returns ``p[tri[h]]`` (n, 3) [m] (bollard frame) that may be a
+    loop round the post: their plane's normal towards +y with ``y >= min_up``, their radius in
+    ``(min_radius, max_radius]`` [m], the axis (x = z = 0) inside them; a triple on a line left out.
+    ``(centre (H, 3), radius (H,), normal (H, 3), u (H, 3), v (H, 3))`` in the triples' order, ``u``, ``v``
+    the unit in-plane axes its sectors are measured from (``normal x z``, ``normal x u``). The arithmetic
+    of the numpy expressions it replaced (:func:`perception.occupants.find_loop`), term for term."""
+    n_h = tri.shape[0]
+    centre = np.empty((n_h, 3))
+    radius = np.empty(n_h)
+    normal = np.empty((n_h, 3))
+    u = np.empty((n_h, 3))
+    v = np.empty((n_h, 3))
+    m = 0
+    for h in range(n_h):
+        i, j, k = tri[h, 0], tri[h, 1], tri[h, 2]
+        p0x, p0y, p0z = p[i, 0], p[i, 1], p[i, 2]
+        ax, ay, az = p[j, 0] - p0x, p[j, 1] - p0y, p[j, 2] - p0z
+        bx, by, bz = p[k, 0] - p0x, p[k, 1] - p0y, p[k, 2] - p0z
+        cx, cy, cz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx  # a x b
+        norm = np.sqrt(cx * cx + cy * cy + cz * cz)
+        if not norm > 1e-9:
+            continue
+        nx, ny, nz = cx / norm, cy / norm, cz / norm
+        sign = -1.0 if ny < 0.0 else 1.0
+        nx, ny, nz = nx * sign, ny * sign, nz * sign
+        # the circumcentre: p0 + ((a.a) b - (b.b) a) x (a x b) / (2 |a x b|^2)
+        aa = (ax * ax + az * az) + ay * ay  # np.einsum's order of the three terms (to the bit)
+        bb = (bx * bx + bz * bz) + by * by
+        wx, wy, wz = aa * bx - bb * ax, aa * by - bb * ay, aa * bz - bb * az
+        den = 2.0 * norm**2
+        ox = p0x + (wy * cz - wz * cy) / den
+        oy = p0y + (wz * cx - wx * cz) / den
+        oz = p0z + (wx * cy - wy * cx) / den
+        dx, dy, dz = ox - p0x, oy - p0y, oz - p0z
+        r = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if not (ny >= min_up and r > min_radius and r <= max_radius and np.hypot(ox, oz) < r):
+            continue
+        ux, uy, uz = ny * 1.0 - nz * 0.0, nz * 0.0 - nx * 1.0, nx * 0.0 - ny * 0.0  # normal x (0, 0, 1)
+        un = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-12)
+        ux, uy, uz = ux / un, uy / un, uz / un
+        centre[m, 0], centre[m, 1], centre[m, 2] = ox, oy, oz
+        radius[m] = r
+        normal[m, 0], normal[m, 1], normal[m, 2] = nx, ny, nz
+        u[m, 0], u[m, 1], u[m, 2] = ux, uy, uz
+        v[m, 0], v[m, 1], v[m, 2] = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux
+        m += 1
+    return centre[:m], radius[:m], normal[:m], u[:m], v[:m]
+
+
+def loop_circles(
+    p: np.ndarray, tri: np.ndarray, min_up: float, min_radius: float, max_radius: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """See :func:`_loop_circles` (coordinates [m] as float64, the triples' indices int64)."""
+    return _loop_circles(_f64(p), _i64(tri), float(min_up), float(min_radius), float(max_radius))
+
+
+@kernel()
+def _line_fit(p: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray, width: float) -> np.ndarray:
+    """(n,) bool: the returns ``p`` (n, 3) [m] within ``width`` [m] of the best RANSAC line through them,
+    refitted: of the hypotheses through ``p[a_idx[h]]`` and ``p[b_idx[h]]`` (two distinct returns) the
+    first with the most returns within ``width`` (:func:`_line_counts`), then the line through those
+    returns' centroid along their principal axis (:func:`_scatter_eigen`)."""
+    counts = _line_counts(p, a_idx, b_idx, width)
+    best = 0
+    for h in range(1, counts.shape[0]):
+        if counts[h] > counts[best]:
+            best = h
+    n = p.shape[0]
+    a, b = a_idx[best], b_idx[best]
+    ux, uy, uz = p[b, 0] - p[a, 0], p[b, 1] - p[a, 1], p[b, 2] - p[a, 2]
+    norm = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-12)
+    ux, uy, uz = ux / norm, uy / norm, uz / norm
+    inl = np.empty(n, dtype=np.bool_)
+    m = 0
+    sx = sy = sz = 0.0
+    for i in range(n):
+        rx, ry, rz = p[i, 0] - p[a, 0], p[i, 1] - p[a, 1], p[i, 2] - p[a, 2]
+        along = rx * ux + ry * uy + rz * uz
+        dx, dy, dz = rx - along * ux, ry - along * uy, rz - along * uz
+        inl[i] = np.sqrt(dx * dx + dy * dy + dz * dz) <= width
+        if inl[i]:
+            sx, sy, sz = sx + p[i, 0], sy + p[i, 1], sz + p[i, 2]
+            m += 1
+    cx, cy, cz = sx / m, sy / m, sz / m  # the inliers' centroid (the hypothesis' two returns are among them)
+    d = np.empty((m, 3))
+    k = 0
+    for i in range(n):
+        if inl[i]:
+            d[k, 0], d[k, 1], d[k, 2] = p[i, 0] - cx, p[i, 1] - cy, p[i, 2] - cz
+            k += 1
+    V = _scatter_eigen(d)[1]
+    ex, ey, ez = V[0, 2], V[1, 2], V[2, 2]
+    out = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        rx, ry, rz = p[i, 0] - cx, p[i, 1] - cy, p[i, 2] - cz
+        along = rx * ex + ry * ey + rz * ez
+        dx, dy, dz = rx - along * ex, ry - along * ey, rz - along * ez
+        out[i] = np.sqrt(dx * dx + dy * dy + dz * dz) <= width
+    return out
+
+
+def line_fit(p: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray, width: float) -> np.ndarray:
+    """See :func:`_line_fit` (coordinates [m] as float64, indices int64; at least one hypothesis)."""
+    return _line_fit(_f64(p), _i64(a_idx), _i64(b_idx), float(width))
 
 
 @kernel()

@@ -41,8 +41,9 @@ import numpy as np
 from perception import rigid
 from perception._kernels import (
     PointGrid,
-    line_counts,
+    line_fit,
     longest_runs,
+    loop_circles,
     loop_sector_counts,
     plane_sector_counts,
     scatter_eigen,
@@ -125,19 +126,7 @@ def _fit_line(p: np.ndarray, width_m: float, rng: np.random.Generator) -> np.nda
     ij = ij[ij[:, 0] != ij[:, 1]]
     if len(ij) == 0:
         return None
-    counts = line_counts(p, ij[:, 0], ij[:, 1], width_m)  # compiled: each hypothesis' inliers
-    best = int(np.argmax(counts))
-    a, b = p[ij[best, 0]], p[ij[best, 1]]
-    u = (b - a) / max(float(np.linalg.norm(b - a)), 1e-12)
-    rel = p - a
-    inl = np.linalg.norm(rel - np.outer(rel @ u, u), axis=1) <= width_m
-    # refit on the inliers: their principal axis
-    q = p[inl]
-    c = mean_rows(q)
-    axis = principal_axis(q - c)
-    rel = p - c
-    dist = np.linalg.norm(rel - np.outer(rel @ axis, axis), axis=1)
-    return dist <= width_m
+    return line_fit(p, ij[:, 0], ij[:, 1], width_m)  # compiled: the hypotheses' counts, the best refitted
 
 
 def find_lines(p_b: np.ndarray, config: PerceptionConfig) -> tuple[list[LineSeen], np.ndarray]:
@@ -268,34 +257,13 @@ def find_loop(p_b: np.ndarray, config: PerceptionConfig, post_radius_m: float) -
     if n < max(3, occ.min_eye_points, occ.min_loop_points):
         return None
     rng = generator(config.bollard.seed)
-    tri = p_b[rng.integers(0, n, size=(_LOOP_HYPOTHESES, 3))]
-    a, b = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    normal = _cross(a, b)
-    norm = np.linalg.norm(normal, axis=1)
-    ok = norm > 1e-9
-    tri, a, b, normal, norm = tri[ok], a[ok], b[ok], normal[ok], norm[ok]
-    normal = normal / norm[:, None]
-    normal *= np.where(normal[:, 1] < 0.0, -1.0, 1.0)[:, None]
-    # the circumcentre of each triple
-    centre = (
-        tri[:, 0]
-        + _cross(np.einsum("hk,hk->h", a, a)[:, None] * b - np.einsum("hk,hk->h", b, b)[:, None] * a, _cross(a, b))
-        / (2.0 * norm**2)[:, None]
-    )
-    radius = np.linalg.norm(centre - tri[:, 0], axis=1)
-    keep = (
-        (normal[:, 1] >= np.cos(np.radians(occ.max_eye_tilt_deg)))
-        & (radius > post_radius_m)
-        & (radius <= occ.neighbourhood_radius_m)
-        & (np.hypot(centre[:, 0], centre[:, 2]) < radius)  # the axis passes through the loop
-    )
-    if not keep.any():
+    tri = rng.integers(0, n, size=(_LOOP_HYPOTHESES, 3))
+    # each triple's circle (its centre, radius, plane and in-plane axes), those that may hold the post kept
+    centre, radius, normal, u, v = loop_circles(
+        p_b, tri, np.cos(np.radians(occ.max_eye_tilt_deg)), post_radius_m, occ.neighbourhood_radius_m
+    )  # compiled
+    if len(radius) == 0:
         return None
-    centre, radius, normal = centre[keep], radius[keep], normal[keep]
-    # sectors about each circle's own centre, in its plane
-    u = _cross(normal, np.array([0.0, 0.0, 1.0]))
-    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
-    v = _cross(normal, u)
     half_band = 0.5 * occ.eye_band_m
     counts = loop_sector_counts(p_b, centre, radius, normal, u, v, half_band, N_SECTORS)  # compiled: (H, sectors)
     covered = (counts >= occ.min_sector_points).sum(axis=1)

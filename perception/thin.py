@@ -42,13 +42,17 @@ _MIN_BEHIND = 2  # farther returns needed on each side (one may be noise; at mos
 _SLANT = 1  # rope_like: the rope may go on this many pixels aside of the along direction (a slanted rope)
 
 
-def crop_ranges(scan: Scan, roi: Roi, pixel_shift: tuple[int, ...]) -> np.ndarray:
+def crop_ranges(
+    scan: Scan, roi: Roi, pixel_shift: tuple[int, ...], columns: tuple[int, int] | None = None
+) -> np.ndarray:
     """The ranges [m] of every return of ``scan`` (not only the ROI's) on the ROI's crop of the destaggered
-    image, ``roi.shape``; -inf where there is none."""
+    image, ``roi.shape``, or on its ``columns`` ``(first, last)`` (crop columns, inclusive) only; -inf where
+    there is none."""
     x, y, z = scan.flat_xyz32()
     shift = ring_shifts(pixel_shift, scan.height)
+    first, last = (0, roi.shape[1] - 1) if columns is None else columns
     return _crop_ranges(
-        x, y, z, scan.height, scan.width, scan.order == "column-major", shift, roi.col_start, roi.shape[1]
+        x, y, z, scan.height, scan.width, scan.order == "column-major", shift, roi.col_start + first, last - first + 1
     )
 
 
@@ -108,20 +112,26 @@ def rope_masks(
     n = len(points)
     if n == 0 or ring_rad <= 0.0 or column_rad <= 0.0:
         return np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, bool)
-    rng = crop_ranges(scan, roi, config.sensor.pixel_shift)
     r_pts = row_norms(points)
-    rng[rows, cols] = r_pts
     config_o = config.occupants
     reach_m = config_o.thin_width_factor * config_o.max_tube_diameter_m
     r_med = median(r_pts)
     k_ring = max(1, int(np.ceil(reach_m / (r_med * ring_rad))))
     k_col = max(1, int(np.ceil(reach_m / (r_med * column_rad))))
+    # The test looks at most this many columns either side of a return: the crop's columns it reads, the
+    # ROI's own and that far beyond (often half the crop, cut for the ROI before the denoise); every ring
+    # (the field of view's edge is the first and the last)
+    look = max(k_col, _ALONG_STEPS + _SLANT)
+    first, last = max(int(cols.min()) - look, 0), min(int(cols.max()) + look, roi.shape[1] - 1)
+    rng = crop_ranges(scan, roi, config.sensor.pixel_shift, (first, last))
+    cols = cols - first
+    rng[rows, cols] = r_pts
     along_tol = _ALONG_SHARE * config_o.thin_step_m
     tests = _thin_returns(
         rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS, _SLANT
     )
     long = _long_parts_each(
-        tests, rows, cols, roi.shape[0], roi.shape[1], np.ascontiguousarray(points, np.float64),
+        tests, rows, cols, roi.shape[0], last - first + 1, np.ascontiguousarray(points, np.float64),
         config_o.min_thin_points, config_o.min_thin_extent_m,
     )  # fmt: skip
     thin = long[:, 0]
@@ -147,28 +157,44 @@ def _long_parts_each(
     ``h x w`` crop, at ``points`` [m]; parts are 8-connected on it."""
     n, n_tests = tests.shape
     out = np.zeros((n, n_tests), np.bool_)
-    # Parts are found from the test's own returns (a flood over an image of their indices, cleared after
+    # Parts are found from each test's own returns (a flood over an image of their indices, cleared after
     # each test), not by labelling the whole crop: a test holds tens to hundreds of its thousands of pixels.
+    # Each test's returns are listed first (two passes over all of them); the rest walks only the lists.
+    count = np.zeros(n_tests, np.int64)
+    for i in range(n):
+        for t in range(n_tests):
+            count[t] += tests[i, t]
+    index = np.empty((n_tests, max(1, count.max())), np.int64)
+    fill = np.zeros(n_tests, np.int64)
+    for i in range(n):
+        for t in range(n_tests):
+            if tests[i, t]:
+                index[t, fill[t]] = i
+                fill[t] += 1
     at = np.full((h, w), -1, np.int32)  # 4 bytes a pixel: half the lines a cold call fetches
-    stack = np.empty(n, np.int64)
-    members = np.empty(n, np.int64)
+    longest = max(1, count.max())
+    stack = np.empty(longest, np.int64)
+    members = np.empty(longest, np.int64)
     seen = np.zeros(n, np.bool_)
     for t in range(n_tests):
-        if t > 0:  # the same returns as the test before (each test implies the next; often all alike): its parts
+        m_t = count[t]
+        if t > 0 and m_t == count[t - 1]:  # the same returns as the test before (each implies the next): its parts
             same = True
-            for i in range(n):
-                if tests[i, t] != tests[i, t - 1]:
+            for u in range(m_t):
+                if index[t, u] != index[t - 1, u]:
                     same = False
                     break
             if same:
-                for i in range(n):
+                for u in range(m_t):
+                    i = index[t, u]
                     out[i, t] = out[i, t - 1]
                 continue
-        for i in range(n):
-            if tests[i, t]:
-                at[rows[i], cols[i]] = i
-        for i0 in range(n):
-            if not tests[i0, t] or seen[i0]:
+        for u in range(m_t):
+            i = index[t, u]
+            at[rows[i], cols[i]] = i
+        for u0 in range(m_t):
+            i0 = index[t, u0]
+            if seen[i0]:
                 continue
             seen[i0] = True
             stack[0] = i0
@@ -198,10 +224,10 @@ def _long_parts_each(
             long = m >= min_points and np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) >= min_extent_m
             for u in range(m):
                 out[members[u], t] = long
-        for i in range(n):  # clear for the next test
-            if tests[i, t]:
-                at[rows[i], cols[i]] = -1
-                seen[i] = False
+        for u in range(m_t):  # clear for the next test
+            i = index[t, u]
+            at[rows[i], cols[i]] = -1
+            seen[i] = False
     return out
 
 

@@ -366,6 +366,81 @@ def test_loop_sector_counts_are_the_tube_distances() -> None:
     assert (expected[0] > 0).sum() == 16 and np.array_equal(counts, expected)
 
 
+def _loop_circles_numpy(
+    p: np.ndarray, tri: np.ndarray, min_up: float, min_radius: float, max_radius: float
+) -> tuple[np.ndarray, ...]:
+    """``perception.occupants.find_loop``'s circles as it had them in numpy (before they were compiled)."""
+    from perception.occupants import _cross
+
+    t = p[tri]
+    a, b = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    normal = _cross(a, b)
+    norm = np.linalg.norm(normal, axis=1)
+    ok = norm > 1e-9
+    t, a, b, normal, norm = t[ok], a[ok], b[ok], normal[ok], norm[ok]
+    normal = normal / norm[:, None]
+    normal *= np.where(normal[:, 1] < 0.0, -1.0, 1.0)[:, None]
+    w = np.einsum("hk,hk->h", a, a)[:, None] * b - np.einsum("hk,hk->h", b, b)[:, None] * a
+    centre = t[:, 0] + _cross(w, _cross(a, b)) / (2.0 * norm**2)[:, None]
+    radius = np.linalg.norm(centre - t[:, 0], axis=1)
+    keep = (
+        (normal[:, 1] >= min_up)
+        & (radius > min_radius)
+        & (radius <= max_radius)
+        & (np.hypot(centre[:, 0], centre[:, 2]) < radius)
+    )
+    centre, radius, normal = centre[keep], radius[keep], normal[keep]
+    u = _cross(normal, np.array([0.0, 0.0, 1.0]))
+    u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+    return centre, radius, normal, u, _cross(normal, u)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_loop_circles_are_the_numpy_circles_to_the_bit(seed: int) -> None:
+    """The round-loop search's circles through three returns: the numpy expressions' values to the last
+    bit (the occupied study's eyes unchanged), triples on a line and circles off the post left out."""
+    rng = np.random.default_rng(seed)
+    kept = 0
+    for trial in range(40):
+        n = int(rng.integers(3, 300))
+        ang, r = rng.uniform(0.0, 2 * np.pi, n), rng.uniform(0.05, 0.4, n)
+        p = np.column_stack([r * np.cos(ang), rng.uniform(0.0, 0.3, n), r * np.sin(ang)])
+        p += rng.normal(0.0, 0.01, (n, 3))
+        if trial % 5 == 0:
+            p[: n // 2] = p[0]  # triples through one return twice: no circle
+        tri = rng.integers(0, n, (400, 3))
+        args = (np.cos(np.radians(30.0)), 0.06, 0.45)
+        got, ref = K.loop_circles(p, tri, *args), _loop_circles_numpy(p, tri, *args)
+        kept += len(ref[1])
+        for g, e in zip(got, ref):
+            np.testing.assert_array_equal(g, e)
+    assert kept > 1000  # circles that hold the post were made and compared
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_line_fit_is_the_best_hypothesis_refitted(seed: int) -> None:
+    """The lines' RANSAC in one call: the first hypothesis with the most returns within the width, its
+    inliers' principal axis through their centroid, the returns within the width of that."""
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        k = int(rng.integers(2, 120))
+        p = np.vstack([rng.uniform(-0.5, 0.5, (k, 1)) * d + rng.normal(0, 0.004, (k, 3)), rng.uniform(-0.5, 0.5, (60, 3))])
+        ij = rng.integers(0, len(p), (200, 2))
+        ij = ij[ij[:, 0] != ij[:, 1]]
+        width = 0.02
+        counts = K.line_counts(p, ij[:, 0], ij[:, 1], width)
+        a, b = p[ij[int(np.argmax(counts)), 0]], p[ij[int(np.argmax(counts)), 1]]
+        u = (b - a) / np.linalg.norm(b - a)
+        first = np.linalg.norm((p - a) - np.outer((p - a) @ u, u), axis=1) <= width
+        c = p[first].mean(axis=0)
+        axis = np.linalg.svd(p[first] - c)[2][0]
+        expected = np.linalg.norm((p - c) - np.outer((p - c) @ axis, axis), axis=1) <= width
+        got = K.line_fit(p, ij[:, 0], ij[:, 1], width)
+        assert got.sum() >= 2 and np.array_equal(got, expected)
+
+
 def _smooth_run_reference(med: np.ndarray, max_jump: float) -> tuple[int, np.ndarray]:
     """The run's definition as the occupant step had it in Python (before it was compiled)."""
     k_all = len(med)
@@ -707,6 +782,15 @@ def test_beam_medians_are_the_median_chords_of_the_neighbour_pairs() -> None:
         ids[rows, cols] = np.arange(len(rows))
         for max_pairs in (7, 500):
             got = beam_medians(points, rows, cols, (h, w), max_pairs)
+            # the returns in another order, or a pixel held twice (its last return counts, as the image
+            # keeps it): the same pairs, walked in raster order all the same
+            shuffled = rng.permutation(len(rows))
+            assert beam_medians(points[shuffled], rows[shuffled], cols[shuffled], (h, w), max_pairs) == got
+            if len(rows):
+                twice = np.concatenate([[len(rows) // 2], np.arange(len(rows))])  # the first one is overwritten
+                decoy = points[twice].copy()
+                decoy[0] = -decoy[0]  # a direction of its own: counted, it would move the medians
+                assert beam_medians(decoy, rows[twice], cols[twice], (h, w), max_pairs) == got
             for k, (d_row, d_col) in enumerate(((1, 0), (0, 1))):
                 a, b = ids[d_row:, d_col:], ids[: h - d_row, : w - d_col]
                 both = (a >= 0) & (b >= 0)

@@ -73,6 +73,39 @@ def test_the_field_of_view_edge_only_frees_the_gate(bp) -> None:
         assert ((roi.rows[extra] < k_ring) | (roi.rows[extra] >= scan.height - k_ring)).all()
 
 
+def test_the_thin_test_on_the_columns_it_reads_is_the_whole_crops(bp) -> None:
+    """The thin test reads the crop's columns within its reach of the ROI's returns only (the crop is cut
+    for the ROI before the denoise, often twice as wide): its three sets are those of the whole crop."""
+    from perception import thin
+    from perception._kernels import row_norms
+    from perception.quantiles import median
+
+    config, occ = bp.config, bp.config.occupants
+    scan, scene, _ = _scene(bp, "point_cloud_0", 7, "neck-24")
+    narrower = []
+    for s in (scan, scene, read_pcd(REPO / "data" / "scans" / "point_cloud_65.pcd")):  # 65: the crop's edges
+        roi, *got = _masks(bp, s)
+        spacing = detect.beam_spacing(roi)
+        rng = thin.crop_ranges(s, roi, config.sensor.pixel_shift)  # every column of the crop
+        r_pts = row_norms(roi.points)
+        rng[roi.rows, roi.cols] = r_pts
+        reach_m, r_med = occ.thin_width_factor * occ.max_tube_diameter_m, median(r_pts)
+        k_ring = max(1, int(np.ceil(reach_m / (r_med * spacing.ring_rad))))
+        k_col = max(1, int(np.ceil(reach_m / (r_med * spacing.column_rad))))
+        tests = thin._thin_returns(
+            rng, roi.rows, roi.cols, k_ring, k_col, occ.thin_step_m, 0.7 * occ.thin_step_m, 2, 2, 1
+        )
+        long = thin._long_parts_each(
+            tests, roi.rows, roi.cols, *roi.shape, roi.points, occ.min_thin_points, occ.min_thin_extent_m
+        )
+        whole = (long[:, 0], long[:, 0] | long[:, 1], long[:, 0] | long[:, 1] | long[:, 2])
+        narrower.append(np.ptp(roi.cols) + 2 * k_col < roi.shape[1] - 1)  # fewer columns read than the crop has
+        assert got[2].sum() > got[0].sum() > 20
+        for g, w in zip(got, whole):
+            np.testing.assert_array_equal(g, w)
+    assert narrower == [True, True, False]
+
+
 @pytest.mark.parametrize("method", METHODS)
 def test_a_slanted_eye_on_the_neck_in_the_36_deg_view_no_longer_hides_the_bollard(bp, method) -> None:
     """Scan 0 (tilted 36 deg), the eye towards 259 deg: before, 29-39 of its returns in the free ring
