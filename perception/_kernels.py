@@ -1095,22 +1095,71 @@ def template_residuals(
 @kernel()
 def _any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
     """For each query, whether a point lies closer than ``radius`` (strictly, as ``cKDTree.query``'s
-    ``distance_upper_bound``). The points are sorted by x once; each query looks only at those whose x is
-    within ``radius`` of its own (found by bisection), the same pairs' test as a pass over all of them."""
+    ``distance_upper_bound``). The points are binned (a counting sort) on a grid of the two coordinates
+    they spread the most along, cells at least ``radius`` wide (at most 64 along each): a point closer
+    than ``radius`` lies in the query's cell or one of the 8 around it (a projection never lengthens a
+    distance); the distances compared are the full 3-D ones. Points with a non-finite coordinate are
+    never near."""
+    n_q, n = queries.shape[0], points.shape[0]
+    out = np.zeros(n_q, dtype=np.bool_)
     r2 = radius * radius
-    out = np.zeros(queries.shape[0], dtype=np.bool_)
-    order = np.argsort(points[:, 0])
-    xs = points[order, 0]
-    ps = points[order]
-    for a in range(queries.shape[0]):
-        qx, qy, qz = queries[a, 0], queries[a, 1], queries[a, 2]
-        b = np.searchsorted(xs, qx - radius)  # the first point with x >= qx - radius
-        while b < ps.shape[0] and xs[b] <= qx + radius:
-            dx, dy, dz = qx - ps[b, 0], qy - ps[b, 1], qz - ps[b, 2]
-            if dx * dx + dy * dy + dz * dz < r2:
-                out[a] = True
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    finite = np.zeros(n, dtype=np.bool_)
+    for a in range(n):
+        x, y, z = points[a, 0], points[a, 1], points[a, 2]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        finite[a] = True
+        lo[0], hi[0] = min(lo[0], x), max(hi[0], x)
+        lo[1], hi[1] = min(lo[1], y), max(hi[1], y)
+        lo[2], hi[2] = min(lo[2], z), max(hi[2], z)
+    if not lo[0] <= hi[0] or not radius > 0.0:  # no finite point, or nothing is closer than 0
+        return out
+    flat = 0  # the coordinate left out: the one the points spread the least along
+    for k in range(1, 3):
+        if hi[k] - lo[k] < hi[flat] - lo[flat]:
+            flat = k
+    e1, e2 = (1, 2) if flat == 0 else ((0, 2) if flat == 1 else (0, 1))
+    cell = max(radius, max(hi[e1] - lo[e1], hi[e2] - lo[e2]) / 64.0)
+    n1 = int((hi[e1] - lo[e1]) / cell) + 2  # a spare cell each way for the division's rounding
+    n2 = int((hi[e2] - lo[e2]) / cell) + 2
+    start = np.zeros(n1 * n2 + 1, dtype=np.int64)
+    cell_of = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        if finite[a]:
+            c = int((points[a, e1] - lo[e1]) / cell) * n2 + int((points[a, e2] - lo[e2]) / cell)
+            cell_of[a] = c
+            start[c + 1] += 1
+    for c in range(n1 * n2):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    ps = np.empty((start[-1], 3))  # the points in cell order (each cell's run contiguous)
+    for a in range(n):
+        if finite[a]:
+            c = cell_of[a]
+            ps[fill[c], 0], ps[fill[c], 1], ps[fill[c], 2] = points[a, 0], points[a, 1], points[a, 2]
+            fill[c] += 1
+    for q in range(n_q):
+        qx, qy, qz = queries[q, 0], queries[q, 1], queries[q, 2]
+        f1, f2 = (queries[q, e1] - lo[e1]) / cell, (queries[q, e2] - lo[e2]) / cell
+        if not (f1 > -2.0 and f1 < n1 + 1.0 and f2 > -2.0 and f2 < n2 + 1.0):  # far off the grid (or NaN)
+            continue
+        i0, j0 = int(np.floor(f1)), int(np.floor(f2))
+        hit = False
+        for i in range(max(i0 - 1, 0), min(i0 + 2, n1)):
+            for j in range(max(j0 - 1, 0), min(j0 + 2, n2)):
+                c = i * n2 + j
+                for b in range(start[c], start[c + 1]):
+                    dx, dy, dz = qx - ps[b, 0], qy - ps[b, 1], qz - ps[b, 2]
+                    if dx * dx + dy * dy + dz * dz < r2:
+                        hit = True
+                        break
+                if hit:
+                    break
+            if hit:
                 break
-            b += 1
+        out[q] = hit
     return out
 
 
