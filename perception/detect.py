@@ -30,6 +30,7 @@ import itertools
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import overload
 
 import numpy as np
 
@@ -413,31 +414,42 @@ def register(points: np.ndarray, plane: Plane, prepared: PreparedTemplate, confi
         src_coarse, starts_T, cfg.max_correspondence_m, cfg.coarse_iterations, cfg.convergence_m
     )
     # Refine every distinct coarse result (starts that converged apart) that scored within the margin.
-    coarse.sort(key=_score, reverse=True)
-    best = _score(coarse[0])
-    close = [r for r in coarse if _score(r) >= best - cfg.refine_margin]
-    starts = [close[k] for k in _distinct(close)[: cfg.refine_hypotheses]]
+    score = _fit_score(coarse.fitness, coarse.rmse_m)
+    order = _best_first(score)
+    close = order[score[order] >= score[order[0]] - cfg.refine_margin]
+    starts = close[_distinct_poses(coarse.T[close])[: cfg.refine_hypotheses]]
     src_mid = _subsample(points, cfg.refine_source_points)
     shape = prepared.reference.matcher
     refined = shape.align_many(
-        src_mid, [start.T for start in starts], cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m
+        src_mid, coarse.T[starts], cfg.max_correspondence_m, cfg.refine_iterations, cfg.convergence_m
     )
-    refined.sort(key=_score, reverse=True)
+    order = _best_first(_fit_score(refined.fitness, refined.rmse_m))
     if cfg.final_hypotheses == 0:  # the re-cut's registration is the fine stage
-        return refined[0]
+        return refined.result(int(order[0]))
     final = [
-        shape.align(src, refined[k].T, cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
-        for k in _distinct(refined)[: cfg.final_hypotheses]
+        shape.align(src, refined.T[k], cfg.fine_correspondence_m, cfg.fine_iterations, cfg.convergence_m)
+        for k in order[_distinct_poses(refined.T[order])[: cfg.final_hypotheses]]
     ]
     return max(final, key=_score)
+
+
+def _best_first(score: np.ndarray) -> np.ndarray:
+    """Indices of ``score`` from the highest down, equal scores in their order (a stable sort)."""
+    return np.argsort(-score, kind="stable")
+
+
+def _distinct_poses(T: np.ndarray, move_m: float = 0.01, turn: float = 0.05) -> np.ndarray:
+    """Indices of the poses ``T`` (K, 4, 4), best first, that differ from every earlier kept one (see
+    :func:`_distinct`)."""
+    if len(T) == 0:
+        return np.zeros(0, np.int64)
+    return distinct_poses(T, move_m, turn)
 
 
 def _distinct(results: list[IcpResult], move_m: float = 0.01, turn: float = 0.05) -> list[int]:
     """Indices of the results (best first) whose poses differ from every earlier kept one: more than
     ``move_m`` [m] apart or a rotation entry more than ``turn`` (about 3 deg) apart (one ICP basin each)."""
-    if not results:
-        return []
-    return distinct_poses(np.array([r.T for r in results]), move_m, turn).tolist()
+    return _distinct_poses(np.array([r.T for r in results]), move_m, turn).tolist()
 
 
 def recut(
@@ -509,8 +521,13 @@ def _subsample(points: np.ndarray, n: int) -> np.ndarray:
     return points[pick]
 
 
-def _fit_score(fitness: float, rmse_m: float) -> float:
-    """One number to rank fits: the inlier fraction, less 10 per metre of RMSE (1 % per mm)."""
+@overload
+def _fit_score(fitness: float, rmse_m: float) -> float: ...
+@overload
+def _fit_score(fitness: np.ndarray, rmse_m: np.ndarray) -> np.ndarray: ...
+def _fit_score(fitness: float | np.ndarray, rmse_m: float | np.ndarray) -> float | np.ndarray:
+    """One number to rank fits: the inlier fraction, less 10 per metre of RMSE (1 % per mm); of one fit,
+    or of a batch's (arrays)."""
     return fitness - 10.0 * rmse_m
 
 

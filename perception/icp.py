@@ -23,6 +23,30 @@ class IcpResult:
     iterations: int
 
 
+@dataclass(frozen=True)
+class IcpBatch:
+    """:meth:`TemplateMatcher.align_many`'s results, one row per start (as :class:`IcpResult`'s fields)."""
+
+    T: np.ndarray  # (K, 4, 4): each start's result
+    rmse_m: np.ndarray  # (K,) [m]
+    fitness: np.ndarray  # (K,)
+    n_inliers: np.ndarray  # (K,)
+    iterations: np.ndarray  # (K,)
+
+    def __len__(self) -> int:
+        return len(self.fitness)
+
+    def result(self, k: int) -> IcpResult:
+        """Row ``k`` as an :class:`IcpResult`."""
+        return IcpResult(
+            T=self.T[k],
+            rmse_m=float(self.rmse_m[k]),
+            fitness=float(self.fitness[k]),
+            n_inliers=int(self.n_inliers[k]),
+            iterations=int(self.iterations[k]),
+        )
+
+
 def _small_motion(x: np.ndarray) -> np.ndarray:
     """4x4 transform of the small motion ``x = (rx, ry, rz, tx, ty, tz)`` (exact rotation, Rodrigues)."""
     w, t = x[:3], x[3:]
@@ -182,11 +206,13 @@ class TemplateMatcher:
         iterations: int,
         convergence_m: float = 1e-4,
         huber_m: float = 0.01,
-    ) -> list[IcpResult]:
-        """:meth:`align` of one source from each of several starts, in one compiled call (the same results)."""
+    ) -> IcpBatch:
+        """:meth:`align` of one source from each of several starts (``(K, 4, 4)``), in one compiled call (the
+        same results, as one batch's arrays)."""
         src = np.ascontiguousarray(src, dtype=np.float64)
         if len(T0s) == 0:
-            return []
+            empty = np.zeros(0)
+            return IcpBatch(np.zeros((0, 4, 4)), empty, empty, np.zeros(0, np.int64), np.zeros(0, np.int64))
         Ts, its, n_in, ss = icp_align_many(
             src,
             np.ascontiguousarray(np.array(T0s), dtype=np.float64),
@@ -201,10 +227,6 @@ class TemplateMatcher:
             float(huber_m),
             float(convergence_m),
         )
-        out = []
-        for T, it, n, s2 in zip(Ts, its, n_in, ss):
-            rmse = float(np.sqrt(s2 / n)) if n else float("inf")
-            out.append(
-                IcpResult(T=T, rmse_m=rmse, fitness=int(n) / max(len(src), 1), n_inliers=int(n), iterations=int(it))
-            )
-        return out
+        with np.errstate(divide="ignore", invalid="ignore"):  # a start without inliers: RMSE inf
+            rmse = np.where(n_in > 0, np.sqrt(ss / n_in), np.inf)
+        return IcpBatch(T=Ts, rmse_m=rmse, fitness=n_in / max(len(src), 1), n_inliers=n_in, iterations=its)

@@ -17,6 +17,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
+import numpy as np
+
 from perception import detect, icp
 
 STAGES = (
@@ -49,7 +51,7 @@ def stage_timers() -> Iterator[dict[str, list[float]]]:
                 src, starts, iterations = args[1], args[2], args[4]
                 n = len(starts) if isinstance(starts, list) or getattr(starts, "ndim", 2) == 3 else 1
                 key = f"  ICP {name}: {n} start(s) x {len(src)} points, <= {iterations} iterations"
-                its = sum(r.iterations for r in out) if isinstance(out, list) else out.iterations
+                its = int(np.sum(out.iterations))  # a batch's, or one alignment's
                 stats[key][2] += its
             s = stats[key]
             s[0] += 1

@@ -125,7 +125,7 @@ def rope_masks(
     first, last = max(int(cols.min()) - look, 0), min(int(cols.max()) + look, roi.shape[1] - 1)
     rng = crop_ranges(scan, roi, config.sensor.pixel_shift, (first, last))
     cols = cols - first
-    rng[rows, cols] = r_pts
+    _put(rng, rows, cols, r_pts)  # the ROI's own ranges (float64, from its points)
     along_tol = _ALONG_SHARE * config_o.thin_step_m
     tests = _thin_returns(
         rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS, _SLANT
@@ -138,6 +138,15 @@ def rope_masks(
     rope_like = thin | long[:, 1]
     gate_free = rope_like | long[:, 2]
     return thin, rope_like, gate_free
+
+
+@kernel()
+def _put(
+    image: np.ndarray, rows: np.ndarray, cols: np.ndarray, values: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """``image[rows[i], cols[i]] = values[i]`` for every ``i``, in order (numpy's fancy assignment)."""
+    for i in range(rows.shape[0]):
+        image[rows[i], cols[i]] = values[i]
 
 
 @kernel()
@@ -397,5 +406,6 @@ def warm_up() -> None:
     flat = np.zeros(4, np.float32)
     rng = _crop_ranges(flat, flat, flat, 2, 2, True, np.zeros(2, np.int64), 0, 2)
     rows = np.zeros(1, np.int64)
+    _put(rng, rows, rows, np.ones(1))
     _thin_returns(rng, rows, rows, 1, 1, 0.05, 0.035, _MIN_BEHIND, _ALONG_STEPS, _SLANT)
     _long_parts_each(np.zeros((1, 3), np.bool_), rows, rows, 1, 1, np.zeros((1, 3)), 12, 0.1)
