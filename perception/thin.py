@@ -125,7 +125,7 @@ def rope_masks(
     first, last = max(int(cols.min()) - look, 0), min(int(cols.max()) + look, roi.shape[1] - 1)
     rng = crop_ranges(scan, roi, config.sensor.pixel_shift, (first, last))
     cols = cols - first
-    _put(rng, rows, cols, r_pts)  # the ROI's own ranges (float64, from its points)
+    rng = _put(rng, rows, cols, r_pts)  # the ROI's own ranges (float64, from its points)
     along_tol = _ALONG_SHARE * config_o.thin_step_m
     tests = _thin_returns(
         rng, rows, cols, k_ring, k_col, config_o.thin_step_m, along_tol, _MIN_BEHIND, _ALONG_STEPS, _SLANT
@@ -143,10 +143,12 @@ def rope_masks(
 @kernel()
 def _put(
     image: np.ndarray, rows: np.ndarray, cols: np.ndarray, values: np.ndarray
-) -> None:  # pragma: no cover - compiled
-    """``image[rows[i], cols[i]] = values[i]`` for every ``i``, in order (numpy's fancy assignment)."""
+) -> np.ndarray:  # pragma: no cover - compiled
+    """``image[rows[i], cols[i]] = values[i]`` for every ``i``, in order (numpy's fancy assignment); returns
+    ``image`` (the array written: the ahead-of-time module's guard may hand the kernel a converted copy)."""
     for i in range(rows.shape[0]):
         image[rows[i], cols[i]] = values[i]
+    return image
 
 
 @kernel()
