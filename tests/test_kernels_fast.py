@@ -426,7 +426,9 @@ def test_line_fit_is_the_best_hypothesis_refitted(seed: int) -> None:
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
         k = int(rng.integers(2, 120))
-        p = np.vstack([rng.uniform(-0.5, 0.5, (k, 1)) * d + rng.normal(0, 0.004, (k, 3)), rng.uniform(-0.5, 0.5, (60, 3))])
+        p = np.vstack(
+            [rng.uniform(-0.5, 0.5, (k, 1)) * d + rng.normal(0, 0.004, (k, 3)), rng.uniform(-0.5, 0.5, (60, 3))]
+        )
         ij = rng.integers(0, len(p), (200, 2))
         ij = ij[ij[:, 0] != ij[:, 1]]
         width = 0.02
