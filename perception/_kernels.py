@@ -1096,7 +1096,8 @@ def template_residuals(
 def _any_within(queries: np.ndarray, points: np.ndarray, radius: float) -> np.ndarray:
     """For each query, whether a point lies closer than ``radius`` (strictly, as ``cKDTree.query``'s
     ``distance_upper_bound``). The points are binned (a counting sort) on a grid of the two coordinates
-    they spread the most along, cells at least ``radius`` wide (at most 64 along each): a point closer
+    they spread the most along, cells at least ``radius`` wide (at most 64 across their extent, a spare one
+    beyond it): a point closer
     than ``radius`` lies in the query's cell or one of the 8 around it (a projection never lengthens a
     distance); the distances compared are the full 3-D ones. Points with a non-finite coordinate are
     never near."""
@@ -1621,6 +1622,15 @@ def linked_component_sizes(points: np.ndarray, gap: float) -> np.ndarray:
     return _linked_components(_f64(points), float(gap))
 
 
+@kernel(inline="always")
+def _off_line(p: np.ndarray, i: int, ox: float, oy: float, oz: float, ux: float, uy: float, uz: float) -> float:
+    """The distance [m] of ``p[i]`` from the line through ``(ox, oy, oz)`` [m] along the unit ``(ux, uy, uz)``."""
+    rx, ry, rz = p[i, 0] - ox, p[i, 1] - oy, p[i, 2] - oz
+    along = rx * ux + ry * uy + rz * uz
+    dx, dy, dz = rx - along * ux, ry - along * uy, rz - along * uz
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
 @kernel()
 def _line_counts(p: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray, width: float) -> np.ndarray:
     """(H,) how many of ``p`` (n, 3) [m] lie within ``width`` [m] of the line through ``p[a_idx[h]]`` and
@@ -1634,10 +1644,7 @@ def _line_counts(p: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray, width: flo
         ux, uy, uz = ux / norm, uy / norm, uz / norm
         c = 0
         for i in range(p.shape[0]):
-            rx, ry, rz = p[i, 0] - p[a, 0], p[i, 1] - p[a, 1], p[i, 2] - p[a, 2]
-            along = rx * ux + ry * uy + rz * uz
-            dx, dy, dz = rx - along * ux, ry - along * uy, rz - along * uz
-            if np.sqrt(dx * dx + dy * dy + dz * dz) <= width:
+            if _off_line(p, i, p[a, 0], p[a, 1], p[a, 2], ux, uy, uz) <= width:
                 c += 1
         counts[h] = c
     return counts
@@ -1850,10 +1857,7 @@ def _line_fit(p: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray, width: float)
     m = 0
     sx = sy = sz = 0.0
     for i in range(n):
-        rx, ry, rz = p[i, 0] - p[a, 0], p[i, 1] - p[a, 1], p[i, 2] - p[a, 2]
-        along = rx * ux + ry * uy + rz * uz
-        dx, dy, dz = rx - along * ux, ry - along * uy, rz - along * uz
-        inl[i] = np.sqrt(dx * dx + dy * dy + dz * dz) <= width
+        inl[i] = _off_line(p, i, p[a, 0], p[a, 1], p[a, 2], ux, uy, uz) <= width
         if inl[i]:
             sx, sy, sz = sx + p[i, 0], sy + p[i, 1], sz + p[i, 2]
             m += 1
@@ -1868,10 +1872,7 @@ def _line_fit(p: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray, width: float)
     ex, ey, ez = V[0, 2], V[1, 2], V[2, 2]
     out = np.empty(n, dtype=np.bool_)
     for i in range(n):
-        rx, ry, rz = p[i, 0] - cx, p[i, 1] - cy, p[i, 2] - cz
-        along = rx * ex + ry * ey + rz * ez
-        dx, dy, dz = rx - along * ex, ry - along * ey, rz - along * ez
-        out[i] = np.sqrt(dx * dx + dy * dy + dz * dz) <= width
+        out[i] = _off_line(p, i, cx, cy, cz, ex, ey, ez) <= width
     return out
 
 

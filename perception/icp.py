@@ -33,9 +33,6 @@ class IcpBatch:
     n_inliers: np.ndarray  # (K,)
     iterations: np.ndarray  # (K,)
 
-    def __len__(self) -> int:
-        return len(self.fitness)
-
     def result(self, k: int) -> IcpResult:
         """Row ``k`` as an :class:`IcpResult`."""
         return IcpResult(
